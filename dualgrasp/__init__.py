@@ -1,0 +1,71 @@
+"""dualgrasp: four frictionless grasping points from an image of a planar part.
+
+The pipeline follows the paper (``../shared/paper/four-grasping-points.txt``) stage by
+stage: image -> boundary -> normals -> dual points -> search -> quality. Coordinates, signs
+and units are documented once, in ``docs/conventions.md``.
+"""
+
+from ._boundary import boundary_from_mask, boundary_from_points
+from ._dual import dual_points, torque_scale
+from ._errors import (
+    DualGraspError,
+    ImageTooLargeError,
+    InvalidBoundaryError,
+    InvalidParameterError,
+    NoObjectError,
+    UnsupportedImageError,
+)
+from ._image import decode_image, read_image_size, segment_image
+from ._normals import fit_normals
+from ._overlay import render_overlay
+from ._planner import plan_grasp_from_boundary, plan_grasp_from_image
+from ._quality import ferrari_canny_epsilon
+from ._search import cross_condition, is_force_closure, polygon_condition, search_grasp
+from ._types import (
+    Boundary,
+    Candidates,
+    Contact,
+    GraspParams,
+    GraspResult,
+    Normals,
+    Quality,
+    SearchOutcome,
+    SearchStats,
+)
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "Boundary",
+    "Candidates",
+    "Contact",
+    "DualGraspError",
+    "GraspParams",
+    "GraspResult",
+    "ImageTooLargeError",
+    "InvalidBoundaryError",
+    "InvalidParameterError",
+    "NoObjectError",
+    "Normals",
+    "Quality",
+    "SearchOutcome",
+    "SearchStats",
+    "UnsupportedImageError",
+    "__version__",
+    "boundary_from_mask",
+    "boundary_from_points",
+    "cross_condition",
+    "decode_image",
+    "dual_points",
+    "ferrari_canny_epsilon",
+    "fit_normals",
+    "is_force_closure",
+    "plan_grasp_from_boundary",
+    "plan_grasp_from_image",
+    "polygon_condition",
+    "read_image_size",
+    "render_overlay",
+    "search_grasp",
+    "segment_image",
+    "torque_scale",
+]

@@ -1,0 +1,229 @@
+"""Typed parameters and results shared by the pipeline stages.
+
+Conventions (coordinates, signs, units) are documented once in ``docs/conventions.md``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ._errors import InvalidParameterError
+
+__all__ = [
+    "Boundary",
+    "Candidates",
+    "Contact",
+    "GraspParams",
+    "GraspResult",
+    "Normals",
+    "Quality",
+    "SearchOutcome",
+    "SearchStats",
+]
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.intp]
+Condition = Literal["polygon", "cross"]
+
+
+@dataclass(frozen=True, slots=True)
+class GraspParams:
+    """Parameters of the planner; the defaults are the paper's (section 4).
+
+    Parameters
+    ----------
+    neighbors : int
+        ``n`` of paper section 3.2: the tangent at ``P_i`` is fitted to ``P[i-a] .. P[i+b]``,
+        ``a = n // 2``, ``b = n - a`` (``n + 1`` points). Even, 2 to 200.
+    max_fit_error : float
+        Threshold ``e_r`` on the tangent fit error ``e_i`` (px^2, see
+        :func:`dualgrasp.fit_normals`); points at or above it are not candidates.
+    margin : float
+        Security margin in ``[0, 1)``: a group is accepted only if its Ferrari-Canny
+        ``epsilon`` is at least ``margin``. 0 accepts every strict force closure.
+    threshold : int or None
+        Fixed grey-level threshold (in the image's own range, 0-255 or 0-65535);
+        ``None`` selects Otsu's threshold.
+    invert : bool or None
+        ``None`` decides the polarity from the image border (the class that dominates
+        the border is background); ``False`` takes the bright class as the object,
+        ``True`` the dark class.
+    """
+
+    neighbors: int = 10
+    max_fit_error: float = 1.0
+    margin: float = 0.0
+    threshold: int | None = None
+    invert: bool | None = None
+
+    def __post_init__(self) -> None:
+        if isinstance(self.neighbors, bool) or not isinstance(self.neighbors, int):
+            raise InvalidParameterError("neighbors must be an integer")
+        if not 2 <= self.neighbors <= 200 or self.neighbors % 2:
+            raise InvalidParameterError("neighbors must be an even integer from 2 to 200")
+        if not (np.isfinite(self.max_fit_error) and self.max_fit_error > 0):
+            raise InvalidParameterError("max_fit_error must be a finite number > 0")
+        if not (np.isfinite(self.margin) and 0.0 <= self.margin < 1.0):
+            raise InvalidParameterError("margin must be in [0, 1)")
+        if self.threshold is not None and (
+            isinstance(self.threshold, bool)
+            or not isinstance(self.threshold, int)
+            or not 0 <= self.threshold <= 65535
+        ):
+            raise InvalidParameterError("threshold must be an integer from 0 to 65535")
+
+
+@dataclass(frozen=True, slots=True)
+class Boundary:
+    """An ordered, closed outer boundary with the object on its right (positive area).
+
+    Attributes
+    ----------
+    points : (m, 2) float64 array
+        ``(x, y)`` in image pixel coordinates, one point per step, no duplicates.
+    center_of_mass : (2,) float64 array
+        Centre of mass ``c`` (px): region moments with holes excluded, the polygon's area
+        centroid for a boundary given as points, or the caller's override.
+    area : float
+        Area of the part (px^2), holes excluded.
+    orientation_reversed : bool
+        True when the input boundary ran the other way and was reversed.
+    image_shape : tuple of int or None
+        ``(height, width)`` of the source image, ``None`` for a boundary given as points.
+    """
+
+    points: FloatArray
+    center_of_mass: FloatArray
+    area: float
+    orientation_reversed: bool = False
+    image_shape: tuple[int, int] | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class Normals:
+    """Per boundary point: unit inward normal and tangent fit error (paper section 3.2).
+
+    Attributes
+    ----------
+    normals : (m, 2) float64 array
+        Unit inward normals ``n_i``.
+    fit_error : (m,) float64 array
+        Fit error ``e_i`` (px^2), as defined in :func:`dualgrasp.fit_normals`.
+    """
+
+    normals: FloatArray
+    fit_error: FloatArray
+
+
+@dataclass(frozen=True, slots=True)
+class Candidates:
+    """Candidate contacts in the paper's search order (``d`` increasing, then index).
+
+    Attributes
+    ----------
+    index : (k,) intp array
+        Boundary index of each candidate.
+    wrench : (k, 3) float64 array
+        ``(n_x, n_y, tau / rho)``: the stored values on which every predicate is exact.
+    torque : (k,) float64 array
+        ``tau = p x n`` (px).
+    dual : (k, 2) float64 array
+        Dual points ``(-n_y / tau, n_x / tau)`` (1/px).
+    sign : (k,) int8 array
+        Torque sign, +1 or -1.
+    d : (k,) float64 array
+        Distance of the dual point to the origin, ``1 / |tau|`` (1/px).
+    torque_scale : float
+        ``rho`` (px).
+    at_infinity : int
+        Points that passed the fit filter but whose normal line passes through the centre
+        of mass exactly (dual point at infinity); not candidates.
+    """
+
+    index: IntArray
+    wrench: FloatArray
+    torque: FloatArray
+    dual: FloatArray
+    sign: NDArray[np.int8]
+    d: FloatArray
+    torque_scale: float
+    at_infinity: int = 0
+
+    def __len__(self) -> int:
+        return int(self.index.shape[0])
+
+
+@dataclass(frozen=True, slots=True)
+class SearchOutcome:
+    """What the search found, in positions of the candidate order.
+
+    Attributes
+    ----------
+    group : tuple of int or None
+        Four positions into :class:`Candidates` (ascending), ``None`` when no group holds.
+    condition : {"polygon", "cross"} or None
+    tested : int
+        Candidates examined, i.e. the length of the prefix of the order in which the group
+        was found (all candidates when none was).
+    tested_positive, tested_negative : int
+        How many of the tested candidates have a positive / negative torque sign.
+    """
+
+    group: tuple[int, int, int, int] | None
+    condition: Condition | None
+    tested: int
+    tested_positive: int
+    tested_negative: int
+
+
+@dataclass(frozen=True, slots=True)
+class Contact:
+    """One finger: where it touches and how it pushes."""
+
+    index: int
+    point: tuple[float, float]
+    normal: tuple[float, float]
+    dual: tuple[float, float]
+    sign: int
+
+
+@dataclass(frozen=True, slots=True)
+class Quality:
+    """Ferrari-Canny ``epsilon`` (dimensionless) and the torque scale ``rho`` (px)."""
+
+    epsilon: float
+    torque_scale: float
+
+
+@dataclass(frozen=True, slots=True)
+class SearchStats:
+    """Counts the paper reports, plus the sizes of the problem."""
+
+    tested: int
+    tested_positive: int
+    tested_negative: int
+    candidates: int
+    boundary_points: int
+
+
+@dataclass(frozen=True, slots=True)
+class GraspResult:
+    """The planner's answer. ``found`` False is a result, not an error."""
+
+    found: bool
+    condition: Condition | None
+    contacts: tuple[Contact, ...]
+    center_of_mass: tuple[float, float]
+    quality: Quality
+    search: SearchStats
+    timings_ms: dict[str, float]
+    params: GraspParams
+    boundary: Boundary
+    normals: Normals
+    candidates: Candidates
+    reason: str | None = None
+    image: NDArray[np.generic] | None = field(default=None, repr=False, compare=False)
