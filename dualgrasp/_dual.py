@@ -1,17 +1,115 @@
-"""Stage 3: wrenches, torque signs and dual points of the candidate contacts (paper 2, 3.3)."""
+"""Stage 3: wrenches, torque signs and dual points of the candidate contacts.
+
+Paper sections 2 and 3.3. Every convention used here (the sign of ``tau``, the dual point
+formula, the torque scale ``rho``, the search order) is defined in ``docs/conventions.md``.
+"""
 
 from __future__ import annotations
 
+import numpy as np
+from numpy.typing import NDArray
+
+from ._errors import InvalidParameterError
 from ._types import Boundary, Candidates, Normals
 
-__all__ = ["dual_points", "torque_scale"]
+__all__ = ["dual_points", "simplex_epsilon", "torque_scale"]
 
 
 def torque_scale(boundary: Boundary) -> float:
-    """``rho``: the largest distance from the centre of mass to the boundary (px)."""
-    raise NotImplementedError
+    """Torque scale ``rho``: the largest distance from the centre of mass to the boundary.
+
+    Parameters
+    ----------
+    boundary : Boundary
+
+    Returns
+    -------
+    float
+        ``rho`` in px; dividing torques by it makes forces and torques comparable.
+    """
+    rel = boundary.points - boundary.center_of_mass
+    rho = float(np.sqrt(np.max(np.einsum("ij,ij->i", rel, rel))))
+    # A boundary has positive area, so some point lies off the centre of mass; a
+    # centre-of-mass override placed on every point at once is impossible.
+    return rho if rho > 0 else 1.0
 
 
-def dual_points(boundary: Boundary, normals: Normals, *, max_fit_error: float = 1.0) -> Candidates:
-    """Candidates (fit error below ``max_fit_error``) in the paper's search order."""
-    raise NotImplementedError
+def dual_points(
+    boundary: Boundary, normals: Normals, *, max_fit_error: float = 1.0
+) -> Candidates:
+    """Candidate contacts with their wrenches and dual points, in the search order.
+
+    A boundary point is a candidate when its tangent fit error is below
+    ``max_fit_error`` (paper 3.4 a) and its normal line misses the centre of mass
+    (``tau != 0``; otherwise its dual point lies at infinity).
+
+    Parameters
+    ----------
+    boundary : Boundary
+    normals : Normals
+        Unit inward normals and fit errors, one per boundary point.
+    max_fit_error : float
+        Threshold ``e_r`` (same units as ``normals.fit_error``).
+
+    Returns
+    -------
+    Candidates
+        Ordered by ``d = 1 / |tau|`` increasing, ties by boundary index.
+    """
+    m = boundary.points.shape[0]
+    if normals.normals.shape != (m, 2) or normals.fit_error.shape != (m,):
+        raise InvalidParameterError("normals must have one row per boundary point")
+    rho = torque_scale(boundary)
+    keep = np.flatnonzero(normals.fit_error < max_fit_error)
+    p = boundary.points[keep] - boundary.center_of_mass
+    n = normals.normals[keep]
+    tau = p[:, 0] * n[:, 1] - p[:, 1] * n[:, 0]
+    # The scaled torque is what the predicates see, so it must be non-zero itself.
+    finite = (tau / rho) != 0.0
+    at_infinity = int(np.count_nonzero(~finite))
+    keep, n, tau = keep[finite], n[finite], tau[finite]
+
+    # |tau| decreasing is d increasing without dividing; the index makes ties stable.
+    order = np.lexsort((keep, -np.abs(tau)))
+    keep, n, tau = keep[order], n[order], tau[order]
+    wrench = np.column_stack((n[:, 0], n[:, 1], tau / rho))
+    dual = np.column_stack((-n[:, 1] / tau, n[:, 0] / tau))
+    return Candidates(
+        index=keep.astype(np.intp),
+        wrench=np.ascontiguousarray(wrench, dtype=np.float64),
+        torque=tau.astype(np.float64),
+        dual=dual.astype(np.float64),
+        sign=np.sign(tau).astype(np.int8),
+        d=(1.0 / np.abs(tau)).astype(np.float64),
+        torque_scale=rho,
+        at_infinity=at_infinity,
+    )
+
+
+def simplex_epsilon(groups: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Distance from the origin to the nearest face of each tetrahedron of four wrenches.
+
+    For four wrenches in force closure the origin is inside their convex hull (a
+    tetrahedron), and this is the Ferrari-Canny ``epsilon``; the caller decides force
+    closure (exactly) first, this only measures.
+
+    Parameters
+    ----------
+    groups : (g, 4, 3) float64 array
+
+    Returns
+    -------
+    (g,) float64 array
+        Dimensionless (wrench units, ``docs/conventions.md``); 0 for a degenerate face.
+    """
+    g = np.asarray(groups, dtype=np.float64)
+    out = np.full(g.shape[0], np.inf)
+    for skip in range(4):
+        a, b, c = (g[:, i] for i in range(4) if i != skip)
+        normal = np.cross(b - a, c - a)
+        norm = np.sqrt(np.einsum("ij,ij->i", normal, normal))
+        dist = np.abs(np.einsum("ij,ij->i", normal, a))
+        with np.errstate(invalid="ignore", divide="ignore"):
+            face = np.where(norm > 0, dist / np.where(norm > 0, norm, 1.0), 0.0)
+        out = np.minimum(out, face)
+    return out

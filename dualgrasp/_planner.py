@@ -1,6 +1,8 @@
 """The whole pipeline, stage after stage, with a timing for each.
 
 image -> boundary -> normals -> dual points -> search -> quality, as in paper section 3.
+The ``robust`` profile inserts a sub-pixel stage after the boundary and searches for the
+best group; the ``paper`` profile is the paper exactly (``docs/robust.md``).
 """
 
 from __future__ import annotations
@@ -12,7 +14,9 @@ from typing import TypeVar
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ._best import best_grasp
 from ._boundary import boundary_from_mask, boundary_from_points
+from ._constraints import HandConstraints
 from ._dual import dual_points
 from ._image import decode_image, segment_image
 from ._normals import fit_normals
@@ -20,10 +24,13 @@ from ._quality import ferrari_canny_epsilon
 from ._search import search_grasp
 from ._types import (
     Boundary,
+    Candidates,
     Contact,
     GraspParams,
     GraspResult,
+    Normals,
     Quality,
+    SearchOutcome,
     SearchStats,
 )
 
@@ -43,7 +50,9 @@ class _Clock:
     def run(self, stage: str, fn: Callable[[], T]) -> T:
         start = time.perf_counter()
         out = fn()
-        self.timings_ms[stage] = (time.perf_counter() - start) * 1e3
+        self.timings_ms[stage] = self.timings_ms.get(stage, 0.0) + (
+            time.perf_counter() - start
+        ) * 1e3
         return out
 
 
@@ -62,7 +71,7 @@ def plan_grasp_from_image(
     data : bytes
         PNG, JPEG, BMP, TIFF or WebP, grey or colour, 8 or 16 bit.
     params : GraspParams, optional
-        Planner parameters; the paper's defaults when omitted.
+        Planner parameters; the robust profile's defaults when omitted.
     center_of_mass : (x, y), optional
         Override of the centre of mass (px), for parts of non-uniform density.
     max_pixels : int, optional
@@ -85,7 +94,12 @@ def plan_grasp_from_image(
 
     def _boundary() -> Boundary:
         mask = segment_image(image, threshold=params.threshold, invert=params.invert)
-        return boundary_from_mask(mask, center_of_mass=center_of_mass)
+        boundary = boundary_from_mask(mask, center_of_mass=center_of_mass)
+        if params.profile == "robust":
+            from ._subpixel import subpixel_boundary  # TEMP until the module lands
+
+            boundary = subpixel_boundary(boundary, image, level=params.threshold)
+        return boundary
 
     boundary = clock.run("boundary", _boundary)
     return _plan(boundary, params, clock, image if keep_image else None)
@@ -103,6 +117,8 @@ def plan_grasp_from_boundary(
     ----------
     points : (m, 2) array_like
         Ordered ``(x, y)`` points (px) of a closed boundary, in either orientation.
+        The robust profile resamples sparse boundaries at about 1 px (``docs/robust.md``),
+        so contact indices then refer to the resampled boundary (``result.boundary``).
     params : GraspParams, optional
         Planner parameters (``threshold`` and ``invert`` do not apply).
     center_of_mass : (x, y), optional
@@ -115,10 +131,63 @@ def plan_grasp_from_boundary(
     params = params or GraspParams()
     clock = _Clock()
     clock.timings_ms["decode"] = 0.0
-    boundary = clock.run(
-        "boundary", lambda: boundary_from_points(points, center_of_mass=center_of_mass)
-    )
+
+    def _boundary() -> Boundary:
+        boundary = boundary_from_points(points, center_of_mass=center_of_mass)
+        if params.profile == "robust":
+            from ._subpixel import subpixel_boundary  # TEMP until the module lands
+
+            boundary = subpixel_boundary(boundary, None)
+        return boundary
+
+    boundary = clock.run("boundary", _boundary)
     return _plan(boundary, params, clock, None)
+
+
+def _normals(boundary: Boundary, params: GraspParams) -> tuple[Normals, GraspParams]:
+    if params.profile == "paper":
+        params = params.with_profile_defaults()
+        assert params.neighbors is not None
+        return fit_normals(boundary.points, params.neighbors), params
+    from ._normals import fit_normals_adaptive, robust_window  # TEMP
+
+    neighbors, max_fit_error = robust_window(boundary)
+    params = params.with_profile_defaults(neighbors=neighbors, max_fit_error=max_fit_error)
+    assert params.neighbors is not None
+    return fit_normals_adaptive(boundary.points, params.neighbors), params
+
+
+def _search(
+    cands: Candidates, boundary: Boundary, params: GraspParams
+) -> tuple[SearchOutcome, float]:
+    """The group (paper's first or best) and its epsilon, before the quality floor."""
+    rel = boundary.points[cands.index] - boundary.center_of_mass
+    constraints = HandConstraints(rel, params.min_contact_distance, params.com_inside)
+    first = search_grasp(cands, margin=params.margin, constraints=constraints)
+    if params.select == "first":
+        eps = 0.0 if first.group is None else ferrari_canny_epsilon(cands.wrench[list(first.group)])
+        return first, eps
+    best = best_grasp(
+        cands,
+        rel,
+        min_contact_distance=params.min_contact_distance,
+        com_inside=params.com_inside,
+        start=first.group,
+    )
+    group = best.group if best.epsilon >= params.margin else None
+    k = len(cands)
+    condition = None
+    if group is not None:
+        condition = "cross" if int(cands.sign[list(group)].sum()) == 0 else "polygon"
+    # The best group is chosen among all candidates: all of them were tested.
+    outcome = SearchOutcome(
+        group=group,
+        condition=condition,  # type: ignore[arg-type]
+        tested=k,
+        tested_positive=int(np.count_nonzero(cands.sign > 0)),
+        tested_negative=int(np.count_nonzero(cands.sign < 0)),
+    )
+    return outcome, best.epsilon if group is not None else 0.0
 
 
 def _plan(
@@ -127,44 +196,35 @@ def _plan(
     clock: _Clock,
     image: NDArray[np.generic] | None,
 ) -> GraspResult:
-    normals = clock.run("normals", lambda: fit_normals(boundary.points, params.neighbors))
+    normals, params = clock.run("normals", lambda: _normals(boundary, params))
+    assert params.max_fit_error is not None and params.min_quality is not None
+    max_fit_error = params.max_fit_error
     cands = clock.run(
-        "duals", lambda: dual_points(boundary, normals, max_fit_error=params.max_fit_error)
+        "duals", lambda: dual_points(boundary, normals, max_fit_error=max_fit_error)
     )
-    outcome = clock.run("search", lambda: search_grasp(cands, margin=params.margin))
+    outcome, epsilon = clock.run("search", lambda: _search(cands, boundary, params))
 
     def _quality() -> float:
         if outcome.group is None:
             return 0.0
+        # Measured again, independently of how the search ranked the group.
         return ferrari_canny_epsilon(cands.wrench[list(outcome.group)])
 
     epsilon = clock.run("quality", _quality)
     clock.timings_ms["total"] = sum(clock.timings_ms[s] for s in STAGES)
 
+    found = outcome.group is not None and epsilon >= params.min_quality
     contacts: tuple[Contact, ...] = ()
     reason = None
-    if outcome.group is None:
-        reason = _no_grasp_reason(len(cands), params)
+    if not found:
+        reason = _no_grasp_reason(len(cands), params, outcome.group is not None, epsilon)
+        epsilon = 0.0
     else:
-        contacts = tuple(
-            Contact(
-                index=int(cands.index[g]),
-                point=(
-                    float(boundary.points[cands.index[g], 0]),
-                    float(boundary.points[cands.index[g], 1]),
-                ),
-                normal=(
-                    float(normals.normals[cands.index[g], 0]),
-                    float(normals.normals[cands.index[g], 1]),
-                ),
-                dual=(float(cands.dual[g, 0]), float(cands.dual[g, 1])),
-                sign=int(cands.sign[g]),
-            )
-            for g in outcome.group
-        )
+        assert outcome.group is not None
+        contacts = tuple(_contact(g, boundary, normals, cands) for g in outcome.group)
     return GraspResult(
-        found=outcome.group is not None,
-        condition=outcome.condition,
+        found=found,
+        condition=outcome.condition if found else None,
         contacts=contacts,
         center_of_mass=(float(boundary.center_of_mass[0]), float(boundary.center_of_mass[1])),
         quality=Quality(epsilon=epsilon, torque_scale=cands.torque_scale),
@@ -185,15 +245,37 @@ def _plan(
     )
 
 
-def _no_grasp_reason(n_candidates: int, params: GraspParams) -> str:
+def _contact(g: int, boundary: Boundary, normals: Normals, cands: Candidates) -> Contact:
+    i = int(cands.index[g])
+    return Contact(
+        index=i,
+        point=(float(boundary.points[i, 0]), float(boundary.points[i, 1])),
+        normal=(float(normals.normals[i, 0]), float(normals.normals[i, 1])),
+        dual=(float(cands.dual[g, 0]), float(cands.dual[g, 1])),
+        sign=int(cands.sign[g]),
+    )
+
+
+def _no_grasp_reason(
+    n_candidates: int, params: GraspParams, had_group: bool, epsilon: float
+) -> str:
     if n_candidates < 4:
         return (
             f"only {n_candidates} boundary points have a tangent fit error below "
             f"{params.max_fit_error:g}; four are needed"
         )
-    if params.margin > 0:
+    if had_group:
         return (
-            f"no four of the {n_candidates} candidate points are in force closure "
-            f"with epsilon >= {params.margin:g}"
+            f"the grasp found has epsilon {epsilon:.4g}, below the quality floor "
+            f"min_quality={params.min_quality:g}: the part has no frictionless form "
+            f"closure at that margin (a disc-like part has none at all)"
         )
-    return f"no four of the {n_candidates} candidate points are in force closure"
+    constraints = []
+    if params.margin > 0:
+        constraints.append(f"epsilon >= {params.margin:g}")
+    if params.min_contact_distance > 0:
+        constraints.append(f"contacts at least {params.min_contact_distance:g} px apart")
+    if params.com_inside:
+        constraints.append("the centre of mass inside the contacts")
+    extra = f" with {', '.join(constraints)}" if constraints else ""
+    return f"no four of the {n_candidates} candidate points are in force closure{extra}"

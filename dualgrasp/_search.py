@@ -1,29 +1,413 @@
-"""Stage 4: the search of paper section 3.4 and its Appendix, with exact predicates."""
+"""Stage 4: the search for four grasping points (paper section 3.4 and its Appendix).
+
+Force closure of four wrenches is decided from the exact signs of 3x3 determinants of the
+stored wrench values (``docs/conventions.md``, "Force closure"): the null combination
+``sum(lambda_i * w_i) = 0`` has ``lambda_i = (-1)^i det(w_j, w_k, w_l)``, and the group is
+in force closure exactly when the four ``lambda_i`` are non-zero and of one sign. On dual
+points this is the paper's Polygon condition when the torque signs split 3-1 and its
+Cross condition when they split 2-2 (paper 2.2, taken strictly).
+
+The search returns what the Appendix returns: the first prefix of the ``d`` order that
+holds a group, and in it the group with the new point whose other three positions are
+lexicographically smallest. It gets there without the Appendix's O(k^4) scan:
+
+1. A prefix whose wrenches all lie in one open half-space ``u . w > 0`` holds no group
+   (a group must positively span R^3). Such a ``u`` is a line separating the positive from
+   the negative points of the plane ``tau = 1``; candidates for it come from the two convex
+   hulls, and each is *verified* in floating point with a rigorous error bound, so a
+   verified prefix is certainly empty. A galloping, then binary, search finds the longest
+   verified prefix ``S_lo``.
+2. From ``lo + 1`` on, each new point ``q`` is tested exactly against every triple of the
+   points before it, vectorised, using ``sign det(q, w_i, w_j)`` for all pairs to prune.
+   In general position the first point tested is the answer; symmetric parts (dual points
+   on common lines) may need a few more.
+"""
 
 from __future__ import annotations
 
-from numpy.typing import ArrayLike
+from fractions import Fraction
 
-from ._types import Candidates, SearchOutcome
+import cv2
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["cross_condition", "is_force_closure", "polygon_condition", "search_grasp"]
+from ._constraints import HandConstraints
+from ._dual import simplex_epsilon
+from ._errors import InvalidParameterError
+from ._types import Candidates, Condition, SearchOutcome
+
+__all__ = [
+    "cross_condition",
+    "group_condition",
+    "is_force_closure",
+    "polygon_condition",
+    "search_grasp",
+]
+
+FloatArray = NDArray[np.float64]
+SignArray = NDArray[np.int8]
+
+# Relative bound on the rounding error of a 3x3 determinant evaluated as a . (b x c)
+# (and of a 3-term dot product): a few units of 2^-53 times the sum of the absolute
+# products; 1e-15 is about nine units, a safe over-estimate.
+_DET_REL_ERROR = 1e-15
+# Below this the products above may have underflowed, and the bound no longer holds.
+_TINY = 1e-270
+# A group whose epsilon is below this holds only by the rounding of its inputs (two
+# normals of a symmetric part that should be exactly opposite, say): not accepted.
+ROUNDING_EPSILON = 1e-12
+# Work arrays of the triple enumeration are kept below this many elements.
+_BLOCK_ELEMENTS = 1 << 21
+
+
+# --------------------------------------------------------------------------- predicates
+
+
+def _exact_det_sign(a: FloatArray, b: FloatArray, c: FloatArray) -> int:
+    ax, ay, az = (Fraction(float(v)) for v in a)
+    bx, by, bz = (Fraction(float(v)) for v in b)
+    cx, cy, cz = (Fraction(float(v)) for v in c)
+    det = ax * (by * cz - bz * cy) + ay * (bz * cx - bx * cz) + az * (bx * cy - by * cx)
+    return (det > 0) - (det < 0)
+
+
+def _abs_cross_terms(b: FloatArray, c: FloatArray) -> FloatArray:
+    """Per component, the sum of the absolute products inside ``b x c``."""
+    return np.stack(
+        (
+            np.abs(b[..., 1] * c[..., 2]) + np.abs(b[..., 2] * c[..., 1]),
+            np.abs(b[..., 2] * c[..., 0]) + np.abs(b[..., 0] * c[..., 2]),
+            np.abs(b[..., 0] * c[..., 1]) + np.abs(b[..., 1] * c[..., 0]),
+        ),
+        axis=-1,
+    )
+
+
+def _resolve(
+    value: FloatArray, permanent: FloatArray, exact: object, *args: FloatArray
+) -> SignArray:
+    """Signs of the flat ``value``, certified by ``permanent`` or recomputed exactly."""
+    sign = np.sign(value).astype(np.int8)
+    sure = np.abs(value) > _DET_REL_ERROR * permanent
+    # An exactly zero permanent is an exactly zero value, unless products underflowed.
+    zero = permanent == 0
+    if np.any(zero):
+        underflow_possible = any(
+            np.any((np.abs(x) < 1e-90) & (x != 0)) for x in args
+        )
+        if not underflow_possible:
+            sign[zero] = 0
+            sure |= zero
+    unsure = ~sure | ((permanent < _TINY) & ~zero)
+    if np.any(unsure):
+        fn = exact
+        assert callable(fn)
+        for idx in np.flatnonzero(unsure):
+            sign[idx] = fn(*(x[idx] for x in args))
+    return sign
+
+
+def det_sign(a: ArrayLike, b: ArrayLike, c: ArrayLike) -> SignArray:
+    """Exact sign of ``det(a, b, c)`` for broadcastable stacks of 3-vectors.
+
+    Parameters
+    ----------
+    a, b, c : (..., 3) array_like of float64
+
+    Returns
+    -------
+    int8 array of shape (...)
+        -1, 0 or +1, exact for the given floating-point values.
+    """
+    a_, b_, c_ = np.broadcast_arrays(
+        np.asarray(a, dtype=np.float64),
+        np.asarray(b, dtype=np.float64),
+        np.asarray(c, dtype=np.float64),
+    )
+    shape = a_.shape[:-1]
+    a_, b_, c_ = (x.reshape(-1, 3) for x in (a_, b_, c_))
+    value = np.einsum("ni,ni->n", a_, np.cross(b_, c_))
+    permanent = np.einsum("ni,ni->n", np.abs(a_), _abs_cross_terms(b_, c_))
+    return _resolve(value, permanent, _exact_det_sign, a_, b_, c_).reshape(shape)
+
+
+def _null_signs(groups: FloatArray) -> SignArray:
+    """Signs of ``lambda_i = (-1)^i det(others)`` for each group of four wrenches."""
+    w = [groups[:, i] for i in range(4)]
+    return np.stack(
+        (
+            det_sign(w[1], w[2], w[3]),
+            -det_sign(w[0], w[2], w[3]),
+            det_sign(w[0], w[1], w[3]),
+            -det_sign(w[0], w[1], w[2]),
+        ),
+        axis=-1,
+    ).astype(np.int8)
+
+
+def _as_group(wrenches: ArrayLike) -> FloatArray:
+    w = np.asarray(wrenches, dtype=np.float64)
+    if w.shape != (4, 3) or not np.all(np.isfinite(w)):
+        raise InvalidParameterError("expected four finite wrenches, an array of shape (4, 3)")
+    return w
 
 
 def is_force_closure(wrenches: ArrayLike) -> bool:
-    """Whether four wrenches positively span R^3 (exact on the given values)."""
-    raise NotImplementedError
+    """Whether four wrenches positively span R^3, decided exactly.
+
+    Parameters
+    ----------
+    wrenches : (4, 3) array_like
+        ``(f_x, f_y, tau)`` rows, in any consistent units.
+
+    Returns
+    -------
+    bool
+        True when the wrenches have rank 3 and a strictly positive combination of them is
+        zero, for the exact values of the floating-point inputs.
+    """
+    s = _null_signs(_as_group(wrenches)[None])[0]
+    return bool(abs(int(s.sum())) == 4)
+
+
+def group_condition(wrenches: ArrayLike) -> Condition | None:
+    """Which of the paper's conditions four wrenches satisfy, if any.
+
+    Returns ``"polygon"`` (torque signs split 3-1 and the lone dual point strictly inside
+    the triangle of the others), ``"cross"`` (2-2 and the equal-sign segments cross at a
+    point interior to both), or ``None``. Wrenches with zero torque have no dual point
+    and satisfy neither.
+    """
+    w = _as_group(wrenches)
+    signs = np.sign(w[:, 2])
+    if np.any(signs == 0) or not is_force_closure(w):
+        return None
+    return "cross" if int(signs.sum()) == 0 else "polygon"
 
 
 def polygon_condition(wrenches: ArrayLike) -> bool:
-    """Paper 2.2 Polygon condition on the dual points of four wrenches."""
-    raise NotImplementedError
+    """Paper 2.2, Polygon condition, on the dual points of four wrenches (strict)."""
+    return group_condition(wrenches) == "polygon"
 
 
 def cross_condition(wrenches: ArrayLike) -> bool:
-    """Paper 2.2 Cross condition on the dual points of four wrenches."""
-    raise NotImplementedError
+    """Paper 2.2, Cross condition, on the dual points of four wrenches (strict)."""
+    return group_condition(wrenches) == "cross"
 
 
-def search_grasp(candidates: Candidates, *, margin: float = 0.0) -> SearchOutcome:
-    """The Appendix search: first prefix of the ``d`` order holding a force-closure group."""
-    raise NotImplementedError
+# --------------------------------------------------------------------------- step 1
+
+
+def _verified_prefix(w: FloatArray, u: FloatArray) -> int:
+    """How many leading rows satisfy ``u . w > 0``, certified despite rounding."""
+    dots = w @ u
+    bound = 4 * np.finfo(np.float64).eps * (np.abs(w) @ np.abs(u))
+    bad = ~((dots > bound) & np.isfinite(dots))
+    return int(np.argmax(bad)) if np.any(bad) else int(w.shape[0])
+
+
+def _hull_directions(points: FloatArray) -> FloatArray:
+    """Edge normals and edge directions of the convex hull of 2-D points."""
+    if points.shape[0] < 2:
+        return np.empty((0, 2))
+    hull = cv2.convexHull(points.astype(np.float32)).reshape(-1, 2).astype(np.float64)
+    edges = np.roll(hull, -1, axis=0) - hull
+    return np.vstack((np.column_stack((-edges[:, 1], edges[:, 0])), edges))
+
+
+class _Separator:
+    """Finds open half-spaces ``u . w > 0`` holding a prefix of the wrenches.
+
+    A prefix inside one holds no group (a group positively spans R^3). ``u`` is found as
+    a line separating the positive from the negative points of the plane ``tau = 1``
+    (paper section 2), from the edges of their convex hulls, and then verified on the
+    wrenches themselves, so the answer never depends on the hulls being exact.
+    """
+
+    def __init__(self, w: FloatArray) -> None:
+        self.w = w
+        z = w[:, 2]
+        self.pos = z > 0
+        with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
+            self.g = w[:, :2] / z[:, None]
+        finite = np.isfinite(self.g).all(axis=1) & (np.abs(self.g).max(axis=1) < 1e30)
+        # Beyond float32 hulls from here on: the exact scan decides instead.
+        self.hull_limit = int(np.argmin(finite)) if not np.all(finite) else int(w.shape[0])
+
+    def certified(self, t: int) -> int:
+        """A prefix length >= ``t`` that is certified empty, or 0 when none was found."""
+        pos = self.pos[:t]
+        if np.all(pos) or not np.any(pos):
+            u = np.array([0.0, 0.0, 1.0 if pos[0] else -1.0])
+            n = _verified_prefix(self.w, u)
+            return n if n >= t else 0
+        if t > self.hull_limit:
+            return 0
+        gp, gn = self.g[:t][pos], self.g[:t][~pos]
+        dirs = np.vstack(
+            (_hull_directions(gp), _hull_directions(gn), gp.mean(axis=0) - gn.mean(axis=0))
+        )
+        proj_p, proj_n = gp @ dirs.T, gn @ dirs.T
+        lo_p, hi_p = proj_p.min(axis=0), proj_p.max(axis=0)
+        lo_n, hi_n = proj_n.min(axis=0), proj_n.max(axis=0)
+        # The separating line v . g = c becomes u = (v, -c): u . w = z (v . g - c).
+        gaps = np.maximum(lo_p - hi_n, lo_n - hi_p) / (np.abs(dirs).sum(axis=1) + 1e-300)
+        for k in np.argsort(-gaps, kind="stable")[:4]:
+            if gaps[k] <= 0:
+                break
+            if lo_p[k] > hi_n[k]:
+                u = np.array([dirs[k, 0], dirs[k, 1], -0.5 * (lo_p[k] + hi_n[k])])
+            else:
+                u = np.array([-dirs[k, 0], -dirs[k, 1], 0.5 * (hi_p[k] + lo_n[k])])
+            n = _verified_prefix(self.w, u)
+            if n >= t:
+                return n
+        return 0
+
+
+def _longest_empty_prefix(w: FloatArray) -> int:
+    """A ``t`` such that the first ``t`` wrenches provably hold no group (3 at least)."""
+    k = w.shape[0]
+    sep = _Separator(w)
+    lo, hi, step = 3, k + 1, 4
+    # Galloping first (the answer is usually near the front of the order); every
+    # certificate found is extended as far as it holds.
+    while lo < k:
+        t = min(lo + step, k)
+        n = sep.certified(t)
+        if n == 0:
+            hi = t
+            break
+        lo = n
+        step *= 2
+    if lo >= k:
+        return k
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        n = sep.certified(mid)
+        if n:
+            lo, hi = n, max(hi, n + 1)
+        else:
+            hi = mid
+    return lo
+
+
+# --------------------------------------------------------------------------- step 2
+
+
+def _pair_signs(s: FloatArray, q: FloatArray) -> SignArray:
+    """``sign det(q, s_i, s_j)`` for all pairs, exact, antisymmetric."""
+    m = s.shape[0]
+    x = np.cross(s, q[None, :])  # det(q, s_i, s_j) = s_i . (s_j x q)
+    value = s @ x.T
+    permanent = np.abs(s) @ _abs_cross_terms(s, np.broadcast_to(q, s.shape)).T
+    sign = np.sign(value).astype(np.int8)
+    sure = np.abs(value) > _DET_REL_ERROR * permanent
+    tiny_inputs = bool(np.any((np.abs(s) < 1e-90) & (s != 0)) or np.any(
+        (np.abs(q) < 1e-90) & (q != 0)
+    ))
+    if not tiny_inputs:
+        zero = permanent == 0
+        sign[zero] = 0
+        sure |= zero
+    unsure = ~sure | ((permanent < _TINY) & (permanent != 0))
+    iu = np.triu_indices(m, 1)
+    for i, j in zip(iu[0][unsure[iu]], iu[1][unsure[iu]], strict=True):
+        sign[i, j] = _exact_det_sign(q, s[i], s[j])
+    upper = np.triu(sign, 1)
+    return (upper - upper.T).astype(np.int8)
+
+
+def _first_triple(
+    s: FloatArray, q: FloatArray, margin: float, constraints: HandConstraints | None
+) -> tuple[int, int, int] | None:
+    """Lexicographically smallest ``i < j < l`` with ``{s_i, s_j, s_l, q}`` a group."""
+    m = s.shape[0]
+    if m < 3:
+        return None
+    sigma = _pair_signs(s, q)
+    later = np.triu(np.ones((m, m), dtype=bool), 1)  # later[j, l]: l > j
+    # Blocks of first indices, doubling: the smallest i usually holds a group.
+    start, block, limit = 0, 1, max(1, _BLOCK_ELEMENTS // (m * m))
+    while start < m - 2:
+        rows = np.arange(start, min(start + block, m - 2))
+        start, block = start + block, min(2 * block, limit)
+        sij = sigma[rows][:, :, None]  # sigma[i, j]
+        sil = sigma[rows][:, None, :]  # sigma[i, l]
+        # lambda_l = -sigma_ij, lambda_j = sigma_il, lambda_i = -sigma_jl: one sign s.
+        mask = (sij != 0) & (sil == -sij) & (sigma[None, :, :] == sij)
+        mask &= later[rows][:, :, None] & later[None, :, :]
+        bi, bj, bl = np.nonzero(mask)
+        if bi.size == 0:
+            continue
+        i = rows[bi]
+        # lambda_q = det(s_i, s_j, s_l) must share that sign s = -sigma_ij.
+        ok = det_sign(s[i], s[bj], s[bl]) == -sigma[i, bj]
+        i, bj, bl = i[ok], bj[ok], bl[ok]
+        if i.size:
+            groups = np.stack((s[i], s[bj], s[bl], np.broadcast_to(q, s[i].shape)), axis=1)
+            keep = simplex_epsilon(groups) >= max(margin, ROUNDING_EPSILON)
+            i, bj, bl = i[keep], bj[keep], bl[keep]
+        if constraints is not None and constraints.active and i.size:
+            keep = constraints.groups(np.column_stack((i, bj, bl, np.full_like(i, m))))
+            i, bj, bl = i[keep], bj[keep], bl[keep]
+        if i.size:
+            # np.nonzero walks the block in C order, which is lexicographic (i, j, l).
+            return int(i[0]), int(bj[0]), int(bl[0])
+    return None
+
+
+def search_grasp(
+    candidates: Candidates,
+    *,
+    margin: float = 0.0,
+    constraints: HandConstraints | None = None,
+) -> SearchOutcome:
+    """The Appendix search: the first prefix of the ``d`` order that holds a group.
+
+    Parameters
+    ----------
+    candidates : Candidates
+        In the paper's order (``d`` increasing), as :func:`dualgrasp.dual_points` gives.
+    margin : float
+        Security margin in ``[0, 1)``: a group must also reach Ferrari-Canny
+        ``epsilon >= margin`` (``docs/conventions.md``); never less than
+        ``ROUNDING_EPSILON``, below which closure is only an artefact of rounding.
+    constraints : HandConstraints, optional
+        Finger spacing and centre-of-mass constraints a group must also meet, with the
+        contact positions given in the candidate order.
+
+    Returns
+    -------
+    SearchOutcome
+        The group (positions in the candidate order, the new point last), its
+        condition and the counts of tested points, equal to those of the Appendix run
+        literally (``tests/reference.py``).
+    """
+    if not (np.isfinite(margin) and 0.0 <= margin < 1.0):
+        raise InvalidParameterError("margin must be in [0, 1)")
+    w = np.asarray(candidates.wrench, dtype=np.float64)
+    k = w.shape[0]
+    signs = candidates.sign
+
+    def outcome(tested: int, group: tuple[int, int, int, int] | None) -> SearchOutcome:
+        head = signs[:tested]
+        condition: Condition | None = None
+        if group is not None:
+            condition = "cross" if int(signs[list(group)].sum()) == 0 else "polygon"
+        return SearchOutcome(
+            group=group,
+            condition=condition,
+            tested=tested,
+            tested_positive=int(np.count_nonzero(head > 0)),
+            tested_negative=int(np.count_nonzero(head < 0)),
+        )
+
+    if k < 4:
+        return outcome(k, None)
+    lo = _longest_empty_prefix(w)
+    for t in range(lo + 1, k + 1):
+        triple = _first_triple(w[: t - 1], w[t - 1], margin, constraints)
+        if triple is not None:
+            return outcome(t, (*triple, t - 1))
+    return outcome(k, None)

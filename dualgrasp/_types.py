@@ -5,7 +5,7 @@ Conventions (coordinates, signs, units) are documented once in ``docs/convention
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Literal
 
 import numpy as np
@@ -14,6 +14,7 @@ from numpy.typing import NDArray
 from ._errors import InvalidParameterError
 
 __all__ = [
+    "PROFILE_DEFAULTS",
     "Boundary",
     "Candidates",
     "Contact",
@@ -30,21 +31,55 @@ IntArray = NDArray[np.intp]
 Condition = Literal["polygon", "cross"]
 
 
+Profile = Literal["robust", "paper"]
+Select = Literal["best", "first"]
+
+#: The values a profile gives to the parameters left unset (``None``).
+PROFILE_DEFAULTS: dict[str, dict[str, object]] = {
+    # The paper's experiments (section 4): 11-point tangent fits on the raw pixels, fit
+    # error below 1, the Appendix search, no quality floor.
+    "paper": {"neighbors": 10, "max_fit_error": 1.0, "select": "first", "min_quality": 0.0},
+    # Sub-pixel, size-scaled normals and the best group; the floor rejects grasps that
+    # hold only because of pixel noise (discs) - see docs/robust.md.
+    "robust": {"neighbors": None, "max_fit_error": None, "select": "best", "min_quality": 0.02},
+}
+
+
 @dataclass(frozen=True, slots=True)
 class GraspParams:
-    """Parameters of the planner; the defaults are the paper's (section 4).
+    """Parameters of the planner.
+
+    A parameter left ``None`` takes its profile's value; the result carries the
+    effective parameters (:attr:`GraspResult.params`), with every value filled in, so a
+    logged result can be reproduced.
 
     Parameters
     ----------
-    neighbors : int
+    profile : {"robust", "paper"}
+        ``"paper"``: everything as in the paper's experiments (section 4), the Appendix
+        search. ``"robust"``: sub-pixel boundary, normals fitted over a window that
+        scales with the part, best-quality selection and a quality floor.
+    neighbors : int or None
         ``n`` of paper section 3.2: the tangent at ``P_i`` is fitted to ``P[i-a] .. P[i+b]``,
-        ``a = n // 2``, ``b = n - a`` (``n + 1`` points). Even, 2 to 200.
-    max_fit_error : float
-        Threshold ``e_r`` on the tangent fit error ``e_i`` (px^2, see
+        ``a = n // 2``, ``b = n - a`` (``n + 1`` points). Even, 2 to 200. Robust profile:
+        chosen from the part's size when ``None``.
+    max_fit_error : float or None
+        Threshold ``e_r`` on the tangent fit error ``e_i`` (see
         :func:`dualgrasp.fit_normals`); points at or above it are not candidates.
     margin : float
         Security margin in ``[0, 1)``: a group is accepted only if its Ferrari-Canny
         ``epsilon`` is at least ``margin``. 0 accepts every strict force closure.
+    select : {"best", "first"} or None
+        ``"first"``: the paper's Appendix (first group in the ``d`` order). ``"best"``:
+        the group of highest ``epsilon``.
+    min_quality : float or None
+        A grasp is returned only when its ``epsilon`` reaches this floor, in ``[0, 1)``.
+    min_contact_distance : float
+        Smallest distance between any two contacts (px), e.g. the finger width; applied
+        inside the search.
+    com_inside : bool
+        Require the centre of mass strictly inside the quadrilateral of the contacts
+        (parts that are lifted); applied inside the search.
     threshold : int or None
         Fixed grey-level threshold (in the image's own range, 0-255 or 0-65535);
         ``None`` selects Otsu's threshold.
@@ -54,27 +89,63 @@ class GraspParams:
         ``True`` the dark class.
     """
 
-    neighbors: int = 10
-    max_fit_error: float = 1.0
+    profile: Profile = "robust"
+    neighbors: int | None = None
+    max_fit_error: float | None = None
     margin: float = 0.0
+    select: Select | None = None
+    min_quality: float | None = None
+    min_contact_distance: float = 0.0
+    com_inside: bool = False
     threshold: int | None = None
     invert: bool | None = None
 
     def __post_init__(self) -> None:
-        if isinstance(self.neighbors, bool) or not isinstance(self.neighbors, int):
-            raise InvalidParameterError("neighbors must be an integer")
-        if not 2 <= self.neighbors <= 200 or self.neighbors % 2:
-            raise InvalidParameterError("neighbors must be an even integer from 2 to 200")
-        if not (np.isfinite(self.max_fit_error) and self.max_fit_error > 0):
+        if self.profile not in PROFILE_DEFAULTS:
+            raise InvalidParameterError('profile must be "robust" or "paper"')
+        if self.neighbors is not None:
+            if isinstance(self.neighbors, bool) or not isinstance(self.neighbors, int):
+                raise InvalidParameterError("neighbors must be an integer")
+            if not 2 <= self.neighbors <= 200 or self.neighbors % 2:
+                raise InvalidParameterError("neighbors must be an even integer from 2 to 200")
+        if self.max_fit_error is not None and not (
+            _is_number(self.max_fit_error) and self.max_fit_error > 0
+        ):
             raise InvalidParameterError("max_fit_error must be a finite number > 0")
-        if not (np.isfinite(self.margin) and 0.0 <= self.margin < 1.0):
+        if not (_is_number(self.margin) and 0.0 <= self.margin < 1.0):
             raise InvalidParameterError("margin must be in [0, 1)")
+        if self.select is not None and self.select not in ("best", "first"):
+            raise InvalidParameterError('select must be "best" or "first"')
+        if self.min_quality is not None and not (
+            _is_number(self.min_quality) and 0.0 <= self.min_quality < 1.0
+        ):
+            raise InvalidParameterError("min_quality must be in [0, 1)")
+        if not (_is_number(self.min_contact_distance) and self.min_contact_distance >= 0):
+            raise InvalidParameterError("min_contact_distance must be a finite number >= 0")
+        if not isinstance(self.com_inside, bool):
+            raise InvalidParameterError("com_inside must be a boolean")
         if self.threshold is not None and (
             isinstance(self.threshold, bool)
             or not isinstance(self.threshold, int)
             or not 0 <= self.threshold <= 65535
         ):
             raise InvalidParameterError("threshold must be an integer from 0 to 65535")
+        if self.invert is not None and not isinstance(self.invert, bool):
+            raise InvalidParameterError("invert must be a boolean")
+
+    def with_profile_defaults(self, **auto: object) -> GraspParams:
+        """These parameters with every ``None`` filled from the profile (or ``auto``)."""
+        values = {}
+        for name, default in PROFILE_DEFAULTS[self.profile].items():
+            if getattr(self, name) is None:
+                values[name] = auto.get(name, default)
+        return replace(self, **values) if values else self
+
+
+def _is_number(x: object) -> bool:
+    return (
+        isinstance(x, int | float) and not isinstance(x, bool) and bool(np.isfinite(float(x)))
+    )
 
 
 @dataclass(frozen=True, slots=True)

@@ -1,0 +1,232 @@
+"""Stage 4, best-quality variant: the group of highest Ferrari-Canny epsilon.
+
+The paper's Appendix (:func:`dualgrasp.search_grasp`) returns the first group of the
+``d`` order, which on real silhouettes is often barely in force closure. This search
+returns, among all groups of four candidates in force closure (and meeting the hand's
+constraints), one of highest ``epsilon`` (``docs/conventions.md``). An exhaustive search
+is O(m^4); instead:
+
+1. Seeds: for a fixed set of orientations of a regular tetrahedron in wrench space, the
+   candidates whose unit wrenches point closest to its four vertices (an ideal grasp's
+   wrenches point in four such directions), plus the paper's first group when given.
+2. Coordinate ascent on a *signed* epsilon (negative outside force closure, so infeasible
+   seeds climb towards feasibility): each of the four contacts in turn is replaced by the
+   candidate that raises the signed epsilon most, all seeds at once, until no
+   replacement helps. Large candidate sets are first searched on an even subsample of
+   the boundary, then the best few groups are refined on all candidates.
+3. The winner is checked for force closure exactly (:func:`dualgrasp.is_force_closure`).
+
+Against exhaustive search on candidate sets of up to 80 points it reaches the optimum or
+very near it (``tests/test_best.py``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ._dual import simplex_epsilon
+from ._constraints import HandConstraints
+from ._search import ROUNDING_EPSILON, is_force_closure
+from ._types import Candidates
+
+__all__ = ["BestOutcome", "best_grasp", "signed_epsilon"]
+
+FloatArray = NDArray[np.float64]
+
+_SEED_ORIENTATIONS = 32
+_SUBSAMPLE = 240
+_REFINE = 4
+_MAX_ROUNDS = 30
+
+
+@dataclass(frozen=True, slots=True)
+class BestOutcome:
+    """Positions (into the candidate order) of the best group and its epsilon."""
+
+    group: tuple[int, int, int, int] | None
+    epsilon: float
+    feasible_groups_seen: bool
+
+
+def signed_epsilon(groups: FloatArray) -> FloatArray:
+    """Signed distance from the origin to the nearest face of each tetrahedron.
+
+    Positive inside (then equal to :func:`simplex_epsilon`), negative outside, ``-inf``
+    for a flat tetrahedron. A float measure used to rank groups; force closure itself
+    is decided exactly elsewhere.
+
+    Parameters
+    ----------
+    groups : (..., 4, 3) float64 array
+    """
+    g = np.asarray(groups, dtype=np.float64)
+    out = np.full(g.shape[:-2], np.inf)
+    for skip in range(4):
+        a, b, c = (g[..., i, :] for i in range(4) if i != skip)
+        d = g[..., skip, :]
+        normal = np.cross(b - a, c - a)
+        side = np.einsum("...i,...i->...", normal, d - a)
+        norm = np.sqrt(np.einsum("...i,...i->...", normal, normal))
+        with np.errstate(invalid="ignore", divide="ignore"):
+            dist = -np.einsum("...i,...i->...", normal, a) * np.sign(side) / norm
+        dist = np.where((side != 0) & (norm > 0), dist, -np.inf)
+        out = np.minimum(out, dist)
+    return out
+
+
+def _tetrahedron_directions(count: int) -> FloatArray:
+    """``count`` deterministic orientations of a regular tetrahedron: (count, 4, 3)."""
+    base = np.array([[1, 1, 1], [1, -1, -1], [-1, 1, -1], [-1, -1, 1]], dtype=np.float64)
+    base /= np.sqrt(3.0)
+    rng = np.random.default_rng(0x6475616C)  # fixed: the search is deterministic
+    q = rng.normal(size=(count, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    w, x, y, z = q.T
+    rot = np.stack(
+        (
+            np.stack((1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)), -1),
+            np.stack((2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)), -1),
+            np.stack((2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)), -1),
+        ),
+        axis=1,
+    )
+    return np.einsum("sij,vj->svi", rot, base)
+
+
+def _replacement_scores(w: FloatArray, tri: FloatArray) -> FloatArray:
+    """Signed epsilon of ``tri[s] + w[j]`` for every group s and candidate j: (s, m).
+
+    The same quantity as :func:`signed_epsilon`, organised so that every face through
+    the new vertex ``x`` is linear in ``x`` (numerator, side) or quadratic (its normal's
+    length), which turns the work into a few small matrix products.
+    """
+    a, b, c = tri[:, 0], tri[:, 1], tri[:, 2]
+    n0 = np.cross(b - a, c - a)  # the face opposite x
+    off0 = np.einsum("si,si->s", n0, a)
+    side0 = w @ n0.T - off0
+    len0 = np.sqrt(np.einsum("si,si->s", n0, n0))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        out = np.where((side0 != 0) & (len0 > 0), -off0 * np.sign(side0) / len0, -np.inf)
+    sq = np.einsum("mi,mi->m", w, w)[:, None]
+    for p, q, r in ((b, c, a), (a, c, b), (a, b, c)):
+        e = q - p  # face (p, q, x) with normal e x (x - p), opposite vertex r
+        num = w @ np.cross(e, p).T
+        u = np.cross(r - p, e)
+        side = w @ u.T - np.einsum("si,si->s", p, u)
+        ee = np.einsum("si,si->s", e, e)
+        xp2 = sq - 2 * (w @ p.T) + np.einsum("si,si->s", p, p)
+        ex = w @ e.T - np.einsum("si,si->s", e, p)
+        len2 = ee * xp2 - ex * ex
+        with np.errstate(invalid="ignore", divide="ignore"):
+            dist = num * np.sign(side) / np.sqrt(np.maximum(len2, 0.0))
+        out = np.minimum(out, np.where((side != 0) & (len2 > 0), dist, -np.inf))
+    return np.asarray(out.T)
+
+
+def _ascend(
+    w: FloatArray,
+    groups: NDArray[np.intp],
+    feas: HandConstraints,
+) -> tuple[NDArray[np.intp], FloatArray]:
+    """Coordinate ascent of the signed epsilon, all groups at once."""
+    groups = groups.copy()
+    s = groups.shape[0]
+    score = signed_epsilon(w[groups])
+    if feas.active:
+        score = np.where(feas.groups(groups), score, -np.inf)
+    active = np.arange(s)  # groups that moved in the last round
+    for _ in range(_MAX_ROUNDS):
+        moved = np.zeros(s, dtype=bool)
+        for slot in range(4):
+            g = groups[active]
+            rows = np.arange(len(active))
+            members = np.delete(g, slot, axis=1)
+            val = _replacement_scores(w, w[members])
+            val[rows[:, None], members] = -np.inf  # four distinct contacts
+            if feas.active:
+                val = np.where(feas.replacements(g, slot), val, -np.inf)
+            best = np.argmax(val, axis=1)  # first maximum: deterministic
+            top = val[rows, best]
+            gain = top > score[active] + 1e-12
+            if np.any(gain):
+                idx = active[gain]
+                groups[idx, slot] = best[gain]
+                score[idx] = top[gain]
+                moved[idx] = True
+        active = np.flatnonzero(moved)
+        if active.size == 0:
+            break
+    return groups, score
+
+
+def _seeds(w: FloatArray, extra: list[tuple[int, int, int, int]]) -> NDArray[np.intp]:
+    unit = w / np.linalg.norm(w, axis=1, keepdims=True)
+    dirs = _tetrahedron_directions(_SEED_ORIENTATIONS)  # (s, 4, 3)
+    seeds = np.argmax(np.einsum("svi,mi->svm", dirs, unit), axis=2)
+    if extra:
+        seeds = np.vstack((seeds, np.array(extra, dtype=np.intp)))
+    # A seed with a repeated contact is still a valid start: ascent separates them.
+    return np.unique(seeds, axis=0)
+
+
+def best_grasp(
+    candidates: Candidates,
+    points: FloatArray,
+    *,
+    min_contact_distance: float = 0.0,
+    com_inside: bool = False,
+    start: tuple[int, int, int, int] | None = None,
+) -> BestOutcome:
+    """The group of highest Ferrari-Canny epsilon among the candidates.
+
+    Parameters
+    ----------
+    candidates : Candidates
+    points : (k, 2) float64 array
+        Contact positions of the candidates relative to the centre of mass (px), in the
+        candidate order; used by the constraints.
+    min_contact_distance : float
+        Smallest allowed distance between any two contacts (px), e.g. the finger width.
+    com_inside : bool
+        Require the centre of mass strictly inside the quadrilateral of the contacts.
+    start : tuple of 4 int, optional
+        An extra starting group (e.g. the paper's first group).
+
+    Returns
+    -------
+    BestOutcome
+        ``group`` None when no group in force closure meeting the constraints was found.
+    """
+    w = np.asarray(candidates.wrench, dtype=np.float64)
+    k = w.shape[0]
+    if k < 4:
+        return BestOutcome(None, 0.0, False)
+    feas = HandConstraints(np.asarray(points, dtype=np.float64), min_contact_distance, com_inside)
+    extra = [start] if start is not None else []
+
+    if k > _SUBSAMPLE:
+        # Even subsample along the boundary (candidates sorted by boundary index).
+        by_index = np.argsort(candidates.index, kind="stable")
+        sub = by_index[np.linspace(0, k - 1, _SUBSAMPLE).round().astype(np.intp)]
+        sub = np.unique(sub)
+        sub_feas = HandConstraints(feas.points[sub], min_contact_distance, com_inside)
+        groups, score = _ascend(w[sub], _seeds(w[sub], []), sub_feas)
+        top = sub[groups[np.argsort(-score, kind="stable")[:_REFINE]]]
+        seeds = np.vstack((top, np.array(extra, dtype=np.intp).reshape(-1, 4)))
+        groups, score = _ascend(w, seeds, feas)
+    else:
+        groups, score = _ascend(w, _seeds(w, extra), feas)
+
+    order = np.lexsort((np.arange(len(score)), -score))
+    for i in order:
+        if not np.isfinite(score[i]) or score[i] < ROUNDING_EPSILON:
+            break
+        g = tuple(sorted(int(v) for v in groups[i]))
+        if len(set(g)) == 4 and is_force_closure(w[list(g)]):
+            eps = float(simplex_epsilon(w[list(g)][None])[0])
+            if eps >= ROUNDING_EPSILON:
+                return BestOutcome((g[0], g[1], g[2], g[3]), eps, True)
+    return BestOutcome(None, 0.0, False)

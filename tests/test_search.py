@@ -1,0 +1,157 @@
+"""The search against the literal Appendix, and every group against exact force closure."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from dualgrasp import (
+    InvalidParameterError,
+    cross_condition,
+    ferrari_canny_epsilon,
+    is_force_closure,
+    polygon_condition,
+    search_grasp,
+)
+from dualgrasp._search import det_sign
+
+from .reference import _Duals, appendix_search, exact_force_closure
+from .wrench_sets import (
+    as_candidates,
+    first_grasp_at,
+    half_space_wrenches,
+    lattice_wrenches,
+    random_wrenches,
+)
+
+
+def check_against_appendix(wrench: np.ndarray, margin: float = 0.0) -> None:
+    cands = as_candidates(wrench)
+    group, condition, tested = appendix_search(cands.wrench, margin=margin)
+    out = search_grasp(cands, margin=margin)
+    assert out.tested == tested
+    assert out.group == group
+    assert out.condition == condition
+    assert out.tested_positive + out.tested_negative == tested
+    assert out.tested_positive == int(np.count_nonzero(cands.sign[:tested] > 0))
+    if out.group is not None:
+        w = cands.wrench[list(out.group)]
+        assert exact_force_closure(w)
+        assert ferrari_canny_epsilon(w) >= margin
+        assert out.group[-1] == tested - 1
+
+
+@settings(max_examples=120, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), k=st.integers(4, 40))
+def test_random_sets_match_appendix(seed: int, k: int) -> None:
+    check_against_appendix(random_wrenches(np.random.default_rng(seed), k))
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), k=st.integers(4, 30))
+def test_no_grasp_sets_match_appendix(seed: int, k: int) -> None:
+    w = half_space_wrenches(np.random.default_rng(seed), k)
+    cands = as_candidates(w)
+    out = search_grasp(cands)
+    assert out.group is None and out.tested == len(cands)
+    check_against_appendix(w)
+
+
+@settings(max_examples=80, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), k=st.integers(4, 28))
+def test_degenerate_lattice_sets_match_appendix(seed: int, k: int) -> None:
+    """Axis-aligned normals give collinear and coincident dual points, as a square does."""
+    check_against_appendix(lattice_wrenches(np.random.default_rng(seed), k))
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), k=st.integers(5, 40))
+def test_late_grasp_matches_appendix(seed: int, k: int) -> None:
+    w = first_grasp_at(np.random.default_rng(seed), k)
+    cands = as_candidates(w)
+    group, _, tested = appendix_search(cands.wrench)
+    out = search_grasp(cands)
+    assert (out.group, out.tested) == (group, tested)
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    k=st.integers(4, 30),
+    margin=st.sampled_from([0.01, 0.05, 0.1, 0.2]),
+)
+def test_margin_matches_appendix_with_margin(seed: int, k: int, margin: float) -> None:
+    check_against_appendix(random_wrenches(np.random.default_rng(seed), k), margin)
+
+
+def test_duplicates_and_opposites() -> None:
+    base = np.array([[1.0, 0.0, 0.5], [0.0, 1.0, -0.5], [-1.0, 0.0, 0.5], [0.0, -1.0, -0.5]])
+    w = np.vstack((base, base, -base[:2]))
+    check_against_appendix(w)
+
+
+def test_fewer_than_four_candidates() -> None:
+    cands = as_candidates(random_wrenches(np.random.default_rng(1), 3))
+    out = search_grasp(cands)
+    assert out.group is None and out.tested == 3
+
+
+def test_margin_out_of_range() -> None:
+    cands = as_candidates(random_wrenches(np.random.default_rng(1), 6))
+    with pytest.raises(InvalidParameterError):
+        search_grasp(cands, margin=1.0)
+
+
+@settings(max_examples=300, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), lattice=st.booleans())
+def test_conditions_agree_with_geometry_and_exact_closure(seed: int, lattice: bool) -> None:
+    rng = np.random.default_rng(seed)
+    w = (lattice_wrenches if lattice else random_wrenches)(rng, 4)
+    duals = _Duals(w)
+    g = (0, 1, 2, 3)
+    fc = exact_force_closure(w)
+    assert is_force_closure(w) == fc
+    assert polygon_condition(w) == duals.polygon(g)
+    assert cross_condition(w) == duals.cross(g)
+    assert (duals.polygon(g) or duals.cross(g)) == fc
+
+
+def test_det_sign_is_exact_where_floats_round_to_the_wrong_sign() -> None:
+    # Rows nearly dependent: the float determinant is dominated by rounding.
+    a = np.array([1.0, 1e-8, 1.0])
+    b = np.array([1.0 + 2**-52, 1e-8, 1.0])
+    c = np.array([1.0, 1e-8 * (1 + 2**-52), 1.0 + 2**-52])
+    from fractions import Fraction
+
+    def exact(x: np.ndarray, y: np.ndarray, z: np.ndarray) -> int:
+        m = [[Fraction(float(v)) for v in r] for r in (x, y, z)]
+        d = (
+            m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
+            - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
+            + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0])
+        )
+        return (d > 0) - (d < 0)
+
+    for p in itertools.permutations((a, b, c)):
+        assert int(det_sign(*p)) == exact(*p)
+    assert int(det_sign(a, a, c)) == 0
+
+
+def test_epsilon_zero_without_force_closure() -> None:
+    w = half_space_wrenches(np.random.default_rng(3), 4)
+    assert ferrari_canny_epsilon(w) == 0.0
+
+
+@settings(max_examples=150, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), k=st.integers(4, 24), lattice=st.booleans())
+def test_vectorized_reference_equals_literal_reference(seed: int, k: int, lattice: bool) -> None:
+    """The fast reference used on big shapes is itself checked against the literal one."""
+    from .reference import appendix_search_vectorized
+
+    rng = np.random.default_rng(seed)
+    w = as_candidates((lattice_wrenches if lattice else random_wrenches)(rng, k)).wrench
+    assert appendix_search_vectorized(w) == appendix_search(w)
