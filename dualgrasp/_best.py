@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from ._dual import simplex_epsilon
+from ._dual import cross3, simplex_epsilon
 from ._constraints import HandConstraints
 from ._search import ROUNDING_EPSILON, is_force_closure
 from ._types import Candidates
@@ -38,17 +38,29 @@ FloatArray = NDArray[np.float64]
 
 _SEED_ORIENTATIONS = 32
 _SUBSAMPLE = 240
-_REFINE = 4
+_REFINE = 8
 _MAX_ROUNDS = 30
 
 
 @dataclass(frozen=True, slots=True)
 class BestOutcome:
-    """Positions (into the candidate order) of the best group and its epsilon."""
+    """The best group found, and the other distinct local optima, best first.
+
+    Attributes
+    ----------
+    group : tuple of 4 int or None
+        Positions into the candidate order (ascending); None when no group in force
+        closure meeting the constraints was found.
+    epsilon : float
+        Its Ferrari-Canny epsilon.
+    ranked : tuple of (group, epsilon)
+        Every distinct group in force closure the ascent ended on, by epsilon decreasing
+        (``group`` first), for a caller that ranks them by a further criterion.
+    """
 
     group: tuple[int, int, int, int] | None
     epsilon: float
-    feasible_groups_seen: bool
+    ranked: tuple[tuple[tuple[int, int, int, int], float], ...] = ()
 
 
 def signed_epsilon(groups: FloatArray) -> FloatArray:
@@ -67,7 +79,7 @@ def signed_epsilon(groups: FloatArray) -> FloatArray:
     for skip in range(4):
         a, b, c = (g[..., i, :] for i in range(4) if i != skip)
         d = g[..., skip, :]
-        normal = np.cross(b - a, c - a)
+        normal = cross3(b - a, c - a)
         side = np.einsum("...i,...i->...", normal, d - a)
         norm = np.sqrt(np.einsum("...i,...i->...", normal, normal))
         with np.errstate(invalid="ignore", divide="ignore"):
@@ -104,7 +116,7 @@ def _replacement_scores(w: FloatArray, tri: FloatArray) -> FloatArray:
     length), which turns the work into a few small matrix products.
     """
     a, b, c = tri[:, 0], tri[:, 1], tri[:, 2]
-    n0 = np.cross(b - a, c - a)  # the face opposite x
+    n0 = cross3(b - a, c - a)  # the face opposite x
     off0 = np.einsum("si,si->s", n0, a)
     side0 = w @ n0.T - off0
     len0 = np.sqrt(np.einsum("si,si->s", n0, n0))
@@ -113,8 +125,8 @@ def _replacement_scores(w: FloatArray, tri: FloatArray) -> FloatArray:
     sq = np.einsum("mi,mi->m", w, w)[:, None]
     for p, q, r in ((b, c, a), (a, c, b), (a, b, c)):
         e = q - p  # face (p, q, x) with normal e x (x - p), opposite vertex r
-        num = w @ np.cross(e, p).T
-        u = np.cross(r - p, e)
+        num = w @ cross3(e, p).T
+        u = cross3(r - p, e)
         side = w @ u.T - np.einsum("si,si->s", p, u)
         ee = np.einsum("si,si->s", e, e)
         xp2 = sq - 2 * (w @ p.T) + np.einsum("si,si->s", p, p)
@@ -203,7 +215,7 @@ def best_grasp(
     w = np.asarray(candidates.wrench, dtype=np.float64)
     k = w.shape[0]
     if k < 4:
-        return BestOutcome(None, 0.0, False)
+        return BestOutcome(None, 0.0)
     feas = HandConstraints(np.asarray(points, dtype=np.float64), min_contact_distance, com_inside)
     extra = [start] if start is not None else []
 
@@ -221,12 +233,19 @@ def best_grasp(
         groups, score = _ascend(w, _seeds(w, extra), feas)
 
     order = np.lexsort((np.arange(len(score)), -score))
+    ranked: list[tuple[tuple[int, int, int, int], float]] = []
+    seen: set[tuple[int, ...]] = set()
     for i in order:
         if not np.isfinite(score[i]) or score[i] < ROUNDING_EPSILON:
             break
         g = tuple(sorted(int(v) for v in groups[i]))
-        if len(set(g)) == 4 and is_force_closure(w[list(g)]):
+        if len(set(g)) < 4 or g in seen:
+            continue
+        seen.add(g)
+        if is_force_closure(w[list(g)]):
             eps = float(simplex_epsilon(w[list(g)][None])[0])
             if eps >= ROUNDING_EPSILON:
-                return BestOutcome((g[0], g[1], g[2], g[3]), eps, True)
-    return BestOutcome(None, 0.0, False)
+                ranked.append(((g[0], g[1], g[2], g[3]), eps))
+    if not ranked:
+        return BestOutcome(None, 0.0)
+    return BestOutcome(ranked[0][0], ranked[0][1], tuple(ranked))

@@ -52,6 +52,11 @@ class HandConstraints:
         if self.min_distance2 > 0:
             diff = self.points[None, :, None, :] - self.points[others][:, None, :, :]
             ok &= np.all(np.einsum("smkd,smkd->smk", diff, diff) >= self.min_distance2, axis=2)
+            # The three that stay must also be far enough apart among themselves.
+            kept = self.points[others]
+            for a, b in ((0, 1), (0, 2), (1, 2)):
+                gap = kept[:, a] - kept[:, b]
+                ok &= (np.einsum("sd,sd->s", gap, gap) >= self.min_distance2)[:, None]
         if self.com_inside:
             ok &= _com_inside(self.points[others], self.points)
         return ok

@@ -12,7 +12,14 @@ from numpy.typing import NDArray
 from ._errors import InvalidParameterError
 from ._types import Boundary, Candidates, Normals
 
-__all__ = ["dual_points", "simplex_epsilon", "torque_scale"]
+__all__ = ["cross3", "dual_points", "simplex_epsilon", "torque_scale"]
+
+
+def cross3(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``a x b`` for broadcastable stacks of 3-vectors (``np.cross`` without its overhead)."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack((a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0), axis=-1)
 
 
 def torque_scale(boundary: Boundary) -> float:
@@ -35,7 +42,11 @@ def torque_scale(boundary: Boundary) -> float:
 
 
 def dual_points(
-    boundary: Boundary, normals: Normals, *, max_fit_error: float = 1.0
+    boundary: Boundary,
+    normals: Normals,
+    *,
+    max_fit_error: float = 1.0,
+    region: float = 0.0,
 ) -> Candidates:
     """Candidate contacts with their wrenches and dual points, in the search order.
 
@@ -50,6 +61,10 @@ def dual_points(
         Unit inward normals and fit errors, one per boundary point.
     max_fit_error : float
         Threshold ``e_r`` (same units as ``normals.fit_error``).
+    region : float
+        With ``region > 0`` (px), a point is a candidate only when every boundary point
+        within ``region`` of it, along the boundary, passes the threshold too: the whole
+        contact region a finger may land in is then a smooth stretch (robust profile).
 
     Returns
     -------
@@ -60,7 +75,10 @@ def dual_points(
     if normals.normals.shape != (m, 2) or normals.fit_error.shape != (m,):
         raise InvalidParameterError("normals must have one row per boundary point")
     rho = torque_scale(boundary)
-    keep = np.flatnonzero(normals.fit_error < max_fit_error)
+    smooth = normals.fit_error < max_fit_error
+    if region > 0 and not np.all(smooth):
+        smooth &= _far_from_rejected(boundary.points, smooth, region)
+    keep = np.flatnonzero(smooth)
     p = boundary.points[keep] - boundary.center_of_mass
     n = normals.normals[keep]
     tau = p[:, 0] * n[:, 1] - p[:, 1] * n[:, 0]
@@ -86,6 +104,21 @@ def dual_points(
     )
 
 
+def _far_from_rejected(
+    points: NDArray[np.float64], smooth: NDArray[np.bool_], region: float
+) -> NDArray[np.bool_]:
+    """Points farther than ``region`` (arc length, px) from every rejected point."""
+    seg = np.linalg.norm(np.roll(points, -1, axis=0) - points, axis=1)
+    arc = np.concatenate(([0.0], np.cumsum(seg)[:-1]))
+    length = float(seg.sum())
+    bad = arc[~smooth]
+    # Distance along the closed boundary to the nearest rejected point, both ways round.
+    pos = np.searchsorted(bad, arc)
+    after = bad[pos % bad.size] + np.where(pos == bad.size, length, 0.0)
+    before = bad[(pos - 1) % bad.size] - np.where(pos == 0, length, 0.0)
+    return np.asarray(np.minimum(after - arc, arc - before) > region)
+
+
 def simplex_epsilon(groups: NDArray[np.float64]) -> NDArray[np.float64]:
     """Distance from the origin to the nearest face of each tetrahedron of four wrenches.
 
@@ -106,7 +139,7 @@ def simplex_epsilon(groups: NDArray[np.float64]) -> NDArray[np.float64]:
     out = np.full(g.shape[0], np.inf)
     for skip in range(4):
         a, b, c = (g[:, i] for i in range(4) if i != skip)
-        normal = np.cross(b - a, c - a)
+        normal = cross3(b - a, c - a)
         norm = np.sqrt(np.einsum("ij,ij->i", normal, normal))
         dist = np.abs(np.einsum("ij,ij->i", normal, a))
         with np.errstate(invalid="ignore", divide="ignore"):

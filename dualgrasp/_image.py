@@ -5,28 +5,405 @@ See ``docs/conventions.md`` for coordinates.
 
 from __future__ import annotations
 
+from typing import Literal
+
+import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from ._errors import (
+    ImageTooLargeError,
+    InvalidParameterError,
+    NoObjectError,
+    UnsupportedImageError,
+)
+
 __all__ = ["decode_image", "read_image_size", "segment_image"]
+
+_PNG = b"\x89PNG\r\n\x1a\n"
+# JPEG start-of-frame markers: C0-CF except DHT (C4), JPG (C8) and DAC (CC).
+_JPEG_SOF = frozenset(range(0xC0, 0xD0)) - {0xC4, 0xC8, 0xCC}
+# Markers without a length field: TEM, RSTn, SOI.
+_JPEG_STANDALONE = frozenset({0x01, 0xD8, *range(0xD0, 0xD8)})
+_Order = Literal["little", "big"]
+_FORMATS = ("PNG", "JPEG", "BMP", "TIFF", "WebP")
+
+
+def _format_of(data: bytes) -> str | None:
+    """The format named by the file signature, or ``None``."""
+    if data.startswith(_PNG):
+        return "PNG"
+    if data.startswith(b"\xff\xd8\xff"):
+        return "JPEG"
+    if data.startswith(b"BM"):
+        return "BMP"
+    if data[:4] in (b"II*\x00", b"MM\x00*", b"II+\x00", b"MM\x00+"):
+        return "TIFF"
+    if data[:4] == b"RIFF" and data[8:12] == b"WEBP":
+        return "WebP"
+    return None
+
+
+def _u(data: bytes, start: int, size: int, order: _Order = "big") -> int | None:
+    """Unsigned integer of ``size`` bytes at ``start``, ``None`` past the end."""
+    if start < 0 or start + size > len(data):
+        return None
+    return int.from_bytes(data[start : start + size], order)
+
+
+def _positive(width: int | None, height: int | None) -> tuple[int, int] | None:
+    if width is None or height is None or width <= 0 or height <= 0:
+        return None
+    return width, height
+
+
+def _png_size(data: bytes) -> tuple[int, int] | None:
+    if data[12:16] != b"IHDR":
+        return None
+    return _positive(_u(data, 16, 4), _u(data, 20, 4))
+
+
+def _jpeg_size(data: bytes) -> tuple[int, int] | None:
+    i = 2
+    # Every step advances by at least two bytes: the loop ends with the data.
+    while i + 1 < len(data):
+        if data[i] != 0xFF:
+            return None
+        marker = data[i + 1]
+        if marker == 0xFF:  # fill byte before a marker
+            i += 1
+            continue
+        if marker in _JPEG_STANDALONE:
+            i += 2
+            continue
+        if marker in (0xD9, 0xDA):  # end of image or start of scan before any frame
+            return None
+        length = _u(data, i + 2, 2)
+        if length is None or length < 2:
+            return None
+        if marker in _JPEG_SOF:
+            # A height of 0 is defined later by a DNL marker: not measurable up front.
+            return _positive(_u(data, i + 7, 2), _u(data, i + 5, 2))
+        i += 2 + length
+    return None
+
+
+def _bmp_size(data: bytes) -> tuple[int, int] | None:
+    header = _u(data, 14, 4, "little")
+    if header is None:
+        return None
+    if header == 12:  # BITMAPCOREHEADER: 16-bit unsigned sizes
+        return _positive(_u(data, 18, 2, "little"), _u(data, 20, 2, "little"))
+    width = _u(data, 18, 4, "little")
+    height = _u(data, 22, 4, "little")
+    if width is None or height is None:
+        return None
+    # Signed 32-bit; a negative height means rows stored top-down.
+    width = width - (1 << 32) if width >= 1 << 31 else width
+    height = height - (1 << 32) if height >= 1 << 31 else height
+    return _positive(width, abs(height))
+
+
+def _tiff_size(data: bytes) -> tuple[int, int] | None:
+    order: _Order = "little" if data[:2] == b"II" else "big"
+    big = _u(data, 2, 2, order) == 43  # BigTIFF: 8-byte offsets and counts
+    if big:
+        ifd = _u(data, 8, 8, order)
+        count_size, entry_size, value_size = 8, 20, 8
+    else:
+        ifd = _u(data, 4, 4, order)
+        count_size, entry_size, value_size = 2, 12, 4
+    if ifd is None:
+        return None
+    count = _u(data, ifd, count_size, order)
+    if count is None:
+        return None
+    # Never walk past the data, whatever the declared count.
+    count = min(count, max(0, (len(data) - ifd - count_size) // entry_size))
+    found: dict[int, int] = {}
+    for k in range(count):
+        entry = ifd + count_size + k * entry_size
+        tag = _u(data, entry, 2, order)
+        kind = _u(data, entry + 2, 2, order)
+        if tag not in (256, 257) or kind is None:
+            continue
+        value_at = entry + (12 if big else 8)  # after tag, type and count
+        # Values are left-justified in the value field, in the file's byte order.
+        width_of = {3: 2, 4: 4, 16: 8}.get(kind)
+        if width_of is None or width_of > value_size:
+            return None
+        value = _u(data, value_at, width_of, order)
+        if value is None:
+            return None
+        found[tag] = value
+        if len(found) == 2:
+            break
+    return _positive(found.get(256), found.get(257))
+
+
+def _webp_size(data: bytes) -> tuple[int, int] | None:
+    chunk = data[12:16]
+    if chunk == b"VP8X":
+        w, h = _u(data, 24, 3, "little"), _u(data, 27, 3, "little")
+        return None if w is None or h is None else (w + 1, h + 1)
+    if chunk == b"VP8L":
+        if data[20:21] != b"\x2f":
+            return None
+        bits = _u(data, 21, 4, "little")
+        if bits is None:
+            return None
+        return (bits & 0x3FFF) + 1, ((bits >> 14) & 0x3FFF) + 1
+    if chunk == b"VP8 ":
+        if data[23:26] != b"\x9d\x01\x2a":
+            return None
+        w, h = _u(data, 26, 2, "little"), _u(data, 28, 2, "little")
+        return None if w is None or h is None else _positive(w & 0x3FFF, h & 0x3FFF)
+    return None
+
+
+_SIZE_READERS = {
+    "PNG": _png_size,
+    "JPEG": _jpeg_size,
+    "BMP": _bmp_size,
+    "TIFF": _tiff_size,
+    "WebP": _webp_size,
+}
+
+
+def _as_bytes(data: object) -> bytes:
+    if isinstance(data, bytes):
+        return data
+    if isinstance(data, bytearray | memoryview):
+        return bytes(data)
+    raise UnsupportedImageError(f"expected the image as bytes, got {type(data).__name__}")
 
 
 def read_image_size(data: bytes) -> tuple[int, int] | None:
     """Return ``(width, height)`` declared by the image header, without decoding.
 
-    Recognises PNG, JPEG, BMP, TIFF and WebP by their signature. Returns ``None`` when
-    the header cannot be read (the caller then decides; decoding will fail cleanly).
+    Recognises PNG (IHDR), JPEG (the first SOFn frame header), BMP (core and info
+    headers), TIFF (tags 256 and 257 of the first IFD, either byte order, classic or
+    BigTIFF) and WebP (VP8, VP8L and VP8X) by their signature. Only the header bytes are
+    read, so a small file declaring a huge picture is measured at no cost.
+
+    Parameters
+    ----------
+    data : bytes
+        The encoded image (bytes-like).
+
+    Returns
+    -------
+    (int, int) or None
+        Width and height in px; ``None`` when the format is not recognised or the header
+        cannot be read (the caller then decides; decoding will fail cleanly).
     """
-    raise NotImplementedError
+    try:
+        raw = _as_bytes(data)
+    except UnsupportedImageError:
+        return None
+    fmt = _format_of(raw)
+    return None if fmt is None else _SIZE_READERS[fmt](raw)
 
 
 def decode_image(data: bytes, *, max_pixels: int | None = None) -> NDArray[np.generic]:
-    """Decode PNG, JPEG, BMP, TIFF or WebP bytes to a 2-D grey image (uint8 or uint16)."""
-    raise NotImplementedError
+    """Decode PNG, JPEG, BMP, TIFF or WebP bytes to a 2-D grey image (uint8 or uint16).
+
+    Parameters
+    ----------
+    data : bytes
+        The encoded image: grey or colour, with or without alpha, 8 or 16 bits per
+        channel. Other formats OpenCV could read are refused (a smaller attack surface).
+    max_pixels : int, optional
+        Refuse an image whose header declares more than ``width * height`` pixels. This
+        is checked from the header *before* decoding, so a decompression bomb costs
+        nothing; an image whose size cannot be read from its header is then refused too.
+        Without it only OpenCV's own limit applies (``CV_IO_MAX_IMAGE_PIXELS``, 2^30 by
+        default).
+
+    Returns
+    -------
+    (height, width) uint8 or uint16 array
+        Colour is converted with OpenCV's BGR -> grey weights. Alpha is composited over a
+        backdrop that contrasts with the opaque content (black behind bright content,
+        white behind dark), so that a cut-out on a transparent background segments as
+        the object; a fully opaque alpha channel is ignored.
+
+    Raises
+    ------
+    UnsupportedImageError
+        Empty bytes, not one of the five formats, a bit depth other than 8 or 16, or
+        the decoder failed.
+    ImageTooLargeError
+        More pixels than ``max_pixels``.
+    InvalidParameterError
+        ``max_pixels`` is not a positive integer.
+    """
+    raw = _as_bytes(data)
+    if max_pixels is not None and (
+        isinstance(max_pixels, bool) or not isinstance(max_pixels, int) or max_pixels <= 0
+    ):
+        raise InvalidParameterError("max_pixels must be a positive integer")
+    if not raw:
+        raise UnsupportedImageError("the image is empty (0 bytes)")
+    fmt = _format_of(raw)
+    if fmt is None:
+        raise UnsupportedImageError(
+            "not a supported image: expected " + ", ".join(_FORMATS) + " (by signature)"
+        )
+    size = _SIZE_READERS[fmt](raw)
+    if max_pixels is not None:
+        if size is None:
+            raise UnsupportedImageError(
+                f"cannot read the image size from the {fmt} header (truncated or damaged)"
+            )
+        _check_pixels(size[0], size[1], max_pixels)
+    try:
+        image = cv2.imdecode(np.frombuffer(raw, dtype=np.uint8), cv2.IMREAD_UNCHANGED)
+    except cv2.error as exc:
+        raise UnsupportedImageError(f"the {fmt} image could not be decoded") from exc
+    if image is None or image.size == 0:
+        raise UnsupportedImageError(f"the {fmt} image could not be decoded")
+    if max_pixels is not None:
+        # The decoder is the authority: a header that understated the size is caught too.
+        _check_pixels(int(image.shape[1]), int(image.shape[0]), max_pixels)
+    return _to_grey(image, fmt)
+
+
+def _check_pixels(width: int, height: int, max_pixels: int) -> None:
+    if width * height > max_pixels:
+        raise ImageTooLargeError(
+            f"the image declares {width} x {height} = {width * height} pixels, "
+            f"more than the {max_pixels} allowed"
+        )
+
+
+def _to_grey(image: NDArray[np.generic], fmt: str) -> NDArray[np.generic]:
+    if image.dtype not in (np.uint8, np.uint16):
+        raise UnsupportedImageError(
+            f"unsupported bit depth in the {fmt} image ({image.dtype}): 8 or 16 bits per "
+            "channel are supported"
+        )
+    if image.ndim == 3 and image.shape[2] == 1:
+        image = image[:, :, 0]
+    if image.ndim == 2:
+        return np.ascontiguousarray(image)
+    if image.ndim != 3 or image.shape[2] not in (2, 3, 4):
+        raise UnsupportedImageError(f"unsupported channel layout {image.shape} in the {fmt} image")
+    channels = image.shape[2]
+    alpha: NDArray[np.generic] | None = None
+    if channels == 2:  # grey + alpha
+        grey, alpha = image[:, :, 0], image[:, :, 1]
+    elif channels == 3:
+        grey = cv2.cvtColor(np.ascontiguousarray(image), cv2.COLOR_BGR2GRAY)
+    else:
+        grey = cv2.cvtColor(np.ascontiguousarray(image[:, :, :3]), cv2.COLOR_BGR2GRAY)
+        alpha = image[:, :, 3]
+    top = 255.0 if image.dtype == np.uint8 else 65535.0
+    if alpha is None or np.all(alpha == top):
+        return np.ascontiguousarray(grey)
+    a = alpha.astype(np.float64) / top
+    g = grey.astype(np.float64)
+    weight = float(a.sum())
+    bright = weight > 0 and float((g * a).sum()) / weight >= top / 2
+    backdrop = 0.0 if bright else top
+    out = np.rint(g * a + backdrop * (1.0 - a))
+    return np.ascontiguousarray(out.astype(image.dtype))
+
+
+def _otsu(image: NDArray[np.generic]) -> int:
+    """Otsu's threshold ``t``: the bright class is ``image > t``.
+
+    Computed on the full histogram of the image's own range (256 or 65536 levels), for 8
+    and 16 bits alike; of equally good thresholds the lowest is taken, as OpenCV does.
+    """
+    levels = 256 if image.dtype == np.uint8 else 65536
+    hist = np.bincount(image.ravel(), minlength=levels).astype(np.float64)
+    values = np.arange(levels, dtype=np.float64)
+    count = np.cumsum(hist)
+    mass = np.cumsum(hist * values)
+    total, total_mass = count[-1], mass[-1]
+    dark = count[:-1]
+    bright = total - dark
+    with np.errstate(divide="ignore", invalid="ignore"):
+        # Between-class variance times total^2: (mu_T * w0 - mu(t))^2 / (w0 * w1).
+        score = (total_mass * dark - total * mass[:-1]) ** 2 / (dark * bright)
+    score[(dark == 0) | (bright == 0)] = -1.0
+    return int(np.argmax(score))
 
 
 def segment_image(
     image: NDArray[np.generic], *, threshold: int | None = None, invert: bool | None = None
 ) -> NDArray[np.bool_]:
-    """Binary mask of the object class (Otsu or fixed threshold, polarity from the border)."""
-    raise NotImplementedError
+    """Binary mask of the object class (Otsu or fixed threshold, polarity from the border).
+
+    Parameters
+    ----------
+    image : (height, width) uint8, uint16 or bool array
+        A grey image, e.g. from :func:`decode_image`.
+    threshold : int, optional
+        Grey level ``t`` in the image's own range (0-255 or 0-65535): the bright class is
+        ``image > t``. ``None`` selects Otsu's threshold (computed in numpy on the full
+        histogram, for 16-bit images too).
+    invert : bool, optional
+        ``None``: the class holding most of the image border pixels (first and last rows
+        and columns) is the background; on a tie, the class holding most of the image;
+        on a second tie, the dark class. ``False``: the bright class is the object.
+        ``True``: the dark class is the object.
+
+    Returns
+    -------
+    (height, width) bool array
+        True on the object class.
+
+    Raises
+    ------
+    NoObjectError
+        The image is uniform, or the object class is empty.
+    InvalidParameterError
+        Not a 2-D grey image, or ``threshold`` outside the image's range.
+    """
+    img = np.asarray(image)
+    if img.dtype == np.bool_:
+        img = img.astype(np.uint8)
+    if img.ndim != 2 or img.dtype not in (np.uint8, np.uint16):
+        raise InvalidParameterError(
+            f"expected a 2-D uint8 or uint16 grey image, got {img.dtype} of shape {img.shape}"
+        )
+    if img.size == 0:
+        raise NoObjectError("the image has no pixels")
+    if invert is not None and not isinstance(invert, bool | np.bool_):
+        raise InvalidParameterError("invert must be True, False or None")
+    top = int(np.iinfo(img.dtype).max)
+    lo, hi = int(img.min()), int(img.max())
+    if lo == hi:
+        raise NoObjectError(f"the image is uniform (every pixel has grey level {lo})")
+    if threshold is None:
+        t = _otsu(img)
+    else:
+        if isinstance(threshold, bool) or not isinstance(threshold, int | np.integer):
+            raise InvalidParameterError("threshold must be an integer or None")
+        t = int(threshold)
+        if not 0 <= t <= top:
+            raise InvalidParameterError(
+                f"threshold {t} is outside the image's range 0-{top} ({img.dtype})"
+            )
+    bright = img > t
+    if invert is None:
+        invert = _bright_is_background(bright)
+    obj = ~bright if invert else bright
+    if not obj.any():
+        which = "dark" if invert else "bright"
+        raise NoObjectError(
+            f"no object: no pixel is in the {which} class (threshold {t}, grey levels {lo} to {hi})"
+        )
+    return obj
+
+
+def _bright_is_background(bright: NDArray[np.bool_]) -> bool:
+    frame = np.zeros(bright.shape, dtype=np.bool_)
+    frame[0, :] = frame[-1, :] = frame[:, 0] = frame[:, -1] = True
+    on_border = int(np.count_nonzero(bright & frame))
+    n_border = int(np.count_nonzero(frame))
+    if 2 * on_border != n_border:
+        return 2 * on_border > n_border
+    return 2 * int(np.count_nonzero(bright)) > bright.size

@@ -19,9 +19,10 @@ from ._boundary import boundary_from_mask, boundary_from_points
 from ._constraints import HandConstraints
 from ._dual import dual_points
 from ._image import decode_image, segment_image
-from ._normals import fit_normals
-from ._quality import ferrari_canny_epsilon
+from ._normals import fit_normals, fit_normals_adaptive, robust_window
+from ._quality import ferrari_canny_epsilon, region_epsilon
 from ._search import search_grasp
+from ._subpixel import subpixel_boundary
 from ._types import (
     Boundary,
     Candidates,
@@ -39,6 +40,12 @@ __all__ = ["plan_grasp_from_boundary", "plan_grasp_from_image"]
 T = TypeVar("T")
 
 STAGES = ("decode", "boundary", "normals", "duals", "search", "quality")
+# Distinct local optima of the best search re-ranked by their region epsilon.
+_RANKED = 12
+# Robust profile: a finger lands within 4 % of the part's size (the square root of its
+# area) of its contact, and never less than 5 px: see docs/robust.md.
+_TOLERANCE_SHARE = 0.04
+_MIN_TOLERANCE_PX = 5.0
 
 
 class _Clock:
@@ -96,8 +103,6 @@ def plan_grasp_from_image(
         mask = segment_image(image, threshold=params.threshold, invert=params.invert)
         boundary = boundary_from_mask(mask, center_of_mass=center_of_mass)
         if params.profile == "robust":
-            from ._subpixel import subpixel_boundary  # TEMP until the module lands
-
             boundary = subpixel_boundary(boundary, image, level=params.threshold)
         return boundary
 
@@ -135,8 +140,6 @@ def plan_grasp_from_boundary(
     def _boundary() -> Boundary:
         boundary = boundary_from_points(points, center_of_mass=center_of_mass)
         if params.profile == "robust":
-            from ._subpixel import subpixel_boundary  # TEMP until the module lands
-
             boundary = subpixel_boundary(boundary, None)
         return boundary
 
@@ -149,33 +152,54 @@ def _normals(boundary: Boundary, params: GraspParams) -> tuple[Normals, GraspPar
         params = params.with_profile_defaults()
         assert params.neighbors is not None
         return fit_normals(boundary.points, params.neighbors), params
-    from ._normals import fit_normals_adaptive, robust_window  # TEMP
-
     neighbors, max_fit_error = robust_window(boundary)
-    params = params.with_profile_defaults(neighbors=neighbors, max_fit_error=max_fit_error)
+    size = float(np.sqrt(boundary.area))
+    tolerance = round(max(_MIN_TOLERANCE_PX, _TOLERANCE_SHARE * size), 2)
+    params = params.with_profile_defaults(
+        neighbors=neighbors, max_fit_error=max_fit_error, contact_tolerance=tolerance
+    )
     assert params.neighbors is not None
     return fit_normals_adaptive(boundary.points, params.neighbors), params
 
 
 def _search(
-    cands: Candidates, boundary: Boundary, params: GraspParams
+    cands: Candidates, boundary: Boundary, normals: Normals, params: GraspParams
 ) -> tuple[SearchOutcome, float]:
-    """The group (paper's first or best) and its epsilon, before the quality floor."""
+    """The group (the paper's first, or the best) and its region epsilon."""
     rel = boundary.points[cands.index] - boundary.center_of_mass
     constraints = HandConstraints(rel, params.min_contact_distance, params.com_inside)
-    first = search_grasp(cands, margin=params.margin, constraints=constraints)
+    assert params.contact_tolerance is not None
+    tolerance = params.contact_tolerance
+
+    def region(groups: list[tuple[int, int, int, int]]) -> NDArray[np.float64]:
+        return region_epsilon(
+            boundary,
+            normals,
+            cands.index[np.array(groups, dtype=np.intp)],
+            torque_scale=cands.torque_scale,
+            tolerance=tolerance,
+        )
+
     if params.select == "first":
-        eps = 0.0 if first.group is None else ferrari_canny_epsilon(cands.wrench[list(first.group)])
-        return first, eps
+        first = search_grasp(cands, margin=params.margin, constraints=constraints)
+        if first.group is None:
+            return first, 0.0
+        return first, float(region([first.group])[0])
+    # The paper's first group (force closure alone: cheap) is one more starting point.
+    seed = search_grasp(cands).group if not constraints.active else None
     best = best_grasp(
         cands,
         rel,
         min_contact_distance=params.min_contact_distance,
         com_inside=params.com_inside,
-        start=first.group,
+        start=seed,
     )
-    group = best.group if best.epsilon >= params.margin else None
-    k = len(cands)
+    ranked = [(g, e) for g, e in best.ranked if e >= params.margin][:_RANKED]
+    group, score = None, 0.0
+    if ranked:
+        scores = region([g for g, _ in ranked]) if tolerance > 0 else [e for _, e in ranked]
+        pick = int(np.argmax(scores))  # first maximum: the higher epsilon on ties
+        group, score = ranked[pick][0], float(scores[pick])
     condition = None
     if group is not None:
         condition = "cross" if int(cands.sign[list(group)].sum()) == 0 else "polygon"
@@ -183,11 +207,11 @@ def _search(
     outcome = SearchOutcome(
         group=group,
         condition=condition,  # type: ignore[arg-type]
-        tested=k,
+        tested=len(cands),
         tested_positive=int(np.count_nonzero(cands.sign > 0)),
         tested_negative=int(np.count_nonzero(cands.sign < 0)),
     )
-    return outcome, best.epsilon if group is not None else 0.0
+    return outcome, score
 
 
 def _plan(
@@ -198,11 +222,14 @@ def _plan(
 ) -> GraspResult:
     normals, params = clock.run("normals", lambda: _normals(boundary, params))
     assert params.max_fit_error is not None and params.min_quality is not None
-    max_fit_error = params.max_fit_error
+    max_fit_error, region = params.max_fit_error, params.contact_tolerance or 0.0
     cands = clock.run(
-        "duals", lambda: dual_points(boundary, normals, max_fit_error=max_fit_error)
+        "duals",
+        lambda: dual_points(boundary, normals, max_fit_error=max_fit_error, region=region),
     )
-    outcome, epsilon = clock.run("search", lambda: _search(cands, boundary, params))
+    outcome, region_eps = clock.run(
+        "search", lambda: _search(cands, boundary, normals, params)
+    )
 
     def _quality() -> float:
         if outcome.group is None:
@@ -213,12 +240,12 @@ def _plan(
     epsilon = clock.run("quality", _quality)
     clock.timings_ms["total"] = sum(clock.timings_ms[s] for s in STAGES)
 
-    found = outcome.group is not None and epsilon >= params.min_quality
+    found = outcome.group is not None and region_eps >= params.min_quality
     contacts: tuple[Contact, ...] = ()
     reason = None
     if not found:
-        reason = _no_grasp_reason(len(cands), params, outcome.group is not None, epsilon)
-        epsilon = 0.0
+        reason = _no_grasp_reason(len(cands), params, outcome.group is not None, region_eps)
+        epsilon = region_eps = 0.0
     else:
         assert outcome.group is not None
         contacts = tuple(_contact(g, boundary, normals, cands) for g in outcome.group)
@@ -227,7 +254,9 @@ def _plan(
         condition=outcome.condition if found else None,
         contacts=contacts,
         center_of_mass=(float(boundary.center_of_mass[0]), float(boundary.center_of_mass[1])),
-        quality=Quality(epsilon=epsilon, torque_scale=cands.torque_scale),
+        quality=Quality(
+            epsilon=epsilon, torque_scale=cands.torque_scale, region_epsilon=region_eps
+        ),
         search=SearchStats(
             tested=outcome.tested,
             tested_positive=outcome.tested_positive,
@@ -265,10 +294,15 @@ def _no_grasp_reason(
             f"{params.max_fit_error:g}; four are needed"
         )
     if had_group:
+        where = (
+            f" with each finger anywhere within {params.contact_tolerance:g} px of its contact"
+            if params.contact_tolerance
+            else ""
+        )
         return (
-            f"the grasp found has epsilon {epsilon:.4g}, below the quality floor "
-            f"min_quality={params.min_quality:g}: the part has no frictionless form "
-            f"closure at that margin (a disc-like part has none at all)"
+            f"the best grasp found reaches epsilon {epsilon:.4g}{where}, below the quality "
+            f"floor min_quality={params.min_quality:g}: the part has no frictionless form "
+            f"closure at that margin (a round part has none at all)"
         )
     constraints = []
     if params.margin > 0:

@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 
+from ._best import signed_epsilon
 from ._dual import simplex_epsilon
 from ._search import is_force_closure
+from ._types import Boundary, Normals
 
-__all__ = ["ferrari_canny_epsilon"]
+__all__ = ["ferrari_canny_epsilon", "region_epsilon"]
 
 
 def ferrari_canny_epsilon(wrenches: ArrayLike) -> float:
@@ -29,3 +31,62 @@ def ferrari_canny_epsilon(wrenches: ArrayLike) -> float:
     if not is_force_closure(w):
         return 0.0
     return float(simplex_epsilon(w[None])[0])
+
+
+def region_epsilon(
+    boundary: Boundary,
+    normals: Normals,
+    contacts: NDArray[np.intp],
+    *,
+    torque_scale: float,
+    tolerance: float,
+    samples: int = 5,
+) -> NDArray[np.float64]:
+    """Epsilon that holds wherever each finger lands within ``tolerance`` of its contact.
+
+    A finger is never placed exactly: with each of the four contacts free to move along
+    the boundary by up to ``tolerance`` (independent contact regions, as in the works
+    the paper cites, [3] and [5]), this is the smallest Ferrari-Canny epsilon over
+    ``samples`` evenly spaced placements per finger (all ``samples ** 4`` combinations),
+    and 0 when some placement is not in force closure. A grasp that holds only because of
+    one pixel's normal (a disc's staircase, a kink of a photographed outline) scores 0.
+
+    Parameters
+    ----------
+    boundary : Boundary
+    normals : Normals
+        Normals at every boundary point.
+    contacts : (n, 4) intp array
+        Boundary indices of the contacts of ``n`` groups.
+    torque_scale : float
+        ``rho`` (px), as in the wrenches of :class:`Candidates`.
+    tolerance : float
+        Half-length of each contact region, along the boundary (px). 0 gives the
+        epsilon of the contacts themselves.
+    samples : int
+        Placements per finger (odd, so that the contact itself is one).
+
+    Returns
+    -------
+    (n,) float64 array
+        Dimensionless, in ``[0, epsilon]``.
+    """
+    pts = boundary.points
+    rel = pts - boundary.center_of_mass
+    n = normals.normals
+    wrench = np.column_stack((n, (rel[:, 0] * n[:, 1] - rel[:, 1] * n[:, 0]) / torque_scale))
+    contacts = np.asarray(contacts, dtype=np.intp).reshape(-1, 4)
+    seg = np.linalg.norm(np.roll(pts, -1, axis=0) - pts, axis=1)
+    arc = np.concatenate(([0.0], np.cumsum(seg)[:-1]))
+    length = float(seg.sum())
+    offsets = np.linspace(-tolerance, tolerance, samples) if tolerance > 0 else np.zeros(1)
+    target = (arc[contacts][..., None] + offsets) % length  # (g, 4, s)
+    idx = np.searchsorted(arc, target, side="right") - 1
+    nxt = (idx + 1) % len(pts)
+    after = np.where(nxt == 0, length, arc[nxt])
+    idx = np.where(after - target < target - arc[idx], nxt, idx)  # the nearest point
+    s = offsets.size
+    grid = np.stack(np.meshgrid(*[np.arange(s)] * 4, indexing="ij"), axis=-1).reshape(-1, 4)
+    choice = idx[:, np.arange(4)[None, :], grid]  # (g, s^4, 4)
+    eps = signed_epsilon(wrench[choice]).min(axis=1)
+    return np.maximum(np.where(np.isfinite(eps), eps, 0.0), 0.0)

@@ -32,7 +32,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ._constraints import HandConstraints
-from ._dual import simplex_epsilon
+from ._dual import cross3, simplex_epsilon
 from ._errors import InvalidParameterError
 from ._types import Candidates, Condition, SearchOutcome
 
@@ -58,6 +58,8 @@ _TINY = 1e-270
 ROUNDING_EPSILON = 1e-12
 # Work arrays of the triple enumeration are kept below this many elements.
 _BLOCK_ELEMENTS = 1 << 21
+# Candidate triples whose determinant and quality are checked at once.
+_HIT_BATCH = 256
 
 
 # --------------------------------------------------------------------------- predicates
@@ -126,7 +128,7 @@ def det_sign(a: ArrayLike, b: ArrayLike, c: ArrayLike) -> SignArray:
     )
     shape = a_.shape[:-1]
     a_, b_, c_ = (x.reshape(-1, 3) for x in (a_, b_, c_))
-    value = np.einsum("ni,ni->n", a_, np.cross(b_, c_))
+    value = np.einsum("ni,ni->n", a_, cross3(b_, c_))
     permanent = np.einsum("ni,ni->n", np.abs(a_), _abs_cross_terms(b_, c_))
     return _resolve(value, permanent, _exact_det_sign, a_, b_, c_).reshape(shape)
 
@@ -292,13 +294,45 @@ def _longest_empty_prefix(w: FloatArray) -> int:
     return lo
 
 
+def _fibonacci_directions(count: int) -> FloatArray:
+    """``count`` unit vectors spread evenly over the sphere, plus the six axes."""
+    i = np.arange(count) + 0.5
+    z = 1 - 2 * i / count
+    r = np.sqrt(1 - z * z)
+    phi = np.pi * (1 + 5**0.5) * i
+    axes = np.vstack((np.eye(3), -np.eye(3)))
+    return np.vstack((np.column_stack((r * np.cos(phi), r * np.sin(phi), z)), axes))
+
+
+_DIRECTIONS = _fibonacci_directions(120)
+
+
+def _prefix_without_quality(w: FloatArray, floor: float) -> int:
+    """Length of the longest prefix provably holding no group of ``epsilon >= floor``.
+
+    A group's hull holds the ball of radius ``epsilon`` about the origin, so every unit
+    direction ``u`` has a wrench with ``u . w <= -epsilon``; one ``u`` with
+    ``u . w > -floor`` for the whole prefix rules such groups out. Evenly spread
+    directions are tried (a float test with ``floor`` far above rounding). Wrenches are
+    at most ``max |w|`` long, and a tetrahedron inside that ball has ``epsilon <= max |w|
+    / 3`` (its barycentric identity ``sum d_i / h_i = 1`` with ``h_i <= d_i + max |w|``).
+    """
+    k = w.shape[0]
+    if floor > np.sqrt(np.max(np.einsum("ij,ij->i", w, w))) / 3:
+        return k
+    # Rows per direction: the running minimum then walks contiguous memory.
+    proj = np.ascontiguousarray(_DIRECTIONS @ w.T)
+    low = np.minimum.accumulate(proj, axis=1).max(axis=0)  # non-increasing
+    return int(np.count_nonzero(low > -floor))
+
+
 # --------------------------------------------------------------------------- step 2
 
 
 def _pair_signs(s: FloatArray, q: FloatArray) -> SignArray:
     """``sign det(q, s_i, s_j)`` for all pairs, exact, antisymmetric."""
     m = s.shape[0]
-    x = np.cross(s, q[None, :])  # det(q, s_i, s_j) = s_i . (s_j x q)
+    x = cross3(s, q[None, :])  # det(q, s_i, s_j) = s_i . (s_j x q)
     value = s @ x.T
     permanent = np.abs(s) @ _abs_cross_terms(s, np.broadcast_to(q, s.shape)).T
     sign = np.sign(value).astype(np.int8)
@@ -325,8 +359,19 @@ def _first_triple(
     m = s.shape[0]
     if m < 3:
         return None
-    sigma = _pair_signs(s, q)
     later = np.triu(np.ones((m, m), dtype=bool), 1)  # later[j, l]: l > j
+    if constraints is not None and constraints.min_distance2 > 0:
+        # Pairs too close for two fingers are pruned before any determinant.
+        pts = constraints.points[: m + 1]
+        gap = pts[:, None, :] - pts[None, :, :]
+        far = np.einsum("ijd,ijd->ij", gap, gap) >= constraints.min_distance2
+        partners = far[m, :m]
+        if np.count_nonzero(partners) < 3:
+            return None
+        later &= far[:m, :m] & partners[None, :] & partners[:, None]
+        if not later.any():
+            return None
+    sigma = _pair_signs(s, q)
     # Blocks of first indices, doubling: the smallest i usually holds a group.
     start, block, limit = 0, 1, max(1, _BLOCK_ELEMENTS // (m * m))
     while start < m - 2:
@@ -336,25 +381,41 @@ def _first_triple(
         sil = sigma[rows][:, None, :]  # sigma[i, l]
         # lambda_l = -sigma_ij, lambda_j = sigma_il, lambda_i = -sigma_jl: one sign s.
         mask = (sij != 0) & (sil == -sij) & (sigma[None, :, :] == sij)
-        mask &= later[rows][:, :, None] & later[None, :, :]
-        bi, bj, bl = np.nonzero(mask)
-        if bi.size == 0:
-            continue
-        i = rows[bi]
-        # lambda_q = det(s_i, s_j, s_l) must share that sign s = -sigma_ij.
-        ok = det_sign(s[i], s[bj], s[bl]) == -sigma[i, bj]
-        i, bj, bl = i[ok], bj[ok], bl[ok]
-        if i.size:
-            groups = np.stack((s[i], s[bj], s[bl], np.broadcast_to(q, s[i].shape)), axis=1)
-            keep = simplex_epsilon(groups) >= max(margin, ROUNDING_EPSILON)
-            i, bj, bl = i[keep], bj[keep], bl[keep]
-        if constraints is not None and constraints.active and i.size:
-            keep = constraints.groups(np.column_stack((i, bj, bl, np.full_like(i, m))))
-            i, bj, bl = i[keep], bj[keep], bl[keep]
-        if i.size:
-            # np.nonzero walks the block in C order, which is lexicographic (i, j, l).
-            return int(i[0]), int(bj[0]), int(bl[0])
+        # later[i, j] & later[i, l] & later[j, l]: i < j < l (and, pruned, far apart).
+        mask &= later[rows][:, :, None] & later[rows][:, None, :] & later[None, :, :]
+        # np.nonzero walks the block in C order, which is lexicographic (i, j, l); the
+        # hits are checked a batch at a time, since the first valid one is the answer.
+        hits = np.nonzero(mask)
+        for lo in range(0, hits[0].size, _HIT_BATCH):
+            bi, bj, bl = (h[lo : lo + _HIT_BATCH] for h in hits)
+            found = _first_valid(s, q, rows[bi], bj, bl, sigma, margin, constraints)
+            if found is not None:
+                return found
     return None
+
+
+def _first_valid(
+    s: FloatArray,
+    q: FloatArray,
+    i: NDArray[np.intp],
+    j: NDArray[np.intp],
+    l: NDArray[np.intp],  # noqa: E741 - the paper's index names
+    sigma: SignArray,
+    margin: float,
+    constraints: HandConstraints | None,
+) -> tuple[int, int, int] | None:
+    """The first of the (lexicographically ordered) triples that completes a group."""
+    # lambda_q = det(s_i, s_j, s_l) must share the sign s = -sigma_ij of the others.
+    ok = det_sign(s[i], s[j], s[l]) == -sigma[i, j]
+    i, j, l = i[ok], j[ok], l[ok]
+    if i.size:
+        groups = np.stack((s[i], s[j], s[l], np.broadcast_to(q, s[i].shape)), axis=1)
+        keep = simplex_epsilon(groups) >= max(margin, ROUNDING_EPSILON)
+        i, j, l = i[keep], j[keep], l[keep]
+    if constraints is not None and constraints.active and i.size:
+        keep = constraints.groups(np.column_stack((i, j, l, np.full_like(i, s.shape[0]))))
+        i, j, l = i[keep], j[keep], l[keep]
+    return (int(i[0]), int(j[0]), int(l[0])) if i.size else None
 
 
 def search_grasp(
@@ -405,9 +466,19 @@ def search_grasp(
 
     if k < 4:
         return outcome(k, None)
-    lo = _longest_empty_prefix(w)
-    for t in range(lo + 1, k + 1):
+    floor = max(margin, ROUNDING_EPSILON)
+    t = _longest_empty_prefix(w) + 1
+    if margin > 0:
+        t = max(t, _prefix_without_quality(w, floor) + 1)
+    checked_quality = margin > 0
+    while t <= k:
         triple = _first_triple(w[: t - 1], w[t - 1], margin, constraints)
         if triple is not None:
             return outcome(t, (*triple, t - 1))
+        if not checked_quality:
+            # Force closure that holds only by rounding (a disc whose normals all pass
+            # through the centre) escapes step 1; rule out such prefixes at once.
+            checked_quality = True
+            t = max(t, _prefix_without_quality(w, floor))
+        t += 1
     return outcome(k, None)

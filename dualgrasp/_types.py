@@ -38,10 +38,22 @@ Select = Literal["best", "first"]
 PROFILE_DEFAULTS: dict[str, dict[str, object]] = {
     # The paper's experiments (section 4): 11-point tangent fits on the raw pixels, fit
     # error below 1, the Appendix search, no quality floor.
-    "paper": {"neighbors": 10, "max_fit_error": 1.0, "select": "first", "min_quality": 0.0},
+    "paper": {
+        "neighbors": 10,
+        "max_fit_error": 1.0,
+        "select": "first",
+        "min_quality": 0.0,
+        "contact_tolerance": 0.0,
+    },
     # Sub-pixel, size-scaled normals and the best group; the floor rejects grasps that
     # hold only because of pixel noise (discs) - see docs/robust.md.
-    "robust": {"neighbors": None, "max_fit_error": None, "select": "best", "min_quality": 0.02},
+    "robust": {
+        "neighbors": None,
+        "max_fit_error": None,
+        "select": "best",
+        "min_quality": 0.05,
+        "contact_tolerance": None,
+    },
 }
 
 
@@ -73,7 +85,13 @@ class GraspParams:
         ``"first"``: the paper's Appendix (first group in the ``d`` order). ``"best"``:
         the group of highest ``epsilon``.
     min_quality : float or None
-        A grasp is returned only when its ``epsilon`` reaches this floor, in ``[0, 1)``.
+        A grasp is returned only when its ``epsilon`` over the contact regions (see
+        ``contact_tolerance``) reaches this floor, in ``[0, 1)``.
+    contact_tolerance : float or None
+        How far (px, along the boundary) each finger may land from its contact while the
+        grasp must still reach ``min_quality`` (``docs/robust.md``). Robust profile: 4 % of
+        the part's size (the square root of its area), at least 5 px, when ``None``; the
+        paper profile uses 0.
     min_contact_distance : float
         Smallest distance between any two contacts (px), e.g. the finger width; applied
         inside the search.
@@ -95,6 +113,7 @@ class GraspParams:
     margin: float = 0.0
     select: Select | None = None
     min_quality: float | None = None
+    contact_tolerance: float | None = None
     min_contact_distance: float = 0.0
     com_inside: bool = False
     threshold: int | None = None
@@ -120,6 +139,10 @@ class GraspParams:
             _is_number(self.min_quality) and 0.0 <= self.min_quality < 1.0
         ):
             raise InvalidParameterError("min_quality must be in [0, 1)")
+        if self.contact_tolerance is not None and not (
+            _is_number(self.contact_tolerance) and 0.0 <= self.contact_tolerance <= 1000.0
+        ):
+            raise InvalidParameterError("contact_tolerance must be a number from 0 to 1000 (px)")
         if not (_is_number(self.min_contact_distance) and self.min_contact_distance >= 0):
             raise InvalidParameterError("min_contact_distance must be a finite number >= 0")
         if not isinstance(self.com_inside, bool):
@@ -264,10 +287,22 @@ class Contact:
 
 @dataclass(frozen=True, slots=True)
 class Quality:
-    """Ferrari-Canny ``epsilon`` (dimensionless) and the torque scale ``rho`` (px)."""
+    """Quality of the grasp returned.
+
+    Attributes
+    ----------
+    epsilon : float
+        Ferrari-Canny epsilon of the four contacts (dimensionless).
+    torque_scale : float
+        ``rho`` (px) of the wrenches.
+    region_epsilon : float
+        The smallest epsilon with each finger anywhere within ``contact_tolerance`` of its
+        contact (equal to ``epsilon`` when the tolerance is 0).
+    """
 
     epsilon: float
     torque_scale: float
+    region_epsilon: float = 0.0
 
 
 @dataclass(frozen=True, slots=True)

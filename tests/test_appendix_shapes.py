@@ -11,10 +11,16 @@ from __future__ import annotations
 import cv2
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
-from dualgrasp import GraspParams, GraspResult, plan_grasp_from_boundary, plan_grasp_from_image
+from dualgrasp import (
+    GraspParams,
+    GraspResult,
+    NoObjectError,
+    plan_grasp_from_boundary,
+    plan_grasp_from_image,
+)
 
 from . import shapes
 from .reference import appendix_search_vectorized, exact_force_closure
@@ -86,9 +92,14 @@ def test_random_star_shaped_polygons(seed: int, n: int, size: int, angle: float)
     outer = shapes.random_star_polygon(rng, n)
     part = shapes.Shape("random", outer).transformed(angle, size / 2, (size * 0.6, size * 0.6))
     img = part.render((int(size * 1.2) + 4, int(size * 1.2) + 4))
-    if np.count_nonzero(img) < 30:
-        return  # too thin to have a boundary worth testing; covered elsewhere
-    check(plan_grasp_from_image(png(img), PAPER))
+    try:
+        result = plan_grasp_from_image(png(img), PAPER)
+    except NoObjectError:
+        # Rendered too thin to have an area (a line): refused, as tests/test_boundary.py
+        # checks; nothing to compare here.
+        assume(False)
+        raise
+    check(result)
 
 
 def test_some_shapes_have_no_grasp() -> None:

@@ -1,0 +1,365 @@
+"""Stage 1c (robust profile): the pixel boundary made sub-pixel, between boundary and normals.
+
+A pixel boundary is a staircase on the pixel grid, so tangents fitted to it depend on how
+the part lies on that grid. This stage puts the boundary where the grey levels say the
+edge is and, where they cannot say (a binary image, or no image at all), smooths the
+staircase away. Method and reasons: ``docs/robust.md``; coordinates and orientation:
+``docs/conventions.md``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from ._errors import InvalidParameterError
+from ._image import _otsu
+from ._normals import corner_indices
+from ._types import Boundary
+
+__all__ = ["subpixel_boundary"]
+
+FloatArray = NDArray[np.float64]
+
+#: Gaussian smoothing (px of arc length) of a staircase: a binary image's edge, or a
+#: pixel chain given as points. Wide enough to flatten the short steps of a digital line,
+#: narrow enough to keep bends that are not corners (corners it does not cross); the
+#: long, rare steps of a nearly axis-aligned line are left to the tangent fit, whose
+#: window spans them.
+SIGMA_STAIRCASE = 1.5
+#: Gaussian smoothing (px) of a boundary placed on grey levels: only the crossings' noise.
+SIGMA_GREY = 0.7
+#: Smoothing (px) of the pixel chain for the directions along which grey levels are read.
+SIGMA_DIRECTION = 2.0
+#: A boundary given as points is resampled when consecutive points are farther apart (px).
+MAX_SPACING = 1.5
+#: Most points of a resampled boundary given as points (bounds the work on huge outlines).
+MAX_RESAMPLED = 20_000
+#: The edge is looked for along the outward normal from ``-PROFILE_IN`` to ``PROFILE_OUT``
+#: px about each boundary pixel centre, sampled every ``PROFILE_STEP`` px. The edge of the
+#: segmentation lies within a pixel diagonal of the boundary pixels' centres.
+PROFILE_IN = 1.5
+PROFILE_OUT = 2.5
+PROFILE_STEP = 0.25
+#: Fraction of the pixels about the boundary that must hold an intermediate grey level
+#: (in the middle half between the background and object levels) for the edge to count as
+#: grey; a binary image has none, an anti-aliased or blurred edge some 10 % and more.
+MIN_GREY_FRACTION = 0.02
+#: Regula falsi steps on the exact bilinear interpolant within the 0.25 px bracket; the
+#: interpolant is quadratic there, so one step leaves an error of about 1e-4 px.
+REFINE = 1
+
+
+def subpixel_boundary(
+    boundary: Boundary, image: NDArray[np.generic] | None, *, level: float | None = None
+) -> Boundary:
+    """Sub-pixel boundary: on the grey-level edge where there is one, smoothed otherwise.
+
+    Parameters
+    ----------
+    boundary : Boundary
+        A pixel boundary from :func:`dualgrasp.boundary_from_mask` with the ``image`` it
+        was segmented from, or a boundary given as points (from
+        :func:`dualgrasp.boundary_from_points`) with ``image=None``.
+    image : (height, width) uint8, uint16 or bool array, or None
+        The grey image, in the boundary's coordinates (``docs/conventions.md``).
+    level : float, optional
+        The segmentation threshold ``t`` in grey levels of the image's own range (the
+        bright class is ``image > t``), as given to :func:`dualgrasp.segment_image`.
+        ``None``: Otsu's threshold, computed as :func:`dualgrasp.segment_image` does.
+
+    Returns
+    -------
+    Boundary
+        Only ``points`` change; the orientation (object on the right), ``center_of_mass``,
+        ``area`` (the region's, holes excluded: the outer polygon's own area would count
+        the holes), ``orientation_reversed`` and ``image_shape`` are the input's.
+
+        * With an image: the same number of points. The pixel chain is resampled at even
+          arc-length steps and each point moved along the (smoothed) outward normal to
+          where the bilinearly interpolated image crosses the iso-level; the iso-level is
+          the middle of the gap between the grey levels nearest ``t`` on either side among
+          the pixels about the boundary (``t + 0.5`` where every level occurs, the
+          midpoint of the two levels of a binary image), so the sub-pixel boundary is the
+          edge of the very segmentation that gave the pixel boundary. The crossings are
+          then evened out along the arc length again and smoothed: ``SIGMA_GREY`` px where
+          the edge has grey levels, ``SIGMA_STAIRCASE`` px where the image is binary (the
+          crossings of a binary image still form a staircase). A point whose profile does
+          not cross the level (noise, a part one pixel thin) is moved by the median of the
+          others' moves.
+        * Either way, the smoothing stops at corners (bends found as
+          :func:`dualgrasp._normals.fit_normals_adaptive` finds them), which so stay sharp.
+        * Without an image: a boundary with consecutive points more than ``MAX_SPACING``
+          px apart is resampled uniformly along its arc length, at 1 px (at most
+          ``MAX_RESAMPLED`` points), so sparse polygon vertices get points all along their
+          edges; one whose coordinates are all integers is a pixel chain (possibly with
+          its straight runs compressed to their ends): it is resampled evenly if it was
+          not, and smoothed with ``SIGMA_STAIRCASE`` px. Other points are kept exactly
+          on their polygon (a polygon given as floats is taken as exact).
+
+    Raises
+    ------
+    InvalidParameterError
+        ``image`` is not a 2-D uint8, uint16 or bool array, or ``level`` is not a finite
+        number.
+
+    Notes
+    -----
+    A fixed number of vectorised passes over the points (no loop per point) and over the
+    pixels about them only: 2-3 ms for 3000 points, whatever the image size (and 1 ms
+    more with ``level=None``, for Otsu's threshold).
+    """
+    if image is None:
+        return _from_points(boundary)
+    img = np.asarray(image)
+    if img.dtype == np.bool_:
+        img = img.view(np.uint8)
+    if img.ndim != 2 or img.dtype not in (np.uint8, np.uint16) or img.size == 0:
+        raise InvalidParameterError(
+            f"image must be a 2-D uint8, uint16 or bool array, got {img.dtype} of shape "
+            f"{img.shape}"
+        )
+    if level is None:
+        t = float(_otsu(img))
+    else:
+        if isinstance(level, bool) or not isinstance(level, int | float | np.integer | np.floating):
+            raise InvalidParameterError("level must be a number or None")
+        t = float(level)
+        if not math.isfinite(t):
+            raise InvalidParameterError("level must be a finite number")
+    return _from_image(boundary, img, t)
+
+
+# --------------------------------------------------------------------------- polylines
+
+
+def _segment_lengths(points: FloatArray) -> FloatArray:
+    """Length (px) of each segment ``i -> i + 1`` of the closed polyline."""
+    d = np.roll(points, -1, axis=0) - points
+    return np.asarray(np.hypot(d[:, 0], d[:, 1]), dtype=np.float64)
+
+
+def _resample(points: FloatArray, count: int) -> FloatArray:
+    """``count`` points evenly spaced along the closed polyline, from its first point."""
+    seg = _segment_lengths(points)
+    keep = seg > 0
+    if not keep.all():
+        points, seg = points[keep], seg[keep]
+    cum = np.concatenate(((0.0,), np.cumsum(seg)))
+    at = np.arange(count, dtype=np.float64) * (cum[-1] / count)
+    closed = np.vstack((points, points[:1]))
+    return np.column_stack((np.interp(at, cum, closed[:, 0]), np.interp(at, cum, closed[:, 1])))
+
+
+def _smooth(points: FloatArray, sigma: float) -> FloatArray:
+    """Circular Gaussian smoothing of an evenly spaced closed polyline (``sigma`` in px)."""
+    m = points.shape[0]
+    spacing = float(_segment_lengths(points).mean())
+    s = sigma / spacing if spacing > 0 else 0.0
+    if s < 0.2:  # narrower than a fifth of a step: the kernel is a single tap
+        return points
+    half = min(math.ceil(3.0 * s), (m - 1) // 2)
+    kernel = np.exp(-0.5 * (np.arange(-half, half + 1) / s) ** 2)
+    kernel /= kernel.sum()
+    ext = points[np.arange(-half, m + half) % m]
+    return np.column_stack(
+        (
+            np.convolve(ext[:, 0], kernel, mode="valid"),
+            np.convolve(ext[:, 1], kernel, mode="valid"),
+        )
+    )
+
+
+def _smooth_between_corners(points: FloatArray, sigma: float) -> FloatArray:
+    """:func:`_smooth` that does not average across a corner, which so stays sharp.
+
+    Each point is the Gaussian mean of the points of its own stretch between corners
+    (:func:`dualgrasp._normals.corner_indices`), the kernel cut at the corners.
+    """
+    m = points.shape[0]
+    out = _smooth(points, sigma)
+    corners = corner_indices(points)
+    spacing = float(_segment_lengths(points).mean())
+    s = sigma / spacing if spacing > 0 else 0.0
+    if corners.size == 0 or s < 0.2:
+        return out
+    half = min(math.ceil(3.0 * s), (m - 1) // 2)
+    offsets = np.arange(-half, half + 1)
+    kernel = np.exp(-0.5 * (offsets / s) ** 2)
+    # Only the points within a kernel of a corner differ from the plain smoothing.
+    near = np.unique((corners[:, None] + offsets[None, :]) % m)
+    # A stretch starts at its corner: tap j of point i is cut off when a corner c lies in
+    # (i, j] (ahead) or (j, i] (behind); counted with prefix sums over the wrapped indices.
+    flags = np.zeros(m, dtype=np.intp)
+    flags[corners] = 1
+    count = np.concatenate(((0,), np.cumsum(flags[np.arange(-half, m + half) % m])))
+    i = near[:, None] + half  # positions in the wrapped run
+    j = i + offsets[None, :]
+    between = count[np.maximum(i, j) + 1] - count[np.minimum(i, j) + 1]
+    weights = np.where(between == 0, kernel[None, :], 0.0)
+    weights /= weights.sum(axis=1, keepdims=True)
+    taps = points[(near[:, None] + offsets[None, :]) % m]
+    out[near] = np.einsum("ij,ijk->ik", weights, taps)
+    return out
+
+
+def _signed_area(points: FloatArray) -> float:
+    x, y = (points - points.mean(axis=0)).T
+    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
+
+
+def _with_points(boundary: Boundary, points: FloatArray) -> Boundary:
+    return Boundary(
+        points=np.ascontiguousarray(points, dtype=np.float64),
+        center_of_mass=boundary.center_of_mass,
+        area=boundary.area,
+        orientation_reversed=boundary.orientation_reversed,
+        image_shape=boundary.image_shape,
+    )
+
+
+def _usable(points: FloatArray) -> bool:
+    """Finite and still positively oriented (smoothing a tiny boundary could fold it)."""
+    return bool(np.all(np.isfinite(points))) and _signed_area(points) > 0
+
+
+# --------------------------------------------------------------------------- no image
+
+
+def _from_points(boundary: Boundary) -> Boundary:
+    p = np.asarray(boundary.points, dtype=np.float64)
+    m = p.shape[0]
+    digital = bool(np.all(p == np.round(p)))
+    seg = _segment_lengths(p)
+    if float(seg.max(initial=0.0)) > MAX_SPACING:
+        count = min(MAX_RESAMPLED, max(m, math.ceil(float(seg.sum()))))
+        p = _resample(p, count)
+    elif digital:
+        p = _resample(p, m)
+    if digital:
+        p = _smooth_between_corners(p, SIGMA_STAIRCASE)
+    return _with_points(boundary, p) if _usable(p) else boundary
+
+
+# --------------------------------------------------------------------------- image
+
+
+def _bilinear(img: NDArray[np.float32], x: FloatArray, y: FloatArray) -> FloatArray:
+    """Exact bilinear interpolation at ``(x, y)`` (px), the border replicated."""
+    h, w = img.shape
+    x = np.clip(x, 0.0, w - 1.0)
+    y = np.clip(y, 0.0, h - 1.0)
+    x0 = np.minimum(x.astype(np.intp), max(w - 2, 0))
+    y0 = np.minimum(y.astype(np.intp), max(h - 2, 0))
+    x1 = np.minimum(x0 + 1, w - 1)
+    y1 = np.minimum(y0 + 1, h - 1)
+    fx, fy = x - x0, y - y0
+    top = img[y0, x0] * (1.0 - fx) + img[y0, x1] * fx
+    bottom = img[y1, x0] * (1.0 - fx) + img[y1, x1] * fx
+    return np.asarray(top * (1.0 - fy) + bottom * fy, dtype=np.float64)
+
+
+def _iso_level(img: NDArray[np.generic], pixels: NDArray[np.intp], t: float) -> tuple[float, bool]:
+    """The crossing level about the boundary pixels, and whether their edge has grey levels."""
+    h, w = img.shape
+    step = np.arange(-1, 2)
+    xs = np.clip(pixels[:, 0, None] + step, 0, w - 1)
+    ys = np.clip(pixels[:, 1, None] + step, 0, h - 1)
+    v = np.take(img, (ys[:, :, None] * w + xs[:, None, :]).ravel()).astype(np.float64)
+    above = v > t
+    if above.all() or not above.any():
+        return t + 0.5, False
+    below_v, above_v = v[~above], v[above]
+    iso = 0.5 * (float(below_v.max()) + float(above_v.min()))
+    lo, hi = float(below_v.mean()), float(above_v.mean())
+    quarter = 0.25 * (hi - lo)
+    middle = int(np.count_nonzero((v > lo + quarter) & (v < hi - quarter)))
+    return iso, middle >= MIN_GREY_FRACTION * v.size
+
+
+def _from_image(boundary: Boundary, img: NDArray[np.generic], t: float) -> Boundary:
+    pts = np.asarray(boundary.points, dtype=np.float64)
+    m = pts.shape[0]
+    h, w = img.shape
+    pixels = np.rint(pts).astype(np.intp)
+    iso, grey = _iso_level(img, pixels, t)
+    # Even spacing first, so that the smoothing and the fits weigh arc length, not pixels
+    # (the diagonal steps of a pixel chain are 1.4 times longer than the others).
+    origin = _resample(pts, m)
+    guide = _smooth(origin, SIGMA_DIRECTION)
+    tangent = np.roll(guide, -1, axis=0) - np.roll(guide, 1, axis=0)
+    length = np.hypot(tangent[:, 0], tangent[:, 1])
+    tangent /= np.where(length > 0, length, 1.0)[:, None]
+    outward = np.column_stack((tangent[:, 1], -tangent[:, 0]))
+
+    # Only the pixels about the boundary are read: the cost does not grow with the image.
+    reach = math.ceil(max(PROFILE_IN, PROFILE_OUT)) + 2
+    x_lo = max(math.floor(float(origin[:, 0].min())) - reach, 0)
+    y_lo = max(math.floor(float(origin[:, 1].min())) - reach, 0)
+    x_hi = min(math.ceil(float(origin[:, 0].max())) + reach, w - 1)
+    y_hi = min(math.ceil(float(origin[:, 1].max())) + reach, h - 1)
+    if x_hi - x_lo < 1 or y_hi - y_lo < 1:  # the boundary is not in this image
+        return _from_points(boundary)
+    crop = np.ascontiguousarray(img[y_lo : y_hi + 1, x_lo : x_hi + 1], dtype=np.float32)
+    local = origin - np.array([x_lo, y_lo], dtype=np.float64)
+
+    steps = np.arange(-PROFILE_IN, PROFILE_OUT + PROFILE_STEP / 2, PROFILE_STEP)
+    sx = local[:, 0, None] + steps[None, :] * outward[:, 0, None]
+    sy = local[:, 1, None] + steps[None, :] * outward[:, 1, None]
+    # OpenCV quantises bilinear weights to 1/32 px: enough to bracket the crossing, which
+    # is then refined on the exact interpolant.
+    profile = _remap(crop, sx, sy)
+    inside_value = img[np.clip(pixels[:, 1], 0, h - 1), np.clip(pixels[:, 0], 0, w - 1)].astype(
+        np.float64
+    )
+    sign = 1.0 if float(np.mean(inside_value)) > iso else -1.0
+    inside = sign * (profile - iso) > 0
+    crossing = inside[:, :-1] & ~inside[:, 1:]
+    # Of several crossings (noise), the one nearest where the pixel edge would be.
+    distance = np.where(crossing, np.abs(steps[:-1] + PROFILE_STEP / 2 - 0.5), np.inf)
+    j = np.argmin(distance, axis=1)
+    found = np.isfinite(distance[np.arange(m), j])
+
+    def f(s: FloatArray) -> FloatArray:
+        x = local[:, 0] + s * outward[:, 0]
+        y = local[:, 1] + s * outward[:, 1]
+        return sign * (_bilinear(crop, x, y) - iso)
+
+    a, b = steps[j], steps[j] + PROFILE_STEP
+    fa, fb = f(a), f(b)
+    for _ in range(REFINE):  # regula falsi on the exact interpolant, inside the bracket
+        gap = fa - fb
+        ok = gap > 0
+        s = np.where(ok, a + fa / np.where(ok, gap, 1.0) * (b - a), 0.5 * (a + b))
+        s = np.clip(s, a, b)
+        fs = f(s)
+        left = fs > 0
+        a, fa = np.where(left, s, a), np.where(left, fs, fa)
+        b, fb = np.where(left, b, s), np.where(left, fb, fs)
+    gap = fa - fb
+    ok = gap > 0
+    s = np.where(ok, a + fa / np.where(ok, gap, 1.0) * (b - a), 0.5 * (a + b))
+    s = np.where(found, s, float(np.median(s[found])) if found.any() else 0.5)
+    # The moves fan the points out at convex bends and crowd them at concave ones: even
+    # them out again, or long windows would weigh one side of a point more than the other.
+    moved = _resample(origin + s[:, None] * outward, m)
+    moved = _smooth_between_corners(moved, SIGMA_GREY if grey else SIGMA_STAIRCASE)
+    return _with_points(boundary, moved) if _usable(moved) else _from_points(boundary)
+
+
+def _remap(img: NDArray[np.float32], x: FloatArray, y: FloatArray) -> FloatArray:
+    """Bilinear samples of ``img`` at ``(x, y)``, any shape (OpenCV's maps stay < 32767)."""
+    shape = x.shape
+    flat_x, flat_y = x.ravel().astype(np.float32), y.ravel().astype(np.float32)
+    cols = 1024
+    rows = -(-flat_x.size // cols)
+    pad = rows * cols - flat_x.size
+    map_x = np.pad(flat_x, (0, pad)).reshape(rows, cols)
+    map_y = np.pad(flat_y, (0, pad)).reshape(rows, cols)
+    out = cv2.remap(
+        img, map_x, map_y, interpolation=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
+    )
+    return np.asarray(out.ravel()[: flat_x.size].reshape(shape), dtype=np.float64)

@@ -1,0 +1,158 @@
+"""Best-quality selection against exhaustive search, and the hand constraints."""
+
+from __future__ import annotations
+
+import itertools
+
+import cv2
+import numpy as np
+import pytest
+
+from dualgrasp import Candidates, GraspParams, plan_grasp_from_image, search_grasp
+from dualgrasp._best import best_grasp
+from dualgrasp._constraints import HandConstraints
+
+from . import shapes
+from .reference import appendix_search, exact_force_closure, face_epsilon
+from .wrench_sets import as_candidates, random_wrenches
+
+PAPER = GraspParams(profile="paper")
+
+
+def png(img: np.ndarray) -> bytes:
+    ok, buf = cv2.imencode(".png", img)
+    assert ok
+    return buf.tobytes()
+
+
+def subset(c: Candidates, keep: np.ndarray) -> Candidates:
+    return Candidates(
+        index=c.index[keep],
+        wrench=c.wrench[keep],
+        torque=c.torque[keep],
+        dual=c.dual[keep],
+        sign=c.sign[keep],
+        d=c.d[keep],
+        torque_scale=c.torque_scale,
+    )
+
+
+def exhaustive_best(
+    w: np.ndarray, pts: np.ndarray, min_distance: float = 0.0, com_inside: bool = False
+) -> float:
+    """Highest epsilon over every group of four in exact force closure (O(k^4))."""
+    if len(w) < 4:
+        return 0.0
+    combos = np.array(list(itertools.combinations(range(len(w)), 4)), dtype=np.intp)
+    best = 0.0
+    for chunk in np.array_split(combos, max(1, len(combos) // 100_000)):
+        g = w[chunk]
+        eps = face_epsilon(g)
+        lam = np.stack(
+            [np.linalg.det(np.delete(g, i, axis=1)) * (-1) ** i for i in range(4)], axis=1
+        )
+        ok = np.all(lam > 0, axis=1) | np.all(lam < 0, axis=1)
+        if min_distance > 0:
+            p = pts[chunk]
+            d = np.linalg.norm(p[:, :, None] - p[:, None], axis=-1)
+            iu = np.triu_indices(4, 1)
+            ok &= (d[:, iu[0], iu[1]] >= min_distance).all(axis=1)
+        if com_inside:
+            ok &= HandConstraints(pts, 0.0, True).groups(chunk)
+        for i in np.argsort(-np.where(ok, eps, -1.0))[:50]:
+            if not ok[i] or eps[i] <= best:
+                break
+            if exact_force_closure(w[chunk[i]]):
+                best = float(eps[i])
+                break
+    return best
+
+
+def shape_candidates(shape: shapes.Shape, angle: float, size: int, k: int) -> tuple:
+    part = shape.transformed(angle, size, (size * 0.75, size * 0.75))
+    res = plan_grasp_from_image(png(part.render((int(size * 1.5), int(size * 1.5)))), PAPER)
+    c = res.candidates
+    by_index = np.argsort(c.index)
+    keep = np.sort(by_index[np.linspace(0, len(c) - 1, min(k, len(c))).round().astype(int)])
+    c = subset(c, np.unique(keep))
+    pts = res.boundary.points[c.index] - res.boundary.center_of_mass
+    return c, pts
+
+
+CASES = [
+    (s, angle, size, k)
+    for s, angle, size, k in itertools.product(
+        shapes.generated_shapes(), [0.0, 23.0], [80], [40]
+    )
+] + [(shapes.star(), 10.0, 120, 80), (shapes.l_shape(), 31.0, 120, 80)]
+
+
+@pytest.mark.parametrize(("shape", "angle", "size", "k"), CASES, ids=lambda v: str(v)[:12])
+def test_best_reaches_the_exhaustive_optimum(
+    shape: shapes.Shape, angle: float, size: int, k: int
+) -> None:
+    c, pts = shape_candidates(shape, angle, size, k)
+    out = best_grasp(c, pts)
+    opt = exhaustive_best(c.wrench, pts)
+    if opt == 0.0:
+        assert out.group is None
+        return
+    assert out.group is not None
+    assert exact_force_closure(c.wrench[list(out.group)])
+    assert out.epsilon == pytest.approx(face_epsilon(c.wrench[list(out.group)][None])[0])
+    assert out.epsilon >= 0.95 * opt
+
+
+def test_best_on_random_sets_reaches_the_optimum() -> None:
+    rng = np.random.default_rng(7)
+    for _ in range(12):
+        c = as_candidates(random_wrenches(rng, int(rng.integers(6, 45))))
+        pts = np.zeros((len(c), 2))
+        out = best_grasp(c, pts)
+        opt = exhaustive_best(c.wrench, pts)
+        assert (out.group is None) == (opt == 0.0)
+        assert out.epsilon >= 0.95 * opt
+
+
+def test_best_on_the_horse() -> None:
+    skdata = pytest.importorskip("skimage.data")
+    horse = (~skdata.horse()).astype(np.uint8) * 255  # the horse is dark on white
+    res = plan_grasp_from_image(png(horse), PAPER)
+    c = res.candidates
+    keep = np.unique(np.argsort(c.index)[np.linspace(0, len(c) - 1, 60).round().astype(int)])
+    c = subset(c, keep)
+    pts = res.boundary.points[c.index] - res.boundary.center_of_mass
+    out = best_grasp(c, pts)
+    assert out.epsilon >= 0.95 * exhaustive_best(c.wrench, pts)
+
+
+@pytest.mark.parametrize(("min_distance", "com_inside"), [(25.0, False), (0.0, True), (20.0, True)])
+def test_constraints_inside_the_best_search(min_distance: float, com_inside: bool) -> None:
+    c, pts = shape_candidates(shapes.l_shape(), 17.0, 90, 45)
+    out = best_grasp(c, pts, min_contact_distance=min_distance, com_inside=com_inside)
+    opt = exhaustive_best(c.wrench, pts, min_distance, com_inside)
+    assert (out.group is None) == (opt == 0.0)
+    if out.group is not None:
+        g = list(out.group)
+        d = np.linalg.norm(pts[g][:, None] - pts[g][None], axis=-1)
+        assert d[np.triu_indices(4, 1)].min() >= min_distance
+        if com_inside:
+            assert HandConstraints(pts, 0, True).groups(np.array([g]))[0]
+        assert out.epsilon >= 0.95 * opt
+
+
+@pytest.mark.parametrize(("min_distance", "com_inside"), [(30.0, False), (0.0, True)])
+def test_constraints_inside_the_first_search(min_distance: float, com_inside: bool) -> None:
+    """The Appendix with the constraints applied to every group it considers."""
+    c, pts = shape_candidates(shapes.triangle(), 8.0, 90, 30)
+    cons = HandConstraints(pts, min_distance, com_inside)
+
+    def accept(g: tuple[int, ...]) -> bool:
+        return bool(cons.groups(np.array([g]))[0])
+
+    group, _, tested = appendix_search(c.wrench, accept)
+    out = search_grasp(c, constraints=cons)
+    assert (out.group, out.tested) == (group, tested)
+    unconstrained = search_grasp(c)
+    if unconstrained.group is not None and not accept(unconstrained.group):
+        assert out.group != unconstrained.group

@@ -1,0 +1,625 @@
+"""Boundaries from masks and from points: order, orientation, centre of mass, validation."""
+
+from __future__ import annotations
+
+import math
+from fractions import Fraction
+
+import cv2
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from numpy.typing import NDArray
+
+from dualgrasp import (
+    InvalidBoundaryError,
+    InvalidParameterError,
+    NoObjectError,
+    _boundary,
+    boundary_from_mask,
+    boundary_from_points,
+)
+
+# --------------------------------------------------------------------------- references
+
+
+def shoelace(p: NDArray[np.float64]) -> float:
+    x, y = p[:, 0], p[:, 1]
+    return 0.5 * float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
+
+
+def outer_border_pixels(mask: NDArray[np.bool_]) -> set[tuple[int, int]]:
+    """Object pixels 4-adjacent to the background that reaches the image's outside."""
+    pad = np.pad(mask, 1)
+    _, labels = cv2.connectedComponents((~pad).astype(np.uint8), connectivity=4)
+    outside = labels == labels[0, 0]
+    near = np.zeros_like(pad)
+    near[1:] |= outside[:-1]
+    near[:-1] |= outside[1:]
+    near[:, 1:] |= outside[:, :-1]
+    near[:, :-1] |= outside[:, 1:]
+    ys, xs = np.nonzero(pad & near)
+    return {(int(x) - 1, int(y) - 1) for x, y in zip(xs, ys, strict=True)}
+
+
+def open_2x2(mask: NDArray[np.bool_]) -> NDArray[np.bool_]:
+    """Pixels lying in some full 2 x 2 block: the mask without its one-pixel-wide parts."""
+    pad = np.pad(mask, 1)
+    full = pad[:-1, :-1] & pad[1:, :-1] & pad[:-1, 1:] & pad[1:, 1:]
+    out = full[:-1, :-1] | full[1:, :-1] | full[:-1, 1:] | full[1:, 1:]
+    return np.array(out & mask, dtype=np.bool_)
+
+
+def assert_well_formed(points: NDArray[np.float64]) -> None:
+    """8-connected, one pixel per step, no repeated pixel, object on the right."""
+    p = points.astype(np.int64)
+    np.testing.assert_array_equal(p, points)  # integer pixel coordinates
+    steps = np.abs(np.diff(np.vstack((p, p[:1])), axis=0)).max(axis=1)
+    assert np.all(steps == 1)
+    assert len({(int(x), int(y)) for x, y in p}) == len(p)
+    assert shoelace(points) > 0
+
+
+def ellipse(
+    h: int, w: int, cx: float, cy: float, a: float, b: float, theta: float
+) -> NDArray[np.bool_]:
+    yy, xx = np.mgrid[:h, :w]
+    u = (xx - cx) * math.cos(theta) + (yy - cy) * math.sin(theta)
+    v = -(xx - cx) * math.sin(theta) + (yy - cy) * math.cos(theta)
+    return np.array((u / a) ** 2 + (v / b) ** 2 <= 1.0, dtype=np.bool_)
+
+
+def square_mask(size: int = 50, margin: int = 5) -> NDArray[np.bool_]:
+    m = np.zeros((size + 2 * margin, size + 2 * margin), bool)
+    m[margin : margin + size, margin : margin + size] = True
+    return m
+
+
+# --------------------------------------------------------------------------- from a mask
+
+
+def test_square_boundary() -> None:
+    b = boundary_from_mask(square_mask())
+    assert b.points.shape == (4 * 49, 2)
+    assert_well_formed(b.points)
+    assert {(int(x), int(y)) for x, y in b.points} == outer_border_pixels(square_mask())
+    np.testing.assert_array_equal(b.center_of_mass, [29.5, 29.5])
+    assert b.area == 2500
+    assert b.image_shape == (60, 60)
+    assert not b.orientation_reversed
+
+
+def test_object_on_the_right_on_screen() -> None:
+    # Along the top edge of a square the object lies below (larger y): travel is +x.
+    b = boundary_from_mask(square_mask())
+    top = np.flatnonzero(b.points[:, 1] == 5)
+    xs = b.points[top, 0]
+    order = np.argsort(top)
+    assert np.all(np.diff(xs[order][1:-1]) == 1)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    st.floats(15, 45),
+    st.floats(12, 28),
+    st.floats(2.5, 14),
+    st.floats(2.5, 14),
+    st.floats(0, math.pi),
+)
+def test_ellipse_boundaries_are_the_outer_border(
+    cx: float, cy: float, a: float, b: float, theta: float
+) -> None:
+    mask = ellipse(40, 60, cx, cy, a, b, theta)
+    out = boundary_from_mask(mask)
+    assert_well_formed(out.points)
+    got = {(int(x), int(y)) for x, y in out.points}
+    if np.array_equal(open_2x2(mask), mask):
+        assert got == outer_border_pixels(mask)
+    else:  # spurs at the tips are cut back (see test_one_pixel_spur_is_cut_back)
+        assert got <= outer_border_pixels(mask)
+    ys, xs = np.nonzero(mask)
+    np.testing.assert_allclose(out.center_of_mass, [xs.mean(), ys.mean()], atol=1e-9)
+    assert out.area == mask.sum()
+
+
+def test_object_touching_the_border_gets_a_closed_boundary() -> None:
+    mask = np.zeros((20, 30), bool)
+    mask[:8, 5:25] = True  # touches the top edge
+    mask[5:20, 20:30] = True  # and the right and bottom edges
+    out = boundary_from_mask(mask)
+    assert_well_formed(out.points)
+    assert out.points[:, 1].min() == 0 and out.points[:, 0].max() == 29
+    assert out.points[:, 1].max() == 19
+    assert {(int(x), int(y)) for x, y in out.points} == outer_border_pixels(mask)
+    assert out.area == mask.sum()
+
+
+def test_whole_image_object() -> None:
+    out = boundary_from_mask(np.ones((6, 9), bool))
+    assert_well_formed(out.points)
+    assert out.points.shape[0] == 2 * (6 + 9) - 4
+    np.testing.assert_array_equal(out.center_of_mass, [4.0, 2.5])
+
+
+def test_largest_object_by_area_holes_excluded() -> None:
+    mask = np.zeros((80, 160), bool)
+    ring = ellipse(80, 160, 40, 40, 30, 30, 0) & ~ellipse(80, 160, 40, 40, 27, 27, 0)
+    disc = ellipse(80, 160, 120, 40, 15, 15, 0)
+    mask |= ring | disc
+    assert ring.sum() < disc.sum()  # the ring spans more, the disc has more pixels
+    out = boundary_from_mask(mask)
+    assert out.points[:, 0].min() >= 100  # the disc's
+    assert out.area == disc.sum()
+    ys, xs = np.nonzero(disc)
+    np.testing.assert_allclose(out.center_of_mass, [xs.mean(), ys.mean()])
+
+
+def test_equal_objects_take_the_first_in_raster_order() -> None:
+    mask = np.zeros((30, 30), bool)
+    mask[18:24, 2:8] = True
+    mask[3:9, 20:26] = True  # same size, higher up: first in raster order
+    out = boundary_from_mask(mask)
+    assert out.points[:, 1].max() == 8
+
+
+def test_part_with_a_hole_moves_the_centre_of_mass() -> None:
+    mask = np.zeros((60, 60), bool)
+    mask[10:50, 10:50] = True  # 40 x 40, pixel-centre mean (29.5, 29.5)
+    mask[15:25, 30:40] = False  # 10 x 10 hole, mean (34.5, 19.5)
+    a_outer, a_hole = 1600.0, 100.0
+    expected = (a_outer * np.array([29.5, 29.5]) - a_hole * np.array([34.5, 19.5])) / (
+        a_outer - a_hole
+    )
+    out = boundary_from_mask(mask)
+    np.testing.assert_allclose(out.center_of_mass, expected, rtol=0, atol=1e-12)
+    assert out.area == a_outer - a_hole
+    # The hole is not part of the outer boundary.
+    assert out.points.shape[0] == 4 * 39
+
+
+def test_center_of_mass_override() -> None:
+    out = boundary_from_mask(square_mask(), center_of_mass=(3.25, -1.5))
+    np.testing.assert_array_equal(out.center_of_mass, [3.25, -1.5])
+    assert out.area == 2500
+
+
+@pytest.mark.parametrize(
+    "bad", [(1.0,), (1.0, 2.0, 3.0), (math.nan, 0.0), (0.0, math.inf), "ab", ((1, 2), (3, 4))]
+)
+def test_center_of_mass_override_is_validated(bad: object) -> None:
+    with pytest.raises(InvalidParameterError):
+        boundary_from_mask(square_mask(), center_of_mass=bad)  # type: ignore[arg-type]
+    points = boundary_from_mask(square_mask()).points
+    with pytest.raises(InvalidParameterError):
+        boundary_from_points(points, center_of_mass=bad)  # type: ignore[arg-type]
+
+
+def test_one_pixel_spur_is_cut_back() -> None:
+    base = square_mask(20, 10)
+    mask = base.copy()
+    mask[3:10, 19] = True  # a 1-px spur sticking up from the top edge (y = 10)
+    mask[5, 12:19] = True  # with a branch
+    out = boundary_from_mask(mask)
+    assert_well_formed(out.points)
+    # What remains of the spur is its root pixel, a one-pixel tip on the edge.
+    tipped = base.copy()
+    tipped[9, 19] = True
+    assert {(int(x), int(y)) for x, y in out.points} == outer_border_pixels(tipped)
+    assert out.area == mask.sum()  # the part is all of it
+    ys, xs = np.nonzero(mask)
+    np.testing.assert_allclose(out.center_of_mass, [xs.mean(), ys.mean()])
+
+
+def test_one_pixel_neck_keeps_the_larger_lobe() -> None:
+    mask = np.zeros((40, 70), bool)
+    big = np.zeros_like(mask)
+    big[5:35, 5:35] = True
+    small = np.zeros_like(mask)
+    small[12:28, 45:61] = True
+    mask |= big | small
+    mask[20, 35:45] = True  # a 1-px neck joining the lobes: one object
+    _, labels = cv2.connectedComponents(mask.astype(np.uint8), connectivity=8)
+    assert labels.max() == 1
+    out = boundary_from_mask(mask)
+    assert_well_formed(out.points)
+    tipped = big.copy()
+    tipped[20, 35] = True  # the neck's first pixel stays as a tip
+    assert {(int(x), int(y)) for x, y in out.points} == outer_border_pixels(tipped)
+    assert out.area == mask.sum()
+
+
+def test_diagonal_joint_keeps_the_larger_lobe() -> None:
+    mask = np.zeros((30, 30), bool)
+    mask[2:12, 2:12] = True
+    mask[12:18, 12:18] = True  # touches the first square at one corner only
+    out = boundary_from_mask(mask)
+    assert_well_formed(out.points)
+    assert out.points.max() <= 11
+    assert out.area == 136
+
+
+def test_boundary_walk_splitting_on_a_random_blob_is_simple() -> None:
+    rng = np.random.default_rng(4)
+    for _ in range(30):
+        mask = rng.random((30, 30)) < 0.55
+        try:
+            out = boundary_from_mask(mask)
+        except NoObjectError:
+            continue
+        assert_well_formed(out.points)
+        # A simple pixel loop: the polygon through the pixel centres does not cross itself.
+        boundary_from_points(out.points)
+
+
+@pytest.mark.parametrize(
+    ("mask", "reason"),
+    [
+        (np.zeros((10, 10), bool), "no object pixel"),
+        (np.pad(np.ones((2, 2), bool), 3), "too small"),  # 4 boundary pixels
+        (np.pad(np.ones((1, 8), bool), 3), "too thin"),  # a line: no area
+        (np.eye(12, dtype=bool), "too thin"),  # a diagonal line
+    ],
+)
+def test_no_usable_object(mask: NDArray[np.bool_], reason: str) -> None:
+    with pytest.raises(NoObjectError, match=reason):
+        boundary_from_mask(mask)
+
+
+def test_two_pixel_wide_diagonal_band_has_a_boundary() -> None:
+    # No 2 x 2 block anywhere, yet every pixel is visited once: a thin parallelogram.
+    mask = np.eye(12, dtype=bool) | np.eye(12, k=1, dtype=bool)
+    out = boundary_from_mask(mask)
+    assert_well_formed(out.points)
+    assert out.points.shape[0] == mask.sum()
+
+
+def test_smallest_usable_object_is_3_by_3() -> None:
+    out = boundary_from_mask(np.pad(np.ones((3, 3), bool), 2))
+    assert out.points.shape == (8, 2)
+    np.testing.assert_array_equal(out.center_of_mass, [3.0, 3.0])
+
+
+def test_integer_mask_is_accepted_and_wrong_shapes_are_not() -> None:
+    out = boundary_from_mask(square_mask().astype(np.uint8) * 7)  # type: ignore[arg-type]
+    assert out.area == 2500
+    with pytest.raises(InvalidParameterError):
+        boundary_from_mask(np.ones((4, 4, 4), bool))
+    with pytest.raises(InvalidParameterError):
+        boundary_from_mask(np.ones((10, 10)) * 0.5)  # type: ignore[arg-type]
+
+
+# --------------------------------------------------------------------------- from points
+
+
+def rectangle_points(
+    x0: float, y0: float, w: float, h: float, step: float = 1.0
+) -> NDArray[np.float64]:
+    """Clockwise on screen (object on the right), sampled every ``step``."""
+    top = [(x0 + k * step, y0) for k in range(int(w / step))]
+    right = [(x0 + w, y0 + k * step) for k in range(int(h / step))]
+    bottom = [(x0 + w - k * step, y0 + h) for k in range(int(w / step))]
+    left = [(x0, y0 + h - k * step) for k in range(int(h / step))]
+    return np.array(top + right + bottom + left, dtype=np.float64)
+
+
+def test_points_in_the_conventional_orientation_are_kept() -> None:
+    p = rectangle_points(10, 20, 30, 12)
+    out = boundary_from_points(p)
+    assert not out.orientation_reversed
+    np.testing.assert_array_equal(out.points, p)
+    assert out.area == pytest.approx(360.0)
+    np.testing.assert_allclose(out.center_of_mass, [25.0, 26.0])
+    assert out.image_shape is None
+
+
+def test_reversed_points_are_normalised() -> None:
+    p = rectangle_points(10, 20, 30, 12)
+    rev = p[::-1].copy()
+    out = boundary_from_points(rev)
+    assert out.orientation_reversed
+    assert shoelace(out.points) > 0
+    np.testing.assert_array_equal(out.points[0], rev[0])  # first point kept first
+    # Same cyclic sequence as the conventional one.
+    start = int(np.flatnonzero((p == rev[0]).all(axis=1))[0])
+    np.testing.assert_array_equal(out.points, np.roll(p, -start, axis=0))
+    np.testing.assert_allclose(out.center_of_mass, [25.0, 26.0])
+
+
+def test_l_shape_centroid_is_the_area_centroid() -> None:
+    # An L: 20 x 4 bar on top of a 4 x 16 leg; centroid from the two rectangles.
+    verts = [(0, 0), (20, 0), (20, 4), (4, 4), (4, 20), (0, 20)]
+    dense = []
+    for (x0, y0), (x1, y1) in zip(verts, verts[1:] + verts[:1], strict=True):
+        n = int(max(abs(x1 - x0), abs(y1 - y0)))
+        dense += [(x0 + (x1 - x0) * k / n, y0 + (y1 - y0) * k / n) for k in range(n)]
+    out = boundary_from_points(dense)
+    a1, c1 = 80.0, np.array([10.0, 2.0])
+    a2, c2 = 64.0, np.array([2.0, 12.0])
+    np.testing.assert_allclose(out.center_of_mass, (a1 * c1 + a2 * c2) / (a1 + a2), atol=1e-12)
+    assert out.area == pytest.approx(144.0)
+
+
+def test_consecutive_repeats_and_closing_point_are_dropped() -> None:
+    p = rectangle_points(0, 0, 4, 4)  # 16 points
+    padded = np.vstack((p[:3], p[2:3], p[2:3], p[3:], p[:1]))
+    out = boundary_from_points(padded)
+    np.testing.assert_array_equal(out.points, p)
+
+
+def test_eight_points_are_enough_and_seven_are_not() -> None:
+    octagon = [(math.cos(k * math.pi / 4) * 10, math.sin(k * math.pi / 4) * 10) for k in range(8)]
+    assert boundary_from_points(octagon).points.shape == (8, 2)
+    with pytest.raises(InvalidBoundaryError, match="at least 8"):
+        boundary_from_points(octagon[:7])
+    with pytest.raises(InvalidBoundaryError, match="at least 8"):
+        boundary_from_points([*octagon[:7], octagon[6]])  # a repeat does not count
+    with pytest.raises(InvalidBoundaryError, match="at least 8"):
+        boundary_from_points([*octagon[:7], octagon[0]])  # nor does a closing point
+    with pytest.raises(InvalidBoundaryError, match="at least 8"):
+        boundary_from_points([(1.0, 1.0)] * 20)
+
+
+@pytest.mark.parametrize(
+    "bad",
+    [
+        np.zeros((10, 3)),
+        np.zeros(20),
+        np.zeros((5, 2, 2)),
+        [[1, 2], [3]],
+        [["a", "b"]] * 10,
+        np.array([[1 + 1j, 2]] * 10),
+        np.ones((10, 2), bool),
+    ],
+)
+def test_wrong_shape_or_type(bad: object) -> None:
+    with pytest.raises(InvalidBoundaryError, match=r"\(m, 2\)"):
+        boundary_from_points(bad)  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("value", [math.nan, math.inf, -math.inf])
+def test_not_finite(value: float) -> None:
+    p = rectangle_points(0, 0, 10, 10)
+    p[5, 1] = value
+    with pytest.raises(InvalidBoundaryError, match="point 5 is not finite"):
+        boundary_from_points(p)
+
+
+def test_huge_coordinates_are_refused() -> None:
+    p = rectangle_points(0, 0, 10, 10) * 1e15
+    with pytest.raises(InvalidBoundaryError, match="within"):
+        boundary_from_points(p)
+
+
+def test_zero_area() -> None:
+    line = [(k, 2 * k) for k in range(10)] + [(9 - k, 18 - 2 * k) for k in range(1, 9)]
+    with pytest.raises(InvalidBoundaryError, match="no area"):
+        boundary_from_points(line)
+
+
+def test_figure_eight_crosses_itself() -> None:
+    t = np.linspace(0, 2 * np.pi, 40, endpoint=False)
+    p = np.column_stack((10 * np.sin(t), 5 * np.sin(2 * t) + 0.3 * np.cos(t)))
+    with pytest.raises(InvalidBoundaryError, match="crosses or touches"):
+        boundary_from_points(p)
+
+
+def test_bow_tie_crosses_itself() -> None:
+    # Unequal lobes, so that the area does not vanish: the crossing must be found.
+    p = [(0, 0), (2, 1), (4, 2), (6, 3), (8, 4), (8, 0), (6, 0.5), (4, 1), (2, 3), (0, 6)]
+    with pytest.raises(InvalidBoundaryError, match="crosses or touches") as info:
+        boundary_from_points(p)
+    assert info.value.code == "invalid_boundary"
+
+
+def test_touching_a_vertex_is_refused() -> None:
+    p = rectangle_points(0, 0, 10, 10).tolist()
+    # A notch from the bottom edge up to a vertex exactly on the top edge.
+    notch = [(6.0, 10.0), (5.0, 0.0), (4.0, 10.0)]
+    i = p.index([6.0, 10.0])
+    p = p[:i] + notch + p[i + 5 :]
+    with pytest.raises(InvalidBoundaryError, match="crosses or touches"):
+        boundary_from_points(p)
+
+
+def test_repeated_vertex_is_refused() -> None:
+    p = rectangle_points(0, 0, 10, 10).tolist()
+    p.insert(20, p[5])  # not consecutive: a pinch
+    with pytest.raises(InvalidBoundaryError, match="crosses or touches"):
+        boundary_from_points(p)
+
+
+def test_fold_back_spike_is_refused() -> None:
+    p = rectangle_points(0, 0, 10, 10).tolist()
+    i = p.index([5.0, 0.0])
+    p = [*p[: i + 1], [5.0, -4.0], *p[i:]]  # out and straight back
+    with pytest.raises(InvalidBoundaryError, match="crosses or touches"):
+        boundary_from_points(p)
+
+
+def test_near_touching_is_accepted() -> None:
+    p = rectangle_points(0, 0, 10, 10).tolist()
+    i = p.index([6.0, 10.0])
+    p = [*p[:i], (6.0, 10.0), (5.0, 1e-9), (4.0, 10.0), *p[i + 5 :]]
+    out = boundary_from_points(p)
+    assert out.points.shape[0] == len(p)
+
+
+# --------------------------------------------------------------------------- crossings
+
+
+def exact_meet(
+    p1: tuple[Fraction, Fraction],
+    p2: tuple[Fraction, Fraction],
+    q1: tuple[Fraction, Fraction],
+    q2: tuple[Fraction, Fraction],
+) -> bool:
+    """Whether two closed segments share a point, in exact arithmetic."""
+
+    def orient(
+        a: tuple[Fraction, Fraction], b: tuple[Fraction, Fraction], c: tuple[Fraction, Fraction]
+    ) -> int:
+        v = (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])
+        return (v > 0) - (v < 0)
+
+    def on(
+        a: tuple[Fraction, Fraction], b: tuple[Fraction, Fraction], c: tuple[Fraction, Fraction]
+    ) -> bool:
+        return min(a[0], b[0]) <= c[0] <= max(a[0], b[0]) and min(a[1], b[1]) <= c[1] <= max(
+            a[1], b[1]
+        )
+
+    o1, o2, o3, o4 = orient(p1, p2, q1), orient(p1, p2, q2), orient(q1, q2, p1), orient(q1, q2, p2)
+    if o1 * o2 < 0 and o3 * o4 < 0:
+        return True
+    return (
+        (o1 == 0 and on(p1, p2, q1))
+        or (o2 == 0 and on(p1, p2, q2))
+        or (o3 == 0 and on(q1, q2, p1))
+        or (o4 == 0 and on(q1, q2, p2))
+    )
+
+
+def brute_force_is_simple(points: NDArray[np.float64]) -> bool:
+    """O(m^2) reference: no two non-adjacent edges meet, no adjacent edges fold back."""
+    v = [(Fraction(float(x)), Fraction(float(y))) for x, y in points]
+    m = len(v)
+    edges = [(v[k], v[(k + 1) % m]) for k in range(m)]
+    for k in range(m):
+        a, b = edges[k]
+        c = edges[(k + 1) % m][1]
+        cross = (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])
+        dot = (b[0] - a[0]) * (c[0] - b[0]) + (b[1] - a[1]) * (c[1] - b[1])
+        if cross == 0 and dot < 0:
+            return False
+    for i in range(m):
+        for j in range(i + 2, m):
+            if i == 0 and j == m - 1:
+                continue
+            if exact_meet(*edges[i], *edges[j]):
+                return False
+    return True
+
+
+def polygons() -> st.SearchStrategy[NDArray[np.float64]]:
+    """Star-shaped (mostly simple) and random (mostly crossing) polygons, some on a grid."""
+    star = st.builds(
+        lambda ang, rad, snap: _star(ang, rad, snap),
+        st.lists(st.floats(0, 2 * math.pi), min_size=8, max_size=40, unique=True),
+        st.lists(st.floats(0.5, 10), min_size=40, max_size=40),
+        st.booleans(),
+    )
+    random = st.lists(st.tuples(st.integers(0, 8), st.integers(0, 8)), min_size=8, max_size=30).map(
+        lambda v: np.array(v, dtype=np.float64)
+    )
+    return st.one_of(star, random)
+
+
+def _star(ang: list[float], rad: list[float], snap: bool) -> NDArray[np.float64]:
+    a = np.sort(np.array(ang))
+    r = np.array(rad[: a.size])
+    p = np.column_stack((r * np.cos(a), r * np.sin(a)))
+    return np.round(p * 2) / 2 if snap else p
+
+
+def dedupe(p: NDArray[np.float64]) -> NDArray[np.float64]:
+    return p[np.any(p != np.roll(p, 1, axis=0), axis=1)]
+
+
+@settings(max_examples=300, deadline=None)
+@given(polygons())
+def test_crossing_check_agrees_with_brute_force(p: NDArray[np.float64]) -> None:
+    p = dedupe(p)
+    if p.shape[0] < 8 or abs(shoelace(p)) <= 1e-9:
+        return
+    simple = brute_force_is_simple(p)
+    if simple:
+        out = boundary_from_points(p)
+        assert out.area == pytest.approx(abs(shoelace(p)))
+    else:
+        with pytest.raises(InvalidBoundaryError, match="crosses or touches"):
+            boundary_from_points(p)
+
+
+@pytest.mark.parametrize("strategy", ["grid", "refined grid", "across", "angle"])
+@settings(max_examples=120, deadline=None)
+@given(p=polygons())
+def test_every_crossing_strategy_agrees_with_brute_force(
+    strategy: str, p: NDArray[np.float64]
+) -> None:
+    p = dedupe(p)
+    if p.shape[0] < 4:
+        return
+    a, b = p, np.roll(p, -1, axis=0)
+    m = p.shape[0]
+    lo, hi = np.minimum(a, b), np.maximum(a, b)
+    if strategy in ("grid", "refined grid"):
+        limit = 2 if strategy == "refined grid" else _boundary._CELL_LIMIT
+        old = _boundary._CELL_LIMIT
+        _boundary._CELL_LIMIT = limit
+        try:
+            origin = lo.min(axis=0)
+            span = float(np.max(hi.max(axis=0) - origin))
+            cell = float(np.hypot(*(b - a).T).mean())
+            found = _boundary._grid_crossing(a, b, np.arange(m), m, origin, span, cell, 0)
+        finally:
+            _boundary._CELL_LIMIT = old
+    else:
+        make = _boundary._across_intervals if strategy == "across" else _boundary._angle_intervals
+        found = _boundary._Sweep(*make(a, b)).run(a, b, m)
+    i, j = np.triu_indices(m, 2)
+    reference = _boundary._meeting_pair(a, b, i.astype(np.intp), j.astype(np.intp), m)
+    assert (found is None) == (reference is None)
+
+
+def test_large_simple_boundary_and_one_crossing_in_it() -> None:
+    m = 30000
+    t = np.linspace(0, 2 * np.pi, m, endpoint=False)
+    r = 1000 + 80 * np.sin(9 * t)
+    p = np.column_stack((r * np.cos(t), r * np.sin(t)))
+    out = boundary_from_points(p)
+    assert out.points.shape == (m, 2)
+    bad = p.copy()
+    k = m // 3
+    bad[[k, k + 1]] = bad[[k + 1, k]]  # two vertices swapped: a tiny crossing
+    assert _boundary._first_crossing(p) is None
+    assert _boundary._first_crossing(bad) is not None
+    with pytest.raises(InvalidBoundaryError, match="crosses"):
+        boundary_from_points(bad)
+
+
+def test_comb_and_spiral_are_simple() -> None:
+    teeth = []
+    for k in range(2000):
+        teeth += [(k * 1.0, 0.0), (k * 1.0, 300.0), (k + 0.5, 300.0), (k + 0.5, 1.0)]
+    teeth += [(2000.0, 1.0), (2000.0, -5.0), (-1.0, -5.0), (-1.0, 0.0)]
+    comb = np.array(teeth)
+    rot = np.array([[math.cos(0.4), -math.sin(0.4)], [math.sin(0.4), math.cos(0.4)]])
+    th = np.linspace(0, 60 * np.pi, 5000)
+    r = 1 + th
+    spiral = np.vstack(
+        (
+            np.column_stack((r * np.cos(th), r * np.sin(th))),
+            np.column_stack(((r - 0.5) * np.cos(th), (r - 0.5) * np.sin(th)))[::-1],
+        )
+    )
+    for p in (comb, comb @ rot.T, spiral):
+        assert _boundary._first_crossing(p) is None
+        q = p.copy()
+        q[len(q) // 2 + 1] = q[len(q) // 2 - 5]  # a pinch onto an earlier vertex
+        assert _boundary._first_crossing(q) is not None
+
+
+def test_orientation_sign_is_exact_near_degeneracy() -> None:
+    p = np.array([[0.1, 0.1]])
+    q = np.array([[0.3, 0.3]])
+    r = np.array([[0.7, 0.7]])  # collinear as decimals, not as doubles
+    exact = (Fraction(0.3) - Fraction(0.1)) * (Fraction(0.7) - Fraction(0.1)) - (
+        Fraction(0.3) - Fraction(0.1)
+    ) * (Fraction(0.7) - Fraction(0.1))
+    assert _boundary._orient_sign(p, q, r)[0] == (exact > 0) - (exact < 0)
+    r2 = np.array([[0.7, 0.7 + 2**-52]])
+    exact2 = (Fraction(0.3) - Fraction(0.1)) * (Fraction(0.7 + 2**-52) - Fraction(0.1)) - (
+        Fraction(0.3) - Fraction(0.1)
+    ) * (Fraction(0.7) - Fraction(0.1))
+    assert _boundary._orient_sign(p, q, r2)[0] == (exact2 > 0) - (exact2 < 0)

@@ -1,0 +1,271 @@
+"""The command line against the library: exit codes, JSON, summary, boundary files, errors."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+import pytest
+
+from dualgrasp import GraspParams, plan_grasp_from_boundary, plan_grasp_from_image, render_overlay
+from dualgrasp._cli import _parser, main
+from dualgrasp._serialize import result_to_dict
+
+
+def square_png(side: int = 50, pad: int = 10) -> bytes:
+    img = np.zeros((side + 2 * pad, side + 2 * pad), np.uint8)
+    img[pad : pad + side, pad : pad + side] = 255
+    ok, buf = cv2.imencode(".png", img)
+    assert ok
+    return bytes(buf.tobytes())
+
+
+def ellipse_boundary() -> list[list[float]]:
+    """An ellipse sampled counter-clockwise on screen (the CLI must normalise it)."""
+    t = np.linspace(0, 2 * np.pi, 240, endpoint=False)
+    points: list[list[float]] = np.column_stack(
+        (100 + 60 * np.cos(t), 80 - 35 * np.sin(t))
+    ).tolist()
+    return points
+
+
+def without_timings(doc: dict[str, Any]) -> dict[str, Any]:
+    out = dict(doc)
+    assert set(out.pop("timings_ms")) >= {"decode", "boundary", "search", "total"}
+    return out
+
+
+def run(argv: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
+    code = main(argv)
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+@pytest.fixture
+def square(tmp_path: Path) -> Path:
+    path = tmp_path / "square.png"
+    path.write_bytes(square_png())
+    return path
+
+
+def test_json_equals_the_library_result(square: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    code, out, _ = run([str(square), "--json"], capsys)
+    doc = json.loads(out)
+    expected = result_to_dict(plan_grasp_from_image(square.read_bytes()))
+    assert code == 0
+    assert without_timings(doc) == without_timings(expected)
+    assert doc["found"] is True and len(doc["contacts"]) == 4
+    assert "dual_points" not in doc
+
+
+def test_json_field_names_are_the_service_ones(
+    square: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    _, out, _ = run([str(square), "--json", "--dual-points"], capsys)
+    doc = json.loads(out)
+    assert {"found", "condition", "contacts", "center_of_mass", "quality", "search"} <= set(doc)
+    assert {"timings_ms", "reason", "params", "dual_points"} <= set(doc)
+    assert set(doc["contacts"][0]) == {"index", "point", "normal", "dual", "sign"}
+    assert {"epsilon", "torque_scale"} <= set(doc["quality"])
+    assert {"tested", "tested_positive", "tested_negative", "candidates", "boundary_points"} <= set(
+        doc["search"]
+    )
+    assert set(doc["params"]) == {f.name for f in dataclasses.fields(GraspParams)}
+    result = plan_grasp_from_image(square.read_bytes())
+    assert len(doc["dual_points"]) == len(result.candidates)
+    assert [p["index"] for p in doc["dual_points"]] == result.candidates.index.tolist()
+    assert [p["sign"] for p in doc["dual_points"]] == result.candidates.sign.tolist()
+    # The contacts are among the candidates, with the same dual point and sign.
+    by_index = {p["index"]: p for p in doc["dual_points"]}
+    for c in doc["contacts"]:
+        assert by_index[c["index"]]["dual"] == c["dual"]
+        assert by_index[c["index"]]["sign"] == c["sign"]
+
+
+def test_human_summary_lists_the_four_contacts(
+    square: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    code, out, _ = run([str(square)], capsys)
+    result = plan_grasp_from_image(square.read_bytes())
+    assert code == 0
+    assert f"grasp found: {result.condition} condition" in out
+    assert f"epsilon {result.quality.epsilon:.4f}" in out
+    for c in result.contacts:
+        assert f"index {c.index:>5}  point ({c.point[0]:8.2f}, {c.point[1]:8.2f})" in out
+    s = result.search
+    assert f"tested {s.tested} of {s.candidates} candidates" in out
+    assert f"({s.tested_positive} positive, {s.tested_negative} negative)" in out
+    assert " ms" in out.splitlines()[-1]
+
+
+def test_every_param_is_an_option_and_reaches_the_planner(
+    square: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    options = {o for a in _parser()._actions for o in a.option_strings}
+    for f in dataclasses.fields(GraspParams):
+        assert "--" + f.name.replace("_", "-") in options
+    argv = [str(square), "--json", "--profile", "paper", "--neighbors", "6"]
+    argv += ["--max-fit-error", "0.5", "--margin", "0.05", "--select", "best"]
+    argv += ["--min-quality", "0.01", "--min-contact-distance", "3", "--com-inside"]
+    argv += ["--threshold", "128", "--no-invert", "--center-of-mass", "30.5", "36"]
+    code, out, _ = run(argv, capsys)
+    doc = json.loads(out)
+    given: dict[str, Any] = {
+        "profile": "paper",
+        "neighbors": 6,
+        "max_fit_error": 0.5,
+        "margin": 0.05,
+        "select": "best",
+        "min_quality": 0.01,
+        "min_contact_distance": 3.0,
+        "com_inside": True,
+        "threshold": 128,
+        "invert": False,
+    }
+    params = GraspParams(**{k: v for k, v in given.items() if k in doc["params"]})
+    expected = plan_grasp_from_image(square.read_bytes(), params, center_of_mass=(30.5, 36.0))
+    for name, value in given.items():
+        if name in doc["params"]:
+            assert doc["params"][name] == value, name
+    assert doc["center_of_mass"] == [30.5, 36.0]
+    assert without_timings(doc) == without_timings(result_to_dict(expected))
+    assert code == (0 if expected.found else 1)
+
+
+def test_invert_selects_the_other_class(square: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    _, out, _ = run([str(square), "--json", "--invert"], capsys)
+    doc = json.loads(out)
+    assert doc["params"]["invert"] is True
+    # The dark frame around the square is now the object: its outer boundary is longer.
+    auto = plan_grasp_from_image(square.read_bytes())
+    assert doc["search"]["boundary_points"] > auto.search.boundary_points
+
+
+def test_no_grasp_exits_1_with_the_reason(square: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    code, out, _ = run([str(square), "--min-quality", "0.99"], capsys)
+    result = plan_grasp_from_image(square.read_bytes(), GraspParams(min_quality=0.99))
+    assert not result.found and result.reason
+    assert code == 1
+    assert out.startswith(f"no grasp: {result.reason}")
+    code, out, _ = run([str(square), "--min-quality", "0.99", "--json"], capsys)
+    doc = json.loads(out)
+    assert code == 1 and doc["found"] is False and doc["contacts"] == []
+    assert doc["reason"] == result.reason
+
+
+def test_overlay_file_is_the_library_overlay(
+    square: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out_png = tmp_path / "out.png"
+    code, _, _ = run([str(square), "--overlay", str(out_png)], capsys)
+    assert code == 0
+    expected = render_overlay(plan_grasp_from_image(square.read_bytes(), keep_image=True))
+    assert out_png.read_bytes() == expected
+    # No grasp: the overlay is still written, and the exit code still says 1.
+    code, _, _ = run([str(square), "--min-quality", "0.99", "--overlay", str(out_png)], capsys)
+    assert code == 1
+    assert out_png.read_bytes() != expected
+    assert cv2.imdecode(np.frombuffer(out_png.read_bytes(), np.uint8), cv2.IMREAD_COLOR) is not None
+
+
+@pytest.mark.parametrize("fmt", ["json", "json-object", "txt", "csv"])
+def test_boundary_file(fmt: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    points = ellipse_boundary()
+    if fmt == "json":
+        path = tmp_path / "b.json"
+        path.write_text(json.dumps(points))
+    elif fmt == "json-object":
+        path = tmp_path / "b.json"
+        path.write_text(json.dumps({"boundary": points}))
+    elif fmt == "txt":
+        path = tmp_path / "b.txt"
+        path.write_text("# x y\n" + "\n".join(f"{x!r}\t{y!r}" for x, y in points) + "\n\n")
+    else:
+        path = tmp_path / "b.csv"
+        path.write_text("\n".join(f"{x!r}, {y!r}" for x, y in points))
+    code, out, _ = run(["--boundary", str(path), "--json"], capsys)
+    expected = plan_grasp_from_boundary(points)
+    doc = json.loads(out)
+    assert without_timings(doc) == without_timings(result_to_dict(expected))
+    assert doc["orientation_reversed"] is True
+    assert code == (0 if expected.found else 1)
+
+
+def test_boundary_json_centre_of_mass_and_its_override(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = tmp_path / "b.json"
+    path.write_text(json.dumps({"boundary": ellipse_boundary(), "center_of_mass": [110, 85]}))
+    _, out, _ = run(["--boundary", str(path), "--json"], capsys)
+    assert json.loads(out)["center_of_mass"] == [110.0, 85.0]
+    _, out, _ = run(["--boundary", str(path), "--json", "--center-of-mass", "95", "78"], capsys)
+    assert json.loads(out)["center_of_mass"] == [95.0, 78.0]
+
+
+@pytest.mark.parametrize(
+    ("name", "content", "code"),
+    [
+        ("bad.txt", "1 2\n3 4 5\n", "invalid_boundary"),
+        ("bad.txt", "1 2\nx y\n", "invalid_boundary"),
+        ("bad.json", "[[1, 2], [3]]", "invalid_boundary"),
+        ("bad.json", "{not json", "invalid_boundary"),
+        ("bad.json", '{"points": []}', "invalid_boundary"),
+        ("short.txt", "0 0\n1 0\n1 1\n", "invalid_boundary"),  # the library: too few points
+    ],
+)
+def test_bad_boundary_file_exits_2(
+    name: str, content: str, code: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = tmp_path / name
+    path.write_text(content)
+    status, out, err = run(["--boundary", str(path)], capsys)
+    assert status == 2
+    assert out == ""
+    assert err.startswith(f"error: {code}: ")
+
+
+def test_bad_input_exits_2_with_the_library_code(
+    tmp_path: Path, square: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    junk = tmp_path / "junk.png"
+    junk.write_bytes(b"this is not an image at all")
+    status, _, err = run([str(junk)], capsys)
+    assert status == 2 and err.startswith("error: unsupported_image: ")
+    blank = tmp_path / "blank.png"
+    blank.write_bytes(cv2.imencode(".png", np.zeros((40, 40), np.uint8))[1].tobytes())
+    status, _, err = run([str(blank)], capsys)
+    assert status == 2 and err.startswith("error: no_object: ")
+    status, _, err = run([str(square), "--neighbors", "7"], capsys)
+    assert status == 2 and err.startswith("error: invalid_parameter: ")
+    status, _, err = run([str(tmp_path / "missing.png")], capsys)
+    assert status == 2 and err.startswith("error: io_error: ")
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [[], ["a.png", "--boundary", "b.txt"], ["a.png", "--neighbors", "ten"], ["a.png", "--bogus"]],
+)
+def test_usage_errors_exit_2(argv: list[str], capsys: pytest.CaptureFixture[str]) -> None:
+    status, out, err = run(argv, capsys)
+    assert status == 2
+    assert out == "" and "usage:" in err
+
+
+def test_python_dash_m_runs_the_cli(square: Path) -> None:
+    proc = subprocess.run(
+        [sys.executable, "-m", "dualgrasp", str(square), "--json"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
+    assert proc.returncode == 0, proc.stderr
+    doc = json.loads(proc.stdout)
+    expected = result_to_dict(plan_grasp_from_image(square.read_bytes()))
+    assert without_timings(doc) == without_timings(expected)

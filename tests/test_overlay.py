@@ -1,0 +1,382 @@
+"""The overlay PNG: panels, marks where the result says, robust dual view, determinism.
+
+Most results here are built by hand (a square with analytic normals, hand-placed dual
+points) so that each test knows exactly what must be drawn where, independently of the
+pipeline; the last tests render the real pipeline's results.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import cv2
+import numpy as np
+import pytest
+from numpy.typing import NDArray
+
+from dualgrasp import (
+    Boundary,
+    Candidates,
+    Contact,
+    GraspParams,
+    GraspResult,
+    Normals,
+    Quality,
+    SearchStats,
+    plan_grasp_from_boundary,
+    plan_grasp_from_image,
+    render_overlay,
+)
+from dualgrasp._overlay import (
+    AXIS,
+    CONTACT,
+    HEADER,
+    NEGATIVE,
+    POSITIVE,
+    _layout,
+)
+
+Color = tuple[int, int, int]
+
+
+# --- hand-built results -------------------------------------------------------------
+
+
+def square_boundary(side: int, offset: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Ring of boundary pixels of a ``side`` px square, object on the right (clockwise on
+    screen, y down), with its analytic inward normals."""
+    s = side - 1
+    pts: list[tuple[int, int]] = []
+    nrm: list[tuple[int, int]] = []
+    pts += [(x, 0) for x in range(s)]
+    nrm += [(0, 1)] * s
+    pts += [(s, y) for y in range(s)]
+    nrm += [(-1, 0)] * s
+    pts += [(x, s) for x in range(s, 0, -1)]
+    nrm += [(0, -1)] * s
+    pts += [(0, y) for y in range(s, 0, -1)]
+    nrm += [(1, 0)] * s
+    return np.array(pts, float) + offset, np.array(nrm, float)
+
+
+def make_result(
+    points: NDArray[np.float64],
+    normals: NDArray[np.float64],
+    center: tuple[float, float],
+    keep: NDArray[np.intp],
+    chosen: list[int],
+    *,
+    dual: NDArray[np.float64] | None = None,
+    image: NDArray[np.generic] | None = None,
+    image_shape: tuple[int, int] | None = None,
+    reason: str | None = None,
+) -> GraspResult:
+    """A result whose candidates are ``keep`` (boundary indices), sorted as the search
+    sorts them, with the boundary indices ``chosen`` as contacts. ``dual`` overrides the
+    dual points (in ``keep`` order) to place them by hand."""
+    c = np.array(center)
+    p = points[keep] - c
+    n = normals[keep]
+    tau = p[:, 0] * n[:, 1] - p[:, 1] * n[:, 0]
+    duals = np.column_stack((-n[:, 1] / tau, n[:, 0] / tau)) if dual is None else dual
+    order = np.lexsort((keep, np.hypot(duals[:, 0], duals[:, 1])))
+    keep, tau, duals = keep[order], tau[order], duals[order]
+    rho = float(np.hypot(*(points - c).T).max())
+    sign = np.where(tau > 0, 1, -1).astype(np.int8)
+    cands = Candidates(
+        index=keep.astype(np.intp),
+        wrench=np.column_stack((normals[keep], tau / rho)),
+        torque=tau,
+        dual=duals,
+        sign=sign,
+        d=np.hypot(duals[:, 0], duals[:, 1]),
+        torque_scale=rho,
+    )
+    contacts = []
+    for i in chosen:
+        j = int(np.flatnonzero(keep == i)[0])
+        contacts.append(
+            Contact(
+                index=i,
+                point=(float(points[i, 0]), float(points[i, 1])),
+                normal=(float(normals[i, 0]), float(normals[i, 1])),
+                dual=(float(duals[j, 0]), float(duals[j, 1])),
+                sign=int(sign[j]),
+            )
+        )
+    found = bool(chosen)
+    n_pos = int((sign > 0).sum())
+    return GraspResult(
+        found=found,
+        condition="cross" if found else None,
+        contacts=tuple(contacts),
+        center_of_mass=center,
+        quality=Quality(epsilon=0.25 if found else 0.0, torque_scale=rho),
+        search=SearchStats(
+            tested=len(keep),
+            tested_positive=n_pos,
+            tested_negative=len(keep) - n_pos,
+            candidates=len(keep),
+            boundary_points=len(points),
+        ),
+        timings_ms={"total": 1.0},
+        params=GraspParams(),
+        boundary=Boundary(points, c, 2500.0, image_shape=image_shape),
+        normals=Normals(normals, np.zeros(len(points))),
+        candidates=cands,
+        reason=None if found else (reason or "no four candidate points are in force closure"),
+        image=image,
+    )
+
+
+def square_result(
+    side: int = 50, offset: float = 0.0, *, found: bool = True, **kw: object
+) -> GraspResult:
+    """The paper's square: candidates 5 px or more from a corner, and a Cross grasp at the
+    sixth pixel from the corners (two positive dual points on the u axis, two negative on
+    the v axis)."""
+    points, normals = square_boundary(side, offset)
+    s = side - 1
+    along = np.arange(len(points)) % s
+    keep = np.flatnonzero(np.minimum(along, s - along) >= 5).astype(np.intp)
+
+    def at(x: float, y: float) -> int:
+        return int(np.flatnonzero((points == (x + offset, y + offset)).all(axis=1))[0])
+
+    chosen = [at(s - 5, 0), at(5, s), at(s, 5), at(0, s - 5)] if found else []
+    center = (s / 2 + offset, s / 2 + offset)
+    return make_result(points, normals, center, keep, chosen, **kw)  # type: ignore[arg-type]
+
+
+def decode(png: bytes) -> NDArray[np.uint8]:
+    img = cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_UNCHANGED)
+    assert img is not None and img.dtype == np.uint8 and img.ndim == 3 and img.shape[2] == 3
+    return np.asarray(img)
+
+
+def pixel(img: NDArray[np.uint8], col: float, row: float) -> Color:
+    b, g, r = img[round(row), round(col)]
+    return int(b), int(g), int(r)
+
+
+def near(img: NDArray[np.uint8], col: float, row: float, color: Color, radius: int) -> int:
+    """How many pixels of exactly ``color`` lie in the square window around a point."""
+    r0, c0 = round(row), round(col)
+    win = img[max(r0 - radius, 0) : r0 + radius + 1, max(c0 - radius, 0) : c0 + radius + 1]
+    return int((win == np.array(color, np.uint8)).all(axis=2).sum())
+
+
+def square_png(side: int = 50, pad: int = 10) -> bytes:
+    img = np.zeros((side + 2 * pad, side + 2 * pad), np.uint8)
+    img[pad : pad + side, pad : pad + side] = 255
+    ok, buf = cv2.imencode(".png", img)
+    assert ok
+    return bytes(buf.tobytes())
+
+
+# --- left panel ---------------------------------------------------------------------
+
+
+def test_contacts_carry_the_contact_colour_where_the_result_puts_them() -> None:
+    result = square_result()
+    img = decode(render_overlay(result))
+    layout = _layout(result)
+    assert len(result.contacts) == 4
+    for contact in result.contacts:
+        assert pixel(img, *layout.left_to_canvas(*contact.point)) == CONTACT
+    # ... and nowhere near the boundary's midpoints, which are not contacts.
+    for x, y in [(24.5, 0), (49, 24.5), (24.5, 49), (0, 24.5)]:
+        assert near(img, *layout.left_to_canvas(x, y), CONTACT, 3) == 0
+
+
+def test_image_fills_the_left_panel_at_a_whole_upscale_factor() -> None:
+    # A 70 px image is enlarged 5x (ceil(300 / 70)) with nearest neighbour: image pixel
+    # (x, y) covers canvas columns 5x .. 5x + 4, rows HEADER + 5y .. + 4.
+    img70 = np.zeros((70, 70), np.uint8)
+    img70[10:60, 10:60] = 255
+    result = square_result(offset=10.0, image=img70)
+    img = decode(render_overlay(result))
+    assert img.shape[1] == 350 + 1 + 350
+    col, row = 5 * 40 + 2, HEADER + 5 * 40 + 2  # inside the object, away from every mark
+    assert pixel(img, col, row) == (255, 255, 255)
+    background = pixel(img, 5 * 3 + 2, HEADER + 5 * 66 + 2)
+    assert background[0] == background[1] == background[2] < 200
+    layout = _layout(result)
+    for contact in result.contacts:
+        x, y = contact.point
+        assert layout.left_to_canvas(x, y) == pytest.approx((5 * x + 2, HEADER + 5 * y + 2))
+        assert pixel(img, 5 * x + 2, HEADER + 5 * y + 2) == CONTACT
+    # The separator between the panels runs the full body height.
+    assert (img[HEADER : HEADER + 350, 350] == np.array(AXIS, np.uint8)).all()
+
+
+def test_candidates_are_marked_in_their_sign_colour() -> None:
+    result = square_result()
+    img = decode(render_overlay(result))
+    layout = _layout(result)
+    cands = result.candidates
+    contacts = np.array([layout.left_to_canvas(*c.point) for c in result.contacts])
+    checked = 0
+    for i, s in zip(cands.index, cands.sign, strict=True):
+        col, row = layout.left_to_canvas(*result.boundary.points[i])
+        if np.hypot(*(contacts - (col, row)).T).min() < 45:  # arrows and labels
+            continue
+        assert pixel(img, col, row) == (POSITIVE if s > 0 else NEGATIVE)
+        checked += 1
+    assert checked > 100
+    # Boundary points that are not candidates (next to the corners) carry neither colour.
+    corner = layout.left_to_canvas(*result.boundary.points[2])
+    assert near(img, *corner, POSITIVE, 3) == near(img, *corner, NEGATIVE, 3) == 0
+
+
+@pytest.mark.parametrize(
+    ("shape", "left"),
+    [((70, 70), (350, 350)), ((600, 1000), (800, 480)), ((400, 500), (500, 400))],
+)
+def test_left_panel_size_follows_the_image(shape: tuple[int, int], left: tuple[int, int]) -> None:
+    h, w = shape
+    result = square_result(offset=10.0, image=np.zeros((h, w), np.uint8))
+    img = decode(render_overlay(result))
+    left_w, left_h = left
+    assert img.shape[1] == left_w + 1 + max(left_h, 300)
+    assert (img[HEADER : HEADER + left_h, left_w] == np.array(AXIS, np.uint8)).all()
+    # Same frame when only the image's size is known (no image kept): a blank canvas.
+    blank = decode(render_overlay(square_result(offset=10.0, image_shape=(h, w))))
+    assert blank.shape == img.shape
+
+
+def test_sixteen_bit_image_renders_stretched() -> None:
+    img16 = np.full((70, 70), 1000, np.uint16)
+    img16[10:60, 10:60] = 3000  # a 12-bit-like range: shown stretched, not near black
+    img = decode(render_overlay(square_result(offset=10.0, image=img16)))
+    assert pixel(img, 5 * 40 + 2, HEADER + 5 * 40 + 2) == (255, 255, 255)
+
+
+# --- dual panel ---------------------------------------------------------------------
+
+
+def far_dual_result(far: tuple[float, float]) -> GraspResult:
+    """Twelve dual points placed by hand within 0.1 of the origin, one at ``far``."""
+    points, normals = square_boundary(50, 0.0)
+    keep = np.arange(5, 70, 5, dtype=np.intp)  # 13 boundary indices
+    ang = np.linspace(0, 2 * np.pi, 12, endpoint=False)
+    dual = np.vstack((0.1 * np.column_stack((np.cos(ang), np.sin(ang))), [far]))
+    return make_result(points, normals, (24.5, 24.5), keep, [], dual=dual)
+
+
+@pytest.mark.parametrize("far", [(1.0e6, 5.0e5), (-3.0e2, -1.0e9), (1e300, 0.0)])
+def test_far_dual_points_are_clipped_to_the_border_and_marked(far: tuple[float, float]) -> None:
+    result = far_dual_result(far)
+    img = decode(render_overlay(result))
+    layout = _layout(result)
+    # The view fits the twelve near points, not the far one.
+    assert 0.1 <= layout.view < 0.2
+    col, row, clipped = layout.dual_to_canvas(*far)
+    assert clipped
+    # On the view's border, along the far point's ray from the origin.
+    o_col, o_row, _ = layout.dual_to_canvas(0.0, 0.0)
+    c_col, _, _ = layout.dual_to_canvas(layout.view, layout.view)
+    half = c_col - o_col
+    assert max(abs(col - o_col), abs(row - o_row)) == pytest.approx(half)
+    ray = np.array(far) / np.hypot(*far)
+    seen = np.array([col - o_col, row - o_row]) / np.hypot(col - o_col, row - o_row)
+    assert seen @ ray == pytest.approx(1.0)
+    sign = result.candidates.sign[-1]
+    assert near(img, col, row, POSITIVE if sign > 0 else NEGATIVE, 2) > 0
+    # The near points are spread over the view, each in its sign colour.
+    cands = result.candidates
+    for (u, v), s in zip(cands.dual[:-1], cands.sign[:-1], strict=True):
+        col, row, clipped = layout.dual_to_canvas(u, v)
+        assert not clipped
+        assert np.hypot(col - o_col, row - o_row) > 0.5 * half
+        assert pixel(img, col, row) == (POSITIVE if s > 0 else NEGATIVE)
+
+
+def test_chosen_dual_points_are_ringed_and_inside_the_view() -> None:
+    result = square_result()
+    img = decode(render_overlay(result))
+    layout = _layout(result)
+    for contact in result.contacts:
+        col, row, clipped = layout.dual_to_canvas(*contact.dual)
+        assert not clipped
+        assert near(img, col, row, CONTACT, 9) > 10
+    # The unclipped dual point farthest from the chosen four (on screen) has no ring.
+    rings = np.array([layout.dual_to_canvas(*c.dual)[:2] for c in result.contacts])
+    others = [layout.dual_to_canvas(u, v) for u, v in result.candidates.dual]
+    gap, col, row = max(
+        (float(np.hypot(*(rings - (c, r)).T).min()), c, r) for c, r, clip in others if not clip
+    )
+    assert gap > 30
+    assert near(img, col, row, CONTACT, 9) == 0
+
+
+def test_no_candidates_renders_an_empty_dual_space() -> None:
+    points, normals = square_boundary(50, 0.0)
+    result = make_result(points, normals, (24.5, 24.5), np.zeros(0, np.intp), [])
+    img = decode(render_overlay(result))
+    body = img[HEADER : HEADER + 300]
+    for color in (POSITIVE, NEGATIVE, CONTACT):
+        assert not (body == np.array(color, np.uint8)).all(axis=2).any()
+
+
+# --- no grasp, determinism, robustness ----------------------------------------------
+
+
+def test_found_false_has_no_contacts_and_shows_the_reason() -> None:
+    short = square_result(found=False, reason="no four of the points are in force closure")
+    long = square_result(found=False, reason="a different reason " * 12)
+    img_s, img_l = decode(render_overlay(short)), decode(render_overlay(long))
+    layout = _layout(short)
+    body = slice(HEADER, HEADER + layout.body_h)
+    assert not (img_s[body] == np.array(CONTACT, np.uint8)).all(axis=2).any()
+    # Same panels; the reason, drawn below them, changes the footer (and wraps).
+    assert np.array_equal(img_s[body], img_l[body])
+    assert img_l.shape[0] > img_s.shape[0]
+    footer = slice(body.stop, img_s.shape[0])
+    assert not np.array_equal(img_s[footer], img_l[footer])
+
+
+def test_same_result_same_bytes_and_timings_do_not_matter() -> None:
+    result = square_result()
+    png = render_overlay(result)
+    assert render_overlay(square_result()) == png
+    later = dataclasses.replace(result, timings_ms={"total": 99.0})
+    assert render_overlay(later) == png
+    assert render_overlay(dataclasses.replace(result, quality=Quality(0.5, 1.0))) != png
+
+
+def test_far_centre_of_mass_override_does_not_break_rendering() -> None:
+    points, normals = square_boundary(50, 0.0)
+    keep = np.arange(5, 40, dtype=np.intp)
+    result = make_result(points, normals, (1.0e9, -1.0e9), keep, [])
+    img = decode(render_overlay(result))
+    assert img.shape[1] == 300 + 1 + 300
+
+
+# --- the real pipeline --------------------------------------------------------------
+
+
+def test_pipeline_image_result_marks_its_contacts() -> None:
+    result = plan_grasp_from_image(square_png(), keep_image=True)
+    assert result.found
+    img = decode(render_overlay(result))
+    layout = _layout(result)
+    for contact in result.contacts:
+        x, y = contact.point
+        assert layout.left_to_canvas(x, y) == pytest.approx((5 * x + 2, HEADER + 5 * y + 2))
+        assert pixel(img, 5 * x + 2, HEADER + 5 * y + 2) == CONTACT
+        col, row, clipped = layout.dual_to_canvas(*contact.dual)
+        assert not clipped
+        assert near(img, col, row, CONTACT, 9) > 10
+    assert render_overlay(plan_grasp_from_image(square_png(), keep_image=True)) == render_overlay(
+        result
+    )
+
+
+def test_pipeline_boundary_result_without_grasp_renders() -> None:
+    points, _ = square_boundary(50, 0.0)
+    result = plan_grasp_from_boundary(points, GraspParams(min_quality=0.99))
+    assert not result.found
+    img = decode(render_overlay(result))
+    assert img.shape[1] == 300 + 1 + 300
+    assert not (img[HEADER : HEADER + 300] == np.array(CONTACT, np.uint8)).all(axis=2).any()

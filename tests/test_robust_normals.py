@@ -1,0 +1,468 @@
+"""Robust profile, issue 5 part 1: normals that do not depend on the pixel grid.
+
+Generated parts with known geometry (``tests/shapes.py``) are rendered binary and
+anti-aliased at 24 rotations (every 15 degrees, offset by 0.37 degrees so that no rotation
+is grid-aligned by accident) and three sizes (the part's nominal dimension: 60, 160 and
+400 px), then go through the library: ``segment_image`` -> ``boundary_from_mask`` ->
+``subpixel_boundary`` -> ``fit_normals_adaptive`` with ``robust_window``. The normals are
+compared with the true inward normal of the nearest outline segment.
+
+Target (issue 5): direction error median < 1 degree and 95th percentile < 3 degrees, over
+the points more than 3 px from a corner (every point of a smooth shape), pooled over the
+rotations of each shape x rendering x size: all 24 rotations at 60 and 160 px, eight at
+400 px (where the margins are widest and the anti-aliased renders cost most).
+"""
+
+from __future__ import annotations
+
+import math
+from functools import cache
+
+import numpy as np
+import pytest
+from numpy.typing import NDArray
+
+from dualgrasp import (
+    Boundary,
+    InvalidBoundaryError,
+    InvalidParameterError,
+    boundary_from_mask,
+    boundary_from_points,
+    segment_image,
+)
+from dualgrasp._normals import fit_normals_adaptive, robust_window
+from dualgrasp._subpixel import subpixel_boundary
+
+from . import shapes
+from .shapes import Shape
+
+FloatArray = NDArray[np.float64]
+
+ANGLES = tuple(15.0 * k + 0.37 for k in range(24))
+#: Eight rotations spread over the turn, none near an axis (every third, from 15.37).
+SOME_ANGLES = tuple(ANGLES[k] for k in range(1, 24, 3))
+SIZES = (60, 160, 400)
+CORNER_EXCLUSION = 3.0  # px
+
+
+def _shapes() -> dict[str, Shape]:
+    out = {s.name: s for s in shapes.generated_shapes()}
+    # At 64 samples per tooth the gear's outline has facets that turn by tens of degrees
+    # at a few hundred px: the true normals would be those of the facets.
+    out["gear"] = shapes.gear(samples_per_tooth=512)
+    return out
+
+
+SHAPES = _shapes()
+
+
+# --------------------------------------------------------------------------- helpers
+
+
+def place(shape: Shape, angle: float, size: int) -> tuple[Shape, tuple[int, int]]:
+    """The part rotated, scaled and centred off the pixel grid, and the image size."""
+    side = int(size * 1.45) + 24  # room for the diagonal of every shape
+    return shape.transformed(angle, size, (side / 2 + 0.31, side / 2 + 0.17)), (side, side)
+
+
+def robust_boundary_and_normals(
+    image: NDArray[np.uint8],
+) -> tuple[Boundary, FloatArray, FloatArray]:
+    """The library's robust pipeline: points, unit normals, fit errors."""
+    boundary = subpixel_boundary(boundary_from_mask(segment_image(image)), image)
+    neighbors, _ = robust_window(boundary)
+    normals = fit_normals_adaptive(boundary.points, neighbors)
+    return boundary, normals.normals, normals.fit_error
+
+
+def true_normals(shape: Shape, points: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Inward normal of the nearest outline segment and distance to the nearest corner.
+
+    Polygons: :meth:`Shape.true_normals`. Dense curves (thousands of segments): the same
+    nearest-segment rule, searched near the nearest of every 8th vertex.
+    """
+    if len(shape.corners) or len(shape.holes):
+        return shape.true_normals(points)
+    outline = shape.polylines()[0]
+    v = outline.shape[0]
+    coarse = outline[::8]
+    nearest = np.empty(len(points), dtype=np.intp)
+    for lo in range(0, len(points), 512):
+        q = points[lo : lo + 512]
+        d2 = ((q[:, None, :] - coarse[None]) ** 2).sum(axis=-1)
+        nearest[lo : lo + 512] = np.argmin(d2, axis=1) * 8
+    seg = (nearest[:, None] + np.arange(-16, 17)[None]) % v
+    a, b = outline[seg], outline[(seg + 1) % v]
+    ab = b - a
+    t = np.clip(((points[:, None] - a) * ab).sum(-1) / (ab * ab).sum(-1), 0.0, 1.0)
+    d2 = ((points[:, None] - a - t[..., None] * ab) ** 2).sum(-1)
+    k = np.argmin(d2, axis=1)
+    tangent = ab[np.arange(len(points)), k]
+    tangent /= np.hypot(tangent[:, 0], tangent[:, 1])[:, None]
+    return np.column_stack((-tangent[:, 1], tangent[:, 0])), np.full(len(points), np.inf)
+
+
+def angle_errors(normals: FloatArray, truth: FloatArray) -> FloatArray:
+    """Angle (degrees) between unit vectors, row by row."""
+    cos = np.clip(np.einsum("ij,ij->i", normals, truth), -1.0, 1.0)
+    return np.asarray(np.degrees(np.arccos(cos)), dtype=np.float64)
+
+
+@cache
+def _run(name: str, antialias: bool, size: int, angle: float) -> tuple[Shape, FloatArray, ...]:
+    """The placed part; per boundary point: the point, direction error (deg), distance to
+    a corner (px), and whether its fit error is below the robust threshold."""
+    part, image_size = place(SHAPES[name], angle, size)
+    image = part.render(image_size, antialias=antialias)
+    boundary, normals, fit_error = robust_boundary_and_normals(image)
+    truth, to_corner = true_normals(part, boundary.points)
+    kept = fit_error < robust_window(boundary)[1]
+    return part, boundary.points, angle_errors(normals, truth), to_corner, kept
+
+
+def measured(name: str, antialias: bool, size: int, angle: float) -> tuple[FloatArray, ...]:
+    """Per boundary point: direction error (deg), distance to a corner (px), kept."""
+    return _run(name, antialias, size, angle)[2:]
+
+
+def pooled_errors(name: str, antialias: bool, size: int, exclude_bends: bool = False) -> FloatArray:
+    angles = SOME_ANGLES if size == 400 else ANGLES
+    errors = []
+    for angle in angles:
+        part, points, err, to_corner, _ = _run(name, antialias, size, angle)
+        if exclude_bends:
+            to_corner = distance_to_tight_bends(part, points)
+        errors.append(err[to_corner > CORNER_EXCLUSION])
+    return np.concatenate(errors)
+
+
+def distance_to_tight_bends(part: Shape, points: FloatArray, radius: float = 3.0) -> FloatArray:
+    """Distance (px) to the nearest outline vertex where the outline bends with a radius
+    of curvature below ``radius`` px: the corners of a curve, at the pixel scale."""
+    outline = part.polylines()[0]
+    d = np.roll(outline, -1, axis=0) - outline
+    heading = np.arctan2(d[:, 1], d[:, 0])
+    turn = np.abs((heading - np.roll(heading, 1) + np.pi) % (2 * np.pi) - np.pi)
+    length = np.hypot(d[:, 0], d[:, 1])
+    curvature_radius = 0.5 * (length + np.roll(length, 1)) / np.maximum(turn, 1e-12)
+    bends = outline[curvature_radius < radius]
+    if not len(bends):
+        return np.full(len(points), np.inf)
+    out = np.empty(len(points))
+    for lo in range(0, len(points), 512):
+        q = points[lo : lo + 512]
+        out[lo : lo + 512] = np.sqrt(((q[:, None] - bends[None]) ** 2).sum(-1)).min(axis=1)
+    return out
+
+
+# --------------------------------------------------------------------------- the target
+
+_CASES = [
+    pytest.param(
+        name,
+        antialias,
+        size,
+        id=f"{name}-{'aa' if antialias else 'binary'}-{size}",
+        marks=[
+            pytest.mark.xfail(
+                strict=True,
+                reason="the gear's tooth tips bend with radii of 0.7 / 1.8 / 4.5 px at "
+                "60 / 160 / 400 px: beyond a line fit on pixels (see docs/robust.md)",
+            )
+        ]
+        if name == "gear"
+        else [],
+    )
+    for name in SHAPES
+    for antialias in (False, True)
+    for size in SIZES
+]
+
+
+@pytest.mark.parametrize(("name", "antialias", "size"), _CASES)
+def test_normal_direction_error_meets_the_target(name: str, antialias: bool, size: int) -> None:
+    err = pooled_errors(name, antialias, size)
+    assert err.size > 0
+    median, p95 = float(np.median(err)), float(np.percentile(err, 95))
+    assert median < 1.0, f"median {median:.2f} deg, p95 {p95:.2f} deg"
+    assert p95 < 3.0, f"median {median:.2f} deg, p95 {p95:.2f} deg"
+
+
+@pytest.mark.parametrize("antialias", [False, True], ids=["binary", "aa"])
+@pytest.mark.parametrize("size", [160, 400])
+def test_gear_normals_stay_within_measured_bounds(antialias: bool, size: int) -> None:
+    # Below the issue's target (xfail above) but bounded, off the bends of radius < 3 px
+    # (at 160 px, 46 % of the outline is within 3 px of one; at 400 px none is). Measured:
+    # median 1.3-1.6 deg; p95 3.7 (160, aa), 4.4 (160, binary), 4.8 (400, aa), 10.2 (400,
+    # binary: the tips' radius of 4.5 px holds a few staircase steps only).
+    err = pooled_errors("gear", antialias, size, exclude_bends=True)
+    assert float(np.median(err)) < 2.0
+    assert float(np.percentile(err, 95)) < (6.0 if antialias else 12.0)
+
+
+@pytest.mark.parametrize("antialias", [False, True], ids=["binary", "aa"])
+def test_the_paper_fit_on_the_same_boundaries_does_not_meet_the_target(antialias: bool) -> None:
+    # The control: the paper's 11-point fit on the pixel boundary of the same stars.
+    from dualgrasp import fit_normals
+
+    errors = []
+    for angle in SOME_ANGLES:
+        part, image_size = place(SHAPES["star"], angle, 160)
+        image = part.render(image_size, antialias=antialias)
+        boundary = boundary_from_mask(segment_image(image))
+        normals = fit_normals(boundary.points, 10).normals
+        truth, to_corner = true_normals(part, boundary.points)
+        errors.append(angle_errors(normals, truth)[to_corner > CORNER_EXCLUSION])
+    err = np.concatenate(errors)
+    assert float(np.percentile(err, 95)) > 3.0
+
+
+# --------------------------------------------------------------------------- fit error
+
+
+@pytest.mark.parametrize("name", ["rectangle", "triangle", "l_shape", "star", "holed_polygon"])
+@pytest.mark.parametrize("antialias", [False, True], ids=["binary", "aa"])
+def test_threshold_rejects_corners_and_keeps_edges(name: str, antialias: bool) -> None:
+    near, far = [], []
+    for angle in SOME_ANGLES:
+        _, to_corner, kept = measured(name, antialias, 160, angle)
+        near.append(~kept[to_corner < 1.0])
+        far.append(kept[to_corner > 5.0])
+    # The corners themselves are rejected; the edges kept from 5 px off the corners (the
+    # 2.5 px of docs/robust.md at a right angle, more at the acute tips, which the
+    # anti-aliasing blunts).
+    assert np.mean(np.concatenate(near)) > 0.99
+    assert np.mean(np.concatenate(far)) > 0.99
+
+
+@pytest.mark.parametrize("size", SIZES)
+@pytest.mark.parametrize("antialias", [False, True], ids=["binary", "aa"])
+def test_threshold_keeps_gently_curved_outlines(size: int, antialias: bool) -> None:
+    # Down to the ellipse's ends at 60 px (radius of curvature 11.7 px) and a disc of 30 px.
+    for name in ("ellipse", "disc"):
+        kept = []
+        for angle in SOME_ANGLES[:4]:
+            part, image_size = place(shapes.disc() if name == "disc" else SHAPES[name], angle, size)
+            boundary, _, fit_error = robust_boundary_and_normals(part.render(image_size, antialias))
+            kept.append(fit_error < robust_window(boundary)[1])
+        assert np.mean(np.concatenate(kept)) > 0.99, name
+
+
+# --------------------------------------------------------------------------- robust_window
+
+
+def _octagon_rectangle(size: float) -> FloatArray:
+    """A rectangle as 8 vertices (corners and edge midpoints): a valid boundary."""
+    corners = shapes.rectangle().transformed(0.0, size, (0.0, 0.0)).outer
+    mids = 0.5 * (corners + np.roll(corners, -1, axis=0))
+    return np.asarray(np.stack((corners, mids), axis=1).reshape(-1, 2))
+
+
+def test_robust_window_grows_with_the_part_and_stays_in_range() -> None:
+    windows = []
+    for size in (10, 60, 160, 400, 2000):
+        b = boundary_from_points(_octagon_rectangle(size))
+        neighbors, threshold = robust_window(subpixel_boundary(b, None))
+        assert neighbors % 2 == 0
+        assert 8 <= neighbors <= 200
+        assert threshold > 0
+        windows.append(neighbors)
+    assert windows == sorted(windows)
+    assert windows[0] == 8 and windows[-1] == 200
+    assert windows[1] < windows[2] < windows[3]
+
+
+# --------------------------------------------------------------------------- subpixel
+
+
+def _distance_to_outline(part: Shape, points: FloatArray) -> FloatArray:
+    """Distance (px) from each point to the nearest segment of the part's outline."""
+    a = part.polylines()[0]
+    b = np.roll(a, -1, axis=0)
+    ab = b - a
+    t = np.clip(((points[:, None] - a) * ab).sum(-1) / (ab * ab).sum(-1), 0.0, 1.0)
+    return np.asarray(np.sqrt(((points[:, None] - a - t[..., None] * ab) ** 2).sum(-1)).min(1))
+
+
+def test_subpixel_points_lie_on_the_true_edge() -> None:
+    tolerance = 0.05
+    for angle in SOME_ANGLES:
+        part, image_size = place(SHAPES["triangle"], angle, 160)
+        image = part.render(image_size, antialias=True)
+        pixel = boundary_from_mask(segment_image(image))
+        sub = subpixel_boundary(pixel, image)
+        _, to_corner = part.true_normals(sub.points)
+        d_sub = _distance_to_outline(part, sub.points)[to_corner > CORNER_EXCLUSION]
+        d_pix = _distance_to_outline(part, pixel.points)
+        # Pixel centres sit about half a pixel inside the edge; the sub-pixel boundary on it.
+        assert np.median(d_sub) < tolerance < np.median(d_pix)
+
+
+def test_binary_edge_is_halfway_between_object_and_background_pixels() -> None:
+    image = np.zeros((60, 80), np.uint8)
+    image[10:50, 20:70] = 255  # object pixel centres x = 20..69, y = 10..49
+    sub = subpixel_boundary(boundary_from_mask(segment_image(image)), image).points
+    x, y = sub[:, 0], sub[:, 1]
+    inner = (x > 25) & (x < 64) & (y > 15) & (y < 44)
+    assert not inner.any()
+    left = (x < 30) & (y > 15) & (y < 44)
+    top = (y < 20) & (x > 25) & (x < 64)
+    assert np.allclose(x[left], 19.5, atol=1e-6)
+    assert np.allclose(y[top], 9.5, atol=1e-6)
+
+
+def test_subpixel_keeps_everything_but_the_points() -> None:
+    part, image_size = place(SHAPES["holed_polygon"], 33.0, 160)
+    image = part.render(image_size, antialias=True)
+    pixel = boundary_from_mask(segment_image(image), center_of_mass=(101.5, 99.25))
+    sub = subpixel_boundary(pixel, image)
+    assert sub.points.shape == pixel.points.shape
+    assert sub.points.dtype == np.float64
+    assert np.array_equal(sub.center_of_mass, pixel.center_of_mass)
+    assert sub.area == pixel.area
+    assert sub.orientation_reversed == pixel.orientation_reversed
+    assert sub.image_shape == pixel.image_shape
+    x, y = sub.points[:, 0], sub.points[:, 1]
+    assert 0.5 * float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y)) > 0  # object on the right
+    assert np.max(np.hypot(*(sub.points - pixel.points).T)) < 3.0
+
+
+def test_subpixel_is_deterministic_and_level_none_is_otsu() -> None:
+    part, image_size = place(SHAPES["ellipse"], 21.0, 160)
+    image = part.render(image_size, antialias=True)
+    pixel = boundary_from_mask(segment_image(image))
+    first = subpixel_boundary(pixel, image)
+    again = subpixel_boundary(pixel, image)
+    assert first.points.tobytes() == again.points.tobytes()
+    from dualgrasp._image import _otsu
+
+    explicit = subpixel_boundary(pixel, image, level=_otsu(image))
+    assert explicit.points.tobytes() == first.points.tobytes()
+
+
+def test_subpixel_dark_part_and_16_bit_image_give_the_same_edge() -> None:
+    part, image_size = place(SHAPES["star"], 48.0, 160)
+    image = part.render(image_size, antialias=True)
+    reference = subpixel_boundary(boundary_from_mask(segment_image(image)), image).points
+    dark = 255 - image
+    dark_points = subpixel_boundary(boundary_from_mask(segment_image(dark)), dark).points
+    deep = image.astype(np.uint16) * 257
+    deep_points = subpixel_boundary(boundary_from_mask(segment_image(deep)), deep).points
+    for points in (dark_points, deep_points):
+        assert points.shape == reference.shape
+        assert np.max(np.hypot(*(points - reference).T)) < 0.1
+
+
+def test_subpixel_boolean_image_is_a_binary_image() -> None:
+    part, image_size = place(SHAPES["rectangle"], 27.0, 160)
+    image = part.render(image_size)
+    mask = image > 0
+    pixel = boundary_from_mask(mask)
+    from_bool = subpixel_boundary(pixel, mask).points
+    from_grey = subpixel_boundary(pixel, image).points
+    assert np.allclose(from_bool, from_grey, atol=1e-9)
+
+
+def test_sparse_polygon_is_resampled_on_its_edges() -> None:
+    corners = np.array([[0.5, 0.25], [120.5, 0.25], [120.5, 60.25], [0.5, 60.25]])
+    vertices = np.stack((corners, 0.5 * (corners + np.roll(corners, -1, axis=0))), 1).reshape(-1, 2)
+    b = boundary_from_points(vertices)
+    sub = subpixel_boundary(b, None)
+    step = np.hypot(*(np.roll(sub.points, -1, axis=0) - sub.points).T)
+    assert step.max() <= 1.0 + 1e-9
+    assert abs(step.sum() - 360.0) < 1e-6
+    # Not integer: the points are taken as exact and stay on the polygon's edges.
+    on_edge = np.minimum.reduce(
+        [
+            np.abs(sub.points[:, 0] - 0.5),
+            np.abs(sub.points[:, 0] - 120.5),
+            np.abs(sub.points[:, 1] - 0.25),
+            np.abs(sub.points[:, 1] - 60.25),
+        ]
+    )
+    assert on_edge.max() < 1e-9
+    normals = fit_normals_adaptive(sub.points, robust_window(sub)[0])
+    truth, to_corner = shapes.Shape("r", corners, corners=corners).true_normals(sub.points)
+    assert angle_errors(normals.normals, truth)[to_corner > CORNER_EXCLUSION].max() < 1e-4
+
+
+def test_pixel_chain_given_as_points_is_smoothed() -> None:
+    part, image_size = place(SHAPES["ellipse"], 12.0, 160)
+    chain = boundary_from_mask(segment_image(part.render(image_size))).points
+    given = boundary_from_points(chain)
+    sub = subpixel_boundary(given, None)
+    assert sub.points.shape == chain.shape
+    assert not np.all(sub.points == np.round(sub.points))
+    chain_shape = Shape("chain", chain)
+    assert _distance_to_outline(chain_shape, sub.points).max() < 1.0
+    err_chain = angle_errors(
+        fit_normals_adaptive(chain, 20).normals, true_normals(part, chain)[0]
+    )
+    err_sub = angle_errors(
+        fit_normals_adaptive(sub.points, 20).normals, true_normals(part, sub.points)[0]
+    )
+    assert np.percentile(err_sub, 95) < np.percentile(err_chain, 95)
+
+
+def test_subpixel_rejects_bad_arguments() -> None:
+    b = boundary_from_points([[0, 0], [10, 0], [10, 10], [0, 10], [0, 5], [1, 4], [2, 3], [3, 2]])
+    with pytest.raises(InvalidParameterError):
+        subpixel_boundary(b, np.zeros((4, 4, 3), np.uint8))
+    with pytest.raises(InvalidParameterError):
+        subpixel_boundary(b, np.zeros((4, 4), np.float32))
+    with pytest.raises(InvalidParameterError):
+        subpixel_boundary(b, np.zeros((20, 20), np.uint8), level=math.nan)
+    with pytest.raises(InvalidParameterError):
+        subpixel_boundary(b, np.zeros((20, 20), np.uint8), level="128")  # type: ignore[arg-type]
+
+
+# --------------------------------------------------------------------------- fit_normals_adaptive
+
+
+def test_exact_polygon_normals_are_exact_off_the_corners() -> None:
+    part = shapes.star().transformed(17.0, 300, (0.0, 0.0))
+    sub = subpixel_boundary(boundary_from_points(part.outer), None)
+    normals = fit_normals_adaptive(sub.points, robust_window(sub)[0])
+    truth, to_corner = part.true_normals(sub.points)
+    err = angle_errors(normals.normals, truth)
+    assert err[to_corner > CORNER_EXCLUSION].max() < 1e-4
+    # The bend at a corner is the turn of the outline there (144 deg at a star's tip).
+    at_corner = to_corner < 0.5
+    assert at_corner.any()
+    assert normals.fit_error[at_corner].max() > 90.0
+
+
+def test_circle_normals_point_at_the_centre() -> None:
+    t = np.linspace(0.0, 2.0 * np.pi, 600, endpoint=False)
+    points = np.column_stack((50.0 + 95.0 * np.cos(t), 40.0 + 95.0 * np.sin(t)))
+    normals = fit_normals_adaptive(points, 60)
+    to_centre = np.array([50.0, 40.0]) - points
+    to_centre /= np.hypot(to_centre[:, 0], to_centre[:, 1])[:, None]
+    assert angle_errors(normals.normals, to_centre).max() < 0.05
+    assert np.allclose(np.hypot(*normals.normals.T), 1.0)
+    # The bend of a circle: the angle between chords of BEND_REACH = 4 px (4 steps here),
+    # that is 4 steps of 360 / 600 deg: BEND_REACH / R radians.
+    assert np.allclose(normals.fit_error, 4 * 360 / 600, atol=1e-9)
+
+
+def test_adaptive_fit_on_a_tiny_boundary_and_wide_window() -> None:
+    points = np.array([[0, 0], [1, 0], [2, 0], [2, 1], [2, 2], [1, 2], [0, 2], [0, 1]], float)
+    normals = fit_normals_adaptive(points, 200)  # cut to a quarter of the boundary
+    assert normals.normals.shape == (8, 2)
+    assert np.all(np.isfinite(normals.normals))
+    inward = np.array([1.0, 1.0]) - points
+    assert np.all(np.einsum("ij,ij->i", normals.normals, inward) > 0)
+
+
+def test_adaptive_fit_rejects_bad_arguments() -> None:
+    good = np.array([[0, 0], [4, 0], [4, 4], [0, 4]], float)
+    with pytest.raises(InvalidBoundaryError):
+        fit_normals_adaptive(np.zeros((2, 2)), 10)
+    with pytest.raises(InvalidBoundaryError):
+        fit_normals_adaptive(np.zeros((5, 3)), 10)
+    with pytest.raises(InvalidBoundaryError):
+        fit_normals_adaptive(np.array([[0, 0], [1, np.nan], [2, 0]]), 10)
+    with pytest.raises(InvalidParameterError):
+        fit_normals_adaptive(good, 1)
+    with pytest.raises(InvalidParameterError):
+        fit_normals_adaptive(good, 4.0)  # type: ignore[arg-type]
