@@ -1,7 +1,7 @@
 """Benchmark: the whole pipeline on a 600 x 600 PNG, per stage, for both profiles.
 
 Run: ``python -m bench.bench_pipeline``. The part is a generated gear-like outline with a
-hole (about 2000-3000 boundary pixels), rendered binary and anti-aliased. Prints the best
+hole (about 3000 boundary pixels), rendered binary and anti-aliased. Prints the best
 of repeated runs per stage (ms) and the share of the search, and, as the baseline run in
 the same process, the time to decode the PNG alone (the floor any planner pays).
 """
@@ -21,7 +21,7 @@ def part_png(antialias: bool) -> bytes:
     h = w = 600
     ss = 8 if antialias else 1
     t = np.linspace(0, 2 * np.pi, 4096, endpoint=False)
-    r = 190 + 25 * np.tanh(3 * np.sin(9 * t)) + 20 * np.cos(2 * t)
+    r = 215 + 35 * np.tanh(3 * np.sin(15 * t)) + 20 * np.cos(2 * t)
     outer = np.column_stack((300 + r * np.cos(t), 300 + 0.8 * r * np.sin(t)))
     hole = np.column_stack((330 + 40 * np.cos(t), 290 + 30 * np.sin(t)))
     img = np.zeros((h * ss, w * ss), np.uint8)
@@ -40,8 +40,10 @@ def part_png(antialias: bool) -> bytes:
 
 
 def main() -> None:
-    print(f"machine: {platform.machine()}, {platform.python_version()}, numpy {np.__version__},"
-          f" opencv {cv2.__version__}")
+    print(
+        f"machine: {platform.machine()}, {platform.python_version()}, numpy {np.__version__},"
+        f" opencv {cv2.__version__}"
+    )
     for antialias in (False, True):
         data = part_png(antialias)
         decode = min(

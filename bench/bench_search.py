@@ -97,8 +97,10 @@ def main() -> None:
     parser.add_argument("--no-grasp", type=int, default=4000)
     args = parser.parse_args()
     rng = np.random.default_rng(20261213)
-    print(f"machine: {platform.machine()}, {platform.python_implementation()} "
-          f"{platform.python_version()}, numpy {np.__version__}")
+    print(
+        f"machine: {platform.machine()}, {platform.python_implementation()} "
+        f"{platform.python_version()}, numpy {np.__version__}"
+    )
     print(f"{'k':>5} {'tested':>6} {'search ms':>10} {'brute ms':>11} {'ratio':>9}  same")
     for k in args.sizes:
         cands = as_candidates(late_grasp(rng, k))
@@ -107,13 +109,17 @@ def main() -> None:
         ours = best_time(lambda c=cands: search_grasp(c), 0.5)
         theirs = best_time(lambda c=cands: brute_force(c.wrench), 2.0, min_runs=1)
         same = out.group == ref_group and out.tested == ref_tested
-        print(f"{k:>5} {out.tested:>6} {ours * 1e3:>10.3f} {theirs * 1e3:>11.1f} "
-              f"{theirs / ours:>9.0f}  {'yes' if same else 'NO'}")
+        print(
+            f"{k:>5} {out.tested:>6} {ours * 1e3:>10.3f} {theirs * 1e3:>11.1f} "
+            f"{theirs / ours:>9.0f}  {'yes' if same else 'NO'}"
+        )
     cands = as_candidates(no_grasp(rng, args.no_grasp))
     out = search_grasp(cands)
     ours = best_time(lambda: search_grasp(cands), 1.0)
-    print(f"no grasp, {len(cands)} candidates: tested {out.tested}, found {out.group is not None}, "
-          f"{ours * 1e3:.3f} ms")
+    print(
+        f"no grasp, {len(cands)} candidates: tested {out.tested}, found {out.group is not None}, "
+        f"{ours * 1e3:.3f} ms"
+    )
 
 
 if __name__ == "__main__":

@@ -5,7 +5,9 @@ stage: image -> boundary -> normals -> dual points -> search -> quality. Coordin
 and units are documented once, in ``docs/conventions.md``.
 """
 
+from ._best import BestOutcome, best_grasp
 from ._boundary import boundary_from_mask, boundary_from_points
+from ._constraints import HandConstraints
 from ._dual import dual_points, torque_scale
 from ._errors import (
     DualGraspError,
@@ -16,12 +18,21 @@ from ._errors import (
     UnsupportedImageError,
 )
 from ._image import decode_image, read_image_size, segment_image
-from ._normals import fit_normals
+from ._normals import fit_normals, fit_normals_adaptive, robust_window
 from ._overlay import render_overlay
 from ._planner import plan_grasp_from_boundary, plan_grasp_from_image
-from ._quality import ferrari_canny_epsilon
-from ._search import cross_condition, is_force_closure, polygon_condition, search_grasp
+from ._quality import ferrari_canny_epsilon, region_epsilon
+from ._search import (
+    cross_condition,
+    group_condition,
+    is_force_closure,
+    polygon_condition,
+    search_grasp,
+)
+from ._serialize import result_to_dict
+from ._subpixel import subpixel_boundary
 from ._types import (
+    PROFILE_DEFAULTS,
     Boundary,
     Candidates,
     Contact,
@@ -36,12 +47,15 @@ from ._types import (
 __version__ = "0.1.0"
 
 __all__ = [
+    "PROFILE_DEFAULTS",
+    "BestOutcome",
     "Boundary",
     "Candidates",
     "Contact",
     "DualGraspError",
     "GraspParams",
     "GraspResult",
+    "HandConstraints",
     "ImageTooLargeError",
     "InvalidBoundaryError",
     "InvalidParameterError",
@@ -52,6 +66,7 @@ __all__ = [
     "SearchStats",
     "UnsupportedImageError",
     "__version__",
+    "best_grasp",
     "boundary_from_mask",
     "boundary_from_points",
     "cross_condition",
@@ -59,13 +74,19 @@ __all__ = [
     "dual_points",
     "ferrari_canny_epsilon",
     "fit_normals",
+    "fit_normals_adaptive",
+    "group_condition",
     "is_force_closure",
     "plan_grasp_from_boundary",
     "plan_grasp_from_image",
     "polygon_condition",
     "read_image_size",
+    "region_epsilon",
     "render_overlay",
+    "result_to_dict",
+    "robust_window",
     "search_grasp",
     "segment_image",
+    "subpixel_boundary",
     "torque_scale",
 ]

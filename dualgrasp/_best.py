@@ -27,9 +27,9 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from ._dual import cross3, simplex_epsilon
 from ._constraints import HandConstraints
-from ._search import ROUNDING_EPSILON, is_force_closure
+from ._dual import cross3, simplex_epsilon
+from ._search import ROUNDING_EPSILON, _null_signs
 from ._types import Candidates
 
 __all__ = ["BestOutcome", "best_grasp", "signed_epsilon"]
@@ -39,6 +39,7 @@ FloatArray = NDArray[np.float64]
 _SEED_ORIENTATIONS = 32
 _SUBSAMPLE = 240
 _REFINE = 8
+_FINEST = 2000
 _MAX_ROUNDS = 30
 
 
@@ -105,7 +106,7 @@ def _tetrahedron_directions(count: int) -> FloatArray:
         ),
         axis=1,
     )
-    return np.einsum("sij,vj->svi", rot, base)
+    return np.asarray(np.einsum("sij,vj->svi", rot, base))
 
 
 def _replacement_scores(w: FloatArray, tri: FloatArray) -> FloatArray:
@@ -216,36 +217,96 @@ def best_grasp(
     k = w.shape[0]
     if k < 4:
         return BestOutcome(None, 0.0)
-    feas = HandConstraints(np.asarray(points, dtype=np.float64), min_contact_distance, com_inside)
+    points = np.asarray(points, dtype=np.float64)
     extra = [start] if start is not None else []
+    if k > _FINEST:
+        # Beyond a few thousand candidates the boundary is denser than any finger can
+        # use: an even subsample is searched instead, and its positions mapped back.
+        keep = np.unique(np.concatenate((_even(candidates.index, _FINEST), *map(list, extra))))
+        out = best_grasp(
+            _subset(candidates, keep),
+            points[keep],
+            min_contact_distance=min_contact_distance,
+            com_inside=com_inside,
+            start=None if start is None else _positions(keep, start),
+        )
+        return _remap(out, keep)
+    feas = HandConstraints(points, min_contact_distance, com_inside)
 
     if k > _SUBSAMPLE:
         # Even subsample along the boundary (candidates sorted by boundary index).
-        by_index = np.argsort(candidates.index, kind="stable")
-        sub = by_index[np.linspace(0, k - 1, _SUBSAMPLE).round().astype(np.intp)]
-        sub = np.unique(sub)
+        sub = _even(candidates.index, _SUBSAMPLE)
         sub_feas = HandConstraints(feas.points[sub], min_contact_distance, com_inside)
-        groups, score = _ascend(w[sub], _seeds(w[sub], []), sub_feas)
-        top = sub[groups[np.argsort(-score, kind="stable")[:_REFINE]]]
+        sub_groups, sub_score = _ascend(w[sub], _seeds(w[sub], []), sub_feas)
+        top = sub[sub_groups[np.argsort(-sub_score, kind="stable")[:_REFINE]]]
         seeds = np.vstack((top, np.array(extra, dtype=np.intp).reshape(-1, 4)))
         groups, score = _ascend(w, seeds, feas)
+        # The subsample's other local optima stay in the ranking: a caller that ranks
+        # by another criterion (the contact regions) gets more than the few refined.
+        groups = np.vstack((groups, sub[sub_groups]))
+        score = np.concatenate((score, sub_score))
     else:
         groups, score = _ascend(w, _seeds(w, extra), feas)
 
     order = np.lexsort((np.arange(len(score)), -score))
-    ranked: list[tuple[tuple[int, int, int, int], float]] = []
-    seen: set[tuple[int, ...]] = set()
+    order = order[np.isfinite(score[order]) & (score[order] >= ROUNDING_EPSILON)]
+    distinct: list[tuple[int, int, int, int]] = []
+    seen: set[tuple[int, int, int, int]] = set()
     for i in order:
-        if not np.isfinite(score[i]) or score[i] < ROUNDING_EPSILON:
-            break
-        g = tuple(sorted(int(v) for v in groups[i]))
-        if len(set(g)) < 4 or g in seen:
-            continue
-        seen.add(g)
-        if is_force_closure(w[list(g)]):
-            eps = float(simplex_epsilon(w[list(g)][None])[0])
-            if eps >= ROUNDING_EPSILON:
-                ranked.append(((g[0], g[1], g[2], g[3]), eps))
+        a, b, c, d = sorted(int(v) for v in groups[i])
+        g = (a, b, c, d)
+        if len({a, b, c, d}) == 4 and g not in seen:
+            seen.add(g)
+            distinct.append(g)
+    if not distinct:
+        return BestOutcome(None, 0.0)
+    tetra = w[np.array(distinct, dtype=np.intp)]
+    closed = np.abs(_null_signs(tetra).sum(axis=1)) == 4  # exact force closure
+    eps = simplex_epsilon(tetra)
+    ranked = tuple(
+        (g, float(e))
+        for g, e, ok in zip(distinct, eps, closed, strict=True)
+        if ok and e >= ROUNDING_EPSILON
+    )
     if not ranked:
         return BestOutcome(None, 0.0)
-    return BestOutcome(ranked[0][0], ranked[0][1], tuple(ranked))
+    return BestOutcome(ranked[0][0], ranked[0][1], ranked)
+
+
+def _even(index: NDArray[np.intp], count: int) -> NDArray[np.intp]:
+    """Positions of ``count`` candidates evenly spread along the boundary, ascending."""
+    by_index = np.argsort(index, kind="stable")
+    picks = np.linspace(0, len(index) - 1, count).round().astype(np.intp)
+    return np.unique(by_index[picks])
+
+
+def _subset(c: Candidates, keep: NDArray[np.intp]) -> Candidates:
+    return Candidates(
+        index=c.index[keep],
+        wrench=c.wrench[keep],
+        torque=c.torque[keep],
+        dual=c.dual[keep],
+        sign=c.sign[keep],
+        d=c.d[keep],
+        torque_scale=c.torque_scale,
+        at_infinity=c.at_infinity,
+    )
+
+
+def _positions(
+    keep: NDArray[np.intp], group: tuple[int, int, int, int]
+) -> tuple[int, int, int, int]:
+    a, b, c, d = (int(np.searchsorted(keep, g)) for g in group)
+    return (a, b, c, d)
+
+
+def _remap(out: BestOutcome, keep: NDArray[np.intp]) -> BestOutcome:
+    def back(g: tuple[int, int, int, int]) -> tuple[int, int, int, int]:
+        a, b, c, d = (int(keep[i]) for i in g)
+        return (a, b, c, d)
+
+    return BestOutcome(
+        None if out.group is None else back(out.group),
+        out.epsilon,
+        tuple((back(g), e) for g, e in out.ranked),
+    )

@@ -97,26 +97,3 @@ def _com_inside(others: FloatArray, points: FloatArray) -> NDArray[np.bool_]:
     pts[:, :, :3] = others[:, None]
     pts[:, :, 3] = points[None]
     return _com_inside_groups(pts.reshape(-1, 4, 2)).reshape(s, m)
-
-
-def _cross2(a: FloatArray, b: FloatArray) -> FloatArray:
-    return np.asarray(a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0])
-
-
-def _com_inside_groups(pts: FloatArray) -> NDArray[np.bool_]:
-    """(s,) whether the origin is strictly inside the convex hull of four points."""
-    ok = np.zeros(pts.shape[0], dtype=bool)
-    for tri in ((0, 1, 2), (0, 1, 3), (0, 2, 3), (1, 2, 3)):
-        a, b, c = (pts[:, i] for i in tri)
-        o1, o2, o3 = _cross2(a, b), _cross2(b, c), _cross2(c, a)
-        ok |= ((o1 > 0) & (o2 > 0) & (o3 > 0)) | ((o1 < 0) & (o2 < 0) & (o3 < 0))
-    return ok
-
-
-def _com_inside(others: FloatArray, points: FloatArray) -> NDArray[np.bool_]:
-    """(s, m): origin strictly inside hull(others[s] + points[m])."""
-    s, m = others.shape[0], points.shape[0]
-    pts = np.empty((s, m, 4, 2))
-    pts[:, :, :3] = others[:, None]
-    pts[:, :, 3] = points[None]
-    return _com_inside_groups(pts.reshape(-1, 4, 2)).reshape(s, m)

@@ -41,7 +41,7 @@ T = TypeVar("T")
 
 STAGES = ("decode", "boundary", "normals", "duals", "search", "quality")
 # Distinct local optima of the best search re-ranked by their region epsilon.
-_RANKED = 12
+_RANKED = 40
 # Robust profile: a finger lands within 4 % of the part's size (the square root of its
 # area) of its contact, and never less than 5 px: see docs/robust.md.
 _TOLERANCE_SHARE = 0.04
@@ -57,9 +57,9 @@ class _Clock:
     def run(self, stage: str, fn: Callable[[], T]) -> T:
         start = time.perf_counter()
         out = fn()
-        self.timings_ms[stage] = self.timings_ms.get(stage, 0.0) + (
-            time.perf_counter() - start
-        ) * 1e3
+        self.timings_ms[stage] = (
+            self.timings_ms.get(stage, 0.0) + (time.perf_counter() - start) * 1e3
+        )
         return out
 
 
@@ -227,9 +227,7 @@ def _plan(
         "duals",
         lambda: dual_points(boundary, normals, max_fit_error=max_fit_error, region=region),
     )
-    outcome, region_eps = clock.run(
-        "search", lambda: _search(cands, boundary, normals, params)
-    )
+    outcome, region_eps = clock.run("search", lambda: _search(cands, boundary, normals, params))
 
     def _quality() -> float:
         if outcome.group is None:

@@ -94,9 +94,7 @@ def _resolve(
     # An exactly zero permanent is an exactly zero value, unless products underflowed.
     zero = permanent == 0
     if np.any(zero):
-        underflow_possible = any(
-            np.any((np.abs(x) < 1e-90) & (x != 0)) for x in args
-        )
+        underflow_possible = any(np.any((np.abs(x) < 1e-90) & (x != 0)) for x in args)
         if not underflow_possible:
             sign[zero] = 0
             sure |= zero
@@ -269,7 +267,7 @@ class _Separator:
 
 def _longest_empty_prefix(w: FloatArray) -> int:
     """A ``t`` such that the first ``t`` wrenches provably hold no group (3 at least)."""
-    k = w.shape[0]
+    k = int(w.shape[0])
     sep = _Separator(w)
     lo, hi, step = 3, k + 1, 4
     # Galloping first (the answer is usually near the front of the order); every
@@ -283,7 +281,7 @@ def _longest_empty_prefix(w: FloatArray) -> int:
         lo = n
         step *= 2
     if lo >= k:
-        return k
+        return int(k)
     while hi - lo > 1:
         mid = (lo + hi) // 2
         n = sep.certified(mid)
@@ -317,7 +315,7 @@ def _prefix_without_quality(w: FloatArray, floor: float) -> int:
     at most ``max |w|`` long, and a tetrahedron inside that ball has ``epsilon <= max |w|
     / 3`` (its barycentric identity ``sum d_i / h_i = 1`` with ``h_i <= d_i + max |w|``).
     """
-    k = w.shape[0]
+    k = int(w.shape[0])
     if floor > np.sqrt(np.max(np.einsum("ij,ij->i", w, w))) / 3:
         return k
     # Rows per direction: the running minimum then walks contiguous memory.
@@ -337,9 +335,9 @@ def _pair_signs(s: FloatArray, q: FloatArray) -> SignArray:
     permanent = np.abs(s) @ _abs_cross_terms(s, np.broadcast_to(q, s.shape)).T
     sign = np.sign(value).astype(np.int8)
     sure = np.abs(value) > _DET_REL_ERROR * permanent
-    tiny_inputs = bool(np.any((np.abs(s) < 1e-90) & (s != 0)) or np.any(
-        (np.abs(q) < 1e-90) & (q != 0)
-    ))
+    tiny_inputs = bool(
+        np.any((np.abs(s) < 1e-90) & (s != 0)) or np.any((np.abs(q) < 1e-90) & (q != 0))
+    )
     if not tiny_inputs:
         zero = permanent == 0
         sign[zero] = 0
@@ -399,7 +397,7 @@ def _first_valid(
     q: FloatArray,
     i: NDArray[np.intp],
     j: NDArray[np.intp],
-    l: NDArray[np.intp],  # noqa: E741 - the paper's index names
+    l: NDArray[np.intp],
     sigma: SignArray,
     margin: float,
     constraints: HandConstraints | None,

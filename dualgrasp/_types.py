@@ -6,7 +6,7 @@ Conventions (coordinates, signs, units) are documented once in ``docs/convention
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
@@ -158,7 +158,7 @@ class GraspParams:
 
     def with_profile_defaults(self, **auto: object) -> GraspParams:
         """These parameters with every ``None`` filled from the profile (or ``auto``)."""
-        values = {}
+        values: dict[str, Any] = {}
         for name, default in PROFILE_DEFAULTS[self.profile].items():
             if getattr(self, name) is None:
                 values[name] = auto.get(name, default)
@@ -166,9 +166,7 @@ class GraspParams:
 
 
 def _is_number(x: object) -> bool:
-    return (
-        isinstance(x, int | float) and not isinstance(x, bool) and bool(np.isfinite(float(x)))
-    )
+    return isinstance(x, int | float) and not isinstance(x, bool) and bool(np.isfinite(float(x)))
 
 
 @dataclass(frozen=True, slots=True)

@@ -81,9 +81,7 @@ def shape_candidates(shape: shapes.Shape, angle: float, size: int, k: int) -> tu
 
 CASES = [
     (s, angle, size, k)
-    for s, angle, size, k in itertools.product(
-        shapes.generated_shapes(), [0.0, 23.0], [80], [40]
-    )
+    for s, angle, size, k in itertools.product(shapes.generated_shapes(), [0.0, 23.0], [80], [40])
 ] + [(shapes.star(), 10.0, 120, 80), (shapes.l_shape(), 31.0, 120, 80)]
 
 

@@ -43,8 +43,14 @@ def test_square_grasp_at_the_sixth_pixel_from_the_corners() -> None:
     assert normals == {(1, 0), (-1, 0), (0, 1), (0, -1)}
     # Figure 6: "tested points: 4 positives and 4 negatives".
     assert result.search.tested <= 8
-    assert (result.search.tested_positive, result.search.tested_negative) in ((4, 4), (4, 3), (3, 4))
-    w = result.candidates.wrench[[result.candidates.index.tolist().index(c.index) for c in result.contacts]]
+    assert (result.search.tested_positive, result.search.tested_negative) in (
+        (4, 4),
+        (4, 3),
+        (3, 4),
+    )
+    w = result.candidates.wrench[
+        [result.candidates.index.tolist().index(c.index) for c in result.contacts]
+    ]
     assert exact_force_closure(w)
     assert result.quality.epsilon > 0
 

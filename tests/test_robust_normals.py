@@ -395,9 +395,7 @@ def test_pixel_chain_given_as_points_is_smoothed() -> None:
     assert not np.all(sub.points == np.round(sub.points))
     chain_shape = Shape("chain", chain)
     assert _distance_to_outline(chain_shape, sub.points).max() < 1.0
-    err_chain = angle_errors(
-        fit_normals_adaptive(chain, 20).normals, true_normals(part, chain)[0]
-    )
+    err_chain = angle_errors(fit_normals_adaptive(chain, 20).normals, true_normals(part, chain)[0])
     err_sub = angle_errors(
         fit_normals_adaptive(sub.points, 20).normals, true_normals(part, sub.points)[0]
     )

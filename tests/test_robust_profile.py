@@ -22,8 +22,13 @@ def png(img: np.ndarray) -> bytes:
     return buf.tobytes()
 
 
-def render(shape: shapes.Shape, angle: float, size: float, antialias: bool,
-           offset: tuple[float, float] = (0.0, 0.0)) -> tuple[shapes.Shape, bytes]:
+def render(
+    shape: shapes.Shape,
+    angle: float,
+    size: float,
+    antialias: bool,
+    offset: tuple[float, float] = (0.0, 0.0),
+) -> tuple[shapes.Shape, bytes]:
     side = int(size * 1.5) + 20
     c = (side / 2 + offset[0], side / 2 + offset[1])
     part = shape.transformed(angle, size, c)
@@ -82,8 +87,12 @@ SMALL_GEAR = pytest.param(
 @pytest.mark.parametrize(
     ("shape", "size"),
     [
-        *[pytest.param(s, n, id=f"{s.name}-{n}") for s in NON_CIRCULAR for n in (60, 400)
-          if not (s.name == "gear" and n == 60)],
+        *[
+            pytest.param(s, n, id=f"{s.name}-{n}")
+            for s in NON_CIRCULAR
+            for n in (60, 400)
+            if not (s.name == "gear" and n == 60)
+        ],
         SMALL_GEAR,
     ],
 )

@@ -1,0 +1,294 @@
+"""The FastAPI application: routes, error mapping, middleware, worker pool lifecycle.
+
+``uvicorn service.app:app`` serves :data:`app`, built on first access from the
+``DUALGRASP_*`` environment; :func:`create_app` builds one from explicit settings.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import os
+import signal
+from collections.abc import AsyncIterator
+from typing import Annotated, Any, Literal
+
+from fastapi import Depends, FastAPI, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse
+from starlette.exceptions import HTTPException as StarletteHTTPException
+from starlette.responses import Response
+
+import dualgrasp
+
+from . import openapi as api_doc
+from .auth import require_api_key
+from .errors import problem_response
+from .jobs import Job
+from .limits import check_image_header, read_grasp_body
+from .log import configure_logging
+from .metrics import CONTENT_TYPE as METRICS_CONTENT_TYPE
+from .metrics import Metrics
+from .middleware import BodyLimitMiddleware, RequestContextMiddleware, state
+from .models import GraspResponse, Health, Ready
+from .params import GraspQuery, grasp_query
+from .pool import WorkerPool, worker_env
+from .problems import ProblemError
+from .settings import Settings
+
+__all__ = ["app", "create_app"]
+
+_HTTP_CODES = {
+    400: "malformed_request",
+    401: "unauthorized",
+    404: "not_found",
+    405: "method_not_allowed",
+    413: "body_too_large",
+    415: "unsupported_media_type",
+}
+
+
+def create_app(settings: Settings | None = None) -> FastAPI:
+    """Build the application; its worker pool starts with the ASGI lifespan.
+
+    Parameters
+    ----------
+    settings : Settings, optional
+        Read from the ``DUALGRASP_*`` environment when omitted.
+    """
+    settings = settings or Settings.from_env()
+    configure_logging(settings.log_level)
+
+    @contextlib.asynccontextmanager
+    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        pool = WorkerPool(
+            settings.workers,
+            queue_size=settings.queue_size,
+            timeout_s=settings.timeout_s,
+            startup_timeout_s=settings.startup_timeout_s,
+            env=worker_env(settings.max_pixels),
+            on_fatal=lambda: _give_up(app),
+        )
+        app.state.pool = pool
+        try:
+            await pool.start()
+            yield
+        finally:
+            # uvicorn runs this after its own graceful period: every request is answered
+            # or abandoned by then, so a job still running has nobody waiting for it.
+            await pool.close(grace_s=1.0)
+
+    app = FastAPI(
+        title="dualgrasp",
+        version=dualgrasp.__version__,
+        summary="Four frictionless grasping points for a planar part, from its picture.",
+        description=api_doc.DESCRIPTION,
+        lifespan=lifespan,
+        redoc_url=None,
+    )
+    app.state.settings = settings
+    app.state.pool = None
+    app.state.fatal = False
+    metrics = Metrics(lambda: app.state.pool.stats() if app.state.pool is not None else None)
+    app.state.metrics = metrics
+
+    _add_routes(app)
+    _add_exception_handlers(app)
+    app.add_middleware(BodyLimitMiddleware, limit=settings.max_body_bytes)
+    app.add_middleware(
+        RequestContextMiddleware,
+        metrics=metrics,
+        routes=frozenset(getattr(r, "path", "") for r in app.routes),
+    )
+    app.openapi = lambda: api_doc.build_openapi(app)  # type: ignore[method-assign]
+    return app
+
+
+def _give_up(app: FastAPI) -> None:
+    """The pool cannot start workers: stop serving; ``python -m service`` then exits 3."""
+    app.state.fatal = True
+    os.kill(os.getpid(), signal.SIGTERM)
+
+
+def _add_routes(app: FastAPI) -> None:
+    v1 = [Depends(require_api_key)]
+
+    @app.post(
+        "/v1/grasp",
+        summary="Plan four grasping points",
+        description=api_doc.GRASP_DESCRIPTION,
+        response_model=GraspResponse,
+        responses=api_doc.grasp_responses("json"),
+        openapi_extra=api_doc.GRASP_REQUEST_BODY,
+        dependencies=v1,
+        tags=["grasp"],
+    )
+    async def grasp(
+        request: Request, query: Annotated[GraspQuery, Depends(grasp_query)]
+    ) -> Response:
+        return await _plan(request, query, "json")
+
+    @app.post(
+        "/v1/grasp/overlay",
+        summary="Render the grasp as a PNG",
+        description=api_doc.OVERLAY_DESCRIPTION,
+        response_class=Response,
+        responses=api_doc.grasp_responses("png"),
+        openapi_extra=api_doc.GRASP_REQUEST_BODY,
+        dependencies=v1,
+        tags=["grasp"],
+    )
+    async def grasp_overlay(
+        request: Request, query: Annotated[GraspQuery, Depends(grasp_query)]
+    ) -> Response:
+        return await _plan(request, query, "png")
+
+    @app.get(
+        "/healthz",
+        summary="The process serves",
+        response_model=Health,
+        responses=api_doc.HEALTH_RESPONSES,
+        tags=["operations"],
+    )
+    async def healthz() -> Response:
+        return JSONResponse({"status": "ok"})
+
+    @app.get(
+        "/readyz",
+        summary="The worker pool can take work",
+        response_model=Ready,
+        responses=api_doc.READY_RESPONSES,
+        tags=["operations"],
+    )
+    async def readyz(request: Request) -> Response:
+        pool: WorkerPool | None = request.app.state.pool
+        stats = pool.stats() if pool is not None else None
+        if stats is None or not stats.can_take_work:
+            if stats is None:
+                why = "the worker pool is not started"
+            elif stats.closing:
+                why = "the service is stopping"
+            elif stats.idle + stats.busy == 0:
+                why = "no worker process is alive (replacements are starting)"
+            else:
+                why = "every worker is busy and the queue is full"
+            raise ProblemError("not_ready", why)
+        return JSONResponse(
+            {
+                "status": "ready",
+                "workers": stats.idle + stats.busy,
+                "busy": stats.busy,
+                "waiting": stats.waiting,
+                "queue_size": stats.queue_size,
+            }
+        )
+
+    @app.get(
+        "/metrics",
+        summary="Prometheus metrics",
+        response_class=Response,
+        responses=api_doc.METRICS_RESPONSES,
+        tags=["operations"],
+    )
+    async def metrics(request: Request) -> Response:
+        return Response(request.app.state.metrics.render(), media_type=METRICS_CONTENT_TYPE)
+
+
+async def _plan(request: Request, query: GraspQuery, output: Literal["json", "png"]) -> Response:
+    settings: Settings = request.app.state.settings
+    pool: WorkerPool | None = request.app.state.pool
+    if pool is None:
+        raise ProblemError("not_ready", "the worker pool is not started")
+    kind, data = await read_grasp_body(request)
+    if kind == "image":
+        check_image_header(data, settings.max_pixels)
+    job = Job(
+        kind=kind,
+        data=data,
+        params=_params_kwargs(query),
+        center_of_mass=query.center_of_mass,
+        output=output,
+        include_dual_points=query.include_dual_points,
+        max_pixels=settings.max_pixels,
+        max_boundary_points=settings.max_boundary_points,
+    )
+    run = asyncio.ensure_future(pool.run(job))
+    gone = asyncio.ensure_future(_disconnected(request))
+    try:
+        await asyncio.wait({run, gone}, return_when=asyncio.FIRST_COMPLETED)
+    finally:
+        gone.cancel()
+    if not run.done():
+        # The client went away: leave the queue (a job already running finishes, its
+        # worker is not killed for it); 499 is for the log, nobody reads it.
+        run.cancel()
+        state(request.scope)["problem_code"] = "client_closed_request"
+        return Response(status_code=499)
+    reply = run.result()
+    st = state(request.scope)
+    st["tested"], st["found"], st["compute_ms"] = reply.tested, reply.found, reply.compute_ms
+    if not reply.ok:
+        raise ProblemError(reply.code, reply.detail)
+    request.app.state.metrics.observe_compute(reply.compute_ms / 1e3, reply.tested, reply.found)
+    return Response(reply.content, media_type=reply.media_type)
+
+
+async def _disconnected(request: Request) -> None:
+    """Return when the client disconnects (the body is read: the next message says so)."""
+    while (await request.receive())["type"] != "http.disconnect":
+        pass
+
+
+def _params_kwargs(query: GraspQuery) -> dict[str, Any]:
+    p = query.params
+    return {name: getattr(p, name) for name in p.__dataclass_fields__}
+
+
+def _add_exception_handlers(app: FastAPI) -> None:
+    def respond(request: Request, code: str, detail: str, **kw: Any) -> Response:
+        state(request.scope)["problem_code"] = code
+        return problem_response(
+            code,
+            detail,
+            instance=request.url.path,
+            request_id=state(request.scope).get("request_id"),
+            **kw,
+        )
+
+    @app.exception_handler(ProblemError)
+    async def on_problem(request: Request, exc: ProblemError) -> Response:
+        return respond(request, exc.code, exc.detail, extra=exc.extra)
+
+    @app.exception_handler(RequestValidationError)
+    async def on_validation(request: Request, exc: RequestValidationError) -> Response:
+        errors = [
+            {"parameter": str(e["loc"][-1]) if e.get("loc") else "", "message": e.get("msg", "")}
+            for e in exc.errors()
+        ]
+        detail = "; ".join(f"{e['parameter']}: {e['message']}" for e in errors)
+        return respond(request, "invalid_parameter", detail, extra={"errors": errors})
+
+    @app.exception_handler(StarletteHTTPException)
+    async def on_http(request: Request, exc: StarletteHTTPException) -> Response:
+        code = _HTTP_CODES.get(exc.status_code)
+        if code is None:
+            code = "malformed_request" if 400 <= exc.status_code < 500 else "internal_error"
+        response = respond(request, code, str(exc.detail))
+        for name, value in (exc.headers or {}).items():
+            response.headers[name] = value
+        return response
+
+
+app: FastAPI  # built lazily by __getattr__ below
+_app: FastAPI | None = None
+
+
+def __getattr__(name: str) -> Any:
+    # ``app`` is built on first use, so importing this module (create_app, tests) does not
+    # read the environment.
+    global _app
+    if name == "app":
+        if _app is None:
+            _app = create_app()
+        return _app
+    raise AttributeError(name)

@@ -1,0 +1,184 @@
+"""Pydantic models of the wire format: the OpenAPI schema and the tests' strict check.
+
+Responses are serialised by :mod:`service.jobs` (in the workers, deterministically);
+these models describe that output and must agree with it, which the tests verify by
+validating real responses with ``extra="forbid"``. Coordinates and units: see
+``docs/conventions.md``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, Literal, get_type_hints
+
+from pydantic import BaseModel, ConfigDict, Field, create_model
+
+from dualgrasp import Quality, SearchStats
+
+from .params import grasp_params_fields, numpydoc_section
+
+__all__ = [
+    "BoundaryRequest",
+    "ContactModel",
+    "DualPointModel",
+    "GraspParamsModel",
+    "GraspResponse",
+    "Health",
+    "Problem",
+    "QualityModel",
+    "Ready",
+    "SearchModel",
+]
+
+Point = tuple[float, float]
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class ContactModel(_Strict):
+    """One finger: where it touches and how it pushes."""
+
+    index: int = Field(description="Index of the contact in the boundary.")
+    point: Point = Field(description="Contact point [x, y] (px, image coordinates).")
+    normal: Point = Field(description="Unit inward normal [nx, ny]: the finger's push.")
+    dual: Point = Field(description="Dual point [u, v] of the force (1/px).")
+    sign: Literal[-1, 1] = Field(description="Sign of the torque about the centre of mass.")
+
+
+def dataclass_model(
+    cls: type, name: str, doc: str, descriptions: dict[str, str]
+) -> type[BaseModel]:
+    """A strict model with the fields of a library dataclass, so that a field added there
+    is part of the schema at once. Descriptions: the dataclass's numpydoc ``Attributes``,
+    else ``descriptions``."""
+    hints = get_type_hints(cls)
+    documented = numpydoc_section(cls.__doc__ or "", "Attributes")
+    fields: dict[str, Any] = {}
+    for f in dataclasses.fields(cls):
+        default = f.default if f.default is not dataclasses.MISSING else ...
+        text = documented.get(f.name) or descriptions.get(f.name)
+        fields[f.name] = (hints[f.name], Field(default, description=text))
+    return create_model(name, __config__=ConfigDict(extra="forbid"), __doc__=doc, **fields)
+
+
+QualityModel = dataclass_model(
+    Quality,
+    "QualityModel",
+    "Ferrari-Canny quality of the grasp.",
+    {
+        "epsilon": "Radius of the largest origin-centred ball in the convex hull of the four "
+        "wrenches (dimensionless); 0 when no grasp.",
+        "torque_scale": "rho: the largest distance from the centre of mass to the boundary (px).",
+    },
+)
+
+SearchModel = dataclass_model(
+    SearchStats,
+    "SearchModel",
+    "The counts the paper reports, plus the sizes of the problem.",
+    {
+        "tested": "Candidates examined (the prefix of the search order).",
+        "tested_positive": "Of them, with a positive torque sign.",
+        "tested_negative": "Of them, with a negative torque sign.",
+        "candidates": "Boundary points whose tangent fit passed the threshold.",
+        "boundary_points": "Points of the boundary.",
+    },
+)
+
+
+class DualPointModel(_Strict):
+    """One candidate in the dual force space."""
+
+    index: int = Field(description="Boundary index.")
+    point: Point = Field(description="Boundary point [x, y] (px).")
+    dual: Point = Field(description="Dual point [u, v] (1/px).")
+    sign: Literal[-1, 1] = Field(description="Torque sign.")
+
+
+def _params_model() -> type[BaseModel]:
+    fields: dict[str, Any] = {
+        name: (typ, Field(description=doc or None))
+        for name, typ, _default, doc in grasp_params_fields()
+    }
+    return create_model(
+        "GraspParamsModel",
+        __config__=ConfigDict(extra="forbid"),
+        __doc__="The effective planner parameters (defaults filled in).",
+        **fields,
+    )
+
+
+GraspParamsModel = _params_model()
+
+
+class GraspResponse(_Strict):
+    """The planner's answer. ``found: false`` is an answer too, with ``contacts: []``."""
+
+    found: bool = Field(description="Four contacts in force closure were found.")
+    condition: Literal["polygon", "cross"] | None = Field(
+        description="Which condition of paper section 2.2 the group satisfies; null if none."
+    )
+    reason: str | None = Field(description="Why no grasp was found; null when found.")
+    contacts: list[ContactModel] = Field(description="Four contacts, or none.")
+    center_of_mass: Point = Field(description="Centre of mass [x, y] used (px).")
+    orientation_reversed: bool = Field(
+        description="The given boundary ran the other way and was reversed (see conventions)."
+    )
+    quality: QualityModel  # type: ignore[valid-type]
+    search: SearchModel  # type: ignore[valid-type]
+    params: GraspParamsModel  # type: ignore[valid-type]
+    timings_ms: dict[str, float] = Field(
+        description="Wall time of each library stage and their `total` (ms). The only "
+        "member that varies between identical requests."
+    )
+    dual_points: list[DualPointModel] | None = Field(
+        default=None,
+        description="Every candidate in search order; present only with include_dual_points=true.",
+    )
+
+
+class BoundaryRequest(_Strict):
+    """A boundary given as points (the ``application/json`` body)."""
+
+    boundary: list[Point] = Field(
+        description="Ordered [x, y] points (px) of a closed boundary, in either orientation "
+        "(at least 8, at most DUALGRASP_MAX_BOUNDARY_POINTS)."
+    )
+    center_of_mass: Point | None = Field(
+        default=None, description="Override of the centre of mass (px); area centroid if omitted."
+    )
+
+
+class Problem(BaseModel):
+    """An RFC 9457 problem document."""
+
+    model_config = ConfigDict(extra="allow")
+
+    type: str = Field(description="URI naming the problem type: urn:dualgrasp:problem:<code>.")
+    title: str = Field(description="The HTTP status phrase.")
+    status: int = Field(description="The HTTP status code.")
+    detail: str = Field(description="What went wrong with this request.")
+    code: str = Field(description="Stable machine-readable code (see the table in the README).")
+    instance: str | None = Field(default=None, description="The request path.")
+    request_id: str | None = Field(default=None, description="Echo of X-Request-ID.")
+    errors: list[dict[str, Any]] | None = Field(
+        default=None, description="Per-parameter messages, for invalid_parameter."
+    )
+
+
+class Health(_Strict):
+    """The process serves."""
+
+    status: Literal["ok"]
+
+
+class Ready(_Strict):
+    """The worker pool can take work."""
+
+    status: Literal["ready"]
+    workers: int = Field(description="Live worker processes.")
+    busy: int = Field(description="Workers computing a request.")
+    waiting: int = Field(description="Requests waiting for a worker.")
+    queue_size: int = Field(description="DUALGRASP_QUEUE_SIZE.")

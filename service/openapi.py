@@ -1,0 +1,395 @@
+"""The OpenAPI document: descriptions, request bodies, and every response with examples.
+
+``openapi/openapi.json`` is this document, exported by ``python -m service.openapi_export``;
+a test fails when the two drift. Nothing here depends on settings, so the document is the
+same for every deployment.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, Literal
+
+from fastapi import FastAPI
+from fastapi.openapi.utils import get_openapi
+from fastapi.routing import APIRoute
+
+from dualgrasp import GraspParams, Quality
+
+from .models import BoundaryRequest, Problem
+from .problems import PROBLEM_TYPES, RETRY_AFTER_S, problem_body
+
+__all__ = ["build_openapi", "grasp_responses"]
+
+DESCRIPTION = """\
+POST a picture of a planar part (or its boundary as points) and get back four frictionless
+contact points in force closure, chosen in the dual force space as in *Planning Four
+Grasping Points from Images of Planar Objects*.
+
+Coordinates are those of the input image: x = column, y = row, origin at the centre of
+the top-left pixel, y down; units and sign conventions are in `docs/conventions.md`.
+
+Errors are `application/problem+json` (RFC 9457) with a stable machine-readable `code`.
+Every response carries an `X-Request-ID` header (the client's, when it sent a sane one).
+When the service runs with `DUALGRASP_API_KEYS`, `/v1/*` needs `Authorization: Bearer <key>`.
+"""
+
+_BODY_TYPES = """
+The body is one of:
+
+- `multipart/form-data` with the image file in the field `image`;
+- the raw image bytes (`image/png`, `image/jpeg`, `image/bmp`, `image/tiff`, `image/webp` or
+  `application/octet-stream`): the format is decided from the bytes' signature, not the header;
+- `application/json`: `{"boundary": [[x, y], ...], "center_of_mass": [x, y]}` (the centre of
+  mass is optional).
+
+Parameters are query parameters, the same for every body type.
+"""
+
+GRASP_DESCRIPTION = (
+    "Plan four grasping points. `found: false` is a 200 answer with `contacts: []` and a "
+    "`reason`. Identical requests give byte-identical answers except `timings_ms`.\n" + _BODY_TYPES
+)
+OVERLAY_DESCRIPTION = (
+    "The same computation, rendered as a PNG: the part with its boundary, centre of mass, "
+    "the four contacts with their inward normals, and beside it the dual force space "
+    "(positive and negative dual points, the chosen four marked).\n" + _BODY_TYPES
+)
+
+_BINARY = {"type": "string", "format": "binary"}
+
+BOUNDARY_EXAMPLE = {
+    "boundary": [[0, 0], [4, 0], [8, 0], [8, 4], [8, 8], [4, 8], [0, 8], [0, 4]],
+    "center_of_mass": None,
+}
+
+GRASP_REQUEST_BODY: dict[str, Any] = {
+    "requestBody": {
+        "required": True,
+        "description": "An image (multipart or raw bytes) or a boundary (JSON).",
+        "content": {
+            "multipart/form-data": {
+                "schema": {
+                    "type": "object",
+                    "required": ["image"],
+                    "properties": {"image": {**_BINARY, "description": "The image file."}},
+                }
+            },
+            **{
+                media: {"schema": _BINARY}
+                for media in (
+                    "image/png",
+                    "image/jpeg",
+                    "image/bmp",
+                    "image/tiff",
+                    "image/webp",
+                    "application/octet-stream",
+                )
+            },
+            "application/json": {
+                "schema": {"$ref": "#/components/schemas/BoundaryRequest"},
+                "example": BOUNDARY_EXAMPLE,
+            },
+        },
+    }
+}
+
+
+def _example_params(**effective: Any) -> dict[str, Any]:
+    """Every GraspParams field: the values echoed by a real run, declared defaults for any
+    field added since (so the example stays a valid instance of the schema)."""
+    declared = dataclasses.asdict(GraspParams())
+    return {name: effective.get(name, value) for name, value in declared.items()}
+
+
+def _example_quality(**real: float) -> dict[str, Any]:
+    """Every Quality field: a real run's values, defaults for fields added since."""
+    out: dict[str, Any] = {}
+    for f in dataclasses.fields(Quality):
+        out[f.name] = real.get(f.name, f.default)
+    return out
+
+
+_PAPER = {
+    "profile": "paper",
+    "neighbors": 10,
+    "max_fit_error": 1.0,
+    "margin": 0.0,
+    "select": "first",
+    "min_quality": 0.0,
+    "contact_tolerance": 0.0,
+    "min_contact_distance": 0.0,
+    "com_inside": False,
+    "threshold": None,
+    "invert": None,
+}
+
+# A real answer (frozen): the paper's 50 x 50 square at (15, 15) in an 80 x 80 image.
+GRASP_EXAMPLE: dict[str, Any] = {
+    "found": True,
+    "condition": "cross",
+    "contacts": [
+        {"index": 44, "point": [59.0, 15.0], "normal": [0.0, 1.0],
+         "dual": [-0.05128205128205128, 0.0], "sign": 1},
+        {"index": 54, "point": [64.0, 20.0], "normal": [-1.0, 0.0],
+         "dual": [0.0, 0.05128205128205128], "sign": -1},
+        {"index": 142, "point": [20.0, 64.0], "normal": [0.0, -1.0],
+         "dual": [0.05128205128205128, 0.0], "sign": 1},
+        {"index": 152, "point": [15.0, 59.0], "normal": [1.0, 0.0],
+         "dual": [0.0, -0.05128205128205128], "sign": -1},
+    ],
+    "center_of_mass": [39.5, 39.5],
+    "quality": _example_quality(
+        epsilon=0.3737923785174552,
+        torque_scale=34.64823227814083,
+        region_epsilon=0.3737923785174552,
+    ),
+    "search": {
+        "tested": 7,
+        "tested_positive": 3,
+        "tested_negative": 4,
+        "candidates": 160,
+        "boundary_points": 196,
+    },
+    "timings_ms": {
+        "decode": 0.288,
+        "boundary": 8.098,
+        "normals": 0.404,
+        "duals": 0.13,
+        "search": 1.908,
+        "quality": 0.235,
+        "total": 11.064,
+    },
+    "reason": None,
+    "orientation_reversed": False,
+    "params": _example_params(**_PAPER),
+}  # fmt: skip
+
+# A real answer (frozen): an ellipse given as 400 points, asked for min_quality=0.99.
+NOT_FOUND_EXAMPLE: dict[str, Any] = {
+    "found": False,
+    "condition": None,
+    "contacts": [],
+    "center_of_mass": [300.0, 200.0],
+    "quality": _example_quality(epsilon=0.0, torque_scale=120.0, region_epsilon=0.0),
+    "search": {
+        "tested": 4,
+        "tested_positive": 2,
+        "tested_negative": 2,
+        "candidates": 396,
+        "boundary_points": 400,
+    },
+    "timings_ms": {
+        "decode": 0.0,
+        "boundary": 0.545,
+        "normals": 0.361,
+        "duals": 0.093,
+        "search": 0.843,
+        "quality": 0.431,
+        "total": 2.272,
+    },
+    "reason": "the grasp found has epsilon 0.3148, below the quality floor min_quality=0.99: "
+    "the part has no frictionless form closure at that margin (a disc-like part has none "
+    "at all)",
+    "orientation_reversed": False,
+    "params": _example_params(**{**_PAPER, "min_quality": 0.99}),
+}
+
+_EXAMPLE_DETAILS = {
+    "malformed_json": "the body is not valid JSON: Expecting value: line 1 column 1 (char 0)",
+    "malformed_boundary": "boundary[3] is not an [x, y] pair of numbers",
+    "malformed_multipart": "Missing boundary in multipart.",
+    "missing_image": "no file in the multipart field 'image'",
+    "unexpected_field": "unexpected multipart field(s) 'neighbors': only the file field 'image' "
+    "is read; parameters go in the query string",
+    "empty_body": "the request has no body",
+    "unknown_parameter": "unknown query parameter 'neighbours'",
+    "malformed_request": "query parameter 'margin' given more than once",
+    "unauthorized": "the bearer key is not valid",
+    "body_too_large": "the request body (31457280 bytes) exceeds 20971520 bytes",
+    "image_too_large": "the image declares 50000 x 50000 = 2500000000 pixels; "
+    "the limit is 40000000",
+    "too_many_boundary_points": "250000 boundary points; the limit is 100000",
+    "unsupported_media_type": "'text/plain' is not accepted",
+    "unsupported_image": "the bytes are not a PNG, JPEG, BMP, TIFF or WebP image",
+    "invalid_parameter": "neighbors must be an even integer from 2 to 200",
+    "no_object": "the image holds no object: it is uniform after thresholding",
+    "invalid_boundary": "the boundary crosses itself",
+    "invalid_input": "the input cannot be used",
+    "internal_error": "unexpected error in the service",
+    "queue_full": "all 2 workers are busy and 64 requests are already waiting",
+    "worker_lost": "the worker process died while computing this request",
+    "not_ready": "every worker is busy and the queue is full",
+    "shutting_down": "the service is stopping",
+    "timeout": "the computation ran past the limit of 5 s; its worker was replaced",
+    "not_found": "Not Found",
+    "method_not_allowed": "Method Not Allowed",
+}
+
+_RETRY_AFTER_HEADER = {
+    "Retry-After": {
+        "description": f"Seconds to wait before retrying (always {RETRY_AFTER_S}).",
+        "schema": {"type": "integer"},
+    }
+}
+_REQUEST_ID_HEADER = {
+    "X-Request-ID": {
+        "description": "The request id: the client's X-Request-ID when sane, else generated.",
+        "schema": {"type": "string"},
+    }
+}
+
+_STATUS_DESCRIPTIONS = {
+    400: "Malformed request.",
+    401: "Missing or wrong bearer key (only when DUALGRASP_API_KEYS is set).",
+    413: "Body over the byte limit, image over the pixel limit, or too many boundary points.",
+    415: "Not a supported Content-Type, or not a supported image.",
+    422: "Well-formed but unusable: a bad parameter value, no object, an invalid boundary.",
+    500: "A bug in the service; never caused by what a client sends.",
+    503: "Busy (queue full), a worker lost, or stopping: retry after Retry-After seconds.",
+    504: "The computation ran past DUALGRASP_TIMEOUT_S; the worker was replaced.",
+}
+
+_V1_STATUSES = (400, 401, 413, 415, 422, 500, 503, 504)
+_V1_EXCLUDED = {"not_found", "method_not_allowed"}
+
+
+def _problem_response(status: int, codes: list[str]) -> dict[str, Any]:
+    response: dict[str, Any] = {
+        "description": _STATUS_DESCRIPTIONS.get(status, PROBLEM_TYPES[codes[0]][1]),
+        "content": {
+            "application/problem+json": {
+                "schema": {"$ref": "#/components/schemas/Problem"},
+                "examples": {
+                    code: {
+                        "summary": PROBLEM_TYPES[code][1],
+                        "value": problem_body(
+                            code,
+                            _EXAMPLE_DETAILS[code],
+                            instance="/v1/grasp",
+                            request_id="7f1c0e2a9b4d4c31a5e8d6b2c0f9e1a3",
+                        ),
+                    }
+                    for code in codes
+                },
+            }
+        },
+    }
+    if status == 503:
+        response["headers"] = _RETRY_AFTER_HEADER
+    return response
+
+
+def grasp_responses(output: Literal["json", "png"]) -> dict[int | str, dict[str, Any]]:
+    """Every response of ``/v1/grasp`` (``json``) or ``/v1/grasp/overlay`` (``png``)."""
+    responses: dict[int | str, dict[str, Any]] = {}
+    if output == "json":
+        responses[200] = {
+            "description": "The planner's answer (also when no grasp exists).",
+            "headers": _REQUEST_ID_HEADER,
+            "content": {
+                "application/json": {
+                    "examples": {
+                        "found": {"summary": "A grasp", "value": GRASP_EXAMPLE},
+                        "not_found": {"summary": "No grasp exists", "value": NOT_FOUND_EXAMPLE},
+                    }
+                }
+            },
+        }
+    else:
+        responses[200] = {
+            "description": "The overlay: the part and its grasp beside the dual force space.",
+            "headers": _REQUEST_ID_HEADER,
+            "content": {"image/png": {"schema": _BINARY}},
+        }
+    for status in _V1_STATUSES:
+        codes = [
+            code
+            for code, (s, _) in PROBLEM_TYPES.items()
+            if s == status and code not in _V1_EXCLUDED
+        ]
+        responses[status] = _problem_response(status, codes)
+    return responses
+
+
+HEALTH_RESPONSES: dict[int | str, dict[str, Any]] = {
+    200: {
+        "description": "The process serves (the pool's state does not matter).",
+        "content": {"application/json": {"example": {"status": "ok"}}},
+    }
+}
+READY_RESPONSES: dict[int | str, dict[str, Any]] = {
+    200: {
+        "description": "The pool can take work now or within the queue bound.",
+        "content": {
+            "application/json": {
+                "example": {
+                    "status": "ready",
+                    "workers": 2,
+                    "busy": 1,
+                    "waiting": 0,
+                    "queue_size": 64,
+                }
+            }
+        },
+    },
+    503: _problem_response(503, ["not_ready"]),
+}
+METRICS_RESPONSES: dict[int | str, dict[str, Any]] = {
+    200: {
+        "description": "Prometheus text exposition format; never refused because the pool is busy.",
+        "content": {
+            "text/plain; version=0.0.4; charset=utf-8": {
+                "schema": {"type": "string"},
+                "example": "# HELP dualgrasp_pool_workers_busy Workers computing.\n"
+                "# TYPE dualgrasp_pool_workers_busy gauge\n"
+                "dualgrasp_pool_workers_busy 1.0\n",
+            }
+        },
+    }
+}
+
+
+def build_openapi(app: FastAPI) -> dict[str, Any]:
+    """The document FastAPI serves at ``/openapi.json``, with the shared schemas added."""
+    if app.openapi_schema:
+        return app.openapi_schema
+    schema = get_openapi(
+        title=app.title,
+        version=app.version,
+        summary=app.summary,
+        description=app.description,
+        routes=app.routes,
+        tags=[
+            {"name": "grasp", "description": "Grasp planning."},
+            {"name": "operations", "description": "Health, readiness and metrics."},
+        ],
+    )
+    _restore_examples(app, schema)
+    schemas = schema.setdefault("components", {}).setdefault("schemas", {})
+    template = "#/components/schemas/{model}"
+    schemas["BoundaryRequest"] = BoundaryRequest.model_json_schema(ref_template=template)
+    schemas["Problem"] = Problem.model_json_schema(ref_template=template)
+    schema["components"]["schemas"] = dict(sorted(schemas.items()))
+    app.openapi_schema = schema
+    return schema
+
+
+def _restore_examples(app: FastAPI, schema: dict[str, Any]) -> None:
+    """Put the examples back as written: FastAPI drops ``null`` members everywhere in the
+    document (``exclude_none``), which would make ``"reason": null`` vanish from them."""
+    for route in app.routes:
+        if not isinstance(route, APIRoute):
+            continue
+        for method in route.methods or ():
+            op = schema["paths"][route.path_format][method.lower()]
+            for status, response in route.responses.items():
+                for media, content in response.get("content", {}).items():
+                    target = op["responses"][str(status)]["content"][media]
+                    for key in ("example", "examples"):
+                        if key in content:
+                            target[key] = content[key]
+            extra = (route.openapi_extra or {}).get("requestBody", {}).get("content", {})
+            for media, content in extra.items():
+                if "example" in content:
+                    op["requestBody"]["content"][media]["example"] = content["example"]

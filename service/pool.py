@@ -1,0 +1,442 @@
+"""A small pool of worker processes, one job per worker at a time, that heals itself.
+
+Why not ``concurrent.futures.ProcessPoolExecutor``: it cannot stop one stuck worker (a
+timed-out future keeps its process busy), and one dead worker breaks the whole executor.
+Here every worker is a ``spawn``-ed process with a private pipe, so the pool can:
+
+- time one computation out and ``SIGKILL`` exactly the process that holds it (504);
+- notice a worker that died (killed, crashed in native code) by the pipe's EOF or the
+  process sentinel, fail only the request it held (503 ``worker_lost``) and start a
+  replacement;
+- bound the queue of requests waiting for a worker (503 ``queue_full`` at once beyond it).
+
+The event loop never blocks on a pipe: each round trip runs in a thread of a private
+executor (one per worker), and process start-up is awaited the same way.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import collections
+import contextlib
+import logging
+import multiprocessing
+from collections.abc import Callable, Coroutine
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+from multiprocessing.connection import Connection
+from typing import Any, Literal, TypeVar
+
+from ._worker import worker_main
+from .jobs import Job, Reply
+from .problems import ProblemError
+
+__all__ = ["PoolStats", "WorkerPool", "worker_env"]
+
+log = logging.getLogger("dualgrasp.service.pool")
+
+T = TypeVar("T")
+Outcome = Literal["ok", "timeout", "died", "unsent"]
+State = Literal["starting", "idle", "busy", "dead"]
+
+#: Longest wait between attempts to start a worker that keeps failing to start (s).
+_MAX_BACKOFF_S = 30.0
+#: Consecutive failed starts, with no worker alive, after which the pool gives up.
+MAX_START_FAILURES = 5
+
+
+@dataclass(frozen=True, slots=True)
+class PoolStats:
+    """A snapshot for ``/readyz`` and ``/metrics``."""
+
+    size: int
+    idle: int
+    busy: int
+    starting: int
+    waiting: int
+    queue_size: int
+    restarts: dict[str, int]
+    jobs: dict[str, int]
+    closing: bool
+
+    @property
+    def can_take_work(self) -> bool:
+        """A new request would be served (now, or after a wait within the queue bound)."""
+        if self.closing:
+            return False
+        if self.idle > 0:
+            return True
+        return self.idle + self.busy > 0 and self.waiting < self.queue_size
+
+
+class _Worker:
+    """One process and the parent's end of its pipe."""
+
+    __slots__ = ("conn", "exited", "pid", "proc", "sentinel", "state")
+
+    def __init__(self, proc: Any, conn: Connection) -> None:
+        self.proc = proc
+        self.conn = conn
+        self.pid: int = proc.pid
+        self.sentinel: int = proc.sentinel
+        self.state: State = "starting"
+        self.exited = False
+
+
+class WorkerPool:
+    """Worker processes behind a bounded queue.
+
+    Parameters
+    ----------
+    size : int
+        Number of worker processes.
+    queue_size : int
+        Requests that may wait for a free worker; beyond it :meth:`run` raises 503.
+    timeout_s : float
+        Time limit of one computation (s).
+    startup_timeout_s : float
+        Time a new worker may take to import the library and report ready (s).
+    env : dict, optional
+        Environment defaults applied in each worker before the library is imported.
+    target : callable, optional
+        The worker's main function (``worker_main``); replaceable for tests of the pool
+        itself.
+    on_fatal : callable, optional
+        Called once when :data:`MAX_START_FAILURES` starts in a row failed and no worker
+        is alive: the pool cannot heal, and the process should exit non-zero so that a
+        supervisor (Docker's restart policy, systemd) starts it afresh.
+    """
+
+    def __init__(
+        self,
+        size: int,
+        *,
+        queue_size: int,
+        timeout_s: float,
+        startup_timeout_s: float = 60.0,
+        env: dict[str, str] | None = None,
+        target: Callable[[Connection, dict[str, str]], None] = worker_main,
+        on_fatal: Callable[[], None] | None = None,
+    ) -> None:
+        if size < 1:
+            raise ValueError("size must be >= 1")
+        self.size = size
+        self.queue_size = queue_size
+        self.timeout_s = timeout_s
+        self.startup_timeout_s = startup_timeout_s
+        self._env = dict(env or {})
+        self._target = target
+        self._on_fatal = on_fatal
+        self.backoff_s = 0.5  # first retry delay after a failed start, doubled each time
+        self._ctx = multiprocessing.get_context("spawn")
+        self._workers: set[_Worker] = set()
+        self._idle: collections.deque[_Worker] = collections.deque()
+        self._waiters: collections.deque[asyncio.Future[_Worker]] = collections.deque()
+        self._tasks: set[asyncio.Task[Any]] = set()
+        self._restarts: collections.Counter[str] = collections.Counter()
+        self._jobs: collections.Counter[str] = collections.Counter()
+        self._failures = 0  # consecutive start-up failures, for the back-off
+        self._closing = False
+        self._loop: asyncio.AbstractEventLoop | None = None
+        # One thread per worker for its round trip, one per worker starting up.
+        self._threads = ThreadPoolExecutor(
+            max_workers=2 * size + 1, thread_name_prefix="dualgrasp-pool"
+        )
+
+    # ------------------------------------------------------------------ lifecycle
+
+    async def start(self) -> None:
+        """Start every worker and wait until each reports ready.
+
+        Raises
+        ------
+        RuntimeError
+            No worker became ready within ``startup_timeout_s``.
+        """
+        self._loop = asyncio.get_running_loop()
+        for _ in range(self.size):
+            self._spawn()
+        await asyncio.wait(set(self._tasks), timeout=self.startup_timeout_s + 5)
+        if not self._idle:
+            raise RuntimeError("no worker process became ready")
+
+    async def close(self, grace_s: float) -> None:
+        """Take no new work, let running jobs finish for up to ``grace_s``, stop workers."""
+        self._closing = True
+        while self._waiters:
+            fut = self._waiters.popleft()
+            if not fut.done():
+                fut.set_exception(ProblemError("shutting_down", "the service is stopping"))
+        running = {t for t in self._tasks if not t.done()}
+        if running:
+            await asyncio.wait(running, timeout=grace_s)
+        for w in list(self._workers):
+            if w.state == "idle":
+                with contextlib.suppress(OSError):
+                    w.conn.send(None)
+            elif w.state in ("busy", "starting"):
+                with contextlib.suppress(OSError, ValueError):
+                    w.proc.kill()  # past the grace period: its thread then sees EOF
+        running = {t for t in self._tasks if not t.done()}
+        if running:
+            await asyncio.wait(running, timeout=2.0)
+        loop = asyncio.get_running_loop()
+        await loop.run_in_executor(self._threads, self._join_all, 2.0)
+        for w in list(self._workers):
+            if self._loop is not None:
+                self._loop.remove_reader(w.sentinel)
+            self._retire(w, None)
+            self._reap(w, retries=0)
+        self._threads.shutdown(wait=False, cancel_futures=True)
+
+    def _join_all(self, timeout_s: float) -> None:
+        for w in list(self._workers):
+            with contextlib.suppress(ValueError):
+                w.proc.join(timeout_s)
+
+    def stats(self) -> PoolStats:
+        states = collections.Counter(w.state for w in self._workers)
+        return PoolStats(
+            size=self.size,
+            idle=states["idle"],
+            busy=states["busy"],
+            starting=states["starting"],
+            waiting=sum(1 for f in self._waiters if not f.done()),
+            queue_size=self.queue_size,
+            restarts=dict(self._restarts),
+            jobs=dict(self._jobs),
+            closing=self._closing,
+        )
+
+    def pids(self) -> list[int]:
+        """Process ids of the live workers (for operators and tests)."""
+        return sorted(w.pid for w in self._workers if w.state != "dead")
+
+    # ------------------------------------------------------------------ requests
+
+    async def run(self, job: Job) -> Reply:
+        """Run ``job`` on a worker and return its reply.
+
+        Raises
+        ------
+        ProblemError
+            ``queue_full``, ``not_ready`` or ``shutting_down`` (503) before the job
+            starts; ``timeout`` (504) or ``worker_lost`` (503) after.
+        """
+        # A job the pipe refused was never started: safe to hand to another worker.
+        for _ in range(self.size + 1):
+            worker = await self._acquire()
+            task = self._track(self._execute(worker, job))
+            outcome, reply = await asyncio.shield(task)
+            if outcome == "ok" and reply is not None:
+                return reply
+            if outcome == "timeout":
+                raise ProblemError(
+                    "timeout",
+                    f"the computation ran past the limit of {self.timeout_s:g} s; "
+                    "its worker was replaced",
+                )
+            if outcome == "died":
+                raise ProblemError(
+                    "worker_lost", "the worker process died while computing this request"
+                )
+        raise ProblemError("worker_lost", "no worker process could take the request")
+
+    async def _acquire(self) -> _Worker:
+        if self._closing:
+            raise ProblemError("shutting_down", "the service is stopping")
+        while self._idle:
+            worker = self._idle.popleft()
+            if worker.state == "idle" and not worker.exited:
+                worker.state = "busy"
+                return worker
+        if sum(1 for f in self._waiters if not f.done()) >= self.queue_size:
+            raise ProblemError(
+                "queue_full",
+                f"all {self.size} workers are busy and {self.queue_size} requests are "
+                "already waiting",
+            )
+        loop = asyncio.get_running_loop()
+        fut: asyncio.Future[_Worker] = loop.create_future()
+        self._waiters.append(fut)
+        # No deadline of its own: the queue is bounded and every job ahead ends within
+        # ``timeout_s``; a pool that cannot start workers fails its waiters (see
+        # _await_ready).
+        try:
+            return await fut  # re-raises not_ready / shutting_down
+        except asyncio.CancelledError:
+            if fut.done() and not fut.cancelled():
+                self._release(fut.result())  # assigned just as the client went away
+            raise
+        finally:
+            with contextlib.suppress(ValueError):
+                self._waiters.remove(fut)
+
+    async def _execute(self, worker: _Worker, job: Job) -> tuple[Outcome, Reply | None]:
+        loop = asyncio.get_running_loop()
+        try:
+            outcome, reply = await loop.run_in_executor(
+                self._threads, _round_trip, worker.conn, job, self.timeout_s
+            )
+        except Exception:  # pragma: no cover - _round_trip catches what it expects
+            log.exception("worker round trip failed")
+            outcome, reply = "died", None
+        self._jobs[outcome] += 1
+        if outcome == "ok":
+            self._release(worker)
+        else:
+            self._retire(worker, "timeout" if outcome == "timeout" else "died")
+        if reply is not None and reply.error_trace:
+            log.error("worker error: %s", reply.error_trace.strip())
+        return outcome, reply
+
+    # ------------------------------------------------------------------ workers
+
+    def _spawn(self) -> None:
+        if self._closing:
+            return
+        parent_conn, child_conn = self._ctx.Pipe(duplex=True)
+        proc = self._ctx.Process(
+            target=self._target,
+            args=(child_conn, self._env),
+            name="dualgrasp-worker",
+            daemon=True,
+        )
+        # Started from the event loop's thread: PR_SET_PDEATHSIG in the worker fires
+        # when the *thread* that forked it ends, and this one lives as long as the pool.
+        proc.start()
+        child_conn.close()  # so the worker's death reads as EOF here
+        worker = _Worker(proc, parent_conn)
+        self._workers.add(worker)
+        assert self._loop is not None
+        self._loop.add_reader(worker.sentinel, self._on_exit, worker)
+        self._track(self._await_ready(worker))
+
+    async def _await_ready(self, worker: _Worker) -> None:
+        loop = asyncio.get_running_loop()
+        ready = await loop.run_in_executor(
+            self._threads, _wait_ready, worker.conn, self.startup_timeout_s
+        )
+        if worker.state != "starting":
+            return
+        if ready:
+            self._failures = 0
+            self._release(worker)
+            return
+        self._failures += 1
+        log.error("worker %d did not start (attempt %d)", worker.pid, self._failures)
+        self._retire(worker, "startup_failed")
+        if not any(w.state in ("idle", "busy") for w in self._workers):
+            # Nothing will serve the queue until a start succeeds: fail it now.
+            while self._waiters:
+                fut = self._waiters.popleft()
+                if not fut.done():
+                    fut.set_exception(
+                        ProblemError("not_ready", "no worker process could be started")
+                    )
+            if self._failures >= MAX_START_FAILURES and self._on_fatal is not None:
+                log.critical("%d worker starts failed in a row; giving up", self._failures)
+                on_fatal, self._on_fatal = self._on_fatal, None
+                on_fatal()
+
+    def _release(self, worker: _Worker) -> None:
+        """Give a free worker to the oldest waiter, or park it as idle."""
+        if worker.state == "dead":
+            return
+        if worker.exited:
+            self._retire(worker, "died")
+            return
+        while self._waiters:
+            fut = self._waiters.popleft()
+            if not fut.done():
+                worker.state = "busy"
+                fut.set_result(worker)
+                return
+        worker.state = "idle"
+        self._idle.append(worker)
+
+    def _retire(self, worker: _Worker, reason: str | None) -> None:
+        """Stop using ``worker`` for good and, unless closing, start its replacement.
+
+        Called only when no thread uses the worker's pipe, so closing it is safe.
+        """
+        if worker.state == "dead":
+            return
+        worker.state = "dead"
+        with contextlib.suppress(ValueError):
+            self._idle.remove(worker)
+        if not worker.exited:
+            with contextlib.suppress(OSError, ValueError):
+                worker.proc.kill()  # reaped by _on_exit when its sentinel fires
+        worker.conn.close()
+        if reason is None or self._closing:
+            return
+        self._restarts[reason] += 1
+        log.warning("replacing worker %d (%s)", worker.pid, reason)
+        delay = 0.0
+        if self._failures:
+            delay = min(_MAX_BACKOFF_S, self.backoff_s * 2 ** (self._failures - 1))
+        assert self._loop is not None
+        self._loop.call_later(delay, self._spawn)
+
+    def _on_exit(self, worker: _Worker) -> None:
+        """The process ended (sentinel readable): reap it; replace it if it was idle."""
+        assert self._loop is not None
+        self._loop.remove_reader(worker.sentinel)
+        worker.exited = True
+        self._reap(worker)
+        # A busy or starting worker's own thread sees the pipe's EOF and retires it.
+        if worker.state == "idle":
+            self._retire(worker, "died")
+
+    def _reap(self, worker: _Worker, retries: int = 20) -> None:
+        """Collect the exit status (no zombie); the sentinel may fire just before it exists."""
+        with contextlib.suppress(ValueError):  # already closed
+            worker.proc.join(0)
+            if worker.proc.exitcode is None:
+                if retries > 0 and self._loop is not None:
+                    self._loop.call_later(0.05, self._reap, worker, retries - 1)
+                return
+            worker.proc.close()
+        self._workers.discard(worker)
+
+    def _track(self, coro: Coroutine[Any, Any, T]) -> asyncio.Task[T]:
+        task = asyncio.ensure_future(coro)
+        self._tasks.add(task)
+        task.add_done_callback(self._tasks.discard)
+        return task
+
+
+def _round_trip(conn: Connection, job: Job, timeout_s: float) -> tuple[Outcome, Reply | None]:
+    """Send ``job`` and wait for the reply (in an executor thread)."""
+    try:
+        conn.send(job)
+    except OSError:
+        return "unsent", None
+    try:
+        if not conn.poll(timeout_s):
+            return "timeout", None
+        reply = conn.recv()
+    except (EOFError, OSError):
+        return "died", None
+    if not isinstance(reply, Reply):  # pragma: no cover - protocol violation
+        return "died", None
+    return "ok", reply
+
+
+def _wait_ready(conn: Connection, timeout_s: float) -> bool:
+    """True once the worker announced itself ready (in an executor thread)."""
+    try:
+        if not conn.poll(timeout_s):
+            return False
+        msg = conn.recv()
+    except (EOFError, OSError):
+        return False
+    return isinstance(msg, tuple) and len(msg) == 2 and msg[0] == "ready"
+
+
+def worker_env(max_pixels: int) -> dict[str, str]:
+    """Environment defaults for the workers: one thread each, OpenCV's pixel limit."""
+    env = {name: "1" for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}
+    env["OPENCV_IO_MAX_IMAGE_PIXELS"] = str(max_pixels)
+    return env

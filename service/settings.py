@@ -1,0 +1,150 @@
+"""Service settings, read once from ``DUALGRASP_*`` environment variables.
+
+Every setting has a default; a value that does not parse is a start-up error naming the
+variable (the service refuses to run half-configured rather than guess).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, fields
+from typing import Any, TypeVar
+
+__all__ = ["PREFIX", "Settings", "SettingsError", "default_workers"]
+
+PREFIX = "DUALGRASP_"
+_LOG_LEVELS = ("critical", "error", "warning", "info", "debug")
+
+T = TypeVar("T")
+
+
+class SettingsError(ValueError):
+    """An environment variable holds a value the service cannot use."""
+
+
+def default_workers() -> int:
+    """CPUs this process may run on (respects cpusets, e.g. ``docker --cpuset-cpus``)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - not Linux
+        return max(1, os.cpu_count() or 1)
+
+
+@dataclass(frozen=True, slots=True)
+class Settings:
+    """Configuration of one service process.
+
+    Attributes
+    ----------
+    host, port : str, int
+        Where ``python -m service`` listens.
+    workers : int
+        Worker processes in the pool (default: one per CPU available to the process).
+    queue_size : int
+        Requests that may wait for a free worker; beyond that, 503 at once.
+    timeout_s : float
+        Time limit of one computation in a worker (s); past it, 504 and the worker is
+        replaced.
+    max_body_bytes : int
+        Largest request body (bytes), enforced while it streams in.
+    max_pixels : int
+        Largest image (width x height, px), checked from the header before decoding.
+    max_boundary_points : int
+        Largest boundary given as JSON points.
+    api_keys : tuple of str
+        Accepted bearer keys for ``/v1/*``; empty: no authentication.
+    log_level : str
+        ``critical``, ``error``, ``warning``, ``info`` or ``debug``.
+    graceful_timeout_s : float
+        On SIGTERM, how long in-flight requests may take to finish before they are cut (s).
+    startup_timeout_s : float
+        How long a new worker process may take to import the library and report ready (s).
+    """
+
+    host: str = "0.0.0.0"
+    port: int = 8000
+    workers: int = 0
+    queue_size: int = 64
+    timeout_s: float = 5.0
+    max_body_bytes: int = 20 * 1024 * 1024
+    max_pixels: int = 40_000_000
+    max_boundary_points: int = 100_000
+    api_keys: tuple[str, ...] = ()
+    log_level: str = "info"
+    graceful_timeout_s: float = 8.0
+    startup_timeout_s: float = 60.0
+
+    def __post_init__(self) -> None:
+        if self.workers == 0:
+            object.__setattr__(self, "workers", default_workers())
+        checks: list[tuple[str, bool, str]] = [
+            ("port", 0 <= self.port <= 65535, "an integer from 0 to 65535"),
+            ("workers", 1 <= self.workers <= 256, "an integer from 1 to 256, or 0 for one per CPU"),
+            ("queue_size", 0 <= self.queue_size <= 100_000, "an integer from 0 to 100000"),
+            ("timeout_s", _positive(self.timeout_s), "a number of seconds > 0"),
+            ("max_body_bytes", self.max_body_bytes >= 1, "an integer >= 1"),
+            ("max_pixels", self.max_pixels >= 1, "an integer >= 1"),
+            ("max_boundary_points", self.max_boundary_points >= 8, "an integer >= 8"),
+            ("log_level", self.log_level in _LOG_LEVELS, "one of " + ", ".join(_LOG_LEVELS)),
+            ("graceful_timeout_s", _positive(self.graceful_timeout_s), "a number of seconds > 0"),
+            ("startup_timeout_s", _positive(self.startup_timeout_s), "a number of seconds > 0"),
+        ]
+        for name, ok, expected in checks:
+            if not ok:
+                raise SettingsError(
+                    f"{env_name(name)}={getattr(self, name)!r}: expected {expected}"
+                )
+        if any(not key or key != key.strip() for key in self.api_keys):
+            raise SettingsError(f"{env_name('api_keys')}: keys must be non-empty, no spaces")
+
+    @classmethod
+    def from_env(cls, environ: Mapping[str, str] | None = None) -> Settings:
+        """Read every setting from ``DUALGRASP_<NAME>``; unset or empty means the default."""
+        env = os.environ if environ is None else environ
+        parsers: dict[str, Callable[[str], Any]] = {
+            "host": str,
+            "port": int,
+            "workers": int,
+            "queue_size": int,
+            "timeout_s": float,
+            "max_body_bytes": int,
+            "max_pixels": int,
+            "max_boundary_points": int,
+            "api_keys": _parse_keys,
+            "log_level": lambda v: v.strip().lower(),
+            "graceful_timeout_s": float,
+            "startup_timeout_s": float,
+        }
+        values: dict[str, Any] = {}
+        for f in fields(cls):
+            raw = env.get(env_name(f.name), "")
+            if raw.strip() == "":
+                continue
+            try:
+                values[f.name] = parsers[f.name](raw.strip())
+            except ValueError:
+                raise SettingsError(f"{env_name(f.name)}={raw!r} does not parse") from None
+        return cls(**values)
+
+    def as_env(self) -> dict[str, str]:
+        """The settings as environment variables (round-trips through :meth:`from_env`)."""
+        out = {}
+        for f in fields(self):
+            value = getattr(self, f.name)
+            out[env_name(f.name)] = ",".join(value) if isinstance(value, tuple) else str(value)
+        return out
+
+
+def env_name(field_name: str) -> str:
+    """Environment variable of a setting: ``timeout_s`` -> ``DUALGRASP_TIMEOUT_S``."""
+    return PREFIX + field_name.upper()
+
+
+def _parse_keys(raw: str) -> tuple[str, ...]:
+    return tuple(key.strip() for key in raw.split(",") if key.strip())
+
+
+def _positive(x: float) -> bool:
+    return math.isfinite(x) and x > 0

@@ -1,0 +1,594 @@
+"""The HTTP API in-process: httpx over ASGI against the real app, library and worker pool.
+
+Expected answers are computed by the library in this process on the same bytes: the
+service must add nothing and lose nothing.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import re
+from typing import Any
+
+import cv2
+import httpx
+import numpy as np
+import pytest
+
+import dualgrasp
+from dualgrasp._serialize import result_to_dict
+from service.app import create_app
+from service.models import GraspResponse, Problem, Ready
+from service.problems import PROBLEM_TYPES
+from service.settings import Settings
+from tests.service_support import (
+    ellipse_boundary,
+    encode,
+    part_image,
+    png_declaring,
+    square_boundary,
+    square_image,
+    uniform_image,
+)
+
+pytest_plugins = ["tests.service_fixtures"]
+pytestmark = pytest.mark.anyio
+
+
+def without_timings(doc: dict[str, Any]) -> dict[str, Any]:
+    return {k: v for k, v in doc.items() if k != "timings_ms"}
+
+
+def library_doc(
+    kind: str, data: Any, params: dict[str, Any] | None = None, **kw: Any
+) -> dict[str, Any]:
+    """What the library says in-process, as the wire document (JSON round trip)."""
+    gp = dualgrasp.GraspParams(**(params or {}))
+    dual = kw.pop("dual", False)
+    if kind == "image":
+        result = dualgrasp.plan_grasp_from_image(data, gp, **kw)
+    else:
+        result = dualgrasp.plan_grasp_from_boundary(data, gp, **kw)
+    doc = result_to_dict(result, include_dual_points=dual)
+    return without_timings(json.loads(json.dumps(doc)))
+
+
+def query(params: dict[str, Any]) -> dict[str, str]:
+    return {k: (str(v).lower() if isinstance(v, bool) else str(v)) for k, v in params.items()}
+
+
+def assert_problem(r: httpx.Response, status: int, code: str) -> dict[str, Any]:
+    assert r.status_code == status, r.text
+    assert r.headers["content-type"] == "application/problem+json"
+    body: dict[str, Any] = r.json()
+    Problem.model_validate(body)
+    assert body["status"] == status
+    assert body["code"] == code
+    assert PROBLEM_TYPES[code][0] == status
+    assert body["type"] == f"urn:dualgrasp:problem:{code}"
+    assert body["detail"]
+    assert body["request_id"] == r.headers["x-request-id"]
+    if status == 503:
+        assert int(r.headers["retry-after"]) >= 1
+    return body
+
+
+PART_PNG = encode(part_image(200))
+SQUARE_PNG = encode(square_image())
+
+
+# ---------------------------------------------------------------- body types
+
+
+@pytest.mark.parametrize(
+    ("ext", "content_type"),
+    [
+        (".png", "image/png"),
+        (".jpg", "image/jpeg"),
+        (".bmp", "image/bmp"),
+        (".tiff", "image/tiff"),
+        (".webp", "image/webp"),
+        (".png", "application/octet-stream"),
+        (".bmp", "image/png"),  # the header lies: the bytes' signature decides
+    ],
+)
+async def test_raw_image_body_matches_library(
+    service_client: httpx.AsyncClient, ext: str, content_type: str
+) -> None:
+    data = encode(part_image(200), ext)
+    r = await service_client.post("/v1/grasp", content=data, headers={"content-type": content_type})
+    assert r.status_code == 200, r.text
+    assert r.headers["content-type"] == "application/json"
+    doc = r.json()
+    GraspResponse.model_validate(doc)
+    assert without_timings(doc) == library_doc("image", data)
+
+
+async def test_multipart_image_matches_library(service_client: httpx.AsyncClient) -> None:
+    r = await service_client.post("/v1/grasp", files={"image": ("part.png", PART_PNG, "image/png")})
+    assert r.status_code == 200, r.text
+    assert without_timings(r.json()) == library_doc("image", PART_PNG)
+
+
+async def test_json_boundary_matches_library(service_client: httpx.AsyncClient) -> None:
+    pts = ellipse_boundary()
+    r = await service_client.post("/v1/grasp", json={"boundary": pts})
+    assert r.status_code == 200, r.text
+    doc = r.json()
+    GraspResponse.model_validate(doc)
+    assert without_timings(doc) == library_doc("boundary", pts)
+    assert doc["found"] is True
+    assert len(doc["contacts"]) == 4
+
+
+async def test_boundary_orientation_is_reported(service_client: httpx.AsyncClient) -> None:
+    pts = square_boundary()
+    forward = (await service_client.post("/v1/grasp", json={"boundary": pts})).json()
+    backward = (await service_client.post("/v1/grasp", json={"boundary": pts[::-1]})).json()
+    assert forward["orientation_reversed"] != backward["orientation_reversed"]
+
+
+async def test_center_of_mass_override_from_body_or_query(
+    service_client: httpx.AsyncClient,
+) -> None:
+    pts = ellipse_boundary()
+    com = [310.0, 205.0]
+    expected = library_doc("boundary", pts, center_of_mass=com)
+    assert expected["center_of_mass"] == com
+    in_body = await service_client.post("/v1/grasp", json={"boundary": pts, "center_of_mass": com})
+    in_query = await service_client.post(
+        "/v1/grasp", json={"boundary": pts}, params={"center_of_mass": "310,205"}
+    )
+    assert without_timings(in_body.json()) == expected
+    assert without_timings(in_query.json()) == expected
+    both = await service_client.post(
+        "/v1/grasp", json={"boundary": pts, "center_of_mass": com}, params={"center_of_mass": "1,2"}
+    )
+    assert_problem(both, 400, "malformed_boundary")
+
+
+async def test_center_of_mass_override_for_an_image(service_client: httpx.AsyncClient) -> None:
+    r = await service_client.post(
+        "/v1/grasp",
+        content=PART_PNG,
+        headers={"content-type": "image/png"},
+        params={"center_of_mass": "101.5,99"},
+    )
+    assert r.status_code == 200, r.text
+    assert r.json()["center_of_mass"] == [101.5, 99.0]
+    assert without_timings(r.json()) == library_doc("image", PART_PNG, center_of_mass=(101.5, 99.0))
+
+
+# ---------------------------------------------------------------- parameters
+
+
+def test_every_grasp_param_is_a_documented_query_parameter(service_app: Any) -> None:
+    doc = service_app.openapi()
+    names = {p["name"] for p in doc["paths"]["/v1/grasp"]["post"]["parameters"]}
+    fields = {f.name for f in dataclasses.fields(dualgrasp.GraspParams)}
+    assert fields | {"include_dual_points", "center_of_mass"} == names
+    overlay = {p["name"] for p in doc["paths"]["/v1/grasp/overlay"]["post"]["parameters"]}
+    assert overlay == names
+
+
+@pytest.mark.parametrize(
+    "params",
+    [
+        {"profile": "paper"},
+        {"profile": "paper", "neighbors": 6, "max_fit_error": 0.5},
+        {"profile": "paper", "margin": 0.05},
+        {"profile": "robust", "select": "first", "threshold": 120, "invert": True},
+        {"min_contact_distance": 12.5, "com_inside": True},
+    ],
+)
+async def test_query_parameters_reach_the_planner(
+    service_client: httpx.AsyncClient, params: dict[str, Any]
+) -> None:
+    r = await service_client.post(
+        "/v1/grasp", content=PART_PNG, headers={"content-type": "image/png"}, params=query(params)
+    )
+    assert r.status_code == 200, r.text
+    doc = r.json()
+    assert without_timings(doc) == library_doc("image", PART_PNG, params)
+    for name, value in params.items():
+        assert doc["params"][name] == value
+
+
+async def test_effective_params_are_echoed_with_defaults_filled(
+    service_client: httpx.AsyncClient,
+) -> None:
+    r = await service_client.post("/v1/grasp", json={"boundary": ellipse_boundary()})
+    echoed = r.json()["params"]
+    assert set(echoed) == {f.name for f in dataclasses.fields(dualgrasp.GraspParams)}
+    assert echoed["profile"] == dualgrasp.GraspParams().profile
+
+
+async def test_dual_points_only_when_asked(service_client: httpx.AsyncClient) -> None:
+    pts = ellipse_boundary()
+    plain = (await service_client.post("/v1/grasp", json={"boundary": pts})).json()
+    assert "dual_points" not in plain
+    r = await service_client.post(
+        "/v1/grasp", json={"boundary": pts}, params={"include_dual_points": "true"}
+    )
+    doc = r.json()
+    GraspResponse.model_validate(doc)
+    assert len(doc["dual_points"]) == doc["search"]["candidates"]
+    assert {p["sign"] for p in doc["dual_points"]} <= {-1, 1}
+    assert without_timings(doc) == library_doc("boundary", pts, dual=True)
+    contacts = {c["index"]: c["dual"] for c in doc["contacts"]}
+    listed = {p["index"]: p["dual"] for p in doc["dual_points"]}
+    assert all(listed[i] == d for i, d in contacts.items())
+
+
+async def test_no_grasp_is_a_200_with_reason(service_client: httpx.AsyncClient) -> None:
+    r = await service_client.post(
+        "/v1/grasp", json={"boundary": ellipse_boundary()}, params={"min_quality": "0.99"}
+    )
+    assert r.status_code == 200, r.text
+    doc = r.json()
+    GraspResponse.model_validate(doc)
+    assert doc["found"] is False
+    assert doc["contacts"] == []
+    assert doc["condition"] is None
+    assert isinstance(doc["reason"], str) and doc["reason"]
+
+
+async def test_contacts_are_unit_inward_normals_on_the_boundary(
+    service_client: httpx.AsyncClient,
+) -> None:
+    r = await service_client.post("/v1/grasp", files={"image": ("square.png", SQUARE_PNG)})
+    doc = r.json()
+    assert doc["found"] is True
+    assert doc["condition"] in ("polygon", "cross")
+    for c in doc["contacts"]:
+        assert abs(np.hypot(*c["normal"]) - 1.0) < 1e-9
+        assert c["sign"] in (-1, 1)
+        # In the square's coordinates (15..64) the normal points towards the centre.
+        to_center = np.subtract(doc["center_of_mass"], c["point"])
+        assert float(np.dot(to_center, c["normal"])) > 0
+
+
+# ---------------------------------------------------------------- determinism
+
+
+async def test_identical_requests_give_identical_bytes_but_timings(
+    service_client: httpx.AsyncClient,
+) -> None:
+    def cut_timings(body: bytes) -> bytes:
+        return re.sub(rb'"timings_ms":\{[^}]*\}', b"", body)
+
+    bodies = []
+    for _ in range(3):
+        r = await service_client.post(
+            "/v1/grasp",
+            content=PART_PNG,
+            headers={"content-type": "image/png"},
+            params={"include_dual_points": "true"},
+        )
+        bodies.append(r.content)
+    assert b'"timings_ms":{' in bodies[0]
+    assert cut_timings(bodies[0]) == cut_timings(bodies[1]) == cut_timings(bodies[2])
+    overlays = [
+        (
+            await service_client.post(
+                "/v1/grasp/overlay", content=PART_PNG, headers={"content-type": "image/png"}
+            )
+        ).content
+        for _ in range(2)
+    ]
+    assert overlays[0] == overlays[1]
+
+
+# ---------------------------------------------------------------- overlay
+
+
+@pytest.mark.parametrize("body", ["image", "boundary"])
+async def test_overlay_is_a_png(service_client: httpx.AsyncClient, body: str) -> None:
+    if body == "image":
+        r = await service_client.post("/v1/grasp/overlay", files={"image": ("part.png", PART_PNG)})
+    else:
+        r = await service_client.post("/v1/grasp/overlay", json={"boundary": ellipse_boundary()})
+    assert r.status_code == 200, r.text
+    assert r.headers["content-type"] == "image/png"
+    assert r.content.startswith(b"\x89PNG\r\n\x1a\n")
+    img = cv2.imdecode(np.frombuffer(r.content, np.uint8), cv2.IMREAD_UNCHANGED)
+    assert img is not None and img.shape[0] > 0 and img.shape[1] > 0
+
+
+async def test_overlay_errors_are_problems(service_client: httpx.AsyncClient) -> None:
+    r = await service_client.post(
+        "/v1/grasp/overlay", content=b"no image", headers={"content-type": "image/png"}
+    )
+    assert_problem(r, 415, "unsupported_image")
+
+
+# ---------------------------------------------------------------- errors
+
+
+JSON = "application/json"
+
+
+def raw(data: bytes, content_type: str = "image/png") -> dict[str, Any]:
+    return {"content": data, "headers": {"content-type": content_type}}
+
+
+def js(doc: Any) -> dict[str, Any]:
+    return {"json": doc}
+
+
+def _multipart(body: bytes, boundary: str = "b0undary") -> dict[str, Any]:
+    return {
+        "content": body,
+        "headers": {"content-type": f"multipart/form-data; boundary={boundary}"},
+    }
+
+
+GIF = (  # a 1 x 1 GIF: an image, but not a supported format
+    b"GIF89a\x01\x00\x01\x00\x80\x00\x00\x00\x00\x00\xff\xff\xff!\xf9\x04\x01\x00\x00\x00\x00"
+    b",\x00\x00\x00\x00\x01\x00\x01\x00\x00\x02\x02D\x01\x00;"
+)
+TEXT_PART = (
+    b'--b0undary\r\nContent-Disposition: form-data; name="image"\r\n\r\nhi\r\n--b0undary--\r\n'
+)
+BOW_TIE = [[0, 0], [10, 10], [20, 0], [30, 10], [30, 0], [20, 10], [10, 0], [0, 10]]
+
+ERROR_CASES: list[tuple[str, str, dict[str, Any], int, str]] = [
+    ("not JSON", "", raw(b"{nope", JSON), 400, "malformed_json"),
+    ("NaN literal", "", raw(b'{"boundary": [[NaN, 1]]}', JSON), 400, "malformed_json"),
+    ("JSON array", "", js([[0, 0], [1, 1]]), 400, "malformed_boundary"),
+    ("no boundary", "", js({"points": []}), 400, "malformed_boundary"),
+    ("boundary not list", "", js({"boundary": "0,0"}), 400, "malformed_boundary"),
+    ("point of 3", "", js({"boundary": [[0, 0, 0]] * 8}), 400, "malformed_boundary"),
+    ("string coordinate", "", js({"boundary": [["0", 1]] * 8}), 400, "malformed_boundary"),
+    ("bool coordinate", "", js({"boundary": [[True, 1]] * 8}), 400, "malformed_boundary"),
+    (
+        "huge integer",
+        "",
+        raw(b'{"boundary": [[1' + b"0" * 400 + b", 1]]}", JSON),
+        400,
+        "malformed_boundary",
+    ),
+    ("bad center", "", js({"boundary": BOW_TIE, "center_of_mass": [1]}), 400, "malformed_boundary"),
+    ("multipart garbage", "", _multipart(b"garbage without parts"), 400, "malformed_multipart"),
+    (
+        "multipart no boundary param",
+        "",
+        raw(b"--x\r\n", "multipart/form-data"),
+        400,
+        "malformed_multipart",
+    ),
+    ("multipart no image", "", {"files": {"file": ("a.png", b"\x89PNG")}}, 400, "unexpected_field"),
+    (
+        "multipart params in form",
+        "",
+        {"data": {"neighbors": "4"}, "files": {"image": ("a.png", PART_PNG)}},
+        400,
+        "unexpected_field",
+    ),
+    ("multipart text image", "", _multipart(TEXT_PART), 400, "missing_image"),
+    ("multipart empty", "", _multipart(b"--b0undary--\r\n"), 400, "missing_image"),
+    ("multipart empty file", "", {"files": {"image": ("a.png", b"")}}, 400, "empty_body"),
+    ("empty raw body", "", raw(b"", "image/png"), 400, "empty_body"),
+    ("empty JSON body", "", raw(b"", JSON), 400, "empty_body"),
+    ("unknown parameter", "?neighbours=10", raw(PART_PNG), 400, "unknown_parameter"),
+    ("repeated parameter", "?margin=0.1&margin=0.2", raw(PART_PNG), 400, "malformed_request"),
+    ("declares 50000 x 50000", "", raw(png_declaring(50000, 50000)), 413, "image_too_large"),
+    (
+        "declares 50000 x 50000 in multipart",
+        "",
+        {"files": {"image": ("big.png", png_declaring(50000, 50000))}},
+        413,
+        "image_too_large",
+    ),
+    (
+        "too many points",
+        "",
+        js({"boundary": [[float(i), 0.0] for i in range(5001)]}),
+        413,
+        "too_many_boundary_points",
+    ),
+    ("body over limit", "", raw(b"\x89PNG" + b"\0" * 2_000_000), 413, "body_too_large"),
+    ("text/plain", "", raw(b"hello", "text/plain"), 415, "unsupported_media_type"),
+    (
+        "form-urlencoded (curl -d)",
+        "",
+        raw(b"x=1", "application/x-www-form-urlencoded"),
+        415,
+        "unsupported_media_type",
+    ),
+    ("no content type", "", {"content": PART_PNG}, 415, "unsupported_media_type"),
+    ("random bytes", "", raw(bytes(range(256)) * 4, "image/png"), 415, "unsupported_image"),
+    ("GIF", "", raw(GIF, "image/gif"), 415, "unsupported_image"),
+    (
+        "truncated PNG",
+        "",
+        raw(PART_PNG[: len(PART_PNG) // 3], "image/png"),
+        415,
+        "unsupported_image",
+    ),
+    ("neighbors not int", "?neighbors=ten", raw(PART_PNG), 422, "invalid_parameter"),
+    ("neighbors odd", "?neighbors=7", raw(PART_PNG), 422, "invalid_parameter"),
+    ("margin out of range", "?margin=1.5", js({"boundary": BOW_TIE}), 422, "invalid_parameter"),
+    ("profile unknown", "?profile=fast", raw(PART_PNG), 422, "invalid_parameter"),
+    ("invert not bool", "?invert=maybe", raw(PART_PNG), 422, "invalid_parameter"),
+    ("threshold negative", "?threshold=-1", raw(PART_PNG), 422, "invalid_parameter"),
+    ("center not a pair", "?center_of_mass=1", raw(PART_PNG), 422, "invalid_parameter"),
+    ("center not finite", "?center_of_mass=nan,1", raw(PART_PNG), 422, "invalid_parameter"),
+    ("uniform image", "", raw(encode(uniform_image()), "image/png"), 422, "no_object"),
+    ("too few points", "", js({"boundary": [[0, 0], [1, 0], [1, 1]]}), 422, "invalid_boundary"),
+    ("self-crossing", "", js({"boundary": BOW_TIE}), 422, "invalid_boundary"),
+    (
+        "infinite coordinate",
+        "",
+        raw(
+            b'{"boundary": [[1e400, 0], [1, 0], [2, 0], [3, 1], [3, 2], [2, 3], [1, 3], [0, 2]]}',
+            JSON,
+        ),
+        422,
+        "invalid_boundary",
+    ),
+    (
+        "zero area",
+        "",
+        js({"boundary": [[float(i), 0.0] for i in range(10)]}),
+        422,
+        "invalid_boundary",
+    ),
+]
+
+
+@pytest.mark.parametrize(
+    ("what", "qs", "kwargs", "status", "code"), ERROR_CASES, ids=[c[0] for c in ERROR_CASES]
+)
+async def test_errors_are_problem_documents(
+    service_client: httpx.AsyncClient,
+    what: str,
+    qs: str,
+    kwargs: dict[str, Any],
+    status: int,
+    code: str,
+) -> None:
+    r = await service_client.post("/v1/grasp" + qs, **kwargs)
+    body = assert_problem(r, status, code)
+    assert body["instance"] == "/v1/grasp"
+
+
+async def test_validation_errors_name_the_parameter(service_client: httpx.AsyncClient) -> None:
+    r = await service_client.post(
+        "/v1/grasp?neighbors=ten&margin=x", content=PART_PNG, headers={"content-type": "image/png"}
+    )
+    body = assert_problem(r, 422, "invalid_parameter")
+    assert {e["parameter"] for e in body["errors"]} == {"neighbors", "margin"}
+
+
+async def test_unknown_route_and_method(service_client: httpx.AsyncClient) -> None:
+    assert_problem(await service_client.get("/v2/grasp"), 404, "not_found")
+    r = await service_client.get("/v1/grasp")
+    assert_problem(r, 405, "method_not_allowed")
+    assert "POST" in r.headers["allow"]
+
+
+async def test_the_pool_survives_every_error(
+    service_client: httpx.AsyncClient, service_app: Any
+) -> None:
+    before = service_app.state.pool.stats()
+    for _, qs, kwargs, _, _ in ERROR_CASES:
+        await service_client.post("/v1/grasp" + qs, **kwargs)
+    after = service_app.state.pool.stats()
+    assert after.restarts == before.restarts
+    r = await service_client.post(
+        "/v1/grasp", content=PART_PNG, headers={"content-type": "image/png"}
+    )
+    assert r.status_code == 200
+
+
+async def test_oversized_declared_image_never_reaches_a_worker(
+    service_client: httpx.AsyncClient, service_app: Any
+) -> None:
+    pool = service_app.state.pool
+    before = sum(pool.stats().jobs.values())
+    r = await service_client.post(
+        "/v1/grasp", content=png_declaring(50000, 50000), headers={"content-type": "image/png"}
+    )
+    assert_problem(r, 413, "image_too_large")
+    assert len(png_declaring(50000, 50000)) <= 1100
+    assert sum(pool.stats().jobs.values()) == before
+
+
+# ---------------------------------------------------------------- request id, ops
+
+
+async def test_request_id_is_echoed_when_sane(service_client: httpx.AsyncClient) -> None:
+    r = await service_client.get("/healthz", headers={"x-request-id": "cell-7:job-42"})
+    assert r.headers["x-request-id"] == "cell-7:job-42"
+    r = await service_client.post(
+        "/v1/grasp", content=b"", headers={"x-request-id": "abc.123", "content-type": "image/png"}
+    )
+    assert r.json()["request_id"] == "abc.123"
+    for insane in ("has space", "x" * 200, "semi;colon"):
+        r = await service_client.get("/healthz", headers={"x-request-id": insane})
+        assert re.fullmatch(r"[0-9a-f]{32}", r.headers["x-request-id"])
+    a = (await service_client.get("/healthz")).headers["x-request-id"]
+    b = (await service_client.get("/healthz")).headers["x-request-id"]
+    assert a != b
+
+
+async def test_health_and_readiness(service_client: httpx.AsyncClient) -> None:
+    r = await service_client.get("/healthz")
+    assert r.status_code == 200 and r.json() == {"status": "ok"}
+    r = await service_client.get("/readyz")
+    assert r.status_code == 200
+    ready = Ready.model_validate(r.json())
+    assert ready.workers == 2 and ready.queue_size == Settings().queue_size
+
+
+async def test_metrics_count_requests_and_expose_the_pool(
+    service_client: httpx.AsyncClient,
+) -> None:
+    await service_client.post("/v1/grasp", content=PART_PNG, headers={"content-type": "image/png"})
+    await service_client.get("/no/such/path")
+    r = await service_client.get("/metrics")
+    assert r.status_code == 200
+    assert r.headers["content-type"].startswith("text/plain")
+    text = r.text
+    assert re.search(
+        r'^dualgrasp_http_requests_total\{method="POST",route="/v1/grasp",status="200"\} [1-9]',
+        text,
+        re.M,
+    )
+    assert 'route="other",status="404"' in text
+    assert "/no/such/path" not in text
+    for name in (
+        "dualgrasp_http_request_duration_seconds_bucket",
+        "dualgrasp_compute_duration_seconds_count",
+        "dualgrasp_pool_queue_depth 0.0",
+        "dualgrasp_pool_workers_busy 0.0",
+        "dualgrasp_pool_workers 2.0",
+        'dualgrasp_pool_restarts_total{reason="died"}',
+        'dualgrasp_pool_jobs_total{outcome="ok"}',
+        'dualgrasp_grasps_total{found="true"}',
+    ):
+        assert name in text, name
+
+
+# ---------------------------------------------------------------- auth
+
+
+@pytest.fixture(scope="module")
+async def keyed_app(anyio_backend: str) -> Any:
+    app = create_app(Settings(workers=1, api_keys=("k-one", "k-two")))
+    async with app.router.lifespan_context(app):
+        yield app
+
+
+async def test_api_keys(keyed_app: Any) -> None:
+    transport = httpx.ASGITransport(app=keyed_app)
+    async with httpx.AsyncClient(transport=transport, base_url="http://t") as c:
+        body: dict[str, Any] = {"json": {"boundary": ellipse_boundary()}}
+        r = await c.post("/v1/grasp", **body)
+        assert_problem(r, 401, "unauthorized")
+        assert r.headers["www-authenticate"].startswith("Bearer")
+        for bad in ("Bearer k-on", "Bearer k-one-and-more", "Basic azpvbmU=", "k-one"):
+            r = await c.post("/v1/grasp", headers={"authorization": bad}, **body)
+            assert_problem(r, 401, "unauthorized")
+        for key in ("k-one", "k-two"):
+            r = await c.post("/v1/grasp", headers={"authorization": f"Bearer {key}"}, **body)
+            assert r.status_code == 200, r.text
+        r = await c.post("/v1/grasp/overlay", headers={"authorization": "Bearer k-two"}, **body)
+        assert r.status_code == 200
+        assert_problem(await c.post("/v1/grasp/overlay", **body), 401, "unauthorized")
+        # Authentication comes before anything is read or validated.
+        r = await c.post(
+            "/v1/grasp?neighbors=odd", content=b"x", headers={"content-type": "text/plain"}
+        )
+        assert_problem(r, 401, "unauthorized")
+        for path in ("/healthz", "/readyz", "/metrics", "/openapi.json"):
+            assert (await c.get(path)).status_code == 200, path
+
+
+async def test_no_keys_means_no_auth(service_client: httpx.AsyncClient) -> None:
+    r = await service_client.post(
+        "/v1/grasp", json={"boundary": ellipse_boundary()}, headers={"authorization": "Bearer x"}
+    )
+    assert r.status_code == 200

@@ -1,0 +1,107 @@
+"""``openapi/openapi.json`` is what the app serves, and it documents every response."""
+
+from __future__ import annotations
+
+import json
+from typing import Any
+
+import httpx
+import pytest
+
+from service.app import create_app
+from service.openapi_export import OPENAPI_PATH, render
+from service.problems import PROBLEM_TYPES
+from service.settings import Settings
+
+pytest_plugins = ["tests.service_fixtures"]
+
+REGENERATE = "regenerate it with: python -m service.openapi_export"
+
+
+@pytest.fixture(scope="module")
+def document() -> dict[str, Any]:
+    return create_app(Settings(workers=1)).openapi()
+
+
+def test_committed_file_is_the_generated_document(document: dict[str, Any]) -> None:
+    assert OPENAPI_PATH.exists(), REGENERATE
+    assert OPENAPI_PATH.read_text() == render(document), (
+        f"openapi/openapi.json drifted; {REGENERATE}"
+    )
+
+
+@pytest.mark.anyio
+async def test_served_document_is_the_committed_file(service_app: Any) -> None:
+    transport = httpx.ASGITransport(app=service_app)
+    async with httpx.AsyncClient(transport=transport, base_url="http://t") as c:
+        served = (await c.get("/openapi.json")).json()
+    assert served == json.loads(OPENAPI_PATH.read_text()), REGENERATE
+
+
+def test_document_does_not_depend_on_settings(document: dict[str, Any]) -> None:
+    other = create_app(
+        Settings(workers=3, api_keys=("k",), max_pixels=10, timeout_s=1.0, queue_size=1)
+    ).openapi()
+    assert other == document
+
+
+def test_every_v1_response_is_described_with_examples(document: dict[str, Any]) -> None:
+    seen_codes: set[str] = set()
+    for path in ("/v1/grasp", "/v1/grasp/overlay"):
+        op = document["paths"][path]["post"]
+        body = op["requestBody"]["content"]
+        assert {
+            "multipart/form-data",
+            "application/json",
+            "image/png",
+            "application/octet-stream",
+        } <= set(body)
+        responses = op["responses"]
+        assert {"200", "400", "401", "413", "415", "422", "503", "504"} <= set(responses)
+        for status, response in responses.items():
+            assert response["description"], (path, status)
+            if status == "200":
+                continue
+            content = response["content"]["application/problem+json"]
+            assert content["schema"] == {"$ref": "#/components/schemas/Problem"}
+            for code, example in content["examples"].items():
+                assert example["value"]["status"] == int(status)
+                assert example["value"]["code"] == code
+                seen_codes.add(code)
+        assert "Retry-After" in responses["503"]["headers"]
+    json_ok = document["paths"]["/v1/grasp"]["post"]["responses"]["200"]["content"][
+        "application/json"
+    ]
+    assert json_ok["schema"] == {"$ref": "#/components/schemas/GraspResponse"}
+    assert {"found", "not_found"} <= set(json_ok["examples"])
+    png_ok = document["paths"]["/v1/grasp/overlay"]["post"]["responses"]["200"]["content"]
+    assert list(png_ok) == ["image/png"]
+    assert set(PROBLEM_TYPES) - {"not_found", "method_not_allowed"} == seen_codes
+
+
+def test_examples_validate_against_their_schemas(document: dict[str, Any]) -> None:
+    from service.models import GraspResponse, Problem
+
+    examples = document["paths"]["/v1/grasp"]["post"]["responses"]["200"]["content"][
+        "application/json"
+    ]["examples"]
+    for example in examples.values():
+        GraspResponse.model_validate(example["value"])
+    for response in document["paths"]["/v1/grasp"]["post"]["responses"].values():
+        for example in (
+            response.get("content", {})
+            .get("application/problem+json", {})
+            .get("examples", {})
+            .values()
+        ):
+            Problem.model_validate(example["value"])
+
+
+def test_operations_endpoints_are_documented(document: dict[str, Any]) -> None:
+    paths = document["paths"]
+    assert "200" in paths["/healthz"]["get"]["responses"]
+    assert {"200", "503"} <= set(paths["/readyz"]["get"]["responses"])
+    assert "200" in paths["/metrics"]["get"]["responses"]
+    assert "bearer" in document["components"]["securitySchemes"]
+    assert "security" not in paths["/healthz"]["get"]
+    assert paths["/v1/grasp"]["post"]["security"] == [{"bearer": []}]

@@ -1,0 +1,133 @@
+"""The worker pool on its own (in this process's event loop, real worker processes)."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import os
+import signal
+from pathlib import Path
+
+import pytest
+
+from service.jobs import Job
+from service.pool import MAX_START_FAILURES, WorkerPool
+from service.problems import ProblemError
+from tests.service_support import (
+    SLOW_QUERY,
+    ellipse_boundary,
+    exiting_worker,
+    flaky_worker,
+    slow_boundary,
+)
+
+pytest_plugins = ["tests.service_fixtures"]
+pytestmark = pytest.mark.anyio
+
+
+def boundary_job(points: list[list[float]]) -> Job:
+    return Job("boundary", json.dumps({"boundary": points}).encode(), {}, None, "json", False,
+               10**9, 10**8)  # fmt: skip
+
+
+def slow_job(body: bytes) -> Job:
+    return Job("boundary", body, dict(SLOW_QUERY), None, "json", False, 10**9, 10**8)
+
+
+async def wait_for(predicate: object, what: str, timeout: float = 30.0) -> None:
+    loop = asyncio.get_running_loop()
+    deadline = loop.time() + timeout
+    while not predicate():  # type: ignore[operator]
+        assert loop.time() < deadline, f"timed out waiting for {what}"
+        await asyncio.sleep(0.01)
+
+
+async def test_replies_go_to_their_own_requests() -> None:
+    pool = WorkerPool(2, queue_size=16, timeout_s=30)
+    await pool.start()
+    try:
+        jobs = [boundary_job(ellipse_boundary(a=60.0 + 7 * i, b=40.0 + 3 * i)) for i in range(10)]
+        replies = await asyncio.gather(*(pool.run(j) for j in jobs))
+        centres = [json.loads(r.content)["quality"]["torque_scale"] for r in replies]
+        assert centres == sorted(centres)  # each reply is its own ellipse's (growing sizes)
+        assert len(set(centres)) == len(jobs)
+        assert pool.stats().jobs == {"ok": len(jobs)}
+    finally:
+        await pool.close(5)
+    assert pool.pids() == []
+
+
+async def test_a_pool_whose_workers_cannot_start_fails_start_and_leaves_nothing() -> None:
+    pool = WorkerPool(2, queue_size=4, timeout_s=5, startup_timeout_s=20, target=exiting_worker)
+    with pytest.raises(RuntimeError, match="no worker"):
+        await pool.start()
+    await pool.close(1)
+    assert pool.pids() == []
+
+
+async def test_repeated_start_failures_fail_waiters_and_report_fatal(tmp_path: Path) -> None:
+    marker = tmp_path / "broken"
+    fatal = asyncio.Event()
+    pool = WorkerPool(
+        1,
+        queue_size=4,
+        timeout_s=5,
+        env={"TEST_MARKER": str(marker)},
+        target=flaky_worker,
+        on_fatal=fatal.set,
+    )
+    pool.backoff_s = 0.01
+    await pool.start()
+    try:
+        marker.touch()
+        (pid,) = pool.pids()
+        waiter = asyncio.ensure_future(pool.run(boundary_job(ellipse_boundary())))
+        os.kill(pid, signal.SIGKILL)
+        with pytest.raises(ProblemError) as err:
+            await waiter
+        assert err.value.code in ("not_ready", "worker_lost")
+        await asyncio.wait_for(fatal.wait(), 60)
+        stats = pool.stats()
+        assert stats.idle + stats.busy == 0
+        assert stats.restarts.get("startup_failed", 0) >= MAX_START_FAILURES
+        assert not stats.can_take_work
+    finally:
+        await pool.close(1)
+
+
+async def test_a_cancelled_request_leaves_the_queue() -> None:
+    body, _ = slow_boundary()
+    pool = WorkerPool(1, queue_size=1, timeout_s=60)
+    await pool.start()
+    try:
+        slow = asyncio.ensure_future(pool.run(slow_job(body)))
+        await wait_for(lambda: pool.stats().busy == 1, "the worker to be busy")
+        queued = asyncio.ensure_future(pool.run(boundary_job(ellipse_boundary())))
+        await wait_for(lambda: pool.stats().waiting == 1, "a request to queue")
+        with pytest.raises(ProblemError) as err:
+            await pool.run(boundary_job(ellipse_boundary()))
+        assert err.value.code == "queue_full"
+        queued.cancel()
+        await wait_for(lambda: pool.stats().waiting == 0, "the queue to empty")
+        again = asyncio.ensure_future(pool.run(boundary_job(ellipse_boundary())))
+        assert (await slow).ok
+        assert (await again).ok
+        assert pool.stats().jobs == {"ok": 2}
+    finally:
+        await pool.close(5)
+
+
+async def test_close_lets_a_running_job_finish() -> None:
+    body, _ = slow_boundary()
+    pool = WorkerPool(1, queue_size=1, timeout_s=60)
+    await pool.start()
+    job = asyncio.ensure_future(pool.run(slow_job(body)))
+    await wait_for(lambda: pool.stats().busy == 1, "the worker to be busy")
+    closing = asyncio.ensure_future(pool.close(60))
+    await wait_for(lambda: pool.stats().closing, "the pool to close")
+    with pytest.raises(ProblemError) as err:
+        await pool.run(boundary_job(ellipse_boundary()))
+    assert err.value.code == "shutting_down"
+    assert (await job).ok
+    await closing
+    assert pool.pids() == []

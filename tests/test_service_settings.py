@@ -1,0 +1,81 @@
+"""``DUALGRASP_*`` settings: defaults, parsing, refusal of bad values."""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import subprocess
+import sys
+
+import pytest
+
+from service.settings import Settings, SettingsError, default_workers, env_name
+from tests.service_support import ROOT
+
+
+def test_defaults() -> None:
+    s = Settings.from_env({})
+    assert s.port == 8000
+    assert s.workers == default_workers() >= 1
+    assert s.max_body_bytes == 20 * 1024 * 1024
+    assert s.max_pixels == 40_000_000
+    assert s.api_keys == ()
+
+
+def test_every_setting_is_read_from_its_variable() -> None:
+    env = {
+        "DUALGRASP_HOST": "127.0.0.1",
+        "DUALGRASP_PORT": "9001",
+        "DUALGRASP_WORKERS": "3",
+        "DUALGRASP_QUEUE_SIZE": "7",
+        "DUALGRASP_TIMEOUT_S": "2.5",
+        "DUALGRASP_MAX_BODY_BYTES": "1000",
+        "DUALGRASP_MAX_PIXELS": "250000",
+        "DUALGRASP_MAX_BOUNDARY_POINTS": "900",
+        "DUALGRASP_API_KEYS": " a1, b2 ,,",
+        "DUALGRASP_LOG_LEVEL": "WARNING",
+        "DUALGRASP_GRACEFUL_TIMEOUT_S": "3",
+        "DUALGRASP_STARTUP_TIMEOUT_S": "9",
+    }
+    assert {env_name(f.name) for f in dataclasses.fields(Settings)} == set(env)
+    s = Settings.from_env(env)
+    assert (s.host, s.port, s.workers, s.queue_size, s.timeout_s) == ("127.0.0.1", 9001, 3, 7, 2.5)
+    assert (s.max_body_bytes, s.max_pixels, s.max_boundary_points) == (1000, 250000, 900)
+    assert s.api_keys == ("a1", "b2")
+    assert s.log_level == "warning"
+    assert Settings.from_env(s.as_env()) == s
+
+
+@pytest.mark.parametrize(
+    ("name", "value"),
+    [
+        ("PORT", "http"),
+        ("PORT", "70000"),
+        ("WORKERS", "-1"),
+        ("QUEUE_SIZE", "-5"),
+        ("TIMEOUT_S", "0"),
+        ("TIMEOUT_S", "nan"),
+        ("TIMEOUT_S", "inf"),
+        ("MAX_BODY_BYTES", "0"),
+        ("MAX_PIXELS", "1e6"),
+        ("MAX_BOUNDARY_POINTS", "3"),
+        ("LOG_LEVEL", "loud"),
+        ("GRACEFUL_TIMEOUT_S", "-1"),
+    ],
+)
+def test_bad_values_are_refused_by_name(name: str, value: str) -> None:
+    with pytest.raises(SettingsError, match=f"DUALGRASP_{name}"):
+        Settings.from_env({f"DUALGRASP_{name}": value})
+
+
+def test_empty_means_default() -> None:
+    assert Settings.from_env({"DUALGRASP_PORT": "", "DUALGRASP_API_KEYS": " "}) == Settings()
+
+
+def test_python_m_service_exits_2_on_a_bad_setting() -> None:
+    env = {**os.environ, "DUALGRASP_TIMEOUT_S": "soon"}
+    proc = subprocess.run(
+        [sys.executable, "-m", "service"], cwd=ROOT, env=env, capture_output=True, timeout=30
+    )
+    assert proc.returncode == 2
+    assert b"DUALGRASP_TIMEOUT_S" in proc.stderr
