@@ -2,10 +2,11 @@
 
 Run: ``python -m bench.bench_search`` (from the repository root). Prints, for inputs whose
 first group appears only at the k-th point of the order (so the Appendix tests k points),
-the time of ``dualgrasp.search_grasp`` and of the Appendix run literally, vectorised with
-numpy over the triples of each step (O(k^4) work, the fastest honest brute force we have;
-the pure-Python loop of ``tests/reference.py`` is ~30x slower still), and their ratio.
-Then a no-grasp input with several thousand candidates (the search only).
+the time of ``dualgrasp.search_grasp`` and of two brute-force Appendix runs on the same
+input: vectorised with numpy over the triples of each step (O(k^4) work, the fastest
+honest brute force we have), and, up to ``--literal-max`` points, the literal loop of
+``tests/reference.py`` (one group at a time, as the paper's Visual BASIC did), with the
+ratios. Then a no-grasp input with several thousand candidates (the search only).
 """
 
 from __future__ import annotations
@@ -95,13 +96,20 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--sizes", type=int, nargs="*", default=[10, 25, 50, 100, 200, 400])
     parser.add_argument("--no-grasp", type=int, default=4000)
+    parser.add_argument("--literal-max", type=int, default=100)
     args = parser.parse_args()
+    from tests.reference import appendix_search  # the literal loop, kept with the tests
+
     rng = np.random.default_rng(20261213)
     print(
         f"machine: {platform.machine()}, {platform.python_implementation()} "
         f"{platform.python_version()}, numpy {np.__version__}"
     )
-    print(f"{'k':>5} {'tested':>6} {'search ms':>10} {'brute ms':>11} {'ratio':>9}  same")
+
+    print(
+        f"{'k':>5} {'tested':>6} {'search ms':>10} {'numpy bf ms':>12} {'ratio':>8}"
+        f" {'literal bf ms':>14} {'ratio':>8}  same"
+    )
     for k in args.sizes:
         cands = as_candidates(late_grasp(rng, k))
         out = search_grasp(cands)
@@ -109,9 +117,16 @@ def main() -> None:
         ours = best_time(lambda c=cands: search_grasp(c), 0.5)
         theirs = best_time(lambda c=cands: brute_force(c.wrench), 2.0, min_runs=1)
         same = out.group == ref_group and out.tested == ref_tested
+        literal = f"{'-':>14} {'-':>8}"
+        if k <= args.literal_max:
+            start = time.perf_counter()
+            lit_group, _, lit_tested = appendix_search(cands.wrench)
+            lit = time.perf_counter() - start
+            same = same and lit_group == out.group and lit_tested == out.tested
+            literal = f"{lit * 1e3:>14.1f} {lit / ours:>8.0f}"
         print(
-            f"{k:>5} {out.tested:>6} {ours * 1e3:>10.3f} {theirs * 1e3:>11.1f} "
-            f"{theirs / ours:>9.0f}  {'yes' if same else 'NO'}"
+            f"{k:>5} {out.tested:>6} {ours * 1e3:>10.3f} {theirs * 1e3:>12.1f} "
+            f"{theirs / ours:>8.0f} {literal}  {'yes' if same else 'NO'}"
         )
     cands = as_candidates(no_grasp(rng, args.no_grasp))
     out = search_grasp(cands)

@@ -14,7 +14,10 @@ is O(m^4); instead:
    candidate that raises the signed epsilon most, all seeds at once, until no
    replacement helps. Large candidate sets are first searched on an even subsample of
    the boundary, then the best few groups are refined on all candidates.
-3. The winner is checked for force closure exactly (:func:`dualgrasp.is_force_closure`).
+3. The distinct groups the ascent ends on are checked for force closure exactly and
+   returned best first (``BestOutcome.ranked``), so that the planner can re-rank them by
+   their contact-region epsilon (``docs/robust.md``). Beyond 2000 candidates an even
+   subsample of 2000 is searched: the boundary is then denser than a finger can use.
 
 Against exhaustive search on candidate sets of up to 80 points it reaches the optimum or
 very near it (``tests/test_best.py``).
@@ -37,10 +40,11 @@ __all__ = ["BestOutcome", "best_grasp", "signed_epsilon"]
 FloatArray = NDArray[np.float64]
 
 _SEED_ORIENTATIONS = 32
-_SUBSAMPLE = 240
-_REFINE = 8
+_SUBSAMPLE = 200
+_REFINE = 6
 _FINEST = 2000
 _MAX_ROUNDS = 30
+_POLISH_ROUNDS = 6
 
 
 @dataclass(frozen=True, slots=True)
@@ -143,6 +147,7 @@ def _ascend(
     w: FloatArray,
     groups: NDArray[np.intp],
     feas: HandConstraints,
+    max_rounds: int = _MAX_ROUNDS,
 ) -> tuple[NDArray[np.intp], FloatArray]:
     """Coordinate ascent of the signed epsilon, all groups at once."""
     groups = groups.copy()
@@ -151,7 +156,7 @@ def _ascend(
     if feas.active:
         score = np.where(feas.groups(groups), score, -np.inf)
     active = np.arange(s)  # groups that moved in the last round
-    for _ in range(_MAX_ROUNDS):
+    for _ in range(max_rounds):
         moved = np.zeros(s, dtype=bool)
         for slot in range(4):
             g = groups[active]
@@ -240,7 +245,10 @@ def best_grasp(
         sub_groups, sub_score = _ascend(w[sub], _seeds(w[sub], []), sub_feas)
         top = sub[sub_groups[np.argsort(-sub_score, kind="stable")[:_REFINE]]]
         seeds = np.vstack((top, np.array(extra, dtype=np.intp).reshape(-1, 4)))
-        groups, score = _ascend(w, seeds, feas)
+        # The subsample's optima are a few candidates from the full set's: polishing them
+        # takes a few rounds, and the creeping gains after that are below the rounding
+        # of any real part's normals.
+        groups, score = _ascend(w, seeds, feas, _POLISH_ROUNDS)
         # The subsample's other local optima stay in the ranking: a caller that ranks
         # by another criterion (the contact regions) gets more than the few refined.
         groups = np.vstack((groups, sub[sub_groups]))

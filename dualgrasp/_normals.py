@@ -49,18 +49,8 @@ def fit_normals(points: NDArray[np.float64], neighbors: int = 10) -> Normals:
     total-least-squares residual) plus the squared residuals of their progress along
     it. See ``docs/conventions.md``, "Fit error", for why.
     """
-    p = np.asarray(points, dtype=np.float64)
-    if p.ndim != 2 or p.shape[1] != 2:
-        raise InvalidBoundaryError(f"points must be an (m, 2) array, got shape {p.shape}")
+    p = _checked(points, neighbors)
     m = p.shape[0]
-    if m < 3:
-        raise InvalidBoundaryError(f"a closed boundary needs at least 3 points, got {m}")
-    if not np.all(np.isfinite(p)):
-        raise InvalidBoundaryError("boundary points must be finite")
-    if isinstance(neighbors, bool) or not isinstance(neighbors, int | np.integer):
-        raise InvalidParameterError("neighbors must be an integer")
-    if neighbors < 2:
-        raise InvalidParameterError("neighbors must be at least 2")
     n = int(neighbors)
     a = n // 2
     # The windows P[i-a] .. P[i+b] as views of one wrapped copy (no (m, n + 1, 2) gather).
@@ -233,18 +223,8 @@ def fit_normals_adaptive(points: NDArray[np.float64], neighbors: int) -> Normals
     the cost is a few dozen vectorised passes over the points whatever the windows: 1 to
     2 ms for 3000 points (more where many windows shrink, as on a gear).
     """
-    p = np.asarray(points, dtype=np.float64)
-    if p.ndim != 2 or p.shape[1] != 2:
-        raise InvalidBoundaryError(f"points must be an (m, 2) array, got shape {p.shape}")
+    p = _checked(points, neighbors)
     m = p.shape[0]
-    if m < 3:
-        raise InvalidBoundaryError(f"a closed boundary needs at least 3 points, got {m}")
-    if not np.all(np.isfinite(p)):
-        raise InvalidBoundaryError("boundary points must be finite")
-    if isinstance(neighbors, bool) or not isinstance(neighbors, int | np.integer):
-        raise InvalidParameterError("neighbors must be an integer")
-    if neighbors < 2:
-        raise InvalidParameterError("neighbors must be at least 2")
     n = min(int(neighbors), max(2, m // 8 * 2))
     q = p - p.mean(axis=0)
     spacing, reach = _spacing_and_reach(q)
@@ -403,3 +383,20 @@ class _WindowSums:
         syy = s[:, 4] - count * my * my
         sxy = s[:, 5] - count * mx * my
         return count, sxx, syy, sxy
+
+
+def _checked(points: NDArray[np.float64], neighbors: int) -> NDArray[np.float64]:
+    """The boundary as an (m, 2) float array, after the checks both fits share."""
+    p = np.asarray(points, dtype=np.float64)
+    if p.ndim != 2 or p.shape[1] != 2:
+        raise InvalidBoundaryError(f"points must be an (m, 2) array, got shape {p.shape}")
+    m = p.shape[0]
+    if m < 3:
+        raise InvalidBoundaryError(f"a closed boundary needs at least 3 points, got {m}")
+    if not np.all(np.isfinite(p)):
+        raise InvalidBoundaryError("boundary points must be finite")
+    if isinstance(neighbors, bool) or not isinstance(neighbors, int | np.integer):
+        raise InvalidParameterError("neighbors must be an integer")
+    if neighbors < 2:
+        raise InvalidParameterError("neighbors must be at least 2")
+    return p

@@ -26,6 +26,7 @@ from ._subpixel import subpixel_boundary
 from ._types import (
     Boundary,
     Candidates,
+    Condition,
     Contact,
     GraspParams,
     GraspResult,
@@ -200,13 +201,13 @@ def _search(
         scores = region([g for g, _ in ranked]) if tolerance > 0 else [e for _, e in ranked]
         pick = int(np.argmax(scores))  # first maximum: the higher epsilon on ties
         group, score = ranked[pick][0], float(scores[pick])
-    condition = None
+    condition: Condition | None = None
     if group is not None:
         condition = "cross" if int(cands.sign[list(group)].sum()) == 0 else "polygon"
     # The best group is chosen among all candidates: all of them were tested.
     outcome = SearchOutcome(
         group=group,
-        condition=condition,  # type: ignore[arg-type]
+        condition=condition,
         tested=len(cands),
         tested_positive=int(np.count_nonzero(cands.sign > 0)),
         tested_negative=int(np.count_nonzero(cands.sign < 0)),

@@ -21,6 +21,15 @@ lexicographically smallest. It gets there without the Appendix's O(k^4) scan:
    points before it, vectorised, using ``sign det(q, w_i, w_j)`` for all pairs to prune.
    In general position the first point tested is the answer; symmetric parts (dual points
    on common lines) may need a few more.
+3. A group must also reach ``epsilon >= max(margin, ROUNDING_EPSILON)``. When that, not
+   force closure, is what fails (a security margin, or a disc whose normals all pass
+   within rounding of the centre), the prefixes that cannot hold such a group are ruled
+   out at once: for a direction ``u`` with ``u . w > -floor`` over a prefix, the ball of
+   radius ``floor`` does not fit in its hull (:func:`_prefix_without_quality`).
+
+Worst case: inputs whose groups all fail the hand constraints, or degenerate inputs on
+which hulls touch without a group, fall back to step 2 point by point (O(k^4) overall,
+as the Appendix itself); the service's time limit bounds them.
 """
 
 from __future__ import annotations
@@ -358,7 +367,9 @@ def _first_triple(
     if m < 3:
         return None
     later = np.triu(np.ones((m, m), dtype=bool), 1)  # later[j, l]: l > j
-    if constraints is not None and constraints.min_distance2 > 0:
+    pruned = constraints is not None and constraints.min_distance2 > 0
+    if pruned:
+        assert constraints is not None
         # Pairs too close for two fingers are pruned before any determinant.
         pts = constraints.points[: m + 1]
         gap = pts[:, None, :] - pts[None, :, :]
@@ -379,8 +390,10 @@ def _first_triple(
         sil = sigma[rows][:, None, :]  # sigma[i, l]
         # lambda_l = -sigma_ij, lambda_j = sigma_il, lambda_i = -sigma_jl: one sign s.
         mask = (sij != 0) & (sil == -sij) & (sigma[None, :, :] == sij)
-        # later[i, j] & later[i, l] & later[j, l]: i < j < l (and, pruned, far apart).
-        mask &= later[rows][:, :, None] & later[rows][:, None, :] & later[None, :, :]
+        # later[i, j] & later[j, l]: i < j < l; pruned pairs also need later[i, l].
+        mask &= later[rows][:, :, None] & later[None, :, :]
+        if pruned:
+            mask &= later[rows][:, None, :]
         # np.nonzero walks the block in C order, which is lexicographic (i, j, l); the
         # hits are checked a batch at a time, since the first valid one is the answer.
         hits = np.nonzero(mask)
@@ -406,14 +419,21 @@ def _first_valid(
     # lambda_q = det(s_i, s_j, s_l) must share the sign s = -sigma_ij of the others.
     ok = det_sign(s[i], s[j], s[l]) == -sigma[i, j]
     i, j, l = i[ok], j[ok], l[ok]
-    if i.size:
-        groups = np.stack((s[i], s[j], s[l], np.broadcast_to(q, s[i].shape)), axis=1)
-        keep = simplex_epsilon(groups) >= max(margin, ROUNDING_EPSILON)
-        i, j, l = i[keep], j[keep], l[keep]
     if constraints is not None and constraints.active and i.size:
         keep = constraints.groups(np.column_stack((i, j, l, np.full_like(i, s.shape[0]))))
         i, j, l = i[keep], j[keep], l[keep]
-    return (int(i[0]), int(j[0]), int(l[0])) if i.size else None
+    floor = max(margin, ROUNDING_EPSILON)
+    # Quality is measured in order, a few at a time: with no margin the first force
+    # closure nearly always passes the rounding floor.
+    step = 8 if margin == 0 else i.size
+    for lo in range(0, i.size, max(step, 1)):
+        a, b, c = i[lo : lo + step], j[lo : lo + step], l[lo : lo + step]
+        groups = np.stack((s[a], s[b], s[c], np.broadcast_to(q, s[a].shape)), axis=1)
+        hit = np.flatnonzero(simplex_epsilon(groups) >= floor)
+        if hit.size:
+            h = hit[0]
+            return int(a[h]), int(b[h]), int(c[h])
+    return None
 
 
 def search_grasp(

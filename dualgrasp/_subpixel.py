@@ -119,8 +119,7 @@ def subpixel_boundary(
         img = img.view(np.uint8)
     if img.ndim != 2 or img.dtype not in (np.uint8, np.uint16) or img.size == 0:
         raise InvalidParameterError(
-            f"image must be a 2-D uint8, uint16 or bool array, got {img.dtype} of shape "
-            f"{img.shape}"
+            f"image must be a 2-D uint8, uint16 or bool array, got {img.dtype} of shape {img.shape}"
         )
     if level is None:
         t = float(_otsu(img))
