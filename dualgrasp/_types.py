@@ -76,8 +76,9 @@ class GraspParams:
         ``a = n // 2``, ``b = n - a`` (``n + 1`` points). Even, 2 to 200. Robust profile:
         chosen from the part's size when ``None``.
     max_fit_error : float or None
-        Threshold ``e_r`` on the tangent fit error ``e_i`` (see
-        :func:`dualgrasp.fit_normals`); points at or above it are not candidates.
+        Threshold ``e_r`` on the tangent fit error ``e_i``, in its profile's unit (px^2 for
+        the paper's fit, degrees of bend for the robust one; see :class:`Normals`);
+        points at or above it are not candidates.
     margin : float
         Security margin in ``[0, 1)``: a group is accepted only if its Ferrari-Canny
         ``epsilon`` is at least ``margin``. 0 accepts every strict force closure.
@@ -204,7 +205,9 @@ class Normals:
     normals : (m, 2) float64 array
         Unit inward normals ``n_i``.
     fit_error : (m,) float64 array
-        Fit error ``e_i`` (px^2), as defined in :func:`dualgrasp.fit_normals`.
+        Fit error ``e_i``: px^2 as defined in :func:`dualgrasp.fit_normals` (paper
+        profile), or the bend in degrees of :func:`dualgrasp.fit_normals_adaptive`
+        (robust profile, ``docs/robust.md``).
     """
 
     normals: FloatArray
