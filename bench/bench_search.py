@@ -19,24 +19,10 @@ from collections.abc import Callable
 import numpy as np
 from numpy.typing import NDArray
 
-from dualgrasp import Candidates, search_grasp
+from dualgrasp import search_grasp
+from tests.wrench_sets import as_candidates
 
 FloatArray = NDArray[np.float64]
-
-
-def as_candidates(w: FloatArray) -> Candidates:
-    order = np.lexsort((np.arange(len(w)), -np.abs(w[:, 2])))
-    w = np.ascontiguousarray(w[order])
-    tau = w[:, 2]
-    return Candidates(
-        index=order.astype(np.intp),
-        wrench=w,
-        torque=tau.copy(),
-        dual=np.column_stack((-w[:, 1] / tau, w[:, 0] / tau)),
-        sign=np.sign(tau).astype(np.int8),
-        d=1 / np.abs(tau),
-        torque_scale=1.0,
-    )
 
 
 def late_grasp(rng: np.random.Generator, k: int) -> FloatArray:
