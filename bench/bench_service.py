@@ -34,15 +34,14 @@ import time
 from pathlib import Path
 from typing import Any
 
-import cv2
 import httpx
-import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 import dualgrasp  # noqa: E402
 from service.jobs import Job, run_job  # noqa: E402
+from tests.service_support import encode, part_image  # noqa: E402
 
 CONCURRENCY = (1, 8, 64)
 
@@ -58,22 +57,6 @@ done = function(summary, latency, requests)
     e.connect + e.read + e.write + e.timeout, e.status))
 end
 """
-
-
-def part_png(size: int = 600) -> bytes:
-    """A plate with a notch and a bore, bright on dark, ``size`` x ``size`` px."""
-    img = np.full((size, size), 30, np.uint8)
-    s = size / 600
-    poly = np.array(
-        [[90, 120], [470, 80], [520, 300], [430, 330], [450, 500], [150, 520], [110, 330]],
-        np.float64,
-    )
-    cv2.fillPoly(img, [np.round(poly * s).astype(np.int32)], 220)
-    cv2.circle(img, (round(260 * s), round(260 * s)), round(55 * s), 30, -1)
-    cv2.rectangle(img, (round(300 * s), round(60 * s)), (round(340 * s), round(130 * s)), 30, -1)
-    ok, buf = cv2.imencode(".png", img)
-    assert ok
-    return buf.tobytes()
 
 
 def in_process(png: bytes, runs: int) -> dict[str, float]:
@@ -205,7 +188,7 @@ def main() -> int:
     if loader == "auto":
         loader = "wrk" if shutil.which("wrk") else "httpx"
 
-    png = part_png(600)
+    png = encode(part_image(600))  # the same part as the service tests
     base = in_process(png, args.runs)
     load1 = os.getloadavg()[0]
     print(f"machine: {os.cpu_count()} CPUs, {platform.processor() or platform.machine()}, "

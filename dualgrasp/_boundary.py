@@ -16,7 +16,7 @@ from numpy.typing import ArrayLike, NDArray
 from ._errors import InvalidBoundaryError, InvalidParameterError, NoObjectError
 from ._types import Boundary
 
-__all__ = ["boundary_from_mask", "boundary_from_points"]
+__all__ = ["arc_positions", "boundary_from_mask", "boundary_from_points", "segment_lengths"]
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
@@ -41,6 +41,18 @@ _MAX_DEPTH = 6
 
 
 # --------------------------------------------------------------------------- helpers
+
+
+def segment_lengths(points: FloatArray) -> FloatArray:
+    """Length (px) of each segment ``i -> i + 1`` of a closed boundary."""
+    d = np.roll(points, -1, axis=0) - points
+    return np.asarray(np.hypot(d[:, 0], d[:, 1]), dtype=np.float64)
+
+
+def arc_positions(points: FloatArray) -> tuple[FloatArray, float]:
+    """Arc length (px) from the first point to each point, and the closed length."""
+    seg = segment_lengths(points)
+    return np.concatenate(([0.0], np.cumsum(seg)[:-1])), float(seg.sum())
 
 
 def _center_override(center_of_mass: Sequence[float] | None) -> FloatArray | None:

@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
+from ._boundary import arc_positions
 from ._errors import InvalidParameterError
 from ._types import Boundary, Candidates, Normals
 
@@ -108,9 +109,7 @@ def _far_from_rejected(
     points: NDArray[np.float64], smooth: NDArray[np.bool_], region: float
 ) -> NDArray[np.bool_]:
     """Points farther than ``region`` (arc length, px) from every rejected point."""
-    seg = np.linalg.norm(np.roll(points, -1, axis=0) - points, axis=1)
-    arc = np.concatenate(([0.0], np.cumsum(seg)[:-1]))
-    length = float(seg.sum())
+    arc, length = arc_positions(points)
     bad = arc[~smooth]
     # Distance along the closed boundary to the nearest rejected point, both ways round.
     pos = np.searchsorted(bad, arc)

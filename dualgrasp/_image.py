@@ -18,7 +18,7 @@ from ._errors import (
     UnsupportedImageError,
 )
 
-__all__ = ["decode_image", "read_image_size", "segment_image"]
+__all__ = ["decode_image", "otsu_threshold", "read_image_size", "segment_image"]
 
 _PNG = b"\x89PNG\r\n\x1a\n"
 # JPEG start-of-frame markers: C0-CF except DHT (C4), JPG (C8) and DAC (CC).
@@ -329,6 +329,20 @@ def _otsu(image: NDArray[np.generic]) -> int:
         score = (total_mass * dark - total * mass[:-1]) ** 2 / (dark * bright)
     score[(dark == 0) | (bright == 0)] = -1.0
     return int(np.argmax(score))
+
+
+def otsu_threshold(image: NDArray[np.generic]) -> int:
+    """Otsu's threshold ``t`` of a 2-D uint8 or uint16 grey image (bright class ``> t``).
+
+    The threshold :func:`segment_image` uses when given none; a caller that needs it
+    again (the sub-pixel stage) computes it once and passes it to both.
+    """
+    img = np.asarray(image)
+    if img.ndim != 2 or img.dtype not in (np.uint8, np.uint16):
+        raise InvalidParameterError(
+            f"expected a 2-D uint8 or uint16 grey image, got {img.dtype} of shape {img.shape}"
+        )
+    return _otsu(img)
 
 
 def segment_image(

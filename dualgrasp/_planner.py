@@ -18,15 +18,14 @@ from ._best import best_grasp
 from ._boundary import boundary_from_mask, boundary_from_points
 from ._constraints import HandConstraints
 from ._dual import dual_points
-from ._image import decode_image, segment_image
+from ._image import decode_image, otsu_threshold, segment_image
 from ._normals import fit_normals, fit_normals_adaptive, robust_window
 from ._quality import ferrari_canny_epsilon, region_epsilon
-from ._search import search_grasp
+from ._search import condition_of, search_grasp
 from ._subpixel import subpixel_boundary
 from ._types import (
     Boundary,
     Candidates,
-    Condition,
     Contact,
     GraspParams,
     GraspResult,
@@ -101,10 +100,14 @@ def plan_grasp_from_image(
     image = clock.run("decode", lambda: decode_image(data, max_pixels=max_pixels))
 
     def _boundary() -> Boundary:
-        mask = segment_image(image, threshold=params.threshold, invert=params.invert)
+        level = params.threshold
+        if params.profile == "robust" and level is None:
+            # The sub-pixel stage needs the threshold the segmentation used: once.
+            level = otsu_threshold(image)
+        mask = segment_image(image, threshold=level, invert=params.invert)
         boundary = boundary_from_mask(mask, center_of_mass=center_of_mass)
         if params.profile == "robust":
-            boundary = subpixel_boundary(boundary, image, level=params.threshold)
+            boundary = subpixel_boundary(boundary, image, level=level)
         return boundary
 
     boundary = clock.run("boundary", _boundary)
@@ -201,9 +204,7 @@ def _search(
         scores = region([g for g, _ in ranked]) if tolerance > 0 else [e for _, e in ranked]
         pick = int(np.argmax(scores))  # first maximum: the higher epsilon on ties
         group, score = ranked[pick][0], float(scores[pick])
-    condition: Condition | None = None
-    if group is not None:
-        condition = "cross" if int(cands.sign[list(group)].sum()) == 0 else "polygon"
+    condition = None if group is None else condition_of(cands.sign[list(group)])
     # The best group is chosen among all candidates: all of them were tested.
     outcome = SearchOutcome(
         group=group,

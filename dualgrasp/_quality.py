@@ -6,6 +6,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ._best import signed_epsilon
+from ._boundary import arc_positions
 from ._dual import simplex_epsilon
 from ._search import is_force_closure
 from ._types import Boundary, Normals
@@ -76,9 +77,7 @@ def region_epsilon(
     n = normals.normals
     wrench = np.column_stack((n, (rel[:, 0] * n[:, 1] - rel[:, 1] * n[:, 0]) / torque_scale))
     contacts = np.asarray(contacts, dtype=np.intp).reshape(-1, 4)
-    seg = np.linalg.norm(np.roll(pts, -1, axis=0) - pts, axis=1)
-    arc = np.concatenate(([0.0], np.cumsum(seg)[:-1]))
-    length = float(seg.sum())
+    arc, length = arc_positions(pts)
     offsets = np.linspace(-tolerance, tolerance, samples) if tolerance > 0 else np.zeros(1)
     target = (arc[contacts][..., None] + offsets) % length  # (g, 4, s)
     idx = np.searchsorted(arc, target, side="right") - 1

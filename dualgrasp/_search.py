@@ -191,7 +191,16 @@ def group_condition(wrenches: ArrayLike) -> Condition | None:
     signs = np.sign(w[:, 2])
     if np.any(signs == 0) or not is_force_closure(w):
         return None
-    return "cross" if int(signs.sum()) == 0 else "polygon"
+    return condition_of(signs.astype(np.int8))
+
+
+def condition_of(signs: NDArray[np.int8]) -> Condition:
+    """The paper's condition a group in force closure satisfies, from its torque signs.
+
+    A 2-2 split of the four signs is the Cross condition, a 3-1 split the Polygon
+    condition (4-0 cannot be in force closure).
+    """
+    return "cross" if int(np.sum(signs)) == 0 else "polygon"
 
 
 def polygon_condition(wrenches: ArrayLike) -> bool:
@@ -471,9 +480,7 @@ def search_grasp(
 
     def outcome(tested: int, group: tuple[int, int, int, int] | None) -> SearchOutcome:
         head = signs[:tested]
-        condition: Condition | None = None
-        if group is not None:
-            condition = "cross" if int(signs[list(group)].sum()) == 0 else "polygon"
+        condition = None if group is None else condition_of(signs[list(group)])
         return SearchOutcome(
             group=group,
             condition=condition,

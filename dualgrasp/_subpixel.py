@@ -15,6 +15,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from ._boundary import segment_lengths
 from ._errors import InvalidParameterError
 from ._image import _otsu
 from ._normals import corner_indices
@@ -135,15 +136,9 @@ def subpixel_boundary(
 # --------------------------------------------------------------------------- polylines
 
 
-def _segment_lengths(points: FloatArray) -> FloatArray:
-    """Length (px) of each segment ``i -> i + 1`` of the closed polyline."""
-    d = np.roll(points, -1, axis=0) - points
-    return np.asarray(np.hypot(d[:, 0], d[:, 1]), dtype=np.float64)
-
-
 def _resample(points: FloatArray, count: int) -> FloatArray:
     """``count`` points evenly spaced along the closed polyline, from its first point."""
-    seg = _segment_lengths(points)
+    seg = segment_lengths(points)
     keep = seg > 0
     if not keep.all():
         points, seg = points[keep], seg[keep]
@@ -156,7 +151,7 @@ def _resample(points: FloatArray, count: int) -> FloatArray:
 def _smooth(points: FloatArray, sigma: float) -> FloatArray:
     """Circular Gaussian smoothing of an evenly spaced closed polyline (``sigma`` in px)."""
     m = points.shape[0]
-    spacing = float(_segment_lengths(points).mean())
+    spacing = float(segment_lengths(points).mean())
     s = sigma / spacing if spacing > 0 else 0.0
     if s < 0.2:  # narrower than a fifth of a step: the kernel is a single tap
         return points
@@ -181,7 +176,7 @@ def _smooth_between_corners(points: FloatArray, sigma: float) -> FloatArray:
     m = points.shape[0]
     out = _smooth(points, sigma)
     corners = corner_indices(points)
-    spacing = float(_segment_lengths(points).mean())
+    spacing = float(segment_lengths(points).mean())
     s = sigma / spacing if spacing > 0 else 0.0
     if corners.size == 0 or s < 0.2:
         return out
@@ -232,7 +227,7 @@ def _from_points(boundary: Boundary) -> Boundary:
     p = np.asarray(boundary.points, dtype=np.float64)
     m = p.shape[0]
     digital = bool(np.all(p == np.round(p)))
-    seg = _segment_lengths(p)
+    seg = segment_lengths(p)
     if float(seg.max(initial=0.0)) > MAX_SPACING:
         count = min(MAX_RESAMPLED, max(m, math.ceil(float(seg.sum()))))
         p = _resample(p, count)

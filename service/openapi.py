@@ -16,6 +16,7 @@ from fastapi.routing import APIRoute
 
 from dualgrasp import GraspParams, Quality
 
+from .limits import IMAGE_MEDIA_TYPES
 from .models import BoundaryRequest, Problem
 from .problems import PROBLEM_TYPES, RETRY_AFTER_S, problem_body
 
@@ -75,17 +76,7 @@ GRASP_REQUEST_BODY: dict[str, Any] = {
                     "properties": {"image": {**_BINARY, "description": "The image file."}},
                 }
             },
-            **{
-                media: {"schema": _BINARY}
-                for media in (
-                    "image/png",
-                    "image/jpeg",
-                    "image/bmp",
-                    "image/tiff",
-                    "image/webp",
-                    "application/octet-stream",
-                )
-            },
+            **{media: {"schema": _BINARY} for media in IMAGE_MEDIA_TYPES},
             "application/json": {
                 "schema": {"$ref": "#/components/schemas/BoundaryRequest"},
                 "example": BOUNDARY_EXAMPLE,

@@ -8,8 +8,8 @@ import cv2
 import numpy as np
 import pytest
 
-from dualgrasp import Candidates, GraspParams, plan_grasp_from_image, search_grasp
-from dualgrasp._best import best_grasp
+from dualgrasp import GraspParams, plan_grasp_from_image, search_grasp
+from dualgrasp._best import _subset, best_grasp
 from dualgrasp._constraints import HandConstraints
 
 from . import shapes
@@ -23,18 +23,6 @@ def png(img: np.ndarray) -> bytes:
     ok, buf = cv2.imencode(".png", img)
     assert ok
     return buf.tobytes()
-
-
-def subset(c: Candidates, keep: np.ndarray) -> Candidates:
-    return Candidates(
-        index=c.index[keep],
-        wrench=c.wrench[keep],
-        torque=c.torque[keep],
-        dual=c.dual[keep],
-        sign=c.sign[keep],
-        d=c.d[keep],
-        torque_scale=c.torque_scale,
-    )
 
 
 def exhaustive_best(
@@ -74,7 +62,7 @@ def shape_candidates(shape: shapes.Shape, angle: float, size: int, k: int) -> tu
     c = res.candidates
     by_index = np.argsort(c.index)
     keep = np.sort(by_index[np.linspace(0, len(c) - 1, min(k, len(c))).round().astype(int)])
-    c = subset(c, np.unique(keep))
+    c = _subset(c, np.unique(keep))
     pts = res.boundary.points[c.index] - res.boundary.center_of_mass
     return c, pts
 
@@ -118,7 +106,7 @@ def test_best_on_the_horse() -> None:
     res = plan_grasp_from_image(png(horse), PAPER)
     c = res.candidates
     keep = np.unique(np.argsort(c.index)[np.linspace(0, len(c) - 1, 60).round().astype(int)])
-    c = subset(c, keep)
+    c = _subset(c, keep)
     pts = res.boundary.points[c.index] - res.boundary.center_of_mass
     out = best_grasp(c, pts)
     assert out.epsilon >= 0.95 * exhaustive_best(c.wrench, pts)
