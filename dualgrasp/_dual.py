@@ -77,6 +77,11 @@ def dual_points(
         raise InvalidParameterError("normals must have one row per boundary point")
     rho = torque_scale(boundary)
     smooth = normals.fit_error < max_fit_error
+    if boundary.on_frame is not None:
+        # The frame is no surface; with ``region`` no finger may land on it either.
+        if boundary.on_frame.shape != (m,):
+            raise InvalidParameterError("on_frame must have one entry per boundary point")
+        smooth &= ~boundary.on_frame
     if region > 0 and not np.all(smooth):
         smooth &= _far_from_rejected(boundary.points, smooth, region)
     keep = np.flatnonzero(smooth)

@@ -9,18 +9,21 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
+from dataclasses import replace
 from typing import TypeVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ._best import best_grasp
-from ._boundary import boundary_from_mask, boundary_from_points
+from ._boundary import _center_override, boundary_from_mask, boundary_from_points
 from ._constraints import HandConstraints
 from ._dual import dual_points
-from ._image import decode_image, otsu_threshold, segment_image
+from ._errors import InvalidParameterError, NoObjectError
+from ._image import decode_image
 from ._normals import fit_normals, fit_normals_adaptive, robust_window
 from ._quality import ferrari_canny_epsilon, region_epsilon
+from ._scene import Scene, choose_part, find_parts, frame_points, part_at, part_mask
 from ._search import condition_of, search_grasp
 from ._subpixel import subpixel_boundary
 from ._types import (
@@ -30,7 +33,9 @@ from ._types import (
     GraspParams,
     GraspResult,
     Normals,
+    Part,
     Quality,
+    ReasonCode,
     SearchOutcome,
     SearchStats,
 )
@@ -70,8 +75,17 @@ def plan_grasp_from_image(
     center_of_mass: Sequence[float] | None = None,
     max_pixels: int | None = None,
     keep_image: bool = False,
+    mask: bytes | NDArray[np.generic] | None = None,
+    roi: Sequence[int] | None = None,
+    at: Sequence[float] | None = None,
 ) -> GraspResult:
     """Plan four frictionless grasping points from encoded image bytes.
+
+    The picture is segmented into parts (:mod:`dualgrasp._scene`); the planned part is
+    ``at``'s, else the largest one fully in view (``params.objects``); with
+    ``objects="all"`` every part is planned too (``result.object_results``). A part cut
+    by the frame or the work area's edge is refused unless ``truncated="allow"``; the
+    cut is never a contact.
 
     Parameters
     ----------
@@ -80,38 +94,211 @@ def plan_grasp_from_image(
     params : GraspParams, optional
         Planner parameters; the robust profile's defaults when omitted.
     center_of_mass : (x, y), optional
-        Override of the centre of mass (px), for parts of non-uniform density.
+        Override of the planned part's centre of mass (px), for non-uniform density.
     max_pixels : int, optional
-        Refuse (``ImageTooLargeError``) an image declaring more pixels than this.
+        Refuse (``ImageTooLargeError``) an image (or mask) declaring more pixels.
     keep_image : bool
-        Keep the decoded grey image in the result (for :func:`render_overlay`).
+        Keep the decoded grey image and the parts' outlines in the result (for
+        :func:`render_overlay`).
+    mask : bytes or (height, width) array, optional
+        A segmentation made elsewhere, of the image's size (encoded, e.g. a one-channel
+        PNG, or an array): non-zero is part. Nothing is thresholded then.
+    roi : (x, y, w, h), optional
+        Work area (px, integers): only this rectangle is looked at; its edge cuts parts
+        as the frame does. Coordinates stay those of the whole picture.
+    at : (x, y), optional
+        Plan the part holding this pixel, else the nearest one within 20 px.
 
     Returns
     -------
     GraspResult
-        Coordinates as in ``docs/conventions.md``.
+        Coordinates as in ``docs/conventions.md``; ``object``, ``objects``,
+        ``objects_truncated`` and ``work_area`` describe the scene.
 
     Raises
     ------
     UnsupportedImageError, ImageTooLargeError, NoObjectError, InvalidParameterError
+        ``NoObjectError`` also when nothing is within 20 px of ``at``;
+        ``DualGraspError`` (``invalid_input``) for a mask of another size.
     """
     params = params or GraspParams()
+    asked = params
     clock = _Clock()
     image = clock.run("decode", lambda: decode_image(data, max_pixels=max_pixels))
+    given: NDArray[np.generic] | None = None
+    if mask is not None:
+        m = mask
+        given = clock.run(
+            "decode",
+            lambda: decode_image(m, max_pixels=max_pixels) if isinstance(m, bytes) else m,
+        )
+    point = _at_point(at)
+    override = _center_override(center_of_mass)
+    scene = clock.run(
+        "boundary",
+        lambda: find_parts(
+            image,
+            threshold=asked.threshold,
+            invert=asked.invert,
+            mask=given,
+            roi=roi,
+            min_area=asked.min_area,
+        ),
+    )
+    params = replace(params, min_area=scene.min_area)
+    chosen = part_at(scene, *point) if point is not None else choose_part(scene.parts)
+    listed = scene.parts[: params.max_objects]
+    kept = image if keep_image else None
+
+    def plan(part: Part, part_clock: _Clock) -> GraspResult:
+        # The picture is decoded once, for the planned part: the others' clocks count
+        # their own stages only.
+        part_clock.timings_ms.setdefault("decode", 0.0)
+        com = override if part.id == chosen.id else None
+        return _plan_part(scene, part, params, part_clock, kept, com)
+
+    results: list[GraspResult] = []
+    top: GraspResult | None = None
+    if params.objects == "all":
+        for part in listed:
+            if part.id == chosen.id:
+                top = plan(part, clock)
+                results.append(top)
+            else:
+                results.append(plan(part, _Clock()))
+    if top is None:
+        top = plan(chosen, clock)
+    outlines: tuple[NDArray[np.float64], ...] = ()
+    if keep_image:
+        outlines = tuple(_outline(scene, p) for p in listed)
+    return replace(
+        top,
+        object=chosen,
+        objects=listed,
+        object_results=tuple(results),
+        objects_truncated=len(scene.parts) > params.max_objects,
+        work_area=scene.roi,
+        outlines=outlines,
+    )
+
+
+def _at_point(at: Sequence[float] | None) -> tuple[float, float] | None:
+    if at is None:
+        return None
+    try:
+        x, y = (float(v) for v in at)
+    except (TypeError, ValueError):
+        raise InvalidParameterError("at must be two numbers x,y (px)") from None
+    if not (np.isfinite(x) and np.isfinite(y)):
+        raise InvalidParameterError("at must be two finite numbers x,y (px)")
+    return x, y
+
+
+def _part_boundary(scene: Scene, part: Part, com: NDArray[np.float64] | None) -> Boundary:
+    """The part's pixel boundary, in the whole picture's coordinates."""
+    own, (ox, oy) = part_mask(scene, part)
+    boundary = boundary_from_mask(own)
+    offset = np.array([ox, oy], dtype=np.float64)
+    return replace(
+        boundary,
+        points=boundary.points + offset,
+        center_of_mass=com if com is not None else boundary.center_of_mass + offset,
+        image_shape=scene.shape,
+    )
+
+
+def _outline(scene: Scene, part: Part) -> NDArray[np.float64]:
+    try:
+        return _part_boundary(scene, part, None).points
+    except NoObjectError:  # too thin for a boundary: its box stands in
+        x, y, w, h = part.bbox
+        return np.array(
+            [[x, y], [x + w - 1, y], [x + w - 1, y + h - 1], [x, y + h - 1]], dtype=np.float64
+        )
+
+
+def _plan_part(
+    scene: Scene,
+    part: Part,
+    params: GraspParams,
+    clock: _Clock,
+    image: NDArray[np.generic] | None,
+    com: NDArray[np.float64] | None,
+) -> GraspResult:
+    """One part: its boundary with the frame marked, then the per-boundary pipeline."""
+    refuse = part.touches_border and params.truncated == "refuse"
 
     def _boundary() -> Boundary:
-        level = params.threshold
-        if params.profile == "robust" and level is None:
-            # The sub-pixel stage needs the threshold the segmentation used: once.
-            level = otsu_threshold(image)
-        mask = segment_image(image, threshold=level, invert=params.invert)
-        boundary = boundary_from_mask(mask, center_of_mass=center_of_mass)
-        if params.profile == "robust":
-            boundary = subpixel_boundary(boundary, image, level=level)
-        return boundary
+        boundary = _part_boundary(scene, part, com)
+        if params.profile == "robust" and not refuse:
+            boundary = subpixel_boundary(boundary, scene.edges, level=scene.level)
+        return replace(boundary, on_frame=frame_points(boundary.points, scene))
 
-    boundary = clock.run("boundary", _boundary)
-    return _plan(boundary, params, clock, image if keep_image else None)
+    try:
+        boundary = clock.run("boundary", _boundary)
+    except NoObjectError as exc:
+        # A part too thin to have a boundary: no finger can hold it.
+        why = f"part {part.id}: {exc.detail}"
+        return _refused(None, params, clock, image, why, "no_candidates")
+    if refuse:
+        edges = " and ".join(part.cut_edges)
+        return _refused(
+            boundary,
+            params,
+            clock,
+            image,
+            f"part {part.id} is cut by the {edges} edge{'s' if len(part.cut_edges) > 1 else ''} "
+            "of the picture (or the work area): the cut is no surface and its centre of mass "
+            "is unknown; truncated=allow plans it on its visible boundary",
+            "part_truncated",
+        )
+    return _plan(boundary, params, clock, image)
+
+
+def _refused(
+    boundary: Boundary | None,
+    params: GraspParams,
+    clock: _Clock,
+    image: NDArray[np.generic] | None,
+    reason: str,
+    code: ReasonCode,
+) -> GraspResult:
+    """A ``found: false`` result for a part that is not planned at all."""
+    if boundary is None:
+        boundary = Boundary(
+            points=np.zeros((0, 2)), center_of_mass=np.zeros(2), area=0.0, image_shape=None
+        )
+    m = int(boundary.points.shape[0])
+    for stage in STAGES:
+        clock.timings_ms.setdefault(stage, 0.0)
+    clock.timings_ms["total"] = sum(clock.timings_ms[s] for s in STAGES)
+    empty = np.zeros(0, dtype=np.float64)
+    return GraspResult(
+        found=False,
+        condition=None,
+        contacts=(),
+        center_of_mass=(float(boundary.center_of_mass[0]), float(boundary.center_of_mass[1])),
+        quality=Quality(epsilon=0.0, torque_scale=0.0, region_epsilon=0.0),
+        search=SearchStats(
+            tested=0, tested_positive=0, tested_negative=0, candidates=0, boundary_points=m
+        ),
+        timings_ms=clock.timings_ms,
+        params=params,
+        boundary=boundary,
+        normals=Normals(normals=np.zeros((m, 2)), fit_error=np.full(m, np.inf)),
+        candidates=Candidates(
+            index=np.zeros(0, dtype=np.intp),
+            wrench=np.zeros((0, 3)),
+            torque=empty,
+            dual=np.zeros((0, 2)),
+            sign=np.zeros(0, dtype=np.int8),
+            d=empty,
+            torque_scale=0.0,
+        ),
+        reason=reason,
+        reason_code=code,
+        image=image,
+    )
 
 
 def plan_grasp_from_boundary(
@@ -243,8 +430,10 @@ def _plan(
     found = outcome.group is not None and region_eps >= params.min_quality
     contacts: tuple[Contact, ...] = ()
     reason = None
+    code: ReasonCode | None = None
     if not found:
         reason = _no_grasp_reason(len(cands), params, outcome.group is not None, region_eps)
+        code = _no_grasp_code(len(cands), outcome.group is not None)
         epsilon = region_eps = 0.0
     else:
         assert outcome.group is not None
@@ -270,8 +459,16 @@ def _plan(
         normals=normals,
         candidates=cands,
         reason=reason,
+        reason_code=code,
         image=image,
     )
+
+
+def _no_grasp_code(n_candidates: int, had_group: bool) -> ReasonCode:
+    """The stable code of :func:`_no_grasp_reason`'s three cases."""
+    if n_candidates < 4:
+        return "no_candidates"
+    return "below_quality_floor" if had_group else "no_force_closure"
 
 
 def _contact(g: int, boundary: Boundary, normals: Normals, cands: Candidates) -> Contact:

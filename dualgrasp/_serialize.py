@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from ._types import Contact, GraspResult
+from ._types import Contact, GraspResult, Part
 
 __all__ = ["result_to_dict"]
 
@@ -33,8 +33,13 @@ def result_to_dict(result: GraspResult, *, include_dual_points: bool = False) ->
         ``sign``; empty when no grasp was found), ``center_of_mass``, ``quality``
         (``epsilon``, ``torque_scale``), ``search`` (the tested counts and problem
         sizes), ``timings_ms`` (per stage and ``total``), ``reason`` (``None`` when a
-        grasp was found), ``orientation_reversed`` (the boundary given as points ran the
-        other way and was reversed), ``params`` (every effective parameter), then
+        grasp was found), ``reason_code`` (its stable code), ``orientation_reversed``
+        (the boundary given as points ran the other way and was reversed), ``params``
+        (every effective parameter), ``object`` (the planned part: ``id``, ``bbox``,
+        ``area``, ``center_of_mass``, ``touches_border``, ``cut_edges``, ``note``; ``None``
+        for a boundary given as points), ``objects`` (every part; with
+        ``objects="all"`` each also with its own ``found``, ``condition``, ``contacts``,
+        ``quality``, ``search``, ``reason``, ``reason_code``), ``objects_truncated``, then
         ``dual_points`` when asked. Keys always come in this order; the nested
         ``quality``, ``search`` and ``params`` follow their dataclasses' fields.
     """
@@ -47,9 +52,23 @@ def result_to_dict(result: GraspResult, *, include_dual_points: bool = False) ->
         "search": _plain(dataclasses.asdict(result.search)),
         "timings_ms": {str(k): float(v) for k, v in result.timings_ms.items()},
         "reason": result.reason,
+        "reason_code": result.reason_code,
         "orientation_reversed": bool(result.boundary.orientation_reversed),
         "params": _plain(dataclasses.asdict(result.params)),
+        "object": None if result.object is None else part_to_dict(result.object),
+        "objects": [part_to_dict(p) for p in result.objects],
+        "objects_truncated": bool(result.objects_truncated),
     }
+    for entry, part_result in zip(out["objects"], result.object_results, strict=False):
+        entry.update(
+            found=bool(part_result.found),
+            condition=part_result.condition,
+            contacts=[_contact(c) for c in part_result.contacts],
+            quality=_plain(dataclasses.asdict(part_result.quality)),
+            search=_plain(dataclasses.asdict(part_result.search)),
+            reason=part_result.reason,
+            reason_code=part_result.reason_code,
+        )
     if include_dual_points:
         cands = result.candidates
         points = result.boundary.points
@@ -63,6 +82,26 @@ def result_to_dict(result: GraspResult, *, include_dual_points: bool = False) ->
             for i in range(len(cands))
         ]
     return out
+
+
+def part_to_dict(part: Part) -> dict[str, Any]:
+    """A part's place in the picture (``bbox`` ``[x, y, w, h]`` px, ``area`` px^2, ...)."""
+    edges = list(part.cut_edges)
+    note = None
+    if part.touches_border:
+        note = (
+            f"cut by the {' and '.join(edges)} edge{'s' if len(edges) > 1 else ''}: the "
+            "centre of mass is that of the visible region only, and the cut is no surface"
+        )
+    return {
+        "id": int(part.id),
+        "bbox": [int(v) for v in part.bbox],
+        "area": int(part.area),
+        "center_of_mass": [float(part.center_of_mass[0]), float(part.center_of_mass[1])],
+        "touches_border": bool(part.touches_border),
+        "cut_edges": edges,
+        "note": note,
+    }
 
 
 def _contact(contact: Contact) -> dict[str, Any]:

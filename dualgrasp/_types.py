@@ -21,6 +21,7 @@ __all__ = [
     "GraspParams",
     "GraspResult",
     "Normals",
+    "Part",
     "Quality",
     "SearchOutcome",
     "SearchStats",
@@ -33,6 +34,14 @@ Condition = Literal["polygon", "cross"]
 
 Profile = Literal["robust", "paper"]
 Select = Literal["best", "first"]
+#: Why a result has ``found=False`` (stable codes, listed in the README and the OpenAPI).
+ReasonCode = Literal[
+    "no_object", "part_truncated", "no_candidates", "no_force_closure", "below_quality_floor"
+]
+Objects = Literal["largest", "all"]
+Truncated = Literal["refuse", "allow"]
+#: An edge of the picture or of the work area.
+Edge = Literal["left", "top", "right", "bottom"]
 
 #: The values a profile gives to the parameters left unset (``None``).
 PROFILE_DEFAULTS: dict[str, dict[str, object]] = {
@@ -106,6 +115,22 @@ class GraspParams:
         ``None`` decides the polarity from the image border (the class that dominates
         the border is background); ``False`` takes the bright class as the object,
         ``True`` the dark class.
+    objects : {"largest", "all"}
+        Which parts of a picture are planned. ``"largest"``: the largest part fully in
+        view (only when every part is cut by the frame, the largest cut one, which is
+        then refused unless ``truncated="allow"``). ``"all"``: every part, in ``id``
+        order (top to bottom, then left to right), up to ``max_objects``.
+    truncated : {"refuse", "allow"}
+        A part cut by the picture's frame or the work area's edge (``touches_border``):
+        ``"refuse"`` answers ``found: false`` with ``reason_code: "part_truncated"``;
+        ``"allow"`` plans it on its visible boundary (the cut itself is never a contact;
+        its centre of mass is only that of the visible region).
+    min_area : int or None
+        Smallest part (px^2); smaller regions are specks, not parts. ``None``: 0.05 % of
+        the picture (or of the work area), at least 16 px.
+    max_objects : int
+        Most parts listed and planned with ``objects="all"`` (1 to 1024); the first ones
+        in ``id`` order, and the answer says ``objects_truncated``.
     """
 
     profile: Profile = "robust"
@@ -119,6 +144,10 @@ class GraspParams:
     com_inside: bool = False
     threshold: int | None = None
     invert: bool | None = None
+    objects: Objects = "largest"
+    truncated: Truncated = "refuse"
+    min_area: int | None = None
+    max_objects: int = 64
 
     def __post_init__(self) -> None:
         if self.profile not in PROFILE_DEFAULTS:
@@ -156,6 +185,22 @@ class GraspParams:
             raise InvalidParameterError("threshold must be an integer from 0 to 65535")
         if self.invert is not None and not isinstance(self.invert, bool):
             raise InvalidParameterError("invert must be a boolean")
+        if self.objects not in ("largest", "all"):
+            raise InvalidParameterError('objects must be "largest" or "all"')
+        if self.truncated not in ("refuse", "allow"):
+            raise InvalidParameterError('truncated must be "refuse" or "allow"')
+        if self.min_area is not None and (
+            isinstance(self.min_area, bool)
+            or not isinstance(self.min_area, int)
+            or not 1 <= self.min_area <= 1 << 40
+        ):
+            raise InvalidParameterError("min_area must be a positive integer (px)")
+        if (
+            isinstance(self.max_objects, bool)
+            or not isinstance(self.max_objects, int)
+            or not 1 <= self.max_objects <= 1024
+        ):
+            raise InvalidParameterError("max_objects must be an integer from 1 to 1024")
 
     def with_profile_defaults(self, **auto: object) -> GraspParams:
         """These parameters with every ``None`` filled from the profile (or ``auto``)."""
@@ -187,6 +232,10 @@ class Boundary:
         True when the input boundary ran the other way and was reversed.
     image_shape : tuple of int or None
         ``(height, width)`` of the source image, ``None`` for a boundary given as points.
+    on_frame : (m,) bool array or None
+        Per point, True where the boundary is not a surface of the part but the picture's
+        frame or the work area's edge that cuts it; such points are never candidates.
+        ``None``: every point is a surface.
     """
 
     points: FloatArray
@@ -194,6 +243,7 @@ class Boundary:
     area: float
     orientation_reversed: bool = False
     image_shape: tuple[int, int] | None = None
+    on_frame: NDArray[np.bool_] | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -318,8 +368,47 @@ class SearchStats:
 
 
 @dataclass(frozen=True, slots=True)
+class Part:
+    """One part of a picture: a connected region of the segmentation (8-connected).
+
+    Attributes
+    ----------
+    id : int
+        Position in the picture's parts, top to bottom then left to right (by ``bbox``).
+    bbox : (x, y, w, h) tuple of int
+        Bounding box (px) in the whole picture's coordinates: columns ``x .. x + w - 1``,
+        rows ``y .. y + h - 1``.
+    area : int
+        Pixel count (px^2), holes excluded.
+    center_of_mass : (x, y) tuple of float
+        Mean of the part's pixel coordinates (px); of the visible region only for a cut
+        part.
+    touches_border : bool
+        The picture's frame (or the work area's edge) cuts the part.
+    cut_edges : tuple of {"left", "top", "right", "bottom"}
+        The edges that cut it, in that order; empty when ``touches_border`` is False.
+    """
+
+    id: int
+    bbox: tuple[int, int, int, int]
+    area: int
+    center_of_mass: tuple[float, float]
+    touches_border: bool
+    cut_edges: tuple[Edge, ...] = ()
+
+
+@dataclass(frozen=True, slots=True)
 class GraspResult:
-    """The planner's answer. ``found`` False is a result, not an error."""
+    """The planner's answer. ``found`` False is a result, not an error.
+
+    For a picture, ``object`` is the planned part and ``objects`` every part in ``id``
+    order (at most ``params.max_objects``; ``objects_truncated`` when there were more);
+    with ``objects="all"``, ``object_results`` holds one result per entry of ``objects``
+    and this result is the one of ``object``. ``work_area`` is the rectangle looked at
+    (``(x, y, w, h)``, px) and, with ``keep_image=True``, ``outlines`` the pixel boundary
+    of each entry of ``objects`` (for the overlay). A result from a boundary given as
+    points has none of these.
+    """
 
     found: bool
     condition: Condition | None
@@ -333,4 +422,11 @@ class GraspResult:
     normals: Normals
     candidates: Candidates
     reason: str | None = None
+    reason_code: ReasonCode | None = None
     image: NDArray[np.generic] | None = field(default=None, repr=False, compare=False)
+    object: Part | None = None
+    objects: tuple[Part, ...] = ()
+    object_results: tuple[GraspResult, ...] = ()
+    objects_truncated: bool = False
+    work_area: tuple[int, int, int, int] | None = None
+    outlines: tuple[FloatArray, ...] = field(default=(), repr=False, compare=False)

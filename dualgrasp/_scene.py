@@ -1,0 +1,422 @@
+"""Stage 1b: the scene - the parts of a picture, its frame and its work area.
+
+Between the image (stage 1a, :mod:`dualgrasp._image`) and the boundary (stage 1c,
+:mod:`dualgrasp._boundary`). The paper (section 3.1) assumes one part, fully in view, on
+an evenly lit background; a cell camera's picture is rarely that. This stage turns a
+picture into *parts*: the connected regions of the segmentation, each with its place in
+the picture and whether the picture's frame (or the work area's edge) cuts it, and says
+which boundary points lie on that cut, where there is no surface to push on
+(``Boundary.on_frame``). Coordinates as in ``docs/conventions.md``: always those of the
+whole picture, also with a work area.
+
+Uneven lighting ("a lamp to one side") is handled by *background flattening*: a smooth
+surface (a polynomial of degree 2 in ``x`` and ``y``) is fitted by least squares to the
+grey levels of the background class and subtracted before Otsu's threshold is taken
+again, a few times over (see :func:`flatten_background`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from ._errors import DualGraspError, InvalidParameterError, NoObjectError
+from ._image import _bright_is_background, _otsu, segment_image
+from ._types import Edge, Part
+
+__all__ = [
+    "FRAME_MARGIN",
+    "NEAREST_PART_PX",
+    "Scene",
+    "choose_part",
+    "default_min_area",
+    "find_parts",
+    "flatten_background",
+    "frame_points",
+    "part_at",
+    "part_mask",
+    "work_area",
+]
+
+IntArray = NDArray[np.intp]
+
+#: Boundary points closer than this (px) to the frame or the work area's edge are not a
+#: surface: the cut runs along the outermost pixel centres, and the sub-pixel stage may
+#: move them by up to a pixel either way; a real edge that close to the frame cannot be
+#: told from the cut anyway.
+FRAME_MARGIN = 2.0
+#: ``objects``/``at``: a pixel outside every part picks the nearest one within this (px).
+NEAREST_PART_PX = 20.0
+#: Default ``min_area``: this share of the picture (or the work area), at least
+#: ``MIN_AREA_PX``; smaller regions are specks (noise, dust), not parts.
+MIN_AREA_SHARE = 0.0005
+MIN_AREA_PX = 16
+#: Flattening is applied only when the fitted background varies across the picture by
+#: more than this share of the image's range (about 10 grey levels in 8 bits): an evenly
+#: lit picture is segmented exactly as without it.
+FLAT_MIN_RANGE = 0.04
+#: Rounds of fit, flatten, threshold again (the first round misses the bright side's
+#: background, which the first, global threshold takes for parts).
+FLAT_ROUNDS = 3
+#: The background fit reads every ``FLAT_STEP``-th pixel of every ``FLAT_STEP``-th row.
+FLAT_STEP = 4
+
+
+@dataclass(frozen=True, slots=True)
+class Scene:
+    """The parts of a picture.
+
+    Attributes
+    ----------
+    parts : tuple of Part
+        Every part, in ``id`` order.
+    labels : (h, w) int32 array
+        Over the work area: 0 for background and specks, ``id + 1`` on part ``id``.
+    roi : (x, y, w, h) tuple of int
+        The work area (px); the whole picture when none was given.
+    shape : (height, width)
+        Of the whole picture.
+    edges : (height, width) uint8 or uint16 array
+        The grey image in which the parts' edges lie at grey level ``level``: the picture
+        itself, its flattened version, or the given mask (0 / 255).
+    level : float
+        Threshold ``t`` of the segmentation (bright class ``edges > t``).
+    min_area : int
+        Effective smallest part (px^2).
+    flattened : bool
+        The background was flattened (uneven lighting).
+    """
+
+    parts: tuple[Part, ...]
+    labels: NDArray[np.int32]
+    roi: tuple[int, int, int, int]
+    shape: tuple[int, int]
+    edges: NDArray[np.generic]
+    level: float
+    min_area: int
+    flattened: bool
+
+
+def work_area(roi: Sequence[int] | None, shape: tuple[int, int]) -> tuple[int, int, int, int]:
+    """Validate a work area ``(x, y, w, h)`` (px) against a picture of ``shape``.
+
+    Raises
+    ------
+    InvalidParameterError
+        Not four integers, empty or negative, or not inside the picture.
+    """
+    height, width = shape
+    if roi is None:
+        return 0, 0, width, height
+    values = tuple(roi)
+    if len(values) != 4 or not all(
+        isinstance(v, int | np.integer) and not isinstance(v, bool) for v in values
+    ):
+        raise InvalidParameterError("roi must be four integers x,y,w,h (px)")
+    x, y, w, h = (int(v) for v in values)
+    if x < 0 or y < 0 or w <= 0 or h <= 0:
+        raise InvalidParameterError(
+            f"roi {x},{y},{w},{h}: x and y must be >= 0, w and h > 0 (px)"
+        )
+    if x + w > width or y + h > height:
+        raise InvalidParameterError(
+            f"roi {x},{y},{w},{h} is not inside the {width} x {height} px picture"
+        )
+    if w < 3 or h < 3:
+        raise InvalidParameterError(f"roi {x},{y},{w},{h} is too small: at least 3 x 3 px")
+    return x, y, w, h
+
+
+def default_min_area(area_px: int) -> int:
+    """The default ``min_area`` for a picture or work area of ``area_px`` pixels."""
+    return max(MIN_AREA_PX, math.ceil(MIN_AREA_SHARE * area_px))
+
+
+def flatten_background(
+    image: NDArray[np.generic], *, invert: bool | None = None
+) -> tuple[NDArray[np.generic], int, bool]:
+    """Remove a smooth lighting gradient from the background, then threshold (Otsu).
+
+    Parameters
+    ----------
+    image : (h, w) uint8 or uint16 array
+    invert : bool, optional
+        Polarity as in :func:`dualgrasp.segment_image` (``None``: from the border).
+
+    Returns
+    -------
+    flat : array of the image's dtype
+        ``image - B + mean(B)`` (rounded, clipped to the range), with ``B`` the
+        background surface; the image itself when it is evenly lit.
+    level : int
+        Otsu's threshold of ``flat``.
+    flattened : bool
+        Whether the image was changed.
+
+    Notes
+    -----
+    ``B`` is the least-squares polynomial of degree 2 in ``x`` and ``y`` through the grey
+    levels of the background class (the class dominating the border, or as ``invert``
+    says), read on a grid every ``FLAT_STEP`` px. The first background class comes from
+    Otsu's threshold of the raw picture, which takes the bright side's background for
+    parts; each round fits ``B`` to the background found so far, flattens and thresholds
+    again (``FLAT_ROUNDS`` rounds, fewer when the classes stop changing). A lamp to one
+    side, vignetting and a tilted light all make such a smooth surface; the parts,
+    being excluded from the fit, are not flattened away whatever their size. When ``B``
+    varies by less than ``FLAT_MIN_RANGE`` of the range, the picture is left as it is.
+    """
+    img = np.asarray(image)
+    top = float(np.iinfo(img.dtype).max)
+    level = _otsu(img)
+    h, w = img.shape
+    ys, xs = np.mgrid[0:h:FLAT_STEP, 0:w:FLAT_STEP]
+    sample = img[0:h:FLAT_STEP, 0:w:FLAT_STEP].astype(np.float64).ravel()
+    # Normalised coordinates keep the normal equations well conditioned.
+    u = xs.ravel() / max(w - 1, 1) - 0.5
+    v = ys.ravel() / max(h - 1, 1) - 0.5
+    basis = np.column_stack((np.ones_like(u), u, v, u * u, u * v, v * v))
+    bright_bg = _bright_is_background(img > level) if invert is None else not invert
+    current = img
+    flattened = False
+    previous: NDArray[np.bool_] | None = None
+    for _ in range(FLAT_ROUNDS):
+        values = current[0:h:FLAT_STEP, 0:w:FLAT_STEP].ravel()
+        background = (values > level) if bright_bg else (values <= level)
+        if previous is not None and np.array_equal(background, previous):
+            break
+        previous = background
+        if int(np.count_nonzero(background)) < basis.shape[1] * 4:
+            break
+        coef, *_ = np.linalg.lstsq(basis[background], sample[background], rcond=None)
+        fitted = basis @ coef
+        if float(fitted.max() - fitted.min()) < FLAT_MIN_RANGE * top and not flattened:
+            break  # evenly lit: today's segmentation, unchanged
+        flattened = True
+        current = _subtract_surface(img, coef, top)
+        level = _otsu(current)
+    return current, level, flattened
+
+
+def _subtract_surface(
+    img: NDArray[np.generic], coef: NDArray[np.float64], top: float
+) -> NDArray[np.generic]:
+    h, w = img.shape
+    u = (np.arange(w, dtype=np.float64) / max(w - 1, 1) - 0.5)[None, :]
+    v = (np.arange(h, dtype=np.float64) / max(h - 1, 1) - 0.5)[:, None]
+    # The constant term drops out: only the variation is removed.
+    _, cu, cv, cuu, cuv, cvv = (float(c) for c in coef)
+    surface = cu * u + cv * v + cuu * u * u + cuv * u * v + cvv * v * v
+    # Keep the mean level: only the variation is removed.
+    out = img.astype(np.float64) - surface + float(surface.mean())
+    flat: NDArray[np.generic] = np.clip(np.rint(out), 0.0, top).astype(img.dtype)
+    return flat
+
+
+def find_parts(
+    image: NDArray[np.generic],
+    *,
+    threshold: int | None = None,
+    invert: bool | None = None,
+    mask: NDArray[np.generic] | None = None,
+    roi: Sequence[int] | None = None,
+    min_area: int | None = None,
+) -> Scene:
+    """Segment a picture into parts.
+
+    Parameters
+    ----------
+    image : (height, width) uint8 or uint16 array
+        The grey picture (:func:`dualgrasp.decode_image`).
+    threshold, invert
+        As in :func:`dualgrasp.segment_image`. With ``threshold`` the threshold is
+        global, as given; without it the background is flattened first when it is
+        unevenly lit (:func:`flatten_background`).
+    mask : (height, width) array, optional
+        A segmentation made elsewhere: non-zero is part. Then nothing is thresholded.
+    roi : (x, y, w, h), optional
+        The work area (px): only that rectangle is looked at, and its edge cuts parts as
+        the frame does.
+    min_area : int, optional
+        Smallest part (px^2); ``None``: :func:`default_min_area` of the work area.
+
+    Returns
+    -------
+    Scene
+
+    Raises
+    ------
+    NoObjectError
+        No part (the picture is uniform, or holds only specks).
+    InvalidParameterError, DualGraspError
+        A bad ``roi`` (``invalid_parameter``), a mask of another size (``invalid_input``).
+    """
+    img = np.asarray(image)
+    shape = (int(img.shape[0]), int(img.shape[1]))
+    x0, y0, w, h = work_area(roi, shape)
+    crop = img[y0 : y0 + h, x0 : x0 + w]
+    flattened = False
+    if mask is not None:
+        m = np.asarray(mask)
+        if m.shape[:2] != shape or m.ndim != 2:
+            raise DualGraspError(
+                f"the mask is {_size(m.shape)} but the image is {shape[1]} x {shape[0]} px: "
+                "a mask must have the image's size and one channel"
+            )
+        edges: NDArray[np.generic] = np.where(m != 0, 255, 0).astype(np.uint8)
+        level = 127.0
+        objects = edges[y0 : y0 + h, x0 : x0 + w] != 0
+        if not objects.any():
+            raise NoObjectError("the mask holds no part pixel (non-zero) in the work area")
+    else:
+        flat = crop
+        t: int | None = threshold
+        if threshold is None and int(crop.min()) != int(crop.max()):
+            flat, t, flattened = flatten_background(crop, invert=invert)
+        objects = segment_image(flat, threshold=t, invert=invert)
+        level = float(t if t is not None else _otsu(np.ascontiguousarray(crop)))
+        edges = img
+        if flattened:
+            edges = img.copy()
+            edges[y0 : y0 + h, x0 : x0 + w] = flat
+    limit = default_min_area(w * h) if min_area is None else int(min_area)
+    n, labels, stats, centroids = cv2.connectedComponentsWithStats(
+        np.ascontiguousarray(objects).view(np.uint8), connectivity=8, ltype=cv2.CV_32S
+    )
+    kept = [k for k in range(1, n) if int(stats[k, cv2.CC_STAT_AREA]) >= limit]
+    if not kept:
+        largest = int(stats[1:, cv2.CC_STAT_AREA].max()) if n > 1 else 0
+        raise NoObjectError(
+            f"no part: the largest region has {largest} px, below min_area={limit} px"
+        )
+    # Stable ids: top to bottom, then left to right (by bounding box), then raster order
+    # of the labels (OpenCV numbers components in raster order of their first pixel).
+    kept.sort(key=lambda k: (int(stats[k, cv2.CC_STAT_TOP]), int(stats[k, cv2.CC_STAT_LEFT]), k))
+    lut = np.zeros(n, dtype=np.int32)
+    parts = []
+    for i, k in enumerate(kept):
+        lut[k] = i + 1
+        bx, by = int(stats[k, cv2.CC_STAT_LEFT]), int(stats[k, cv2.CC_STAT_TOP])
+        bw, bh = int(stats[k, cv2.CC_STAT_WIDTH]), int(stats[k, cv2.CC_STAT_HEIGHT])
+        cut: list[Edge] = []
+        if bx == 0:
+            cut.append("left")
+        if by == 0:
+            cut.append("top")
+        if bx + bw == w:
+            cut.append("right")
+        if by + bh == h:
+            cut.append("bottom")
+        parts.append(
+            Part(
+                id=i,
+                bbox=(bx + x0, by + y0, bw, bh),
+                area=int(stats[k, cv2.CC_STAT_AREA]),
+                center_of_mass=(float(centroids[k, 0]) + x0, float(centroids[k, 1]) + y0),
+                touches_border=bool(cut),
+                cut_edges=tuple(cut),
+            )
+        )
+    return Scene(
+        parts=tuple(parts),
+        labels=lut[labels],
+        roi=(x0, y0, w, h),
+        shape=shape,
+        edges=edges,
+        level=level,
+        min_area=limit,
+        flattened=flattened,
+    )
+
+
+def _size(shape: tuple[int, ...]) -> str:
+    if len(shape) < 2:
+        return f"of shape {shape}"
+    extra = f" x {shape[2]} channels" if len(shape) > 2 else ""
+    return f"{shape[1]} x {shape[0]} px{extra}"
+
+
+def part_mask(scene: Scene, part: Part) -> tuple[NDArray[np.bool_], tuple[int, int]]:
+    """The part's own pixels within its bounding box, and the box's offset ``(x, y)``."""
+    x, y, w, h = part.bbox
+    rx, ry = scene.roi[0], scene.roi[1]
+    window = scene.labels[y - ry : y - ry + h, x - rx : x - rx + w]
+    return window == part.id + 1, (x, y)
+
+
+def frame_points(points: NDArray[np.float64], scene: Scene) -> NDArray[np.bool_]:
+    """Which boundary points lie on the frame or the work area's edge (not a surface).
+
+    A point is on it when it is within ``FRAME_MARGIN`` px of an edge that cuts the
+    picture (``x = x0 - 0.5`` on the left, ``x0 + w - 0.5`` on the right, likewise in
+    ``y``: pixel centres are integers, the picture ends half a pixel beyond them).
+    """
+    x0, y0, w, h = scene.roi
+    p = np.asarray(points, dtype=np.float64)
+    left = p[:, 0] - (x0 - 0.5)
+    right = (x0 + w - 0.5) - p[:, 0]
+    top = p[:, 1] - (y0 - 0.5)
+    bottom = (y0 + h - 0.5) - p[:, 1]
+    nearest = np.minimum(np.minimum(left, right), np.minimum(top, bottom))
+    return np.asarray(nearest < FRAME_MARGIN)
+
+
+def choose_part(parts: Sequence[Part]) -> Part:
+    """``objects="largest"``: the largest part fully in view, else the largest cut one.
+
+    Of equal areas the lowest ``id``.
+    """
+    whole = [p for p in parts if not p.touches_border]
+    pool = whole or list(parts)
+    return max(pool, key=lambda p: (p.area, -p.id))
+
+
+def part_at(scene: Scene, x: float, y: float) -> Part:
+    """``at=x,y``: the part holding that pixel, else the nearest within ``NEAREST_PART_PX``.
+
+    Raises
+    ------
+    InvalidParameterError
+        ``(x, y)`` is not two finite numbers.
+    NoObjectError
+        No part within ``NEAREST_PART_PX`` px (the detail gives the distance).
+    """
+    if not (math.isfinite(x) and math.isfinite(y)):
+        raise InvalidParameterError("at must be two finite numbers x,y (px)")
+    col, row = round(x), round(y)
+    rx, ry, rw, rh = scene.roi
+    if rx <= col < rx + rw and ry <= row < ry + rh:
+        label = int(scene.labels[row - ry, col - rx])
+        if label:
+            return scene.parts[label - 1]
+    # Distance from (x, y) to the nearest pixel centre of each part, looked for only in
+    # the window NEAREST_PART_PX around it.
+    reach = math.ceil(NEAREST_PART_PX) + 1
+    c0, c1 = max(col - reach - rx, 0), min(col + reach - rx + 1, rw)
+    r0, r1 = max(row - reach - ry, 0), min(row + reach - ry + 1, rh)
+    best: tuple[float, int] | None = None
+    if c0 < c1 and r0 < r1:
+        window = scene.labels[r0:r1, c0:c1]
+        rows, cols = np.nonzero(window)
+        if rows.size:
+            d = np.hypot(cols + c0 + rx - x, rows + r0 + ry - y)
+            k = int(np.argmin(d))
+            best = (float(d[k]), int(window[rows[k], cols[k]]))
+    if best is not None and best[0] <= NEAREST_PART_PX:
+        return scene.parts[best[1] - 1]
+    # Nothing in the window: the distance to the nearest part's pixels, exactly.
+    dist = min(_distance_to_part(scene, p, x, y) for p in scene.parts) if best is None else best[0]
+    raise NoObjectError(
+        f"no part at ({x:g}, {y:g}): the nearest one is {dist:.1f} px away, more than "
+        f"{NEAREST_PART_PX:g} px"
+    )
+
+
+def _distance_to_part(scene: Scene, part: Part, x: float, y: float) -> float:
+    own, (ox, oy) = part_mask(scene, part)
+    rows, cols = np.nonzero(own)
+    return float(np.min(np.hypot(cols + ox - x, rows + oy - y)))
