@@ -13,6 +13,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from ._scene import frame_points
 from ._types import GraspResult
 
 __all__ = ["render_overlay"]
@@ -31,6 +32,12 @@ AXIS: Color = (140, 140, 140)
 VIEW_BORDER: Color = (215, 215, 215)
 TEXT: Color = (30, 30, 30)
 WHITE: Color = (255, 255, 255)
+#: Parts other than the planned one, the frame stretches of cut parts, the work area.
+PART: Color = (110, 110, 110)
+CUT: Color = (160, 0, 200)
+WORK_AREA: Color = (40, 140, 0)
+#: With ``objects="all"``, the parts listed in the summary one by one (the rest counted).
+SUMMARY_PARTS = 16
 
 MIN_PANEL = 300
 MAX_PANEL = 800
@@ -123,7 +130,11 @@ def render_overlay(result: GraspResult) -> bytes:
 
     Left panel: the image kept with ``keep_image=True`` (lightened so the marks stand
     out), else a blank canvas of the image's size, or of the boundary's bounding box with
-    a margin for a boundary given as points; the boundary; the candidate points (those
+    a margin for a boundary given as points; for a picture of several parts, every part
+    outlined and numbered by its ``id``, the stretches where the frame (or the work
+    area's edge) cuts a part drawn thick in purple, the work area (when one was given) as
+    a green rectangle, and with ``objects="all"`` each other part's four contacts and
+    normals; the planned part's boundary; the candidate points (those
     that passed the fit filter and whose dual point is finite), coloured by torque sign;
     the centre of mass; the four contacts, numbered, with arrows along their inward
     normals. The panel keeps the image's size when it is 300 to 800 px, is shrunk to
@@ -272,6 +283,7 @@ def _left_panel(result: GraspResult, layout: _Layout) -> NDArray[np.uint8]:
         panel = np.full((layout.left_h, layout.left_w, 3), 255, np.uint8)
         cv2.rectangle(panel, (0, 0), (layout.left_w - 1, layout.left_h - 1), VIEW_BORDER, 1)
 
+    _scene_marks(panel, result, layout)
     points = result.boundary.points
     if len(points):
         local = (points - (layout.x0, layout.y0)) * (layout.sx, layout.sy) - 0.5
@@ -299,6 +311,52 @@ def _left_panel(result: GraspResult, layout: _Layout) -> NDArray[np.uint8]:
         _disc(panel, at, 6.0, WHITE)
         _disc(panel, at, 4.5, CONTACT)
     return panel
+
+
+def _scene_marks(panel: NDArray[np.uint8], result: GraspResult, layout: _Layout) -> None:
+    """Every part's outline and id, cut stretches, the work area, the other parts' grasps."""
+    roi = result.work_area
+    if roi is not None and result.image is not None:
+        h, w = result.image.shape[:2]
+        if roi != (0, 0, w, h):
+            x, y, rw, rh = roi
+            a = layout.left_local(x - 0.5, y - 0.5)
+            b = layout.left_local(x + rw - 0.5, y + rh - 0.5)
+            cv2.rectangle(panel, _pt(a), _pt(b), WORK_AREA, 2, cv2.LINE_AA, _SHIFT)
+            _text(panel, "work area", (round(a[0]) + 4, round(a[1]) + 14), WORK_AREA)
+    many = len(result.objects) > 1
+    for part, outline in zip(result.objects, result.outlines, strict=False):
+        local = (outline - (layout.x0, layout.y0)) * (layout.sx, layout.sy) - 0.5
+        cv2.polylines(panel, [_fixed(local)], True, PART, 1, cv2.LINE_AA, _SHIFT)
+        if part.touches_border and roi is not None:
+            on = frame_points(outline, roi)
+            ends = np.flatnonzero(on & np.roll(on, -1))
+            segments = [_fixed(local[[i, (i + 1) % len(local)]]) for i in ends]
+            if segments:
+                cv2.polylines(panel, segments, False, CUT, 4, cv2.LINE_AA, _SHIFT)
+        if many:
+            bx, by, bw, _ = part.bbox
+            u, v = layout.left_local(bx + bw / 2, by)
+            _part_label(panel, str(part.id), (u, v - 9.0))
+    arrow = max(14.0, 0.06 * min(layout.left_w, layout.left_h))
+    chosen = result.object.id if result.object is not None else None
+    for part, other in zip(result.objects, result.object_results, strict=False):
+        if part.id == chosen:
+            continue
+        for contact in other.contacts:
+            p = np.array(layout.left_local(*contact.point))
+            n = np.array([contact.normal[0] * layout.sx, contact.normal[1] * layout.sy])
+            n /= max(float(np.hypot(*n)), 1e-12)
+            cv2.arrowedLine(panel, _pt(p), _pt(p + arrow * n), CONTACT, 1, cv2.LINE_AA, _SHIFT, 0.3)
+            _disc(panel, (float(p[0]), float(p[1])), 3.5, WHITE)
+            _disc(panel, (float(p[0]), float(p[1])), 2.5, CONTACT)
+
+
+def _part_label(img: NDArray[np.uint8], text: str, center: tuple[float, float]) -> None:
+    (w, h), _ = cv2.getTextSize(text, _FONT, 0.5, 1)
+    org = (round(center[0] - w / 2), round(center[1] + h / 2))
+    cv2.putText(img, text, org, _FONT, 0.5, WHITE, 4, cv2.LINE_AA)
+    cv2.putText(img, text, org, _FONT, 0.5, TEXT, 1, cv2.LINE_AA)
 
 
 def _image_bgr(image: NDArray[np.generic], size: tuple[int, int]) -> NDArray[np.uint8]:
@@ -404,7 +462,29 @@ def _summary_texts(result: GraspResult) -> list[str]:
         )
     else:
         head = f"no grasp: {result.reason or 'no four candidate points are in force closure'}"
-    return [head, tested, params]
+    return [head, *_parts_texts(result), tested, params]
+
+
+def _parts_texts(result: GraspResult) -> list[str]:
+    if result.object is None:
+        return []
+    cut = sum(p.touches_border for p in result.objects)
+    more = " (more not listed)" if result.objects_truncated else ""
+    x, y, w, h = result.object.bbox
+    lines = [
+        f"parts: {len(result.objects)}{more}, {cut} cut by the frame (purple); planned: "
+        f"part {result.object.id} at [{x}, {y}, {w}, {h}]"
+    ]
+    if result.object_results:
+        each = []
+        for part, r in list(zip(result.objects, result.object_results, strict=False))[
+            :SUMMARY_PARTS
+        ]:
+            what = f"epsilon {r.quality.epsilon:.3f}" if r.found else f"{r.reason_code}"
+            each.append(f"{part.id}: {what}")
+        rest = len(result.object_results) - SUMMARY_PARTS
+        lines.append("; ".join(each) + (f"; {rest} more" if rest > 0 else ""))
+    return lines
 
 
 _LEGEND = (

@@ -232,7 +232,7 @@ def _plan_part(
         boundary = _part_boundary(scene, part, com)
         if params.profile == "robust" and not refuse:
             boundary = subpixel_boundary(boundary, scene.edges, level=scene.level)
-        return replace(boundary, on_frame=frame_points(boundary.points, scene))
+        return replace(boundary, on_frame=frame_points(boundary.points, scene.roi))
 
     try:
         boundary = clock.run("boundary", _boundary)

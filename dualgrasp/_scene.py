@@ -120,9 +120,7 @@ def work_area(roi: Sequence[int] | None, shape: tuple[int, int]) -> tuple[int, i
         raise InvalidParameterError("roi must be four integers x,y,w,h (px)")
     x, y, w, h = (int(v) for v in values)
     if x < 0 or y < 0 or w <= 0 or h <= 0:
-        raise InvalidParameterError(
-            f"roi {x},{y},{w},{h}: x and y must be >= 0, w and h > 0 (px)"
-        )
+        raise InvalidParameterError(f"roi {x},{y},{w},{h}: x and y must be >= 0, w and h > 0 (px)")
     if x + w > width or y + h > height:
         raise InvalidParameterError(
             f"roi {x},{y},{w},{h} is not inside the {width} x {height} px picture"
@@ -348,14 +346,14 @@ def part_mask(scene: Scene, part: Part) -> tuple[NDArray[np.bool_], tuple[int, i
     return window == part.id + 1, (x, y)
 
 
-def frame_points(points: NDArray[np.float64], scene: Scene) -> NDArray[np.bool_]:
-    """Which boundary points lie on the frame or the work area's edge (not a surface).
+def frame_points(points: NDArray[np.float64], roi: tuple[int, int, int, int]) -> NDArray[np.bool_]:
+    """Which boundary points lie on the frame or the work area ``roi``'s edge (no surface).
 
     A point is on it when it is within ``FRAME_MARGIN`` px of an edge that cuts the
     picture (``x = x0 - 0.5`` on the left, ``x0 + w - 0.5`` on the right, likewise in
     ``y``: pixel centres are integers, the picture ends half a pixel beyond them).
     """
-    x0, y0, w, h = scene.roi
+    x0, y0, w, h = roi
     p = np.asarray(points, dtype=np.float64)
     left = p[:, 0] - (x0 - 0.5)
     right = (x0 + w - 0.5) - p[:, 0]

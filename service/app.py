@@ -199,18 +199,23 @@ async def _plan(request: Request, query: GraspQuery, output: Literal["json", "pn
     pool: WorkerPool | None = request.app.state.pool
     if pool is None:
         raise ProblemError("not_ready", "the worker pool is not started")
-    kind, data = await read_grasp_body(request)
-    if kind == "image":
-        check_image_header(data, settings.max_pixels)
+    body = await read_grasp_body(request)
+    if body.kind == "image":
+        check_image_header(body.data, settings.max_pixels)
+    if body.mask is not None:
+        check_image_header(body.mask, settings.max_pixels)
     job = Job(
-        kind=kind,
-        data=data,
+        kind=body.kind,
+        data=body.data,
         params=_params_kwargs(query),
         center_of_mass=query.center_of_mass,
         output=output,
         include_dual_points=query.include_dual_points,
         max_pixels=settings.max_pixels,
         max_boundary_points=settings.max_boundary_points,
+        mask=body.mask,
+        at=query.at,
+        roi=query.roi,
     )
     run = asyncio.ensure_future(pool.run(job))
     gone = asyncio.ensure_future(_disconnected(request))

@@ -51,6 +51,12 @@ class Job:
     max_pixels, max_boundary_points : int
         Limits the worker enforces again (the library's own image check; the point count
         that only a parsed boundary reveals).
+    mask : bytes or None
+        The multipart field ``mask``: a segmentation of the image (non-zero = part).
+    at : (x, y) or None
+        Plan the part at this pixel.
+    roi : (x, y, w, h) or None
+        The work area (px).
     """
 
     kind: BodyKind
@@ -61,6 +67,9 @@ class Job:
     include_dual_points: bool
     max_pixels: int
     max_boundary_points: int
+    mask: bytes | None = None
+    at: tuple[float, float] | None = None
+    roi: tuple[int, int, int, int] | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -118,8 +127,15 @@ def _run(job: Job) -> Reply:
             center_of_mass=job.center_of_mass,
             max_pixels=job.max_pixels,
             keep_image=job.output == "png",
+            mask=job.mask,
+            roi=job.roi,
+            at=job.at,
         )
     else:
+        if job.at is not None or job.roi is not None:
+            raise ProblemError(
+                "invalid_parameter", "at and roi apply to images only, not to a boundary"
+            )
         points, com = parse_boundary_json(job.data, job.max_boundary_points)
         if com is not None and job.center_of_mass is not None:
             raise ProblemError(

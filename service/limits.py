@@ -1,6 +1,7 @@
 """Reading a ``/v1/grasp*`` body and the cheap checks made before any worker is used.
 
-Three body types, chosen by ``Content-Type``: multipart (file in field ``image``), raw
+Three body types, chosen by ``Content-Type``: multipart (file in field ``image``, and
+optionally a segmentation in field ``mask``, or the mask alone), raw
 image bytes (``image/*`` or ``application/octet-stream``; the format is decided from the
 bytes' signature), or a JSON boundary. The byte limit is enforced while the body streams
 in (:class:`service.middleware.BodyLimitMiddleware`); the pixel limit from the image
@@ -8,6 +9,8 @@ header, before anything is decoded.
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 from starlette.datastructures import UploadFile
 from starlette.exceptions import HTTPException
@@ -18,7 +21,7 @@ from dualgrasp import DualGraspError, read_image_size
 from .jobs import BodyKind
 from .problems import ProblemError, code_for_library_error
 
-__all__ = ["IMAGE_MEDIA_TYPES", "check_image_header", "read_grasp_body"]
+__all__ = ["IMAGE_MEDIA_TYPES", "GraspBody", "check_image_header", "read_grasp_body"]
 
 #: Advertised raw-body types; any other ``image/*`` is accepted too and judged by its bytes.
 IMAGE_MEDIA_TYPES = (
@@ -32,9 +35,20 @@ IMAGE_MEDIA_TYPES = (
 #: Non-file multipart fields tolerated before the parser gives up (they are refused anyway,
 #: with a clearer message than the parser's).
 _MAX_FORM_FIELDS = 16
+#: The multipart file fields read.
+_FILE_FIELDS = ("image", "mask")
 
 
-async def read_grasp_body(request: Request) -> tuple[BodyKind, bytes]:
+@dataclass(frozen=True, slots=True)
+class GraspBody:
+    """A read body: the image (or boundary) bytes and an optional mask."""
+
+    kind: BodyKind
+    data: bytes
+    mask: bytes | None = None
+
+
+async def read_grasp_body(request: Request) -> GraspBody:
     """Classify and read the body.
 
     Raises
@@ -47,11 +61,15 @@ async def read_grasp_body(request: Request) -> tuple[BodyKind, bytes]:
     if media == "application/json" or (
         media.startswith("application/") and media.endswith("+json")
     ):
-        return "boundary", await _nonempty(request)
+        return GraspBody("boundary", await _nonempty(request))
     if media == "multipart/form-data":
-        return "image", await _multipart_image(request)
+        image, mask = await _multipart_image(request)
+        # A mask alone is planned as the picture (it is one).
+        data = image if image is not None else mask
+        assert data is not None  # _multipart_image requires one of the two
+        return GraspBody("image", data, mask)
     if media.startswith("image/") or media == "application/octet-stream":
-        return "image", await _nonempty(request)
+        return GraspBody("image", await _nonempty(request))
     shown = repr(media) if media else "no Content-Type"
     raise ProblemError(
         "unsupported_media_type",
@@ -68,33 +86,45 @@ async def _nonempty(request: Request) -> bytes:
     return body
 
 
-async def _multipart_image(request: Request) -> bytes:
+async def _multipart_image(request: Request) -> tuple[bytes | None, bytes | None]:
+    """The files of the fields ``image`` and ``mask`` (at least one of them)."""
     try:
-        form = await request.form(max_files=1, max_fields=_MAX_FORM_FIELDS)
+        form = await request.form(max_files=len(_FILE_FIELDS), max_fields=_MAX_FORM_FIELDS)
     except HTTPException as exc:  # python-multipart's parse errors, as Starlette words them
         raise ProblemError("malformed_multipart", str(exc.detail)) from None
     try:
-        others = sorted({key for key, _ in form.multi_items() if key != "image"})
+        others = sorted({key for key, _ in form.multi_items() if key not in _FILE_FIELDS})
         if others:
             raise ProblemError(
                 "unexpected_field",
                 f"unexpected multipart field(s) {', '.join(map(repr, others))}: only the file "
-                "field 'image' is read; parameters go in the query string",
+                "fields 'image' and 'mask' are read; parameters go in the query string",
             )
-        values = form.getlist("image")
-        if not values:
-            raise ProblemError("missing_image", "no file in the multipart field 'image'")
-        upload = values[0]
-        if not isinstance(upload, UploadFile):
+        files: dict[str, bytes] = {}
+        for name in _FILE_FIELDS:
+            values = form.getlist(name)
+            if not values:
+                continue
+            if len(values) > 1:
+                raise ProblemError(
+                    "malformed_multipart", f"the multipart field {name!r} is given more than once"
+                )
+            upload = values[0]
+            if not isinstance(upload, UploadFile):
+                raise ProblemError(
+                    "missing_image" if name == "image" else "malformed_multipart",
+                    f"the multipart field {name!r} must be a file, not a text value",
+                )
+            files[name] = await upload.read()
+            if not files[name]:
+                raise ProblemError("empty_body", f"the file in the field {name!r} is empty")
+        if not files:
             raise ProblemError(
-                "missing_image", "the multipart field 'image' must be a file, not a text value"
+                "missing_image", "no file in the multipart field 'image' (or 'mask')"
             )
-        data = await upload.read()
     finally:
         await form.close()
-    if not data:
-        raise ProblemError("empty_body", "the file in the field 'image' is empty")
-    return data
+    return files.get("image"), files.get("mask")
 
 
 def check_image_header(data: bytes, max_pixels: int) -> None:

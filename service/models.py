@@ -24,6 +24,8 @@ __all__ = [
     "GraspParamsModel",
     "GraspResponse",
     "Health",
+    "PartEntryModel",
+    "PartModel",
     "Problem",
     "QualityModel",
     "Ready",
@@ -113,6 +115,40 @@ def _params_model() -> type[BaseModel]:
 GraspParamsModel = _params_model()
 
 
+#: Every ``reason_code`` (see the README's table).
+ReasonCodeModel = Literal[
+    "no_object", "part_truncated", "no_candidates", "no_force_closure", "below_quality_floor"
+]
+
+
+class PartModel(_Strict):
+    """One part of the picture (a connected region of the segmentation)."""
+
+    id: int = Field(description="Position among the parts: top to bottom, then left to right.")
+    bbox: tuple[int, int, int, int] = Field(description="Bounding box [x, y, w, h] (px).")
+    area: int = Field(description="Pixel count (px^2), holes excluded.")
+    center_of_mass: Point = Field(
+        description="Centre of the part's pixels [x, y] (px); of the visible region only when cut."
+    )
+    touches_border: bool = Field(description="The frame (or the work area's edge) cuts the part.")
+    cut_edges: list[Literal["left", "top", "right", "bottom"]] = Field(
+        description="The edges that cut it; empty when it is fully in view."
+    )
+    note: str | None = Field(description="For a cut part, what that means for its grasp.")
+
+
+class PartEntryModel(PartModel):
+    """A part of ``objects``; with ``objects=all`` also its own grasp (top-level shapes)."""
+
+    found: bool | None = Field(default=None, description="With objects=all: a grasp was found.")
+    condition: Literal["polygon", "cross"] | None = Field(default=None)
+    contacts: list[ContactModel] | None = Field(default=None)
+    quality: QualityModel | None = Field(default=None)  # type: ignore[valid-type]
+    search: SearchModel | None = Field(default=None)  # type: ignore[valid-type]
+    reason: str | None = Field(default=None)
+    reason_code: ReasonCodeModel | None = Field(default=None)
+
+
 class GraspResponse(_Strict):
     """The planner's answer. ``found: false`` is an answer too, with ``contacts: []``."""
 
@@ -121,6 +157,9 @@ class GraspResponse(_Strict):
         description="Which condition of paper section 2.2 the group satisfies; null if none."
     )
     reason: str | None = Field(description="Why no grasp was found; null when found.")
+    reason_code: ReasonCodeModel | None = Field(
+        description="Stable code of `reason` (see the README); null when found."
+    )
     contacts: list[ContactModel] = Field(description="Four contacts, or none.")
     center_of_mass: Point = Field(description="Centre of mass [x, y] used (px).")
     orientation_reversed: bool = Field(
@@ -132,6 +171,16 @@ class GraspResponse(_Strict):
     timings_ms: dict[str, float] = Field(
         description="Wall time of each library stage and their `total` (ms). The only "
         "member that varies between identical requests."
+    )
+    object: PartModel | None = Field(
+        description="The planned part; null for a boundary given as points."
+    )
+    objects: list[PartEntryModel] = Field(
+        description="Every part of the picture in id order (at most max_objects); with "
+        "objects=all each with its own grasp. Empty for a boundary given as points."
+    )
+    objects_truncated: bool = Field(
+        description="The picture has more parts than max_objects; the first ones are listed."
     )
     dual_points: list[DualPointModel] | None = Field(
         default=None,

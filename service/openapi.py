@@ -38,7 +38,9 @@ When the service runs with `DUALGRASP_API_KEYS`, `/v1/*` needs `Authorization: B
 _BODY_TYPES = """
 The body is one of:
 
-- `multipart/form-data` with the image file in the field `image`;
+- `multipart/form-data` with the image file in the field `image` and, optionally, a
+  segmentation made elsewhere in the field `mask` (a one-channel PNG of the image's size,
+  non-zero = part: then nothing is thresholded); a `mask` alone is planned as the picture;
 - the raw image bytes (`image/png`, `image/jpeg`, `image/bmp`, `image/tiff`, `image/webp` or
   `application/octet-stream`): the format is decided from the bytes' signature, not the header;
 - `application/json`: `{"boundary": [[x, y], ...], "center_of_mass": [x, y]}` (the centre of
@@ -72,8 +74,15 @@ GRASP_REQUEST_BODY: dict[str, Any] = {
             "multipart/form-data": {
                 "schema": {
                     "type": "object",
-                    "required": ["image"],
-                    "properties": {"image": {**_BINARY, "description": "The image file."}},
+                    "properties": {
+                        "image": {**_BINARY, "description": "The image file."},
+                        "mask": {
+                            **_BINARY,
+                            "description": "Optional segmentation of the image: a one-channel "
+                            "PNG of the same size, non-zero = part (no thresholding then). "
+                            "Alone, it is planned as the picture.",
+                        },
+                    },
                 }
             },
             **{media: {"schema": _BINARY} for media in IMAGE_MEDIA_TYPES},
@@ -115,6 +124,16 @@ _PAPER = {
     "invert": None,
 }
 
+_SQUARE_PART: dict[str, Any] = {
+    "id": 0,
+    "bbox": [15, 15, 50, 50],
+    "area": 2500,
+    "center_of_mass": [39.5, 39.5],
+    "touches_border": False,
+    "cut_edges": [],
+    "note": None,
+}
+
 # A real answer (frozen): the paper's 50 x 50 square at (15, 15) in an 80 x 80 image.
 GRASP_EXAMPLE: dict[str, Any] = {
     "found": True,
@@ -152,8 +171,12 @@ GRASP_EXAMPLE: dict[str, Any] = {
         "total": 11.064,
     },
     "reason": None,
+    "reason_code": None,
     "orientation_reversed": False,
-    "params": _example_params(**_PAPER),
+    "params": _example_params(**{**_PAPER, "min_area": 16}),
+    "object": _SQUARE_PART,
+    "objects": [_SQUARE_PART],
+    "objects_truncated": False,
 }  # fmt: skip
 
 # A real answer (frozen): an ellipse given as 400 points, asked for min_quality=0.99.
@@ -182,17 +205,21 @@ NOT_FOUND_EXAMPLE: dict[str, Any] = {
     "reason": "the grasp found has epsilon 0.3148, below the quality floor min_quality=0.99: "
     "the part has no frictionless form closure at that margin (a disc-like part has none "
     "at all)",
+    "reason_code": "below_quality_floor",
     "orientation_reversed": False,
     "params": _example_params(**{**_PAPER, "min_quality": 0.99}),
+    "object": None,
+    "objects": [],
+    "objects_truncated": False,
 }
 
 _EXAMPLE_DETAILS = {
     "malformed_json": "the body is not valid JSON: Expecting value: line 1 column 1 (char 0)",
     "malformed_boundary": "boundary[3] is not an [x, y] pair of numbers",
     "malformed_multipart": "Missing boundary in multipart.",
-    "missing_image": "no file in the multipart field 'image'",
-    "unexpected_field": "unexpected multipart field(s) 'neighbors': only the file field 'image' "
-    "is read; parameters go in the query string",
+    "missing_image": "no file in the multipart field 'image' (or 'mask')",
+    "unexpected_field": "unexpected multipart field(s) 'neighbors': only the file fields "
+    "'image' and 'mask' are read; parameters go in the query string",
     "empty_body": "the request has no body",
     "unknown_parameter": "unknown query parameter 'neighbours'",
     "malformed_request": "query parameter 'margin' given more than once",

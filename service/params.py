@@ -3,7 +3,7 @@
 Every field of ``GraspParams`` becomes a query parameter with the field's type, default
 and the description from its numpydoc docstring, so a field added to the library is
 exposed (and documented in the OpenAPI) without touching this module. Service-only
-options (``include_dual_points``, ``center_of_mass``) are appended.
+options (``include_dual_points``, ``center_of_mass``, ``at``, ``roi``) are appended.
 """
 
 from __future__ import annotations
@@ -38,6 +38,8 @@ class GraspQuery:
     params: GraspParams
     include_dual_points: bool = False
     center_of_mass: tuple[float, float] | None = None
+    at: tuple[float, float] | None = None
+    roi: tuple[int, int, int, int] | None = None
 
 
 #: Service options, documented here (planner parameters are documented by the library).
@@ -53,6 +55,19 @@ _OPTIONS: dict[str, tuple[Any, Any, str]] = {
         None,
         "Override of the centre of mass as `x,y` (px), for parts of non-uniform density. "
         "For a JSON body it may be given in the body instead, not in both.",
+    ),
+    "at": (
+        str | None,
+        None,
+        "Plan the part at this pixel, `x,y` (px): the part holding it, else the nearest "
+        "one within 20 px, else 422 `no_object` (with the distance). Images only.",
+    ),
+    "roi": (
+        str | None,
+        None,
+        "Work area `x,y,w,h` (px, integers): only this rectangle of the picture is looked "
+        "at; parts its edge cuts are cut parts; coordinates stay the whole picture's. "
+        "Outside the picture, empty or negative: 422 `invalid_parameter`. Images only.",
     ),
 }
 
@@ -95,6 +110,8 @@ def _build_dependency() -> Any:
             params=params,
             include_dual_points=bool(values["include_dual_points"]),
             center_of_mass=_parse_point(values["center_of_mass"]),
+            at=_parse_point(values["at"], "at"),
+            roi=_parse_roi(values["roi"]),
         )
 
     # FastAPI reads the parameters from the signature: this one is generated.
@@ -129,7 +146,7 @@ def _reject_unknown_or_repeated(query: QueryParams, known: frozenset[str]) -> No
 _POINT = re.compile(r"^\s*([^,\s]+)\s*,\s*([^,\s]+)\s*$")
 
 
-def _parse_point(text: str | None) -> tuple[float, float] | None:
+def _parse_point(text: str | None, name: str = "center_of_mass") -> tuple[float, float] | None:
     if text is None:
         return None
     m = _POINT.match(text)
@@ -139,11 +156,27 @@ def _parse_point(text: str | None) -> tuple[float, float] | None:
         x, y = float(m.group(1)), float(m.group(2))
     except ValueError:
         raise ProblemError(
-            "invalid_parameter", f"center_of_mass must be 'x,y' (two numbers), got {text!r}"
+            "invalid_parameter", f"{name} must be 'x,y' (two numbers), got {text!r}"
         ) from None
     if not (math.isfinite(x) and math.isfinite(y)):
-        raise ProblemError("invalid_parameter", "center_of_mass must be finite")
+        raise ProblemError("invalid_parameter", f"{name} must be finite")
     return x, y
+
+
+_RECT = re.compile(r"^\s*(-?\d+)\s*,\s*(-?\d+)\s*,\s*(-?\d+)\s*,\s*(-?\d+)\s*$")
+
+
+def _parse_roi(text: str | None) -> tuple[int, int, int, int] | None:
+    """``x,y,w,h`` as integers; whether it fits the picture is the library's check."""
+    if text is None:
+        return None
+    m = _RECT.match(text)
+    if m is None or any(len(g.lstrip("-")) > 9 for g in m.groups()):
+        raise ProblemError(
+            "invalid_parameter", f"roi must be 'x,y,w,h' (four integers, px), got {text!r}"
+        )
+    x, y, w, h = (int(g) for g in m.groups())
+    return x, y, w, h
 
 
 def numpydoc_section(doc: str, section: str) -> dict[str, str]:

@@ -27,8 +27,11 @@ PROBLEM_TYPES: dict[str, tuple[int, str]] = {
     "malformed_json": (400, "The body is not valid JSON."),
     "malformed_boundary": (400, "The JSON body does not have the documented shape."),
     "malformed_multipart": (400, "The multipart body cannot be parsed."),
-    "missing_image": (400, "A multipart body without a file in the field `image`."),
-    "unexpected_field": (400, "A multipart field other than `image` (parameters go in the query)."),
+    "missing_image": (400, "A multipart body without a file in the field `image` (or `mask`)."),
+    "unexpected_field": (
+        400,
+        "A multipart field other than `image` and `mask` (parameters go in the query).",
+    ),
     "empty_body": (400, "The request has no body."),
     "unknown_parameter": (400, "A query parameter the endpoint does not know."),
     "malformed_request": (400, "Any other malformed request."),

@@ -167,7 +167,7 @@ def test_every_grasp_param_is_a_documented_query_parameter(service_app: Any) -> 
     doc = service_app.openapi()
     names = {p["name"] for p in doc["paths"]["/v1/grasp"]["post"]["parameters"]}
     fields = {f.name for f in dataclasses.fields(dualgrasp.GraspParams)}
-    assert fields | {"include_dual_points", "center_of_mass"} == names
+    assert fields | {"include_dual_points", "center_of_mass", "at", "roi"} == names
     overlay = {p["name"] for p in doc["paths"]["/v1/grasp/overlay"]["post"]["parameters"]}
     assert overlay == names
 
