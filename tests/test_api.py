@@ -43,6 +43,7 @@ EXPORTED = {
     "Contact",
     "Quality",
     "SearchStats",
+    "Part",
     # errors
     "DualGraspError",
     "InvalidParameterError",

@@ -1,0 +1,404 @@
+"""Pictures as a cell camera takes them: several parts, parts cut by the frame, a work
+area, masks from elsewhere, uneven light (issue 8), through the library.
+
+Truth comes from the generated pictures (:mod:`tests.scenes`): every part's outline and
+bounding box are known, so the answers are checked against geometry, not against the
+planner's own output. Every grasp returned is checked for force closure independently
+(:func:`tests.reference.exact_force_closure`).
+"""
+
+from __future__ import annotations
+
+from functools import cache
+
+import cv2
+import numpy as np
+import pytest
+
+import dualgrasp
+from dualgrasp import GraspParams, GraspResult, plan_grasp_from_image
+from dualgrasp._image import _otsu
+from dualgrasp._scene import FRAME_MARGIN, find_parts, frame_points
+from tests import shapes
+from tests.reference import exact_force_closure
+from tests.scenes import (
+    TRAY_SIZE,
+    Placed,
+    distance_to_outline,
+    encode_png,
+    half_out,
+    photo,
+    render,
+    tray,
+)
+
+EDGES = ("left", "right", "top", "bottom")
+PROFILES = ("robust", "paper")
+
+
+@cache
+def tray_png() -> bytes:
+    img, _, _ = tray()
+    return encode_png(img)
+
+
+@cache
+def tray_all() -> GraspResult:
+    return plan_grasp_from_image(tray_png(), GraspParams(objects="all"))
+
+
+def holds(result: GraspResult) -> bool:
+    """Independent force-closure check of the four contacts returned."""
+    c = np.array(result.center_of_mass)
+    rho = result.quality.torque_scale
+    w = []
+    for contact in result.contacts:
+        p = np.array(contact.point) - c
+        n = np.array(contact.normal)
+        w.append((n[0], n[1], (p[0] * n[1] - p[1] * n[0]) / rho))
+    return exact_force_closure(np.array(w))
+
+
+def frame_distance(points: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """Distance (px) of each point to the picture's frame (it ends 0.5 px past the
+    outermost pixel centres)."""
+    h, w = size
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    return np.asarray(
+        np.minimum.reduce([p[:, 0] + 0.5, w - 0.5 - p[:, 0], p[:, 1] + 0.5, h - 0.5 - p[:, 1]])
+    )
+
+
+def matching(parts: tuple[dualgrasp.Part, ...], placed: Placed) -> dualgrasp.Part:
+    want = np.array(placed.bbox(TRAY_SIZE))
+    best = min(parts, key=lambda p: float(np.abs(np.array(p.bbox) - want).max()))
+    assert np.abs(np.array(best.bbox) - want).max() <= 2, (placed.name, best.bbox, want)
+    return best
+
+
+# --------------------------------------------------------------------------- the tray
+
+
+def test_tray_lists_every_part_with_its_drawn_bbox() -> None:
+    _, whole, cut = tray()
+    result = tray_all()
+    assert len(result.objects) == len(whole) + len(cut)
+    assert len(result.object_results) == len(result.objects)
+    assert [p.id for p in result.objects] == list(range(len(result.objects)))
+    found = {matching(result.objects, placed).id for placed in whole + cut}
+    assert len(found) == len(whole) + len(cut)  # one entry per part, none twice
+    # ids run top to bottom, then left to right
+    keys = [(p.bbox[1], p.bbox[0]) for p in result.objects]
+    assert keys == sorted(keys)
+
+
+def test_tray_all_grasps_every_whole_part_but_the_disc() -> None:
+    _, whole, _ = tray()
+    result = tray_all()
+    for placed in whole:
+        part = matching(result.objects, placed)
+        r = result.object_results[part.id]
+        assert not part.touches_border
+        if placed.name == "disc":
+            assert not r.found
+            assert r.reason_code == "below_quality_floor"
+            continue
+        assert r.found, (placed.name, r.reason)
+        assert r.reason_code is None
+        assert holds(r), placed.name
+        x, y, w, h = part.bbox
+        for c in r.contacts:
+            assert x - 0.5 <= c.point[0] <= x + w - 0.5, (placed.name, c.point, part.bbox)
+            assert y - 0.5 <= c.point[1] <= y + h - 0.5, (placed.name, c.point, part.bbox)
+        # the contacts are on that part's true outline
+        d = distance_to_outline(np.array([c.point for c in r.contacts]), placed.shape)
+        assert d.max() < 1.0, (placed.name, d)
+
+
+def test_tray_cut_parts_are_refused_and_name_their_edge() -> None:
+    _, _, cut = tray()
+    result = tray_all()
+    for placed, edge in zip(cut, ("left", "bottom"), strict=True):
+        part = matching(result.objects, placed)
+        r = result.object_results[part.id]
+        assert part.touches_border and part.cut_edges == (edge,)
+        assert not r.found and r.reason_code == "part_truncated"
+        assert r.reason is not None and edge in r.reason
+        assert r.contacts == ()
+
+
+def test_tray_default_plans_the_largest_part_fully_in_view() -> None:
+    _, whole, cut = tray()
+    result = plan_grasp_from_image(tray_png())
+    biggest_cut = cut[0]  # the part cut by the left edge, bigger than all
+    assert result.object is not None
+    assert result.object == matching(result.objects, whole[4])  # the big rectangle
+    # larger parts exist, but cut ones
+    assert matching(result.objects, biggest_cut).area > result.object.area
+    assert result.found and holds(result)
+    assert result.object_results == ()
+    assert len(result.objects) == len(whole) + len(cut)
+    # the top level is what objects=all says of the same part
+    same = tray_all().object_results[result.object.id]
+    assert [c.point for c in result.contacts] == [c.point for c in same.contacts]
+
+
+def test_only_cut_parts_plans_the_largest_cut_one_and_refuses_it() -> None:
+    parts = [half_out(shapes.rectangle(), "left"), half_out(shapes.disc(), "right")]
+    img = render(parts, (400, 400))
+    result = plan_grasp_from_image(encode_png(img))
+    assert result.object is not None and result.object.touches_border
+    assert result.object.area == max(p.area for p in result.objects)
+    assert not result.found and result.reason_code == "part_truncated"
+
+
+def test_max_objects_truncates_the_list() -> None:
+    result = plan_grasp_from_image(tray_png(), GraspParams(objects="all", max_objects=3))
+    assert [p.id for p in result.objects] == [0, 1, 2]
+    assert len(result.object_results) == 3 and result.objects_truncated
+    assert not tray_all().objects_truncated
+
+
+def test_specks_below_min_area_are_not_parts() -> None:
+    img, _, _ = tray()
+    specked = img.copy()
+    rng = np.random.default_rng(3)
+    for x, y in rng.integers(5, 1150, size=(40, 2)):
+        specked[y : y + 4, x + 300 : x + 304] = 220  # 16 px specks, in the background
+    result = plan_grasp_from_image(encode_png(specked), GraspParams(min_area=100))
+    assert len(result.objects) == len(tray_all().objects)
+    assert result.params.min_area == 100
+    default = plan_grasp_from_image(encode_png(specked))
+    assert default.params.min_area == round(0.0005 * 1600 * 1200)
+    assert len(default.objects) == len(tray_all().objects)
+    many = plan_grasp_from_image(encode_png(specked), GraspParams(min_area=16))
+    assert len(many.objects) > len(tray_all().objects)
+
+
+def test_coins_are_found_and_none_is_grasped() -> None:
+    skdata = pytest.importorskip("skimage.data")
+    img = skdata.coins()
+    result = plan_grasp_from_image(encode_png(img), GraspParams(objects="all"))
+    whole = [p for p in result.objects if not p.touches_border]
+    # 24 coins lie in the picture; a coin is a few hundred to a few thousand px
+    assert len(whole) >= 16
+    assert all(500 <= p.area <= 4000 for p in whole)
+    assert not any(r.found for r in result.object_results)
+    assert not result.found
+    # the largest part is a coin, not the dark strip along the top edge
+    assert result.object is not None and not result.object.touches_border
+
+
+# --------------------------------------------------------------------------- the frame
+
+
+@pytest.mark.parametrize("profile", PROFILES)
+@pytest.mark.parametrize("edge", EDGES)
+@pytest.mark.parametrize(
+    "shape",
+    [shapes.rectangle(), shapes.ellipse(), shapes.star(), shapes.l_shape()],
+    ids=lambda s: s.name,
+)
+def test_half_out_parts_never_get_a_finger_on_the_frame(
+    shape: shapes.Shape, edge: str, profile: str
+) -> None:
+    size = (400, 400)
+    placed = half_out(shape, edge, size)
+    data = encode_png(render([placed], size))
+    refused = plan_grasp_from_image(data, GraspParams(profile=profile))  # type: ignore[arg-type]
+    assert refused.object is not None and refused.object.touches_border
+    assert refused.object.cut_edges == (edge,)
+    assert not refused.found and refused.reason_code == "part_truncated"
+
+    allowed = plan_grasp_from_image(
+        data,
+        GraspParams(profile=profile, truncated="allow"),  # type: ignore[arg-type]
+    )
+    b = allowed.boundary
+    assert b.on_frame is not None and b.on_frame.any()
+    # no candidate at all near the frame, so no contact either
+    cand = b.points[allowed.candidates.index]
+    assert len(cand) == 0 or frame_distance(cand, size).min() > 1.0
+    if allowed.found:
+        pts = np.array([c.point for c in allowed.contacts])
+        assert frame_distance(pts, size).min() > 1.0
+        assert holds(allowed)
+        assert distance_to_outline(pts, placed.shape).max() < 1.0
+
+
+def test_inverted_plain_rectangle_does_not_grasp_the_frame() -> None:
+    img = shapes.rectangle().transformed(0.0, 200.0, (150.0, 120.0)).render((240, 300))
+    result = plan_grasp_from_image(encode_png(img), GraspParams(invert=True))
+    # the dark class is the background around the rectangle: it is cut by every edge
+    assert result.object is not None
+    assert result.object.cut_edges == ("left", "top", "right", "bottom")
+    assert not result.found and result.reason_code == "part_truncated"
+    allowed = plan_grasp_from_image(encode_png(img), GraspParams(invert=True, truncated="allow"))
+    for c in allowed.contacts:
+        assert frame_distance(np.array(c.point), (240, 300)).min() > 1.0
+
+
+def test_frame_points_rule() -> None:
+    pts = np.array([[-0.5, 10.0], [1.4, 10.0], [1.6, 10.0], [50.0, 98.0], [50.0, 97.4]])
+    on = frame_points(pts, (0, 0, 100, 100))
+    assert on.tolist() == [True, True, False, True, False]
+    assert FRAME_MARGIN == 2.0
+    # the work area's edge, not the picture's
+    assert frame_points(np.array([[21.0, 50.0]]), (20, 20, 50, 50)).tolist() == [True]
+
+
+# --------------------------------------------------------------------------- photos
+
+
+@pytest.mark.parametrize("k", range(10))
+def test_photo_under_a_lamp_segments_each_part_on_its_edge(k: int) -> None:
+    rng = np.random.default_rng(100 + k)
+    size = (480, 640)
+    center = (float(rng.uniform(120, 520)), float(rng.uniform(120, 360)))
+    pick = [shapes.rectangle(), shapes.l_shape(), shapes.star(), shapes.triangle()][k % 4]
+    placed = Placed(pick.name, pick.transformed(float(rng.uniform(0, 90)), 180.0, center))
+    # a second part on the other side of the picture, under the other light
+    other = Placed(
+        "square",
+        shapes.square().transformed(
+            10.0, 90.0, (560.0 if center[0] < 320 else 80.0, 410.0 if center[1] < 240 else 70.0)
+        ),
+    )
+    data = photo([placed, other], size, seed=k)
+    result = plan_grasp_from_image(data, at=center)
+    assert len(result.objects) == 2
+    assert result.found, result.reason
+    pts = np.array([c.point for c in result.contacts])
+    assert distance_to_outline(pts, placed.shape).max() <= 1.5
+    # the whole boundary, not only the contacts
+    assert np.percentile(distance_to_outline(result.boundary.points, placed.shape), 99) <= 1.5
+    assert holds(result)
+
+
+def test_photo_global_threshold_merges_background_and_parts() -> None:
+    """Why the flattening: one global threshold cannot separate this photo."""
+    size = (480, 640)
+    placed = Placed("rectangle", shapes.rectangle().transformed(5.0, 160.0, (140.0, 240.0)))
+    other = Placed("square", shapes.square().transformed(10.0, 90.0, (540.0, 240.0)))
+    data = photo([placed, other], size, seed=1)
+    grey = dualgrasp.decode_image(data)
+    flat = find_parts(grey)
+    assert flat.flattened and len(flat.parts) == 2
+    level = _otsu(grey)
+    forced = find_parts(grey, threshold=level)  # threshold= forces the global one
+    assert not forced.flattened
+    assert [p.bbox for p in forced.parts] != [p.bbox for p in flat.parts]
+
+
+def test_evenly_lit_picture_is_segmented_as_before() -> None:
+    img = shapes.gear().transformed(0.0, 300.0, (200.0, 200.0)).render((400, 400), True)
+    grey = np.asarray(img)
+    scene = find_parts(grey)
+    assert not scene.flattened
+    assert scene.level == _otsu(grey)
+    labels = scene.labels != 0
+    assert np.array_equal(labels, dualgrasp.segment_image(grey))
+
+
+# --------------------------------------------------------------------------- roi, at, mask
+
+
+def test_roi_keeps_picture_coordinates_and_cuts_parts() -> None:
+    full = tray_all()
+    target = full.object_results[4].boundary  # the big rectangle, id 4
+    part = full.objects[4]
+    x, y, w, h = part.bbox
+    roi = (x - 30, y - 30, w + 60, h + 60)
+    inside = plan_grasp_from_image(tray_png(), roi=roi)
+    assert inside.work_area == roi
+    assert [p.bbox for p in inside.objects] == [part.bbox]
+    assert inside.object is not None and inside.object.center_of_mass == part.center_of_mass
+    assert inside.found
+    assert np.allclose(inside.boundary.points, target.points)
+    # a work area through the part cuts it
+    cut_roi = (x + w // 2, y - 30, w, h + 60)
+    cut = plan_grasp_from_image(tray_png(), roi=cut_roi)
+    assert cut.object is not None and cut.object.cut_edges == ("left",)
+    assert cut.reason_code == "part_truncated"
+    allowed = plan_grasp_from_image(tray_png(), GraspParams(truncated="allow"), roi=cut_roi)
+    for c in allowed.contacts:
+        assert c.point[0] > cut_roi[0] - 0.5 + 1.0
+
+
+@pytest.mark.parametrize(
+    "roi", [(-1, 0, 10, 10), (0, 0, 0, 10), (1500, 0, 200, 10), (0, 0, 1600, 1201), (1, 2, 3)]
+)
+def test_bad_roi_is_refused(roi: tuple[int, ...]) -> None:
+    with pytest.raises(dualgrasp.InvalidParameterError):
+        plan_grasp_from_image(tray_png(), roi=roi)
+
+
+def test_at_picks_the_part_there_or_the_nearest() -> None:
+    full = tray_all()
+    disc = full.objects[1]
+    cx, cy = disc.center_of_mass
+    on = plan_grasp_from_image(tray_png(), at=(cx, cy))
+    assert on.object == disc and on.reason_code == "below_quality_floor"
+    x, _, w, _ = disc.bbox
+    near = plan_grasp_from_image(tray_png(), at=(x + w + 12, cy))  # 12 px right of it
+    assert near.object == disc
+    with pytest.raises(dualgrasp.NoObjectError, match=r"px away"):
+        plan_grasp_from_image(tray_png(), at=(x + w + 40, cy))
+    with pytest.raises(dualgrasp.NoObjectError, match=r"px away"):
+        plan_grasp_from_image(tray_png(), at=(5000, 5000))
+
+
+def test_mask_replaces_the_segmentation() -> None:
+    _, whole, _ = tray()
+    # the mask holds one part only: the L, made elsewhere (here: drawn)
+    mask = render([whole[3]], TRAY_SIZE, supersample=1)
+    result = plan_grasp_from_image(tray_png(), mask=encode_png(mask))
+    assert len(result.objects) == 1
+    assert result.found and holds(result)
+    d = distance_to_outline(np.array([c.point for c in result.contacts]), whole[3].shape)
+    assert d.max() < 1.5
+    # a mask alone is planned as the picture
+    alone = plan_grasp_from_image(encode_png(mask), mask=encode_png(mask))
+    assert alone.object == result.object and alone.found
+    with pytest.raises(dualgrasp.DualGraspError) as err:
+        plan_grasp_from_image(tray_png(), mask=encode_png(mask[:-1]))
+    assert err.value.code == "invalid_input"
+    with pytest.raises(dualgrasp.NoObjectError):
+        plan_grasp_from_image(tray_png(), mask=encode_png(np.zeros_like(mask)))
+
+
+def test_alpha_cut_out_still_works_and_a_clear_one_is_refused() -> None:
+    img = shapes.l_shape().transformed(0.0, 200.0, (160.0, 160.0)).render((320, 320))
+    rgba = np.zeros((320, 320, 4), np.uint8)
+    rgba[..., :3] = 120  # the same grey everywhere: only alpha tells the part
+    rgba[..., 3] = img
+    result = plan_grasp_from_image(encode_png(rgba))
+    assert result.found and len(result.objects) == 1 and holds(result)
+    rgba[..., 3] = 0
+    with pytest.raises(dualgrasp.NoObjectError):
+        plan_grasp_from_image(encode_png(rgba))
+
+
+def test_same_picture_same_answer() -> None:
+    a = plan_grasp_from_image(tray_png(), GraspParams(objects="all"))
+    b = tray_all()
+    ra = dualgrasp.result_to_dict(a)
+    rb = dualgrasp.result_to_dict(b)
+    ra.pop("timings_ms")
+    rb.pop("timings_ms")
+    assert ra == rb
+
+
+def test_overlay_of_all_parts_is_deterministic() -> None:
+    r = plan_grasp_from_image(tray_png(), GraspParams(objects="all"), keep_image=True)
+    assert len(r.outlines) == len(r.objects)
+    png = dualgrasp.render_overlay(r)
+    assert png == dualgrasp.render_overlay(r)
+    img = cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_COLOR)
+    # the cut stretches are drawn in their own colour (purple, BGR 160, 0, 200)
+    purple = np.all(np.abs(img.astype(int) - (160, 0, 200)) < 30, axis=2)
+    assert int(purple.sum()) > 200
+    roi = plan_grasp_from_image(tray_png(), keep_image=True, roi=(400, 50, 800, 600))
+    img = cv2.imdecode(np.frombuffer(dualgrasp.render_overlay(roi), np.uint8), cv2.IMREAD_COLOR)
+    green = np.all(np.abs(img.astype(int) - (40, 140, 0)) < 30, axis=2)
+    assert int(green.sum()) > 200
