@@ -38,6 +38,10 @@ def main(argv: list[str] | None = None) -> int:
     parser = _parser()
     try:
         args = parser.parse_args(argv)
+        if args.image is None and args.boundary is None and args.mask is None:
+            parser.error("one of the arguments IMAGE --boundary --mask is required")
+        if args.boundary is not None and (args.mask, args.roi, args.at) != (None, None, None):
+            parser.error("--mask, --roi and --at apply to an image, not to --boundary")
     except SystemExit as exc:  # usage errors (2) and --help / --version (0)
         return exc.code if isinstance(exc.code, int) else EXIT_BAD_INPUT
     try:
@@ -73,9 +77,19 @@ def _run(args: argparse.Namespace) -> GraspResult:
             points, params, center_of_mass=com if com is not None else file_com
         )
     else:
-        data = sys.stdin.buffer.read() if args.image == "-" else Path(args.image).read_bytes()
+        mask = Path(args.mask).read_bytes() if args.mask is not None else None
+        if args.image is None and mask is not None:
+            data = mask  # a mask alone is planned as the picture
+        else:
+            data = sys.stdin.buffer.read() if args.image == "-" else Path(args.image).read_bytes()
         result = plan_grasp_from_image(
-            data, params, center_of_mass=com, keep_image=args.overlay is not None
+            data,
+            params,
+            center_of_mass=com,
+            keep_image=args.overlay is not None,
+            mask=mask,
+            roi=args.roi,
+            at=args.at,
         )
     if args.overlay is not None:
         Path(args.overlay).write_bytes(render_overlay(result))
@@ -96,7 +110,7 @@ def _parser() -> argparse.ArgumentParser:
             "0 grasp found, 1 no grasp, 2 bad input."
         ),
     )
-    source = parser.add_mutually_exclusive_group(required=True)
+    source = parser.add_mutually_exclusive_group(required=False)
     source.add_argument(
         "image", nargs="?", metavar="IMAGE", help="PNG, JPEG, BMP, TIFF or WebP file; - for stdin"
     )
@@ -122,6 +136,26 @@ def _parser() -> argparse.ArgumentParser:
         type=float,
         metavar=("X", "Y"),
         help="override the centre of mass (px), for parts of non-uniform density",
+    )
+    parser.add_argument(
+        "--mask",
+        metavar="MASK.png",
+        help="segmentation made elsewhere, of the image's size: non-zero = part (no "
+        "thresholding then); alone, without IMAGE, it is planned as the picture",
+    )
+    parser.add_argument(
+        "--roi",
+        nargs=4,
+        type=int,
+        metavar=("X", "Y", "W", "H"),
+        help="work area (px): only this rectangle is looked at; its edge cuts parts",
+    )
+    parser.add_argument(
+        "--at",
+        nargs=2,
+        type=float,
+        metavar=("X", "Y"),
+        help="plan the part at this pixel (else the nearest within 20 px)",
     )
     params = parser.add_argument_group(
         "planner parameters (GraspParams; unset ones take the profile's value)"
@@ -295,7 +329,9 @@ def _summary(result: GraspResult) -> str:
                 f"  normal ({c.normal[0]:+.3f}, {c.normal[1]:+.3f})  sign {c.sign:+d}"
             )
     else:
-        lines.append(f"no grasp: {result.reason}")
+        lines.append(f"no grasp: {result.reason} [{result.reason_code}]")
+    if result.object is not None:
+        lines.extend(_parts_summary(result))
     com = result.center_of_mass
     lines.append(f"centre of mass ({com[0]:.2f}, {com[1]:.2f})")
     if result.boundary.orientation_reversed:
@@ -308,6 +344,22 @@ def _summary(result: GraspResult) -> str:
     total = result.timings_ms.get("total", float("nan"))
     lines.append(f"total {total:.2f} ms" + (f" (profile {profile})" if profile else ""))
     return "\n".join(lines)
+
+
+def _parts_summary(result: GraspResult) -> list[str]:
+    assert result.object is not None
+    p = result.object
+    cut = f", cut by the {' and '.join(p.cut_edges)} edge" if p.touches_border else ""
+    lines = [
+        f"part {p.id} of {len(result.objects)}"
+        + (" (more not listed)" if result.objects_truncated else "")
+        + f": bbox {list(p.bbox)}, area {p.area} px{cut}"
+    ]
+    for part, r in zip(result.objects, result.object_results, strict=False):
+        what = f"grasp, epsilon {r.quality.epsilon:.4f}" if r.found else "no grasp"
+        what += "" if r.found else f" ({r.reason_code})"
+        lines.append(f"  part {part.id}: bbox {list(part.bbox)}: {what}")
+    return lines
 
 
 if __name__ == "__main__":  # pragma: no cover - python -m dualgrasp uses __main__.py

@@ -123,6 +123,7 @@ def plan_grasp_from_image(
     """
     params = params or GraspParams()
     asked = params
+    started = time.perf_counter()
     clock = _Clock()
     image = clock.run("decode", lambda: decode_image(data, max_pixels=max_pixels))
     given: NDArray[np.generic] | None = None
@@ -168,6 +169,9 @@ def plan_grasp_from_image(
                 results.append(plan(part, _Clock()))
     if top is None:
         top = plan(chosen, clock)
+    if params.objects == "all":
+        # The stages above are the planned part's; this is the whole call, every part.
+        top.timings_ms["all_parts"] = (time.perf_counter() - started) * 1e3
     outlines: tuple[NDArray[np.float64], ...] = ()
     if keep_image:
         outlines = tuple(_outline(scene, p) for p in listed)

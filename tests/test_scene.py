@@ -9,7 +9,9 @@ planner's own output. Every grasp returned is checked for force closure independ
 
 from __future__ import annotations
 
+import json
 from functools import cache
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -402,3 +404,29 @@ def test_overlay_of_all_parts_is_deterministic() -> None:
     img = cv2.imdecode(np.frombuffer(dualgrasp.render_overlay(roi), np.uint8), cv2.IMREAD_COLOR)
     green = np.all(np.abs(img.astype(int) - (40, 140, 0)) < 30, axis=2)
     assert int(green.sum()) > 200
+
+
+# --------------------------------------------------------------------------- CLI
+
+
+def test_cli_scene_options(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from dualgrasp._cli import main
+
+    picture = tmp_path / "tray.png"
+    picture.write_bytes(tray_png())
+    assert main([str(picture), "--objects", "all", "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert len(doc["objects"]) == 11 and all("found" in e for e in doc["objects"])
+    assert doc["timings_ms"]["all_parts"] >= doc["timings_ms"]["total"]
+    full = tray_all()
+    x, y, w, h = full.objects[1].bbox
+    assert main([str(picture), "--at", str(x + w / 2), str(y + h / 2)]) == 1  # the disc
+    out = capsys.readouterr().out
+    assert "below_quality_floor" in out and f"part 1 of {len(full.objects)}" in out
+    assert main([str(picture), "--roi", "0", "0", "2000", "10"]) == 2
+    assert "invalid_parameter" in capsys.readouterr().err
+    _, whole, _ = tray()
+    mask = tmp_path / "mask.png"
+    mask.write_bytes(encode_png(render([whole[3]], TRAY_SIZE, supersample=1)))
+    assert main(["--mask", str(mask), "--json"]) == 0
+    assert len(json.loads(capsys.readouterr().out)["objects"]) == 1
