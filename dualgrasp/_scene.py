@@ -64,7 +64,7 @@ FLAT_MIN_RANGE = 0.04
 #: background, which the first, global threshold takes for parts).
 FLAT_ROUNDS = 3
 #: The background fit reads every ``FLAT_STEP``-th pixel of every ``FLAT_STEP``-th row.
-FLAT_STEP = 4
+FLAT_STEP = 8
 
 
 @dataclass(frozen=True, slots=True)
@@ -76,7 +76,10 @@ class Scene:
     parts : tuple of Part
         Every part, in ``id`` order.
     labels : (h, w) int32 array
-        Over the work area: 0 for background and specks, ``id + 1`` on part ``id``.
+        Over the work area: the connected regions' labels (0 for background); part
+        ``id`` is the region ``label_of[id]``, specks are regions of no part.
+    label_of : (n,) int32 array
+        The region label of each part, by ``id``.
     roi : (x, y, w, h) tuple of int
         The work area (px); the whole picture when none was given.
     shape : (height, width)
@@ -94,6 +97,7 @@ class Scene:
 
     parts: tuple[Part, ...]
     labels: NDArray[np.int32]
+    label_of: NDArray[np.int32]
     roi: tuple[int, int, int, int]
     shape: tuple[int, int]
     edges: NDArray[np.generic]
@@ -172,11 +176,13 @@ def flatten_background(
     top = float(np.iinfo(img.dtype).max)
     level = _otsu(img)
     h, w = img.shape
-    ys, xs = np.mgrid[0:h:FLAT_STEP, 0:w:FLAT_STEP]
-    sample = img[0:h:FLAT_STEP, 0:w:FLAT_STEP].astype(np.float64).ravel()
+    grid = img[0:h:FLAT_STEP, 0:w:FLAT_STEP]
+    sample = grid.astype(np.float64).ravel()
     # Normalised coordinates keep the normal equations well conditioned.
-    u = xs.ravel() / max(w - 1, 1) - 0.5
-    v = ys.ravel() / max(h - 1, 1) - 0.5
+    cols = np.arange(0, w, FLAT_STEP, dtype=np.float64) / max(w - 1, 1) - 0.5
+    rows_v = np.arange(0, h, FLAT_STEP, dtype=np.float64) / max(h - 1, 1) - 0.5
+    u = np.tile(cols, rows_v.size)
+    v = np.repeat(rows_v, cols.size)
     basis = np.column_stack((np.ones_like(u), u, v, u * u, u * v, v * v))
     bright_bg = _bright_is_background(img > level) if invert is None else not invert
     current = img
@@ -190,7 +196,13 @@ def flatten_background(
         previous = background
         if int(np.count_nonzero(background)) < basis.shape[1] * 4:
             break
-        coef, *_ = np.linalg.lstsq(basis[background], sample[background], rcond=None)
+        # Normal equations: six unknowns, tens of thousands of samples, coordinates
+        # normalised to [-0.5, 0.5] (well conditioned); an SVD would cost ten times more.
+        rows = basis[background]
+        try:
+            coef = np.linalg.solve(rows.T @ rows, rows.T @ sample[background])
+        except np.linalg.LinAlgError:  # the background lies on a line: nothing to fit
+            break
         fitted = basis @ coef
         if float(fitted.max() - fitted.min()) < FLAT_MIN_RANGE * top and not flattened:
             break  # evenly lit: today's segmentation, unchanged
@@ -294,10 +306,8 @@ def find_parts(
     # Stable ids: top to bottom, then left to right (by bounding box), then raster order
     # of the labels (OpenCV numbers components in raster order of their first pixel).
     kept.sort(key=lambda k: (int(stats[k, cv2.CC_STAT_TOP]), int(stats[k, cv2.CC_STAT_LEFT]), k))
-    lut = np.zeros(n, dtype=np.int32)
     parts = []
     for i, k in enumerate(kept):
-        lut[k] = i + 1
         bx, by = int(stats[k, cv2.CC_STAT_LEFT]), int(stats[k, cv2.CC_STAT_TOP])
         bw, bh = int(stats[k, cv2.CC_STAT_WIDTH]), int(stats[k, cv2.CC_STAT_HEIGHT])
         cut: list[Edge] = []
@@ -321,7 +331,8 @@ def find_parts(
         )
     return Scene(
         parts=tuple(parts),
-        labels=lut[labels],
+        labels=np.asarray(labels, dtype=np.int32),
+        label_of=np.array(kept, dtype=np.int32),
         roi=(x0, y0, w, h),
         shape=shape,
         edges=edges,
@@ -343,7 +354,7 @@ def part_mask(scene: Scene, part: Part) -> tuple[NDArray[np.bool_], tuple[int, i
     x, y, w, h = part.bbox
     rx, ry = scene.roi[0], scene.roi[1]
     window = scene.labels[y - ry : y - ry + h, x - rx : x - rx + w]
-    return window == part.id + 1, (x, y)
+    return window == scene.label_of[part.id], (x, y)
 
 
 def frame_points(points: NDArray[np.float64], roi: tuple[int, int, int, int]) -> NDArray[np.bool_]:
@@ -387,10 +398,11 @@ def part_at(scene: Scene, x: float, y: float) -> Part:
         raise InvalidParameterError("at must be two finite numbers x,y (px)")
     col, row = round(x), round(y)
     rx, ry, rw, rh = scene.roi
+    part_of = {int(label): part for label, part in zip(scene.label_of, scene.parts, strict=True)}
     if rx <= col < rx + rw and ry <= row < ry + rh:
-        label = int(scene.labels[row - ry, col - rx])
-        if label:
-            return scene.parts[label - 1]
+        held = part_of.get(int(scene.labels[row - ry, col - rx]))
+        if held is not None:
+            return held
     # Distance from (x, y) to the nearest pixel centre of each part, looked for only in
     # the window NEAREST_PART_PX around it.
     reach = math.ceil(NEAREST_PART_PX) + 1
@@ -399,13 +411,13 @@ def part_at(scene: Scene, x: float, y: float) -> Part:
     best: tuple[float, int] | None = None
     if c0 < c1 and r0 < r1:
         window = scene.labels[r0:r1, c0:c1]
-        rows, cols = np.nonzero(window)
+        rows, cols = np.nonzero(np.isin(window, scene.label_of))
         if rows.size:
             d = np.hypot(cols + c0 + rx - x, rows + r0 + ry - y)
-            k = int(np.argmin(d))
+            k = int(np.argmin(d))  # the first of equal distances, in raster order
             best = (float(d[k]), int(window[rows[k], cols[k]]))
     if best is not None and best[0] <= NEAREST_PART_PX:
-        return scene.parts[best[1] - 1]
+        return part_of[best[1]]
     # Nothing in the window: the distance to the nearest part's pixels, exactly.
     dist = min(_distance_to_part(scene, p, x, y) for p in scene.parts) if best is None else best[0]
     raise NoObjectError(

@@ -298,8 +298,7 @@ def test_evenly_lit_picture_is_segmented_as_before() -> None:
     scene = find_parts(grey)
     assert not scene.flattened
     assert scene.level == _otsu(grey)
-    labels = scene.labels != 0
-    assert np.array_equal(labels, dualgrasp.segment_image(grey))
+    assert np.array_equal(scene.labels != 0, dualgrasp.segment_image(grey))
 
 
 # --------------------------------------------------------------------------- roi, at, mask

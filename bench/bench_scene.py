@@ -1,0 +1,133 @@
+"""Benchmark: what the scene stage (parts, frame, work area) costs.
+
+Run: ``python -m bench.bench_scene``. Two figures:
+
+1. One part: ``plan_grasp_from_image`` on the 600 x 600 part of ``bench_pipeline``
+   against the pipeline as it was before the scene stage (segment the whole picture,
+   the largest object's boundary, sub-pixel, then the same per-boundary planner),
+   run in the same process on the same bytes; best of repeated runs, and the ratio.
+2. ``objects=all`` on the generated 1600 x 1200 tray (eleven parts, ``tests.scenes``):
+   the library call in one process, and the whole HTTP request through the service
+   with a single worker (in-process ASGI transport, real worker process).
+
+Prints the machine and the load average: other work on the machine shows in the figures.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import os
+import platform
+import statistics
+import time
+from collections.abc import Callable
+
+import cv2
+import numpy as np
+
+from bench.bench_pipeline import part_png
+from dualgrasp import GraspParams, plan_grasp_from_image
+from dualgrasp._boundary import boundary_from_mask
+from dualgrasp._image import decode_image, otsu_threshold, segment_image
+from dualgrasp._planner import _Clock, _plan
+from dualgrasp._subpixel import subpixel_boundary
+from tests.scenes import encode_png, tray
+
+
+def before_scene(data: bytes, params: GraspParams) -> float:
+    """The pipeline before issue 8 (one object, the frame not excluded), in ms."""
+    start = time.perf_counter()
+    image = decode_image(data)
+    level = otsu_threshold(image) if params.profile == "robust" else params.threshold
+    mask = segment_image(image, threshold=level, invert=params.invert)
+    boundary = boundary_from_mask(mask)
+    if params.profile == "robust":
+        boundary = subpixel_boundary(boundary, image, level=level)
+    clock = _Clock()
+    clock.timings_ms.update(decode=0.0, boundary=0.0)
+    _plan(boundary, params, clock, None)
+    return (time.perf_counter() - start) * 1e3
+
+
+def timed(fn: Callable[[], object]) -> float:
+    start = time.perf_counter()
+    fn()
+    return (time.perf_counter() - start) * 1e3
+
+
+def one_part(repeat: int = 30) -> None:
+    for antialias in (False, True):
+        data = part_png(antialias)
+        for profile in ("paper", "robust"):
+            params = GraspParams(profile=profile)  # type: ignore[arg-type]
+            old, new = [], []
+            for _ in range(repeat):  # interleaved: drift in the machine's load hits both
+                old.append(before_scene(data, params))
+                new.append(timed(lambda d=data, p=params: plan_grasp_from_image(d, p)))
+            print(
+                f"one part, {'anti-aliased' if antialias else 'binary':>12} {profile:>6}: "
+                f"before the scene stage {min(old):7.2f} ms (median {statistics.median(old):.2f})"
+                f", with it {min(new):7.2f} ms (median {statistics.median(new):.2f}); "
+                f"ratio of bests {min(new) / min(old):.3f}"
+            )
+
+
+def tray_all(repeat: int = 5) -> None:
+    img, _, _ = tray()
+    data = encode_png(img)
+    for profile in ("robust", "paper"):
+        params = GraspParams(profile=profile, objects="all")  # type: ignore[arg-type]
+        runs = [timed(lambda p=params: plan_grasp_from_image(data, p)) for _ in range(repeat)]
+        result = plan_grasp_from_image(data, params)
+        found = sum(r.found for r in result.object_results)
+        print(
+            f"tray 1600 x 1200, objects=all, {profile:>6}, library: best {min(runs):.0f} ms, "
+            f"median {statistics.median(runs):.0f} ms ({len(result.objects)} parts, "
+            f"{found} grasped)"
+        )
+    asyncio.run(_service_tray(data, repeat))
+
+
+async def _service_tray(data: bytes, repeat: int) -> None:
+    import httpx
+
+    from service.app import create_app
+    from service.settings import Settings
+
+    app = create_app(Settings(workers=1, timeout_s=30.0))
+    async with app.router.lifespan_context(app):
+        transport = httpx.ASGITransport(app=app)
+        async with httpx.AsyncClient(transport=transport, base_url="http://bench") as client:
+            runs = []
+            for _ in range(repeat + 1):
+                start = time.perf_counter()
+                r = await client.post(
+                    "/v1/grasp",
+                    params={"objects": "all"},
+                    content=data,
+                    headers={"content-type": "image/png"},
+                )
+                runs.append((time.perf_counter() - start) * 1e3)
+                assert r.status_code == 200, r.text
+            runs = runs[1:]  # the first warms the worker up
+            print(
+                f"tray 1600 x 1200, objects=all, robust, HTTP request, one worker: "
+                f"best {min(runs):.0f} ms, median {statistics.median(runs):.0f} ms, "
+                f"worst {max(runs):.0f} ms"
+            )
+
+
+def main() -> None:
+    cv2.setNumThreads(1)  # as in the service's workers
+    print(
+        f"machine: {platform.machine()}, {os.cpu_count()} CPUs, Python "
+        f"{platform.python_version()}, numpy {np.__version__}, opencv {cv2.__version__}; "
+        f"load average {' '.join(f'{x:.2f}' for x in os.getloadavg())}"
+    )
+    one_part()
+    tray_all()
+    print(f"load average after: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+
+
+if __name__ == "__main__":
+    main()
