@@ -196,6 +196,10 @@ def flatten_background(
         previous = background
         if int(np.count_nonzero(background)) < basis.shape[1] * 4:
             break
+        if not flattened:
+            seen = sample[background]
+            if float(seen.max() - seen.min()) < FLAT_MIN_RANGE * top:
+                break  # every background sample within the tolerance: nothing to fit
         # Normal equations: six unknowns, tens of thousands of samples, coordinates
         # normalised to [-0.5, 0.5] (well conditioned); an SVD would cost ten times more.
         rows = basis[background]
