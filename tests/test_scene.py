@@ -9,6 +9,7 @@ planner's own output. Every grasp returned is checked for force closure independ
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from functools import cache
 from pathlib import Path
@@ -429,3 +430,46 @@ def test_cli_scene_options(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -
     mask.write_bytes(encode_png(render([whole[3]], TRAY_SIZE, supersample=1)))
     assert main(["--mask", str(mask), "--json"]) == 0
     assert len(json.loads(capsys.readouterr().out)["objects"]) == 1
+
+
+def test_dual_points_never_makes_a_frame_point_a_candidate() -> None:
+    t = np.linspace(0, 2 * np.pi, 400, endpoint=False)
+    points = np.column_stack((100 + 60 * np.cos(t), 100 + 30 * np.sin(t)))
+    boundary = dualgrasp.boundary_from_points(points)
+    normals = dualgrasp.fit_normals(boundary.points, 10)
+    every = dualgrasp.dual_points(boundary, normals, max_fit_error=1.0)
+    on = boundary.points[:, 0] < 70  # the left end, as if the frame cut it there
+    marked = dataclasses.replace(boundary, on_frame=on)
+    some = dualgrasp.dual_points(marked, normals, max_fit_error=1.0)
+    assert set(some.index.tolist()) == set(every.index.tolist()) - set(np.flatnonzero(on))
+    # with a contact region, no candidate within `region` (arc length) of the frame either
+    near = dualgrasp.dual_points(marked, normals, max_fit_error=1.0, region=5.0)
+    assert set(near.index.tolist()) < set(some.index.tolist())
+    with pytest.raises(dualgrasp.InvalidParameterError):
+        dualgrasp.dual_points(
+            dataclasses.replace(boundary, on_frame=on[:-1]), normals, max_fit_error=1.0
+        )
+
+
+@pytest.mark.parametrize(
+    "kw",
+    [
+        {"objects": "every"},
+        {"truncated": "yes"},
+        {"min_area": 0},
+        {"min_area": 1.5},
+        {"min_area": True},
+        {"max_objects": 0},
+        {"max_objects": 1025},
+        {"max_objects": True},
+    ],
+)
+def test_scene_parameters_are_validated(kw: dict[str, object]) -> None:
+    with pytest.raises(dualgrasp.InvalidParameterError):
+        GraspParams(**kw)  # type: ignore[arg-type]
+
+
+def test_at_is_validated() -> None:
+    for bad in [(1.0,), (float("nan"), 1.0), ("a", "b")]:
+        with pytest.raises(dualgrasp.InvalidParameterError):
+            plan_grasp_from_image(tray_png(), at=bad)  # type: ignore[arg-type]
