@@ -5,7 +5,9 @@ Run: ``python -m bench.bench_scene``. Two figures:
 1. One part: ``plan_grasp_from_image`` on the 600 x 600 part of ``bench_pipeline``
    against the pipeline as it was before the scene stage (segment the whole picture,
    the largest object's boundary, sub-pixel, then the same per-boundary planner),
-   run in the same process on the same bytes; best of repeated runs, and the ratio.
+   run interleaved in the same process on the same bytes: best of 40 runs of the stage
+   that changed (from the decoded image to the sub-pixel boundary) and of the total, and
+   whether both give the same contacts.
 2. ``objects=all`` on the generated 1600 x 1200 tray (eleven parts, ``tests.scenes``):
    the library call in one process, and the whole HTTP request through the service
    with a single worker (in-process ASGI transport, real worker process).
@@ -34,19 +36,31 @@ from dualgrasp._subpixel import subpixel_boundary
 from tests.scenes import encode_png, tray
 
 
-def before_scene(data: bytes, params: GraspParams) -> float:
-    """The pipeline before issue 8 (one object, the frame not excluded), in ms."""
+def before_scene(data: bytes, params: GraspParams) -> tuple[float, float, list[object]]:
+    """The pipeline before issue 8 (one object, the frame not excluded): total and
+    boundary-stage ms (decode to sub-pixel boundary), and the contacts."""
     start = time.perf_counter()
     image = decode_image(data)
+    decoded = time.perf_counter()
     level = otsu_threshold(image) if params.profile == "robust" else params.threshold
     mask = segment_image(image, threshold=level, invert=params.invert)
     boundary = boundary_from_mask(mask)
     if params.profile == "robust":
         boundary = subpixel_boundary(boundary, image, level=level)
+    bounded = time.perf_counter()
     clock = _Clock()
     clock.timings_ms.update(decode=0.0, boundary=0.0)
-    _plan(boundary, params, clock, None)
-    return (time.perf_counter() - start) * 1e3
+    result = _plan(boundary, params, clock, None)
+    end = time.perf_counter()
+    return (end - start) * 1e3, (bounded - decoded) * 1e3, [c.point for c in result.contacts]
+
+
+def with_scene(data: bytes, params: GraspParams) -> tuple[float, float, list[object]]:
+    """Today's ``plan_grasp_from_image``: total and boundary-stage ms, and the contacts."""
+    start = time.perf_counter()
+    result = plan_grasp_from_image(data, params)
+    total = (time.perf_counter() - start) * 1e3
+    return total, result.timings_ms["boundary"], [c.point for c in result.contacts]
 
 
 def timed(fn: Callable[[], object]) -> float:
@@ -55,7 +69,7 @@ def timed(fn: Callable[[], object]) -> float:
     return (time.perf_counter() - start) * 1e3
 
 
-def one_part(repeat: int = 30) -> None:
+def one_part(repeat: int = 40) -> None:
     for antialias in (False, True):
         data = part_png(antialias)
         for profile in ("paper", "robust"):
@@ -63,12 +77,15 @@ def one_part(repeat: int = 30) -> None:
             old, new = [], []
             for _ in range(repeat):  # interleaved: drift in the machine's load hits both
                 old.append(before_scene(data, params))
-                new.append(timed(lambda d=data, p=params: plan_grasp_from_image(d, p)))
+                new.append(with_scene(data, params))
+            same = old[0][2] == new[0][2]
+            old_total, new_total = min(o[0] for o in old), min(n[0] for n in new)
+            old_b, new_b = min(o[1] for o in old), min(n[1] for n in new)
             print(
                 f"one part, {'anti-aliased' if antialias else 'binary':>12} {profile:>6}: "
-                f"before the scene stage {min(old):7.2f} ms (median {statistics.median(old):.2f})"
-                f", with it {min(new):7.2f} ms (median {statistics.median(new):.2f}); "
-                f"ratio of bests {min(new) / min(old):.3f}"
+                f"boundary stage {old_b:6.2f} -> {new_b:6.2f} ms ({new_b - old_b:+.2f} ms); "
+                f"total {old_total:6.2f} -> {new_total:6.2f} ms (ratio {new_total / old_total:.3f})"
+                f"; same contacts: {'yes' if same else 'NO'}"
             )
 
 
