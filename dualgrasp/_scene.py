@@ -303,7 +303,8 @@ def find_parts(
     n, labels, stats, centroids = cv2.connectedComponentsWithStatsWithAlgorithm(
         np.ascontiguousarray(objects).view(np.uint8), 8, cv2.CV_32S, cv2.CCL_GRANA
     )
-    kept = [k for k in range(1, n) if int(stats[k, cv2.CC_STAT_AREA]) >= limit]
+    # Vectorised: salt noise makes hundreds of thousands of regions, nearly all specks.
+    kept = (np.flatnonzero(stats[1:, cv2.CC_STAT_AREA] >= limit) + 1).tolist()
     if not kept:
         largest = int(stats[1:, cv2.CC_STAT_AREA].max()) if n > 1 else 0
         raise NoObjectError(

@@ -473,3 +473,18 @@ def test_at_is_validated() -> None:
     for bad in [(1.0,), (float("nan"), 1.0), ("a", "b")]:
         with pytest.raises(dualgrasp.InvalidParameterError):
             plan_grasp_from_image(tray_png(), at=bad)  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("depth", [8, 16])
+def test_photo_of_dark_parts_on_a_lit_background(depth: int) -> None:
+    size = (480, 640)
+    placed = Placed("l_shape", shapes.l_shape().transformed(20.0, 180.0, (200.0, 240.0)))
+    other = Placed("square", shapes.square().transformed(10.0, 90.0, (540.0, 240.0)))
+    grey = dualgrasp.decode_image(photo([placed, other], size, seed=3))
+    dark = 255 - np.asarray(grey, dtype=np.uint16)
+    img = (dark * 257).astype(np.uint16) if depth == 16 else dark.astype(np.uint8)
+    result = plan_grasp_from_image(encode_png(img), at=(200.0, 240.0))
+    assert len(result.objects) == 2 and result.found
+    pts = np.array([c.point for c in result.contacts])
+    assert distance_to_outline(pts, placed.shape).max() <= 1.5
+    assert holds(result)
