@@ -5,9 +5,10 @@ Run: ``python -m bench.bench_scene``. Two figures:
 1. One part: ``plan_grasp_from_image`` on the 600 x 600 part of ``bench_pipeline``
    against the pipeline as it was before the scene stage (segment the whole picture,
    the largest object's boundary, sub-pixel, then the same per-boundary planner),
-   run interleaved in the same process on the same bytes: best of 40 runs of the stage
-   that changed (from the decoded image to the sub-pixel boundary) and of the total, and
-   whether both give the same contacts.
+   run interleaved in the same process on the same bytes: best of 40 runs (CPU time of
+   the process, so that other work on the machine weighs less) of the stage that changed
+   (from the decoded image to the sub-pixel boundary) and of the total, and whether both
+   give the same contacts.
 2. ``objects=all`` on the generated 1600 x 1200 tray (eleven parts, ``tests.scenes``):
    the library call in one process, and the whole HTTP request through the service
    with a single worker (in-process ASGI transport, real worker process).
@@ -23,6 +24,7 @@ import platform
 import statistics
 import time
 from collections.abc import Callable
+from dataclasses import replace
 
 import cv2
 import numpy as np
@@ -31,36 +33,58 @@ from bench.bench_pipeline import part_png
 from dualgrasp import GraspParams, plan_grasp_from_image
 from dualgrasp._boundary import boundary_from_mask
 from dualgrasp._image import decode_image, otsu_threshold, segment_image
-from dualgrasp._planner import _Clock, _plan
+from dualgrasp._planner import _Clock, _part_boundary, _plan
+from dualgrasp._scene import choose_part, find_parts, frame_points
 from dualgrasp._subpixel import subpixel_boundary
 from tests.scenes import encode_png, tray
+
+# CPU time of this process (all its threads) rather than wall time: on a machine shared
+# with other work, a process waiting for a core is not charged for the wait.
+_now = time.process_time
 
 
 def before_scene(data: bytes, params: GraspParams) -> tuple[float, float, list[object]]:
     """The pipeline before issue 8 (one object, the frame not excluded): total and
-    boundary-stage ms (decode to sub-pixel boundary), and the contacts."""
-    start = time.perf_counter()
+    boundary-stage CPU ms (decode to sub-pixel boundary), and the contacts."""
+    start = _now()
     image = decode_image(data)
-    decoded = time.perf_counter()
+    decoded = _now()
     level = otsu_threshold(image) if params.profile == "robust" else params.threshold
     mask = segment_image(image, threshold=level, invert=params.invert)
     boundary = boundary_from_mask(mask)
     if params.profile == "robust":
         boundary = subpixel_boundary(boundary, image, level=level)
-    bounded = time.perf_counter()
+    bounded = _now()
     clock = _Clock()
     clock.timings_ms.update(decode=0.0, boundary=0.0)
     result = _plan(boundary, params, clock, None)
-    end = time.perf_counter()
+    end = _now()
     return (end - start) * 1e3, (bounded - decoded) * 1e3, [c.point for c in result.contacts]
 
 
 def with_scene(data: bytes, params: GraspParams) -> tuple[float, float, list[object]]:
-    """Today's ``plan_grasp_from_image``: total and boundary-stage ms, and the contacts."""
-    start = time.perf_counter()
-    result = plan_grasp_from_image(data, params)
-    total = (time.perf_counter() - start) * 1e3
-    return total, result.timings_ms["boundary"], [c.point for c in result.contacts]
+    """Today's ``plan_grasp_from_image``: total and boundary-stage CPU ms (the scene, the
+    part's boundary, sub-pixel, the frame marked), and the contacts."""
+    start = _now()
+    image = decode_image(data)
+    decoded = _now()
+    scene = find_parts(image, threshold=params.threshold, invert=params.invert)
+    part = choose_part(scene.parts)
+    params = replace(params, min_area=scene.min_area)
+    boundary = _part_boundary(scene, part, None)
+    if params.profile == "robust":
+        boundary = subpixel_boundary(boundary, scene.edges, level=scene.level)
+    boundary = replace(boundary, on_frame=frame_points(boundary.points, scene.roi))
+    bounded = _now()
+    clock = _Clock()
+    clock.timings_ms.update(decode=0.0, boundary=0.0)
+    result = _plan(boundary, params, clock, None)
+    end = _now()
+    # The same steps as plan_grasp_from_image (checked: the same contacts).
+    assert [c.point for c in result.contacts] == [
+        c.point for c in plan_grasp_from_image(data, params).contacts
+    ]
+    return (end - start) * 1e3, (bounded - decoded) * 1e3, [c.point for c in result.contacts]
 
 
 def timed(fn: Callable[[], object]) -> float:
