@@ -1,8 +1,9 @@
 """Stage 1b: the scene - the parts of a picture, its frame and its work area.
 
 Between the image (stage 1a, :mod:`dualgrasp._image`) and the boundary (stage 1c,
-:mod:`dualgrasp._boundary`). The paper (section 3.1) assumes one part, fully in view, on
-an evenly lit background; a cell camera's picture is rarely that. This stage turns a
+:mod:`dualgrasp._boundary`). The paper (section 3.1) leaves the boundary to standard
+computer vision and takes it as given: one object's, all of it a surface. A cell camera's
+picture holds several parts, some cut by the frame, under uneven light. This stage turns a
 picture into *parts*: the connected regions of the segmentation, each with its place in
 the picture and whether the picture's frame (or the work area's edge) cuts it, and says
 which boundary points lie on that cut, where there is no surface to push on
