@@ -131,7 +131,11 @@ def plan_grasp_from_image(
         m = mask
         given = clock.run(
             "decode",
-            lambda: decode_image(m, max_pixels=max_pixels) if isinstance(m, bytes) else m,
+            lambda: (
+                decode_image(m, max_pixels=max_pixels)
+                if isinstance(m, bytes | bytearray | memoryview)
+                else m
+            ),
         )
     point = _at_point(at)
     override = _center_override(center_of_mass)
