@@ -291,7 +291,8 @@ def _refused(
             tested=0, tested_positive=0, tested_negative=0, candidates=0, boundary_points=m
         ),
         timings_ms=clock.timings_ms,
-        params=params,
+        # The profile's values; those it sizes from the part's boundary stay None.
+        params=params.with_profile_defaults(),
         boundary=boundary,
         normals=Normals(normals=np.zeros((m, 2)), fit_error=np.full(m, np.inf)),
         candidates=Candidates(
