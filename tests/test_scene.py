@@ -290,7 +290,11 @@ def test_photo_global_threshold_merges_background_and_parts() -> None:
     level = _otsu(grey)
     forced = find_parts(grey, threshold=level)  # threshold= forces the global one
     assert not forced.flattened
-    assert [p.bbox for p in forced.parts] != [p.bbox for p in flat.parts]
+    # the bright side's background and the square there become one region, cut by the frame
+    assert any(p.touches_border for p in forced.parts)
+    assert not any(p.touches_border for p in flat.parts)
+    square = [p for p in flat.parts if p.bbox[0] > 320]
+    assert len(square) == 1 and square[0].bbox not in [p.bbox for p in forced.parts]
 
 
 def test_evenly_lit_picture_is_segmented_as_before() -> None:
