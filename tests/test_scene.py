@@ -268,14 +268,18 @@ def test_photo_under_a_lamp_segments_each_part_on_its_edge(k: int) -> None:
         ),
     )
     data = photo([placed, other], size, seed=k)
-    result = plan_grasp_from_image(data, at=center)
+    result = plan_grasp_from_image(data, GraspParams(objects="all"), at=center)
     assert len(result.objects) == 2
     assert result.found, result.reason
     pts = np.array([c.point for c in result.contacts])
     assert distance_to_outline(pts, placed.shape).max() <= 1.5
-    # the whole boundary, not only the contacts
-    assert np.percentile(distance_to_outline(result.boundary.points, placed.shape), 99) <= 1.5
     assert holds(result)
+    # every part's whole boundary, not only the contacts
+    for part_result in result.object_results:
+        c = np.array(part_result.center_of_mass)
+        truth = min((placed, other), key=lambda p: float(np.hypot(*(p.shape.area_centroid() - c))))
+        assert distance_to_outline(part_result.boundary.points, truth.shape).max() <= 1.5
+        assert part_result.found and holds(part_result)
 
 
 def test_photo_global_threshold_merges_background_and_parts() -> None:
