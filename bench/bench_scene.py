@@ -36,7 +36,7 @@ from dualgrasp._image import decode_image, otsu_threshold, segment_image
 from dualgrasp._planner import _Clock, _part_boundary, _plan
 from dualgrasp._scene import choose_part, find_parts, frame_points
 from dualgrasp._subpixel import subpixel_boundary
-from tests.scenes import encode_png, tray
+from tests.scenes import TRAY_SIZE, encode_png, render, tray
 
 # CPU time of this process (all its threads) rather than wall time: on a machine shared
 # with other work, a process waiting for a core is not charged for the wait.
@@ -93,9 +93,20 @@ def timed(fn: Callable[[], object]) -> float:
     return (time.perf_counter() - start) * 1e3
 
 
+def small_part_png() -> bytes:
+    """A camera-sized picture (1600 x 1200) holding one 200 px part: the L of the tray."""
+    _, whole, _ = tray()
+    img = render([whole[3]], TRAY_SIZE)
+    return encode_png((img.astype(np.float64) * (190.0 / 255.0) + 30.0).round().astype(np.uint8))
+
+
 def one_part(repeat: int = 40) -> None:
-    for antialias in (False, True):
-        data = part_png(antialias)
+    pictures = [
+        ("600x600 binary", part_png(False)),
+        ("600x600 anti-aliased", part_png(True)),
+        ("1600x1200, 200 px part", small_part_png()),
+    ]
+    for name, data in pictures:
         for profile in ("paper", "robust"):
             params = GraspParams(profile=profile)  # type: ignore[arg-type]
             old, new = [], []
@@ -106,7 +117,7 @@ def one_part(repeat: int = 40) -> None:
             old_total, new_total = min(o[0] for o in old), min(n[0] for n in new)
             old_b, new_b = min(o[1] for o in old), min(n[1] for n in new)
             print(
-                f"one part, {'anti-aliased' if antialias else 'binary':>12} {profile:>6}: "
+                f"one part, {name:>22} {profile:>6}: "
                 f"boundary stage {old_b:6.2f} -> {new_b:6.2f} ms ({new_b - old_b:+.2f} ms); "
                 f"total {old_total:6.2f} -> {new_total:6.2f} ms (ratio {new_total / old_total:.3f})"
                 f"; same contacts: {'yes' if same else 'NO'}"
