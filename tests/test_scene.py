@@ -496,3 +496,37 @@ def test_photo_of_dark_parts_on_a_lit_background(depth: int) -> None:
     pts = np.array([c.point for c in result.contacts])
     assert distance_to_outline(pts, placed.shape).max() <= 1.5
     assert holds(result)
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_random_parts_cut_at_corners_never_touch_the_frame(seed: int) -> None:
+    """Random star polygons across a corner or an edge, both profiles: no candidate (so
+    no contact) within 1 px of the frame, and every grasp returned holds."""
+    rng = np.random.default_rng(seed)
+    size = (300, 360)
+    poly = shapes.random_star_polygon(rng, int(rng.integers(6, 14))) * float(rng.uniform(80, 140))
+    corner = np.array([[0.0, 0.0], [359.0, 0.0], [0.0, 299.0], [359.0, 299.0]])[seed % 4]
+    inward = np.where(corner == 0.0, 1.0, -1.0)
+    # mostly in view: the centre 20-90 px inside the corner along one axis, on the
+    # frame's line or beyond along the other
+    along = rng.uniform(20, 90, size=2) * inward
+    along[seed % 2] = rng.uniform(-30, 10) * inward[seed % 2]
+    center = corner + along
+    shape = shapes.Shape("random", poly + center)
+    data = encode_png(render([Placed("random", shape)], size))
+    for profile in PROFILES:
+        try:
+            r = plan_grasp_from_image(
+                data,
+                GraspParams(profile=profile, truncated="allow"),  # type: ignore[arg-type]
+            )
+        except dualgrasp.NoObjectError:
+            continue  # the part fell out of the picture
+        assert r.object is not None and r.object.touches_border
+        cand = r.boundary.points[r.candidates.index]
+        assert len(cand) > 0  # straight edges are in view: the check below is not vacuous
+        assert frame_distance(cand, size).min() > 1.0
+        if r.found:
+            assert holds(r)
+            pts = np.array([c.point for c in r.contacts])
+            assert distance_to_outline(pts, shape).max() < 1.0
