@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
+from dataclasses import replace
 from typing import TypeVar
 
 import numpy as np
@@ -18,6 +19,7 @@ from ._best import best_grasp
 from ._boundary import boundary_from_mask, boundary_from_points
 from ._constraints import HandConstraints
 from ._dual import dual_points
+from ._frame import boundary_to_plane, result_in_picture
 from ._image import decode_image, otsu_threshold, segment_image
 from ._normals import fit_normals, fit_normals_adaptive, robust_window
 from ._quality import ferrari_canny_epsilon, region_epsilon
@@ -111,7 +113,13 @@ def plan_grasp_from_image(
         return boundary
 
     boundary = clock.run("boundary", _boundary)
-    return _plan(boundary, params, clock, image if keep_image else None)
+    return _plan(
+        boundary,
+        params,
+        clock,
+        image if keep_image else None,
+        center_of_mass_given=center_of_mass is not None,
+    )
 
 
 def plan_grasp_from_boundary(
@@ -148,7 +156,7 @@ def plan_grasp_from_boundary(
         return boundary
 
     boundary = clock.run("boundary", _boundary)
-    return _plan(boundary, params, clock, None)
+    return _plan(boundary, params, clock, None, center_of_mass_given=center_of_mass is not None)
 
 
 def _normals(boundary: Boundary, params: GraspParams) -> tuple[Normals, GraspParams]:
@@ -158,7 +166,7 @@ def _normals(boundary: Boundary, params: GraspParams) -> tuple[Normals, GraspPar
         return fit_normals(boundary.points, params.neighbors), params
     neighbors, max_fit_error = robust_window(boundary)
     size = float(np.sqrt(boundary.area))
-    tolerance = round(max(_MIN_TOLERANCE_PX, _TOLERANCE_SHARE * size), 2)
+    tolerance = round(max(_MIN_TOLERANCE_PX, _TOLERANCE_SHARE * size, params.finger_width), 2)
     params = params.with_profile_defaults(
         neighbors=neighbors, max_fit_error=max_fit_error, contact_tolerance=tolerance
     )
@@ -171,7 +179,9 @@ def _search(
 ) -> tuple[SearchOutcome, float]:
     """The group (the paper's first, or the best) and its region epsilon."""
     rel = boundary.points[cands.index] - boundary.center_of_mass
-    constraints = HandConstraints(rel, params.min_contact_distance, params.com_inside)
+    # Two fingertips cannot be closer than their width.
+    min_distance = max(params.min_contact_distance, params.finger_width)
+    constraints = HandConstraints(rel, min_distance, params.com_inside)
     assert params.contact_tolerance is not None
     tolerance = params.contact_tolerance
 
@@ -194,7 +204,7 @@ def _search(
     best = best_grasp(
         cands,
         rel,
-        min_contact_distance=params.min_contact_distance,
+        min_contact_distance=min_distance,
         com_inside=params.com_inside,
         start=seed,
     )
@@ -221,10 +231,16 @@ def _plan(
     params: GraspParams,
     clock: _Clock,
     image: NDArray[np.generic] | None,
+    *,
+    center_of_mass_given: bool = False,
 ) -> GraspResult:
+    if params.calibration is not None:
+        return _plan_in_plane(boundary, params, clock, image, center_of_mass_given)
     normals, params = clock.run("normals", lambda: _normals(boundary, params))
     assert params.max_fit_error is not None and params.min_quality is not None
-    max_fit_error, region = params.max_fit_error, params.contact_tolerance or 0.0
+    # A fingertip does not fit closer than its width to a corner (a rejected point).
+    max_fit_error = params.max_fit_error
+    region = max(params.contact_tolerance or 0.0, params.finger_width)
     cands = clock.run(
         "duals",
         lambda: dual_points(boundary, normals, max_fit_error=max_fit_error, region=region),
@@ -272,6 +288,31 @@ def _plan(
         reason=reason,
         image=image,
     )
+
+
+def _plan_in_plane(
+    boundary: Boundary,
+    params: GraspParams,
+    clock: _Clock,
+    image: NDArray[np.generic] | None,
+    center_of_mass_given: bool,
+) -> GraspResult:
+    """The stages on the boundary mapped into the part's plane (``dualgrasp._frame``),
+    the answer mapped back to the picture, with the plane's coordinates (mm) added."""
+    assert params.calibration is not None
+    start = time.perf_counter()
+    planned, frame = boundary_to_plane(
+        boundary, params.calibration, center_of_mass_given=center_of_mass_given
+    )
+    frame_ms = (time.perf_counter() - start) * 1e3
+    inner = replace(frame.params_in_plane(params), calibration=None)
+    result = _plan(planned, inner, clock, image)
+    start = time.perf_counter()
+    out = result_in_picture(result, frame, params)
+    frame_ms += (time.perf_counter() - start) * 1e3
+    timings = dict(out.timings_ms, frame=frame_ms)
+    timings["total"] = result.timings_ms["total"] + frame_ms
+    return replace(out, timings_ms=timings)
 
 
 def _contact(g: int, boundary: Boundary, normals: Normals, cands: Candidates) -> Contact:

@@ -30,7 +30,11 @@ def result_to_dict(result: GraspResult, *, include_dual_points: bool = False) ->
     -------
     dict
         ``found``, ``condition``, ``contacts`` (``index``, ``point``, ``normal``, ``dual``,
-        ``sign``; empty when no grasp was found), ``center_of_mass``, ``quality``
+        ``sign``, and with a calibration ``world``: ``point`` (mm) and ``normal`` in the
+        part's plane; empty when no grasp was found), ``center_of_mass`` (px),
+        ``center_of_mass_world`` (mm, or ``None`` without a calibration), ``frame``
+        (``"world"`` with a calibration, else ``"image"``), ``units`` (``"mm"`` or
+        ``"px"``: of the lengths among the parameters and of ``torque_scale``), ``quality``
         (``epsilon``, ``torque_scale``), ``search`` (the tested counts and problem
         sizes), ``timings_ms`` (per stage and ``total``), ``reason`` (``None`` when a
         grasp was found), ``orientation_reversed`` (the boundary given as points ran the
@@ -43,6 +47,7 @@ def result_to_dict(result: GraspResult, *, include_dual_points: bool = False) ->
         "condition": result.condition,
         "contacts": [_contact(c) for c in result.contacts],
         "center_of_mass": [float(result.center_of_mass[0]), float(result.center_of_mass[1])],
+        **_world(result),
         "quality": _plain(dataclasses.asdict(result.quality)),
         "search": _plain(dataclasses.asdict(result.search)),
         "timings_ms": {str(k): float(v) for k, v in result.timings_ms.items()},
@@ -66,13 +71,27 @@ def result_to_dict(result: GraspResult, *, include_dual_points: bool = False) ->
 
 
 def _contact(contact: Contact) -> dict[str, Any]:
-    return {
+    out: dict[str, Any] = {
         "index": int(contact.index),
         "point": [float(contact.point[0]), float(contact.point[1])],
         "normal": [float(contact.normal[0]), float(contact.normal[1])],
         "dual": [float(contact.dual[0]), float(contact.dual[1])],
         "sign": int(contact.sign),
     }
+    if contact.world_point is not None and contact.world_normal is not None:
+        out["world"] = {
+            "point": [float(contact.world_point[0]), float(contact.world_point[1])],
+            "normal": [float(contact.world_normal[0]), float(contact.world_normal[1])],
+        }
+    return out
+
+
+def _world(result: GraspResult) -> dict[str, Any]:
+    """The plane's fields: the centre of mass there, the frame and the length unit."""
+    if result.plane is None:
+        return {"center_of_mass_world": None, "frame": "image", "units": "px"}
+    com = result.plane.center_of_mass
+    return {"center_of_mass_world": [com[0], com[1]], "frame": "world", "units": "mm"}
 
 
 def _plain(value: Any) -> Any:

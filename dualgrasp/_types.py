@@ -6,12 +6,16 @@ Conventions (coordinates, signs, units) are documented once in ``docs/convention
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
 
+from ._calibration import Calibration
 from ._errors import InvalidParameterError
+
+if TYPE_CHECKING:
+    from ._frame import PlaneFrame
 
 __all__ = [
     "PROFILE_DEFAULTS",
@@ -89,13 +93,15 @@ class GraspParams:
         A grasp is returned only when its ``epsilon`` over the contact regions (see
         ``contact_tolerance``) reaches this floor, in ``[0, 1)``.
     contact_tolerance : float or None
-        How far (px, along the boundary) each finger may land from its contact while the
-        grasp must still reach ``min_quality`` (``docs/robust.md``). Robust profile: 4 % of
-        the part's size (the square root of its area), at least 5 px, when ``None``; the
-        paper profile uses 0.
+        How far each finger may land from its contact, along the boundary (px, or mm with
+        a ``calibration``), while the grasp must still reach ``min_quality``
+        (``docs/robust.md``). Robust profile: 4 % of
+        the part's size (the square root of its area), at least 5 px (5 pixel footprints
+        with a ``calibration``) and at least ``finger_width``, when ``None``; the paper
+        profile uses 0.
     min_contact_distance : float
-        Smallest distance between any two contacts (px), e.g. the finger width; applied
-        inside the search.
+        Smallest distance between any two contacts (px, or mm with a ``calibration``);
+        applied inside the search.
     com_inside : bool
         Require the centre of mass strictly inside the quadrilateral of the contacts
         (parts that are lifted); applied inside the search.
@@ -106,6 +112,17 @@ class GraspParams:
         ``None`` decides the polarity from the image border (the class that dominates
         the border is background); ``False`` takes the bright class as the object,
         ``True`` the dark class.
+    calibration : Calibration or None
+        How the camera sees the part's plane (:class:`dualgrasp.Calibration`): with one,
+        the boundary is mapped into the plane before the normals and everything after is
+        computed on the part's true shape; contacts gain their position and normal in the
+        plane (mm) and the length parameters (``contact_tolerance``,
+        ``min_contact_distance``, ``finger_width``) are in mm. ``None``: pixels.
+    finger_width : float
+        Width of a fingertip (px, or mm with a ``calibration``), >= 0: a contact closer
+        than this along the boundary to a corner (a point whose tangent fit is rejected)
+        or to another contact is not used, and the robust profile's contact regions are at
+        least this long.
     """
 
     profile: Profile = "robust"
@@ -119,6 +136,8 @@ class GraspParams:
     com_inside: bool = False
     threshold: int | None = None
     invert: bool | None = None
+    calibration: Calibration | None = None
+    finger_width: float = 0.0
 
     def __post_init__(self) -> None:
         if self.profile not in PROFILE_DEFAULTS:
@@ -156,6 +175,10 @@ class GraspParams:
             raise InvalidParameterError("threshold must be an integer from 0 to 65535")
         if self.invert is not None and not isinstance(self.invert, bool):
             raise InvalidParameterError("invert must be a boolean")
+        if self.calibration is not None and not isinstance(self.calibration, Calibration):
+            raise InvalidParameterError("calibration must be a Calibration")
+        if not (_is_number(self.finger_width) and 0.0 <= self.finger_width <= 1e6):
+            raise InvalidParameterError("finger_width must be a finite number >= 0")
 
     def with_profile_defaults(self, **auto: object) -> GraspParams:
         """These parameters with every ``None`` filled from the profile (or ``auto``)."""
@@ -277,13 +300,20 @@ class SearchOutcome:
 
 @dataclass(frozen=True, slots=True)
 class Contact:
-    """One finger: where it touches and how it pushes."""
+    """One finger: where it touches and how it pushes.
+
+    ``point`` and ``normal`` are in the picture (px); with a calibration, ``world_point``
+    (mm) and ``world_normal`` (unit, inward) are in the part's plane and ``dual`` is in
+    1/mm (``docs/conventions.md``).
+    """
 
     index: int
     point: tuple[float, float]
     normal: tuple[float, float]
     dual: tuple[float, float]
     sign: int
+    world_point: tuple[float, float] | None = None
+    world_normal: tuple[float, float] | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -334,3 +364,5 @@ class GraspResult:
     candidates: Candidates
     reason: str | None = None
     image: NDArray[np.generic] | None = field(default=None, repr=False, compare=False)
+    #: The part's plane (mm) when a calibration was given (:class:`dualgrasp.PlaneFrame`).
+    plane: PlaneFrame | None = field(default=None, repr=False, compare=False)
