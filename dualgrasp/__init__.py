@@ -7,6 +7,8 @@ and units are documented once, in ``docs/conventions.md``.
 
 from ._best import BestOutcome, best_grasp
 from ._boundary import boundary_from_mask, boundary_from_points
+from ._calibration import Calibration, calibration_from_dict, calibration_from_options
+from ._chessboard import calibrate_chessboard
 from ._constraints import HandConstraints
 from ._dual import dual_points, torque_scale
 from ._errors import (
@@ -14,9 +16,11 @@ from ._errors import (
     ImageTooLargeError,
     InvalidBoundaryError,
     InvalidParameterError,
+    NoChessboardError,
     NoObjectError,
     UnsupportedImageError,
 )
+from ._frame import PlaneFrame, boundary_to_plane
 from ._image import decode_image, read_image_size, segment_image
 from ._normals import fit_normals, fit_normals_adaptive, robust_window
 from ._overlay import render_overlay
@@ -50,6 +54,7 @@ __all__ = [
     "PROFILE_DEFAULTS",
     "BestOutcome",
     "Boundary",
+    "Calibration",
     "Candidates",
     "Contact",
     "DualGraspError",
@@ -59,8 +64,10 @@ __all__ = [
     "ImageTooLargeError",
     "InvalidBoundaryError",
     "InvalidParameterError",
+    "NoChessboardError",
     "NoObjectError",
     "Normals",
+    "PlaneFrame",
     "Quality",
     "SearchOutcome",
     "SearchStats",
@@ -69,6 +76,10 @@ __all__ = [
     "best_grasp",
     "boundary_from_mask",
     "boundary_from_points",
+    "boundary_to_plane",
+    "calibrate_chessboard",
+    "calibration_from_dict",
+    "calibration_from_options",
     "cross_condition",
     "decode_image",
     "dual_points",

@@ -12,6 +12,7 @@ __all__ = [
     "ImageTooLargeError",
     "InvalidBoundaryError",
     "InvalidParameterError",
+    "NoChessboardError",
     "NoObjectError",
     "UnsupportedImageError",
 ]
@@ -55,3 +56,9 @@ class InvalidBoundaryError(DualGraspError):
     """A boundary given as points is unusable (too short, not finite, degenerate, self-crossing)."""
 
     code = "invalid_boundary"
+
+
+class NoChessboardError(DualGraspError):
+    """A calibration picture in which the chessboard is not found."""
+
+    code = "no_chessboard"

@@ -17,6 +17,7 @@ EXPORTED = {
     "boundary_from_mask",
     "boundary_from_points",
     "subpixel_boundary",
+    "boundary_to_plane",
     "fit_normals",
     "fit_normals_adaptive",
     "robust_window",
@@ -29,6 +30,12 @@ EXPORTED = {
     "search_grasp",
     "best_grasp",
     "HandConstraints",
+    # calibration (the part's plane)
+    "Calibration",
+    "calibration_from_options",
+    "calibration_from_dict",
+    "calibrate_chessboard",
+    "PlaneFrame",
     "ferrari_canny_epsilon",
     "region_epsilon",
     # types
@@ -50,6 +57,7 @@ EXPORTED = {
     "ImageTooLargeError",
     "NoObjectError",
     "InvalidBoundaryError",
+    "NoChessboardError",
     "__version__",
 }
 
@@ -73,6 +81,7 @@ def test_errors_are_value_errors_with_stable_codes() -> None:
         dualgrasp.ImageTooLargeError: "image_too_large",
         dualgrasp.NoObjectError: "no_object",
         dualgrasp.InvalidBoundaryError: "invalid_boundary",
+        dualgrasp.NoChessboardError: "no_chessboard",
     }
     for cls, code in codes.items():
         assert issubclass(cls, dualgrasp.DualGraspError)
