@@ -1,4 +1,5 @@
-"""Command line: ``dualgrasp IMAGE [--json] [--overlay out.png]`` (a thin adapter).
+"""Command line: ``dualgrasp IMAGE [--json] [--overlay out.png]`` (a thin adapter), and
+``dualgrasp calibrate CHESSBOARD.png --inner-corners 9x6 --square-mm 25 [--out cell.json]``.
 
 Exit status: 0 grasp found, 1 no grasp, 2 bad input or usage. Coordinates and units as in
 ``docs/conventions.md``.
@@ -20,7 +21,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ._errors import DualGraspError, InvalidBoundaryError
+from ._calibration import Calibration, calibration_from_dict, calibration_from_options
+from ._chessboard import calibrate_chessboard, parse_inner_corners
+from ._errors import DualGraspError, InvalidBoundaryError, InvalidParameterError
 from ._overlay import render_overlay
 from ._planner import plan_grasp_from_boundary, plan_grasp_from_image
 from ._serialize import result_to_dict
@@ -35,6 +38,9 @@ EXIT_BAD_INPUT = 2
 
 def main(argv: list[str] | None = None) -> int:
     """Run the CLI; return the exit status instead of exiting (see the module docstring)."""
+    argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] == ["calibrate"]:
+        return _calibrate_main(argv[1:])
     parser = _parser()
     try:
         args = parser.parse_args(argv)
@@ -63,9 +69,9 @@ def _run(args: argparse.Namespace) -> GraspResult:
     given = {
         f.name: getattr(args, f.name)
         for f in dataclasses.fields(GraspParams)
-        if getattr(args, f.name) is not None
+        if f.name != "calibration" and getattr(args, f.name) is not None
     }
-    params = GraspParams(**given)
+    params = GraspParams(**given, calibration=_calibration(args))
     com: list[float] | None = args.center_of_mass
     if args.boundary is not None:
         points, file_com = _read_boundary_file(Path(args.boundary))
@@ -127,6 +133,29 @@ def _parser() -> argparse.ArgumentParser:
         "planner parameters (GraspParams; unset ones take the profile's value)"
     )
     _add_param_options(params)
+    calibration = parser.add_argument_group(
+        "calibration: plan in the part's plane, in mm (at most one of --mm-per-px, "
+        "--homography, --calibration; see docs/conventions.md)"
+    )
+    calibration.add_argument(
+        "--mm-per-px", type=float, metavar="S", help="mm per px (camera looking straight down)"
+    )
+    calibration.add_argument(
+        "--homography",
+        metavar="H11,...,H33",
+        help="row-major 3 x 3 matrix from pixel (x, y, 1) to the plane (X, Y, W), mm",
+    )
+    calibration.add_argument(
+        "--camera-matrix", metavar="FX,FY,CX,CY", help="undo lens distortion first (px)"
+    )
+    calibration.add_argument(
+        "--dist-coeffs", metavar="K1,K2,P1,P2[,K3]", help="OpenCV's distortion coefficients"
+    )
+    calibration.add_argument(
+        "--calibration",
+        metavar="FILE.json",
+        help="a calibration file (the output of dualgrasp calibrate)",
+    )
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     return parser
 
@@ -140,6 +169,8 @@ def _add_param_options(group: argparse._ArgumentGroup) -> None:
     hints = typing.get_type_hints(GraspParams)
     helps = _param_help()
     for f in dataclasses.fields(GraspParams):
+        if f.name == "calibration":  # its own options: _calibration
+            continue
         flag = "--" + f.name.replace("_", "-")
         default = f.default
         help_text = helps.get(f.name, "see GraspParams")
@@ -205,6 +236,80 @@ def _param_help() -> dict[str, str]:
         out[match.group(1)] = re.split(r"(?<=[^.]\.)\s", text, maxsplit=1)[0].rstrip(".")
     out.update(_PARAM_HELP)
     return {k: v.replace("%", "%%") for k, v in out.items()}
+
+
+def _calibration(args: argparse.Namespace) -> Calibration | None:
+    inline = calibration_from_options(
+        mm_per_px=args.mm_per_px,
+        homography=args.homography,
+        camera_matrix=args.camera_matrix,
+        dist_coeffs=args.dist_coeffs,
+    )
+    if args.calibration is None:
+        return inline
+    if inline is not None:
+        raise InvalidParameterError(
+            "give one calibration form: --mm-per-px, --homography or --calibration"
+        )
+    path = Path(args.calibration)
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except json.JSONDecodeError as exc:
+        raise InvalidParameterError(f"{path.name}: not valid JSON ({exc})") from None
+    return calibration_from_dict(doc, name=path.stem)
+
+
+# --- calibrate ----------------------------------------------------------------------
+
+
+def _calibrate_main(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser(
+        prog="dualgrasp calibrate",
+        description=(
+            "Homography of a chessboard's plane from one picture of it, as a calibration "
+            "file (origin at the first inner corner, X along its row, mm). Lay the board "
+            "where the parts lie. Exit status: 0 written, 2 board not found or bad input."
+        ),
+    )
+    parser.add_argument("image", metavar="CHESSBOARD", help="picture of the board; - for stdin")
+    parser.add_argument(
+        "--inner-corners",
+        required=True,
+        metavar="COLSxROWS",
+        help="inner corners per row and per column, e.g. 9x6 for a board of 10 x 7 squares",
+    )
+    parser.add_argument("--square-mm", required=True, type=float, help="side of a square (mm)")
+    parser.add_argument("--note", help="a note stored in the file")
+    parser.add_argument("--out", metavar="FILE.json", help="write here instead of stdout")
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:
+        return exc.code if isinstance(exc.code, int) else EXIT_BAD_INPUT
+    try:
+        data = sys.stdin.buffer.read() if args.image == "-" else Path(args.image).read_bytes()
+        doc = calibrate_chessboard(
+            data, parse_inner_corners(args.inner_corners), args.square_mm, note=args.note
+        )
+    except DualGraspError as exc:
+        print(f"error: {exc.code}: {exc.detail}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except OSError as exc:
+        print(f"error: io_error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    text = json.dumps(doc, indent=2) + "\n"
+    if args.out is not None:
+        try:
+            Path(args.out).write_text(text, encoding="utf-8")
+        except OSError as exc:
+            print(f"error: io_error: {exc}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+        print(
+            f"wrote {args.out}: reprojection error {doc['reprojection_error_px']:.3f} px",
+            file=sys.stderr,
+        )
+    else:
+        print(text, end="")
+    return EXIT_FOUND
 
 
 # --- boundary files -----------------------------------------------------------------
@@ -281,13 +386,17 @@ def _pretty_json(value: Any, level: int = 0) -> str:
 # --- human summary ------------------------------------------------------------------
 
 
+def _units(result: GraspResult) -> str:
+    return "px" if result.plane is None else "mm"
+
+
 def _summary(result: GraspResult) -> str:
     s = result.search
     lines = []
     if result.found:
         lines.append(
             f"grasp found: {result.condition} condition, epsilon {result.quality.epsilon:.4f} "
-            f"(torque scale {result.quality.torque_scale:.2f} px)"
+            f"(torque scale {result.quality.torque_scale:.2f} {_units(result)})"
         )
         for k, c in enumerate(result.contacts, start=1):
             lines.append(
@@ -298,6 +407,16 @@ def _summary(result: GraspResult) -> str:
         lines.append(f"no grasp: {result.reason}")
     com = result.center_of_mass
     lines.append(f"centre of mass ({com[0]:.2f}, {com[1]:.2f})")
+    if result.plane is not None:
+        wx, wy = result.plane.center_of_mass
+        lines.append(f"centre of mass in the plane ({wx:.2f}, {wy:.2f}) mm")
+        for k, c in enumerate(result.contacts, start=1):
+            if c.world_point is not None and c.world_normal is not None:
+                lines.append(
+                    f"  contact {k} in the plane: ({c.world_point[0]:8.2f}, "
+                    f"{c.world_point[1]:8.2f}) mm  normal ({c.world_normal[0]:+.3f}, "
+                    f"{c.world_normal[1]:+.3f})"
+                )
     if result.boundary.orientation_reversed:
         lines.append("boundary given counter-clockwise on screen: reversed")
     lines.append(
