@@ -8,7 +8,7 @@ and units are documented once, in ``docs/conventions.md``.
 from ._best import BestOutcome, best_grasp
 from ._boundary import boundary_from_mask, boundary_from_points
 from ._calibration import Calibration, calibration_from_dict, calibration_from_options
-from ._chessboard import calibrate_chessboard
+from ._chessboard import calibrate_chessboard, parse_inner_corners
 from ._constraints import HandConstraints
 from ._dual import dual_points, torque_scale
 from ._errors import (
@@ -88,6 +88,7 @@ __all__ = [
     "fit_normals_adaptive",
     "group_condition",
     "is_force_closure",
+    "parse_inner_corners",
     "plan_grasp_from_boundary",
     "plan_grasp_from_image",
     "polygon_condition",

@@ -32,7 +32,7 @@ MAX_MM_PER_PX = 1e6
 #: has no inverse worth the name (the picture of the plane collapses to a line).
 SINGULAR_DET = 1e-12
 #: Keys a calibration file may hold besides the calibration itself (for people).
-INFO_KEYS = ("note", "reprojection_error_px", "board", "image_size")
+INFO_KEYS = ("note", "reprojection_error_px", "board", "image_size", "name")
 
 
 @dataclass(frozen=True, slots=True)
@@ -253,7 +253,8 @@ def calibration_from_dict(doc: Mapping[str, Any], *, name: str | None = None) ->
     doc : mapping
         ``mm_per_px`` or ``homography`` (9 numbers), optionally ``camera_matrix`` and
         ``dist_coeffs``; ``note``, ``reprojection_error_px``, ``board`` and
-        ``image_size`` are for people and ignored.
+        ``image_size`` are for people and ignored; ``name`` (as ``result.params`` echoes
+        it) is kept unless ``name`` is given.
     name : str, optional
         Recorded in the calibration.
 
@@ -283,7 +284,7 @@ def calibration_from_dict(doc: Mapping[str, Any], *, name: str | None = None) ->
         homography=None if values["homography"] is None else tuple(values["homography"]),
         camera_matrix=None if values["camera_matrix"] is None else tuple(values["camera_matrix"]),
         dist_coeffs=None if values["dist_coeffs"] is None else tuple(values["dist_coeffs"]),
-        name=name,
+        name=name if name is not None else doc.get("name"),
     )
 
 

@@ -215,9 +215,12 @@ def result_in_picture(
     for c in result.contacts:
         p = planned.points[c.index]
         n = result.normals.normals[c.index]
-        ends = to_px(np.array([p, p + _DIRECTION_STEP * n]))
-        d = ends[1] - ends[0]
-        d = d / max(float(np.hypot(d[0], d[1])), 1e-300)
+        if frame.exact_scale:  # a scale keeps directions
+            d = n
+        else:
+            ends = to_px(np.array([p, p + _DIRECTION_STEP * n]))
+            d = ends[1] - ends[0]
+            d = d / max(float(np.hypot(d[0], d[1])), 1e-300)
         contacts.append(
             Contact(
                 index=c.index,

@@ -8,12 +8,13 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import math
 import os
 import signal
 from collections.abc import AsyncIterator
 from typing import Annotated, Any, Literal
 
-from fastapi import Depends, FastAPI, Request
+from fastapi import Depends, FastAPI, Query, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
@@ -23,6 +24,7 @@ import dualgrasp
 
 from . import openapi as api_doc
 from .auth import require_api_key
+from .calibrations import CalibrationStore
 from .errors import problem_response
 from .jobs import Job
 from .limits import check_image_header, read_grasp_body
@@ -87,6 +89,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         redoc_url=None,
     )
     app.state.settings = settings
+    app.state.calibrations = CalibrationStore(settings.calibration_dir)
     app.state.pool = None
     app.state.fatal = False
     metrics = Metrics(lambda: app.state.pool.stats() if app.state.pool is not None else None)
@@ -142,6 +145,29 @@ def _add_routes(app: FastAPI) -> None:
         request: Request, query: Annotated[GraspQuery, Depends(grasp_query)]
     ) -> Response:
         return await _plan(request, query, "png")
+
+    @app.post(
+        "/v1/calibrate",
+        summary="Calibrate a cell from a picture of a chessboard",
+        description=api_doc.CALIBRATE_DESCRIPTION,
+        responses=api_doc.calibrate_responses(),
+        openapi_extra=api_doc.CALIBRATE_REQUEST_BODY,
+        dependencies=v1,
+        tags=["calibration"],
+    )
+    async def calibrate(
+        request: Request,
+        inner_corners: Annotated[
+            str,
+            Query(
+                description="Inner corners per row and per column, `COLSxROWS` (9x6 for a "
+                "board of 10 x 7 squares)."
+            ),
+        ],
+        square_mm: Annotated[float, Query(description="Side of a square (mm), > 0.")],
+        note: Annotated[str | None, Query(description="Stored as the file's `note`.")] = None,
+    ) -> Response:
+        return await _calibrate(request, inner_corners, square_mm, note)
 
     @app.get(
         "/healthz",
@@ -230,6 +256,50 @@ async def _plan(request: Request, query: GraspQuery, output: Literal["json", "pn
     if not reply.ok:
         raise ProblemError(reply.code, reply.detail)
     request.app.state.metrics.observe_compute(reply.compute_ms / 1e3, reply.tested, reply.found)
+    return Response(reply.content, media_type=reply.media_type)
+
+
+async def _calibrate(
+    request: Request, inner_corners: str, square_mm: float, note: str | None
+) -> Response:
+    """``POST /v1/calibrate``: the chessboard is found in a worker, not on the event loop."""
+    settings: Settings = request.app.state.settings
+    pool: WorkerPool | None = request.app.state.pool
+    if pool is None:
+        raise ProblemError("not_ready", "the worker pool is not started")
+    try:
+        corners = dualgrasp.parse_inner_corners(inner_corners)
+    except dualgrasp.InvalidParameterError as exc:
+        raise ProblemError("invalid_parameter", exc.detail) from None
+    if not (math.isfinite(square_mm) and square_mm > 0):
+        raise ProblemError("invalid_parameter", "square_mm must be a finite number > 0 (mm)")
+    kind, data = await read_grasp_body(request)
+    if kind != "image":
+        raise ProblemError("unsupported_media_type", "send the chessboard picture as an image")
+    check_image_header(data, settings.max_pixels)
+    job = Job(
+        kind="chessboard",
+        data=data,
+        params={"inner_corners": corners, "square_mm": square_mm, "note": note},
+        center_of_mass=None,
+        output="json",
+        include_dual_points=False,
+        max_pixels=settings.max_pixels,
+        max_boundary_points=settings.max_boundary_points,
+    )
+    run = asyncio.ensure_future(pool.run(job))
+    gone = asyncio.ensure_future(_disconnected(request))
+    try:
+        await asyncio.wait({run, gone}, return_when=asyncio.FIRST_COMPLETED)
+    finally:
+        gone.cancel()
+    if not run.done():
+        run.cancel()
+        state(request.scope)["problem_code"] = "client_closed_request"
+        return Response(status_code=499)
+    reply = run.result()
+    if not reply.ok:
+        raise ProblemError(reply.code, reply.detail)
     return Response(reply.content, media_type=reply.media_type)
 
 

@@ -27,6 +27,8 @@ __all__ = [
 ]
 
 BodyKind = Literal["image", "boundary"]
+#: ``chessboard``: a picture of a calibration board (``POST /v1/calibrate``).
+JobKind = Literal["image", "boundary", "chessboard"]
 Output = Literal["json", "png"]
 
 
@@ -36,8 +38,9 @@ class Job:
 
     Attributes
     ----------
-    kind : {"image", "boundary"}
-        Encoded image bytes, or a JSON boundary document.
+    kind : {"image", "boundary", "chessboard"}
+        Encoded image bytes, a JSON boundary document, or a picture of a chessboard to
+        calibrate from (``params``: ``inner_corners``, ``square_mm``, ``note``).
     data : bytes
         The body (or the multipart file).
     params : dict
@@ -53,7 +56,7 @@ class Job:
         that only a parsed boundary reveals).
     """
 
-    kind: BodyKind
+    kind: JobKind
     data: bytes
     params: dict[str, Any]
     center_of_mass: tuple[float, float] | None
@@ -110,6 +113,15 @@ def _run(job: Job) -> Reply:
     import dualgrasp
     from dualgrasp import result_to_dict  # the CLI's --json: one wire format
 
+    if job.kind == "chessboard":
+        doc = dualgrasp.calibrate_chessboard(
+            job.data,
+            job.params["inner_corners"],
+            job.params["square_mm"],
+            max_pixels=job.max_pixels,
+            note=job.params.get("note"),
+        )
+        return Reply(ok=True, content=encode_json(doc))
     params = dualgrasp.GraspParams(**job.params)
     if job.kind == "image":
         result = dualgrasp.plan_grasp_from_image(

@@ -28,6 +28,7 @@ __all__ = [
     "QualityModel",
     "Ready",
     "SearchModel",
+    "WorldContactModel",
 ]
 
 Point = tuple[float, float]
@@ -35,6 +36,13 @@ Point = tuple[float, float]
 
 class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid")
+
+
+class WorldContactModel(_Strict):
+    """A contact in the part's plane (with a calibration)."""
+
+    point: Point = Field(description="Contact point [X, Y] in the plane (mm).")
+    normal: Point = Field(description="Unit inward normal [nx, ny] in the plane.")
 
 
 class ContactModel(_Strict):
@@ -45,6 +53,10 @@ class ContactModel(_Strict):
     normal: Point = Field(description="Unit inward normal [nx, ny]: the finger's push.")
     dual: Point = Field(description="Dual point [u, v] of the force (1/px).")
     sign: Literal[-1, 1] = Field(description="Sign of the torque about the centre of mass.")
+    world: WorldContactModel | None = Field(
+        default=None,
+        description="With a calibration: the contact and its normal in the part's plane (mm).",
+    )
 
 
 def dataclass_model(
@@ -123,6 +135,21 @@ class GraspResponse(_Strict):
     reason: str | None = Field(description="Why no grasp was found; null when found.")
     contacts: list[ContactModel] = Field(description="Four contacts, or none.")
     center_of_mass: Point = Field(description="Centre of mass [x, y] used (px).")
+    center_of_mass_world: Point | None = Field(
+        default=None,
+        description="With a calibration: the centre of mass [X, Y] in the part's plane (mm), "
+        "the area centroid of the part's true shape; null otherwise.",
+    )
+    frame: Literal["image", "world"] = Field(
+        default="image",
+        description="`world` when a calibration was given (the grasp was planned in the "
+        "part's plane), else `image`.",
+    )
+    units: Literal["px", "mm"] = Field(
+        default="px",
+        description="Unit of the lengths among `params`, of `quality.torque_scale` and of "
+        "the `world` fields (the inverse for `dual`): `mm` with a calibration.",
+    )
     orientation_reversed: bool = Field(
         description="The given boundary ran the other way and was reversed (see conventions)."
     )

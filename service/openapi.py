@@ -384,3 +384,66 @@ def _restore_examples(app: FastAPI, schema: dict[str, Any]) -> None:
             for media, content in extra.items():
                 if "example" in content:
                     op["requestBody"]["content"][media]["example"] = content["example"]
+
+
+# --------------------------------------------------------------------------- calibration
+
+CALIBRATE_DESCRIPTION = (
+    "Calibrate a cell: lay a printed chessboard where the parts lie, take one picture with "
+    "the cell's camera and POST it (multipart, field `image`, or raw bytes). The answer is "
+    "the JSON a calibration file holds: the `homography` from the picture's pixels to the "
+    "board's plane in mm (origin at the first inner corner, X along its row), its "
+    "`reprojection_error_px`, the `board` and the `image_size`. Save it as "
+    "`NAME.json` in `DUALGRASP_CALIBRATION_DIR` and plan with `calibration=NAME`, or pass "
+    "its `homography` as the query parameter. A picture without the board is a 422 "
+    "`no_chessboard`."
+)
+
+CALIBRATE_EXAMPLE: dict[str, Any] = {
+    "homography": [
+        0.1353793421077658, -0.029186408687328944, -28.319806044909512,
+        -3.4375124196507347e-06, 0.14703556571632165, -49.168890011446464,
+        -8.12765956565035e-08, -0.00036492032154527887, 1.0,
+    ],
+    "reprojection_error_px": 0.1461,
+    "board": {"inner_corners": [9, 6], "square_mm": 20.0},
+    "image_size": [1600, 1200],
+    "note": "chessboard 9x6 inner corners, 20 mm squares; origin at the first inner corner, "
+    "X along its row",
+}
+
+CALIBRATE_REQUEST_BODY: dict[str, Any] = {
+    "requestBody": {
+        "required": True,
+        "description": "A picture of the chessboard (multipart or raw bytes).",
+        "content": {
+            "multipart/form-data": {
+                "schema": {
+                    "type": "object",
+                    "required": ["image"],
+                    "properties": {"image": {**_BINARY, "description": "The picture."}},
+                }
+            },
+            **{media: {"schema": _BINARY} for media in IMAGE_MEDIA_TYPES},
+        },
+    }
+}
+
+
+def calibrate_responses() -> dict[int | str, dict[str, Any]]:
+    """Every response of ``POST /v1/calibrate``."""
+    responses: dict[int | str, dict[str, Any]] = {
+        200: {
+            "description": "The calibration (the content of a calibration file).",
+            "headers": _REQUEST_ID_HEADER,
+            "content": {"application/json": {"example": CALIBRATE_EXAMPLE}},
+        }
+    }
+    for status in _V1_STATUSES:
+        codes = [
+            code
+            for code, (s, _) in PROBLEM_TYPES.items()
+            if s == status and code not in _V1_EXCLUDED
+        ]
+        responses[status] = _problem_response(status, codes)
+    return responses

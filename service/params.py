@@ -3,7 +3,10 @@
 Every field of ``GraspParams`` becomes a query parameter with the field's type, default
 and the description from its numpydoc docstring, so a field added to the library is
 exposed (and documented in the OpenAPI) without touching this module. Service-only
-options (``include_dual_points``, ``center_of_mass``) are appended.
+options (``include_dual_points``, ``center_of_mass``) are appended, and so are the forms
+of the ``calibration`` field (a :class:`dualgrasp.Calibration`, not a query value):
+``mm_per_px``, ``homography``, ``camera_matrix``, ``dist_coeffs`` and ``calibration=NAME``
+(a file of ``DUALGRASP_CALIBRATION_DIR``), all parsed into that one value here.
 """
 
 from __future__ import annotations
@@ -18,7 +21,7 @@ from typing import Annotated, Any, get_type_hints
 from fastapi import Query, Request
 from starlette.datastructures import QueryParams
 
-from dualgrasp import GraspParams, InvalidParameterError
+from dualgrasp import Calibration, GraspParams, InvalidParameterError, calibration_from_options
 
 from .problems import ProblemError
 
@@ -56,6 +59,44 @@ _OPTIONS: dict[str, tuple[Any, Any, str]] = {
     ),
 }
 
+#: The calibration forms (at most one per request), parsed into ``GraspParams.calibration``.
+_CALIBRATION_OPTIONS: dict[str, tuple[Any, Any, str]] = {
+    "mm_per_px": (
+        float | None,
+        None,
+        "Plan in mm: millimetres per pixel (a camera looking straight down at the part's "
+        "plane). Length parameters are then in mm.",
+    ),
+    "homography": (
+        str | None,
+        None,
+        "Plan in the part's plane, in mm: `h11,h12,h13,h21,h22,h23,h31,h32,h33`, the "
+        "row-major 3 x 3 matrix mapping a pixel (x, y, 1) to the plane (X, Y, W) in mm "
+        "(finite, invertible). Length parameters are then in mm.",
+    ),
+    "camera_matrix": (
+        str | None,
+        None,
+        "`fx,fy,cx,cy` (px): with `dist_coeffs`, undo the lens distortion before "
+        "`mm_per_px` or `homography` (OpenCV's model, as cv2.undistortPoints with P = K).",
+    ),
+    "dist_coeffs": (
+        str | None,
+        None,
+        "`k1,k2,p1,p2[,k3]`: OpenCV's distortion coefficients, with `camera_matrix`.",
+    ),
+    "calibration": (
+        str | None,
+        None,
+        "Plan in mm with the named calibration: the file NAME.json in "
+        "DUALGRASP_CALIBRATION_DIR (as written by `dualgrasp calibrate` or "
+        "POST /v1/calibrate), read again whenever it changes. At most one of "
+        "mm_per_px, homography and calibration.",
+    ),
+}
+#: ``GraspParams`` fields that are not query values (given through other options).
+_NOT_QUERY = frozenset({"calibration"})
+
 
 def grasp_params_fields() -> list[tuple[str, Any, Any, str]]:
     """``(name, type, default, description)`` of every :class:`GraspParams` field."""
@@ -70,11 +111,15 @@ def grasp_params_fields() -> list[tuple[str, Any, Any, str]]:
 
 def query_parameter_names() -> frozenset[str]:
     """Every query parameter ``/v1/grasp*`` accepts."""
-    return frozenset([name for name, *_ in grasp_params_fields()] + list(_OPTIONS))
+    return frozenset(
+        [name for name, *_ in grasp_params_fields() if name not in _NOT_QUERY]
+        + list(_OPTIONS)
+        + list(_CALIBRATION_OPTIONS)
+    )
 
 
 def _build_dependency() -> Any:
-    fields = grasp_params_fields()
+    fields = [f for f in grasp_params_fields() if f[0] not in _NOT_QUERY]
     param_names = [name for name, *_ in fields]
     known = query_parameter_names()
     parameters = [
@@ -84,11 +129,16 @@ def _build_dependency() -> Any:
         parameters.append(_query_parameter(name, typ, default, doc))
     for name, (typ, default, doc) in _OPTIONS.items():
         parameters.append(_query_parameter(name, typ, default, doc))
+    for name, (typ, default, doc) in _CALIBRATION_OPTIONS.items():
+        parameters.append(_query_parameter(name, typ, default, doc))
 
     def grasp_query(request: Request, **values: Any) -> GraspQuery:
         _reject_unknown_or_repeated(request.query_params, known)
+        calibration = _calibration(request, values)
         try:
-            params = GraspParams(**{name: values[name] for name in param_names})
+            params = GraspParams(
+                **{name: values[name] for name in param_names}, calibration=calibration
+            )
         except InvalidParameterError as exc:
             raise ProblemError("invalid_parameter", exc.detail) from None
         return GraspQuery(
@@ -124,6 +174,33 @@ def _reject_unknown_or_repeated(query: QueryParams, known: frozenset[str]) -> No
         if key in seen:
             raise ProblemError("malformed_request", f"query parameter {key!r} given more than once")
         seen.add(key)
+
+
+def _calibration(request: Request, values: dict[str, Any]) -> Calibration | None:
+    """The one calibration form given, as a value (``calibration=NAME`` read from its file)."""
+    try:
+        inline = calibration_from_options(
+            mm_per_px=values["mm_per_px"],
+            homography=values["homography"],
+            camera_matrix=values["camera_matrix"],
+            dist_coeffs=values["dist_coeffs"],
+        )
+    except InvalidParameterError as exc:
+        raise ProblemError("invalid_parameter", exc.detail) from None
+    name = values["calibration"]
+    if name is None:
+        return inline
+    if inline is not None or values["camera_matrix"] is not None:
+        raise ProblemError(
+            "invalid_parameter",
+            "give one calibration form: mm_per_px, homography or calibration, not several "
+            "(a calibration file holds its own camera_matrix and dist_coeffs)",
+        )
+    store = getattr(request.app.state, "calibrations", None)
+    if store is None:
+        raise ProblemError("invalid_parameter", "calibration: no named calibrations here")
+    calibration: Calibration = store.get(name)
+    return calibration
 
 
 _POINT = re.compile(r"^\s*([^,\s]+)\s*,\s*([^,\s]+)\s*$")

@@ -52,6 +52,7 @@ PROBLEM_TYPES: dict[str, tuple[int, str]] = {
         "The boundary is unusable (too short, not finite, degenerate, self-crossing).",
     ),
     "invalid_input": (422, "Any other input the planner cannot use."),
+    "no_chessboard": (422, "POST /v1/calibrate: the chessboard is not found in the picture."),
     # 500: a bug, never a client's input
     "internal_error": (500, "An unexpected error in the service (a bug; please report it)."),
     # 503: try again later

@@ -61,6 +61,9 @@ class Settings:
         On SIGTERM, how long in-flight requests may take to finish before they are cut (s).
     startup_timeout_s : float
         How long a new worker process may take to import the library and report ready (s).
+    calibration_dir : str
+        Directory of named calibrations (``calibration=NAME`` reads ``NAME.json``; files
+        are read again when they change); empty: none.
     """
 
     host: str = "0.0.0.0"
@@ -75,6 +78,7 @@ class Settings:
     log_level: str = "info"
     graceful_timeout_s: float = 8.0
     startup_timeout_s: float = 60.0
+    calibration_dir: str = ""
 
     def __post_init__(self) -> None:
         if self.workers == 0:
@@ -116,6 +120,7 @@ class Settings:
             "log_level": lambda v: v.strip().lower(),
             "graceful_timeout_s": float,
             "startup_timeout_s": float,
+            "calibration_dir": str,
         }
         values: dict[str, Any] = {}
         for f in fields(cls):

@@ -35,6 +35,7 @@ EXPORTED = {
     "calibration_from_options",
     "calibration_from_dict",
     "calibrate_chessboard",
+    "parse_inner_corners",
     "PlaneFrame",
     "ferrari_canny_epsilon",
     "region_epsilon",

@@ -1,0 +1,282 @@
+"""Planning in the part's plane: calibrations, the frame stage, world fields, finger width.
+
+The scenes (``tests/scenes.py``) are plates of known shape in mm photographed by a camera
+tilted 35 degrees; every grasp is judged on the true plate (its true edges, normals and
+centre of mass), independently of the planner.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from functools import cache
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import dualgrasp as dg
+from dualgrasp._cli import main
+from tests import scenes
+
+H = scenes.picture_to_plane()
+H_CAMERA = scenes.camera_homography()
+
+
+@cache
+def picture(name: str, k1: float = 0.0) -> bytes:
+    return scenes.render(_plate(name), k1=k1)
+
+
+def _plate(name: str) -> scenes.Plate:
+    return {p().name: p() for p in scenes.PLATES}[name]
+
+
+def true_epsilon(plate: scenes.Plate, points: list[tuple[float, float]]) -> float:
+    """Epsilon of contacts at ``points`` (mm) on the true plate: its edges' normals, its
+    centroid, its own torque scale."""
+    c = plate.centroid()
+    rho = float(np.max(np.hypot(*(plate.densified() - c).T)))
+    rows = []
+    for q in points:
+        _, p, n = plate.nearest(np.asarray(q, dtype=np.float64))
+        r = p - c
+        rows.append((n[0], n[1], (r[0] * n[1] - r[1] * n[0]) / rho))
+    return dg.ferrari_canny_epsilon(np.array(rows))
+
+
+def reference_epsilon(plate: scenes.Plate, scale: float) -> float:
+    """Planning directly on the true plate's boundary, at the picture's resolution."""
+    ref = dg.plan_grasp_from_boundary(
+        plate.densified(scale) / scale,
+        dg.GraspParams(calibration=dg.Calibration(mm_per_px=scale)),
+    )
+    assert ref.found
+    return true_epsilon(plate, [c.world_point for c in ref.contacts])  # type: ignore[misc]
+
+
+def _angle_deg(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.degrees(np.arccos(np.clip(np.dot(a, b), -1.0, 1.0))))
+
+
+@pytest.mark.parametrize("name", ["L", "triangle", "gear"])
+def test_tilted_scene_is_planned_on_the_true_plate(name: str) -> None:
+    plate = _plate(name)
+    result = dg.plan_grasp_from_image(
+        picture(name), dg.GraspParams(calibration=dg.Calibration(homography=H))
+    )
+    assert result.found and result.plane is not None
+    for c in result.contacts:
+        assert c.world_point is not None and c.world_normal is not None
+        dist, _, normal = plate.nearest(np.array(c.world_point))
+        assert dist < 1.0
+        assert _angle_deg(normal, np.array(c.world_normal)) < 4.0
+        # The pixel fields stay in the picture: the contact lies on the plate's picture.
+        on_picture = scenes.apply(H_CAMERA, np.array([c.world_point]))[0]
+        assert np.hypot(*(np.array(c.point) - on_picture)) < 1e-6
+    com = np.array(result.plane.center_of_mass)
+    assert np.hypot(*(com - plate.centroid())) < 0.5
+    eps = true_epsilon(plate, [c.world_point for c in result.contacts])  # type: ignore[misc]
+    assert eps >= 0.9 * reference_epsilon(plate, result.plane.scale)
+    doc = dg.result_to_dict(result)
+    assert doc["frame"] == "world" and doc["units"] == "mm"
+    assert doc["center_of_mass_world"] == [float(com[0]), float(com[1])]
+    assert all("world" in c for c in doc["contacts"])
+
+
+def test_planning_the_distorted_picture_gives_a_worse_grasp() -> None:
+    """Without the homography the planner sees the perspective picture's shape."""
+    ratios = []
+    for plate in (p() for p in scenes.PLATES):
+        img = picture(plate.name)
+        flat = dg.plan_grasp_from_image(img)
+        tilted = dg.plan_grasp_from_image(
+            img, dg.GraspParams(calibration=dg.Calibration(homography=H))
+        )
+        mapped = scenes.apply(np.linalg.inv(H_CAMERA), np.array([c.point for c in flat.contacts]))
+        e_flat = true_epsilon(plate, [tuple(p) for p in mapped])
+        e_plane = true_epsilon(plate, [c.world_point for c in tilted.contacts])  # type: ignore[misc]
+        print(f"{plate.name}: epsilon on the true plate {e_plane:.4f} with the homography, "
+              f"{e_flat:.4f} without")
+        assert e_flat <= e_plane + 1e-9
+        ratios.append(e_flat / e_plane)
+    assert float(np.mean(ratios)) < 0.97
+
+
+def test_mm_per_px_is_the_same_grasp_with_every_length_scaled() -> None:
+    s = 0.2
+    img = picture("L")
+    plain = dg.plan_grasp_from_image(img)
+    scaled = dg.plan_grasp_from_image(
+        img, dg.GraspParams(calibration=dg.Calibration(mm_per_px=s))
+    )
+    assert [c.index for c in plain.contacts] == [c.index for c in scaled.contacts]
+    assert [c.point for c in plain.contacts] == [c.point for c in scaled.contacts]
+    for a, b in zip(plain.contacts, scaled.contacts, strict=True):
+        assert b.world_point == pytest.approx((a.point[0] * s, a.point[1] * s), rel=1e-12)
+        assert b.world_normal == a.normal and b.normal == a.normal
+        assert b.dual == pytest.approx((a.dual[0] / s, a.dual[1] / s), rel=1e-12)
+    assert scaled.quality.epsilon == plain.quality.epsilon
+    assert scaled.quality.torque_scale == pytest.approx(plain.quality.torque_scale * s)
+    assert plain.params.contact_tolerance is not None
+    assert scaled.params.contact_tolerance == pytest.approx(
+        plain.params.contact_tolerance * s, abs=1e-4
+    )
+    assert scaled.plane is not None
+    assert scaled.plane.center_of_mass == pytest.approx(
+        (plain.center_of_mass[0] * s, plain.center_of_mass[1] * s)
+    )
+    # A length given in mm is the same constraint as that length / s given in px.
+    px = dg.plan_grasp_from_image(img, dg.GraspParams(min_contact_distance=300.0))
+    mm = dg.plan_grasp_from_image(
+        img,
+        dg.GraspParams(min_contact_distance=300.0 * s, calibration=dg.Calibration(mm_per_px=s)),
+    )
+    assert [c.index for c in px.contacts] == [c.index for c in mm.contacts]
+    assert mm.params.min_contact_distance == 300.0 * s
+
+
+def test_barrel_distortion_is_undone_by_the_camera_model() -> None:
+    cal = dg.Calibration(
+        homography=H, camera_matrix=scenes.CAMERA, dist_coeffs=(-0.2, 0.0, 0.0, 0.0)
+    )
+    for plate in (p() for p in scenes.PLATES):
+        result = dg.plan_grasp_from_image(picture(plate.name, -0.2), dg.GraspParams(calibration=cal))
+        assert result.found
+        for c in result.contacts:
+            assert plate.nearest(np.array(c.world_point))[0] < 1.5
+            # Mapped back through the distortion: on the distorted picture of the plate.
+            seen = scenes.distort(scenes.apply(H_CAMERA, np.array([c.world_point])), -0.2)[0]
+            assert np.hypot(*(np.array(c.point) - seen)) < 1e-3
+
+
+def test_chessboard_calibration_recovers_the_homography(tmp_path: Path) -> None:
+    png = scenes.render_chessboard(origin=(-80.0, -50.0))
+    doc = dg.calibrate_chessboard(png, (9, 6), 20.0)
+    assert doc["reprojection_error_px"] < 0.5
+    cal = dg.calibration_from_dict(doc)
+    for plate in (p() for p in scenes.PLATES):
+        pts = plate.densified()
+        seen = scenes.apply(H_CAMERA, pts)
+        # The board's frame: origin at its first inner corner, (-80, -50) on the table.
+        err = np.hypot(*(cal.to_plane(seen) + (-80.0, -50.0) - pts).T)
+        assert err.max() < 0.5
+    board = tmp_path / "board.png"
+    board.write_bytes(png)
+    out = tmp_path / "cell-3.json"
+    assert main(["calibrate", str(board), "--inner-corners", "9x6", "--square-mm", "20",
+                 "--out", str(out)]) == 0
+    assert json.loads(out.read_text())["homography"] == doc["homography"]
+    part = tmp_path / "part.png"
+    part.write_bytes(picture("L"))
+    assert main([str(part), "--calibration", str(out)]) == 0
+
+
+def test_a_picture_without_a_board_is_refused(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(dg.NoChessboardError):
+        dg.calibrate_chessboard(picture("L"), (9, 6), 20.0)
+    path = tmp_path / "part.png"
+    path.write_bytes(picture("L"))
+    assert main(["calibrate", str(path), "--inner-corners", "9x6", "--square-mm", "20"]) == 2
+    assert "no_chessboard" in capsys.readouterr().err
+    assert main(["calibrate", str(path), "--inner-corners", "9by6", "--square-mm", "20"]) == 2
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "words"),
+    [
+        ({"homography": "1,2,3,2,4,6,0,0,1"}, "singular"),
+        ({"homography": "1,0,0,0,1,0,0,0"}, "9 numbers"),
+        ({"homography": "1,0,0,0,nan,0,0,0,1"}, "finite"),
+        ({"homography": "1,0,0,0,1,x,0,0,1"}, "comma-separated"),
+        ({"mm_per_px": "0"}, "mm_per_px"),
+        ({"mm_per_px": "inf"}, "mm_per_px"),
+        ({"mm_per_px": 0.1, "homography": "1,0,0,0,1,0,0,0,1"}, "one calibration form"),
+        ({"camera_matrix": "1,1,0,0", "dist_coeffs": "0,0,0,0"}, "give one of those"),
+        ({"mm_per_px": 1, "camera_matrix": "1,1,0,0"}, "together"),
+        ({"mm_per_px": 1, "camera_matrix": "0,1,0,0", "dist_coeffs": "0,0,0,0"}, "fx"),
+        ({"mm_per_px": 1, "camera_matrix": "1,1,0,0", "dist_coeffs": "0,0,0"}, "dist_coeffs"),
+    ],
+)
+def test_invalid_calibrations_name_their_parameter(kwargs: dict[str, object], words: str) -> None:
+    with pytest.raises(dg.InvalidParameterError, match=words):
+        dg.calibration_from_options(**kwargs)  # type: ignore[arg-type]
+
+
+def test_a_homography_through_the_horizon_is_refused() -> None:
+    # W = 1 - x / 50 vanishes inside the square.
+    cal = dg.Calibration(homography=(1, 0, 0, 0, 1, 0, -0.02, 0, 1))
+    square = [(x, 0) for x in range(0, 100, 5)] + [(100, y) for y in range(0, 100, 5)]
+    square += [(x, 100) for x in range(100, 0, -5)] + [(0, y) for y in range(100, 0, -5)]
+    with pytest.raises(dg.InvalidParameterError, match="horizon"):
+        dg.plan_grasp_from_boundary(np.array(square, float), dg.GraspParams(calibration=cal))
+
+
+def test_a_result_is_reproduced_from_its_params() -> None:
+    img = picture("triangle")
+    first = dg.plan_grasp_from_image(
+        img, dg.GraspParams(calibration=dg.Calibration(homography=H, name="cell-3"))
+    )
+    again = dg.plan_grasp_from_image(img, first.params)
+    strip = lambda r: {k: v for k, v in dg.result_to_dict(r).items() if k != "timings_ms"}  # noqa: E731
+    assert strip(first) == strip(again)
+    # ... and from its JSON, as a log holds it.
+    logged = json.loads(json.dumps(dg.result_to_dict(first)))["params"]
+    params = dg.GraspParams(
+        **{**logged, "calibration": dg.calibration_from_dict(logged["calibration"])}
+    )
+    assert strip(dg.plan_grasp_from_image(img, params))["contacts"] == strip(first)["contacts"]
+    assert params.calibration is not None and params.calibration.name == "cell-3"
+
+
+def test_a_mirroring_calibration_keeps_the_object_on_the_right() -> None:
+    img = picture("L")
+    mirror = (0.2, 0, 0, 0, -0.2, 240, 0, 0, 1)  # Y up: the plane is the picture mirrored
+    result = dg.plan_grasp_from_image(img, dg.GraspParams(calibration=dg.Calibration(homography=mirror)))
+    plain = dg.plan_grasp_from_image(img, dg.GraspParams(calibration=dg.Calibration(mm_per_px=0.2)))
+    assert result.found and result.plane is not None
+    assert result.plane.boundary.area > 0
+    assert result.quality.epsilon == pytest.approx(plain.quality.epsilon, rel=0.05)
+
+
+@pytest.mark.parametrize("width", [0.0, 6.0])
+def test_finger_width_keeps_contacts_off_corners_and_apart(width: float) -> None:
+    plate = _plate("L")
+    result = dg.plan_grasp_from_image(
+        picture("L"),
+        dg.GraspParams(calibration=dg.Calibration(homography=H), finger_width=width),
+    )
+    assert result.found
+    pts = [np.array(c.world_point) for c in result.contacts]
+    corners = plate.outline
+    near_corner = min(float(np.min(np.hypot(*(corners - p).T))) for p in pts)
+    apart = min(float(np.hypot(*(a - b))) for i, a in enumerate(pts) for b in pts[i + 1 :])
+    if width:
+        assert near_corner >= width and apart >= width
+        assert result.params.contact_tolerance is not None
+        assert result.params.contact_tolerance >= width
+        assert result.params.finger_width == width
+
+
+def test_finger_width_is_validated() -> None:
+    for bad in (-1.0, float("nan"), True):
+        with pytest.raises(dg.InvalidParameterError, match="finger_width"):
+            dg.GraspParams(finger_width=bad)  # type: ignore[arg-type]
+
+
+def test_the_overlay_draws_a_calibrated_grasp_on_the_picture() -> None:
+    result = dg.plan_grasp_from_image(
+        picture("gear"), dg.GraspParams(calibration=dg.Calibration(homography=H)), keep_image=True
+    )
+    png = dg.render_overlay(result)
+    assert png.startswith(b"\x89PNG")
+    # The boundary drawn is the picture's: every point on the gear's picture.
+    plate = _plate("gear")
+    back = scenes.apply(np.linalg.inv(H_CAMERA), result.boundary.points)
+    assert max(plate.nearest(p)[0] for p in back[::25]) < 0.5
+
+
+def test_params_field_calibration_is_typed() -> None:
+    with pytest.raises(dg.InvalidParameterError, match="calibration"):
+        dg.GraspParams(calibration={"mm_per_px": 1})  # type: ignore[arg-type]
+    assert dataclasses.fields(dg.GraspParams)[-2].name == "calibration"
