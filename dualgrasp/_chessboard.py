@@ -86,7 +86,9 @@ def calibrate_chessboard(
         raise InvalidParameterError(f"square_mm must be a finite number > 0, got {square_mm!r}")
     image = decode_image(data, max_pixels=max_pixels)
     grey = np.asarray(image if image.dtype == np.uint8 else image // 257, dtype=np.uint8)
-    flags = cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE
+    # The fast check rejects a picture without a board in milliseconds (without it, the
+    # search takes minutes on a large picture of anything else).
+    flags = cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE | cv2.CALIB_CB_FAST_CHECK
     found, corners = cv2.findChessboardCorners(grey, (cols, rows), flags=flags)
     if not found or corners is None:
         raise NoChessboardError(

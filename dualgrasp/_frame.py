@@ -273,6 +273,9 @@ def _params_in_mm(planned: GraspParams, given: GraspParams, s: float) -> GraspPa
     for name in LENGTH_PARAMETERS:
         mine = getattr(given, name)
         values[name] = mine if mine is not None else round(getattr(planned, name) * s, 4)
+    if given.contact_tolerance is None and planned.contact_tolerance:
+        # The profile's regions are at least a fingertip wide (not less by a rounding).
+        values["contact_tolerance"] = max(values["contact_tolerance"], given.finger_width)
     return replace(planned, calibration=given.calibration, **values)
 
 
