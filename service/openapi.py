@@ -207,6 +207,7 @@ _EXAMPLE_DETAILS = {
     "no_object": "the image holds no object: it is uniform after thresholding",
     "invalid_boundary": "the boundary crosses itself",
     "invalid_input": "the input cannot be used",
+    "no_chessboard": "no chessboard of 9 x 6 inner corners found in the picture",
     "internal_error": "unexpected error in the service",
     "queue_full": "all 2 workers are busy and 64 requests are already waiting",
     "worker_lost": "the worker process died while computing this request",
@@ -297,11 +298,14 @@ def grasp_responses(output: Literal["json", "png"]) -> dict[int | str, dict[str,
         codes = [
             code
             for code, (s, _) in PROBLEM_TYPES.items()
-            if s == status and code not in _V1_EXCLUDED
+            if s == status and code not in _V1_EXCLUDED and code not in _CALIBRATE_ONLY
         ]
         responses[status] = _problem_response(status, codes)
     return responses
 
+
+#: Codes only ``POST /v1/calibrate`` answers with.
+_CALIBRATE_ONLY = {"no_chessboard"}
 
 HEALTH_RESPONSES: dict[int | str, dict[str, Any]] = {
     200: {

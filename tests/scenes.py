@@ -142,7 +142,9 @@ def render(plate: Plate, *, k1: float = 0.0, seed: int = 0) -> bytes:
 
 
 def render_chessboard(
-    inner: tuple[int, int] = (9, 6), square_mm: float = 20.0, origin: tuple[float, float] = (-80, -50)
+    inner: tuple[int, int] = (9, 6),
+    square_mm: float = 20.0,
+    origin: tuple[float, float] = (-80, -50),
 ) -> bytes:
     """A chessboard in the plane (first inner corner at ``origin``), through the camera."""
     cols, rows = inner
@@ -172,8 +174,12 @@ def render_chessboard(
             if (i + j) % 2 == 0:
                 x0, y0 = ox + (i - 1) * square_mm, oy + (j - 1) * square_mm
                 poly(
-                    [(x0, y0), (x0 + square_mm, y0), (x0 + square_mm, y0 + square_mm),
-                     (x0, y0 + square_mm)],
+                    [
+                        (x0, y0),
+                        (x0 + square_mm, y0),
+                        (x0 + square_mm, y0 + square_mm),
+                        (x0, y0 + square_mm),
+                    ],
                     20,
                 )
     small = cv2.resize(canvas, (WIDTH, HEIGHT), interpolation=cv2.INTER_AREA)

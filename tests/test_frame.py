@@ -96,8 +96,10 @@ def test_planning_the_distorted_picture_gives_a_worse_grasp() -> None:
         mapped = scenes.apply(np.linalg.inv(H_CAMERA), np.array([c.point for c in flat.contacts]))
         e_flat = true_epsilon(plate, [tuple(p) for p in mapped])
         e_plane = true_epsilon(plate, [c.world_point for c in tilted.contacts])  # type: ignore[misc]
-        print(f"{plate.name}: epsilon on the true plate {e_plane:.4f} with the homography, "
-              f"{e_flat:.4f} without")
+        print(
+            f"{plate.name}: epsilon on the true plate {e_plane:.4f} with the homography, "
+            f"{e_flat:.4f} without"
+        )
         assert e_flat <= e_plane + 1e-9
         ratios.append(e_flat / e_plane)
     assert float(np.mean(ratios)) < 0.97
@@ -107,9 +109,7 @@ def test_mm_per_px_is_the_same_grasp_with_every_length_scaled() -> None:
     s = 0.2
     img = picture("L")
     plain = dg.plan_grasp_from_image(img)
-    scaled = dg.plan_grasp_from_image(
-        img, dg.GraspParams(calibration=dg.Calibration(mm_per_px=s))
-    )
+    scaled = dg.plan_grasp_from_image(img, dg.GraspParams(calibration=dg.Calibration(mm_per_px=s)))
     assert [c.index for c in plain.contacts] == [c.index for c in scaled.contacts]
     assert [c.point for c in plain.contacts] == [c.point for c in scaled.contacts]
     for a, b in zip(plain.contacts, scaled.contacts, strict=True):
@@ -141,7 +141,9 @@ def test_barrel_distortion_is_undone_by_the_camera_model() -> None:
         homography=H, camera_matrix=scenes.CAMERA, dist_coeffs=(-0.2, 0.0, 0.0, 0.0)
     )
     for plate in (p() for p in scenes.PLATES):
-        result = dg.plan_grasp_from_image(picture(plate.name, -0.2), dg.GraspParams(calibration=cal))
+        result = dg.plan_grasp_from_image(
+            picture(plate.name, -0.2), dg.GraspParams(calibration=cal)
+        )
         assert result.found
         for c in result.contacts:
             assert plate.nearest(np.array(c.world_point))[0] < 1.5
@@ -159,20 +161,35 @@ def test_chessboard_calibration_recovers_the_homography(tmp_path: Path) -> None:
         pts = plate.densified()
         seen = scenes.apply(H_CAMERA, pts)
         # The board's frame: origin at its first inner corner, (-80, -50) on the table.
-        err = np.hypot(*(cal.to_plane(seen) + (-80.0, -50.0) - pts).T)
+        err = np.hypot(*(cal.to_plane(seen) + np.array([-80.0, -50.0]) - pts).T)
         assert err.max() < 0.5
     board = tmp_path / "board.png"
     board.write_bytes(png)
     out = tmp_path / "cell-3.json"
-    assert main(["calibrate", str(board), "--inner-corners", "9x6", "--square-mm", "20",
-                 "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "calibrate",
+                str(board),
+                "--inner-corners",
+                "9x6",
+                "--square-mm",
+                "20",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     assert json.loads(out.read_text())["homography"] == doc["homography"]
     part = tmp_path / "part.png"
     part.write_bytes(picture("L"))
     assert main([str(part), "--calibration", str(out)]) == 0
 
 
-def test_a_picture_without_a_board_is_refused(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+def test_a_picture_without_a_board_is_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     with pytest.raises(dg.NoChessboardError):
         dg.calibrate_chessboard(picture("L"), (9, 6), 20.0)
     path = tmp_path / "part.png"
@@ -232,7 +249,9 @@ def test_a_result_is_reproduced_from_its_params() -> None:
 def test_a_mirroring_calibration_keeps_the_object_on_the_right() -> None:
     img = picture("L")
     mirror = (0.2, 0, 0, 0, -0.2, 240, 0, 0, 1)  # Y up: the plane is the picture mirrored
-    result = dg.plan_grasp_from_image(img, dg.GraspParams(calibration=dg.Calibration(homography=mirror)))
+    result = dg.plan_grasp_from_image(
+        img, dg.GraspParams(calibration=dg.Calibration(homography=mirror))
+    )
     plain = dg.plan_grasp_from_image(img, dg.GraspParams(calibration=dg.Calibration(mm_per_px=0.2)))
     assert result.found and result.plane is not None
     assert result.plane.boundary.area > 0

@@ -1,0 +1,185 @@
+"""The service's calibration inputs, named calibrations reloaded on change, /v1/calibrate."""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from collections.abc import AsyncIterator, Iterator
+from pathlib import Path
+from typing import Any
+
+import httpx
+import pytest
+
+from service.app import create_app
+from service.models import GraspResponse
+from service.settings import Settings
+from tests import scenes
+
+pytestmark = pytest.mark.anyio
+
+H = ",".join(repr(v) for v in scenes.picture_to_plane())
+
+
+@pytest.fixture(scope="module")
+def anyio_backend() -> str:
+    return "asyncio"
+
+
+@pytest.fixture(scope="module")
+def calibration_dir() -> Iterator[Path]:
+    with tempfile.TemporaryDirectory(prefix="dualgrasp-calibrations-") as tmp:
+        yield Path(tmp)
+
+
+@pytest.fixture(scope="module")
+async def app(anyio_backend: str, calibration_dir: Path) -> AsyncIterator[Any]:
+    application = create_app(
+        Settings(
+            workers=1,
+            max_body_bytes=20_000_000,
+            timeout_s=30.0,
+            calibration_dir=str(calibration_dir),
+        )
+    )
+    async with application.router.lifespan_context(application):
+        yield application
+
+
+@pytest.fixture
+async def client(app: Any) -> AsyncIterator[httpx.AsyncClient]:
+    transport = httpx.ASGITransport(app=app)
+    async with httpx.AsyncClient(transport=transport, base_url="http://dualgrasp.test") as c:
+        yield c
+
+
+@pytest.fixture(scope="module")
+def part_png() -> bytes:
+    return scenes.render(scenes.l_plate())
+
+
+async def _grasp(client: httpx.AsyncClient, png: bytes, **params: str) -> httpx.Response:
+    return await client.post(
+        "/v1/grasp", params=params, files={"image": ("part.png", png, "image/png")}
+    )
+
+
+async def test_a_homography_gives_world_fields(client: httpx.AsyncClient, part_png: bytes) -> None:
+    r = await _grasp(client, part_png, homography=H, finger_width="3")
+    assert r.status_code == 200, r.text
+    doc = r.json()
+    GraspResponse.model_validate(doc)
+    assert doc["frame"] == "world" and doc["units"] == "mm"
+    plate = scenes.l_plate()
+    for c in doc["contacts"]:
+        assert plate.nearest(__import__("numpy").array(c["world"]["point"]))[0] < 1.0
+    assert doc["params"]["calibration"]["homography"] == [float(v) for v in H.split(",")]
+    assert doc["params"]["finger_width"] == 3.0
+    plain = (await _grasp(client, part_png)).json()
+    GraspResponse.model_validate(plain)
+    assert plain["frame"] == "image" and plain["center_of_mass_world"] is None
+    assert all("world" not in c for c in plain["contacts"])
+
+
+@pytest.mark.parametrize(
+    "params",
+    [
+        {"homography": "1,2,3,2,4,6,0,0,1"},  # singular
+        {"homography": "1,0,0,0,1,0,0,0"},  # 8 numbers
+        {"homography": "1,0,0,0,NaN,0,0,0,1"},
+        {"mm_per_px": "nan"},
+        {"mm_per_px": "-1"},
+        {"mm_per_px": "0.1", "homography": "1,0,0,0,1,0,0,0,1"},  # two forms
+        {"mm_per_px": "0.1", "calibration": "cell"},  # two forms
+        {"calibration": "no-such-cell"},
+        {"calibration": "../etc/passwd"},
+        {"camera_matrix": "1,1,0,0", "dist_coeffs": "0,0,0,0"},  # undistort onto nothing
+        {"finger_width": "-2"},
+    ],
+)
+async def test_every_invalid_form_is_a_problem(
+    client: httpx.AsyncClient, app: Any, params: dict[str, str]
+) -> None:
+    before = app.state.metrics.render()
+    r = await _grasp(client, b"not even an image", **params)
+    assert 400 <= r.status_code < 500
+    assert r.headers["content-type"].startswith("application/problem+json")
+    assert r.json()["code"] == "invalid_parameter"
+    # Refused before any body was decoded or any work reached a worker.
+    assert b"dualgrasp_compute" not in before or _computed(app) == _computed_text(before)
+
+
+def _computed_text(text: bytes | str) -> str:
+    lines = text.decode() if isinstance(text, bytes) else text
+    return "\n".join(
+        x for x in lines.splitlines() if x.startswith("dualgrasp_compute_seconds_count")
+    )
+
+
+def _computed(app: Any) -> str:
+    return _computed_text(app.state.metrics.render())
+
+
+async def test_an_unknown_name_lists_the_known_ones(
+    client: httpx.AsyncClient, calibration_dir: Path
+) -> None:
+    (calibration_dir / "cell-1.json").write_text(json.dumps({"mm_per_px": 0.5}))
+    r = await _grasp(client, b"x", calibration="cell-9")
+    assert r.status_code == 422
+    assert "cell-1" in r.json()["detail"] and "cell-1" in r.json()["known"]
+
+
+async def test_a_calibration_file_changed_while_serving_is_used_next(
+    client: httpx.AsyncClient, calibration_dir: Path, part_png: bytes
+) -> None:
+    path = calibration_dir / "cell-2.json"
+    path.write_text(json.dumps({"mm_per_px": 0.5, "note": "first"}))
+    first = (await _grasp(client, part_png, calibration="cell-2")).json()
+    assert first["params"]["calibration"] == {
+        "mm_per_px": 0.5,
+        "homography": None,
+        "camera_matrix": None,
+        "dist_coeffs": None,
+        "name": "cell-2",
+    }
+    com = first["center_of_mass"]
+    assert first["center_of_mass_world"] == pytest.approx([com[0] * 0.5, com[1] * 0.5])
+    path.write_text(json.dumps({"homography": [float(v) for v in H.split(",")]}))
+    st = path.stat()  # a recalibration within the same clock tick still counts
+    os.utime(path, ns=(st.st_atime_ns, st.st_mtime_ns + 1_000_000))
+    second = (await _grasp(client, part_png, calibration="cell-2")).json()
+    assert second["params"]["calibration"]["homography"] is not None
+    assert second["center_of_mass_world"] == pytest.approx(
+        list(scenes.l_plate().centroid()), abs=0.5
+    )
+    path.write_text("{not json")
+    broken = await _grasp(client, part_png, calibration="cell-2")
+    assert broken.status_code == 422 and "cell-2" in broken.json()["detail"]
+
+
+async def test_calibrate_endpoint(client: httpx.AsyncClient, part_png: bytes) -> None:
+    board = scenes.render_chessboard()
+    r = await client.post(
+        "/v1/calibrate",
+        params={"inner_corners": "9x6", "square_mm": "20"},
+        files={"image": ("board.png", board, "image/png")},
+    )
+    assert r.status_code == 200, r.text
+    doc = r.json()
+    assert len(doc["homography"]) == 9 and doc["reprojection_error_px"] < 0.5
+    # What it returns is what a calibration file holds: usable as it is.
+    cal = __import__("dualgrasp").calibration_from_dict(doc)
+    assert cal.homography is not None
+    none = await client.post(
+        "/v1/calibrate",
+        params={"inner_corners": "9x6", "square_mm": "20"},
+        files={"image": ("part.png", part_png, "image/png")},
+    )
+    assert none.status_code == 422 and none.json()["code"] == "no_chessboard"
+    bad = await client.post(
+        "/v1/calibrate",
+        params={"inner_corners": "nine", "square_mm": "20"},
+        files={"image": ("board.png", board, "image/png")},
+    )
+    assert bad.status_code == 422 and bad.json()["code"] == "invalid_parameter"
