@@ -167,7 +167,9 @@ def test_every_grasp_param_is_a_documented_query_parameter(service_app: Any) -> 
     doc = service_app.openapi()
     names = {p["name"] for p in doc["paths"]["/v1/grasp"]["post"]["parameters"]}
     fields = {f.name for f in dataclasses.fields(dualgrasp.GraspParams)}
-    assert fields | {"include_dual_points", "center_of_mass"} == names
+    # ``calibration`` is both a field (a Calibration) and the query form naming a file.
+    calibration_forms = {"mm_per_px", "homography", "camera_matrix", "dist_coeffs"}
+    assert fields | {"include_dual_points", "center_of_mass"} | calibration_forms == names
     overlay = {p["name"] for p in doc["paths"]["/v1/grasp/overlay"]["post"]["parameters"]}
     assert overlay == names
 

@@ -76,7 +76,10 @@ def test_every_v1_response_is_described_with_examples(document: dict[str, Any]) 
     assert {"found", "not_found"} <= set(json_ok["examples"])
     png_ok = document["paths"]["/v1/grasp/overlay"]["post"]["responses"]["200"]["content"]
     assert list(png_ok) == ["image/png"]
-    assert set(PROBLEM_TYPES) - {"not_found", "method_not_allowed"} == seen_codes
+    assert set(PROBLEM_TYPES) - {"not_found", "method_not_allowed", "no_chessboard"} == seen_codes
+    calibrate = document["paths"]["/v1/calibrate"]["post"]["responses"]
+    examples = calibrate["422"]["content"]["application/problem+json"]["examples"]
+    assert {"no_chessboard", "invalid_parameter"} <= set(examples)
 
 
 def test_examples_validate_against_their_schemas(document: dict[str, Any]) -> None:
