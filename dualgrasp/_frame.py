@@ -37,6 +37,9 @@ FloatArray = NDArray[np.float64]
 
 #: The parameters that are lengths: mm with a calibration, px without.
 LENGTH_PARAMETERS = ("contact_tolerance", "min_contact_distance", "finger_width")
+#: Holes are taken into account when the part's area falls short of its outline's by more
+#: than this share (less is the difference between a pixel count and a sub-pixel outline).
+HOLE_SHARE = 0.01
 #: Step (planning units) of the finite difference that maps a normal back to the picture.
 _DIRECTION_STEP = 1e-3
 
@@ -122,11 +125,13 @@ def boundary_to_plane(
     Notes
     -----
     The centre of mass is the area centroid of the mapped polygon, the true shape's,
-    not the image of the picture's centroid. A part with holes (whose pixel moments
-    exclude them) has its centroid moved, in the picture, from the polygon's: that move is
-    mapped into the plane through the mapping's Jacobian at the centroid, which is exact
-    to first order in the holes' extent. An override is a point seen in the picture and
-    is mapped as a point.
+    not the image of the picture's centroid. A part with holes (its area, from the pixel
+    moments, more than ``HOLE_SHARE`` short of its outline's) has them removed as one lump
+    of their total area at their centroid (both known from the moments), mapped with the
+    local area scale there: exact for one hole to first order in its size (0.05 mm for a
+    24 mm hole in the L plate of the tests, which moves the centre by 3 mm). Below that
+    share, the picture's offset from the outline's centroid is mapped through the
+    Jacobian. An override is a point seen in the picture and is mapped as a point.
     """
     px = np.asarray(boundary.points, dtype=np.float64)
     com_px = np.asarray(boundary.center_of_mass, dtype=np.float64)
@@ -151,12 +156,23 @@ def boundary_to_plane(
         mapped = mapped[::-1].copy()
         area_mm = -area_mm
         flags = None if flags is None else np.asarray(flags)[::-1].copy()
+    holes_px = area_px - boundary.area
+    if holes_px > HOLE_SHARE * area_px:
+        # Holes: the outline's region less one lump of the holes' area at their centroid
+        # (both from the picture's moments), mapped with the local area scale there.
+        at = (area_px * centroid_px - boundary.area * com_px) / holes_px
+        jac = _jacobian(calibration, at)
+        holes_mm = holes_px * abs(float(np.linalg.det(jac)))
+        lump = calibration.to_plane(at[None])[0]
+        com_mm = (area_mm * centroid_mm - holes_mm * lump) / (area_mm - holes_mm)
+        area_mm -= holes_mm
+    else:
+        # No hole (a sub-pixel boundary's area differs from the pixel count by a little):
+        # the picture's offset from the outline's centroid, mapped to first order.
+        com_mm = centroid_mm + _jacobian(calibration, centroid_px) @ (com_px - centroid_px)
+        area_mm *= boundary.area / area_px
     if center_of_mass_given:
         com_mm = calibration.to_plane(com_px[None])[0]
-    else:
-        com_mm = centroid_mm + _jacobian(calibration, centroid_px) @ (com_px - centroid_px)
-    # The part's own area (holes excluded) in the plane, holes shrunk as the outline is.
-    area_mm *= boundary.area / area_px
     scale = float(np.sqrt(area_mm / boundary.area))
     m = px.shape[0]
     even = _resample(mapped, m)

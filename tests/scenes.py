@@ -123,16 +123,20 @@ def gear_plate(teeth: int = 12) -> Plate:
 PLATES = (l_plate, triangle_plate, gear_plate)
 
 
-def render(plate: Plate, *, k1: float = 0.0, seed: int = 0) -> bytes:
-    """PNG of the plate (bright) on the table (dark), through the tilted camera."""
-    px = apply(camera_homography(), plate.densified())
-    if k1:
-        px = distort(px, k1)
+def render(
+    plate: Plate, *, k1: float = 0.0, seed: int = 0, holes: tuple[FloatArray, ...] = ()
+) -> bytes:
+    """PNG of the plate (bright) on the table (dark), through the tilted camera; ``holes``
+    are polygons (mm) cut out of it."""
     s = SUPERSAMPLE
     canvas = np.zeros((HEIGHT * s, WIDTH * s), np.uint8)
     shift = 3
-    pts = np.round((px * s + (s - 1) / 2) * (1 << shift)).astype(np.int32)
-    cv2.fillPoly(canvas, [pts], 255, cv2.LINE_8, shift)
+    for poly, value in ((plate.densified(), 255), *((h, 0) for h in holes)):
+        px = apply(camera_homography(), poly)
+        if k1:
+            px = distort(px, k1)
+        pts = np.round((px * s + (s - 1) / 2) * (1 << shift)).astype(np.int32)
+        cv2.fillPoly(canvas, [pts], value, cv2.LINE_8, shift)
     small = cv2.resize(canvas, (WIDTH, HEIGHT), interpolation=cv2.INTER_AREA).astype(np.float64)
     rng = np.random.default_rng(seed)
     img = 40 + small * (170 / 255) + rng.normal(0, 2.0, small.shape)

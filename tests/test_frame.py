@@ -299,3 +299,37 @@ def test_params_field_calibration_is_typed() -> None:
     with pytest.raises(dg.InvalidParameterError, match="calibration"):
         dg.GraspParams(calibration={"mm_per_px": 1})  # type: ignore[arg-type]
     assert dataclasses.fields(dg.GraspParams)[-2].name == "calibration"
+
+
+def _area_centroid(p: np.ndarray) -> tuple[float, np.ndarray]:
+    x, y = p[:, 0], p[:, 1]
+    xn, yn = np.roll(x, -1), np.roll(y, -1)
+    c = x * yn - xn * y
+    a = 0.5 * c.sum()
+    return abs(float(a)), np.array([((x + xn) * c).sum(), ((y + yn) * c).sum()]) / (6 * a)
+
+
+def test_the_centre_of_mass_of_a_plate_with_a_hole_is_the_true_one() -> None:
+    plate = _plate("L")
+    t = np.linspace(0, 2 * np.pi, 200, endpoint=False)
+    hole = np.column_stack((-30 + 12 * np.cos(t), 15 + 12 * np.sin(t)))
+    (a_outer, c_outer), (a_hole, c_hole) = _area_centroid(plate.outline), _area_centroid(hole)
+    true = (a_outer * c_outer - a_hole * c_hole) / (a_outer - a_hole)
+    assert np.hypot(*(true - c_outer)) > 2.5  # the hole matters
+    png = scenes.render(plate, holes=(hole,))
+    result = dg.plan_grasp_from_image(png, dg.GraspParams(calibration=dg.Calibration(homography=H)))
+    assert result.plane is not None
+    assert np.hypot(*(np.array(result.plane.center_of_mass) - true)) < 0.2
+    assert result.plane.boundary.area == pytest.approx(a_outer - a_hole, rel=0.01)
+
+
+def test_an_overridden_centre_of_mass_is_a_point_seen_in_the_picture() -> None:
+    seen = scenes.apply(H_CAMERA, np.array([[10.0, -5.0]]))[0]
+    result = dg.plan_grasp_from_image(
+        picture("L"),
+        dg.GraspParams(calibration=dg.Calibration(homography=H)),
+        center_of_mass=(float(seen[0]), float(seen[1])),
+    )
+    assert result.plane is not None
+    assert result.plane.center_of_mass == pytest.approx((10.0, -5.0), abs=1e-6)
+    assert result.center_of_mass == pytest.approx(tuple(seen), abs=1e-6)

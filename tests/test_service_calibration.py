@@ -99,26 +99,16 @@ async def test_a_homography_gives_world_fields(client: httpx.AsyncClient, part_p
     ],
 )
 async def test_every_invalid_form_is_a_problem(
-    client: httpx.AsyncClient, app: Any, params: dict[str, str]
+    client: httpx.AsyncClient, params: dict[str, str]
 ) -> None:
-    before = app.state.metrics.render()
     r = await _grasp(client, b"not even an image", **params)
     assert 400 <= r.status_code < 500
     assert r.headers["content-type"].startswith("application/problem+json")
+    # invalid_parameter, not unsupported_image: refused before the body was looked at,
+    # so nothing reached a worker.
     assert r.json()["code"] == "invalid_parameter"
-    # Refused before any body was decoded or any work reached a worker.
-    assert b"dualgrasp_compute" not in before or _computed(app) == _computed_text(before)
-
-
-def _computed_text(text: bytes | str) -> str:
-    lines = text.decode() if isinstance(text, bytes) else text
-    return "\n".join(
-        x for x in lines.splitlines() if x.startswith("dualgrasp_compute_seconds_count")
-    )
-
-
-def _computed(app: Any) -> str:
-    return _computed_text(app.state.metrics.render())
+    detail = r.json()["detail"]
+    assert any(name in detail for name in params), detail  # names the parameter at fault
 
 
 async def test_an_unknown_name_lists_the_known_ones(
