@@ -13,6 +13,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from ._calibration import Calibration
 from ._types import GraspResult
 
 __all__ = ["render_overlay"]
@@ -400,7 +401,7 @@ def _summary_texts(result: GraspResult) -> list[str]:
     if result.found:
         head = (
             f"grasp: {result.condition} condition, epsilon {result.quality.epsilon:.4f} "
-            f"(Ferrari-Canny, torque scale {result.quality.torque_scale:.4g} px)"
+            f"(Ferrari-Canny, torque scale {result.quality.torque_scale:.4g} {_unit(result)})"
         )
     else:
         head = f"no grasp: {result.reason or 'no four candidate points are in force closure'}"
@@ -441,7 +442,7 @@ def _draw_texts(canvas: NDArray[np.uint8], result: GraspResult, layout: _Layout)
     else:
         left = f"boundary of {result.search.boundary_points} points"
     _text(canvas, left, (6, HEADER - 7), TEXT)
-    right = f"dual force space, 1/px (view {layout.view:.3g})"
+    right = f"dual force space, 1/{_unit(result)} (view {layout.view:.3g})"
     _text(canvas, right, (layout.left_w + 7, HEADER - 7), TEXT)
 
     y = HEADER + layout.body_h + LINE - 4
@@ -486,9 +487,18 @@ def _ascii(text: str) -> str:
     return text.encode("ascii", "replace").decode("ascii")
 
 
+def _unit(result: GraspResult) -> str:
+    """Length unit of the planning frame: mm with a calibration (the part's plane)."""
+    return "px" if result.plane is None else "mm"
+
+
 def _fmt(value: object) -> str:
     if isinstance(value, float):
         return f"{value:g}"
+    if isinstance(value, Calibration):  # its numbers are in the JSON answer
+        if value.name is not None:
+            return value.name
+        return "mm_per_px" if value.mm_per_px is not None else "homography"
     return str(value)
 
 

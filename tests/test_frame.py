@@ -333,3 +333,27 @@ def test_an_overridden_centre_of_mass_is_a_point_seen_in_the_picture() -> None:
     assert result.plane is not None
     assert result.plane.center_of_mass == pytest.approx((10.0, -5.0), abs=1e-6)
     assert result.center_of_mass == pytest.approx(tuple(seen), abs=1e-6)
+
+
+def test_cli_calibration_options(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    part = tmp_path / "part.png"
+    part.write_bytes(picture("triangle"))
+    h = ",".join(map(repr, H))
+    assert main([str(part), "--homography", h, "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["frame"] == "world" and doc["params"]["calibration"]["homography"] == list(H)
+    plate = _plate("triangle")
+    assert all(plate.nearest(np.array(c["world"]["point"]))[0] < 1.0 for c in doc["contacts"])
+    assert main([str(part), "--mm-per-px", "0.2"]) == 0
+    assert "in the plane" in capsys.readouterr().out
+    cell = tmp_path / "cell.json"
+    cell.write_text(json.dumps({"mm_per_px": 0.2}))
+    for bad in (
+        ["--mm-per-px", "0.2", "--homography", h],
+        ["--mm-per-px", "0.2", "--calibration", str(cell)],
+        ["--homography", "1,2,3,2,4,6,0,0,1"],
+        ["--homography", "1,0,0,0,1,0,0,0"],
+        ["--mm-per-px", "nan"],
+    ):
+        assert main([str(part), *bad]) == 2
+        assert "invalid_parameter" in capsys.readouterr().err
