@@ -325,7 +325,7 @@ class Quality:
     epsilon : float
         Ferrari-Canny epsilon of the four contacts (dimensionless).
     torque_scale : float
-        ``rho`` (px) of the wrenches.
+        ``rho`` (px; mm with a calibration) of the wrenches.
     region_epsilon : float
         The smallest epsilon with each finger anywhere within ``contact_tolerance`` of its
         contact (equal to ``epsilon`` when the tolerance is 0).

@@ -50,8 +50,14 @@ class ContactModel(_Strict):
 
     index: int = Field(description="Index of the contact in the boundary.")
     point: Point = Field(description="Contact point [x, y] (px, image coordinates).")
-    normal: Point = Field(description="Unit inward normal [nx, ny]: the finger's push.")
-    dual: Point = Field(description="Dual point [u, v] of the force (1/px).")
+    normal: Point = Field(
+        description="Unit inward normal [nx, ny]: the finger's push (as seen in the picture; "
+        "see `world.normal` for the plane's)."
+    )
+    dual: Point = Field(
+        description="Dual point [u, v] of the force (1/px; 1/mm with a calibration, "
+        "computed in the part's plane)."
+    )
     sign: Literal[-1, 1] = Field(description="Sign of the torque about the centre of mass.")
     world: WorldContactModel | None = Field(
         default=None,
