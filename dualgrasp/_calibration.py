@@ -26,8 +26,9 @@ __all__ = ["Calibration", "calibration_from_dict", "calibration_from_options"]
 
 FloatArray = NDArray[np.float64]
 
-#: Largest scale accepted (mm per px): a kilometre per pixel is not a camera.
-MAX_MM_PER_PX = 1e6
+#: Range of the footprint of a pixel on the part (mm per px): outside it is not a camera.
+MIN_MM_PER_PX = 1e-6
+MAX_MM_PER_PX = 1e3
 #: A homography whose determinant is below this fraction of the cube of its largest entry
 #: has no inverse worth the name (the picture of the plane collapses to a line).
 SINGULAR_DET = 1e-12
@@ -46,7 +47,7 @@ class Calibration:
     ----------
     mm_per_px : float or None
         Millimetres per pixel, the same along x and y (the camera looks straight down):
-        ``(X, Y) = mm_per_px * (x, y)``. Finite, > 0.
+        ``(X, Y) = mm_per_px * (x, y)``. From ``1e-6`` to ``1e3``.
     homography : tuple of 9 floats or None
         Row-major 3 x 3 matrix ``H`` mapping a pixel ``(x, y, 1)`` to the plane
         ``(X, Y, W)``: the point is ``(X / W, Y / W)`` in mm. Finite and invertible.
@@ -78,9 +79,10 @@ class Calibration:
             )
         if self.mm_per_px is not None:
             s = self.mm_per_px
-            if not (_is_number(s) and 0 < float(s) <= MAX_MM_PER_PX):
+            if not (_is_number(s) and MIN_MM_PER_PX <= float(s) <= MAX_MM_PER_PX):
                 raise InvalidParameterError(
-                    f"mm_per_px must be a finite number > 0 (mm per px), got {s!r}"
+                    f"mm_per_px must be a number from {MIN_MM_PER_PX:g} to {MAX_MM_PER_PX:g} "
+                    f"(mm per px), got {s!r}"
                 )
             object.__setattr__(self, "mm_per_px", float(s))
         if self.homography is not None:

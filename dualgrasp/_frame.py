@@ -26,7 +26,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ._boundary import segment_lengths
-from ._calibration import Calibration
+from ._calibration import MAX_MM_PER_PX, MIN_MM_PER_PX, Calibration
 from ._errors import InvalidParameterError
 from ._subpixel import _resample
 from ._types import Boundary, Contact, GraspParams, GraspResult, Quality
@@ -174,6 +174,11 @@ def boundary_to_plane(
     if center_of_mass_given:
         com_mm = calibration.to_plane(com_px[None])[0]
     scale = float(np.sqrt(area_mm / boundary.area))
+    if not MIN_MM_PER_PX <= scale <= MAX_MM_PER_PX:
+        raise InvalidParameterError(
+            f"calibration: a pixel covers {scale:.3g} mm of the part; a camera's pixels cover "
+            f"{MIN_MM_PER_PX:g} to {MAX_MM_PER_PX:g} mm (is the homography in mm?)"
+        )
     m = px.shape[0]
     even = _resample(mapped, m)
     out = Boundary(

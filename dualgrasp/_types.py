@@ -160,9 +160,11 @@ class GraspParams:
         ):
             raise InvalidParameterError("min_quality must be in [0, 1)")
         if self.contact_tolerance is not None and not (
-            _is_number(self.contact_tolerance) and 0.0 <= self.contact_tolerance <= 1000.0
+            _is_number(self.contact_tolerance) and 0.0 <= self.contact_tolerance <= 1e6
         ):
-            raise InvalidParameterError("contact_tolerance must be a number from 0 to 1000 (px)")
+            raise InvalidParameterError(
+                "contact_tolerance must be a number from 0 to 1e6 (px, or mm with a calibration)"
+            )
         if not (_is_number(self.min_contact_distance) and self.min_contact_distance >= 0):
             raise InvalidParameterError("min_contact_distance must be a finite number >= 0")
         if not isinstance(self.com_inside, bool):
