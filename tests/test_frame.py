@@ -357,3 +357,23 @@ def test_cli_calibration_options(tmp_path: Path, capsys: pytest.CaptureFixture[s
     ):
         assert main([str(part), *bad]) == 2
         assert "invalid_parameter" in capsys.readouterr().err
+
+
+def test_any_homography_gives_a_result_or_a_parameter_error() -> None:
+    """Random invertible matrices: an answer, or 422-type refusal, never another error."""
+    rng = np.random.default_rng(7)
+    png = picture("triangle")
+    outcomes = set()
+    for _ in range(12):
+        h = tuple(float(v) for v in rng.normal(size=9))
+        try:
+            result = dg.plan_grasp_from_image(
+                png, dg.GraspParams(calibration=dg.Calibration(homography=h))
+            )
+        except dg.InvalidParameterError as exc:
+            outcomes.add("refused")
+            assert "homography" in exc.detail or "calibration" in exc.detail
+            continue
+        outcomes.add("answered")
+        json.dumps(dg.result_to_dict(result), allow_nan=False)
+    assert outcomes == {"refused", "answered"}
