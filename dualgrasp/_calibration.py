@@ -74,9 +74,7 @@ class Calibration:
 
     def __post_init__(self) -> None:
         if (self.mm_per_px is None) == (self.homography is None):
-            raise InvalidParameterError(
-                "calibration: give exactly one of mm_per_px and homography"
-            )
+            raise InvalidParameterError("calibration: give exactly one of mm_per_px and homography")
         if self.mm_per_px is not None:
             s = self.mm_per_px
             if not (_is_number(s) and MIN_MM_PER_PX <= float(s) <= MAX_MM_PER_PX):

@@ -97,9 +97,7 @@ def calibrate_chessboard(
             "corners where four squares meet, per row x per column)"
         )
     criteria = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 100, 1e-4)
-    corners = cv2.cornerSubPix(
-        grey, corners, (_SUBPIX_WINDOW, _SUBPIX_WINDOW), (-1, -1), criteria
-    )
+    corners = cv2.cornerSubPix(grey, corners, (_SUBPIX_WINDOW, _SUBPIX_WINDOW), (-1, -1), criteria)
     picture = np.asarray(corners, dtype=np.float64).reshape(-1, 2)
     k = np.arange(cols * rows)
     board = np.column_stack((k % cols, k // cols)).astype(np.float64) * float(square_mm)

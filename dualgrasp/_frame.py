@@ -334,4 +334,3 @@ def _carry_flags(src: FloatArray, dst: FloatArray, flags: NDArray[np.bool_]) -> 
     nearer_next = (at - cum[i]) > 0.5 * seg[i]
     j = np.where(nearer_next, (i + 1) % src.shape[0], i)
     return np.asarray(flags[j], dtype=np.bool_)
-

@@ -95,9 +95,7 @@ class CalibrationStore:
                 "invalid_parameter", f"calibration {name!r}: the file cannot be read ({exc})"
             ) from None
         except InvalidParameterError as exc:
-            raise ProblemError(
-                "invalid_parameter", f"calibration {name!r}: {exc.detail}"
-            ) from None
+            raise ProblemError("invalid_parameter", f"calibration {name!r}: {exc.detail}") from None
 
     def _unknown(self, name: str) -> ProblemError:
         known = self.names()
