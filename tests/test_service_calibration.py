@@ -173,3 +173,24 @@ async def test_calibrate_endpoint(client: httpx.AsyncClient, part_png: bytes) ->
         files={"image": ("board.png", board, "image/png")},
     )
     assert bad.status_code == 422 and bad.json()["code"] == "invalid_parameter"
+
+
+async def test_the_overlay_of_a_calibrated_grasp(
+    client: httpx.AsyncClient, part_png: bytes
+) -> None:
+    r = await client.post(
+        "/v1/grasp/overlay",
+        params={"homography": H},
+        files={"image": ("part.png", part_png, "image/png")},
+    )
+    assert r.status_code == 200 and r.headers["content-type"] == "image/png"
+    assert r.content.startswith(b"\x89PNG")
+
+
+async def test_a_homography_through_the_horizon_is_a_422(
+    client: httpx.AsyncClient, part_png: bytes
+) -> None:
+    # W = 1 - x / 800 vanishes in the middle of the 1600 px wide picture.
+    r = await _grasp(client, part_png, homography="1,0,0,0,1,0,-0.00125,0,1")
+    assert r.status_code == 422 and r.json()["code"] == "invalid_parameter"
+    assert "horizon" in r.json()["detail"]
