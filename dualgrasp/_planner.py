@@ -310,8 +310,11 @@ def _plan_in_plane(
     start = time.perf_counter()
     out = result_in_picture(result, frame, params)
     frame_ms += (time.perf_counter() - start) * 1e3
-    timings = dict(out.timings_ms, frame=frame_ms)
-    timings["total"] = result.timings_ms["total"] + frame_ms
+    timings: dict[str, float] = {}
+    for stage, ms in out.timings_ms.items():  # "frame" in data-flow order, after "boundary"
+        timings[stage] = ms + frame_ms if stage == "total" else ms
+        if stage == "boundary":
+            timings["frame"] = frame_ms
     return replace(out, timings_ms=timings)
 
 
