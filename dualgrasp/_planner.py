@@ -20,6 +20,7 @@ from ._boundary import _center_override, boundary_from_mask, boundary_from_point
 from ._constraints import HandConstraints
 from ._dual import dual_points
 from ._errors import InvalidParameterError, NoObjectError
+from ._frame import boundary_to_plane, result_in_picture
 from ._image import decode_image
 from ._normals import fit_normals, fit_normals_adaptive, robust_window
 from ._quality import ferrari_canny_epsilon, region_epsilon
@@ -260,7 +261,7 @@ def _plan_part(
             "is unknown; truncated=allow plans it on its visible boundary",
             "part_truncated",
         )
-    return _plan(boundary, params, clock, image)
+    return _plan(boundary, params, clock, image, center_of_mass_given=com is not None)
 
 
 def _refused(
@@ -344,7 +345,7 @@ def plan_grasp_from_boundary(
         return boundary
 
     boundary = clock.run("boundary", _boundary)
-    return _plan(boundary, params, clock, None)
+    return _plan(boundary, params, clock, None, center_of_mass_given=center_of_mass is not None)
 
 
 def _normals(boundary: Boundary, params: GraspParams) -> tuple[Normals, GraspParams]:
@@ -354,7 +355,7 @@ def _normals(boundary: Boundary, params: GraspParams) -> tuple[Normals, GraspPar
         return fit_normals(boundary.points, params.neighbors), params
     neighbors, max_fit_error = robust_window(boundary)
     size = float(np.sqrt(boundary.area))
-    tolerance = round(max(_MIN_TOLERANCE_PX, _TOLERANCE_SHARE * size), 2)
+    tolerance = round(max(_MIN_TOLERANCE_PX, _TOLERANCE_SHARE * size, params.finger_width), 2)
     params = params.with_profile_defaults(
         neighbors=neighbors, max_fit_error=max_fit_error, contact_tolerance=tolerance
     )
@@ -367,7 +368,9 @@ def _search(
 ) -> tuple[SearchOutcome, float]:
     """The group (the paper's first, or the best) and its region epsilon."""
     rel = boundary.points[cands.index] - boundary.center_of_mass
-    constraints = HandConstraints(rel, params.min_contact_distance, params.com_inside)
+    # Two fingertips cannot be closer than their width.
+    min_distance = max(params.min_contact_distance, params.finger_width)
+    constraints = HandConstraints(rel, min_distance, params.com_inside)
     assert params.contact_tolerance is not None
     tolerance = params.contact_tolerance
 
@@ -390,7 +393,7 @@ def _search(
     best = best_grasp(
         cands,
         rel,
-        min_contact_distance=params.min_contact_distance,
+        min_contact_distance=min_distance,
         com_inside=params.com_inside,
         start=seed,
     )
@@ -417,10 +420,16 @@ def _plan(
     params: GraspParams,
     clock: _Clock,
     image: NDArray[np.generic] | None,
+    *,
+    center_of_mass_given: bool = False,
 ) -> GraspResult:
+    if params.calibration is not None:
+        return _plan_in_plane(boundary, params, clock, image, center_of_mass_given)
     normals, params = clock.run("normals", lambda: _normals(boundary, params))
     assert params.max_fit_error is not None and params.min_quality is not None
-    max_fit_error, region = params.max_fit_error, params.contact_tolerance or 0.0
+    # A fingertip does not fit closer than its width to a corner (a rejected point).
+    max_fit_error = params.max_fit_error
+    region = max(params.contact_tolerance or 0.0, params.finger_width)
     cands = clock.run(
         "duals",
         lambda: dual_points(boundary, normals, max_fit_error=max_fit_error, region=region),
@@ -478,6 +487,34 @@ def _no_grasp_code(n_candidates: int, had_group: bool) -> ReasonCode:
     if n_candidates < 4:
         return "no_candidates"
     return "below_quality_floor" if had_group else "no_force_closure"
+
+
+def _plan_in_plane(
+    boundary: Boundary,
+    params: GraspParams,
+    clock: _Clock,
+    image: NDArray[np.generic] | None,
+    center_of_mass_given: bool,
+) -> GraspResult:
+    """The stages on the boundary mapped into the part's plane (``dualgrasp._frame``),
+    the answer mapped back to the picture, with the plane's coordinates (mm) added."""
+    assert params.calibration is not None
+    start = time.perf_counter()
+    planned, frame = boundary_to_plane(
+        boundary, params.calibration, center_of_mass_given=center_of_mass_given
+    )
+    frame_ms = (time.perf_counter() - start) * 1e3
+    inner = replace(frame.params_in_plane(params), calibration=None)
+    result = _plan(planned, inner, clock, image)
+    start = time.perf_counter()
+    out = result_in_picture(result, frame, params)
+    frame_ms += (time.perf_counter() - start) * 1e3
+    timings: dict[str, float] = {}
+    for stage, ms in out.timings_ms.items():  # "frame" in data-flow order, after "boundary"
+        timings[stage] = ms + frame_ms if stage == "total" else ms
+        if stage == "boundary":
+            timings["frame"] = frame_ms
+    return replace(out, timings_ms=timings)
 
 
 def _contact(g: int, boundary: Boundary, normals: Normals, cands: Candidates) -> Contact:

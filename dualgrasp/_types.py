@@ -6,12 +6,16 @@ Conventions (coordinates, signs, units) are documented once in ``docs/convention
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
 
+from ._calibration import Calibration
 from ._errors import InvalidParameterError
+
+if TYPE_CHECKING:
+    from ._frame import PlaneFrame
 
 __all__ = [
     "PROFILE_DEFAULTS",
@@ -98,13 +102,15 @@ class GraspParams:
         A grasp is returned only when its ``epsilon`` over the contact regions (see
         ``contact_tolerance``) reaches this floor, in ``[0, 1)``.
     contact_tolerance : float or None
-        How far (px, along the boundary) each finger may land from its contact while the
-        grasp must still reach ``min_quality`` (``docs/robust.md``). Robust profile: 4 % of
-        the part's size (the square root of its area), at least 5 px, when ``None``; the
-        paper profile uses 0.
+        How far each finger may land from its contact, along the boundary (px, or mm with
+        a ``calibration``), while the grasp must still reach ``min_quality``
+        (``docs/robust.md``). Robust profile: 4 % of
+        the part's size (the square root of its area), at least 5 px (5 pixel footprints
+        with a ``calibration``) and at least ``finger_width``, when ``None``; the paper
+        profile uses 0.
     min_contact_distance : float
-        Smallest distance between any two contacts (px), e.g. the finger width; applied
-        inside the search.
+        Smallest distance between any two contacts (px, or mm with a ``calibration``);
+        applied inside the search.
     com_inside : bool
         Require the centre of mass strictly inside the quadrilateral of the contacts
         (parts that are lifted); applied inside the search.
@@ -131,6 +137,17 @@ class GraspParams:
     max_objects : int
         Most parts listed and planned with ``objects="all"`` (1 to 1024); the first ones
         in ``id`` order, and the answer says ``objects_truncated``.
+    calibration : Calibration or None
+        How the camera sees the part's plane (:class:`dualgrasp.Calibration`): with one,
+        the boundary is mapped into the plane before the normals and everything after is
+        computed on the part's true shape; contacts gain their position and normal in the
+        plane (mm) and the length parameters (``contact_tolerance``,
+        ``min_contact_distance``, ``finger_width``) are in mm. ``None``: pixels.
+    finger_width : float
+        Width of a fingertip (px, or mm with a ``calibration``), >= 0: a contact closer
+        than this along the boundary to a corner (a point whose tangent fit is rejected)
+        or to another contact is not used, and the robust profile's contact regions are at
+        least this long.
     """
 
     profile: Profile = "robust"
@@ -148,6 +165,8 @@ class GraspParams:
     truncated: Truncated = "refuse"
     min_area: int | None = None
     max_objects: int = 64
+    calibration: Calibration | None = None
+    finger_width: float = 0.0
 
     def __post_init__(self) -> None:
         if self.profile not in PROFILE_DEFAULTS:
@@ -170,9 +189,11 @@ class GraspParams:
         ):
             raise InvalidParameterError("min_quality must be in [0, 1)")
         if self.contact_tolerance is not None and not (
-            _is_number(self.contact_tolerance) and 0.0 <= self.contact_tolerance <= 1000.0
+            _is_number(self.contact_tolerance) and 0.0 <= self.contact_tolerance <= 1e6
         ):
-            raise InvalidParameterError("contact_tolerance must be a number from 0 to 1000 (px)")
+            raise InvalidParameterError(
+                "contact_tolerance must be a number from 0 to 1e6 (px, or mm with a calibration)"
+            )
         if not (_is_number(self.min_contact_distance) and self.min_contact_distance >= 0):
             raise InvalidParameterError("min_contact_distance must be a finite number >= 0")
         if not isinstance(self.com_inside, bool):
@@ -201,6 +222,10 @@ class GraspParams:
             or not 1 <= self.max_objects <= 1024
         ):
             raise InvalidParameterError("max_objects must be an integer from 1 to 1024")
+        if self.calibration is not None and not isinstance(self.calibration, Calibration):
+            raise InvalidParameterError("calibration must be a Calibration")
+        if not (_is_number(self.finger_width) and 0.0 <= self.finger_width <= 1e6):
+            raise InvalidParameterError("finger_width must be a finite number >= 0")
 
     def with_profile_defaults(self, **auto: object) -> GraspParams:
         """These parameters with every ``None`` filled from the profile (or ``auto``)."""
@@ -327,13 +352,20 @@ class SearchOutcome:
 
 @dataclass(frozen=True, slots=True)
 class Contact:
-    """One finger: where it touches and how it pushes."""
+    """One finger: where it touches and how it pushes.
+
+    ``point`` and ``normal`` are in the picture (px); with a calibration, ``world_point``
+    (mm) and ``world_normal`` (unit, inward) are in the part's plane and ``dual`` is in
+    1/mm (``docs/conventions.md``).
+    """
 
     index: int
     point: tuple[float, float]
     normal: tuple[float, float]
     dual: tuple[float, float]
     sign: int
+    world_point: tuple[float, float] | None = None
+    world_normal: tuple[float, float] | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -345,7 +377,7 @@ class Quality:
     epsilon : float
         Ferrari-Canny epsilon of the four contacts (dimensionless).
     torque_scale : float
-        ``rho`` (px) of the wrenches.
+        ``rho`` (px; mm with a calibration) of the wrenches.
     region_epsilon : float
         The smallest epsilon with each finger anywhere within ``contact_tolerance`` of its
         contact (equal to ``epsilon`` when the tolerance is 0).
@@ -430,3 +462,5 @@ class GraspResult:
     objects_truncated: bool = False
     work_area: tuple[int, int, int, int] | None = None
     outlines: tuple[FloatArray, ...] = field(default=(), repr=False, compare=False)
+    #: The part's plane (mm) when a calibration was given (:class:`dualgrasp.PlaneFrame`).
+    plane: PlaneFrame | None = field(default=None, repr=False, compare=False)
