@@ -35,6 +35,7 @@ from .params import GraspQuery, grasp_query
 from .pool import WorkerPool, worker_env
 from .problems import ProblemError
 from .settings import Settings
+from .ui import add_ui_routes
 
 __all__ = ["app", "create_app"]
 
@@ -84,7 +85,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         summary="Four frictionless grasping points for a planar part, from its picture.",
         description=api_doc.DESCRIPTION,
         lifespan=lifespan,
+        # Swagger UI and ReDoc from shipped assets, not a CDN (service/ui.py).
+        docs_url=None,
         redoc_url=None,
+        generate_unique_id_function=api_doc.operation_id,
     )
     app.state.settings = settings
     app.state.pool = None
@@ -93,6 +97,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.metrics = metrics
 
     _add_routes(app)
+    add_ui_routes(app)
     _add_exception_handlers(app)
     app.add_middleware(BodyLimitMiddleware, limit=settings.max_body_bytes)
     app.add_middleware(
@@ -116,6 +121,7 @@ def _add_routes(app: FastAPI) -> None:
     @app.post(
         "/v1/grasp",
         summary="Plan four grasping points",
+        operation_id="planGrasp",
         description=api_doc.GRASP_DESCRIPTION,
         response_model=GraspResponse,
         responses=api_doc.grasp_responses("json"),
@@ -131,6 +137,7 @@ def _add_routes(app: FastAPI) -> None:
     @app.post(
         "/v1/grasp/overlay",
         summary="Render the grasp as a PNG",
+        operation_id="renderOverlay",
         description=api_doc.OVERLAY_DESCRIPTION,
         response_class=Response,
         responses=api_doc.grasp_responses("png"),
@@ -146,6 +153,7 @@ def _add_routes(app: FastAPI) -> None:
     @app.get(
         "/healthz",
         summary="The process serves",
+        operation_id="getHealth",
         response_model=Health,
         responses=api_doc.HEALTH_RESPONSES,
         tags=["operations"],
@@ -156,6 +164,7 @@ def _add_routes(app: FastAPI) -> None:
     @app.get(
         "/readyz",
         summary="The worker pool can take work",
+        operation_id="getReadiness",
         response_model=Ready,
         responses=api_doc.READY_RESPONSES,
         tags=["operations"],
@@ -186,6 +195,7 @@ def _add_routes(app: FastAPI) -> None:
     @app.get(
         "/metrics",
         summary="Prometheus metrics",
+        operation_id="getMetrics",
         response_class=Response,
         responses=api_doc.METRICS_RESPONSES,
         tags=["operations"],

@@ -18,9 +18,10 @@ from dualgrasp import GraspParams, Quality
 
 from .limits import IMAGE_MEDIA_TYPES
 from .models import BoundaryRequest, Problem
+from .params import markdown_from_rst
 from .problems import PROBLEM_TYPES, RETRY_AFTER_S, problem_body
 
-__all__ = ["build_openapi", "grasp_responses"]
+__all__ = ["build_openapi", "grasp_responses", "operation_id"]
 
 DESCRIPTION = """\
 POST a picture of a planar part (or its boundary as points) and get back four frictionless
@@ -362,6 +363,7 @@ def build_openapi(app: FastAPI) -> dict[str, Any]:
     schemas["BoundaryRequest"] = BoundaryRequest.model_json_schema(ref_template=template)
     schemas["Problem"] = Problem.model_json_schema(ref_template=template)
     schema["components"]["schemas"] = dict(sorted(schemas.items()))
+    _plain_markdown(schema)
     app.openapi_schema = schema
     return schema
 
@@ -370,7 +372,7 @@ def _restore_examples(app: FastAPI, schema: dict[str, Any]) -> None:
     """Put the examples back as written: FastAPI drops ``null`` members everywhere in the
     document (``exclude_none``), which would make ``"reason": null`` vanish from them."""
     for route in app.routes:
-        if not isinstance(route, APIRoute):
+        if not isinstance(route, APIRoute) or not route.include_in_schema:
             continue
         for method in route.methods or ():
             op = schema["paths"][route.path_format][method.lower()]
@@ -384,3 +386,26 @@ def _restore_examples(app: FastAPI, schema: dict[str, Any]) -> None:
             for media, content in extra.items():
                 if "example" in content:
                     op["requestBody"]["content"][media]["example"] = content["example"]
+
+
+def operation_id(route: APIRoute) -> str:
+    """The operationId of a route that does not set one: its function's name in lowerCamelCase
+    (``get_calibration`` -> ``getCalibration``), never FastAPI's ``name_path_method``, so
+    generated clients get readable, stable names. The published ids are set explicitly
+    (``planGrasp``, ``renderOverlay``, ``getHealth``, ``getReadiness``, ``getMetrics``)."""
+    first, *rest = route.name.split("_")
+    return first + "".join(word[:1].upper() + word[1:] for word in rest)
+
+
+def _plain_markdown(node: Any) -> None:
+    """Every ``description`` and ``summary`` in plain Markdown: docstrings of the library and
+    of the models are numpydoc (reST roles, double backticks), which viewers show raw."""
+    if isinstance(node, dict):
+        for key, value in node.items():
+            if key in ("description", "summary") and isinstance(value, str):
+                node[key] = markdown_from_rst(value)
+            else:
+                _plain_markdown(value)
+    elif isinstance(node, list):
+        for item in node:
+            _plain_markdown(item)

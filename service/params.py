@@ -26,6 +26,7 @@ __all__ = [
     "GraspQuery",
     "grasp_params_fields",
     "grasp_query",
+    "markdown_from_rst",
     "numpydoc_section",
     "query_parameter_names",
 ]
@@ -159,7 +160,7 @@ def numpydoc_section(doc: str, section: str) -> dict[str, str]:
 
     def flush() -> None:
         for n in names:
-            out[n] = " ".join(text).strip()
+            out[n] = markdown_from_rst(" ".join(text).strip())
 
     for line in lines[start:]:
         if line and not line.startswith(" "):
@@ -172,6 +173,20 @@ def numpydoc_section(doc: str, section: str) -> dict[str, str]:
             text.append(line.strip())
     flush()
     return out
+
+
+#: A Sphinx role such as :class:`Normals`, :func:`~dualgrasp.fit_normals` or :attr:`X.y`.
+_ROLE = re.compile(r":(?:py:)?[a-z]+:`~?([^`<]+?)(?:\s*<[^`>]+>)?`")
+
+
+def markdown_from_rst(text: str) -> str:
+    """numpydoc / reST inline markup as plain Markdown, for the OpenAPI descriptions.
+
+    ``:class:`Normals` `` becomes `` `Normals` `` and reST's double backticks single ones.
+    Only inline markup occurs in the docstrings this reads.
+    """
+    text = _ROLE.sub(lambda m: f"`{m.group(1).strip()}`", text)
+    return re.sub(r"``(.+?)``", r"`\1`", text)
 
 
 grasp_query = _build_dependency()

@@ -1,0 +1,450 @@
+// The operator page: send a picture (or a boundary) to the service, show what it found.
+// Plain JavaScript, no framework, no build step, nothing from another host. The parameter
+// controls are built from the service's own OpenAPI document (the query parameters of the
+// operation planGrasp), so a parameter added to the service appears here by itself.
+"use strict";
+
+(function () {
+  const OPERATION = "planGrasp";
+  // Shown first, in this order, when the service has them; every other one goes under
+  // "More parameters".
+  const MAIN = ["profile", "objects", "roi", "at", "calibration", "mm_per_px", "homography",
+    "select", "min_quality", "margin", "min_contact_distance"];
+
+  const $ = (id) => document.getElementById(id);
+  const form = $("form");
+  const fileInput = $("image");
+  const boundaryInput = $("boundary");
+  const keyInput = $("api-key");
+  const drop = $("drop");
+  let droppedFile = null; // a file dropped on the box (a file input cannot be set from JS)
+  let parameters = []; // [{name, kind, values, control}]
+  let overlayUrl = null;
+
+  // ------------------------------------------------------------------ parameters
+
+  function resolve(schema, components) {
+    // The parameter's schema with $ref followed and a nullable anyOf reduced to its type.
+    let s = schema || {};
+    for (let i = 0; i < 8 && s.$ref; i++) {
+      s = components[s.$ref.split("/").pop()] || {};
+    }
+    const options = s.anyOf || s.oneOf;
+    if (options) {
+      const kept = options.map((o) => resolve(o, components)).filter((o) => o.type !== "null");
+      if (kept.length === 1) return Object.assign({}, kept[0], { default: s.default });
+      const enums = kept.filter((o) => o.enum).flatMap((o) => o.enum);
+      if (enums.length && enums.length === kept.reduce((n, o) => n + (o.enum ? o.enum.length : 1), 0)) {
+        return { type: "string", enum: enums, default: s.default };
+      }
+      return { type: "string", default: s.default };
+    }
+    return s;
+  }
+
+  function control(param, components) {
+    const schema = resolve(param.schema, components);
+    const id = "param-" + param.name;
+    const box = document.createElement("div");
+    box.className = "param";
+    const label = document.createElement("label");
+    label.htmlFor = id;
+    label.textContent = param.name;
+    box.appendChild(label);
+    let input;
+    let kind = schema.type || "string";
+    if (schema.enum || kind === "boolean") {
+      input = document.createElement("select");
+      const values = schema.enum || [true, false];
+      const empty = document.createElement("option");
+      empty.value = "";
+      empty.textContent = schema.default !== undefined && schema.default !== null
+        ? "default (" + schema.default + ")" : "default";
+      input.appendChild(empty);
+      for (const v of values) {
+        const opt = document.createElement("option");
+        opt.value = String(v);
+        opt.textContent = String(v);
+        input.appendChild(opt);
+      }
+    } else {
+      input = document.createElement("input");
+      if (kind === "integer" || kind === "number") {
+        input.type = "number";
+        input.step = kind === "integer" ? "1" : "any";
+      } else {
+        input.type = "text";
+        input.spellcheck = false;
+      }
+      if (schema.default !== undefined && schema.default !== null) {
+        input.placeholder = "default " + schema.default;
+      }
+    }
+    input.id = id;
+    input.name = param.name;
+    box.appendChild(input);
+    const text = param.description || schema.description;
+    if (text) {
+      const hint = document.createElement("p");
+      hint.className = "hint";
+      hint.id = id + "-hint";
+      hint.textContent = text.replace(/`/g, "");
+      input.setAttribute("aria-describedby", hint.id);
+      box.appendChild(hint);
+    }
+    input.addEventListener("input", updateCurl);
+    input.addEventListener("change", updateCurl);
+    return { name: param.name, kind: kind, control: input, box: box };
+  }
+
+  async function loadParameters() {
+    const status = $("params-status");
+    try {
+      const r = await fetch("openapi.json");
+      if (!r.ok) throw new Error("HTTP " + r.status);
+      const doc = await r.json();
+      const components = (doc.components || {}).schemas || {};
+      let op = null;
+      for (const item of Object.values(doc.paths || {})) {
+        for (const candidate of Object.values(item)) {
+          if (candidate && candidate.operationId === OPERATION) op = candidate;
+        }
+      }
+      if (!op) throw new Error("the service has no operation " + OPERATION);
+      const query = (op.parameters || []).filter((p) => p.in === "query");
+      const rank = (p) => { const i = MAIN.indexOf(p.name); return i < 0 ? MAIN.length : i; };
+      query.sort((a, b) => rank(a) - rank(b));
+      for (const p of query) {
+        const made = control(p, components);
+        (MAIN.includes(p.name) ? $("params-main") : $("params-more")).appendChild(made.box);
+        parameters.push(made);
+      }
+      status.textContent = query.length + " parameters; empty ones take the service's defaults.";
+    } catch (err) {
+      status.textContent = "Could not read the parameters (" + err.message + "); the defaults apply.";
+    }
+    updateCurl();
+  }
+
+  function queryString() {
+    const q = new URLSearchParams();
+    for (const p of parameters) {
+      const v = p.control.value.trim();
+      if (v !== "") q.append(p.name, v);
+    }
+    const s = q.toString();
+    return s ? "?" + s : "";
+  }
+
+  // ------------------------------------------------------------------ input
+
+  function source() {
+    return form.querySelector("input[name=source]:checked").value;
+  }
+
+  function setSource(value) {
+    form.querySelector("input[name=source][value=" + value + "]").checked = true;
+    updateCurl();
+  }
+
+  function chosenFile() {
+    return droppedFile || (fileInput.files && fileInput.files[0]) || null;
+  }
+
+  function boundaryBody() {
+    // The textarea holds {"boundary": ...} or a bare list of points.
+    const text = boundaryInput.value.trim();
+    if (!text) throw new Error("paste a boundary first");
+    let value;
+    try {
+      value = JSON.parse(text);
+    } catch (err) {
+      throw new Error("the boundary is not valid JSON: " + err.message);
+    }
+    return JSON.stringify(Array.isArray(value) ? { boundary: value } : value);
+  }
+
+  fileInput.addEventListener("change", () => {
+    droppedFile = null;
+    const f = chosenFile();
+    $("image-name").textContent = f ? "Chosen: " + f.name : "";
+    setSource("image");
+  });
+  boundaryInput.addEventListener("input", () => setSource("boundary"));
+  for (const r of form.querySelectorAll("input[name=source]")) r.addEventListener("change", updateCurl);
+  keyInput.addEventListener("input", updateCurl);
+  for (const name of ["dragenter", "dragover"]) {
+    drop.addEventListener(name, (e) => { e.preventDefault(); drop.classList.add("over"); });
+  }
+  for (const name of ["dragleave", "drop"]) {
+    drop.addEventListener(name, () => drop.classList.remove("over"));
+  }
+  drop.addEventListener("drop", (e) => {
+    e.preventDefault();
+    const f = e.dataTransfer && e.dataTransfer.files[0];
+    if (!f) return;
+    droppedFile = f;
+    $("image-name").textContent = "Dropped: " + f.name;
+    setSource("image");
+  });
+
+  // ------------------------------------------------------------------ curl
+
+  function shellQuote(s) {
+    return "'" + s.replace(/'/g, "'\\''") + "'";
+  }
+
+  function updateCurl() {
+    const url = new URL("v1/grasp" + queryString(), document.baseURI).href;
+    const parts = ["curl -s"];
+    if (keyInput.value) parts.push("-H \"Authorization: Bearer $DUALGRASP_API_KEY\"");
+    if (source() === "image") {
+      const f = chosenFile();
+      parts.push("-F " + shellQuote("image=@" + (f ? f.name : "part.png")));
+    } else {
+      let body;
+      try { body = boundaryBody(); } catch (err) { body = "{\"boundary\": []}"; }
+      parts.push("-H 'Content-Type: application/json'", "-d " + shellQuote(body));
+    }
+    parts.push(shellQuote(url));
+    $("curl").value = parts.join(" ");
+  }
+
+  $("copy").addEventListener("click", async () => {
+    updateCurl();
+    const text = $("curl").value;
+    try {
+      await navigator.clipboard.writeText(text);
+      $("status").textContent = "The curl command is on the clipboard.";
+    } catch (err) {
+      // No clipboard outside a secure context (plain http to a cell's address): select it.
+      $("curl").focus();
+      $("curl").select();
+      $("status").textContent = "Selected the curl command below: press Ctrl+C to copy it.";
+    }
+  });
+
+  // ------------------------------------------------------------------ request
+
+  function request(path) {
+    const headers = {};
+    if (keyInput.value) headers.Authorization = "Bearer " + keyInput.value;
+    let body;
+    if (source() === "image") {
+      const f = chosenFile();
+      if (!f) throw new Error("choose or drop a picture first");
+      body = new FormData();
+      body.append("image", f, f.name);
+    } else {
+      body = boundaryBody();
+      headers["Content-Type"] = "application/json";
+    }
+    return fetch(path + queryString(), { method: "POST", headers: headers, body: body });
+  }
+
+  async function problemOf(r) {
+    // The service's RFC 9457 problem, or what stands in for it (a proxy's page, say).
+    const type = r.headers.get("content-type") || "";
+    if (type.includes("json")) {
+      try { return await r.json(); } catch (err) { /* fall through */ }
+    }
+    const text = await r.text();
+    return { status: r.status, code: "http_" + r.status, detail: text.slice(0, 300) || r.statusText };
+  }
+
+  form.addEventListener("submit", async (e) => {
+    e.preventDefault();
+    const button = $("plan");
+    button.disabled = true;
+    clearResult();
+    $("status").textContent = "Planning…";
+    try {
+      // Both at once: the answer and its picture come from the same computation.
+      const pending = request("v1/grasp");
+      const picture = request("v1/grasp/overlay");
+      picture.catch(() => null);
+      const answer = await pending;
+      if (!answer.ok) {
+        showProblem(await problemOf(answer), answer.headers.get("x-request-id"));
+        return;
+      }
+      const data = await answer.json();
+      showResult(data);
+      const png = await picture;
+      if (png.ok) {
+        if (overlayUrl) URL.revokeObjectURL(overlayUrl);
+        overlayUrl = URL.createObjectURL(await png.blob());
+        $("overlay").src = overlayUrl;
+        $("overlay-box").hidden = false;
+      }
+    } catch (err) {
+      showProblem({ code: "page_error", detail: err.message }, null);
+    } finally {
+      button.disabled = false;
+    }
+  });
+
+  // ------------------------------------------------------------------ result
+
+  function clearResult() {
+    $("problem").hidden = true;
+    $("summary").hidden = true;
+    $("summary").replaceChildren();
+    $("tables").replaceChildren();
+    $("overlay-box").hidden = true;
+    $("raw-box").hidden = true;
+  }
+
+  function showProblem(p, requestId) {
+    const box = $("problem");
+    box.replaceChildren();
+    const head = document.createElement("p");
+    const code = document.createElement("code");
+    code.textContent = p.code || "error";
+    head.append((p.status ? p.status + " " : "") + (p.title ? p.title + " " : ""), code);
+    const detail = document.createElement("p");
+    detail.className = "detail";
+    detail.textContent = p.detail || "";
+    box.append(head, detail);
+    const id = p.request_id || requestId;
+    if (id) {
+      const small = document.createElement("p");
+      small.className = "hint";
+      small.textContent = "request id " + id;
+      box.append(small);
+    }
+    box.hidden = false;
+    $("status").textContent = "The service refused the request: " + (p.detail || p.code);
+  }
+
+  function fmt(x, digits) {
+    if (typeof x !== "number") return x === null || x === undefined ? "" : String(x);
+    return Number.isInteger(x) ? String(x) : x.toFixed(digits === undefined ? 2 : digits);
+  }
+
+  function add(dl, term, value) {
+    const dt = document.createElement("dt");
+    dt.textContent = term;
+    const dd = document.createElement("dd");
+    dd.textContent = value;
+    dd.dataset.term = term;
+    dl.append(dt, dd);
+  }
+
+  function table(caption, head, rows, cls) {
+    const t = document.createElement("table");
+    if (cls) t.className = cls;
+    const c = document.createElement("caption");
+    c.textContent = caption;
+    const thead = document.createElement("thead");
+    const hr = document.createElement("tr");
+    for (const h of head) {
+      const th = document.createElement("th");
+      th.scope = "col";
+      th.textContent = h;
+      hr.appendChild(th);
+    }
+    thead.appendChild(hr);
+    const tbody = document.createElement("tbody");
+    for (const row of rows) {
+      const tr = document.createElement("tr");
+      for (const cell of row) {
+        const td = document.createElement("td");
+        td.textContent = cell;
+        tr.appendChild(td);
+      }
+      tbody.appendChild(tr);
+    }
+    t.append(c, thead, tbody);
+    return t;
+  }
+
+  function worldColumns(contacts) {
+    // `world` (mm, with a calibration): a pair [x, y] or an object of named numbers.
+    const keys = [];
+    for (const c of contacts) {
+      const w = c.world;
+      if (Array.isArray(w)) {
+        ["x mm", "y mm"].forEach((k) => { if (!keys.includes(k)) keys.push(k); });
+      } else if (w && typeof w === "object") {
+        for (const k of Object.keys(w)) if (!keys.includes(k)) keys.push(k);
+      }
+    }
+    return keys;
+  }
+
+  function worldCells(c, keys) {
+    const w = c.world;
+    return keys.map((k, i) => {
+      if (Array.isArray(w)) return k === "x mm" || k === "y mm" ? fmt(w[i], 3) : "";
+      if (w && typeof w === "object") return Array.isArray(w[k]) ? w[k].map((v) => fmt(v, 3)).join(", ") : fmt(w[k], 3);
+      return "";
+    });
+  }
+
+  function contactsTable(result, caption) {
+    const contacts = result.contacts || [];
+    const wkeys = worldColumns(contacts);
+    const head = ["#", "index", "x px", "y px", "normal x", "normal y", "sign"].concat(wkeys);
+    const rows = contacts.map((c, i) => [String(i + 1), fmt(c.index), fmt(c.point[0]), fmt(c.point[1]),
+      fmt(c.normal[0], 3), fmt(c.normal[1], 3), c.sign > 0 ? "+" : "−"].concat(worldCells(c, wkeys)));
+    return table(caption, head, rows, "contacts");
+  }
+
+  function describe(result, dl) {
+    add(dl, "found", result.found ? "yes" : "no");
+    if (result.found) {
+      add(dl, "condition", result.condition || "");
+    } else {
+      add(dl, "reason", result.reason || "");
+      if (result.reason_code !== undefined) add(dl, "reason_code", result.reason_code || "");
+    }
+    if (result.quality) {
+      add(dl, "epsilon", fmt(result.quality.epsilon, 4));
+      if (result.quality.region_epsilon !== undefined) add(dl, "region epsilon", fmt(result.quality.region_epsilon, 4));
+    }
+    if (result.search) {
+      add(dl, "tested", fmt(result.search.tested) + " of " + fmt(result.search.candidates) + " candidates (" +
+        fmt(result.search.boundary_points) + " boundary points)");
+    }
+    if (result.center_of_mass) add(dl, "centre of mass", result.center_of_mass.map((v) => fmt(v)).join(", ") + " px");
+  }
+
+  function showResult(data) {
+    const dl = $("summary");
+    describe(data, dl);
+    dl.hidden = false;
+    const tables = $("tables");
+    if ((data.contacts || []).length) tables.appendChild(contactsTable(data, "Contacts"));
+    // Several parts in one picture (the `objects` answer): one table per part.
+    if (Array.isArray(data.objects)) {
+      data.objects.forEach((obj, i) => {
+        const sub = document.createElement("dl");
+        sub.className = "summary";
+        describe(obj, sub);
+        const h = document.createElement("h3");
+        h.textContent = "Part " + (i + 1);
+        tables.append(h, sub);
+        if ((obj.contacts || []).length) tables.appendChild(contactsTable(obj, "Contacts of part " + (i + 1)));
+      });
+    }
+    const timings = Object.entries(data.timings_ms || {});
+    if (timings.length) tables.appendChild(table("Timings (ms)", timings.map((t) => t[0]), [timings.map((t) => fmt(t[1], 2))], "timings"));
+    $("raw").textContent = JSON.stringify(data, null, 2);
+    $("raw-box").hidden = false;
+    const s = $("status");
+    s.replaceChildren();
+    const strong = document.createElement("span");
+    if (data.found) {
+      strong.className = "found";
+      strong.textContent = "Grasp found";
+      s.append(strong, " (" + data.condition + "), epsilon " + fmt(data.quality.epsilon, 4) + ".");
+    } else {
+      strong.className = "notfound";
+      strong.textContent = "No grasp";
+      s.append(strong, ": " + (data.reason || "") + (data.reason_code ? " [" + data.reason_code + "]" : ""));
+    }
+  }
+
+  loadParameters();
+})();

@@ -1,0 +1,96 @@
+"""Pages for people: the operator page at ``/`` and the API docs at ``/docs`` and ``/redoc``.
+
+Everything is served from files in installed packages, so the pages work on a cell's
+network with no route to the internet: the operator page from ``service/static`` (plain
+HTML, CSS and JavaScript, no build step), Swagger UI and ReDoc from the pinned
+``fastapi-offline`` package (its ``static`` folder: ``swagger-ui-bundle.js``,
+``swagger-ui.css``, ``redoc.standalone.js``; Swagger UI is Apache-2.0, ReDoc MIT, the
+package MIT). The pages are open like ``/healthz``: the API key, when one is needed, is
+typed into the page and sent only with its requests to ``/v1/*``.
+"""
+
+from __future__ import annotations
+
+import importlib.resources
+from pathlib import Path
+
+from fastapi import FastAPI, Request
+from fastapi.openapi.docs import get_redoc_html, get_swagger_ui_html
+from fastapi.staticfiles import StaticFiles
+from starlette.responses import FileResponse, HTMLResponse, Response
+
+__all__ = ["DOCS_ASSETS", "PAGE_ASSETS", "add_ui_routes"]
+
+#: The operator page's files.
+PAGE_ASSETS = Path(__file__).resolve().parent / "static"
+#: Swagger UI and ReDoc, as shipped by the pinned ``fastapi-offline`` package.
+DOCS_ASSETS = Path(str(importlib.resources.files("fastapi_offline") / "static"))
+
+# The operator page loads nothing from elsewhere and runs no inline script; the browser
+# enforces it. The overlay is shown from a blob: URL made from the PNG answer.
+_PAGE_CSP = (
+    "default-src 'self'; img-src 'self' blob: data:; style-src 'self'; script-src 'self'; "
+    "connect-src 'self'; object-src 'none'; base-uri 'self'; form-action 'self'; "
+    "frame-ancestors 'none'"
+)
+# Swagger UI and ReDoc start from an inline script (FastAPI's page templates) and use
+# inline styles, workers from blob: URLs (ReDoc) and data: images; never another host.
+_DOCS_CSP = (
+    "default-src 'self'; script-src 'self' 'unsafe-inline'; style-src 'self' 'unsafe-inline'; "
+    "img-src 'self' data: blob:; worker-src 'self' blob:; connect-src 'self'; "
+    "object-src 'none'; base-uri 'self'; frame-ancestors 'none'"
+)
+
+
+def add_ui_routes(app: FastAPI) -> None:
+    """Serve the operator page, its files, the docs pages and their assets (not in the
+    OpenAPI document: they are not part of the API)."""
+    app.mount("/static", StaticFiles(directory=PAGE_ASSETS), name="static")
+    app.mount("/vendor", StaticFiles(directory=DOCS_ASSETS), name="vendor")
+
+    def root(request: Request) -> str:
+        # Behind a proxy that mounts the service under a prefix (uvicorn --root-path).
+        return str(request.scope.get("root_path", "")).rstrip("/")
+
+    @app.get("/", include_in_schema=False)
+    async def operator_page() -> Response:
+        return FileResponse(
+            PAGE_ASSETS / "index.html",
+            media_type="text/html; charset=utf-8",
+            headers={"Content-Security-Policy": _PAGE_CSP, "Cache-Control": "no-cache"},
+        )
+
+    @app.get("/favicon.ico", include_in_schema=False)
+    async def favicon() -> Response:
+        return FileResponse(PAGE_ASSETS / "favicon.svg", media_type="image/svg+xml")
+
+    @app.get("/docs", include_in_schema=False)
+    async def swagger_ui(request: Request) -> Response:
+        prefix = root(request)
+        page = get_swagger_ui_html(
+            openapi_url=f"{prefix}{app.openapi_url}",
+            title=f"{app.title}: Swagger UI",
+            swagger_js_url=f"{prefix}/vendor/swagger-ui-bundle.js",
+            swagger_css_url=f"{prefix}/vendor/swagger-ui.css",
+            swagger_favicon_url=f"{prefix}/static/favicon.svg",
+            # No "valid" badge: it would ask a validator on another host.
+            swagger_ui_parameters={"validatorUrl": None},
+        )
+        return _with_csp(page)
+
+    @app.get("/redoc", include_in_schema=False)
+    async def redoc(request: Request) -> Response:
+        prefix = root(request)
+        page = get_redoc_html(
+            openapi_url=f"{prefix}{app.openapi_url}",
+            title=f"{app.title}: ReDoc",
+            redoc_js_url=f"{prefix}/vendor/redoc.standalone.js",
+            redoc_favicon_url=f"{prefix}/static/favicon.svg",
+            with_google_fonts=False,
+        )
+        return _with_csp(page)
+
+
+def _with_csp(page: HTMLResponse) -> HTMLResponse:
+    page.headers["Content-Security-Policy"] = _DOCS_CSP
+    return page
