@@ -29,7 +29,7 @@ from ._search import (
     polygon_condition,
     search_grasp,
 )
-from ._serialize import result_to_dict
+from ._serialize import result_from_dict, result_to_dict
 from ._subpixel import subpixel_boundary
 from ._types import (
     PROFILE_DEFAULTS,
@@ -83,6 +83,7 @@ __all__ = [
     "read_image_size",
     "region_epsilon",
     "render_overlay",
+    "result_from_dict",
     "result_to_dict",
     "robust_window",
     "search_grasp",

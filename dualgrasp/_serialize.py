@@ -1,4 +1,5 @@
-"""A :class:`GraspResult` as plain JSON-ready data (the CLI's ``--json`` and the service).
+"""A :class:`GraspResult` as plain JSON-ready data (the CLI's ``--json`` and the service),
+and back (``dualgrasp.client`` rebuilds the library's result from the service's answer).
 
 Field names and units as in ``docs/conventions.md``.
 """
@@ -6,13 +7,24 @@ Field names and units as in ``docs/conventions.md``.
 from __future__ import annotations
 
 import dataclasses
+import math
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
 
-from ._types import Contact, GraspResult
+from ._types import (
+    Boundary,
+    Candidates,
+    Contact,
+    GraspParams,
+    GraspResult,
+    Normals,
+    Quality,
+    SearchStats,
+)
 
-__all__ = ["result_to_dict"]
+__all__ = ["result_from_dict", "result_to_dict"]
 
 
 def result_to_dict(result: GraspResult, *, include_dual_points: bool = False) -> dict[str, Any]:
@@ -87,4 +99,131 @@ def _plain(value: Any) -> Any:
         return int(value)
     if isinstance(value, float | np.floating):
         return float(value)
+    return value
+
+
+def result_from_dict(data: Mapping[str, Any]) -> GraspResult:
+    """Rebuild a result from :func:`result_to_dict`'s output, e.g. the service's JSON answer.
+
+    The inverse of :func:`result_to_dict`: ``result_to_dict(result_from_dict(d),
+    include_dual_points="dual_points" in d) == d`` for every ``d`` it produced.
+
+    Parameters
+    ----------
+    data : mapping
+        The decoded JSON. Keys this version does not know (members added by a newer
+        service) are ignored, at every level; a known field missing from ``data`` takes
+        its default. An unknown top-level member that is a plain value (str, number,
+        bool, null) is kept when :class:`GraspResult` has a field of that name.
+
+    Returns
+    -------
+    GraspResult
+        What the JSON carries. The JSON has no boundary, normals or fit errors, so
+        ``boundary.points`` and ``normals.normals`` have ``search.boundary_points`` rows
+        of NaN except at the contacts (and, with ``dual_points``, at every candidate's
+        point); ``boundary.area`` and every ``normals.fit_error`` are NaN. ``candidates``
+        are rebuilt from ``dual_points`` when present (the normal and torque follow from
+        the dual point and its sign: ``tau = sign / |dual|``, ``n = tau (v, -u)``),
+        otherwise they are empty. ``image`` is ``None``.
+
+    Raises
+    ------
+    ValueError
+        ``data`` lacks a member the result needs (``found``, ``contacts``,
+        ``center_of_mass``, ``quality``, ``search``, ``params``) or holds a value of the
+        wrong kind.
+    """
+    try:
+        return _result_from_dict(data)
+    except (KeyError, TypeError, IndexError) as exc:
+        raise ValueError(f"not a grasp result: {exc!r}") from None
+
+
+def _result_from_dict(data: Mapping[str, Any]) -> GraspResult:
+    contacts = tuple(Contact(**_fields(Contact, c)) for c in data["contacts"])
+    quality = Quality(**_fields(Quality, data["quality"]))
+    search = SearchStats(**_fields(SearchStats, data["search"]))
+    params = GraspParams(**_fields(GraspParams, data["params"]))
+    com = (float(data["center_of_mass"][0]), float(data["center_of_mass"][1]))
+    size = max(
+        [int(search.boundary_points)]
+        + [c.index + 1 for c in contacts]
+        + [int(d["index"]) + 1 for d in data.get("dual_points") or ()]
+    )
+    points = np.full((size, 2), np.nan)
+    normals = np.full((size, 2), np.nan)
+    for c in contacts:
+        points[c.index] = c.point
+        normals[c.index] = c.normal
+    candidates = _candidates(data.get("dual_points"), points, quality.torque_scale)
+    boundary = Boundary(
+        points=points,
+        center_of_mass=np.array(com, dtype=np.float64),
+        area=math.nan,
+        orientation_reversed=bool(data.get("orientation_reversed", False)),
+    )
+    handled = {"contacts", "quality", "search", "params", "center_of_mass", "boundary",
+               "normals", "candidates", "image", "timings_ms", "orientation_reversed"}
+    extra = {
+        name: value
+        for name, value in data.items()
+        if name in _field_names(GraspResult)
+        and name not in handled
+        and (value is None or isinstance(value, str | int | float | bool))
+    }  # fmt: skip
+    return GraspResult(
+        **extra,
+        contacts=contacts,
+        center_of_mass=com,
+        quality=quality,
+        search=search,
+        timings_ms={str(k): float(v) for k, v in (data.get("timings_ms") or {}).items()},
+        params=params,
+        boundary=boundary,
+        normals=Normals(normals=normals, fit_error=np.full(size, np.nan)),
+        candidates=candidates,
+    )
+
+
+def _candidates(
+    dual_points: list[Mapping[str, Any]] | None, points: np.ndarray, rho: float
+) -> Candidates:
+    rows = dual_points or []
+    index = np.array([int(d["index"]) for d in rows], dtype=np.intp)
+    dual = np.array([[float(d["dual"][0]), float(d["dual"][1])] for d in rows], np.float64)
+    dual = dual.reshape(len(rows), 2)
+    sign = np.array([int(d["sign"]) for d in rows], dtype=np.int8)
+    for i, d in enumerate(rows):
+        points[index[i]] = (float(d["point"][0]), float(d["point"][1]))
+    d_order = np.hypot(dual[:, 0], dual[:, 1])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        torque = sign / d_order
+    normal = np.column_stack([dual[:, 1] * torque, -dual[:, 0] * torque])
+    scale = rho if rho > 0 else 1.0
+    wrench = np.column_stack([normal, torque / scale]).reshape(len(rows), 3)
+    return Candidates(
+        index=index,
+        wrench=wrench,
+        torque=torque,
+        dual=dual,
+        sign=sign,
+        d=d_order,
+        torque_scale=float(rho),
+    )
+
+
+def _field_names(cls: type) -> frozenset[str]:
+    return frozenset(f.name for f in dataclasses.fields(cls))
+
+
+def _fields(cls: type, data: Mapping[str, Any]) -> dict[str, Any]:
+    """The members of ``data`` that are fields of the dataclass ``cls``, lists as tuples."""
+    names = _field_names(cls)
+    return {k: _tuples(v) for k, v in data.items() if k in names}
+
+
+def _tuples(value: Any) -> Any:
+    if isinstance(value, list):
+        return tuple(_tuples(v) for v in value)
     return value

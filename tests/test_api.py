@@ -10,6 +10,7 @@ EXPORTED = {
     "plan_grasp_from_boundary",
     "render_overlay",
     "result_to_dict",
+    "result_from_dict",
     # stages, in the order data flows
     "read_image_size",
     "decode_image",
