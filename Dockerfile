@@ -34,7 +34,7 @@ RUN set -eu; \
       > /src/requirements.txt; \
     /opt/venv/bin/pip install --quiet "$@" -c /src/deps/constraints.txt -r /src/requirements.txt
 
-COPY pyproject.toml README.md /src/
+COPY pyproject.toml README.md LICENSE /src/
 COPY dualgrasp /src/dualgrasp
 COPY service /src/service
 # The package itself (no deps: they are all above), then everything the final image does not

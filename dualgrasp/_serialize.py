@@ -165,7 +165,8 @@ def _result_from_dict(data: Mapping[str, Any]) -> GraspResult:
     )
     handled = {"contacts", "quality", "search", "params", "center_of_mass", "boundary",
                "normals", "candidates", "image", "timings_ms", "orientation_reversed"}
-    extra = {
+    # found, condition, reason and any plain-valued field added since (reason_code, ...).
+    plain: dict[str, Any] = {
         name: value
         for name, value in data.items()
         if name in _field_names(GraspResult)
@@ -173,7 +174,7 @@ def _result_from_dict(data: Mapping[str, Any]) -> GraspResult:
         and (value is None or isinstance(value, str | int | float | bool))
     }  # fmt: skip
     return GraspResult(
-        **extra,
+        **plain,
         contacts=contacts,
         center_of_mass=com,
         quality=quality,

@@ -9,7 +9,32 @@ python="${PYTHON:-python3}"
 rm -rf "$venv"
 "$python" -m venv "$venv"
 "$venv/bin/python" -m pip install --quiet --upgrade pip
-"$venv/bin/python" -m pip install --quiet -c constraints.txt -e ".[service,test]"
+"$venv/bin/python" -m pip install --quiet -c constraints.txt -e ".[service,client,test]"
+
+# The browser tests (tests/test_ui_browser.py) drive Debian's Chromium through Playwright;
+# nothing downloads a browser. As root it is installed when missing; otherwise they skip.
+if ! command -v chromium >/dev/null 2>&1; then
+  if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then
+    echo "== apt-get install chromium"
+    apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null
+  else
+    echo "!! chromium is not installed and this is not root: THE BROWSER TESTS WILL BE SKIPPED" >&2
+    echo "!! (install Debian's chromium package to run them)" >&2
+  fi
+fi
+if command -v chromium >/dev/null 2>&1; then
+  export DUALGRASP_REQUIRE_BROWSER=1
+fi
+
+# openapi-python-client pins httpx below our pin: it gets a venv of its own
+# (tests/test_generated_client.py runs it on openapi/openapi.json).
+codegen="${venv}-codegen"
+rm -rf "$codegen"
+"$python" -m venv "$codegen"
+"$codegen/bin/python" -m pip install --quiet --upgrade pip
+"$codegen/bin/python" -m pip install --quiet -r constraints-codegen.txt
+export DUALGRASP_CODEGEN="$codegen/bin/openapi-python-client" DUALGRASP_REQUIRE_CODEGEN=1
 
 echo "== ruff"
 "$venv/bin/ruff" check dualgrasp service tests bench

@@ -45,6 +45,12 @@ _DOCS_CSP = (
 def add_ui_routes(app: FastAPI) -> None:
     """Serve the operator page, its files, the docs pages and their assets (not in the
     OpenAPI document: they are not part of the API)."""
+    redoc_js = _redoc_bundle()
+
+    @app.get("/vendor/redoc.standalone.js", include_in_schema=False)
+    async def redoc_bundle() -> Response:
+        return Response(redoc_js, media_type="text/javascript; charset=utf-8")
+
     app.mount("/static", StaticFiles(directory=PAGE_ASSETS), name="static")
     app.mount("/vendor", StaticFiles(directory=DOCS_ASSETS), name="vendor")
 
@@ -74,7 +80,7 @@ def add_ui_routes(app: FastAPI) -> None:
             swagger_css_url=f"{prefix}/vendor/swagger-ui.css",
             swagger_favicon_url=f"{prefix}/static/favicon.svg",
             # No "valid" badge: it would ask a validator on another host.
-            swagger_ui_parameters={"validatorUrl": None},
+            swagger_ui_parameters={"validatorUrl": None, "displayOperationId": True},
         )
         return _with_csp(page)
 
@@ -89,6 +95,18 @@ def add_ui_routes(app: FastAPI) -> None:
             with_google_fonts=False,
         )
         return _with_csp(page)
+
+
+#: ReDoc's sidebar shows a logo fetched from Redocly's CDN, with no option to turn it off;
+#: the served bundle points it at our own icon instead (relative to /redoc).
+_REDOC_LOGO = b"https://cdn.redoc.ly/redoc/logo-mini.svg"
+
+
+def _redoc_bundle() -> bytes:
+    """ReDoc's bundle as shipped, but for the logo's address. (A ReDoc that fetches
+    something else from elsewhere fails tests/test_ui_browser.py, which blocks other hosts.)"""
+    data = (DOCS_ASSETS / "redoc.standalone.js").read_bytes()
+    return data.replace(_REDOC_LOGO, b"static/favicon.svg")
 
 
 def _with_csp(page: HTMLResponse) -> HTMLResponse:

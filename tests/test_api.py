@@ -79,3 +79,20 @@ def test_errors_are_value_errors_with_stable_codes() -> None:
         assert issubclass(cls, dualgrasp.DualGraspError)
         assert issubclass(cls, ValueError)
         assert cls.code == code
+
+
+def test_client_is_a_separate_module_with_a_pinned_api() -> None:
+    # dualgrasp.client needs the `client` extra (httpx); `import dualgrasp` never loads it.
+    import subprocess
+    import sys
+
+    import dualgrasp.client
+
+    assert set(dualgrasp.client.__all__) == {"Client", "AsyncClient", "ServiceError", "ImageInput"}
+    assert "client" not in dualgrasp.__all__
+    code = (
+        "import sys, dualgrasp; "
+        "web = [m for m in ('httpx', 'fastapi', 'starlette', 'uvicorn') if m in sys.modules]; "
+        "assert not web, web"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True)

@@ -7,7 +7,7 @@ this process on the same input: one model on both sides of the wire.
 from __future__ import annotations
 
 import json
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -76,7 +76,7 @@ def test_parameters_reach_the_planner(client: Client) -> None:
     local = dualgrasp.plan_grasp_from_image(data, params)
     assert remote.params == local.params
     assert remote.contacts == tuple(
-        dualgrasp.Contact(int(c.index), tuple(map(float, c.point)), tuple(map(float, c.normal)),  # type: ignore[arg-type]
+        dualgrasp.Contact(int(c.index), tuple(map(float, c.point)), tuple(map(float, c.normal)),
                           tuple(map(float, c.dual)), int(c.sign))
         for c in local.contacts
     )  # fmt: skip
@@ -146,9 +146,11 @@ async def test_async_client(server: LiveServer) -> None:
 
 def test_nobody_listening_is_a_connection_error() -> None:
     port = free_port()
-    with Client(f"http://127.0.0.1:{port}", retries=2, backoff=0.0) as c:
-        with pytest.raises(ServiceError) as info:
-            c.plan(image=b"x")
+    with (
+        Client(f"http://127.0.0.1:{port}", retries=2, backoff=0.0) as c,
+        pytest.raises(ServiceError) as info,
+    ):
+        c.plan(image=b"x")
     assert info.value.code == "connection_error" and info.value.status is None
 
 
@@ -223,11 +225,12 @@ def test_retries_are_bounded(sleeps: list[float]) -> None:
         _client(script, retries=2, max_retry_wait=5.0).plan(image=b"x")
     assert script.calls == 3
     assert sleeps == [5.0, 5.0]  # Retry-After honoured up to max_retry_wait
-    assert (info.value.status, info.value.code, info.value.request_id) == (503, "queue_full", "rid-1")
+    err = info.value
+    assert (err.status, err.code, err.request_id) == (503, "queue_full", "rid-1")
 
 
 def test_backoff_without_retry_after(sleeps: list[float]) -> None:
-    script = Script(_problem(503, "not_ready"), _problem(503, "not_ready"), _problem(503, "not_ready"))
+    script = Script(_problem(503, "not_ready"))
     with pytest.raises(ServiceError):
         _client(script, retries=2, backoff=0.25).plan(image=b"x")
     assert sleeps == [0.25, 0.5]
@@ -252,7 +255,8 @@ def test_other_failures_are_not_retried(sleeps: list[float], response: httpx.Res
 
 def test_connection_errors_are_retried(sleeps: list[float]) -> None:
     script = Script(httpx.ConnectError("refused"), httpx.Response(200, json=_answer()))
-    assert _client(script, backoff=0.1).plan(image=b"x").search.boundary_points == _answer()["search"]["boundary_points"]
+    result = _client(script, backoff=0.1).plan(image=b"x")
+    assert result.search.boundary_points == _answer()["search"]["boundary_points"]
     assert script.calls == 2 and sleeps == [0.1]
 
 
@@ -289,7 +293,8 @@ def test_async_retries(monkeypatch: pytest.MonkeyPatch) -> None:
         async with AsyncClient("http://svc", transport=httpx.MockTransport(script)) as c:
             return await c.plan(image=b"x")
 
-    assert asyncio.run(run()).search.boundary_points == _answer()["search"]["boundary_points"]
+    result = asyncio.run(run())
+    assert result.search.boundary_points == _answer()["search"]["boundary_points"]
     assert waited == [3.0] and script.calls == 2
 
 

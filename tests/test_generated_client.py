@@ -25,7 +25,14 @@ import pytest
 import dualgrasp
 from dualgrasp import GraspParams, result_to_dict
 from service.openapi_export import OPENAPI_PATH
-from tests.service_support import LiveServer, ellipse_boundary, encode, part_image, start_server
+from tests.service_support import (
+    ROOT,
+    LiveServer,
+    ellipse_boundary,
+    encode,
+    part_image,
+    start_server,
+)
 
 KEY = "generated-client-key"
 PACKAGE = "dualgrasp_generated_client"
@@ -41,7 +48,7 @@ def _generator() -> Path | None:
     given = os.environ.get("DUALGRASP_CODEGEN")
     if given:
         return Path(given)
-    local = Path(__file__).resolve().parent.parent / ".venv-codegen" / "bin" / "openapi-python-client"
+    local = ROOT / ".venv-codegen" / "bin" / "openapi-python-client"
     return local if local.exists() else None
 
 
@@ -117,7 +124,8 @@ def test_multipart_upload_is_parsed_into_its_models(
     body = m["models"].PlanGraspFilesBody(
         image=m["types"].File(payload=io.BytesIO(data), file_name="part.png", mime_type="image/png")
     )
-    answer = m["plan_grasp"].sync(client=client, body=body, profile=m["models"].PlanGraspProfile.PAPER)
+    paper = m["models"].PlanGraspProfile.PAPER
+    answer = m["plan_grasp"].sync(client=client, body=body, profile=paper)
     assert isinstance(answer, m["models"].GraspResponse), answer
     local = dualgrasp.plan_grasp_from_image(data, GraspParams(profile="paper"))
     assert answer.found is True and len(answer.contacts) == 4

@@ -319,7 +319,8 @@
 
   function fmt(x, digits) {
     if (typeof x !== "number") return x === null || x === undefined ? "" : String(x);
-    return Number.isInteger(x) ? String(x) : x.toFixed(digits === undefined ? 2 : digits);
+    const text = Number.isInteger(x) ? String(x) : x.toFixed(digits === undefined ? 2 : digits);
+    return /^-0(\.0*)?$/.test(text) ? text.slice(1) : text; // no "-0.000"
   }
 
   function add(dl, term, value) {

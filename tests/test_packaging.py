@@ -1,0 +1,120 @@
+"""Packaging that keeps working: SPDX licence, pinned build backend, what the wheel ships,
+no deprecation from our own code, and ``scripts/serve.sh`` installing only on a change."""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import re
+import subprocess
+import sys
+import tomllib
+import warnings
+import zipfile
+from pathlib import Path
+
+import pytest
+
+from tests.service_support import ROOT
+
+PYPROJECT = tomllib.loads((ROOT / "pyproject.toml").read_text())
+
+
+def _pins() -> dict[str, str]:
+    pins = {}
+    for line in (ROOT / "constraints.txt").read_text().splitlines():
+        name, sep, version = line.partition("==")
+        if sep:
+            pins[re.sub(r"[-_.]+", "-", name.strip().lower())] = version.strip()
+    return pins
+
+
+def test_licence_is_an_spdx_expression_with_its_file() -> None:
+    project = PYPROJECT["project"]
+    assert project["license"] == "MIT"
+    for name in project["license-files"]:
+        assert (ROOT / name).is_file(), name
+    assert "MIT License" in (ROOT / "LICENSE").read_text()
+
+
+def test_build_backend_is_pinned_in_both_places() -> None:
+    (requirement,) = PYPROJECT["build-system"]["requires"]
+    name, sep, version = requirement.partition("==")
+    assert sep, f"{requirement!r} is not pinned"
+    assert _pins()[name.lower()] == version
+
+
+def test_every_dependency_is_pinned() -> None:
+    pins = _pins()
+    project = PYPROJECT["project"]
+    requirements = list(project["dependencies"])
+    for extra in project["optional-dependencies"].values():
+        requirements += extra
+    for req in requirements:
+        name = re.sub(r"[-_.]+", "-", re.split(r"[<>=!~\[; ]", req, maxsplit=1)[0].lower())
+        assert name in pins, f"{name} is not pinned in constraints.txt"
+
+
+def test_our_own_deprecations_fail_the_run() -> None:
+    # pyproject's filterwarnings turns a DeprecationWarning raised from dualgrasp, service
+    # or tests into an error; this module is one of ours.
+    with pytest.raises(DeprecationWarning):
+        warnings.warn("old", DeprecationWarning, stacklevel=1)
+
+
+@pytest.mark.slow
+def test_the_wheel_builds_without_warnings_and_ships_the_pages(tmp_path: Path) -> None:
+    """An isolated build, as a user's pip does it, with the pinned backend."""
+    run = subprocess.run(
+        [sys.executable, "-m", "pip", "wheel", "--no-deps", "-v", "-w", str(tmp_path), str(ROOT)],
+        capture_output=True, text=True, timeout=600, check=False,
+        env={**os.environ, "PIP_DISABLE_PIP_VERSION_CHECK": "1"},
+    )  # fmt: skip
+    log = run.stdout + run.stderr
+    assert run.returncode == 0, log[-3000:]
+    noise = [ln for ln in log.splitlines() if re.search(r"[Dd]eprecat|SetuptoolsWarning", ln)]
+    assert noise == [], "\n".join(noise)
+    (wheel,) = tmp_path.glob("dualgrasp-*.whl")
+    with zipfile.ZipFile(wheel) as z:
+        names = set(z.namelist())
+        metadata = next(z.read(n).decode() for n in names if n.endswith(".dist-info/METADATA"))
+    for asset in ("index.html", "app.js", "app.css", "favicon.svg"):
+        assert f"service/static/{asset}" in names, asset
+    assert "dualgrasp/client.py" in names
+    assert any(n.endswith(".dist-info/licenses/LICENSE") for n in names)
+    assert "License-Expression: MIT" in metadata
+
+
+def _fake_venv(root: Path) -> Path:
+    """A venv whose python logs its arguments instead of installing or serving."""
+    venv = root / "venv"
+    (venv / "bin").mkdir(parents=True)
+    python = venv / "bin" / "python"
+    python.write_text(f'#!/bin/sh\necho "$@" >> "{root}/calls"\n')
+    python.chmod(0o755)
+    return venv
+
+
+def _serve(venv: Path) -> list[str]:
+    subprocess.run(
+        ["bash", str(ROOT / "scripts" / "serve.sh")],
+        env={**os.environ, "DUALGRASP_VENV": str(venv)}, check=True, timeout=60,
+        capture_output=True,
+    )  # fmt: skip
+    calls = venv.parent / "calls"
+    out = calls.read_text().splitlines()
+    calls.unlink()
+    return out
+
+
+def test_serve_installs_only_when_the_dependencies_changed(tmp_path: Path) -> None:
+    venv = _fake_venv(tmp_path)
+    first = _serve(venv)
+    assert first[0].startswith("-m pip install") and first[-1] == "-m service"
+    digest = hashlib.sha256(
+        (ROOT / "pyproject.toml").read_bytes() + (ROOT / "constraints.txt").read_bytes()
+    ).hexdigest()
+    assert (venv / ".dualgrasp-deps").read_text().strip() == digest
+    assert _serve(venv) == ["-m service"]  # unchanged: straight to the service
+    (venv / ".dualgrasp-deps").write_text("an older install\n")
+    assert _serve(venv)[0].startswith("-m pip install")

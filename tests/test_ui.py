@@ -1,0 +1,134 @@
+"""The pages the service serves to people: self-contained, open, and out of the API.
+
+In-process (ASGI); ``tests/test_ui_browser.py`` renders them in a real browser.
+"""
+
+from __future__ import annotations
+
+import re
+from typing import Any
+
+import httpx
+import pytest
+
+from service.app import create_app
+from service.params import markdown_from_rst
+from service.settings import Settings
+from service.ui import PAGE_ASSETS
+
+OPERATIONS = {
+    "planGrasp": ("post", "/v1/grasp"),
+    "renderOverlay": ("post", "/v1/grasp/overlay"),
+    "getHealth": ("get", "/healthz"),
+    "getReadiness": ("get", "/readyz"),
+    "getMetrics": ("get", "/metrics"),
+}
+URL = re.compile(rb"(?:https?:)?//[A-Za-z0-9.-]+\.[A-Za-z]{2,}")
+SVG_NAMESPACE = b"http://www.w3.org/2000/svg"  # an XML name, never fetched
+
+
+@pytest.fixture(scope="module")
+def app() -> Any:
+    # Keys on: the pages stay open, like /healthz.
+    return create_app(Settings(workers=1, api_keys=("k",)))
+
+
+def _get(app: Any, path: str) -> httpx.Response:
+    import asyncio
+
+    async def run() -> httpx.Response:
+        transport = httpx.ASGITransport(app=app)
+        async with httpx.AsyncClient(transport=transport, base_url="http://cell") as c:
+            return await c.get(path)
+
+    return asyncio.run(run())
+
+
+def _assets(html: str) -> list[str]:
+    return re.findall(r'(?:src|href)="([^"#]+)"', html)
+
+
+@pytest.mark.parametrize("path", ["/", "/docs", "/redoc"])
+def test_pages_load_only_from_this_service(app: Any, path: str) -> None:
+    r = _get(app, path)
+    assert r.status_code == 200, r.text
+    assert r.headers["content-type"].startswith("text/html")
+    assert "default-src 'self'" in r.headers["content-security-policy"]
+    assert URL.findall(r.content) == [], "a page names another host"
+    assets = [a for a in _assets(r.text) if not a.startswith(("docs", "redoc"))]
+    assert assets, "no assets found: the check would prove nothing"
+    for asset in assets:
+        url = asset if asset.startswith("/") else "/" + asset
+        got = _get(app, url)
+        assert got.status_code == 200, url
+        if url.endswith(".js"):
+            assert "javascript" in got.headers["content-type"]
+
+
+def test_the_page_and_its_files_name_no_other_host() -> None:
+    files = sorted(PAGE_ASSETS.iterdir())
+    assert {f.name for f in files} >= {"index.html", "app.js", "app.css", "favicon.svg"}
+    for f in files:
+        text = f.read_bytes().replace(SVG_NAMESPACE, b"")
+        assert URL.findall(text) == [], f.name
+
+
+def test_redoc_bundle_fetches_no_logo_from_its_cdn(app: Any) -> None:
+    body = _get(app, "/vendor/redoc.standalone.js").content
+    assert len(body) > 100_000 and b"cdn.redoc.ly" not in body
+    assert _get(app, "/vendor/swagger-ui-bundle.js").status_code == 200
+    assert _get(app, "/favicon.ico").headers["content-type"].startswith("image/svg+xml")
+
+
+def test_every_label_names_a_control() -> None:
+    html = (PAGE_ASSETS / "index.html").read_text()
+    ids = set(re.findall(r'<(?:input|select|textarea)[^>]* id="([^"]+)"', html))
+    labelled = set(re.findall(r'<label for="([^"]+)"', html))
+    radios = len(re.findall(r'type="radio"', html))
+    assert radios == 2 and len(re.findall(r"<label><input", html)) == radios
+    assert ids <= labelled, ids - labelled
+    assert labelled <= ids, labelled - ids
+
+
+def test_operation_ids_tags_and_summaries(app: Any) -> None:
+    doc = app.openapi()
+    for op_id, (method, path) in OPERATIONS.items():
+        op = doc["paths"][path][method]
+        assert op["operationId"] == op_id
+    for path, item in doc["paths"].items():
+        for method, op in item.items():
+            # Any operation, also one added later: a readable id, a tag and a summary.
+            assert re.fullmatch(r"[a-z]+(?:[A-Z][a-z0-9]*)*", op["operationId"]), (path, method)
+            assert op["tags"] and op["summary"], (path, method)
+    for page in ("/", "/docs", "/redoc", "/favicon.ico"):
+        assert page not in doc["paths"]
+
+
+def _strings(node: Any) -> list[str]:
+    if isinstance(node, dict):
+        return [s for k, v in node.items() for s in ([v] if k in ("description", "summary")
+                and isinstance(v, str) else _strings(v))]  # fmt: skip
+    if isinstance(node, list):
+        return [s for v in node for s in _strings(v)]
+    return []
+
+
+def test_descriptions_are_plain_markdown(app: Any) -> None:
+    texts = _strings(app.openapi())
+    assert len(texts) > 50
+    rst = [t for t in texts if "``" in t or re.search(r":[a-z]+:`", t)]
+    assert rst == []
+
+
+@pytest.mark.parametrize(
+    ("rst", "markdown"),
+    [
+        ("see :class:`Normals`.", "see `Normals`."),
+        (":func:`~dualgrasp.fit_normals` and ``None``", "`dualgrasp.fit_normals` and `None`"),
+        (":attr:`GraspResult.params`", "`GraspResult.params`"),
+        (":py:meth:`X.y <dualgrasp.X.y>`", "`X.y`"),
+        ("plain `code` stays", "plain `code` stays"),
+    ],
+)
+def test_markdown_from_rst(rst: str, markdown: str) -> None:
+    assert markdown_from_rst(rst) == markdown
