@@ -185,7 +185,9 @@ _PARAM_HELP = {
     "profile": "paper: the paper's method as published (Appendix search); robust: "
     "sub-pixel, size-scaled normals, best-quality group, quality floor",
     "neighbors": "n of paper 3.2: neighbours in the tangent fit (n + 1 points; even, 2-200)",
-    "max_fit_error": "fit error threshold e_r: points at or above it are not candidates",
+    "max_fit_error": "fit error threshold e_r: points at or above it are not candidates; "
+    "in px^2 with --profile paper (default 1), in degrees of bend with robust (default "
+    "from the part's size)",
     "margin": "security margin in [0, 1): accept a group only if its epsilon reaches it",
     "select": "first: the first group in the d order (the Appendix); best: highest epsilon",
     "min_quality": "quality floor in [0, 1): return a grasp only if its epsilon reaches it",

@@ -269,3 +269,11 @@ def test_python_dash_m_runs_the_cli(square: Path) -> None:
     doc = json.loads(proc.stdout)
     expected = result_to_dict(plan_grasp_from_image(square.read_bytes()))
     assert without_timings(doc) == without_timings(expected)
+
+
+def test_help_gives_the_unit_of_max_fit_error(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["--help"]) == 0
+    text = " ".join(capsys.readouterr().out.split())
+    start = text.rindex("--max-fit-error MAX_FIT_ERROR")  # the entry, not the usage line
+    entry = text[start : text.index("--margin MARGIN", start)]
+    assert "px^2" in entry and "degrees" in entry

@@ -6,6 +6,7 @@ from __future__ import annotations
 import hashlib
 import os
 import re
+import shutil
 import subprocess
 import sys
 import tomllib
@@ -64,9 +65,16 @@ def test_our_own_deprecations_fail_the_run() -> None:
 
 @pytest.mark.slow
 def test_the_wheel_builds_without_warnings_and_ships_the_pages(tmp_path: Path) -> None:
-    """An isolated build, as a user's pip does it, with the pinned backend."""
+    """An isolated build, as a user's pip does it, with the pinned backend (of a copy of
+    the sources, so that the build leaves nothing in the work tree)."""
+    src = tmp_path / "src"
+    ignore = shutil.ignore_patterns("__pycache__", "*.pyc")
+    for name in ("dualgrasp", "service"):
+        shutil.copytree(ROOT / name, src / name, ignore=ignore)
+    for name in ("pyproject.toml", "README.md", "LICENSE"):
+        shutil.copy(ROOT / name, src / name)
     run = subprocess.run(
-        [sys.executable, "-m", "pip", "wheel", "--no-deps", "-v", "-w", str(tmp_path), str(ROOT)],
+        [sys.executable, "-m", "pip", "wheel", "--no-deps", "-v", "-w", str(tmp_path), str(src)],
         capture_output=True, text=True, timeout=600, check=False,
         env={**os.environ, "PIP_DISABLE_PIP_VERSION_CHECK": "1"},
     )  # fmt: skip
