@@ -11,12 +11,13 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 import subprocess
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
-from urllib.parse import urlsplit
+from urllib.parse import parse_qsl, urlsplit
 
 import cv2
 import httpx
@@ -290,4 +291,67 @@ def test_docs_render_offline_and_list_the_operations(browser: Browser, path: str
         for op in OPERATIONS:
             assert any(i.endswith("operation/" + op) for i in ids), (op, ids)
     page.screenshot(path=str(ARTIFACTS / f"{path.strip('/')}.png"))
+    browser.check_clean()
+
+
+def test_fields_of_other_versions_are_shown(
+    browser: Browser, server: LiveServer, tmp_path: Path
+) -> None:
+    """Parameters and answer members the page does not know by name: a query parameter
+    added to the OpenAPI gets a control and is sent; contacts' ``world`` (mm) get columns;
+    a ``reason_code`` is shown. (Served here by rewriting the real answers in the browser.)"""
+    page = browser.page
+    doc = httpx.get(server.url + "/openapi.json").json()
+    op = doc["paths"]["/v1/grasp"]["post"]
+    op["parameters"].append(
+        {"name": "mm_per_px", "in": "query", "required": False,
+         "description": "Scale of the picture (mm per px).",
+         "schema": {"anyOf": [{"type": "number"}, {"type": "null"}]}}
+    )  # fmt: skip
+    sent: list[str] = []
+    current: dict[str, bytes] = {}
+
+    def openapi(route: Any) -> None:
+        route.fulfill(status=200, content_type="application/json", body=json.dumps(doc))
+
+    def grasp(route: Any) -> None:
+        sent.append(route.request.url)
+        # Playwright's route.fetch drops multipart file bodies: ask the service directly.
+        query = [kv for kv in parse_qsl(urlsplit(route.request.url).query) if kv[0] != "mm_per_px"]
+        answer = httpx.post(
+            server.url + "/v1/grasp", params=query, files={"image": current["image"]},
+            headers={"Authorization": f"Bearer {KEY}"}, timeout=60,
+        ).json()  # fmt: skip
+        for c in answer["contacts"]:
+            c["world"] = [c["point"][0] * 0.5, c["point"][1] * 0.5]
+        answer["reason_code"] = None if answer["found"] else "below_quality_floor"
+        route.fulfill(status=200, content_type="application/json", body=json.dumps(answer))
+
+    grasp_url = re.compile(r"/v1/grasp\?")
+    page.route("**/openapi.json", openapi)
+    page.route(grasp_url, grasp)
+    try:
+        _open(browser)
+        assert page.locator("label[for=param-mm_per_px]").count() == 1
+        page.fill("#param-mm_per_px", "0.5")
+        page.fill("#api-key", KEY)
+        current["image"] = encode(l_part())
+        page.set_input_files("#image", str(_write(tmp_path, "l.png", current["image"])))
+        page.click("#plan")
+        page.locator("table.contacts").wait_for()
+        assert any("mm_per_px=0.5" in u for u in sent), sent
+        head = page.locator("table.contacts thead").inner_text()
+        assert "x mm" in head and "y mm" in head
+        first = page.locator("table.contacts tbody tr").first.locator("td")
+        x_px = float(first.nth(2).inner_text())
+        assert float(first.nth(7).inner_text()) == pytest.approx(x_px * 0.5, abs=0.01)
+        current["image"] = encode(disc())
+        page.set_input_files("#image", str(_write(tmp_path, "disc.png", current["image"])))
+        page.click("#plan")
+        page.locator("#status", has_text="No grasp").wait_for()
+        assert page.locator("dd[data-term=reason_code]").inner_text() == "below_quality_floor"
+        assert "[below_quality_floor]" in page.locator("#status").inner_text()
+    finally:
+        page.unroute("**/openapi.json")
+        page.unroute(grasp_url)
     browser.check_clean()
