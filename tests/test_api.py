@@ -96,3 +96,24 @@ def test_client_is_a_separate_module_with_a_pinned_api() -> None:
         "assert not web, web"
     )
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_only_the_client_module_imports_web_code() -> None:
+    import ast
+    from pathlib import Path
+
+    web = {"httpx", "fastapi", "starlette", "uvicorn", "pydantic", "multipart"}
+    for path in sorted(Path(dualgrasp.__file__).parent.glob("*.py")):
+        tree = ast.parse(path.read_text())
+        names = {
+            alias.name.split(".")[0]
+            for node in ast.walk(tree)
+            if isinstance(node, ast.Import)
+            for alias in node.names
+        } | {
+            (node.module or "").split(".")[0]
+            for node in ast.walk(tree)
+            if isinstance(node, ast.ImportFrom) and node.level == 0
+        }
+        if path.name != "client.py":
+            assert not names & web, (path.name, names & web)
