@@ -30,6 +30,7 @@ fi
 # openapi-python-client pins httpx below our pin: it gets a venv of its own
 # (tests/test_generated_client.py runs it on openapi/openapi.json).
 codegen="${venv}-codegen"
+case "$codegen" in /*) ;; *) codegen="$PWD/$codegen" ;; esac
 rm -rf "$codegen"
 "$python" -m venv "$codegen"
 "$codegen/bin/python" -m pip install --quiet --upgrade pip

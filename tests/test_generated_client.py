@@ -47,7 +47,7 @@ _ALLOWED = re.compile(
 def _generator() -> Path | None:
     given = os.environ.get("DUALGRASP_CODEGEN")
     if given:
-        return Path(given)
+        return Path(given).resolve()  # absolute: its directory goes on PATH for the hooks
     local = ROOT / ".venv-codegen" / "bin" / "openapi-python-client"
     return local if local.exists() else None
 
