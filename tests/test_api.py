@@ -10,6 +10,7 @@ EXPORTED = {
     "plan_grasp_from_boundary",
     "render_overlay",
     "result_to_dict",
+    "result_from_dict",
     # stages, in the order data flows
     "read_image_size",
     "decode_image",
@@ -89,3 +90,41 @@ def test_errors_are_value_errors_with_stable_codes() -> None:
         assert issubclass(cls, dualgrasp.DualGraspError)
         assert issubclass(cls, ValueError)
         assert cls.code == code
+
+
+def test_client_is_a_separate_module_with_a_pinned_api() -> None:
+    # dualgrasp.client needs the `client` extra (httpx); `import dualgrasp` never loads it.
+    import subprocess
+    import sys
+
+    import dualgrasp.client
+
+    assert set(dualgrasp.client.__all__) == {"Client", "AsyncClient", "ServiceError", "ImageInput"}
+    assert "client" not in dualgrasp.__all__
+    code = (
+        "import sys, dualgrasp; "
+        "web = [m for m in ('httpx', 'fastapi', 'starlette', 'uvicorn') if m in sys.modules]; "
+        "assert not web, web"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_only_the_client_module_imports_web_code() -> None:
+    import ast
+    from pathlib import Path
+
+    web = {"httpx", "fastapi", "starlette", "uvicorn", "pydantic", "multipart"}
+    for path in sorted(Path(dualgrasp.__file__).parent.glob("*.py")):
+        tree = ast.parse(path.read_text())
+        names = {
+            alias.name.split(".")[0]
+            for node in ast.walk(tree)
+            if isinstance(node, ast.Import)
+            for alias in node.names
+        } | {
+            (node.module or "").split(".")[0]
+            for node in ast.walk(tree)
+            if isinstance(node, ast.ImportFrom) and node.level == 0
+        }
+        if path.name != "client.py":
+            assert not names & web, (path.name, names & web)
