@@ -226,8 +226,10 @@ def best_grasp(
     extra = [start] if start is not None else []
     if k > _FINEST:
         # Beyond a few thousand candidates the boundary is denser than any finger can
-        # use: an even subsample is searched instead, and its positions mapped back.
-        keep = np.unique(np.concatenate((_even(candidates.index, _FINEST), *map(list, extra))))
+        # use: an even subsample is searched instead, and its positions mapped back. The
+        # seed's four are kept too, within _FINEST in all: the subsample is never cut again.
+        picks = _even(candidates.index, _FINEST - 4 * len(extra))
+        keep = np.unique(np.concatenate((picks, *map(list, extra))))
         out = best_grasp(
             _subset(candidates, keep),
             points[keep],

@@ -34,6 +34,7 @@ as the Appendix itself); the service's time limit bounds them.
 
 from __future__ import annotations
 
+import dataclasses
 from fractions import Fraction
 
 import cv2
@@ -69,6 +70,12 @@ ROUNDING_EPSILON = 1e-12
 _BLOCK_ELEMENTS = 1 << 21
 # Candidate triples whose determinant and quality are checked at once.
 _HIT_BATCH = 256
+# What checking one such triple costs, in elements of the enumeration (measured, about).
+_HIT_COST = 64
+#: Step 2's work bound: elements of the triple enumeration (pairs and triples examined)
+#: over the whole point-by-point scan, about 0.3 s on one core. Past it the search stops
+#: and says so (``SearchOutcome.exhausted``), rather than run the Appendix's O(k^4) on.
+MAX_SCAN_ELEMENTS = 1 << 26
 
 
 # --------------------------------------------------------------------------- predicates
@@ -368,10 +375,60 @@ def _pair_signs(s: FloatArray, q: FloatArray) -> SignArray:
     return (upper - upper.T).astype(np.int8)
 
 
+def _drop_faces_near_origin(sigma: SignArray, s: FloatArray, q: FloatArray, floor: float) -> None:
+    """Zero ``sigma[i, j]`` where the face ``(q, s_i, s_j)`` passes within ``floor / 2`` of 0.
+
+    A group's epsilon is its nearest face's distance from the origin, so no group with
+    such a face reaches ``floor``: those triples are never enumerated. On boundaries with
+    long exact straight edges (a mask resized with nearest-neighbour) the wrenches of one
+    edge are coplanar up to rounding, and their flat tetrahedra are in force closure by
+    rounding alone, ``epsilon`` ~ 1e-15: without this, each new point would check every
+    one of them (the O(k^4) stall of issue 9). The distance is bounded rigorously from
+    above (rounding of the determinant and of the face normal), so a face is dropped only
+    when its exact distance is below ``floor / 2``: the result is unchanged.
+    """
+    e1 = s - q[None, :]
+    # Face normal (s_i - q) x (s_j - q) = [e1_i]_x e1_j for all pairs, its squared length
+    # by the Lagrange identity |a|^2 |b|^2 - (a . b)^2 (rounded: bounded below).
+    sq = np.einsum("ij,ij->i", e1, e1)
+    dot = e1 @ e1.T
+    len2 = sq[:, None] * sq[None, :] - dot * dot
+    x = cross3(s, q[None, :])
+    value = np.abs(s @ x.T)  # |det(q, s_i, s_j)|
+    permanent = np.abs(s) @ _abs_cross_terms(s, np.broadcast_to(q, s.shape)).T
+    scale = sq[:, None] * sq[None, :]
+    low = np.sqrt(np.maximum(len2 - 8 * np.finfo(np.float64).eps * scale, 0.0))
+    near = value + _DET_REL_ERROR * permanent < floor * low
+    if np.any(near):
+        sigma[near] = 0
+
+
+class _Budget:
+    """Elements the point-by-point scan may still examine (step 2's work bound)."""
+
+    def __init__(self, elements: int) -> None:
+        self.left = elements
+        self.exhausted = False
+
+    def spend(self, elements: int) -> bool:
+        """Charge ``elements``; False (and exhausted from then on) once past the bound."""
+        self.left -= elements
+        if self.left < 0:
+            self.exhausted = True
+        return not self.exhausted
+
+
 def _first_triple(
-    s: FloatArray, q: FloatArray, margin: float, constraints: HandConstraints | None
+    s: FloatArray,
+    q: FloatArray,
+    margin: float,
+    constraints: HandConstraints | None,
+    budget: _Budget | None = None,
 ) -> tuple[int, int, int] | None:
-    """Lexicographically smallest ``i < j < l`` with ``{s_i, s_j, s_l, q}`` a group."""
+    """Lexicographically smallest ``i < j < l`` with ``{s_i, s_j, s_l, q}`` a group.
+
+    ``None`` also when ``budget`` ran out first (then ``budget.exhausted``).
+    """
     m = s.shape[0]
     if m < 3:
         return None
@@ -389,26 +446,48 @@ def _first_triple(
         later &= far[:m, :m] & partners[None, :] & partners[:, None]
         if not later.any():
             return None
+    if budget is not None and not budget.spend(m * m):
+        return None
     sigma = _pair_signs(s, q)
-    # Blocks of first indices, doubling: the smallest i usually holds a group.
-    start, block, limit = 0, 1, max(1, _BLOCK_ELEMENTS // (m * m))
-    while start < m - 2:
-        rows = np.arange(start, min(start + block, m - 2))
-        start, block = start + block, min(2 * block, limit)
-        sij = sigma[rows][:, :, None]  # sigma[i, j]
-        sil = sigma[rows][:, None, :]  # sigma[i, l]
+    _drop_faces_near_origin(sigma, s, q, max(margin, ROUNDING_EPSILON))
+    # A point with no usable face through q is in no group with q: skip it entirely.
+    live = np.flatnonzero(np.any(sigma != 0, axis=1))
+    n = live.size
+    if n < 3:
+        return None
+    sig = sigma[np.ix_(live, live)]
+    lat = later[np.ix_(live, live)]
+    # Blocks of first indices, doubling: the smallest i usually holds a group. Only the
+    # columns after the block's first row can hold j and l.
+    start, block = 0, 1
+    while start < n - 2:
+        c0 = start + 1
+        cols = n - c0
+        stop = min(start + block, n - 2)
+        rows = np.arange(start, stop)
+        start, block = stop, min(2 * block, max(1, _BLOCK_ELEMENTS // (cols * cols)))
+        if budget is not None and not budget.spend(rows.size * cols * cols):
+            return None
+        head = sig[rows, c0:]
+        sij = head[:, :, None]  # sigma[i, j]
+        sil = head[:, None, :]  # sigma[i, l]
         # lambda_l = -sigma_ij, lambda_j = sigma_il, lambda_i = -sigma_jl: one sign s.
-        mask = (sij != 0) & (sil == -sij) & (sigma[None, :, :] == sij)
+        mask = (sij != 0) & (sil == -sij) & (sig[None, c0:, c0:] == sij)
         # later[i, j] & later[j, l]: i < j < l; pruned pairs also need later[i, l].
-        mask &= later[rows][:, :, None] & later[None, :, :]
+        row_later = lat[rows, c0:]
+        mask &= row_later[:, :, None] & lat[None, c0:, c0:]
         if pruned:
-            mask &= later[rows][:, None, :]
-        # np.nonzero walks the block in C order, which is lexicographic (i, j, l); the
-        # hits are checked a batch at a time, since the first valid one is the answer.
+            mask &= row_later[:, None, :]
+        # np.nonzero walks the block in C order, which is lexicographic (i, j, l) (``live``
+        # is ascending); the hits are checked a batch at a time, since the first valid one
+        # is the answer.
         hits = np.nonzero(mask)
         for lo in range(0, hits[0].size, _HIT_BATCH):
             bi, bj, bl = (h[lo : lo + _HIT_BATCH] for h in hits)
-            found = _first_valid(s, q, rows[bi], bj, bl, sigma, margin, constraints)
+            if budget is not None and not budget.spend(_HIT_COST * bi.size):
+                return None
+            i, j, l = live[rows[bi]], live[c0 + bj], live[c0 + bl]
+            found = _first_valid(s, q, i, j, l, sigma, margin, constraints)
             if found is not None:
                 return found
     return None
@@ -496,10 +575,13 @@ def search_grasp(
     if margin > 0:
         t = max(t, _prefix_without_quality(w, floor) + 1)
     checked_quality = margin > 0
+    budget = _Budget(MAX_SCAN_ELEMENTS)
     while t <= k:
-        triple = _first_triple(w[: t - 1], w[t - 1], margin, constraints)
+        triple = _first_triple(w[: t - 1], w[t - 1], margin, constraints, budget)
         if triple is not None:
             return outcome(t, (*triple, t - 1))
+        if budget.exhausted:
+            return dataclasses.replace(outcome(t, None), exhausted=True)
         if not checked_quality:
             # Force closure that holds only by rounding (a disc whose normals all pass
             # through the centre) escapes step 1; rule out such prefixes at once.

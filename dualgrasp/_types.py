@@ -266,6 +266,9 @@ class SearchOutcome:
         was found (all candidates when none was).
     tested_positive, tested_negative : int
         How many of the tested candidates have a positive / negative torque sign.
+    exhausted : bool
+        The search stopped at its work bound (``dualgrasp._search.MAX_SCAN_ELEMENTS``)
+        before deciding: ``group`` is None, yet a group may exist beyond ``tested``.
     """
 
     group: tuple[int, int, int, int] | None
@@ -273,6 +276,7 @@ class SearchOutcome:
     tested: int
     tested_positive: int
     tested_negative: int
+    exhausted: bool = False
 
 
 @dataclass(frozen=True, slots=True)
