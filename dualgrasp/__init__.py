@@ -15,6 +15,7 @@ from ._errors import (
     InvalidBoundaryError,
     InvalidParameterError,
     NoObjectError,
+    TooManyBoundaryPointsError,
     UnsupportedImageError,
 )
 from ._image import decode_image, read_image_size, segment_image
@@ -65,6 +66,7 @@ __all__ = [
     "SearchOutcome",
     "SearchStats",
     "UnsupportedImageError",
+    "TooManyBoundaryPointsError",
     "__version__",
     "best_grasp",
     "boundary_from_mask",

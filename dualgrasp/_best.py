@@ -19,6 +19,11 @@ is O(m^4); instead:
    their contact-region epsilon (``docs/robust.md``). Beyond 2000 candidates an even
    subsample of 2000 is searched: the boundary is then denser than a finger can use.
 
+Bound: whatever the number ``k`` of candidates, at most 2000 of them (the seed's four
+included) are searched, in a fixed number of rounds of coordinate ascent over a fixed
+number of groups, each round O(groups x candidates): O(k log k) for the subsample, then
+work independent of ``k`` (no recursion beyond one level).
+
 Against exhaustive search on candidate sets of up to 80 points it reaches the optimum or
 very near it (``tests/test_best.py``).
 """

@@ -13,7 +13,12 @@ import cv2
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ._errors import InvalidBoundaryError, InvalidParameterError, NoObjectError
+from ._errors import (
+    InvalidBoundaryError,
+    InvalidParameterError,
+    NoObjectError,
+    TooManyBoundaryPointsError,
+)
 from ._types import Boundary
 
 __all__ = ["arc_positions", "boundary_from_mask", "boundary_from_points", "segment_lengths"]
@@ -22,7 +27,10 @@ FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
 
 MIN_POINTS = 8
-"""Fewest distinct points a boundary may have (a 3 x 3 pixel block has 8)."""
+"""Fewest distinct points a traced pixel boundary may have (a 3 x 3 pixel block has 8)."""
+
+MIN_VERTICES = 3
+"""Fewest distinct points a boundary given as points may have: a triangle's vertices."""
 
 MAX_COORDINATE = 1e15
 """Largest coordinate magnitude accepted (px): float64 spacing there is 1/8 px."""
@@ -78,7 +86,10 @@ def _signed_area(points: FloatArray) -> float:
 
 
 def boundary_from_mask(
-    mask: NDArray[np.bool_], *, center_of_mass: Sequence[float] | None = None
+    mask: NDArray[np.bool_],
+    *,
+    center_of_mass: Sequence[float] | None = None,
+    max_points: int | None = None,
 ) -> Boundary:
     """Outer boundary of the largest object in ``mask`` (8-connected, object on the right).
 
@@ -90,6 +101,10 @@ def boundary_from_mask(
         closed boundary, along its outermost pixels.
     center_of_mass : (x, y), optional
         Override of the centre of mass (px), e.g. for a part of non-uniform density.
+    max_points : int, optional
+        Refuse (``TooManyBoundaryPointsError``) a part whose traced border (one step per
+        boundary pixel, a one-pixel spur walked both ways) is longer than this, as soon
+        as it is traced: every later stage costs in proportion to the point count.
 
     Returns
     -------
@@ -108,6 +123,8 @@ def boundary_from_mask(
         boundary of at least 8 pixels enclosing some area.
     InvalidParameterError
         ``mask`` is not 2-D, or ``center_of_mass`` is not two finite numbers.
+    TooManyBoundaryPointsError
+        The traced border has more than ``max_points`` points.
 
     Notes
     -----
@@ -148,6 +165,11 @@ def boundary_from_mask(
     component = (labels == label).view(np.uint8)
     contours, _ = cv2.findContours(component, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
     walk = max(contours, key=len).reshape(-1, 2).astype(np.intp) - 1
+    if max_points is not None and walk.shape[0] > max_points:
+        raise TooManyBoundaryPointsError(
+            f"the part's boundary has {walk.shape[0]} pixels; the limit is {max_points} "
+            "(send a smaller picture of it)"
+        )
     loop = _simple_loop(walk, padded.shape[1])
     pixels = int(stats[label, cv2.CC_STAT_AREA])
     if loop is None:
@@ -179,7 +201,8 @@ def _simple_loop(walk: IntArray, width: int) -> IntArray | None:
     if _signed_area(walk.astype(np.float64)) < 0:
         walk = np.roll(walk[::-1], 1, axis=0)
     keys = walk[:, 1] * (width + 2) + walk[:, 0]
-    if np.unique(keys).size == keys.size:
+    ordered = np.sort(keys)  # a sort, not np.unique's hash: 20x faster on 2M points
+    if not np.any(ordered[1:] == ordered[:-1]):
         return walk if walk.shape[0] >= 3 and _signed_area(walk.astype(np.float64)) > 0 else None
     # Cut the walk at each pixel it revisits: the stretch since the first visit is a
     # closed loop of its own; what remains is still a closed walk through the junction.
@@ -236,7 +259,7 @@ def boundary_from_points(
     Raises
     ------
     InvalidBoundaryError
-        Not an (m, 2) array of numbers, a value not finite, fewer than 8 distinct points,
+        Not an (m, 2) array of numbers, a value not finite, fewer than 3 distinct points,
         zero area, coordinates beyond ``MAX_COORDINATE``, or a boundary that crosses or
         touches itself (found by a sweep along the most selective axis, or a uniform grid,
         with exact orientation tests: a few tens of ms for 100 000 points).
@@ -279,9 +302,9 @@ def boundary_from_points(
         p = p[np.r_[True, np.any(p[1:] != p[:-1], axis=1)]]
         if p.shape[0] > 1 and np.all(p[-1] == p[0]):  # an explicit closing point
             p = p[:-1]
-    if p.shape[0] < MIN_POINTS:
+    if p.shape[0] < MIN_VERTICES:
         raise InvalidBoundaryError(
-            f"a boundary needs at least {MIN_POINTS} distinct points, got {p.shape[0]} "
+            f"a boundary needs at least {MIN_VERTICES} distinct points, got {p.shape[0]} "
             "(after dropping consecutive repeats)"
         )
     area = _signed_area(p)

@@ -13,7 +13,15 @@ from ._boundary import arc_positions
 from ._errors import InvalidParameterError
 from ._types import Boundary, Candidates, Normals
 
-__all__ = ["cross3", "dual_points", "simplex_epsilon", "torque_scale"]
+__all__ = ["TORQUE_FLOOR", "cross3", "dual_points", "simplex_epsilon", "torque_scale"]
+
+#: A torque ``|tau| <= TORQUE_FLOOR * rho`` is zero: its normal line passes within
+#: ``1e-9 rho`` of the centre of mass, which is what the rounding of ``p x n`` amounts to
+#: (a few units of 2^-53 of coordinates up to 10^6 times the part's size; the centre of
+#: mass and the normals are themselves rounded). Such a point is dropped as ``tau == 0``
+#: is (``docs/conventions.md``), so no dual point lies beyond ``1 / (TORQUE_FLOOR * rho)``,
+#: and no sign is chosen by rounding.
+TORQUE_FLOOR = 1e-9
 
 
 def cross3(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -53,7 +61,8 @@ def dual_points(
 
     A boundary point is a candidate when its tangent fit error is below
     ``max_fit_error`` (paper 3.4 a) and its normal line misses the centre of mass
-    (``tau != 0``; otherwise its dual point lies at infinity).
+    (``|tau| > TORQUE_FLOOR * rho``; otherwise its dual point lies at infinity, or would
+    only by the rounding of ``tau``).
 
     Parameters
     ----------
@@ -70,7 +79,9 @@ def dual_points(
     Returns
     -------
     Candidates
-        Ordered by ``d = 1 / |tau|`` increasing, ties by boundary index.
+        Ordered by ``d = 1 / |tau|`` increasing, ties by boundary index; ``at_infinity``
+        counts the smooth points dropped for their torque. Every ``|dual|`` is below
+        ``1 / (TORQUE_FLOOR * rho)``.
     """
     m = boundary.points.shape[0]
     if normals.normals.shape != (m, 2) or normals.fit_error.shape != (m,):
@@ -83,8 +94,9 @@ def dual_points(
     p = boundary.points[keep] - boundary.center_of_mass
     n = normals.normals[keep]
     tau = p[:, 0] * n[:, 1] - p[:, 1] * n[:, 0]
-    # The scaled torque is what the predicates see, so it must be non-zero itself.
-    finite = (tau / rho) != 0.0
+    # Zero up to rounding is zero; the scaled torque is what the predicates see, so it must
+    # be non-zero itself too.
+    finite = (np.abs(tau) > TORQUE_FLOOR * rho) & ((tau / rho) != 0.0)
     at_infinity = int(np.count_nonzero(~finite))
     keep, n, tau = keep[finite], n[finite], tau[finite]
 

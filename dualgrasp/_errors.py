@@ -13,6 +13,7 @@ __all__ = [
     "InvalidBoundaryError",
     "InvalidParameterError",
     "NoObjectError",
+    "TooManyBoundaryPointsError",
     "UnsupportedImageError",
 ]
 
@@ -55,3 +56,9 @@ class InvalidBoundaryError(DualGraspError):
     """A boundary given as points is unusable (too short, not finite, degenerate, self-crossing)."""
 
     code = "invalid_boundary"
+
+
+class TooManyBoundaryPointsError(DualGraspError):
+    """The part's boundary has more points than the caller allows (checked before the work)."""
+
+    code = "too_many_boundary_points"

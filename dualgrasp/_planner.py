@@ -70,6 +70,7 @@ def plan_grasp_from_image(
     center_of_mass: Sequence[float] | None = None,
     max_pixels: int | None = None,
     keep_image: bool = False,
+    max_boundary_points: int | None = None,
 ) -> GraspResult:
     """Plan four frictionless grasping points from encoded image bytes.
 
@@ -85,6 +86,9 @@ def plan_grasp_from_image(
         Refuse (``ImageTooLargeError``) an image declaring more pixels than this.
     keep_image : bool
         Keep the decoded grey image in the result (for :func:`render_overlay`).
+    max_boundary_points : int, optional
+        Refuse (``TooManyBoundaryPointsError``) a part whose traced boundary has more
+        pixels than this, before any per-point stage runs.
 
     Returns
     -------
@@ -93,7 +97,8 @@ def plan_grasp_from_image(
 
     Raises
     ------
-    UnsupportedImageError, ImageTooLargeError, NoObjectError, InvalidParameterError
+    UnsupportedImageError, ImageTooLargeError, NoObjectError, InvalidParameterError,
+    TooManyBoundaryPointsError
     """
     params = params or GraspParams()
     clock = _Clock()
@@ -105,7 +110,9 @@ def plan_grasp_from_image(
             # The sub-pixel stage needs the threshold the segmentation used: once.
             level = otsu_threshold(image)
         mask = segment_image(image, threshold=level, invert=params.invert)
-        boundary = boundary_from_mask(mask, center_of_mass=center_of_mass)
+        boundary = boundary_from_mask(
+            mask, center_of_mass=center_of_mass, max_points=max_boundary_points
+        )
         if params.profile == "robust":
             boundary = subpixel_boundary(boundary, image, level=level)
         return boundary

@@ -27,9 +27,17 @@ lexicographically smallest. It gets there without the Appendix's O(k^4) scan:
    out at once: for a direction ``u`` with ``u . w > -floor`` over a prefix, the ball of
    radius ``floor`` does not fit in its hull (:func:`_prefix_without_quality`).
 
-Worst case: inputs whose groups all fail the hand constraints, or degenerate inputs on
-which hulls touch without a group, fall back to step 2 point by point (O(k^4) overall,
-as the Appendix itself); the service's time limit bounds them.
+Step 2 never enumerates a triple whose face with ``q`` passes within the floor of the
+origin (no group through it can reach the floor), nor a point with no other face left:
+long exact straight edges (a mask resized with nearest-neighbour), whose wrenches are
+coplanar up to rounding, would otherwise yield thousands of flat groups per point.
+
+Bound: step 1 costs O(k log k) per certificate and O(log k) certificates; step 3 O(k)
+per direction. Step 2 is the Appendix's own O(k^4) in the worst case (inputs whose groups
+all fail the hand constraints, degenerate inputs on which hulls touch without a group),
+so it stops after ``MAX_SCAN_ELEMENTS`` elements of enumeration (about 0.3 s) and says so
+(``SearchOutcome.exhausted``, ``group`` None): the work of one search is bounded by
+O(k log^2 k + MAX_SCAN_ELEMENTS), whatever the input.
 """
 
 from __future__ import annotations
@@ -70,8 +78,16 @@ ROUNDING_EPSILON = 1e-12
 _BLOCK_ELEMENTS = 1 << 21
 # Candidate triples whose determinant and quality are checked at once.
 _HIT_BATCH = 256
-# What checking one such triple costs, in elements of the enumeration (measured, about).
+# What one exact pair sign and one checked triple cost, in elements of the enumeration
+# (measured, about).
+_PAIR_COST = 8
 _HIT_COST = 64
+# ... and one call of the vectorised steps (its Python overhead, some 50 us).
+_CALL_COST = 1 << 14
+# Rows of the triple enumeration whose pair signs are computed lazily, before all at once,
+# on prefixes longer than _LAZY_FROM.
+_LAZY_ROWS = 2
+_LAZY_FROM = 1024
 #: Step 2's work bound: elements of the triple enumeration (pairs and triples examined)
 #: over the whole point-by-point scan, about 0.3 s on one core. Past it the search stops
 #: and says so (``SearchOutcome.exhausted``), rather than run the Appendix's O(k^4) on.
@@ -352,55 +368,45 @@ def _prefix_without_quality(w: FloatArray, floor: float) -> int:
 # --------------------------------------------------------------------------- step 2
 
 
-def _pair_signs(s: FloatArray, q: FloatArray) -> SignArray:
-    """``sign det(q, s_i, s_j)`` for all pairs, exact, antisymmetric."""
-    m = s.shape[0]
-    x = cross3(s, q[None, :])  # det(q, s_i, s_j) = s_i . (s_j x q)
-    value = s @ x.T
-    permanent = np.abs(s) @ _abs_cross_terms(s, np.broadcast_to(q, s.shape)).T
+def _face_signs(q: FloatArray, a: FloatArray, b: FloatArray, floor: float) -> SignArray:
+    """``sign det(q, a_i, b_j)`` for every pair, exact; 0 where no group can use the face.
+
+    A group's epsilon is its nearest face's distance from the origin, so no group with
+    the face ``(q, a_i, b_j)`` reaches ``floor`` when that face passes within ``floor`` of
+    the origin: its sign is set to 0, and the triple is never enumerated. On boundaries
+    with long exact straight edges (a mask resized with nearest-neighbour) the wrenches
+    of an edge are coplanar up to rounding, and their flat tetrahedra are in force closure
+    by rounding alone (``epsilon`` ~ 1e-15): without this each new point would check
+    every one of them (the stall of issue 9). The distance is bounded from above with the
+    rounding of the determinant and of the face normal, so a face is dropped only when
+    its exact distance is below ``floor``.
+    """
+    x = cross3(b, q[None, :])  # det(q, a_i, b_j) = a_i . (b_j x q)
+    value = a @ x.T
+    permanent = np.abs(a) @ _abs_cross_terms(b, np.broadcast_to(q, b.shape)).T
     sign = np.sign(value).astype(np.int8)
     sure = np.abs(value) > _DET_REL_ERROR * permanent
     tiny_inputs = bool(
-        np.any((np.abs(s) < 1e-90) & (s != 0)) or np.any((np.abs(q) < 1e-90) & (q != 0))
+        np.any((np.abs(a) < 1e-90) & (a != 0))
+        or np.any((np.abs(b) < 1e-90) & (b != 0))
+        or np.any((np.abs(q) < 1e-90) & (q != 0))
     )
     if not tiny_inputs:
         zero = permanent == 0
         sign[zero] = 0
         sure |= zero
     unsure = ~sure | ((permanent < _TINY) & (permanent != 0))
-    iu = np.triu_indices(m, 1)
-    for i, j in zip(iu[0][unsure[iu]], iu[1][unsure[iu]], strict=True):
-        sign[i, j] = _exact_det_sign(q, s[i], s[j])
-    upper = np.triu(sign, 1)
-    return (upper - upper.T).astype(np.int8)
-
-
-def _drop_faces_near_origin(sigma: SignArray, s: FloatArray, q: FloatArray, floor: float) -> None:
-    """Zero ``sigma[i, j]`` where the face ``(q, s_i, s_j)`` passes within ``floor / 2`` of 0.
-
-    A group's epsilon is its nearest face's distance from the origin, so no group with
-    such a face reaches ``floor``: those triples are never enumerated. On boundaries with
-    long exact straight edges (a mask resized with nearest-neighbour) the wrenches of one
-    edge are coplanar up to rounding, and their flat tetrahedra are in force closure by
-    rounding alone, ``epsilon`` ~ 1e-15: without this, each new point would check every
-    one of them (the O(k^4) stall of issue 9). The distance is bounded rigorously from
-    above (rounding of the determinant and of the face normal), so a face is dropped only
-    when its exact distance is below ``floor / 2``: the result is unchanged.
-    """
-    e1 = s - q[None, :]
-    # Face normal (s_i - q) x (s_j - q) = [e1_i]_x e1_j for all pairs, its squared length
-    # by the Lagrange identity |a|^2 |b|^2 - (a . b)^2 (rounded: bounded below).
-    sq = np.einsum("ij,ij->i", e1, e1)
-    dot = e1 @ e1.T
-    len2 = sq[:, None] * sq[None, :] - dot * dot
-    x = cross3(s, q[None, :])
-    value = np.abs(s @ x.T)  # |det(q, s_i, s_j)|
-    permanent = np.abs(s) @ _abs_cross_terms(s, np.broadcast_to(q, s.shape)).T
-    scale = sq[:, None] * sq[None, :]
-    low = np.sqrt(np.maximum(len2 - 8 * np.finfo(np.float64).eps * scale, 0.0))
-    near = value + _DET_REL_ERROR * permanent < floor * low
-    if np.any(near):
-        sigma[near] = 0
+    for i, j in zip(*np.nonzero(unsure), strict=True):
+        sign[i, j] = _exact_det_sign(q, a[i], b[j])
+    # Face normal (a_i - q) x (b_j - q): its squared length by the Lagrange identity
+    # |u|^2 |v|^2 - (u . v)^2, less a bound on its rounding, so a lower bound.
+    u, v = a - q[None, :], b - q[None, :]
+    uu, vv = np.einsum("ij,ij->i", u, u), np.einsum("ij,ij->i", v, v)
+    scale = uu[:, None] * vv[None, :]
+    uv = u @ v.T
+    low = np.sqrt(np.maximum(scale - uv * uv - 8 * np.finfo(np.float64).eps * scale, 0.0))
+    sign[np.abs(value) + _DET_REL_ERROR * permanent < floor * low] = 0
+    return sign
 
 
 class _Budget:
@@ -427,38 +433,141 @@ def _first_triple(
 ) -> tuple[int, int, int] | None:
     """Lexicographically smallest ``i < j < l`` with ``{s_i, s_j, s_l, q}`` a group.
 
-    ``None`` also when ``budget`` ran out first (then ``budget.exhausted``).
+    With ``sigma_ab = sign det(q, s_a, s_b)``, the null combination's signs are
+    ``lambda_l = -sigma_ij``, ``lambda_j = sigma_il``, ``lambda_i = -sigma_jl``, and
+    ``lambda_q = det(s_i, s_j, s_l)``: all four must share one sign. The pair signs are
+    computed lazily, a row ``i`` and then blocks of ``j`` at a time, in lexicographic order:
+    in general position the answer has a small ``i`` and ``j`` and costs O(m), not the
+    O(m^2) of every pair. ``None`` also when ``budget`` ran out first (then
+    ``budget.exhausted``).
     """
     m = s.shape[0]
     if m < 3:
         return None
-    later = np.triu(np.ones((m, m), dtype=bool), 1)  # later[j, l]: l > j
     pruned = constraints is not None and constraints.min_distance2 > 0
+    usable = np.ones(m, dtype=bool)
+    pts = np.empty((0, 2))
+    min_d2 = 0.0
     if pruned:
         assert constraints is not None
-        # Pairs too close for two fingers are pruned before any determinant.
+        # Contacts too close to q for two fingers are pruned before any determinant.
         pts = constraints.points[: m + 1]
-        gap = pts[:, None, :] - pts[None, :, :]
-        far = np.einsum("ijd,ijd->ij", gap, gap) >= constraints.min_distance2
-        partners = far[m, :m]
-        if np.count_nonzero(partners) < 3:
+        min_d2 = constraints.min_distance2
+        gap = pts[:m] - pts[m]
+        usable = np.einsum("ij,ij->i", gap, gap) >= min_d2
+        if np.count_nonzero(usable) < 3:
             return None
-        later &= far[:m, :m] & partners[None, :] & partners[:, None]
-        if not later.any():
-            return None
-    if budget is not None and not budget.spend(m * m):
+    # On long prefixes the first few rows lazily (the usual case ends there), then every
+    # pair at once.
+    lazy = 0 if m > _LAZY_FROM else _LAZY_ROWS
+    i = 0
+    while i < m - 2 and lazy < _LAZY_ROWS:
+        if usable[i]:
+            lazy += 1
+            found = _first_in_row(s, q, i, usable, pts, min_d2, margin, constraints, budget)
+            if found is not None or (budget is not None and budget.exhausted):
+                return found
+        i += 1
+    if i >= m - 2:
         return None
-    sigma = _pair_signs(s, q)
-    _drop_faces_near_origin(sigma, s, q, max(margin, ROUNDING_EPSILON))
+    return _first_in_block(s, q, i, usable, pts, min_d2, margin, constraints, budget)
+
+
+def _first_in_row(
+    s: FloatArray,
+    q: FloatArray,
+    i: int,
+    usable: NDArray[np.bool_],
+    pts: FloatArray,
+    min_d2: float,
+    margin: float,
+    constraints: HandConstraints | None,
+    budget: _Budget | None,
+) -> tuple[int, int, int] | None:
+    """The smallest ``(i, j, l)`` for this ``i``, its pair signs computed block by block."""
+    m = s.shape[0]
+    floor = max(margin, ROUNDING_EPSILON)
+    rest = np.arange(i + 1, m)
+    rest = rest[usable[rest]]
+    if min_d2 > 0:
+        gap = pts[rest] - pts[i]
+        rest = rest[np.einsum("ij,ij->i", gap, gap) >= min_d2]
+    if rest.size < 2:
+        return None
+    if budget is not None and not budget.spend(_CALL_COST + _PAIR_COST * rest.size):
+        return None
+    row = _face_signs(q, s[i : i + 1], s[rest], floor)[0]
+    live = row != 0
+    rest, row = rest[live], row[live]
+    # Blocks of j, growing: the smallest j usually holds a group.
+    start, block = 0, 8
+    while start < rest.size - 1:
+        stop = min(start + block, rest.size - 1)
+        j_pos = np.arange(start, stop)
+        l_pos = np.arange(start + 1, rest.size)
+        block = min(2 * block, max(8, _BLOCK_ELEMENTS // l_pos.size))
+        start = stop
+        if budget is not None and not budget.spend(
+            _CALL_COST + _PAIR_COST * j_pos.size * l_pos.size
+        ):
+            return None
+        sigma = _face_signs(q, s[rest[j_pos]], s[rest[l_pos]], floor)
+        s_ij = row[j_pos][:, None]
+        mask = (sigma == s_ij) & (row[l_pos][None, :] == -s_ij)
+        mask &= l_pos[None, :] > j_pos[:, None]
+        if min_d2 > 0:
+            gap = pts[rest[j_pos]][:, None, :] - pts[rest[l_pos]][None, :, :]
+            mask &= np.einsum("ijd,ijd->ij", gap, gap) >= min_d2
+        # np.nonzero walks the block in C order, lexicographic (j, l); the hits are
+        # checked a batch at a time, since the first valid one is the answer.
+        bj, bl = np.nonzero(mask)
+        for lo in range(0, bj.size, _HIT_BATCH):
+            hj, hl = j_pos[bj[lo : lo + _HIT_BATCH]], l_pos[bl[lo : lo + _HIT_BATCH]]
+            if budget is not None and not budget.spend(_CALL_COST + _HIT_COST * hj.size):
+                return None
+            ii = np.full(hj.size, i, dtype=np.intp)
+            found = _first_valid(s, q, ii, rest[hj], rest[hl], row[hj], margin, constraints)
+            if found is not None:
+                return found
+    return None
+
+
+def _first_in_block(
+    s: FloatArray,
+    q: FloatArray,
+    first: int,
+    usable: NDArray[np.bool_],
+    pts: FloatArray,
+    min_d2: float,
+    margin: float,
+    constraints: HandConstraints | None,
+    budget: _Budget | None,
+) -> tuple[int, int, int] | None:
+    """The smallest ``(i, j, l)`` with ``i >= first``, every pair sign computed at once."""
+    m = s.shape[0]
+    floor = max(margin, ROUNDING_EPSILON)
+    idx = np.arange(first, m)
+    idx = idx[usable[idx]]
+    if idx.size < 3:
+        return None
+    if budget is not None and not budget.spend(_CALL_COST + _PAIR_COST * idx.size * idx.size):
+        return None
+    upper = np.triu(_face_signs(q, s[idx], s[idx], floor), 1)
+    sig = (upper - upper.T).astype(np.int8)
+    lat = np.triu(np.ones((idx.size, idx.size), dtype=bool), 1)  # lat[j, l]: l > j
+    if min_d2 > 0:
+        gap = pts[idx][:, None, :] - pts[idx][None, :, :]
+        lat &= np.einsum("ijd,ijd->ij", gap, gap) >= min_d2
     # A point with no usable face through q is in no group with q: skip it entirely.
-    live = np.flatnonzero(np.any(sigma != 0, axis=1))
+    live = np.flatnonzero(np.any(sig != 0, axis=1))
     n = live.size
     if n < 3:
         return None
-    sig = sigma[np.ix_(live, live)]
-    lat = later[np.ix_(live, live)]
-    # Blocks of first indices, doubling: the smallest i usually holds a group. Only the
-    # columns after the block's first row can hold j and l.
+    sig = sig[np.ix_(live, live)]
+    lat = lat[np.ix_(live, live)]
+    live = idx[live]
+    # Blocks of first indices, doubling. Only the columns after the block's first row
+    # can hold j and l.
     start, block = 0, 1
     while start < n - 2:
         c0 = start + 1
@@ -466,28 +575,26 @@ def _first_triple(
         stop = min(start + block, n - 2)
         rows = np.arange(start, stop)
         start, block = stop, min(2 * block, max(1, _BLOCK_ELEMENTS // (cols * cols)))
-        if budget is not None and not budget.spend(rows.size * cols * cols):
+        if budget is not None and not budget.spend(_CALL_COST + rows.size * cols * cols):
             return None
         head = sig[rows, c0:]
         sij = head[:, :, None]  # sigma[i, j]
         sil = head[:, None, :]  # sigma[i, l]
-        # lambda_l = -sigma_ij, lambda_j = sigma_il, lambda_i = -sigma_jl: one sign s.
         mask = (sij != 0) & (sil == -sij) & (sig[None, c0:, c0:] == sij)
-        # later[i, j] & later[j, l]: i < j < l; pruned pairs also need later[i, l].
+        # lat[i, j] & lat[j, l]: i < j < l; pruned pairs also need lat[i, l].
         row_later = lat[rows, c0:]
         mask &= row_later[:, :, None] & lat[None, c0:, c0:]
-        if pruned:
+        if min_d2 > 0:
             mask &= row_later[:, None, :]
         # np.nonzero walks the block in C order, which is lexicographic (i, j, l) (``live``
-        # is ascending); the hits are checked a batch at a time, since the first valid one
-        # is the answer.
+        # is ascending).
         hits = np.nonzero(mask)
         for lo in range(0, hits[0].size, _HIT_BATCH):
             bi, bj, bl = (h[lo : lo + _HIT_BATCH] for h in hits)
-            if budget is not None and not budget.spend(_HIT_COST * bi.size):
+            if budget is not None and not budget.spend(_CALL_COST + _HIT_COST * bi.size):
                 return None
             i, j, l = live[rows[bi]], live[c0 + bj], live[c0 + bl]
-            found = _first_valid(s, q, i, j, l, sigma, margin, constraints)
+            found = _first_valid(s, q, i, j, l, head[bi, bj], margin, constraints)
             if found is not None:
                 return found
     return None
@@ -499,13 +606,16 @@ def _first_valid(
     i: NDArray[np.intp],
     j: NDArray[np.intp],
     l: NDArray[np.intp],
-    sigma: SignArray,
+    s_ij: SignArray,
     margin: float,
     constraints: HandConstraints | None,
 ) -> tuple[int, int, int] | None:
-    """The first of the (lexicographically ordered) triples that completes a group."""
+    """The first of the (lexicographically ordered) triples that completes a group.
+
+    ``s_ij`` is ``sign det(q, s_i, s_j)`` of each triple.
+    """
     # lambda_q = det(s_i, s_j, s_l) must share the sign s = -sigma_ij of the others.
-    ok = det_sign(s[i], s[j], s[l]) == -sigma[i, j]
+    ok = det_sign(s[i], s[j], s[l]) == -s_ij
     i, j, l = i[ok], j[ok], l[ok]
     if constraints is not None and constraints.active and i.size:
         keep = constraints.groups(np.column_stack((i, j, l, np.full_like(i, s.shape[0]))))

@@ -52,6 +52,8 @@ MIN_GREY_FRACTION = 0.02
 #: Regula falsi steps on the exact bilinear interpolant within the 0.25 px bracket; the
 #: interpolant is quadratic there, so one step leaves an error of about 1e-4 px.
 REFINE = 1
+# cv2.remap refuses images with a side of SHRT_MAX (32767) px or more.
+_REMAP_LIMIT = 32767
 
 
 def subpixel_boundary(
@@ -347,6 +349,10 @@ def _from_image(boundary: Boundary, img: NDArray[np.generic], t: float) -> Bound
 def _remap(img: NDArray[np.float32], x: FloatArray, y: FloatArray) -> FloatArray:
     """Bilinear samples of ``img`` at ``(x, y)``, any shape (OpenCV's maps stay < 32767)."""
     shape = x.shape
+    if max(img.shape) >= _REMAP_LIMIT:
+        # OpenCV's remap takes no image side of 32767 px or more (a 1 000 000 x 8 bar):
+        # the exact interpolant instead, slower but still linear in the samples.
+        return _bilinear(img, x.ravel(), y.ravel()).reshape(shape)
     flat_x, flat_y = x.ravel().astype(np.float32), y.ravel().astype(np.float32)
     cols = 1024
     rows = -(-flat_x.size // cols)

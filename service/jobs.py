@@ -50,7 +50,7 @@ class Job:
         Add every candidate's dual point and sign to the document.
     max_pixels, max_boundary_points : int
         Limits the worker enforces again (the library's own image check; the point count
-        that only a parsed boundary reveals).
+        that only a parsed boundary, or a traced picture, reveals).
     """
 
     kind: BodyKind
@@ -118,6 +118,7 @@ def _run(job: Job) -> Reply:
             center_of_mass=job.center_of_mass,
             max_pixels=job.max_pixels,
             keep_image=job.output == "png",
+            max_boundary_points=job.max_boundary_points,
         )
     else:
         points, com = parse_boundary_json(job.data, job.max_boundary_points)

@@ -144,7 +144,7 @@ class BoundaryRequest(_Strict):
 
     boundary: list[Point] = Field(
         description="Ordered [x, y] points (px) of a closed boundary, in either orientation "
-        "(at least 8, at most DUALGRASP_MAX_BOUNDARY_POINTS)."
+        "(at least 3, e.g. a polygon's vertices, at most DUALGRASP_MAX_BOUNDARY_POINTS)."
     )
     center_of_mass: Point | None = Field(
         default=None, description="Override of the centre of mass (px); area centroid if omitted."

@@ -50,6 +50,7 @@ EXPORTED = {
     "ImageTooLargeError",
     "NoObjectError",
     "InvalidBoundaryError",
+    "TooManyBoundaryPointsError",
     "__version__",
 }
 
@@ -73,6 +74,7 @@ def test_errors_are_value_errors_with_stable_codes() -> None:
         dualgrasp.ImageTooLargeError: "image_too_large",
         dualgrasp.NoObjectError: "no_object",
         dualgrasp.InvalidBoundaryError: "invalid_boundary",
+        dualgrasp.TooManyBoundaryPointsError: "too_many_boundary_points",
     }
     for cls, code in codes.items():
         assert issubclass(cls, dualgrasp.DualGraspError)

@@ -347,16 +347,16 @@ def test_consecutive_repeats_and_closing_point_are_dropped() -> None:
     np.testing.assert_array_equal(out.points, p)
 
 
-def test_eight_points_are_enough_and_seven_are_not() -> None:
-    octagon = [(math.cos(k * math.pi / 4) * 10, math.sin(k * math.pi / 4) * 10) for k in range(8)]
-    assert boundary_from_points(octagon).points.shape == (8, 2)
-    with pytest.raises(InvalidBoundaryError, match="at least 8"):
-        boundary_from_points(octagon[:7])
-    with pytest.raises(InvalidBoundaryError, match="at least 8"):
-        boundary_from_points([*octagon[:7], octagon[6]])  # a repeat does not count
-    with pytest.raises(InvalidBoundaryError, match="at least 8"):
-        boundary_from_points([*octagon[:7], octagon[0]])  # nor does a closing point
-    with pytest.raises(InvalidBoundaryError, match="at least 8"):
+def test_three_points_are_enough_and_two_are_not() -> None:
+    triangle = [(0.0, 0.0), (10.0, 0.0), (0.0, 10.0)]
+    assert boundary_from_points(triangle).points.shape == (3, 2)
+    with pytest.raises(InvalidBoundaryError, match="at least 3"):
+        boundary_from_points(triangle[:2])
+    with pytest.raises(InvalidBoundaryError, match="at least 3"):
+        boundary_from_points([*triangle[:2], triangle[1]])  # a repeat does not count
+    with pytest.raises(InvalidBoundaryError, match="at least 3"):
+        boundary_from_points([*triangle[:2], triangle[0]])  # nor does a closing point
+    with pytest.raises(InvalidBoundaryError, match="at least 3"):
         boundary_from_points([(1.0, 1.0)] * 20)
 
 

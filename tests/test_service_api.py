@@ -416,7 +416,7 @@ ERROR_CASES: list[tuple[str, str, dict[str, Any], int, str]] = [
     ("center not a pair", "?center_of_mass=1", raw(PART_PNG), 422, "invalid_parameter"),
     ("center not finite", "?center_of_mass=nan,1", raw(PART_PNG), 422, "invalid_parameter"),
     ("uniform image", "", raw(encode(uniform_image()), "image/png"), 422, "no_object"),
-    ("too few points", "", js({"boundary": [[0, 0], [1, 0], [1, 1]]}), 422, "invalid_boundary"),
+    ("too few points", "", js({"boundary": [[0, 0], [1, 0], [0, 0]]}), 422, "invalid_boundary"),
     ("self-crossing", "", js({"boundary": BOW_TIE}), 422, "invalid_boundary"),
     (
         "infinite coordinate",
