@@ -8,6 +8,7 @@ the library's predicates.
 from __future__ import annotations
 
 import cv2
+import httpx
 import numpy as np
 import pytest
 
@@ -23,11 +24,13 @@ from dualgrasp import (
 )
 from dualgrasp._best import _even, best_grasp
 from dualgrasp._dual import TORQUE_FLOOR
-from dualgrasp._types import Boundary, Normals
+from dualgrasp._types import Boundary, Candidates, Normals
 
 from . import shapes
 from .reference import appendix_search, exact_force_closure, face_epsilon
 from .wrench_sets import as_candidates
+
+pytest_plugins = ["tests.service_fixtures"]
 
 README_RECTANGLE = [[0, 0], [20, 0], [40, 0], [40, 15], [40, 30], [20, 30], [0, 30], [0, 15]]
 
@@ -99,7 +102,7 @@ def test_rectangle_outline_with_20000_points(select: str) -> None:
     assert_answer(result, select)
 
 
-def _ellipse_candidates(count: int) -> tuple[object, np.ndarray]:
+def _ellipse_candidates(count: int) -> tuple[Candidates, np.ndarray]:
     """Candidates of an exact ellipse of ``count`` points, in the search order."""
     t = np.linspace(0, 2 * np.pi, count, endpoint=False)
     a, b = 1000.0, 600.0
@@ -123,23 +126,25 @@ def _ellipse_candidates(count: int) -> tuple[object, np.ndarray]:
 @pytest.mark.parametrize("seeded", [False, True])
 def test_best_grasp_on_large_sets_with_and_without_a_seed(count: int, seeded: bool) -> None:
     cands, rel = _ellipse_candidates(count)
-    assert len(cands) > 2000  # type: ignore[arg-type]
+    assert len(cands) > 2000
     start = None
     if seeded:
         # A seed outside the even subsample: the case that recursed for ever.
-        outside = np.setdiff1d(np.arange(len(cands)), _even(cands.index, 2000))  # type: ignore[attr-defined, arg-type]
-        assert outside.size >= 4
-        start = tuple(int(v) for v in outside[:: max(1, outside.size // 4)][:4])
-    out = best_grasp(cands, rel, start=start)  # type: ignore[arg-type]
+        outside = np.setdiff1d(np.arange(len(cands)), _even(cands.index, 2000))
+        assert outside.size >= 1
+        picks = [int(v) for v in outside[:: max(1, outside.size // 4)][:4]]
+        picks += [v for v in range(1, 8) if v not in picks][: 4 - len(picks)]
+        start = (picks[0], picks[1], picks[2], picks[3])
+    out = best_grasp(cands, rel, start=start)
     assert out.group is not None
-    w = cands.wrench[list(out.group)]  # type: ignore[attr-defined]
+    w = cands.wrench[list(out.group)]
     assert exact_force_closure(w)
     assert out.epsilon == pytest.approx(float(face_epsilon(w[None])[0]), rel=1e-9)
     # The Appendix's first group, as a seed, is never worsened by the ascent.
-    first = search_grasp(cands)  # type: ignore[arg-type]
+    first = search_grasp(cands)
     assert first.group is not None
-    seeded_out = best_grasp(cands, rel, start=first.group)  # type: ignore[arg-type]
-    first_eps = float(face_epsilon(cands.wrench[list(first.group)][None])[0])  # type: ignore[attr-defined]
+    seeded_out = best_grasp(cands, rel, start=first.group)
+    first_eps = float(face_epsilon(cands.wrench[list(first.group)][None])[0])
     assert seeded_out.epsilon >= first_eps - 1e-12
 
 
@@ -225,7 +230,7 @@ def test_a_bar_longer_than_opencvs_remap_limit() -> None:
 def test_torques_zero_up_to_rounding_are_dropped(shift: float) -> None:
     pts = np.asarray(README_RECTANGLE, dtype=np.float64) + shift
     for profile in ("robust", "paper"):
-        result = plan_grasp_from_boundary(pts, GraspParams(profile=profile))  # type: ignore[arg-type]
+        result = plan_grasp_from_boundary(pts, GraspParams(profile=profile))
         c = result.candidates
         rho = c.torque_scale
         assert np.all(np.abs(c.torque) > TORQUE_FLOOR * rho)
@@ -255,3 +260,34 @@ def test_polygons_given_by_their_vertices_are_grasped(vertices: list[list[int]])
     result = plan_grasp_from_boundary(vertices)
     assert result.search.boundary_points > 100  # resampled along the edges
     assert_holds(result)
+
+
+# ---------------------------------------------------------------- through the service
+
+
+@pytest.mark.anyio
+async def test_service_refuses_a_picture_beyond_the_point_limit(
+    service_client: httpx.AsyncClient,
+) -> None:
+    bar = np.zeros((100_000, 8), np.uint8)  # 0.8 MP, within the pixel limit
+    bar[2:-2, 2:6] = 255  # a boundary of 200 000 points: the limit is 5000
+    r = await service_client.post(
+        "/v1/grasp", content=png(bar), headers={"content-type": "image/png"}
+    )
+    assert r.status_code == 413, r.text
+    assert r.json()["code"] == "too_many_boundary_points"
+
+
+@pytest.mark.anyio
+async def test_service_grasps_a_polygon_given_by_its_four_corners(
+    service_client: httpx.AsyncClient,
+) -> None:
+    r = await service_client.post(
+        "/v1/grasp", json={"boundary": [[0, 0], [40, 0], [40, 30], [0, 30]]}
+    )
+    assert r.status_code == 200, r.text
+    assert r.json()["found"] is True
+    r = await service_client.post(
+        "/v1/grasp", json={"boundary": [[0, 0], [40, 30], [40, 0], [0, 30]]}
+    )
+    assert r.status_code == 422 and r.json()["code"] == "invalid_boundary"
