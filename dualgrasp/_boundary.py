@@ -162,8 +162,16 @@ def boundary_from_mask(
         where = np.flatnonzero(np.isin(flat, tied))
         found, first = np.unique(flat[where], return_index=True)
         label = int(found[np.argmin(where[first])])
-    component = (labels == label).view(np.uint8)
-    contours, _ = cv2.findContours(component, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    # Only the object's bounding box (and the background pixel around it) is traced: the
+    # comparison and the border following then cost the part's size, not the picture's.
+    x0 = int(stats[label, cv2.CC_STAT_LEFT]) - 1
+    y0 = int(stats[label, cv2.CC_STAT_TOP]) - 1
+    x1 = x0 + int(stats[label, cv2.CC_STAT_WIDTH]) + 2
+    y1 = y0 + int(stats[label, cv2.CC_STAT_HEIGHT]) + 2
+    component = np.ascontiguousarray(labels[y0:y1, x0:x1] == label).view(np.uint8)
+    contours, _ = cv2.findContours(
+        component, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE, offset=(x0, y0)
+    )
     walk = max(contours, key=len).reshape(-1, 2).astype(np.intp) - 1
     if max_points is not None and walk.shape[0] > max_points:
         raise TooManyBoundaryPointsError(

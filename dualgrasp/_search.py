@@ -35,7 +35,7 @@ coplanar up to rounding, would otherwise yield thousands of flat groups per poin
 Bound: step 1 costs O(k log k) per certificate and O(log k) certificates; step 3 O(k)
 per direction. Step 2 is the Appendix's own O(k^4) in the worst case (inputs whose groups
 all fail the hand constraints, degenerate inputs on which hulls touch without a group),
-so it stops after ``MAX_SCAN_ELEMENTS`` elements of enumeration (about 0.3 s) and says so
+so it stops after ``MAX_SCAN_ELEMENTS`` elements of enumeration (about 0.2 s) and says so
 (``SearchOutcome.exhausted``, ``group`` None): the work of one search is bounded by
 O(k log^2 k + MAX_SCAN_ELEMENTS), whatever the input.
 """
@@ -89,9 +89,9 @@ _CALL_COST = 1 << 14
 _LAZY_ROWS = 2
 _LAZY_FROM = 1024
 #: Step 2's work bound: elements of the triple enumeration (pairs and triples examined)
-#: over the whole point-by-point scan, about 0.3 s on one core. Past it the search stops
+#: over the whole point-by-point scan, about 0.2 s on one core. Past it the search stops
 #: and says so (``SearchOutcome.exhausted``), rather than run the Appendix's O(k^4) on.
-MAX_SCAN_ELEMENTS = 1 << 26
+MAX_SCAN_ELEMENTS = 1 << 25
 
 
 # --------------------------------------------------------------------------- predicates

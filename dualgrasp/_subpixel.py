@@ -54,6 +54,10 @@ MIN_GREY_FRACTION = 0.02
 REFINE = 1
 # cv2.remap refuses images with a side of SHRT_MAX (32767) px or more.
 _REMAP_LIMIT = 32767
+# Images up to this many pixels about the boundary are converted to float32 at once;
+# larger ones tile by tile, in tiles of _TILE px.
+_WHOLE_IMAGE = 1 << 20
+_TILE = 128
 
 
 def subpixel_boundary(
@@ -243,8 +247,8 @@ def _from_points(boundary: Boundary) -> Boundary:
 # --------------------------------------------------------------------------- image
 
 
-def _bilinear(img: NDArray[np.float32], x: FloatArray, y: FloatArray) -> FloatArray:
-    """Exact bilinear interpolation at ``(x, y)`` (px), the border replicated."""
+def _bilinear(img: NDArray[np.generic], x: FloatArray, y: FloatArray) -> FloatArray:
+    """Exact bilinear interpolation at ``(x, y)`` (px), the border replicated (any dtype)."""
     h, w = img.shape
     x = np.clip(x, 0.0, w - 1.0)
     y = np.clip(y, 0.0, h - 1.0)
@@ -253,8 +257,10 @@ def _bilinear(img: NDArray[np.float32], x: FloatArray, y: FloatArray) -> FloatAr
     x1 = np.minimum(x0 + 1, w - 1)
     y1 = np.minimum(y0 + 1, h - 1)
     fx, fy = x - x0, y - y0
-    top = img[y0, x0] * (1.0 - fx) + img[y0, x1] * fx
-    bottom = img[y1, x0] * (1.0 - fx) + img[y1, x1] * fx
+    v00, v01 = img[y0, x0].astype(np.float64), img[y0, x1].astype(np.float64)
+    v10, v11 = img[y1, x0].astype(np.float64), img[y1, x1].astype(np.float64)
+    top = v00 * (1.0 - fx) + v01 * fx
+    bottom = v10 * (1.0 - fx) + v11 * fx
     return np.asarray(top * (1.0 - fy) + bottom * fy, dtype=np.float64)
 
 
@@ -299,7 +305,7 @@ def _from_image(boundary: Boundary, img: NDArray[np.generic], t: float) -> Bound
     y_hi = min(math.ceil(float(origin[:, 1].max())) + reach, h - 1)
     if x_hi - x_lo < 1 or y_hi - y_lo < 1:  # the boundary is not in this image
         return _from_points(boundary)
-    crop = np.ascontiguousarray(img[y_lo : y_hi + 1, x_lo : x_hi + 1], dtype=np.float32)
+    crop = img[y_lo : y_hi + 1, x_lo : x_hi + 1]  # a view: converted tile by tile
     local = origin - np.array([x_lo, y_lo], dtype=np.float64)
 
     steps = np.arange(-PROFILE_IN, PROFILE_OUT + PROFILE_STEP / 2, PROFILE_STEP)
@@ -346,20 +352,52 @@ def _from_image(boundary: Boundary, img: NDArray[np.generic], t: float) -> Bound
     return _with_points(boundary, moved) if _usable(moved) else _from_points(boundary)
 
 
-def _remap(img: NDArray[np.float32], x: FloatArray, y: FloatArray) -> FloatArray:
-    """Bilinear samples of ``img`` at ``(x, y)``, any shape (OpenCV's maps stay < 32767)."""
+def _remap(img: NDArray[np.generic], x: FloatArray, y: FloatArray) -> FloatArray:
+    """Bilinear samples of ``img`` at ``(x, y)`` (px), any shape, the border replicated.
+
+    A small image is converted to float32 once; a large one only in the tiles of
+    ``_TILE`` px that hold samples (with the pixel beyond them), so that the cost follows
+    the boundary's length, not the picture's size, and OpenCV's remap (which takes no side
+    of 32767 px or more) sees small images only. Every sample reads the same four pixels
+    either way.
+    """
     shape = x.shape
-    if max(img.shape) >= _REMAP_LIMIT:
-        # OpenCV's remap takes no image side of 32767 px or more (a 1 000 000 x 8 bar):
-        # the exact interpolant instead, slower but still linear in the samples.
-        return _bilinear(img, x.ravel(), y.ravel()).reshape(shape)
-    flat_x, flat_y = x.ravel().astype(np.float32), y.ravel().astype(np.float32)
-    cols = 1024
-    rows = -(-flat_x.size // cols)
-    pad = rows * cols - flat_x.size
-    map_x = np.pad(flat_x, (0, pad)).reshape(rows, cols)
-    map_y = np.pad(flat_y, (0, pad)).reshape(rows, cols)
+    fx, fy = x.ravel(), y.ravel()
+    h, w = img.shape
+    if img.size <= _WHOLE_IMAGE and max(h, w) < _REMAP_LIMIT:
+        whole = np.ascontiguousarray(img, dtype=np.float32)
+        return _remap_float(whole, fx, fy).reshape(shape)
+    across = (w - 1) // _TILE + 1
+    tx = np.floor(np.clip(fx, 0.0, w - 1.0)).astype(np.intp) // _TILE
+    ty = np.floor(np.clip(fy, 0.0, h - 1.0)).astype(np.intp) // _TILE
+    key = ty * across + tx
+    order = np.argsort(key, kind="stable")
+    sorted_key = key[order]
+    starts = np.flatnonzero(np.r_[True, sorted_key[1:] != sorted_key[:-1]])
+    ends = np.r_[starts[1:], sorted_key.size]
+    out = np.empty(fx.size, dtype=np.float64)
+    for a, b in zip(starts.tolist(), ends.tolist(), strict=True):
+        row, col = divmod(int(sorted_key[a]), across)
+        x0, y0 = max(col * _TILE - 1, 0), max(row * _TILE - 1, 0)
+        x1, y1 = min((col + 1) * _TILE + 2, w), min((row + 1) * _TILE + 2, h)
+        tile = np.ascontiguousarray(img[y0:y1, x0:x1], dtype=np.float32)
+        idx = order[a:b]
+        out[idx] = _remap_float(tile, fx[idx] - x0, fy[idx] - y0)
+    return out.reshape(shape)
+
+
+def _remap_float(img: NDArray[np.float32], x: FloatArray, y: FloatArray) -> FloatArray:
+    """Bilinear samples of a float32 image at flat ``(x, y)`` (the maps stay < 32767)."""
+    flat_x, flat_y = x.astype(np.float32), y.astype(np.float32)
+    if flat_x.size < _REMAP_LIMIT:  # one row of samples
+        map_x, map_y = flat_x.reshape(1, -1), flat_y.reshape(1, -1)
+    else:
+        cols = 1024
+        rows = -(-flat_x.size // cols)
+        pad = rows * cols - flat_x.size
+        map_x = np.pad(flat_x, (0, pad)).reshape(rows, cols)
+        map_y = np.pad(flat_y, (0, pad)).reshape(rows, cols)
     out = cv2.remap(
         img, map_x, map_y, interpolation=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
     )
-    return np.asarray(out.ravel()[: flat_x.size].reshape(shape), dtype=np.float64)
+    return np.asarray(out.ravel()[: flat_x.size], dtype=np.float64)

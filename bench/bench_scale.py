@@ -1,0 +1,194 @@
+"""Benchmark: the default (robust) planner at every scale, the inputs of issue 9.
+
+Run: ``python -m bench.bench_scale [--repeat N] [--job]``. Generates, in memory:
+
+- ``part 600``: the 600 x 600 anti-aliased part of ``bench_pipeline`` (p50 of many runs);
+- ``part 12 MP``: the same outline at 5x, anti-aliased, rendered natively (4000 x 3000);
+- ``rect 17deg 12 MP``: a rectangle turned 17 degrees, anti-aliased, 4000 x 3000;
+- ``rect 2000``: a 1333 x 1200 rectangle in a 2000 x 2000 PNG (a RecursionError once);
+- ``L nearest``: a 600 x 600 L mask resized with nearest-neighbour to 4000 x 3000 (long
+  exact staircases: 226 s once);
+- ``ellipse 36 MP``: an ellipse of axis ratio 1.6, anti-aliased, 7344 x 4896;
+- ``bar 1e6 x 8``: an 8 px wide bar 1 000 000 px long, refused at the service's default
+  point limit (``max_boundary_points=100000``) right after tracing.
+
+For each: the whole request in-process (``plan_grasp_from_image``: decode to result), its
+stages, and the ratio to the baseline run in the same process, the PNG decode alone
+(``cv2.imdecode``); with ``--job`` also the worker's job (``service.jobs.run_job``: the
+same plus JSON encoding). Prints figures; asserts nothing. The load average is printed
+first: on a shared machine the figures move with it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import statistics
+import time
+from collections.abc import Callable
+
+import cv2
+import numpy as np
+
+from bench.bench_pipeline import part_png
+from dualgrasp import DualGraspError, GraspResult, plan_grasp_from_image
+
+SERVICE_MAX_BOUNDARY_POINTS = 100_000  # the service's default DUALGRASP_MAX_BOUNDARY_POINTS
+
+
+def _png(img: np.ndarray) -> bytes:
+    ok, buf = cv2.imencode(".png", img, [cv2.IMWRITE_PNG_COMPRESSION, 9])
+    assert ok
+    return buf.tobytes()
+
+
+def _fill(shape: tuple[int, int], *polys: np.ndarray, aa: bool = True) -> np.ndarray:
+    """Polygons filled white (holes black after the first), natively anti-aliased."""
+    img = np.zeros(shape, np.uint8)
+    shift = 4
+    line = cv2.LINE_AA if aa else cv2.LINE_8
+    for k, p in enumerate(polys):
+        pts = np.round(p * (1 << shift)).astype(np.int32)[:, None]
+        cv2.fillPoly(img, [pts], 255 if k == 0 else 0, lineType=line, shift=shift)
+    return img
+
+
+def part_12mp() -> bytes:
+    t = np.linspace(0, 2 * np.pi, 16384, endpoint=False)
+    r = 5 * (215 + 35 * np.tanh(3 * np.sin(15 * t)) + 20 * np.cos(2 * t))
+    outer = np.column_stack((2000 + r * np.cos(t), 1500 + 0.8 * r * np.sin(t)))
+    hole = np.column_stack((2150 + 200 * np.cos(t), 1450 + 150 * np.sin(t)))
+    return _png(_fill((3000, 4000), outer, hole))
+
+
+def rect17_12mp() -> bytes:
+    a = np.deg2rad(17.0)
+    rot = np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
+    corners = np.array([[-1, -0.6], [1, -0.6], [1, 0.6], [-1, 0.6]]) * 1000.0
+    return _png(_fill((3000, 4000), corners @ rot.T + [2000.0, 1500.0]))
+
+
+def rect_2000() -> bytes:
+    img = np.zeros((2000, 2000), np.uint8)
+    img[400:1600, 333:1666] = 255
+    return _png(img)
+
+
+def l_nearest() -> bytes:
+    c = 300.0
+    l_mask = np.array([[-0.5, -0.5], [0.0, -0.5], [0.0, 0.1], [0.5, 0.1], [0.5, 0.5], [-0.5, 0.5]])
+    small = _fill((600, 600), l_mask * 500.0 + c, aa=False)
+    return _png(cv2.resize(small, (4000, 3000), interpolation=cv2.INTER_NEAREST))
+
+
+def ellipse_36mp() -> bytes:
+    t = np.linspace(0, 2 * np.pi, 16384, endpoint=False)
+    outline = np.column_stack((3672 + 3000 * np.cos(t), 2448 + 1875 * np.sin(t)))
+    return _png(_fill((4896, 7344), outline))
+
+
+def bar() -> bytes:
+    img = np.zeros((1_000_000, 8), np.uint8)
+    img[2:-2, 2:6] = 255
+    return _png(img)
+
+
+INPUTS: list[tuple[str, Callable[[], bytes]]] = [
+    ("part 600", lambda: part_png(True)),
+    ("part 12 MP", part_12mp),
+    ("rect 17deg 12 MP", rect17_12mp),
+    ("rect 2000", rect_2000),
+    ("L nearest", l_nearest),
+    ("ellipse 36 MP", ellipse_36mp),
+    ("bar 1e6 x 8", bar),
+]
+
+
+def _decode(data: bytes) -> object:
+    return cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
+
+
+def _timed(fn: Callable[[], object]) -> tuple[float, object]:
+    start = time.perf_counter()
+    out = fn()
+    return time.perf_counter() - start, out
+
+
+def _plan(data: bytes) -> GraspResult | str:
+    try:
+        return plan_grasp_from_image(data, max_boundary_points=SERVICE_MAX_BOUNDARY_POINTS)
+    except DualGraspError as exc:
+        return exc.code
+
+
+def _job_seconds(data: bytes) -> float:
+    from service.jobs import Job, run_job
+
+    job = Job(
+        kind="image",
+        data=data,
+        params={},
+        center_of_mass=None,
+        output="json",
+        include_dual_points=False,
+        max_pixels=40_000_000,
+        max_boundary_points=SERVICE_MAX_BOUNDARY_POINTS,
+    )
+    start = time.perf_counter()
+    reply = run_job(job)
+    assert reply.ok or reply.code
+    return time.perf_counter() - start
+
+
+def _load() -> str:
+    with open("/proc/loadavg") as f:
+        return " ".join(f.read().split()[:3])
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeat", type=int, default=3, help="runs per big input (best kept)")
+    parser.add_argument("--small-repeat", type=int, default=40, help="runs of the 600 px part")
+    parser.add_argument("--job", action="store_true", help="also time the worker's job")
+    args = parser.parse_args()
+    print(
+        f"machine: {platform.machine()}, {os.cpu_count()} cores, Python "
+        f"{platform.python_version()}, numpy {np.__version__}, opencv {cv2.__version__}; "
+        f"load average {_load()}"
+    )
+    for name, make in INPUTS:
+        data = make()
+        decode = min(_timed(lambda d=data: _decode(d))[0] for _ in range(3))
+        runs = args.small_repeat if name == "part 600" else args.repeat
+        times: list[float] = []
+        result: GraspResult | str = ""
+        for _ in range(runs):
+            start = time.perf_counter()
+            result = _plan(data)
+            times.append(time.perf_counter() - start)
+        figure = statistics.median(times) if name == "part 600" else min(times)
+        label = "p50" if name == "part 600" else "best"
+        line = (
+            f"{name:>17}: {len(data) / 1e3:8.0f} kB, whole request {label} "
+            f"{figure * 1e3:8.1f} ms, x{figure / decode:5.1f} the PNG decode "
+            f"({decode * 1e3:.1f} ms)"
+        )
+        if isinstance(result, str):
+            line += f"; refused: {result}"
+        else:
+            stages = " ".join(f"{k}={v:.0f}" for k, v in result.timings_ms.items() if k != "total")
+            line += (
+                f"; {result.search.boundary_points} boundary points, "
+                f"{result.search.candidates} candidates, found {result.found}, "
+                f"epsilon {result.quality.epsilon:.3f}; stages ms (last run): {stages}"
+            )
+        if args.job:
+            job = min(_job_seconds(data) for _ in range(min(runs, 3)))
+            line += f"; worker job {job * 1e3:.1f} ms"
+        print(line, flush=True)
+    print(f"load average after: {_load()}")
+
+
+if __name__ == "__main__":
+    main()
