@@ -216,7 +216,7 @@ def test_boundary_json_centre_of_mass_and_its_override(
         ("bad.json", "[[1, 2], [3]]", "invalid_boundary"),
         ("bad.json", "{not json", "invalid_boundary"),
         ("bad.json", '{"points": []}', "invalid_boundary"),
-        ("short.txt", "0 0\n1 0\n1 1\n", "invalid_boundary"),  # the library: too few points
+        ("short.txt", "0 0\n1 0\n0 0\n", "invalid_boundary"),  # the library: too few points
     ],
 )
 def test_bad_boundary_file_exits_2(
