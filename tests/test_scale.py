@@ -102,6 +102,15 @@ def test_rectangle_outline_with_20000_points(select: str) -> None:
     assert_answer(result, select)
 
 
+@pytest.mark.parametrize("select", ["best", "first"])
+def test_rectangle_picture_with_over_20000_candidates(select: str) -> None:
+    # 6400 x 5000 px in a 34 MP picture: a boundary of some 22 800 pixels.
+    data = rectangle_png(6600, 5200, 6400, 5000)
+    result = plan_grasp_from_image(data, GraspParams(select=select))  # type: ignore[arg-type]
+    assert result.search.candidates > 20_000
+    assert_answer(result, select)
+
+
 def _ellipse_candidates(count: int) -> tuple[Candidates, np.ndarray]:
     """Candidates of an exact ellipse of ``count`` points, in the search order."""
     t = np.linspace(0, 2 * np.pi, count, endpoint=False)
@@ -122,11 +131,11 @@ def _ellipse_candidates(count: int) -> tuple[Candidates, np.ndarray]:
     return cands, rel
 
 
-@pytest.mark.parametrize("count", [2003, 5000, 20_000])
+@pytest.mark.parametrize("count", [2010, 5010, 20_010])
 @pytest.mark.parametrize("seeded", [False, True])
 def test_best_grasp_on_large_sets_with_and_without_a_seed(count: int, seeded: bool) -> None:
     cands, rel = _ellipse_candidates(count)
-    assert len(cands) > 2000
+    assert len(cands) > count - 10  # four mid-axis points have no torque
     start = None
     if seeded:
         # A seed outside the even subsample: the case that recursed for ever.
