@@ -133,18 +133,32 @@ def _replacement_scores(w: FloatArray, tri: FloatArray) -> FloatArray:
     with np.errstate(invalid="ignore", divide="ignore"):
         out = np.where((side0 != 0) & (len0 > 0), -off0 * np.sign(side0) / len0, -np.inf)
     sq = np.einsum("mi,mi->m", w, w)[:, None]
+    # The arithmetic below is the plain formula's, operation for operation, done in place
+    # (the (m, s) temporaries, not the products, are what this function spends on).
     for p, q, r in ((b, c, a), (a, c, b), (a, b, c)):
         e = q - p  # face (p, q, x) with normal e x (x - p), opposite vertex r
         num = w @ cross3(e, p).T
         u = cross3(r - p, e)
-        side = w @ u.T - np.einsum("si,si->s", p, u)
+        side = w @ u.T
+        side -= np.einsum("si,si->s", p, u)
         ee = np.einsum("si,si->s", e, e)
-        xp2 = sq - 2 * (w @ p.T) + np.einsum("si,si->s", p, p)
-        ex = w @ e.T - np.einsum("si,si->s", e, p)
-        len2 = ee * xp2 - ex * ex
+        len2 = w @ p.T  # becomes ee * |x - p|^2 - (e . (x - p))^2
+        len2 *= -2
+        len2 += sq
+        len2 += np.einsum("si,si->s", p, p)
+        len2 *= ee
+        ex = w @ e.T
+        ex -= np.einsum("si,si->s", e, p)
+        ex *= ex
+        len2 -= ex
+        num *= np.sign(side)
+        usable = (side != 0) & (len2 > 0)
+        np.maximum(len2, 0.0, out=len2)
+        np.sqrt(len2, out=len2)
         with np.errstate(invalid="ignore", divide="ignore"):
-            dist = num * np.sign(side) / np.sqrt(np.maximum(len2, 0.0))
-        out = np.minimum(out, np.where((side != 0) & (len2 > 0), dist, -np.inf))
+            num /= len2
+        num[~usable] = -np.inf
+        np.minimum(out, num, out=out)
     return np.asarray(out.T)
 
 
