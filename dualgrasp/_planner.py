@@ -18,6 +18,7 @@ from ._best import best_grasp
 from ._boundary import boundary_from_mask, boundary_from_points
 from ._constraints import HandConstraints
 from ._dual import dual_points
+from ._errors import TooManyBoundaryPointsError
 from ._image import decode_image, otsu_threshold, segment_image
 from ._normals import fit_normals, fit_normals_adaptive, robust_window
 from ._quality import ferrari_canny_epsilon, region_epsilon
@@ -126,6 +127,7 @@ def plan_grasp_from_boundary(
     params: GraspParams | None = None,
     *,
     center_of_mass: Sequence[float] | None = None,
+    max_boundary_points: int | None = None,
 ) -> GraspResult:
     """Plan four frictionless grasping points from a boundary given as ordered points.
 
@@ -139,10 +141,13 @@ def plan_grasp_from_boundary(
         Planner parameters (``threshold`` and ``invert`` do not apply).
     center_of_mass : (x, y), optional
         Override of the centre of mass; the polygon's area centroid by default.
+    max_boundary_points : int, optional
+        Refuse (``TooManyBoundaryPointsError``) more distinct points than this, and
+        resample sparse boundaries to at most this many.
 
     Raises
     ------
-    InvalidBoundaryError, InvalidParameterError
+    InvalidBoundaryError, InvalidParameterError, TooManyBoundaryPointsError
     """
     params = params or GraspParams()
     clock = _Clock()
@@ -150,8 +155,13 @@ def plan_grasp_from_boundary(
 
     def _boundary() -> Boundary:
         boundary = boundary_from_points(points, center_of_mass=center_of_mass)
+        count = boundary.points.shape[0]
+        if max_boundary_points is not None and count > max_boundary_points:
+            raise TooManyBoundaryPointsError(
+                f"{count} boundary points; the limit is {max_boundary_points}"
+            )
         if params.profile == "robust":
-            boundary = subpixel_boundary(boundary, None)
+            boundary = subpixel_boundary(boundary, None, max_points=max_boundary_points)
         return boundary
 
     boundary = clock.run("boundary", _boundary)

@@ -61,7 +61,11 @@ _TILE = 128
 
 
 def subpixel_boundary(
-    boundary: Boundary, image: NDArray[np.generic] | None, *, level: float | None = None
+    boundary: Boundary,
+    image: NDArray[np.generic] | None,
+    *,
+    level: float | None = None,
+    max_points: int | None = None,
 ) -> Boundary:
     """Sub-pixel boundary: on the grey-level edge where there is one, smoothed otherwise.
 
@@ -77,6 +81,10 @@ def subpixel_boundary(
         The segmentation threshold ``t`` in grey levels of the image's own range (the
         bright class is ``image > t``), as given to :func:`dualgrasp.segment_image`.
         ``None``: Otsu's threshold, computed as :func:`dualgrasp.segment_image` does.
+    max_points : int, optional
+        Without an image: the most points a resampled boundary gets (``MAX_RESAMPLED``
+        when omitted, and never more), e.g. a service's point limit, so that resampling
+        a polygon's vertices never makes more work than the limit allows.
 
     Returns
     -------
@@ -120,7 +128,10 @@ def subpixel_boundary(
     more with ``level=None``, for Otsu's threshold).
     """
     if image is None:
-        return _from_points(boundary)
+        cap = MAX_RESAMPLED if max_points is None else min(MAX_RESAMPLED, int(max_points))
+        if cap < 3:
+            raise InvalidParameterError("max_points must be at least 3")
+        return _from_points(boundary, cap)
     img = np.asarray(image)
     if img.dtype == np.bool_:
         img = img.view(np.uint8)
@@ -229,13 +240,13 @@ def _usable(points: FloatArray) -> bool:
 # --------------------------------------------------------------------------- no image
 
 
-def _from_points(boundary: Boundary) -> Boundary:
+def _from_points(boundary: Boundary, cap: int = MAX_RESAMPLED) -> Boundary:
     p = np.asarray(boundary.points, dtype=np.float64)
     m = p.shape[0]
     digital = bool(np.all(p == np.round(p)))
     seg = segment_lengths(p)
     if float(seg.max(initial=0.0)) > MAX_SPACING:
-        count = min(MAX_RESAMPLED, max(m, math.ceil(float(seg.sum()))))
+        count = min(cap, max(m, math.ceil(float(seg.sum()))))
         p = _resample(p, count)
     elif digital:
         p = _resample(p, m)

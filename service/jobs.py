@@ -128,7 +128,10 @@ def _run(job: Job) -> Reply:
                 "center_of_mass given both in the query and in the body; give it once",
             )
         result = dualgrasp.plan_grasp_from_boundary(
-            points, params, center_of_mass=com if com is not None else job.center_of_mass
+            points,
+            params,
+            center_of_mass=com if com is not None else job.center_of_mass,
+            max_boundary_points=job.max_boundary_points,
         )
     if job.output == "png":
         content = dualgrasp.render_overlay(result)

@@ -111,6 +111,14 @@ def test_rectangle_picture_with_over_20000_candidates(select: str) -> None:
     assert_answer(result, select)
 
 
+def test_resampling_stays_within_the_point_limit() -> None:
+    result = plan_grasp_from_boundary(big_rectangle(6000.0, 4000.0), max_boundary_points=5000)
+    assert result.search.boundary_points == 5000  # cut down from 20 000
+    assert_holds(result)
+    with pytest.raises(TooManyBoundaryPointsError, match="8 boundary points; the limit is 7"):
+        plan_grasp_from_boundary(README_RECTANGLE, max_boundary_points=7)
+
+
 def _ellipse_candidates(count: int) -> tuple[Candidates, np.ndarray]:
     """Candidates of an exact ellipse of ``count`` points, in the search order."""
     t = np.linspace(0, 2 * np.pi, count, endpoint=False)
