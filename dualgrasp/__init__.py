@@ -18,6 +18,7 @@ from ._errors import (
     InvalidParameterError,
     NoChessboardError,
     NoObjectError,
+    TooManyBoundaryPointsError,
     UnsupportedImageError,
 )
 from ._frame import PlaneFrame, boundary_to_plane
@@ -73,6 +74,7 @@ __all__ = [
     "Quality",
     "SearchOutcome",
     "SearchStats",
+    "TooManyBoundaryPointsError",
     "UnsupportedImageError",
     "__version__",
     "best_grasp",

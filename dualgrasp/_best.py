@@ -19,6 +19,11 @@ is O(m^4); instead:
    their contact-region epsilon (``docs/robust.md``). Beyond 2000 candidates an even
    subsample of 2000 is searched: the boundary is then denser than a finger can use.
 
+Bound: whatever the number ``k`` of candidates, at most 2000 of them (the seed's four
+included) are searched, in a fixed number of rounds of coordinate ascent over a fixed
+number of groups, each round O(groups x candidates): O(k log k) for the subsample, then
+work independent of ``k`` (no recursion beyond one level).
+
 Against exhaustive search on candidate sets of up to 80 points it reaches the optimum or
 very near it (``tests/test_best.py``).
 """
@@ -128,18 +133,32 @@ def _replacement_scores(w: FloatArray, tri: FloatArray) -> FloatArray:
     with np.errstate(invalid="ignore", divide="ignore"):
         out = np.where((side0 != 0) & (len0 > 0), -off0 * np.sign(side0) / len0, -np.inf)
     sq = np.einsum("mi,mi->m", w, w)[:, None]
+    # The arithmetic below is the plain formula's, operation for operation, done in place
+    # (the (m, s) temporaries, not the products, are what this function spends on).
     for p, q, r in ((b, c, a), (a, c, b), (a, b, c)):
         e = q - p  # face (p, q, x) with normal e x (x - p), opposite vertex r
         num = w @ cross3(e, p).T
         u = cross3(r - p, e)
-        side = w @ u.T - np.einsum("si,si->s", p, u)
+        side = w @ u.T
+        side -= np.einsum("si,si->s", p, u)
         ee = np.einsum("si,si->s", e, e)
-        xp2 = sq - 2 * (w @ p.T) + np.einsum("si,si->s", p, p)
-        ex = w @ e.T - np.einsum("si,si->s", e, p)
-        len2 = ee * xp2 - ex * ex
+        len2 = w @ p.T  # becomes ee * |x - p|^2 - (e . (x - p))^2
+        len2 *= -2
+        len2 += sq
+        len2 += np.einsum("si,si->s", p, p)
+        len2 *= ee
+        ex = w @ e.T
+        ex -= np.einsum("si,si->s", e, p)
+        ex *= ex
+        len2 -= ex
+        num *= np.sign(side)
+        usable = (side != 0) & (len2 > 0)
+        np.maximum(len2, 0.0, out=len2)
+        np.sqrt(len2, out=len2)
         with np.errstate(invalid="ignore", divide="ignore"):
-            dist = num * np.sign(side) / np.sqrt(np.maximum(len2, 0.0))
-        out = np.minimum(out, np.where((side != 0) & (len2 > 0), dist, -np.inf))
+            num /= len2
+        num[~usable] = -np.inf
+        np.minimum(out, num, out=out)
     return np.asarray(out.T)
 
 
@@ -226,8 +245,10 @@ def best_grasp(
     extra = [start] if start is not None else []
     if k > _FINEST:
         # Beyond a few thousand candidates the boundary is denser than any finger can
-        # use: an even subsample is searched instead, and its positions mapped back.
-        keep = np.unique(np.concatenate((_even(candidates.index, _FINEST), *map(list, extra))))
+        # use: an even subsample is searched instead, and its positions mapped back. The
+        # seed's four are kept too, within _FINEST in all: the subsample is never cut again.
+        picks = _even(candidates.index, _FINEST - 4 * len(extra))
+        keep = np.unique(np.concatenate((picks, *map(list, extra))))
         out = best_grasp(
             _subset(candidates, keep),
             points[keep],

@@ -14,6 +14,7 @@ __all__ = [
     "InvalidParameterError",
     "NoChessboardError",
     "NoObjectError",
+    "TooManyBoundaryPointsError",
     "UnsupportedImageError",
 ]
 
@@ -62,3 +63,9 @@ class NoChessboardError(DualGraspError):
     """A calibration picture in which the chessboard is not found."""
 
     code = "no_chessboard"
+
+
+class TooManyBoundaryPointsError(DualGraspError):
+    """The part's boundary has more points than the caller allows (checked before the work)."""
+
+    code = "too_many_boundary_points"

@@ -19,7 +19,7 @@ from ._best import best_grasp
 from ._boundary import _center_override, boundary_from_mask, boundary_from_points
 from ._constraints import HandConstraints
 from ._dual import dual_points
-from ._errors import InvalidParameterError, NoObjectError
+from ._errors import InvalidParameterError, NoObjectError, TooManyBoundaryPointsError
 from ._frame import boundary_to_plane, result_in_picture
 from ._image import decode_image
 from ._normals import fit_normals, fit_normals_adaptive, robust_window
@@ -79,6 +79,7 @@ def plan_grasp_from_image(
     mask: bytes | NDArray[np.generic] | None = None,
     roi: Sequence[int] | None = None,
     at: Sequence[float] | None = None,
+    max_boundary_points: int | None = None,
 ) -> GraspResult:
     """Plan four frictionless grasping points from encoded image bytes.
 
@@ -109,6 +110,9 @@ def plan_grasp_from_image(
         as the frame does. Coordinates stay those of the whole picture.
     at : (x, y), optional
         Plan the part holding this pixel, else the nearest one within 20 px.
+    max_boundary_points : int, optional
+        Refuse (``TooManyBoundaryPointsError``) a planned part whose traced boundary has
+        more pixels than this, before any per-point stage runs.
 
     Returns
     -------
@@ -118,7 +122,8 @@ def plan_grasp_from_image(
 
     Raises
     ------
-    UnsupportedImageError, ImageTooLargeError, NoObjectError, InvalidParameterError
+    UnsupportedImageError, ImageTooLargeError, NoObjectError, InvalidParameterError,
+    TooManyBoundaryPointsError
         ``NoObjectError`` also when nothing is within 20 px of ``at``;
         ``DualGraspError`` (``invalid_input``) for a mask of another size.
     """
@@ -161,7 +166,7 @@ def plan_grasp_from_image(
         # their own stages only.
         part_clock.timings_ms.setdefault("decode", 0.0)
         com = override if part.id == chosen.id else None
-        return _plan_part(scene, part, params, part_clock, kept, com)
+        return _plan_part(scene, part, params, part_clock, kept, com, max_boundary_points)
 
     results: list[GraspResult] = []
     top: GraspResult | None = None
@@ -203,10 +208,12 @@ def _at_point(at: Sequence[float] | None) -> tuple[float, float] | None:
     return x, y
 
 
-def _part_boundary(scene: Scene, part: Part, com: NDArray[np.float64] | None) -> Boundary:
+def _part_boundary(
+    scene: Scene, part: Part, com: NDArray[np.float64] | None, max_points: int | None = None
+) -> Boundary:
     """The part's pixel boundary, in the whole picture's coordinates."""
     own, (ox, oy) = part_mask(scene, part)
-    boundary = boundary_from_mask(own)
+    boundary = boundary_from_mask(own, max_points=max_points)
     offset = np.array([ox, oy], dtype=np.float64)
     return replace(
         boundary,
@@ -233,12 +240,13 @@ def _plan_part(
     clock: _Clock,
     image: NDArray[np.generic] | None,
     com: NDArray[np.float64] | None,
+    max_points: int | None = None,
 ) -> GraspResult:
     """One part: its boundary with the frame marked, then the per-boundary pipeline."""
     refuse = part.touches_border and params.truncated == "refuse"
 
     def _boundary() -> Boundary:
-        boundary = _part_boundary(scene, part, com)
+        boundary = _part_boundary(scene, part, com, max_points)
         if params.profile == "robust" and not refuse:
             boundary = subpixel_boundary(boundary, scene.edges, level=scene.level)
         return replace(boundary, on_frame=frame_points(boundary.points, scene.roi))
@@ -316,6 +324,7 @@ def plan_grasp_from_boundary(
     params: GraspParams | None = None,
     *,
     center_of_mass: Sequence[float] | None = None,
+    max_boundary_points: int | None = None,
 ) -> GraspResult:
     """Plan four frictionless grasping points from a boundary given as ordered points.
 
@@ -329,10 +338,13 @@ def plan_grasp_from_boundary(
         Planner parameters (``threshold`` and ``invert`` do not apply).
     center_of_mass : (x, y), optional
         Override of the centre of mass; the polygon's area centroid by default.
+    max_boundary_points : int, optional
+        Refuse (``TooManyBoundaryPointsError``) more distinct points than this, and
+        resample sparse boundaries to at most this many.
 
     Raises
     ------
-    InvalidBoundaryError, InvalidParameterError
+    InvalidBoundaryError, InvalidParameterError, TooManyBoundaryPointsError
     """
     params = params or GraspParams()
     clock = _Clock()
@@ -340,8 +352,13 @@ def plan_grasp_from_boundary(
 
     def _boundary() -> Boundary:
         boundary = boundary_from_points(points, center_of_mass=center_of_mass)
+        count = boundary.points.shape[0]
+        if max_boundary_points is not None and count > max_boundary_points:
+            raise TooManyBoundaryPointsError(
+                f"{count} boundary points; the limit is {max_boundary_points}"
+            )
         if params.profile == "robust":
-            boundary = subpixel_boundary(boundary, None)
+            boundary = subpixel_boundary(boundary, None, max_points=max_boundary_points)
         return boundary
 
     boundary = clock.run("boundary", _boundary)

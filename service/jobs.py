@@ -53,7 +53,7 @@ class Job:
         Add every candidate's dual point and sign to the document.
     max_pixels, max_boundary_points : int
         Limits the worker enforces again (the library's own image check; the point count
-        that only a parsed boundary reveals).
+        that only a parsed boundary, or a traced picture, reveals).
     mask : bytes or None
         The multipart field ``mask``: a segmentation of the image (non-zero = part).
     at : (x, y) or None
@@ -142,6 +142,7 @@ def _run(job: Job) -> Reply:
             mask=job.mask,
             roi=job.roi,
             at=job.at,
+            max_boundary_points=job.max_boundary_points,
         )
     else:
         if job.at is not None or job.roi is not None:
@@ -155,7 +156,10 @@ def _run(job: Job) -> Reply:
                 "center_of_mass given both in the query and in the body; give it once",
             )
         result = dualgrasp.plan_grasp_from_boundary(
-            points, params, center_of_mass=com if com is not None else job.center_of_mass
+            points,
+            params,
+            center_of_mass=com if com is not None else job.center_of_mass,
+            max_boundary_points=job.max_boundary_points,
         )
     if job.output == "png":
         content = dualgrasp.render_overlay(result)

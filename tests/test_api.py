@@ -61,6 +61,7 @@ EXPORTED = {
     "NoObjectError",
     "InvalidBoundaryError",
     "NoChessboardError",
+    "TooManyBoundaryPointsError",
     "__version__",
 }
 
@@ -85,6 +86,7 @@ def test_errors_are_value_errors_with_stable_codes() -> None:
         dualgrasp.NoObjectError: "no_object",
         dualgrasp.InvalidBoundaryError: "invalid_boundary",
         dualgrasp.NoChessboardError: "no_chessboard",
+        dualgrasp.TooManyBoundaryPointsError: "too_many_boundary_points",
     }
     for cls, code in codes.items():
         assert issubclass(cls, dualgrasp.DualGraspError)
