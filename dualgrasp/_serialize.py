@@ -9,14 +9,17 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Mapping
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
+from ._calibration import Calibration
+from ._frame import PlaneFrame
 from ._types import (
     Boundary,
     Candidates,
     Contact,
+    Edge,
     GraspParams,
     GraspResult,
     Normals,
@@ -165,7 +168,9 @@ def result_from_dict(data: Mapping[str, Any]) -> GraspResult:
     """Rebuild a result from :func:`result_to_dict`'s output, e.g. the service's JSON answer.
 
     The inverse of :func:`result_to_dict`: ``result_to_dict(result_from_dict(d),
-    include_dual_points="dual_points" in d) == d`` for every ``d`` it produced.
+    include_dual_points="dual_points" in d) == d`` for every ``d`` it produced (a
+    picture or a boundary given as points, one part or ``objects="all"``, with or
+    without a calibration).
 
     Parameters
     ----------
@@ -184,14 +189,25 @@ def result_from_dict(data: Mapping[str, Any]) -> GraspResult:
         point); ``boundary.area`` and every ``normals.fit_error`` are NaN. ``candidates``
         are rebuilt from ``dual_points`` when present (the normal and torque follow from
         the dual point and its sign: ``tau = sign / |dual|``, ``n = tau (v, -u)``),
-        otherwise they are empty. ``image`` is ``None``.
+        otherwise they are empty. ``params.calibration`` is a :class:`Calibration`;
+        contacts carry their ``world_point`` and ``world_normal``; with
+        ``center_of_mass_world``, ``plane`` is a :class:`PlaneFrame` of that
+        calibration whose boundary (mm) is NaN except at the contacts, ``area`` NaN, and
+        ``scale`` the ``mm_per_px`` of a scale alone, else NaN (the JSON does not carry
+        it). ``object`` and ``objects`` are :class:`Part` s (``note`` follows from
+        ``cut_edges``); with per-part entries (``objects="all"``), ``object_results``
+        holds one result per entry: the planned part's with the top level's centre of
+        mass, timings, candidates and plane, every other with the part's
+        ``center_of_mass`` (its pixels' mean: the entry carries no other), no timings and
+        the top level's ``params``. ``image``, ``work_area`` and ``outlines`` are not in
+        the JSON: ``None``, ``None``, ``()``.
 
     Raises
     ------
     ValueError
         ``data`` lacks a member the result needs (``found``, ``contacts``,
         ``center_of_mass``, ``quality``, ``search``, ``params``) or holds a value of the
-        wrong kind.
+        wrong kind (``InvalidParameterError`` for an invalid ``params`` member).
     """
     try:
         return _result_from_dict(data)
@@ -199,51 +215,161 @@ def result_from_dict(data: Mapping[str, Any]) -> GraspResult:
         raise ValueError(f"not a grasp result: {exc!r}") from None
 
 
+#: Members of a result that are not copied as plain values (rebuilt, or not in the JSON).
+_HANDLED = frozenset(
+    {"contacts", "quality", "search", "params", "center_of_mass", "boundary", "normals",
+     "candidates", "image", "timings_ms", "orientation_reversed", "object", "objects",
+     "object_results", "objects_truncated", "work_area", "outlines", "plane"}
+)  # fmt: skip
+
+
 def _result_from_dict(data: Mapping[str, Any]) -> GraspResult:
-    contacts = tuple(Contact(**_fields(Contact, c)) for c in data["contacts"])
+    params = _params(data["params"])
+    top = _planned(data, params, _pair(data["center_of_mass"]))
+    chosen = None if data.get("object") is None else _part(data["object"])
+    entries = list(data.get("objects") or ())
+    parts = tuple(_part(e) for e in entries)
+    results: list[GraspResult] = []
+    if entries and all(isinstance(e, Mapping) and "found" in e for e in entries):
+        # objects="all": each entry also holds its part's own result.
+        for entry, part in zip(entries, parts, strict=True):
+            if chosen is not None and part.id == chosen.id:
+                results.append(_planned({**data, **entry}, params, top.center_of_mass))
+            else:
+                results.append(_planned(entry, params, part.center_of_mass, timings=False))
+    return dataclasses.replace(
+        top,
+        object=chosen,
+        objects=parts,
+        object_results=tuple(results),
+        objects_truncated=bool(data.get("objects_truncated", False)),
+    )
+
+
+def _planned(
+    data: Mapping[str, Any],
+    params: GraspParams,
+    com: tuple[float, float],
+    *,
+    timings: bool = True,
+) -> GraspResult:
+    """One part's result (no scene members) from ``data``'s per-result members."""
+    contacts = tuple(_contact_from_dict(c) for c in data["contacts"])
     quality = Quality(**_fields(Quality, data["quality"]))
     search = SearchStats(**_fields(SearchStats, data["search"]))
-    params = GraspParams(**_fields(GraspParams, data["params"]))
-    com = (float(data["center_of_mass"][0]), float(data["center_of_mass"][1]))
+    dual_points = data.get("dual_points") if timings else None
     size = max(
         [int(search.boundary_points)]
         + [c.index + 1 for c in contacts]
-        + [int(d["index"]) + 1 for d in data.get("dual_points") or ()]
+        + [int(d["index"]) + 1 for d in dual_points or ()]
     )
     points = np.full((size, 2), np.nan)
     normals = np.full((size, 2), np.nan)
     for c in contacts:
         points[c.index] = c.point
         normals[c.index] = c.normal
-    candidates = _candidates(data.get("dual_points"), points, quality.torque_scale)
+    candidates = _candidates(dual_points, points, quality.torque_scale)
+    reversed_ = bool(data.get("orientation_reversed", False)) if timings else False
     boundary = Boundary(
         points=points,
         center_of_mass=np.array(com, dtype=np.float64),
         area=math.nan,
-        orientation_reversed=bool(data.get("orientation_reversed", False)),
+        orientation_reversed=reversed_,
     )
-    handled = {"contacts", "quality", "search", "params", "center_of_mass", "boundary",
-               "normals", "candidates", "image", "timings_ms", "orientation_reversed"}
-    # found, condition, reason and any plain-valued field added since (reason_code, ...).
+    # found, condition, reason, reason_code and any plain-valued field added since.
     plain: dict[str, Any] = {
         name: value
         for name, value in data.items()
         if name in _field_names(GraspResult)
-        and name not in handled
+        and name not in _HANDLED
         and (value is None or isinstance(value, str | int | float | bool))
     }  # fmt: skip
+    timings_ms = data.get("timings_ms") if timings else None
     return GraspResult(
         **plain,
         contacts=contacts,
         center_of_mass=com,
         quality=quality,
         search=search,
-        timings_ms={str(k): float(v) for k, v in (data.get("timings_ms") or {}).items()},
+        timings_ms={str(k): float(v) for k, v in (timings_ms or {}).items()},
         params=params,
         boundary=boundary,
         normals=Normals(normals=normals, fit_error=np.full(size, np.nan)),
         candidates=candidates,
+        plane=_plane(data, params, size, contacts, reversed_) if timings else None,
     )
+
+
+def _params(data: Mapping[str, Any]) -> GraspParams:
+    values = _fields(GraspParams, data)
+    calibration = data.get("calibration")
+    # A nested dataclass: ``dataclasses.asdict`` turned it into a mapping.
+    values["calibration"] = None if calibration is None else _calibration(calibration)
+    return GraspParams(**values)
+
+
+def _calibration(data: Mapping[str, Any]) -> Calibration:
+    return Calibration(**_fields(Calibration, data))
+
+
+def _contact_from_dict(data: Mapping[str, Any]) -> Contact:
+    contact = Contact(**_fields(Contact, data))
+    world = data.get("world")
+    if isinstance(world, Mapping) and "point" in world and "normal" in world:
+        contact = dataclasses.replace(
+            contact, world_point=_pair(world["point"]), world_normal=_pair(world["normal"])
+        )
+    return contact
+
+
+def _part(data: Mapping[str, Any]) -> Part:
+    bbox = tuple(int(v) for v in data["bbox"])
+    if len(bbox) != 4:
+        raise TypeError(f"bbox must be 4 integers, got {data['bbox']!r}")
+    return Part(
+        id=int(data["id"]),
+        bbox=(bbox[0], bbox[1], bbox[2], bbox[3]),
+        area=int(data["area"]),
+        center_of_mass=_pair(data["center_of_mass"]),
+        touches_border=bool(data["touches_border"]),
+        cut_edges=cast("tuple[Edge, ...]", tuple(str(e) for e in data.get("cut_edges") or ())),
+    )
+
+
+def _plane(
+    data: Mapping[str, Any],
+    params: GraspParams,
+    size: int,
+    contacts: tuple[Contact, ...],
+    orientation_reversed: bool,
+) -> PlaneFrame | None:
+    """The part's plane as far as the JSON tells it: the calibration, the centre of mass
+    and the contacts (mm)."""
+    com = data.get("center_of_mass_world")
+    calibration = params.calibration
+    if com is None or calibration is None:
+        return None
+    points = np.full((size, 2), np.nan)
+    for c in contacts:
+        if c.world_point is not None:
+            points[c.index] = c.world_point
+    scale = calibration.mm_per_px
+    exact = scale is not None and calibration.camera_matrix is None
+    return PlaneFrame(
+        calibration=calibration,
+        scale=scale if scale is not None and exact else math.nan,
+        boundary=Boundary(
+            points=points,
+            center_of_mass=np.array(_pair(com), dtype=np.float64),
+            area=math.nan,
+            orientation_reversed=orientation_reversed,
+        ),
+        exact_scale=exact,
+    )
+
+
+def _pair(value: Any) -> tuple[float, float]:
+    return float(value[0]), float(value[1])
 
 
 def _candidates(

@@ -7,7 +7,8 @@ this process on the same input: one model on both sides of the wire.
 from __future__ import annotations
 
 import json
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
+from functools import cache
 from pathlib import Path
 from typing import Any
 
@@ -17,8 +18,9 @@ import numpy as np
 import pytest
 
 import dualgrasp
-from dualgrasp import GraspParams, result_to_dict
+from dualgrasp import Calibration, GraspParams, result_to_dict
 from dualgrasp.client import AsyncClient, Client, ServiceError
+from tests import plate_scenes, scenes, shapes
 from tests.service_support import (
     LiveServer,
     ellipse_boundary,
@@ -298,3 +300,242 @@ def test_async_retries(monkeypatch: pytest.MonkeyPatch) -> None:
     assert waited == [3.0] and script.calls == 2
 
 
+# ------------------------------------------- one model on both sides: every kind of result
+
+
+@cache
+def _tray_png() -> bytes:
+    img, _, _ = scenes.tray()
+    return scenes.encode_png(img)
+
+
+@cache
+def _tray_all() -> dualgrasp.GraspResult:
+    return dualgrasp.plan_grasp_from_image(_tray_png(), GraspParams(objects="all"))
+
+
+def _roi_through_big_rectangle() -> tuple[int, int, int, int]:
+    """A work area whose left edge cuts the tray's big rectangle (id 4) in two."""
+    x, y, w, h = _tray_all().objects[4].bbox
+    return x + w // 2, y - 30, w, h + 60
+
+
+def _roi_around_big_rectangle() -> tuple[int, int, int, int]:
+    x, y, w, h = _tray_all().objects[4].bbox
+    return x - 30, y - 30, w + 60, h + 60
+
+
+H_PLATE = plate_scenes.picture_to_plane()
+BARREL = -0.2
+
+
+def _results_of_every_kind() -> dict[str, Callable[[], dualgrasp.GraspResult]]:
+    image = dualgrasp.plan_grasp_from_image
+    points = dualgrasp.plan_grasp_from_boundary
+    cut_only = scenes.render([scenes.half_out(shapes.rectangle(), "left")], (400, 400))
+    plate = plate_scenes.l_plate()
+    return {
+        "part": lambda: image(encode(part_image(300))),
+        "part, paper, mm_per_px": lambda: image(
+            encode(part_image(300)),
+            GraspParams(profile="paper", calibration=Calibration(mm_per_px=0.2)),
+        ),
+        "tray, largest": lambda: image(_tray_png()),
+        "tray, all": _tray_all,
+        "tray, all, truncated allow": lambda: image(
+            _tray_png(), GraspParams(objects="all", truncated="allow")
+        ),
+        "tray, all, max_objects": lambda: image(
+            _tray_png(), GraspParams(objects="all", max_objects=4)
+        ),
+        "tray, all, mm_per_px": lambda: image(
+            _tray_png(), GraspParams(objects="all", calibration=Calibration(mm_per_px=0.25))
+        ),
+        "tray, roi cutting the part": lambda: image(_tray_png(), roi=_roi_through_big_rectangle()),
+        "tray, roi around a part": lambda: image(_tray_png(), roi=_roi_around_big_rectangle()),
+        "tray, roi, all, truncated allow": lambda: image(
+            _tray_png(),
+            GraspParams(objects="all", truncated="allow"),
+            roi=_roi_through_big_rectangle(),
+        ),
+        "only a cut part": lambda: image(scenes.encode_png(cut_only)),
+        "boundary": lambda: points(ellipse_boundary()),
+        "boundary, floor": lambda: points(
+            ellipse_boundary(), GraspParams(profile="paper", min_quality=0.99)
+        ),
+        "boundary, mm_per_px": lambda: points(
+            ellipse_boundary(), GraspParams(calibration=Calibration(mm_per_px=0.5))
+        ),
+        "plate, homography": lambda: image(
+            plate_scenes.render(plate), GraspParams(calibration=Calibration(homography=H_PLATE))
+        ),
+        "plate, camera model": lambda: image(
+            plate_scenes.render(plate, k1=BARREL),
+            GraspParams(
+                calibration=Calibration(
+                    homography=H_PLATE,
+                    camera_matrix=plate_scenes.CAMERA,
+                    dist_coeffs=(BARREL, 0.0, 0.0, 0.0),
+                )
+            ),
+        ),
+        "plate, named calibration, all": lambda: image(
+            plate_scenes.render(plate_scenes.gear_plate()),
+            GraspParams(objects="all", calibration=Calibration(homography=H_PLATE, name="cell-1")),
+        ),
+    }
+
+
+KINDS = _results_of_every_kind()
+
+
+@cache
+def _result(kind: str) -> dualgrasp.GraspResult:
+    return KINDS[kind]()
+
+
+def _check_kind(kind: str, r: dualgrasp.GraspResult) -> None:
+    """The case is what its name says (so the round trip is tested on that kind)."""
+    codes = [p.reason_code for p in r.object_results]
+    calibrated = "mm_per_px" in kind or "homography" in kind or "calibration" in kind
+    calibrated = calibrated or "camera" in kind
+    assert (r.params.calibration is not None) == calibrated
+    if calibrated and r.found:
+        assert r.plane is not None
+        assert all(c.world_point is not None and c.world_normal is not None for c in r.contacts)
+    if kind.startswith("boundary"):
+        assert r.object is None and r.objects == ()
+    else:
+        assert r.object is not None and r.objects
+    if kind.startswith("tray"):
+        assert len(r.objects) > 1 or "roi" in kind
+    if ", all" in kind:
+        assert len(r.object_results) == len(r.objects)
+        assert all("found" in e for e in result_to_dict(r)["objects"])
+        assert any(res.found for res in r.object_results) or "roi" in kind
+    if kind in ("tray, all", "tray, all, mm_per_px"):
+        assert "part_truncated" in codes
+    if kind == "tray, all, truncated allow":
+        assert "part_truncated" not in codes and any(p.touches_border for p in r.objects)
+    if kind == "tray, all, max_objects":
+        assert r.objects_truncated and len(r.objects) == 4
+    if kind in ("tray, roi cutting the part", "only a cut part"):
+        assert r.object is not None and r.object.touches_border
+        assert not r.found and r.reason_code == "part_truncated"
+    if kind == "tray, roi, all, truncated allow":
+        # planned on its visible boundary (three sides of a rectangle: no closure)
+        assert r.object is not None and r.object.cut_edges == ("left",)
+        assert r.reason_code == "below_quality_floor" and r.search.candidates > 0
+    if kind == "tray, roi around a part":
+        assert r.work_area is not None and r.work_area[0] > 0 and r.found
+    if kind == "boundary, floor":
+        assert not r.found and r.reason_code == "below_quality_floor"
+    if "camera" in kind:
+        assert r.params.calibration is not None and r.params.calibration.dist_coeffs
+    if "named" in kind:
+        assert r.params.calibration is not None and r.params.calibration.name == "cell-1"
+
+
+def _json(d: dict[str, Any]) -> dict[str, Any]:
+    out: dict[str, Any] = json.loads(json.dumps(d))
+    return out
+
+
+def _assert_same_grasp(rebuilt: dualgrasp.GraspResult, result: dualgrasp.GraspResult) -> None:
+    assert rebuilt.found == result.found
+    assert rebuilt.condition == result.condition
+    assert rebuilt.contacts == result.contacts  # world_point and world_normal included
+    assert rebuilt.quality == result.quality
+    assert rebuilt.search == result.search
+    assert rebuilt.reason == result.reason
+    assert rebuilt.reason_code == result.reason_code
+
+
+@pytest.mark.parametrize("dual_points", [False, True], ids=["plain", "dual_points"])
+@pytest.mark.parametrize("kind", list(KINDS))
+def test_round_trip_of_every_kind_of_result(kind: str, dual_points: bool) -> None:
+    result = _result(kind)
+    _check_kind(kind, result)
+    d = _json(result_to_dict(result, include_dual_points=dual_points))
+    rebuilt = dualgrasp.result_from_dict(d)
+    assert result_to_dict(rebuilt, include_dual_points=dual_points) == d
+    # ... and the rebuilt dataclasses are the planner's own, value for value.
+    _assert_same_grasp(rebuilt, result)
+    assert rebuilt.center_of_mass == result.center_of_mass
+    assert rebuilt.params == result.params  # the calibration is a Calibration again
+    assert rebuilt.object == result.object
+    assert rebuilt.objects == result.objects
+    assert rebuilt.objects_truncated == result.objects_truncated
+    assert len(rebuilt.object_results) == len(result.object_results)
+    for mine, theirs in zip(rebuilt.object_results, result.object_results, strict=True):
+        _assert_same_grasp(mine, theirs)
+    assert (rebuilt.plane is None) == (result.plane is None)
+    if result.plane is not None:
+        assert rebuilt.plane is not None
+        assert rebuilt.plane.calibration == result.params.calibration
+        assert rebuilt.plane.center_of_mass == result.plane.center_of_mass
+        assert rebuilt.plane.exact_scale == result.plane.exact_scale
+        for c in rebuilt.contacts:
+            assert tuple(rebuilt.plane.boundary.points[c.index]) == c.world_point
+    if dual_points:
+        np.testing.assert_array_equal(rebuilt.candidates.index, result.candidates.index)
+        np.testing.assert_array_equal(rebuilt.candidates.sign, result.candidates.sign)
+    else:
+        assert len(rebuilt.candidates) == 0
+
+
+def test_newer_members_are_ignored_inside_parts_contacts_and_the_calibration() -> None:
+    d = _json(result_to_dict(_result("tray, all, mm_per_px")))
+    newer = json.loads(json.dumps(d))
+    newer["object"]["shape_class"] = "round"
+    for entry in newer["objects"]:
+        entry["new_measure"] = 1.5
+    found = next(e for e in newer["objects"] if e["found"])
+    found["contacts"][0]["world"]["z"] = 3.0
+    found["contacts"][0]["force_limit"] = 2.0
+    newer["contacts"][0]["world"]["z"] = 3.0
+    newer["params"]["calibration"]["reprojection_error_px"] = 0.3
+    newer["frame_id"] = "cell-1"
+    assert result_to_dict(dualgrasp.result_from_dict(newer)) == d
+
+
+def test_the_calibration_comes_back_typed() -> None:
+    result = _result("plate, camera model")
+    rebuilt = dualgrasp.result_from_dict(_json(result_to_dict(result)))
+    cal = rebuilt.params.calibration
+    assert isinstance(cal, Calibration) and cal == result.params.calibration
+    # The rebuilt calibration maps as the original does: a world point back to its pixel.
+    c = rebuilt.contacts[0]
+    assert c.world_point is not None
+    np.testing.assert_allclose(cal.to_picture([c.world_point])[0], c.point, atol=1e-6)
+
+
+def test_client_returns_the_parts_and_world_points(client: Client) -> None:
+    params = GraspParams(objects="all", calibration=Calibration(mm_per_px=0.25))
+    local = dualgrasp.plan_grasp_from_image(_tray_png(), params)
+    remote = client.plan(image=_tray_png(), objects="all", mm_per_px=0.25)
+    assert _without_timings(result_to_dict(remote)) == _without_timings(result_to_dict(local))
+    assert remote.object == local.object and remote.object is not None
+    assert remote.objects == local.objects and len(remote.objects) == 11
+    assert [r.reason_code for r in remote.object_results] == [
+        r.reason_code for r in local.object_results
+    ]
+    assert remote.params == local.params
+    assert remote.found and remote.contacts == local.contacts
+    for c in remote.contacts:
+        assert c.world_point is not None
+        assert c.world_point == pytest.approx((0.25 * c.point[0], 0.25 * c.point[1]))
+    assert remote.plane is not None and local.plane is not None
+    assert remote.plane.center_of_mass == local.plane.center_of_mass
+
+
+def test_client_with_a_homography_gives_the_librarys_plate_grasp(client: Client) -> None:
+    png = plate_scenes.render(plate_scenes.l_plate())
+    local = dualgrasp.plan_grasp_from_image(png, GraspParams(calibration=Calibration(H_PLATE)))
+    remote = client.plan(image=png, homography=H_PLATE, include_dual_points=True)
+    expected = result_to_dict(local, include_dual_points=True)
+    got = result_to_dict(remote, include_dual_points=True)
+    assert _without_timings(got) == _without_timings(expected)
+    assert remote.found and remote.contacts == local.contacts
+    assert all(c.world_point is not None for c in remote.contacts)
+    assert remote.object == local.object
