@@ -531,7 +531,9 @@ def test_client_returns_the_parts_and_world_points(client: Client) -> None:
 
 def test_client_with_a_homography_gives_the_librarys_plate_grasp(client: Client) -> None:
     png = plate_scenes.render(plate_scenes.l_plate())
-    local = dualgrasp.plan_grasp_from_image(png, GraspParams(calibration=Calibration(H_PLATE)))
+    local = dualgrasp.plan_grasp_from_image(
+        png, GraspParams(calibration=Calibration(homography=H_PLATE))
+    )
     remote = client.plan(image=png, homography=H_PLATE, include_dual_points=True)
     expected = result_to_dict(local, include_dual_points=True)
     got = result_to_dict(remote, include_dual_points=True)

@@ -91,8 +91,8 @@ def test_unknown_members_are_ignored_at_every_level() -> None:
     _, result = RESULTS[0]
     d = _through_json(result_to_dict(result))
     newer = json.loads(json.dumps(d))
-    newer["objects"] = [{"found": True, "contacts": []}]
-    newer["object"] = {"bbox": [1, 2, 3, 4]}
+    newer["objects"][0]["new_measure"] = 1.5
+    newer["object"]["new_measure"] = 1.5
     newer["some_new_flag"] = True
     newer["contacts"][0]["world"] = [12.5, 40.25]
     newer["quality"]["new_measure"] = 0.5
