@@ -236,7 +236,7 @@ def _result_from_dict(data: Mapping[str, Any]) -> GraspResult:
             if chosen is not None and part.id == chosen.id:
                 results.append(_planned({**data, **entry}, params, top.center_of_mass))
             else:
-                results.append(_planned(entry, params, part.center_of_mass, timings=False))
+                results.append(_planned(entry, params, part.center_of_mass, top_level=False))
     return dataclasses.replace(
         top,
         object=chosen,
@@ -251,13 +251,14 @@ def _planned(
     params: GraspParams,
     com: tuple[float, float],
     *,
-    timings: bool = True,
+    top_level: bool = True,
 ) -> GraspResult:
-    """One part's result (no scene members) from ``data``'s per-result members."""
+    """One part's result (no scene members) from ``data``'s per-result members; only the
+    top level (``top_level``) carries timings, candidates, orientation and the plane."""
     contacts = tuple(_contact_from_dict(c) for c in data["contacts"])
     quality = Quality(**_fields(Quality, data["quality"]))
     search = SearchStats(**_fields(SearchStats, data["search"]))
-    dual_points = data.get("dual_points") if timings else None
+    dual_points = data.get("dual_points") if top_level else None
     size = max(
         [int(search.boundary_points)]
         + [c.index + 1 for c in contacts]
@@ -269,7 +270,7 @@ def _planned(
         points[c.index] = c.point
         normals[c.index] = c.normal
     candidates = _candidates(dual_points, points, quality.torque_scale)
-    reversed_ = bool(data.get("orientation_reversed", False)) if timings else False
+    reversed_ = bool(data.get("orientation_reversed", False)) if top_level else False
     boundary = Boundary(
         points=points,
         center_of_mass=np.array(com, dtype=np.float64),
@@ -284,7 +285,7 @@ def _planned(
         and name not in _HANDLED
         and (value is None or isinstance(value, str | int | float | bool))
     }  # fmt: skip
-    timings_ms = data.get("timings_ms") if timings else None
+    timings_ms = data.get("timings_ms") if top_level else None
     return GraspResult(
         **plain,
         contacts=contacts,
@@ -296,7 +297,7 @@ def _planned(
         boundary=boundary,
         normals=Normals(normals=normals, fit_error=np.full(size, np.nan)),
         candidates=candidates,
-        plane=_plane(data, params, size, contacts, reversed_) if timings else None,
+        plane=_plane(data, params, size, contacts, reversed_) if top_level else None,
     )
 
 
