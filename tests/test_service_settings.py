@@ -36,6 +36,7 @@ def test_every_setting_is_read_from_its_variable() -> None:
         "DUALGRASP_LOG_LEVEL": "WARNING",
         "DUALGRASP_GRACEFUL_TIMEOUT_S": "3",
         "DUALGRASP_STARTUP_TIMEOUT_S": "9",
+        "DUALGRASP_CALIBRATION_DIR": "/etc/dualgrasp/calibrations",
     }
     assert {env_name(f.name) for f in dataclasses.fields(Settings)} == set(env)
     s = Settings.from_env(env)
@@ -43,6 +44,7 @@ def test_every_setting_is_read_from_its_variable() -> None:
     assert (s.max_body_bytes, s.max_pixels, s.max_boundary_points) == (1000, 250000, 900)
     assert s.api_keys == ("a1", "b2")
     assert s.log_level == "warning"
+    assert str(s.calibration_dir) == "/etc/dualgrasp/calibrations"
     assert Settings.from_env(s.as_env()) == s
 
 
