@@ -7,6 +7,7 @@ and units are documented once, in ``docs/conventions.md``.
 
 from ._best import BestOutcome, best_grasp
 from ._boundary import boundary_from_mask, boundary_from_points
+from ._closure import cross_condition, group_condition, is_force_closure, polygon_condition
 from ._constraints import HandConstraints
 from ._dual import dual_points, torque_scale
 from ._errors import (
@@ -22,13 +23,7 @@ from ._normals import fit_normals, fit_normals_adaptive, robust_window
 from ._overlay import render_overlay
 from ._planner import plan_grasp_from_boundary, plan_grasp_from_image
 from ._quality import ferrari_canny_epsilon, region_epsilon
-from ._search import (
-    cross_condition,
-    group_condition,
-    is_force_closure,
-    polygon_condition,
-    search_grasp,
-)
+from ._search import search_grasp
 from ._serialize import result_to_dict
 from ._subpixel import subpixel_boundary
 from ._types import (

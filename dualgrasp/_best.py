@@ -30,12 +30,11 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from ._closure import ROUNDING_EPSILON, cross3, null_signs, signed_epsilon, simplex_epsilon
 from ._constraints import HandConstraints
-from ._dual import cross3, simplex_epsilon
-from ._search import ROUNDING_EPSILON, _null_signs
 from ._types import Candidates
 
-__all__ = ["BestOutcome", "best_grasp", "signed_epsilon"]
+__all__ = ["BestOutcome", "best_grasp"]
 
 FloatArray = NDArray[np.float64]
 
@@ -66,32 +65,6 @@ class BestOutcome:
     group: tuple[int, int, int, int] | None
     epsilon: float
     ranked: tuple[tuple[tuple[int, int, int, int], float], ...] = ()
-
-
-def signed_epsilon(groups: FloatArray) -> FloatArray:
-    """Signed distance from the origin to the nearest face of each tetrahedron.
-
-    Positive inside (then equal to :func:`simplex_epsilon`), negative outside, ``-inf``
-    for a flat tetrahedron. A float measure used to rank groups; force closure itself
-    is decided exactly elsewhere.
-
-    Parameters
-    ----------
-    groups : (..., 4, 3) float64 array
-    """
-    g = np.asarray(groups, dtype=np.float64)
-    out = np.full(g.shape[:-2], np.inf)
-    for skip in range(4):
-        a, b, c = (g[..., i, :] for i in range(4) if i != skip)
-        d = g[..., skip, :]
-        normal = cross3(b - a, c - a)
-        side = np.einsum("...i,...i->...", normal, d - a)
-        norm = np.sqrt(np.einsum("...i,...i->...", normal, normal))
-        with np.errstate(invalid="ignore", divide="ignore"):
-            dist = -np.einsum("...i,...i->...", normal, a) * np.sign(side) / norm
-        dist = np.where((side != 0) & (norm > 0), dist, -np.inf)
-        out = np.minimum(out, dist)
-    return out
 
 
 def _tetrahedron_directions(count: int) -> FloatArray:
@@ -269,7 +242,7 @@ def best_grasp(
     if not distinct:
         return BestOutcome(None, 0.0)
     tetra = w[np.array(distinct, dtype=np.intp)]
-    closed = np.abs(_null_signs(tetra).sum(axis=1)) == 4  # exact force closure
+    closed = np.abs(null_signs(tetra).sum(axis=1)) == 4  # exact force closure
     eps = simplex_epsilon(tetra)
     ranked = tuple(
         (g, float(e))

@@ -13,14 +13,7 @@ from ._boundary import arc_positions
 from ._errors import InvalidParameterError
 from ._types import Boundary, Candidates, Normals
 
-__all__ = ["cross3", "dual_points", "simplex_epsilon", "torque_scale"]
-
-
-def cross3(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
-    """``a x b`` for broadcastable stacks of 3-vectors (``np.cross`` without its overhead)."""
-    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
-    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
-    return np.stack((a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0), axis=-1)
+__all__ = ["dual_points", "torque_scale"]
 
 
 def torque_scale(boundary: Boundary) -> float:
@@ -116,32 +109,3 @@ def _far_from_rejected(
     after = bad[pos % bad.size] + np.where(pos == bad.size, length, 0.0)
     before = bad[(pos - 1) % bad.size] - np.where(pos == 0, length, 0.0)
     return np.asarray(np.minimum(after - arc, arc - before) > region)
-
-
-def simplex_epsilon(groups: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Distance from the origin to the nearest face of each tetrahedron of four wrenches.
-
-    For four wrenches in force closure the origin is inside their convex hull (a
-    tetrahedron), and this is the Ferrari-Canny ``epsilon``; the caller decides force
-    closure (exactly) first, this only measures.
-
-    Parameters
-    ----------
-    groups : (g, 4, 3) float64 array
-
-    Returns
-    -------
-    (g,) float64 array
-        Dimensionless (wrench units, ``docs/conventions.md``); 0 for a degenerate face.
-    """
-    g = np.asarray(groups, dtype=np.float64)
-    out = np.full(g.shape[0], np.inf)
-    for skip in range(4):
-        a, b, c = (g[:, i] for i in range(4) if i != skip)
-        normal = cross3(b - a, c - a)
-        norm = np.sqrt(np.einsum("ij,ij->i", normal, normal))
-        dist = np.abs(np.einsum("ij,ij->i", normal, a))
-        with np.errstate(invalid="ignore", divide="ignore"):
-            face = np.where(norm > 0, dist / np.where(norm > 0, norm, 1.0), 0.0)
-        out = np.minimum(out, face)
-    return out

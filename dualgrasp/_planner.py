@@ -16,12 +16,13 @@ from numpy.typing import ArrayLike, NDArray
 
 from ._best import best_grasp
 from ._boundary import boundary_from_mask, boundary_from_points
+from ._closure import condition_of
 from ._constraints import HandConstraints
 from ._dual import dual_points
 from ._image import decode_image, otsu_threshold, segment_image
 from ._normals import fit_normals, fit_normals_adaptive, robust_window
 from ._quality import ferrari_canny_epsilon, region_epsilon
-from ._search import condition_of, search_grasp
+from ._search import search_grasp
 from ._subpixel import subpixel_boundary
 from ._types import (
     Boundary,

@@ -1,14 +1,18 @@
-"""Stage 5: quality of a grasp, the Ferrari-Canny epsilon (paper 3.4 b)."""
+"""Stage 5: quality of a grasp, the Ferrari-Canny epsilon (paper 3.4 b).
+
+The measures themselves (:func:`dualgrasp._closure.simplex_epsilon`, its signed variant)
+live below the searches, in :mod:`dualgrasp._closure`, which both searches and this stage
+use; this stage measures a chosen group again, at its contacts and over its contact
+regions, and depends on no search.
+"""
 
 from __future__ import annotations
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ._best import signed_epsilon
 from ._boundary import arc_positions
-from ._dual import simplex_epsilon
-from ._search import is_force_closure
+from ._closure import is_force_closure, signed_epsilon, simplex_epsilon
 from ._types import Boundary, Normals
 
 __all__ = ["ferrari_canny_epsilon", "region_epsilon"]

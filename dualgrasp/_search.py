@@ -1,11 +1,8 @@
 """Stage 4: the search for four grasping points (paper section 3.4 and its Appendix).
 
-Force closure of four wrenches is decided from the exact signs of 3x3 determinants of the
-stored wrench values (``docs/conventions.md``, "Force closure"): the null combination
-``sum(lambda_i * w_i) = 0`` has ``lambda_i = (-1)^i det(w_j, w_k, w_l)``, and the group is
-in force closure exactly when the four ``lambda_i`` are non-zero and of one sign. On dual
-points this is the paper's Polygon condition when the torque signs split 3-1 and its
-Cross condition when they split 2-2 (paper 2.2, taken strictly).
+Force closure of four wrenches is decided exactly, from the signs of 3x3 determinants of
+the stored wrench values, by :mod:`dualgrasp._closure` (paper 2.2: the Polygon and Cross
+conditions, taken strictly); the Ferrari-Canny measure comes from there too.
 
 The search returns what the Appendix returns: the first prefix of the ``d`` order that
 holds a group, and in it the group with the new point whose other three positions are
@@ -34,183 +31,34 @@ as the Appendix itself); the service's time limit bounds them.
 
 from __future__ import annotations
 
-from fractions import Fraction
-
 import cv2
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import NDArray
 
+from ._closure import (
+    DET_REL_ERROR,
+    ROUNDING_EPSILON,
+    TINY,
+    abs_cross_terms,
+    condition_of,
+    cross3,
+    det_sign,
+    exact_det_sign,
+    simplex_epsilon,
+)
 from ._constraints import HandConstraints
-from ._dual import cross3, simplex_epsilon
 from ._errors import InvalidParameterError
-from ._types import Candidates, Condition, SearchOutcome
+from ._types import Candidates, SearchOutcome
 
-__all__ = [
-    "cross_condition",
-    "group_condition",
-    "is_force_closure",
-    "polygon_condition",
-    "search_grasp",
-]
+__all__ = ["search_grasp"]
 
 FloatArray = NDArray[np.float64]
 SignArray = NDArray[np.int8]
 
-# Relative bound on the rounding error of a 3x3 determinant evaluated as a . (b x c)
-# (and of a 3-term dot product): a few units of 2^-53 times the sum of the absolute
-# products; 1e-15 is about nine units, a safe over-estimate.
-_DET_REL_ERROR = 1e-15
-# Below this the products above may have underflowed, and the bound no longer holds.
-_TINY = 1e-270
-# A group whose epsilon is below this holds only by the rounding of its inputs (two
-# normals of a symmetric part that should be exactly opposite, say): not accepted.
-ROUNDING_EPSILON = 1e-12
 # Work arrays of the triple enumeration are kept below this many elements.
 _BLOCK_ELEMENTS = 1 << 21
 # Candidate triples whose determinant and quality are checked at once.
 _HIT_BATCH = 256
-
-
-# --------------------------------------------------------------------------- predicates
-
-
-def _exact_det_sign(a: FloatArray, b: FloatArray, c: FloatArray) -> int:
-    ax, ay, az = (Fraction(float(v)) for v in a)
-    bx, by, bz = (Fraction(float(v)) for v in b)
-    cx, cy, cz = (Fraction(float(v)) for v in c)
-    det = ax * (by * cz - bz * cy) + ay * (bz * cx - bx * cz) + az * (bx * cy - by * cx)
-    return (det > 0) - (det < 0)
-
-
-def _abs_cross_terms(b: FloatArray, c: FloatArray) -> FloatArray:
-    """Per component, the sum of the absolute products inside ``b x c``."""
-    return np.stack(
-        (
-            np.abs(b[..., 1] * c[..., 2]) + np.abs(b[..., 2] * c[..., 1]),
-            np.abs(b[..., 2] * c[..., 0]) + np.abs(b[..., 0] * c[..., 2]),
-            np.abs(b[..., 0] * c[..., 1]) + np.abs(b[..., 1] * c[..., 0]),
-        ),
-        axis=-1,
-    )
-
-
-def _resolve(
-    value: FloatArray, permanent: FloatArray, exact: object, *args: FloatArray
-) -> SignArray:
-    """Signs of the flat ``value``, certified by ``permanent`` or recomputed exactly."""
-    sign = np.sign(value).astype(np.int8)
-    sure = np.abs(value) > _DET_REL_ERROR * permanent
-    # An exactly zero permanent is an exactly zero value, unless products underflowed.
-    zero = permanent == 0
-    if np.any(zero):
-        underflow_possible = any(np.any((np.abs(x) < 1e-90) & (x != 0)) for x in args)
-        if not underflow_possible:
-            sign[zero] = 0
-            sure |= zero
-    unsure = ~sure | ((permanent < _TINY) & ~zero)
-    if np.any(unsure):
-        fn = exact
-        assert callable(fn)
-        for idx in np.flatnonzero(unsure):
-            sign[idx] = fn(*(x[idx] for x in args))
-    return sign
-
-
-def det_sign(a: ArrayLike, b: ArrayLike, c: ArrayLike) -> SignArray:
-    """Exact sign of ``det(a, b, c)`` for broadcastable stacks of 3-vectors.
-
-    Parameters
-    ----------
-    a, b, c : (..., 3) array_like of float64
-
-    Returns
-    -------
-    int8 array of shape (...)
-        -1, 0 or +1, exact for the given floating-point values.
-    """
-    a_, b_, c_ = np.broadcast_arrays(
-        np.asarray(a, dtype=np.float64),
-        np.asarray(b, dtype=np.float64),
-        np.asarray(c, dtype=np.float64),
-    )
-    shape = a_.shape[:-1]
-    a_, b_, c_ = (x.reshape(-1, 3) for x in (a_, b_, c_))
-    value = np.einsum("ni,ni->n", a_, cross3(b_, c_))
-    permanent = np.einsum("ni,ni->n", np.abs(a_), _abs_cross_terms(b_, c_))
-    return _resolve(value, permanent, _exact_det_sign, a_, b_, c_).reshape(shape)
-
-
-def _null_signs(groups: FloatArray) -> SignArray:
-    """Signs of ``lambda_i = (-1)^i det(others)`` for each group of four wrenches."""
-    w = [groups[:, i] for i in range(4)]
-    return np.stack(
-        (
-            det_sign(w[1], w[2], w[3]),
-            -det_sign(w[0], w[2], w[3]),
-            det_sign(w[0], w[1], w[3]),
-            -det_sign(w[0], w[1], w[2]),
-        ),
-        axis=-1,
-    ).astype(np.int8)
-
-
-def _as_group(wrenches: ArrayLike) -> FloatArray:
-    w = np.asarray(wrenches, dtype=np.float64)
-    if w.shape != (4, 3) or not np.all(np.isfinite(w)):
-        raise InvalidParameterError("expected four finite wrenches, an array of shape (4, 3)")
-    return w
-
-
-def is_force_closure(wrenches: ArrayLike) -> bool:
-    """Whether four wrenches positively span R^3, decided exactly.
-
-    Parameters
-    ----------
-    wrenches : (4, 3) array_like
-        ``(f_x, f_y, tau)`` rows, in any consistent units.
-
-    Returns
-    -------
-    bool
-        True when the wrenches have rank 3 and a strictly positive combination of them is
-        zero, for the exact values of the floating-point inputs.
-    """
-    s = _null_signs(_as_group(wrenches)[None])[0]
-    return bool(abs(int(s.sum())) == 4)
-
-
-def group_condition(wrenches: ArrayLike) -> Condition | None:
-    """Which of the paper's conditions four wrenches satisfy, if any.
-
-    Returns ``"polygon"`` (torque signs split 3-1 and the lone dual point strictly inside
-    the triangle of the others), ``"cross"`` (2-2 and the equal-sign segments cross at a
-    point interior to both), or ``None``. Wrenches with zero torque have no dual point
-    and satisfy neither.
-    """
-    w = _as_group(wrenches)
-    signs = np.sign(w[:, 2])
-    if np.any(signs == 0) or not is_force_closure(w):
-        return None
-    return condition_of(signs.astype(np.int8))
-
-
-def condition_of(signs: NDArray[np.int8]) -> Condition:
-    """The paper's condition a group in force closure satisfies, from its torque signs.
-
-    A 2-2 split of the four signs is the Cross condition, a 3-1 split the Polygon
-    condition (4-0 cannot be in force closure).
-    """
-    return "cross" if int(np.sum(signs)) == 0 else "polygon"
-
-
-def polygon_condition(wrenches: ArrayLike) -> bool:
-    """Paper 2.2, Polygon condition, on the dual points of four wrenches (strict)."""
-    return group_condition(wrenches) == "polygon"
-
-
-def cross_condition(wrenches: ArrayLike) -> bool:
-    """Paper 2.2, Cross condition, on the dual points of four wrenches (strict)."""
-    return group_condition(wrenches) == "cross"
 
 
 # --------------------------------------------------------------------------- step 1
@@ -350,9 +198,9 @@ def _pair_signs(s: FloatArray, q: FloatArray) -> SignArray:
     m = s.shape[0]
     x = cross3(s, q[None, :])  # det(q, s_i, s_j) = s_i . (s_j x q)
     value = s @ x.T
-    permanent = np.abs(s) @ _abs_cross_terms(s, np.broadcast_to(q, s.shape)).T
+    permanent = np.abs(s) @ abs_cross_terms(s, np.broadcast_to(q, s.shape)).T
     sign = np.sign(value).astype(np.int8)
-    sure = np.abs(value) > _DET_REL_ERROR * permanent
+    sure = np.abs(value) > DET_REL_ERROR * permanent
     tiny_inputs = bool(
         np.any((np.abs(s) < 1e-90) & (s != 0)) or np.any((np.abs(q) < 1e-90) & (q != 0))
     )
@@ -360,10 +208,10 @@ def _pair_signs(s: FloatArray, q: FloatArray) -> SignArray:
         zero = permanent == 0
         sign[zero] = 0
         sure |= zero
-    unsure = ~sure | ((permanent < _TINY) & (permanent != 0))
+    unsure = ~sure | ((permanent < TINY) & (permanent != 0))
     iu = np.triu_indices(m, 1)
     for i, j in zip(iu[0][unsure[iu]], iu[1][unsure[iu]], strict=True):
-        sign[i, j] = _exact_det_sign(q, s[i], s[j])
+        sign[i, j] = exact_det_sign(q, s[i], s[j])
     upper = np.triu(sign, 1)
     return (upper - upper.T).astype(np.int8)
 

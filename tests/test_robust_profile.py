@@ -7,8 +7,7 @@ import numpy as np
 import pytest
 
 from dualgrasp import GraspParams, GraspResult, plan_grasp_from_boundary, plan_grasp_from_image
-from dualgrasp._dual import simplex_epsilon
-from dualgrasp._search import is_force_closure
+from dualgrasp._closure import is_force_closure, simplex_epsilon
 
 from . import shapes
 from .reference import exact_force_closure

@@ -17,7 +17,7 @@ from dualgrasp import (
     polygon_condition,
     search_grasp,
 )
-from dualgrasp._search import det_sign
+from dualgrasp._closure import det_sign
 
 from .reference import _Duals, appendix_search, exact_force_closure
 from .wrench_sets import (
