@@ -34,7 +34,7 @@ from ._closure import ROUNDING_EPSILON, cross3, null_signs, signed_epsilon, simp
 from ._constraints import HandConstraints
 from ._types import Candidates
 
-__all__ = ["BestOutcome", "best_grasp"]
+__all__ = ["BestOutcome", "best_grasp", "region_ascent", "region_scores"]
 
 FloatArray = NDArray[np.float64]
 
@@ -44,6 +44,12 @@ _REFINE = 6
 _FINEST = 2000
 _MAX_ROUNDS = 30
 _POLISH_ROUNDS = 6
+# Region ascent: rounds, and beyond this many candidates each move considers only the
+# candidates nearest (along the boundary) each current contact: it polishes the optima
+# of the nominal ascent, which are near the region optima, rather than searching anew.
+_REGION_ROUNDS = 4
+_REGION_POOL = 32
+_REGION_NEAR = 6
 
 
 @dataclass(frozen=True, slots=True)
@@ -291,3 +297,94 @@ def _remap(out: BestOutcome, keep: NDArray[np.intp]) -> BestOutcome:
         out.epsilon,
         tuple((back(g), e) for g, e in out.ranked),
     )
+
+
+def region_scores(regions: FloatArray, groups: NDArray[np.intp]) -> FloatArray:
+    """Region objective of each group: the smallest signed epsilon over every placement.
+
+    Parameters
+    ----------
+    regions : (k, s, 3) float64 array
+        For each candidate, the wrenches of the ``s`` places its finger may land
+        (``dualgrasp._quality.region_samples``).
+    groups : (g, 4) intp array
+        Positions into the candidates.
+
+    Returns
+    -------
+    (g,) float64 array
+        ``min`` over the ``s ** 4`` placements of :func:`dualgrasp._closure.signed_epsilon`:
+        positive exactly when every placement is in force closure (as floats), then the
+        region epsilon of ``dualgrasp.region_epsilon``.
+    """
+    s = regions.shape[1]
+    grid = np.stack(np.meshgrid(*[np.arange(s)] * 4, indexing="ij"), axis=-1).reshape(-1, 4)
+    w = regions[groups[:, None, :], grid[None, :, :]]  # (g, s^4, 4, 3)
+    return np.asarray(signed_epsilon(w).min(axis=1))
+
+
+def region_ascent(
+    regions: FloatArray,
+    index: NDArray[np.intp],
+    starts: NDArray[np.intp],
+    feas: HandConstraints,
+    max_rounds: int = _REGION_ROUNDS,
+) -> tuple[NDArray[np.intp], FloatArray]:
+    """Coordinate ascent of the region objective (:func:`region_scores`), all starts at once.
+
+    Each of the four contacts in turn is replaced by the candidate that raises the
+    group's smallest epsilon over all placements of its fingers most; a replacement is
+    taken only when it raises it, so every group ends at least where it started.
+
+    Parameters
+    ----------
+    regions : (k, s, 3) float64 array
+        Wrenches of the places each candidate's finger may land.
+    index : (k,) intp array
+        Boundary index of each candidate (the pool of moves follows the boundary).
+    starts : (g, 4) intp array
+        Starting groups (positions into the candidates).
+    feas : HandConstraints
+        Constraints every group must keep meeting.
+
+    Returns
+    -------
+    groups : (g, 4) intp array
+    scores : (g,) float64 array
+        Their region objective.
+    """
+    k, s, _ = regions.shape
+    groups = np.array(starts, dtype=np.intp).reshape(-1, 4)
+    score = region_scores(regions, groups)
+    if feas.active:
+        score = np.where(feas.groups(groups), score, -np.inf)
+    by_index = np.argsort(index, kind="stable")
+    rank = np.empty(k, dtype=np.intp)
+    rank[by_index] = np.arange(k)
+    coarse = np.arange(k)
+    grid3 = np.stack(np.meshgrid(*[np.arange(s)] * 3, indexing="ij"), axis=-1).reshape(-1, 3)
+    for _ in range(max_rounds):
+        moved = False
+        for slot in range(4):
+            for gi in range(groups.shape[0]):
+                g = groups[gi]
+                if k > _REGION_POOL:
+                    near = (rank[g][:, None] + np.arange(-_REGION_NEAR, _REGION_NEAR + 1)) % k
+                    pool = np.unique(by_index[near.ravel()])
+                else:
+                    pool = coarse
+                others = np.delete(g, slot)
+                tri = regions[others[None, :], grid3]  # (s^3, 3, 3): placements of the others
+                val = _replacement_scores(regions[pool].reshape(-1, 3), tri)
+                val = val.reshape(-1, len(pool), s).min(axis=(0, 2))
+                val[np.isin(pool, others)] = -np.inf
+                if feas.active:
+                    val = np.where(feas.replacements(g[None], slot)[0, pool], val, -np.inf)
+                best = int(np.argmax(val))  # first maximum: deterministic
+                if val[best] > score[gi] + 1e-12:
+                    groups[gi, slot] = pool[best]
+                    score[gi] = val[best]
+                    moved = True
+        if not moved:
+            break
+    return groups, score

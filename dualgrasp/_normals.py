@@ -138,7 +138,7 @@ ROBUST_MAX_BEND = 30.0
 #: The robust profile's largest window: this fraction of the boundary's points.
 ROBUST_WINDOW_FRACTION = 1.0 / 8.0
 
-__all__ += ["fit_normals_adaptive", "robust_window"]
+__all__ += ["boundary_noise", "fit_normals_adaptive", "robust_window"]
 
 
 def robust_window(boundary: Boundary) -> tuple[int, float]:
@@ -252,6 +252,62 @@ def fit_normals_adaptive(points: NDArray[np.float64], neighbors: int) -> Normals
     # n = (-t_y, t_x); adding 0.0 turns -0.0 into 0.0 (same answer, byte for byte).
     normals = np.column_stack((-ty + 0.0, tx + 0.0))
     return Normals(normals=normals, fit_error=np.abs(bend))
+
+
+def boundary_noise(points: NDArray[np.float64], max_bend: float = ROBUST_MAX_BEND) -> float:
+    """How far the boundary's points stray from a smooth curve: its noise, in px.
+
+    The bend at ``P_i`` (the angle between the chords ``BEND_REACH`` px behind and ahead,
+    :func:`fit_normals_adaptive`) is ``2 h / L`` for a point ``h`` px off the chord of
+    length ``2 L`` through its neighbours. On a smooth curve it changes slowly; what
+    changes from point to point is noise (a staircase the smoothing left, anti-aliasing
+    rounding, a photograph's grain). So the noise is the robust spread (1.4826 times the
+    median absolute deviation) of the bend's own second difference ``b_i - (b_{i-j} +
+    b_{i+j}) / 2``, ``j = 2 r`` (``r`` steps of ``BEND_REACH``; a curvature that changes
+    linearly cancels), over the points where no bend of ``max_bend`` or more (a corner)
+    lies under the chords involved; ``j = r`` where features are too close for that (a
+    fine gear). Turned into px (``h = b L / 2``) and divided by the standard deviation that
+    independent noise of 1 px on every point would give that difference (``sqrt(1.75)``
+    for ``j = 2 r``, ``sqrt(4.375)`` for ``j = r``).
+
+    Parameters
+    ----------
+    points : (m, 2) float64 array
+        Closed, evenly spaced boundary (px), ``m >= 3``.
+    max_bend : float
+        Bends (degrees) at or above this are features, not noise.
+
+    Returns
+    -------
+    float
+        ``sigma`` (px): about 0.02-0.04 px for an anti-aliased picture, 0.1 px for a binary
+        one after the sub-pixel stage's smoothing, 0.1-0.3 px for a photographed coin.
+    """
+    p = _checked(points, 2)
+    q = p - p.mean(axis=0)
+    m = q.shape[0]
+    spacing, reach = _spacing_and_reach(q)
+    bend = np.radians(_bend(q, reach))
+    sharp = np.abs(np.degrees(bend)) >= max_bend
+    idx = np.arange(m)
+    # Variance of the second difference of the bends, in units of the points' own noise
+    # variance, for bends ``2 r`` and ``r`` apart (independent noise on every point).
+    variance = 1.75
+    for j, variance in ((2 * reach, 1.75), (reach, 4.375)):  # noqa: B007 (used after)
+        j = max(1, min(j, (m - 1) // 2))
+        dev = bend - 0.5 * (np.roll(bend, j) + np.roll(bend, -j))
+        # Only where no feature lies under any of the chords involved (j + r each way).
+        span = min(j + reach, (m - 1) // 2)
+        ext = np.concatenate((sharp[-span:], sharp, sharp[:span]))
+        count = np.concatenate(((0,), np.cumsum(ext)))
+        calm = (count[idx + 2 * span + 1] - count[idx]) == 0
+        if np.count_nonzero(calm) >= max(8, m // 20):
+            break
+    else:
+        calm = ~sharp  # features everywhere (a fine gear): the spread is an upper bound
+    dev = dev[calm] if np.any(calm) else dev
+    spread = 1.4826 * float(np.median(np.abs(dev)))
+    return spread * reach * spacing / 2.0 / float(np.sqrt(variance))
 
 
 def corner_indices(points: NDArray[np.float64]) -> IntArray:

@@ -9,19 +9,25 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from typing import TypeVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ._best import best_grasp
+from ._best import best_grasp, region_ascent, region_scores
 from ._boundary import boundary_from_mask, boundary_from_points
-from ._closure import condition_of
+from ._closure import ROUNDING_EPSILON, condition_of
 from ._constraints import HandConstraints
 from ._dual import dual_points
 from ._image import decode_image, otsu_threshold, segment_image
-from ._normals import fit_normals, fit_normals_adaptive, robust_window
-from ._quality import ferrari_canny_epsilon, region_epsilon
+from ._normals import BEND_REACH, boundary_noise, fit_normals, fit_normals_adaptive, robust_window
+from ._quality import (
+    boundary_wrenches,
+    ferrari_canny_epsilon,
+    region_epsilon,
+    region_samples,
+)
 from ._search import search_grasp
 from ._subpixel import subpixel_boundary
 from ._types import (
@@ -32,6 +38,7 @@ from ._types import (
     GraspResult,
     Normals,
     Quality,
+    ReasonCode,
     SearchOutcome,
     SearchStats,
 )
@@ -41,12 +48,21 @@ __all__ = ["plan_grasp_from_boundary", "plan_grasp_from_image"]
 T = TypeVar("T")
 
 STAGES = ("decode", "boundary", "normals", "duals", "search", "quality")
-# Distinct local optima of the best search re-ranked by their region epsilon.
+# Distinct local optima of the best search re-ranked by their region epsilon, and how many
+# of the best of those then climb on the region epsilon itself.
 _RANKED = 40
-# Robust profile: a finger lands within 4 % of the part's size (the square root of its
-# area) of its contact, and never less than 5 px: see docs/robust.md.
-_TOLERANCE_SHARE = 0.04
-_MIN_TOLERANCE_PX = 5.0
+_REGION_STARTS = 2
+# Robust profile, from the boundary's measured noise sigma (px; docs/robust.md): a finger
+# lands within 25 sigma of its contact (the contact regions then span enough of the noise
+# to feel it), 2 to 20 px; the floor is the epsilon that normals tilted by the noise can
+# fake on a round part: the bend's noise over BEND_REACH, 2 sqrt(1.5) sigma / BEND_REACH
+# radians, at least 0.02.
+_TOLERANCE_PER_NOISE = 25.0
+_MIN_TOLERANCE_PX = 2.0
+_MAX_TOLERANCE_PX = 20.0
+_FLOOR_PER_NOISE = 2.0 * float(np.sqrt(1.5)) / BEND_REACH
+_MIN_FLOOR = 0.02
+_MAX_FLOOR = 0.5
 
 
 class _Clock:
@@ -152,19 +168,24 @@ def plan_grasp_from_boundary(
     return _plan(boundary, params, clock, None)
 
 
-def _normals(boundary: Boundary, params: GraspParams) -> tuple[Normals, GraspParams]:
+def _normals(boundary: Boundary, params: GraspParams) -> tuple[Normals, GraspParams, float]:
     if params.profile == "paper":
         params = params.with_profile_defaults()
         assert params.neighbors is not None
-        return fit_normals(boundary.points, params.neighbors), params
+        return fit_normals(boundary.points, params.neighbors), params, 0.0
     neighbors, max_fit_error = robust_window(boundary)
-    size = float(np.sqrt(boundary.area))
-    tolerance = round(max(_MIN_TOLERANCE_PX, _TOLERANCE_SHARE * size), 2)
+    noise = boundary_noise(boundary.points, max_fit_error)
+    tolerance = _TOLERANCE_PER_NOISE * noise
+    tolerance = round(min(max(tolerance, _MIN_TOLERANCE_PX), _MAX_TOLERANCE_PX), 2)
+    floor = round(min(max(_FLOOR_PER_NOISE * noise, _MIN_FLOOR), _MAX_FLOOR), 4)
     params = params.with_profile_defaults(
-        neighbors=neighbors, max_fit_error=max_fit_error, contact_tolerance=tolerance
+        neighbors=neighbors,
+        max_fit_error=max_fit_error,
+        contact_tolerance=tolerance,
+        min_quality=floor,
     )
     assert params.neighbors is not None
-    return fit_normals_adaptive(boundary.points, params.neighbors), params
+    return fit_normals_adaptive(boundary.points, params.neighbors), params, noise
 
 
 def _search(
@@ -201,10 +222,31 @@ def _search(
     )
     ranked = [(g, e) for g, e in best.ranked if e >= params.margin][:_RANKED]
     group, score = None, 0.0
-    if ranked:
-        scores = region([g for g, _ in ranked]) if tolerance > 0 else [e for _, e in ranked]
-        pick = int(np.argmax(scores))  # first maximum: the higher epsilon on ties
-        group, score = ranked[pick][0], float(scores[pick])
+    if ranked and tolerance > 0:
+        # The objective is the region epsilon itself: the nominal optima are starting
+        # points, ranked by it, and the best few climb on it (docs/robust.md).
+        wrench = boundary_wrenches(boundary, normals, cands.torque_scale)
+        regions = wrench[region_samples(boundary, cands.index, tolerance)]
+        starts = np.array([g for g, _ in ranked], dtype=np.intp)
+        first_scores = region_scores(regions, starts)
+        top = np.argsort(-first_scores, kind="stable")[:_REGION_STARTS]
+        # The climb looks at each region's two ends and middle (27 placements of three
+        # fingers instead of 125: the ends are where a region's epsilon is lowest); every
+        # group it ends on is then scored on all placements, and kept only if better.
+        climbed, _ = region_ascent(regions[:, ::2], cands.index, starts[top], constraints)
+        groups = np.vstack((starts[top], climbed))
+        scores = np.concatenate((first_scores[top], region_scores(regions, climbed)))
+        order = np.lexsort((np.arange(len(scores)), -scores))
+        for i in order:
+            g = tuple(sorted(int(v) for v in groups[i]))
+            # Exact force closure and the margin at the contacts themselves.
+            eps = ferrari_canny_epsilon(cands.wrench[list(g)])
+            if eps >= max(params.margin, ROUNDING_EPSILON) and len(set(g)) == 4:
+                a, b, c, d = g
+                group, score = (a, b, c, d), max(float(scores[i]), 0.0)
+                break
+    elif ranked:
+        group, score = ranked[0][0], ranked[0][1]
     condition = None if group is None else condition_of(cands.sign[list(group)])
     # The best group is chosen among all candidates: all of them were tested.
     outcome = SearchOutcome(
@@ -223,29 +265,57 @@ def _plan(
     clock: _Clock,
     image: NDArray[np.generic] | None,
 ) -> GraspResult:
-    normals, params = clock.run("normals", lambda: _normals(boundary, params))
+    normals, params, noise = clock.run("normals", lambda: _normals(boundary, params))
     assert params.max_fit_error is not None and params.min_quality is not None
     max_fit_error, region = params.max_fit_error, params.contact_tolerance or 0.0
+    floor = params.min_quality
     cands = clock.run(
         "duals",
         lambda: dual_points(boundary, normals, max_fit_error=max_fit_error, region=region),
     )
+    passed = int(np.count_nonzero(normals.fit_error < max_fit_error))
+    removed = passed - cands.at_infinity - len(cands)  # by the contact-region rule
     outcome, region_eps = clock.run("search", lambda: _search(cands, boundary, normals, params))
+    if removed and (outcome.group is None or region_eps < floor):
+        # The rule keeps the search off corners; a feature narrower than the contact
+        # regions (a fine gear's teeth) has no candidate under it, so it is searched
+        # again without the rule and the region epsilon alone judges (docs/robust.md).
+        def _again() -> tuple[Candidates, SearchOutcome, float]:
+            every = dual_points(boundary, normals, max_fit_error=max_fit_error)
+            out, eps = _search(every, boundary, normals, params)
+            return every, out, eps
 
-    def _quality() -> float:
+        every, again, again_eps = clock.run("search", _again)
+        if again.group is not None and (outcome.group is None or again_eps > region_eps):
+            cands, outcome, region_eps = every, again, again_eps
+
+    def _quality() -> tuple[float, float]:
         if outcome.group is None:
-            return 0.0
+            return 0.0, 0.0
         # Measured again, independently of how the search ranked the group.
-        return ferrari_canny_epsilon(cands.wrench[list(outcome.group)])
+        group = list(outcome.group)
+        eps = ferrari_canny_epsilon(cands.wrench[group])
+        regional = region_epsilon(
+            boundary,
+            normals,
+            cands.index[group],
+            torque_scale=cands.torque_scale,
+            tolerance=region,
+        )
+        return eps, float(regional[0])
 
-    epsilon = clock.run("quality", _quality)
+    epsilon, region_eps = clock.run("quality", _quality)
     clock.timings_ms["total"] = sum(clock.timings_ms[s] for s in STAGES)
 
-    found = outcome.group is not None and region_eps >= params.min_quality
+    found = outcome.group is not None and region_eps >= floor
     contacts: tuple[Contact, ...] = ()
-    reason = None
+    reason: str | None = None
+    code: ReasonCode | None = None
     if not found:
-        reason = _no_grasp_reason(len(cands), params, outcome.group is not None, region_eps)
+        counts = _Counts(int(boundary.points.shape[0]), passed, removed, cands, noise)
+        code, reason = _no_grasp_reason(
+            counts, params, outcome.group is not None, region_eps, boundary, normals
+        )
         epsilon = region_eps = 0.0
     else:
         assert outcome.group is not None
@@ -256,7 +326,10 @@ def _plan(
         contacts=contacts,
         center_of_mass=(float(boundary.center_of_mass[0]), float(boundary.center_of_mass[1])),
         quality=Quality(
-            epsilon=epsilon, torque_scale=cands.torque_scale, region_epsilon=region_eps
+            epsilon=epsilon,
+            torque_scale=cands.torque_scale,
+            region_epsilon=region_eps,
+            noise_px=round(noise, 4),
         ),
         search=SearchStats(
             tested=outcome.tested,
@@ -271,6 +344,7 @@ def _plan(
         normals=normals,
         candidates=cands,
         reason=reason,
+        reason_code=code,
         image=image,
     )
 
@@ -286,25 +360,80 @@ def _contact(g: int, boundary: Boundary, normals: Normals, cands: Candidates) ->
     )
 
 
+@dataclass(frozen=True, slots=True)
+class _Counts:
+    """Where the boundary points went, for a reason whose numbers are true."""
+
+    boundary_points: int
+    passed_fit: int  # fit error below the threshold
+    region_removed: int  # then removed by the contact-region rule
+    cands: Candidates
+    noise: float
+
+
+# A part is measured round when 90 % of its normals' lines pass within what the noise
+# explains of the centre of mass: a normal tilted by the bend's noise (radians) misses the
+# centre by rho times that, and twice that is allowed.
+_ROUND_SHARE = 0.9
+_ROUND_NOISE_WIDTHS = 2.0
+
+
+def _measured_round(boundary: Boundary, normals: Normals, noise: float) -> tuple[bool, float]:
+    """Whether the normals' lines pass within the noise of the centre of mass, and how far
+    (px) 90 % of them pass."""
+    rel = boundary.points - boundary.center_of_mass
+    n = normals.normals
+    miss = np.abs(rel[:, 0] * n[:, 1] - rel[:, 1] * n[:, 0])  # |tau|: line to centre, px
+    reach = float(np.quantile(miss, _ROUND_SHARE))
+    rho = float(np.sqrt(np.max(np.einsum("ij,ij->i", rel, rel))))
+    allowed = _ROUND_NOISE_WIDTHS * rho * _FLOOR_PER_NOISE * max(noise, 0.0)
+    return noise > 0 and reach <= allowed, reach
+
+
 def _no_grasp_reason(
-    n_candidates: int, params: GraspParams, had_group: bool, epsilon: float
-) -> str:
-    if n_candidates < 4:
-        return (
-            f"only {n_candidates} boundary points have a tangent fit error below "
-            f"{params.max_fit_error:g}; four are needed"
+    counts: _Counts,
+    params: GraspParams,
+    had_group: bool,
+    epsilon: float,
+    boundary: Boundary,
+    normals: Normals,
+) -> tuple[ReasonCode, str]:
+    k = len(counts.cands)
+    where = (
+        f"{counts.boundary_points - counts.passed_fit} of the {counts.boundary_points} "
+        f"boundary points have a tangent fit error of {params.max_fit_error:g} or more"
+    )
+    if counts.region_removed:
+        where += (
+            f", {counts.region_removed} more lie within {params.contact_tolerance:g} px of "
+            "one (contact-region rule)"
         )
+    if counts.cands.at_infinity:
+        where += f", {counts.cands.at_infinity} have a normal through the centre of mass"
+    where += f"; {k} candidates remain"
+    if k < 4:
+        return "no_candidates", f"{where}: four are needed"
     if had_group:
-        where = (
+        regions = (
             f" with each finger anywhere within {params.contact_tolerance:g} px of its contact"
             if params.contact_tolerance
             else ""
         )
-        return (
-            f"the best grasp found reaches epsilon {epsilon:.4g}{where}, below the quality "
-            f"floor min_quality={params.min_quality:g}: the part has no frictionless form "
-            f"closure at that margin (a round part has none at all)"
+        noise = f" (boundary noise {counts.noise:.3g} px)" if counts.noise > 0 else ""
+        text = (
+            f"the best grasp found reaches epsilon {epsilon:.4g}{regions}, below the quality "
+            f"floor min_quality={params.min_quality:g}{noise}"
         )
+        round_, reach = _measured_round(boundary, normals, counts.noise)
+        if round_:
+            text += (
+                f": the part is round (90 % of its normals pass within {reach:.3g} px of "
+                "the centre of mass, as the noise explains), and a round part has no "
+                "frictionless form closure"
+            )
+        else:
+            text += ": the part has no frictionless form closure at that margin"
+        return "below_quality_floor", f"{text} ({where})"
     constraints = []
     if params.margin > 0:
         constraints.append(f"epsilon >= {params.margin:g}")
@@ -313,4 +442,5 @@ def _no_grasp_reason(
     if params.com_inside:
         constraints.append("the centre of mass inside the contacts")
     extra = f" with {', '.join(constraints)}" if constraints else ""
-    return f"no four of the {n_candidates} candidate points are in force closure{extra}"
+    text = f"no four of the {k} candidate points are in force closure{extra}"
+    return "no_force_closure", f"{text} ({where})"

@@ -15,7 +15,7 @@ from ._boundary import arc_positions
 from ._closure import is_force_closure, signed_epsilon, simplex_epsilon
 from ._types import Boundary, Normals
 
-__all__ = ["ferrari_canny_epsilon", "region_epsilon"]
+__all__ = ["boundary_wrenches", "ferrari_canny_epsilon", "region_epsilon", "region_samples"]
 
 
 def ferrari_canny_epsilon(wrenches: ArrayLike) -> float:
@@ -76,20 +76,41 @@ def region_epsilon(
     (n,) float64 array
         Dimensionless, in ``[0, epsilon]``.
     """
-    pts = boundary.points
-    rel = pts - boundary.center_of_mass
-    n = normals.normals
-    wrench = np.column_stack((n, (rel[:, 0] * n[:, 1] - rel[:, 1] * n[:, 0]) / torque_scale))
     contacts = np.asarray(contacts, dtype=np.intp).reshape(-1, 4)
+    wrench = boundary_wrenches(boundary, normals, torque_scale)
+    placed = region_samples(boundary, contacts.reshape(-1), tolerance, samples)
+    placed = placed.reshape(-1, 4, placed.shape[-1])  # (g, 4, s)
+    s = placed.shape[-1]
+    grid = np.stack(np.meshgrid(*[np.arange(s)] * 4, indexing="ij"), axis=-1).reshape(-1, 4)
+    choice = placed[:, np.arange(4)[None, :], grid]  # (g, s^4, 4)
+    eps = signed_epsilon(wrench[choice]).min(axis=1)
+    return np.maximum(np.where(np.isfinite(eps), eps, 0.0), 0.0)
+
+
+def boundary_wrenches(
+    boundary: Boundary, normals: Normals, torque_scale: float
+) -> NDArray[np.float64]:
+    """``(n_x, n_y, tau / rho)`` at every boundary point: (m, 3), as :class:`Candidates`."""
+    rel = boundary.points - boundary.center_of_mass
+    n = normals.normals
+    tau = rel[:, 0] * n[:, 1] - rel[:, 1] * n[:, 0]
+    return np.column_stack((n, tau / torque_scale))
+
+
+def region_samples(
+    boundary: Boundary, index: NDArray[np.intp], tolerance: float, samples: int = 5
+) -> NDArray[np.intp]:
+    """Where a finger aimed at each boundary point may land: (k, s) boundary indices.
+
+    ``samples`` placements evenly spaced from ``-tolerance`` to ``+tolerance`` px of arc
+    length about each point, each snapped to the nearest boundary point (one placement,
+    the point itself, when ``tolerance`` is 0).
+    """
+    pts = boundary.points
     arc, length = arc_positions(pts)
     offsets = np.linspace(-tolerance, tolerance, samples) if tolerance > 0 else np.zeros(1)
-    target = (arc[contacts][..., None] + offsets) % length  # (g, 4, s)
+    target = (arc[np.asarray(index, dtype=np.intp)][:, None] + offsets) % length  # (k, s)
     idx = np.searchsorted(arc, target, side="right") - 1
     nxt = (idx + 1) % len(pts)
     after = np.where(nxt == 0, length, arc[nxt])
-    idx = np.where(after - target < target - arc[idx], nxt, idx)  # the nearest point
-    s = offsets.size
-    grid = np.stack(np.meshgrid(*[np.arange(s)] * 4, indexing="ij"), axis=-1).reshape(-1, 4)
-    choice = idx[:, np.arange(4)[None, :], grid]  # (g, s^4, 4)
-    eps = signed_epsilon(wrench[choice]).min(axis=1)
-    return np.maximum(np.where(np.isfinite(eps), eps, 0.0), 0.0)
+    return np.asarray(np.where(after - target < target - arc[idx], nxt, idx), dtype=np.intp)

@@ -33,7 +33,8 @@ def result_to_dict(result: GraspResult, *, include_dual_points: bool = False) ->
         ``sign``; empty when no grasp was found), ``center_of_mass``, ``quality``
         (``epsilon``, ``torque_scale``), ``search`` (the tested counts and problem
         sizes), ``timings_ms`` (per stage and ``total``), ``reason`` (``None`` when a
-        grasp was found), ``orientation_reversed`` (the boundary given as points ran the
+        grasp was found), ``reason_code`` (its stable code, ``ReasonCode``),
+        ``orientation_reversed`` (the boundary given as points ran the
         other way and was reversed), ``params`` (every effective parameter), then
         ``dual_points`` when asked. Keys always come in this order; the nested
         ``quality``, ``search`` and ``params`` follow their dataclasses' fields.
@@ -47,6 +48,7 @@ def result_to_dict(result: GraspResult, *, include_dual_points: bool = False) ->
         "search": _plain(dataclasses.asdict(result.search)),
         "timings_ms": {str(k): float(v) for k, v in result.timings_ms.items()},
         "reason": result.reason,
+        "reason_code": result.reason_code,
         "orientation_reversed": bool(result.boundary.orientation_reversed),
         "params": _plain(dataclasses.asdict(result.params)),
     }

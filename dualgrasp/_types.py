@@ -22,6 +22,7 @@ __all__ = [
     "GraspResult",
     "Normals",
     "Quality",
+    "ReasonCode",
     "SearchOutcome",
     "SearchStats",
 ]
@@ -30,6 +31,11 @@ FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
 Condition = Literal["polygon", "cross"]
 
+
+#: Why a result has ``found`` False, machine-readable (``GraspResult.reason_code``).
+ReasonCode = Literal[
+    "no_object", "part_truncated", "no_candidates", "no_force_closure", "below_quality_floor"
+]
 
 Profile = Literal["robust", "paper"]
 Select = Literal["best", "first"]
@@ -45,13 +51,14 @@ PROFILE_DEFAULTS: dict[str, dict[str, object]] = {
         "min_quality": 0.0,
         "contact_tolerance": 0.0,
     },
-    # Sub-pixel, size-scaled normals and the best group; the floor rejects grasps that
-    # hold only because of pixel noise (discs) - see docs/robust.md.
+    # Sub-pixel, size-scaled normals and the best group; the contact tolerance and the
+    # floor (None: derived from the boundary's measured noise) reject grasps that hold
+    # only because of pixel noise (discs) - see docs/robust.md.
     "robust": {
         "neighbors": None,
         "max_fit_error": None,
         "select": "best",
-        "min_quality": 0.05,
+        "min_quality": None,
         "contact_tolerance": None,
     },
 }
@@ -87,12 +94,14 @@ class GraspParams:
         the group of highest ``epsilon``.
     min_quality : float or None
         A grasp is returned only when its ``epsilon`` over the contact regions (see
-        ``contact_tolerance``) reaches this floor, in ``[0, 1)``.
+        ``contact_tolerance``) reaches this floor, in ``[0, 1)``. Robust profile: derived
+        from the boundary's measured noise (:attr:`Quality.noise_px`) when ``None``
+        (``docs/robust.md``); the paper profile uses 0.
     contact_tolerance : float or None
         How far (px, along the boundary) each finger may land from its contact while the
-        grasp must still reach ``min_quality`` (``docs/robust.md``). Robust profile: 4 % of
-        the part's size (the square root of its area), at least 5 px, when ``None``; the
-        paper profile uses 0.
+        grasp must still reach ``min_quality`` (``docs/robust.md``). Robust profile:
+        derived from the boundary's measured noise when ``None`` (2 px on a clean
+        picture, more on a noisy one); the paper profile uses 0.
     min_contact_distance : float
         Smallest distance between any two contacts (px), e.g. the finger width; applied
         inside the search.
@@ -299,11 +308,16 @@ class Quality:
     region_epsilon : float
         The smallest epsilon with each finger anywhere within ``contact_tolerance`` of its
         contact (equal to ``epsilon`` when the tolerance is 0).
+    noise_px : float
+        Measured noise of the boundary (px): how far its points stray from a smooth curve
+        (:func:`dualgrasp.boundary_noise`); the robust profile derives its contact
+        tolerance and quality floor from it. 0 in the paper profile (not measured).
     """
 
     epsilon: float
     torque_scale: float
     region_epsilon: float = 0.0
+    noise_px: float = 0.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -333,4 +347,5 @@ class GraspResult:
     normals: Normals
     candidates: Candidates
     reason: str | None = None
+    reason_code: ReasonCode | None = None
     image: NDArray[np.generic] | None = field(default=None, repr=False, compare=False)

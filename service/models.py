@@ -14,6 +14,7 @@ from typing import Any, Literal, get_type_hints
 from pydantic import BaseModel, ConfigDict, Field, create_model
 
 from dualgrasp import Quality, SearchStats
+from dualgrasp._types import ReasonCode
 
 from .params import grasp_params_fields, numpydoc_section
 
@@ -121,6 +122,10 @@ class GraspResponse(_Strict):
         description="Which condition of paper section 2.2 the group satisfies; null if none."
     )
     reason: str | None = Field(description="Why no grasp was found; null when found.")
+    reason_code: ReasonCode | None = Field(
+        default=None,
+        description="Why no grasp was found, as a stable code (one of the enum); null when found.",
+    )
     contacts: list[ContactModel] = Field(description="Four contacts, or none.")
     center_of_mass: Point = Field(description="Centre of mass [x, y] used (px).")
     orientation_reversed: bool = Field(

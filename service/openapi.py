@@ -152,6 +152,7 @@ GRASP_EXAMPLE: dict[str, Any] = {
         "total": 11.064,
     },
     "reason": None,
+    "reason_code": None,
     "orientation_reversed": False,
     "params": _example_params(**_PAPER),
 }  # fmt: skip
@@ -182,6 +183,7 @@ NOT_FOUND_EXAMPLE: dict[str, Any] = {
     "reason": "the grasp found has epsilon 0.3148, below the quality floor min_quality=0.99: "
     "the part has no frictionless form closure at that margin (a disc-like part has none "
     "at all)",
+    "reason_code": "below_quality_floor",
     "orientation_reversed": False,
     "params": _example_params(**{**_PAPER, "min_quality": 0.99}),
 }
