@@ -220,3 +220,28 @@ def appendix_search_vectorized(
             g = (int(i[f]), int(j[f]), int(l[f]), t)
             return g, ("polygon" if poly[f] else "cross"), t + 1
     return None, None, k
+
+
+def region_epsilon_reference(wrench: NDArray[np.float64], placements: list[list[int]]) -> float:
+    """Region epsilon by its definition: the smallest epsilon over every choice of one
+    placement per finger (``placements[f]``: rows of ``wrench`` finger ``f`` may land on),
+    0 as soon as one choice is not in force closure (exact elimination)."""
+    worst = math.inf
+    for choice in itertools.product(*placements):
+        w = wrench[list(choice)]
+        if len(set(choice)) < 4 or not exact_force_closure(w):
+            return 0.0
+        worst = min(worst, float(face_epsilon(w[None])[0]))
+    return worst
+
+
+def com_strictly_inside(pts: NDArray[np.float64]) -> bool:
+    """The origin strictly inside the convex hull of four 2-D points (exact orientation
+    tests on the float values, as fractions)."""
+    q = [(Fraction(float(x)), Fraction(float(y))) for x, y in pts]
+    for a, b, c in itertools.combinations(range(4), 3):
+        (ax, ay), (bx, by), (cx, cy) = q[a], q[b], q[c]
+        o = [ax * by - ay * bx, bx * cy - by * cx, cx * ay - cy * ax]
+        if all(v > 0 for v in o) or all(v < 0 for v in o):
+            return True
+    return False

@@ -10,10 +10,9 @@ import pytest
 
 from dualgrasp import GraspParams, plan_grasp_from_image, search_grasp
 from dualgrasp._best import _subset, best_grasp
-from dualgrasp._constraints import HandConstraints
 
 from . import shapes
-from .reference import appendix_search, exact_force_closure, face_epsilon
+from .reference import appendix_search, com_strictly_inside, exact_force_closure, face_epsilon
 from .wrench_sets import as_candidates, random_wrenches
 
 PAPER = GraspParams(profile="paper")
@@ -46,7 +45,7 @@ def exhaustive_best(
             iu = np.triu_indices(4, 1)
             ok &= (d[:, iu[0], iu[1]] >= min_distance).all(axis=1)
         if com_inside:
-            ok &= HandConstraints(pts, 0.0, True).groups(chunk)
+            ok &= np.array([com_strictly_inside(pts[g]) for g in chunk], dtype=bool)
         for i in np.argsort(-np.where(ok, eps, -1.0))[:50]:
             if not ok[i] or eps[i] <= best:
                 break
@@ -123,18 +122,22 @@ def test_constraints_inside_the_best_search(min_distance: float, com_inside: boo
         d = np.linalg.norm(pts[g][:, None] - pts[g][None], axis=-1)
         assert d[np.triu_indices(4, 1)].min() >= min_distance
         if com_inside:
-            assert HandConstraints(pts, 0, True).groups(np.array([g]))[0]
+            assert com_strictly_inside(pts[g])
         assert out.epsilon >= 0.95 * opt
 
 
 @pytest.mark.parametrize(("min_distance", "com_inside"), [(30.0, False), (0.0, True)])
 def test_constraints_inside_the_first_search(min_distance: float, com_inside: bool) -> None:
     """The Appendix with the constraints applied to every group it considers."""
+    from dualgrasp import HandConstraints
+
     c, pts = shape_candidates(shapes.triangle(), 8.0, 90, 30)
     cons = HandConstraints(pts, min_distance, com_inside)
 
-    def accept(g: tuple[int, ...]) -> bool:
-        return bool(cons.groups(np.array([g]))[0])
+    def accept(g: tuple[int, ...]) -> bool:  # independent of HandConstraints
+        p = pts[list(g)]
+        d = np.linalg.norm(p[:, None] - p[None], axis=-1)[np.triu_indices(4, 1)]
+        return bool(d.min() >= min_distance) and (not com_inside or com_strictly_inside(p))
 
     group, _, tested = appendix_search(c.wrench, accept)
     out = search_grasp(c, constraints=cons)

@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 
 from dualgrasp import GraspParams, GraspResult, plan_grasp_from_boundary, plan_grasp_from_image
-from dualgrasp._closure import is_force_closure, simplex_epsilon
+from dualgrasp import Boundary, Normals, region_epsilon
 
 from . import shapes
-from .reference import exact_force_closure
+from .reference import exact_force_closure, face_epsilon, region_epsilon_reference
 
 ROBUST = GraspParams(profile="robust")
 
@@ -42,7 +42,7 @@ def true_epsilon(result: GraspResult, part: shapes.Shape) -> float:
     rel = pts - com
     tau = rel[:, 0] * normals[:, 1] - rel[:, 1] * normals[:, 0]
     w = np.column_stack((normals, tau / result.quality.torque_scale))
-    return float(simplex_epsilon(w[None])[0]) if is_force_closure(w) else 0.0
+    return float(face_epsilon(w[None])[0]) if exact_force_closure(w) else 0.0
 
 
 def assert_valid_grasp(result: GraspResult) -> None:
@@ -111,6 +111,7 @@ def test_discs_have_no_grasp(radius: int, antialias: bool) -> None:
         result = plan_grasp_from_image(data, ROBUST)
         assert not result.found
         assert result.contacts == ()
+        assert result.reason_code == "below_quality_floor"
         assert "no frictionless form closure" in (result.reason or "")
 
 
@@ -133,6 +134,7 @@ def test_photographed_coins_have_no_grasp() -> None:
         crop[(lab != 0) & (lab != i)] = 0  # neighbouring coins cut into the crop
         result = plan_grasp_from_image(png(crop), ROBUST)
         assert not result.found, (i, result.quality.epsilon)
+        assert result.reason_code == "below_quality_floor"
         tested += 1
     assert tested >= 10
 
@@ -188,3 +190,159 @@ def test_constraints_are_met_by_the_returned_grasp() -> None:
     com = np.array(result.center_of_mass)
     hull = cv2.convexHull(pts.astype(np.float32))
     assert cv2.pointPolygonTest(hull, (float(com[0]), float(com[1])), False) > 0
+
+
+# --------------------------------------------------------------------------- issue 9
+
+
+def square_gear(teeth: int = 24, outer: float = 0.5, inner: float = 0.44) -> shapes.Shape:
+    """A gear with square teeth: arcs of two radii joined by radial flanks."""
+    pts = []
+    for k in range(2 * teeth):
+        a0 = k * np.pi / teeth
+        r = outer if k % 2 == 0 else inner
+        t = np.linspace(a0, a0 + np.pi / teeth, 65)
+        pts.append(np.column_stack((r * np.cos(t), r * np.sin(t))))
+    return shapes.Shape("square_gear", np.vstack(pts))
+
+
+def shoulder_disc(radius: float = 0.4, width: float = 40 / 480, height: float = 12 / 480):
+    """A disc with four rectangular shoulders (``width`` x ``height``, in part sizes)."""
+    pts = []
+    half = np.arcsin(width / 2 / radius)
+    for k in range(4):
+        c = k * np.pi / 2
+        t = np.linspace(c + half, c + np.pi / 2 - half, 512)
+        pts.append(np.column_stack((radius * np.cos(t), radius * np.sin(t))))
+        c2 = c + np.pi / 2
+        d, e = np.array([np.cos(c2), np.sin(c2)]), np.array([-np.sin(c2), np.cos(c2)])
+        base = radius * np.cos(half)
+        w = width / 2
+        pts.append(np.array([base * d - w * e, (radius + height) * d - w * e,
+                             (radius + height) * d + w * e, base * d + w * e]))  # fmt: skip
+    return shapes.Shape("shoulder_disc", np.vstack(pts))
+
+
+def jpeg(img: np.ndarray, quality: int = 75) -> bytes:
+    ok, buf = cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, quality])
+    assert ok
+    return buf.tobytes()
+
+
+@pytest.mark.parametrize(
+    ("shape", "angle", "antialias"),
+    [
+        (square_gear(), 0.0, True),
+        (square_gear(), 3.3, False),
+        (shoulder_disc(), 0.0, True),
+        (shoulder_disc(), 5.0, False),
+    ],  # fmt: skip
+    ids=["gear24-aa", "gear24-binary", "shoulders-aa", "shoulders-binary"],
+)
+def test_small_features_of_a_large_part_are_grasped(
+    shape: shapes.Shape, angle: float, antialias: bool
+) -> None:
+    side = 600
+    part = shape.transformed(angle, 480, (side / 2, side / 2))
+    result = plan_grasp_from_image(png(part.render((side, side), antialias)), ROBUST)
+    assert_valid_grasp(result)
+    assert result.params.contact_tolerance is not None and result.params.contact_tolerance < 5
+
+
+@pytest.mark.parametrize(
+    "shape",
+    [shapes.l_shape(), shapes.triangle(), shapes.star(), shapes.rectangle(), shapes.ellipse()],
+    ids=lambda s: s.name,
+)
+def test_small_clean_silhouettes_are_grasped(shape: shapes.Shape) -> None:
+    for antialias in (False, True):
+        _, data = render(shape, 17.0, 128, antialias)
+        assert_valid_grasp(plan_grasp_from_image(data, ROBUST))
+
+
+def test_ellipse_of_ratio_1_15_is_grasped() -> None:
+    for angle, antialias in ((0.0, False), (33.37, True), (71.37, False)):
+        _, data = render(shapes.ellipse(1.15), angle, 200, antialias)
+        assert_valid_grasp(plan_grasp_from_image(data, ROBUST))
+
+
+@pytest.mark.parametrize("radius", [20, 40, 90, 250])
+@pytest.mark.parametrize("kind", ["binary", "aa", "jpeg"])
+def test_discs_are_refused_below_the_floor(radius: int, kind: str) -> None:
+    part = shapes.disc().transformed(0.0, 2 * radius, (radius * 1.5 + 10.23, radius * 1.5 + 9.69))
+    img = part.render((int(3 * radius) + 20,) * 2, antialias=kind != "binary")  # type: ignore[arg-type]
+    result = plan_grasp_from_image(jpeg(img) if kind == "jpeg" else png(img), ROBUST)
+    assert not result.found and result.reason_code == "below_quality_floor"
+    assert result.quality.noise_px > 0
+    assert "the part is round" in (result.reason or "")
+
+
+def test_noisy_disc_on_grey_is_refused() -> None:
+    rng = np.random.default_rng(1)
+    part = shapes.disc().transformed(0.0, 240, (200.3, 199.8))
+    img = 80 + part.render((400, 400), antialias=True).astype(np.float64) * 120 / 255
+    img = np.clip(np.round(img + rng.normal(0, 8.0, img.shape)), 0, 255).astype(np.uint8)
+    result = plan_grasp_from_image(png(img), ROBUST)
+    assert not result.found and result.reason_code == "below_quality_floor"
+
+
+def test_noise_sets_tolerance_and_floor_and_overrides_win() -> None:
+    _, clean = render(shapes.rectangle(), 17.0, 160, True)
+    _, binary = render(shapes.rectangle(), 17.0, 160, False)
+    a = plan_grasp_from_image(clean, ROBUST)
+    b = plan_grasp_from_image(binary, ROBUST)
+    assert 0 < a.quality.noise_px < b.quality.noise_px
+    assert a.params.min_quality is not None and b.params.min_quality is not None
+    assert a.params.min_quality <= b.params.min_quality
+    fixed = plan_grasp_from_image(binary, GraspParams(contact_tolerance=7.0, min_quality=0.1))
+    assert fixed.params.contact_tolerance == 7.0 and fixed.params.min_quality == 0.1
+
+
+def test_reasons_count_true_numbers() -> None:
+    _, data = render(shapes.rectangle(), 17.0, 160, True)
+    result = plan_grasp_from_image(data, GraspParams(min_quality=0.99))
+    assert not result.found and result.reason_code == "below_quality_floor"
+    assert "round" not in (result.reason or "")
+    bad = int(np.count_nonzero(result.normals.fit_error >= result.params.max_fit_error))  # type: ignore[operator]
+    assert f"{bad} of the {result.search.boundary_points} boundary points" in (result.reason or "")
+    assert f"; {result.search.candidates} candidates remain" in (result.reason or "")
+    none = plan_grasp_from_image(data, GraspParams(max_fit_error=0.001))
+    assert none.reason_code == "no_candidates"
+
+
+def _ellipse_boundary(a: float, b: float) -> tuple[Boundary, Normals]:
+    """An ellipse sampled every 1 px of arc, with its exact inward normals."""
+    t = np.linspace(0, 2 * np.pi, 20001)
+    xy = np.column_stack((a * np.cos(t), b * np.sin(t)))
+    arc = np.concatenate(([0.0], np.cumsum(np.hypot(*np.diff(xy, axis=0).T))))
+    n = int(arc[-1])
+    ts = np.interp(np.arange(n) * arc[-1] / n, arc, t)
+    pts = np.column_stack((a * np.cos(ts), -b * np.sin(ts))) + 100.0  # object on the right
+    normal = -np.column_stack((np.cos(ts) / a, -np.sin(ts) / b))
+    normal /= np.linalg.norm(normal, axis=1, keepdims=True)
+    boundary = Boundary(points=pts, center_of_mass=np.array([100.0, 100.0]), area=np.pi * a * b)
+    return boundary, Normals(normals=normal, fit_error=np.zeros(n))
+
+
+def test_region_epsilon_by_its_definition() -> None:
+    """Four fingers on an ellipse, each free to land 2.4 px either way: the smallest
+    epsilon over the 625 placements, each snapped to the nearest boundary point
+    (offsets -2.4, -1.2, 0, 1.2, 2.4 px are points -2, -1, 0, 1, 2 away at 1 px)."""
+    boundary, normals = _ellipse_boundary(60.0, 25.0)
+    m = boundary.points.shape[0]
+    step = float(np.mean(np.hypot(*np.diff(boundary.points, axis=0).T)))
+    assert abs(step - 1.0) < 0.01
+    rel = boundary.points - boundary.center_of_mass
+    n = normals.normals
+    rho = float(np.max(np.hypot(rel[:, 0], rel[:, 1])))
+    wrench = np.column_stack((n, (rel[:, 0] * n[:, 1] - rel[:, 1] * n[:, 0]) / rho))
+    contacts = np.array([m // 16, 7 * m // 16, 9 * m // 16, 15 * m // 16])
+    expected = region_epsilon_reference(
+        wrench, [[(c + d) % m for d in (-2, -1, 0, 1, 2)] for c in contacts]
+    )
+    nominal = region_epsilon_reference(wrench, [[int(c)] for c in contacts])
+    got = region_epsilon(boundary, normals, contacts, torque_scale=rho, tolerance=2.4)
+    assert 0 < expected < nominal
+    assert float(got[0]) == pytest.approx(expected, rel=1e-9)
+    at_contacts = region_epsilon(boundary, normals, contacts, torque_scale=rho, tolerance=0.0)
+    assert float(at_contacts[0]) == pytest.approx(nominal, rel=1e-9)
