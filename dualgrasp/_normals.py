@@ -138,6 +138,14 @@ ROBUST_MAX_BEND = 30.0
 #: The robust profile's largest window: this fraction of the boundary's points.
 ROBUST_WINDOW_FRACTION = 1.0 / 8.0
 
+#: Chords (px) of the bends the noise is read from where features are too close for
+#: ``BEND_REACH`` (:func:`boundary_noise`), and the factor that puts that estimate on the
+#: same scale: the sub-pixel stage's smoothing correlates the noise over about 1.5 px,
+#: which chords this short see only in part; 2.3 is the ratio of the two estimates
+#: measured on binary and anti-aliased discs and on the coins of ``skimage.data.coins()``.
+NOISE_FINE_REACH = 2.0
+NOISE_FINE_SCALE = 2.3
+
 __all__ += ["boundary_noise", "fit_normals_adaptive", "robust_window"]
 
 
@@ -265,10 +273,11 @@ def boundary_noise(points: NDArray[np.float64], max_bend: float = ROBUST_MAX_BEN
     median absolute deviation) of the bend's own second difference ``b_i - (b_{i-j} +
     b_{i+j}) / 2``, ``j = 2 r`` (``r`` steps of ``BEND_REACH``; a curvature that changes
     linearly cancels), over the points where no bend of ``max_bend`` or more (a corner)
-    lies under the chords involved; ``j = r`` where features are too close for that (a
-    fine gear). Turned into px (``h = b L / 2``) and divided by the standard deviation that
-    independent noise of 1 px on every point would give that difference (``sqrt(1.75)``
-    for ``j = 2 r``, ``sqrt(4.375)`` for ``j = r``).
+    lies under the chords involved. Turned into px (``h = b L / 2``) and divided by the
+    standard deviation that independent noise of 1 px on every point would give that
+    difference (``sqrt(1.75)``). Where features leave fewer than 5 % of the points for
+    that (a small star, a fine gear), the same is read from bends over chords of
+    ``NOISE_FINE_REACH`` px, ``j = r``, (``sqrt(4.375)``), times ``NOISE_FINE_SCALE``.
 
     Parameters
     ----------
@@ -287,27 +296,35 @@ def boundary_noise(points: NDArray[np.float64], max_bend: float = ROBUST_MAX_BEN
     q = p - p.mean(axis=0)
     m = q.shape[0]
     spacing, reach = _spacing_and_reach(q)
-    bend = np.radians(_bend(q, reach))
-    sharp = np.abs(np.degrees(bend)) >= max_bend
-    idx = np.arange(m)
-    # Variance of the second difference of the bends, in units of the points' own noise
-    # variance, for bends ``2 r`` and ``r`` apart (independent noise on every point).
-    variance = 1.75
-    for j, variance in ((2 * reach, 1.75), (reach, 4.375)):  # noqa: B007 (used after)
+    sharp = np.abs(_bend(q, reach)) >= max_bend
+    # Bends over BEND_REACH, 2 r apart; where features leave too few points for that (a
+    # small star, a fine gear), bends over chords of NOISE_FINE_REACH px, r' apart.
+    fine = max(1, min(round(NOISE_FINE_REACH / spacing), (m - 1) // 4))
+    for r, j, variance, scale in (
+        (reach, 2 * reach, 1.75, 1.0),
+        (fine, fine, 4.375, NOISE_FINE_SCALE),
+    ):
         j = max(1, min(j, (m - 1) // 2))
-        dev = bend - 0.5 * (np.roll(bend, j) + np.roll(bend, -j))
-        # Only where no feature lies under any of the chords involved (j + r each way).
-        span = min(j + reach, (m - 1) // 2)
-        ext = np.concatenate((sharp[-span:], sharp, sharp[:span]))
-        count = np.concatenate(((0,), np.cumsum(ext)))
-        calm = (count[idx + 2 * span + 1] - count[idx]) == 0
+        bend = np.radians(_bend(q, r))
+        # px of noise per radian of spread: h = b L / 2, over the difference's deviation.
+        unit = scale * r * spacing / 2.0 / float(np.sqrt(variance))
+        dev = np.abs(bend - 0.5 * (np.roll(bend, j) + np.roll(bend, -j)))
+        calm = _away_from(sharp, min(j + r, (m - 1) // 2))
         if np.count_nonzero(calm) >= max(8, m // 20):
             break
-    else:
-        calm = ~sharp  # features everywhere (a fine gear): the spread is an upper bound
-    dev = dev[calm] if np.any(calm) else dev
-    spread = 1.4826 * float(np.median(np.abs(dev)))
-    return spread * reach * spacing / 2.0 / float(np.sqrt(variance))
+    if not np.any(calm):
+        calm = ~sharp if np.any(~sharp) else np.ones(m, dtype=np.bool_)
+    spread = 1.4826 * float(np.median(dev[calm]))
+    return spread * unit
+
+
+def _away_from(mask: NDArray[np.bool_], span: int) -> NDArray[np.bool_]:
+    """Points with no ``mask`` point within ``span`` steps either way (closed boundary)."""
+    m = mask.shape[0]
+    ext = np.concatenate((mask[-span:], mask, mask[:span])) if span else mask
+    count = np.concatenate(((0,), np.cumsum(ext)))
+    idx = np.arange(m)
+    return np.asarray((count[idx + 2 * span + 1] - count[idx]) == 0)
 
 
 def corner_indices(points: NDArray[np.float64]) -> IntArray:
