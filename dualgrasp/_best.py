@@ -47,9 +47,9 @@ _POLISH_ROUNDS = 6
 # Region ascent: rounds, and beyond this many candidates each move considers only the
 # candidates nearest (along the boundary) each current contact: it polishes the optima
 # of the nominal ascent, which are near the region optima, rather than searching anew.
-_REGION_ROUNDS = 4
+_REGION_ROUNDS = 3
 _REGION_POOL = 32
-_REGION_NEAR = 6
+_REGION_NEAR = 4
 
 
 @dataclass(frozen=True, slots=True)
@@ -366,25 +366,27 @@ def region_ascent(
     for _ in range(max_rounds):
         moved = False
         for slot in range(4):
-            for gi in range(groups.shape[0]):
-                g = groups[gi]
-                if k > _REGION_POOL:
-                    near = (rank[g][:, None] + np.arange(-_REGION_NEAR, _REGION_NEAR + 1)) % k
-                    pool = np.unique(by_index[near.ravel()])
-                else:
-                    pool = coarse
-                others = np.delete(g, slot)
-                tri = regions[others[None, :], grid3]  # (s^3, 3, 3): placements of the others
-                val = _replacement_scores(regions[pool].reshape(-1, 3), tri)
-                val = val.reshape(-1, len(pool), s).min(axis=(0, 2))
-                val[np.isin(pool, others)] = -np.inf
-                if feas.active:
-                    val = np.where(feas.replacements(g[None], slot)[0, pool], val, -np.inf)
-                best = int(np.argmax(val))  # first maximum: deterministic
-                if val[best] > score[gi] + 1e-12:
-                    groups[gi, slot] = pool[best]
-                    score[gi] = val[best]
-                    moved = True
+            # All groups at once: their pools joined, each group's own placements.
+            if k > _REGION_POOL:
+                near = (rank[groups][..., None] + np.arange(-_REGION_NEAR, _REGION_NEAR + 1)) % k
+                pool = np.unique(by_index[near.ravel()])
+            else:
+                pool = coarse
+            others = np.delete(groups, slot, axis=1)  # (g, 3)
+            tri = regions[others[:, None, :], grid3[None]]  # (g, s^3, 3, 3)
+            g_count, t_count = tri.shape[0], tri.shape[1]
+            val = _replacement_scores(regions[pool].reshape(-1, 3), tri.reshape(-1, 3, 3))
+            val = val.reshape(g_count, t_count, len(pool), s).min(axis=(1, 3))  # (g, pool)
+            val[(pool[None, :, None] == others[:, None, :]).any(axis=2)] = -np.inf
+            if feas.active:
+                val = np.where(feas.replacements(groups, slot)[:, pool], val, -np.inf)
+            best = np.argmax(val, axis=1)  # first maximum: deterministic
+            top = val[np.arange(g_count), best]
+            gain = top > score + 1e-12
+            if np.any(gain):
+                groups[gain, slot] = pool[best[gain]]
+                score[gain] = top[gain]
+                moved = True
         if not moved:
             break
     return groups, score

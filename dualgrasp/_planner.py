@@ -52,6 +52,7 @@ STAGES = ("decode", "boundary", "normals", "duals", "search", "quality")
 # of the best of those then climb on the region epsilon itself.
 _RANKED = 40
 _REGION_STARTS = 2
+_REGION_ENOUGH = 0.95
 # Robust profile, from the boundary's measured noise sigma (px; docs/robust.md): a finger
 # lands within 25 sigma of its contact (the contact regions then span enough of the noise
 # to feel it), 2 to 20 px; the floor is the epsilon that normals tilted by the noise can
@@ -228,14 +229,21 @@ def _search(
         wrench = boundary_wrenches(boundary, normals, cands.torque_scale)
         regions = wrench[region_samples(boundary, cands.index, tolerance)]
         starts = np.array([g for g, _ in ranked], dtype=np.intp)
-        first_scores = region_scores(regions, starts)
-        top = np.argsort(-first_scores, kind="stable")[:_REGION_STARTS]
-        # The climb looks at each region's two ends and middle (27 placements of three
-        # fingers instead of 125: the ends are where a region's epsilon is lowest); every
-        # group it ends on is then scored on all placements, and kept only if better.
-        climbed, _ = region_ascent(regions[:, ::2], cands.index, starts[top], constraints)
-        groups = np.vstack((starts[top], climbed))
-        scores = np.concatenate((first_scores[top], region_scores(regions, climbed)))
+        # Ranked first on each region's two ends and middle (81 placements, not 625: the
+        # ends are where a region's epsilon is lowest), the best few on every placement.
+        coarse = region_scores(regions[:, ::2], starts)
+        top = np.argsort(-coarse, kind="stable")[:_REGION_STARTS]
+        groups, scores = starts[top], region_scores(regions, starts[top])
+        order = np.argsort(-scores, kind="stable")
+        groups, scores = groups[order], scores[order]
+        # No group's region epsilon exceeds the best nominal epsilon: within
+        # _REGION_ENOUGH of it, no climb can gain more than that share.
+        if scores[0] < _REGION_ENOUGH * ranked[0][1]:
+            # The climb also looks at the ends and middle; the groups it ends on are
+            # scored on every placement, and kept only if better.
+            climbed, _ = region_ascent(regions[:, ::2], cands.index, groups, constraints)
+            groups = np.vstack((groups, climbed))
+            scores = np.concatenate((scores, region_scores(regions, climbed)))
         order = np.lexsort((np.arange(len(scores)), -scores))
         for i in order:
             g = tuple(sorted(int(v) for v in groups[i]))
