@@ -245,3 +245,32 @@ def com_strictly_inside(pts: NDArray[np.float64]) -> bool:
         if all(v > 0 for v in o) or all(v < 0 for v in o):
             return True
     return False
+
+
+def region_scores_float(
+    wrench: NDArray[np.float64], placed: NDArray[np.intp]
+) -> NDArray[np.float64]:
+    """Region epsilon of every group of four candidates at once, in floats: (C(k, 4),).
+
+    ``placed[c]`` are the rows of ``wrench`` candidate ``c``'s finger may land on. For
+    each group, the smallest face distance over every choice of one placement per
+    finger, 0 when a choice is not in force closure (signs of the null combination
+    from ``numpy.linalg.det``). Returns the values and the groups, in
+    ``itertools.combinations`` order.
+    """
+    k, s = placed.shape
+    groups = np.array(list(itertools.combinations(range(k), 4)), dtype=np.intp)
+    grid = np.array(list(itertools.product(range(s), repeat=4)), dtype=np.intp)
+    out = np.empty(len(groups))
+    for lo in range(0, len(groups), 256):
+        g = groups[lo : lo + 256]
+        rows = placed[g[:, None, :], grid[None, :, :]]  # (b, s^4, 4)
+        w = wrench[rows]  # (b, s^4, 4, 3)
+        flat = w.reshape(-1, 4, 3)
+        lam = np.stack(
+            [np.linalg.det(np.delete(flat, i, axis=1)) * (-1) ** i for i in range(4)], axis=1
+        )
+        closed = np.all(lam > 0, axis=1) | np.all(lam < 0, axis=1)
+        eps = np.where(closed, face_epsilon(flat), 0.0).reshape(len(g), -1)
+        out[lo : lo + 256] = eps.min(axis=1)
+    return out, groups  # type: ignore[return-value]

@@ -8,11 +8,18 @@ import cv2
 import numpy as np
 import pytest
 
-from dualgrasp import GraspParams, plan_grasp_from_image, search_grasp
+from dualgrasp import GraspParams, plan_grasp_from_image, region_epsilon, search_grasp
 from dualgrasp._best import _subset, best_grasp
+from dualgrasp._planner import _search
 
 from . import shapes
-from .reference import appendix_search, com_strictly_inside, exact_force_closure, face_epsilon
+from .reference import (
+    appendix_search,
+    com_strictly_inside,
+    exact_force_closure,
+    face_epsilon,
+    region_scores_float,
+)
 from .wrench_sets import as_candidates, random_wrenches
 
 PAPER = GraspParams(profile="paper")
@@ -145,3 +152,117 @@ def test_constraints_inside_the_first_search(min_distance: float, com_inside: bo
     unconstrained = search_grasp(c)
     if unconstrained.group is not None and not accept(unconstrained.group):
         assert out.group != unconstrained.group
+
+
+# --------------------------------------------------------------------------- issue 9
+
+ROBUST = GraspParams()
+
+
+def _robust(shape: shapes.Shape, angle: float, size: int, antialias: bool = False):  # type: ignore[no-untyped-def]
+    side = int(size * 1.5)
+    part = shape.transformed(angle, size, (side / 2, side / 2))
+    return plan_grasp_from_image(png(part.render((side, side), antialias)), ROBUST)
+
+
+def _even_subset(c, k: int):  # type: ignore[no-untyped-def]
+    by_index = np.argsort(c.index)
+    keep = np.unique(by_index[np.linspace(0, len(c) - 1, k).round().astype(int)])
+    return _subset(c, keep)
+
+
+REGION_CASES = [(s, a) for s in shapes.generated_shapes() for a in (7.37, 52.37)]
+
+
+@pytest.mark.parametrize(("shape", "angle"), REGION_CASES, ids=lambda v: str(v)[:10])
+def test_region_search_beats_the_rerank_of_nominal_optima(
+    shape: shapes.Shape, angle: float
+) -> None:
+    """At least the region epsilon of the former selection (the 40 nominal optima
+    re-ranked by region epsilon), on the full candidate sets."""
+    res = _robust(shape, angle, 160)
+    c, b, n, p = res.candidates, res.boundary, res.normals, res.params
+    rel = b.points[c.index] - b.center_of_mass
+    ranked = best_grasp(c, rel, start=search_grasp(c).group).ranked[:40]
+    assert p.contact_tolerance is not None
+    former = max(
+        region_epsilon(b, n, c.index[list(g)], torque_scale=c.torque_scale,
+                       tolerance=p.contact_tolerance)[0]
+        for g, _ in ranked
+    )  # fmt: skip
+    _, ours = _search(c, b, n, p)
+    assert ours >= former - 1e-12
+
+
+SUBSET_CASES = [
+    (shapes.l_shape(), 17.0), (shapes.star(), 9.37), (shapes.triangle(), 40.0),
+    (shapes.rectangle(), 21.37), (shapes.ellipse(), 33.0), (shapes.gear(), 4.0),
+]  # fmt: skip
+
+
+@pytest.mark.parametrize(("shape", "angle"), SUBSET_CASES, ids=lambda v: str(v)[:10])
+def test_region_search_reaches_the_exhaustive_region_optimum(
+    shape: shapes.Shape, angle: float
+) -> None:
+    """On an even subsample of 16 candidates, against every group's region epsilon
+    (``tests/reference.py``, its own placements and force-closure test)."""
+    res = _robust(shape, angle, 160, antialias=True)
+    b, n, p = res.boundary, res.normals, res.params
+    c = _even_subset(res.candidates, 16)
+    assert p.contact_tolerance is not None
+    group, ours = _search(c, b, n, p)
+    # The reference's own placements: 5 points of arc length, nearest boundary points.
+    pts = b.points
+    step = np.hypot(*(np.roll(pts, -1, axis=0) - pts).T)
+    arc = np.concatenate(([0.0], np.cumsum(step)))
+    length = arc[-1]
+    placed = []
+    for i in c.index:
+        row = []
+        for off in np.linspace(-p.contact_tolerance, p.contact_tolerance, 5):
+            t = (arc[i] + off) % length
+            d = np.abs(arc[:-1] - t)
+            row.append(int(np.argmin(np.minimum(d, length - d))))
+        placed.append(row)
+    rel = pts - b.center_of_mass
+    wr = np.column_stack(
+        (n.normals, (rel[:, 0] * n.normals[:, 1] - rel[:, 1] * n.normals[:, 0]) / c.torque_scale)
+    )
+    scores, _ = region_scores_float(wr, np.array(placed))
+    best = float(scores.max())
+    if best <= 0:
+        return
+    assert group.group is not None
+    assert exact_force_closure(c.wrench[list(group.group)])
+    assert ours >= 0.95 * best
+
+
+def test_best_on_a_large_set_through_subsample_and_polish() -> None:
+    """Over 200 candidates (the subsample-and-polish path): the group returned is in
+    exact force closure, its epsilon is its own, and it reaches the exhaustive optimum
+    of an even subsample of the same set (a lower bound of the set's optimum)."""
+    c, pts = shape_candidates(shapes.l_shape(), 23.0, 400, 600)
+    assert len(c) > 200
+    out = best_grasp(c, pts)
+    assert out.group is not None
+    g = list(out.group)
+    assert exact_force_closure(c.wrench[g])
+    assert out.epsilon == pytest.approx(face_epsilon(c.wrench[g][None])[0])
+    sub = _even_subset(c, 40)
+    assert out.epsilon >= 0.95 * exhaustive_best(sub.wrench, np.zeros((len(sub), 2)))
+
+
+def test_best_beyond_2000_candidates_maps_its_group_back() -> None:
+    """Beyond 2000 candidates an even subsample is searched and its positions mapped back
+    to the full set: the group returned must be the full set's positions."""
+    c, pts = shape_candidates(shapes.rectangle(), 17.0, 1400, 100_000)
+    assert len(c) > 2000
+    out = best_grasp(c, pts, start=search_grasp(c).group)
+    assert out.group is not None
+    g = list(out.group)
+    assert exact_force_closure(c.wrench[g])
+    assert out.epsilon == pytest.approx(face_epsilon(c.wrench[g][None])[0])
+    for group, eps in out.ranked[:10]:
+        assert eps == pytest.approx(face_epsilon(c.wrench[list(group)][None])[0])
+    sub = _even_subset(c, 40)
+    assert out.epsilon >= 0.95 * exhaustive_best(sub.wrench, np.zeros((len(sub), 2)))

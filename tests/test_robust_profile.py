@@ -6,8 +6,15 @@ import cv2
 import numpy as np
 import pytest
 
-from dualgrasp import GraspParams, GraspResult, plan_grasp_from_boundary, plan_grasp_from_image
-from dualgrasp import Boundary, Normals, region_epsilon
+from dualgrasp import (
+    Boundary,
+    GraspParams,
+    GraspResult,
+    Normals,
+    plan_grasp_from_boundary,
+    plan_grasp_from_image,
+    region_epsilon,
+)
 
 from . import shapes
 from .reference import exact_force_closure, face_epsilon, region_epsilon_reference
@@ -236,7 +243,7 @@ def jpeg(img: np.ndarray, quality: int = 75) -> bytes:
         (square_gear(), 3.3, False),
         (shoulder_disc(), 0.0, True),
         (shoulder_disc(), 5.0, False),
-    ],  # fmt: skip
+    ],
     ids=["gear24-aa", "gear24-binary", "shoulders-aa", "shoulders-binary"],
 )
 def test_small_features_of_a_large_part_are_grasped(
