@@ -19,7 +19,7 @@ from ._errors import (
     UnsupportedImageError,
 )
 from ._image import decode_image, read_image_size, segment_image
-from ._normals import fit_normals, fit_normals_adaptive, robust_window
+from ._normals import boundary_noise, fit_normals, fit_normals_adaptive, robust_window
 from ._overlay import render_overlay
 from ._planner import plan_grasp_from_boundary, plan_grasp_from_image
 from ._quality import ferrari_canny_epsilon, region_epsilon
@@ -64,6 +64,7 @@ __all__ = [
     "best_grasp",
     "boundary_from_mask",
     "boundary_from_points",
+    "boundary_noise",
     "cross_condition",
     "decode_image",
     "dual_points",

@@ -20,6 +20,7 @@ EXPORTED = {
     "fit_normals",
     "fit_normals_adaptive",
     "robust_window",
+    "boundary_noise",
     "dual_points",
     "torque_scale",
     "is_force_closure",
