@@ -47,7 +47,7 @@ _POLISH_ROUNDS = 6
 # Region ascent: rounds, and beyond this many candidates each move considers only the
 # candidates nearest (along the boundary) each current contact: it polishes the optima
 # of the nominal ascent, which are near the region optima, rather than searching anew.
-_REGION_ROUNDS = 3
+_REGION_ROUNDS = 2
 _REGION_POOL = 32
 _REGION_NEAR = 4
 
