@@ -283,8 +283,10 @@ def _plan(
     )
     passed = int(np.count_nonzero(normals.fit_error < max_fit_error))
     removed = passed - cands.at_infinity - len(cands)  # by the contact-region rule
+    ruled = len(cands)
     outcome, region_eps = clock.run("search", lambda: _search(cands, boundary, normals, params))
-    if removed and (outcome.group is None or region_eps < floor):
+    retried = bool(removed) and (outcome.group is None or region_eps < floor)
+    if retried:
         # The rule keeps the search off corners; a feature narrower than the contact
         # regions (a fine gear's teeth) has no candidate under it, so it is searched
         # again without the rule and the region epsilon alone judges (docs/robust.md).
@@ -320,7 +322,9 @@ def _plan(
     reason: str | None = None
     code: ReasonCode | None = None
     if not found:
-        counts = _Counts(int(boundary.points.shape[0]), passed, removed, cands, noise)
+        counts = _Counts(
+            int(boundary.points.shape[0]), passed, removed, ruled, retried, cands, noise
+        )
         code, reason = _no_grasp_reason(
             counts, params, outcome.group is not None, region_eps, boundary, normals
         )
@@ -375,7 +379,9 @@ class _Counts:
     boundary_points: int
     passed_fit: int  # fit error below the threshold
     region_removed: int  # then removed by the contact-region rule
-    cands: Candidates
+    ruled: int  # candidates left by the rule
+    retried: bool  # searched again without the rule
+    cands: Candidates  # the candidates of the search that gave the answer
     noise: float
 
 
@@ -411,14 +417,17 @@ def _no_grasp_reason(
         f"{counts.boundary_points - counts.passed_fit} of the {counts.boundary_points} "
         f"boundary points have a tangent fit error of {params.max_fit_error:g} or more"
     )
+    if counts.cands.at_infinity:
+        where += f", {counts.cands.at_infinity} have a normal through the centre of mass"
     if counts.region_removed:
         where += (
             f", {counts.region_removed} more lie within {params.contact_tolerance:g} px of "
-            "one (contact-region rule)"
+            f"one (contact-region rule); {counts.ruled} candidates remain"
         )
-    if counts.cands.at_infinity:
-        where += f", {counts.cands.at_infinity} have a normal through the centre of mass"
-    where += f"; {k} candidates remain"
+        if counts.retried:
+            where += f", {k} when searched again without the rule"
+    else:
+        where += f"; {k} candidates remain"
     if k < 4:
         return "no_candidates", f"{where}: four are needed"
     if had_group:

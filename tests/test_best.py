@@ -248,7 +248,7 @@ def test_best_on_a_large_set_through_subsample_and_polish() -> None:
     g = list(out.group)
     assert exact_force_closure(c.wrench[g])
     assert out.epsilon == pytest.approx(face_epsilon(c.wrench[g][None])[0])
-    sub = _even_subset(c, 40)
+    sub = _even_subset(c, 80)
     assert out.epsilon >= 0.95 * exhaustive_best(sub.wrench, np.zeros((len(sub), 2)))
 
 

@@ -83,8 +83,9 @@ SMALL_GEAR = pytest.param(
     60,
     marks=pytest.mark.xfail(
         strict=True,
-        reason="at 60 px the gear's teeth are 3.6 px high, under the 5 px contact "
-        "tolerance: at that scale it is as round as a disc (docs/robust.md)",
+        reason="at 60 px the gear's teeth are 3.6 px high, and most of its points are near "
+        "tips and roots: its bends read as noise of 0.16-0.31 px, and the tolerance and floor "
+        "derived from that are out of its reach (docs/robust.md)",
     ),
     id="gear-60",
 )
@@ -312,9 +313,20 @@ def test_reasons_count_true_numbers() -> None:
     assert "round" not in (result.reason or "")
     bad = int(np.count_nonzero(result.normals.fit_error >= result.params.max_fit_error))  # type: ignore[operator]
     assert f"{bad} of the {result.search.boundary_points} boundary points" in (result.reason or "")
-    assert f"; {result.search.candidates} candidates remain" in (result.reason or "")
+    reason = result.reason or ""
+    passed = result.search.boundary_points - bad - result.candidates.at_infinity
+    # Either no point was removed by the contact-region rule, or the count is given and
+    # the search ran again without the rule (the floor is out of reach).
+    if "contact-region rule" in reason:
+        removed = int(reason.split(" more lie within")[0].rsplit(", ", 1)[1])
+        assert f"; {passed - removed} candidates remain, {passed} when searched again" in reason
+    else:
+        assert f"; {result.search.candidates} candidates remain" in reason
     none = plan_grasp_from_image(data, GraspParams(max_fit_error=0.001))
     assert none.reason_code == "no_candidates"
+    assert f"; {none.search.candidates} candidates remain" in (none.reason or "")
+    tight = plan_grasp_from_image(data, GraspParams(margin=0.9))
+    assert tight.reason_code == "no_force_closure" and "epsilon >= 0.9" in (tight.reason or "")
 
 
 def _ellipse_boundary(a: float, b: float) -> tuple[Boundary, Normals]:
