@@ -180,9 +180,10 @@ NOT_FOUND_EXAMPLE: dict[str, Any] = {
         "quality": 0.431,
         "total": 2.272,
     },
-    "reason": "the grasp found has epsilon 0.3148, below the quality floor min_quality=0.99: "
-    "the part has no frictionless form closure at that margin (a disc-like part has none "
-    "at all)",
+    "reason": "the best grasp found reaches epsilon 0.3148, below the quality floor "
+    "min_quality=0.99: the part has no frictionless form closure at that margin (0 of the "
+    "400 boundary points have a tangent fit error of 1 or more, 4 have a normal through the "
+    "centre of mass; 396 candidates remain)",
     "reason_code": "below_quality_floor",
     "orientation_reversed": False,
     "params": _example_params(**{**_PAPER, "min_quality": 0.99}),
