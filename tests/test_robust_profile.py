@@ -365,3 +365,39 @@ def test_region_epsilon_by_its_definition() -> None:
     assert float(got[0]) == pytest.approx(expected, rel=1e-9)
     at_contacts = region_epsilon(boundary, normals, contacts, torque_scale=rho, tolerance=0.0)
     assert float(at_contacts[0]) == pytest.approx(nominal, rel=1e-9)
+
+
+def test_region_epsilon_of_a_square_by_hand() -> None:
+    """A 20 px square about its centre, one finger at the middle of each half-edge, each
+    free to land 2.4 px either way along its edge (placements snapped to the 1 px points:
+    -2, -1, 0, 1, 2). The wrenches are ``(0, +-1, a)`` and ``(+-1, 0, -b)`` with the torques
+    ``a, b = (5 -+ shift) / rho``; the four faces are ``a / sqrt(1 + (a + b)^2)`` and ``b /
+    sqrt(...)`` away, and ``a + b = 10 / rho`` whatever the shifts, so the worst placement
+    moves one pair 2 px towards the centre's lines: ``3 / rho / sqrt(1 + (10 / rho)^2)`` =
+    ``sqrt(3) / 10`` with ``rho = 10 sqrt(2)``; at the contacts, ``1 / sqrt(12)``."""
+    pts, nrm = [], []
+    for x in range(-10, 10):
+        pts.append((x, -10))
+        nrm.append((0, 1))
+    for y in range(-10, 10):
+        pts.append((10, y))
+        nrm.append((-1, 0))
+    for x in range(10, -10, -1):
+        pts.append((x, 10))
+        nrm.append((0, -1))
+    for y in range(10, -10, -1):
+        pts.append((-10, y))
+        nrm.append((1, 0))
+    where = {p: i for i, p in enumerate(pts)}
+    boundary = Boundary(
+        points=np.array(pts, dtype=np.float64) + 50.0,
+        center_of_mass=np.array([50.0, 50.0]),
+        area=400.0,
+    )
+    normals = Normals(normals=np.array(nrm, dtype=np.float64), fit_error=np.zeros(len(pts)))
+    contacts = np.array([where[(5, -10)], where[(-5, 10)], where[(-10, 5)], where[(10, -5)]])
+    rho = 10 * np.sqrt(2)
+    regional = region_epsilon(boundary, normals, contacts, torque_scale=rho, tolerance=2.4)
+    nominal = region_epsilon(boundary, normals, contacts, torque_scale=rho, tolerance=0.0)
+    assert float(regional[0]) == pytest.approx(np.sqrt(3) / 10, rel=1e-12)
+    assert float(nominal[0]) == pytest.approx(1 / np.sqrt(12), rel=1e-12)
