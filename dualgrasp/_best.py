@@ -16,12 +16,12 @@ is O(m^4); instead:
    the boundary, then the best few groups are refined on all candidates.
 3. The distinct groups the ascent ends on are checked for force closure exactly and
    returned best first (``BestOutcome.ranked``), so that the planner can re-rank them by
-   their contact-region epsilon (``docs/robust.md``).
+   their contact-region epsilon (``docs/robust.md``). Beyond 2000 candidates an even
+   subsample of 2000 is searched: the boundary is then denser than a finger can use.
 4. :func:`region_ascent` then climbs on that region objective itself (the smallest
    epsilon over every placement of the fingers in their contact regions,
    :func:`region_scores`), from the best re-ranked groups, moving each contact among the
-   candidates nearest it along the boundary. Beyond 2000 candidates an even
-   subsample of 2000 is searched: the boundary is then denser than a finger can use.
+   candidates nearest it along the boundary.
 
 Against exhaustive search on candidate sets of up to 80 points it reaches the optimum or
 very near it (``tests/test_best.py``).
