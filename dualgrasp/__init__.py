@@ -9,6 +9,7 @@ from ._best import BestOutcome, best_grasp
 from ._boundary import boundary_from_mask, boundary_from_points
 from ._calibration import Calibration, calibration_from_dict, calibration_from_options
 from ._chessboard import calibrate_chessboard, parse_inner_corners
+from ._closure import cross_condition, group_condition, is_force_closure, polygon_condition
 from ._constraints import HandConstraints
 from ._dual import dual_points, torque_scale
 from ._errors import (
@@ -23,17 +24,11 @@ from ._errors import (
 )
 from ._frame import PlaneFrame, boundary_to_plane
 from ._image import decode_image, read_image_size, segment_image
-from ._normals import fit_normals, fit_normals_adaptive, robust_window
+from ._normals import boundary_noise, fit_normals, fit_normals_adaptive, robust_window
 from ._overlay import render_overlay
 from ._planner import plan_grasp_from_boundary, plan_grasp_from_image
 from ._quality import ferrari_canny_epsilon, region_epsilon
-from ._search import (
-    cross_condition,
-    group_condition,
-    is_force_closure,
-    polygon_condition,
-    search_grasp,
-)
+from ._search import search_grasp
 from ._serialize import result_from_dict, result_to_dict
 from ._subpixel import subpixel_boundary
 from ._types import (
@@ -80,6 +75,7 @@ __all__ = [
     "best_grasp",
     "boundary_from_mask",
     "boundary_from_points",
+    "boundary_noise",
     "boundary_to_plane",
     "calibrate_chessboard",
     "calibration_from_dict",

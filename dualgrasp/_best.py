@@ -18,6 +18,10 @@ is O(m^4); instead:
    returned best first (``BestOutcome.ranked``), so that the planner can re-rank them by
    their contact-region epsilon (``docs/robust.md``). Beyond 2000 candidates an even
    subsample of 2000 is searched: the boundary is then denser than a finger can use.
+4. :func:`region_ascent` then climbs on that region objective itself (the smallest
+   epsilon over every placement of the fingers in their contact regions,
+   :func:`region_scores`), from the best re-ranked groups, moving each contact among the
+   candidates nearest it along the boundary.
 
 Bound: whatever the number ``k`` of candidates, at most 2000 of them (the seed's four
 included) are searched, in a fixed number of rounds of coordinate ascent over a fixed
@@ -35,12 +39,11 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from ._closure import ROUNDING_EPSILON, cross3, null_signs, signed_epsilon, simplex_epsilon
 from ._constraints import HandConstraints
-from ._dual import cross3, simplex_epsilon
-from ._search import ROUNDING_EPSILON, _null_signs
 from ._types import Candidates
 
-__all__ = ["BestOutcome", "best_grasp", "signed_epsilon"]
+__all__ = ["BestOutcome", "best_grasp", "region_ascent", "region_scores"]
 
 FloatArray = NDArray[np.float64]
 
@@ -50,6 +53,12 @@ _REFINE = 6
 _FINEST = 2000
 _MAX_ROUNDS = 30
 _POLISH_ROUNDS = 6
+# Region ascent: rounds, and beyond this many candidates each move considers only the
+# candidates nearest (along the boundary) each current contact: it polishes the optima
+# of the nominal ascent, which are near the region optima, rather than searching anew.
+_REGION_ROUNDS = 2
+_REGION_POOL = 32
+_REGION_NEAR = 4
 
 
 @dataclass(frozen=True, slots=True)
@@ -71,32 +80,6 @@ class BestOutcome:
     group: tuple[int, int, int, int] | None
     epsilon: float
     ranked: tuple[tuple[tuple[int, int, int, int], float], ...] = ()
-
-
-def signed_epsilon(groups: FloatArray) -> FloatArray:
-    """Signed distance from the origin to the nearest face of each tetrahedron.
-
-    Positive inside (then equal to :func:`simplex_epsilon`), negative outside, ``-inf``
-    for a flat tetrahedron. A float measure used to rank groups; force closure itself
-    is decided exactly elsewhere.
-
-    Parameters
-    ----------
-    groups : (..., 4, 3) float64 array
-    """
-    g = np.asarray(groups, dtype=np.float64)
-    out = np.full(g.shape[:-2], np.inf)
-    for skip in range(4):
-        a, b, c = (g[..., i, :] for i in range(4) if i != skip)
-        d = g[..., skip, :]
-        normal = cross3(b - a, c - a)
-        side = np.einsum("...i,...i->...", normal, d - a)
-        norm = np.sqrt(np.einsum("...i,...i->...", normal, normal))
-        with np.errstate(invalid="ignore", divide="ignore"):
-            dist = -np.einsum("...i,...i->...", normal, a) * np.sign(side) / norm
-        dist = np.where((side != 0) & (norm > 0), dist, -np.inf)
-        out = np.minimum(out, dist)
-    return out
 
 
 def _tetrahedron_directions(count: int) -> FloatArray:
@@ -290,7 +273,7 @@ def best_grasp(
     if not distinct:
         return BestOutcome(None, 0.0)
     tetra = w[np.array(distinct, dtype=np.intp)]
-    closed = np.abs(_null_signs(tetra).sum(axis=1)) == 4  # exact force closure
+    closed = np.abs(null_signs(tetra).sum(axis=1)) == 4  # exact force closure
     eps = simplex_epsilon(tetra)
     ranked = tuple(
         (g, float(e))
@@ -339,3 +322,96 @@ def _remap(out: BestOutcome, keep: NDArray[np.intp]) -> BestOutcome:
         out.epsilon,
         tuple((back(g), e) for g, e in out.ranked),
     )
+
+
+def region_scores(regions: FloatArray, groups: NDArray[np.intp]) -> FloatArray:
+    """Region objective of each group: the smallest signed epsilon over every placement.
+
+    Parameters
+    ----------
+    regions : (k, s, 3) float64 array
+        For each candidate, the wrenches of the ``s`` places its finger may land
+        (``dualgrasp._quality.region_samples``).
+    groups : (g, 4) intp array
+        Positions into the candidates.
+
+    Returns
+    -------
+    (g,) float64 array
+        ``min`` over the ``s ** 4`` placements of :func:`dualgrasp._closure.signed_epsilon`:
+        positive exactly when every placement is in force closure (as floats), then the
+        region epsilon of ``dualgrasp.region_epsilon``.
+    """
+    s = regions.shape[1]
+    grid = np.stack(np.meshgrid(*[np.arange(s)] * 4, indexing="ij"), axis=-1).reshape(-1, 4)
+    w = regions[groups[:, None, :], grid[None, :, :]]  # (g, s^4, 4, 3)
+    return np.asarray(signed_epsilon(w).min(axis=1))
+
+
+def region_ascent(
+    regions: FloatArray,
+    index: NDArray[np.intp],
+    starts: NDArray[np.intp],
+    feas: HandConstraints,
+    max_rounds: int = _REGION_ROUNDS,
+) -> tuple[NDArray[np.intp], FloatArray]:
+    """Coordinate ascent of the region objective (:func:`region_scores`), all starts at once.
+
+    Each of the four contacts in turn is replaced by the candidate that raises the
+    group's smallest epsilon over all placements of its fingers most; a replacement is
+    taken only when it raises it, so every group ends at least where it started.
+
+    Parameters
+    ----------
+    regions : (k, s, 3) float64 array
+        Wrenches of the places each candidate's finger may land.
+    index : (k,) intp array
+        Boundary index of each candidate (the pool of moves follows the boundary).
+    starts : (g, 4) intp array
+        Starting groups (positions into the candidates).
+    feas : HandConstraints
+        Constraints every group must keep meeting.
+
+    Returns
+    -------
+    groups : (g, 4) intp array
+    scores : (g,) float64 array
+        Their region objective.
+    """
+    k, s, _ = regions.shape
+    groups = np.array(starts, dtype=np.intp).reshape(-1, 4)
+    score = region_scores(regions, groups)
+    if feas.active:
+        score = np.where(feas.groups(groups), score, -np.inf)
+    by_index = np.argsort(index, kind="stable")
+    rank = np.empty(k, dtype=np.intp)
+    rank[by_index] = np.arange(k)
+    coarse = np.arange(k)
+    grid3 = np.stack(np.meshgrid(*[np.arange(s)] * 3, indexing="ij"), axis=-1).reshape(-1, 3)
+    for _ in range(max_rounds):
+        moved = False
+        for slot in range(4):
+            # All groups at once: their pools joined, each group's own placements.
+            if k > _REGION_POOL:
+                near = (rank[groups][..., None] + np.arange(-_REGION_NEAR, _REGION_NEAR + 1)) % k
+                pool = np.unique(by_index[near.ravel()])
+            else:
+                pool = coarse
+            others = np.delete(groups, slot, axis=1)  # (g, 3)
+            tri = regions[others[:, None, :], grid3[None]]  # (g, s^3, 3, 3)
+            g_count, t_count = tri.shape[0], tri.shape[1]
+            val = _replacement_scores(regions[pool].reshape(-1, 3), tri.reshape(-1, 3, 3))
+            val = val.reshape(g_count, t_count, len(pool), s).min(axis=(1, 3))  # (g, pool)
+            val[(pool[None, :, None] == others[:, None, :]).any(axis=2)] = -np.inf
+            if feas.active:
+                val = np.where(feas.replacements(groups, slot)[:, pool], val, -np.inf)
+            best = np.argmax(val, axis=1)  # first maximum: deterministic
+            top = val[np.arange(g_count), best]
+            gain = top > score + 1e-12
+            if np.any(gain):
+                groups[gain, slot] = pool[best[gain]]
+                score[gain] = top[gain]
+                moved = True
+        if not moved:
+            break
+    return groups, score

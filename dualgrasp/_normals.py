@@ -138,7 +138,15 @@ ROBUST_MAX_BEND = 30.0
 #: The robust profile's largest window: this fraction of the boundary's points.
 ROBUST_WINDOW_FRACTION = 1.0 / 8.0
 
-__all__ += ["fit_normals_adaptive", "robust_window"]
+#: Chords (px) of the bends the noise is read from where features are too close for
+#: ``BEND_REACH`` (:func:`boundary_noise`), and the factor that puts that estimate on the
+#: same scale: the sub-pixel stage's smoothing correlates the noise over about 1.5 px,
+#: which chords this short see only in part; 2.3 is the ratio of the two estimates
+#: measured on binary and anti-aliased discs and on the coins of ``skimage.data.coins()``.
+NOISE_FINE_REACH = 2.0
+NOISE_FINE_SCALE = 2.3
+
+__all__ += ["boundary_noise", "fit_normals_adaptive", "robust_window"]
 
 
 def robust_window(boundary: Boundary) -> tuple[int, float]:
@@ -252,6 +260,71 @@ def fit_normals_adaptive(points: NDArray[np.float64], neighbors: int) -> Normals
     # n = (-t_y, t_x); adding 0.0 turns -0.0 into 0.0 (same answer, byte for byte).
     normals = np.column_stack((-ty + 0.0, tx + 0.0))
     return Normals(normals=normals, fit_error=np.abs(bend))
+
+
+def boundary_noise(points: NDArray[np.float64], max_bend: float = ROBUST_MAX_BEND) -> float:
+    """How far the boundary's points stray from a smooth curve: its noise, in px.
+
+    The bend at ``P_i`` (the angle between the chords ``BEND_REACH`` px behind and ahead,
+    :func:`fit_normals_adaptive`) is ``2 h / L`` for a point ``h`` px off the chord of
+    length ``2 L`` through its neighbours. On a smooth curve it changes slowly; what
+    changes from point to point is noise (a staircase the smoothing left, anti-aliasing
+    rounding, a photograph's grain). So the noise is the robust spread (1.4826 times the
+    median absolute deviation) of the bend's own second difference ``b_i - (b_{i-j} +
+    b_{i+j}) / 2``, ``j = 2 r`` (``r`` steps of ``BEND_REACH``; a curvature that changes
+    linearly cancels), over the points where no bend of ``max_bend`` or more (a corner)
+    lies under the chords involved. Turned into px (``h = b L / 2``) and divided by the
+    standard deviation that independent noise of 1 px on every point would give that
+    difference (``sqrt(1.75)``). Where features leave fewer than 5 % of the points for
+    that (a small star, a fine gear), the same is read from bends over chords of
+    ``NOISE_FINE_REACH`` px, ``j = r``, (``sqrt(4.375)``), times ``NOISE_FINE_SCALE``.
+
+    Parameters
+    ----------
+    points : (m, 2) float64 array
+        Closed, evenly spaced boundary (px), ``m >= 3``.
+    max_bend : float
+        Bends (degrees) at or above this are features, not noise.
+
+    Returns
+    -------
+    float
+        ``sigma`` (px): about 0.02-0.04 px for an anti-aliased picture, 0.1 px for a binary
+        one after the sub-pixel stage's smoothing, 0.1-0.3 px for a photographed coin.
+    """
+    p = _checked(points, 2)
+    q = p - p.mean(axis=0)
+    m = q.shape[0]
+    spacing, reach = _spacing_and_reach(q)
+    sharp = np.abs(_bend(q, reach)) >= max_bend
+    # Bends over BEND_REACH, 2 r apart; where features leave too few points for that (a
+    # small star, a fine gear), bends over chords of NOISE_FINE_REACH px, r' apart.
+    fine = max(1, min(round(NOISE_FINE_REACH / spacing), (m - 1) // 4))
+    for r, j, variance, scale in (
+        (reach, 2 * reach, 1.75, 1.0),
+        (fine, fine, 4.375, NOISE_FINE_SCALE),
+    ):
+        j = max(1, min(j, (m - 1) // 2))
+        bend = np.radians(_bend(q, r))
+        # px of noise per radian of spread: h = b L / 2, over the difference's deviation.
+        unit = scale * r * spacing / 2.0 / float(np.sqrt(variance))
+        dev = np.abs(bend - 0.5 * (np.roll(bend, j) + np.roll(bend, -j)))
+        calm = _away_from(sharp, min(j + r, (m - 1) // 2))
+        if np.count_nonzero(calm) >= max(8, m // 20):
+            break
+    if not np.any(calm):
+        calm = ~sharp if np.any(~sharp) else np.ones(m, dtype=np.bool_)
+    spread = 1.4826 * float(np.median(dev[calm]))
+    return spread * unit
+
+
+def _away_from(mask: NDArray[np.bool_], span: int) -> NDArray[np.bool_]:
+    """Points with no ``mask`` point within ``span`` steps either way (closed boundary)."""
+    m = mask.shape[0]
+    ext = np.concatenate((mask[-span:], mask, mask[:span])) if span else mask
+    count = np.concatenate(((0,), np.cumsum(ext)))
+    idx = np.arange(m)
+    return np.asarray((count[idx + 2 * span + 1] - count[idx]) == 0)
 
 
 def corner_indices(points: NDArray[np.float64]) -> IntArray:

@@ -27,6 +27,7 @@ __all__ = [
     "Normals",
     "Part",
     "Quality",
+    "ReasonCode",
     "SearchOutcome",
     "SearchStats",
 ]
@@ -36,12 +37,14 @@ IntArray = NDArray[np.intp]
 Condition = Literal["polygon", "cross"]
 
 
-Profile = Literal["robust", "paper"]
-Select = Literal["best", "first"]
-#: Why a result has ``found=False`` (stable codes, listed in the README and the OpenAPI).
+#: Why a result has ``found`` False, machine-readable (``GraspResult.reason_code``): stable
+#: codes, listed in the README and the OpenAPI.
 ReasonCode = Literal[
     "no_object", "part_truncated", "no_candidates", "no_force_closure", "below_quality_floor"
 ]
+
+Profile = Literal["robust", "paper"]
+Select = Literal["best", "first"]
 Objects = Literal["largest", "all"]
 Truncated = Literal["refuse", "allow"]
 #: An edge of the picture or of the work area.
@@ -58,13 +61,14 @@ PROFILE_DEFAULTS: dict[str, dict[str, object]] = {
         "min_quality": 0.0,
         "contact_tolerance": 0.0,
     },
-    # Sub-pixel, size-scaled normals and the best group; the floor rejects grasps that
-    # hold only because of pixel noise (discs) - see docs/robust.md.
+    # Sub-pixel, size-scaled normals and the best group; the contact tolerance and the
+    # floor (None: derived from the boundary's measured noise) reject grasps that hold
+    # only because of pixel noise (discs) - see docs/robust.md.
     "robust": {
         "neighbors": None,
         "max_fit_error": None,
         "select": "best",
-        "min_quality": 0.05,
+        "min_quality": None,
         "contact_tolerance": None,
     },
 }
@@ -100,14 +104,15 @@ class GraspParams:
         the group of highest ``epsilon``.
     min_quality : float or None
         A grasp is returned only when its ``epsilon`` over the contact regions (see
-        ``contact_tolerance``) reaches this floor, in ``[0, 1)``.
+        ``contact_tolerance``) reaches this floor, in ``[0, 1)``. Robust profile: derived
+        from the boundary's measured noise (:attr:`Quality.noise_px`) when ``None``
+        (``docs/robust.md``); the paper profile uses 0.
     contact_tolerance : float or None
         How far each finger may land from its contact, along the boundary (px, or mm with
         a ``calibration``), while the grasp must still reach ``min_quality``
-        (``docs/robust.md``). Robust profile: 4 % of
-        the part's size (the square root of its area), at least 5 px (5 pixel footprints
-        with a ``calibration``) and at least ``finger_width``, when ``None``; the paper
-        profile uses 0.
+        (``docs/robust.md``). Robust profile: derived from the boundary's measured noise
+        when ``None`` (2 px on a clean picture, more on a noisy one; pixel footprints with
+        a ``calibration``), at least ``finger_width``; the paper profile uses 0.
     min_contact_distance : float
         Smallest distance between any two contacts (px, or mm with a ``calibration``);
         applied inside the search.
@@ -385,11 +390,16 @@ class Quality:
     region_epsilon : float
         The smallest epsilon with each finger anywhere within ``contact_tolerance`` of its
         contact (equal to ``epsilon`` when the tolerance is 0).
+    noise_px : float
+        Measured noise of the boundary (px): how far its points stray from a smooth curve
+        (:func:`dualgrasp.boundary_noise`); the robust profile derives its contact
+        tolerance and quality floor from it. 0 in the paper profile (not measured).
     """
 
     epsilon: float
     torque_scale: float
     region_epsilon: float = 0.0
+    noise_px: float = 0.0
 
 
 @dataclass(frozen=True, slots=True)

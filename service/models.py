@@ -14,6 +14,7 @@ from typing import Any, Literal, get_type_hints
 from pydantic import BaseModel, ConfigDict, Field, create_model
 
 from dualgrasp import Quality, SearchStats
+from dualgrasp._types import ReasonCode
 
 from .params import grasp_params_fields, numpydoc_section
 
@@ -133,10 +134,6 @@ def _params_model() -> type[BaseModel]:
 GraspParamsModel = _params_model()
 
 
-#: Every ``reason_code`` (see the README's table).
-ReasonCodeModel = Literal[
-    "no_object", "part_truncated", "no_candidates", "no_force_closure", "below_quality_floor"
-]
 
 
 class PartModel(_Strict):
@@ -164,7 +161,7 @@ class PartEntryModel(PartModel):
     quality: QualityModel | None = Field(default=None)  # type: ignore[valid-type]
     search: SearchModel | None = Field(default=None)  # type: ignore[valid-type]
     reason: str | None = Field(default=None)
-    reason_code: ReasonCodeModel | None = Field(default=None)
+    reason_code: ReasonCode | None = Field(default=None)
 
 
 class GraspResponse(_Strict):
@@ -175,7 +172,7 @@ class GraspResponse(_Strict):
         description="Which condition of paper section 2.2 the group satisfies; null if none."
     )
     reason: str | None = Field(description="Why no grasp was found; null when found.")
-    reason_code: ReasonCodeModel | None = Field(
+    reason_code: ReasonCode | None = Field(
         description="Stable code of `reason` (see the README); null when found."
     )
     contacts: list[ContactModel] = Field(description="Four contacts, or none.")

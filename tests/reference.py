@@ -220,3 +220,57 @@ def appendix_search_vectorized(
             g = (int(i[f]), int(j[f]), int(l[f]), t)
             return g, ("polygon" if poly[f] else "cross"), t + 1
     return None, None, k
+
+
+def region_epsilon_reference(wrench: NDArray[np.float64], placements: list[list[int]]) -> float:
+    """Region epsilon by its definition: the smallest epsilon over every choice of one
+    placement per finger (``placements[f]``: rows of ``wrench`` finger ``f`` may land on),
+    0 as soon as one choice is not in force closure (exact elimination)."""
+    worst = math.inf
+    for choice in itertools.product(*placements):
+        w = wrench[list(choice)]
+        if len(set(choice)) < 4 or not exact_force_closure(w):
+            return 0.0
+        worst = min(worst, float(face_epsilon(w[None])[0]))
+    return worst
+
+
+def com_strictly_inside(pts: NDArray[np.float64]) -> bool:
+    """The origin strictly inside the convex hull of four 2-D points (exact orientation
+    tests on the float values, as fractions)."""
+    q = [(Fraction(float(x)), Fraction(float(y))) for x, y in pts]
+    for a, b, c in itertools.combinations(range(4), 3):
+        (ax, ay), (bx, by), (cx, cy) = q[a], q[b], q[c]
+        o = [ax * by - ay * bx, bx * cy - by * cx, cx * ay - cy * ax]
+        if all(v > 0 for v in o) or all(v < 0 for v in o):
+            return True
+    return False
+
+
+def region_scores_float(
+    wrench: NDArray[np.float64], placed: NDArray[np.intp]
+) -> NDArray[np.float64]:
+    """Region epsilon of every group of four candidates at once, in floats: (C(k, 4),).
+
+    ``placed[c]`` are the rows of ``wrench`` candidate ``c``'s finger may land on. For
+    each group, the smallest face distance over every choice of one placement per
+    finger, 0 when a choice is not in force closure (signs of the null combination
+    from ``numpy.linalg.det``). Returns the values and the groups, in
+    ``itertools.combinations`` order.
+    """
+    k, s = placed.shape
+    groups = np.array(list(itertools.combinations(range(k), 4)), dtype=np.intp)
+    grid = np.array(list(itertools.product(range(s), repeat=4)), dtype=np.intp)
+    out = np.empty(len(groups))
+    for lo in range(0, len(groups), 256):
+        g = groups[lo : lo + 256]
+        rows = placed[g[:, None, :], grid[None, :, :]]  # (b, s^4, 4)
+        w = wrench[rows]  # (b, s^4, 4, 3)
+        flat = w.reshape(-1, 4, 3)
+        lam = np.stack(
+            [np.linalg.det(np.delete(flat, i, axis=1)) * (-1) ** i for i in range(4)], axis=1
+        )
+        closed = np.all(lam > 0, axis=1) | np.all(lam < 0, axis=1)
+        eps = np.where(closed, face_epsilon(flat), 0.0).reshape(len(g), -1)
+        out[lo : lo + 256] = eps.min(axis=1)
+    return out, groups  # type: ignore[return-value]
