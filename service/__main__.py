@@ -24,9 +24,11 @@ def main() -> int:
         print(f"dualgrasp: {exc}", file=sys.stderr)
         return 2
 
+    from types import FrameType
+
     import uvicorn
 
-    from .app import create_app
+    from .app import begin_shutdown, create_app
     from .log import uvicorn_log_config
 
     # uvicorn re-raises the signal it stopped on once it has shut down gracefully; with a
@@ -34,17 +36,29 @@ def main() -> int:
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda signum, frame: None)
     app = create_app(settings)
-    uvicorn.run(
+
+    class Server(uvicorn.Server):
+        def handle_exit(self, sig: int, frame: FrameType | None) -> None:
+            super().handle_exit(sig, frame)
+            # In the main thread, maybe in the middle of the loop's own code: hand over.
+            loop = app.state.loop
+            if loop is not None and not loop.is_closed():
+                loop.call_soon_threadsafe(begin_shutdown, app)
+
+    config = uvicorn.Config(
         app,
         host=settings.host,
         port=settings.port,
         log_config=uvicorn_log_config(settings.log_level),
         log_level=settings.log_level,
         access_log=False,
-        timeout_graceful_shutdown=math.ceil(settings.graceful_timeout_s),
+        # One second more than the app's own: at DUALGRASP_GRACEFUL_TIMEOUT_S the app
+        # answers what still runs (503 shutting_down), before uvicorn would cut it.
+        timeout_graceful_shutdown=math.ceil(settings.graceful_timeout_s) + 1,
         proxy_headers=False,
         server_header=False,
     )
+    Server(config).run()
     return 3 if app.state.fatal else 0
 
 

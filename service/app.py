@@ -22,8 +22,9 @@ from starlette.responses import Response
 import dualgrasp
 
 from . import openapi as api_doc
+from ._testhold import HOLD_HEADER, hold_path
 from .auth import require_api_key
-from .errors import problem_response
+from .errors import CLOSE_CONNECTION, problem_response
 from .jobs import Job
 from .limits import check_image_header, read_grasp_body
 from .log import configure_logging
@@ -36,7 +37,7 @@ from .pool import WorkerPool, worker_env
 from .problems import ProblemError
 from .settings import Settings
 
-__all__ = ["app", "create_app"]
+__all__ = ["app", "begin_shutdown", "create_app"]
 
 _HTTP_CODES = {
     400: "malformed_request",
@@ -70,6 +71,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             on_fatal=lambda: _give_up(app),
         )
         app.state.pool = pool
+        app.state.loop = asyncio.get_running_loop()
         try:
             await pool.start()
             yield
@@ -89,6 +91,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.settings = settings
     app.state.pool = None
     app.state.fatal = False
+    app.state.stopping = False
+    app.state.loop = None
     metrics = Metrics(lambda: app.state.pool.stats() if app.state.pool is not None else None)
     app.state.metrics = metrics
 
@@ -102,6 +106,25 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     )
     app.openapi = lambda: api_doc.build_openapi(app)  # type: ignore[method-assign]
     return app
+
+
+def begin_shutdown(app: FastAPI) -> None:
+    """The first moment of a stop (SIGTERM), in the event loop's thread.
+
+    Queued requests are answered at once (503 ``shutting_down`` with ``Retry-After``), so a
+    balancer or client retries them elsewhere instead of watching them time out; running
+    ones go on, and any still running when ``DUALGRASP_GRACEFUL_TIMEOUT_S`` is over is
+    answered the same way, so nobody gets a cut connection. ``python -m service`` calls
+    this from its signal handler (:mod:`service.__main__`); the server's own graceful
+    timeout is set a little longer.
+    """
+    pool: WorkerPool | None = app.state.pool
+    if pool is None or app.state.stopping:
+        return
+    app.state.stopping = True
+    pool.begin_close()
+    settings: Settings = app.state.settings
+    asyncio.get_running_loop().call_later(settings.graceful_timeout_s, pool.cut_running)
 
 
 def _give_up(app: FastAPI) -> None:
@@ -199,9 +222,12 @@ async def _plan(request: Request, query: GraspQuery, output: Literal["json", "pn
     pool: WorkerPool | None = request.app.state.pool
     if pool is None:
         raise ProblemError("not_ready", "the worker pool is not started")
+    kind: Any
     kind, data = await read_grasp_body(request)
     if kind == "image":
         check_image_header(data, settings.max_pixels)
+    if settings.test_hold_dir:
+        kind, data = _test_hold(request, settings.test_hold_dir, kind, data)
     job = Job(
         kind=kind,
         data=data,
@@ -213,9 +239,17 @@ async def _plan(request: Request, query: GraspQuery, output: Literal["json", "pn
         max_boundary_points=settings.max_boundary_points,
     )
     run = asyncio.ensure_future(pool.run(job))
+    # Whatever happens to this request, the job's outcome is consumed (no "exception was
+    # never retrieved" at shutdown).
+    run.add_done_callback(_consume)
     gone = asyncio.ensure_future(_disconnected(request))
     try:
         await asyncio.wait({run, gone}, return_when=asyncio.FIRST_COMPLETED)
+    except asyncio.CancelledError:
+        # The server cut the request (past its graceful timeout): the job leaves the queue
+        # too; a running one is stopped by the pool's close.
+        run.cancel()
+        raise
     finally:
         gone.cancel()
     if not run.done():
@@ -233,6 +267,22 @@ async def _plan(request: Request, query: GraspQuery, output: Literal["json", "pn
     return Response(reply.content, media_type=reply.media_type)
 
 
+def _test_hold(request: Request, directory: str, kind: Any, data: bytes) -> tuple[Any, bytes]:
+    """The tests' holding job instead of the request's (only with DUALGRASP_TEST_HOLD_DIR)."""
+    token = request.headers.get(HOLD_HEADER)
+    if token is None:
+        return kind, data
+    path = hold_path(directory, token)
+    if path is None:
+        raise ProblemError("malformed_request", f"bad {HOLD_HEADER} token")
+    return "hold", path.encode()
+
+
+def _consume(fut: asyncio.Future[Any]) -> None:
+    if not fut.cancelled():
+        fut.exception()
+
+
 async def _disconnected(request: Request) -> None:
     """Return when the client disconnects (the body is read: the next message says so)."""
     while (await request.receive())["type"] != "http.disconnect":
@@ -247,13 +297,16 @@ def _params_kwargs(query: GraspQuery) -> dict[str, Any]:
 def _add_exception_handlers(app: FastAPI) -> None:
     def respond(request: Request, code: str, detail: str, **kw: Any) -> Response:
         state(request.scope)["problem_code"] = code
-        return problem_response(
+        response = problem_response(
             code,
             detail,
             instance=request.url.path,
             request_id=state(request.scope).get("request_id"),
             **kw,
         )
+        if code in CLOSE_CONNECTION:
+            response.headers["Connection"] = "close"
+        return response
 
     @app.exception_handler(ProblemError)
     async def on_problem(request: Request, exc: ProblemError) -> Response:

@@ -9,9 +9,17 @@ from starlette.responses import Response
 
 from .problems import PROBLEM_TYPES, RETRY_AFTER_S, problem_body
 
-__all__ = ["PROBLEM_CONTENT_TYPE", "problem_response"]
+__all__ = ["CLOSE_CONNECTION", "PROBLEM_CONTENT_TYPE", "problem_response"]
 
 PROBLEM_CONTENT_TYPE = "application/problem+json"
+
+#: Answers after which the connection is closed (``Connection: close``): refused before the
+#: body was read (the client may still be sending it: closing stops that and frees the
+#: server's buffers), or sent by a replica that is stopping (a balancer must not reuse the
+#: connection).
+CLOSE_CONNECTION = frozenset(
+    {"unauthorized", "body_too_large", "uploads_full", "shutting_down"}
+)
 
 
 def problem_response(

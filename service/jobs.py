@@ -36,8 +36,9 @@ class Job:
 
     Attributes
     ----------
-    kind : {"image", "boundary"}
-        Encoded image bytes, or a JSON boundary document.
+    kind : {"image", "boundary", "hold"}
+        Encoded image bytes, or a JSON boundary document; ``hold`` is the tests' job
+        (:mod:`service._testhold`, ``data`` is its path).
     data : bytes
         The body (or the multipart file).
     params : dict
@@ -53,7 +54,7 @@ class Job:
         that only a parsed boundary reveals).
     """
 
-    kind: BodyKind
+    kind: BodyKind | Literal["hold"]
     data: bytes
     params: dict[str, Any]
     center_of_mass: tuple[float, float] | None
@@ -107,6 +108,10 @@ def run_job(job: Job) -> Reply:
 
 
 def _run(job: Job) -> Reply:
+    if job.kind == "hold":
+        from ._testhold import hold
+
+        return Reply(ok=True, content=hold(job.data.decode()))
     import dualgrasp
     from dualgrasp import result_to_dict  # the CLI's --json: one wire format
 

@@ -137,6 +137,7 @@ class WorkerPool:
         self._jobs: collections.Counter[str] = collections.Counter()
         self._failures = 0  # consecutive start-up failures, for the back-off
         self._closing = False
+        self._cut: asyncio.Future[None] | None = None  # set: running requests are answered
         self._loop: asyncio.AbstractEventLoop | None = None
         # One thread per worker for its round trip, one per worker starting up.
         self._threads = ThreadPoolExecutor(
@@ -154,19 +155,45 @@ class WorkerPool:
             No worker became ready within ``startup_timeout_s``.
         """
         self._loop = asyncio.get_running_loop()
+        self._cut = self._loop.create_future()
         for _ in range(self.size):
             self._spawn()
         await asyncio.wait(set(self._tasks), timeout=self.startup_timeout_s + 5)
         if not self._idle:
             raise RuntimeError("no worker process became ready")
 
-    async def close(self, grace_s: float) -> None:
-        """Take no new work, let running jobs finish for up to ``grace_s``, stop workers."""
+    def begin_close(self) -> None:
+        """Take no new work and answer every waiting request now (503 ``shutting_down``).
+
+        The first step of a stop (SIGTERM): a request still queued would only be cut when
+        the graceful timeout runs out, so it is refused at once, with ``Retry-After``, for
+        its client or balancer to send elsewhere. Running jobs go on. Idempotent.
+        """
         self._closing = True
         while self._waiters:
             fut = self._waiters.popleft()
             if not fut.done():
-                fut.set_exception(ProblemError("shutting_down", "the service is stopping"))
+                fut.set_exception(
+                    ProblemError(
+                        "shutting_down",
+                        "the service is stopping; this request was still queued and was "
+                        "not started (safe to retry elsewhere)",
+                    )
+                )
+
+    def cut_running(self) -> None:
+        """Answer every request whose job is still running with 503 ``shutting_down``.
+
+        For the end of the graceful timeout: each client gets a problem document instead
+        of a cut connection; the workers themselves are stopped by :meth:`close`.
+        """
+        self.begin_close()
+        if self._cut is not None and not self._cut.done():
+            self._cut.set_result(None)
+
+    async def close(self, grace_s: float) -> None:
+        """Take no new work, let running jobs finish for up to ``grace_s``, stop workers."""
+        self.begin_close()
         running = {t for t in self._tasks if not t.done()}
         if running:
             await asyncio.wait(running, timeout=grace_s)
@@ -227,7 +254,7 @@ class WorkerPool:
         for _ in range(self.size + 1):
             worker = await self._acquire()
             task = self._track(self._execute(worker, job))
-            outcome, reply = await asyncio.shield(task)
+            outcome, reply = await self._outcome(task)
             if outcome == "ok" and reply is not None:
                 return reply
             if outcome == "timeout":
@@ -241,6 +268,23 @@ class WorkerPool:
                     "worker_lost", "the worker process died while computing this request"
                 )
         raise ProblemError("worker_lost", "no worker process could take the request")
+
+    async def _outcome(
+        self, task: asyncio.Task[tuple[Outcome, Reply | None]]
+    ) -> tuple[Outcome, Reply | None]:
+        """The job's outcome; a cancelled caller leaves the job running (its worker is not
+        killed for it); :meth:`cut_running` answers the caller first."""
+        if self._cut is None:
+            return await asyncio.shield(task)
+        pending: set[asyncio.Future[Any]] = {task, self._cut}
+        await asyncio.wait(pending, return_when=asyncio.FIRST_COMPLETED)
+        if not task.done():
+            raise ProblemError(
+                "shutting_down",
+                "the service stopped before this computation finished (graceful timeout); "
+                "safe to retry elsewhere",
+            )
+        return task.result()
 
     async def _acquire(self) -> _Worker:
         if self._closing:

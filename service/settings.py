@@ -16,6 +16,7 @@ __all__ = ["PREFIX", "Settings", "SettingsError", "default_workers"]
 
 PREFIX = "DUALGRASP_"
 _LOG_LEVELS = ("critical", "error", "warning", "info", "debug")
+_LOOPBACK = ("127.0.0.1", "::1", "localhost")
 
 T = TypeVar("T")
 
@@ -61,6 +62,15 @@ class Settings:
         On SIGTERM, how long in-flight requests may take to finish before they are cut (s).
     startup_timeout_s : float
         How long a new worker process may take to import the library and report ready (s).
+    max_inflight_bytes : int
+        Request bodies the process may hold at once, being received or waiting for their
+        answer (bytes; a body of unknown length counts as ``max_body_bytes``); a request
+        that would go past it is answered 503 ``uploads_full`` before its body is read.
+    test_hold_dir : str
+        Tests only, empty (off) by default: a directory through which a request with the
+        header ``X-Dualgrasp-Test-Hold: <token>`` holds its worker until the test creates
+        ``<dir>/<token>.release``. Refused unless ``host`` is a loopback address, so no
+        deployment (the image listens on 0.0.0.0) can have it.
     """
 
     host: str = "0.0.0.0"
@@ -75,6 +85,8 @@ class Settings:
     log_level: str = "info"
     graceful_timeout_s: float = 8.0
     startup_timeout_s: float = 60.0
+    max_inflight_bytes: int = 256 * 1024 * 1024
+    test_hold_dir: str = ""
 
     def __post_init__(self) -> None:
         if self.workers == 0:
@@ -90,6 +102,16 @@ class Settings:
             ("log_level", self.log_level in _LOG_LEVELS, "one of " + ", ".join(_LOG_LEVELS)),
             ("graceful_timeout_s", _positive(self.graceful_timeout_s), "a number of seconds > 0"),
             ("startup_timeout_s", _positive(self.startup_timeout_s), "a number of seconds > 0"),
+            (
+                "max_inflight_bytes",
+                self.max_inflight_bytes >= self.max_body_bytes,
+                f"an integer >= DUALGRASP_MAX_BODY_BYTES ({self.max_body_bytes})",
+            ),
+            (
+                "test_hold_dir",
+                not self.test_hold_dir or self.host in _LOOPBACK,
+                "empty: a test-only hook, refused unless DUALGRASP_HOST is a loopback address",
+            ),
         ]
         for name, ok, expected in checks:
             if not ok:
@@ -116,6 +138,8 @@ class Settings:
             "log_level": lambda v: v.strip().lower(),
             "graceful_timeout_s": float,
             "startup_timeout_s": float,
+            "max_inflight_bytes": int,
+            "test_hold_dir": str,
         }
         values: dict[str, Any] = {}
         for f in fields(cls):

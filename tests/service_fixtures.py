@@ -54,10 +54,16 @@ async def service_client(service_app: Any) -> AsyncIterator[httpx.AsyncClient]:
 @pytest.fixture(scope="module")
 def shared_live_server() -> Iterator[LiveServer]:
     """One server for a module's tests that neither kill workers nor need other settings:
-    two workers, a 100 kB body limit."""
+    two workers, a 100 kB body limit, no test-held jobs."""
     with tempfile.TemporaryDirectory(prefix="dualgrasp-service-") as tmp:
         server = start_server(
-            {"DUALGRASP_WORKERS": "2", "DUALGRASP_MAX_BODY_BYTES": "100000"}, Path(tmp)
+            # No test-held jobs here: the hold header must be an ordinary request.
+            {
+                "DUALGRASP_WORKERS": "2",
+                "DUALGRASP_MAX_BODY_BYTES": "100000",
+                "DUALGRASP_TEST_HOLD_DIR": "",
+            },
+            Path(tmp),
         )
         try:
             yield server

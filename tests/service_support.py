@@ -109,6 +109,33 @@ def free_port() -> int:
 
 
 @dataclass
+class Hold:
+    """A test-held job (``DUALGRASP_TEST_HOLD_DIR``, :mod:`service._testhold`): a request
+    sent with :attr:`headers` keeps its worker until :meth:`release`."""
+
+    directory: Path
+    token: str
+
+    @property
+    def headers(self) -> dict[str, str]:
+        return {"x-dualgrasp-test-hold": self.token}
+
+    @property
+    def path(self) -> str:
+        return str(self.directory / self.token)
+
+    def held(self) -> bool:
+        """A worker has the job and is holding it."""
+        return (self.directory / f"{self.token}.held").exists()
+
+    def worker_pid(self) -> int:
+        return int((self.directory / f"{self.token}.held").read_text())
+
+    def release(self) -> None:
+        (self.directory / f"{self.token}.release").touch()
+
+
+@dataclass
 class LiveServer:
     """A ``python -m service`` process bound to 127.0.0.1."""
 
@@ -116,6 +143,14 @@ class LiveServer:
     port: int
     log_path: Path
     env: dict[str, str] = field(default_factory=dict)
+    hold_dir: Path | None = None
+    _holds: int = 0
+
+    def hold(self) -> Hold:
+        """A new hold token for a request to this server."""
+        assert self.hold_dir is not None, "started without DUALGRASP_TEST_HOLD_DIR"
+        self._holds += 1
+        return Hold(self.hold_dir, f"h{self._holds}")
 
     @property
     def url(self) -> str:
@@ -182,11 +217,14 @@ class LiveServer:
 def start_server(env: dict[str, str], log_dir: Path) -> LiveServer:
     port = free_port()
     log_path = log_dir / f"server-{port}.log"
+    hold_dir = log_dir / f"holds-{port}"
+    hold_dir.mkdir()
     full_env = {
         **{k: v for k, v in os.environ.items() if not k.startswith("DUALGRASP_")},
         "DUALGRASP_HOST": "127.0.0.1",
         "DUALGRASP_PORT": str(port),
         "DUALGRASP_WORKERS": "1",
+        "DUALGRASP_TEST_HOLD_DIR": str(hold_dir),
         **env,
     }
     with open(log_path, "wb") as log:
@@ -197,7 +235,8 @@ def start_server(env: dict[str, str], log_dir: Path) -> LiveServer:
             stdout=log,
             stderr=subprocess.STDOUT,
         )
-    server = LiveServer(proc, port, log_path, env)
+    holds = hold_dir if full_env["DUALGRASP_TEST_HOLD_DIR"] else None
+    server = LiveServer(proc, port, log_path, env, holds)
 
     def ready() -> bool:
         try:
@@ -261,6 +300,13 @@ SLOW_LIMITS = {
     "DUALGRASP_MAX_BODY_BYTES": str(128 * 1024 * 1024),
     "DUALGRASP_TIMEOUT_S": "120",
 }
+
+
+def hold_job(hold: Hold) -> Any:
+    """The pool-level job of a :class:`Hold` (for tests of the pool on its own)."""
+    from service.jobs import Job
+
+    return Job("hold", hold.path.encode(), {}, None, "json", False, 10**9, 10**8)
 
 
 # ---------------------------------------------------------------- worker targets

@@ -1,7 +1,9 @@
 """A real ``python -m service`` on a loopback port: pool, signals, limits on real sockets.
 
-The slow job is a valid boundary, large enough to keep a worker busy (calibrated in
-:func:`tests.service_support.slow_boundary`); no test hook exists in the service.
+Fault tests control their own timing with test-held jobs (``DUALGRASP_TEST_HOLD_DIR``,
+:class:`tests.service_support.Hold`): a held request keeps its worker until the test lets
+it go, so a kill, a stop or a full queue always meets a job that is still running, however
+loaded the machine is.
 """
 
 from __future__ import annotations
@@ -21,41 +23,44 @@ import pytest
 
 from tests.service_support import (
     ROOT,
-    SLOW_LIMITS,
-    SLOW_QUERY,
     WAIT_S,
+    Hold,
     LiveServer,
     ellipse_boundary,
     encode,
     part_image,
-    slow_boundary,
 )
 
 pytest_plugins = ["tests.service_fixtures"]
 
 Start = Callable[..., LiveServer]
 SMALL = {"boundary": ellipse_boundary()}
+SMALL_BODY = json.dumps(SMALL).encode()
 JSON_HEADERS = {"content-type": "application/json"}
 
 
 class Background:
     """One request in a thread, so the test can act while it is in flight."""
 
-    def __init__(self, server: LiveServer, body: bytes) -> None:
+    def __init__(self, server: LiveServer, hold: Hold | None = None) -> None:
         self.response: httpx.Response | None = None
         self.error: BaseException | None = None
+        self.answered_at = 0.0
+        headers = {**JSON_HEADERS, **(hold.headers if hold else {})}
 
         def run() -> None:
             try:
                 with server.client() as c:
-                    self.response = c.post(
-                        "/v1/grasp", content=body, headers=JSON_HEADERS, params=SLOW_QUERY
-                    )
+                    self.response = c.post("/v1/grasp", content=SMALL_BODY, headers=headers)
+                self.answered_at = time.monotonic()
             except BaseException as exc:  # reported by result()
                 self.error = exc
 
         self.thread = threading.Thread(target=run, daemon=True)
         self.thread.start()
+
+    def done(self) -> bool:
+        return not self.thread.is_alive()
 
     def result(self) -> httpx.Response:
         self.thread.join(WAIT_S)
@@ -65,8 +70,12 @@ class Background:
         return self.response
 
 
-def busy(server: LiveServer, n: int = 1) -> Callable[[], bool]:
-    return lambda: server.metric("dualgrasp_pool_workers_busy") >= n
+def held(server: LiveServer) -> tuple[Hold, Background]:
+    """A request that holds a worker, once a worker has it."""
+    hold = server.hold()
+    job = Background(server, hold)
+    server.wait_until(hold.held, "the held job to reach a worker")
+    return hold, job
 
 
 def assert_problem(r: httpx.Response, status: int, code: str) -> None:
@@ -75,18 +84,18 @@ def assert_problem(r: httpx.Response, status: int, code: str) -> None:
     assert r.json()["code"] == code
 
 
-@pytest.fixture(scope="module")
-def slow() -> tuple[bytes, float]:
-    return slow_boundary()
+def assert_clean_log(server: LiveServer) -> None:
+    """No traceback, unretrieved task or 500 in the server's log."""
+    text = server.log_path.read_text(errors="replace")
+    for bad in ("Traceback", "never retrieved", "Exception in ASGI", '"status": 500'):
+        assert bad not in text, f"{bad!r} in the server log:\n{text[-3000:]}"
 
 
-def test_worker_killed_while_busy_costs_only_its_request(
-    live_server: Start, slow: tuple[bytes, float]
-) -> None:
-    server = live_server(**SLOW_LIMITS)
+def test_worker_killed_while_busy_costs_only_its_request(live_server: Start) -> None:
+    server = live_server()
     (victim,) = server.worker_pids()
-    job = Background(server, slow[0])
-    server.wait_until(busy(server), "the worker to be busy")
+    hold, job = held(server)
+    assert hold.worker_pid() == victim
     os.kill(victim, signal.SIGKILL)
     r = job.result()
     assert_problem(r, 503, "worker_lost")
@@ -115,18 +124,19 @@ def test_idle_worker_killed_is_replaced_before_anyone_notices(live_server: Start
 
 
 def test_computation_past_the_time_limit_is_504_and_the_worker_replaced(
-    live_server: Start, slow: tuple[bytes, float]
+    live_server: Start,
 ) -> None:
-    body, seconds = slow
-    limit = max(0.05, seconds / 5)
-    server = live_server(**{**SLOW_LIMITS, "DUALGRASP_TIMEOUT_S": f"{limit:.3f}"})
+    limit = 0.5
+    server = live_server(DUALGRASP_TIMEOUT_S=str(limit))
     (stuck,) = server.worker_pids()
+    hold = server.hold()  # never released: only the time limit ends it
     with server.client() as c:
         start = time.monotonic()
-        r = c.post("/v1/grasp", content=body, headers=JSON_HEADERS, params=SLOW_QUERY)
+        r = c.post("/v1/grasp", content=SMALL_BODY, headers={**JSON_HEADERS, **hold.headers})
         elapsed = time.monotonic() - start
         assert_problem(r, 504, "timeout")
-        assert elapsed < seconds, "the request was not cut at the limit"
+        assert hold.held()
+        assert limit <= elapsed < limit + 10, elapsed
         r = c.post("/v1/grasp", json=SMALL)
         assert r.status_code == 200, r.text
     assert server.metric('dualgrasp_pool_restarts_total{reason="timeout"}') == 1
@@ -134,13 +144,10 @@ def test_computation_past_the_time_limit_is_504_and_the_worker_replaced(
     server.wait_until(lambda: not Path(f"/proc/{stuck}").exists(), "the stuck worker to be reaped")
 
 
-def test_full_queue_is_refused_at_once_and_operations_stay_open(
-    live_server: Start, slow: tuple[bytes, float]
-) -> None:
-    server = live_server(DUALGRASP_QUEUE_SIZE="1", **SLOW_LIMITS)
-    first = Background(server, slow[0])
-    server.wait_until(busy(server), "the worker to be busy")
-    queued = Background(server, json.dumps(SMALL).encode())
+def test_full_queue_is_refused_at_once_and_operations_stay_open(live_server: Start) -> None:
+    server = live_server(DUALGRASP_QUEUE_SIZE="1")
+    hold, first = held(server)
+    queued = Background(server)
     server.wait_until(
         lambda: server.metric("dualgrasp_pool_queue_depth") == 1, "a request to queue"
     )
@@ -151,23 +158,28 @@ def test_full_queue_is_refused_at_once_and_operations_stay_open(
         assert_problem(c.get("/readyz"), 503, "not_ready")
         assert c.get("/healthz").status_code == 200
         assert c.get("/metrics").status_code == 200
+    assert not first.done() and not queued.done()
+    hold.release()
     assert first.result().status_code == 200
     assert queued.result().status_code == 200
     with server.client() as c:
         assert c.get("/readyz").status_code == 200
 
 
-def test_sigterm_lets_the_request_in_flight_finish_then_exits_0(
-    live_server: Start, slow: tuple[bytes, float]
-) -> None:
-    server = live_server(**SLOW_LIMITS)
+def test_sigterm_lets_the_request_in_flight_finish_then_exits_0(live_server: Start) -> None:
+    server = live_server()
     workers = server.worker_pids()
-    job = Background(server, slow[0])
-    server.wait_until(busy(server), "the worker to be busy")
+    hold, job = held(server)
     server.proc.send_signal(signal.SIGTERM)
+    server.wait_until(
+        lambda: any(line.get("msg") == "Shutting down" for line in server.log_lines()),
+        "the server to start its shutdown",
+    )
+    assert not job.done()
+    hold.release()
     r = job.result()
     assert r.status_code == 200, r.text
-    assert r.json()["found"] is True
+    assert r.json()["held"] == hold.token
     assert server.proc.wait(WAIT_S) == 0
     with pytest.raises(httpx.TransportError):
         httpx.get(server.url + "/healthz", timeout=2)
@@ -177,6 +189,67 @@ def test_sigterm_lets_the_request_in_flight_finish_then_exits_0(
         time.sleep(0.02)
     log = server.log_lines()
     assert any(line.get("msg", "").startswith("Finished server process") for line in log)
+    assert_clean_log(server)
+
+
+def test_sigterm_answers_every_queued_request_at_once_and_finishes_the_running_one(
+    live_server: Start,
+) -> None:
+    """Issue 11: 12 requests on one worker, SIGTERM: the 11 queued get 503 shutting_down
+    (problem+json, Retry-After) without waiting for the grace; the running one finishes."""
+    server = live_server(DUALGRASP_GRACEFUL_TIMEOUT_S="20")
+    hold, running = held(server)
+    queued = [Background(server) for _ in range(11)]
+    server.wait_until(
+        lambda: server.metric("dualgrasp_pool_queue_depth") == 11, "11 requests to queue"
+    )
+    signalled = time.monotonic()
+    server.proc.send_signal(signal.SIGTERM)
+    for job in queued:
+        r = job.result()
+        assert_problem(r, 503, "shutting_down")
+        assert int(r.headers["retry-after"]) >= 1
+        assert r.headers.get("connection") == "close"
+        # Not at the end of the 20 s grace: well before it (the job is still held).
+        assert job.answered_at - signalled < 10
+    assert not running.done()
+    hold.release()
+    assert running.result().status_code == 200
+    assert server.proc.wait(WAIT_S) == 0
+    assert_clean_log(server)
+
+
+def test_a_job_still_running_when_the_grace_ends_gets_503_not_500(live_server: Start) -> None:
+    server = live_server(DUALGRASP_GRACEFUL_TIMEOUT_S="1")
+    _hold, running = held(server)  # never released
+    server.proc.send_signal(signal.SIGTERM)
+    r = running.result()
+    assert_problem(r, 503, "shutting_down")
+    assert int(r.headers["retry-after"]) >= 1
+    assert server.proc.wait(WAIT_S) == 0
+    assert_clean_log(server)
+
+
+def test_test_hold_setting_is_refused_off_loopback() -> None:
+    import subprocess
+    import sys
+
+    env = {k: v for k, v in os.environ.items() if not k.startswith("DUALGRASP_")}
+    env.update(DUALGRASP_HOST="0.0.0.0", DUALGRASP_TEST_HOLD_DIR="/tmp")
+    proc = subprocess.run(
+        [sys.executable, "-m", "service"], cwd=ROOT, env=env, capture_output=True, timeout=60
+    )
+    assert proc.returncode == 2
+    assert b"DUALGRASP_TEST_HOLD_DIR" in proc.stderr
+
+
+def test_hold_header_is_an_ordinary_request_without_the_setting(
+    shared_live_server: LiveServer,
+) -> None:
+    with shared_live_server.client() as c:
+        r = c.post("/v1/grasp", json=SMALL, headers={"x-dualgrasp-test-hold": "x"})
+    assert r.status_code == 200, r.text
+    assert r.json()["found"] is True
 
 
 def test_body_limit_on_the_wire(shared_live_server: LiveServer) -> None:

@@ -14,11 +14,11 @@ from service.jobs import Job
 from service.pool import MAX_START_FAILURES, WorkerPool
 from service.problems import ProblemError
 from tests.service_support import (
-    SLOW_QUERY,
+    Hold,
     ellipse_boundary,
     exiting_worker,
     flaky_worker,
-    slow_boundary,
+    hold_job,
 )
 
 pytest_plugins = ["tests.service_fixtures"]
@@ -30,8 +30,10 @@ def boundary_job(points: list[list[float]]) -> Job:
                10**9, 10**8)  # fmt: skip
 
 
-def slow_job(body: bytes) -> Job:
-    return Job("boundary", body, dict(SLOW_QUERY), None, "json", False, 10**9, 10**8)
+@pytest.fixture
+def hold(tmp_path: Path) -> Hold:
+    """A job that keeps its worker until the test releases it."""
+    return Hold(tmp_path, "held")
 
 
 async def wait_for(predicate: object, what: str, timeout: float = 30.0) -> None:
@@ -95,13 +97,12 @@ async def test_repeated_start_failures_fail_waiters_and_report_fatal(tmp_path: P
         await pool.close(1)
 
 
-async def test_a_cancelled_request_leaves_the_queue() -> None:
-    body, _ = slow_boundary()
+async def test_a_cancelled_request_leaves_the_queue(hold: Hold) -> None:
     pool = WorkerPool(1, queue_size=1, timeout_s=60)
     await pool.start()
     try:
-        slow = asyncio.ensure_future(pool.run(slow_job(body)))
-        await wait_for(lambda: pool.stats().busy == 1, "the worker to be busy")
+        held = asyncio.ensure_future(pool.run(hold_job(hold)))
+        await wait_for(hold.held, "the worker to hold the job")
         queued = asyncio.ensure_future(pool.run(boundary_job(ellipse_boundary())))
         await wait_for(lambda: pool.stats().waiting == 1, "a request to queue")
         with pytest.raises(ProblemError) as err:
@@ -110,24 +111,67 @@ async def test_a_cancelled_request_leaves_the_queue() -> None:
         queued.cancel()
         await wait_for(lambda: pool.stats().waiting == 0, "the queue to empty")
         again = asyncio.ensure_future(pool.run(boundary_job(ellipse_boundary())))
-        assert (await slow).ok
+        hold.release()
+        assert (await held).ok
         assert (await again).ok
         assert pool.stats().jobs == {"ok": 2}
     finally:
         await pool.close(5)
 
 
-async def test_close_lets_a_running_job_finish() -> None:
-    body, _ = slow_boundary()
+async def test_close_lets_a_running_job_finish(hold: Hold) -> None:
     pool = WorkerPool(1, queue_size=1, timeout_s=60)
     await pool.start()
-    job = asyncio.ensure_future(pool.run(slow_job(body)))
-    await wait_for(lambda: pool.stats().busy == 1, "the worker to be busy")
+    job = asyncio.ensure_future(pool.run(hold_job(hold)))
+    await wait_for(hold.held, "the worker to hold the job")
     closing = asyncio.ensure_future(pool.close(60))
     await wait_for(lambda: pool.stats().closing, "the pool to close")
     with pytest.raises(ProblemError) as err:
         await pool.run(boundary_job(ellipse_boundary()))
     assert err.value.code == "shutting_down"
+    assert not job.done()
+    hold.release()
     assert (await job).ok
     await closing
+    assert pool.pids() == []
+
+
+@pytest.mark.parametrize("how", ["begin_close", "close"])
+async def test_stopping_answers_every_queued_request_at_once(hold: Hold, how: str) -> None:
+    """Queued requests are refused (shutting_down) the moment the stop begins, while the
+    running job is still held: none waits for the grace period, none is left hanging."""
+    pool = WorkerPool(1, queue_size=8, timeout_s=60)
+    await pool.start()
+    running = asyncio.ensure_future(pool.run(hold_job(hold)))
+    await wait_for(hold.held, "the worker to hold the job")
+    queued = [asyncio.ensure_future(pool.run(boundary_job(ellipse_boundary()))) for _ in range(5)]
+    await wait_for(lambda: pool.stats().waiting == 5, "five requests to queue")
+    if how == "begin_close":
+        pool.begin_close()
+        closing = None
+    else:
+        closing = asyncio.ensure_future(pool.close(60))
+    done, _ = await asyncio.wait(queued, timeout=5)
+    assert done == set(queued), "queued requests still waiting after the stop began"
+    for q in queued:
+        exc = q.exception()
+        assert isinstance(exc, ProblemError) and exc.code == "shutting_down"
+    assert pool.stats().waiting == 0
+    assert not running.done()
+    hold.release()
+    assert (await running).ok
+    await (closing or pool.close(5))
+    assert pool.pids() == []
+
+
+async def test_cut_running_answers_a_running_job_and_close_stops_its_worker(hold: Hold) -> None:
+    pool = WorkerPool(1, queue_size=1, timeout_s=60)
+    await pool.start()
+    running = asyncio.ensure_future(pool.run(hold_job(hold)))
+    await wait_for(hold.held, "the worker to hold the job")
+    pool.cut_running()
+    with pytest.raises(ProblemError) as err:
+        await asyncio.wait_for(running, 5)
+    assert err.value.code == "shutting_down"
+    await pool.close(0.1)  # never released: the worker is killed past the grace
     assert pool.pids() == []

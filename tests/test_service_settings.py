@@ -36,6 +36,8 @@ def test_every_setting_is_read_from_its_variable() -> None:
         "DUALGRASP_LOG_LEVEL": "WARNING",
         "DUALGRASP_GRACEFUL_TIMEOUT_S": "3",
         "DUALGRASP_STARTUP_TIMEOUT_S": "9",
+        "DUALGRASP_MAX_INFLIGHT_BYTES": "5000",
+        "DUALGRASP_TEST_HOLD_DIR": "/tmp/holds",
     }
     assert {env_name(f.name) for f in dataclasses.fields(Settings)} == set(env)
     s = Settings.from_env(env)
@@ -43,6 +45,7 @@ def test_every_setting_is_read_from_its_variable() -> None:
     assert (s.max_body_bytes, s.max_pixels, s.max_boundary_points) == (1000, 250000, 900)
     assert s.api_keys == ("a1", "b2")
     assert s.log_level == "warning"
+    assert (s.max_inflight_bytes, s.test_hold_dir) == (5000, "/tmp/holds")
     assert Settings.from_env(s.as_env()) == s
 
 
@@ -61,6 +64,8 @@ def test_every_setting_is_read_from_its_variable() -> None:
         ("MAX_BOUNDARY_POINTS", "3"),
         ("LOG_LEVEL", "loud"),
         ("GRACEFUL_TIMEOUT_S", "-1"),
+        ("MAX_INFLIGHT_BYTES", "1000"),  # below the body limit: no body could ever pass
+        ("TEST_HOLD_DIR", "/tmp"),  # the default host is 0.0.0.0: not a test server
     ],
 )
 def test_bad_values_are_refused_by_name(name: str, value: str) -> None:
