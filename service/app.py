@@ -17,6 +17,7 @@ from fastapi import Depends, FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
+from starlette.requests import ClientDisconnect
 from starlette.responses import Response
 
 import dualgrasp
@@ -98,7 +99,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     _add_routes(app)
     _add_exception_handlers(app)
-    app.add_middleware(BodyLimitMiddleware, limit=settings.max_body_bytes)
+    app.add_middleware(
+        BodyLimitMiddleware,
+        limit=settings.max_body_bytes,
+        max_inflight=settings.max_inflight_bytes,
+    )
     app.add_middleware(
         RequestContextMiddleware,
         metrics=metrics,
@@ -223,7 +228,12 @@ async def _plan(request: Request, query: GraspQuery, output: Literal["json", "pn
     if pool is None:
         raise ProblemError("not_ready", "the worker pool is not started")
     kind: Any
-    kind, data = await read_grasp_body(request)
+    try:
+        kind, data = await read_grasp_body(request)
+    except ClientDisconnect:
+        # Gone while uploading: nothing to answer, nothing to log as an error.
+        state(request.scope)["problem_code"] = "client_closed_request"
+        return Response(status_code=499)
     if kind == "image":
         check_image_header(data, settings.max_pixels)
     if settings.test_hold_dir:

@@ -17,7 +17,9 @@ __all__ = ["ACCESS_LOGGER", "JsonFormatter", "configure_logging", "uvicorn_log_c
 
 ACCESS_LOGGER = "dualgrasp.access"
 _HANDLER_NAME = "dualgrasp-json"
-_RESERVED = frozenset(logging.makeLogRecord({}).__dict__) | {"message", "asctime"}
+#: Not copied into the JSON: the record's own attributes, and uvicorn's ``color_message``
+#: (the message again, with ANSI colour escapes, for terminals).
+_RESERVED = frozenset(logging.makeLogRecord({}).__dict__) | {"message", "asctime", "color_message"}
 
 
 class JsonFormatter(logging.Formatter):

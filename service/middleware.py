@@ -24,6 +24,15 @@ __all__ = ["BodyLimitMiddleware", "BodyTooLargeError", "RequestContextMiddleware
 access_log = logging.getLogger(ACCESS_LOGGER)
 error_log = logging.getLogger("dualgrasp.service")
 
+#: Methods counted by name in the metrics; any other is ``other`` (a scanner sending made-up
+#: methods must not grow the label sets).
+KNOWN_METHODS = frozenset(
+    {"GET", "HEAD", "POST", "PUT", "DELETE", "PATCH", "OPTIONS", "TRACE", "CONNECT"}
+)
+#: Probes (a healthcheck every few seconds, a balancer's checks) are logged at ``debug``
+#: only; they are counted in the metrics like every request.
+PROBE_ROUTES = frozenset({"/healthz", "/readyz"})
+
 #: A client's X-Request-ID is echoed when it is this sane; otherwise one is made.
 _REQUEST_ID = re.compile(r"[A-Za-z0-9._:/+=~-]{1,128}")
 
@@ -88,8 +97,13 @@ class RequestContextMiddleware:
             duration = time.perf_counter() - start
             path = scope.get("path", "")
             route = path if path in self.routes else "other"
-            self.metrics.observe_request(route, scope.get("method", ""), status, duration)
-            access_log.info(
+            method = scope.get("method", "")
+            self.metrics.observe_request(
+                route, method if method in KNOWN_METHODS else "other", status, duration
+            )
+            quiet = route in PROBE_ROUTES and status == 200
+            access_log.log(
+                logging.DEBUG if quiet else logging.INFO,
                 "request",
                 extra={
                     "request_id": request_id,
@@ -129,18 +143,28 @@ class BodyTooLargeError(ProblemError):
 
 
 class BodyLimitMiddleware:
-    """Refuse a body over ``limit`` bytes: by its Content-Length at once, else mid-stream.
+    """Refuse a body over ``limit`` bytes, and bodies beyond ``max_inflight`` bytes in all.
 
     A declared length over the limit is answered 413 before anything is read. Without a
     declared length (chunked), the running total is checked on every chunk and the
     request fails with :class:`BodyTooLargeError` as soon as it crosses the limit, so at
     most ``limit`` bytes plus one chunk are ever buffered. (uvicorn discards the rest of an
     unread body, so the client still reads the 413.)
+
+    Bodies are buffered whole (the worker needs all of them) and held until the answer,
+    so the process's memory is bounded by the bodies it holds at once: each request with
+    a body reserves its declared length (``limit`` when chunked) from ``max_inflight``
+    until its answer is sent, and one that does not fit is answered 503 ``uploads_full``
+    at once, before its body is read. When the last reservation is returned after a
+    large burst, the C heap is trimmed so the memory goes back to the system.
     """
 
-    def __init__(self, app: ASGIApp, limit: int) -> None:
+    def __init__(self, app: ASGIApp, limit: int, max_inflight: int | None = None) -> None:
         self.app = app
         self.limit = limit
+        self.max_inflight = max_inflight if max_inflight is not None else 1 << 62
+        self.inflight = 0
+        self._peak = 0
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] != "http":
@@ -159,6 +183,18 @@ class BodyLimitMiddleware:
                 f"the request body ({declared} bytes) exceeds {self.limit} bytes",
             )
             return
+        reserve = declared if declared is not None else (self.limit if _chunked(scope) else 0)
+        if reserve and self.inflight + reserve > self.max_inflight:
+            await _reply(
+                scope,
+                receive,
+                send,
+                "uploads_full",
+                f"request bodies of {self.inflight} bytes are being received or computed; "
+                f"this one ({reserve} bytes) would pass DUALGRASP_MAX_INFLIGHT_BYTES="
+                f"{self.max_inflight}",
+            )
+            return
         received = 0
         limit = self.limit
 
@@ -171,7 +207,44 @@ class BodyLimitMiddleware:
                     raise BodyTooLargeError(limit)
             return message
 
-        await self.app(scope, limited_receive, send)
+        self.inflight += reserve
+        self._peak = max(self._peak, self.inflight)
+        try:
+            await self.app(scope, limited_receive, send)
+        finally:
+            self.inflight -= reserve
+            if self.inflight == 0 and self._peak >= _TRIM_AFTER_BYTES:
+                self._peak = 0
+                trim_heap()
+
+
+#: A burst of bodies at least this large is followed by a heap trim once it is over.
+_TRIM_AFTER_BYTES = 32 * 1024 * 1024
+
+
+def trim_heap() -> None:
+    """Return the C heap's free memory to the system (glibc ``malloc_trim``; else no-op).
+
+    Bodies arrive in many ~64 KiB chunks, allocated from the heap below glibc's mmap
+    threshold; once freed they stay in the process (the RSS does not fall) unless trimmed.
+    """
+    global _malloc_trim
+    if _malloc_trim is None:
+        try:
+            import ctypes
+
+            _malloc_trim = ctypes.CDLL("libc.so.6").malloc_trim
+        except (OSError, AttributeError):
+            _malloc_trim = False
+    if _malloc_trim:
+        _malloc_trim(0)
+
+
+_malloc_trim: Any = None
+
+
+def _chunked(scope: Scope) -> bool:
+    return any(name == b"transfer-encoding" for name, _ in scope.get("headers", []))
 
 
 def _content_length(scope: Scope) -> int | None:
@@ -189,4 +262,6 @@ async def _reply(scope: Scope, receive: Receive, send: Send, code: str, detail: 
     response = problem_response(
         code, detail, instance=scope.get("path"), request_id=st.get("request_id")
     )
+    # Answered before the body was read: the client may still be sending it.
+    response.headers["Connection"] = "close"
     await response(scope, receive, send)

@@ -212,6 +212,8 @@ _EXAMPLE_DETAILS = {
     "worker_lost": "the worker process died while computing this request",
     "not_ready": "every worker is busy and the queue is full",
     "shutting_down": "the service is stopping",
+    "uploads_full": "request bodies of 262144000 bytes are being received or computed; this one "
+    "(4194304 bytes) would pass DUALGRASP_MAX_INFLIGHT_BYTES=268435456",
     "timeout": "the computation ran past the limit of 5 s; its worker was replaced",
     "not_found": "Not Found",
     "method_not_allowed": "Method Not Allowed",

@@ -59,6 +59,10 @@ PROBLEM_TYPES: dict[str, tuple[int, str]] = {
     "worker_lost": (503, "The worker process died while computing this request."),
     "not_ready": (503, "The worker pool cannot take work (starting, restarting, or stopping)."),
     "shutting_down": (503, "The service is stopping and takes no new work."),
+    "uploads_full": (
+        503,
+        "The request bodies held at once would pass DUALGRASP_MAX_INFLIGHT_BYTES.",
+    ),
     # 504
     "timeout": (504, "The computation ran past DUALGRASP_TIMEOUT_S; the worker was replaced."),
 }
