@@ -45,6 +45,10 @@ RUN set -eu; \
     /opt/venv/bin/pip uninstall --quiet --yes pip setuptools wheel 2>/dev/null || true; \
     find /opt/venv/lib -path '*/site-packages/*' -type d -name tests -prune -exec rm -rf {} +; \
     /opt/venv/bin/python -c 'import dualgrasp, service, cv2, numpy, fastapi, uvicorn'
+# Names this build's leftover stage image (the legacy builder keeps it, untagged), so a
+# test on a shared engine removes its own and nobody else's; last, so the cache above holds.
+ARG BUILD_ID=
+LABEL dualgrasp.build-id=${BUILD_ID}
 
 
 FROM ${BASE_IMAGE}
@@ -74,10 +78,13 @@ USER ${UID}:${UID}
 WORKDIR /tmp
 EXPOSE 8000
 
-# No curl in the image: its own Python asks /readyz (503 while the worker pool cannot take
-# work) on loopback; urlopen raises on any non-2xx, so the exit status is the verdict.
+# Liveness, not readiness: /healthz (the process serves and its worker pool is alive). An
+# orchestrator restarts a task whose healthcheck fails (Swarm does), so /readyz, which is
+# 503 while the queue is full, would kill a replica for being busy; it is for balancers.
+# No curl in the image: its own Python asks on loopback; urlopen raises on any non-2xx,
+# so the exit status is the verdict.
 HEALTHCHECK --interval=5s --timeout=3s --start-period=30s --retries=3 \
-  CMD ["/opt/venv/bin/python", "-c", "import os, urllib.request as r; r.urlopen('http://127.0.0.1:%s/readyz' % os.environ.get('DUALGRASP_PORT', '8000'), timeout=2)"]
+  CMD ["/opt/venv/bin/python", "-c", "import os, urllib.request as r; r.urlopen('http://127.0.0.1:%s/healthz' % os.environ.get('DUALGRASP_PORT', '8000'), timeout=2)"]
 
 # Exec form: the server is PID 1 and receives SIGTERM itself (graceful shutdown, exit 0).
 CMD ["/opt/venv/bin/python", "-m", "service"]

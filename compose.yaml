@@ -1,7 +1,8 @@
 # dualgrasp service: `docker compose up --build` (or `docker-compose up --build`) in a clone.
 # Every DUALGRASP_ setting is listed with its default; override one in the shell or in a
 # `.env` file beside this file (DUALGRASP_WORKERS=4), or edit the value here. See the
-# README, "Deployment".
+# README, "Deployment". deploy/stack.yaml (Swarm) carries the same `environment:` block and
+# deploy/k8s/configmap.yaml the same defaults: tests/test_deploy.py fails when they drift.
 services:
   dualgrasp:
     build:
@@ -12,8 +13,10 @@ services:
         WHEELHOUSE: ${DUALGRASP_WHEELHOUSE:-}
     image: ${DUALGRASP_IMAGE:-dualgrasp:latest}
     ports:
-      # HOST_PORT or ADDRESS:HOST_PORT on the host -> 8000 in the container.
-      - "${DUALGRASP_PUBLISH:-8000}:8000"
+      # ADDRESS:HOST_PORT or HOST_PORT on the host -> 8000 in the container. Loopback only
+      # by default; to open it to the network, DUALGRASP_PUBLISH=8000 (every interface) or
+      # DUALGRASP_PUBLISH=192.0.2.10:8000, ideally with DUALGRASP_API_KEYS set.
+      - "${DUALGRASP_PUBLISH:-127.0.0.1:8000}:8000"
     environment:
       # Where the server listens inside the container: keep these two as they are (the
       # port mapping above and the healthcheck assume 8000 on every interface).
@@ -42,6 +45,8 @@ services:
       DUALGRASP_GRACEFUL_TIMEOUT_S: ${DUALGRASP_GRACEFUL_TIMEOUT_S:-8.0}
       # How long a new worker may take to import the library and report ready (s).
       DUALGRASP_STARTUP_TIMEOUT_S: ${DUALGRASP_STARTUP_TIMEOUT_S:-60.0}
+      # Request bodies held at once (bytes, 256 MiB); beyond, 503 uploads_full at once.
+      DUALGRASP_MAX_INFLIGHT_BYTES: ${DUALGRASP_MAX_INFLIGHT_BYTES:-268435456}
     stop_grace_period: 20s
     restart: unless-stopped
     read_only: true
@@ -49,7 +54,8 @@ services:
       # Uploads that spool to disk; memory-backed, counted against the container's memory.
       - /tmp:size=128m,mode=1777
     healthcheck:
-      test: ["CMD", "/opt/venv/bin/python", "-c", "import os, urllib.request as r; r.urlopen('http://127.0.0.1:%s/readyz' % os.environ.get('DUALGRASP_PORT', '8000'), timeout=2)"]
+      # Liveness (/healthz), never readiness: a busy replica is not a dead one.
+      test: ["CMD", "/opt/venv/bin/python", "-c", "import os, urllib.request as r; r.urlopen('http://127.0.0.1:%s/healthz' % os.environ.get('DUALGRASP_PORT', '8000'), timeout=2)"]
       interval: 5s
       timeout: 3s
       retries: 3

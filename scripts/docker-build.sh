@@ -1,30 +1,37 @@
 #!/usr/bin/env bash
 # Build the service image on a machine whose Docker engine cannot pull images (CI):
 #
-#   scripts/docker-build.sh [-t TAG] [--base IMAGE] [--wheelhouse auto|always|never]
-#                           [-- EXTRA DOCKER BUILD ARGS...]
+#   scripts/docker-build.sh [-t TAG] [--lb-tag TAG|--no-lb] [--base IMAGE]
+#                           [--wheelhouse auto|always|never] [-- EXTRA DOCKER BUILD ARGS...]
 #
 # 1. the base: IMAGE, or scripts/docker-base-image.sh's Debian image (cached by tag);
 # 2. whether pip inside a container reaches the package index (auto: a quick probe); if not,
 #    a wheelhouse of the pinned wheels for the base's Python, downloaded by the host's pip
 #    into ./wheelhouse/ of the build context;
 # 3. `docker build` of the repository's one Dockerfile, only build arguments differing from
-#    the users' `docker compose up --build`.
+#    the users' `docker compose up --build`;
+# 4. the Swarm stack's balancer, `dualgrasp-lb:latest` (deploy/haproxy/: Debian's haproxy
+#    on the same base; DUALGRASP_LB_IMAGE or --lb-tag names it, --no-lb skips it).
+# EXTRA DOCKER BUILD ARGS go to both builds (e.g. --build-arg BUILD_ID=x, which labels the
+# images and the leftover build stage `dualgrasp.build-id=x`).
 # Prints timings on stderr and the image tag on the last line of stdout.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
 tag="${DUALGRASP_IMAGE:-dualgrasp:local}"
+lb_tag="${DUALGRASP_LB_IMAGE:-dualgrasp-lb:latest}"
 base="${DUALGRASP_BASE_IMAGE:-}"
 wheelhouse_mode="${DUALGRASP_WHEELHOUSE_MODE:-auto}"
 python="${PYTHON:-python3}"
 while [ $# -gt 0 ]; do
   case "$1" in
     -t|--tag) tag="$2"; shift 2 ;;
+    --lb-tag) lb_tag="$2"; shift 2 ;;
+    --no-lb) lb_tag=""; shift ;;
     --base) base="$2"; shift 2 ;;
     --wheelhouse) wheelhouse_mode="$2"; shift 2 ;;
     --) shift; break ;;
-    *) echo "usage: $0 [-t TAG] [--base IMAGE] [--wheelhouse auto|always|never] [-- ARGS]" >&2
+    *) echo "usage: $0 [-t TAG] [--lb-tag TAG|--no-lb] [--base IMAGE] [--wheelhouse auto|always|never] [-- ARGS]" >&2
        exit 2 ;;
   esac
 done
@@ -87,5 +94,12 @@ fi
 t=$(now)
 docker build --quiet "${build_args[@]}" -t "$tag" "$@" . >/dev/null
 size=$(docker image inspect --format '{{.Size}}' "$tag")
-log "docker build $tag: $(( $(now) - t )) s, image $(( size / 1000000 )) MB; total $(( $(now) - t0 )) s"
+log "docker build $tag: $(( $(now) - t )) s, image $(( size / 1000000 )) MB"
+if [ -n "$lb_tag" ]; then
+  t=$(now)
+  # apt inside the build fetches haproxy from the base's own mirror (as debootstrap did).
+  docker build --quiet --build-arg "BASE_IMAGE=$base" -t "$lb_tag" "$@" deploy/haproxy >/dev/null
+  log "docker build $lb_tag: $(( $(now) - t )) s"
+fi
+log "total $(( $(now) - t0 )) s"
 printf '%s\n' "$tag"

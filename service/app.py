@@ -173,12 +173,17 @@ def _add_routes(app: FastAPI) -> None:
 
     @app.get(
         "/healthz",
-        summary="The process serves",
+        summary="The process serves and its worker pool is alive",
         response_model=Health,
         responses=api_doc.HEALTH_RESPONSES,
         tags=["operations"],
     )
-    async def healthz() -> Response:
+    async def healthz(request: Request) -> Response:
+        # Liveness, for container healthchecks: never 503 for being busy (an orchestrator
+        # would kill a replica for its load), only for a pool that cannot heal.
+        pool: WorkerPool | None = request.app.state.pool
+        if pool is None or not pool.alive or request.app.state.fatal:
+            raise ProblemError("not_alive", "the worker pool has given up starting workers")
         return JSONResponse({"status": "ok"})
 
     @app.get(

@@ -212,6 +212,7 @@ _EXAMPLE_DETAILS = {
     "worker_lost": "the worker process died while computing this request",
     "not_ready": "every worker is busy and the queue is full",
     "shutting_down": "the service is stopping",
+    "not_alive": "the worker pool has given up starting workers",
     "uploads_full": "request bodies of 262144000 bytes are being received or computed; this one "
     "(4194304 bytes) would pass DUALGRASP_MAX_INFLIGHT_BYTES=268435456",
     "timeout": "the computation ran past the limit of 5 s; its worker was replaced",
@@ -244,7 +245,7 @@ _STATUS_DESCRIPTIONS = {
 }
 
 _V1_STATUSES = (400, 401, 413, 415, 422, 500, 503, 504)
-_V1_EXCLUDED = {"not_found", "method_not_allowed"}
+_V1_EXCLUDED = {"not_found", "method_not_allowed", "not_alive"}
 
 
 def _problem_response(status: int, codes: list[str]) -> dict[str, Any]:
@@ -307,9 +308,11 @@ def grasp_responses(output: Literal["json", "png"]) -> dict[int | str, dict[str,
 
 HEALTH_RESPONSES: dict[int | str, dict[str, Any]] = {
     200: {
-        "description": "The process serves (the pool's state does not matter).",
+        "description": "Liveness: the process serves and its worker pool is alive (also "
+        "when every worker is busy, or one is being replaced).",
         "content": {"application/json": {"example": {"status": "ok"}}},
-    }
+    },
+    503: _problem_response(503, ["not_alive"]),
 }
 READY_RESPONSES: dict[int | str, dict[str, Any]] = {
     200: {

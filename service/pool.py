@@ -136,6 +136,7 @@ class WorkerPool:
         self._restarts: collections.Counter[str] = collections.Counter()
         self._jobs: collections.Counter[str] = collections.Counter()
         self._failures = 0  # consecutive start-up failures, for the back-off
+        self._gave_up = False
         self._closing = False
         self._cut: asyncio.Future[None] | None = None  # set: running requests are answered
         self._loop: asyncio.AbstractEventLoop | None = None
@@ -234,6 +235,11 @@ class WorkerPool:
             jobs=dict(self._jobs),
             closing=self._closing,
         )
+
+    @property
+    def alive(self) -> bool:
+        """Started, and serving or healing (replacing workers); False once it gave up."""
+        return self._loop is not None and not self._gave_up
 
     def pids(self) -> list[int]:
         """Process ids of the live workers (for operators and tests)."""
@@ -380,6 +386,7 @@ class WorkerPool:
                     )
             if self._failures >= MAX_START_FAILURES and self._on_fatal is not None:
                 log.critical("%d worker starts failed in a row; giving up", self._failures)
+                self._gave_up = True
                 on_fatal, self._on_fatal = self._on_fatal, None
                 on_fatal()
 

@@ -59,6 +59,7 @@ PROBLEM_TYPES: dict[str, tuple[int, str]] = {
     "worker_lost": (503, "The worker process died while computing this request."),
     "not_ready": (503, "The worker pool cannot take work (starting, restarting, or stopping)."),
     "shutting_down": (503, "The service is stopping and takes no new work."),
+    "not_alive": (503, "The worker pool gave up starting workers; the process is exiting."),
     "uploads_full": (
         503,
         "The request bodies held at once would pass DUALGRASP_MAX_INFLIGHT_BYTES.",

@@ -6,13 +6,14 @@ variable (the service refuses to run half-configured rather than guess).
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, fields
 from typing import Any, TypeVar
 
-__all__ = ["PREFIX", "Settings", "SettingsError", "default_workers"]
+__all__ = ["PREFIX", "Settings", "SettingsError", "cfs_quota_cpus", "default_workers"]
 
 PREFIX = "DUALGRASP_"
 _LOG_LEVELS = ("critical", "error", "warning", "info", "debug")
@@ -25,12 +26,70 @@ class SettingsError(ValueError):
     """An environment variable holds a value the service cannot use."""
 
 
-def default_workers() -> int:
-    """CPUs this process may run on (respects cpusets, e.g. ``docker --cpuset-cpus``)."""
+def default_workers(cgroup_root: str = "/sys/fs/cgroup") -> int:
+    """CPUs this process may use: its cpuset, capped by a CFS quota when one is set.
+
+    The cpuset is ``docker --cpuset-cpus``; the quota is ``docker --cpus``, a Kubernetes CPU
+    limit or a systemd ``CPUQuota`` (cgroup v2 ``cpu.max``, v1 ``cpu.cfs_quota_us`` over
+    ``cpu.cfs_period_us``), rounded up: 1.5 CPUs -> 2 workers, which together still get
+    all the quota (one would leave half of it unused).
+    """
     try:
-        return max(1, len(os.sched_getaffinity(0)))
+        cpus = max(1, len(os.sched_getaffinity(0)))
     except AttributeError:  # pragma: no cover - not Linux
-        return max(1, os.cpu_count() or 1)
+        cpus = max(1, os.cpu_count() or 1)
+    quota = cfs_quota_cpus(cgroup_root)
+    if quota is not None:
+        cpus = min(cpus, max(1, math.ceil(quota - 1e-9)))
+    return cpus
+
+
+def cfs_quota_cpus(cgroup_root: str = "/sys/fs/cgroup") -> float | None:
+    """The CFS quota of this process's cgroup in CPUs (quota / period), or None if unlimited.
+
+    Looked up in the process's own cgroup (``/proc/self/cgroup``) and, in a container with
+    its own cgroup namespace or a v1 mount of its cgroup, at the hierarchy's root.
+    """
+    own = _own_cgroups()
+    v2 = [os.path.join(cgroup_root, own.get("", "/").lstrip("/"), "cpu.max")]
+    v2.append(os.path.join(cgroup_root, "cpu.max"))
+    for path in v2:
+        text = _read(path)
+        if text is not None:
+            parts = text.split()
+            if len(parts) == 2 and parts[0] != "max":
+                with contextlib.suppress(ValueError, ZeroDivisionError):
+                    return int(parts[0]) / int(parts[1])
+            return None
+    for controller in ("cpu", "cpu,cpuacct", "cpuacct,cpu"):
+        rel = own.get(controller, "/").lstrip("/")
+        for base in (os.path.join(cgroup_root, controller, rel),
+                     os.path.join(cgroup_root, controller)):  # fmt: skip
+            quota, period = _read(base + "/cpu.cfs_quota_us"), _read(base + "/cpu.cfs_period_us")
+            if quota is None or period is None:
+                continue
+            with contextlib.suppress(ValueError, ZeroDivisionError):
+                q = int(quota)
+                return q / int(period) if q > 0 else None
+    return None
+
+
+def _own_cgroups() -> dict[str, str]:
+    """``{controllers: path}`` from ``/proc/self/cgroup`` (v2's unified line has key "")."""
+    out: dict[str, str] = {}
+    for line in (_read("/proc/self/cgroup") or "").splitlines():
+        parts = line.split(":", 2)
+        if len(parts) == 3:
+            out[parts[1]] = parts[2]
+    return out
+
+
+def _read(path: str) -> str | None:
+    try:
+        with open(path) as f:
+            return f.read().strip()
+    except OSError:
+        return None
 
 
 @dataclass(frozen=True, slots=True)

@@ -81,6 +81,7 @@ async def test_repeated_start_failures_fail_waiters_and_report_fatal(tmp_path: P
     pool.backoff_s = 0.01
     await pool.start()
     try:
+        assert pool.alive
         marker.touch()
         (pid,) = pool.pids()
         waiter = asyncio.ensure_future(pool.run(boundary_job(ellipse_boundary())))
@@ -93,6 +94,7 @@ async def test_repeated_start_failures_fail_waiters_and_report_fatal(tmp_path: P
         assert stats.idle + stats.busy == 0
         assert stats.restarts.get("startup_failed", 0) >= MAX_START_FAILURES
         assert not stats.can_take_work
+        assert not pool.alive  # /healthz now fails: a supervisor should restart the process
     finally:
         await pool.close(1)
 

@@ -3,13 +3,21 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
-from service.settings import Settings, SettingsError, default_workers, env_name
+from service.settings import (
+    Settings,
+    SettingsError,
+    cfs_quota_cpus,
+    default_workers,
+    env_name,
+)
 from tests.service_support import ROOT
 
 
@@ -84,3 +92,39 @@ def test_python_m_service_exits_2_on_a_bad_setting() -> None:
     )
     assert proc.returncode == 2
     assert b"DUALGRASP_TIMEOUT_S" in proc.stderr
+
+
+def _fake_cgroup(root: Path, files: dict[str, str]) -> str:
+    for rel, text in files.items():
+        (root / rel).parent.mkdir(parents=True, exist_ok=True)
+        (root / rel).write_text(text + "\n")
+    return str(root)
+
+
+@pytest.mark.parametrize(
+    ("files", "quota"),
+    [
+        ({"cpu.max": "100000 100000"}, 1.0),  # v2, docker --cpus 1
+        ({"cpu.max": "150000 100000"}, 1.5),
+        ({"cpu.max": "max 100000"}, None),  # v2, no limit
+        ({"cpu/cpu.cfs_quota_us": "50000", "cpu/cpu.cfs_period_us": "100000"}, 0.5),  # v1
+        ({"cpu,cpuacct/cpu.cfs_quota_us": "2000", "cpu,cpuacct/cpu.cfs_period_us": "1000"}, 2.0),
+        ({"cpu/cpu.cfs_quota_us": "-1", "cpu/cpu.cfs_period_us": "100000"}, None),  # v1, none
+        ({}, None),  # no cgroup file system at all
+    ],
+    ids=["v2-1", "v2-1.5", "v2-max", "v1-0.5", "v1-cpu,cpuacct-2", "v1-unlimited", "none"],
+)
+def test_cfs_quota_is_read_from_cgroup_v2_and_v1(
+    tmp_path: Path, files: dict[str, str], quota: float | None
+) -> None:
+    root = _fake_cgroup(tmp_path, files)
+    assert cfs_quota_cpus(root) == quota
+    cpus = len(os.sched_getaffinity(0))
+    expected = cpus if quota is None else min(cpus, max(1, math.ceil(quota)))
+    assert default_workers(root) == expected
+
+
+def test_workers_follow_a_quota_below_the_cpuset(tmp_path: Path) -> None:
+    if len(os.sched_getaffinity(0)) < 2:
+        pytest.skip("needs 2 CPUs to tell a quota from the cpuset")
+    assert default_workers(_fake_cgroup(tmp_path, {"cpu.max": "100000 100000"})) == 1

@@ -1,0 +1,24 @@
+# The service's settings: compose.yaml's defaults (tests/test_deploy.py compares them).
+# DUALGRASP_WORKERS is not here: the Deployment derives it from the CPU limit; the API keys
+# come from the Secret `dualgrasp-api-keys` (see deployment.yaml), never from here.
+apiVersion: v1
+kind: ConfigMap
+metadata:
+  name: dualgrasp-settings
+  labels:
+    app.kubernetes.io/name: dualgrasp
+data:
+  DUALGRASP_HOST: "0.0.0.0"
+  DUALGRASP_PORT: "8000"
+  DUALGRASP_QUEUE_SIZE: "64"
+  DUALGRASP_TIMEOUT_S: "5.0"
+  DUALGRASP_MAX_BODY_BYTES: "20971520"
+  # OpenCV's decoder limit must be the same number.
+  DUALGRASP_MAX_PIXELS: "40000000"
+  OPENCV_IO_MAX_IMAGE_PIXELS: "40000000"
+  DUALGRASP_MAX_BOUNDARY_POINTS: "100000"
+  DUALGRASP_LOG_LEVEL: "info"
+  # Below terminationGracePeriodSeconds minus the preStop pause (deployment.yaml).
+  DUALGRASP_GRACEFUL_TIMEOUT_S: "8.0"
+  DUALGRASP_STARTUP_TIMEOUT_S: "60.0"
+  DUALGRASP_MAX_INFLIGHT_BYTES: "268435456"
