@@ -34,13 +34,12 @@ from typing import Any
 import pytest
 
 pytestmark = pytest.mark.docker
+pytest_plugins = ["tests.docker_support"]
 
 REPO = Path(__file__).resolve().parents[1]
 TOKEN = uuid.uuid4().hex[:10]
-IMAGE_TAG = f"dualgrasp-e2e:{TOKEN}"
 PROJECT = f"dualgrasp-e2e-{TOKEN}"
 HEALTHY_WITHIN_S = 30.0
-BUILD_TIMEOUT_S = 15 * 60
 #: The image's fixed non-root uid (Dockerfile, ARG UID).
 UID = 10001
 
@@ -96,6 +95,7 @@ import httpx  # noqa: E402
 import numpy as np  # noqa: E402
 
 import dualgrasp  # noqa: E402
+from tests.docker_support import Images  # noqa: E402
 
 COMPOSE: list[str] = _compose or []
 
@@ -273,39 +273,15 @@ class Stack:
 
 
 @pytest.fixture(scope="module")
-def image(request: pytest.FixtureRequest) -> Iterator[str]:
-    """The service image, built from this checkout by the CI path (scripts/)."""
-    stage_images = ["docker", "images", "-q", "--filter", "label=dualgrasp.stage=build"]
-    stages_before = set(_run(stage_images).stdout.split())
-    t0 = time.monotonic()
-    base = _run(["bash", "scripts/docker-base-image.sh"], env=_env(), timeout=BUILD_TIMEOUT_S)
-    base_tag = base.stdout.strip().splitlines()[-1]
-    t_base = time.monotonic() - t0
-    _say(request.config, f"base image {base_tag}: {t_base:.1f} s ({base.stderr.strip()!r})")
-    try:
-        t1 = time.monotonic()
-        built = _run(
-            ["bash", "scripts/docker-build.sh", "--base", base_tag, "-t", IMAGE_TAG],
-            env=_env(PYTHON=sys.executable),
-            timeout=BUILD_TIMEOUT_S,
-        )
-        for line in built.stderr.strip().splitlines():
-            if line.startswith("docker-build:"):
-                _say(request.config, line)
-        size = int(
-            _run(["docker", "image", "inspect", "--format", "{{.Size}}", IMAGE_TAG]).stdout.strip()
-        )
-        _say(
-            request.config,
-            f"image {IMAGE_TAG}: {size / 1e6:.0f} MB, built in {time.monotonic() - t1:.1f} s",
-        )
-        yield IMAGE_TAG
-    finally:
-        _run(["docker", "image", "rm", "--force", IMAGE_TAG], check=False)
-        # The build stage stays behind untagged (the legacy builder's cache): ours only.
-        ours = set(_run(stage_images, check=False).stdout.split()) - stages_before
-        if ours:
-            _run(["docker", "image", "rm", *sorted(ours)], check=False)
+def image(docker_images: Images, request: pytest.FixtureRequest) -> str:
+    """The service image, built from this checkout by the CI path (scripts/), once per
+    session (tests/docker_support.py), removed with its own build stage only."""
+    size = int(
+        _run(["docker", "image", "inspect", "--format", "{{.Size}}", docker_images.service])
+        .stdout.strip()
+    )
+    _say(request.config, f"image {docker_images.service}: {size / 1e6:.0f} MB")
+    return docker_images.service
 
 
 @pytest.fixture(scope="module")
@@ -393,7 +369,7 @@ def test_image_holds_only_what_it_runs(image: str) -> None:
     assert cfg["Cmd"][0].endswith("python") and cfg["Cmd"][1:] == ["-m", "service"]
     assert not cfg.get("Entrypoint")
     assert cfg["Healthcheck"]["Test"][0] == "CMD"
-    assert "/readyz" in " ".join(cfg["Healthcheck"]["Test"])
+    assert "/healthz" in " ".join(cfg["Healthcheck"]["Test"])  # liveness, not readiness
     env = dict(item.split("=", 1) for item in cfg["Env"])
     assert env["OPENCV_IO_MAX_IMAGE_PIXELS"] == env["DUALGRASP_MAX_PIXELS"] == "40000000"
 
@@ -425,6 +401,22 @@ def test_image_holds_only_what_it_runs(image: str) -> None:
         ]
     ).stdout.split()
     assert found == []
+
+
+@pytest.mark.parametrize("cpus", ["1", None])
+def test_workers_follow_the_cpu_quota(image: str, cpus: str | None) -> None:
+    """DUALGRASP_WORKERS=0 (the default) counts CPUs by the CFS quota (`--cpus`), not
+    only by the cpuset: on this 2-CPU machine `--cpus 1` must give one worker."""
+    available = len(os.sched_getaffinity(0))
+    if available < 2:
+        pytest.skip("needs 2 CPUs to tell a quota from the cpuset")
+    limit = ["--cpus", cpus] if cpus else []
+    probe = "from service.settings import Settings; print(Settings.from_env().workers)"
+    out = _run(
+        ["docker", "run", "--rm", "--network", "none", *limit, image,
+         "/opt/venv/bin/python", "-c", probe]
+    ).stdout.strip()  # fmt: skip
+    assert out == (cpus or str(available))
 
 
 def test_1_up_healthy_within_30_s(stack: Stack, client: httpx.Client) -> None:

@@ -229,3 +229,7 @@ def test_haproxy_checks_readiness_and_retries_what_a_replica_lost() -> None:
     assert b"Content-Type: application/problem+json" in head
     problem = json.loads(body)
     assert PROBLEM_TYPES[problem["code"]][0] == problem["status"] == 503
+    assert int(re.search(rb"Content-Length: (\d+)", head).group(1)) == len(body)  # type: ignore[union-attr]
+    # The local backup that answers when no replica can take work says the same.
+    assert (ROOT / "deploy" / "haproxy" / "errors" / "503.json").read_bytes() == body
+    assert "server refuse 127.0.0.1:8081 backup no-check" in lines
