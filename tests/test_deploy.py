@@ -221,7 +221,8 @@ def test_haproxy_checks_readiness_and_retries_what_a_replica_lost() -> None:
     assert {"conn-failure", "empty-response", "503"} <= set(retry) and "504" not in retry
     assert "option redispatch 1" in lines and "option http-buffer-request" in lines
     bind = [line for line in lines if line.startswith("bind ")]
-    assert bind == [f"bind :{stack()['services']['lb']['ports'][0]['target']}", "bind 127.0.0.1:8081"]
+    published = stack()["services"]["lb"]["ports"][0]["target"]
+    assert bind == [f"bind :{published}", "bind 127.0.0.1:8081"]
     # HAProxy's own 503 (no replica can take work) is a problem document of the service's.
     raw = (ROOT / "deploy" / "haproxy" / "errors" / "503.http").read_bytes()
     head, body = raw.split(b"\r\n\r\n", 1)
