@@ -74,6 +74,8 @@ GRASP_REQUEST_BODY: dict[str, Any] = {
                     "type": "object",
                     "required": ["image"],
                     "properties": {"image": {**_BINARY, "description": "The image file."}},
+                    # Any other field is refused (400 unexpected_field).
+                    "additionalProperties": False,
                 }
             },
             **{media: {"schema": _BINARY} for media in IMAGE_MEDIA_TYPES},
@@ -346,6 +348,51 @@ METRICS_RESPONSES: dict[int | str, dict[str, Any]] = {
 }
 
 
+#: Ranges of the planner parameters, as ``dualgrasp.GraspParams`` checks them (422 outside;
+#: tests/test_service_openapi.py probes every bound against the library).
+PARAMETER_BOUNDS: dict[str, dict[str, float]] = {
+    "neighbors": {"minimum": 2, "maximum": 200, "multipleOf": 2},
+    "max_fit_error": {"exclusiveMinimum": 0},
+    "margin": {"minimum": 0, "exclusiveMaximum": 1},
+    "min_quality": {"minimum": 0, "exclusiveMaximum": 1},
+    "contact_tolerance": {"minimum": 0, "maximum": 1000},
+    "min_contact_distance": {"minimum": 0},
+    "threshold": {"minimum": 0, "maximum": 65535},
+}
+
+
+_NUMBER = r"[-+]?([0-9]+\.?[0-9]*|\.[0-9]+)([eE][-+]?[0-9]{1,2})?"
+#: Shapes of the string parameters (a subset of what the service parses: finite numbers).
+PARAMETER_PATTERNS: dict[str, str] = {"center_of_mass": f"^ *{_NUMBER} *, *{_NUMBER} *$"}
+
+
+def _add_bounds(schema: dict[str, Any]) -> None:
+    """Put the parameter ranges into the schema (the prose alone told clients nothing)."""
+    for item in schema["paths"].values():
+        for op in item.values():
+            for param in op.get("parameters", []):
+                pattern = PARAMETER_PATTERNS.get(param["name"])
+                for branch in param["schema"].get("anyOf", [param["schema"]]):
+                    if pattern and branch.get("type") == "string":
+                        branch["pattern"] = pattern
+                bounds = PARAMETER_BOUNDS.get(param["name"])
+                if bounds is None:
+                    continue
+                target = param["schema"]
+                for branch in target.get("anyOf", [target]):
+                    if branch.get("type") in ("integer", "number"):
+                        branch.update(bounds)
+
+
+def _optional_security(schema: dict[str, Any]) -> None:
+    """``/v1/*`` needs a bearer key only when DUALGRASP_API_KEYS is set: say both (the empty
+    requirement ``{}`` is "no authentication")."""
+    for item in schema["paths"].values():
+        for op in item.values():
+            if op.get("security") == [{"bearer": []}]:
+                op["security"] = [{"bearer": []}, {}]
+
+
 def build_openapi(app: FastAPI) -> dict[str, Any]:
     """The document FastAPI serves at ``/openapi.json``, with the shared schemas added."""
     if app.openapi_schema:
@@ -362,6 +409,8 @@ def build_openapi(app: FastAPI) -> dict[str, Any]:
         ],
     )
     _restore_examples(app, schema)
+    _add_bounds(schema)
+    _optional_security(schema)
     schemas = schema.setdefault("components", {}).setdefault("schemas", {})
     template = "#/components/schemas/{model}"
     schemas["BoundaryRequest"] = BoundaryRequest.model_json_schema(ref_template=template)

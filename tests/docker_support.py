@@ -1,11 +1,12 @@
-"""What the Docker end-to-end modules share (a pytest plugin: ``pytest_plugins = [...]``).
+"""What the Docker end-to-end modules share; the fixture is in tests/docker_fixtures.py.
 
 - :func:`docker_unavailable`: why the engine cannot be used (the modules then skip loudly);
-- ``docker_images``: the service image and the stack's balancer image, built once per test
-  session from this checkout by the CI path (``scripts/docker-build.sh``), under tags
-  unique to the run, labelled ``dualgrasp.build-id=<token>`` together with the build
-  stage the legacy builder leaves behind, so that the cleanup removes exactly what this
-  run made on a shared engine and nothing of anybody else's.
+- ``docker_images`` (tests/docker_fixtures.py): the service image and the stack's
+  balancer image, built once per test session from this checkout by the CI path
+  (``scripts/docker-build.sh``), under tags unique to the run, labelled
+  ``dualgrasp.build-id=<token>`` together with the build stage the legacy builder leaves
+  behind, so that the cleanup removes exactly what this run made on a shared engine and
+  nothing of anybody else's.
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ import shutil
 import subprocess
 import sys
 import uuid
-from collections.abc import Iterator, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -93,35 +94,6 @@ class Images:
     service: str
     lb: str
     base: str
-
-
-@pytest.fixture(scope="session")
-def docker_images(request: pytest.FixtureRequest) -> Iterator[Images]:
-    # Developers iterating on a test: DUALGRASP_E2E_IMAGES=SERVICE,LB uses images built
-    # before (scripts/docker-build.sh) and leaves them alone.
-    given = os.environ.get("DUALGRASP_E2E_IMAGES", "")
-    if given:
-        service, lb = given.split(",")
-        yield Images(service, lb, "")
-        return
-    images = Images(f"dualgrasp-e2e:{BUILD_ID}", f"dualgrasp-lb-e2e:{BUILD_ID}", "")
-    try:
-        base = run(["bash", "scripts/docker-base-image.sh"], env=clean_env(),
-                   timeout=BUILD_TIMEOUT_S)  # fmt: skip
-        base_tag = base.stdout.strip().splitlines()[-1]
-        say(request.config, f"base image {base_tag} ({base.stderr.strip()!r})")
-        built = run(
-            ["bash", "scripts/docker-build.sh", "--base", base_tag, "-t", images.service,
-             "--lb-tag", images.lb, "--", "--build-arg", f"BUILD_ID={BUILD_ID}"],
-            env=clean_env(PYTHON=sys.executable),
-            timeout=BUILD_TIMEOUT_S,
-        )  # fmt: skip
-        for line in built.stderr.strip().splitlines():
-            if line.startswith("docker-build:"):
-                say(request.config, line)
-        yield Images(images.service, images.lb, base_tag)
-    finally:
-        remove_images(images)
 
 
 def remove_images(images: Images) -> None:

@@ -34,7 +34,7 @@ from typing import Any
 import pytest
 
 pytestmark = pytest.mark.docker
-pytest_plugins = ["tests.docker_support"]
+pytest_plugins = ["tests.docker_fixtures"]
 
 REPO = Path(__file__).resolve().parents[1]
 TOKEN = uuid.uuid4().hex[:10]

@@ -76,7 +76,8 @@ def test_every_v1_response_is_described_with_examples(document: dict[str, Any]) 
     assert {"found", "not_found"} <= set(json_ok["examples"])
     png_ok = document["paths"]["/v1/grasp/overlay"]["post"]["responses"]["200"]["content"]
     assert list(png_ok) == ["image/png"]
-    assert set(PROBLEM_TYPES) - {"not_found", "method_not_allowed"} == seen_codes
+    # not_alive is /healthz's only (liveness), not an answer of /v1/*.
+    assert set(PROBLEM_TYPES) - {"not_found", "method_not_allowed", "not_alive"} == seen_codes
 
 
 def test_examples_validate_against_their_schemas(document: dict[str, Any]) -> None:
@@ -104,4 +105,53 @@ def test_operations_endpoints_are_documented(document: dict[str, Any]) -> None:
     assert "200" in paths["/metrics"]["get"]["responses"]
     assert "bearer" in document["components"]["securitySchemes"]
     assert "security" not in paths["/healthz"]["get"]
-    assert paths["/v1/grasp"]["post"]["security"] == [{"bearer": []}]
+    assert paths["/v1/grasp"]["post"]["security"] == [{"bearer": []}, {}]  # keys optional
+
+
+def _accepted(name: str, value: float) -> bool:
+    from dualgrasp import GraspParams, InvalidParameterError
+
+    typed = int(value) if name in ("neighbors", "threshold") else float(value)
+    try:
+        GraspParams(**{name: typed})
+    except InvalidParameterError:
+        return False
+    return True
+
+
+def test_parameter_bounds_in_the_schema_are_the_library_checks() -> None:
+    """Every bound the OpenAPI states is the one GraspParams enforces: the bound itself
+    accepted or refused as inclusive or exclusive says, one step beyond refused."""
+    from service.openapi import PARAMETER_BOUNDS
+
+    doc = json.loads(OPENAPI_PATH.read_text())
+    params = {p["name"]: p for p in doc["paths"]["/v1/grasp"]["post"]["parameters"]}
+    for name, bounds in PARAMETER_BOUNDS.items():
+        schema = params[name]["schema"]
+        branch = next(b for b in schema.get("anyOf", [schema]) if b.get("type") != "null")
+        assert {k: branch[k] for k in bounds} == bounds, name
+        step = 2 if "multipleOf" in bounds else (1 if branch["type"] == "integer" else 1e-6)
+        if "minimum" in bounds:
+            assert _accepted(name, bounds["minimum"]) and not _accepted(
+                name, bounds["minimum"] - step
+            ), name
+        if "maximum" in bounds:
+            assert _accepted(name, bounds["maximum"]) and not _accepted(
+                name, bounds["maximum"] + step
+            ), name
+        if "exclusiveMinimum" in bounds:
+            lo = bounds["exclusiveMinimum"]
+            assert not _accepted(name, lo) and _accepted(name, lo + step), name
+        if "exclusiveMaximum" in bounds:
+            hi = bounds["exclusiveMaximum"]
+            assert not _accepted(name, hi) and _accepted(name, hi - step), name
+    assert not _accepted("neighbors", 11)  # multipleOf 2
+
+
+def test_multipart_allows_only_the_image_and_security_is_optional() -> None:
+    doc = json.loads(OPENAPI_PATH.read_text())
+    for path in ("/v1/grasp", "/v1/grasp/overlay"):
+        op = doc["paths"][path]["post"]
+        form = op["requestBody"]["content"]["multipart/form-data"]["schema"]
+        assert form["additionalProperties"] is False and form["required"] == ["image"]
+        assert op["security"] == [{"bearer": []}, {}]

@@ -34,7 +34,7 @@ import pytest
 from tests.docker_support import Images, clean_env, docker_unavailable, run, say
 
 pytestmark = pytest.mark.docker
-pytest_plugins = ["tests.docker_support"]
+pytest_plugins = ["tests.docker_fixtures"]
 
 _reason = docker_unavailable()
 if _reason is not None:
@@ -260,17 +260,16 @@ def test_2_killed_replica_costs_no_request(swarm: Swarm, request: pytest.Fixture
     load = Load(swarm.url, total=300)
     swarm.wait("a third of the load", lambda: load.done >= 100, timeout=120)
     victim = swarm.healthy()[0]
-    killed_at = time.monotonic()
     run(["docker", "kill", victim])
-    load.join()
+    # While the load goes on: until swarm has replaced it and the balancer uses both.
     recovered = swarm.wait(
         "two healthy replicas again",
         lambda: victim not in swarm.healthy() and swarm.replicas_ready(2),
     )
+    load.join()
     say(request.config, f"docker kill of a replica mid-run: {load.done} requests, "
                         f"{len(load.failures)} failed {dict(load.statuses)}; "
-                        f"kill -> 2 healthy: {time.monotonic() - killed_at:.1f} s "
-                        f"(after the load: {recovered:.1f} s)")  # fmt: skip
+                        f"kill -> 2 healthy: {recovered:.1f} s")  # fmt: skip
     assert load.done == 300
     assert load.failures == []
 
@@ -319,6 +318,8 @@ def test_4_burst_over_every_queue_gives_200_or_503_and_restarts_nothing(
 
 
 def test_5_throughput_of_two_replicas_and_one(swarm: Swarm, request: pytest.FixtureRequest) -> None:
+    swarm.wait("two replicas taking work", lambda: swarm.replicas_ready(2))
+    Load(swarm.url, total=20).join()  # warm both
     two = Load(swarm.url, total=300).join()
     run(["docker", "service", "scale", "--detach", f"{SERVICE}=1"])
     swarm.wait("one replica", lambda: swarm.replicas_ready(1) and len(swarm.tasks()) == 1)

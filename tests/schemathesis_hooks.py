@@ -1,0 +1,39 @@
+"""schemathesis hooks for tests/test_service_fuzz.py (``SCHEMATHESIS_HOOKS``): one check.
+
+A schema can say "a PNG" but not "a PNG of a part", so schemathesis.toml lets
+``positive_data_acceptance`` take 400/413/415/422 for schema-valid requests; this check
+keeps that allowance to refusals for what the picture or boundary *shows*, and to the one
+cross-field rule OpenAPI cannot state (``center_of_mass`` in the query and the body at
+once): a schema-valid request refused for anything else (a parameter out of range, an
+unknown field, a malformed pair) still fails.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import schemathesis
+
+#: Refusals for content, which no schema can express.
+CONTENT_VERDICTS = frozenset(
+    {"image_too_large", "unsupported_image", "no_object", "invalid_boundary", "invalid_input",
+     "too_many_boundary_points", "empty_body"}
+)  # fmt: skip
+
+
+@schemathesis.check
+def refused_only_for_content(ctx: Any, response: Any, case: Any) -> bool | None:
+    meta = case.meta
+    if meta is None or not meta.generation.mode.is_positive:
+        return None
+    if response.status_code in (400, 413, 415, 422):
+        problem = response.json()
+        code = problem.get("code")
+        if code in CONTENT_VERDICTS:
+            return None
+        # The one rule of form that OpenAPI cannot state: a centre of mass in the query
+        # and in the JSON body at once (each alone is schema-valid).
+        if code == "malformed_boundary" and "given both" in problem.get("detail", ""):
+            return None
+        raise AssertionError(f"schema-valid request refused for its form: {code!r}")
+    return None
