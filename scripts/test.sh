@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # The whole test suite from scratch: a fresh virtual environment, pinned dependencies,
-# lint, types, then every test (the Docker end-to-end module runs when `docker info` works).
+# lint, types, then every test (the Docker end-to-end modules, compose and Swarm, run when
+# `docker info` works).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 

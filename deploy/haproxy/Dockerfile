@@ -4,8 +4,6 @@
 # configuration mounted serves as well (DUALGRASP_LB_IMAGE).
 ARG BASE_IMAGE=debian:bookworm-slim
 FROM ${BASE_IMAGE}
-ARG BUILD_ID=
-LABEL dualgrasp.build-id=${BUILD_ID}
 RUN set -eu; \
     export DEBIAN_FRONTEND=noninteractive; \
     apt-get update -qq; \
@@ -18,5 +16,8 @@ COPY errors/ /etc/haproxy/errors/
 RUN haproxy -c -q -f /etc/haproxy/haproxy.cfg || { haproxy -c -f /etc/haproxy/haproxy.cfg; exit 1; }
 USER haproxy
 EXPOSE 8080
+# Last, so the layers above stay cached between builds with different ids.
+ARG BUILD_ID=
+LABEL dualgrasp.build-id=${BUILD_ID}
 # -db: foreground, logs on stdout; -W: master-worker, so SIGUSR2 reloads; SIGTERM stops.
 CMD ["haproxy", "-W", "-db", "-f", "/etc/haproxy/haproxy.cfg"]
