@@ -26,7 +26,7 @@ from . import openapi as api_doc
 from ._testhold import HOLD_HEADER, hold_path
 from .auth import require_api_key
 from .errors import CLOSE_CONNECTION, problem_response
-from .jobs import Job
+from .jobs import Job, JobKind
 from .limits import check_image_header, read_grasp_body
 from .log import configure_logging
 from .metrics import CONTENT_TYPE as METRICS_CONTENT_TYPE
@@ -232,7 +232,7 @@ async def _plan(request: Request, query: GraspQuery, output: Literal["json", "pn
     pool: WorkerPool | None = request.app.state.pool
     if pool is None:
         raise ProblemError("not_ready", "the worker pool is not started")
-    kind: Any
+    kind: JobKind
     try:
         kind, data = await read_grasp_body(request)
     except ClientDisconnect:
@@ -282,7 +282,9 @@ async def _plan(request: Request, query: GraspQuery, output: Literal["json", "pn
     return Response(reply.content, media_type=reply.media_type)
 
 
-def _test_hold(request: Request, directory: str, kind: Any, data: bytes) -> tuple[Any, bytes]:
+def _test_hold(
+    request: Request, directory: str, kind: JobKind, data: bytes
+) -> tuple[JobKind, bytes]:
     """The tests' holding job instead of the request's (only with DUALGRASP_TEST_HOLD_DIR)."""
     token = request.headers.get(HOLD_HEADER)
     if token is None:

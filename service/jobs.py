@@ -27,6 +27,8 @@ __all__ = [
 ]
 
 BodyKind = Literal["image", "boundary"]
+#: A job's kind: a body's, or the tests' holding job (service/_testhold.py).
+JobKind = BodyKind | Literal["hold"]
 Output = Literal["json", "png"]
 
 
@@ -54,7 +56,7 @@ class Job:
         that only a parsed boundary reveals).
     """
 
-    kind: BodyKind | Literal["hold"]
+    kind: JobKind
     data: bytes
     params: dict[str, Any]
     center_of_mass: tuple[float, float] | None
