@@ -23,6 +23,7 @@ import socket
 import threading
 import time
 import uuid
+import warnings
 from collections import Counter
 from collections.abc import Iterator
 from dataclasses import dataclass, field
@@ -42,6 +43,7 @@ if _reason is not None:
         "SWARM END-TO-END TESTS NOT RUN (tests/test_swarm.py): "
         f"{_reason}. The stack, its balancer and rolling updates are UNTESTED."
     )
+    warnings.warn(_banner, stacklevel=1)
     pytest.skip(_banner, allow_module_level=True)
 
 import cv2  # noqa: E402
