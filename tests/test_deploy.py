@@ -234,3 +234,22 @@ def test_haproxy_checks_readiness_and_retries_what_a_replica_lost() -> None:
     # The local backup that answers when no replica can take work says the same.
     assert (ROOT / "deploy" / "haproxy" / "errors" / "503.json").read_bytes() == body
     assert "server refuse 127.0.0.1:8081 backup no-check" in lines
+
+
+def test_scripts_are_executable_as_the_readme_runs_them() -> None:
+    """`scripts/docker-build.sh` was committed without its execute bit (issue 11)."""
+    import os
+    import subprocess
+
+    scripts = sorted((ROOT / "scripts").glob("*.sh"))
+    assert scripts
+    for script in scripts:
+        assert os.access(script, os.X_OK), f"{script.name} is not executable"
+    # The committed mode, which is what a clone gets (when this is a git checkout).
+    listed = subprocess.run(
+        ["git", "ls-files", "-s", "scripts"], cwd=ROOT, capture_output=True, text=True
+    )
+    if listed.returncode == 0 and listed.stdout:
+        modes = {line.split("\t")[1]: line.split()[0] for line in listed.stdout.splitlines()}
+        for script in scripts:
+            assert modes[f"scripts/{script.name}"] == "100755", script.name
