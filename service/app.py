@@ -18,15 +18,17 @@ from fastapi import Depends, FastAPI, Query, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
+from starlette.requests import ClientDisconnect
 from starlette.responses import Response
 
 import dualgrasp
 
 from . import openapi as api_doc
+from ._testhold import HOLD_HEADER, hold_path
 from .auth import require_api_key
 from .calibrations import CalibrationStore
-from .errors import problem_response
-from .jobs import Job
+from .errors import CLOSE_CONNECTION, problem_response
+from .jobs import Job, JobKind, Reply
 from .limits import check_image_header, read_grasp_body
 from .log import configure_logging
 from .metrics import CONTENT_TYPE as METRICS_CONTENT_TYPE
@@ -39,7 +41,7 @@ from .problems import ProblemError
 from .settings import Settings
 from .ui import add_ui_routes
 
-__all__ = ["app", "create_app"]
+__all__ = ["app", "begin_shutdown", "create_app"]
 
 _HTTP_CODES = {
     400: "malformed_request",
@@ -73,6 +75,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             on_fatal=lambda: _give_up(app),
         )
         app.state.pool = pool
+        app.state.loop = asyncio.get_running_loop()
         try:
             await pool.start()
             yield
@@ -96,13 +99,19 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.calibrations = CalibrationStore(settings.calibration_dir)
     app.state.pool = None
     app.state.fatal = False
+    app.state.stopping = False
+    app.state.loop = None
     metrics = Metrics(lambda: app.state.pool.stats() if app.state.pool is not None else None)
     app.state.metrics = metrics
 
     _add_routes(app)
     add_ui_routes(app)
     _add_exception_handlers(app)
-    app.add_middleware(BodyLimitMiddleware, limit=settings.max_body_bytes)
+    app.add_middleware(
+        BodyLimitMiddleware,
+        limit=settings.max_body_bytes,
+        max_inflight=settings.max_inflight_bytes,
+    )
     app.add_middleware(
         RequestContextMiddleware,
         metrics=metrics,
@@ -110,6 +119,25 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     )
     app.openapi = lambda: api_doc.build_openapi(app)  # type: ignore[method-assign]
     return app
+
+
+def begin_shutdown(app: FastAPI) -> None:
+    """The first moment of a stop (SIGTERM), in the event loop's thread.
+
+    Queued requests are answered at once (503 ``shutting_down`` with ``Retry-After``), so a
+    balancer or client retries them elsewhere instead of watching them time out; running
+    ones go on, and any still running when ``DUALGRASP_GRACEFUL_TIMEOUT_S`` is over is
+    answered the same way, so nobody gets a cut connection. ``python -m service`` calls
+    this from its signal handler (:mod:`service.__main__`); the server's own graceful
+    timeout is set a little longer.
+    """
+    pool: WorkerPool | None = app.state.pool
+    if pool is None or app.state.stopping:
+        return
+    app.state.stopping = True
+    pool.begin_close()
+    settings: Settings = app.state.settings
+    asyncio.get_running_loop().call_later(settings.graceful_timeout_s, pool.cut_running)
 
 
 def _give_up(app: FastAPI) -> None:
@@ -179,13 +207,18 @@ def _add_routes(app: FastAPI) -> None:
 
     @app.get(
         "/healthz",
-        summary="The process serves",
+        summary="The process serves and its worker pool is alive",
         operation_id="getHealth",
         response_model=Health,
         responses=api_doc.HEALTH_RESPONSES,
         tags=["operations"],
     )
-    async def healthz() -> Response:
+    async def healthz(request: Request) -> Response:
+        # Liveness, for container healthchecks: never 503 for being busy (an orchestrator
+        # would kill a replica for its load), only for a pool that cannot heal.
+        pool: WorkerPool | None = request.app.state.pool
+        if pool is None or not pool.alive or request.app.state.fatal:
+            raise ProblemError("not_alive", "the worker pool has given up starting workers")
         return JSONResponse({"status": "ok"})
 
     @app.get(
@@ -236,14 +269,23 @@ async def _plan(request: Request, query: GraspQuery, output: Literal["json", "pn
     pool: WorkerPool | None = request.app.state.pool
     if pool is None:
         raise ProblemError("not_ready", "the worker pool is not started")
-    body = await read_grasp_body(request)
-    if body.kind == "image":
-        check_image_header(body.data, settings.max_pixels)
+    kind: JobKind
+    try:
+        body = await read_grasp_body(request)
+    except ClientDisconnect:
+        # Gone while uploading: nothing to answer, nothing to log as an error.
+        state(request.scope)["problem_code"] = "client_closed_request"
+        return Response(status_code=499)
+    kind, data = body.kind, body.data
+    if kind == "image":
+        check_image_header(data, settings.max_pixels)
     if body.mask is not None:
         check_image_header(body.mask, settings.max_pixels)
+    if settings.test_hold_dir:
+        kind, data = _test_hold(request, settings.test_hold_dir, kind, data)
     job = Job(
-        kind=body.kind,
-        data=body.data,
+        kind=kind,
+        data=data,
         params=_params_kwargs(query),
         center_of_mass=query.center_of_mass,
         output=output,
@@ -254,10 +296,31 @@ async def _plan(request: Request, query: GraspQuery, output: Literal["json", "pn
         at=query.at,
         roi=query.roi,
     )
+    reply = await _await_job(request, pool, job)
+    if reply is None:
+        return Response(status_code=499)
+    st = state(request.scope)
+    st["tested"], st["found"], st["compute_ms"] = reply.tested, reply.found, reply.compute_ms
+    if not reply.ok:
+        raise ProblemError(reply.code, reply.detail)
+    request.app.state.metrics.observe_compute(reply.compute_ms / 1e3, reply.tested, reply.found)
+    return Response(reply.content, media_type=reply.media_type)
+
+
+async def _await_job(request: Request, pool: WorkerPool, job: Job) -> Reply | None:
+    """The job's reply, or ``None`` when the client went away first (logged as 499)."""
     run = asyncio.ensure_future(pool.run(job))
+    # Whatever happens to this request, the job's outcome is consumed (no "exception was
+    # never retrieved" at shutdown).
+    run.add_done_callback(_consume)
     gone = asyncio.ensure_future(_disconnected(request))
     try:
         await asyncio.wait({run, gone}, return_when=asyncio.FIRST_COMPLETED)
+    except asyncio.CancelledError:
+        # The server cut the request (past its graceful timeout): the job leaves the queue
+        # too; a running one is stopped by the pool's close.
+        run.cancel()
+        raise
     finally:
         gone.cancel()
     if not run.done():
@@ -265,14 +328,8 @@ async def _plan(request: Request, query: GraspQuery, output: Literal["json", "pn
         # worker is not killed for it); 499 is for the log, nobody reads it.
         run.cancel()
         state(request.scope)["problem_code"] = "client_closed_request"
-        return Response(status_code=499)
-    reply = run.result()
-    st = state(request.scope)
-    st["tested"], st["found"], st["compute_ms"] = reply.tested, reply.found, reply.compute_ms
-    if not reply.ok:
-        raise ProblemError(reply.code, reply.detail)
-    request.app.state.metrics.observe_compute(reply.compute_ms / 1e3, reply.tested, reply.found)
-    return Response(reply.content, media_type=reply.media_type)
+        return None
+    return run.result()
 
 
 async def _calibrate(
@@ -289,7 +346,11 @@ async def _calibrate(
         raise ProblemError("invalid_parameter", exc.detail) from None
     if not (math.isfinite(square_mm) and square_mm > 0):
         raise ProblemError("invalid_parameter", "square_mm must be a finite number > 0 (mm)")
-    body = await read_grasp_body(request)
+    try:
+        body = await read_grasp_body(request)
+    except ClientDisconnect:
+        state(request.scope)["problem_code"] = "client_closed_request"
+        return Response(status_code=499)
     kind, data = body.kind, body.data
     if kind != "image":
         raise ProblemError("unsupported_media_type", "send the chessboard picture as an image")
@@ -304,20 +365,30 @@ async def _calibrate(
         max_pixels=settings.max_pixels,
         max_boundary_points=settings.max_boundary_points,
     )
-    run = asyncio.ensure_future(pool.run(job))
-    gone = asyncio.ensure_future(_disconnected(request))
-    try:
-        await asyncio.wait({run, gone}, return_when=asyncio.FIRST_COMPLETED)
-    finally:
-        gone.cancel()
-    if not run.done():
-        run.cancel()
-        state(request.scope)["problem_code"] = "client_closed_request"
+    reply = await _await_job(request, pool, job)
+    if reply is None:
         return Response(status_code=499)
-    reply = run.result()
     if not reply.ok:
         raise ProblemError(reply.code, reply.detail)
     return Response(reply.content, media_type=reply.media_type)
+
+
+def _test_hold(
+    request: Request, directory: str, kind: JobKind, data: bytes
+) -> tuple[JobKind, bytes]:
+    """The tests' holding job instead of the request's (only with DUALGRASP_TEST_HOLD_DIR)."""
+    token = request.headers.get(HOLD_HEADER)
+    if token is None:
+        return kind, data
+    path = hold_path(directory, token)
+    if path is None:
+        raise ProblemError("malformed_request", f"bad {HOLD_HEADER} token")
+    return "hold", path.encode()
+
+
+def _consume(fut: asyncio.Future[Any]) -> None:
+    if not fut.cancelled():
+        fut.exception()
 
 
 async def _disconnected(request: Request) -> None:
@@ -334,13 +405,16 @@ def _params_kwargs(query: GraspQuery) -> dict[str, Any]:
 def _add_exception_handlers(app: FastAPI) -> None:
     def respond(request: Request, code: str, detail: str, **kw: Any) -> Response:
         state(request.scope)["problem_code"] = code
-        return problem_response(
+        response = problem_response(
             code,
             detail,
             instance=request.url.path,
             request_id=state(request.scope).get("request_id"),
             **kw,
         )
+        if code in CLOSE_CONNECTION:
+            response.headers["Connection"] = "close"
+        return response
 
     @app.exception_handler(ProblemError)
     async def on_problem(request: Request, exc: ProblemError) -> Response:

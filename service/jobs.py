@@ -27,8 +27,9 @@ __all__ = [
 ]
 
 BodyKind = Literal["image", "boundary"]
-#: ``chessboard``: a picture of a calibration board (``POST /v1/calibrate``).
-JobKind = Literal["image", "boundary", "chessboard"]
+#: A job's kind: a body's; ``chessboard``, a picture of a calibration board
+#: (``POST /v1/calibrate``); ``hold``, the tests' holding job (service/_testhold.py).
+JobKind = BodyKind | Literal["chessboard", "hold"]
 Output = Literal["json", "png"]
 
 
@@ -38,9 +39,10 @@ class Job:
 
     Attributes
     ----------
-    kind : {"image", "boundary", "chessboard"}
-        Encoded image bytes, a JSON boundary document, or a picture of a chessboard to
-        calibrate from (``params``: ``inner_corners``, ``square_mm``, ``note``).
+    kind : {"image", "boundary", "chessboard", "hold"}
+        Encoded image bytes, a JSON boundary document, a picture of a chessboard to
+        calibrate from (``params``: ``inner_corners``, ``square_mm``, ``note``), or the
+        tests' job (:mod:`service._testhold`, ``data`` is its path).
     data : bytes
         The body (or the multipart file).
     params : dict
@@ -119,6 +121,10 @@ def run_job(job: Job) -> Reply:
 
 
 def _run(job: Job) -> Reply:
+    if job.kind == "hold":
+        from ._testhold import hold
+
+        return Reply(ok=True, content=hold(job.data.decode()))
     import dualgrasp
     from dualgrasp import result_to_dict  # the CLI's --json: one wire format
 

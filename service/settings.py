@@ -6,16 +6,18 @@ variable (the service refuses to run half-configured rather than guess).
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, fields
 from typing import Any, TypeVar
 
-__all__ = ["PREFIX", "Settings", "SettingsError", "default_workers"]
+__all__ = ["PREFIX", "Settings", "SettingsError", "cfs_quota_cpus", "default_workers"]
 
 PREFIX = "DUALGRASP_"
 _LOG_LEVELS = ("critical", "error", "warning", "info", "debug")
+_LOOPBACK = ("127.0.0.1", "::1", "localhost")
 
 T = TypeVar("T")
 
@@ -24,12 +26,70 @@ class SettingsError(ValueError):
     """An environment variable holds a value the service cannot use."""
 
 
-def default_workers() -> int:
-    """CPUs this process may run on (respects cpusets, e.g. ``docker --cpuset-cpus``)."""
+def default_workers(cgroup_root: str = "/sys/fs/cgroup") -> int:
+    """CPUs this process may use: its cpuset, capped by a CFS quota when one is set.
+
+    The cpuset is ``docker --cpuset-cpus``; the quota is ``docker --cpus``, a Kubernetes CPU
+    limit or a systemd ``CPUQuota`` (cgroup v2 ``cpu.max``, v1 ``cpu.cfs_quota_us`` over
+    ``cpu.cfs_period_us``), rounded up: 1.5 CPUs -> 2 workers, which together still get
+    all the quota (one would leave half of it unused).
+    """
     try:
-        return max(1, len(os.sched_getaffinity(0)))
+        cpus = max(1, len(os.sched_getaffinity(0)))
     except AttributeError:  # pragma: no cover - not Linux
-        return max(1, os.cpu_count() or 1)
+        cpus = max(1, os.cpu_count() or 1)
+    quota = cfs_quota_cpus(cgroup_root)
+    if quota is not None:
+        cpus = min(cpus, max(1, math.ceil(quota - 1e-9)))
+    return cpus
+
+
+def cfs_quota_cpus(cgroup_root: str = "/sys/fs/cgroup") -> float | None:
+    """The CFS quota of this process's cgroup in CPUs (quota / period), or None if unlimited.
+
+    Looked up in the process's own cgroup (``/proc/self/cgroup``) and, in a container with
+    its own cgroup namespace or a v1 mount of its cgroup, at the hierarchy's root.
+    """
+    own = _own_cgroups()
+    v2 = [os.path.join(cgroup_root, own.get("", "/").lstrip("/"), "cpu.max")]
+    v2.append(os.path.join(cgroup_root, "cpu.max"))
+    for path in v2:
+        text = _read(path)
+        if text is not None:
+            parts = text.split()
+            if len(parts) == 2 and parts[0] != "max":
+                with contextlib.suppress(ValueError, ZeroDivisionError):
+                    return int(parts[0]) / int(parts[1])
+            return None
+    for controller in ("cpu", "cpu,cpuacct", "cpuacct,cpu"):
+        rel = own.get(controller, "/").lstrip("/")
+        for base in (os.path.join(cgroup_root, controller, rel),
+                     os.path.join(cgroup_root, controller)):  # fmt: skip
+            quota, period = _read(base + "/cpu.cfs_quota_us"), _read(base + "/cpu.cfs_period_us")
+            if quota is None or period is None:
+                continue
+            with contextlib.suppress(ValueError, ZeroDivisionError):
+                q = int(quota)
+                return q / int(period) if q > 0 else None
+    return None
+
+
+def _own_cgroups() -> dict[str, str]:
+    """``{controllers: path}`` from ``/proc/self/cgroup`` (v2's unified line has key "")."""
+    out: dict[str, str] = {}
+    for line in (_read("/proc/self/cgroup") or "").splitlines():
+        parts = line.split(":", 2)
+        if len(parts) == 3:
+            out[parts[1]] = parts[2]
+    return out
+
+
+def _read(path: str) -> str | None:
+    try:
+        with open(path) as f:
+            return f.read().strip()
+    except OSError:
+        return None
 
 
 @dataclass(frozen=True, slots=True)
@@ -64,6 +124,15 @@ class Settings:
     calibration_dir : str
         Directory of named calibrations (``calibration=NAME`` reads ``NAME.json``; files
         are read again when they change); empty: none.
+    max_inflight_bytes : int
+        Request bodies the process may hold at once, being received or waiting for their
+        answer (bytes; a body of unknown length counts as ``max_body_bytes``); a request
+        that would go past it is answered 503 ``uploads_full`` before its body is read.
+    test_hold_dir : str
+        Tests only, empty (off) by default: a directory through which a request with the
+        header ``X-Dualgrasp-Test-Hold: <token>`` holds its worker until the test creates
+        ``<dir>/<token>.release``. Refused unless ``host`` is a loopback address, so no
+        deployment (the image listens on 0.0.0.0) can have it.
     """
 
     host: str = "0.0.0.0"
@@ -79,6 +148,8 @@ class Settings:
     graceful_timeout_s: float = 8.0
     startup_timeout_s: float = 60.0
     calibration_dir: str = ""
+    max_inflight_bytes: int = 256 * 1024 * 1024
+    test_hold_dir: str = ""
 
     def __post_init__(self) -> None:
         if self.workers == 0:
@@ -94,6 +165,16 @@ class Settings:
             ("log_level", self.log_level in _LOG_LEVELS, "one of " + ", ".join(_LOG_LEVELS)),
             ("graceful_timeout_s", _positive(self.graceful_timeout_s), "a number of seconds > 0"),
             ("startup_timeout_s", _positive(self.startup_timeout_s), "a number of seconds > 0"),
+            (
+                "max_inflight_bytes",
+                self.max_inflight_bytes >= self.max_body_bytes,
+                f"an integer >= DUALGRASP_MAX_BODY_BYTES ({self.max_body_bytes})",
+            ),
+            (
+                "test_hold_dir",
+                not self.test_hold_dir or self.host in _LOOPBACK,
+                "empty: a test-only hook, refused unless DUALGRASP_HOST is a loopback address",
+            ),
         ]
         for name, ok, expected in checks:
             if not ok:
@@ -121,6 +202,8 @@ class Settings:
             "graceful_timeout_s": float,
             "startup_timeout_s": float,
             "calibration_dir": str,
+            "max_inflight_bytes": int,
+            "test_hold_dir": str,
         }
         values: dict[str, Any] = {}
         for f in fields(cls):
