@@ -42,6 +42,10 @@ services:
       DUALGRASP_GRACEFUL_TIMEOUT_S: ${DUALGRASP_GRACEFUL_TIMEOUT_S:-8.0}
       # How long a new worker may take to import the library and report ready (s).
       DUALGRASP_STARTUP_TIMEOUT_S: ${DUALGRASP_STARTUP_TIMEOUT_S:-60.0}
+      # Named calibrations (calibration=NAME reads NAME.json, again whenever it changes);
+      # empty = none. Mount the cell's directory, e.g. with
+      #   volumes: ["./calibrations:/calibrations:ro"]  and  DUALGRASP_CALIBRATION_DIR=/calibrations
+      DUALGRASP_CALIBRATION_DIR: ${DUALGRASP_CALIBRATION_DIR:-}
       # Request bodies held at once (bytes, 256 MiB); beyond, 503 uploads_full at once.
       DUALGRASP_MAX_INFLIGHT_BYTES: ${DUALGRASP_MAX_INFLIGHT_BYTES:-268435456}
     # Above DUALGRASP_GRACEFUL_TIMEOUT_S (+1 s for the server's own margin): a stopping

@@ -24,7 +24,7 @@ _SUBPIX_WINDOW = 5
 
 
 def parse_inner_corners(text: str) -> tuple[int, int]:
-    """``"9x6"`` -> ``(9, 6)``: inner corners per row and per column, each 2 to 100."""
+    """``"9x6"`` -> ``(9, 6)``: inner corners per row and per column, each 3 to 100."""
     parts = str(text).lower().replace("*", "x").split("x")
     try:
         if len(parts) != 2:
@@ -35,8 +35,9 @@ def parse_inner_corners(text: str) -> tuple[int, int]:
             f"inner_corners must be COLSxROWS (inner corners per row and per column, e.g. "
             f"9x6), got {text!r}"
         ) from None
-    if not (2 <= cols <= 100 and 2 <= rows <= 100):
-        raise InvalidParameterError("inner_corners: each count must be from 2 to 100")
+    # OpenCV's board search needs more than two inner corners each way.
+    if not (3 <= cols <= 100 and 3 <= rows <= 100):
+        raise InvalidParameterError("inner_corners: each count must be from 3 to 100")
     return cols, rows
 
 

@@ -389,15 +389,37 @@ PARAMETER_BOUNDS: dict[str, dict[str, float]] = {
     "max_fit_error": {"exclusiveMinimum": 0},
     "margin": {"minimum": 0, "exclusiveMaximum": 1},
     "min_quality": {"minimum": 0, "exclusiveMaximum": 1},
-    "contact_tolerance": {"minimum": 0, "maximum": 1000},
+    "contact_tolerance": {"minimum": 0, "maximum": 1e6},
     "min_contact_distance": {"minimum": 0},
     "threshold": {"minimum": 0, "maximum": 65535},
+    "min_area": {"minimum": 1, "maximum": 2**40},
+    "max_objects": {"minimum": 1, "maximum": 1024},
+    "finger_width": {"minimum": 0, "maximum": 1e6},
+    # Service options (dualgrasp.Calibration and POST /v1/calibrate check these).
+    "mm_per_px": {"minimum": 1e-6, "maximum": 1e3},
+    "square_mm": {"exclusiveMinimum": 0},
 }
 
 
 _NUMBER = r"[-+]?([0-9]+\.?[0-9]*|\.[0-9]+)([eE][-+]?[0-9]{1,2})?"
 #: Shapes of the string parameters (a subset of what the service parses: finite numbers).
-PARAMETER_PATTERNS: dict[str, str] = {"center_of_mass": f"^ *{_NUMBER} *, *{_NUMBER} *$"}
+_INT = r"[0-9]{1,6}"
+
+
+def _numbers(count: str) -> str:
+    return f"^ *{_NUMBER}( *, *{_NUMBER}){{{count}}} *$"
+
+
+PARAMETER_PATTERNS: dict[str, str] = {
+    "center_of_mass": _numbers("1"),
+    "at": _numbers("1"),
+    "roi": f"^ *{_INT} *, *{_INT} *, *{_INT} *, *{_INT} *$",
+    "homography": _numbers("8"),
+    "camera_matrix": _numbers("3"),
+    "dist_coeffs": _numbers("3,4"),
+    "calibration": r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,127}$",
+    "inner_corners": r"^([3-9]|[1-9][0-9]|100)x([3-9]|[1-9][0-9]|100)$",
+}
 
 
 def _add_bounds(schema: dict[str, Any]) -> None:
@@ -517,6 +539,8 @@ CALIBRATE_REQUEST_BODY: dict[str, Any] = {
                     "type": "object",
                     "required": ["image"],
                     "properties": {"image": {**_BINARY, "description": "The picture."}},
+                    # Any other field is refused (400 unexpected_field).
+                    "additionalProperties": False,
                 }
             },
             **{media: {"schema": _BINARY} for media in IMAGE_MEDIA_TYPES},

@@ -2,10 +2,12 @@
 
 A schema can say "a PNG" but not "a PNG of a part", so schemathesis.toml lets
 ``positive_data_acceptance`` take 400/413/415/422 for schema-valid requests; this check
-keeps that allowance to refusals for what the picture or boundary *shows*, and to the one
-cross-field rule OpenAPI cannot state (``center_of_mass`` in the query and the body at
-once): a schema-valid request refused for anything else (a parameter out of range, an
-unknown field, a malformed pair) still fails.
+keeps that allowance to refusals for what the picture or boundary *shows*, and to the
+rules OpenAPI cannot state: ``center_of_mass`` in the query and the body at once; the
+calibration forms, checked together (at most one of them, ``camera_matrix`` with
+``dist_coeffs``, an invertible homography, a named file that exists on this server); a
+work area (``roi``) inside *this* picture; ``at`` and ``roi`` with an image body only. A schema-valid request refused for anything
+else (a parameter out of range, an unknown field, a malformed pair) still fails.
 """
 
 from __future__ import annotations
@@ -17,8 +19,20 @@ import schemathesis
 #: Refusals for content, which no schema can express.
 CONTENT_VERDICTS = frozenset(
     {"image_too_large", "unsupported_image", "no_object", "invalid_boundary", "invalid_input",
-     "too_many_boundary_points", "empty_body"}
+     "too_many_boundary_points", "empty_body", "no_chessboard"}
 )  # fmt: skip
+
+
+#: Parameters whose refusals depend on each other, on the picture or on the server's files.
+_CROSS_FIELD = (
+    "give one calibration form",
+    "calibration",
+    "homography",
+    "camera_matrix",
+    "dist_coeffs",
+    "roi ",
+    "at and roi apply to images only",
+)
 
 
 @schemathesis.check
@@ -33,7 +47,10 @@ def refused_only_for_content(ctx: Any, response: Any, case: Any) -> bool | None:
             return None
         # The one rule of form that OpenAPI cannot state: a centre of mass in the query
         # and in the JSON body at once (each alone is schema-valid).
-        if code == "malformed_boundary" and "given both" in problem.get("detail", ""):
+        detail = problem.get("detail", "")
+        if code == "malformed_boundary" and "given both" in detail:
+            return None
+        if code == "invalid_parameter" and detail.startswith(_CROSS_FIELD):
             return None
         raise AssertionError(f"schema-valid request refused for its form: {code!r}")
     return None

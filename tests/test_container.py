@@ -20,18 +20,19 @@ import shutil
 import socket
 import struct
 import subprocess
-import sys
 import time
 import uuid
 import warnings
 import zlib
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from datetime import datetime
 from pathlib import Path
 from typing import Any
 
 import pytest
+
+from tests.docker_support import docker_unavailable
 
 pytestmark = pytest.mark.docker
 pytest_plugins = ["tests.docker_fixtures"]
@@ -42,26 +43,6 @@ PROJECT = f"dualgrasp-e2e-{TOKEN}"
 HEALTHY_WITHIN_S = 30.0
 #: The image's fixed non-root uid (Dockerfile, ARG UID).
 UID = 10001
-
-
-def _docker_unavailable() -> str | None:
-    """Why the engine cannot be used here, or None when it can."""
-    if shutil.which("docker") is None:
-        return "no `docker` command on PATH"
-    try:
-        proc = subprocess.run(
-            ["docker", "info", "--format", "{{.ServerVersion}}"],
-            capture_output=True,
-            text=True,
-            timeout=30,
-        )
-    except subprocess.TimeoutExpired:
-        return "`docker info` did not answer within 30 s"
-    if proc.returncode != 0:
-        return "`docker info` failed: " + (proc.stderr.strip().splitlines() or ["?"])[-1].rstrip(
-            "."
-        )
-    return None
 
 
 def _compose_command() -> list[str] | None:
@@ -78,7 +59,7 @@ def _compose_command() -> list[str] | None:
     return None
 
 
-_reason = _docker_unavailable()
+_reason = docker_unavailable()
 _compose = None if _reason else _compose_command()
 if _reason is None and _compose is None:
     _reason = "no compose tool (`docker compose` or `docker-compose`)"
@@ -96,53 +77,14 @@ import numpy as np  # noqa: E402
 
 import dualgrasp  # noqa: E402
 from tests.docker_support import Images  # noqa: E402
+from tests.docker_support import clean_env as _env  # noqa: E402
+from tests.docker_support import run as _run  # noqa: E402
+from tests.docker_support import say as _say  # noqa: E402
 
 COMPOSE: list[str] = _compose or []
 
 
 # ----------------------------------------------------------------------------- helpers
-
-
-def _say(config: pytest.Config, message: str) -> None:
-    """A line in the test log as it happens (timings, sizes): not captured by pytest."""
-    reporter = config.pluginmanager.get_plugin("terminalreporter")
-    capture = config.pluginmanager.get_plugin("capturemanager")
-    line = f"[docker e2e] {message}"
-    if reporter is None or capture is None:  # pragma: no cover - -p no:terminal
-        print(line, file=sys.stderr)
-        return
-    with capture.global_and_fixture_disabled():
-        reporter.write_line(line)
-
-
-def _env(**extra: str) -> dict[str, str]:
-    """The test's environment without any DUALGRASP_ or COMPOSE_ setting of the caller's,
-    so compose.yaml's own defaults are what the stack runs with."""
-    env = {
-        k: v
-        for k, v in os.environ.items()
-        if not k.startswith(("DUALGRASP_", "COMPOSE_", "OPENCV_IO_"))
-    }
-    env.update(extra)
-    return env
-
-
-def _run(
-    cmd: Sequence[str],
-    *,
-    env: dict[str, str] | None = None,
-    timeout: float = 120,
-    check: bool = True,
-) -> subprocess.CompletedProcess[str]:
-    proc = subprocess.run(
-        list(cmd), capture_output=True, text=True, env=env, timeout=timeout, cwd=REPO
-    )
-    if check and proc.returncode != 0:
-        raise AssertionError(
-            f"{' '.join(cmd)} exited {proc.returncode}\n"
-            f"--- stdout\n{proc.stdout[-4000:]}\n--- stderr\n{proc.stderr[-4000:]}"
-        )
-    return proc
 
 
 def _free_port() -> int:

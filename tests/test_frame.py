@@ -199,6 +199,13 @@ def test_a_picture_without_a_board_is_refused(
     assert main(["calibrate", str(path), "--inner-corners", "9by6", "--square-mm", "20"]) == 2
 
 
+@pytest.mark.parametrize("corners", ["2x6", "9x2", "101x6", "0x0"])
+def test_board_sizes_the_board_search_cannot_take_are_parameter_errors(corners: str) -> None:
+    # OpenCV's search raises its own error below 3 x 3 (once a 500 of /v1/calibrate).
+    with pytest.raises(dg.InvalidParameterError, match="inner_corners"):
+        dg.calibrate_chessboard(picture("L"), dg.parse_inner_corners(corners), 20.0)
+
+
 @pytest.mark.parametrize(
     ("kwargs", "words"),
     [

@@ -8,6 +8,7 @@ from typing import Any
 import httpx
 import pytest
 
+import dualgrasp
 from service.app import create_app
 from service.openapi_export import OPENAPI_PATH, render
 from service.problems import PROBLEM_TYPES
@@ -113,13 +114,22 @@ def test_operations_endpoints_are_documented(document: dict[str, Any]) -> None:
 
 
 def _accepted(name: str, value: float) -> bool:
-    from dualgrasp import GraspParams, InvalidParameterError
+    from dualgrasp import Calibration, GraspParams, InvalidParameterError, calibrate_chessboard
 
-    typed = int(value) if name in ("neighbors", "threshold") else float(value)
+    integers = ("neighbors", "threshold", "min_area", "max_objects")
+    typed = int(value) if name in integers else float(value)
     try:
-        GraspParams(**{name: typed})
+        if name == "mm_per_px":
+            Calibration(mm_per_px=typed)
+        elif name == "square_mm":
+            # Checked before the picture is read: a valid value gets as far as the decoder.
+            calibrate_chessboard(b"not an image", (9, 6), typed)
+        else:
+            GraspParams(**{name: typed})
     except InvalidParameterError:
         return False
+    except dualgrasp.UnsupportedImageError:
+        return name == "square_mm"
     return True
 
 
@@ -129,7 +139,11 @@ def test_parameter_bounds_in_the_schema_are_the_library_checks() -> None:
     from service.openapi import PARAMETER_BOUNDS
 
     doc = json.loads(OPENAPI_PATH.read_text())
-    params = {p["name"]: p for p in doc["paths"]["/v1/grasp"]["post"]["parameters"]}
+    params = {
+        p["name"]: p
+        for path in ("/v1/grasp", "/v1/calibrate")
+        for p in doc["paths"][path]["post"]["parameters"]
+    }
     for name, bounds in PARAMETER_BOUNDS.items():
         schema = params[name]["schema"]
         branch = next(b for b in schema.get("anyOf", [schema]) if b.get("type") != "null")

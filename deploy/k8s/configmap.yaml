@@ -22,3 +22,5 @@ data:
   DUALGRASP_GRACEFUL_TIMEOUT_S: "8.0"
   DUALGRASP_STARTUP_TIMEOUT_S: "60.0"
   DUALGRASP_MAX_INFLIGHT_BYTES: "268435456"
+  # Named calibrations: mount a ConfigMap of NAME.json files and point this at it.
+  DUALGRASP_CALIBRATION_DIR: ""
