@@ -6,8 +6,9 @@ keeps that allowance to refusals for what the picture or boundary *shows*, and t
 rules OpenAPI cannot state: ``center_of_mass`` in the query and the body at once; the
 calibration forms, checked together (at most one of them, ``camera_matrix`` with
 ``dist_coeffs``, an invertible homography, a named file that exists on this server); a
-work area (``roi``) inside *this* picture; ``at`` and ``roi`` with an image body only. A schema-valid request refused for anything
-else (a parameter out of range, an unknown field, a malformed pair) still fails.
+work area (``roi``) inside *this* picture; ``at`` and ``roi`` with an image body only.
+A schema-valid request refused for anything else (a parameter out of range, an unknown
+field, a malformed pair) still fails.
 """
 
 from __future__ import annotations
