@@ -233,8 +233,10 @@ def stack(image: str, request: pytest.FixtureRequest) -> Iterator[Stack]:
     env = _env(
         DUALGRASP_IMAGE=image,
         DUALGRASP_PUBLISH=f"127.0.0.1:{port}",
-        # Room for step 6's slow request; every other setting is compose.yaml's default.
+        # Room for step 6's slow request (its time and its long boundary); every other
+        # setting is compose.yaml's default.
         DUALGRASP_TIMEOUT_S="30",
+        DUALGRASP_MAX_BOUNDARY_POINTS="1000000",
     )
     failed_before = request.session.testsfailed
     st = Stack(env=env, url=f"http://127.0.0.1:{port}", container="", up_to_healthy_s=-1.0)
@@ -477,8 +479,9 @@ def test_5_opencv_pixel_limit_equals_the_service_limit(stack: Stack) -> None:
 def test_6_stop_with_request_in_flight_completes_and_exits_0(
     stack: Stack, client: httpx.Client, request: pytest.FixtureRequest
 ) -> None:
-    # Slow but valid, within every default limit but the time limit (the stack runs with
-    # 30 s): the boundary of a 40-megapixel gear is traced and fitted point by point.
+    # Slow but valid, within every default limit but the time limit and the boundary
+    # limit (the stack runs with 30 s and 10^6 points): the boundary of a 40-megapixel gear
+    # (670 000 points) is traced and fitted point by point.
     slow = _gear_image(6000, 6600, teeth=1000)
     headers = {"Content-Type": "image/png"}
     t = time.monotonic()
