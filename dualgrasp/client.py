@@ -9,6 +9,8 @@ remote service unchanged::
     with Client("http://cell-7:8000", api_key=KEY) as client:
         result = client.plan(image="part.png", profile="robust")
         png = client.overlay(image="part.png")
+        masked = client.plan(image="part.png", mask="part_mask.png")
+        calibration = client.calibrate("board.png", inner_corners=(9, 6), square_mm=20.0)
 
 This is the only module of ``dualgrasp`` that uses the network; it needs httpx (the
 ``client`` extra) and is not imported by ``import dualgrasp``.
@@ -94,16 +96,18 @@ class _Request:
     headers: dict[str, str]
 
 
-def _encode_image(image: ImageInput) -> tuple[str, bytes]:
+def _encode_image(image: ImageInput, field: str = "image") -> tuple[str, bytes]:
     if isinstance(image, np.ndarray):
         import cv2  # the library's own dependency
 
+        if image.dtype == np.bool_:  # a mask: non-zero is part
+            image = image.astype(np.uint8) * 255
         ok, buf = cv2.imencode(".png", image)
         if not ok:
             raise ValueError(f"cannot encode an array of shape {image.shape} as PNG")
-        return "image.png", buf.tobytes()
+        return f"{field}.png", buf.tobytes()
     if isinstance(image, bytes | bytearray | memoryview):
-        return "image", bytes(image)
+        return field, bytes(image)
     path = Path(image)
     return path.name, path.read_bytes()
 
@@ -122,16 +126,23 @@ def _build(
     boundary: ArrayLike | None,
     center_of_mass: Sequence[float] | None,
     params: Mapping[str, Any],
+    mask: ImageInput | None = None,
 ) -> _Request:
-    if (image is None) == (boundary is None):
-        raise ValueError("give exactly one of image= and boundary=")
+    if (image is None and mask is None) == (boundary is None):
+        raise ValueError("give exactly one of image= (and/or mask=) and boundary=")
+    if "mask" in params:  # not a query parameter: the file goes beside the image
+        raise ValueError("mask is a keyword argument of its own, sent as a multipart file")
     query = {k: _query_value(v) for k, v in params.items() if v is not None}
     headers: dict[str, str] = {}
-    if image is not None:
+    if boundary is None:
         if center_of_mass is not None:
             query["center_of_mass"] = _query_value(center_of_mass)
-        name, data = _encode_image(image)
-        return _Request(path, query, {"image": (name, data, "application/octet-stream")}, None, {})
+        files: dict[str, tuple[str, bytes, str]] = {}
+        for field, given in (("image", image), ("mask", mask)):
+            if given is not None:
+                name, data = _encode_image(given, field)
+                files[field] = (name, data, "application/octet-stream")
+        return _Request(path, query, files, None, {})
     points = np.asarray(boundary, dtype=np.float64)
     if points.ndim != 2 or points.shape[1:] != (2,):
         raise ValueError(f"boundary must be (m, 2) points, got shape {points.shape}")
@@ -140,6 +151,23 @@ def _build(
         body["center_of_mass"] = [float(center_of_mass[0]), float(center_of_mass[1])]
     headers["Content-Type"] = "application/json"
     return _Request(path, query, None, json.dumps(body).encode(), headers)
+
+
+def _build_calibrate(
+    image: ImageInput, inner_corners: str | Sequence[int], square_mm: float, note: str | None
+) -> _Request:
+    if isinstance(inner_corners, str):
+        corners = inner_corners
+    else:
+        cols, rows = (int(v) for v in inner_corners)
+        corners = f"{cols}x{rows}"
+    query = {"inner_corners": corners, "square_mm": _query_value(float(square_mm))}
+    if note is not None:
+        query["note"] = note
+    name, data = _encode_image(image)
+    return _Request(
+        "/v1/calibrate", query, {"image": (name, data, "application/octet-stream")}, None, {}
+    )
 
 
 def _error(response: httpx.Response) -> ServiceError:
@@ -255,6 +283,7 @@ class Client(_Base):
         image: ImageInput | None = None,
         *,
         boundary: ArrayLike | None = None,
+        mask: ImageInput | None = None,
         center_of_mass: Sequence[float] | None = None,
         **params: Any,
     ) -> GraspResult:
@@ -266,6 +295,11 @@ class Client(_Base):
             The picture (a file, its encoded bytes, or an image array sent as PNG).
         boundary : (m, 2) array_like, optional
             Ordered ``(x, y)`` points (px) instead of a picture.
+        mask : path, bytes or ndarray, optional
+            A segmentation made elsewhere, of the picture's size (a one-channel PNG file
+            or its bytes, or a (height, width) array, bool or integer; non-zero is part),
+            sent as the multipart field ``mask`` beside ``image``: nothing is thresholded
+            then. Alone (no ``image``) the mask is planned as the picture.
         center_of_mass : (2,) sequence of float, optional
             Override of the centre of mass (px).
         **params
@@ -284,7 +318,7 @@ class Client(_Base):
         ServiceError
             The service refused the request, or could not be reached after the retries.
         """
-        req = _build("/v1/grasp", image, boundary, center_of_mass, params)
+        req = _build("/v1/grasp", image, boundary, center_of_mass, params, mask)
         return result_from_dict(self._send(req).json())
 
     def overlay(
@@ -292,6 +326,7 @@ class Client(_Base):
         image: ImageInput | None = None,
         *,
         boundary: ArrayLike | None = None,
+        mask: ImageInput | None = None,
         center_of_mass: Sequence[float] | None = None,
         **params: Any,
     ) -> bytes:
@@ -299,8 +334,47 @@ class Client(_Base):
 
         Arguments as for :meth:`plan`.
         """
-        req = _build("/v1/grasp/overlay", image, boundary, center_of_mass, params)
+        req = _build("/v1/grasp/overlay", image, boundary, center_of_mass, params, mask)
         return self._send(req).content
+
+    def calibrate(
+        self,
+        image: ImageInput,
+        *,
+        inner_corners: str | Sequence[int],
+        square_mm: float,
+        note: str | None = None,
+    ) -> dict[str, Any]:
+        """Calibrate a cell from a picture of a chessboard (``POST /v1/calibrate``).
+
+        Parameters
+        ----------
+        image : path, bytes or ndarray
+            The picture of a printed chessboard lying where the parts lie.
+        inner_corners : str or (cols, rows)
+            Inner corners per row and per column: ``"9x6"`` or ``(9, 6)``.
+        square_mm : float
+            Side of a square (mm).
+        note : str, optional
+            Stored as the calibration's ``note``.
+
+        Returns
+        -------
+        dict
+            The calibration file's JSON (``homography``, ``reprojection_error_px``,
+            ``board``, ``image_size``, ``note``): save it as ``NAME.json`` in the
+            service's ``DUALGRASP_CALIBRATION_DIR`` and plan with ``calibration=NAME``,
+            or pass it to :func:`~dualgrasp.calibration_from_dict`.
+
+        Raises
+        ------
+        ServiceError
+            ``no_chessboard`` when the board is not found, as for :meth:`plan`.
+        """
+        answer: dict[str, Any] = self._send(
+            _build_calibrate(image, inner_corners, square_mm, note)
+        ).json()
+        return answer
 
     def _send(self, req: _Request) -> httpx.Response:
         attempt = 0
@@ -357,11 +431,12 @@ class AsyncClient(_Base):
         image: ImageInput | None = None,
         *,
         boundary: ArrayLike | None = None,
+        mask: ImageInput | None = None,
         center_of_mass: Sequence[float] | None = None,
         **params: Any,
     ) -> GraspResult:
         """See :meth:`Client.plan`."""
-        req = _build("/v1/grasp", image, boundary, center_of_mass, params)
+        req = _build("/v1/grasp", image, boundary, center_of_mass, params, mask)
         return result_from_dict((await self._send(req)).json())
 
     async def overlay(
@@ -369,12 +444,26 @@ class AsyncClient(_Base):
         image: ImageInput | None = None,
         *,
         boundary: ArrayLike | None = None,
+        mask: ImageInput | None = None,
         center_of_mass: Sequence[float] | None = None,
         **params: Any,
     ) -> bytes:
         """See :meth:`Client.overlay`."""
-        req = _build("/v1/grasp/overlay", image, boundary, center_of_mass, params)
+        req = _build("/v1/grasp/overlay", image, boundary, center_of_mass, params, mask)
         return (await self._send(req)).content
+
+    async def calibrate(
+        self,
+        image: ImageInput,
+        *,
+        inner_corners: str | Sequence[int],
+        square_mm: float,
+        note: str | None = None,
+    ) -> dict[str, Any]:
+        """See :meth:`Client.calibrate`."""
+        req = _build_calibrate(image, inner_corners, square_mm, note)
+        answer: dict[str, Any] = (await self._send(req)).json()
+        return answer
 
     async def _send(self, req: _Request) -> httpx.Response:
         attempt = 0

@@ -541,3 +541,60 @@ def test_client_with_a_homography_gives_the_librarys_plate_grasp(client: Client)
     assert remote.found and remote.contacts == local.contacts
     assert all(c.world_point is not None for c in remote.contacts)
     assert remote.object == local.object
+
+
+# ---------------------------------------------------------------- mask and calibrate
+
+
+def _two_parts() -> tuple[bytes, np.ndarray]:
+    """The part beside a brighter, bigger slab, and a mask of the part alone."""
+    image = np.full((300, 460), 30, np.uint8)
+    image[:, :300] = part_image(300)
+    mask = image[:, :300] > 100
+    image[20:280, 320:450] = 250  # the largest part, planned when nothing says otherwise
+    full = np.zeros(image.shape, bool)
+    full[:, :300] = mask
+    return encode(image), full
+
+
+def test_mask_is_sent_as_a_file_beside_the_image(client: Client, tmp_path: Path) -> None:
+    data, mask = _two_parts()
+    mask_png = encode(mask.astype(np.uint8) * 255)
+    local = _without_timings(result_to_dict(dualgrasp.plan_grasp_from_image(data, mask=mask_png)))
+    unmasked = _without_timings(result_to_dict(dualgrasp.plan_grasp_from_image(data)))
+    assert local["found"] and local["object"] != unmasked["object"]  # the mask decides
+    path = tmp_path / "mask.png"
+    path.write_bytes(mask_png)
+    for given in (path, mask_png, mask, mask.astype(np.uint8) * 255):
+        remote = client.plan(image=data, mask=given)
+        assert _without_timings(result_to_dict(remote)) == local, type(given)
+    # A mask alone is planned as the picture.
+    alone = client.plan(mask=mask_png)
+    expected = dualgrasp.plan_grasp_from_image(mask_png)
+    assert _without_timings(result_to_dict(alone)) == _without_timings(result_to_dict(expected))
+    with pytest.raises(ValueError, match="exactly one"):
+        client.plan(boundary=ellipse_boundary(), mask=mask_png)
+
+
+def test_calibrate_gives_the_librarys_calibration(client: Client) -> None:
+    board = plate_scenes.render_chessboard()
+    local = dualgrasp.calibrate_chessboard(board, (9, 6), 20.0, note="cell 7")
+    assert client.calibrate(board, inner_corners=(9, 6), square_mm=20.0, note="cell 7") == local
+    assert client.calibrate(board, inner_corners="9x6", square_mm=20).keys() == local.keys()
+    with pytest.raises(ServiceError) as info:
+        client.calibrate(encode(part_image(300)), inner_corners=(9, 6), square_mm=20.0)
+    assert info.value.code == "no_chessboard" and info.value.status == 422
+
+
+@pytest.mark.anyio
+async def test_async_mask_and_calibrate(server: LiveServer) -> None:
+    data, mask = _two_parts()
+    board = plate_scenes.render_chessboard()
+    async with AsyncClient(server.url, api_key=KEY) as c:
+        remote = await c.plan(image=data, mask=mask)
+        png = await c.overlay(image=data, mask=mask)
+        cal = await c.calibrate(board, inner_corners=(9, 6), square_mm=20.0)
+    local = dualgrasp.plan_grasp_from_image(data, mask=encode(mask.astype(np.uint8) * 255))
+    assert _without_timings(result_to_dict(remote)) == _without_timings(result_to_dict(local))
+    assert png.startswith(b"\x89PNG")
+    assert cal == dualgrasp.calibrate_chessboard(board, (9, 6), 20.0)
