@@ -112,7 +112,8 @@ def plan_grasp_from_image(
     params : GraspParams, optional
         Planner parameters; the robust profile's defaults when omitted.
     center_of_mass : (x, y), optional
-        Override of the planned part's centre of mass (px), for non-uniform density.
+        Override of the planned part's centre of mass (px), for non-uniform density;
+        inside the picture (``InvalidParameterError`` otherwise).
     max_pixels : int, optional
         Refuse (``ImageTooLargeError``) an image (or mask) declaring more pixels.
     keep_image : bool
@@ -125,7 +126,8 @@ def plan_grasp_from_image(
         Work area (px, integers): only this rectangle is looked at; its edge cuts parts
         as the frame does. Coordinates stay those of the whole picture.
     at : (x, y), optional
-        Plan the part holding this pixel, else the nearest one within 20 px.
+        Plan the part holding this pixel, else the nearest one within 20 px; inside
+        the picture (``InvalidParameterError`` otherwise, before any segmenting).
     max_boundary_points : int, optional
         Refuse (``TooManyBoundaryPointsError``) a planned part whose traced boundary has
         more pixels than this, before any per-point stage runs.
@@ -161,6 +163,9 @@ def plan_grasp_from_image(
         )
     point = _at_point(at)
     override = _center_override(center_of_mass)
+    # Checked before any segmenting: a point off the picture is a mistake, not a search.
+    _in_picture("at", None if point is None else np.array(point), image.shape)
+    _in_picture("center_of_mass", override, image.shape)
     scene = clock.run(
         "boundary",
         lambda: find_parts(
@@ -210,6 +215,37 @@ def plan_grasp_from_image(
         work_area=scene.roi,
         outlines=outlines,
     )
+
+
+def _in_picture(name: str, point: NDArray[np.float64] | None, shape: tuple[int, ...]) -> None:
+    """Refuse a point (px) outside the picture, whose frame runs half a pixel beyond the
+    outermost pixel centres (``docs/conventions.md``)."""
+    if point is None:
+        return
+    height, width = shape[:2]
+    x, y = float(point[0]), float(point[1])
+    if not (-0.5 <= x <= width - 0.5 and -0.5 <= y <= height - 0.5):
+        raise InvalidParameterError(
+            f"{name}=({x:g}, {y:g}) px lies outside the {width}x{height} picture "
+            f"(x from -0.5 to {width - 0.5:g}, y from -0.5 to {height - 0.5:g})"
+        )
+
+
+def _near_boundary(boundary: Boundary, center_of_mass: Sequence[float] | None) -> None:
+    """Refuse a centre of mass far outside a boundary given as points: a part's centre of
+    mass lies inside its convex hull, so one more than the part's size beyond its bounding
+    box is a mistake (a unit or an axis mixed up), not a density."""
+    if center_of_mass is None:
+        return
+    lo, hi = boundary.points.min(axis=0), boundary.points.max(axis=0)
+    size = float(np.max(hi - lo))
+    c = boundary.center_of_mass
+    if np.any(c < lo - size) or np.any(c > hi + size):
+        raise InvalidParameterError(
+            f"center_of_mass=({c[0]:g}, {c[1]:g}) px lies more than the part's size "
+            f"({size:g} px) outside the boundary's bounding box "
+            f"(x {lo[0]:g} to {hi[0]:g}, y {lo[1]:g} to {hi[1]:g})"
+        )
 
 
 def _at_point(at: Sequence[float] | None) -> tuple[float, float] | None:
@@ -353,7 +389,9 @@ def plan_grasp_from_boundary(
     params : GraspParams, optional
         Planner parameters (``threshold`` and ``invert`` do not apply).
     center_of_mass : (x, y), optional
-        Override of the centre of mass; the polygon's area centroid by default.
+        Override of the centre of mass; the polygon's area centroid by default. Refused
+        (``InvalidParameterError``) more than the part's size (the larger side of the
+        boundary's bounding box) outside that box.
     max_boundary_points : int, optional
         Refuse (``TooManyBoundaryPointsError``) more distinct points than this, and
         resample sparse boundaries to at most this many.
@@ -368,6 +406,7 @@ def plan_grasp_from_boundary(
 
     def _boundary() -> Boundary:
         boundary = boundary_from_points(points, center_of_mass=center_of_mass)
+        _near_boundary(boundary, center_of_mass)
         count = boundary.points.shape[0]
         if max_boundary_points is not None and count > max_boundary_points:
             raise TooManyBoundaryPointsError(
@@ -490,7 +529,11 @@ def _plan(
     image: NDArray[np.generic] | None,
     *,
     center_of_mass_given: bool = False,
+    unit: str = "px",
+    scale: float = 1.0,
 ) -> GraspResult:
+    """The per-boundary pipeline. ``unit`` and ``scale`` (units per planning unit) are
+    for the lengths of a no-grasp reason only: mm in the plane of a calibration."""
     if params.calibration is not None:
         return _plan_in_plane(boundary, params, clock, image, center_of_mass_given)
     normals, params, noise = clock.run("normals", lambda: _normals(boundary, params))
@@ -510,6 +553,7 @@ def _plan(
     ruled = len(cands)
     outcome, region_eps = clock.run("search", lambda: _search(cands, boundary, normals, params))
     retried = bool(removed) and (outcome.group is None or region_eps < floor)
+    retry_candidates, retry_group = 0, False
     if retried:
         # The rule keeps the search off corners; a feature narrower than the contact
         # regions (a fine gear's teeth) has no candidate under it, so it is searched
@@ -523,6 +567,7 @@ def _plan(
             return every, out, eps
 
         every, again, again_eps = clock.run("search", _again)
+        retry_candidates, retry_group = len(every), again.group is not None
         if again.group is not None and (outcome.group is None or again_eps > region_eps):
             cands, outcome, region_eps = every, again, again_eps
 
@@ -550,10 +595,26 @@ def _plan(
     code: ReasonCode | None = None
     if not found:
         counts = _Counts(
-            int(boundary.points.shape[0]), passed, removed, ruled, retried, cands, noise, on_frame
+            int(boundary.points.shape[0]),
+            passed,
+            removed,
+            ruled,
+            retried,
+            cands,
+            noise,
+            on_frame,
+            retry_candidates,
+            retry_group,
         )
         code, reason = _no_grasp_reason(
-            counts, params, outcome.group is not None, region_eps, boundary, normals
+            counts,
+            params,
+            outcome.group is not None,
+            region_eps,
+            boundary,
+            normals,
+            unit=unit,
+            scale=scale,
         )
         epsilon = region_eps = 0.0
     else:
@@ -604,7 +665,7 @@ def _plan_in_plane(
     )
     frame_ms = (time.perf_counter() - start) * 1e3
     inner = replace(frame.params_in_plane(params), calibration=None)
-    result = _plan(planned, inner, clock, image)
+    result = _plan(planned, inner, clock, image, unit="mm", scale=frame.scale)
     start = time.perf_counter()
     out = result_in_picture(result, frame, params)
     frame_ms += (time.perf_counter() - start) * 1e3
@@ -639,6 +700,8 @@ class _Counts:
     cands: Candidates  # the candidates of the search that gave the answer
     noise: float
     on_frame: int = 0  # passed the fit but lie on the picture's frame (no surface)
+    retry_candidates: int = 0  # candidates of the search again without the rule
+    retry_group: bool = False  # that search found a group in force closure
 
 
 # A part is measured round when 90 % of its normals' lines pass within what the noise
@@ -667,8 +730,14 @@ def _no_grasp_reason(
     epsilon: float,
     boundary: Boundary,
     normals: Normals,
+    *,
+    unit: str = "px",
+    scale: float = 1.0,
 ) -> tuple[ReasonCode, str]:
+    """The code and the text of a ``found: false`` result; lengths in ``unit``, the
+    planning units times ``scale`` (mm with a calibration, ``dualgrasp._frame``)."""
     k = len(counts.cands)
+    tolerance = (params.contact_tolerance or 0.0) * scale
     where = (
         f"{counts.boundary_points - counts.passed_fit} of the {counts.boundary_points} "
         f"boundary points have a tangent fit error of {params.max_fit_error:g} or more"
@@ -679,41 +748,67 @@ def _no_grasp_reason(
         where += f", {counts.cands.at_infinity} have a normal through the centre of mass"
     if counts.region_removed:
         where += (
-            f", {counts.region_removed} more lie within {params.contact_tolerance:g} px of "
-            f"one (contact-region rule); {counts.ruled} candidates remain"
+            f", {counts.region_removed} more lie within {tolerance:.3g} {unit} of one "
+            f"(contact-region rule); {counts.ruled} candidates remain"
         )
         if counts.retried:
-            where += f", {k} when searched again without the rule"
+            where += f", {counts.retry_candidates} when searched again without the rule"
     else:
         where += f"; {k} candidates remain"
-    if k < 4:
-        return "no_candidates", f"{where}: four are needed"
+    regions = (
+        f" with each finger anywhere within {tolerance:.3g} {unit} of its contact"
+        if tolerance
+        else ""
+    )
+    if counts.ruled < 4 or k < 4:
+        # The rule-free retry is a second chance for fine features, not the answer's
+        # cause: too few candidates under the rule is what stopped the search.
+        text = f"{where}: four are needed"
+        if counts.retried and counts.region_removed and counts.ruled < 4:
+            some = f"all but {counts.ruled} of" if counts.ruled else "all"
+            text += (
+                f"; the part is too small for its contact regions: {some} the points that "
+                f"fit a tangent lie within {tolerance:.3g} {unit} of a corner"
+            )
+            if counts.retry_candidates >= 4:
+                text += (
+                    f", and without the rule the best group reaches epsilon {epsilon:.4g}"
+                    f"{regions}, below min_quality={params.min_quality:g}"
+                    if had_group and counts.retry_group
+                    else ", and without the rule no four are in force closure"
+                )
+        return "no_candidates", text
     if had_group:
-        regions = (
-            f" with each finger anywhere within {params.contact_tolerance:g} px of its contact"
-            if params.contact_tolerance
-            else ""
-        )
-        noise = f" (boundary noise {counts.noise:.3g} px)" if counts.noise > 0 else ""
+        noise = f" (boundary noise {counts.noise * scale:.3g} {unit})" if counts.noise > 0 else ""
         text = (
             f"the best grasp found reaches epsilon {epsilon:.4g}{regions}, below the quality "
             f"floor min_quality={params.min_quality:g}{noise}"
         )
         round_, reach = _measured_round(boundary, normals, counts.noise)
+        faked = _FLOOR_PER_NOISE * counts.noise
         if round_:
             text += (
-                f": the part is round (90 % of its normals pass within {reach:.3g} px of "
-                "the centre of mass, as the noise explains), and a round part has no "
-                "frictionless form closure"
+                f": the part is round (90 % of its normals pass within {reach * scale:.3g} "
+                f"{unit} of the centre of mass, as the noise explains), and a round part "
+                "has no frictionless form closure"
+            )
+        elif epsilon < faked:
+            # A group in strict closure (the exact predicate, far above rounding) whose
+            # margin normals tilted by the noise alone can fake: no closure to rely on.
+            text += (
+                f": normals tilted by the boundary's noise alone reach epsilon {faked:.3g}, "
+                "so the part shows no frictionless form closure the picture can vouch for"
             )
         else:
-            text += ": the part has no frictionless form closure at that margin"
+            text += ": no four contacts hold the part at that margin"
         return "below_quality_floor", f"{text} ({where})"
     constraints = []
     if params.margin > 0:
         constraints.append(f"epsilon >= {params.margin:g}")
     if params.min_contact_distance > 0:
-        constraints.append(f"contacts at least {params.min_contact_distance:g} px apart")
+        constraints.append(
+            f"contacts at least {params.min_contact_distance * scale:g} {unit} apart"
+        )
     if params.com_inside:
         constraints.append("the centre of mass inside the contacts")
     extra = f" with {', '.join(constraints)}" if constraints else ""

@@ -226,7 +226,9 @@ class BoundaryRequest(_Strict):
         "(at least 3, e.g. a polygon's vertices, at most DUALGRASP_MAX_BOUNDARY_POINTS)."
     )
     center_of_mass: Point | None = Field(
-        default=None, description="Override of the centre of mass (px); area centroid if omitted."
+        default=None,
+        description="Override of the centre of mass (px); area centroid if omitted. More "
+        "than the part's size outside the boundary's bounding box: 422 `invalid_parameter`.",
     )
 
 

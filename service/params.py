@@ -59,13 +59,16 @@ _OPTIONS: dict[str, tuple[Any, Any, str]] = {
         str | None,
         None,
         "Override of the centre of mass as `x,y` (px), for parts of non-uniform density. "
-        "For a JSON body it may be given in the body instead, not in both.",
+        "For a JSON body it may be given in the body instead, not in both. Outside the "
+        "picture, or for a JSON boundary more than the part's size outside its bounding "
+        "box: 422 `invalid_parameter`.",
     ),
     "at": (
         str | None,
         None,
         "Plan the part at this pixel, `x,y` (px): the part holding it, else the nearest "
-        "one within 20 px, else 422 `no_object` (with the distance). Images only.",
+        "one within 20 px, else 422 `no_object` (with the distance). Outside the picture: "
+        "422 `invalid_parameter`, before any segmenting. Images only.",
     ),
     "roi": (
         str | None,

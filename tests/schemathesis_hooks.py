@@ -33,6 +33,8 @@ _CROSS_FIELD = (
     "dist_coeffs",
     "roi ",
     "at and roi apply to images only",
+    "at=(",  # outside the picture
+    "center_of_mass=(",  # outside the picture, or far outside the boundary
 )
 
 

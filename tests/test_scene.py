@@ -354,8 +354,8 @@ def test_at_picks_the_part_there_or_the_nearest() -> None:
     assert near.object == disc
     with pytest.raises(dualgrasp.NoObjectError, match=r"px away"):
         plan_grasp_from_image(tray_png(), at=(x + w + 40, cy))
-    with pytest.raises(dualgrasp.NoObjectError, match=r"px away"):
-        plan_grasp_from_image(tray_png(), at=(5000, 5000))
+    with pytest.raises(dualgrasp.InvalidParameterError, match=r"outside the .* picture"):
+        plan_grasp_from_image(tray_png(), at=(5000, 5000))  # off the picture: a mistake
 
 
 def test_mask_replaces_the_segmentation() -> None:

@@ -1,0 +1,153 @@
+"""Honest no-grasp reasons, and points (``at``, ``center_of_mass``) off the part refused.
+
+A reason's code follows the search that decided it, its text says only what is true of
+the part, and its lengths are in the unit of the answer (mm with a calibration).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import cv2
+import httpx
+import numpy as np
+import pytest
+
+import dualgrasp
+from dualgrasp import GraspParams, InvalidParameterError, _planner, calibration_from_options
+from dualgrasp._closure import ROUNDING_EPSILON, is_force_closure
+
+pytest_plugins = ["tests.service_fixtures"]
+
+SQUARE_10 = [[0, 0], [10, 0], [10, 10], [0, 10]]
+
+
+def _cut_rectangle(seed: int) -> bytes:
+    """A rectangle cut by the picture's right edge: three sides seen, none pushes -x."""
+    rng = np.random.default_rng(seed)
+    img = np.full((400, 600), 40.0)
+    img[100:300, 450:] = 200
+    img += rng.normal(0, 3, img.shape)
+    ok, buf = cv2.imencode(".png", np.clip(img, 0, 255).astype(np.uint8))
+    assert ok
+    return buf.tobytes()
+
+
+def test_a_square_too_small_for_its_contact_regions_has_no_candidates() -> None:
+    r = dualgrasp.plan_grasp_from_boundary(SQUARE_10)
+    assert not r.found and r.reason_code == "no_candidates"
+    reason = r.reason or ""
+    # The rule left none; what the retry saw is told, not taken for the cause.
+    assert "0 candidates remain" in reason and "four are needed" in reason
+    assert "too small for its contact regions" in reason
+    assert "form closure" not in reason and "quality floor" not in reason
+
+
+def test_a_square_large_enough_is_still_grasped() -> None:
+    # The same shape, big enough: the change of code did not cost a grasp.
+    r = dualgrasp.plan_grasp_from_boundary([[x * 10, y * 10] for x, y in SQUARE_10])
+    assert r.found and r.reason_code is None
+
+
+def test_reason_lengths_are_mm_with_a_calibration() -> None:
+    px = dualgrasp.plan_grasp_from_boundary(SQUARE_10)
+    cal = calibration_from_options(mm_per_px=0.5)
+    mm = dualgrasp.plan_grasp_from_boundary(SQUARE_10, GraspParams(calibration=cal))
+    assert px.reason_code == mm.reason_code == "no_candidates"
+    assert px.params.contact_tolerance is not None
+    tol_px = px.params.contact_tolerance
+    assert f"within {tol_px:.3g} px" in (px.reason or "")
+    reason = mm.reason or ""
+    assert f"within {tol_px * 0.5:.3g} mm" in reason and " px" not in reason
+
+
+def test_a_frame_cut_part_with_three_sides_is_a_closure_the_noise_fakes(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    groups: list[tuple[Any, float]] = []
+    search = _planner._search
+
+    def spy(cands: Any, boundary: Any, normals: Any, params: Any) -> Any:
+        out, eps = search(cands, boundary, normals, params)
+        if out.group is not None:
+            groups.append((cands.wrench[list(out.group)], eps))
+        return out, eps
+
+    monkeypatch.setattr(_planner, "_search", spy)
+    for seed in range(2):
+        groups.clear()
+        r = dualgrasp.plan_grasp_from_image(_cut_rectangle(seed), GraspParams(truncated="allow"))
+        assert r.object is not None and r.object.cut_edges == ("right",)
+        assert not r.found and r.reason_code == "below_quality_floor"
+        # The group the search kept is in strict closure by the exact predicate, with a
+        # margin far above rounding and far below what the noise explains.
+        assert groups
+        wrench, eps = groups[-1]
+        assert is_force_closure(wrench)
+        assert ROUNDING_EPSILON * 1e3 < dualgrasp.ferrari_canny_epsilon(wrench) < 1e-3
+        assert r.params.min_quality is not None and eps < r.params.min_quality
+        assert "noise alone" in (r.reason or "")
+        assert "no four contacts hold" not in (r.reason or "")
+
+
+def test_at_outside_the_picture_is_refused_before_segmenting(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    def never(*args: object, **kwargs: object) -> None:
+        raise AssertionError("segmented")
+
+    monkeypatch.setattr(_planner, "find_parts", never)
+    data = _cut_rectangle(0)
+    for at in ((-5, -5), (600, 10), (10, 399.6)):
+        with pytest.raises(InvalidParameterError, match=r"^at=.*outside the 600x400 picture"):
+            dualgrasp.plan_grasp_from_image(data, at=at)
+    with pytest.raises(InvalidParameterError, match=r"^center_of_mass=.*outside the 600x400"):
+        dualgrasp.plan_grasp_from_image(data, center_of_mass=(99999, 5))
+
+
+def test_points_inside_the_picture_are_accepted() -> None:
+    data = _cut_rectangle(0)
+    # The frame's corner pixel centres and the half-pixel beyond them are in the picture.
+    for at in ((599.5, 399.5), (-0.5, -0.5)):
+        with pytest.raises(dualgrasp.NoObjectError):  # nothing within 20 px there
+            dualgrasp.plan_grasp_from_image(data, at=at)
+    r = dualgrasp.plan_grasp_from_image(
+        data, GraspParams(truncated="allow"), at=(500, 200), center_of_mass=(520.0, 200.0)
+    )
+    assert r.center_of_mass == (520.0, 200.0)
+
+
+def test_a_centre_of_mass_far_outside_a_boundary_is_refused() -> None:
+    square = [[x * 10, y * 10] for x, y in SQUARE_10]  # 100 px
+    with pytest.raises(InvalidParameterError, match=r"center_of_mass=.*bounding box"):
+        dualgrasp.plan_grasp_from_boundary(square, center_of_mass=(99999, 5))
+    with pytest.raises(InvalidParameterError, match="center_of_mass"):
+        dualgrasp.plan_grasp_from_boundary(square, center_of_mass=(50, -100.5))
+    # Off centre, even outside the part, is a density the caller knows of: planned.
+    r = dualgrasp.plan_grasp_from_boundary(square, center_of_mass=(50, -99.5))
+    assert r.center_of_mass == (50.0, -99.5)
+
+
+@pytest.mark.anyio
+async def test_service_refuses_at_and_center_of_mass_off_the_picture(
+    service_client: httpx.AsyncClient,
+) -> None:
+    data = _cut_rectangle(0)
+    r = await service_client.post(
+        "/v1/grasp", params={"at": "-5,-5"}, files={"image": ("p.png", data, "image/png")}
+    )
+    assert r.status_code == 422 and r.json()["code"] == "invalid_parameter"
+    assert r.json()["detail"].startswith("at=")
+    r = await service_client.post(
+        "/v1/grasp",
+        params={"center_of_mass": "99999,5"},
+        files={"image": ("p.png", data, "image/png")},
+    )
+    assert r.status_code == 422 and r.json()["code"] == "invalid_parameter"
+    assert "center_of_mass" in r.json()["detail"]
+    r = await service_client.post(
+        "/v1/grasp", json={"boundary": SQUARE_10, "center_of_mass": [99999, 5]}
+    )
+    assert r.status_code == 422 and r.json()["code"] == "invalid_parameter"
+    r = await service_client.post("/v1/grasp", json={"boundary": SQUARE_10})
+    assert r.status_code == 200 and r.json()["reason_code"] == "no_candidates"
