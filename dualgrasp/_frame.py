@@ -10,7 +10,7 @@ The stages after this one do not know whether they work in px or mm. They work i
 on it (``scale`` mm, the square root of the ratio of the part's areas in the plane and
 in the picture). The constants that describe the picture rather than the part (the
 staircase residual of a pixel chain, the few px over which anti-aliasing rounds a
-corner, the 5 px floor of the contact regions: ``docs/robust.md``) so keep their meaning,
+corner, the 2 px floor of the contact regions: ``docs/robust.md``) so keep their meaning,
 the boundary keeps its number of points and its spacing of about one step per pixel, and
 with ``mm_per_px`` alone the planner sees exactly the pixel boundary. Every length given
 or reported is in mm; the conversion happens here and only here
