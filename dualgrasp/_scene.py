@@ -12,8 +12,11 @@ whole picture, also with a work area.
 
 Uneven lighting ("a lamp to one side") is handled by *background flattening*: a smooth
 surface (a polynomial of degree 2 in ``x`` and ``y``) is fitted by least squares to the
-grey levels of the background class and subtracted before Otsu's threshold is taken
-again, a few times over (see :func:`flatten_background`).
+grey levels of the background, found robustly (within a few standard deviations of the
+noise of the fit), and subtracted before Otsu's threshold is taken (see
+:func:`flatten_background`). Otsu's threshold is then checked against the background's
+noise: a tiny part in a noisy picture makes it split the noise instead, and then the
+parts are what stands out from the background in the smoothed picture (``_stand_out``).
 """
 
 from __future__ import annotations
@@ -54,18 +57,36 @@ FRAME_MARGIN = 2.0
 #: ``objects``/``at``: a pixel outside every part picks the nearest one within this (px).
 NEAREST_PART_PX = 20.0
 #: Default ``min_area``: this share of the picture (or the work area), at least
-#: ``MIN_AREA_PX``; smaller regions are specks (noise, dust), not parts.
+#: ``MIN_AREA_PX`` and at most ``MIN_AREA_MAX_PX``; smaller regions are specks (noise,
+#: dust), not parts. The cap keeps a small part of a camera-sized picture a part: a share
+#: alone grows with the sensor (6000 px at 12 MP would throw away a 110 x 88 px part).
 MIN_AREA_SHARE = 0.0005
 MIN_AREA_PX = 16
+MIN_AREA_MAX_PX = 1024
 #: Flattening is applied only when the fitted background varies across the picture by
 #: more than this share of the image's range (about 10 grey levels in 8 bits): an evenly
 #: lit picture is segmented exactly as without it.
 FLAT_MIN_RANGE = 0.04
-#: Rounds of fit, flatten, threshold again (the first round misses the bright side's
-#: background, which the first, global threshold takes for parts).
-FLAT_ROUNDS = 3
-#: The background fit reads every ``FLAT_STEP``-th pixel of every ``FLAT_STEP``-th row.
+#: Rounds of the robust background fit (at most; it stops when the background samples
+#: stop changing).
+FLAT_ROUNDS = 6
+#: A grid sample is background when within this many robust standard deviations of the
+#: fitted surface.
+FLAT_CLIP = 3.0
+#: Otsu's threshold is trusted when at least this many robust standard deviations of
+#: the background's noise away from the background's level (a split of the noise itself
+#: lies within about one).
+SEPARATION = 4.0
+#: Otherwise: the picture is smoothed by a Gaussian of this standard deviation (px) ...
+SMOOTH_SIGMA = 1.5
+#: ... and parts are the pixels farther than this many standard deviations of the
+#: smoothed noise from the background (a 12 MP picture of pure Gaussian noise has none).
+STANDOUT = 6.0
+#: The background fit reads every ``FLAT_STEP``-th pixel of every ``FLAT_STEP``-th row,
+#: every few more on a big picture: about ``FLAT_SAMPLES`` samples at most (ample for
+#: six coefficients and a median).
 FLAT_STEP = 8
+FLAT_SAMPLES = 40_000
 
 
 @dataclass(frozen=True, slots=True)
@@ -94,6 +115,10 @@ class Scene:
         Effective smallest part (px^2).
     flattened : bool
         The background was flattened (uneven lighting).
+    smoothed : bool
+        Otsu's threshold split the background's noise (a tiny part in a noisy picture):
+        the parts were found in the smoothed picture instead, which is then ``edges``
+        (see ``_stand_out``).
     """
 
     parts: tuple[Part, ...]
@@ -105,6 +130,7 @@ class Scene:
     level: float
     min_area: int
     flattened: bool
+    smoothed: bool = False
 
 
 def work_area(roi: Sequence[int] | None, shape: tuple[int, int]) -> tuple[int, int, int, int]:
@@ -136,8 +162,13 @@ def work_area(roi: Sequence[int] | None, shape: tuple[int, int]) -> tuple[int, i
 
 
 def default_min_area(area_px: int) -> int:
-    """The default ``min_area`` for a picture or work area of ``area_px`` pixels."""
-    return max(MIN_AREA_PX, math.ceil(MIN_AREA_SHARE * area_px))
+    """The default ``min_area`` for a picture or work area of ``area_px`` pixels.
+
+    ``MIN_AREA_SHARE`` of it, at least ``MIN_AREA_PX`` and at most ``MIN_AREA_MAX_PX``
+    (a 32 x 32 px region): 154 px at 640 x 480, 960 px at 1600 x 1200, 1024 px from
+    about 2 MP up.
+    """
+    return min(MIN_AREA_MAX_PX, max(MIN_AREA_PX, math.ceil(MIN_AREA_SHARE * area_px)))
 
 
 def flatten_background(
@@ -164,43 +195,72 @@ def flatten_background(
     Notes
     -----
     ``B`` is the least-squares polynomial of degree 2 in ``x`` and ``y`` through the grey
-    levels of the background class (the class dominating the border, or as ``invert``
-    says), read on a grid every ``FLAT_STEP`` px. The first background class comes from
-    Otsu's threshold of the raw picture, which takes the bright side's background for
-    parts; each round fits ``B`` to the background found so far, flattens and thresholds
-    again (``FLAT_ROUNDS`` rounds, fewer when the classes stop changing). A lamp to one
-    side, vignetting and a tilted light all make such a smooth surface; the parts,
-    being excluded from the fit, are not flattened away whatever their size. When ``B``
-    varies by less than ``FLAT_MIN_RANGE`` of the range, the picture is left as it is.
+    levels of the background, read on a grid every ``FLAT_STEP`` px, fitted robustly:
+    the first background is the class of Otsu's threshold of the raw picture that
+    dominates the border (or as ``invert`` says); then each round fits ``B`` to the
+    background found so far and takes as background every sample within ``FLAT_CLIP``
+    robust standard deviations (1.4826 x the median absolute residual) of it, until the
+    set stops changing (at most ``FLAT_ROUNDS`` rounds). The first Otsu class may hold
+    only half of a lamp-lit background (the bright side goes to the other class); the
+    residual test takes it back, and keeps every part out of the fit whatever its size.
+    A lamp to one side, vignetting and a tilted light all make such a smooth surface.
+    When ``B`` varies by less than ``FLAT_MIN_RANGE`` of the range, the picture is left
+    as it is.
     """
+    flat, level, flattened, _ = _flatten(np.asarray(image), invert)
+    return flat, level, flattened
+
+
+def _flatten(
+    image: NDArray[np.generic], invert: bool | None
+) -> tuple[NDArray[np.generic], int, bool, _Fit | None]:
+    """:func:`flatten_background`, and the background fit it made."""
     img = np.asarray(image)
     top = float(np.iinfo(img.dtype).max)
-    level = _otsu(img)
+    fit = _fit_background(img, invert)
+    if fit is None:
+        return img, _otsu(img), False, None
+    coef, fitted, _, _, _ = fit
+    if float(fitted.max() - fitted.min()) < FLAT_MIN_RANGE * top:
+        return img, _otsu(img), False, fit  # evenly lit: today's segmentation, unchanged
+    flat = _subtract_surface(img, coef, top)
+    return flat, _otsu(flat), True, fit
+
+
+#: A background fit: coefficients, fitted surface and background samples on the grid,
+#: the robust standard deviation of the background's residuals, the grid step (px).
+_Fit = tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_], float, int]
+
+
+def _grid_step(h: int, w: int) -> int:
+    """``FLAT_STEP``, coarser on big pictures: at most about ``FLAT_SAMPLES`` samples."""
+    return max(FLAT_STEP, math.ceil(math.sqrt(h * w / FLAT_SAMPLES)))
+
+
+def _fit_background(image: NDArray[np.generic], invert: bool | None) -> _Fit | None:
+    """Robust fit of the background surface on the sample grid.
+
+    Returns the coefficients, the fitted surface and the background samples (both on
+    the grid, raveled) and the robust standard deviation of the background's residuals
+    (grey levels); ``None`` when there is nothing to fit.
+    """
+    img = np.asarray(image)
     h, w = img.shape
-    grid = img[0:h:FLAT_STEP, 0:w:FLAT_STEP]
-    sample = grid.astype(np.float64).ravel()
+    step = _grid_step(h, w)
+    level = _otsu(img)
+    sample = img[0:h:step, 0:w:step].astype(np.float64).ravel()
     # Normalised coordinates keep the normal equations well conditioned.
-    cols = np.arange(0, w, FLAT_STEP, dtype=np.float64) / max(w - 1, 1) - 0.5
-    rows_v = np.arange(0, h, FLAT_STEP, dtype=np.float64) / max(h - 1, 1) - 0.5
+    cols = np.arange(0, w, step, dtype=np.float64) / max(w - 1, 1) - 0.5
+    rows_v = np.arange(0, h, step, dtype=np.float64) / max(h - 1, 1) - 0.5
     u = np.tile(cols, rows_v.size)
     v = np.repeat(rows_v, cols.size)
     basis = np.column_stack((np.ones_like(u), u, v, u * u, u * v, v * v))
     bright_bg = _bright_is_background(img > level) if invert is None else not invert
-    current = img
-    flattened = False
-    previous: NDArray[np.bool_] | None = None
+    background = (sample > level) if bright_bg else (sample <= level)
+    result = None
     for _ in range(FLAT_ROUNDS):
-        values = current[0:h:FLAT_STEP, 0:w:FLAT_STEP].ravel()
-        background = (values > level) if bright_bg else (values <= level)
-        if previous is not None and np.array_equal(background, previous):
-            break
-        previous = background
         if int(np.count_nonzero(background)) < basis.shape[1] * 4:
             break
-        if not flattened:
-            seen = sample[background]
-            if float(seen.max() - seen.min()) < FLAT_MIN_RANGE * top:
-                break  # every background sample within the tolerance: nothing to fit
         # Normal equations: six unknowns, tens of thousands of samples, coordinates
         # normalised to [-0.5, 0.5] (well conditioned); an SVD would cost ten times more.
         rows = basis[background]
@@ -209,12 +269,24 @@ def flatten_background(
         except np.linalg.LinAlgError:  # the background lies on a line: nothing to fit
             break
         fitted = basis @ coef
-        if float(fitted.max() - fitted.min()) < FLAT_MIN_RANGE * top and not flattened:
-            break  # evenly lit: today's segmentation, unchanged
-        flattened = True
-        current = _subtract_surface(img, coef, top)
-        level = _otsu(current)
-    return current, level, flattened
+        residual = sample - fitted
+        sigma = _robust_sigma(residual[background])
+        result = (coef, fitted, background, sigma, step)
+        # A floor of one grey level: on a clean picture sigma is 0 and the background
+        # exactly the first class.
+        again = np.abs(residual) <= max(FLAT_CLIP * sigma, 1.0)
+        if np.array_equal(again, background):
+            break
+        background = again
+    return result
+
+
+def _robust_sigma(values: NDArray[np.float64]) -> float:
+    """Standard deviation of the bulk of ``values`` from the median absolute deviation
+    (1.4826 x MAD: exact for Gaussian noise, blind to the outliers' values)."""
+    if values.size == 0:
+        return 0.0
+    return 1.4826 * float(np.median(np.abs(values - np.median(values))))
 
 
 def _subtract_surface(
@@ -230,6 +302,72 @@ def _subtract_surface(
     out = img.astype(np.float64) - surface + float(surface.mean())
     flat: NDArray[np.generic] = np.clip(np.rint(out), 0.0, top).astype(img.dtype)
     return flat
+
+
+def _stand_out(
+    flat: NDArray[np.generic], level: int, invert: bool | None, fit: _Fit | None
+) -> tuple[NDArray[np.generic], int, bool] | None:
+    """Check Otsu's threshold against the background's noise; replace it when it fails.
+
+    Otsu's threshold maximises the between-class variance. When the parts are a tiny
+    share of a noisy picture (a 100 px part in 12 MP), splitting the background's own
+    noise in half scores higher than separating the parts, and the "parts" become half
+    the background. So the threshold is trusted only when it lies at least
+    ``SEPARATION`` robust standard deviations of the noise from the background's level
+    (always on a clean picture: no noise). Otherwise the picture is smoothed (a Gaussian
+    of ``SMOOTH_SIGMA`` px, which divides white noise by about 5), the pixels farther
+    than ``STANDOUT`` standard deviations of the smoothed noise from the background's
+    level are the parts' (on the side, bright or dark, with more of them, or as
+    ``invert`` says), and the threshold is halfway between the background's level and
+    the median of those pixels: on a straight edge the blur moves the half-way level
+    nowhere.
+
+    Returns
+    -------
+    None when Otsu's threshold stands; else the smoothed picture (the image's dtype),
+    its threshold (bright class ``> t``) and the polarity (``True``: dark parts).
+
+    Raises
+    ------
+    NoObjectError
+        No pixel stands out from the background's noise: there is no part.
+    """
+    img = np.asarray(flat)
+    if fit is None:
+        return None
+    _, _, background, sigma, step = fit
+    h, w = img.shape
+    # The flattened picture's background samples: the fit's residuals plus one level.
+    grid = img[0:h:step, 0:w:step].astype(np.float64).ravel()
+    base = float(np.median(grid[background]))
+    if sigma == 0.0 or abs(level + 0.5 - base) >= SEPARATION * sigma:
+        return None
+    smooth = cv2.GaussianBlur(img.astype(np.float32), (0, 0), SMOOTH_SIGMA)
+    sgrid = smooth[0:h:step, 0:w:step].astype(np.float64).ravel()
+    s_base = float(np.median(sgrid[background]))
+    s_sigma = _robust_sigma(sgrid[background])
+    cut = max(STANDOUT * s_sigma, 1.0)
+    bright = smooth > s_base + cut
+    dark = smooth < s_base - cut
+    n_bright, n_dark = int(np.count_nonzero(bright)), int(np.count_nonzero(dark))
+    dark_parts = n_dark > n_bright if invert is None else bool(invert)
+    chosen, n = (dark, n_dark) if dark_parts else (bright, n_bright)
+    if n == 0:
+        raise NoObjectError(
+            f"no part stands out from the background: Otsu's threshold {level} splits the "
+            f"background's noise (level {base:.0f}, noise {sigma:.1f} grey levels), and no "
+            f"pixel of the smoothed picture is more than {cut:.1f} grey levels "
+            f"{'below' if dark_parts else 'above'} it"
+        )
+    part_level = float(np.median(smooth[chosen]))
+    t = math.floor((s_base + part_level) / 2.0)
+    # A Gaussian's weights are positive and sum to one: the smoothed picture stays within
+    # the image's range, no clipping needed.
+    if img.dtype == np.uint8:
+        out: NDArray[np.generic] = cv2.convertScaleAbs(smooth)  # rounds, in one pass
+    else:
+        out = np.rint(smooth).astype(img.dtype)
+    return out, t, dark_parts
 
 
 def find_parts(
@@ -250,7 +388,10 @@ def find_parts(
     threshold, invert
         As in :func:`dualgrasp.segment_image`. With ``threshold`` the threshold is
         global, as given; without it the background is flattened first when it is
-        unevenly lit (:func:`flatten_background`).
+        unevenly lit (:func:`flatten_background`), and Otsu's threshold is checked
+        against the background's noise: when it splits the noise instead of separating
+        parts, the parts are the regions of the smoothed picture that stand out from the
+        background (``_stand_out``), or there is none.
     mask : (height, width) array, optional
         A segmentation made elsewhere: non-zero is part. Then nothing is thresholded.
     roi : (x, y, w, h), optional
@@ -266,7 +407,8 @@ def find_parts(
     Raises
     ------
     NoObjectError
-        No part (the picture is uniform, or holds only specks).
+        No part (the picture is uniform, holds only specks, or nothing stands out from
+        the background's noise).
     InvalidParameterError, DualGraspError
         A bad ``roi`` (``invalid_parameter``), a mask of another size (``invalid_input``).
     """
@@ -274,7 +416,8 @@ def find_parts(
     shape = (int(img.shape[0]), int(img.shape[1]))
     x0, y0, w, h = work_area(roi, shape)
     crop = img[y0 : y0 + h, x0 : x0 + w]
-    flattened = False
+    flattened = smoothed = False
+    limit = default_min_area(w * h) if min_area is None else int(min_area)
     if mask is not None:
         m = np.asarray(mask)
         if m.shape[:2] != shape or m.ndim != 2:
@@ -290,15 +433,19 @@ def find_parts(
     else:
         flat = crop
         t: int | None = threshold
+        polarity = invert
         if threshold is None and int(crop.min()) != int(crop.max()):
-            flat, t, flattened = flatten_background(crop, invert=invert)
-        objects = segment_image(flat, threshold=t, invert=invert)
+            flat, t, flattened, fit = _flatten(crop, invert)
+            standout = _stand_out(flat, t, invert, fit)
+            if standout is not None:
+                flat, t, polarity = standout
+                smoothed = True
+        objects = segment_image(flat, threshold=t, invert=polarity)
         level = float(t if t is not None else _otsu(np.ascontiguousarray(crop)))
         edges = img
-        if flattened:
+        if flattened or smoothed:
             edges = img.copy()
             edges[y0 : y0 + h, x0 : x0 + w] = flat
-    limit = default_min_area(w * h) if min_area is None else int(min_area)
     # Grana's block-based labelling: the same 8-connected regions, half the time of the
     # default with the statistics (which dominate).
     n, labels, stats, centroids = cv2.connectedComponentsWithStatsWithAlgorithm(
@@ -347,6 +494,7 @@ def find_parts(
         level=level,
         min_area=limit,
         flattened=flattened,
+        smoothed=smoothed,
     )
 
 

@@ -530,3 +530,126 @@ def test_random_parts_cut_at_corners_never_touch_the_frame(seed: int) -> None:
             assert holds(r)
             pts = np.array([c.point for c in r.contacts])
             assert distance_to_outline(pts, shape).max() < 1.0
+
+
+# --------------------------------------------------------------------------- camera photos
+# Camera-sized JPEGs as a new user's cell takes them: sensor noise (sigma 6 grey levels),
+# JPEG quality 70, a lamp to one side, one L-shaped part, sometimes tiny in the picture.
+
+
+def camera_photo(
+    size: tuple[int, int],
+    part_px: int | None,
+    *,
+    lamp: float,
+    seed: int,
+    noise: float = 6.0,
+    dark: bool = False,
+    where: tuple[float, float] = (0.6, 0.6),
+) -> tuple[bytes, tuple[int, int, int, int], shapes.Shape | None]:
+    """An L of ``part_px`` px (grey 200, or 60 with ``dark``) on a background of 70 (or
+    180) lit by a lamp: ``lamp`` grey levels more from left to right and a little more at
+    top and bottom; its corner at ``where`` (shares of the width and height). Returns
+    the JPEG, the L's bounding box in its drawn pixels and its outline (``None`` without
+    a part)."""
+    h, w = size
+    cover = np.zeros(size, np.uint8)
+    outline: shapes.Shape | None = None
+    if part_px is not None:
+        x0, y0, ph = int(where[0] * w), int(where[1] * h), int(0.8 * part_px)
+        t = int(0.32 * part_px)
+        poly = np.array(
+            [[x0, y0], [x0 + t, y0], [x0 + t, y0 + ph - t], [x0 + part_px, y0 + ph - t],
+             [x0 + part_px, y0 + ph], [x0, y0 + ph]],
+            dtype=np.float64,
+        )  # fmt: skip
+        cv2.fillPoly(cover, [poly.astype(np.int32)], 255)
+        outline = shapes.Shape("l_part", poly)
+    yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
+    base, step = (180.0, -120.0) if dark else (70.0, 130.0)
+    g = base + lamp * (xx / w) + 0.5 * lamp * ((yy / h - 0.5) ** 2) + (cover / 255.0) * step
+    g += np.random.default_rng(seed).normal(0.0, noise, size)
+    grey = np.clip(g, 0, 255).astype(np.uint8)
+    ok, buf = cv2.imencode(".jpg", grey, [cv2.IMWRITE_JPEG_QUALITY, 70])
+    assert ok
+    box = cv2.boundingRect(cover)
+    return bytes(buf.tobytes()), (box[0], box[1], box[2], box[3]), outline
+
+
+def assert_grasped_on(result: GraspResult, bbox: tuple[int, ...], outline: shapes.Shape) -> None:
+    assert result.object is not None
+    assert np.abs(np.array(result.object.bbox) - np.array(bbox)).max() <= 2, (
+        result.object.bbox,
+        bbox,
+        result.reason,
+    )
+    assert not result.object.touches_border
+    assert result.found, result.reason
+    assert holds(result)
+    pts = np.array([c.point for c in result.contacts])
+    assert distance_to_outline(pts, outline).max() <= 1.5
+
+
+CAMERAS = {"5MP": (1944, 2592), "12MP": (3000, 4000)}
+
+
+@pytest.mark.parametrize("seed", range(3))
+@pytest.mark.parametrize("lamp", [60.0, 100.0])
+@pytest.mark.parametrize("camera", CAMERAS)
+def test_camera_photo_under_a_lamp_finds_the_part_not_the_lit_background(
+    camera: str, lamp: float, seed: int
+) -> None:
+    """Defect: the first Otsu class was half of the lamp-lit background, the fit on it
+    failed for some noise seeds, and the bright half of the background became the part."""
+    # where the new user's trial put it: 5 of 6 seeds failed at 5 MP under 100 levels
+    where = (0.45, 0.4) if camera == "5MP" else (0.6, 0.6)
+    data, bbox, outline = camera_photo(CAMERAS[camera], 600, lamp=lamp, seed=seed, where=where)
+    assert outline is not None
+    result = plan_grasp_from_image(data)
+    assert len(result.objects) == 1
+    assert_grasped_on(result, bbox, outline)
+
+
+@pytest.mark.parametrize("seed", range(3))
+@pytest.mark.parametrize("lamp", [0.0, 60.0])
+@pytest.mark.parametrize("camera", CAMERAS)
+def test_camera_photo_of_a_small_part_finds_it(camera: str, lamp: float, seed: int) -> None:
+    """Defect: a 110 px part is 0.05 % of 12 MP; Otsu split the background's noise (a
+    huge fake part), and the default min_area (a share of the picture) was above the
+    part's area."""
+    data, bbox, outline = camera_photo(CAMERAS[camera], 110, lamp=lamp, seed=seed)
+    assert outline is not None
+    result = plan_grasp_from_image(data)
+    assert len(result.objects) == 1
+    assert_grasped_on(result, bbox, outline)
+    # At 12 MP Otsu's threshold splits the noise: the part comes from the smoothed picture
+    assert find_parts(dualgrasp.decode_image(data)).smoothed == (camera == "12MP")
+    # min_area given: the same part, no noise blob
+    given = plan_grasp_from_image(data, GraspParams(min_area=500))
+    assert given.object == result.object and given.found
+
+
+def test_camera_photo_of_a_small_dark_part_on_a_bright_table() -> None:
+    data, bbox, outline = camera_photo(CAMERAS["5MP"], 110, lamp=60.0, seed=4, dark=True)
+    assert outline is not None
+    assert_grasped_on(plan_grasp_from_image(data), bbox, outline)
+
+
+def test_clean_small_part_counts_under_the_default_min_area() -> None:
+    data, bbox, outline = camera_photo(CAMERAS["12MP"], 110, lamp=0.0, seed=0, noise=0.0)
+    assert outline is not None
+    result = plan_grasp_from_image(data)
+    assert result.params.min_area == 1024  # capped: 0.05 % of 12 MP would be 6000
+    assert_grasped_on(result, bbox, outline)
+    scene = find_parts(dualgrasp.decode_image(data))
+    assert not scene.smoothed and not scene.flattened  # no noise: Otsu as always
+    with pytest.raises(dualgrasp.NoObjectError, match="below min_area=6000"):
+        plan_grasp_from_image(data, GraspParams(min_area=6000))
+
+
+@pytest.mark.parametrize("lamp", [0.0, 100.0])
+@pytest.mark.parametrize("camera", CAMERAS)
+def test_camera_photo_of_the_empty_table_has_no_part(camera: str, lamp: float) -> None:
+    data, _, _ = camera_photo(CAMERAS[camera], None, lamp=lamp, seed=7)
+    with pytest.raises(dualgrasp.NoObjectError, match="no part stands out"):
+        plan_grasp_from_image(data)
