@@ -293,15 +293,26 @@ def _subtract_surface(
     img: NDArray[np.generic], coef: NDArray[np.float64], top: float
 ) -> NDArray[np.generic]:
     h, w = img.shape
-    u = (np.arange(w, dtype=np.float64) / max(w - 1, 1) - 0.5)[None, :]
-    v = (np.arange(h, dtype=np.float64) / max(h - 1, 1) - 0.5)[:, None]
+    u = np.arange(w, dtype=np.float64) / max(w - 1, 1) - 0.5
+    v = np.arange(h, dtype=np.float64) / max(h - 1, 1) - 0.5
     # The constant term drops out: only the variation is removed.
     _, cu, cv, cuu, cuv, cvv = (float(c) for c in coef)
-    surface = cu * u + cv * v + cuu * u * u + cuv * u * v + cvv * v * v
-    # Keep the mean level: only the variation is removed.
-    out = img.astype(np.float64) - surface + float(surface.mean())
-    flat: NDArray[np.generic] = np.clip(np.rint(out), 0.0, top).astype(img.dtype)
-    return flat
+    along_u, along_v = cu * u + cuu * u * u, cv * v + cvv * v * v
+    # Keep the mean level: only the variation is removed. The mean of the surface is
+    # separable (the grid is a product), so it costs nothing.
+    mean = float(along_u.mean() + along_v.mean() + cuv * u.mean() * v.mean())
+    # float32 on the whole picture (a 12 MP picture: half the memory traffic of float64;
+    # grey levels need 8 or 16 of its 24 bits): image - (row terms + column terms +
+    # the cross term as an outer product).
+    out = img.astype(np.float32)
+    out -= (along_u - mean).astype(np.float32)[None, :]
+    out -= along_v.astype(np.float32)[:, None]
+    out -= np.outer((cuv * v).astype(np.float32), u.astype(np.float32))
+    np.clip(out, 0.0, top, out=out)
+    if img.dtype == np.uint8:
+        flat: NDArray[np.generic] = cv2.convertScaleAbs(out)  # rounds half to even, as rint
+        return flat
+    return np.rint(out).astype(img.dtype)
 
 
 def _stand_out(
