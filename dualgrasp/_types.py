@@ -138,7 +138,7 @@ class GraspParams:
         its centre of mass is only that of the visible region).
     min_area : int or None
         Smallest part (px^2); smaller regions are specks, not parts. ``None``: 0.05 % of
-        the picture (or of the work area), at least 16 px.
+        the picture (or of the work area), at least 16 px and at most 1024 px.
     max_objects : int
         Most parts listed and planned with ``objects="all"`` (1 to 1024); the first ones
         in ``id`` order, and the answer says ``objects_truncated``.
