@@ -82,6 +82,10 @@ SMOOTH_SIGMA = 1.5
 #: ... and parts are the pixels farther than this many standard deviations of the
 #: smoothed noise from the background (a 12 MP picture of pure Gaussian noise has none).
 STANDOUT = 6.0
+#: ... after subtracting the median of a window of ``LOCAL_WINDOW`` px (what the
+#: polynomial leaves of a real lamp), taken on the picture shrunk ``LOCAL_STEP`` times.
+LOCAL_WINDOW = 528
+LOCAL_STEP = 16
 #: The background fit reads every ``FLAT_STEP``-th pixel of every ``FLAT_STEP``-th row,
 #: every few more on a big picture: about ``FLAT_SAMPLES`` samples at most (ample for
 #: six coefficients and a median).
@@ -326,9 +330,10 @@ def _stand_out(
     the background. So the threshold is trusted only when it lies at least
     ``SEPARATION`` robust standard deviations of the noise from the background's level
     (always on a clean picture: no noise). Otherwise the picture is smoothed (a Gaussian
-    of ``SMOOTH_SIGMA`` px, which divides white noise by about 5), the pixels farther
-    than ``STANDOUT`` standard deviations of the smoothed noise from the background's
-    level are the parts' (on the side, bright or dark, with more of them, or as
+    of ``SMOOTH_SIGMA`` px, which divides white noise by about 5) and its local
+    background subtracted (:func:`_local_flatten`), the pixels farther than
+    ``STANDOUT`` standard deviations of the smoothed noise from the background's level
+    are the parts' (on the side, bright or dark, with more of them, or as
     ``invert`` says), and the threshold is halfway between the background's level and
     the median of those pixels: on a straight edge the blur moves the half-way level
     nowhere.
@@ -353,7 +358,9 @@ def _stand_out(
     base = float(np.median(grid[background]))
     if sigma == 0.0 or abs(level + 0.5 - base) >= SEPARATION * sigma:
         return None
-    smooth = cv2.GaussianBlur(img.astype(np.float32), (0, 0), SMOOTH_SIGMA)
+    top = float(np.iinfo(img.dtype).max)
+    blurred = cv2.GaussianBlur(img.astype(np.float32), (0, 0), SMOOTH_SIGMA)
+    smooth = _local_flatten(np.asarray(blurred, dtype=np.float32), base, top)
     sgrid = smooth[0:h:step, 0:w:step].astype(np.float64).ravel()
     s_base = float(np.median(sgrid[background]))
     s_sigma = _robust_sigma(sgrid[background])
@@ -368,17 +375,39 @@ def _stand_out(
             f"no part stands out from the background: Otsu's threshold {level} splits the "
             f"background's noise (level {base:.0f}, noise {sigma:.1f} grey levels), and no "
             f"pixel of the smoothed picture is more than {cut:.1f} grey levels "
-            f"{'below' if dark_parts else 'above'} it"
+            f"{'below' if dark_parts else 'above'} its local background"
         )
     part_level = float(np.median(smooth[chosen]))
     t = math.floor((s_base + part_level) / 2.0)
-    # A Gaussian's weights are positive and sum to one: the smoothed picture stays within
-    # the image's range, no clipping needed.
+    np.clip(smooth, 0.0, top, out=smooth)
     if img.dtype == np.uint8:
         out: NDArray[np.generic] = cv2.convertScaleAbs(smooth)  # rounds, in one pass
     else:
         out = np.rint(smooth).astype(img.dtype)
     return out, t, dark_parts
+
+
+def _local_flatten(smooth: NDArray[np.float32], base: float, top: float) -> NDArray[np.float32]:
+    """Subtract a local background: the median over ``LOCAL_WINDOW`` px around each pixel.
+
+    The polynomial leaves what a real lamp's fall-off does not follow (a few grey levels,
+    worst in the corners): more than a smoothed picture's noise, which would make fake
+    parts of it. The median of a window many times a part's size is the background's
+    level under the part. Computed on the picture shrunk ``LOCAL_STEP`` times (area
+    average), coded in quarter grey levels (8-bit scale) around ``base`` in uint8, for
+    OpenCV's constant-time median of any window; then enlarged (bilinear).
+    """
+    h, w = smooth.shape
+    small = cv2.resize(
+        smooth, (max(1, w // LOCAL_STEP), max(1, h // LOCAL_STEP)), interpolation=cv2.INTER_AREA
+    )
+    unit = top / 1020.0  # a quarter of a grey level in 8 bits
+    coded = np.clip(np.rint((small - base) / unit + 128.0), 0.0, 255.0).astype(np.uint8)
+    ksize = max(3, (LOCAL_WINDOW // LOCAL_STEP) | 1)
+    median = cv2.medianBlur(coded, ksize).astype(np.float32) * unit + (base - 128.0 * unit)
+    local = cv2.resize(median, (w, h), interpolation=cv2.INTER_LINEAR)
+    out: NDArray[np.float32] = smooth - local + np.float32(base)
+    return out
 
 
 def find_parts(

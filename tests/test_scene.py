@@ -546,12 +546,14 @@ def camera_photo(
     noise: float = 6.0,
     dark: bool = False,
     where: tuple[float, float] = (0.6, 0.6),
+    falloff: bool = False,
 ) -> tuple[bytes, tuple[int, int, int, int], shapes.Shape | None]:
     """An L of ``part_px`` px (grey 200, or 60 with ``dark``) on a background of 70 (or
     180) lit by a lamp: ``lamp`` grey levels more from left to right and a little more at
     top and bottom; its corner at ``where`` (shares of the width and height). Returns
     the JPEG, the L's bounding box in its drawn pixels and its outline (``None`` without
-    a part)."""
+    a part). ``falloff``: a real lamp's inverse-square fall-off (as
+    :func:`tests.scenes.photo`), which no polynomial of degree 2 follows."""
     h, w = size
     cover = np.zeros(size, np.uint8)
     outline: shapes.Shape | None = None
@@ -567,7 +569,12 @@ def camera_photo(
         outline = shapes.Shape("l_part", poly)
     yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
     base, step = (180.0, -120.0) if dark else (70.0, 130.0)
-    g = base + lamp * (xx / w) + 0.5 * lamp * ((yy / h - 0.5) ** 2) + (cover / 255.0) * step
+    if falloff:
+        light = 1.0 / (0.35 + ((xx - 1.6 * w) ** 2 + (yy - 0.4 * h) ** 2) / (w * w))
+        shade = lamp * (light - light.min()) / (light.max() - light.min())
+    else:
+        shade = lamp * (xx / w) + 0.5 * lamp * ((yy / h - 0.5) ** 2)
+    g = base + shade + (cover / 255.0) * step
     g += np.random.default_rng(seed).normal(0.0, noise, size)
     grey = np.clip(g, 0, 255).astype(np.uint8)
     ok, buf = cv2.imencode(".jpg", grey, [cv2.IMWRITE_JPEG_QUALITY, 70])
@@ -653,3 +660,18 @@ def test_camera_photo_of_the_empty_table_has_no_part(camera: str, lamp: float) -
     data, _, _ = camera_photo(CAMERAS[camera], None, lamp=lamp, seed=7)
     with pytest.raises(dualgrasp.NoObjectError, match="no part stands out"):
         plan_grasp_from_image(data)
+
+
+@pytest.mark.parametrize("part_px", [None, 110])
+def test_camera_photo_under_a_real_lamp_fall_off(part_px: int | None) -> None:
+    """What the polynomial leaves of a real lamp (a few grey levels in the corners) is
+    more than the smoothed noise: without the local background it made fake parts along
+    the lit edge of an empty table."""
+    data, bbox, outline = camera_photo(CAMERAS["12MP"], part_px, lamp=80.0, seed=5, falloff=True)
+    if outline is None:
+        with pytest.raises(dualgrasp.NoObjectError, match="no part stands out"):
+            plan_grasp_from_image(data)
+        return
+    result = plan_grasp_from_image(data)
+    assert len(result.objects) == 1
+    assert_grasped_on(result, bbox, outline)
