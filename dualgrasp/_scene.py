@@ -353,7 +353,7 @@ def _stand_out(
         return None
     _, _, background, sigma, step = fit
     h, w = img.shape
-    # The flattened picture's background samples: the fit's residuals plus one level.
+    # The background's level in the flattened picture, on the fit's background samples.
     grid = img[0:h:step, 0:w:step].astype(np.float64).ravel()
     base = float(np.median(grid[background]))
     if sigma == 0.0 or abs(level + 0.5 - base) >= SEPARATION * sigma:
