@@ -101,48 +101,74 @@ def _tetrahedron_directions(count: int) -> FloatArray:
     return np.asarray(np.einsum("sij,vj->svi", rot, base))
 
 
-def _replacement_scores(w: FloatArray, tri: FloatArray) -> FloatArray:
-    """Signed epsilon of ``tri[s] + w[j]`` for every group s and candidate j: (s, m).
+def _forms_basis(w: FloatArray) -> FloatArray:
+    """(5, m): rows ``x``, ``1``, ``|x|^2`` of the candidates ``x = w[j]``.
+
+    Every quantity :func:`_replacement_scores` needs of a face through ``x`` is a linear
+    combination of these five: computed once per candidate set, they turn each round's
+    work into one matrix product.
+    """
+    out = np.empty((5, w.shape[0]))
+    out[:3] = w.T
+    out[3] = 1.0
+    out[4] = np.einsum("mi,mi->m", w, w)
+    return out
+
+
+def _replacement_scores(basis: FloatArray, tri: FloatArray) -> FloatArray:
+    """Signed epsilon of ``tri[s] + x_j`` for every group s and candidate j: (s, m).
 
     The same quantity as :func:`signed_epsilon`, organised so that every face through
     the new vertex ``x`` is linear in ``x`` (numerator, side) or quadratic (its normal's
-    length), which turns the work into a few small matrix products.
+    squared length, linear in ``basis``), so that one matrix product gives all of them;
+    ``basis`` is :func:`_forms_basis` of the candidates. A flat face or tetrahedron
+    scores ``-inf``.
     """
     a, b, c = tri[:, 0], tri[:, 1], tri[:, 2]
+    s = tri.shape[0]
     n0 = cross3(b - a, c - a)  # the face opposite x
     off0 = np.einsum("si,si->s", n0, a)
-    side0 = w @ n0.T - off0
     len0 = np.sqrt(np.einsum("si,si->s", n0, n0))
+    # The faces (p, q, x), opposite r, all three at once: (3, s, 3).
+    p = np.stack((b, a, a))
+    q = np.stack((c, c, b))
+    r = np.stack((a, b, c))
+    e = q - p  # face (p, q, x) has normal e x (x - p)
+    u = cross3(r - p, e)
+    ee = np.einsum("fsi,fsi->fs", e, e)
+    coef = np.zeros((13, s, 5))  # rows: side of the face opposite x, then 4 forms x 3 faces
+    coef[0, :, :3] = n0
+    coef[0, :, 3] = -off0
+    form = coef[1:].reshape(4, 3, s, 5)
+    form[0, ..., :3] = cross3(e, p)  # numerator: -n . p
+    form[1, ..., :3] = u  # side: n . (r - p)
+    form[1, ..., 3] = -np.einsum("fsi,fsi->fs", p, u)
+    form[2, ..., :3] = -2.0 * ee[..., None] * p  # ee |x - p|^2
+    form[2, ..., 3] = ee * np.einsum("fsi,fsi->fs", p, p)
+    form[2, ..., 4] = ee
+    form[3, ..., :3] = e  # e . (x - p)
+    form[3, ..., 3] = -np.einsum("fsi,fsi->fs", e, p)
+    m = basis.shape[1]
+    forms = (coef.reshape(-1, 5) @ basis).reshape(13, s, m)
+    num, side, sq, ex = forms[1:].reshape(4, 3, s, m)
+    # NaN marks a flat face (zero side or normal) until the end, where it becomes -inf:
+    # it survives every minimum below, as -inf would.
     with np.errstate(invalid="ignore", divide="ignore"):
-        out = np.where((side0 != 0) & (len0 > 0), -off0 * np.sign(side0) / len0, -np.inf)
-    sq = np.einsum("mi,mi->m", w, w)[:, None]
-    # The arithmetic below is the plain formula's, operation for operation, done in place
-    # (the (m, s) temporaries, not the products, are what this function spends on).
-    for p, q, r in ((b, c, a), (a, c, b), (a, b, c)):
-        e = q - p  # face (p, q, x) with normal e x (x - p), opposite vertex r
-        num = w @ cross3(e, p).T
-        u = cross3(r - p, e)
-        side = w @ u.T
-        side -= np.einsum("si,si->s", p, u)
-        ee = np.einsum("si,si->s", e, e)
-        len2 = w @ p.T  # becomes ee * |x - p|^2 - (e . (x - p))^2
-        len2 *= -2
-        len2 += sq
-        len2 += np.einsum("si,si->s", p, p)
-        len2 *= ee
-        ex = w @ e.T
-        ex -= np.einsum("si,si->s", e, p)
-        ex *= ex
-        len2 -= ex
-        num *= np.sign(side)
-        usable = (side != 0) & (len2 > 0)
-        np.maximum(len2, 0.0, out=len2)
+        d0 = np.where(len0 > 0, -off0 / len0, np.nan)
+        out = forms[0] / np.abs(forms[0])  # sign of x's side, NaN on the plane
+        out *= d0[:, None]
+        len2 = ex * ex  # |e x (x - p)|^2 = ee |x - p|^2 - (e . (x - p))^2
+        np.subtract(sq, len2, out=len2)
+        len2[len2 <= 0] = np.nan
         np.sqrt(len2, out=len2)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            num /= len2
-        num[~usable] = -np.inf
-        np.minimum(out, num, out=out)
-    return np.asarray(out.T)
+        dist = np.abs(side)
+        np.divide(side, dist, out=dist)
+        dist *= num
+        dist /= len2
+        for face in dist:
+            np.minimum(out, face, out=out)
+    out[np.isnan(out)] = -np.inf
+    return out
 
 
 def _ascend(
@@ -154,6 +180,7 @@ def _ascend(
     """Coordinate ascent of the signed epsilon, all groups at once."""
     groups = groups.copy()
     s = groups.shape[0]
+    basis = _forms_basis(w)
     score = signed_epsilon(w[groups])
     if feas.active:
         score = np.where(feas.groups(groups), score, -np.inf)
@@ -164,7 +191,7 @@ def _ascend(
             g = groups[active]
             rows = np.arange(len(active))
             members = np.delete(g, slot, axis=1)
-            val = _replacement_scores(w, w[members])
+            val = _replacement_scores(basis, w[members])
             val[rows[:, None], members] = -np.inf  # four distinct contacts
             if feas.active:
                 val = np.where(feas.replacements(g, slot), val, -np.inf)
@@ -400,7 +427,8 @@ def region_ascent(
             others = np.delete(groups, slot, axis=1)  # (g, 3)
             tri = regions[others[:, None, :], grid3[None]]  # (g, s^3, 3, 3)
             g_count, t_count = tri.shape[0], tri.shape[1]
-            val = _replacement_scores(regions[pool].reshape(-1, 3), tri.reshape(-1, 3, 3))
+            basis = _forms_basis(regions[pool].reshape(-1, 3))
+            val = _replacement_scores(basis, tri.reshape(-1, 3, 3))
             val = val.reshape(g_count, t_count, len(pool), s).min(axis=(1, 3))  # (g, pool)
             val[(pool[None, :, None] == others[:, None, :]).any(axis=2)] = -np.inf
             if feas.active:
