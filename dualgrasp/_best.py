@@ -168,7 +168,7 @@ def _replacement_scores(basis: FloatArray, tri: FloatArray) -> FloatArray:
         for face in dist:
             np.minimum(out, face, out=out)
     out[np.isnan(out)] = -np.inf
-    return out
+    return np.asarray(out)
 
 
 def _ascend(
