@@ -177,17 +177,25 @@ def _ascend(
     feas: HandConstraints,
     max_rounds: int = _MAX_ROUNDS,
 ) -> tuple[NDArray[np.intp], FloatArray]:
-    """Coordinate ascent of the signed epsilon, all groups at once."""
+    """Coordinate ascent of the signed epsilon, all groups at once.
+
+    A slot is evaluated again only when the group changed since its last evaluation
+    there: on an unchanged group the same replacement scores would give no gain.
+    """
     groups = groups.copy()
     s = groups.shape[0]
     basis = _forms_basis(w)
     score = signed_epsilon(w[groups])
     if feas.active:
         score = np.where(feas.groups(groups), score, -np.inf)
-    active = np.arange(s)  # groups that moved in the last round
+    version = np.zeros(s, dtype=np.intp)  # moves made by each group
+    seen = np.full((s, 4), -1, dtype=np.intp)  # its version at each slot's last evaluation
     for _ in range(max_rounds):
-        moved = np.zeros(s, dtype=bool)
+        moved = False
         for slot in range(4):
+            active = np.flatnonzero(seen[:, slot] != version)
+            if active.size == 0:
+                continue
             g = groups[active]
             rows = np.arange(len(active))
             members = np.delete(g, slot, axis=1)
@@ -202,9 +210,10 @@ def _ascend(
                 idx = active[gain]
                 groups[idx, slot] = best[gain]
                 score[idx] = top[gain]
-                moved[idx] = True
-        active = np.flatnonzero(moved)
-        if active.size == 0:
+                version[idx] += 1
+                moved = True
+            seen[active, slot] = version[active]
+        if not moved:
             break
     return groups, score
 
