@@ -171,6 +171,22 @@ def _replacement_scores(basis: FloatArray, tri: FloatArray) -> FloatArray:
     return np.asarray(out)
 
 
+def _ceiling(tri: FloatArray) -> FloatArray:
+    """(s,) upper bound of the signed epsilon of ``tri[s] + x`` over every ``x``.
+
+    The distance from the origin to the triangle's own plane, one of the tetrahedron's
+    faces whatever ``x``; computed as :func:`_replacement_scores` computes that face, so
+    that it bounds those scores bit for bit. A flat triangle caps nothing (``inf``).
+    """
+    a, b, c = tri[:, 0], tri[:, 1], tri[:, 2]
+    n0 = cross3(b - a, c - a)
+    off0 = np.einsum("si,si->s", n0, a)
+    len0 = np.sqrt(np.einsum("si,si->s", n0, n0))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        plane = np.abs(-off0 / len0)
+    return np.where(np.isnan(plane), np.inf, plane)
+
+
 def _ascend(
     w: FloatArray,
     groups: NDArray[np.intp],
@@ -194,12 +210,18 @@ def _ascend(
         moved = False
         for slot in range(4):
             active = np.flatnonzero(seen[:, slot] != version)
+            members = np.delete(groups[active], slot, axis=1)
+            tri = w[members]
+            seen[active, slot] = version[active]
+            # No replacement lifts a group above its three others' plane: a group
+            # whose epsilon is that plane's distance already is not evaluated.
+            keep = _ceiling(tri) > score[active] + 1e-12
+            active, members, tri = active[keep], members[keep], tri[keep]
             if active.size == 0:
                 continue
             g = groups[active]
             rows = np.arange(len(active))
-            members = np.delete(g, slot, axis=1)
-            val = _replacement_scores(basis, w[members])
+            val = _replacement_scores(basis, tri)
             val[rows[:, None], members] = -np.inf  # four distinct contacts
             if feas.active:
                 val = np.where(feas.replacements(g, slot), val, -np.inf)
@@ -212,7 +234,7 @@ def _ascend(
                 score[idx] = top[gain]
                 version[idx] += 1
                 moved = True
-            seen[active, slot] = version[active]
+                seen[idx, slot] = version[idx]
         if not moved:
             break
     return groups, score
