@@ -115,47 +115,62 @@ def _forms_basis(w: FloatArray) -> FloatArray:
     return out
 
 
-def _replacement_scores(basis: FloatArray, tri: FloatArray) -> FloatArray:
+# The faces (p, q, x) through the new vertex, opposite r: (p, q, r) as positions in the
+# triangle (a, b, c).
+_P, _Q = np.array([1, 0, 0]), np.array([2, 2, 1])
+
+
+def _plane(tri: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """The triangle's own plane: normal (s, 3), offset ``n . a`` and ``|n|`` (s,)."""
+    a = tri[:, 0]
+    n0 = cross3(tri[:, 1] - a, tri[:, 2] - a)
+    return n0, np.einsum("si,si->s", n0, a), np.sqrt(np.einsum("si,si->s", n0, n0))
+
+
+def _replacement_scores(
+    basis: FloatArray,
+    tri: FloatArray,
+    plane: tuple[FloatArray, FloatArray, FloatArray] | None = None,
+) -> FloatArray:
     """Signed epsilon of ``tri[s] + x_j`` for every group s and candidate j: (s, m).
 
     The same quantity as :func:`signed_epsilon`, organised so that every face through
     the new vertex ``x`` is linear in ``x`` (numerator, side) or quadratic (its normal's
     squared length, linear in ``basis``), so that one matrix product gives all of them;
-    ``basis`` is :func:`_forms_basis` of the candidates. A flat face or tetrahedron
-    scores ``-inf``.
+    ``basis`` is :func:`_forms_basis` of the candidates, ``plane`` :func:`_plane` of
+    ``tri`` when already known. A flat face or tetrahedron scores ``-inf``.
     """
-    a, b, c = tri[:, 0], tri[:, 1], tri[:, 2]
     s = tri.shape[0]
-    n0 = cross3(b - a, c - a)  # the face opposite x
-    off0 = np.einsum("si,si->s", n0, a)
-    len0 = np.sqrt(np.einsum("si,si->s", n0, n0))
-    # The faces (p, q, x), opposite r, all three at once: (3, s, 3).
-    p = np.stack((b, a, a))
-    q = np.stack((c, c, b))
-    r = np.stack((a, b, c))
-    e = q - p  # face (p, q, x) has normal e x (x - p)
-    u = cross3(r - p, e)
-    ee = np.einsum("fsi,fsi->fs", e, e)
-    coef = np.zeros((13, s, 5))  # rows: side of the face opposite x, then 4 forms x 3 faces
-    coef[0, :, :3] = n0
-    coef[0, :, 3] = -off0
-    form = coef[1:].reshape(4, 3, s, 5)
-    form[0, ..., :3] = cross3(e, p)  # numerator: -n . p
-    form[1, ..., :3] = u  # side: n . (r - p)
-    form[1, ..., 3] = -np.einsum("fsi,fsi->fs", p, u)
-    form[2, ..., :3] = -2.0 * ee[..., None] * p  # ee |x - p|^2
-    form[2, ..., 3] = ee * np.einsum("fsi,fsi->fs", p, p)
-    form[2, ..., 4] = ee
-    form[3, ..., :3] = e  # e . (x - p)
-    form[3, ..., 3] = -np.einsum("fsi,fsi->fs", e, p)
+    n0, off0, len0 = _plane(tri) if plane is None else plane
+    p = tri[:, _P]  # (s, 3 faces, 3)
+    e = tri[:, _Q] - p  # face (p, q, x) has normal e x (x - p)
+    # One cross product for two per face: u = (r - p) x e, and e x p.
+    both = cross3(np.concatenate((tri - p, e), axis=1), np.concatenate((e, p), axis=1))
+    u, ep = both[:, :3], both[:, 3:]
+    # Dot products per face: e . e, p . u, p . p, e . p.
+    dots = np.einsum(
+        "sfi,sfi->sf", np.concatenate((e, p, p, e), axis=1), np.concatenate((e, u, p, p), axis=1)
+    )
+    ee, pu, pp, e_p = dots[:, :3], dots[:, 3:6], dots[:, 6:9], dots[:, 9:]
+    coef = np.zeros((s, 13, 5))  # rows: side of the face opposite x, then 4 forms x 3 faces
+    coef[:, 0, :3] = n0
+    coef[:, 0, 3] = -off0
+    coef[:, 1:4, :3] = ep  # numerator: -n . p
+    coef[:, 4:7, :3] = u  # side: n . (r - p)
+    coef[:, 4:7, 3] = -pu
+    coef[:, 7:10, :3] = -2.0 * ee[..., None] * p  # ee |x - p|^2
+    coef[:, 7:10, 3] = ee * pp
+    coef[:, 7:10, 4] = ee
+    coef[:, 10:13, :3] = e  # e . (x - p)
+    coef[:, 10:13, 3] = -e_p
     m = basis.shape[1]
-    forms = (coef.reshape(-1, 5) @ basis).reshape(13, s, m)
-    num, side, sq, ex = forms[1:].reshape(4, 3, s, m)
+    forms = (coef.reshape(-1, 5) @ basis).reshape(s, 13, m)
+    num, side, sq, ex = forms[:, 1:4], forms[:, 4:7], forms[:, 7:10], forms[:, 10:13]
     # NaN marks a flat face (zero side or normal) until the end, where it becomes -inf:
     # it survives every minimum below, as -inf would.
     with np.errstate(invalid="ignore", divide="ignore"):
         d0 = np.where(len0 > 0, -off0 / len0, np.nan)
-        out = forms[0] / np.abs(forms[0])  # sign of x's side, NaN on the plane
+        out = forms[:, 0] / np.abs(forms[:, 0])  # sign of x's side, NaN on the plane
         out *= d0[:, None]
         len2 = ex * ex  # |e x (x - p)|^2 = ee |x - p|^2 - (e . (x - p))^2
         np.subtract(sq, len2, out=len2)
@@ -165,26 +180,23 @@ def _replacement_scores(basis: FloatArray, tri: FloatArray) -> FloatArray:
         np.divide(side, dist, out=dist)
         dist *= num
         dist /= len2
-        for face in dist:
-            np.minimum(out, face, out=out)
+        for face in range(3):
+            np.minimum(out, dist[:, face], out=out)
     out[np.isnan(out)] = -np.inf
     return np.asarray(out)
 
 
-def _ceiling(tri: FloatArray) -> FloatArray:
+def _ceiling(plane: tuple[FloatArray, FloatArray, FloatArray]) -> FloatArray:
     """(s,) upper bound of the signed epsilon of ``tri[s] + x`` over every ``x``.
 
-    The distance from the origin to the triangle's own plane, one of the tetrahedron's
-    faces whatever ``x``; computed as :func:`_replacement_scores` computes that face, so
-    that it bounds those scores bit for bit. A flat triangle caps nothing (``inf``).
+    The distance from the origin to the triangle's own plane (:func:`_plane`), one of
+    the tetrahedron's faces whatever ``x``, as :func:`_replacement_scores` computes that
+    face from the same ``plane``: a bound bit for bit. A flat triangle caps nothing.
     """
-    a, b, c = tri[:, 0], tri[:, 1], tri[:, 2]
-    n0 = cross3(b - a, c - a)
-    off0 = np.einsum("si,si->s", n0, a)
-    len0 = np.sqrt(np.einsum("si,si->s", n0, n0))
+    _, off0, len0 = plane
     with np.errstate(invalid="ignore", divide="ignore"):
-        plane = np.abs(-off0 / len0)
-    return np.where(np.isnan(plane), np.inf, plane)
+        bound = np.abs(-off0 / len0)
+    return np.where(np.isnan(bound), np.inf, bound)
 
 
 def _ascend(
@@ -215,13 +227,14 @@ def _ascend(
             seen[active, slot] = version[active]
             # No replacement lifts a group above its three others' plane: a group
             # whose epsilon is that plane's distance already is not evaluated.
-            keep = _ceiling(tri) > score[active] + 1e-12
-            active, members, tri = active[keep], members[keep], tri[keep]
-            if active.size == 0:
+            plane = _plane(tri)
+            keep = _ceiling(plane) > score[active] + 1e-12
+            if not np.any(keep):
                 continue
+            active, members, tri = active[keep], members[keep], tri[keep]
             g = groups[active]
             rows = np.arange(len(active))
-            val = _replacement_scores(basis, tri)
+            val = _replacement_scores(basis, tri, (plane[0][keep], plane[1][keep], plane[2][keep]))
             val[rows[:, None], members] = -np.inf  # four distinct contacts
             if feas.active:
                 val = np.where(feas.replacements(g, slot), val, -np.inf)
@@ -240,9 +253,12 @@ def _ascend(
     return groups, score
 
 
+_DIRECTIONS = _tetrahedron_directions(_SEED_ORIENTATIONS)  # fixed: computed once
+
+
 def _seeds(w: FloatArray, extra: list[tuple[int, int, int, int]]) -> NDArray[np.intp]:
     unit = w / np.linalg.norm(w, axis=1, keepdims=True)
-    dirs = _tetrahedron_directions(_SEED_ORIENTATIONS)  # (s, 4, 3)
+    dirs = _DIRECTIONS  # (s, 4, 3)
     seeds = np.argmax(np.einsum("svi,mi->svm", dirs, unit), axis=2)
     if extra:
         seeds = np.vstack((seeds, np.array(extra, dtype=np.intp)))
