@@ -19,8 +19,6 @@ module depends on nothing of the pipeline.
 
 from __future__ import annotations
 
-from fractions import Fraction
-
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -70,9 +68,15 @@ def cross3(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64
 
 
 def exact_det_sign(a: FloatArray, b: FloatArray, c: FloatArray) -> int:
-    ax, ay, az = (Fraction(float(v)) for v in a)
-    bx, by, bz = (Fraction(float(v)) for v in b)
-    cx, cy, cz = (Fraction(float(v)) for v in c)
+    """Sign of ``det(a, b, c)`` in exact arithmetic, for the exact values of the floats.
+
+    Every float is an integer over a power of two: over their largest denominator all
+    nine are integers, and the determinant of those (Python integers, exact) has the
+    sign of the original one (a positive factor, that denominator cubed, apart).
+    """
+    ratios = [float(v).as_integer_ratio() for v in (*a, *b, *c)]
+    den = max(d for _, d in ratios)
+    ax, ay, az, bx, by, bz, cx, cy, cz = (n * (den // d) for n, d in ratios)
     det = ax * (by * cz - bz * cy) + ay * (bz * cx - bx * cz) + az * (bx * cy - by * cx)
     return (det > 0) - (det < 0)
 
