@@ -59,6 +59,8 @@ _POLISH_ROUNDS = 6
 _REGION_ROUNDS = 2
 _REGION_POOL = 32
 _REGION_NEAR = 4
+# The positions of the three contacts that stay when each slot is replaced.
+_OTHERS = np.array([[j for j in range(4) if j != slot] for slot in range(4)])
 
 
 @dataclass(frozen=True, slots=True)
@@ -174,7 +176,7 @@ def _replacement_scores(
         out *= d0[:, None]
         len2 = ex * ex  # |e x (x - p)|^2 = ee |x - p|^2 - (e . (x - p))^2
         np.subtract(sq, len2, out=len2)
-        len2[len2 <= 0] = np.nan
+        np.copyto(len2, np.nan, where=len2 <= 0)
         np.sqrt(len2, out=len2)
         dist = np.abs(side)
         np.divide(side, dist, out=dist)
@@ -182,7 +184,7 @@ def _replacement_scores(
         dist /= len2
         for face in range(3):
             np.minimum(out, dist[:, face], out=out)
-    out[np.isnan(out)] = -np.inf
+    np.copyto(out, -np.inf, where=np.isnan(out))
     return np.asarray(out)
 
 
@@ -222,7 +224,7 @@ def _ascend(
         moved = False
         for slot in range(4):
             active = np.flatnonzero(seen[:, slot] != version)
-            members = np.delete(groups[active], slot, axis=1)
+            members = groups[active][:, _OTHERS[slot]]
             tri = w[members]
             seen[active, slot] = version[active]
             # No replacement lifts a group above its three others' plane: a group
