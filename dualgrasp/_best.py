@@ -464,16 +464,22 @@ def region_ascent(
     rank[by_index] = np.arange(k)
     coarse = np.arange(k)
     grid3 = np.stack(np.meshgrid(*[np.arange(s)] * 3, indexing="ij"), axis=-1).reshape(-1, 3)
+    # A slot is evaluated again only when some group changed since its last evaluation
+    # (a group's pool follows its own contacts, so a slot that moved is looked at again).
+    moves, seen = 0, [-1] * 4
     for _ in range(max_rounds):
         moved = False
         for slot in range(4):
+            if seen[slot] == moves:
+                continue
+            seen[slot] = moves
             # All groups at once: their pools joined, each group's own placements.
             if k > _REGION_POOL:
                 near = (rank[groups][..., None] + np.arange(-_REGION_NEAR, _REGION_NEAR + 1)) % k
                 pool = np.unique(by_index[near.ravel()])
             else:
                 pool = coarse
-            others = np.delete(groups, slot, axis=1)  # (g, 3)
+            others = groups[:, _OTHERS[slot]]  # (g, 3)
             tri = regions[others[:, None, :], grid3[None]]  # (g, s^3, 3, 3)
             g_count, t_count = tri.shape[0], tri.shape[1]
             basis = _forms_basis(regions[pool].reshape(-1, 3))
@@ -489,6 +495,7 @@ def region_ascent(
                 groups[gain, slot] = pool[best[gain]]
                 score[gain] = top[gain]
                 moved = True
+                moves += 1
         if not moved:
             break
     return groups, score
