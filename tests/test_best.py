@@ -266,3 +266,74 @@ def test_best_beyond_2000_candidates_maps_its_group_back() -> None:
         assert eps == pytest.approx(face_epsilon(c.wrench[list(group)][None])[0])
     sub = _even_subset(c, 40)
     assert out.epsilon >= 0.95 * exhaustive_best(sub.wrench, np.zeros((len(sub), 2)))
+
+
+# --------------------------------------------------------------------------- issue 9 speed
+
+
+def test_replacement_scores_are_the_signed_epsilon_of_each_group() -> None:
+    """The one-product form of the best search's inner step against the plain formula
+    (``tests/reference.py``'s face distances, signed), flat tetrahedra included."""
+    from dualgrasp._best import _forms_basis, _replacement_scores
+
+    rng = np.random.default_rng(11)
+    w = random_wrenches(rng, 60)
+    w[5] = w[4]  # a repeated wrench: flat tetrahedra through both
+    w[7] = 0.5 * (w[2] + w[3])  # three collinear wrenches
+    tri = w[rng.integers(0, 60, size=(9, 3))]
+    tri[0] = w[[2, 3, 7]]  # a flat triangle (as reals)
+    val = _replacement_scores(_forms_basis(w), tri)
+    assert val.shape == (9, 60)
+    checked = 0
+    for s in range(9):
+        for j in range(60):
+            g = np.vstack((tri[s], w[j]))
+            normal_dist = []
+            for skip in range(4):
+                a, b, c = (g[i] for i in range(4) if i != skip)
+                n = np.cross(b - a, c - a)
+                side = float(n @ (g[skip] - a))
+                if np.linalg.norm(n) < 1e-9 or abs(side) < 1e-9:
+                    normal_dist.append(-np.inf)
+                else:
+                    normal_dist.append(-float(n @ a) * np.sign(side) / np.linalg.norm(n))
+            expected = min(normal_dist)
+            # A flat tetrahedron's value is rounding (the search masks a group's own
+            # contacts, and a flat group is never in force closure): not compared.
+            if np.isfinite(expected):
+                assert val[s, j] == pytest.approx(expected, rel=1e-9, abs=1e-12)
+                checked += 1
+    assert checked > 300
+    # An exactly flat triangle scores -inf against every candidate.
+    flat = _replacement_scores(_forms_basis(w), np.array([[w[1], w[1], w[2]]]))
+    assert np.all(flat == -np.inf)
+
+
+def test_exact_det_sign_matches_rational_arithmetic() -> None:
+    """The integer form of the exact determinant sign against ``fractions.Fraction``, on
+    nearly dependent rows over a wide range of exponents, zeros and exact dependence."""
+    from fractions import Fraction
+
+    from dualgrasp._closure import exact_det_sign
+
+    def rational(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> int:
+        m = [[Fraction(float(v)) for v in r] for r in (a, b, c)]
+        d = (
+            m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
+            - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
+            + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0])
+        )
+        return (d > 0) - (d < 0)
+
+    rng = np.random.default_rng(5)
+    signs = set()
+    for i in range(3000):
+        a = rng.normal(size=3) * 10.0 ** rng.integers(-200, 200, size=3)
+        b = rng.normal(size=3) * 10.0 ** rng.integers(-20, 20, size=3)
+        c = [a + b, a * 3.0 - b * 0.5, a * (1 + 2**-52) + b, rng.normal(size=3)][i % 4]
+        if i % 11 == 0:
+            a = np.zeros(3)
+        got = exact_det_sign(a, b, c)
+        assert got == rational(a, b, c)
+        signs.add(got)
+    assert signs == {-1, 0, 1}
