@@ -59,6 +59,8 @@ _POLISH_ROUNDS = 6
 _REGION_ROUNDS = 2
 _REGION_POOL = 32
 _REGION_NEAR = 4
+# The positions of the three contacts that stay when each slot is replaced.
+_OTHERS = np.array([[j for j in range(4) if j != slot] for slot in range(4)])
 
 
 @dataclass(frozen=True, slots=True)
@@ -101,48 +103,102 @@ def _tetrahedron_directions(count: int) -> FloatArray:
     return np.asarray(np.einsum("sij,vj->svi", rot, base))
 
 
-def _replacement_scores(w: FloatArray, tri: FloatArray) -> FloatArray:
-    """Signed epsilon of ``tri[s] + w[j]`` for every group s and candidate j: (s, m).
+def _forms_basis(w: FloatArray) -> FloatArray:
+    """(5, m): rows ``x``, ``1``, ``|x|^2`` of the candidates ``x = w[j]``.
+
+    Every quantity :func:`_replacement_scores` needs of a face through ``x`` is a linear
+    combination of these five: computed once per candidate set, they turn each round's
+    work into one matrix product.
+    """
+    out = np.empty((5, w.shape[0]))
+    out[:3] = w.T
+    out[3] = 1.0
+    out[4] = np.einsum("mi,mi->m", w, w)
+    return out
+
+
+# The faces (p, q, x) through the new vertex, opposite r: (p, q, r) as positions in the
+# triangle (a, b, c).
+_P, _Q = np.array([1, 0, 0]), np.array([2, 2, 1])
+
+
+def _plane(tri: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """The triangle's own plane: normal (s, 3), offset ``n . a`` and ``|n|`` (s,)."""
+    a = tri[:, 0]
+    n0 = cross3(tri[:, 1] - a, tri[:, 2] - a)
+    return n0, np.einsum("si,si->s", n0, a), np.sqrt(np.einsum("si,si->s", n0, n0))
+
+
+def _replacement_scores(
+    basis: FloatArray,
+    tri: FloatArray,
+    plane: tuple[FloatArray, FloatArray, FloatArray] | None = None,
+) -> FloatArray:
+    """Signed epsilon of ``tri[s] + x_j`` for every group s and candidate j: (s, m).
 
     The same quantity as :func:`signed_epsilon`, organised so that every face through
     the new vertex ``x`` is linear in ``x`` (numerator, side) or quadratic (its normal's
-    length), which turns the work into a few small matrix products.
+    squared length, linear in ``basis``), so that one matrix product gives all of them;
+    ``basis`` is :func:`_forms_basis` of the candidates, ``plane`` :func:`_plane` of
+    ``tri`` when already known. A flat face or tetrahedron scores ``-inf``.
     """
-    a, b, c = tri[:, 0], tri[:, 1], tri[:, 2]
-    n0 = cross3(b - a, c - a)  # the face opposite x
-    off0 = np.einsum("si,si->s", n0, a)
-    side0 = w @ n0.T - off0
-    len0 = np.sqrt(np.einsum("si,si->s", n0, n0))
+    s = tri.shape[0]
+    n0, off0, len0 = _plane(tri) if plane is None else plane
+    p = tri[:, _P]  # (s, 3 faces, 3)
+    e = tri[:, _Q] - p  # face (p, q, x) has normal e x (x - p)
+    # One cross product for two per face: u = (r - p) x e, and e x p.
+    both = cross3(np.concatenate((tri - p, e), axis=1), np.concatenate((e, p), axis=1))
+    u, ep = both[:, :3], both[:, 3:]
+    # Dot products per face: e . e, p . u, p . p, e . p.
+    dots = np.einsum(
+        "sfi,sfi->sf", np.concatenate((e, p, p, e), axis=1), np.concatenate((e, u, p, p), axis=1)
+    )
+    ee, pu, pp, e_p = dots[:, :3], dots[:, 3:6], dots[:, 6:9], dots[:, 9:]
+    coef = np.zeros((s, 13, 5))  # rows: side of the face opposite x, then 4 forms x 3 faces
+    coef[:, 0, :3] = n0
+    coef[:, 0, 3] = -off0
+    coef[:, 1:4, :3] = ep  # numerator: -n . p
+    coef[:, 4:7, :3] = u  # side: n . (r - p)
+    coef[:, 4:7, 3] = -pu
+    coef[:, 7:10, :3] = -2.0 * ee[..., None] * p  # ee |x - p|^2
+    coef[:, 7:10, 3] = ee * pp
+    coef[:, 7:10, 4] = ee
+    coef[:, 10:13, :3] = e  # e . (x - p)
+    coef[:, 10:13, 3] = -e_p
+    m = basis.shape[1]
+    forms = (coef.reshape(-1, 5) @ basis).reshape(s, 13, m)
+    num, side, sq, ex = forms[:, 1:4], forms[:, 4:7], forms[:, 7:10], forms[:, 10:13]
+    # NaN marks a flat face (zero side or normal) until the end, where it becomes -inf:
+    # it survives every minimum below, as -inf would.
     with np.errstate(invalid="ignore", divide="ignore"):
-        out = np.where((side0 != 0) & (len0 > 0), -off0 * np.sign(side0) / len0, -np.inf)
-    sq = np.einsum("mi,mi->m", w, w)[:, None]
-    # The arithmetic below is the plain formula's, operation for operation, done in place
-    # (the (m, s) temporaries, not the products, are what this function spends on).
-    for p, q, r in ((b, c, a), (a, c, b), (a, b, c)):
-        e = q - p  # face (p, q, x) with normal e x (x - p), opposite vertex r
-        num = w @ cross3(e, p).T
-        u = cross3(r - p, e)
-        side = w @ u.T
-        side -= np.einsum("si,si->s", p, u)
-        ee = np.einsum("si,si->s", e, e)
-        len2 = w @ p.T  # becomes ee * |x - p|^2 - (e . (x - p))^2
-        len2 *= -2
-        len2 += sq
-        len2 += np.einsum("si,si->s", p, p)
-        len2 *= ee
-        ex = w @ e.T
-        ex -= np.einsum("si,si->s", e, p)
-        ex *= ex
-        len2 -= ex
-        num *= np.sign(side)
-        usable = (side != 0) & (len2 > 0)
-        np.maximum(len2, 0.0, out=len2)
+        d0 = np.where(len0 > 0, -off0 / len0, np.nan)
+        out = forms[:, 0] / np.abs(forms[:, 0])  # sign of x's side, NaN on the plane
+        out *= d0[:, None]
+        len2 = ex * ex  # |e x (x - p)|^2 = ee |x - p|^2 - (e . (x - p))^2
+        np.subtract(sq, len2, out=len2)
+        np.copyto(len2, np.nan, where=len2 <= 0)
         np.sqrt(len2, out=len2)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            num /= len2
-        num[~usable] = -np.inf
-        np.minimum(out, num, out=out)
-    return np.asarray(out.T)
+        dist = np.abs(side)
+        np.divide(side, dist, out=dist)
+        dist *= num
+        dist /= len2
+        for face in range(3):
+            np.minimum(out, dist[:, face], out=out)
+    np.copyto(out, -np.inf, where=np.isnan(out))
+    return np.asarray(out)
+
+
+def _ceiling(plane: tuple[FloatArray, FloatArray, FloatArray]) -> FloatArray:
+    """(s,) upper bound of the signed epsilon of ``tri[s] + x`` over every ``x``.
+
+    The distance from the origin to the triangle's own plane (:func:`_plane`), one of
+    the tetrahedron's faces whatever ``x``, as :func:`_replacement_scores` computes that
+    face from the same ``plane``: a bound bit for bit. A flat triangle caps nothing.
+    """
+    _, off0, len0 = plane
+    with np.errstate(invalid="ignore", divide="ignore"):
+        bound = np.abs(-off0 / len0)
+    return np.where(np.isnan(bound), np.inf, bound)
 
 
 def _ascend(
@@ -151,20 +207,36 @@ def _ascend(
     feas: HandConstraints,
     max_rounds: int = _MAX_ROUNDS,
 ) -> tuple[NDArray[np.intp], FloatArray]:
-    """Coordinate ascent of the signed epsilon, all groups at once."""
+    """Coordinate ascent of the signed epsilon, all groups at once.
+
+    A slot is evaluated again only when the group changed since its last evaluation
+    there: on an unchanged group the same replacement scores would give no gain.
+    """
     groups = groups.copy()
     s = groups.shape[0]
+    basis = _forms_basis(w)
     score = signed_epsilon(w[groups])
     if feas.active:
         score = np.where(feas.groups(groups), score, -np.inf)
-    active = np.arange(s)  # groups that moved in the last round
+    version = np.zeros(s, dtype=np.intp)  # moves made by each group
+    seen = np.full((s, 4), -1, dtype=np.intp)  # its version at each slot's last evaluation
     for _ in range(max_rounds):
-        moved = np.zeros(s, dtype=bool)
+        moved = False
         for slot in range(4):
+            active = np.flatnonzero(seen[:, slot] != version)
+            members = groups[active][:, _OTHERS[slot]]
+            tri = w[members]
+            seen[active, slot] = version[active]
+            # No replacement lifts a group above its three others' plane: a group
+            # whose epsilon is that plane's distance already is not evaluated.
+            plane = _plane(tri)
+            keep = _ceiling(plane) > score[active] + 1e-12
+            if not np.any(keep):
+                continue
+            active, members, tri = active[keep], members[keep], tri[keep]
             g = groups[active]
             rows = np.arange(len(active))
-            members = np.delete(g, slot, axis=1)
-            val = _replacement_scores(w, w[members])
+            val = _replacement_scores(basis, tri, (plane[0][keep], plane[1][keep], plane[2][keep]))
             val[rows[:, None], members] = -np.inf  # four distinct contacts
             if feas.active:
                 val = np.where(feas.replacements(g, slot), val, -np.inf)
@@ -175,16 +247,20 @@ def _ascend(
                 idx = active[gain]
                 groups[idx, slot] = best[gain]
                 score[idx] = top[gain]
-                moved[idx] = True
-        active = np.flatnonzero(moved)
-        if active.size == 0:
+                version[idx] += 1
+                moved = True
+                seen[idx, slot] = version[idx]
+        if not moved:
             break
     return groups, score
 
 
+_DIRECTIONS = _tetrahedron_directions(_SEED_ORIENTATIONS)  # fixed: computed once
+
+
 def _seeds(w: FloatArray, extra: list[tuple[int, int, int, int]]) -> NDArray[np.intp]:
     unit = w / np.linalg.norm(w, axis=1, keepdims=True)
-    dirs = _tetrahedron_directions(_SEED_ORIENTATIONS)  # (s, 4, 3)
+    dirs = _DIRECTIONS  # (s, 4, 3)
     seeds = np.argmax(np.einsum("svi,mi->svm", dirs, unit), axis=2)
     if extra:
         seeds = np.vstack((seeds, np.array(extra, dtype=np.intp)))
@@ -388,19 +464,26 @@ def region_ascent(
     rank[by_index] = np.arange(k)
     coarse = np.arange(k)
     grid3 = np.stack(np.meshgrid(*[np.arange(s)] * 3, indexing="ij"), axis=-1).reshape(-1, 3)
+    # A slot is evaluated again only when some group changed since its last evaluation
+    # (a group's pool follows its own contacts, so a slot that moved is looked at again).
+    moves, seen = 0, [-1] * 4
     for _ in range(max_rounds):
         moved = False
         for slot in range(4):
+            if seen[slot] == moves:
+                continue
+            seen[slot] = moves
             # All groups at once: their pools joined, each group's own placements.
             if k > _REGION_POOL:
                 near = (rank[groups][..., None] + np.arange(-_REGION_NEAR, _REGION_NEAR + 1)) % k
                 pool = np.unique(by_index[near.ravel()])
             else:
                 pool = coarse
-            others = np.delete(groups, slot, axis=1)  # (g, 3)
+            others = groups[:, _OTHERS[slot]]  # (g, 3)
             tri = regions[others[:, None, :], grid3[None]]  # (g, s^3, 3, 3)
             g_count, t_count = tri.shape[0], tri.shape[1]
-            val = _replacement_scores(regions[pool].reshape(-1, 3), tri.reshape(-1, 3, 3))
+            basis = _forms_basis(regions[pool].reshape(-1, 3))
+            val = _replacement_scores(basis, tri.reshape(-1, 3, 3))
             val = val.reshape(g_count, t_count, len(pool), s).min(axis=(1, 3))  # (g, pool)
             val[(pool[None, :, None] == others[:, None, :]).any(axis=2)] = -np.inf
             if feas.active:
@@ -412,6 +495,7 @@ def region_ascent(
                 groups[gain, slot] = pool[best[gain]]
                 score[gain] = top[gain]
                 moved = True
+                moves += 1
         if not moved:
             break
     return groups, score
