@@ -221,12 +221,13 @@ def _flatten(
     """:func:`flatten_background`, and the background fit it made."""
     img = np.asarray(image)
     top = float(np.iinfo(img.dtype).max)
-    fit = _fit_background(img, invert)
+    level = _otsu(img)  # once: the fit starts from its classes
+    fit = _fit_background(img, invert, level)
     if fit is None:
-        return img, _otsu(img), False, None
+        return img, level, False, None
     coef, fitted, _, _, _ = fit
     if float(fitted.max() - fitted.min()) < FLAT_MIN_RANGE * top:
-        return img, _otsu(img), False, fit  # evenly lit: today's segmentation, unchanged
+        return img, level, False, fit  # evenly lit: today's segmentation, unchanged
     flat = _subtract_surface(img, coef, top)
     return flat, _otsu(flat), True, fit
 
@@ -241,8 +242,11 @@ def _grid_step(h: int, w: int) -> int:
     return max(FLAT_STEP, math.ceil(math.sqrt(h * w / FLAT_SAMPLES)))
 
 
-def _fit_background(image: NDArray[np.generic], invert: bool | None) -> _Fit | None:
-    """Robust fit of the background surface on the sample grid.
+def _fit_background(
+    image: NDArray[np.generic], invert: bool | None, level: int
+) -> _Fit | None:
+    """Robust fit of the background surface on the sample grid, from the classes of
+    Otsu's threshold ``level`` of the picture.
 
     Returns the coefficients, the fitted surface and the background samples (both on
     the grid, raveled) and the robust standard deviation of the background's residuals
@@ -251,7 +255,6 @@ def _fit_background(image: NDArray[np.generic], invert: bool | None) -> _Fit | N
     img = np.asarray(image)
     h, w = img.shape
     step = _grid_step(h, w)
-    level = _otsu(img)
     sample = img[0:h:step, 0:w:step].astype(np.float64).ravel()
     # Normalised coordinates keep the normal equations well conditioned.
     cols = np.arange(0, w, step, dtype=np.float64) / max(w - 1, 1) - 0.5
