@@ -615,6 +615,7 @@ def _plan(
             normals,
             unit=unit,
             scale=scale,
+            exhausted=outcome.exhausted,
         )
         epsilon = region_eps = 0.0
     else:
@@ -733,6 +734,7 @@ def _no_grasp_reason(
     *,
     unit: str = "px",
     scale: float = 1.0,
+    exhausted: bool = False,
 ) -> tuple[ReasonCode, str]:
     """The code and the text of a ``found: false`` result; lengths in ``unit``, the
     planning units times ``scale`` (mm with a calibration, ``dualgrasp._frame``)."""
@@ -812,5 +814,13 @@ def _no_grasp_reason(
     if params.com_inside:
         constraints.append("the centre of mass inside the contacts")
     extra = f" with {', '.join(constraints)}" if constraints else ""
+    if exhausted:
+        # The Appendix scan's work bound (dualgrasp._search): no verdict on the rest.
+        text = (
+            f"the search stopped at its work bound (docs/robust.md, \"Bounded work\") "
+            f"before it found four of the {k} candidate points in force closure{extra}; "
+            "select=best searches a bounded subsample instead"
+        )
+        return "search_exhausted", f"{text} ({where})"
     text = f"no four of the {k} candidate points are in force closure{extra}"
     return "no_force_closure", f"{text} ({where})"

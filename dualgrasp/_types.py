@@ -40,7 +40,12 @@ Condition = Literal["polygon", "cross"]
 #: Why a result has ``found`` False, machine-readable (``GraspResult.reason_code``): stable
 #: codes, listed in the README and the OpenAPI.
 ReasonCode = Literal[
-    "no_object", "part_truncated", "no_candidates", "no_force_closure", "below_quality_floor"
+    "no_object",
+    "part_truncated",
+    "no_candidates",
+    "no_force_closure",
+    "below_quality_floor",
+    "search_exhausted",
 ]
 
 Profile = Literal["robust", "paper"]

@@ -14,7 +14,13 @@ import numpy as np
 import pytest
 
 import dualgrasp
-from dualgrasp import GraspParams, InvalidParameterError, _planner, calibration_from_options
+from dualgrasp import (
+    GraspParams,
+    InvalidParameterError,
+    _planner,
+    calibration_from_options,
+    plan_grasp_from_boundary,
+)
 from dualgrasp._closure import ROUNDING_EPSILON, is_force_closure
 
 pytest_plugins = ["tests.service_fixtures"]
@@ -151,3 +157,18 @@ async def test_service_refuses_at_and_center_of_mass_off_the_picture(
     assert r.status_code == 422 and r.json()["code"] == "invalid_parameter"
     r = await service_client.post("/v1/grasp", json={"boundary": SQUARE_10})
     assert r.status_code == 200 and r.json()["reason_code"] == "no_candidates"
+
+
+def test_a_search_stopped_at_its_work_bound_says_so(monkeypatch: pytest.MonkeyPatch) -> None:
+    """select=first past the Appendix scan's work bound: no claim about force closure."""
+    import dualgrasp._search as search_module
+
+    boundary = [[0, 0], [60, 0], [60, 10], [20, 10], [20, 40], [0, 40]]  # an L
+    params = GraspParams(select="first", min_quality=0.0)
+    assert plan_grasp_from_boundary(boundary, params).found
+    monkeypatch.setattr(search_module, "MAX_SCAN_ELEMENTS", 0)
+    result = plan_grasp_from_boundary(boundary, params)
+    assert not result.found
+    assert result.reason_code == "search_exhausted"
+    assert "work bound" in (result.reason or "")
+    assert "are in force closure" not in (result.reason or "")
