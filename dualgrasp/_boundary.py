@@ -168,9 +168,39 @@ def boundary_from_mask(
     y0 = int(stats[label, cv2.CC_STAT_TOP]) - 1
     x1 = x0 + int(stats[label, cv2.CC_STAT_WIDTH]) + 2
     y1 = y0 + int(stats[label, cv2.CC_STAT_HEIGHT]) + 2
-    component = np.ascontiguousarray(labels[y0:y1, x0:x1] == label).view(np.uint8)
+    component = labels[y0:y1, x0:x1] == label
+    com = override if override is not None else centroids[label].astype(np.float64) - 1.0
+    return boundary_of_object(
+        component,
+        (x0 - 1, y0 - 1),
+        area=int(stats[label, cv2.CC_STAT_AREA]),
+        center_of_mass=com,
+        image_shape=(int(m.shape[0]), int(m.shape[1])),
+        max_points=max_points,
+    )
+
+
+def boundary_of_object(
+    component: NDArray[np.bool_],
+    offset: tuple[int, int],
+    *,
+    area: int,
+    center_of_mass: NDArray[np.float64],
+    image_shape: tuple[int, int] | None,
+    max_points: int | None = None,
+) -> Boundary:
+    """The boundary of one 8-connected object already labelled (``boundary_from_mask``'s
+    tracing, without its labelling pass: the scene stage has labelled the parts).
+
+    ``component`` holds the object's pixels with at least one background pixel around
+    them, ``offset`` is the image position ``(x, y)`` of its first pixel; ``area`` (px^2)
+    and ``center_of_mass`` (px) are the object's, holes excluded. Same result and errors
+    as :func:`boundary_from_mask`.
+    """
+    x0, y0 = offset
+    comp = np.ascontiguousarray(component).view(np.uint8)
     contours, _ = cv2.findContours(
-        component, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE, offset=(x0, y0)
+        comp, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE, offset=(x0 + 1, y0 + 1)
     )
     walk = max(contours, key=len).reshape(-1, 2).astype(np.intp) - 1
     if max_points is not None and walk.shape[0] > max_points:
@@ -178,26 +208,24 @@ def boundary_from_mask(
             f"the part's boundary has {walk.shape[0]} pixels; the limit is {max_points} "
             "(send a smaller picture of it)"
         )
-    loop = _simple_loop(walk, padded.shape[1])
-    pixels = int(stats[label, cv2.CC_STAT_AREA])
+    # The walk's keys only need a row width beyond every x of it.
+    loop = _simple_loop(walk, int(walk[:, 0].max()) + 2)
     if loop is None:
         raise NoObjectError(
-            f"the largest object ({pixels} px) is too thin: it is nowhere wider than one "
+            f"the largest object ({area} px) is too thin: it is nowhere wider than one "
             "pixel, so its boundary encloses no area"
         )
     if loop.shape[0] < MIN_POINTS:
         raise NoObjectError(
-            f"the largest object ({pixels} px) is too small: its boundary has "
+            f"the largest object ({area} px) is too small: its boundary has "
             f"{loop.shape[0]} pixels, at least {MIN_POINTS} are needed"
         )
-    points = loop.astype(np.float64)
-    com = override if override is not None else centroids[label].astype(np.float64) - 1.0
     return Boundary(
-        points=np.ascontiguousarray(points),
-        center_of_mass=np.array(com, dtype=np.float64),
-        area=float(stats[label, cv2.CC_STAT_AREA]),
+        points=np.ascontiguousarray(loop.astype(np.float64)),
+        center_of_mass=np.array(center_of_mass, dtype=np.float64),
+        area=float(area),
         orientation_reversed=False,
-        image_shape=(int(m.shape[0]), int(m.shape[1])),
+        image_shape=image_shape,
     )
 
 

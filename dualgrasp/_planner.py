@@ -16,7 +16,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ._best import best_grasp, region_ascent, region_scores
-from ._boundary import _center_override, boundary_from_mask, boundary_from_points
+from ._boundary import _center_override, boundary_from_points, boundary_of_object
 from ._closure import ROUNDING_EPSILON, condition_of
 from ._constraints import HandConstraints
 from ._dual import dual_points
@@ -263,15 +263,16 @@ def _at_point(at: Sequence[float] | None) -> tuple[float, float] | None:
 def _part_boundary(
     scene: Scene, part: Part, com: NDArray[np.float64] | None, max_points: int | None = None
 ) -> Boundary:
-    """The part's pixel boundary, in the whole picture's coordinates."""
+    """The part's pixel boundary, in the whole picture's coordinates (the scene stage
+    labelled it: only its border is traced here)."""
     own, (ox, oy) = part_mask(scene, part)
-    boundary = boundary_from_mask(own, max_points=max_points)
-    offset = np.array([ox, oy], dtype=np.float64)
-    return replace(
-        boundary,
-        points=boundary.points + offset,
-        center_of_mass=com if com is not None else boundary.center_of_mass + offset,
+    return boundary_of_object(
+        np.pad(own, 1),  # background all round, as boundary_from_mask pads
+        (ox - 1, oy - 1),
+        area=part.area,
+        center_of_mass=com if com is not None else np.array(part.center_of_mass),
         image_shape=scene.shape,
+        max_points=max_points,
     )
 
 
