@@ -8,6 +8,7 @@ same for every deployment.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Collection
 from typing import Any, Literal
 
 from fastapi import FastAPI
@@ -329,13 +330,7 @@ def grasp_responses(output: Literal["json", "png"]) -> dict[int | str, dict[str,
             "headers": _REQUEST_ID_HEADER,
             "content": {"image/png": {"schema": _BINARY}},
         }
-    for status in _V1_STATUSES:
-        codes = [
-            code
-            for code, (s, _) in PROBLEM_TYPES.items()
-            if s == status and code not in _V1_EXCLUDED and code not in _CALIBRATE_ONLY
-        ]
-        responses[status] = _problem_response(status, codes)
+    responses.update(_v1_problems(_V1_EXCLUDED | _CALIBRATE_ONLY))
     return responses
 
 
@@ -558,14 +553,20 @@ def calibrate_responses() -> dict[int | str, dict[str, Any]]:
             "content": {"application/json": {"example": CALIBRATE_EXAMPLE}},
         }
     }
-    for status in _V1_STATUSES:
-        codes = [
-            code
-            for code, (s, _) in PROBLEM_TYPES.items()
-            if s == status and code not in _V1_EXCLUDED
-        ]
-        responses[status] = _problem_response(status, codes)
+    responses.update(_v1_problems(_V1_EXCLUDED))
     return responses
+
+
+def _v1_problems(excluded: Collection[str]) -> dict[int | str, dict[str, Any]]:
+    """The problem responses of a ``/v1/*`` operation: every code of each status but
+    ``excluded``."""
+    return {
+        status: _problem_response(
+            status,
+            [c for c, (s, _) in PROBLEM_TYPES.items() if s == status and c not in excluded],
+        )
+        for status in _V1_STATUSES
+    }
 def operation_id(route: APIRoute) -> str:
     """The operationId of a route that does not set one: its function's name in lowerCamelCase
     (``get_calibration`` -> ``getCalibration``), never FastAPI's ``name_path_method``, so
