@@ -12,8 +12,10 @@ is O(m^4); instead:
 2. Coordinate ascent on a *signed* epsilon (negative outside force closure, so infeasible
    seeds climb towards feasibility): each of the four contacts in turn is replaced by the
    candidate that raises the signed epsilon most, all seeds at once, until no
-   replacement helps. Large candidate sets are first searched on an even subsample of
-   the boundary, then the best few groups are refined on all candidates.
+   replacement helps; after a few rounds only the best few groups climb on (the others
+   have settled where the best ones will not go). Large candidate sets are first searched
+   on an even subsample of the boundary for a few rounds (the subsample's optima are
+   only starting points), then the best few groups are refined on all candidates.
 3. The distinct groups the ascent ends on are checked for force closure exactly and
    returned best first (``BestOutcome.ranked``), so that the planner can re-rank them by
    their contact-region epsilon (``docs/robust.md``). Beyond 2000 candidates an even
@@ -49,10 +51,17 @@ FloatArray = NDArray[np.float64]
 
 _SEED_ORIENTATIONS = 32
 _SUBSAMPLE = 200
-_REFINE = 6
+_REFINE = 3
 _FINEST = 2000
 _MAX_ROUNDS = 30
 _POLISH_ROUNDS = 6
+_SUB_ROUNDS = 4
+# After this many rounds only the best _CLIMBERS groups climb on. Measured on the
+# corpus of bench/bench_best_corpus.py (331 parts) with the settings above against
+# 30 rounds of all 32 groups, 6 refined: region epsilon at least 0.987 of before on every
+# part, no grasp lost, the search stage about a fifth cheaper.
+_SETTLE_ROUNDS = 3
+_CLIMBERS = 8
 # Region ascent: rounds, and beyond this many candidates each move considers only the
 # candidates nearest (along the boundary) each current contact: it polishes the optima
 # of the nominal ascent, which are near the region optima, rather than searching anew.
@@ -210,7 +219,8 @@ def _ascend(
     """Coordinate ascent of the signed epsilon, all groups at once.
 
     A slot is evaluated again only when the group changed since its last evaluation
-    there: on an unchanged group the same replacement scores would give no gain.
+    there: on an unchanged group the same replacement scores would give no gain. After
+    ``_SETTLE_ROUNDS`` rounds only the best ``_CLIMBERS`` groups go on.
     """
     groups = groups.copy()
     s = groups.shape[0]
@@ -220,7 +230,12 @@ def _ascend(
         score = np.where(feas.groups(groups), score, -np.inf)
     version = np.zeros(s, dtype=np.intp)  # moves made by each group
     seen = np.full((s, 4), -1, dtype=np.intp)  # its version at each slot's last evaluation
-    for _ in range(max_rounds):
+    for round_ in range(max_rounds):
+        if round_ == _SETTLE_ROUNDS and s > _CLIMBERS:
+            # After a few rounds the groups are sorted: only the best few climb on, the
+            # others stay where they are (still local ascents, still in the ranking).
+            rest = np.argsort(-score, kind="stable")[_CLIMBERS:]
+            seen[rest] = version[rest, None]
         moved = False
         for slot in range(4):
             active = np.flatnonzero(seen[:, slot] != version)
@@ -322,12 +337,12 @@ def best_grasp(
         # Even subsample along the boundary (candidates sorted by boundary index).
         sub = _even(candidates.index, _SUBSAMPLE)
         sub_feas = HandConstraints(feas.points[sub], min_contact_distance, com_inside)
-        sub_groups, sub_score = _ascend(w[sub], _seeds(w[sub], []), sub_feas)
+        sub_groups, sub_score = _ascend(w[sub], _seeds(w[sub], []), sub_feas, _SUB_ROUNDS)
         top = sub[sub_groups[np.argsort(-sub_score, kind="stable")[:_REFINE]]]
-        seeds = np.vstack((top, np.array(extra, dtype=np.intp).reshape(-1, 4)))
         # The subsample's optima are a few candidates from the full set's: polishing them
         # takes a few rounds, and the creeping gains after that are below the rounding
         # of any real part's normals.
+        seeds = np.vstack((top, np.array(extra, dtype=np.intp).reshape(-1, 4)))
         groups, score = _ascend(w, seeds, feas, _POLISH_ROUNDS)
         # The subsample's other local optima stay in the ranking: a caller that ranks
         # by another criterion (the contact regions) gets more than the few refined.
@@ -473,10 +488,11 @@ def region_ascent(
             if seen[slot] == moves:
                 continue
             seen[slot] = moves
-            # All groups at once: their pools joined, each group's own placements.
+            # All groups at once: their pools joined, each group's own placements. A
+            # contact moves along the boundary near where it is (not to another's place).
             if k > _REGION_POOL:
-                near = (rank[groups][..., None] + np.arange(-_REGION_NEAR, _REGION_NEAR + 1)) % k
-                pool = np.unique(by_index[near.ravel()])
+                near = rank[groups[:, slot], None] + np.arange(-_REGION_NEAR, _REGION_NEAR + 1)
+                pool = np.unique(by_index[near.ravel() % k])
             else:
                 pool = coarse
             others = groups[:, _OTHERS[slot]]  # (g, 3)

@@ -54,7 +54,7 @@ T = TypeVar("T")
 STAGES = ("decode", "boundary", "normals", "duals", "search", "quality")
 # Distinct local optima of the best search re-ranked by their region epsilon, and how many
 # of the best of those then climb on the region epsilon itself.
-_RANKED = 40
+_RANKED = 12
 _REGION_STARTS = 1
 _REGION_ENOUGH = 0.95
 # Robust profile, from the boundary's measured noise sigma (px; docs/robust.md): a finger
