@@ -20,6 +20,7 @@ from dataclasses import dataclass
 from typing import Annotated, Any, get_type_hints
 
 from fastapi import Query, Request
+from starlette.concurrency import run_in_threadpool
 from starlette.datastructures import QueryParams
 
 from dualgrasp import Calibration, GraspParams, InvalidParameterError, calibration_from_options
@@ -152,9 +153,13 @@ def _build_dependency() -> Any:
     for name, (typ, default, doc) in _CALIBRATION_OPTIONS.items():
         parameters.append(_query_parameter(name, typ, default, doc))
 
-    def grasp_query(request: Request, **values: Any) -> GraspQuery:
+    # A coroutine, so FastAPI calls it on the event loop: a plain ``def`` dependency is run
+    # in the threadpool, a round trip of two thread switches on every request for
+    # microseconds of parsing. Only the one blocking step, reading a named calibration's
+    # file, goes to a thread (see _calibration).
+    async def grasp_query(request: Request, **values: Any) -> GraspQuery:
         _reject_unknown_or_repeated(request.query_params, known)
-        calibration = _calibration(request, values)
+        calibration = await _calibration(request, values)
         try:
             params = GraspParams(
                 **{name: values[name] for name in param_names}, calibration=calibration
@@ -198,8 +203,9 @@ def _reject_unknown_or_repeated(query: QueryParams, known: frozenset[str]) -> No
         seen.add(key)
 
 
-def _calibration(request: Request, values: dict[str, Any]) -> Calibration | None:
-    """The one calibration form given, as a value (``calibration=NAME`` read from its file)."""
+async def _calibration(request: Request, values: dict[str, Any]) -> Calibration | None:
+    """The one calibration form given, as a value (``calibration=NAME`` read from its file,
+    in a worker thread: a stat, and a read when the file changed, are blocking I/O)."""
     try:
         inline = calibration_from_options(
             mm_per_px=values["mm_per_px"],
@@ -221,7 +227,7 @@ def _calibration(request: Request, values: dict[str, Any]) -> Calibration | None
     store = getattr(request.app.state, "calibrations", None)
     if store is None:
         raise ProblemError("invalid_parameter", "calibration: no named calibrations here")
-    calibration: Calibration = store.get(name)
+    calibration: Calibration = await run_in_threadpool(store.get, name)
     return calibration
 
 

@@ -10,8 +10,11 @@ Here every worker is a ``spawn``-ed process with a private pipe, so the pool can
   replacement;
 - bound the queue of requests waiting for a worker (503 ``queue_full`` at once beyond it).
 
-The event loop never blocks on a pipe: each round trip runs in a thread of a private
-executor (one per worker), and process start-up is awaited the same way.
+The event loop never blocks on a pipe: once a worker is ready, its end of the pipe is an
+asyncio stream, so a job is written and its reply read by the loop itself, without
+blocking. (It used to be a round trip in an executor thread: two more thread wake-ups per
+request, each of which can wait for a scheduler slice on a busy 2-core machine.) Process
+start-up is awaited in a thread.
 """
 
 from __future__ import annotations
@@ -21,10 +24,15 @@ import collections
 import contextlib
 import logging
 import multiprocessing
+import os
+import pickle
+import socket
+import struct
 from collections.abc import Callable, Coroutine
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from multiprocessing.connection import Connection
+from multiprocessing.reduction import ForkingPickler
 from typing import Any, Literal, TypeVar
 
 from ._worker import worker_main
@@ -72,7 +80,7 @@ class PoolStats:
 class _Worker:
     """One process and the parent's end of its pipe."""
 
-    __slots__ = ("conn", "exited", "pid", "proc", "sentinel", "state")
+    __slots__ = ("conn", "exited", "pid", "proc", "reader", "sentinel", "state", "writer")
 
     def __init__(self, proc: Any, conn: Connection) -> None:
         self.proc = proc
@@ -81,6 +89,9 @@ class _Worker:
         self.sentinel: int = proc.sentinel
         self.state: State = "starting"
         self.exited = False
+        # The pipe as an asyncio stream, once the worker is ready (see _open_stream).
+        self.reader: asyncio.StreamReader | None = None
+        self.writer: asyncio.StreamWriter | None = None
 
 
 class WorkerPool:
@@ -140,7 +151,8 @@ class WorkerPool:
         self._closing = False
         self._cut: asyncio.Future[None] | None = None  # set: running requests are answered
         self._loop: asyncio.AbstractEventLoop | None = None
-        # One thread per worker for its round trip, one per worker starting up.
+        # Start-ups (one per worker, each waits for its ready message) and the final joins;
+        # requests need no thread (the pipes are asyncio streams).
         self._threads = ThreadPoolExecutor(
             max_workers=2 * size + 1, thread_name_prefix="dualgrasp-pool"
         )
@@ -204,7 +216,7 @@ class WorkerPool:
                     w.conn.send(None)
             elif w.state in ("busy", "starting"):
                 with contextlib.suppress(OSError, ValueError):
-                    w.proc.kill()  # past the grace period: its thread then sees EOF
+                    w.proc.kill()  # past the grace period: its round trip then sees EOF
         running = {t for t in self._tasks if not t.done()}
         if running:
             await asyncio.wait(running, timeout=2.0)
@@ -323,11 +335,8 @@ class WorkerPool:
                 self._waiters.remove(fut)
 
     async def _execute(self, worker: _Worker, job: Job) -> tuple[Outcome, Reply | None]:
-        loop = asyncio.get_running_loop()
         try:
-            outcome, reply = await loop.run_in_executor(
-                self._threads, _round_trip, worker.conn, job, self.timeout_s
-            )
+            outcome, reply = await self._round_trip(worker, job)
         except Exception:  # pragma: no cover - _round_trip catches what it expects
             log.exception("worker round trip failed")
             outcome, reply = "died", None
@@ -339,6 +348,42 @@ class WorkerPool:
         if reply is not None and reply.error_trace:
             log.error("worker error: %s", reply.error_trace.strip())
         return outcome, reply
+
+    async def _round_trip(self, worker: _Worker, job: Job) -> tuple[Outcome, Reply | None]:
+        """Send ``job`` and wait for the reply, on the event loop.
+
+        The wire format is :class:`multiprocessing.connection.Connection`'s (a 4-byte
+        big-endian length, then the pickle), which the worker reads and writes.
+        """
+        reader, writer = worker.reader, worker.writer
+        if reader is None or writer is None or worker.exited:
+            return "unsent", None
+        payload = ForkingPickler.dumps(job)
+        try:
+            # Two writes, no concatenated copy of a large upload; what the socket does not
+            # take at once the transport sends as the worker reads, without blocking.
+            writer.write(_header(len(payload)))
+            writer.write(payload)
+            await writer.drain()
+        except (ConnectionError, OSError):
+            return "unsent", None
+        try:
+            async with asyncio.timeout(self.timeout_s):
+                (size,) = struct.unpack("!i", await reader.readexactly(4))
+                if size == -1:  # Connection's header of a message over 2 GiB
+                    (size,) = struct.unpack("!Q", await reader.readexactly(8))
+                data = await reader.readexactly(size)
+        except TimeoutError:
+            return "timeout", None
+        except (asyncio.IncompleteReadError, ConnectionError, OSError):
+            return "died", None
+        try:
+            reply = pickle.loads(data)
+        except Exception:  # pragma: no cover - protocol violation
+            return "died", None
+        if not isinstance(reply, Reply):  # pragma: no cover - protocol violation
+            return "died", None
+        return "ok", reply
 
     # ------------------------------------------------------------------ workers
 
@@ -367,6 +412,8 @@ class WorkerPool:
         ready = await loop.run_in_executor(
             self._threads, _wait_ready, worker.conn, self.startup_timeout_s
         )
+        if ready and worker.state == "starting":
+            ready = await self._open_stream(worker)
         if worker.state != "starting":
             return
         if ready:
@@ -390,6 +437,26 @@ class WorkerPool:
                 on_fatal, self._on_fatal = self._on_fatal, None
                 on_fatal()
 
+    async def _open_stream(self, worker: _Worker) -> bool:
+        """The parent's end of the pipe (a Unix socket pair) as an asyncio stream.
+
+        The stream owns a duplicate of the descriptor, which is non-blocking from now on
+        (the flag is shared): after this only the stream reads and writes it, apart from
+        the tiny stop message of :meth:`close`. False if it cannot be opened.
+        """
+        try:
+            sock = socket.socket(fileno=os.dup(worker.conn.fileno()))
+        except OSError:
+            log.exception("worker %d: cannot open its pipe as a stream", worker.pid)
+            return False
+        try:
+            worker.reader, worker.writer = await asyncio.open_unix_connection(sock=sock)
+        except OSError:
+            sock.close()
+            log.exception("worker %d: cannot open its pipe as a stream", worker.pid)
+            return False
+        return True
+
     def _release(self, worker: _Worker) -> None:
         """Give a free worker to the oldest waiter, or park it as idle."""
         if worker.state == "dead":
@@ -409,7 +476,8 @@ class WorkerPool:
     def _retire(self, worker: _Worker, reason: str | None) -> None:
         """Stop using ``worker`` for good and, unless closing, start its replacement.
 
-        Called only when no thread uses the worker's pipe, so closing it is safe.
+        Called only when no round trip and no start-up thread uses the worker's pipe, so
+        closing it is safe.
         """
         if worker.state == "dead":
             return
@@ -419,6 +487,8 @@ class WorkerPool:
         if not worker.exited:
             with contextlib.suppress(OSError, ValueError):
                 worker.proc.kill()  # reaped by _on_exit when its sentinel fires
+        if worker.writer is not None:
+            worker.writer.close()
         worker.conn.close()
         if reason is None or self._closing:
             return
@@ -436,7 +506,8 @@ class WorkerPool:
         self._loop.remove_reader(worker.sentinel)
         worker.exited = True
         self._reap(worker)
-        # A busy or starting worker's own thread sees the pipe's EOF and retires it.
+        # A busy worker's round trip, or a starting one's thread, sees the pipe's EOF and
+        # retires it.
         if worker.state == "idle":
             self._retire(worker, "died")
 
@@ -458,21 +529,9 @@ class WorkerPool:
         return task
 
 
-def _round_trip(conn: Connection, job: Job, timeout_s: float) -> tuple[Outcome, Reply | None]:
-    """Send ``job`` and wait for the reply (in an executor thread)."""
-    try:
-        conn.send(job)
-    except OSError:
-        return "unsent", None
-    try:
-        if not conn.poll(timeout_s):
-            return "timeout", None
-        reply = conn.recv()
-    except (EOFError, OSError):
-        return "died", None
-    if not isinstance(reply, Reply):  # pragma: no cover - protocol violation
-        return "died", None
-    return "ok", reply
+def _header(size: int) -> bytes:
+    """:class:`multiprocessing.connection.Connection`'s length header."""
+    return struct.pack("!i", size) if size <= 0x7FFFFFFF else struct.pack("!iQ", -1, size)
 
 
 def _wait_ready(conn: Connection, timeout_s: float) -> bool:

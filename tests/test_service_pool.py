@@ -59,6 +59,27 @@ async def test_replies_go_to_their_own_requests() -> None:
     assert pool.pids() == []
 
 
+async def test_a_job_larger_than_the_pipes_buffer_crosses_whole() -> None:
+    # The job is written by the event loop without blocking: what the socket does not take
+    # at once follows as the worker reads. 8 MiB of JSON whitespace inside the document
+    # must arrive byte for byte: the answer is the unpadded document's.
+    points = ellipse_boundary(a=70.0, b=45.0)
+    plain = boundary_job(points)
+    padded = Job("boundary", b'{"boundary": ' + b" " * (8 << 20) + json.dumps(points).encode()
+                 + b"}", {}, None, "json", False, 10**9, 10**8)  # fmt: skip
+    pool = WorkerPool(1, queue_size=4, timeout_s=60)
+    await pool.start()
+    try:
+        big, small = await pool.run(padded), await pool.run(plain)
+        assert big.ok and small.ok, (big.code, big.detail)
+        doc, ref = json.loads(big.content), json.loads(small.content)
+        doc.pop("timings_ms"), ref.pop("timings_ms")
+        assert doc == ref
+        assert pool.stats().jobs == {"ok": 2}
+    finally:
+        await pool.close(5)
+
+
 async def test_a_pool_whose_workers_cannot_start_fails_start_and_leaves_nothing() -> None:
     pool = WorkerPool(2, queue_size=4, timeout_s=5, startup_timeout_s=20, target=exiting_worker)
     with pytest.raises(RuntimeError, match="no worker"):
