@@ -10,8 +10,14 @@ for:
 
 beside the library's own time for the same image in this process (``plan_grasp_from_image``)
 and the worker's whole job (parse, plan, encode: :func:`service.jobs.run_job`), so the
-service's overhead is a ratio. Every run is bounded by ``--duration``. Figures are for
-this machine only; nothing here is asserted.
+service's overhead is a ratio. The in-process figures are taken under the workers' own
+settings (one OpenCV thread, one BLAS thread: :func:`service.pool.worker_env`): with the
+defaults this process would plan on both cores where a worker plans on one, and the
+difference would be counted as the service's. The workers' own time for the requests of
+the 1-connection run (``compute_ms`` of the access log) is printed too: latency minus that,
+measured at the same moment, is what the service adds, whatever else loads the machine.
+Every run is bounded by ``--duration``. Figures are for this machine only; nothing here
+is asserted.
 
     python bench/bench_service.py [--duration 5] [--loader auto|wrk|httpx] [--workers N]
 """
@@ -39,6 +45,15 @@ import httpx
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from service.pool import worker_env  # noqa: E402  (light: no numpy yet)
+
+# The workers' thread settings, before numpy and OpenCV load (see the docstring).
+for _key, _value in worker_env(40_000_000).items():
+    if _key.endswith("_NUM_THREADS"):
+        os.environ[_key] = _value
+
+import cv2  # noqa: E402
+
 import dualgrasp  # noqa: E402
 from service.jobs import Job, run_job  # noqa: E402
 from tests.service_support import encode, part_image  # noqa: E402
@@ -61,6 +76,7 @@ end
 
 def in_process(png: bytes, runs: int) -> dict[str, float]:
     """Median time (ms) of the library alone and of the worker's whole job."""
+    cv2.setNumThreads(1)  # as service._worker does
     job = Job("image", png, {}, None, "json", False, 40_000_000, 100_000)
     for _ in range(5):
         dualgrasp.plan_grasp_from_image(png)
@@ -170,6 +186,27 @@ async def _load_httpx(
     }
 
 
+def worker_times(log: Path, skip_lines: int) -> dict[str, float]:
+    """Medians (ms) over the grasp lines of the access log after ``skip_lines``: the
+    workers' ``compute_ms`` and the server's ``duration_ms``."""
+    compute, duration = [], []
+    for line in log.read_text().splitlines()[skip_lines:]:
+        try:
+            d = json.loads(line)
+        except ValueError:
+            continue
+        if d.get("route") == "/v1/grasp" and d.get("compute_ms") is not None:
+            compute.append(d["compute_ms"])
+            duration.append(d["duration_ms"])
+    if not compute:
+        return {"compute_ms": float("nan"), "duration_ms": float("nan")}
+    return {"compute_ms": statistics.median(compute), "duration_ms": statistics.median(duration)}
+
+
+def log_lines(log: Path) -> int:
+    return len(log.read_text().splitlines())
+
+
 def load(loader: str, url: str, method: str, png: bytes | None, png_path: Path | None,
          conc: int, seconds: float) -> dict[str, Any]:  # fmt: skip
     if loader == "wrk":
@@ -202,7 +239,8 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as tmp:
         png_path = Path(tmp) / "part.png"
         png_path.write_bytes(png)
-        proc = start_server(port, args.workers or None, Path(tmp) / "server.log")
+        server_log = Path(tmp) / "server.log"
+        proc = start_server(port, args.workers or None, server_log)
         try:
             workers = int(httpx.get(f"http://127.0.0.1:{port}/readyz").json()["workers"])
             rows = []
@@ -213,9 +251,13 @@ def main() -> int:
                 url = f"http://127.0.0.1:{port}{path}"
                 for conc in CONCURRENCY:
                     load(loader, url, method, body, png_path if body else None, conc, 1.0)
+                    skip = log_lines(server_log)
                     r = load(loader, url, method, body, png_path if body else None, conc,
                              args.duration)  # fmt: skip
                     rows.append((name, conc, r))
+                    if name == "grasp" and conc == 1:
+                        time.sleep(0.2)  # the last access lines
+                        served = worker_times(server_log, skip)
         finally:
             proc.send_signal(signal.SIGTERM)
             proc.wait(60)
@@ -234,6 +276,10 @@ def main() -> int:
           f"(+{grasp[1]['p50_ms'] - base['library_ms']:.2f} ms per request)")  # fmt: skip
     print(f"  grasp p50 at 1 conn / worker job in-process "
           f"{grasp[1]['p50_ms'] / base['job_ms']:.2f}x")  # fmt: skip
+    print(f"  grasp p50 at 1 conn - workers' compute_ms p50 in that run "
+          f"+{grasp[1]['p50_ms'] - served['compute_ms']:.2f} ms "
+          f"(compute {served['compute_ms']:.2f} ms, server duration "
+          f"{served['duration_ms']:.2f} ms)")  # fmt: skip
     for conc in CONCURRENCY[1:]:
         print(f"  grasp req/s at {conc} conns / ideal ({workers} x 1/job) "
               f"{grasp[conc]['rps'] / ideal_rps:.2f}  (ideal {ideal_rps:.0f} req/s)")  # fmt: skip
