@@ -13,6 +13,7 @@ from ._closure import cross_condition, group_condition, is_force_closure, polygo
 from ._constraints import HandConstraints
 from ._dual import dual_points, torque_scale
 from ._errors import (
+    CalibrationImageSizeError,
     DualGraspError,
     ImageTooLargeError,
     InvalidBoundaryError,
@@ -52,6 +53,7 @@ __all__ = [
     "BestOutcome",
     "Boundary",
     "Calibration",
+    "CalibrationImageSizeError",
     "Candidates",
     "Contact",
     "DualGraspError",

@@ -12,7 +12,7 @@ was planned with. Frames and units: ``docs/conventions.md``.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -20,9 +20,13 @@ import cv2
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ._errors import InvalidParameterError
+from ._errors import CalibrationImageSizeError, InvalidParameterError
 
 __all__ = ["Calibration", "calibration_from_dict", "calibration_from_options"]
+
+#: The keys of a calibration file that are the calibration (``Calibration``'s fields but
+#: the name), in the order :meth:`Calibration.to_dict` writes them.
+CALIBRATION_KEYS = ("mm_per_px", "homography", "camera_matrix", "dist_coeffs", "image_size")
 
 FloatArray = NDArray[np.float64]
 
@@ -33,15 +37,25 @@ MAX_MM_PER_PX = 1e3
 #: has no inverse worth the name (the picture of the plane collapses to a line).
 SINGULAR_DET = 1e-12
 #: Keys a calibration file may hold besides the calibration itself (for people).
-INFO_KEYS = ("note", "reprojection_error_px", "board", "image_size", "name")
+INFO_KEYS = ("note", "reprojection_error_px", "board", "name")
+#: Largest side (px) of a picture a calibration can record: beyond any camera.
+MAX_IMAGE_SIDE = 1_000_000
+#: The array shapes each matrix may come in (the flat form is the one stored): the 3 x 3
+#: matrices also as OpenCV gives them, the distortion also as a row or a column.
+_SHAPES: dict[str, tuple[tuple[int, ...], ...]] = {
+    "homography": ((9,), (3, 3)),
+    "camera_matrix": ((4,), (3, 3)),
+    "dist_coeffs": ((4,), (5,), (1, 4), (1, 5), (4, 1), (5, 1)),
+}
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, slots=True, init=False)
 class Calibration:
     """How the camera sees the part's plane: picture pixels to millimetres in the plane.
 
     Exactly one of ``mm_per_px`` and ``homography``; ``camera_matrix`` and
-    ``dist_coeffs`` together or not at all.
+    ``dist_coeffs`` together or not at all. The matrices are array_like (tuples, lists,
+    nested lists, numpy arrays) and are stored as tuples of floats, flat and row-major.
 
     Parameters
     ----------
@@ -51,12 +65,19 @@ class Calibration:
     homography : tuple of 9 floats or None
         Row-major 3 x 3 matrix ``H`` mapping a pixel ``(x, y, 1)`` to the plane
         ``(X, Y, W)``: the point is ``(X / W, Y / W)`` in mm. Finite and invertible.
+        Given as 9 numbers or as a 3 x 3 array.
     camera_matrix : tuple of 4 floats or None
         ``(fx, fy, cx, cy)`` (px) of OpenCV's pinhole model; with ``dist_coeffs`` the lens
         distortion is undone first (:func:`cv2.undistortPoints` with ``P = K``), and the
-        scale or homography then applies to the undistorted pixels.
+        scale or homography then applies to the undistorted pixels. Given as 4 numbers or
+        as OpenCV's 3 x 3 ``K`` (no skew, last row ``0, 0, 1``).
     dist_coeffs : tuple of 4 or 5 floats or None
-        OpenCV's ``(k1, k2, p1, p2[, k3])``.
+        OpenCV's ``(k1, k2, p1, p2[, k3])``, flat, or a row or a column as OpenCV gives.
+    image_size : (width, height) tuple of int or None
+        The size (px) of the pictures the calibration was made for (a calibration file
+        records it). A picture of another size (binned, cropped, another camera mode) is
+        refused (:class:`CalibrationImageSizeError`): its pixels are not the calibrated
+        ones, so the mm would be wrong. None: any picture.
     name : str or None
         The name the calibration was read under (``calibration=NAME``), for the record.
 
@@ -70,7 +91,30 @@ class Calibration:
     homography: tuple[float, ...] | None = None
     camera_matrix: tuple[float, ...] | None = None
     dist_coeffs: tuple[float, ...] | None = None
+    image_size: tuple[int, int] | None = None
     name: str | None = None
+
+    def __init__(
+        self,
+        mm_per_px: float | None = None,
+        homography: ArrayLike | None = None,
+        camera_matrix: ArrayLike | None = None,
+        dist_coeffs: ArrayLike | None = None,
+        image_size: ArrayLike | None = None,
+        name: str | None = None,
+    ) -> None:
+        # The fields hold the values as given until __post_init__ checks and normalises
+        # them (it also runs when a validator such as pydantic fills the fields itself).
+        for key, value in (
+            ("mm_per_px", mm_per_px),
+            ("homography", homography),
+            ("camera_matrix", camera_matrix),
+            ("dist_coeffs", dist_coeffs),
+            ("image_size", image_size),
+            ("name", name),
+        ):
+            object.__setattr__(self, key, value)
+        self.__post_init__()
 
     def __post_init__(self) -> None:
         if (self.mm_per_px is None) == (self.homography is None):
@@ -84,7 +128,7 @@ class Calibration:
                 )
             object.__setattr__(self, "mm_per_px", float(s))
         if self.homography is not None:
-            h = _numbers(self.homography, "homography", (9,))
+            h = _numbers(self.homography, "homography")
             m = np.array(h).reshape(3, 3)
             det = float(np.linalg.det(m))
             big = float(np.abs(m).max())
@@ -97,16 +141,46 @@ class Calibration:
         if (self.camera_matrix is None) != (self.dist_coeffs is None):
             raise InvalidParameterError("camera_matrix and dist_coeffs go together")
         if self.camera_matrix is not None:
-            k = _numbers(self.camera_matrix, "camera_matrix", (4,))
+            k = _numbers(self.camera_matrix, "camera_matrix")
+            if len(k) == 9:
+                k = _pinhole(k)
             if not (k[0] > 0 and k[1] > 0):
                 raise InvalidParameterError("camera_matrix: fx and fy must be > 0 (px)")
             object.__setattr__(self, "camera_matrix", k)
         if self.dist_coeffs is not None:
-            object.__setattr__(
-                self, "dist_coeffs", _numbers(self.dist_coeffs, "dist_coeffs", (4, 5))
-            )
+            object.__setattr__(self, "dist_coeffs", _numbers(self.dist_coeffs, "dist_coeffs"))
+        if self.image_size is not None:
+            object.__setattr__(self, "image_size", _image_size(self.image_size))
         if self.name is not None and not isinstance(self.name, str):
             raise InvalidParameterError("calibration name must be a string")
+
+    def check_picture(self, shape: tuple[int, ...]) -> None:
+        """Refuse a picture of another size than the one the calibration was made for.
+
+        Parameters
+        ----------
+        shape : tuple of int
+            The picture's array shape, ``(height, width[, channels])``: the whole picture
+            (a work area is part of it; a mask alone is the picture).
+
+        Raises
+        ------
+        CalibrationImageSizeError
+            ``image_size`` is known and differs from the picture's.
+        """
+        if self.image_size is None:
+            return
+        height, width = int(shape[0]), int(shape[1])
+        want_w, want_h = self.image_size
+        if (width, height) == (want_w, want_h):
+            return
+        what = "calibration" if self.name is None else f"calibration {self.name!r}"
+        raise CalibrationImageSizeError(
+            f"{what} was made for {want_w} x {want_h} px pictures, but this picture is "
+            f"{width} x {height} px: its pixels are not the calibrated ones (binned, "
+            "cropped or another camera mode), so the mm would be wrong. Send the camera's "
+            "full picture (roi=x,y,w,h looks at part of it), or calibrate at this size"
+        )
 
     # ----------------------------------------------------------------------- mapping
 
@@ -190,7 +264,7 @@ class Calibration:
     def to_dict(self) -> dict[str, Any]:
         """The JSON a calibration file holds (``calibration=NAME``), without the name."""
         out: dict[str, Any] = {}
-        for key in ("mm_per_px", "homography", "camera_matrix", "dist_coeffs"):
+        for key in CALIBRATION_KEYS:
             value = getattr(self, key)
             if value is not None:
                 out[key] = list(value) if isinstance(value, tuple) else value
@@ -200,17 +274,19 @@ class Calibration:
 def calibration_from_options(
     *,
     mm_per_px: float | str | None = None,
-    homography: str | Sequence[float] | None = None,
-    camera_matrix: str | Sequence[float] | None = None,
-    dist_coeffs: str | Sequence[float] | None = None,
+    homography: str | ArrayLike | None = None,
+    camera_matrix: str | ArrayLike | None = None,
+    dist_coeffs: str | ArrayLike | None = None,
 ) -> Calibration | None:
     """The calibration given as query parameters or command-line options, if any.
 
     Parameters
     ----------
     mm_per_px : float or str, optional
-    homography, camera_matrix, dist_coeffs : str or sequence of float, optional
-        Comma-separated numbers (``"h11,h12,...,h33"``) or sequences of numbers.
+    homography, camera_matrix, dist_coeffs : str or array_like, optional
+        Comma-separated numbers (``"h11,h12,...,h33"``) or numbers in any form
+        :class:`Calibration` takes (a 3 x 3 array, a list, ...). These forms record no
+        picture size (``image_size``): a calibration file does.
 
     Returns
     -------
@@ -251,10 +327,11 @@ def calibration_from_dict(doc: Mapping[str, Any], *, name: str | None = None) ->
     Parameters
     ----------
     doc : mapping
-        ``mm_per_px`` or ``homography`` (9 numbers), optionally ``camera_matrix`` and
-        ``dist_coeffs``; ``note``, ``reprojection_error_px``, ``board`` and
-        ``image_size`` are for people and ignored; ``name`` (as ``result.params`` echoes
-        it) is kept unless ``name`` is given.
+        ``mm_per_px`` or ``homography`` (9 numbers, or 3 lists of 3), optionally
+        ``camera_matrix`` and ``dist_coeffs``, and ``image_size`` ``[width, height]``
+        (px: pictures of another size are then refused); ``note``,
+        ``reprojection_error_px`` and ``board`` are for people and ignored; ``name`` (as
+        ``result.params`` echoes it) is kept unless ``name`` is given.
     name : str, optional
         Recorded in the calibration.
 
@@ -265,7 +342,7 @@ def calibration_from_dict(doc: Mapping[str, Any], *, name: str | None = None) ->
     """
     if not isinstance(doc, Mapping):
         raise InvalidParameterError("a calibration file must hold a JSON object")
-    known = ("mm_per_px", "homography", "camera_matrix", "dist_coeffs")
+    known = CALIBRATION_KEYS
     unknown = sorted(set(doc) - set(known) - set(INFO_KEYS))
     if unknown:
         raise InvalidParameterError(
@@ -273,19 +350,10 @@ def calibration_from_dict(doc: Mapping[str, Any], *, name: str | None = None) ->
             f"{', '.join(known)} (and {', '.join(INFO_KEYS)} for people)"
         )
     values = {k: doc.get(k) for k in known}
-    for key in ("homography", "camera_matrix", "dist_coeffs"):
-        if values[key] is not None and not isinstance(values[key], list):
-            raise InvalidParameterError(f"calibration: {key} must be a list of numbers")
     scale = values["mm_per_px"]
     if scale is not None and not _is_number(scale):
         raise InvalidParameterError("calibration: mm_per_px must be a number")
-    return Calibration(
-        mm_per_px=scale,
-        homography=None if values["homography"] is None else tuple(values["homography"]),
-        camera_matrix=None if values["camera_matrix"] is None else tuple(values["camera_matrix"]),
-        dist_coeffs=None if values["dist_coeffs"] is None else tuple(values["dist_coeffs"]),
-        name=name if name is not None else doc.get("name"),
-    )
+    return Calibration(**values, name=name if name is not None else doc.get("name"))
 
 
 # --------------------------------------------------------------------------- helpers
@@ -299,14 +367,75 @@ def _is_number(x: object) -> bool:
     )
 
 
-def _numbers(values: object, what: str, sizes: tuple[int, ...]) -> tuple[float, ...]:
-    count = " or ".join(map(str, sizes))
-    if not isinstance(values, tuple | list) or len(values) not in sizes:
-        got = len(values) if isinstance(values, tuple | list) else type(values).__name__
-        raise InvalidParameterError(f"{what} must be {count} numbers, got {got}")
-    if not all(_is_number(v) for v in values):
+def _numbers(values: object, what: str) -> tuple[float, ...]:
+    """The numbers of an array_like of one of ``what``'s shapes (``_SHAPES``), flat and
+    row-major, each a finite real number (a bool is no number)."""
+    shapes = _SHAPES[what]
+    count = " or ".join(map(str, sorted({math.prod(s) for s in shapes})))
+    forms = ", ".join(" x ".join(map(str, s)) for s in shapes if len(s) > 1)
+    array = _as_array(values)
+    if array is None or array.shape not in shapes:
+        got = (
+            type(values).__name__
+            if array is None or array.ndim == 0
+            else " x ".join(map(str, array.shape))
+        )
+        raise InvalidParameterError(f"{what} must be {count} numbers ({forms}), got {got}")
+    flat = array.reshape(-1)
+    if flat.dtype == object:
+        ok = all(_is_number(v) for v in flat)
+    else:
+        ok = flat.dtype.kind in "iuf" and bool(np.all(np.isfinite(flat)))
+    if not ok:
         raise InvalidParameterError(f"{what} must be {count} finite numbers")
-    return tuple(float(v) for v in values)
+    return tuple(float(v) for v in flat)
+
+
+def _as_array(values: object) -> NDArray[Any] | None:
+    """``values`` as an array, its elements as given; None for what is no array of
+    numbers at all (a text, a mapping, a nesting numpy cannot square)."""
+    if isinstance(values, np.ndarray):
+        return values
+    if isinstance(values, str | bytes | Mapping):
+        return None
+    try:
+        # dtype=object keeps each element as given, so a bool or a string among numbers
+        # is seen (a numeric array would turn True into 1).
+        return np.asarray(values, dtype=object)
+    except (ValueError, TypeError):
+        return None
+
+
+def _pinhole(k: tuple[float, ...]) -> tuple[float, ...]:
+    """``(fx, fy, cx, cy)`` of OpenCV's 3 x 3 camera matrix ``K`` (row-major)."""
+    fx, skew, cx, zero_1, fy, cy, zero_2, zero_3, one = k
+    if skew != 0 or zero_1 != 0 or zero_2 != 0 or zero_3 != 0 or one != 1:
+        raise InvalidParameterError(
+            "camera_matrix as 3 x 3 must be OpenCV's K = [[fx, 0, cx], [0, fy, cy], "
+            "[0, 0, 1]] (no skew)"
+        )
+    return fx, fy, cx, cy
+
+
+def _image_size(value: object) -> tuple[int, int]:
+    """``(width, height)``: two integers from 1 to ``MAX_IMAGE_SIDE`` (px)."""
+    if isinstance(value, np.ndarray):
+        items: list[object] = value.tolist() if value.ndim == 1 else [value]
+    elif isinstance(value, tuple | list):
+        items = list(value)
+    else:
+        items = [value]
+    ok = len(items) == 2 and all(
+        isinstance(v, int | np.integer) and not isinstance(v, bool | np.bool_)
+        and 1 <= int(v) <= MAX_IMAGE_SIDE
+        for v in items
+    )  # fmt: skip
+    if not ok:
+        raise InvalidParameterError(
+            f"image_size must be [width, height]: two integers from 1 to {MAX_IMAGE_SIDE} "
+            f"(px), got {value!r}"
+        )
+    return int(items[0]), int(items[1])  # type: ignore[call-overload]
 
 
 def _parse_number(value: float | str, what: str) -> float:
@@ -318,9 +447,7 @@ def _parse_number(value: float | str, what: str) -> float:
     return value
 
 
-def _parse_list(value: str | Sequence[float] | None, what: str) -> tuple[float, ...] | None:
-    if value is None:
-        return None
+def _parse_list(value: str | ArrayLike | None, what: str) -> ArrayLike | None:
     if isinstance(value, str):
         try:
             return tuple(float(v) for v in value.split(","))
@@ -328,7 +455,7 @@ def _parse_list(value: str | Sequence[float] | None, what: str) -> tuple[float, 
             raise InvalidParameterError(
                 f"{what} must be comma-separated numbers, got {value!r}"
             ) from None
-    return tuple(value)
+    return value  # Calibration checks the numbers
 
 
 def _as_points(points: ArrayLike) -> FloatArray:

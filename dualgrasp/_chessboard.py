@@ -72,7 +72,8 @@ def calibrate_chessboard(
         its row, ``Y`` along its column), ``reprojection_error_px`` (RMS distance in the
         picture between the detected corners and the board's corners mapped back, px),
         ``board`` (``inner_corners``, ``square_mm``), ``image_size`` ``[width, height]``
-        and ``note``. :func:`dualgrasp.calibration_from_dict` reads it.
+        (px: the calibration then refuses pictures of another size, whose pixels are not
+        these) and ``note``. :func:`dualgrasp.calibration_from_dict` reads it.
 
     Raises
     ------

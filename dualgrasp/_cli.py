@@ -188,7 +188,8 @@ def _parser() -> argparse.ArgumentParser:
     calibration.add_argument(
         "--calibration",
         metavar="FILE.json",
-        help="a calibration file (the output of dualgrasp calibrate)",
+        help="a calibration file (the output of dualgrasp calibrate); a picture of another "
+        "size than its image_size is refused",
     )
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     return parser

@@ -8,6 +8,7 @@ HTTP problem responses in one place, so a code, once published, never changes.
 from __future__ import annotations
 
 __all__ = [
+    "CalibrationImageSizeError",
     "DualGraspError",
     "ImageTooLargeError",
     "InvalidBoundaryError",
@@ -33,6 +34,17 @@ class InvalidParameterError(DualGraspError):
     """A parameter value is out of its documented range."""
 
     code = "invalid_parameter"
+
+
+class CalibrationImageSizeError(InvalidParameterError):
+    """The picture is not of the size the calibration was made for (binned, cropped, or
+    another camera mode): its pixels are not the calibrated ones, so the mm would be wrong.
+
+    An :class:`InvalidParameterError` (the calibration does not fit the picture) with a
+    code of its own, so a cell controller can tell it from a mistyped value.
+    """
+
+    code = "calibration_image_size"
 
 
 class UnsupportedImageError(DualGraspError):

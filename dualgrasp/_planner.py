@@ -144,12 +144,19 @@ def plan_grasp_from_image(
     TooManyBoundaryPointsError
         ``NoObjectError`` also when nothing is within 20 px of ``at``;
         ``DualGraspError`` (``invalid_input``) for a mask of another size.
+    CalibrationImageSizeError
+        ``params.calibration`` records an ``image_size`` other than the picture's (the
+        whole picture, whatever ``roi``; a mask given alone is the picture).
     """
     params = params or GraspParams()
     asked = params
     started = time.perf_counter()
     clock = _Clock()
     image = clock.run("decode", lambda: decode_image(data, max_pixels=max_pixels))
+    if params.calibration is not None:
+        # Checked before any work: the calibration's pixels must be this picture's (the
+        # whole picture's, whatever the work area; a mask must be its size anyway).
+        params.calibration.check_picture(image.shape)
     given: NDArray[np.generic] | None = None
     if mask is not None:
         m = mask
@@ -388,7 +395,9 @@ def plan_grasp_from_boundary(
         The robust profile resamples sparse boundaries at about 1 px (``docs/robust.md``),
         so contact indices then refer to the resampled boundary (``result.boundary``).
     params : GraspParams, optional
-        Planner parameters (``threshold`` and ``invert`` do not apply).
+        Planner parameters (``threshold`` and ``invert`` do not apply). The points carry
+        no picture size: a calibration's ``image_size`` is not checked, the points are
+        taken to be pixels of the picture it was made for.
     center_of_mass : (x, y), optional
         Override of the centre of mass; the polygon's area centroid by default. Refused
         (``InvalidParameterError``) more than the part's size (the larger side of the

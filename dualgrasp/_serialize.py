@@ -59,7 +59,11 @@ def result_to_dict(result: GraspResult, *, include_dual_points: bool = False) ->
         ``area``, ``center_of_mass``, ``touches_border``, ``cut_edges``, ``note``; ``None``
         for a boundary given as points), ``objects`` (every part; with
         ``objects="all"`` each also with its own ``found``, ``condition``, ``contacts``,
-        ``quality``, ``search``, ``reason``, ``reason_code``), ``objects_truncated``, then
+        ``planned_center_of_mass`` (px: the centre its grasp was planned about, the
+        top level's ``center_of_mass`` for the planned part; the entry's
+        ``center_of_mass`` stays the part's pixels' mean), ``center_of_mass_world``,
+        ``frame``, ``units``, ``quality``, ``search``, ``reason``, ``reason_code``),
+        ``objects_truncated``, then
         ``dual_points`` when asked. Keys always come in this order; the nested
         ``quality``, ``search`` and ``params`` follow their dataclasses' fields.
     """
@@ -81,10 +85,15 @@ def result_to_dict(result: GraspResult, *, include_dual_points: bool = False) ->
         "objects_truncated": bool(result.objects_truncated),
     }
     for entry, part_result in zip(out["objects"], result.object_results, strict=False):
+        com = part_result.center_of_mass
         entry.update(
             found=bool(part_result.found),
             condition=part_result.condition,
             contacts=[_contact(c) for c in part_result.contacts],
+            # The entry's own ``center_of_mass`` is the part's (its pixels' mean); the
+            # grasp was planned about this one (under perspective, the plane's).
+            planned_center_of_mass=[float(com[0]), float(com[1])],
+            **_world(part_result),
             quality=_plain(dataclasses.asdict(part_result.quality)),
             search=_plain(dataclasses.asdict(part_result.search)),
             reason=part_result.reason,
@@ -196,10 +205,11 @@ def result_from_dict(data: Mapping[str, Any]) -> GraspResult:
         ``scale`` the ``mm_per_px`` of a scale alone, else NaN (the JSON does not carry
         it). ``object`` and ``objects`` are :class:`Part` s (``note`` follows from
         ``cut_edges``); with per-part entries (``objects="all"``), ``object_results``
-        holds one result per entry: the planned part's with the top level's centre of
-        mass, timings, candidates and plane, every other with the part's
-        ``center_of_mass`` (its pixels' mean: the entry carries no other), no timings and
-        the top level's ``params``. ``image``, ``work_area`` and ``outlines`` are not in
+        holds one result per entry, each with its ``planned_center_of_mass`` as its
+        ``center_of_mass`` (the part's pixels' mean from an older service that sent
+        none) and, with ``center_of_mass_world``, its ``plane`` as above: the planned
+        part's with the top level's timings and candidates, every other with no timings
+        and the top level's ``params``. ``image``, ``work_area`` and ``outlines`` are not in
         the JSON: ``None``, ``None``, ``()``.
 
     Raises
@@ -233,10 +243,13 @@ def _result_from_dict(data: Mapping[str, Any]) -> GraspResult:
     if entries and all(isinstance(e, Mapping) and "found" in e for e in entries):
         # objects="all": each entry also holds its part's own result.
         for entry, part in zip(entries, parts, strict=True):
+            planned = entry.get("planned_center_of_mass")
             if chosen is not None and part.id == chosen.id:
-                results.append(_planned({**data, **entry}, params, top.center_of_mass))
+                com = top.center_of_mass if planned is None else _pair(planned)
+                results.append(_planned({**data, **entry}, params, com))
             else:
-                results.append(_planned(entry, params, part.center_of_mass, top_level=False))
+                com = part.center_of_mass if planned is None else _pair(planned)
+                results.append(_planned(entry, params, com, top_level=False))
     return dataclasses.replace(
         top,
         object=chosen,
@@ -254,7 +267,8 @@ def _planned(
     top_level: bool = True,
 ) -> GraspResult:
     """One part's result (no scene members) from ``data``'s per-result members; only the
-    top level (``top_level``) carries timings, candidates, orientation and the plane."""
+    top level (``top_level``) carries timings, candidates and orientation, every part
+    with ``center_of_mass_world`` its plane."""
     contacts = tuple(_contact_from_dict(c) for c in data["contacts"])
     quality = Quality(**_fields(Quality, data["quality"]))
     search = SearchStats(**_fields(SearchStats, data["search"]))
@@ -297,7 +311,7 @@ def _planned(
         boundary=boundary,
         normals=Normals(normals=normals, fit_error=np.full(size, np.nan)),
         candidates=candidates,
-        plane=_plane(data, params, size, contacts, reversed_) if top_level else None,
+        plane=_plane(data, params, size, contacts, reversed_),
     )
 
 

@@ -158,6 +158,24 @@ class PartEntryModel(PartModel):
     found: bool | None = Field(default=None, description="With objects=all: a grasp was found.")
     condition: Literal["polygon", "cross"] | None = Field(default=None)
     contacts: list[ContactModel] | None = Field(default=None)
+    planned_center_of_mass: Point | None = Field(
+        default=None,
+        description="With objects=all: the centre of mass [x, y] (px) this part's grasp was "
+        "planned about, as the top-level `center_of_mass` is the planned part's (with a "
+        "calibration the plane's centre of mass mapped back: under perspective several px "
+        "from `center_of_mass`, the mean of the part's pixels).",
+    )
+    center_of_mass_world: Point | None = Field(
+        default=None,
+        description="With objects=all and a calibration: this part's centre of mass [X, Y] "
+        "in the part's plane (mm); null otherwise.",
+    )
+    frame: Literal["image", "world"] | None = Field(
+        default=None, description="With objects=all: as the top-level `frame`."
+    )
+    units: Literal["px", "mm"] | None = Field(
+        default=None, description="With objects=all: as the top-level `units`."
+    )
     quality: QualityModel | None = Field(default=None)  # type: ignore[valid-type]
     search: SearchModel | None = Field(default=None)  # type: ignore[valid-type]
     reason: str | None = Field(default=None)

@@ -237,6 +237,10 @@ _EXAMPLE_DETAILS = {
     "unsupported_media_type": "'text/plain' is not accepted",
     "unsupported_image": "the bytes are not a PNG, JPEG, BMP, TIFF or WebP image",
     "invalid_parameter": "neighbors must be an even integer from 2 to 200",
+    "calibration_image_size": "calibration 'cell-3' was made for 1920 x 1080 px pictures, "
+    "but this picture is 960 x 540 px: its pixels are not the calibrated ones (binned, "
+    "cropped or another camera mode), so the mm would be wrong. Send the camera's full "
+    "picture (roi=x,y,w,h looks at part of it), or calibrate at this size",
     "no_object": "the image holds no object: it is uniform after thresholding",
     "invalid_boundary": "the boundary crosses itself",
     "invalid_input": "the input cannot be used",
@@ -336,6 +340,8 @@ def grasp_responses(output: Literal["json", "png"]) -> dict[int | str, dict[str,
 
 #: Codes only ``POST /v1/calibrate`` answers with.
 _CALIBRATE_ONLY = {"no_chessboard"}
+#: Codes ``POST /v1/calibrate`` never answers with (it plans nothing with a calibration).
+_GRASP_ONLY = {"calibration_image_size"}
 
 HEALTH_RESPONSES: dict[int | str, dict[str, Any]] = {
     200: {
@@ -499,7 +505,8 @@ CALIBRATE_DESCRIPTION = (
     "the cell's camera and POST it (multipart, field `image`, or raw bytes). The answer is "
     "the JSON a calibration file holds: the `homography` from the picture's pixels to the "
     "board's plane in mm (origin at the first inner corner, X along its row), its "
-    "`reprojection_error_px`, the `board` and the `image_size`. Save it as "
+    "`reprojection_error_px`, the `board` and the `image_size` (pictures of another "
+    "size are then refused: 422 `calibration_image_size`). Save it as "
     "`NAME.json` in `DUALGRASP_CALIBRATION_DIR` and plan with `calibration=NAME`, or pass "
     "its `homography` as the query parameter. A picture without the board is a 422 "
     "`no_chessboard`."
@@ -553,7 +560,7 @@ def calibrate_responses() -> dict[int | str, dict[str, Any]]:
             "content": {"application/json": {"example": CALIBRATE_EXAMPLE}},
         }
     }
-    responses.update(_v1_problems(_V1_EXCLUDED))
+    responses.update(_v1_problems(_V1_EXCLUDED | _GRASP_ONLY))
     return responses
 
 

@@ -49,6 +49,10 @@ PROBLEM_TYPES: dict[str, tuple[int, str]] = {
     "unsupported_image": (415, "The bytes are not a PNG, JPEG, BMP, TIFF or WebP image."),
     # 422: well-formed but unusable
     "invalid_parameter": (422, "A parameter value is out of its documented range."),
+    "calibration_image_size": (
+        422,
+        "The picture is not of the size the calibration was made for (its `image_size`).",
+    ),
     "no_object": (422, "The image holds no object to grasp."),
     "invalid_boundary": (
         422,

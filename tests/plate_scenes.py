@@ -123,15 +123,31 @@ def gear_plate(teeth: int = 12) -> Plate:
 PLATES = (l_plate, triangle_plate, gear_plate)
 
 
+def tray_plates() -> tuple[Plate, ...]:
+    """Three smaller plates side by side, all in view of the tilted camera."""
+    rect = _positive([(-20, -12.5), (20, -12.5), (20, 12.5), (-20, 12.5)])
+    return (
+        Plate("small L", l_plate().outline * 0.5 + (-60.0, 30.0)),
+        Plate("small triangle", triangle_plate().outline * 0.5 + (60.0, -40.0)),
+        Plate("rectangle", rect + np.array([55.0, 45.0])),
+    )
+
+
 def render(
-    plate: Plate, *, k1: float = 0.0, seed: int = 0, holes: tuple[FloatArray, ...] = ()
+    plate: Plate,
+    *,
+    k1: float = 0.0,
+    seed: int = 0,
+    holes: tuple[FloatArray, ...] = (),
+    others: tuple[Plate, ...] = (),
 ) -> bytes:
     """PNG of the plate (bright) on the table (dark), through the tilted camera; ``holes``
-    are polygons (mm) cut out of it."""
+    are polygons (mm) cut out of it, ``others`` more plates beside it."""
     s = SUPERSAMPLE
     canvas = np.zeros((HEIGHT * s, WIDTH * s), np.uint8)
     shift = 3
-    for poly, value in ((plate.densified(), 255), *((h, 0) for h in holes)):
+    polys = [(p.densified(), 255) for p in (plate, *others)] + [(h, 0) for h in holes]
+    for poly, value in polys:
         px = apply(camera_homography(), poly)
         if k1:
             px = distort(px, k1)

@@ -57,6 +57,7 @@ EXPORTED = {
     # errors
     "DualGraspError",
     "InvalidParameterError",
+    "CalibrationImageSizeError",
     "UnsupportedImageError",
     "ImageTooLargeError",
     "NoObjectError",
@@ -88,11 +89,14 @@ def test_errors_are_value_errors_with_stable_codes() -> None:
         dualgrasp.InvalidBoundaryError: "invalid_boundary",
         dualgrasp.NoChessboardError: "no_chessboard",
         dualgrasp.TooManyBoundaryPointsError: "too_many_boundary_points",
+        dualgrasp.CalibrationImageSizeError: "calibration_image_size",
     }
     for cls, code in codes.items():
         assert issubclass(cls, dualgrasp.DualGraspError)
         assert issubclass(cls, ValueError)
         assert cls.code == code
+    # A calibration that does not fit the picture is a parameter error with its own code.
+    assert issubclass(dualgrasp.CalibrationImageSizeError, dualgrasp.InvalidParameterError)
 
 
 def test_client_is_a_separate_module_with_a_pinned_api() -> None:

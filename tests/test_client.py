@@ -383,6 +383,17 @@ def _results_of_every_kind() -> dict[str, Callable[[], dualgrasp.GraspResult]]:
             plate_scenes.render(plate_scenes.gear_plate()),
             GraspParams(objects="all", calibration=Calibration(homography=H_PLATE, name="cell-1")),
         ),
+        "plates, homography with its picture size, all": lambda: image(
+            plate_scenes.render(
+                plate_scenes.tray_plates()[0], others=plate_scenes.tray_plates()[1:]
+            ),
+            GraspParams(
+                objects="all",
+                calibration=Calibration(
+                    homography=H_PLATE, image_size=(plate_scenes.WIDTH, plate_scenes.HEIGHT)
+                ),
+            ),
+        ),
     }
 
 
@@ -469,6 +480,13 @@ def test_round_trip_of_every_kind_of_result(kind: str, dual_points: bool) -> Non
     assert len(rebuilt.object_results) == len(result.object_results)
     for mine, theirs in zip(rebuilt.object_results, result.object_results, strict=True):
         _assert_same_grasp(mine, theirs)
+        # Every part as the planned one: the centre it was planned about, and its plane.
+        assert mine.center_of_mass == theirs.center_of_mass
+        assert (mine.plane is None) == (theirs.plane is None)
+        if theirs.plane is not None:
+            assert mine.plane is not None
+            assert mine.plane.center_of_mass == theirs.plane.center_of_mass
+            assert mine.plane.calibration == theirs.plane.calibration
     assert (rebuilt.plane is None) == (result.plane is None)
     if result.plane is not None:
         assert rebuilt.plane is not None
@@ -527,6 +545,22 @@ def test_client_returns_the_parts_and_world_points(client: Client) -> None:
         assert c.world_point == pytest.approx((0.25 * c.point[0], 0.25 * c.point[1]))
     assert remote.plane is not None and local.plane is not None
     assert remote.plane.center_of_mass == local.plane.center_of_mass
+
+
+def test_client_gives_every_part_of_a_tilted_tray_its_plane(client: Client) -> None:
+    first, *others = plate_scenes.tray_plates()
+    png = plate_scenes.render(first, others=tuple(others))
+    local = dualgrasp.plan_grasp_from_image(
+        png, GraspParams(objects="all", calibration=Calibration(homography=H_PLATE))
+    )
+    remote = client.plan(image=png, objects="all", homography=H_PLATE)
+    assert _without_timings(result_to_dict(remote)) == _without_timings(result_to_dict(local))
+    assert len(remote.object_results) == 3
+    for mine, theirs in zip(remote.object_results, local.object_results, strict=True):
+        assert mine.found and theirs.plane is not None and mine.plane is not None
+        assert mine.plane.center_of_mass == theirs.plane.center_of_mass
+        assert mine.center_of_mass == theirs.center_of_mass
+        assert all(c.world_point is not None for c in mine.contacts)
 
 
 def test_client_with_a_homography_gives_the_librarys_plate_grasp(client: Client) -> None:

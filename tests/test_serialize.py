@@ -11,7 +11,16 @@ import pytest
 
 import dualgrasp
 from dualgrasp import GraspParams, GraspResult, result_from_dict, result_to_dict
+from tests import plate_scenes
 from tests.service_support import ellipse_boundary, encode, part_image, square_image
+
+
+def calibrated_tray() -> GraspResult:
+    """``objects="all"`` on three plates seen by the tilted camera, with its homography."""
+    first, *others = plate_scenes.tray_plates()
+    png = plate_scenes.render(first, others=tuple(others))
+    cal = dualgrasp.Calibration(homography=plate_scenes.picture_to_plane())
+    return dualgrasp.plan_grasp_from_image(png, GraspParams(objects="all", calibration=cal))
 
 
 def _results() -> list[tuple[str, GraspResult]]:
@@ -30,6 +39,7 @@ def _results() -> list[tuple[str, GraspResult]]:
                 ellipse_boundary(), GraspParams(profile="paper", min_quality=0.99)
             ),
         ),
+        ("tray, objects=all, homography", calibrated_tray()),
     ]
 
 
@@ -68,7 +78,13 @@ def dataclasses_replace_floats(c: dualgrasp.Contact) -> dualgrasp.Contact:
         normal=(float(c.normal[0]), float(c.normal[1])),
         dual=(float(c.dual[0]), float(c.dual[1])),
         sign=int(c.sign),
+        world_point=None if c.world_point is None else _floats(c.world_point),
+        world_normal=None if c.world_normal is None else _floats(c.world_normal),
     )
+
+
+def _floats(pair: tuple[float, float]) -> tuple[float, float]:
+    return float(pair[0]), float(pair[1])
 
 
 def test_candidates_are_rebuilt_from_dual_points() -> None:
@@ -117,3 +133,47 @@ def test_missing_members_are_a_value_error(missing: str) -> None:
     del d[missing]
     with pytest.raises(ValueError, match="not a grasp result"):
         result_from_dict(d)
+
+
+def test_every_part_of_a_calibrated_tray_carries_its_plane() -> None:
+    result = RESULTS[-1][1]
+    assert len(result.object_results) == 3
+    d = _through_json(result_to_dict(result))
+    plates = plate_scenes.tray_plates()
+    moved = 0.0
+    for entry, part in zip(d["objects"], result.object_results, strict=True):
+        assert part.plane is not None and entry["found"]
+        assert entry["frame"] == "world" and entry["units"] == "mm"
+        assert entry["center_of_mass_world"] == list(part.plane.center_of_mass)
+        assert entry["planned_center_of_mass"] == list(part.center_of_mass)
+        assert all("world" in c for c in entry["contacts"])
+        # Independently: the true plate's area centroid, and its picture through the camera.
+        world = np.array(entry["center_of_mass_world"])
+        true = min((p.centroid() for p in plates), key=lambda c: float(np.hypot(*(c - world))))
+        assert np.hypot(*(world - true)) < 0.2
+        seen = plate_scenes.apply(plate_scenes.camera_homography(), true[None])[0]
+        assert np.hypot(*(np.array(entry["planned_center_of_mass"]) - seen)) < 0.5
+        moved = max(moved, float(np.hypot(*np.subtract(entry["center_of_mass"], seen))))
+    # The parts' pixel means are not the centres the grasps were planned about.
+    assert moved > 2.0
+    chosen = d["objects"][d["object"]["id"]]
+    assert chosen["planned_center_of_mass"] == d["center_of_mass"]
+    assert chosen["center_of_mass_world"] == d["center_of_mass_world"]
+    rebuilt = result_from_dict(d)
+    for mine, theirs in zip(rebuilt.object_results, result.object_results, strict=True):
+        assert mine.plane is not None and theirs.plane is not None
+        assert mine.plane.center_of_mass == theirs.plane.center_of_mass
+        assert mine.center_of_mass == theirs.center_of_mass
+        assert mine.plane.calibration == theirs.plane.calibration
+
+
+def test_parts_without_a_calibration_say_they_are_in_the_picture() -> None:
+    tray = dualgrasp.plan_grasp_from_image(
+        encode(part_image(300)), GraspParams(objects="all")
+    )
+    d = result_to_dict(tray)
+    for entry, part in zip(d["objects"], tray.object_results, strict=True):
+        assert entry["center_of_mass_world"] is None
+        assert (entry["frame"], entry["units"]) == ("image", "px")
+        assert entry["planned_center_of_mass"] == list(part.center_of_mass)
+    assert all(r.plane is None for r in result_from_dict(d).object_results)

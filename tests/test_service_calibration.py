@@ -131,6 +131,7 @@ async def test_a_calibration_file_changed_while_serving_is_used_next(
         "homography": None,
         "camera_matrix": None,
         "dist_coeffs": None,
+        "image_size": None,
         "name": "cell-2",
     }
     com = first["center_of_mass"]
@@ -194,3 +195,55 @@ async def test_a_homography_through_the_horizon_is_a_422(
     r = await _grasp(client, part_png, homography="1,0,0,0,1,0,-0.00125,0,1")
     assert r.status_code == 422 and r.json()["code"] == "invalid_parameter"
     assert "horizon" in r.json()["detail"]
+
+
+def _png_resized(png: bytes, width: int, height: int, *, mask: bool = False) -> bytes:
+    import cv2
+    import numpy as np
+
+    img = cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_UNCHANGED)
+    img = cv2.resize(img, (width, height), interpolation=cv2.INTER_AREA)
+    if mask:
+        img = np.where(img > 125, 255, 0).astype(np.uint8)
+    return bytes(cv2.imencode(".png", img)[1].tobytes())
+
+
+async def test_a_picture_of_another_size_than_the_calibrations_is_refused(
+    client: httpx.AsyncClient, calibration_dir: Path, part_png: bytes
+) -> None:
+    board = scenes.render_chessboard()
+    made = await client.post(
+        "/v1/calibrate",
+        params={"inner_corners": "9x6", "square_mm": "20"},
+        files={"image": ("board.png", board, "image/png")},
+    )
+    assert made.json()["image_size"] == [scenes.WIDTH, scenes.HEIGHT]
+    (calibration_dir / "cell-3.json").write_text(made.text)
+    whole = await _grasp(client, part_png, calibration="cell-3")
+    assert whole.status_code == 200, whole.text
+    GraspResponse.model_validate(whole.json())
+    assert whole.json()["params"]["calibration"]["image_size"] == [scenes.WIDTH, scenes.HEIGHT]
+    # A work area is part of the same picture: planned.
+    roi = await _grasp(client, part_png, calibration="cell-3", roi="300,200,1000,800")
+    assert roi.status_code == 200, roi.text
+    binned = _png_resized(part_png, 800, 600)
+    mask = _png_resized(part_png, 800, 600, mask=True)
+    for path, files in (
+        ("/v1/grasp", {"image": ("part.png", binned, "image/png")}),
+        ("/v1/grasp/overlay", {"image": ("part.png", binned, "image/png")}),
+        ("/v1/grasp", {"mask": ("mask.png", mask, "image/png")}),  # a mask alone
+    ):
+        r = await client.post(path, params={"calibration": "cell-3"}, files=files)
+        assert r.status_code == 422, r.text
+        assert r.headers["content-type"].startswith("application/problem+json")
+        problem = r.json()
+        assert problem["code"] == "calibration_image_size"
+        assert problem["type"] == "urn:dualgrasp:problem:calibration_image_size"
+        assert "1600 x 1200" in problem["detail"] and "800 x 600" in problem["detail"]
+    # A camera-model file records the size too; an inline homography has none to check.
+    doc = {**made.json(), "camera_matrix": list(scenes.CAMERA), "dist_coeffs": [0, 0, 0, 0]}
+    (calibration_dir / "cell-4.json").write_text(json.dumps(doc))
+    r = await _grasp(client, binned, calibration="cell-4")
+    assert r.status_code == 422 and r.json()["code"] == "calibration_image_size"
+    inline = await _grasp(client, binned, homography=H)
+    assert inline.status_code == 200, inline.text

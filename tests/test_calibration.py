@@ -1,0 +1,234 @@
+"""A calibration's own checks: the picture size it was made for, and the array forms of its
+matrices (``dualgrasp._calibration``)."""
+
+from __future__ import annotations
+
+import json
+from functools import cache
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+import dualgrasp as dg
+from dualgrasp._cli import main
+from tests import plate_scenes as scenes
+
+H = scenes.picture_to_plane()
+SIZE = (scenes.WIDTH, scenes.HEIGHT)
+
+
+@cache
+def _full() -> bytes:
+    return scenes.render(scenes.l_plate())
+
+
+def _resized(width: int, height: int) -> bytes:
+    img = cv2.imdecode(np.frombuffer(_full(), np.uint8), cv2.IMREAD_UNCHANGED)
+    small = cv2.resize(img, (width, height), interpolation=cv2.INTER_AREA)
+    return bytes(cv2.imencode(".png", small)[1].tobytes())
+
+
+def _cropped(x: int, y: int, w: int, h: int) -> bytes:
+    img = cv2.imdecode(np.frombuffer(_full(), np.uint8), cv2.IMREAD_UNCHANGED)
+    return bytes(cv2.imencode(".png", img[y : y + h, x : x + w].copy())[1].tobytes())
+
+
+def _mask(png: bytes) -> bytes:
+    img = cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_UNCHANGED)
+    return bytes(cv2.imencode(".png", np.where(img > 125, 255, 0).astype(np.uint8))[1].tobytes())
+
+
+def _sized(**extra: object) -> dg.Calibration:
+    return dg.calibration_from_dict({"homography": list(H), "image_size": list(SIZE), **extra})
+
+
+# --------------------------------------------------------------------------- image size
+
+
+def test_a_calibration_file_keeps_the_picture_size_it_was_made_for() -> None:
+    cal = _sized()
+    assert cal.image_size == SIZE
+    assert cal.to_dict()["image_size"] == list(SIZE)
+    assert dg.calibration_from_dict(cal.to_dict()) == cal
+    # Without one it is as before: any picture.
+    assert dg.calibration_from_dict({"homography": list(H)}).image_size is None
+
+
+@pytest.mark.parametrize(
+    "picture",
+    [lambda: _resized(800, 600), lambda: _cropped(100, 100, 1400, 900)],
+    ids=["binned", "cropped"],
+)
+def test_a_picture_of_another_size_is_refused(picture: object) -> None:
+    data = picture()  # type: ignore[operator]
+    with pytest.raises(dg.CalibrationImageSizeError) as info:
+        dg.plan_grasp_from_image(data, dg.GraspParams(calibration=_sized(name="cell-3")))
+    err = info.value
+    assert isinstance(err, dg.InvalidParameterError) and isinstance(err, ValueError)
+    assert err.code == "calibration_image_size"
+    assert "1600 x 1200" in err.detail and "cell-3" in err.detail
+    h, w = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED).shape[:2]
+    assert f"{w} x {h}" in err.detail
+    # The same picture with a calibration that records no size is planned, as before.
+    plain = dg.calibration_from_dict({"homography": list(H)})
+    assert dg.plan_grasp_from_image(data, dg.GraspParams(calibration=plain)).plane is not None
+
+
+def test_the_calibrated_size_is_planned_and_a_work_area_is_no_other_size() -> None:
+    cal = _sized()
+    whole = dg.plan_grasp_from_image(_full(), dg.GraspParams(calibration=cal))
+    assert whole.found and whole.params.calibration == cal
+    # A work area looks at part of the picture; the picture (its pixels) is the camera's.
+    roi = dg.plan_grasp_from_image(
+        _full(), dg.GraspParams(calibration=cal), roi=(300, 200, 1000, 800)
+    )
+    assert roi.found and roi.plane is not None and whole.plane is not None
+    np.testing.assert_allclose(roi.plane.center_of_mass, whole.plane.center_of_mass, atol=0.05)
+
+
+def test_a_mask_alone_is_the_picture_and_its_size_is_checked() -> None:
+    cal = _sized()
+    full_mask = _mask(_full())
+    assert dg.plan_grasp_from_image(full_mask, dg.GraspParams(calibration=cal), mask=full_mask)
+    small = _mask(_resized(800, 600))
+    with pytest.raises(dg.CalibrationImageSizeError):
+        dg.plan_grasp_from_image(small, dg.GraspParams(calibration=cal), mask=small)
+
+
+def test_a_camera_model_file_and_a_scale_file_check_the_size_too() -> None:
+    small = _resized(800, 600)
+    for doc in (
+        {
+            "homography": list(H),
+            "camera_matrix": list(scenes.CAMERA),
+            "dist_coeffs": [0.0, 0.0, 0.0, 0.0],
+            "image_size": list(SIZE),
+        },
+        {"mm_per_px": 0.2, "image_size": list(SIZE)},
+    ):
+        params = dg.GraspParams(calibration=dg.calibration_from_dict(doc))
+        with pytest.raises(dg.CalibrationImageSizeError):
+            dg.plan_grasp_from_image(small, params)
+
+
+def test_chessboard_calibration_records_its_picture_size(tmp_path: Path) -> None:
+    doc = dg.calibrate_chessboard(scenes.render_chessboard(), (9, 6), 20.0)
+    assert doc["image_size"] == list(SIZE)
+    # The keys a calibration file has always had, in the order it has always had them.
+    assert list(doc) == ["homography", "reprojection_error_px", "board", "image_size", "note"]
+    cal = dg.calibration_from_dict(doc)
+    assert cal.image_size == SIZE
+    with pytest.raises(dg.CalibrationImageSizeError):
+        dg.plan_grasp_from_image(_resized(800, 600), dg.GraspParams(calibration=cal))
+
+
+def test_the_cli_refuses_a_picture_of_another_size(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    board = tmp_path / "board.png"
+    board.write_bytes(scenes.render_chessboard())
+    cell = tmp_path / "cell.json"
+    args = ["calibrate", str(board), "--inner-corners", "9x6", "--square-mm", "20"]
+    assert main([*args, "--out", str(cell)]) == 0
+    assert json.loads(cell.read_text())["image_size"] == list(SIZE)
+    part = tmp_path / "part.png"
+    part.write_bytes(_full())
+    assert main([str(part), "--calibration", str(cell)]) == 0
+    capsys.readouterr()
+    part.write_bytes(_resized(800, 600))
+    assert main([str(part), "--calibration", str(cell)]) == 2
+    err = capsys.readouterr().err
+    assert "calibration_image_size" in err and "800 x 600" in err
+
+
+@pytest.mark.parametrize(
+    "size", [[1600], [1600, 1200, 3], [0, 1200], [1600, -1], [1600.5, 1200], [True, 1200],
+             "1600x1200", [1600, None]],
+)  # fmt: skip
+def test_an_invalid_image_size_is_a_parameter_error(size: object) -> None:
+    with pytest.raises(dg.InvalidParameterError, match="image_size"):
+        dg.calibration_from_dict({"homography": list(H), "image_size": size})
+
+
+def test_a_boundary_given_as_points_has_no_picture_size_to_check() -> None:
+    square = np.array([(0, 0), (100, 0), (100, 60), (0, 60)], float) + 700
+    result = dg.plan_grasp_from_boundary(square, dg.GraspParams(calibration=_sized()))
+    assert result.plane is not None
+
+
+# --------------------------------------------------------------------------- array forms
+
+
+def test_matrices_may_be_numpy_arrays_or_nested_lists() -> None:
+    m = np.array(H).reshape(3, 3)
+    want = dg.Calibration(homography=H)
+    for form in (m, m.ravel(), m.tolist(), m.ravel().tolist(), tuple(m), list(m)):
+        assert dg.Calibration(homography=form) == want  # type: ignore[arg-type]
+    k = np.array([[1500.0, 0, 800], [0, 1500, 600], [0, 0, 1]])
+    d5 = np.array([[-0.2, 0.01, 0.0, 0.0, 0.0]])  # cv2.calibrateCamera's shape, (1, 5)
+    cam = dg.Calibration(homography=m, camera_matrix=k, dist_coeffs=d5, image_size=np.array(SIZE))
+    assert cam.camera_matrix == (1500.0, 1500.0, 800.0, 600.0)
+    assert cam.dist_coeffs == (-0.2, 0.01, 0.0, 0.0, 0.0)
+    assert cam.image_size == SIZE and all(type(v) is int for v in cam.image_size)
+    assert all(type(v) is float for v in cam.homography or ())
+    assert dg.Calibration(
+        mm_per_px=0.2, camera_matrix=np.array([1500, 1500, 800, 600]), dist_coeffs=np.zeros(4)
+    ).camera_matrix == (1500.0, 1500.0, 800.0, 600.0)
+    # The same numbers planned: the same answer.
+    a = dg.plan_grasp_from_image(_full(), dg.GraspParams(calibration=want))
+    b = dg.plan_grasp_from_image(_full(), dg.GraspParams(calibration=dg.Calibration(homography=m)))
+    assert dg.result_to_dict(a)["contacts"] == dg.result_to_dict(b)["contacts"]
+    opts = dg.calibration_from_options(homography=m, camera_matrix=k, dist_coeffs=d5)
+    assert opts == dataclass_replace(cam, image_size=None)
+
+
+def dataclass_replace(cal: dg.Calibration, **changes: object) -> dg.Calibration:
+    import dataclasses
+
+    return dataclasses.replace(cal, **changes)  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "words"),
+    [
+        ({"homography": np.eye(2)}, "9 numbers"),
+        ({"homography": np.zeros((3, 3, 1)) + np.eye(3)[..., None]}, "9 numbers"),
+        ({"homography": np.ones(10)}, "9 numbers"),
+        ({"homography": np.full((3, 3), np.nan)}, "finite"),
+        ({"homography": np.where(np.eye(3) > 0, np.inf, 0.0)}, "finite"),
+        ({"homography": np.eye(3, dtype=bool)}, "finite numbers"),
+        ({"homography": np.eye(3).astype(complex)}, "finite numbers"),
+        ({"homography": np.array(["1"] * 9)}, "finite numbers"),
+        ({"homography": [[1, 0, 0], [0, 1, 0], [0, 0, True]]}, "finite numbers"),
+        ({"homography": [[1, 0, 0], [0, 1], [0, 0, 1]]}, "9 numbers"),
+        ({"homography": "1,0,0,0,1,0,0,0,1"}, "9 numbers"),
+        ({"homography": 1.0}, "9 numbers"),
+        ({"homography": np.zeros((3, 3))}, "singular"),
+        (
+            {"mm_per_px": 1, "camera_matrix": np.eye(3)[:2], "dist_coeffs": np.zeros(4)},
+            "camera_matrix",
+        ),
+        (
+            {
+                "mm_per_px": 1,
+                "camera_matrix": [[1500, 3, 800], [0, 1500, 600], [0, 0, 1]],  # skew
+                "dist_coeffs": np.zeros(4),
+            },
+            "camera_matrix",
+        ),
+        (
+            {"mm_per_px": 1, "camera_matrix": np.ones(4), "dist_coeffs": np.zeros((2, 5))},
+            "dist_coeffs",
+        ),
+        (
+            {"mm_per_px": 1, "camera_matrix": np.ones(4), "dist_coeffs": np.zeros(8)},
+            "dist_coeffs",
+        ),
+        ({"mm_per_px": 1, "image_size": np.array([1600.0, 1200.0])}, "image_size"),
+    ],
+)
+def test_bad_arrays_are_parameter_errors(kwargs: dict[str, object], words: str) -> None:
+    with pytest.raises(dg.InvalidParameterError, match=words):
+        dg.Calibration(**kwargs)  # type: ignore[arg-type]
