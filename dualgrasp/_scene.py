@@ -489,11 +489,7 @@ def find_parts(
         if flattened or smoothed:
             edges = img.copy()
             edges[y0 : y0 + h, x0 : x0 + w] = flat
-    # Grana's block-based labelling: the same 8-connected regions, half the time of the
-    # default with the statistics (which dominate).
-    n, labels, stats, centroids = cv2.connectedComponentsWithStatsWithAlgorithm(
-        np.ascontiguousarray(objects).view(np.uint8), 8, cv2.CV_32S, cv2.CCL_GRANA
-    )
+    n, labels, stats, centroids = _regions(objects)
     # Vectorised: salt noise makes hundreds of thousands of regions, nearly all specks.
     kept = (np.flatnonzero(stats[1:, cv2.CC_STAT_AREA] >= limit) + 1).tolist()
     if not kept:
@@ -539,6 +535,52 @@ def find_parts(
         flattened=flattened,
         smoothed=smoothed,
     )
+
+
+#: Up to this many regions their statistics are measured region by region
+#: (:func:`_regions`); beyond, in OpenCV's labelling pass.
+FEW_REGIONS = 16
+
+
+def _regions(
+    objects: NDArray[np.bool_],
+) -> tuple[int, NDArray[np.int32], NDArray[np.int32], NDArray[np.float64]]:
+    """The 8-connected regions of ``objects``: their count (the background's included),
+    labels, statistics and centroids, as ``cv2.connectedComponentsWithStatsWithAlgorithm``
+    gives them with Grana's block-based labelling, for every region but the background
+    (row 0, left zero).
+
+    OpenCV's statistics cost three to four times its labelling (an update of a region's
+    box and sums at every pixel; more when its threads compete for the cores), while a
+    picture holds a few parts: the labelling alone, then per region three vectorised
+    passes (its mask, the mask's bounding box, the box's row and column counts). The
+    same integers; the centroids are the same divisions of the same exact integer sums
+    (OpenCV's ``double(sum) / area``, Python's correctly rounded ``int / int``: equal
+    below 2^53). Salt noise makes thousands of regions: OpenCV's own pass then.
+    """
+    binary = np.ascontiguousarray(objects).view(np.uint8)
+    n, labels = cv2.connectedComponentsWithAlgorithm(binary, 8, cv2.CV_32S, cv2.CCL_GRANA)
+    if n - 1 > FEW_REGIONS:
+        n, labels, stats, centroids = cv2.connectedComponentsWithStatsWithAlgorithm(
+            binary, 8, cv2.CV_32S, cv2.CCL_GRANA
+        )
+        return n, labels, stats, centroids
+    stats = np.zeros((n, 5), dtype=np.int32)
+    centroids = np.zeros((n, 2), dtype=np.float64)
+    for k in range(1, n):
+        mask = cv2.compare(labels, k, cv2.CMP_EQ)  # 255 on the region
+        x, y, w, h = cv2.boundingRect(mask)
+        box = mask[y : y + h, x : x + w]
+        # Column and row sums of 255s (exact in int32), then exact int64 moments.
+        cols = cv2.reduce(box, 0, cv2.REDUCE_SUM, dtype=cv2.CV_32S).ravel() // 255
+        rows = cv2.reduce(box, 1, cv2.REDUCE_SUM, dtype=cv2.CV_32S).ravel() // 255
+        cols, rows = cols.astype(np.int64), rows.astype(np.int64)
+        area = int(cols.sum())
+        sum_x = int(cols @ np.arange(x, x + w, dtype=np.int64))
+        sum_y = int(rows @ np.arange(y, y + h, dtype=np.int64))
+        stats[k] = (x, y, w, h, area)
+        centroids[k] = (sum_x / area, sum_y / area)
+    return n, labels, stats, centroids
 
 
 def _size(shape: tuple[int, ...]) -> str:
