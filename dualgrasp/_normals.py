@@ -231,24 +231,21 @@ def fit_normals_adaptive(points: NDArray[np.float64], neighbors: int) -> Normals
     the cost is a few dozen vectorised passes over the points whatever the windows: 1 to
     2 ms for 3000 points (more where many windows shrink, as on a gear).
     """
-    p = _checked(points, neighbors)
-    m = p.shape[0]
+    _checked(points, neighbors)
+    return _fit_adaptive(_Outline(points), neighbors)
+
+
+def _fit_adaptive(outline: _Outline, neighbors: int) -> Normals:
+    """:func:`fit_normals_adaptive` on a boundary's :class:`_Outline`."""
+    _checked_neighbors(neighbors)  # the points were checked by the outline
+    q, spacing, reach, bend = outline.q, outline.spacing, outline.reach, outline.bend
+    m = q.shape[0]
     n = min(int(neighbors), max(2, m // 8 * 2))
-    q = p - p.mean(axis=0)
-    spacing, reach = _spacing_and_reach(q)
     guard = max(1, round(CORNER_GUARD / spacing))
-    bend = _bend(q, reach)
     a, b = _corner_free_windows(bend, reach, guard, n, m)
     sums = _WindowSums(q, n + 1)
     shortest = min(MIN_WINDOW, n)
-    active = np.arange(m)
-    while active.size:  # every pass shrinks the windows that remain by 30 %: it ends
-        wa, wb = a[active], b[active]
-        residual = np.sqrt(np.maximum(_least_variance(*sums.moments(wa, wb, active)), 0.0))
-        tolerance = np.maximum(STRAIGHT_RESIDUAL, STRAIGHT_SLOPE * spacing * (wa + wb))
-        bent = (residual > tolerance) & (wa + wb > shortest)
-        active = active[bent]
-        a[active], b[active] = _shrink(wa[bent], wb[bent])
+    _straighten(sums, a, b, STRAIGHT_SLOPE * spacing, shortest)
     lack = np.maximum(shortest - (a + b), 0)
     b = b + lack  # windows shrunk below the shortest grow back ahead of the point
     _, sxx, syy, sxy = sums.moments(a, b)
@@ -292,11 +289,14 @@ def boundary_noise(points: NDArray[np.float64], max_bend: float = ROBUST_MAX_BEN
         ``sigma`` (px): about 0.02-0.04 px for an anti-aliased picture, 0.1 px for a binary
         one after the sub-pixel stage's smoothing, 0.1-0.3 px for a photographed coin.
     """
-    p = _checked(points, 2)
-    q = p - p.mean(axis=0)
+    return _noise(_Outline(points), max_bend)
+
+
+def _noise(outline: _Outline, max_bend: float) -> float:
+    """:func:`boundary_noise` on a boundary's :class:`_Outline`."""
+    q, spacing, reach = outline.q, outline.spacing, outline.reach
     m = q.shape[0]
-    spacing, reach = _spacing_and_reach(q)
-    sharp = np.abs(_bend(q, reach)) >= max_bend
+    sharp = np.abs(outline.bend) >= max_bend
     # Bends over BEND_REACH, 2 r apart; where features leave too few points for that (a
     # small star, a fine gear), bends over chords of NOISE_FINE_REACH px, r' apart.
     fine = max(1, min(round(NOISE_FINE_REACH / spacing), (m - 1) // 4))
@@ -305,7 +305,7 @@ def boundary_noise(points: NDArray[np.float64], max_bend: float = ROBUST_MAX_BEN
         (fine, fine, 4.375, NOISE_FINE_SCALE),
     ):
         j = max(1, min(j, (m - 1) // 2))
-        bend = np.radians(_bend(q, r))
+        bend = np.radians(outline.bend if r == reach else _bend(q, r))
         # px of noise per radian of spread: h = b L / 2, over the difference's deviation.
         unit = scale * r * spacing / 2.0 / float(np.sqrt(variance))
         dev = np.abs(bend - 0.5 * (np.roll(bend, j) + np.roll(bend, -j)))
@@ -316,6 +316,22 @@ def boundary_noise(points: NDArray[np.float64], max_bend: float = ROBUST_MAX_BEN
         calm = ~sharp if np.any(~sharp) else np.ones(m, dtype=np.bool_)
     spread = 1.4826 * float(np.median(dev[calm]))
     return spread * unit
+
+
+class _Outline:
+    """What the robust fit and the noise estimate share of a closed boundary, computed
+    once for both (the planner makes one, :func:`_noise` and :func:`_fit_adaptive` read
+    it): its points about their mean ``q``, the mean spacing (px), ``BEND_REACH`` in
+    steps and the bend over it (degrees).
+
+    Raises ``InvalidBoundaryError`` as :func:`boundary_noise` does.
+    """
+
+    def __init__(self, points: NDArray[np.float64]) -> None:
+        p = _checked(points, 2)
+        self.q = p - p.mean(axis=0)
+        self.spacing, self.reach = _spacing_and_reach(self.q)
+        self.bend = _bend(self.q, self.reach)
 
 
 def _away_from(mask: NDArray[np.bool_], span: int) -> NDArray[np.bool_]:
@@ -368,10 +384,12 @@ def _corners(bend: FloatArray, reach: int) -> IntArray:
     """Indices of the corners: bends of at least ``CORNER_BEND``, largest within ``reach``."""
     m = bend.shape[0]
     size = np.abs(bend)
-    peak = size >= CORNER_BEND
-    for k in range(1, reach + 1):
-        peak &= (size >= np.roll(size, k)) & (size >= np.roll(size, -k))
-    found = np.flatnonzero(peak)
+    found = np.flatnonzero(size >= CORNER_BEND)
+    if found.size:
+        # The largest within ``reach`` either way (reach <= (m - 1) // 2: distinct points);
+        # only the few points bent enough are compared with their neighbours.
+        near = size[(found[:, None] + np.arange(-reach, reach + 1)) % m]
+        found = found[size[found] >= near.max(axis=1)]
     if found.size > 1:
         # A flat top (equal bends side by side) is one corner, at its first point.
         first = np.ones(found.size, dtype=np.bool_)
@@ -413,6 +431,38 @@ def _corner_free_windows(
     return a.astype(np.intp), b.astype(np.intp)
 
 
+def _straighten(sums: _WindowSums, a: IntArray, b: IntArray, slope: float, shortest: int) -> None:
+    """Shrink the windows ``a``, ``b`` (in place) while their points stray from their
+    line (:func:`fit_normals_adaptive`, step 3); ``slope`` is ``STRAIGHT_SLOPE`` times
+    the spacing (px per step).
+
+    Every pass shrinks the windows that remain by 30 %: it ends. The scatter and the
+    residual are :meth:`_WindowSums.moments` and :func:`_least_variance`, the same
+    operations in the same order, on the prefix sums' contiguous columns (a pass is
+    a few dozen vectorised operations: gathering rows of six would cost more).
+    """
+    c0, c1, c2, c3, c4, c5 = sums.columns
+    index = sums.index
+    active = np.arange(a.shape[0])
+    while active.size:
+        wa, wb = a[active], b[active]
+        at = index[active]
+        hi, lo = at + wb + 1, at - wa
+        count = c0[hi] - c0[lo]
+        mx = (c1[hi] - c1[lo]) / count
+        my = (c2[hi] - c2[lo]) / count
+        cmx = count * mx
+        sxx = (c3[hi] - c3[lo]) - cmx * mx
+        syy = (c4[hi] - c4[lo]) - count * my * my
+        sxy = (c5[hi] - c5[lo]) - cmx * my
+        residual = np.sqrt(np.maximum(_least_variance(count, sxx, syy, sxy), 0.0))
+        width = wa + wb
+        tolerance = np.maximum(STRAIGHT_RESIDUAL, slope * width)
+        bent = (residual > tolerance) & (width > shortest)
+        active = active[bent]
+        a[active], b[active] = _shrink(wa[bent], wb[bent])
+
+
 def _shrink(a: IntArray, b: IntArray) -> tuple[IntArray, IntArray]:
     """Shorten the longer side by 30 % (not below the other); both when they are equal."""
     shorter_a = np.floor(0.7 * a).astype(np.intp)
@@ -441,6 +491,7 @@ class _WindowSums:
         cols = np.column_stack((np.ones_like(x), x, y, x * x, y * y, x * y))
         self.prefix = np.zeros((cols.shape[0] + 1, 6))
         np.cumsum(cols, axis=0, out=self.prefix[1:])
+        self.columns = tuple(np.ascontiguousarray(self.prefix[:, k]) for k in range(6))
         self.index = np.arange(m) + reach
 
     def moments(
@@ -468,8 +519,12 @@ def _checked(points: NDArray[np.float64], neighbors: int) -> NDArray[np.float64]
         raise InvalidBoundaryError(f"a closed boundary needs at least 3 points, got {m}")
     if not np.all(np.isfinite(p)):
         raise InvalidBoundaryError("boundary points must be finite")
+    _checked_neighbors(neighbors)
+    return p
+
+
+def _checked_neighbors(neighbors: int) -> None:
     if isinstance(neighbors, bool) or not isinstance(neighbors, int | np.integer):
         raise InvalidParameterError("neighbors must be an integer")
     if neighbors < 2:
         raise InvalidParameterError("neighbors must be at least 2")
-    return p

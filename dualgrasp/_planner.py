@@ -23,7 +23,7 @@ from ._dual import dual_points
 from ._errors import InvalidParameterError, NoObjectError, TooManyBoundaryPointsError
 from ._frame import boundary_to_plane, result_in_picture
 from ._image import decode_image
-from ._normals import BEND_REACH, boundary_noise, fit_normals, fit_normals_adaptive, robust_window
+from ._normals import BEND_REACH, _fit_adaptive, _noise, _Outline, fit_normals, robust_window
 from ._quality import (
     boundary_wrenches,
     ferrari_canny_epsilon,
@@ -427,7 +427,9 @@ def _normals(boundary: Boundary, params: GraspParams) -> tuple[Normals, GraspPar
         assert params.neighbors is not None
         return fit_normals(boundary.points, params.neighbors), params, 0.0
     neighbors, max_fit_error = robust_window(boundary)
-    noise = boundary_noise(boundary.points, max_fit_error)
+    # boundary_noise and fit_normals_adaptive, sharing the bends they both measure.
+    outline = _Outline(boundary.points)
+    noise = _noise(outline, max_fit_error)
     tolerance = _TOLERANCE_PER_NOISE * noise
     tolerance = min(max(tolerance, _MIN_TOLERANCE_PX), _MAX_TOLERANCE_PX)
     # A fingertip lands anywhere on its width: the contact regions are at least that long.
@@ -440,7 +442,7 @@ def _normals(boundary: Boundary, params: GraspParams) -> tuple[Normals, GraspPar
         min_quality=floor,
     )
     assert params.neighbors is not None
-    return fit_normals_adaptive(boundary.points, params.neighbors), params, noise
+    return _fit_adaptive(outline, params.neighbors), params, noise
 
 
 def _search(
