@@ -165,10 +165,12 @@ def _resample(points: FloatArray, count: int) -> FloatArray:
     return np.column_stack((np.interp(at, cum, closed[:, 0]), np.interp(at, cum, closed[:, 1])))
 
 
-def _smooth(points: FloatArray, sigma: float) -> FloatArray:
-    """Circular Gaussian smoothing of an evenly spaced closed polyline (``sigma`` in px)."""
+def _smooth(points: FloatArray, sigma: float, spacing: float | None = None) -> FloatArray:
+    """Circular Gaussian smoothing of an evenly spaced closed polyline (``sigma`` in px;
+    ``spacing``: its mean segment length, when the caller has it)."""
     m = points.shape[0]
-    spacing = float(segment_lengths(points).mean())
+    if spacing is None:
+        spacing = float(segment_lengths(points).mean())
     s = sigma / spacing if spacing > 0 else 0.0
     if s < 0.2:  # narrower than a fifth of a step: the kernel is a single tap
         return points
@@ -191,9 +193,9 @@ def _smooth_between_corners(points: FloatArray, sigma: float) -> FloatArray:
     (:func:`dualgrasp._normals.corner_indices`), the kernel cut at the corners.
     """
     m = points.shape[0]
-    out = _smooth(points, sigma)
-    corners = corner_indices(points)
     spacing = float(segment_lengths(points).mean())
+    out = _smooth(points, sigma, spacing)
+    corners = corner_indices(points)
     s = sigma / spacing if spacing > 0 else 0.0
     if corners.size == 0 or s < 0.2:
         return out
@@ -281,15 +283,23 @@ def _iso_level(img: NDArray[np.generic], pixels: NDArray[np.intp], t: float) -> 
     step = np.arange(-1, 2)
     xs = np.clip(pixels[:, 0, None] + step, 0, w - 1)
     ys = np.clip(pixels[:, 1, None] + step, 0, h - 1)
-    v = np.take(img, (ys[:, :, None] * w + xs[:, None, :]).ravel()).astype(np.float64)
-    above = v > t
-    if above.all() or not above.any():
+    v = np.take(img, (ys[:, :, None] * w + xs[:, None, :]).ravel())
+    # Grey levels are integers: their counts give the extremes, the means (of exact
+    # integer sums, so the same as the floats' means) and the middle's count.
+    counts = np.bincount(v).astype(np.int64)
+    level = np.arange(counts.size, dtype=np.int64)
+    above = level > t
+    n_above = int(counts[above].sum())
+    if n_above == 0 or n_above == v.size:
         return t + 0.5, False
-    below_v, above_v = v[~above], v[above]
-    iso = 0.5 * (float(below_v.max()) + float(above_v.min()))
-    lo, hi = float(below_v.mean()), float(above_v.mean())
+    present = counts > 0
+    below_max = int(level[present & ~above].max())
+    above_min = int(level[present & above].min())
+    iso = 0.5 * (float(below_max) + float(above_min))
+    lo = int(counts[~above] @ level[~above]) / (v.size - n_above)
+    hi = int(counts[above] @ level[above]) / n_above
     quarter = 0.25 * (hi - lo)
-    middle = int(np.count_nonzero((v > lo + quarter) & (v < hi - quarter)))
+    middle = int(counts[(level > lo + quarter) & (level < hi - quarter)].sum())
     return iso, middle >= MIN_GREY_FRACTION * v.size
 
 
@@ -342,7 +352,13 @@ def _from_image(boundary: Boundary, img: NDArray[np.generic], t: float) -> Bound
         return sign * (_bilinear(crop, x, y) - iso)
 
     a, b = steps[j], steps[j] + PROFILE_STEP
-    fa, fb = f(a), f(b)
+    # f at both ends of the brackets in one pass (elementwise: the same values).
+    ends = _bilinear(
+        crop,
+        np.concatenate((local[:, 0] + a * outward[:, 0], local[:, 0] + b * outward[:, 0])),
+        np.concatenate((local[:, 1] + a * outward[:, 1], local[:, 1] + b * outward[:, 1])),
+    )
+    fa, fb = sign * (ends[:m] - iso), sign * (ends[m:] - iso)
     for _ in range(REFINE):  # regula falsi on the exact interpolant, inside the bracket
         gap = fa - fb
         ok = gap > 0
