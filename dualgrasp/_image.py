@@ -22,6 +22,8 @@ __all__ = ["decode_image", "otsu_threshold", "read_image_size", "segment_image"]
 
 # Pixels per call of cv2.calcHist: below 2^24, so its float32 counts stay exact.
 _HIST_SLAB = 1 << 23
+# Interleaved histograms of an 8-bit image (_histogram_by_columns).
+_PHASES = 4
 
 _PNG = b"\x89PNG\r\n\x1a\n"
 # JPEG start-of-frame markers: C0-CF except DHT (C4), JPG (C8) and DAC (CC).
@@ -323,12 +325,49 @@ def _histogram(image: NDArray[np.generic], levels: int) -> NDArray[np.float64]:
     img = np.ascontiguousarray(image)
     if img.ndim != 2:
         return np.bincount(img.ravel(), minlength=levels).astype(np.float64)
+    if img.dtype == np.uint8 and levels == 256 and _mostly_runs(img):
+        return _histogram_by_columns(img)
     hist = np.zeros(levels, dtype=np.float64)
     rows = max(1, _HIST_SLAB // max(1, img.shape[1]))
     for top in range(0, img.shape[0], rows):
         slab = img[top : top + rows]
         part = cv2.calcHist([slab], [0], None, [levels], [0, levels])
         hist += part.ravel().astype(np.float64)
+    return hist
+
+
+def _mostly_runs(img: NDArray[np.generic]) -> bool:
+    """Whether most pixels repeat their left neighbour's level, judged on a few rows
+    (a rendered or clean picture: yes; a photograph's noise: no)."""
+    h, w = img.shape
+    if w < 2:
+        return False
+    rows = img[:: max(1, h // 8)]
+    same = int(np.count_nonzero(rows[:, 1:] == rows[:, :-1]))
+    return 2 * same > rows.shape[0] * (w - 1)
+
+
+def _histogram_by_columns(img: NDArray[np.uint8]) -> NDArray[np.float64]:
+    """:func:`_histogram` of an 8-bit image, counted as four interleaved histograms.
+
+    In a picture of parts, neighbouring pixels mostly share a level, and counting them
+    one after the other increments one count again and again, each increment waiting
+    for the last (about 2 ns a pixel). Tagged with their column modulo 4 (as 16-bit
+    levels ``v + 256 * (x % 4)``), neighbours land in four different counts; the four
+    histograms add up to the same exact integers, in less than half the time. (Not
+    worth the tagging where neighbours differ, in a photograph's noise:
+    :func:`_mostly_runs`.)
+    """
+    h, w = img.shape
+    tags = ((np.arange(w) % _PHASES) * 256).astype(np.uint16)
+    joint = np.zeros(256 * _PHASES, dtype=np.float64)
+    rows = max(1, _HIST_SLAB // max(1, w))
+    for top in range(0, h, rows):
+        tagged = img[top : top + rows].astype(np.uint16)
+        tagged += tags
+        part = cv2.calcHist([tagged], [0], None, [256 * _PHASES], [0, 256 * _PHASES])
+        joint += part.ravel().astype(np.float64)
+    hist: NDArray[np.float64] = joint.reshape(_PHASES, 256).sum(axis=0)
     return hist
 
 
