@@ -98,18 +98,20 @@ def dual_points(
     at_infinity = int(np.count_nonzero(~finite))
     keep, n, tau = keep[finite], n[finite], tau[finite]
 
-    # |tau| decreasing is d increasing without dividing; the index makes ties stable.
-    order = np.lexsort((keep, -np.abs(tau)))
+    # |tau| decreasing is d increasing without dividing; ties in boundary order (a stable
+    # sort of points already in that order).
+    order = np.argsort(-np.abs(tau), kind="stable")
     keep, n, tau = keep[order], n[order], tau[order]
     wrench = np.column_stack((n[:, 0], n[:, 1], tau / rho))
     dual = np.column_stack((-n[:, 1] / tau, n[:, 0] / tau))
+    # Fresh float64 arrays each: no copies needed.
     return Candidates(
-        index=keep.astype(np.intp),
+        index=np.asarray(keep, dtype=np.intp),
         wrench=np.ascontiguousarray(wrench, dtype=np.float64),
-        torque=tau.astype(np.float64),
-        dual=dual.astype(np.float64),
+        torque=np.asarray(tau, dtype=np.float64),
+        dual=np.asarray(dual, dtype=np.float64),
         sign=np.sign(tau).astype(np.int8),
-        d=(1.0 / np.abs(tau)).astype(np.float64),
+        d=np.asarray(1.0 / np.abs(tau), dtype=np.float64),
         torque_scale=rho,
         at_infinity=at_infinity,
     )

@@ -434,28 +434,12 @@ def _corner_free_windows(
 def _straighten(sums: _WindowSums, a: IntArray, b: IntArray, slope: float, shortest: int) -> None:
     """Shrink the windows ``a``, ``b`` (in place) while their points stray from their
     line (:func:`fit_normals_adaptive`, step 3); ``slope`` is ``STRAIGHT_SLOPE`` times
-    the spacing (px per step).
-
-    Every pass shrinks the windows that remain by 30 %: it ends. The scatter and the
-    residual are :meth:`_WindowSums.moments` and :func:`_least_variance`, the same
-    operations in the same order, on the prefix sums' contiguous columns (a pass is
-    a few dozen vectorised operations: gathering rows of six would cost more).
-    """
-    c0, c1, c2, c3, c4, c5 = sums.columns
-    index = sums.index
+    the spacing (px per step). Every pass shrinks the windows that remain by 30 %: it
+    ends."""
     active = np.arange(a.shape[0])
     while active.size:
         wa, wb = a[active], b[active]
-        at = index[active]
-        hi, lo = at + wb + 1, at - wa
-        count = c0[hi] - c0[lo]
-        mx = (c1[hi] - c1[lo]) / count
-        my = (c2[hi] - c2[lo]) / count
-        cmx = count * mx
-        sxx = (c3[hi] - c3[lo]) - cmx * mx
-        syy = (c4[hi] - c4[lo]) - count * my * my
-        sxy = (c5[hi] - c5[lo]) - cmx * my
-        residual = np.sqrt(np.maximum(_least_variance(count, sxx, syy, sxy), 0.0))
+        residual = np.sqrt(np.maximum(_least_variance(*sums.moments(wa, wb, active)), 0.0))
         width = wa + wb
         tolerance = np.maximum(STRAIGHT_RESIDUAL, slope * width)
         bent = (residual > tolerance) & (width > shortest)
@@ -481,17 +465,18 @@ def _least_variance(
 
 
 class _WindowSums:
-    """Sums over the windows ``P[i-a] .. P[i+b]`` from prefix sums (wrapping around)."""
+    """Sums over the windows ``P[i-a] .. P[i+b]`` from prefix sums (wrapping around).
+
+    The prefix sums of ``1, x, y, x^2, y^2, x y`` are kept as six contiguous columns:
+    a window's sums are then gathers of flat arrays (cheaper than rows of six).
+    """
 
     def __init__(self, q: FloatArray, reach: int) -> None:
         m = q.shape[0]
         self.reach = reach
         ext = q[np.arange(-reach, m + reach) % m]
         x, y = ext[:, 0], ext[:, 1]
-        cols = np.column_stack((np.ones_like(x), x, y, x * x, y * y, x * y))
-        self.prefix = np.zeros((cols.shape[0] + 1, 6))
-        np.cumsum(cols, axis=0, out=self.prefix[1:])
-        self.columns = tuple(np.ascontiguousarray(self.prefix[:, k]) for k in range(6))
+        self.columns = tuple(_prefix(c) for c in (np.ones_like(x), x, y, x * x, y * y, x * y))
         self.index = np.arange(m) + reach
 
     def moments(
@@ -500,13 +485,22 @@ class _WindowSums:
         """Point count and scatter ``sxx, syy, sxy`` (px^2) about the mean of each window
         (of every point, or of the points ``at``)."""
         index = self.index if at is None else self.index[at]
-        s = self.prefix[index + b + 1] - self.prefix[index - a]
-        count = s[:, 0]
-        mx, my = s[:, 1] / count, s[:, 2] / count
-        sxx = s[:, 3] - count * mx * mx
-        syy = s[:, 4] - count * my * my
-        sxy = s[:, 5] - count * mx * my
+        hi, lo = index + b + 1, index - a
+        c0, c1, c2, c3, c4, c5 = self.columns
+        count = c0[hi] - c0[lo]
+        mx, my = (c1[hi] - c1[lo]) / count, (c2[hi] - c2[lo]) / count
+        cmx = count * mx
+        sxx = (c3[hi] - c3[lo]) - cmx * mx
+        syy = (c4[hi] - c4[lo]) - count * my * my
+        sxy = (c5[hi] - c5[lo]) - cmx * my
         return count, sxx, syy, sxy
+
+
+def _prefix(values: FloatArray) -> FloatArray:
+    """``0, v0, v0 + v1, ...``: the running sums (in order) after a leading zero."""
+    out = np.zeros(values.shape[0] + 1)
+    np.cumsum(values, out=out[1:])
+    return out
 
 
 def _checked(points: NDArray[np.float64], neighbors: int) -> NDArray[np.float64]:

@@ -265,10 +265,18 @@ def _part_boundary(
 ) -> Boundary:
     """The part's pixel boundary, in the whole picture's coordinates (the scene stage
     labelled it: only its border is traced here)."""
-    own, (ox, oy) = part_mask(scene, part)
+    x, y, w, h = part.bbox
+    rx, ry, rw, rh = scene.roi
+    if rx < x and ry < y and x + w < rx + rw and y + h < ry + rh:
+        # The box grown by a pixel all round, still in the work area: the ring holds no
+        # pixel of the part (its box is tight), so this is the padded mask itself.
+        window = scene.labels[y - ry - 1 : y - ry + h + 1, x - rx - 1 : x - rx + w + 1]
+        padded = window == scene.label_of[part.id]
+    else:
+        padded = np.pad(part_mask(scene, part)[0], 1)  # background all round
     return boundary_of_object(
-        np.pad(own, 1),  # background all round, as boundary_from_mask pads
-        (ox - 1, oy - 1),
+        padded,
+        (x - 1, y - 1),
         area=part.area,
         center_of_mass=com if com is not None else np.array(part.center_of_mass),
         image_shape=scene.shape,

@@ -8,6 +8,8 @@ regions, and depends on no search.
 
 from __future__ import annotations
 
+from functools import cache
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -77,14 +79,33 @@ def region_epsilon(
         Dimensionless, in ``[0, epsilon]``.
     """
     contacts = np.asarray(contacts, dtype=np.intp).reshape(-1, 4)
-    wrench = boundary_wrenches(boundary, normals, torque_scale)
     placed = region_samples(boundary, contacts.reshape(-1), tolerance, samples)
     placed = placed.reshape(-1, 4, placed.shape[-1])  # (g, 4, s)
     s = placed.shape[-1]
-    grid = np.stack(np.meshgrid(*[np.arange(s)] * 4, indexing="ij"), axis=-1).reshape(-1, 4)
-    choice = placed[:, np.arange(4)[None, :], grid]  # (g, s^4, 4)
-    eps = signed_epsilon(wrench[choice]).min(axis=1)
+    # The wrenches of the placements only (boundary_wrenches' rows, the same operations).
+    wrench = _wrenches_at(boundary, normals, torque_scale, placed)  # (g, 4, s, 3)
+    grid = _placements(s)  # (s^4, 4)
+    choice = wrench[:, np.arange(4)[None, :], grid]  # (g, s^4, 4, 3)
+    eps = signed_epsilon(choice).min(axis=1)
     return np.maximum(np.where(np.isfinite(eps), eps, 0.0), 0.0)
+
+
+@cache
+def _placements(s: int) -> NDArray[np.intp]:
+    """Every choice of one of ``s`` placements for each of four fingers: (s^4, 4)."""
+    grid = np.stack(np.meshgrid(*[np.arange(s)] * 4, indexing="ij"), axis=-1).reshape(-1, 4)
+    grid.flags.writeable = False
+    return grid
+
+
+def _wrenches_at(
+    boundary: Boundary, normals: Normals, torque_scale: float, index: NDArray[np.intp]
+) -> NDArray[np.float64]:
+    """:func:`boundary_wrenches` at the boundary points ``index`` (any shape): (..., 3)."""
+    rel = boundary.points[index] - boundary.center_of_mass
+    n = normals.normals[index]
+    tau = rel[..., 0] * n[..., 1] - rel[..., 1] * n[..., 0]
+    return np.concatenate((n, (tau / torque_scale)[..., None]), axis=-1)
 
 
 def boundary_wrenches(

@@ -24,6 +24,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import lru_cache
 
 import cv2
 import numpy as np
@@ -256,12 +257,7 @@ def _fit_background(
     h, w = img.shape
     step = _grid_step(h, w)
     sample = img[0:h:step, 0:w:step].astype(np.float64).ravel()
-    # Normalised coordinates keep the normal equations well conditioned.
-    cols = np.arange(0, w, step, dtype=np.float64) / max(w - 1, 1) - 0.5
-    rows_v = np.arange(0, h, step, dtype=np.float64) / max(h - 1, 1) - 0.5
-    u = np.tile(cols, rows_v.size)
-    v = np.repeat(rows_v, cols.size)
-    basis = np.column_stack((np.ones_like(u), u, v, u * u, u * v, v * v))
+    basis = _grid_basis(h, w, step)
     bright_bg = _bright_is_background(img > level) if invert is None else not invert
     background = (sample > level) if bright_bg else (sample <= level)
     result = None
@@ -286,6 +282,20 @@ def _fit_background(
             break
         background = again
     return result
+
+
+@lru_cache(maxsize=8)
+def _grid_basis(h: int, w: int, step: int) -> NDArray[np.float64]:
+    """The surface's six monomials at the sample grid's points (read-only; a camera's
+    pictures share one size, so it is made once)."""
+    # Normalised coordinates keep the normal equations well conditioned.
+    cols = np.arange(0, w, step, dtype=np.float64) / max(w - 1, 1) - 0.5
+    rows_v = np.arange(0, h, step, dtype=np.float64) / max(h - 1, 1) - 0.5
+    u = np.tile(cols, rows_v.size)
+    v = np.repeat(rows_v, cols.size)
+    basis = np.column_stack((np.ones_like(u), u, v, u * u, u * v, v * v))
+    basis.flags.writeable = False
+    return basis
 
 
 def _robust_sigma(values: NDArray[np.float64]) -> float:
