@@ -344,7 +344,7 @@ def _mostly_runs(img: NDArray[np.generic]) -> bool:
         return False
     rows = img[:: max(1, h // 8)]
     same = int(np.count_nonzero(rows[:, 1:] == rows[:, :-1]))
-    return 2 * same > rows.shape[0] * (w - 1)
+    return bool(2 * same > rows.shape[0] * (w - 1))
 
 
 def _histogram_by_columns(img: NDArray[np.uint8]) -> NDArray[np.float64]:

@@ -268,10 +268,12 @@ def _fit_background(
         # normalised to [-0.5, 0.5] (well conditioned); an SVD would cost ten times more.
         rows = basis[background]
         try:
-            coef = np.linalg.solve(rows.T @ rows, rows.T @ sample[background])
+            coef = np.asarray(
+                np.linalg.solve(rows.T @ rows, rows.T @ sample[background]), dtype=np.float64
+            )
         except np.linalg.LinAlgError:  # the background lies on a line: nothing to fit
             break
-        fitted = basis @ coef
+        fitted = np.asarray(basis @ coef, dtype=np.float64)
         residual = sample - fitted
         sigma = _robust_sigma(residual[background])
         result = (coef, fitted, background, sigma, step)
@@ -562,29 +564,34 @@ def _regions(
 
     OpenCV's statistics cost three to four times its labelling (an update of a region's
     box and sums at every pixel; more when its threads compete for the cores), while a
-    picture holds a few parts: the labelling alone, then per region three vectorised
+    picture holds a few parts: the labelling alone, then per region a few vectorised
     passes (its mask, the mask's bounding box, the box's row and column counts). The
     same integers; the centroids are the same divisions of the same exact integer sums
     (OpenCV's ``double(sum) / area``, Python's correctly rounded ``int / int``: equal
     below 2^53). Salt noise makes thousands of regions: OpenCV's own pass then.
     """
     binary = np.ascontiguousarray(objects).view(np.uint8)
-    n, labels = cv2.connectedComponentsWithAlgorithm(binary, 8, cv2.CV_32S, cv2.CCL_GRANA)
+    n, found = cv2.connectedComponentsWithAlgorithm(binary, 8, cv2.CV_32S, cv2.CCL_GRANA)
     if n - 1 > FEW_REGIONS:
-        n, labels, stats, centroids = cv2.connectedComponentsWithStatsWithAlgorithm(
+        n, found, measured, middles = cv2.connectedComponentsWithStatsWithAlgorithm(
             binary, 8, cv2.CV_32S, cv2.CCL_GRANA
         )
-        return n, labels, stats, centroids
+        return (
+            n,
+            np.asarray(found, dtype=np.int32),
+            np.asarray(measured, dtype=np.int32),
+            np.asarray(middles, dtype=np.float64),
+        )
+    labels = np.asarray(found, dtype=np.int32)
     stats = np.zeros((n, 5), dtype=np.int32)
     centroids = np.zeros((n, 2), dtype=np.float64)
     for k in range(1, n):
-        mask = cv2.compare(labels, k, cv2.CMP_EQ)  # 255 on the region
+        mask = (labels == k).view(np.uint8)  # 1 on the region
         x, y, w, h = cv2.boundingRect(mask)
         box = mask[y : y + h, x : x + w]
-        # Column and row sums of 255s (exact in int32), then exact int64 moments.
-        cols = cv2.reduce(box, 0, cv2.REDUCE_SUM, dtype=cv2.CV_32S).ravel() // 255
-        rows = cv2.reduce(box, 1, cv2.REDUCE_SUM, dtype=cv2.CV_32S).ravel() // 255
-        cols, rows = cols.astype(np.int64), rows.astype(np.int64)
+        # Column and row counts (exact in int32), then exact int64 moments.
+        cols = cv2.reduce(box, 0, cv2.REDUCE_SUM, dtype=cv2.CV_32S).ravel().astype(np.int64)
+        rows = cv2.reduce(box, 1, cv2.REDUCE_SUM, dtype=cv2.CV_32S).ravel().astype(np.int64)
         area = int(cols.sum())
         sum_x = int(cols @ np.arange(x, x + w, dtype=np.int64))
         sum_y = int(rows @ np.arange(y, y + h, dtype=np.int64))
