@@ -437,6 +437,9 @@ def _straighten(sums: _WindowSums, a: IntArray, b: IntArray, slope: float, short
     the spacing (px per step). Every pass shrinks the windows that remain by 30 %: it
     ends."""
     active = np.arange(a.shape[0])
+    # _shrink's floor(0.7 * side) of every side length, looked up (windows only shrink).
+    shorter = np.floor(0.7 * np.arange(int(max(a.max(initial=0), b.max(initial=0))) + 1))
+    shorter = shorter.astype(np.intp)
     while active.size:
         wa, wb = a[active], b[active]
         residual = np.sqrt(np.maximum(_least_variance(*sums.moments(wa, wb, active)), 0.0))
@@ -444,13 +447,21 @@ def _straighten(sums: _WindowSums, a: IntArray, b: IntArray, slope: float, short
         tolerance = np.maximum(STRAIGHT_RESIDUAL, slope * width)
         bent = (residual > tolerance) & (width > shortest)
         active = active[bent]
-        a[active], b[active] = _shrink(wa[bent], wb[bent])
+        a[active], b[active] = _shrink(wa[bent], wb[bent], shorter)
 
 
-def _shrink(a: IntArray, b: IntArray) -> tuple[IntArray, IntArray]:
-    """Shorten the longer side by 30 % (not below the other); both when they are equal."""
-    shorter_a = np.floor(0.7 * a).astype(np.intp)
-    shorter_b = np.floor(0.7 * b).astype(np.intp)
+def _shrink(
+    a: IntArray, b: IntArray, shorter: IntArray | None = None
+) -> tuple[IntArray, IntArray]:
+    """Shorten the longer side by 30 % (not below the other); both when they are equal.
+
+    ``shorter``: ``floor(0.7 * v)`` for every ``v`` up to the longest side, if at hand.
+    """
+    if shorter is None:
+        shorter_a = np.floor(0.7 * a).astype(np.intp)
+        shorter_b = np.floor(0.7 * b).astype(np.intp)
+    else:
+        shorter_a, shorter_b = shorter[a], shorter[b]
     new_a = np.where(a > b, np.maximum(b, shorter_a), np.where(a == b, shorter_a, a))
     new_b = np.where(b > a, np.maximum(a, shorter_b), np.where(a == b, shorter_b, b))
     return new_a, new_b

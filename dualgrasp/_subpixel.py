@@ -339,7 +339,9 @@ def _from_image(boundary: Boundary, img: NDArray[np.generic], t: float) -> Bound
         np.float64
     )
     sign = 1.0 if float(np.mean(inside_value)) > iso else -1.0
-    inside = sign * (profile - iso) > 0
+    # sign * (profile - iso) > 0, without the products: a difference of floats is
+    # positive exactly when the first is the larger.
+    inside = profile > iso if sign > 0 else profile < iso
     crossing = inside[:, :-1] & ~inside[:, 1:]
     # Of several crossings (noise), the one nearest where the pixel edge would be.
     distance = np.where(crossing, np.abs(steps[:-1] + PROFILE_STEP / 2 - 0.5), np.inf)
