@@ -234,12 +234,14 @@ def _simple_loop(walk: IntArray, width: int) -> IntArray | None:
 
     ``None`` when no loop encloses any area (the object is a line of pixels).
     """
-    if _signed_area(walk.astype(np.float64)) < 0:
+    area = _signed_area(walk.astype(np.float64))
+    if area < 0:
         walk = np.roll(walk[::-1], 1, axis=0)
+        area = _signed_area(walk.astype(np.float64))
     keys = walk[:, 1] * (width + 2) + walk[:, 0]
     ordered = np.sort(keys)  # a sort, not np.unique's hash: 20x faster on 2M points
     if not np.any(ordered[1:] == ordered[:-1]):
-        return walk if walk.shape[0] >= 3 and _signed_area(walk.astype(np.float64)) > 0 else None
+        return walk if walk.shape[0] >= 3 and area > 0 else None
     # Cut the walk at each pixel it revisits: the stretch since the first visit is a
     # closed loop of its own; what remains is still a closed walk through the junction.
     loops: list[list[int]] = []
