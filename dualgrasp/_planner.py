@@ -23,7 +23,7 @@ from ._dual import dual_points
 from ._errors import InvalidParameterError, NoObjectError, TooManyBoundaryPointsError
 from ._frame import boundary_to_plane, result_in_picture
 from ._image import decode_image
-from ._normals import BEND_REACH, boundary_noise, fit_normals, fit_normals_adaptive, robust_window
+from ._normals import BEND_REACH, _fit_adaptive, _noise, _Outline, fit_normals, robust_window
 from ._quality import (
     boundary_wrenches,
     ferrari_canny_epsilon,
@@ -272,10 +272,18 @@ def _part_boundary(
 ) -> Boundary:
     """The part's pixel boundary, in the whole picture's coordinates (the scene stage
     labelled it: only its border is traced here)."""
-    own, (ox, oy) = part_mask(scene, part)
+    x, y, w, h = part.bbox
+    rx, ry, rw, rh = scene.roi
+    if rx < x and ry < y and x + w < rx + rw and y + h < ry + rh:
+        # The box grown by a pixel all round, still in the work area: the ring holds no
+        # pixel of the part (its box is tight), so this is the padded mask itself.
+        window = scene.labels[y - ry - 1 : y - ry + h + 1, x - rx - 1 : x - rx + w + 1]
+        padded = window == scene.label_of[part.id]
+    else:
+        padded = np.pad(part_mask(scene, part)[0], 1)  # background all round
     return boundary_of_object(
-        np.pad(own, 1),  # background all round, as boundary_from_mask pads
-        (ox - 1, oy - 1),
+        padded,
+        (x - 1, y - 1),
         area=part.area,
         center_of_mass=com if com is not None else np.array(part.center_of_mass),
         image_shape=scene.shape,
@@ -436,7 +444,9 @@ def _normals(boundary: Boundary, params: GraspParams) -> tuple[Normals, GraspPar
         assert params.neighbors is not None
         return fit_normals(boundary.points, params.neighbors), params, 0.0
     neighbors, max_fit_error = robust_window(boundary)
-    noise = boundary_noise(boundary.points, max_fit_error)
+    # boundary_noise and fit_normals_adaptive, sharing the bends they both measure.
+    outline = _Outline(boundary.points)
+    noise = _noise(outline, max_fit_error)
     tolerance = _TOLERANCE_PER_NOISE * noise
     tolerance = min(max(tolerance, _MIN_TOLERANCE_PX), _MAX_TOLERANCE_PX)
     # A fingertip lands anywhere on its width: the contact regions are at least that long.
@@ -449,7 +459,7 @@ def _normals(boundary: Boundary, params: GraspParams) -> tuple[Normals, GraspPar
         min_quality=floor,
     )
     assert params.neighbors is not None
-    return fit_normals_adaptive(boundary.points, params.neighbors), params, noise
+    return _fit_adaptive(outline, params.neighbors), params, noise
 
 
 def _search(

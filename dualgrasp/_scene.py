@@ -24,6 +24,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import lru_cache
 
 import cv2
 import numpy as np
@@ -256,12 +257,7 @@ def _fit_background(
     h, w = img.shape
     step = _grid_step(h, w)
     sample = img[0:h:step, 0:w:step].astype(np.float64).ravel()
-    # Normalised coordinates keep the normal equations well conditioned.
-    cols = np.arange(0, w, step, dtype=np.float64) / max(w - 1, 1) - 0.5
-    rows_v = np.arange(0, h, step, dtype=np.float64) / max(h - 1, 1) - 0.5
-    u = np.tile(cols, rows_v.size)
-    v = np.repeat(rows_v, cols.size)
-    basis = np.column_stack((np.ones_like(u), u, v, u * u, u * v, v * v))
+    basis = _grid_basis(h, w, step)
     bright_bg = _bright_is_background(img > level) if invert is None else not invert
     background = (sample > level) if bright_bg else (sample <= level)
     result = None
@@ -272,10 +268,12 @@ def _fit_background(
         # normalised to [-0.5, 0.5] (well conditioned); an SVD would cost ten times more.
         rows = basis[background]
         try:
-            coef = np.linalg.solve(rows.T @ rows, rows.T @ sample[background])
+            coef = np.asarray(
+                np.linalg.solve(rows.T @ rows, rows.T @ sample[background]), dtype=np.float64
+            )
         except np.linalg.LinAlgError:  # the background lies on a line: nothing to fit
             break
-        fitted = basis @ coef
+        fitted = np.asarray(basis @ coef, dtype=np.float64)
         residual = sample - fitted
         sigma = _robust_sigma(residual[background])
         result = (coef, fitted, background, sigma, step)
@@ -286,6 +284,20 @@ def _fit_background(
             break
         background = again
     return result
+
+
+@lru_cache(maxsize=8)
+def _grid_basis(h: int, w: int, step: int) -> NDArray[np.float64]:
+    """The surface's six monomials at the sample grid's points (read-only; a camera's
+    pictures share one size, so it is made once)."""
+    # Normalised coordinates keep the normal equations well conditioned.
+    cols = np.arange(0, w, step, dtype=np.float64) / max(w - 1, 1) - 0.5
+    rows_v = np.arange(0, h, step, dtype=np.float64) / max(h - 1, 1) - 0.5
+    u = np.tile(cols, rows_v.size)
+    v = np.repeat(rows_v, cols.size)
+    basis = np.column_stack((np.ones_like(u), u, v, u * u, u * v, v * v))
+    basis.flags.writeable = False
+    return basis
 
 
 def _robust_sigma(values: NDArray[np.float64]) -> float:
@@ -489,11 +501,7 @@ def find_parts(
         if flattened or smoothed:
             edges = img.copy()
             edges[y0 : y0 + h, x0 : x0 + w] = flat
-    # Grana's block-based labelling: the same 8-connected regions, half the time of the
-    # default with the statistics (which dominate).
-    n, labels, stats, centroids = cv2.connectedComponentsWithStatsWithAlgorithm(
-        np.ascontiguousarray(objects).view(np.uint8), 8, cv2.CV_32S, cv2.CCL_GRANA
-    )
+    n, labels, stats, centroids = _regions(objects)
     # Vectorised: salt noise makes hundreds of thousands of regions, nearly all specks.
     kept = (np.flatnonzero(stats[1:, cv2.CC_STAT_AREA] >= limit) + 1).tolist()
     if not kept:
@@ -539,6 +547,57 @@ def find_parts(
         flattened=flattened,
         smoothed=smoothed,
     )
+
+
+#: Up to this many regions their statistics are measured region by region
+#: (:func:`_regions`); beyond, in OpenCV's labelling pass.
+FEW_REGIONS = 16
+
+
+def _regions(
+    objects: NDArray[np.bool_],
+) -> tuple[int, NDArray[np.int32], NDArray[np.int32], NDArray[np.float64]]:
+    """The 8-connected regions of ``objects``: their count (the background's included),
+    labels, statistics and centroids, as ``cv2.connectedComponentsWithStatsWithAlgorithm``
+    gives them with Grana's block-based labelling, for every region but the background
+    (row 0, left zero).
+
+    OpenCV's statistics cost three to four times its labelling (an update of a region's
+    box and sums at every pixel; more when its threads compete for the cores), while a
+    picture holds a few parts: the labelling alone, then per region a few vectorised
+    passes (its mask, the mask's bounding box, the box's row and column counts). The
+    same integers; the centroids are the same divisions of the same exact integer sums
+    (OpenCV's ``double(sum) / area``, Python's correctly rounded ``int / int``: equal
+    below 2^53). Salt noise makes thousands of regions: OpenCV's own pass then.
+    """
+    binary = np.ascontiguousarray(objects).view(np.uint8)
+    n, found = cv2.connectedComponentsWithAlgorithm(binary, 8, cv2.CV_32S, cv2.CCL_GRANA)
+    if n - 1 > FEW_REGIONS:
+        n, found, measured, middles = cv2.connectedComponentsWithStatsWithAlgorithm(
+            binary, 8, cv2.CV_32S, cv2.CCL_GRANA
+        )
+        return (
+            n,
+            np.asarray(found, dtype=np.int32),
+            np.asarray(measured, dtype=np.int32),
+            np.asarray(middles, dtype=np.float64),
+        )
+    labels = np.asarray(found, dtype=np.int32)
+    stats = np.zeros((n, 5), dtype=np.int32)
+    centroids = np.zeros((n, 2), dtype=np.float64)
+    for k in range(1, n):
+        mask = (labels == k).view(np.uint8)  # 1 on the region
+        x, y, w, h = cv2.boundingRect(mask)
+        box = mask[y : y + h, x : x + w]
+        # Column and row counts (exact in int32), then exact int64 moments.
+        cols = cv2.reduce(box, 0, cv2.REDUCE_SUM, dtype=cv2.CV_32S).ravel().astype(np.int64)
+        rows = cv2.reduce(box, 1, cv2.REDUCE_SUM, dtype=cv2.CV_32S).ravel().astype(np.int64)
+        area = int(cols.sum())
+        sum_x = int(cols @ np.arange(x, x + w, dtype=np.int64))
+        sum_y = int(rows @ np.arange(y, y + h, dtype=np.int64))
+        stats[k] = (x, y, w, h, area)
+        centroids[k] = (sum_x / area, sum_y / area)
+    return n, labels, stats, centroids
 
 
 def _size(shape: tuple[int, ...]) -> str:
