@@ -146,8 +146,9 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--mask",
         metavar="MASK.png",
-        help="segmentation made elsewhere, of the image's size: non-zero = part (no "
-        "thresholding then); alone, without IMAGE, it is planned as the picture",
+        help="segmentation made elsewhere, of the image's size: the 1s of a 0/1 mask, else "
+        "from half the range up (>= 128 in 8 bits) are part (no thresholding then); alone, "
+        "without IMAGE, it is planned as the picture",
     )
     parser.add_argument(
         "--roi",

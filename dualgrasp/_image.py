@@ -18,7 +18,13 @@ from ._errors import (
     UnsupportedImageError,
 )
 
-__all__ = ["decode_image", "otsu_threshold", "read_image_size", "segment_image"]
+__all__ = [
+    "colour_varies",
+    "decode_image",
+    "otsu_threshold",
+    "read_image_size",
+    "segment_image",
+]
 
 # Pixels per call of cv2.calcHist: below 2^24, so its float32 counts stay exact.
 _HIST_SLAB = 1 << 23
@@ -270,6 +276,27 @@ def decode_image(data: bytes, *, max_pixels: int | None = None) -> NDArray[np.ge
         # The decoder is the authority: a header that understated the size is caught too.
         _check_pixels(int(image.shape[1]), int(image.shape[0]), max_pixels)
     return _to_grey(image, fmt)
+
+
+def colour_varies(data: bytes, roi: tuple[int, int, int, int] | None = None) -> bool:
+    """Whether an encoded colour picture's colour varies within ``roi`` (x, y, w, h).
+
+    For a reason only (it decodes the picture again): a picture whose grey conversion
+    is uniform may still hold a part of another colour. ``False`` for a grey picture or
+    one that does not decode.
+    """
+    try:
+        image = cv2.imdecode(np.frombuffer(_as_bytes(data), dtype=np.uint8), cv2.IMREAD_UNCHANGED)
+    except (cv2.error, UnsupportedImageError):
+        return False
+    if image is None or image.ndim != 3 or image.shape[2] < 3:
+        return False
+    colour = image[:, :, :3]
+    if roi is not None:
+        x, y, w, h = roi
+        colour = colour[y : y + h, x : x + w]
+    flat = colour.reshape(-1, 3)
+    return bool(flat.size) and bool(np.any(flat != flat[0]))
 
 
 def _check_pixels(width: int, height: int, max_pixels: int) -> None:

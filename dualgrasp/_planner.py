@@ -22,7 +22,7 @@ from ._constraints import HandConstraints
 from ._dual import dual_points
 from ._errors import InvalidParameterError, NoObjectError, TooManyBoundaryPointsError
 from ._frame import boundary_to_plane, result_in_picture
-from ._image import decode_image
+from ._image import colour_varies, decode_image
 from ._normals import BEND_REACH, boundary_noise, fit_normals, fit_normals_adaptive, robust_window
 from ._quality import (
     boundary_wrenches,
@@ -30,7 +30,16 @@ from ._quality import (
     region_epsilon,
     region_samples,
 )
-from ._scene import Scene, choose_part, find_parts, frame_points, part_at, part_mask
+from ._scene import (
+    Scene,
+    check_in_work_area,
+    choose_part,
+    find_parts,
+    frame_points,
+    part_at,
+    part_mask,
+    work_area,
+)
 from ._search import search_grasp
 from ._subpixel import subpixel_boundary
 from ._types import (
@@ -121,13 +130,17 @@ def plan_grasp_from_image(
         :func:`render_overlay`).
     mask : bytes or (height, width) array, optional
         A segmentation made elsewhere, of the image's size (encoded, e.g. a one-channel
-        PNG, or an array): non-zero is part. Nothing is thresholded then.
+        PNG, or an array). Nothing is thresholded then. Part pixels: ``True`` in a bool
+        mask, the 1s of a 0/1 mask, else from half the range up (``>= 128`` in 8 bits,
+        ``>= 32768`` in 16 bits: a JPEG's ringing stays out); see
+        :func:`dualgrasp.find_parts`.
     roi : (x, y, w, h), optional
         Work area (px, integers): only this rectangle is looked at; its edge cuts parts
         as the frame does. Coordinates stay those of the whole picture.
     at : (x, y), optional
         Plan the part holding this pixel, else the nearest one within 20 px; inside
-        the picture (``InvalidParameterError`` otherwise, before any segmenting).
+        the picture and the work area (``InvalidParameterError`` otherwise, before any
+        segmenting).
     max_boundary_points : int, optional
         Refuse (``TooManyBoundaryPointsError``) a planned part whose traced boundary has
         more pixels than this, before any per-point stage runs.
@@ -166,17 +179,26 @@ def plan_grasp_from_image(
     # Checked before any segmenting: a point off the picture is a mistake, not a search.
     _in_picture("at", None if point is None else np.array(point), image.shape)
     _in_picture("center_of_mass", override, image.shape)
-    scene = clock.run(
-        "boundary",
-        lambda: find_parts(
-            image,
-            threshold=asked.threshold,
-            invert=asked.invert,
-            mask=given,
-            roi=roi,
-            min_area=asked.min_area,
-        ),
-    )
+    if point is not None and roi is not None:
+        check_in_work_area(*point, work_area(roi, image.shape))
+    try:
+        scene = clock.run(
+            "boundary",
+            lambda: find_parts(
+                image,
+                threshold=asked.threshold,
+                invert=asked.invert,
+                mask=given,
+                roi=roi,
+                min_area=asked.min_area,
+            ),
+        )
+    except NoObjectError:
+        # A colour picture is segmented on its grey conversion: say so when that is
+        # what left nothing to segment (a red part on a green table of the same grey).
+        if given is None:
+            _colour_only(data, image, work_area(roi, image.shape))
+        raise
     params = replace(params, min_area=scene.min_area)
     chosen = part_at(scene, *point) if point is not None else choose_part(scene.parts)
     listed = scene.parts[: params.max_objects]
@@ -215,6 +237,22 @@ def plan_grasp_from_image(
         work_area=scene.roi,
         outlines=outlines,
     )
+
+
+def _colour_only(data: bytes, image: NDArray[np.generic], roi: tuple[int, int, int, int]) -> None:
+    """Raise the true reason when the work area's grey conversion is uniform but its
+    colour is not; otherwise return (the caller's reason stands)."""
+    x, y, w, h = roi
+    crop = image[y : y + h, x : x + w]
+    if int(crop.min()) != int(crop.max()) or not colour_varies(data, roi):
+        return
+    raise NoObjectError(
+        f"the picture's grey conversion is uniform (every pixel of the "
+        f"{'work area' if (w, h) != image.shape[::-1] else 'picture'} has grey level "
+        f"{int(crop.flat[0])}), but its colour is not: parts that differ from the background "
+        "only in colour, not in brightness, cannot be segmented (colour is converted to "
+        "grey with OpenCV's BGR weights); give a mask of the part"
+    ) from None
 
 
 def _in_picture(name: str, point: NDArray[np.float64] | None, shape: tuple[int, ...]) -> None:

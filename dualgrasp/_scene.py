@@ -24,6 +24,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import cv2
 import numpy as np
@@ -37,6 +38,7 @@ __all__ = [
     "FRAME_MARGIN",
     "NEAREST_PART_PX",
     "Scene",
+    "check_in_work_area",
     "choose_part",
     "default_min_area",
     "find_parts",
@@ -434,9 +436,16 @@ def find_parts(
         unevenly lit (:func:`flatten_background`), and Otsu's threshold is checked
         against the background's noise: when it splits the noise instead of separating
         parts, the parts are the regions of the smoothed picture that stand out from the
-        background (``_stand_out``), or there is none.
+        background (``_stand_out``), or there is none. With ``invert=None`` the polarity
+        is the border's, except for a part on a belt between fixtures that hold most of
+        the border (``_on_a_belt``): then the other polarity, when it has a part fully in
+        view.
     mask : (height, width) array, optional
-        A segmentation made elsewhere: non-zero is part. Then nothing is thresholded.
+        A segmentation made elsewhere; then nothing is thresholded. Part pixels: ``True``
+        in a bool mask; the 1s of a mask holding only 0 and 1 (any dtype); otherwise from
+        half the range up: ``>= 128`` in uint8, ``>= 32768`` in uint16 (a mask saved as
+        JPEG rings; its ringing stays out). Another dtype with other values is
+        ``DualGraspError`` (``invalid_input``).
     roi : (x, y, w, h), optional
         The work area (px): only that rectangle is looked at, and its edge cuts parts as
         the frame does.
@@ -468,38 +477,35 @@ def find_parts(
                 f"the mask is {_size(m.shape)} but the image is {shape[1]} x {shape[0]} px: "
                 "a mask must have the image's size and one channel"
             )
-        edges: NDArray[np.generic] = np.where(m != 0, 255, 0).astype(np.uint8)
+        part_pixels, rule = _mask_rule(m)
+        edges: NDArray[np.generic] = np.where(part_pixels, 255, 0).astype(np.uint8)
         level = 127.0
         objects = edges[y0 : y0 + h, x0 : x0 + w] != 0
         if not objects.any():
-            raise NoObjectError("the mask holds no part pixel (non-zero) in the work area")
+            raise NoObjectError(f"the mask holds no part pixel ({rule}) in the work area")
+        regions = _regions(objects, limit)
     else:
-        flat = crop
-        t: int | None = threshold
-        polarity = invert
-        if threshold is None and int(crop.min()) != int(crop.max()):
-            flat, t, flattened, fit = _flatten(crop, invert)
-            standout = _stand_out(flat, t, invert, fit)
-            if standout is not None:
-                flat, t, polarity = standout
-                smoothed = True
-        objects = segment_image(flat, threshold=t, invert=polarity)
-        level = float(t if t is not None else _otsu(np.ascontiguousarray(crop)))
+        objects, flat, level, flattened, smoothed = _segment(crop, threshold, invert)
+        regions = _regions(objects, limit)
+        if invert is None and _on_a_belt(regions[1], regions[2], regions[4], limit):
+            # The other class is the part: segment again, that polarity given.
+            other = bool(objects.flat[0]) == (float(flat.flat[0]) > level)
+            again = _segment(crop, threshold, other)
+            turned = _regions(again[0], limit)
+            if any(not _cut_edges(turned[2], k, w, h) for k in turned[4]):
+                objects, flat, level, flattened, smoothed = again
+                regions = turned
         edges = img
         if flattened or smoothed:
             edges = img.copy()
             edges[y0 : y0 + h, x0 : x0 + w] = flat
-    # Grana's block-based labelling: the same 8-connected regions, half the time of the
-    # default with the statistics (which dominate).
-    n, labels, stats, centroids = cv2.connectedComponentsWithStatsWithAlgorithm(
-        np.ascontiguousarray(objects).view(np.uint8), 8, cv2.CV_32S, cv2.CCL_GRANA
-    )
-    # Vectorised: salt noise makes hundreds of thousands of regions, nearly all specks.
-    kept = (np.flatnonzero(stats[1:, cv2.CC_STAT_AREA] >= limit) + 1).tolist()
+    n, labels, stats, centroids, kept = regions
     if not kept:
         largest = int(stats[1:, cv2.CC_STAT_AREA].max()) if n > 1 else 0
         raise NoObjectError(
-            f"no part: the largest region has {largest} px, below min_area={limit} px"
+            f"no part: the largest region has {largest} px, below min_area={limit} px; "
+            "smaller regions are ignored as specks: lower min_area to keep a smaller part"
+            + (f" (min_area={largest} keeps this one)" if largest else "")
         )
     # Stable ids: top to bottom, then left to right (by bounding box), then raster order
     # of the labels (OpenCV numbers components in raster order of their first pixel).
@@ -539,6 +545,126 @@ def find_parts(
         flattened=flattened,
         smoothed=smoothed,
     )
+
+
+def _mask_rule(given: NDArray[np.generic]) -> tuple[NDArray[np.bool_], str]:
+    """A mask's part pixels, and the rule that chose them (for the reason).
+
+    A bool mask: ``True``. A mask of only 0 and 1 (any dtype): the 1s. Otherwise an 8-bit
+    mask is part from 128 up and a 16-bit one from 32768 up (half the range): a mask saved
+    as JPEG rings around its edges (grey levels 1 to 127 outside a 0/255 outline), which
+    "non-zero" would make part. Other dtypes are refused unless 0/1: no half of their
+    range is a convention.
+    """
+    mask: NDArray[Any] = np.asarray(given)
+    if mask.dtype == np.bool_:
+        return mask, "True"
+    lo, hi = mask.min(), mask.max()
+    if lo >= 0 and hi <= 1 and (mask.dtype.kind in "ui" or bool(np.all((mask == 0) | (mask == 1)))):
+        return mask != 0, "value 1 of a 0/1 mask"
+    if mask.dtype == np.uint8:
+        return mask >= 128, ">= 128, half the 8-bit range"
+    if mask.dtype == np.uint16:
+        return mask >= 32768, ">= 32768, half the 16-bit range"
+    raise DualGraspError(
+        f"a mask of {mask.dtype} with values {lo} to {hi}: a mask must be bool, uint8 or "
+        "uint16 (part from half the range up), or hold only 0 and 1"
+    )
+
+
+def _segment(
+    crop: NDArray[np.generic], threshold: int | None, invert: bool | None
+) -> tuple[NDArray[np.bool_], NDArray[np.generic], float, bool, bool]:
+    """The object class of the work area (flattened, checked against the noise).
+
+    Returns the object pixels, the picture their edges lie in, its threshold (bright
+    class ``> level``), and whether it was flattened and smoothed.
+    """
+    flat = crop
+    t: int | None = threshold
+    polarity = invert
+    flattened = smoothed = False
+    if threshold is None and int(crop.min()) != int(crop.max()):
+        flat, t, flattened, fit = _flatten(crop, invert)
+        standout = _stand_out(flat, t, invert, fit)
+        if standout is not None:
+            flat, t, polarity = standout
+            smoothed = True
+    objects = segment_image(flat, threshold=t, invert=polarity)
+    level = float(t if t is not None else _otsu(np.ascontiguousarray(crop)))
+    return objects, flat, level, flattened, smoothed
+
+
+def _regions(
+    objects: NDArray[np.bool_], limit: int
+) -> tuple[int, NDArray[np.int32], NDArray[np.int32], NDArray[np.float64], list[int]]:
+    """Connected regions (8-connected) and the labels of those of ``limit`` px or more."""
+    # Grana's block-based labelling: the same 8-connected regions, half the time of the
+    # default with the statistics (which dominate).
+    n, labels, stats, centroids = cv2.connectedComponentsWithStatsWithAlgorithm(
+        np.ascontiguousarray(objects).view(np.uint8), 8, cv2.CV_32S, cv2.CCL_GRANA
+    )
+    # Vectorised: salt noise makes hundreds of thousands of regions, nearly all specks.
+    kept = (np.flatnonzero(stats[1:, cv2.CC_STAT_AREA] >= limit) + 1).tolist()
+    return (
+        int(n),
+        np.asarray(labels, dtype=np.int32),
+        np.asarray(stats, dtype=np.int32),
+        np.asarray(centroids, dtype=np.float64),
+        kept,
+    )
+
+
+def _cut_edges(stats: NDArray[np.int32], k: int, w: int, h: int) -> list[Edge]:
+    """The edges of a ``w`` x ``h`` work area that region ``k`` reaches (as a part's
+    ``cut_edges``)."""
+    bx, by = int(stats[k, cv2.CC_STAT_LEFT]), int(stats[k, cv2.CC_STAT_TOP])
+    bw, bh = int(stats[k, cv2.CC_STAT_WIDTH]), int(stats[k, cv2.CC_STAT_HEIGHT])
+    cut: list[Edge] = []
+    if bx == 0:
+        cut.append("left")
+    if by == 0:
+        cut.append("top")
+    if bx + bw == w:
+        cut.append("right")
+    if by + bh == h:
+        cut.append("bottom")
+    return cut
+
+
+def _on_a_belt(
+    labels: NDArray[np.int32], stats: NDArray[np.int32], kept: list[int], limit: int
+) -> bool:
+    """Whether the border's class was the wrong background: a part on a belt or tray
+    whose fixtures (side rails) hold most of the picture's border.
+
+    Then the "part" is the belt itself: no part is fully in view, one spans the work area
+    (it reaches two opposite edges), and it has a hole of at least ``limit`` px fully in
+    view: the real part, of the other class. A part that spans the frame is planned by
+    nobody (it is cut), so taking its hole costs nothing when the picture really is of
+    such a part; a part fully in view anywhere keeps the border's choice.
+    """
+    h, w = labels.shape
+    if any(not _cut_edges(stats, k, w, h) for k in kept):
+        return False
+    for k in kept:
+        cut = _cut_edges(stats, k, w, h)
+        if not ({"left", "right"} <= set(cut) or {"top", "bottom"} <= set(cut)):
+            continue
+        # Its holes: the regions of everything else (4-connected, the dual of the
+        # region's 8-connectivity) that reach no edge.
+        rest = np.ascontiguousarray(labels != k).view(np.uint8)
+        _, _, hole, _ = cv2.connectedComponentsWithStats(rest, connectivity=4)
+        x, y = hole[1:, cv2.CC_STAT_LEFT], hole[1:, cv2.CC_STAT_TOP]
+        inside = (
+            (x > 0)
+            & (y > 0)
+            & (x + hole[1:, cv2.CC_STAT_WIDTH] < w)
+            & (y + hole[1:, cv2.CC_STAT_HEIGHT] < h)
+        )
+        if bool(np.any(inside & (hole[1:, cv2.CC_STAT_AREA] >= limit))):
+            return True
+    return False
 
 
 def _size(shape: tuple[int, ...]) -> str:
@@ -589,7 +715,7 @@ def part_at(scene: Scene, x: float, y: float) -> Part:
     Raises
     ------
     InvalidParameterError
-        ``(x, y)`` is not two finite numbers.
+        ``(x, y)`` is not two finite numbers, or outside the work area.
     NoObjectError
         No part within ``NEAREST_PART_PX`` px (the detail gives the distance).
     """
@@ -597,6 +723,7 @@ def part_at(scene: Scene, x: float, y: float) -> Part:
         raise InvalidParameterError("at must be two finite numbers x,y (px)")
     col, row = round(x), round(y)
     rx, ry, rw, rh = scene.roi
+    check_in_work_area(x, y, scene.roi)
     part_of = {int(label): part for label, part in zip(scene.label_of, scene.parts, strict=True)}
     if rx <= col < rx + rw and ry <= row < ry + rh:
         held = part_of.get(int(scene.labels[row - ry, col - rx]))
@@ -623,6 +750,24 @@ def part_at(scene: Scene, x: float, y: float) -> Part:
         f"no part at ({x:g}, {y:g}): the nearest one is {dist:.1f} px away, more than "
         f"{NEAREST_PART_PX:g} px"
     )
+
+
+def check_in_work_area(x: float, y: float, roi: tuple[int, int, int, int]) -> None:
+    """``at=x,y`` must lie in the work area ``roi``: parts are looked for only there.
+
+    Its pixels' edges are half a pixel beyond their centres, as the picture's.
+
+    Raises
+    ------
+    InvalidParameterError
+        ``(x, y)`` is outside the work area.
+    """
+    rx, ry, rw, rh = roi
+    if not (rx - 0.5 <= x <= rx + rw - 0.5 and ry - 0.5 <= y <= ry + rh - 0.5):
+        raise InvalidParameterError(
+            f"at ({x:g}, {y:g}) is outside the work area roi {rx},{ry},{rw},{rh}: parts are "
+            "looked for only in the work area"
+        )
 
 
 def _distance_to_part(scene: Scene, part: Part, x: float, y: float) -> float:

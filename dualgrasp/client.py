@@ -100,7 +100,7 @@ def _encode_image(image: ImageInput, field: str = "image") -> tuple[str, bytes]:
     if isinstance(image, np.ndarray):
         import cv2  # the library's own dependency
 
-        if image.dtype == np.bool_:  # a mask: non-zero is part
+        if image.dtype == np.bool_:  # a mask: True is part
             image = image.astype(np.uint8) * 255
         ok, buf = cv2.imencode(".png", image)
         if not ok:
@@ -297,7 +297,8 @@ class Client(_Base):
             Ordered ``(x, y)`` points (px) instead of a picture.
         mask : path, bytes or ndarray, optional
             A segmentation made elsewhere, of the picture's size (a one-channel PNG file
-            or its bytes, or a (height, width) array, bool or integer; non-zero is part),
+            or its bytes, or a (height, width) array, bool, uint8 or uint16; part pixels:
+            ``True``, the 1s of a 0/1 mask, else from half the range up, >= 128 in 8 bits),
             sent as the multipart field ``mask`` beside ``image``: nothing is thresholded
             then. Alone (no ``image``) the mask is planned as the picture.
         center_of_mass : (2,) sequence of float, optional

@@ -57,7 +57,8 @@ class Job:
         Limits the worker enforces again (the library's own image check; the point count
         that only a parsed boundary, or a traced picture, reveals).
     mask : bytes or None
-        The multipart field ``mask``: a segmentation of the image (non-zero = part).
+        The multipart field ``mask``: a segmentation of the image (part pixels as
+        :func:`dualgrasp.find_parts` reads a mask: 0/1, else from half the range up).
     at : (x, y) or None
         Plan the part at this pixel.
     roi : (x, y, w, h) or None

@@ -12,9 +12,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from python_multipart.multipart import parse_options_header
 from starlette.datastructures import UploadFile
 from starlette.exceptions import HTTPException
 from starlette.requests import Request
+from starlette.types import Message
 
 from dualgrasp import DualGraspError, read_image_size
 
@@ -86,13 +88,46 @@ async def _nonempty(request: Request) -> bytes:
     return body
 
 
+class _CloseDelimiter:
+    """Watches a body stream for the multipart close delimiter ``--boundary--``.
+
+    The parser (python-multipart) drops a part that the body ends inside and reports
+    nothing: a body cut short after its first boundary reads as a form with no file. Only
+    a body that reached its close delimiter is a whole multipart body (RFC 2046, 5.1.1).
+    """
+
+    def __init__(self, request: Request) -> None:
+        _, options = parse_options_header(request.headers.get("content-type", ""))
+        boundary = options.get(b"boundary", b"")
+        self.close = b"--" + boundary + b"--" if boundary else b""
+        self.seen = False
+        self._tail = b""
+        self._receive = request.receive
+
+    async def receive(self) -> Message:
+        message = await self._receive()
+        if self.close and not self.seen and message.get("type") == "http.request":
+            window = self._tail + message.get("body", b"")
+            self.seen = self.close in window
+            self._tail = window[-(len(self.close) - 1) :]
+        return message
+
+
 async def _multipart_image(request: Request) -> tuple[bytes | None, bytes | None]:
     """The files of the fields ``image`` and ``mask`` (at least one of them)."""
+    watch = _CloseDelimiter(request)
+    watched = Request(request.scope, watch.receive)
     try:
-        form = await request.form(max_files=len(_FILE_FIELDS), max_fields=_MAX_FORM_FIELDS)
+        form = await watched.form(max_files=len(_FILE_FIELDS), max_fields=_MAX_FORM_FIELDS)
     except HTTPException as exc:  # python-multipart's parse errors, as Starlette words them
         raise ProblemError("malformed_multipart", str(exc.detail)) from None
     try:
+        if not watch.seen:
+            raise ProblemError(
+                "malformed_multipart",
+                "the multipart body ends before its closing boundary "
+                f"{watch.close.decode('latin-1')!r}: truncated or not multipart",
+            )
         others = sorted({key for key, _ in form.multi_items() if key not in _FILE_FIELDS})
         if others:
             raise ProblemError(

@@ -41,8 +41,10 @@ _BODY_TYPES = """
 The body is one of:
 
 - `multipart/form-data` with the image file in the field `image` and, optionally, a
-  segmentation made elsewhere in the field `mask` (a one-channel PNG of the image's size,
-  non-zero = part: then nothing is thresholded); a `mask` alone is planned as the picture;
+  segmentation made elsewhere in the field `mask` (a one-channel image of the image's size;
+  part pixels: the 1s of a mask of only 0 and 1, else from half the range up, `>= 128` in
+  8 bits, `>= 32768` in 16 bits, so a mask saved as JPEG keeps its ringing out; then nothing
+  is thresholded); a `mask` alone is planned as the picture;
 - the raw image bytes (`image/png`, `image/jpeg`, `image/bmp`, `image/tiff`, `image/webp` or
   `application/octet-stream`): the format is decided from the bytes' signature, not the header;
 - `application/json`: `{"boundary": [[x, y], ...], "center_of_mass": [x, y]}` (the centre of
@@ -82,8 +84,11 @@ GRASP_REQUEST_BODY: dict[str, Any] = {
                         "mask": {
                             **_BINARY,
                             "description": "Optional segmentation of the image: a one-channel "
-                            "PNG of the same size, non-zero = part (no thresholding then). "
-                            "Alone, it is planned as the picture.",
+                            "image of the same size (PNG; JPEG works too). Part pixels: the 1s "
+                            "of a mask holding only 0 and 1, else those from half the range "
+                            "up: >= 128 in 8 bits, >= 32768 in 16 bits (a JPEG's ringing "
+                            "stays out). No thresholding then. Alone, it is planned as the "
+                            "picture.",
                         },
                     },
                     # Any other field is refused (400 unexpected_field).

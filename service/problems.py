@@ -26,7 +26,10 @@ PROBLEM_TYPES: dict[str, tuple[int, str]] = {
     # 400: the request itself is malformed
     "malformed_json": (400, "The body is not valid JSON."),
     "malformed_boundary": (400, "The JSON body does not have the documented shape."),
-    "malformed_multipart": (400, "The multipart body cannot be parsed."),
+    "malformed_multipart": (
+        400,
+        "The multipart body cannot be parsed, or ends before its closing boundary (truncated).",
+    ),
     "missing_image": (400, "A multipart body without a file in the field `image` (or `mask`)."),
     "unexpected_field": (
         400,

@@ -675,3 +675,181 @@ def test_camera_photo_under_a_real_lamp_fall_off(part_px: int | None) -> None:
     result = plan_grasp_from_image(data)
     assert len(result.objects) == 1
     assert_grasped_on(result, bbox, outline)
+
+
+# --------------------------------------------------------------------------- a belt with rails
+# A part on a conveyor belt whose side rails (fixtures) run along the top and bottom of the
+# picture: the rails hold most of the border, so "the border's class is the background"
+# took the belt for the part (cut by the left and right edges) and planned nothing.
+
+BELT_SIZE = (540, 960)
+
+
+def belt(
+    rail: int, *, dark_part: bool, center: tuple[float, float] = (480.0, 270.0), seed: int = 0
+) -> tuple[bytes, Placed]:
+    """An L of 200 px on a belt (grey 200, or 40 with ``dark_part=False``), rails of
+    ``rail`` px along the top and bottom (35, or 205) and the part (40, or 200): blurred
+    by 1 px, sensor noise of 3 grey levels. Returns the PNG and the part as drawn."""
+    placed = Placed("l_shape", shapes.l_shape().transformed(0.0, 200.0, center))
+    cover = render([placed], BELT_SIZE).astype(np.float64) / 255.0
+    belt_level, rail_level, part_level = (200.0, 35.0, 40.0) if dark_part else (40.0, 205.0, 200.0)
+    g = np.full(BELT_SIZE, belt_level)
+    if rail:
+        g[:rail] = rail_level
+        g[-rail:] = rail_level
+    g = g * (1.0 - cover) + part_level * cover
+    g = cv2.GaussianBlur(g, (0, 0), 1.0) + np.random.default_rng(seed).normal(0.0, 3.0, BELT_SIZE)
+    return encode_png(np.clip(np.rint(g), 0, 255).astype(np.uint8)), placed
+
+
+@pytest.mark.parametrize("dark_part", [True, False])
+@pytest.mark.parametrize("rail", [0, 30, 75, 125, 160])
+def test_part_on_a_belt_between_rails_is_planned(rail: int, dark_part: bool) -> None:
+    data, placed = belt(rail, dark_part=dark_part)
+    result = plan_grasp_from_image(data)
+    part = matching(result.objects, placed)
+    assert result.object == part and not part.touches_border
+    assert result.found and holds(result), result.reason
+    pts = np.array([c.point for c in result.contacts])
+    assert distance_to_outline(pts, placed.shape).max() <= 1.5
+    # The rails are listed as parts cut by the frame; the belt is background.
+    for other in result.objects:
+        if other != part:
+            assert other.touches_border and other.bbox[2] == BELT_SIZE[1]
+            assert other.bbox[3] <= rail + 2
+
+
+@pytest.mark.parametrize("dark_part", [True, False])
+@pytest.mark.parametrize("rail", [30, 125])
+def test_part_on_a_belt_cut_by_the_frame_is_still_refused(rail: int, dark_part: bool) -> None:
+    data, _ = belt(rail, dark_part=dark_part, center=(30.0, 270.0))  # half off the left
+    result = plan_grasp_from_image(data, GraspParams(objects="all"))
+    assert not result.found and result.reason_code == "part_truncated"
+    assert not any(r.found for r in result.object_results)
+    assert all(p.touches_border for p in result.objects)
+
+
+def test_belt_with_the_polarity_given_is_segmented_as_asked() -> None:
+    data, placed = belt(75, dark_part=True)
+    asked = plan_grasp_from_image(data, GraspParams(invert=False))  # the bright belt
+    assert asked.object is not None and asked.object.cut_edges == ("left", "right")
+    assert asked.reason_code == "part_truncated"
+    dark = plan_grasp_from_image(data, GraspParams(invert=True))
+    assert dark.object == matching(dark.objects, placed) and dark.found
+
+
+# --------------------------------------------------------------------------- mask values
+# A mask saved as JPEG rings around its edges: "non-zero is part" made the ringing part.
+
+
+# A plate with a slot cut into its top edge.
+SLOTTED_OUTLINE = [[350, 150], [575, 150], [575, 225], [625, 225], [625, 150], [850, 150],
+                   [850, 450], [350, 450]]  # fmt: skip
+SLOTTED = Placed("slotted", shapes.Shape("slotted", np.array(SLOTTED_OUTLINE, dtype=np.float64)))
+
+
+def slotted_mask() -> np.ndarray:
+    return render([SLOTTED], (600, 1200), supersample=1)
+
+
+def slotted_picture() -> bytes:
+    g = np.where(slotted_mask() > 0, 40.0, 200.0)
+    g += np.random.default_rng(1).normal(0.0, 5.0, g.shape)
+    return encode_png(np.clip(np.rint(g), 0, 255).astype(np.uint8))
+
+
+def encode_jpeg(img: np.ndarray, quality: int) -> bytes:
+    ok, buf = cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, quality])
+    assert ok
+    return bytes(buf.tobytes())
+
+
+@pytest.mark.parametrize("quality", [60, 80, 95])
+def test_jpeg_mask_is_thresholded_at_half_its_range(quality: int) -> None:
+    mask = slotted_mask()
+    jpeg = encode_jpeg(mask, quality)
+    ringing = dualgrasp.decode_image(jpeg)
+    assert np.count_nonzero((ringing > 0) & (ringing < 128)) > 1000  # the defect's premise
+    result = plan_grasp_from_image(slotted_picture(), mask=jpeg)
+    assert result.object is not None
+    assert abs(result.object.area - np.count_nonzero(mask)) <= 0.002 * np.count_nonzero(mask)
+    assert result.found and holds(result)
+    pts = np.array([c.point for c in result.contacts])
+    assert distance_to_outline(pts, SLOTTED.shape).max() <= 1.5
+
+
+def test_mask_values_zero_one_and_sixteen_bit_mean_the_same_part() -> None:
+    mask = slotted_mask()
+    image = slotted_picture()
+    want = plan_grasp_from_image(image, mask=encode_png(mask))  # 0 / 255
+    same = [
+        encode_png((mask > 0).astype(np.uint8)),  # 0 / 1
+        encode_png((mask > 0).astype(np.uint16) * 65535),  # 16 bit
+        encode_png((mask > 0).astype(np.uint16)),  # 0 / 1 in 16 bit
+        mask > 0,  # a bool array
+        (mask > 0).astype(np.int64),  # 0 / 1 integers
+        mask,  # 0 / 255 array
+    ]
+    for given in same:
+        got = plan_grasp_from_image(image, mask=given)
+        assert got.object == want.object
+        assert [c.point for c in got.contacts] == [c.point for c in want.contacts]
+
+
+def test_mask_below_half_its_range_holds_no_part() -> None:
+    mask = slotted_mask()
+    dim = np.where(mask > 0, 100, 0).astype(np.uint8)  # no pixel reaches 128
+    with pytest.raises(dualgrasp.NoObjectError, match="128"):
+        plan_grasp_from_image(slotted_picture(), mask=encode_png(dim))
+    low16 = (mask > 0).astype(np.uint16) * 255  # a 0/255 mask stored in 16 bits
+    with pytest.raises(dualgrasp.NoObjectError, match="32768"):
+        plan_grasp_from_image(slotted_picture(), mask=encode_png(low16))
+    with pytest.raises(dualgrasp.DualGraspError, match="bool, uint8 or uint16") as err:
+        plan_grasp_from_image(slotted_picture(), mask=mask.astype(np.float64))
+    assert err.value.code == "invalid_input"
+
+
+# --------------------------------------------------------------------------- true reasons
+
+
+def test_colour_picture_with_a_uniform_grey_conversion_says_so() -> None:
+    cover = render([Placed("l", shapes.l_shape().transformed(0.0, 300.0, (400.0, 300.0)))],
+                   (600, 800), supersample=1)  # fmt: skip
+    colour = np.zeros((600, 800, 3), np.uint8)
+    colour[cover > 0] = (0, 0, 200)  # red (BGR) ...
+    colour[cover == 0] = (0, 102, 0)  # ... on green of the same grey level
+    assert len(np.unique(dualgrasp.decode_image(encode_png(colour)))) == 1
+    with pytest.raises(dualgrasp.NoObjectError) as err:
+        plan_grasp_from_image(encode_png(colour))
+    detail = err.value.detail
+    assert "grey conversion" in detail and "colour" in detail and "mask" in detail
+    # a grey picture that is uniform is still said to be uniform
+    with pytest.raises(dualgrasp.NoObjectError, match=r"the image is uniform"):
+        plan_grasp_from_image(encode_png(np.full((60, 80), 60, np.uint8)))
+    # the mask the reason suggests works
+    assert plan_grasp_from_image(encode_png(colour), mask=encode_png(cover)).found
+
+
+def test_a_thin_part_below_min_area_says_how_to_keep_it() -> None:
+    img = np.full((1080, 1920), 200, np.uint8)
+    img[540:546, 900:1051] = 40  # a 151 x 6 px pin: 906 px, below the default 1024
+    with pytest.raises(dualgrasp.NoObjectError) as err:
+        plan_grasp_from_image(encode_png(img))
+    detail = err.value.detail
+    assert "906 px" in detail and "min_area=1024" in detail
+    assert "lower min_area" in detail
+    scene = find_parts(img, min_area=900)
+    assert [p.area for p in scene.parts] == [906]
+
+
+def test_at_outside_the_work_area_says_so() -> None:
+    full = tray_all()
+    part = full.objects[4]
+    x, y, w, h = part.bbox
+    roi = (x - 30, y - 30, w + 60, h + 60)
+    with pytest.raises(dualgrasp.InvalidParameterError, match="outside the work area"):
+        plan_grasp_from_image(tray_png(), roi=roi, at=(x + w + 200, y))
+    # inside it, as before
+    inside = plan_grasp_from_image(tray_png(), roi=roi, at=part.center_of_mass).object
+    assert inside is not None and inside.bbox == part.bbox

@@ -369,6 +369,16 @@ ERROR_CASES: list[tuple[str, str, dict[str, Any], int, str]] = [
         400,
         "unexpected_field",
     ),
+    # a valid opening boundary, then garbage and no closing one: truncated, not "no image"
+    ("multipart truncated", "", _multipart(b"--b0undary\r\nfoo"), 400, "malformed_multipart"),
+    (
+        "multipart unclosed part",
+        "",
+        _multipart(TEXT_PART.replace(b"\r\n--b0undary--\r\n", b"")),
+        400,
+        "malformed_multipart",
+    ),
+    ("multipart only the opening", "", _multipart(b"--b0undary\r\n"), 400, "malformed_multipart"),
     ("multipart text image", "", _multipart(TEXT_PART), 400, "missing_image"),
     ("multipart empty", "", _multipart(b"--b0undary--\r\n"), 400, "missing_image"),
     ("multipart empty file", "", {"files": {"image": ("a.png", b"")}}, 400, "empty_body"),
