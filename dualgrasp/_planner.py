@@ -502,8 +502,9 @@ def _normals(boundary: Boundary, params: GraspParams) -> tuple[Normals, GraspPar
 
 def _search(
     cands: Candidates, boundary: Boundary, normals: Normals, params: GraspParams
-) -> tuple[SearchOutcome, float]:
-    """The group (the paper's first, or the best) and its region epsilon."""
+) -> tuple[SearchOutcome, float, float]:
+    """The group (the paper's first, or the best), its region epsilon, and the best
+    epsilon at exact contacts that the search saw (for a no-grasp reason)."""
     rel = boundary.points[cands.index] - boundary.center_of_mass
     # Two fingertips cannot be closer than their width.
     min_distance = max(params.min_contact_distance, params.finger_width)
@@ -523,8 +524,9 @@ def _search(
     if params.select == "first":
         first = search_grasp(cands, margin=params.margin, constraints=constraints)
         if first.group is None:
-            return first, 0.0
-        return first, float(region([first.group])[0])
+            return first, 0.0, 0.0
+        nominal = ferrari_canny_epsilon(cands.wrench[list(first.group)])
+        return first, float(region([first.group])[0]), nominal
     # The paper's first group (force closure alone: cheap) is one more starting point.
     seed = search_grasp(cands).group if not constraints.active else None
     best = best_grasp(
@@ -577,7 +579,7 @@ def _search(
         tested_positive=int(np.count_nonzero(cands.sign > 0)),
         tested_negative=int(np.count_nonzero(cands.sign < 0)),
     )
-    return outcome, score
+    return outcome, score, ranked[0][1] if ranked else 0.0
 
 
 def _plan(
@@ -609,22 +611,24 @@ def _plan(
     passed = int(np.count_nonzero(fitted)) - on_frame
     removed = passed - cands.at_infinity - len(cands)  # by the contact-region rule
     ruled = len(cands)
-    outcome, region_eps = clock.run("search", lambda: _search(cands, boundary, normals, params))
+    outcome, region_eps, nominal = clock.run(
+        "search", lambda: _search(cands, boundary, normals, params)
+    )
     retried = bool(removed) and (outcome.group is None or region_eps < floor)
     retry_candidates, retry_group = 0, False
     if retried:
         # The rule keeps the search off corners; a feature narrower than the contact
         # regions (a fine gear's teeth) has no candidate under it, so it is searched
         # again without the rule and the region epsilon alone judges (docs/robust.md).
-        def _again() -> tuple[Candidates, SearchOutcome, float]:
+        def _again() -> tuple[Candidates, SearchOutcome, float, float]:
             # (A fingertip's own width from a corner still holds.)
             every = dual_points(
                 boundary, normals, max_fit_error=max_fit_error, region=params.finger_width
             )
-            out, eps = _search(every, boundary, normals, params)
-            return every, out, eps
+            return (every, *_search(every, boundary, normals, params))
 
-        every, again, again_eps = clock.run("search", _again)
+        every, again, again_eps, again_nominal = clock.run("search", _again)
+        nominal = max(nominal, again_nominal)
         retry_candidates, retry_group = len(every), again.group is not None
         if again.group is not None and (outcome.group is None or again_eps > region_eps):
             cands, outcome, region_eps = every, again, again_eps
@@ -674,6 +678,7 @@ def _plan(
             unit=unit,
             scale=scale,
             exhausted=outcome.exhausted,
+            nominal=max(nominal, epsilon),
         )
         epsilon = region_eps = 0.0
     else:
@@ -793,9 +798,12 @@ def _no_grasp_reason(
     unit: str = "px",
     scale: float = 1.0,
     exhausted: bool = False,
+    nominal: float = 0.0,
 ) -> tuple[ReasonCode, str]:
     """The code and the text of a ``found: false`` result; lengths in ``unit``, the
-    planning units times ``scale`` (mm with a calibration, ``dualgrasp._frame``)."""
+    planning units times ``scale`` (mm with a calibration, ``dualgrasp._frame``).
+    ``epsilon`` is the best group's region epsilon, ``nominal`` the best epsilon at exact
+    contacts the search saw."""
     k = len(counts.cands)
     tolerance = (params.contact_tolerance or 0.0) * scale
     where = (
@@ -827,8 +835,8 @@ def _no_grasp_reason(
         if counts.retried and counts.region_removed and counts.ruled < 4:
             some = f"all but {counts.ruled} of" if counts.ruled else "all"
             text += (
-                f"; the part is too small for its contact regions: {some} the points that "
-                f"fit a tangent lie within {tolerance:.3g} {unit} of a corner"
+                f"; the part's features are too small for its contact regions: {some} the "
+                f"points that fit a tangent lie within {tolerance:.3g} {unit} of a corner"
             )
             if counts.retry_candidates >= 4:
                 text += (
@@ -837,6 +845,12 @@ def _no_grasp_reason(
                     if had_group and counts.retry_group
                     else ", and without the rule no four are in force closure"
                 )
+                if had_group and counts.retry_group and nominal >= (params.min_quality or 0.0):
+                    text += (
+                        f" (at exact contacts four points reach epsilon {nominal:.4g}: a "
+                        "hand that places its fingers more precisely can pass a smaller "
+                        "contact_tolerance)"
+                    )
         return "no_candidates", text
     if had_group:
         noise = f" (boundary noise {counts.noise * scale:.3g} {unit})" if counts.noise > 0 else ""
@@ -851,6 +865,15 @@ def _no_grasp_reason(
                 f": the part is round (90 % of its normals pass within {reach * scale:.3g} "
                 f"{unit} of the centre of mass, as the noise explains), and a round part "
                 "has no frictionless form closure"
+            )
+        elif tolerance and nominal >= (params.min_quality or 0.0) > 0:
+            # The grasp holds at its exact contacts: what it lacks is room for the
+            # fingers, not evidence of closure (fine teeth narrower than the regions).
+            text += (
+                f": at exact contacts four points reach epsilon {nominal:.4g}, so the "
+                "features a grasp would use are narrower than the contact regions; a "
+                "hand that places its fingers more precisely can pass a smaller "
+                "contact_tolerance"
             )
         elif epsilon < faked:
             # A group in strict closure (the exact predicate, far above rounding) whose

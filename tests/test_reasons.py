@@ -6,6 +6,7 @@ the part, and its lengths are in the unit of the answer (mm with a calibration).
 
 from __future__ import annotations
 
+import re
 from typing import Any
 
 import cv2
@@ -74,10 +75,10 @@ def test_a_frame_cut_part_with_three_sides_is_a_closure_the_noise_fakes(
     search = _planner._search
 
     def spy(cands: Any, boundary: Any, normals: Any, params: Any) -> Any:
-        out, eps = search(cands, boundary, normals, params)
+        out, eps, nominal = search(cands, boundary, normals, params)
         if out.group is not None:
             groups.append((cands.wrench[list(out.group)], eps))
-        return out, eps
+        return out, eps, nominal
 
     monkeypatch.setattr(_planner, "_search", spy)
     for seed in range(2):
@@ -172,3 +173,38 @@ def test_a_search_stopped_at_its_work_bound_says_so(monkeypatch: pytest.MonkeyPa
     assert result.reason_code == "search_exhausted"
     assert "work bound" in (result.reason or "")
     assert "are in force closure" not in (result.reason or "")
+
+
+def _fine_gear(blur: float) -> bytes:
+    """A 600 px gear of 60 teeth 8 px deep, dark on light, through a lens blur."""
+    a = np.linspace(0, 2 * np.pi, 6000, endpoint=False)
+    r = np.where((np.floor(a / (2 * np.pi) * 120) % 2) == 0, 300.0, 292.0)
+    poly = np.stack([320 + r * np.cos(a), 320 + r * np.sin(a)], 1)
+    mask = np.zeros((640, 640), np.uint8)
+    pts = np.round(poly * 16).astype(np.int32)
+    cv2.fillPoly(mask, [pts], 255, lineType=cv2.LINE_AA, shift=4)
+    img = cv2.GaussianBlur(np.where(mask > 127, 40.0, 200.0), (0, 0), blur)
+    ok, buf = cv2.imencode(".png", np.clip(np.rint(img), 0, 255).astype(np.uint8))
+    assert ok
+    return bytes(buf.tobytes())
+
+
+@pytest.mark.parametrize("blur", [0.7, 1.0])
+def test_teeth_narrower_than_the_regions_are_named_not_called_no_closure(blur: float) -> None:
+    # Found by a new user: the teeth's corners read as noise, the contact regions derived
+    # from it cover whole flanks, and the reason claimed the part shows no closure.
+    data = _fine_gear(blur)
+    r = dualgrasp.plan_grasp_from_image(data)
+    assert not r.found and r.params.min_quality is not None
+    reason = r.reason or ""
+    assert "no frictionless form closure" not in reason and "round" not in reason
+    found = re.search(r"at exact contacts four points reach epsilon ([0-9.]+)", reason)
+    assert found is not None, reason
+    claimed = float(found.group(1))
+    assert claimed >= r.params.min_quality
+    # The claim holds: a more precise hand (smaller regions) gets a grasp that good.
+    precise = dualgrasp.plan_grasp_from_image(data, GraspParams(contact_tolerance=2.0))
+    assert precise.found
+    group = [precise.candidates.index.tolist().index(c.index) for c in precise.contacts]
+    assert is_force_closure(precise.candidates.wrench[group])
+    assert precise.quality.epsilon >= 0.9 * claimed
