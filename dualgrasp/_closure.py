@@ -55,6 +55,8 @@ TINY = 1e-270
 # A group whose epsilon is below this holds only by the rounding of its inputs (two
 # normals of a symmetric part that should be exactly opposite, say): not accepted.
 ROUNDING_EPSILON = 1e-12
+# The vertices of each face of a tetrahedron of four wrenches, face f opposite vertex f.
+_FACES = np.array([[j for j in range(4) if j != skip] for skip in range(4)])
 
 
 # --------------------------------------------------------------------------- predicates
@@ -160,6 +162,25 @@ def _as_group(wrenches: ArrayLike) -> FloatArray:
     return w
 
 
+def _det_sign_of(a: tuple[float, ...], b: tuple[float, ...], c: tuple[float, ...]) -> int:
+    """:func:`det_sign` of one triple, in Python floats (a single group's test costs
+    microseconds, not the vectorised path's fixed overhead): the same certificate, the
+    same exact fallback, so the same sign."""
+    value = (
+        a[0] * (b[1] * c[2] - b[2] * c[1])
+        + a[1] * (b[2] * c[0] - b[0] * c[2])
+        + a[2] * (b[0] * c[1] - b[1] * c[0])
+    )
+    permanent = (
+        abs(a[0]) * (abs(b[1] * c[2]) + abs(b[2] * c[1]))
+        + abs(a[1]) * (abs(b[2] * c[0]) + abs(b[0] * c[2]))
+        + abs(a[2]) * (abs(b[0] * c[1]) + abs(b[1] * c[0]))
+    )
+    if permanent >= TINY and abs(value) > DET_REL_ERROR * permanent:
+        return 1 if value > 0 else -1
+    return exact_det_sign(np.array(a), np.array(b), np.array(c))
+
+
 def is_force_closure(wrenches: ArrayLike) -> bool:
     """Whether four wrenches positively span R^3, decided exactly.
 
@@ -174,8 +195,14 @@ def is_force_closure(wrenches: ArrayLike) -> bool:
         True when the wrenches have rank 3 and a strictly positive combination of them is
         zero, for the exact values of the floating-point inputs.
     """
-    s = null_signs(_as_group(wrenches)[None])[0]
-    return bool(abs(int(s.sum())) == 4)
+    w0, w1, w2, w3 = (tuple(float(v) for v in row) for row in _as_group(wrenches))
+    total = (
+        _det_sign_of(w1, w2, w3)
+        - _det_sign_of(w0, w2, w3)
+        + _det_sign_of(w0, w1, w3)
+        - _det_sign_of(w0, w1, w2)
+    )
+    return abs(total) == 4
 
 
 def group_condition(wrenches: ArrayLike) -> Condition | None:
@@ -232,16 +259,14 @@ def simplex_epsilon(groups: NDArray[np.float64]) -> NDArray[np.float64]:
         Dimensionless (wrench units, ``docs/conventions.md``); 0 for a degenerate face.
     """
     g = np.asarray(groups, dtype=np.float64)
-    out = np.full(g.shape[0], np.inf)
-    for skip in range(4):
-        a, b, c = (g[:, i] for i in range(4) if i != skip)
-        normal = cross3(b - a, c - a)
-        norm = np.sqrt(np.einsum("ij,ij->i", normal, normal))
-        dist = np.abs(np.einsum("ij,ij->i", normal, a))
-        with np.errstate(invalid="ignore", divide="ignore"):
-            face = np.where(norm > 0, dist / np.where(norm > 0, norm, 1.0), 0.0)
-        out = np.minimum(out, face)
-    return out
+    t = g[:, _FACES]  # (g, 4 faces, 3 vertices, 3): all faces at once
+    a = t[:, :, 0]
+    normal = cross3(t[:, :, 1] - a, t[:, :, 2] - a)
+    norm = np.sqrt(np.einsum("gfi,gfi->gf", normal, normal))
+    dist = np.abs(np.einsum("gfi,gfi->gf", normal, a))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        face = np.where(norm > 0, dist / np.where(norm > 0, norm, 1.0), 0.0)
+    return np.asarray(face.min(axis=1))
 
 
 def signed_epsilon(groups: FloatArray) -> FloatArray:
@@ -256,15 +281,12 @@ def signed_epsilon(groups: FloatArray) -> FloatArray:
     groups : (..., 4, 3) float64 array
     """
     g = np.asarray(groups, dtype=np.float64)
-    out = np.full(g.shape[:-2], np.inf)
-    for skip in range(4):
-        a, b, c = (g[..., i, :] for i in range(4) if i != skip)
-        d = g[..., skip, :]
-        normal = cross3(b - a, c - a)
-        side = np.einsum("...i,...i->...", normal, d - a)
-        norm = np.sqrt(np.einsum("...i,...i->...", normal, normal))
-        with np.errstate(invalid="ignore", divide="ignore"):
-            dist = -np.einsum("...i,...i->...", normal, a) * np.sign(side) / norm
-        dist = np.where((side != 0) & (norm > 0), dist, -np.inf)
-        out = np.minimum(out, dist)
-    return out
+    t = g[..., _FACES, :]  # (..., 4 faces, 3 vertices, 3); face f is opposite vertex f
+    a = t[..., 0, :]
+    normal = cross3(t[..., 1, :] - a, t[..., 2, :] - a)
+    side = np.einsum("...i,...i->...", normal, g - a)
+    norm = np.sqrt(np.einsum("...i,...i->...", normal, normal))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        dist = -np.einsum("...i,...i->...", normal, a) * np.sign(side) / norm
+    dist = np.where((side != 0) & (norm > 0), dist, -np.inf)
+    return np.asarray(dist.min(axis=-1))

@@ -17,7 +17,7 @@ from dualgrasp import (
     polygon_condition,
     search_grasp,
 )
-from dualgrasp._closure import det_sign
+from dualgrasp._closure import det_sign, null_signs
 
 from .reference import _Duals, appendix_search, exact_force_closure
 from .wrench_sets import (
@@ -118,6 +118,29 @@ def test_conditions_agree_with_geometry_and_exact_closure(seed: int, lattice: bo
     assert polygon_condition(w) == duals.polygon(g)
     assert cross_condition(w) == duals.cross(g)
     assert (duals.polygon(g) or duals.cross(g)) == fc
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    lattice=st.booleans(),
+    scale=st.sampled_from([1e-160, 1e-8, 1.0, 1e100]),
+    tie=st.sampled_from(["none", "repeat", "sum"]),
+)
+def test_single_group_predicate_is_the_vectorised_one(
+    seed: int, lattice: bool, scale: float, tie: str
+) -> None:
+    # is_force_closure tests one group in Python floats; the searches use the
+    # vectorised null_signs: the same certificate and exact fallback, the same answer,
+    # down to repeated rows, exact zero combinations and products that underflow.
+    rng = np.random.default_rng(seed)
+    w = (lattice_wrenches if lattice else random_wrenches)(rng, 4) * scale
+    if tie == "repeat":
+        w[2] = w[1]
+    elif tie == "sum":
+        w[3] = -(w[0] + w[1] + w[2])
+    vectorised = abs(int(null_signs(w[None])[0].sum())) == 4
+    assert is_force_closure(w) == vectorised == exact_force_closure(w)
 
 
 def test_det_sign_is_exact_where_floats_round_to_the_wrong_sign() -> None:
