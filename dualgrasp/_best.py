@@ -239,6 +239,8 @@ def _ascend(
         moved = False
         for slot in range(4):
             active = np.flatnonzero(seen[:, slot] != version)
+            if not active.size:
+                continue
             members = groups[active][:, _OTHERS[slot]]
             tri = w[members]
             seen[active, slot] = version[active]
@@ -246,12 +248,14 @@ def _ascend(
             # whose epsilon is that plane's distance already is not evaluated.
             plane = _plane(tri)
             keep = _ceiling(plane) > score[active] + 1e-12
-            if not np.any(keep):
-                continue
-            active, members, tri = active[keep], members[keep], tri[keep]
+            if not keep.all():
+                if not keep.any():
+                    continue
+                active, members, tri = active[keep], members[keep], tri[keep]
+                plane = (plane[0][keep], plane[1][keep], plane[2][keep])
             g = groups[active]
             rows = np.arange(len(active))
-            val = _replacement_scores(basis, tri, (plane[0][keep], plane[1][keep], plane[2][keep]))
+            val = _replacement_scores(basis, tri, plane)
             val[rows[:, None], members] = -np.inf  # four distinct contacts
             if feas.active:
                 val = np.where(feas.replacements(g, slot), val, -np.inf)
