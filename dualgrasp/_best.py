@@ -45,7 +45,7 @@ from ._closure import ROUNDING_EPSILON, cross3, null_signs, signed_epsilon, simp
 from ._constraints import HandConstraints
 from ._types import Candidates
 
-__all__ = ["BestOutcome", "best_grasp", "region_ascent", "region_scores"]
+__all__ = ["BestOutcome", "best_grasp", "region_ascent", "region_reach", "region_scores"]
 
 FloatArray = NDArray[np.float64]
 
@@ -55,10 +55,10 @@ _REFINE = 3
 _FINEST = 2000
 _MAX_ROUNDS = 30
 _POLISH_ROUNDS = 6
-_SUB_ROUNDS = 4
+_SUB_ROUNDS = 3
 # After this many rounds only the best _CLIMBERS groups climb on. Measured on the
 # corpus of bench/bench_best_corpus.py (331 parts) with the settings above against
-# 30 rounds of all 32 groups, 6 refined: region epsilon at least 0.987 of before on every
+# 30 rounds of all 32 groups, 6 refined: region epsilon at least 0.986 of before on every
 # part, no grasp lost, the search stage about a fifth cheaper.
 _SETTLE_ROUNDS = 3
 _CLIMBERS = 8
@@ -441,6 +441,26 @@ def region_scores(regions: FloatArray, groups: NDArray[np.intp]) -> FloatArray:
     grid = np.stack(np.meshgrid(*[np.arange(s)] * 4, indexing="ij"), axis=-1).reshape(-1, 4)
     w = regions[groups[:, None, :], grid[None, :, :]]  # (g, s^4, 4, 3)
     return np.asarray(signed_epsilon(w).min(axis=1))
+
+
+def region_reach(
+    index: NDArray[np.intp], starts: NDArray[np.intp], max_rounds: int = _REGION_ROUNDS
+) -> NDArray[np.intp]:
+    """Positions of every candidate :func:`region_ascent` may look at from ``starts``.
+
+    Each round moves a contact at most ``_REGION_NEAR`` places along the boundary and
+    looks that far about it: within ``_REGION_NEAR`` times one more than the rounds of
+    its start (all candidates when the ascent uses them all).
+    """
+    k = len(index)
+    if k <= _REGION_POOL:
+        return np.arange(k)
+    by_index = np.argsort(index, kind="stable")
+    rank = np.empty(k, dtype=np.intp)
+    rank[by_index] = np.arange(k)
+    span = _REGION_NEAR * (max_rounds + 1)
+    near = rank[np.asarray(starts, dtype=np.intp).ravel(), None] + np.arange(-span, span + 1)
+    return np.asarray(np.unique(by_index[near.ravel() % k]))
 
 
 def region_ascent(

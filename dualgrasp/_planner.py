@@ -15,7 +15,7 @@ from typing import TypeVar
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ._best import best_grasp, region_ascent, region_scores
+from ._best import best_grasp, region_ascent, region_reach, region_scores
 from ._boundary import _center_override, boundary_from_points, boundary_of_object
 from ._closure import ROUNDING_EPSILON, condition_of
 from ._constraints import HandConstraints
@@ -542,8 +542,19 @@ def _search(
         # The objective is the region epsilon itself: the nominal optima are starting
         # points, ranked by it, and the best few climb on it (docs/robust.md).
         wrench = boundary_wrenches(boundary, normals, cands.torque_scale)
-        regions = wrench[region_samples(boundary, cands.index, tolerance)]
         starts = np.array([g for g, _ in ranked], dtype=np.intp)
+        # The placements of only the candidates the ranking and the climb look at: the
+        # starts' contacts, then those within the climb's reach of the one that climbs.
+        regions = np.full((len(cands), 5, 3), np.nan)
+        placed = np.zeros(len(cands), dtype=np.bool_)
+
+        def place(rows: NDArray[np.intp]) -> None:
+            rows = np.unique(rows)
+            rows = rows[~placed[rows]]
+            regions[rows] = wrench[region_samples(boundary, cands.index[rows], tolerance)]
+            placed[rows] = True
+
+        place(starts.ravel())
         # Ranked first on each region's two ends and middle (81 placements, not 625: the
         # ends are where a region's epsilon is lowest), the best few on every placement.
         coarse = region_scores(regions[:, ::2], starts)
@@ -556,6 +567,7 @@ def _search(
         if scores[0] < _REGION_ENOUGH * ranked[0][1]:
             # The climb also looks at the ends and middle; the groups it ends on are
             # scored on every placement, and kept only if better.
+            place(region_reach(cands.index, groups))
             climbed, _ = region_ascent(regions[:, ::2], cands.index, groups, constraints)
             groups = np.vstack((groups, climbed))
             scores = np.concatenate((scores, region_scores(regions, climbed)))

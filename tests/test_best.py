@@ -190,7 +190,7 @@ def test_region_search_beats_the_rerank_of_nominal_optima(
                        tolerance=p.contact_tolerance)[0]
         for g, _ in ranked
     )  # fmt: skip
-    _, ours = _search(c, b, n, p)
+    _, ours, _ = _search(c, b, n, p)
     assert ours >= former - 1e-12
 
 
@@ -210,7 +210,7 @@ def test_region_search_reaches_the_exhaustive_region_optimum(
     b, n, p = res.boundary, res.normals, res.params
     c = _even_subset(res.candidates, 16)
     assert p.contact_tolerance is not None
-    group, ours = _search(c, b, n, p)
+    group, ours, _ = _search(c, b, n, p)
     # The reference's own placements: 5 points of arc length, nearest boundary points.
     pts = b.points
     step = np.hypot(*(np.roll(pts, -1, axis=0) - pts).T)
@@ -337,3 +337,27 @@ def test_exact_det_sign_matches_rational_arithmetic() -> None:
         assert got == rational(a, b, c)
         signs.add(got)
     assert signs == {-1, 0, 1}
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_region_ascent_reads_only_the_candidates_region_reach_names(seed: int) -> None:
+    # The planner places only the candidates region_reach names: the climb must give
+    # the same groups when every other candidate's placements are NaN.
+    from dualgrasp._best import region_ascent, region_reach
+    from dualgrasp._constraints import HandConstraints
+
+    rng = np.random.default_rng(seed)
+    k, s = 300, 3
+    regions = rng.normal(size=(k, s, 3))
+    regions[..., :2] /= np.linalg.norm(regions[..., :2], axis=-1, keepdims=True)
+    index = rng.permutation(4 * k)[:k]
+    starts = np.sort(rng.choice(k, size=(2, 4), replace=False), axis=1)
+    feas = HandConstraints(np.zeros((k, 2)), 0.0, False)
+    full = region_ascent(regions, index, starts, feas)
+    sparse = np.full_like(regions, np.nan)
+    reach = region_reach(index, starts)
+    sparse[reach] = regions[reach]
+    assert len(reach) < k
+    lazy = region_ascent(sparse, index, starts, feas)
+    assert np.array_equal(full[0], lazy[0]) and np.array_equal(full[1], lazy[1])
+    assert np.any(full[0] != starts)  # the climb moved: the check is not vacuous
