@@ -21,14 +21,20 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import statistics
 import sys
 from collections.abc import Iterator
 from pathlib import Path
 
-import cv2
-import numpy as np
+# As the service's workers run (service.pool.worker_env): one BLAS / OpenMP thread, set
+# before numpy loads; OpenCV's own threads are set to one in main().
+for _name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_name, "1")
+
+import cv2  # noqa: E402
+import numpy as np  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
@@ -125,6 +131,7 @@ def measure(case: Case, repeats: int) -> dict[str, object]:
 
 
 def main() -> None:
+    cv2.setNumThreads(1)
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--save", type=Path)
     ap.add_argument("--against", type=Path)

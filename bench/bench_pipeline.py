@@ -8,13 +8,19 @@ the same process, the time to decode the PNG alone (the floor any planner pays).
 
 from __future__ import annotations
 
+import os
 import platform
 import time
 
-import cv2
-import numpy as np
+# As the service's workers run (service.pool.worker_env): one BLAS / OpenMP thread, set
+# before numpy loads; OpenCV's own threads are set to one in main().
+for _name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_name, "1")
 
-from dualgrasp import GraspParams, plan_grasp_from_image
+import cv2  # noqa: E402
+import numpy as np  # noqa: E402
+
+from dualgrasp import GraspParams, plan_grasp_from_image  # noqa: E402
 
 
 def part_png(antialias: bool) -> bytes:
@@ -40,6 +46,7 @@ def part_png(antialias: bool) -> bytes:
 
 
 def main() -> None:
+    cv2.setNumThreads(1)
     print(
         f"machine: {platform.machine()}, {platform.python_version()}, numpy {np.__version__},"
         f" opencv {cv2.__version__}"

@@ -28,11 +28,16 @@ import statistics
 import time
 from collections.abc import Callable
 
-import cv2
-import numpy as np
+# As the service's workers run (service.pool.worker_env): one BLAS / OpenMP thread, set
+# before numpy loads; OpenCV's own threads are set to one in main().
+for _name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_name, "1")
 
-from bench.bench_pipeline import part_png
-from dualgrasp import DualGraspError, GraspResult, plan_grasp_from_image
+import cv2  # noqa: E402
+import numpy as np  # noqa: E402
+
+from bench.bench_pipeline import part_png  # noqa: E402
+from dualgrasp import DualGraspError, GraspResult, plan_grasp_from_image  # noqa: E402
 
 SERVICE_MAX_BOUNDARY_POINTS = 100_000  # the service's default DUALGRASP_MAX_BOUNDARY_POINTS
 
@@ -147,6 +152,7 @@ def _load() -> str:
 
 
 def main() -> None:
+    cv2.setNumThreads(1)
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=3, help="runs per big input (best kept)")
     parser.add_argument("--small-repeat", type=int, default=40, help="runs of the 600 px part")
