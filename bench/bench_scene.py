@@ -19,6 +19,7 @@ Prints the machine and the load average: other work on the machine shows in the 
 from __future__ import annotations
 
 import asyncio
+import logging
 import os
 import platform
 import statistics
@@ -147,6 +148,8 @@ async def _service_tray(data: bytes, repeat: int) -> None:
     from service.settings import Settings
 
     app = create_app(Settings(workers=1, timeout_s=30.0))
+    # The figures, not the service's access lines, are this benchmark's output.
+    logging.getLogger("dualgrasp.access").disabled = True
     async with app.router.lifespan_context(app):
         transport = httpx.ASGITransport(app=app)
         async with httpx.AsyncClient(transport=transport, base_url="http://bench") as client:
