@@ -785,6 +785,7 @@ class _Counts:
 # centre by rho times that, and twice that is allowed.
 _ROUND_SHARE = 0.9
 _ROUND_NOISE_WIDTHS = 2.0
+_ROUND_MAX_SHARE = 0.25
 
 
 def _measured_round(boundary: Boundary, normals: Normals, noise: float) -> tuple[bool, float]:
@@ -796,6 +797,9 @@ def _measured_round(boundary: Boundary, normals: Normals, noise: float) -> tuple
     reach = float(np.quantile(miss, _ROUND_SHARE))
     rho = float(np.sqrt(np.max(np.einsum("ij,ij->i", rel, rel))))
     allowed = _ROUND_NOISE_WIDTHS * rho * _FLOOR_PER_NOISE * max(noise, 0.0)
+    # Whatever the noise says, normals passing a quarter of the part's size from its
+    # centre are not a round part's (fine teeth can read as noise: docs/robust.md).
+    allowed = min(allowed, _ROUND_MAX_SHARE * rho)
     return noise > 0 and reach <= allowed, reach
 
 

@@ -85,6 +85,8 @@ SMOOTH_SIGMA = 1.5
 #: ... and parts are the pixels farther than this many standard deviations of the
 #: smoothed noise from the background (a 12 MP picture of pure Gaussian noise has none).
 STANDOUT = 6.0
+#: ... and by at least this many grey levels (of an 8-bit picture, scaled to its depth).
+MIN_STANDOUT = 3.0
 #: ... after subtracting the median of a window of ``LOCAL_WINDOW`` px (what the
 #: polynomial leaves of a real lamp), taken on the picture shrunk ``LOCAL_STEP`` times.
 LOCAL_WINDOW = 528
@@ -310,6 +312,13 @@ def _robust_sigma(values: NDArray[np.float64]) -> float:
     return 1.4826 * float(np.median(np.abs(values - np.median(values))))
 
 
+def _spread_near(residual: NDArray[np.float64], sigma: float) -> float:
+    """Standard deviation of the residuals within ``3 sigma + 3`` levels of zero (the
+    background's bulk, its outliers left out)."""
+    near = residual[np.abs(residual) <= 3.0 * sigma + 3.0]
+    return float(near.std()) if near.size else 0.0
+
+
 def _subtract_surface(
     img: NDArray[np.generic], coef: NDArray[np.float64], top: float
 ) -> NDArray[np.generic]:
@@ -373,15 +382,33 @@ def _stand_out(
     # The background's level in the flattened picture, on the fit's background samples.
     grid = img[0:h:step, 0:w:step].astype(np.float64).ravel()
     base = float(np.median(grid[background]))
-    if sigma == 0.0 or abs(level + 0.5 - base) >= SEPARATION * sigma:
-        return None
+    # A camera's integer levels: when nearly all the background sits on two or three
+    # levels (noise of about one level, a JPEG's smoothing), the MAD collapses to a
+    # rounding residue although the spread is a grey level, and Otsu's split of that
+    # noise would pass for a part: the standard deviation of the samples near the
+    # background's level bounds the noise from below (0 on a truly uniform background).
+    sigma = max(sigma, _spread_near(grid[background] - base, sigma))
     top = float(np.iinfo(img.dtype).max)
+    if sigma == 0.0:
+        return None
+    if abs(level + 0.5 - base) >= SEPARATION * sigma:
+        # Far from the noise, and the other class must also differ from the background
+        # by a few grey levels: a JPEG of an empty table is one level with a few blocks
+        # of the next, which Otsu splits (a part is tens of levels away).
+        side = grid <= level if base > level + 0.5 else grid > level
+        if not side.any() or abs(float(np.median(grid[side])) - base) >= (
+            MIN_STANDOUT * top / 255.0
+        ):
+            return None
     blurred = cv2.GaussianBlur(img.astype(np.float32), (0, 0), SMOOTH_SIGMA)
     smooth = _local_flatten(np.asarray(blurred, dtype=np.float32), base, top)
     sgrid = smooth[0:h:step, 0:w:step].astype(np.float64).ravel()
     s_base = float(np.median(sgrid[background]))
     s_sigma = _robust_sigma(sgrid[background])
-    cut = max(STANDOUT * s_sigma, 1.0)
+    s_sigma = max(s_sigma, _spread_near(sgrid[background] - s_base, s_sigma))  # as above
+    # A JPEG's block edges survive the smoothing with heavier tails than white noise: a
+    # part must also stand out by a few grey levels (of 8 bits; an empty table has none).
+    cut = max(STANDOUT * s_sigma, MIN_STANDOUT * top / 255.0)
     bright = smooth > s_base + cut
     dark = smooth < s_base - cut
     n_bright, n_dark = int(np.count_nonzero(bright)), int(np.count_nonzero(dark))
@@ -697,15 +724,16 @@ def _on_a_belt(
     """Whether the border's class was the wrong background: a part on a belt or tray
     whose fixtures (side rails) hold most of the picture's border.
 
-    Then the "part" is the belt itself: no part is fully in view, one spans the work area
-    (it reaches two opposite edges), and it has a hole of at least ``limit`` px fully in
-    view: the real part, of the other class. A part that spans the frame is planned by
-    nobody (it is cut), so taking its hole costs nothing when the picture really is of
-    such a part; a part fully in view anywhere keeps the border's choice.
+    Then the "part" is the belt itself: one part spans the work area (it reaches two
+    opposite edges) and has a hole of at least ``limit`` px fully in view (the real part,
+    of the other class), and every part fully in view lies in one of its holes (the belt
+    seen through a real part's own hole: a plate with a bore). A part that spans the frame
+    is planned by nobody (it is cut), so taking its hole costs nothing when the picture
+    really is of such a part; a part fully in view outside its holes keeps the border's
+    choice.
     """
     h, w = labels.shape
-    if any(not _cut_edges(stats, k, w, h) for k in kept):
-        return False
+    in_view = [k for k in kept if not _cut_edges(stats, k, w, h)]
     for k in kept:
         cut = _cut_edges(stats, k, w, h)
         if not ({"left", "right"} <= set(cut) or {"top", "bottom"} <= set(cut)):
@@ -713,17 +741,29 @@ def _on_a_belt(
         # Its holes: the regions of everything else (4-connected, the dual of the
         # region's 8-connectivity) that reach no edge.
         rest = np.ascontiguousarray(labels != k).view(np.uint8)
-        _, _, hole, _ = cv2.connectedComponentsWithStats(rest, connectivity=4)
-        x, y = hole[1:, cv2.CC_STAT_LEFT], hole[1:, cv2.CC_STAT_TOP]
+        _, hole_labels, hole, _ = cv2.connectedComponentsWithStats(rest, connectivity=4)
+        x, y = hole[:, cv2.CC_STAT_LEFT], hole[:, cv2.CC_STAT_TOP]
         inside = (
             (x > 0)
             & (y > 0)
-            & (x + hole[1:, cv2.CC_STAT_WIDTH] < w)
-            & (y + hole[1:, cv2.CC_STAT_HEIGHT] < h)
+            & (x + hole[:, cv2.CC_STAT_WIDTH] < w)
+            & (y + hole[:, cv2.CC_STAT_HEIGHT] < h)
         )
-        if bool(np.any(inside & (hole[1:, cv2.CC_STAT_AREA] >= limit))):
+        inside[0] = False  # the spanning part itself
+        if not bool(np.any(inside & (hole[:, cv2.CC_STAT_AREA] >= limit))):
+            continue
+        if all(inside[hole_labels[_a_pixel(labels, stats, j)]] for j in in_view):
             return True
     return False
+
+
+def _a_pixel(labels: NDArray[np.int32], stats: NDArray[np.int32], k: int) -> tuple[int, int]:
+    """(row, column) of one pixel of region ``k``, found in its bounding box."""
+    x, y = int(stats[k, cv2.CC_STAT_LEFT]), int(stats[k, cv2.CC_STAT_TOP])
+    bh, bw = int(stats[k, cv2.CC_STAT_HEIGHT]), int(stats[k, cv2.CC_STAT_WIDTH])
+    box = labels[y : y + bh, x : x + bw]
+    row, col = np.unravel_index(int(np.argmax(box == k)), box.shape)
+    return y + int(row), x + int(col)
 
 
 def _size(shape: tuple[int, ...]) -> str:

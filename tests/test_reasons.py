@@ -175,10 +175,10 @@ def test_a_search_stopped_at_its_work_bound_says_so(monkeypatch: pytest.MonkeyPa
     assert "are in force closure" not in (result.reason or "")
 
 
-def _fine_gear(blur: float) -> bytes:
-    """A 600 px gear of 60 teeth 8 px deep, dark on light, through a lens blur."""
+def _fine_gear(blur: float, teeth: int = 60, depth: float = 8.0) -> bytes:
+    """A 600 px gear of ``teeth`` teeth ``depth`` px deep, dark on light, through a blur."""
     a = np.linspace(0, 2 * np.pi, 6000, endpoint=False)
-    r = np.where((np.floor(a / (2 * np.pi) * 120) % 2) == 0, 300.0, 292.0)
+    r = np.where((np.floor(a / (2 * np.pi) * 2 * teeth) % 2) == 0, 300.0, 300.0 - depth)
     poly = np.stack([320 + r * np.cos(a), 320 + r * np.sin(a)], 1)
     mask = np.zeros((640, 640), np.uint8)
     pts = np.round(poly * 16).astype(np.int32)
@@ -208,3 +208,21 @@ def test_teeth_narrower_than_the_regions_are_named_not_called_no_closure(blur: f
     group = [precise.candidates.index.tolist().index(c.index) for c in precise.contacts]
     assert is_force_closure(precise.candidates.wrench[group])
     assert precise.quality.epsilon >= 0.9 * claimed
+
+
+def test_a_fine_gear_is_not_called_round() -> None:
+    # Found by a fresh-clone trial (its picture, rebuilt): 120 teeth 4 px deep read as
+    # 0.66 px of noise, which made "round" (normals within the noise's reach of the
+    # centre of mass) true of normals passing 240 px from it.
+    a = np.linspace(0, 2 * np.pi, 8000, endpoint=False)
+    r = np.where((np.floor(a / (2 * np.pi) * 240) % 2) == 0, 300.0, 296.0)
+    poly = np.stack([960 + r * np.cos(a), 540 + r * np.sin(a)], 1)
+    mask = np.zeros((1080, 1920), np.uint8)
+    cv2.fillPoly(mask, [np.round(poly * 16).astype(np.int32)], 255, cv2.LINE_AA, shift=4)
+    img = cv2.GaussianBlur(np.where(mask > 127, 40.0, 200.0), (0, 0), 1.0)
+    ok, buf = cv2.imencode(".png", np.clip(img, 0, 255).astype(np.uint8))
+    assert ok
+    for tolerance in (None, 2.0):
+        params = GraspParams(contact_tolerance=tolerance)
+        res = dualgrasp.plan_grasp_from_image(buf.tobytes(), params)
+        assert res.found or "round" not in (res.reason or ""), res.reason

@@ -686,12 +686,18 @@ BELT_SIZE = (540, 960)
 
 
 def belt(
-    rail: int, *, dark_part: bool, center: tuple[float, float] = (480.0, 270.0), seed: int = 0
+    rail: int,
+    *,
+    dark_part: bool,
+    center: tuple[float, float] = (480.0, 270.0),
+    seed: int = 0,
+    shape: shapes.Shape | None = None,
 ) -> tuple[bytes, Placed]:
-    """An L of 200 px on a belt (grey 200, or 40 with ``dark_part=False``), rails of
-    ``rail`` px along the top and bottom (35, or 205) and the part (40, or 200): blurred
-    by 1 px, sensor noise of 3 grey levels. Returns the PNG and the part as drawn."""
-    placed = Placed("l_shape", shapes.l_shape().transformed(0.0, 200.0, center))
+    """An L (or ``shape``) of 200 px on a belt (grey 200, or 40 with ``dark_part=False``),
+    rails of ``rail`` px along the top and bottom (35, or 205) and the part (40, or 200):
+    blurred by 1 px, sensor noise of 3 grey levels. Returns the PNG and the part as drawn."""
+    shape = shapes.l_shape() if shape is None else shape
+    placed = Placed(shape.name, shape.transformed(0.0, 200.0, center))
     cover = render([placed], BELT_SIZE).astype(np.float64) / 255.0
     belt_level, rail_level, part_level = (200.0, 35.0, 40.0) if dark_part else (40.0, 205.0, 200.0)
     g = np.full(BELT_SIZE, belt_level)
@@ -718,6 +724,21 @@ def test_part_on_a_belt_between_rails_is_planned(rail: int, dark_part: bool) -> 
         if other != part:
             assert other.touches_border and other.bbox[2] == BELT_SIZE[1]
             assert other.bbox[3] <= rail + 2
+
+
+@pytest.mark.parametrize("dark_part", [True, False])
+@pytest.mark.parametrize("rail", [0, 75, 125])
+def test_plate_with_a_bore_on_a_belt_between_rails_is_planned(rail: int, dark_part: bool) -> None:
+    # Found by a fresh-clone trial: the belt seen through the plate's bore was a part fully
+    # in view, which kept the border's (wrong) polarity, and the bore was grasped as a
+    # solid part with its normals into the air.
+    data, placed = belt(rail, dark_part=dark_part, shape=shapes.holed_polygon())
+    result = plan_grasp_from_image(data)
+    part = matching(result.objects, placed)
+    assert result.object == part and not part.touches_border
+    assert result.found and holds(result), result.reason
+    pts = np.array([c.point for c in result.contacts])
+    assert distance_to_outline(pts, placed.shape).max() <= 1.5
 
 
 @pytest.mark.parametrize("dark_part", [True, False])
@@ -853,3 +874,19 @@ def test_at_outside_the_work_area_says_so() -> None:
     # inside it, as before
     inside = plan_grasp_from_image(tray_png(), roi=roi, at=part.center_of_mass).object
     assert inside is not None and inside.bbox == part.bbox
+
+
+@pytest.mark.parametrize("level", [60, 128, 200])
+@pytest.mark.parametrize("noise", [1.0, 2.0])
+@pytest.mark.parametrize("quality", [None, 95, 85, 70])
+def test_an_empty_table_is_no_object(level: int, noise: float, quality: int | None) -> None:
+    # Found by a fresh-clone trial: a camera's picture of an empty belt (one grey level,
+    # a grey level of noise, as JPEG) came back found: true, four contacts on JPEG blocks
+    # (the MAD of integer levels collapses, and Otsu's split of the noise passed).
+    rng = np.random.default_rng(level + int(10 * noise))
+    grey = np.clip(level + rng.normal(0.0, noise, (1080, 1920)), 0, 255).astype(np.uint8)
+    args = [] if quality is None else [cv2.IMWRITE_JPEG_QUALITY, quality]
+    ok, buf = cv2.imencode(".png" if quality is None else ".jpg", grey, args)
+    assert ok
+    with pytest.raises(dualgrasp.NoObjectError):
+        plan_grasp_from_image(buf.tobytes(), GraspParams(objects="all", truncated="allow"))
