@@ -56,10 +56,11 @@ _FINEST = 2000
 _MAX_ROUNDS = 30
 _POLISH_ROUNDS = 6
 _SUB_ROUNDS = 3
-# After this many rounds only the best _CLIMBERS groups climb on. Measured on the
-# corpus of bench/bench_best_corpus.py (331 parts) with the settings above against
-# 30 rounds of all 32 groups, 6 refined: region epsilon at least 0.986 of before on every
-# part, no grasp lost, the search stage about a fifth cheaper.
+# After this many rounds only the best _CLIMBERS groups climb on. With _SUB_ROUNDS,
+# _REFINE and the planner's _RANKED, against 30 rounds of all 32 groups, 6 refined and 40
+# ranked, on the 331 parts of bench/bench_best_corpus.py: region epsilon at least 0.986
+# of before on every part, no grasp lost; the search stage 16-18 ms instead of 25 on the
+# pipeline benchmark's part.
 _SETTLE_ROUNDS = 3
 _CLIMBERS = 8
 # Region ascent: rounds, and beyond this many candidates each move considers only the
@@ -343,10 +344,10 @@ def best_grasp(
         sub_feas = HandConstraints(feas.points[sub], min_contact_distance, com_inside)
         sub_groups, sub_score = _ascend(w[sub], _seeds(w[sub], []), sub_feas, _SUB_ROUNDS)
         top = sub[sub_groups[np.argsort(-sub_score, kind="stable")[:_REFINE]]]
+        seeds = np.vstack((top, np.array(extra, dtype=np.intp).reshape(-1, 4)))
         # The subsample's optima are a few candidates from the full set's: polishing them
         # takes a few rounds, and the creeping gains after that are below the rounding
         # of any real part's normals.
-        seeds = np.vstack((top, np.array(extra, dtype=np.intp).reshape(-1, 4)))
         groups, score = _ascend(w, seeds, feas, _POLISH_ROUNDS)
         # The subsample's other local optima stay in the ranking: a caller that ranks
         # by another criterion (the contact regions) gets more than the few refined.

@@ -64,6 +64,8 @@ STAGES = ("decode", "boundary", "normals", "duals", "search", "quality")
 # Distinct local optima of the best search re-ranked by their region epsilon, and how many
 # of the best of those then climb on the region epsilon itself.
 _RANKED = 12
+# Placements per finger in the region ranking and climb (its ends and middle: [::2]).
+_REGION_SAMPLES = 5
 _REGION_STARTS = 1
 _REGION_ENOUGH = 0.95
 # Robust profile, from the boundary's measured noise sigma (px; docs/robust.md): a finger
@@ -545,13 +547,14 @@ def _search(
         starts = np.array([g for g, _ in ranked], dtype=np.intp)
         # The placements of only the candidates the ranking and the climb look at: the
         # starts' contacts, then those within the climb's reach of the one that climbs.
-        regions = np.full((len(cands), 5, 3), np.nan)
+        regions = np.full((len(cands), _REGION_SAMPLES, 3), np.nan)
         placed = np.zeros(len(cands), dtype=np.bool_)
 
         def place(rows: NDArray[np.intp]) -> None:
             rows = np.unique(rows)
             rows = rows[~placed[rows]]
-            regions[rows] = wrench[region_samples(boundary, cands.index[rows], tolerance)]
+            where = region_samples(boundary, cands.index[rows], tolerance, _REGION_SAMPLES)
+            regions[rows] = wrench[where]
             placed[rows] = True
 
         place(starts.ravel())
