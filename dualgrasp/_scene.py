@@ -402,10 +402,13 @@ def _stand_out(
             return None
     blurred = cv2.GaussianBlur(img.astype(np.float32), (0, 0), SMOOTH_SIGMA)
     smooth = _local_flatten(np.asarray(blurred, dtype=np.float32), base, top)
+    # The smoothed picture's level and noise from all its samples (the parts here are a
+    # sliver of it): the background by Otsu's split is one side of the noise, whose spread
+    # is half the noise's, which would let an empty table's JPEG blocks pass the cut.
     sgrid = smooth[0:h:step, 0:w:step].astype(np.float64).ravel()
-    s_base = float(np.median(sgrid[background]))
-    s_sigma = _robust_sigma(sgrid[background])
-    s_sigma = max(s_sigma, _spread_near(sgrid[background] - s_base, s_sigma))  # as above
+    s_base = float(np.median(sgrid))
+    s_sigma = _robust_sigma(sgrid)
+    s_sigma = max(s_sigma, _spread_near(sgrid - s_base, s_sigma))  # as above
     # A JPEG's block edges survive the smoothing with heavier tails than white noise: a
     # part must also stand out by a few grey levels (of 8 bits; an empty table has none).
     cut = max(STANDOUT * s_sigma, MIN_STANDOUT * top / 255.0)

@@ -890,3 +890,16 @@ def test_an_empty_table_is_no_object(level: int, noise: float, quality: int | No
     assert ok
     with pytest.raises(dualgrasp.NoObjectError):
         plan_grasp_from_image(buf.tobytes(), GraspParams(objects="all", truncated="allow"))
+
+
+@pytest.mark.parametrize(("noise", "quality"), [(2.0, 60), (3.0, 60), (2.0, 70)])
+def test_an_empty_dark_table_at_12_mp_is_no_object(noise: float, quality: int) -> None:
+    # Found by a third fresh-clone trial: at grey 20 the JPEG puts the pixels on levels 19
+    # and 21 in blocks; the smoothed picture's noise, read from one side of Otsu's split
+    # of it, was half the true spread, and dozens of blocks passed for parts.
+    rng = np.random.default_rng(0)
+    grey = np.clip(np.round(20 + rng.normal(0.0, noise, (3000, 4000))), 0, 255).astype(np.uint8)
+    ok, buf = cv2.imencode(".jpg", grey, [cv2.IMWRITE_JPEG_QUALITY, quality])
+    assert ok
+    with pytest.raises(dualgrasp.NoObjectError):
+        plan_grasp_from_image(buf.tobytes(), GraspParams(objects="all"))
