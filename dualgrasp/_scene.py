@@ -556,15 +556,7 @@ def find_parts(
     for i, k in enumerate(kept):
         bx, by = int(stats[k, cv2.CC_STAT_LEFT]), int(stats[k, cv2.CC_STAT_TOP])
         bw, bh = int(stats[k, cv2.CC_STAT_WIDTH]), int(stats[k, cv2.CC_STAT_HEIGHT])
-        cut: list[Edge] = []
-        if bx == 0:
-            cut.append("left")
-        if by == 0:
-            cut.append("top")
-        if bx + bw == w:
-            cut.append("right")
-        if by + bh == h:
-            cut.append("bottom")
+        cut = _cut_edges(stats, k, w, h)
         parts.append(
             Part(
                 id=i,

@@ -709,10 +709,16 @@ def belt(
     return encode_png(np.clip(np.rint(g), 0, 255).astype(np.uint8)), placed
 
 
+@pytest.mark.parametrize("shape", [shapes.l_shape(), shapes.holed_polygon()], ids=["L", "bore"])
 @pytest.mark.parametrize("dark_part", [True, False])
 @pytest.mark.parametrize("rail", [0, 30, 75, 125, 160])
-def test_part_on_a_belt_between_rails_is_planned(rail: int, dark_part: bool) -> None:
-    data, placed = belt(rail, dark_part=dark_part)
+def test_part_on_a_belt_between_rails_is_planned(
+    rail: int, dark_part: bool, shape: shapes.Shape
+) -> None:
+    # The plate with a bore was found by a fresh-clone trial: the belt seen through the
+    # bore was a part fully in view, which kept the border's (wrong) polarity, and the
+    # bore was grasped as a solid part with its normals into the air.
+    data, placed = belt(rail, dark_part=dark_part, shape=shape)
     result = plan_grasp_from_image(data)
     part = matching(result.objects, placed)
     assert result.object == part and not part.touches_border
@@ -724,21 +730,6 @@ def test_part_on_a_belt_between_rails_is_planned(rail: int, dark_part: bool) -> 
         if other != part:
             assert other.touches_border and other.bbox[2] == BELT_SIZE[1]
             assert other.bbox[3] <= rail + 2
-
-
-@pytest.mark.parametrize("dark_part", [True, False])
-@pytest.mark.parametrize("rail", [0, 75, 125])
-def test_plate_with_a_bore_on_a_belt_between_rails_is_planned(rail: int, dark_part: bool) -> None:
-    # Found by a fresh-clone trial: the belt seen through the plate's bore was a part fully
-    # in view, which kept the border's (wrong) polarity, and the bore was grasped as a
-    # solid part with its normals into the air.
-    data, placed = belt(rail, dark_part=dark_part, shape=shapes.holed_polygon())
-    result = plan_grasp_from_image(data)
-    part = matching(result.objects, placed)
-    assert result.object == part and not part.touches_border
-    assert result.found and holds(result), result.reason
-    pts = np.array([c.point for c in result.contacts])
-    assert distance_to_outline(pts, placed.shape).max() <= 1.5
 
 
 @pytest.mark.parametrize("dark_part", [True, False])
