@@ -26,6 +26,20 @@ def _to_int_homogeneous(w: NDArray[np.float64]) -> list[tuple[int, int, int]]:
     return [tuple(int(v * den) for v in row) for row in fr]  # type: ignore[misc]
 
 
+def det_sign_reference(
+    a: NDArray[np.float64], b: NDArray[np.float64], c: NDArray[np.float64]
+) -> int:
+    """Sign of ``det(a, b, c)`` in ``fractions.Fraction`` arithmetic: exact, and free of
+    the library's own exact path (its integers over a common denominator)."""
+    m = [[Fraction(float(v)) for v in r] for r in (a, b, c)]
+    d = (
+        m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
+        - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
+        + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0])
+    )
+    return (d > 0) - (d < 0)
+
+
 def _sgn(x: int) -> int:
     return (x > 0) - (x < 0)
 

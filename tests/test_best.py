@@ -9,13 +9,15 @@ import numpy as np
 import pytest
 
 from dualgrasp import GraspParams, plan_grasp_from_image, region_epsilon, search_grasp
-from dualgrasp._best import _subset, best_grasp
+from dualgrasp._best import _subset, best_grasp, region_ascent, region_reach
+from dualgrasp._constraints import HandConstraints
 from dualgrasp._planner import _search
 
 from . import shapes
 from .reference import (
     appendix_search,
     com_strictly_inside,
+    det_sign_reference,
     exact_force_closure,
     face_epsilon,
     region_scores_float,
@@ -312,18 +314,7 @@ def test_replacement_scores_are_the_signed_epsilon_of_each_group() -> None:
 def test_exact_det_sign_matches_rational_arithmetic() -> None:
     """The integer form of the exact determinant sign against ``fractions.Fraction``, on
     nearly dependent rows over a wide range of exponents, zeros and exact dependence."""
-    from fractions import Fraction
-
     from dualgrasp._closure import exact_det_sign
-
-    def rational(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> int:
-        m = [[Fraction(float(v)) for v in r] for r in (a, b, c)]
-        d = (
-            m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
-            - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
-            + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0])
-        )
-        return (d > 0) - (d < 0)
 
     rng = np.random.default_rng(5)
     signs = set()
@@ -334,7 +325,7 @@ def test_exact_det_sign_matches_rational_arithmetic() -> None:
         if i % 11 == 0:
             a = np.zeros(3)
         got = exact_det_sign(a, b, c)
-        assert got == rational(a, b, c)
+        assert got == det_sign_reference(a, b, c)
         signs.add(got)
     assert signs == {-1, 0, 1}
 
@@ -343,9 +334,6 @@ def test_exact_det_sign_matches_rational_arithmetic() -> None:
 def test_region_ascent_reads_only_the_candidates_region_reach_names(seed: int) -> None:
     # The planner places only the candidates region_reach names: the climb must give
     # the same groups when every other candidate's placements are NaN.
-    from dualgrasp._best import region_ascent, region_reach
-    from dualgrasp._constraints import HandConstraints
-
     rng = np.random.default_rng(seed)
     k, s = 300, 3
     regions = rng.normal(size=(k, s, 3))

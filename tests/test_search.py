@@ -19,7 +19,7 @@ from dualgrasp import (
 )
 from dualgrasp._closure import det_sign, null_signs
 
-from .reference import _Duals, appendix_search, exact_force_closure
+from .reference import _Duals, appendix_search, det_sign_reference, exact_force_closure
 from .wrench_sets import (
     as_candidates,
     first_grasp_at,
@@ -148,19 +148,8 @@ def test_det_sign_is_exact_where_floats_round_to_the_wrong_sign() -> None:
     a = np.array([1.0, 1e-8, 1.0])
     b = np.array([1.0 + 2**-52, 1e-8, 1.0])
     c = np.array([1.0, 1e-8 * (1 + 2**-52), 1.0 + 2**-52])
-    from fractions import Fraction
-
-    def exact(x: np.ndarray, y: np.ndarray, z: np.ndarray) -> int:
-        m = [[Fraction(float(v)) for v in r] for r in (x, y, z)]
-        d = (
-            m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
-            - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
-            + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0])
-        )
-        return (d > 0) - (d < 0)
-
     for p in itertools.permutations((a, b, c)):
-        assert int(det_sign(*p)) == exact(*p)
+        assert int(det_sign(*p)) == det_sign_reference(*p)
     assert int(det_sign(a, a, c)) == 0
 
 
