@@ -37,11 +37,13 @@ very near it (``tests/test_best.py``).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
-from ._closure import ROUNDING_EPSILON, cross3, null_signs, signed_epsilon, simplex_epsilon
+from ._closure import ROUNDING_EPSILON, null_signs, signed_epsilon, simplex_epsilon
 from ._constraints import HandConstraints
 from ._types import Candidates
 
@@ -127,88 +129,133 @@ def _forms_basis(w: FloatArray) -> FloatArray:
     return out
 
 
-# The faces (p, q, x) through the new vertex, opposite r: (p, q, r) as positions in the
-# triangle (a, b, c).
-_P, _Q = np.array([1, 0, 0]), np.array([2, 2, 1])
+# The tetrahedron's faces through the new vertex x are (p, q, x) opposite r, for
+# (p, q, r) = (b, c, a), (a, c, b), (a, b, c) of the triangle (a, b, c). With
+# D = (b - a, c - a, c - b) the differences they need are all rows of D: e = q - p is
+# (D2, D1, D0); r - p is (-D0, D0, D1), so that u = (r - p) x e is (D2 x D0, n0, -n0)
+# with n0 = D0 x D1 the triangle's own normal (exact identities of the floats: a
+# negated difference or a swapped cross product rounds to the negated value).
+_D_HI, _D_LO = np.array([1, 2, 2]), np.array([0, 0, 1])
+# Rows of V = (D0, D1, D2, a, b, c), then of W = (V, the crosses below):
+_CROSS_L, _CROSS_R = np.array([0, 2, 2, 1, 0]), np.array([1, 0, 4, 3, 3])  # n0, u0, e x p
+# W's rows: 6 n0, 7 u0, 8-10 e x p per face. Dot products: n0.n0, n0.a, e.e per face,
+# p.u of face 0 (b.u0; faces 1 and 2 have a.n0 = n0.a and its negation), b.b, a.a, e.p.
+_DOT_L = np.array([6, 6, 2, 1, 0, 4, 4, 3, 2, 1, 0])
+_DOT_R = np.array([6, 3, 2, 1, 0, 7, 4, 3, 4, 3, 3])
+_P_ROWS = np.array([4, 3, 3])  # p per face in W: b, a, a
+_PP = np.array([6, 7, 7])  # p . p per face in the dot products
+# Columns of V (raveled) gathered for the five cross products l x r, componentwise
+# l1 r2 - l2 r1, l2 r0 - l0 r2, l0 r1 - l1 r0.
+_L1, _L2, _R1, _R2 = (
+    (3 * rows[:, None] + np.array(comp)).ravel()
+    for rows in (_CROSS_L, _CROSS_R)
+    for comp in ([1, 2, 0], [2, 0, 1])
+)
+# coef[:, :, :3] from rows of (W, -n0, -2 ee p per face): n0; e x p; u; -2 ee p; e.
+_COEF_XYZ = np.array([6, 8, 9, 10, 7, 6, 11, 12, 13, 14, 2, 1, 0])
+# coef[:, :, 3:] from (-dots, n0.a, ee pp per face, 0, ee per face): -off0; 0; -p.u;
+# ee pp; -e.p; then the |x|^2 column, ee for the squared lengths.
+_Z = 15
+_COEF_REST = np.array(
+    [
+        [1, _Z],  # own plane: -off0
+        *([_Z, _Z],) * 3,  # numerators
+        *([5, _Z], [1, _Z], [11, _Z]),  # sides: -p.u
+        *([12, 16], [13, 17], [14, 18]),  # squared lengths: ee pp, ee
+        *([8, _Z], [9, _Z], [10, _Z]),  # e . (x - p): -e.p
+    ]
+)
 
 
-def _plane(tri: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """The triangle's own plane: normal (s, 3), offset ``n . a`` and ``|n|`` (s,)."""
-    a = tri[:, 0]
-    n0 = cross3(tri[:, 1] - a, tri[:, 2] - a)
-    return n0, np.einsum("si,si->s", n0, a), np.sqrt(np.einsum("si,si->s", n0, n0))
+class _Faces(NamedTuple):
+    """What :func:`_scores` needs of each triangle ``tri[s]``, whatever ``x``.
+
+    ``coef`` (s, 13, 5): rows of forms in :func:`_forms_basis`: the side of the
+    triangle's own plane, then per face ``(p, q, x)`` its numerator ``-n . p``, the side
+    ``n . (r - p)``, ``ee |x - p|^2`` and ``e . (x - p)`` (``n = e x (x - p)``,
+    ``|n|^2 = ee |x - p|^2 - (e . (x - p))^2``); ``d0`` (s,): the origin's signed distance
+    to the own plane, NaN for a flat triangle; ``ceiling`` (s,): that distance unsigned
+    (``inf`` for a flat triangle), an upper bound of the signed epsilon of ``tri[s] + x``
+    over every ``x`` (the own plane is one of the tetrahedron's faces whatever ``x``),
+    bit for bit as :func:`_scores` computes that face.
+    """
+
+    coef: FloatArray
+    d0: FloatArray
+    ceiling: FloatArray
+
+    def take(self, keep: NDArray[np.bool_]) -> _Faces:
+        return _Faces(self.coef[keep], self.d0[keep], self.ceiling[keep])
+
+
+def _faces(tri: FloatArray) -> _Faces:
+    """:class:`_Faces` of the triangles ``tri`` (s, 3, 3), in a few array operations (the
+    inner step runs on a few dozen triangles at a time: the operations' count is its cost).
+
+    The caller holds ``np.errstate(invalid="ignore", divide="ignore")``: a flat triangle
+    divides by zero.
+    """
+    s = tri.shape[0]
+    d = tri.take(_D_HI, axis=1) - tri.take(_D_LO, axis=1)
+    v = np.concatenate((d, tri), axis=1).reshape(s, 18)
+    cross = v.take(_L1, axis=1) * v.take(_R2, axis=1)
+    cross -= v.take(_L2, axis=1) * v.take(_R1, axis=1)
+    w = np.concatenate((v, cross), axis=1).reshape(s, 11, 3)
+    dots = np.einsum("sfi,sfi->sf", w.take(_DOT_L, axis=1), w.take(_DOT_R, axis=1))
+    len0, off0 = np.sqrt(dots[:, 0]), dots[:, 1]
+    ee = dots[:, 2:5]
+    p = w.take(_P_ROWS, axis=1)  # p per face: b, a, a
+    rows = np.concatenate((w, -w[:, 6:7], -2.0 * ee[..., None] * p), axis=1)
+    rest = np.concatenate(
+        (-dots, dots[:, 1:2], ee * dots.take(_PP, axis=1), np.zeros((s, 1)), ee),
+        axis=1,
+    )
+    coef = np.empty((s, 13, 5))
+    coef[:, :, :3] = rows.take(_COEF_XYZ, axis=1)
+    coef[:, :, 3:] = rest.take(_COEF_REST, axis=1)
+    dist0 = -off0 / len0
+    ceiling = np.abs(dist0)
+    np.copyto(ceiling, np.inf, where=np.isnan(ceiling))
+    return _Faces(coef, np.where(len0 > 0, dist0, np.nan), ceiling)
 
 
 def _replacement_scores(
-    basis: FloatArray,
-    tri: FloatArray,
-    plane: tuple[FloatArray, FloatArray, FloatArray] | None = None,
+    basis: FloatArray, tri: FloatArray, faces: _Faces | None = None
 ) -> FloatArray:
     """Signed epsilon of ``tri[s] + x_j`` for every group s and candidate j: (s, m).
 
     The same quantity as :func:`signed_epsilon`, organised so that every face through
     the new vertex ``x`` is linear in ``x`` (numerator, side) or quadratic (its normal's
     squared length, linear in ``basis``), so that one matrix product gives all of them;
-    ``basis`` is :func:`_forms_basis` of the candidates, ``plane`` :func:`_plane` of
+    ``basis`` is :func:`_forms_basis` of the candidates, ``faces`` :func:`_faces` of
     ``tri`` when already known. A flat face or tetrahedron scores ``-inf``.
     """
-    s = tri.shape[0]
-    n0, off0, len0 = _plane(tri) if plane is None else plane
-    p = tri[:, _P]  # (s, 3 faces, 3)
-    e = tri[:, _Q] - p  # face (p, q, x) has normal e x (x - p)
-    # One cross product for two per face: u = (r - p) x e, and e x p.
-    both = cross3(np.concatenate((tri - p, e), axis=1), np.concatenate((e, p), axis=1))
-    u, ep = both[:, :3], both[:, 3:]
-    # Dot products per face: e . e, p . u, p . p, e . p.
-    dots = np.einsum(
-        "sfi,sfi->sf", np.concatenate((e, p, p, e), axis=1), np.concatenate((e, u, p, p), axis=1)
-    )
-    ee, pu, pp, e_p = dots[:, :3], dots[:, 3:6], dots[:, 6:9], dots[:, 9:]
-    coef = np.zeros((s, 13, 5))  # rows: side of the face opposite x, then 4 forms x 3 faces
-    coef[:, 0, :3] = n0
-    coef[:, 0, 3] = -off0
-    coef[:, 1:4, :3] = ep  # numerator: -n . p
-    coef[:, 4:7, :3] = u  # side: n . (r - p)
-    coef[:, 4:7, 3] = -pu
-    coef[:, 7:10, :3] = -2.0 * ee[..., None] * p  # ee |x - p|^2
-    coef[:, 7:10, 3] = ee * pp
-    coef[:, 7:10, 4] = ee
-    coef[:, 10:13, :3] = e  # e . (x - p)
-    coef[:, 10:13, 3] = -e_p
-    m = basis.shape[1]
-    forms = (coef.reshape(-1, 5) @ basis).reshape(s, 13, m)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return _scores(basis, _faces(tri) if faces is None else faces)
+
+
+def _scores(basis: FloatArray, faces: _Faces) -> FloatArray:
+    """:func:`_replacement_scores` from the triangles' :class:`_Faces`, under the caller's
+    ``np.errstate(invalid="ignore", divide="ignore")``."""
+    s, m = faces.coef.shape[0], basis.shape[1]
+    forms = (faces.coef.reshape(-1, 5) @ basis).reshape(s, 13, m)
     num, side, sq, ex = forms[:, 1:4], forms[:, 4:7], forms[:, 7:10], forms[:, 10:13]
     # NaN marks a flat face (zero side or normal) until the end, where it becomes -inf:
     # it survives every minimum below, as -inf would.
-    with np.errstate(invalid="ignore", divide="ignore"):
-        d0 = np.where(len0 > 0, -off0 / len0, np.nan)
-        out = forms[:, 0] / np.abs(forms[:, 0])  # sign of x's side, NaN on the plane
-        out *= d0[:, None]
-        len2 = ex * ex  # |e x (x - p)|^2 = ee |x - p|^2 - (e . (x - p))^2
-        np.subtract(sq, len2, out=len2)
-        np.copyto(len2, np.nan, where=len2 <= 0)
-        np.sqrt(len2, out=len2)
-        dist = np.abs(side)
-        np.divide(side, dist, out=dist)
-        dist *= num
-        dist /= len2
-        for face in range(3):
-            np.minimum(out, dist[:, face], out=out)
+    out = forms[:, 0] / np.abs(forms[:, 0])  # sign of x's side, NaN on the plane
+    out *= faces.d0[:, None]
+    len2 = ex * ex  # |e x (x - p)|^2 = ee |x - p|^2 - (e . (x - p))^2
+    np.subtract(sq, len2, out=len2)
+    np.copyto(len2, np.nan, where=len2 <= 0)
+    np.sqrt(len2, out=len2)
+    dist = np.abs(side)
+    np.divide(side, dist, out=dist)
+    dist *= num
+    dist /= len2
+    for face in range(3):
+        np.minimum(out, dist[:, face], out=out)
     np.copyto(out, -np.inf, where=np.isnan(out))
     return np.asarray(out)
-
-
-def _ceiling(plane: tuple[FloatArray, FloatArray, FloatArray]) -> FloatArray:
-    """(s,) upper bound of the signed epsilon of ``tri[s] + x`` over every ``x``.
-
-    The distance from the origin to the triangle's own plane (:func:`_plane`), one of
-    the tetrahedron's faces whatever ``x``, as :func:`_replacement_scores` computes that
-    face from the same ``plane``: a bound bit for bit. A flat triangle caps nothing.
-    """
-    _, off0, len0 = plane
-    with np.errstate(invalid="ignore", divide="ignore"):
-        bound = np.abs(-off0 / len0)
-    return np.where(np.isnan(bound), np.inf, bound)
 
 
 def _ascend(
@@ -231,47 +278,48 @@ def _ascend(
         score = np.where(feas.groups(groups), score, -np.inf)
     version = np.zeros(s, dtype=np.intp)  # moves made by each group
     seen = np.full((s, 4), -1, dtype=np.intp)  # its version at each slot's last evaluation
-    for round_ in range(max_rounds):
-        if round_ == _SETTLE_ROUNDS and s > _CLIMBERS:
-            # After a few rounds the groups are sorted: only the best few climb on, the
-            # others stay where they are (still local ascents, still in the ranking).
-            rest = np.argsort(-score, kind="stable")[_CLIMBERS:]
-            seen[rest] = version[rest, None]
-        moved = False
-        for slot in range(4):
-            active = np.flatnonzero(seen[:, slot] != version)
-            if not active.size:
-                continue
-            members = groups[active][:, _OTHERS[slot]]
-            tri = w[members]
-            seen[active, slot] = version[active]
-            # No replacement lifts a group above its three others' plane: a group
-            # whose epsilon is that plane's distance already is not evaluated.
-            plane = _plane(tri)
-            keep = _ceiling(plane) > score[active] + 1e-12
-            if not keep.all():
-                if not keep.any():
+    # A flat triangle divides by zero in _faces and _scores (NaN, then -inf).
+    with np.errstate(invalid="ignore", divide="ignore"):
+        for round_ in range(max_rounds):
+            if round_ == _SETTLE_ROUNDS and s > _CLIMBERS:
+                # After a few rounds the groups are sorted: only the best few climb on, the
+                # others stay where they are (still local ascents, still in the ranking).
+                rest = np.argsort(-score, kind="stable")[_CLIMBERS:]
+                seen[rest] = version[rest, None]
+            moved = False
+            for slot in range(4):
+                active = np.flatnonzero(seen[:, slot] != version)
+                if not active.size:
                     continue
-                active, members, tri = active[keep], members[keep], tri[keep]
-                plane = (plane[0][keep], plane[1][keep], plane[2][keep])
-            g = groups[active]
-            rows = np.arange(len(active))
-            val = _replacement_scores(basis, tri, plane)
-            val[rows[:, None], members] = -np.inf  # four distinct contacts
-            if feas.active:
-                val = np.where(feas.replacements(g, slot), val, -np.inf)
-            best = np.argmax(val, axis=1)  # first maximum: deterministic
-            top = val[rows, best]
-            gain = top > score[active] + 1e-12
-            if np.any(gain):
-                idx = active[gain]
-                groups[idx, slot] = best[gain]
-                score[idx] = top[gain]
-                version[idx] += 1
-                moved = True
-                seen[idx, slot] = version[idx]
-        if not moved:
-            break
+                members = groups[active][:, _OTHERS[slot]]
+                tri = w[members]
+                seen[active, slot] = version[active]
+                # No replacement lifts a group above its three others' plane: a group
+                # whose epsilon is that plane's distance already is not evaluated.
+                faces = _faces(tri)
+                keep = faces.ceiling > score[active] + 1e-12
+                if not keep.all():
+                    if not keep.any():
+                        continue
+                    active, members, faces = active[keep], members[keep], faces.take(keep)
+                g = groups[active]
+                rows = np.arange(len(active))
+                val = _scores(basis, faces)
+                val[rows[:, None], members] = -np.inf  # four distinct contacts
+                if feas.active:
+                    val = np.where(feas.replacements(g, slot), val, -np.inf)
+                best = np.argmax(val, axis=1)  # first maximum: deterministic
+                top = val[rows, best]
+                gain = top > score[active] + 1e-12
+                if np.any(gain):
+                    idx = active[gain]
+                    groups[idx, slot] = best[gain]
+                    score[idx] = top[gain]
+                    version[idx] += 1
+                    moved = True
+                    seen[idx, slot] = version[idx]
+            if not moved:
+                break
     return groups, score
 
 
@@ -281,11 +329,14 @@ _DIRECTIONS = _tetrahedron_directions(_SEED_ORIENTATIONS)  # fixed: computed onc
 def _seeds(w: FloatArray, extra: list[tuple[int, int, int, int]]) -> NDArray[np.intp]:
     unit = w / np.linalg.norm(w, axis=1, keepdims=True)
     dirs = _DIRECTIONS  # (s, 4, 3)
-    seeds = np.argmax(np.einsum("svi,mi->svm", dirs, unit), axis=2)
+    seeds = np.argmax((dirs.reshape(-1, 3) @ unit.T).reshape(len(dirs), 4, -1), axis=2)
     if extra:
         seeds = np.vstack((seeds, np.array(extra, dtype=np.intp)))
     # A seed with a repeated contact is still a valid start: ascent separates them.
-    return np.unique(seeds, axis=0)
+    # Distinct rows in lexicographic order (np.unique(axis=0)'s answer, at a tenth of
+    # its cost on a few dozen rows).
+    seeds = seeds[np.lexsort(seeds.T[::-1])]
+    return np.asarray(seeds[np.concatenate(([True], np.any(seeds[1:] != seeds[:-1], axis=1)))])
 
 
 def best_grasp(
@@ -327,7 +378,7 @@ def best_grasp(
         # use: an even subsample is searched instead, and its positions mapped back. The
         # seed's four are kept too, within _FINEST in all: the subsample is never cut again.
         picks = _even(candidates.index, _FINEST - 4 * len(extra))
-        keep = np.unique(np.concatenate((picks, *map(list, extra))))
+        keep = _sorted_unique(np.concatenate((picks, *map(list, extra))))
         out = best_grasp(
             _subset(candidates, keep),
             points[keep],
@@ -385,7 +436,13 @@ def _even(index: NDArray[np.intp], count: int) -> NDArray[np.intp]:
     """Positions of ``count`` candidates evenly spread along the boundary, ascending."""
     by_index = np.argsort(index, kind="stable")
     picks = np.linspace(0, len(index) - 1, count).round().astype(np.intp)
-    return np.unique(by_index[picks])
+    return _sorted_unique(by_index[picks])
+
+
+def _sorted_unique(values: NDArray[np.intp]) -> NDArray[np.intp]:
+    """``np.unique`` of a small integer array (sorting: cheaper than its hashing here)."""
+    out = np.sort(values)
+    return out[np.concatenate(([True], out[1:] != out[:-1]))]
 
 
 def _subset(c: Candidates, keep: NDArray[np.intp]) -> Candidates:
@@ -438,10 +495,20 @@ def region_scores(regions: FloatArray, groups: NDArray[np.intp]) -> FloatArray:
         positive exactly when every placement is in force closure (as floats), then the
         region epsilon of ``dualgrasp.region_epsilon``.
     """
-    s = regions.shape[1]
-    grid = np.stack(np.meshgrid(*[np.arange(s)] * 4, indexing="ij"), axis=-1).reshape(-1, 4)
+    grid = _placements(regions.shape[1], 4)
     w = regions[groups[:, None, :], grid[None, :, :]]  # (g, s^4, 4, 3)
     return np.asarray(signed_epsilon(w).min(axis=1))
+
+
+@lru_cache(maxsize=8)
+def _placements(samples: int, fingers: int) -> NDArray[np.intp]:
+    """Every placement of ``fingers`` fingers on ``samples`` places each:
+    (samples ** fingers, fingers), the last finger fastest (read-only: made once)."""
+    grid = np.stack(np.meshgrid(*[np.arange(samples)] * fingers, indexing="ij"), axis=-1).reshape(
+        -1, fingers
+    )
+    grid.flags.writeable = False
+    return grid
 
 
 def region_reach(
@@ -461,7 +528,7 @@ def region_reach(
     rank[by_index] = np.arange(k)
     span = _REGION_NEAR * (max_rounds + 1)
     near = rank[np.asarray(starts, dtype=np.intp).ravel(), None] + np.arange(-span, span + 1)
-    return np.asarray(np.unique(by_index[near.ravel() % k]))
+    return _sorted_unique(by_index[near.ravel() % k])
 
 
 def region_ascent(
@@ -503,7 +570,7 @@ def region_ascent(
     rank = np.empty(k, dtype=np.intp)
     rank[by_index] = np.arange(k)
     coarse = np.arange(k)
-    grid3 = np.stack(np.meshgrid(*[np.arange(s)] * 3, indexing="ij"), axis=-1).reshape(-1, 3)
+    grid3 = _placements(s, 3)
     # A slot is evaluated again only when some group changed since its last evaluation
     # (a group's pool follows its own contacts, so a slot that moved is looked at again).
     moves, seen = 0, [-1] * 4
@@ -517,7 +584,7 @@ def region_ascent(
             # contact moves along the boundary near where it is (not to another's place).
             if k > _REGION_POOL:
                 near = rank[groups[:, slot], None] + np.arange(-_REGION_NEAR, _REGION_NEAR + 1)
-                pool = np.unique(by_index[near.ravel() % k])
+                pool = _sorted_unique(by_index[near.ravel() % k])
             else:
                 pool = coarse
             others = groups[:, _OTHERS[slot]]  # (g, 3)

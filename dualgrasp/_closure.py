@@ -66,7 +66,19 @@ def cross3(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64
     """``a x b`` for broadcastable stacks of 3-vectors (``np.cross`` without its overhead)."""
     a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
     b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
-    return np.stack((a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0), axis=-1)
+    # Written into its place: on the region search's thousands of tetrahedra, stacking
+    # the three components afterwards cost three times the arithmetic.
+    out = np.empty(a.shape if a.shape == b.shape else np.broadcast_shapes(a.shape, b.shape))
+    x = out[..., 0]
+    np.multiply(a1, b2, out=x)
+    x -= a2 * b1
+    x = out[..., 1]
+    np.multiply(a2, b0, out=x)
+    x -= a0 * b2
+    x = out[..., 2]
+    np.multiply(a0, b1, out=x)
+    x -= a1 * b0
+    return out
 
 
 def exact_det_sign(a: FloatArray, b: FloatArray, c: FloatArray) -> int:

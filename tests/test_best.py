@@ -311,6 +311,29 @@ def test_replacement_scores_are_the_signed_epsilon_of_each_group() -> None:
     assert np.all(flat == -np.inf)
 
 
+def test_face_ceiling_bounds_every_replacement() -> None:
+    """The bound the ascent prunes with: no fourth wrench lifts a triangle's group above
+    the origin's distance to the triangle's own plane (a face whatever the fourth), and a
+    flat triangle bounds nothing."""
+    from dualgrasp._best import _faces, _forms_basis, _replacement_scores
+
+    rng = np.random.default_rng(12)
+    w = random_wrenches(rng, 80)
+    tri = w[np.array([rng.choice(80, 3, replace=False) for _ in range(40)])]
+    tri[0] = w[[3, 3, 5]]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ceiling = _faces(tri).ceiling
+    val = _replacement_scores(_forms_basis(w), tri)
+    assert ceiling[0] == np.inf
+    for s in range(1, 40):
+        a, b, c = tri[s]
+        n = np.cross(b - a, c - a)
+        assert ceiling[s] == pytest.approx(abs(float(n @ a)) / np.linalg.norm(n), rel=1e-9)
+        assert np.all(val[s] <= ceiling[s])
+    # Some candidate reaches it: the bound is the own plane's, not a looser one.
+    assert np.sum(np.isclose(val.max(axis=1)[1:], ceiling[1:], rtol=1e-12)) >= 1
+
+
 def test_exact_det_sign_matches_rational_arithmetic() -> None:
     """The integer form of the exact determinant sign against ``fractions.Fraction``, on
     nearly dependent rows over a wide range of exponents, zeros and exact dependence."""
