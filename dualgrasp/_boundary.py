@@ -13,6 +13,7 @@ import cv2
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ._cyclic import roll
 from ._errors import (
     InvalidBoundaryError,
     InvalidParameterError,
@@ -53,7 +54,7 @@ _MAX_DEPTH = 6
 
 def segment_lengths(points: FloatArray) -> FloatArray:
     """Length (px) of each segment ``i -> i + 1`` of a closed boundary."""
-    d = np.roll(points, -1, axis=0) - points
+    d = roll(points, -1) - points
     return np.asarray(np.hypot(d[:, 0], d[:, 1]), dtype=np.float64)
 
 
@@ -79,7 +80,7 @@ def _signed_area(points: FloatArray) -> float:
     """Shoelace area (px^2), positive with the object on the right (y down)."""
     q = points - points.mean(axis=0)
     x, y = q[:, 0], q[:, 1]
-    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
+    return 0.5 * float(np.dot(x, roll(y, -1)) - np.dot(roll(x, -1), y))
 
 
 # --------------------------------------------------------------------------- from a mask
@@ -236,7 +237,7 @@ def _simple_loop(walk: IntArray, width: int) -> IntArray | None:
     """
     area = _signed_area(walk.astype(np.float64))
     if area < 0:
-        walk = np.roll(walk[::-1], 1, axis=0)
+        walk = roll(walk[::-1], 1)
         area = _signed_area(walk.astype(np.float64))
     keys = walk[:, 1] * (width + 2) + walk[:, 0]
     ordered = np.sort(keys)  # a sort, not np.unique's hash: 20x faster on 2M points
@@ -353,7 +354,7 @@ def boundary_from_points(
         )
     reversed_ = area < 0
     if reversed_:
-        p = np.roll(p[::-1], 1, axis=0)
+        p = roll(p[::-1], 1)
         area = -area
     crossing = _first_crossing(p)
     if crossing is not None:
@@ -379,7 +380,7 @@ def _centroid(p: FloatArray) -> FloatArray:
     origin = p.mean(axis=0)
     q = p - origin
     x, y = q[:, 0], q[:, 1]
-    xn, yn = np.roll(x, -1), np.roll(y, -1)
+    xn, yn = roll(x, -1), roll(y, -1)
     cross = x * yn - xn * y
     a6 = 3.0 * float(cross.sum())
     offset = np.array([np.dot(x + xn, cross), np.dot(y + yn, cross)]) / a6
@@ -401,10 +402,10 @@ def _first_crossing(p: FloatArray) -> tuple[int, int] | None:
     separates them instead. Every candidate pair is decided with exact orientations.
     """
     m = p.shape[0]
-    a, b = p, np.roll(p, -1, axis=0)
+    a, b = p, roll(p, -1)
     # Adjacent edges k, k+1: collinear and pointing back (a spike of zero width).
-    fold = _orient_sign(a, b, np.roll(b, -1, axis=0)) == 0
-    fold &= np.einsum("ij,ij->i", b - a, np.roll(b - a, -1, axis=0)) < 0
+    fold = _orient_sign(a, b, roll(b, -1)) == 0
+    fold &= np.einsum("ij,ij->i", b - a, roll(b - a, -1)) < 0
     if fold.any():
         k = int(np.argmax(fold))
         return k, (k + 1) % m

@@ -27,6 +27,7 @@ from numpy.typing import NDArray
 
 from ._boundary import segment_lengths
 from ._calibration import MAX_MM_PER_PX, MIN_MM_PER_PX, Calibration
+from ._cyclic import roll
 from ._errors import InvalidParameterError
 from ._subpixel import _resample
 from ._types import Boundary, Contact, GraspParams, GraspResult, Quality
@@ -305,7 +306,7 @@ def _area_centroid(p: FloatArray) -> tuple[float, FloatArray]:
     o = p.mean(axis=0)
     q = p - o
     x, y = q[:, 0], q[:, 1]
-    xn, yn = np.roll(x, -1), np.roll(y, -1)
+    xn, yn = roll(x, -1), roll(y, -1)
     cross = x * yn - xn * y
     a = 0.5 * float(cross.sum())
     if a == 0:

@@ -6,6 +6,7 @@ import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 from numpy.typing import NDArray
 
+from ._cyclic import roll
 from ._errors import InvalidBoundaryError, InvalidParameterError
 from ._types import Boundary, Normals
 
@@ -308,7 +309,7 @@ def _noise(outline: _Outline, max_bend: float) -> float:
         bend = np.radians(outline.bend if r == reach else _bend(q, r))
         # px of noise per radian of spread: h = b L / 2, over the difference's deviation.
         unit = scale * r * spacing / 2.0 / float(np.sqrt(variance))
-        dev = np.abs(bend - 0.5 * (np.roll(bend, j) + np.roll(bend, -j)))
+        dev = np.abs(bend - 0.5 * (roll(bend, j) + roll(bend, -j)))
         calm = _away_from(sharp, min(j + r, (m - 1) // 2))
         if np.count_nonzero(calm) >= max(8, m // 20):
             break
@@ -366,15 +367,15 @@ def corner_indices(points: NDArray[np.float64]) -> IntArray:
 def _spacing_and_reach(q: FloatArray) -> tuple[float, int]:
     """Mean step (px) of the closed polyline and ``BEND_REACH`` in steps."""
     m = q.shape[0]
-    step = np.hypot(*(np.roll(q, -1, axis=0) - q).T)
+    step = np.hypot(*(roll(q, -1) - q).T)
     spacing = float(step.mean()) or 1.0
     return spacing, max(1, min(round(BEND_REACH / spacing), (m - 1) // 2))
 
 
 def _bend(q: FloatArray, reach: int) -> FloatArray:
     """Signed angle (degrees) between the chords ``P[i-r] -> P[i]`` and ``P[i] -> P[i+r]``."""
-    u = q - np.roll(q, reach, axis=0)
-    v = np.roll(q, -reach, axis=0) - q
+    u = q - roll(q, reach)
+    v = roll(q, -reach) - q
     cross = u[:, 0] * v[:, 1] - u[:, 1] * v[:, 0]
     dot = u[:, 0] * v[:, 0] + u[:, 1] * v[:, 1]
     return np.asarray(np.degrees(np.arctan2(cross, dot)), dtype=np.float64)
@@ -450,9 +451,7 @@ def _straighten(sums: _WindowSums, a: IntArray, b: IntArray, slope: float, short
         a[active], b[active] = _shrink(wa[bent], wb[bent], shorter)
 
 
-def _shrink(
-    a: IntArray, b: IntArray, shorter: IntArray | None = None
-) -> tuple[IntArray, IntArray]:
+def _shrink(a: IntArray, b: IntArray, shorter: IntArray | None = None) -> tuple[IntArray, IntArray]:
     """Shorten the longer side by 30 % (not below the other); both when they are equal.
 
     ``shorter``: ``floor(0.7 * v)`` for every ``v`` up to the longest side, if at hand.

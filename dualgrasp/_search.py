@@ -57,6 +57,7 @@ from ._closure import (
     simplex_epsilon,
 )
 from ._constraints import HandConstraints
+from ._cyclic import roll
 from ._errors import InvalidParameterError
 from ._types import Candidates, SearchOutcome
 
@@ -101,7 +102,7 @@ def _hull_directions(points: FloatArray) -> FloatArray:
     if points.shape[0] < 2:
         return np.empty((0, 2))
     hull = cv2.convexHull(points.astype(np.float32)).reshape(-1, 2).astype(np.float64)
-    edges = np.roll(hull, -1, axis=0) - hull
+    edges = roll(hull, -1) - hull
     return np.vstack((np.column_stack((-edges[:, 1], edges[:, 0])), edges))
 
 

@@ -16,6 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ._boundary import segment_lengths
+from ._cyclic import roll
 from ._errors import InvalidParameterError
 from ._image import _otsu
 from ._normals import corner_indices
@@ -221,7 +222,7 @@ def _smooth_between_corners(points: FloatArray, sigma: float) -> FloatArray:
 
 def _signed_area(points: FloatArray) -> float:
     x, y = (points - points.mean(axis=0)).T
-    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
+    return 0.5 * float(np.dot(x, roll(y, -1)) - np.dot(roll(x, -1), y))
 
 
 def _with_points(boundary: Boundary, points: FloatArray) -> Boundary:
@@ -313,7 +314,7 @@ def _from_image(boundary: Boundary, img: NDArray[np.generic], t: float) -> Bound
     # (the diagonal steps of a pixel chain are 1.4 times longer than the others).
     origin = _resample(pts, m)
     guide = _smooth(origin, SIGMA_DIRECTION)
-    tangent = np.roll(guide, -1, axis=0) - np.roll(guide, 1, axis=0)
+    tangent = roll(guide, -1) - roll(guide, 1)
     length = np.hypot(tangent[:, 0], tangent[:, 1])
     tangent /= np.where(length > 0, length, 1.0)[:, None]
     outward = np.column_stack((tangent[:, 1], -tangent[:, 0]))
