@@ -118,7 +118,9 @@ async def _multipart_image(request: Request) -> tuple[bytes | None, bytes | None
     watch = _CloseDelimiter(request)
     watched = Request(request.scope, watch.receive)
     try:
-        form = await watched.form(max_files=len(_FILE_FIELDS), max_fields=_MAX_FORM_FIELDS)
+        # One file more than the fields: a field given twice gets its own message below,
+        # not the parser's "too many files".
+        form = await watched.form(max_files=len(_FILE_FIELDS) + 1, max_fields=_MAX_FORM_FIELDS)
     except HTTPException as exc:  # python-multipart's parse errors, as Starlette words them
         raise ProblemError("malformed_multipart", str(exc.detail)) from None
     try:

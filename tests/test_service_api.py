@@ -467,6 +467,17 @@ async def test_errors_are_problem_documents(
     assert body["instance"] == "/v1/grasp"
 
 
+@pytest.mark.parametrize("twice", ["image", "mask"])
+async def test_a_file_field_given_twice_is_named(
+    service_client: httpx.AsyncClient, twice: str
+) -> None:
+    files = [("image", ("a.png", PART_PNG)), ("mask", ("m.png", PART_PNG))]
+    files.append((twice, ("again.png", PART_PNG)))
+    r = await service_client.post("/v1/grasp", files=files)
+    body = assert_problem(r, 400, "malformed_multipart")
+    assert body["detail"] == f"the multipart field {twice!r} is given more than once"
+
+
 async def test_validation_errors_name_the_parameter(service_client: httpx.AsyncClient) -> None:
     r = await service_client.post(
         "/v1/grasp?neighbors=ten&margin=x", content=PART_PNG, headers={"content-type": "image/png"}
