@@ -13,7 +13,7 @@ import cv2
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ._cyclic import roll
+from ._arrays import roll
 from ._errors import (
     InvalidBoundaryError,
     InvalidParameterError,

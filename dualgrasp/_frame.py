@@ -25,9 +25,9 @@ from dataclasses import dataclass, replace
 import numpy as np
 from numpy.typing import NDArray
 
+from ._arrays import roll
 from ._boundary import segment_lengths
 from ._calibration import MAX_MM_PER_PX, MIN_MM_PER_PX, Calibration
-from ._cyclic import roll
 from ._errors import InvalidParameterError
 from ._subpixel import _resample
 from ._types import Boundary, Contact, GraspParams, GraspResult, Quality

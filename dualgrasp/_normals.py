@@ -6,7 +6,7 @@ import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 from numpy.typing import NDArray
 
-from ._cyclic import roll
+from ._arrays import median, roll
 from ._errors import InvalidBoundaryError, InvalidParameterError
 from ._types import Boundary, Normals
 
@@ -315,7 +315,7 @@ def _noise(outline: _Outline, max_bend: float) -> float:
             break
     if not np.any(calm):
         calm = ~sharp if np.any(~sharp) else np.ones(m, dtype=np.bool_)
-    spread = 1.4826 * float(np.median(dev[calm]))
+    spread = 1.4826 * median(dev[calm])
     return spread * unit
 
 

@@ -31,6 +31,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from ._arrays import median
 from ._errors import DualGraspError, InvalidParameterError, NoObjectError
 from ._image import _bright_is_background, _otsu, segment_image
 from ._types import Edge, Part
@@ -309,7 +310,7 @@ def _robust_sigma(values: NDArray[np.float64]) -> float:
     (1.4826 x MAD: exact for Gaussian noise, blind to the outliers' values)."""
     if values.size == 0:
         return 0.0
-    return 1.4826 * float(np.median(np.abs(values - np.median(values))))
+    return 1.4826 * median(np.abs(values - median(values)))
 
 
 def _spread_near(residual: NDArray[np.float64], sigma: float) -> float:
@@ -381,7 +382,7 @@ def _stand_out(
     h, w = img.shape
     # The background's level in the flattened picture, on the fit's background samples.
     grid = img[0:h:step, 0:w:step].astype(np.float64).ravel()
-    base = float(np.median(grid[background]))
+    base = median(grid[background])
     # A camera's integer levels: when nearly all the background sits on two or three
     # levels (noise of about one level, a JPEG's smoothing), the MAD collapses to a
     # rounding residue although the spread is a grey level, and Otsu's split of that
@@ -396,9 +397,7 @@ def _stand_out(
         # by a few grey levels: a JPEG of an empty table is one level with a few blocks
         # of the next, which Otsu splits (a part is tens of levels away).
         side = grid <= level if base > level + 0.5 else grid > level
-        if not side.any() or abs(float(np.median(grid[side])) - base) >= (
-            MIN_STANDOUT * top / 255.0
-        ):
+        if not side.any() or abs(median(grid[side]) - base) >= (MIN_STANDOUT * top / 255.0):
             return None
     blurred = cv2.GaussianBlur(img.astype(np.float32), (0, 0), SMOOTH_SIGMA)
     smooth = _local_flatten(np.asarray(blurred, dtype=np.float32), base, top)
@@ -406,7 +405,7 @@ def _stand_out(
     # sliver of it): the background by Otsu's split is one side of the noise, whose spread
     # is half the noise's, which would let an empty table's JPEG blocks pass the cut.
     sgrid = smooth[0:h:step, 0:w:step].astype(np.float64).ravel()
-    s_base = float(np.median(sgrid))
+    s_base = median(sgrid)
     s_sigma = _robust_sigma(sgrid)
     s_sigma = max(s_sigma, _spread_near(sgrid - s_base, s_sigma))  # as above
     # A JPEG's block edges survive the smoothing with heavier tails than white noise: a
@@ -424,7 +423,7 @@ def _stand_out(
             f"pixel of the smoothed picture is more than {cut:.1f} grey levels "
             f"{'below' if dark_parts else 'above'} its local background"
         )
-    part_level = float(np.median(smooth[chosen]))
+    part_level = median(smooth[chosen])
     t = math.floor((s_base + part_level) / 2.0)
     np.clip(smooth, 0.0, top, out=smooth)
     if img.dtype == np.uint8:

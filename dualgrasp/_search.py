@@ -45,6 +45,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from ._arrays import roll
 from ._closure import (
     DET_REL_ERROR,
     ROUNDING_EPSILON,
@@ -57,7 +58,6 @@ from ._closure import (
     simplex_epsilon,
 )
 from ._constraints import HandConstraints
-from ._cyclic import roll
 from ._errors import InvalidParameterError
 from ._types import Candidates, SearchOutcome
 

@@ -15,8 +15,8 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from ._arrays import median, roll
 from ._boundary import segment_lengths
-from ._cyclic import roll
 from ._errors import InvalidParameterError
 from ._image import _otsu
 from ._normals import corner_indices
@@ -374,7 +374,7 @@ def _from_image(boundary: Boundary, img: NDArray[np.generic], t: float) -> Bound
     gap = fa - fb
     ok = gap > 0
     s = np.where(ok, a + fa / np.where(ok, gap, 1.0) * (b - a), 0.5 * (a + b))
-    s = np.where(found, s, float(np.median(s[found])) if found.any() else 0.5)
+    s = np.where(found, s, median(s[found]) if found.any() else 0.5)
     # The moves fan the points out at convex bends and crowd them at concave ones: even
     # them out again, or long windows would weigh one side of a point more than the other.
     moved = _resample(origin + s[:, None] * outward, m)
