@@ -288,7 +288,7 @@ def _ascend(
                 seen[rest] = version[rest, None]
             moved = False
             for slot in range(4):
-                active = np.flatnonzero(seen[:, slot] != version)
+                active = (seen[:, slot] != version).nonzero()[0]
                 if not active.size:
                     continue
                 members = groups[active][:, _OTHERS[slot]]
@@ -311,7 +311,7 @@ def _ascend(
                 best = np.argmax(val, axis=1)  # first maximum: deterministic
                 top = val[rows, best]
                 gain = top > score[active] + 1e-12
-                if np.any(gain):
+                if gain.any():
                     idx = active[gain]
                     groups[idx, slot] = best[gain]
                     score[idx] = top[gain]
@@ -599,7 +599,7 @@ def region_ascent(
             best = np.argmax(val, axis=1)  # first maximum: deterministic
             top = val[np.arange(g_count), best]
             gain = top > score + 1e-12
-            if np.any(gain):
+            if gain.any():
                 groups[gain, slot] = pool[best[gain]]
                 score[gain] = top[gain]
                 moved = True
