@@ -16,6 +16,7 @@ from typing import Annotated, Any, Literal
 
 from fastapi import Depends, FastAPI, Query, Request
 from fastapi.exceptions import RequestValidationError
+from fastapi.middleware.cors import CORSMiddleware
 from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.requests import ClientDisconnect
@@ -117,6 +118,17 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         metrics=metrics,
         routes=frozenset(getattr(r, "path", "") for r in app.routes),
     )
+    if settings.cors_origins:
+        # Outermost: preflights are answered before authentication, and every answer
+        # (problems from the limits included) carries the headers a browser needs.
+        app.add_middleware(
+            CORSMiddleware,
+            allow_origins=list(settings.cors_origins),
+            allow_methods=["GET", "POST"],
+            allow_headers=["Authorization", "Content-Type", "X-Request-Id"],
+            expose_headers=["X-Request-Id", "Retry-After"],
+            max_age=600,
+        )
     app.openapi = lambda: api_doc.build_openapi(app)  # type: ignore[method-assign]
     return app
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 import contextlib
 import math
 import os
+import re
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, fields
 from typing import Any, TypeVar
@@ -18,6 +19,8 @@ __all__ = ["PREFIX", "Settings", "SettingsError", "cfs_quota_cpus", "default_wor
 PREFIX = "DUALGRASP_"
 _LOG_LEVELS = ("critical", "error", "warning", "info", "debug")
 _LOOPBACK = ("127.0.0.1", "::1", "localhost")
+# A browser's Origin header: scheme://host[:port], or "*" for any.
+_ORIGIN = re.compile(r"\*|https?://[^/\s:]+(:[0-9]{1,5})?")
 
 T = TypeVar("T")
 
@@ -128,6 +131,10 @@ class Settings:
         Request bodies the process may hold at once, being received or waiting for their
         answer (bytes; a body of unknown length counts as ``max_body_bytes``); a request
         that would go past it is answered 503 ``uploads_full`` before its body is read.
+    cors_origins : tuple of str
+        Browser origins (``https://hmi.example:8443``, or ``*`` for any) whose pages may
+        call the API from another origin (CORS); empty: none, the operator page (same
+        origin) and non-browser clients need none.
     test_hold_dir : str
         Tests only, empty (off) by default: a directory through which a request with the
         header ``X-Dualgrasp-Test-Hold: <token>`` holds its worker until the test creates
@@ -149,6 +156,7 @@ class Settings:
     startup_timeout_s: float = 60.0
     calibration_dir: str = ""
     max_inflight_bytes: int = 256 * 1024 * 1024
+    cors_origins: tuple[str, ...] = ()
     test_hold_dir: str = ""
 
     def __post_init__(self) -> None:
@@ -183,6 +191,13 @@ class Settings:
                 )
         if any(not key or key != key.strip() for key in self.api_keys):
             raise SettingsError(f"{env_name('api_keys')}: keys must be non-empty, no spaces")
+        origins = self.cors_origins
+        if not all(_ORIGIN.fullmatch(o) for o in origins) or ("*" in origins and len(origins) > 1):
+            raise SettingsError(
+                f"{env_name('cors_origins')}={','.join(origins)!r}: expected '*' alone, or "
+                "comma-separated origins such as https://hmi.example:8443 (scheme, host and "
+                "port; no path, no trailing slash)"
+            )
 
     @classmethod
     def from_env(cls, environ: Mapping[str, str] | None = None) -> Settings:
@@ -203,6 +218,7 @@ class Settings:
             "startup_timeout_s": float,
             "calibration_dir": str,
             "max_inflight_bytes": int,
+            "cors_origins": _parse_keys,
             "test_hold_dir": str,
         }
         values: dict[str, Any] = {}

@@ -611,6 +611,64 @@ async def test_api_keys(keyed_app: Any) -> None:
             assert (await c.get(path)).status_code == 200, path
 
 
+# ---------------------------------------------------------------- CORS
+
+HMI = "https://hmi.example:8443"
+
+
+@pytest.fixture(scope="module")
+async def cors_app(anyio_backend: str) -> Any:
+    app = create_app(
+        Settings(workers=1, api_keys=("k",), cors_origins=(HMI,), max_body_bytes=20_000)
+    )
+    async with app.router.lifespan_context(app):
+        yield app
+
+
+async def test_cors_lets_a_configured_origin_call_the_api(cors_app: Any) -> None:
+    transport = httpx.ASGITransport(app=cors_app)
+    async with httpx.AsyncClient(transport=transport, base_url="http://t") as c:
+        # The browser's preflight: answered before authentication (it carries no key).
+        preflight = {
+            "origin": HMI,
+            "access-control-request-method": "POST",
+            "access-control-request-headers": "authorization, content-type",
+        }
+        r = await c.options("/v1/grasp", headers=preflight)
+        assert r.status_code == 200, r.text
+        assert r.headers["access-control-allow-origin"] == HMI
+        assert "POST" in r.headers["access-control-allow-methods"]
+        assert "authorization" in r.headers["access-control-allow-headers"].lower()
+        # Another origin's preflight is refused; its answers carry no allowance.
+        r = await c.options("/v1/grasp", headers={**preflight, "origin": "https://evil.example"})
+        assert r.status_code == 400
+        assert "access-control-allow-origin" not in r.headers
+        key = {"authorization": "Bearer k", "origin": HMI}
+        r = await c.post("/v1/grasp", json={"boundary": ellipse_boundary()}, headers=key)
+        assert r.status_code == 200, r.text
+        assert r.headers["access-control-allow-origin"] == HMI
+        assert "x-request-id" in r.headers["access-control-expose-headers"].lower()
+        # Problems too, those of the outer limits included: the page can read the code.
+        r = await c.post("/v1/grasp", json={"boundary": []}, headers={"origin": HMI})
+        assert_problem(r, 401, "unauthorized")
+        assert r.headers["access-control-allow-origin"] == HMI
+        r = await c.post("/v1/grasp", content=b"x" * 30_000, headers={**key, "content-type": JSON})
+        assert_problem(r, 413, "body_too_large")
+        assert r.headers["access-control-allow-origin"] == HMI
+
+
+async def test_no_cors_by_default(service_client: httpx.AsyncClient) -> None:
+    r = await service_client.post(
+        "/v1/grasp", json={"boundary": ellipse_boundary()}, headers={"origin": HMI}
+    )
+    assert r.status_code == 200
+    assert not any(h.startswith("access-control-") for h in r.headers)
+    r = await service_client.options(
+        "/v1/grasp", headers={"origin": HMI, "access-control-request-method": "POST"}
+    )
+    assert r.status_code == 405
+
+
 async def test_no_keys_means_no_auth(service_client: httpx.AsyncClient) -> None:
     r = await service_client.post(
         "/v1/grasp", json={"boundary": ellipse_boundary()}, headers={"authorization": "Bearer x"}

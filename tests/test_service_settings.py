@@ -46,6 +46,7 @@ def test_every_setting_is_read_from_its_variable() -> None:
         "DUALGRASP_STARTUP_TIMEOUT_S": "9",
         "DUALGRASP_CALIBRATION_DIR": "/etc/dualgrasp/calibrations",
         "DUALGRASP_MAX_INFLIGHT_BYTES": "5000",
+        "DUALGRASP_CORS_ORIGINS": "https://hmi.example:8443, http://10.0.0.7",
         "DUALGRASP_TEST_HOLD_DIR": "/tmp/holds",
     }
     assert {env_name(f.name) for f in dataclasses.fields(Settings)} == set(env)
@@ -56,6 +57,7 @@ def test_every_setting_is_read_from_its_variable() -> None:
     assert s.log_level == "warning"
     assert str(s.calibration_dir) == "/etc/dualgrasp/calibrations"
     assert (s.max_inflight_bytes, s.test_hold_dir) == (5000, "/tmp/holds")
+    assert s.cors_origins == ("https://hmi.example:8443", "http://10.0.0.7")
     assert Settings.from_env(s.as_env()) == s
 
 
@@ -73,6 +75,9 @@ def test_every_setting_is_read_from_its_variable() -> None:
         ("MAX_PIXELS", "1e6"),
         ("MAX_BOUNDARY_POINTS", "3"),
         ("LOG_LEVEL", "loud"),
+        ("CORS_ORIGINS", "https://hmi.example/"),
+        ("CORS_ORIGINS", "hmi.example"),
+        ("CORS_ORIGINS", "*,https://hmi.example"),
         ("GRACEFUL_TIMEOUT_S", "-1"),
         ("MAX_INFLIGHT_BYTES", "1000"),  # below the body limit: no body could ever pass
         ("TEST_HOLD_DIR", "/tmp"),  # the default host is 0.0.0.0: not a test server
