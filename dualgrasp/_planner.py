@@ -31,6 +31,7 @@ from ._quality import (
     region_samples,
 )
 from ._scene import (
+    FRAME_MARGIN,
     Scene,
     check_in_work_area,
     choose_part,
@@ -612,6 +613,10 @@ def _plan(
     if params.calibration is not None:
         return _plan_in_plane(boundary, params, clock, image, center_of_mass_given)
     normals, params, noise = clock.run("normals", lambda: _normals(boundary, params))
+    if params.finger_width > (params.contact_tolerance or 0.0):
+        # A fingertip lands anywhere on its width: its region is at least that long,
+        # whatever tolerance was asked (and the result's params say what was used).
+        params = replace(params, contact_tolerance=params.finger_width)
     assert params.max_fit_error is not None and params.min_quality is not None
     # A fingertip does not fit closer than its width to a corner (a rejected point).
     max_fit_error = params.max_fit_error
@@ -879,6 +884,13 @@ def _no_grasp_reason(
         )
         round_, reach = _measured_round(boundary, normals, counts.noise)
         faked = _FLOOR_PER_NOISE * counts.noise
+        rest = (
+            f"outline away from the frame ({counts.on_frame} of its boundary points lie "
+            f"within {FRAME_MARGIN:g} px of the frame of the picture, where an edge cannot "
+            "be told from a cut) "
+            if counts.on_frame
+            else "part "
+        )
         if round_:
             text += (
                 f": the part is round (90 % of its normals pass within {reach * scale:.3g} "
@@ -899,10 +911,14 @@ def _no_grasp_reason(
             # margin normals tilted by the noise alone can fake: no closure to rely on.
             text += (
                 f": normals tilted by the boundary's noise alone reach epsilon {faked:.3g}, "
-                "so the part shows no frictionless form closure the picture can vouch for"
+                f"so the {rest}shows no frictionless form closure the picture can vouch for"
             )
         else:
-            text += ": no four contacts hold the part at that margin"
+            text += f": no four contacts on the {rest}hold the part at that margin"
+        if counts.on_frame and not round_:
+            # Part of the outline is no surface (within FRAME_MARGIN of the frame: a cut,
+            # or an edge that cannot be told from one): the missing side may be that one.
+            text += "; a picture with the part further from the frame may"
         return "below_quality_floor", f"{text} ({where})"
     constraints = []
     if params.margin > 0:

@@ -284,6 +284,20 @@ def test_finger_width_keeps_contacts_off_corners_and_apart(width: float) -> None
         assert result.params.finger_width == width
 
 
+def test_a_tolerance_below_the_finger_width_is_the_width() -> None:
+    """A fingertip lands anywhere on its width: a smaller contact tolerance asked for is
+    raised to it, in the search, the quality and the result's params alike."""
+    img = picture("L")
+    wide = dg.plan_grasp_from_image(img, dg.GraspParams(finger_width=12.0))
+    asked = dg.plan_grasp_from_image(img, dg.GraspParams(finger_width=12.0, contact_tolerance=2))
+    assert asked.params.contact_tolerance == 12.0
+    assert [c.index for c in asked.contacts] == [c.index for c in wide.contacts]
+    assert asked.quality.region_epsilon == wide.quality.region_epsilon
+    # A larger tolerance than the width is kept as given.
+    larger = dg.plan_grasp_from_image(img, dg.GraspParams(finger_width=4.0, contact_tolerance=9))
+    assert larger.params.contact_tolerance == 9.0
+
+
 def test_finger_width_is_validated() -> None:
     for bad in (-1.0, float("nan"), True):
         with pytest.raises(dg.InvalidParameterError, match="finger_width"):

@@ -29,6 +29,12 @@ pytest_plugins = ["tests.service_fixtures"]
 SQUARE_10 = [[0, 0], [10, 0], [10, 10], [0, 10]]
 
 
+def _png(img: np.ndarray) -> bytes:
+    ok, buf = cv2.imencode(".png", img)
+    assert ok
+    return buf.tobytes()
+
+
 def _cut_rectangle(seed: int) -> bytes:
     """A rectangle cut by the picture's right edge: three sides seen, none pushes -x."""
     rng = np.random.default_rng(seed)
@@ -226,3 +232,22 @@ def test_a_fine_gear_is_not_called_round() -> None:
         params = GraspParams(contact_tolerance=tolerance)
         res = dualgrasp.plan_grasp_from_image(buf.tobytes(), params)
         assert res.found or "round" not in (res.reason or ""), res.reason
+
+
+def test_a_part_within_the_frame_margin_is_told_why() -> None:
+    """A plate one pixel from the left edge is in view (not cut), but its left side lies
+    where an edge cannot be told from a cut: no surface. The reason says so, not that
+    the part shows no closure."""
+    img = np.zeros((240, 360), dtype=np.uint8)
+    img[60:180, 1:201] = 255  # one column of table to its left
+    r = dualgrasp.plan_grasp_from_image(_png(img))
+    assert r.object is not None and not r.object.touches_border
+    assert not r.found and r.reason_code == "below_quality_floor"
+    assert r.reason is not None
+    assert "the outline away from the frame (" in r.reason
+    assert "lie within 2 px of the frame of the picture" in r.reason
+    assert r.reason.count("part further from the frame may") == 1
+    # Two pixels further in, the left side is a surface and the plate is grasped.
+    moved = np.zeros_like(img)
+    moved[60:180, 3:203] = 255
+    assert dualgrasp.plan_grasp_from_image(_png(moved)).found
