@@ -100,7 +100,7 @@ def test_a_frame_cut_part_with_three_sides_is_a_closure_the_noise_fakes(
         assert ROUNDING_EPSILON * 1e3 < dualgrasp.ferrari_canny_epsilon(wrench) < 1e-3
         assert r.params.min_quality is not None and eps < r.params.min_quality
         assert "noise alone" in (r.reason or "")
-        assert "no four contacts hold" not in (r.reason or "")
+        assert "hold the part at that margin" not in (r.reason or "")
 
 
 def test_at_outside_the_picture_is_refused_before_segmenting(
