@@ -19,6 +19,7 @@ from ._errors import (
 )
 
 __all__ = [
+    "alpha_hides",
     "colour_varies",
     "decode_image",
     "otsu_threshold",
@@ -287,18 +288,39 @@ def colour_varies(data: bytes, roi: tuple[int, int, int, int] | None = None) -> 
     is uniform may still hold a part of another colour. ``False`` for a grey picture or
     one that does not decode.
     """
+    image = _decoded_channels(data, roi)
+    if image is None or image.shape[2] < 3:
+        return False
+    flat = image[:, :, :3].reshape(-1, 3)
+    return bool(flat.size) and bool(np.any(flat != flat[0]))
+
+
+def alpha_hides(data: bytes, roi: tuple[int, int, int, int] | None = None) -> bool:
+    """Whether an encoded picture's alpha channel is zero (fully transparent) over all of
+    ``roi`` (x, y, w, h): its composite is then the backdrop alone, whatever the colour
+    channels hold. ``False`` without an alpha channel or when it does not decode; for a
+    reason only (it decodes the picture again)."""
+    image = _decoded_channels(data, roi)
+    if image is None or image.shape[2] not in (2, 4):
+        return False
+    return bool(image[:, :, -1].size) and not bool(np.any(image[:, :, -1]))
+
+
+def _decoded_channels(
+    data: bytes, roi: tuple[int, int, int, int] | None
+) -> NDArray[np.generic] | None:
+    """The picture with its channels (h, w, c) as decoded, within ``roi``; None for a
+    one-channel picture or one that does not decode."""
     try:
         image = cv2.imdecode(np.frombuffer(_as_bytes(data), dtype=np.uint8), cv2.IMREAD_UNCHANGED)
     except (cv2.error, UnsupportedImageError):
-        return False
-    if image is None or image.ndim != 3 or image.shape[2] < 3:
-        return False
-    colour = image[:, :, :3]
+        return None
+    if image is None or image.ndim != 3:
+        return None
     if roi is not None:
         x, y, w, h = roi
-        colour = colour[y : y + h, x : x + w]
-    flat = colour.reshape(-1, 3)
-    return bool(flat.size) and bool(np.any(flat != flat[0]))
+        image = image[y : y + h, x : x + w]
+    return np.asarray(image)
 
 
 def _check_pixels(width: int, height: int, max_pixels: int) -> None:

@@ -22,7 +22,7 @@ from ._constraints import HandConstraints
 from ._dual import dual_points
 from ._errors import InvalidParameterError, NoObjectError, TooManyBoundaryPointsError
 from ._frame import boundary_to_plane, result_in_picture
-from ._image import colour_varies, decode_image
+from ._image import alpha_hides, colour_varies, decode_image
 from ._normals import BEND_REACH, _fit_adaptive, _noise, _Outline, fit_normals, robust_window
 from ._quality import (
     boundary_wrenches,
@@ -250,15 +250,24 @@ def plan_grasp_from_image(
 
 
 def _colour_only(data: bytes, image: NDArray[np.generic], roi: tuple[int, int, int, int]) -> None:
-    """Raise the true reason when the work area's grey conversion is uniform but its
-    colour is not; otherwise return (the caller's reason stands)."""
+    """Raise the true reason when the work area's grey conversion is uniform: a fully
+    transparent alpha channel, or a colour that varies where the grey does not;
+    otherwise return (the caller's reason stands)."""
     x, y, w, h = roi
     crop = image[y : y + h, x : x + w]
-    if int(crop.min()) != int(crop.max()) or not colour_varies(data, roi):
+    if int(crop.min()) != int(crop.max()):
+        return
+    where = "work area" if (w, h) != image.shape[::-1] else "picture"
+    if alpha_hides(data, roi):
+        raise NoObjectError(
+            f"the picture's alpha channel is 0 (fully transparent) over the whole {where}: "
+            "composited over a backdrop it is uniform, whatever its colour channels hold; "
+            "send the picture without its alpha channel (or with an opaque one)"
+        ) from None
+    if not colour_varies(data, roi):
         return
     raise NoObjectError(
-        f"the picture's grey conversion is uniform (every pixel of the "
-        f"{'work area' if (w, h) != image.shape[::-1] else 'picture'} has grey level "
+        f"the picture's grey conversion is uniform (every pixel of the {where} has grey level "
         f"{int(crop.flat[0])}), but its colour is not: parts that differ from the background "
         "only in colour, not in brightness, cannot be segmented (colour is converted to "
         "grey with OpenCV's BGR weights); give a mask of the part"

@@ -843,6 +843,22 @@ def test_colour_picture_with_a_uniform_grey_conversion_says_so() -> None:
     assert plan_grasp_from_image(encode_png(colour), mask=encode_png(cover)).found
 
 
+def test_a_fully_transparent_picture_says_so() -> None:
+    """A picture whose alpha is 0 everywhere composites to its backdrop alone: the reason
+    names the alpha channel, not the colour its hidden channels hold."""
+    cover = render([Placed("l", shapes.l_shape().transformed(0.0, 300.0, (400.0, 300.0)))],
+                   (600, 800), supersample=1)  # fmt: skip
+    bgra = np.zeros((600, 800, 4), np.uint8)
+    bgra[..., :3] = np.where(cover[..., None] > 0, 230, 30)  # a clear part, hidden
+    with pytest.raises(dualgrasp.NoObjectError) as err:
+        plan_grasp_from_image(encode_png(bgra))
+    assert "alpha channel is 0" in err.value.detail
+    assert "colour is not" not in err.value.detail
+    # Opaque, the same channels hold a part.
+    bgra[..., 3] = 255
+    assert plan_grasp_from_image(encode_png(bgra)).found
+
+
 def test_a_thin_part_below_min_area_says_how_to_keep_it() -> None:
     img = np.full((1080, 1920), 200, np.uint8)
     img[540:546, 900:1051] = 40  # a 151 x 6 px pin: 906 px, below the default 1024
