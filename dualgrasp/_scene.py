@@ -516,7 +516,8 @@ def find_parts(
         if m.shape[:2] != shape or m.ndim != 2:
             raise DualGraspError(
                 f"the mask is {_size(m.shape)} but the image is {shape[1]} x {shape[0]} px: "
-                "a mask must have the image's size and one channel"
+                "a mask must have the image's size and one channel (an encoded mask in "
+                "colour is read as its grey conversion)"
             )
         part_pixels, rule = _mask_rule(m)
         edges: NDArray[np.generic] = np.where(part_pixels, 255, 0).astype(np.uint8)

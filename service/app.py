@@ -95,6 +95,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         docs_url=None,
         redoc_url=None,
         generate_unique_id_function=api_doc.operation_id,
+        # A trailing slash is a 404 problem naming the endpoint, not a bare 307.
+        redirect_slashes=False,
     )
     app.state.settings = settings
     app.state.calibrations = CalibrationStore(settings.calibration_dir)
@@ -415,6 +417,8 @@ def _params_kwargs(query: GraspQuery) -> dict[str, Any]:
 
 
 def _add_exception_handlers(app: FastAPI) -> None:
+    routes = frozenset(getattr(r, "path", "") for r in app.routes)
+
     def respond(request: Request, code: str, detail: str, **kw: Any) -> Response:
         state(request.scope)["problem_code"] = code
         response = problem_response(
@@ -446,7 +450,12 @@ def _add_exception_handlers(app: FastAPI) -> None:
         code = _HTTP_CODES.get(exc.status_code)
         if code is None:
             code = "malformed_request" if 400 <= exc.status_code < 500 else "internal_error"
-        response = respond(request, code, str(exc.detail))
+        detail = str(exc.detail)
+        path = request.url.path
+        if exc.status_code == 404 and path.endswith("/") and path.rstrip("/") in routes:
+            # No redirect (a POST client rarely follows one): the problem names the path.
+            detail = f"no endpoint {path}; the endpoint is {path.rstrip('/')} (no trailing slash)"
+        response = respond(request, code, detail)
         for name, value in (exc.headers or {}).items():
             response.headers[name] = value
         return response

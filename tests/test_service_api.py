@@ -491,6 +491,10 @@ async def test_unknown_route_and_method(service_client: httpx.AsyncClient) -> No
     r = await service_client.get("/v1/grasp")
     assert_problem(r, 405, "method_not_allowed")
     assert "POST" in r.headers["allow"]
+    # A trailing slash: a problem naming the endpoint, not a bare redirect.
+    r = await service_client.post("/v1/grasp/", json={"boundary": ellipse_boundary()})
+    body = assert_problem(r, 404, "not_found")
+    assert "/v1/grasp (no trailing slash)" in body["detail"]
 
 
 async def test_the_pool_survives_every_error(
