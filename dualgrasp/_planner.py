@@ -820,6 +820,14 @@ def _measured_round(boundary: Boundary, normals: Normals, noise: float) -> tuple
     return noise > 0 and reach <= allowed, reach
 
 
+def _sparse(boundary: Boundary) -> bool:
+    """Whether a boundary given as points is sparser than one point per pixel."""
+    if boundary.image_shape is not None:
+        return False
+    steps = np.diff(boundary.points, axis=0, append=boundary.points[:1])
+    return bool(np.median(np.hypot(steps[:, 0], steps[:, 1])) > 1.5)
+
+
 def _no_grasp_reason(
     counts: _Counts,
     params: GraspParams,
@@ -884,6 +892,12 @@ def _no_grasp_reason(
                         "hand that places its fingers more precisely can pass a smaller "
                         "contact_tolerance)"
                     )
+        if params.profile == "paper" and _sparse(boundary):
+            text += (
+                "; the paper profile takes the points as given, one per boundary pixel (a "
+                "polygon's vertices alone fit no tangent): give every boundary pixel, or use "
+                "the robust profile, which resamples a sparse boundary"
+            )
         return "no_candidates", text
     if had_group:
         noise = f" (boundary noise {counts.noise * scale:.3g} {unit})" if counts.noise > 0 else ""

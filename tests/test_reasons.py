@@ -251,3 +251,16 @@ def test_a_part_within_the_frame_margin_is_told_why() -> None:
     moved = np.zeros_like(img)
     moved[60:180, 3:203] = 255
     assert dualgrasp.plan_grasp_from_image(_png(moved)).found
+
+
+def test_the_paper_profile_on_a_polygon_of_vertices_says_what_to_give() -> None:
+    rect = [[0, 0], [100, 0], [100, 60], [0, 60]]
+    r = dualgrasp.plan_grasp_from_boundary(rect, GraspParams(profile="paper"))
+    assert not r.found and r.reason_code == "no_candidates"
+    assert "robust profile, which resamples" in (r.reason or "")
+    assert dualgrasp.plan_grasp_from_boundary(rect).found  # as the reason says
+    # A boundary of one point per pixel gets no such advice.
+    dense = [[x, 0] for x in range(0, 100)] + [[99, y] for y in range(1, 60)]
+    dense += [[x, 59] for x in range(98, -1, -1)] + [[0, y] for y in range(58, 0, -1)]
+    r = dualgrasp.plan_grasp_from_boundary(dense, GraspParams(profile="paper", neighbors=2))
+    assert "resamples" not in (r.reason or "")
