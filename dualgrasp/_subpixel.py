@@ -250,12 +250,20 @@ def _from_points(boundary: Boundary, cap: int = MAX_RESAMPLED) -> Boundary:
     seg = segment_lengths(p)
     if float(seg.max(initial=0.0)) > MAX_SPACING:
         count = min(cap, max(m, math.ceil(float(seg.sum()))))
-        p = _resample(p, count)
+        p = _resample(_canonical_start(p), count)
     elif digital:
-        p = _resample(p, m)
+        p = _resample(_canonical_start(p), m)
     if digital:
         p = _smooth_between_corners(p, SIGMA_STAIRCASE)
     return _with_points(boundary, p) if _usable(p) else boundary
+
+
+def _canonical_start(points: FloatArray) -> FloatArray:
+    """The closed polyline from its topmost point (leftmost of those): resampled from
+    there, a polygon gives the same points whichever vertex its caller listed first, so
+    the same part given clockwise or counter-clockwise gets the same grasp."""
+    first = int(np.lexsort((points[:, 0], points[:, 1]))[0])
+    return roll(points, -first)
 
 
 # --------------------------------------------------------------------------- image

@@ -404,3 +404,19 @@ def test_region_epsilon_of_a_square_by_hand() -> None:
     nominal = region_epsilon(boundary, normals, contacts, torque_scale=rho, tolerance=0.0)
     assert float(regional[0]) == pytest.approx(np.sqrt(3) / 10, rel=1e-12)
     assert float(nominal[0]) == pytest.approx(1 / np.sqrt(12), rel=1e-12)
+
+
+def test_a_polygon_gets_one_grasp_whatever_its_listing() -> None:
+    """The same L as vertices clockwise or counter-clockwise, from any vertex: the same
+    contacts and quality (the resampling starts at the same point of the outline; the
+    area centroid's sums, in the listing's order, may differ in their last bit)."""
+    corners = [[0, 0], [120, 0], [120, 40], [40, 40], [40, 160], [0, 160]]
+    backwards = corners[::-1]
+    listings = [corners, backwards, corners[2:] + corners[:2], backwards[3:] + backwards[:3]]
+    results = [plan_grasp_from_boundary(p) for p in listings]
+    assert all(r.found for r in results)
+    first = results[0]
+    for r in results[1:]:
+        assert r.quality.epsilon == pytest.approx(first.quality.epsilon, rel=1e-12)
+        assert [c.index for c in r.contacts] == [c.index for c in first.contacts]
+        assert np.allclose([c.point for c in r.contacts], [c.point for c in first.contacts])
