@@ -262,7 +262,8 @@ def _fit_background(
     step = _grid_step(h, w)
     sample = img[0:h:step, 0:w:step].astype(np.float64).ravel()
     basis = _grid_basis(h, w, step)
-    bright_bg = _bright_is_background(img > level) if invert is None else not invert
+    # invert=True: the dark class is the object, so the bright one is the background.
+    bright_bg = _bright_is_background(img > level) if invert is None else bool(invert)
     background = (sample > level) if bright_bg else (sample <= level)
     result = None
     for _ in range(FLAT_ROUNDS):
