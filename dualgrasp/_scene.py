@@ -112,7 +112,9 @@ class Scene:
     label_of : (n,) int32 array
         The region label of each part, by ``id``.
     roi : (x, y, w, h) tuple of int
-        The work area (px); the whole picture when none was given.
+        The work area (px); the whole picture when none was given. On a belt between
+        rails (``_belt_band``), the belt: the parts were looked for there alone, and its
+        edges along the rails cut them as the frame does.
     shape : (height, width)
         Of the whole picture.
     edges : (height, width) uint8 or uint16 array
@@ -482,7 +484,10 @@ def find_parts(
         background (``_stand_out``), or there is none. With ``invert=None`` the polarity
         is the border's, except for a part on a belt between fixtures that hold most of
         the border (``_on_a_belt``): then the other polarity, when it has a part fully in
-        view.
+        view. When a part is still a belt reaching two opposite edges with every other
+        part on it (``_belt_band``), the parts are looked for on the belt alone (the
+        scene's ``roi``): rails, belt and part are three grey levels, of which one
+        threshold of the whole picture makes two classes.
     mask : (height, width) array, optional
         A segmentation made elsewhere; then nothing is thresholded. Part pixels: ``True``
         in a bool mask; the 1s of a mask holding only 0 and 1 (any dtype); otherwise from
@@ -538,6 +543,10 @@ def find_parts(
             if any(not _cut_edges(turned[2], k, w, h) for k in turned[4]):
                 objects, flat, level, flattened, smoothed = again
                 regions = turned
+        band = _belt_band(*regions, limit) if invert is None and threshold is None else None
+        if band is not None:
+            objects, flat, level, flattened, smoothed, regions = _on_the_belt(crop, band, limit)
+            x0, y0, w, h = x0 + band[0], y0 + band[1], band[2], band[3]
         edges = img
         if flattened or smoothed:
             edges = img.copy()
@@ -751,6 +760,128 @@ def _on_a_belt(
         if all(inside[hole_labels[_a_pixel(labels, stats, j)]] for j in in_view):
             return True
     return False
+
+
+#: A belt meets each of the two edges it reaches along at least this share (inverse) of
+#: its width: a part cut by the frame at one end (a third of a belt's width, say) still
+#: leaves it most of that edge.
+BELT_REACH = 3
+#: The belt's edges along the rails are taken this many px inside them: the blurred
+#: transition from rail to belt holds grey levels of neither.
+BELT_MARGIN = 2
+
+
+def _belt_band(
+    n: int,
+    labels: NDArray[np.int32],
+    stats: NDArray[np.int32],
+    centroids: NDArray[np.float64],
+    kept: list[int],
+    limit: int,
+) -> tuple[int, int, int, int] | None:
+    """The belt of a picture of a belt between rails, as ``(x, y, w, h)`` in the work
+    area, or ``None``.
+
+    The belt is a part that reaches two opposite edges (``left`` and ``right``, or
+    ``top`` and ``bottom``) along at least a third of its extent on each, within a band
+    narrower than the work area (the rails lie beyond, in the other class): a belt meets
+    the frame along its whole width, where a large part cut by two edges meets it along
+    a chord. Every other part must lie within the band, so that nothing found is lost
+    by looking there alone. The rails and the belt are two classes of the picture's
+    threshold, and a part on the belt, of a third grey level, shares a class with one
+    of them (merged with the belt, or with a rail it touches, its bore seen as a part):
+    only on the belt alone are the belt and the part the two classes.
+    """
+    h, w = labels.shape
+    for k in kept:
+        bx, by = int(stats[k, cv2.CC_STAT_LEFT]), int(stats[k, cv2.CC_STAT_TOP])
+        bw, bh = int(stats[k, cv2.CC_STAT_WIDTH]), int(stats[k, cv2.CC_STAT_HEIGHT])
+        cut = set(_cut_edges(stats, k, w, h))
+        across = {"left", "right"} <= cut and bh < h - 2 * BELT_MARGIN
+        along = {"top", "bottom"} <= cut and bw < w - 2 * BELT_MARGIN
+        if across == along:  # neither, or a part reaching all four edges
+            continue
+        if across:
+            ends = labels[by : by + bh, [0, w - 1]] == k
+            band = (0, by + BELT_MARGIN, w, bh - 2 * BELT_MARGIN)
+        else:
+            ends = (labels[[0, h - 1], bx : bx + bw] == k).T
+            band = (bx + BELT_MARGIN, 0, bw - 2 * BELT_MARGIN, h)
+        reach = np.count_nonzero(ends, axis=0)  # the part's pixels on each of the two edges
+        if int(reach.min()) * BELT_REACH < ends.shape[0]:
+            continue
+        if band[2] < 3 or band[3] < 3:
+            continue
+        inside = all(
+            int(stats[j, cv2.CC_STAT_LEFT]) >= bx
+            and int(stats[j, cv2.CC_STAT_TOP]) >= by
+            and int(stats[j, cv2.CC_STAT_LEFT] + stats[j, cv2.CC_STAT_WIDTH]) <= bx + bw
+            and int(stats[j, cv2.CC_STAT_TOP] + stats[j, cv2.CC_STAT_HEIGHT]) <= by + bh
+            for j in kept
+            if j != k
+        )
+        if inside:
+            return band
+    return None
+
+
+#: A region of the belt lying wholly within this many px of a rail is the rail's edge
+#: (the blur's transition, a JPEG's ringing, which stays within the 8 px block holding
+#: the edge), not a part.
+RAIL_EDGE = 8
+
+
+def _on_the_belt(
+    area: NDArray[np.generic], band: tuple[int, int, int, int], limit: int
+) -> tuple[
+    NDArray[np.bool_],
+    NDArray[np.generic],
+    float,
+    bool,
+    bool,
+    tuple[int, NDArray[np.int32], NDArray[np.int32], NDArray[np.float64], list[int]],
+]:
+    """:func:`_segment` and :func:`_regions` of the belt ``band`` (``x, y, w, h`` in the
+    work area ``area``) alone: the belt is the background, its class the one where it
+    meets the frame (the band's two ends; its sides are the rails' edges, often a
+    transition or a JPEG's ringing of neither level); regions along a rail's edge are
+    dropped.
+
+    Raises
+    ------
+    NoObjectError
+        Nothing but the belt (an empty belt).
+    """
+    bx, by, bw, bh = band
+    crop = area[by : by + bh, bx : bx + bw]
+    # Rails above and below (the band is as wide as the work area): the belt meets the
+    # frame at its left and right ends.
+    across = bw == area.shape[1]
+    ends = crop[:, [0, bw - 1]] if across else crop[[0, bh - 1], :]
+    where = f"rows {by} to {by + bh - 1}" if across else f"columns {bx} to {bx + bw - 1}"
+    try:
+        t = _otsu(np.ascontiguousarray(crop))
+        bright_belt = int(np.count_nonzero(ends.astype(np.int64) > t)) * 2 > ends.size
+        segmented = _segment(crop, None, bright_belt)
+    except NoObjectError as exc:
+        raise NoObjectError(
+            f"no part on the belt between the rails ({where}): {exc.detail}"
+        ) from exc
+    n, labels, stats, centroids, kept = _regions(segmented[0], limit)
+    side_lo = stats[:, cv2.CC_STAT_TOP] if across else stats[:, cv2.CC_STAT_LEFT]
+    extent = stats[:, cv2.CC_STAT_HEIGHT] if across else stats[:, cv2.CC_STAT_WIDTH]
+    depth = bh if across else bw
+    kept = [
+        k
+        for k in kept
+        if not (side_lo[k] + extent[k] <= RAIL_EDGE or side_lo[k] >= depth - RAIL_EDGE)
+    ]
+    if not kept:
+        raise NoObjectError(
+            f"no part on the belt between the rails ({where}): only the rails' edges "
+            "stand out from it"
+        )
+    return (*segmented, (n, labels, stats, centroids, kept))
 
 
 def _a_pixel(labels: NDArray[np.int32], stats: NDArray[np.int32], k: int) -> tuple[int, int]:
