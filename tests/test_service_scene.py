@@ -18,6 +18,7 @@ import dualgrasp
 from dualgrasp._serialize import result_to_dict
 from service.models import GraspResponse, Problem
 from tests import shapes
+from tests.rails import Belt
 from tests.scenes import TRAY_SIZE, encode_png, render, tray
 
 pytest_plugins = ["tests.service_fixtures"]
@@ -175,3 +176,21 @@ async def test_overlay_of_all_parts(service_client: httpx.AsyncClient) -> None:
         tray_png(), dualgrasp.GraspParams(objects="all"), keep_image=True, roi=(0, 0, 1600, 1150)
     )
     assert r.content == dualgrasp.render_overlay(result)
+
+
+async def test_a_belt_between_rails(service_client: httpx.AsyncClient) -> None:
+    # The fresh-clone trial's belt pictures (tests/test_scene_rails.py) answer as the
+    # library does: the plate touching a dark rail refused as cut (not its bore grasped),
+    # the dark plate between light rails grasped, the empty belt no_object.
+    touching = Belt(rail=50, rail_level=35, plate_level=45, bore=60.0, gap=0, noise=3.0)
+    doc = answer(await post_png(service_client, touching.encoded(), objects="all"))
+    assert doc == library(touching.encoded(), {"objects": "all"})
+    assert not doc["found"] and doc["reason_code"] == "part_truncated"
+    assert doc["object"]["cut_edges"] == ["top"] and len(doc["objects"]) == 1
+    light = Belt(rail=130, rail_level=215, belt=155, plate=(150.0, 110.0), plate_level=45)
+    doc = answer(await post_png(service_client, light.encoded()))
+    assert doc == library(light.encoded())
+    assert doc["found"] and not doc["object"]["touches_border"]
+    empty = Belt(rail=100, rail_level=215, plate=None, noise=3.0)
+    detail = problem(await post_png(service_client, empty.encoded()), 422, "no_object")
+    assert "belt" in detail["detail"]
