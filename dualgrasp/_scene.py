@@ -938,10 +938,14 @@ def choose_part(parts: Sequence[Part]) -> Part:
 def part_at(scene: Scene, x: float, y: float) -> Part:
     """``at=x,y``: the part holding that pixel, else the nearest within ``NEAREST_PART_PX``.
 
+    A point outside the scene's ``roi`` is looked for too: a point outside the work area
+    the caller gave is refused before segmenting (:func:`check_in_work_area`), and one
+    on a belt's rail (the scene's ``roi`` is then the belt) may be next to a part.
+
     Raises
     ------
     InvalidParameterError
-        ``(x, y)`` is not two finite numbers, or outside the work area.
+        ``(x, y)`` is not two finite numbers.
     NoObjectError
         No part within ``NEAREST_PART_PX`` px (the detail gives the distance).
     """
@@ -949,7 +953,6 @@ def part_at(scene: Scene, x: float, y: float) -> Part:
         raise InvalidParameterError("at must be two finite numbers x,y (px)")
     col, row = round(x), round(y)
     rx, ry, rw, rh = scene.roi
-    check_in_work_area(x, y, scene.roi)
     part_of = {int(label): part for label, part in zip(scene.label_of, scene.parts, strict=True)}
     if rx <= col < rx + rw and ry <= row < ry + rh:
         held = part_of.get(int(scene.labels[row - ry, col - rx]))
@@ -972,9 +975,13 @@ def part_at(scene: Scene, x: float, y: float) -> Part:
         return part_of[best[1]]
     # Nothing in the window: the distance to the nearest part's pixels, exactly.
     dist = min(_distance_to_part(scene, p, x, y) for p in scene.parts) if best is None else best[0]
+    off = ""
+    if not (rx - 0.5 <= x <= rx + rw - 0.5 and ry - 0.5 <= y <= ry + rh - 0.5):
+        # Not the caller's work area (checked before segmenting): a belt's, the rails off.
+        off = f" (parts were looked for only in {rx},{ry},{rw},{rh}: the belt between the rails)"
     raise NoObjectError(
         f"no part at ({x:g}, {y:g}): the nearest one is {dist:.1f} px away, more than "
-        f"{NEAREST_PART_PX:g} px"
+        f"{NEAREST_PART_PX:g} px{off}"
     )
 
 

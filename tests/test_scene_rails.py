@@ -211,3 +211,19 @@ def test_a_lamp_lit_picture_with_its_polarity_given_is_segmented_as_without() ->
     given = find_parts(img, invert=True)
     assert free.flattened and given.flattened
     assert [p.bbox for p in given.parts] == [p.bbox for p in free.parts] == [(200, 150, 260, 180)]
+
+
+def test_a_point_on_a_rail_is_no_part_there() -> None:
+    # The parts are looked for on the belt alone: ``at`` on a rail is no part within
+    # reach (no_object, with the distance), not a point outside a work area never given.
+    b = scaled("640x480", rail=50, rail_level=35, plate_level=45, plate=(200.0, 140.0),
+               bore=60.0, gap=0, noise=3.0)  # fmt: skip
+    with pytest.raises(dualgrasp.NoObjectError, match=r"32\.0 px away") as err:
+        plan_grasp_from_image(b.encoded(), at=(300.0, 20.0))
+    assert "belt" in err.value.detail
+    # Next to the plate, the plate.
+    near = plan_grasp_from_image(b.encoded(), at=(300.0, 40.0))
+    assert near.object is not None and near.object.cut_edges == ("top",)
+    # In its bore, nothing: the bore is no part, and the plate's pixels are 30 px away.
+    with pytest.raises(dualgrasp.NoObjectError, match=r"30\.0 px away"):
+        plan_grasp_from_image(b.encoded(), at=(b.center_of_mass()[0], 120.0))
