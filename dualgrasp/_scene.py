@@ -767,8 +767,10 @@ def _on_a_belt(
 #: leaves it most of that edge.
 BELT_REACH = 3
 #: The belt's edges along the rails are taken this many px inside them: the blurred
-#: transition from rail to belt holds grey levels of neither.
-BELT_MARGIN = 2
+#: transition from rail to belt holds grey levels of neither (what lies deeper in it,
+#: JPEG ringing, is ``RAIL_EDGE``'s). A plate 3 px from a rail keeps its edge there (2
+#: would put it within ``FRAME_MARGIN`` of the belt's edge: below the quality floor).
+BELT_MARGIN = 1
 
 
 def _belt_band(

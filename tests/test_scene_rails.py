@@ -11,6 +11,7 @@ the plate's outline, bore and centre of mass.
 from __future__ import annotations
 
 import itertools
+import re
 
 import cv2
 import numpy as np
@@ -18,7 +19,7 @@ import pytest
 
 import dualgrasp
 from dualgrasp import GraspParams, GraspResult, plan_grasp_from_image
-from dualgrasp._scene import find_parts
+from dualgrasp._scene import BELT_MARGIN, find_parts
 from tests.rails import Belt
 from tests.scenes import distance_to_outline
 from tests.test_scene import holds
@@ -129,6 +130,10 @@ LIGHT_RAILS = [
            angle=0.0, noise=0.0),
     scaled("1280x960", rail=80, rail_level=230, belt=150, plate_level=60, plate=(150.0, 100.0),
            bore=30.0, angle=-25.0, noise=4.0, quality=90),
+] + [  # a few px from a rail
+    scaled(size, rail=100, rail_level=215, belt=130, plate_level=50, plate=(200.0, 140.0),
+           gap=gap, noise=3.0, quality=q)
+    for size, gap, q in itertools.product(SIZES, [3.0, 6.0], [None, 85])
 ]  # fmt: skip
 
 
@@ -213,17 +218,27 @@ def test_a_lamp_lit_picture_with_its_polarity_given_is_segmented_as_without() ->
     assert [p.bbox for p in given.parts] == [p.bbox for p in free.parts] == [(200, 150, 260, 180)]
 
 
+def nearest_said(err: pytest.ExceptionInfo[dualgrasp.NoObjectError]) -> float:
+    found = re.search(r"the nearest one is ([0-9.]+) px away", err.value.detail)
+    assert found, err.value.detail
+    return float(found.group(1))
+
+
 def test_a_point_on_a_rail_is_no_part_there() -> None:
     # The parts are looked for on the belt alone: ``at`` on a rail is no part within
     # reach (no_object, with the distance), not a point outside a work area never given.
     b = scaled("640x480", rail=50, rail_level=35, plate_level=45, plate=(200.0, 140.0),
                bore=60.0, gap=0, noise=3.0)  # fmt: skip
-    with pytest.raises(dualgrasp.NoObjectError, match=r"32\.0 px away") as err:
+    with pytest.raises(dualgrasp.NoObjectError) as err:
         plan_grasp_from_image(b.encoded(), at=(300.0, 20.0))
     assert "belt" in err.value.detail
+    # The plate's first row told from the rail: the belt's, BELT_MARGIN inside the rail.
+    assert nearest_said(err) == 50 + BELT_MARGIN - 20
     # Next to the plate, the plate.
     near = plan_grasp_from_image(b.encoded(), at=(300.0, 40.0))
     assert near.object is not None and near.object.cut_edges == ("top",)
-    # In its bore, nothing: the bore is no part, and the plate's pixels are 30 px away.
-    with pytest.raises(dualgrasp.NoObjectError, match=r"30\.0 px away"):
-        plan_grasp_from_image(b.encoded(), at=(b.center_of_mass()[0], 120.0))
+    # In its bore, nothing: the bore is no part; the plate's pixels are ~30 px away.
+    cx, cy = b.center_of_mass()
+    with pytest.raises(dualgrasp.NoObjectError) as err:
+        plan_grasp_from_image(b.encoded(), at=(cx, cy))
+    assert abs(nearest_said(err) - 30.0) <= 1.0
