@@ -867,7 +867,7 @@ def _on_the_belt(
         segmented = _segment(crop, None, bright_belt)
     except NoObjectError as exc:
         raise NoObjectError(
-            f"no part on the belt between the rails ({where}): {exc.detail}"
+            f"no part on the belt (what spans the work area, {where}): {exc.detail}"
         ) from exc
     n, labels, stats, centroids, kept = _regions(segmented[0], limit)
     side_lo = stats[:, cv2.CC_STAT_TOP] if across else stats[:, cv2.CC_STAT_LEFT]
@@ -880,8 +880,8 @@ def _on_the_belt(
     ]
     if not kept:
         raise NoObjectError(
-            f"no part on the belt between the rails ({where}): only the rails' edges "
-            "stand out from it"
+            f"no part on the belt (what spans the work area, {where}): only the rails' "
+            "edges stand out from it"
         )
     return (*segmented, (n, labels, stats, centroids, kept))
 
