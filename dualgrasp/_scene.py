@@ -782,7 +782,7 @@ def _belt_band(
     limit: int,
 ) -> tuple[int, int, int, int] | None:
     """The belt of a picture of a belt between rails, as ``(x, y, w, h)`` in the work
-    area, or ``None``.
+    area, or ``None``; from the regions as :func:`_regions` gives them.
 
     The belt is a part that reaches two opposite edges (``left`` and ``right``, or
     ``top`` and ``bottom``) along at least a third of its extent on each, within a band
@@ -864,7 +864,7 @@ def _on_the_belt(
     try:
         t = _otsu(np.ascontiguousarray(crop))
         bright_belt = int(np.count_nonzero(ends.astype(np.int64) > t)) * 2 > ends.size
-        segmented = _segment(crop, None, bright_belt)
+        segmented = _segment(crop, None, bright_belt)  # invert=True: dark parts
     except NoObjectError as exc:
         raise NoObjectError(
             f"no part on the belt (what spans the work area, {where}): {exc.detail}"
