@@ -844,10 +844,9 @@ def _on_the_belt(
     tuple[int, NDArray[np.int32], NDArray[np.int32], NDArray[np.float64], list[int]],
 ]:
     """:func:`_segment` and :func:`_regions` of the belt ``band`` (``x, y, w, h`` in the
-    work area ``area``) alone: the belt is the background, its class the one where it
-    meets the frame (the band's two ends; its sides are the rails' edges, often a
-    transition or a JPEG's ringing of neither level); regions along a rail's edge are
-    dropped.
+    work area ``area``) alone: the belt is the background, its class the one whose
+    background fit is the belt (:func:`_belt_is_bright`); regions along a rail's edge
+    are dropped.
 
     Raises
     ------
@@ -859,11 +858,9 @@ def _on_the_belt(
     # Rails above and below (the band is as wide as the work area): the belt meets the
     # frame at its left and right ends.
     across = bw == area.shape[1]
-    ends = crop[:, [0, bw - 1]] if across else crop[[0, bh - 1], :]
     where = f"rows {by} to {by + bh - 1}" if across else f"columns {bx} to {bx + bw - 1}"
     try:
-        t = _otsu(np.ascontiguousarray(crop))
-        bright_belt = int(np.count_nonzero(ends.astype(np.int64) > t)) * 2 > ends.size
+        bright_belt = _belt_is_bright(np.ascontiguousarray(crop))
         segmented = _segment(crop, None, bright_belt)  # invert=True: dark parts
     except NoObjectError as exc:
         raise NoObjectError(
@@ -884,6 +881,30 @@ def _on_the_belt(
             "edges stand out from it"
         )
     return (*segmented, (n, labels, stats, centroids, kept))
+
+
+def _belt_is_bright(crop: NDArray[np.generic]) -> bool:
+    """Whether the belt is the bright class of its band: of the two polarities' robust
+    background fits, those that take in most of the band (the belt is most of it), the
+    one that fits closer (the smaller noise: the belt is one smooth surface).
+
+    Not the class of the band's border (its sides run along the rails, a transition
+    or JPEG ringing of neither level), nor of its two ends: under a lamp along the belt
+    the ends differ by more than a part differs from the belt, and Otsu's threshold of
+    the raw band splits the belt into its dim and its bright end. Nor the larger share
+    alone: a fit started on a part can swallow the whole band with a noise of many grey
+    levels.
+    """
+    level = _otsu(crop)
+    scores = []
+    for dark_parts in (True, False):
+        fit = _fit_background(crop, dark_parts, level)
+        if fit is None:
+            scores.append((False, -math.inf))
+            continue
+        share = float(np.count_nonzero(fit[2])) / fit[2].size
+        scores.append((2 * share >= 1.0, -fit[3]))
+    return scores[0] >= scores[1]
 
 
 def _a_pixel(labels: NDArray[np.int32], stats: NDArray[np.int32], k: int) -> tuple[int, int]:

@@ -45,6 +45,9 @@ class Belt:
     noise: float = 2.0
     quality: int | None = None  # JPEG quality; None: PNG
     seed: int = 0
+    #: A lamp along the belt: light rises linearly from ``1 - lamp`` at the left edge to
+    #: ``1 + lamp`` at the right (0: evenly lit).
+    lamp: float = 0.0
 
     def placed(self) -> Placed | None:
         """The plate as drawn, or ``None`` for an empty belt."""
@@ -81,6 +84,8 @@ class Belt:
             cover = render([placed], self.size).astype(np.float64) / 255.0
             g = g * (1.0 - cover) + self.plate_level * cover
         g = cv2.GaussianBlur(g, (0, 0), 0.8)
+        if self.lamp:
+            g = g * (1.0 + self.lamp * np.linspace(-1.0, 1.0, w))[None, :]
         if self.noise:
             g = g + np.random.default_rng(self.seed).normal(0.0, self.noise, g.shape)
         return np.clip(np.rint(g), 0, 255).astype(np.uint8)
