@@ -99,8 +99,8 @@ class Belt:
         return bytes(buf.tobytes())
 
     def center_of_mass(self) -> FloatArray:
-        """The plate's true centre of mass (its area's, bore taken out), clipped to the
-        picture (what is in view of a cut plate)."""
+        """The plate's true centre of mass (its area's, bore taken out; of all of it, also
+        of a plate cut by the frame)."""
         placed = self.placed()
         assert placed is not None
         return np.asarray(placed.shape.area_centroid(), dtype=np.float64)
