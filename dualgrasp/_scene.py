@@ -113,7 +113,9 @@ class Scene:
     label_of : (n,) int32 array
         The region label of each part, by ``id``.
     roi : (x, y, w, h) tuple of int
-        The work area (px); the whole picture when none was given.
+        The work area (px); the whole picture when none was given. On a belt between
+        rails (``_belt_band``), the belt: the parts were looked for there alone, and its
+        edges along the rails cut them as the frame does.
     shape : (height, width)
         Of the whole picture.
     edges : (height, width) uint8 or uint16 array
@@ -263,7 +265,8 @@ def _fit_background(
     step = _grid_step(h, w)
     sample = img[0:h:step, 0:w:step].astype(np.float64).ravel()
     basis = _grid_basis(h, w, step)
-    bright_bg = _bright_is_background(img > level) if invert is None else not invert
+    # invert=True: the dark class is the object, so the bright one is the background.
+    bright_bg = _bright_is_background(img > level) if invert is None else bool(invert)
     background = (sample > level) if bright_bg else (sample <= level)
     result = None
     for _ in range(FLAT_ROUNDS):
@@ -480,7 +483,10 @@ def find_parts(
         background (``_stand_out``), or there is none. With ``invert=None`` the polarity
         is the border's, except for a part on a belt between fixtures that hold most of
         the border (``_on_a_belt``): then the other polarity, when it has a part fully in
-        view.
+        view. When a part is still a belt reaching two opposite edges with every other
+        part on it (``_belt_band``), the parts are looked for on the belt alone (the
+        scene's ``roi``): rails, belt and part are three grey levels, of which one
+        threshold of the whole picture makes two classes.
     mask : (height, width) array, optional
         A segmentation made elsewhere; then nothing is thresholded. Part pixels: ``True``
         in a bool mask; the 1s of a mask holding only 0 and 1 (any dtype); otherwise from
@@ -537,6 +543,10 @@ def find_parts(
             if any(not _cut_edges(turned[2], k, w, h) for k in turned[4]):
                 objects, flat, level, flattened, smoothed = again
                 regions = turned
+        band = _belt_band(*regions, limit) if invert is None and threshold is None else None
+        if band is not None:
+            objects, flat, level, flattened, smoothed, regions = _on_the_belt(crop, band, limit)
+            x0, y0, w, h = x0 + band[0], y0 + band[1], band[2], band[3]
         edges = img
         if flattened or smoothed:
             edges = img.copy()
@@ -752,6 +762,151 @@ def _on_a_belt(
     return False
 
 
+#: A belt meets each of the two edges it reaches along at least this share (inverse) of
+#: its width: a part cut by the frame at one end (a third of a belt's width, say) still
+#: leaves it most of that edge.
+BELT_REACH = 3
+#: The belt's edges along the rails are taken this many px inside them: the blurred
+#: transition from rail to belt holds grey levels of neither (what lies deeper in it,
+#: JPEG ringing, is ``RAIL_EDGE``'s). A plate 3 px from a rail keeps its edge there (2
+#: would put it within ``FRAME_MARGIN`` of the belt's edge: below the quality floor).
+BELT_MARGIN = 1
+
+
+def _belt_band(
+    n: int,
+    labels: NDArray[np.int32],
+    stats: NDArray[np.int32],
+    centroids: NDArray[np.float64],
+    kept: list[int],
+    limit: int,
+) -> tuple[int, int, int, int] | None:
+    """The belt of a picture of a belt between rails, as ``(x, y, w, h)`` in the work
+    area, or ``None``; from the regions as :func:`_regions` gives them.
+
+    The belt is a part that reaches two opposite edges (``left`` and ``right``, or
+    ``top`` and ``bottom``) along at least a third of its extent on each, within a band
+    narrower than the work area (the rails lie beyond, in the other class): a belt meets
+    the frame along its whole width, where a large part cut by two edges meets it along
+    a chord. Every other part must lie within the band, so that nothing found is lost
+    by looking there alone. The rails and the belt are two classes of the picture's
+    threshold, and a part on the belt, of a third grey level, shares a class with one
+    of them (merged with the belt, or with a rail it touches, its bore seen as a part):
+    only on the belt alone are the belt and the part the two classes.
+    """
+    h, w = labels.shape
+    for k in kept:
+        bx, by = int(stats[k, cv2.CC_STAT_LEFT]), int(stats[k, cv2.CC_STAT_TOP])
+        bw, bh = int(stats[k, cv2.CC_STAT_WIDTH]), int(stats[k, cv2.CC_STAT_HEIGHT])
+        cut = set(_cut_edges(stats, k, w, h))
+        across = {"left", "right"} <= cut and bh < h - 2 * BELT_MARGIN
+        along = {"top", "bottom"} <= cut and bw < w - 2 * BELT_MARGIN
+        if across == along:  # neither, or a part reaching all four edges
+            continue
+        if across:
+            ends = labels[by : by + bh, [0, w - 1]] == k
+            band = (0, by + BELT_MARGIN, w, bh - 2 * BELT_MARGIN)
+        else:
+            ends = (labels[[0, h - 1], bx : bx + bw] == k).T
+            band = (bx + BELT_MARGIN, 0, bw - 2 * BELT_MARGIN, h)
+        reach = np.count_nonzero(ends, axis=0)  # the part's pixels on each of the two edges
+        if int(reach.min()) * BELT_REACH < ends.shape[0]:
+            continue
+        if band[2] < 3 or band[3] < 3:
+            continue
+        inside = all(
+            int(stats[j, cv2.CC_STAT_LEFT]) >= bx
+            and int(stats[j, cv2.CC_STAT_TOP]) >= by
+            and int(stats[j, cv2.CC_STAT_LEFT] + stats[j, cv2.CC_STAT_WIDTH]) <= bx + bw
+            and int(stats[j, cv2.CC_STAT_TOP] + stats[j, cv2.CC_STAT_HEIGHT]) <= by + bh
+            for j in kept
+            if j != k
+        )
+        if inside:
+            return band
+    return None
+
+
+#: A region of the belt lying wholly within this many px of a rail is the rail's edge
+#: (the blur's transition, a JPEG's ringing, which stays within the 8 px block holding
+#: the edge), not a part.
+RAIL_EDGE = 8
+
+
+def _on_the_belt(
+    area: NDArray[np.generic], band: tuple[int, int, int, int], limit: int
+) -> tuple[
+    NDArray[np.bool_],
+    NDArray[np.generic],
+    float,
+    bool,
+    bool,
+    tuple[int, NDArray[np.int32], NDArray[np.int32], NDArray[np.float64], list[int]],
+]:
+    """:func:`_segment` and :func:`_regions` of the belt ``band`` (``x, y, w, h`` in the
+    work area ``area``) alone: the belt is the background, its class the one whose
+    background fit is the belt (:func:`_belt_is_bright`); regions along a rail's edge
+    are dropped.
+
+    Raises
+    ------
+    NoObjectError
+        Nothing but the belt (an empty belt).
+    """
+    bx, by, bw, bh = band
+    crop = area[by : by + bh, bx : bx + bw]
+    # Rails above and below (the band is as wide as the work area): the belt meets the
+    # frame at its left and right ends.
+    across = bw == area.shape[1]
+    where = f"rows {by} to {by + bh - 1}" if across else f"columns {bx} to {bx + bw - 1}"
+    try:
+        bright_belt = _belt_is_bright(np.ascontiguousarray(crop))
+        segmented = _segment(crop, None, bright_belt)  # invert=True: dark parts
+    except NoObjectError as exc:
+        raise NoObjectError(
+            f"no part on the belt (what spans the work area, {where}): {exc.detail}"
+        ) from exc
+    n, labels, stats, centroids, kept = _regions(segmented[0], limit)
+    side_lo = stats[:, cv2.CC_STAT_TOP] if across else stats[:, cv2.CC_STAT_LEFT]
+    extent = stats[:, cv2.CC_STAT_HEIGHT] if across else stats[:, cv2.CC_STAT_WIDTH]
+    depth = bh if across else bw
+    kept = [
+        k
+        for k in kept
+        if not (side_lo[k] + extent[k] <= RAIL_EDGE or side_lo[k] >= depth - RAIL_EDGE)
+    ]
+    if not kept:
+        raise NoObjectError(
+            f"no part on the belt (what spans the work area, {where}): only the rails' "
+            "edges stand out from it"
+        )
+    return (*segmented, (n, labels, stats, centroids, kept))
+
+
+def _belt_is_bright(crop: NDArray[np.generic]) -> bool:
+    """Whether the belt is the bright class of its band: of the two polarities' robust
+    background fits, those that take in most of the band (the belt is most of it), the
+    one that fits closer (the smaller noise: the belt is one smooth surface).
+
+    Not the class of the band's border (its sides run along the rails, a transition
+    or JPEG ringing of neither level), nor of its two ends: under a lamp along the belt
+    the ends differ by more than a part differs from the belt, and Otsu's threshold of
+    the raw band splits the belt into its dim and its bright end. Nor the larger share
+    alone: a fit started on a part can swallow the whole band with a noise of many grey
+    levels.
+    """
+    level = _otsu(crop)
+    scores = []
+    for dark_parts in (True, False):
+        fit = _fit_background(crop, dark_parts, level)
+        if fit is None:
+            scores.append((False, -math.inf))
+            continue
+        share = float(np.count_nonzero(fit[2])) / fit[2].size
+        scores.append((2 * share >= 1.0, -fit[3]))
+    return scores[0] >= scores[1]
+
+
 def _a_pixel(labels: NDArray[np.int32], stats: NDArray[np.int32], k: int) -> tuple[int, int]:
     """(row, column) of one pixel of region ``k``, found in its bounding box."""
     x, y = int(stats[k, cv2.CC_STAT_LEFT]), int(stats[k, cv2.CC_STAT_TOP])
@@ -806,10 +961,14 @@ def choose_part(parts: Sequence[Part]) -> Part:
 def part_at(scene: Scene, x: float, y: float) -> Part:
     """``at=x,y``: the part holding that pixel, else the nearest within ``NEAREST_PART_PX``.
 
+    A point outside the scene's ``roi`` is looked for too: a point outside the work area
+    the caller gave is refused before segmenting (:func:`check_in_work_area`), and one
+    on a belt's rail (the scene's ``roi`` is then the belt) may be next to a part.
+
     Raises
     ------
     InvalidParameterError
-        ``(x, y)`` is not two finite numbers, or outside the work area.
+        ``(x, y)`` is not two finite numbers.
     NoObjectError
         No part within ``NEAREST_PART_PX`` px (the detail gives the distance).
     """
@@ -817,7 +976,6 @@ def part_at(scene: Scene, x: float, y: float) -> Part:
         raise InvalidParameterError("at must be two finite numbers x,y (px)")
     col, row = round(x), round(y)
     rx, ry, rw, rh = scene.roi
-    check_in_work_area(x, y, scene.roi)
     part_of = {int(label): part for label, part in zip(scene.label_of, scene.parts, strict=True)}
     if rx <= col < rx + rw and ry <= row < ry + rh:
         held = part_of.get(int(scene.labels[row - ry, col - rx]))
@@ -840,9 +998,13 @@ def part_at(scene: Scene, x: float, y: float) -> Part:
         return part_of[best[1]]
     # Nothing in the window: the distance to the nearest part's pixels, exactly.
     dist = min(_distance_to_part(scene, p, x, y) for p in scene.parts) if best is None else best[0]
+    off = ""
+    if not (rx - 0.5 <= x <= rx + rw - 0.5 and ry - 0.5 <= y <= ry + rh - 0.5):
+        # Not the caller's work area (checked before segmenting): a belt's, the rails off.
+        off = f" (parts were looked for only in {rx},{ry},{rw},{rh}: the belt between the rails)"
     raise NoObjectError(
         f"no part at ({x:g}, {y:g}): the nearest one is {dist:.1f} px away, more than "
-        f"{NEAREST_PART_PX:g} px"
+        f"{NEAREST_PART_PX:g} px{off}"
     )
 
 
