@@ -91,6 +91,17 @@ MIN_STANDOUT = 3.0
 #: polynomial leaves of a real lamp), taken on the picture shrunk ``LOCAL_STEP`` times.
 LOCAL_WINDOW = 528
 LOCAL_STEP = 16
+#: On a flattened or smoothed picture a region is a part only when its outline lies on
+#: edges all round (:func:`_flat_share`): at most this share of it may cross flat
+#: picture (a part found whole has none; a lamp-lit part cut by the threshold where the
+#: light changes, a sixth to nine tenths) ...
+MAX_FLAT_SHARE = 0.08
+#: ... an edge being a step of at least ``EDGE_FLOOR`` grey levels (8 bits) between the
+#: means of ``EDGE_BAND`` (from, to; px) inside and outside the outline, within
+#: ``EDGE_WINDOW`` px along it.
+EDGE_FLOOR = 5.0
+EDGE_BAND = (2, 6)
+EDGE_WINDOW = 10
 #: The background fit reads every ``FLAT_STEP``-th pixel of every ``FLAT_STEP``-th row,
 #: every few more on a big picture: about ``FLAT_SAMPLES`` samples at most (ample for
 #: six coefficients and a median).
@@ -542,6 +553,21 @@ def find_parts(
             edges = img.copy()
             edges[y0 : y0 + h, x0 : x0 + w] = flat
     n, labels, stats, centroids, kept = regions
+    if (flattened or smoothed) and kept:
+        # A lamp's light that the background fit leaves crosses the threshold too: such
+        # a region's outline runs partly (or wholly) across flat picture, not along a
+        # part's edge, and its centre of mass is not a part's. Only regions that stand
+        # out all round are parts.
+        whole = [k for k in kept if _flat_share(flat, labels, stats, k, limit) <= MAX_FLAT_SHARE]
+        if not whole:
+            k = max(kept, key=lambda j: int(stats[j, cv2.CC_STAT_AREA]))
+            raise NoObjectError(
+                f"no part stands out as a whole from the unevenly lit background: the "
+                f"outline of the largest region ({int(stats[k, cv2.CC_STAT_AREA])} px) lies "
+                f"on no edge along {_flat_share(flat, labels, stats, k, limit):.0%} of its length "
+                "(the threshold crosses the lamp's light there, not a part's edge)"
+            )
+        kept = whole
     if not kept:
         largest = int(stats[1:, cv2.CC_STAT_AREA].max()) if n > 1 else 0
         raise NoObjectError(
@@ -694,6 +720,93 @@ def _regions(
         np.asarray(centroids, dtype=np.float64),
         kept,
     )
+
+
+def _flat_share(
+    picture: NDArray[np.generic],
+    labels: NDArray[np.int32],
+    stats: NDArray[np.int32],
+    k: int,
+    limit: int,
+) -> float:
+    """The share of region ``k``'s outline that lies on no edge of ``picture``.
+
+    At each outline pixel the step across the outline is the mean of ``picture`` over
+    the region's pixels ``EDGE_BAND`` px inside minus that over the background's
+    (label 0) as far outside, both within ``EDGE_WINDOW`` px of it; the part's edge step
+    is the 90th percentile of the steps (signed as the region's median step). A pixel
+    lies on no edge when its step is below half the edge step, and the whole outline
+    when the edge step is below ``EDGE_FLOOR`` grey levels (of 8 bits): a threshold
+    crossing a lamp's smooth light steps by its slope over the bands' distance (one to
+    three grey levels), a part's edge by its contrast. Outline pixels within
+    ``FRAME_MARGIN`` + 1 px of the work area's edge are the cut, not looked at.
+    The outline is the outer one and those of the region's holes of ``limit`` px or
+    more (a hole's outside is the hole).
+    """
+    h, w = labels.shape
+    bx, by = int(stats[k, cv2.CC_STAT_LEFT]), int(stats[k, cv2.CC_STAT_TOP])
+    bw, bh = int(stats[k, cv2.CC_STAT_WIDTH]), int(stats[k, cv2.CC_STAT_HEIGHT])
+    pad = EDGE_BAND[1] + EDGE_WINDOW + 1
+    x0, y0 = max(bx - pad, 0), max(by - pad, 0)
+    x1, y1 = min(bx + bw + pad, w), min(by + bh + pad, h)
+    window = labels[y0:y1, x0:x1]
+    # Masks of 0 / 1 and OpenCV's saturating operations: each band is the difference of
+    # two nested ones.
+    region = (window == k).view(np.uint8)
+    # Square bands (separable, five times cheaper than round ones in OpenCV).
+    near, far = (np.ones((2 * r + 1, 2 * r + 1), np.uint8) for r in EDGE_BAND)
+    rep = cv2.BORDER_REPLICATE
+    inside = cv2.subtract(
+        cv2.erode(region, near, borderType=rep), cv2.erode(region, far, borderType=rep)
+    )
+    outside = cv2.bitwise_and(
+        cv2.subtract(cv2.dilate(region, far), cv2.dilate(region, near)),
+        (window == 0).view(np.uint8),
+    )
+    # The outer outline and those of holes of ``limit`` px or more (a hole of the
+    # background class moves the centre of mass as much as a missing piece does); the
+    # noise's pinholes are specks, no edge.
+    contours, tree = cv2.findContours(region, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_NONE)
+    traced = [
+        c
+        for c, (_, _, _, parent) in zip(contours, tree[0], strict=True)
+        if parent < 0 or cv2.contourArea(c) >= limit
+    ]
+    cols, rows = np.vstack(traced).reshape(-1, 2).T
+    margin = int(FRAME_MARGIN) + 1
+    on = (
+        (cols + x0 >= margin)
+        & (rows + y0 >= margin)
+        & (cols + x0 < w - margin)
+        & (rows + y0 < h - margin)
+    )
+    rows, cols = rows[on], cols[on]
+    if rows.size == 0:
+        return 0.0
+    grey: NDArray[Any] = np.ascontiguousarray(picture[y0:y1, x0:x1])
+    # Window sums at the outline pixels from integral images (a box filter would sum
+    # every pixel's window).
+    wh, ww = region.shape
+    r0, r1 = np.maximum(rows - EDGE_WINDOW, 0), np.minimum(rows + EDGE_WINDOW + 1, wh)
+    c0, c1 = np.maximum(cols - EDGE_WINDOW, 0), np.minimum(cols + EDGE_WINDOW + 1, ww)
+
+    def total(a: NDArray[Any]) -> NDArray[np.float64]:
+        s = cv2.integral(a, sdepth=cv2.CV_64F)  # exact: integers below 2^53
+        return np.asarray(s[r1, c1] - s[r0, c1] - s[r1, c0] + s[r0, c0], dtype=np.float64)
+
+    n_in, n_out = total(inside), total(outside)
+    both = (n_in > 0) & (n_out > 0)
+    if not bool(both.any()):
+        return 0.0
+    sum_in = total(cv2.bitwise_and(grey, grey, mask=inside))
+    sum_out = total(cv2.bitwise_and(grey, grey, mask=outside))
+    step = sum_in[both] / n_in[both] - sum_out[both] / n_out[both]
+    step = step if float(np.median(step)) >= 0.0 else -step
+    edge = float(np.percentile(step, 90))
+    top = float(np.iinfo(grey.dtype).max)
+    if edge < EDGE_FLOOR * top / 255.0:
+        return 1.0
+    return float(np.count_nonzero(step < 0.5 * edge)) / float(step.size)
 
 
 def _cut_edges(stats: NDArray[np.int32], k: int, w: int, h: int) -> list[Edge]:
