@@ -100,6 +100,10 @@ MAX_FLAT_SHARE = 0.08
 #: means of ``EDGE_BAND`` (from, to; px) inside and outside the outline, within
 #: ``EDGE_WINDOW`` px along it.
 EDGE_FLOOR = 5.0
+#: ... and in the smoothed picture of at least this many standard deviations of its noise
+#: (the threshold's choice of pixels makes up to four of the noise alone; a part found
+#: there stands out by six, ``STANDOUT``).
+EDGE_NOISE = 5.0
 EDGE_BAND = (2, 6)
 EDGE_WINDOW = 10
 #: The background fit reads every ``FLAT_STEP``-th pixel of every ``FLAT_STEP``-th row,
@@ -358,7 +362,7 @@ def _subtract_surface(
 
 def _stand_out(
     flat: NDArray[np.generic], level: int, invert: bool | None, fit: _Fit | None
-) -> tuple[NDArray[np.generic], int, bool] | None:
+) -> tuple[NDArray[np.generic], int, bool, float] | None:
     """Check Otsu's threshold against the background's noise; replace it when it fails.
 
     Otsu's threshold maximises the between-class variance. When the parts are a tiny
@@ -378,7 +382,9 @@ def _stand_out(
     Returns
     -------
     None when Otsu's threshold stands; else the smoothed picture (the image's dtype),
-    its threshold (bright class ``> t``) and the polarity (``True``: dark parts).
+    its threshold (bright class ``> t``), the polarity (``True``: dark parts) and the
+    noise of the smoothed picture (grey levels, from neighbouring samples:
+    :func:`_neighbour_sigma`).
 
     Raises
     ------
@@ -416,18 +422,27 @@ def _stand_out(
     # The smoothed picture's level and noise from all its samples (the parts here are a
     # sliver of it): the background by Otsu's split is one side of the noise, whose spread
     # is half the noise's, which would let an empty table's JPEG blocks pass the cut.
-    sgrid = smooth[0:h:step, 0:w:step].astype(np.float64).ravel()
+    samples = smooth[0:h:step, 0:w:step].astype(np.float64)
+    sgrid = samples.ravel()
     s_base = float(np.median(sgrid))
     s_sigma = _robust_sigma(sgrid)
     s_sigma = max(s_sigma, _spread_near(sgrid - s_base, s_sigma))  # as above
     # A JPEG's block edges survive the smoothing with heavier tails than white noise: a
     # part must also stand out by a few grey levels (of 8 bits; an empty table has none).
     cut = max(STANDOUT * s_sigma, MIN_STANDOUT * top / 255.0)
-    bright = smooth > s_base + cut
-    dark = smooth < s_base - cut
-    n_bright, n_dark = int(np.count_nonzero(bright)), int(np.count_nonzero(dark))
-    dark_parts = n_dark > n_bright if invert is None else bool(invert)
-    chosen, n = (dark, n_dark) if dark_parts else (bright, n_bright)
+    chosen, n, dark_parts = _beyond(smooth, s_base, cut, invert)
+    near = _neighbour_sigma(samples)
+    if n == 0 and near < s_sigma:
+        # The spread of all samples is the noise's while the parts are a sliver of the
+        # picture; a big part of low contrast makes them two populations and inflates it
+        # (a 400 px plate 10 grey levels off a noisy table: five times the noise) until
+        # nothing passes the cut. The differences of neighbouring samples (8 px or more
+        # apart: independent noise on the same side of an edge, but for a few) are the
+        # noise's whatever the parts' size. Only then: what stood out before stands; the
+        # parts found so are kept only when they stand out whole (``_flat_share``).
+        s_sigma = near
+        cut = max(STANDOUT * s_sigma, MIN_STANDOUT * top / 255.0)
+        chosen, n, dark_parts = _beyond(smooth, s_base, cut, invert)
     if n == 0:
         raise NoObjectError(
             f"no part stands out from the background: Otsu's threshold {level} splits the "
@@ -442,7 +457,29 @@ def _stand_out(
         out: NDArray[np.generic] = cv2.convertScaleAbs(smooth)  # rounds, in one pass
     else:
         out = np.rint(smooth).astype(img.dtype)
-    return out, t, dark_parts
+    return out, t, dark_parts, near
+
+
+def _beyond(
+    smooth: NDArray[np.float32], base: float, cut: float, invert: bool | None
+) -> tuple[NDArray[np.bool_], int, bool]:
+    """The pixels farther than ``cut`` from ``base`` on the parts' side (the side with
+    more of them, or as ``invert`` says), their count, and whether the parts are dark."""
+    bright = smooth > base + cut
+    dark = smooth < base - cut
+    n_bright, n_dark = int(np.count_nonzero(bright)), int(np.count_nonzero(dark))
+    dark_parts = n_dark > n_bright if invert is None else bool(invert)
+    return (dark, n_dark, True) if dark_parts else (bright, n_bright, False)
+
+
+def _neighbour_sigma(samples: NDArray[np.float64]) -> float:
+    """The noise of a grid of samples from the differences of neighbours (along rows and
+    columns), divided by sqrt(2): blind to the level of the parts, which a neighbour
+    shares but at their edges. As :func:`_robust_sigma`, bounded below as in
+    :func:`_spread_near` (integer levels)."""
+    d = np.concatenate((np.diff(samples, axis=1).ravel(), np.diff(samples, axis=0).ravel()))
+    sigma = _robust_sigma(d)
+    return max(sigma, _spread_near(d - float(np.median(d)), sigma)) / math.sqrt(2.0)
 
 
 def _local_flatten(smooth: NDArray[np.float32], base: float, top: float) -> NDArray[np.float32]:
@@ -522,6 +559,7 @@ def find_parts(
     x0, y0, w, h = work_area(roi, shape)
     crop = img[y0 : y0 + h, x0 : x0 + w]
     flattened = smoothed = False
+    noise = 0.0
     limit = default_min_area(w * h) if min_area is None else int(min_area)
     if mask is not None:
         m = np.asarray(mask)
@@ -538,7 +576,7 @@ def find_parts(
             raise NoObjectError(f"the mask holds no part pixel ({rule}) in the work area")
         regions = _regions(objects, limit)
     else:
-        objects, flat, level, flattened, smoothed = _segment(crop, threshold, invert)
+        objects, flat, level, flattened, smoothed, noise = _segment(crop, threshold, invert)
         regions = _regions(objects, limit)
         if invert is None and _on_a_belt(regions[1], regions[2], regions[4], limit):
             # The other class is the part: segment again, that polarity given.
@@ -546,7 +584,7 @@ def find_parts(
             again = _segment(crop, threshold, other)
             turned = _regions(again[0], limit)
             if any(not _cut_edges(turned[2], k, w, h) for k in turned[4]):
-                objects, flat, level, flattened, smoothed = again
+                objects, flat, level, flattened, smoothed, noise = again
                 regions = turned
         edges = img
         if flattened or smoothed:
@@ -558,16 +596,23 @@ def find_parts(
         # a region's outline runs partly (or wholly) across flat picture, not along a
         # part's edge, and its centre of mass is not a part's. Only regions that stand
         # out all round are parts.
-        whole = [k for k in kept if _flat_share(flat, labels, stats, k, limit) <= MAX_FLAT_SHARE]
+        # An edge steps by a few grey levels at least, and in the smoothed picture by more
+        # than what the threshold's own choice of pixels makes of its (correlated) noise.
+        floor = max(EDGE_FLOOR * float(np.iinfo(img.dtype).max) / 255.0, EDGE_NOISE * noise)
+        share = {k: _flat_share(flat, labels, stats, k, limit, floor) for k in kept}
+        whole = [k for k in kept if share[k] <= MAX_FLAT_SHARE]
         if not whole:
             k = max(kept, key=lambda j: int(stats[j, cv2.CC_STAT_AREA]))
             raise NoObjectError(
-                f"no part stands out as a whole from the unevenly lit background: the "
-                f"outline of the largest region ({int(stats[k, cv2.CC_STAT_AREA])} px) lies "
-                f"on no edge along {_flat_share(flat, labels, stats, k, limit):.0%} of its length "
-                "(the threshold crosses the lamp's light there, not a part's edge)"
+                f"no part stands out as a whole from the background: the outline of the "
+                f"largest region ({int(stats[k, cv2.CC_STAT_AREA])} px) lies on no edge "
+                f"(a step of {floor:.1f} grey levels) along {share[k]:.0%} of its length: "
+                "the threshold crosses the lamp's light or the noise there, not a part's edge"
             )
         kept = whole
+        if smoothed:
+            for k in kept:
+                _fill_specks(labels, stats, centroids, k, limit)
     if not kept:
         largest = int(stats[1:, cv2.CC_STAT_AREA].max()) if n > 1 else 0
         raise NoObjectError(
@@ -685,25 +730,27 @@ def _mask_rule(given: NDArray[np.generic]) -> tuple[NDArray[np.bool_], str]:
 
 def _segment(
     crop: NDArray[np.generic], threshold: int | None, invert: bool | None
-) -> tuple[NDArray[np.bool_], NDArray[np.generic], float, bool, bool]:
+) -> tuple[NDArray[np.bool_], NDArray[np.generic], float, bool, bool, float]:
     """The object class of the work area (flattened, checked against the noise).
 
     Returns the object pixels, the picture their edges lie in, its threshold (bright
-    class ``> level``), and whether it was flattened and smoothed.
+    class ``> level``), whether it was flattened and smoothed, and the smoothed
+    picture's noise (grey levels; 0 when not smoothed).
     """
     flat = crop
     t: int | None = threshold
     polarity = invert
     flattened = smoothed = False
+    noise = 0.0
     if threshold is None and int(crop.min()) != int(crop.max()):
         flat, t, flattened, fit = _flatten(crop, invert)
         standout = _stand_out(flat, t, invert, fit)
         if standout is not None:
-            flat, t, polarity = standout
+            flat, t, polarity, noise = standout
             smoothed = True
     objects = segment_image(flat, threshold=t, invert=polarity)
     level = float(t if t is not None else _otsu(np.ascontiguousarray(crop)))
-    return objects, flat, level, flattened, smoothed
+    return objects, flat, level, flattened, smoothed, noise
 
 
 def _regions(
@@ -722,12 +769,58 @@ def _regions(
     )
 
 
+def _fill_specks(
+    labels: NDArray[np.int32],
+    stats: NDArray[np.int32],
+    centroids: NDArray[np.float64],
+    k: int,
+    limit: int,
+) -> None:
+    """Give region ``k`` its holes of fewer than ``limit`` px (in place: its labels,
+    area and centroid).
+
+    In a smoothed noisy picture the threshold leaves pinholes in a part where its level
+    comes near the threshold (the lamp's side of it): specks of the background class, as
+    the regions below ``limit`` are specks of the parts' class, and not holes, whose
+    absence would move the part's centre of mass to the other side (3 to 4 px on a 400
+    px plate).
+    """
+    bx, by = int(stats[k, cv2.CC_STAT_LEFT]), int(stats[k, cv2.CC_STAT_TOP])
+    bw, bh = int(stats[k, cv2.CC_STAT_WIDTH]), int(stats[k, cv2.CC_STAT_HEIGHT])
+    window = labels[by : by + bh, bx : bx + bw]  # a view: filled in place
+    rest = np.ascontiguousarray(window != k).view(np.uint8)
+    # The background's regions are 4-connected (the dual of the parts' 8).
+    n, holes, hole, _ = cv2.connectedComponentsWithStats(rest, connectivity=4)
+    x, y = hole[:, cv2.CC_STAT_LEFT], hole[:, cv2.CC_STAT_TOP]
+    speck = (
+        (x > 0)
+        & (y > 0)
+        & (x + hole[:, cv2.CC_STAT_WIDTH] < bw)
+        & (y + hole[:, cv2.CC_STAT_HEIGHT] < bh)
+        & (hole[:, cv2.CC_STAT_AREA] < limit)
+    )
+    speck[0] = False  # the region itself
+    if n < 2 or not bool(speck.any()):
+        return
+    window[speck[holes]] = k
+    mask = (window == k).view(np.uint8)
+    cols = cv2.reduce(mask, 0, cv2.REDUCE_SUM, dtype=cv2.CV_32S).ravel().astype(np.int64)
+    rows = cv2.reduce(mask, 1, cv2.REDUCE_SUM, dtype=cv2.CV_32S).ravel().astype(np.int64)
+    area = int(cols.sum())
+    stats[k, cv2.CC_STAT_AREA] = area
+    centroids[k] = (
+        int(cols @ np.arange(bx, bx + bw, dtype=np.int64)) / area,
+        int(rows @ np.arange(by, by + bh, dtype=np.int64)) / area,
+    )
+
+
 def _flat_share(
     picture: NDArray[np.generic],
     labels: NDArray[np.int32],
     stats: NDArray[np.int32],
     k: int,
     limit: int,
+    floor: float,
 ) -> float:
     """The share of region ``k``'s outline that lies on no edge of ``picture``.
 
@@ -736,10 +829,12 @@ def _flat_share(
     (label 0) as far outside, both within ``EDGE_WINDOW`` px of it; the part's edge step
     is the 90th percentile of the steps (signed as the region's median step). A pixel
     lies on no edge when its step is below half the edge step, and the whole outline
-    when the edge step is below ``EDGE_FLOOR`` grey levels (of 8 bits): a threshold
-    crossing a lamp's smooth light steps by its slope over the bands' distance (one to
-    three grey levels), a part's edge by its contrast. Outline pixels within
-    ``FRAME_MARGIN`` + 1 px of the work area's edge are the cut, not looked at.
+    when the edge step is below ``floor`` (grey levels): a threshold crossing a lamp's
+    smooth light steps by its slope over the bands' distance (one to three grey levels)
+    and, in a smoothed picture, by what its choice of pixels makes of their correlated
+    noise (up to four times its standard deviation); a part's edge by its contrast.
+    Outline pixels within ``FRAME_MARGIN`` + 1 px of the work area's edge are the cut,
+    not looked at.
     The outline is the outer one and those of the region's holes of ``limit`` px or
     more (a hole's outside is the hole).
     """
@@ -803,8 +898,7 @@ def _flat_share(
     step = sum_in[both] / n_in[both] - sum_out[both] / n_out[both]
     step = step if float(np.median(step)) >= 0.0 else -step
     edge = float(np.percentile(step, 90))
-    top = float(np.iinfo(grey.dtype).max)
-    if edge < EDGE_FLOOR * top / 255.0:
+    if edge < floor:
         return 1.0
     return float(np.count_nonzero(step < 0.5 * edge)) / float(step.size)
 

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from dualgrasp import NoObjectError, decode_image, plan_grasp_from_image
-from dualgrasp._scene import MAX_FLAT_SHARE, _flat_share, find_parts
+from dualgrasp._scene import EDGE_FLOOR, MAX_FLAT_SHARE, _flat_share, find_parts
 
 from .lamp_scenes import LampScene, cover, encode, light, true_center
 
@@ -105,6 +105,46 @@ FOUND_WHOLE = [
 ]
 
 
+#: The trial's case: 400 px plates 10-12 grey levels off a noisy table (sensor sigma 6-8)
+#: under a lamp. Refused before ("no part stands out": the plate, a third of the picture,
+#: inflated the noise read from all samples five times); found whole now (and grasped,
+#: or refused for its outline's noise).
+LOW_CONTRAST_PLATES = [
+    LampScene(shape="holes", size_px=400, width=1024, height=768, table=104.0,
+              contrast=-12.0, lamp="spot", lamp_levels=20.0, lamp_at=(0.15, 0.15),
+              lamp_width=0.35, angle_deg=44.4, noise=7.0, jpeg=90, offset=(-91.0, -29.0),
+              seed=1038),
+    LampScene(shape="rect", size_px=400, width=1280, height=960, table=85.0, contrast=-10.0,
+              lamp="spot", lamp_levels=43.0, lamp_at=(0.83, 0.66), lamp_width=0.4,
+              angle_deg=23.7, noise=8.0, offset=(-56.0, 14.0), seed=1043),
+    LampScene(shape="rect", size_px=400, width=1024, height=768, table=106.0, contrast=10.0,
+              lamp="spot", lamp_levels=62.0, lamp_at=(0.9, 0.25), lamp_width=0.52,
+              angle_deg=6.8, noise=6.0, offset=(-76.0, -1.0), seed=1048),
+    LampScene(shape="holes", size_px=400, width=1024, height=768, table=113.0,
+              contrast=10.0, lamp="gradient", lamp_levels=54.0, lamp_at=(-0.68, 0.17),
+              angle_deg=16.3, noise=8.0, offset=(-94.0, -2.0), seed=1055),
+    LampScene(shape="L", size_px=400, width=1024, height=768, table=111.0, contrast=-12.0,
+              lamp="gradient", lamp_levels=78.0, lamp_at=(-0.95, -0.73), angle_deg=37.2,
+              noise=8.0, jpeg=75, offset=(-42.0, 19.0), seed=1092),
+    LampScene(shape="rect", size_px=400, width=800, height=600, table=145.0, contrast=11.0,
+              lamp="gradient", lamp_levels=20.0, lamp_at=(-0.96, 0.4), angle_deg=37.2,
+              noise=6.0, jpeg=75, offset=(13.0, -25.0), seed=1116),
+]
+
+#: Empty tables under a lamp, noisy: the noise read from neighbouring samples lowers the
+#: cut, and the lamp's light and the noise then cross it; no such region is a part.
+EMPTY_TABLES = [
+    LampScene(shape="rect", size_px=0, table=159.0, contrast=0.0, lamp="spot",
+              lamp_levels=57.0, lamp_at=(0.29, 0.5), noise=8.0, jpeg=90, seed=12),
+    LampScene(shape="rect", size_px=0, table=124.0, contrast=0.0, lamp="spot",
+              lamp_levels=24.0, lamp_at=(0.44, 0.88), lamp_width=0.33, noise=8.0, jpeg=90,
+              seed=51),
+    LampScene(shape="rect", size_px=0, width=1280, height=960, table=100.0, contrast=0.0,
+              lamp="gradient", lamp_levels=60.0, lamp_at=(0.7, 0.3), noise=5.0, jpeg=75,
+              seed=3),
+]
+
+
 def _outcome(scene: LampScene) -> tuple[bool, float, str]:
     """Found, the centre of mass's distance from the truth (px), and the refusal's code
     and reason."""
@@ -161,7 +201,7 @@ def test_an_outline_across_flat_picture_is_no_part_outline() -> None:
         stats = np.zeros((2, 5), dtype=np.int32)
         stats[1] = (xs.min(), ys.min(), xs.max() - xs.min() + 1, ys.max() - ys.min() + 1,
                     xs.size)
-        return _flat_share(grey, labels, stats, 1, 1000)
+        return _flat_share(grey, labels, stats, 1, 1000, EDGE_FLOOR)
 
     assert share(inside) == 0.0
     assert share(half) > 2 * MAX_FLAT_SHARE
@@ -182,3 +222,24 @@ def test_only_the_parts_that_stand_out_whole_are_parts() -> None:
                 continue
             off = math.hypot(part.center_of_mass[0] - cx, part.center_of_mass[1] - cy)
             assert off <= COM_TOLERANCE_PX, f"{scene.name}: part {part.id} {off:.1f} px off"
+
+
+@pytest.mark.parametrize("scene", LOW_CONTRAST_PLATES, ids=lambda s: s.name)
+def test_a_big_low_contrast_plate_under_a_lamp_is_found_whole(scene: LampScene) -> None:
+    parts = find_parts(decode_image(encode(scene))).parts
+    cx, cy = true_center(scene)
+    drawn = float(cover(scene).sum())
+    (part,) = [p for p in parts if not p.touches_border]
+    assert math.hypot(part.center_of_mass[0] - cx, part.center_of_mass[1] - cy) <= 2.0
+    assert abs(part.area - drawn) <= 0.03 * drawn
+    # Planned: a grasp on it, or a refusal for the noise of its outline (0.4-0.5 px
+    # here: contact regions of 11 px), never for want of a part.
+    found, off, why = _outcome(scene)
+    assert off <= COM_TOLERANCE_PX, why
+    assert found or why.startswith("below_quality_floor"), why
+
+
+@pytest.mark.parametrize("scene", EMPTY_TABLES, ids=lambda s: s.name)
+def test_an_empty_lamp_lit_table_has_no_part(scene: LampScene) -> None:
+    with pytest.raises(NoObjectError, match="stands out"):
+        find_parts(decode_image(encode(scene)))
