@@ -38,6 +38,7 @@ class LampScene:
     jpeg: int | None = None  # quality, or PNG
     offset: tuple[float, float] = (0.0, 0.0)  # part centre from the picture's centre (px)
     seed: int = 0
+    reflect: bool = False  # the lamp lights the part too: contrast scales with the light
 
     @property
     def name(self) -> str:
@@ -45,7 +46,7 @@ class LampScene:
         if self.lamp == "spot":
             lamp += f"w{self.lamp_width:g}"
         fmt = f"jpg{self.jpeg}" if self.jpeg else "png"
-        return (
+        return ("r" if self.reflect else "") + (
             f"{self.shape}{self.size_px}-{self.width}x{self.height}-t{self.table:g}"
             f"c{self.contrast:+g}-{lamp}-n{self.noise:g}-{fmt}-s{self.seed}"
         )
@@ -124,7 +125,12 @@ def light(scene: LampScene) -> NDArray[np.float64]:
 
 
 def render(scene: LampScene) -> NDArray[np.uint8]:
-    img = scene.table + light(scene) + scene.contrast * cover(scene)
+    lit = scene.table + light(scene)
+    if scene.reflect:
+        # A part reflecting (table + contrast) / table times more, under the same light.
+        img = lit * (1.0 + scene.contrast / scene.table * cover(scene))
+    else:
+        img = lit + scene.contrast * cover(scene)
     img = img + np.random.default_rng(scene.seed).normal(0.0, scene.noise, img.shape)
     return np.clip(np.rint(img), 0, 255).astype(np.uint8)
 

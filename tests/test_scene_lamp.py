@@ -62,6 +62,13 @@ CUT_BY_THE_LAMP = [
     _spot(shape="L", size_px=299, width=1280, height=960, table=83.0, contrast=20.0,
           lamp_levels=73.0, lamp_at=(0.31, 0.87), angle_deg=63.6, noise=3.0,
           offset=(-181.0, 45.0), seed=252),
+    # The lamp lights the part too (its contrast grows with the light).
+    _spot(shape="holes", size_px=180, width=800, height=600, table=123.0, contrast=-20.0,
+          lamp_levels=64.0, lamp_at=(0.37, 0.86), angle_deg=73.7, noise=3.0,
+          offset=(36.0, -44.0), seed=24, reflect=True),
+    _spot(shape="rect", size_px=325, width=800, height=600, table=129.0, contrast=-12.0,
+          lamp_levels=63.0, lamp_at=(0.47, 0.87), angle_deg=86.7, noise=3.0,
+          offset=(47.0, 45.0), seed=185, reflect=True),
 ]
 
 #: Discs: no frictionless grasp holds one; two were "grasped" on a piece before.
@@ -97,6 +104,12 @@ FOUND_WHOLE = [
               angle_deg=15.0, noise=1.0, offset=(200.0, 85.0), seed=42),
     _spot(shape="rect", size_px=384, table=81.0, contrast=-30.0, lamp_levels=22.0,
           lamp_at=(0.22, 0.67), angle_deg=15.7, noise=5.0, offset=(-43.0, -35.0), seed=21),
+    _spot(shape="holes", size_px=333, width=1600, height=1200, table=140.0, contrast=-30.0,
+          lamp_levels=53.0, lamp_at=(0.42, 0.62), angle_deg=38.9, noise=8.0, jpeg=75,
+          offset=(125.0, -101.0), seed=40, reflect=True),
+    _spot(shape="rect", size_px=269, width=800, height=600, table=123.0, contrast=-40.0,
+          lamp_levels=72.0, lamp_at=(0.67, 0.14), angle_deg=27.6, noise=3.0, jpeg=90,
+          offset=(13.0, -18.0), seed=44, reflect=True),
     # A noisy part's pinholes (specks of the background class inside it) are no outline.
     LampScene(shape="rect", size_px=400, width=1600, height=1200, table=156.0,
               contrast=-10.0, lamp="spot", lamp_levels=73.0, lamp_at=(0.42, 0.33),
