@@ -17,6 +17,9 @@ noise of the fit), and subtracted before Otsu's threshold is taken (see
 :func:`flatten_background`). Otsu's threshold is then checked against the background's
 noise: a tiny part in a noisy picture makes it split the noise instead, and then the
 parts are what stands out from the background in the smoothed picture (``_stand_out``).
+On a flattened or smoothed picture a region is a part only when its outline lies on
+edges all round (``_flat_share``): what the fit leaves of a lamp's light crosses the
+threshold too, and a piece of a part is not a part.
 """
 
 from __future__ import annotations
@@ -377,7 +380,9 @@ def _stand_out(
     are the parts' (on the side, bright or dark, with more of them, or as
     ``invert`` says), and the threshold is halfway between the background's level and
     the median of those pixels: on a straight edge the blur moves the half-way level
-    nowhere.
+    nowhere. When no pixel passes that cut, the noise is read again from the differences
+    of neighbouring samples (:func:`_neighbour_sigma`): a big part of low contrast
+    inflates the spread of all samples, not those.
 
     Returns
     -------
@@ -595,9 +600,9 @@ def find_parts(
         # A lamp's light that the background fit leaves crosses the threshold too: such
         # a region's outline runs partly (or wholly) across flat picture, not along a
         # part's edge, and its centre of mass is not a part's. Only regions that stand
-        # out all round are parts.
-        # An edge steps by a few grey levels at least, and in the smoothed picture by more
-        # than what the threshold's own choice of pixels makes of its (correlated) noise.
+        # out all round are parts. An edge steps by a few grey levels at least, and in
+        # the smoothed picture by more than what the threshold's own choice of pixels
+        # makes of its (correlated) noise.
         floor = max(EDGE_FLOOR * float(np.iinfo(img.dtype).max) / 255.0, EDGE_NOISE * noise)
         share = {k: _flat_share(flat, labels, stats, k, limit, floor) for k in kept}
         whole = [k for k in kept if share[k] <= MAX_FLAT_SHARE]
@@ -833,10 +838,10 @@ def _flat_share(
     smooth light steps by its slope over the bands' distance (one to three grey levels)
     and, in a smoothed picture, by what its choice of pixels makes of their correlated
     noise (up to four times its standard deviation); a part's edge by its contrast.
-    Outline pixels within ``FRAME_MARGIN`` + 1 px of the work area's edge are the cut,
-    not looked at.
+
     The outline is the outer one and those of the region's holes of ``limit`` px or
-    more (a hole's outside is the hole).
+    more (a hole's outside is the hole); its pixels within ``FRAME_MARGIN`` + 1 px of
+    the work area's edge are the cut, not looked at.
     """
     h, w = labels.shape
     bx, by = int(stats[k, cv2.CC_STAT_LEFT]), int(stats[k, cv2.CC_STAT_TOP])
