@@ -441,13 +441,24 @@ def _stand_out(
         # The spread of all samples is the noise's while the parts are a sliver of the
         # picture; a big part of low contrast makes them two populations and inflates it
         # (a 400 px plate 10 grey levels off a noisy table: five times the noise) until
-        # nothing passes the cut. The differences of neighbouring samples (8 px or more
-        # apart: independent noise on the same side of an edge, but for a few) are the
-        # noise's whatever the parts' size. Only then: what stood out before stands; the
+        # nothing passes the cut, and their median may be the part's. The differences of
+        # neighbouring samples (8 px or more apart: independent noise on the same side of
+        # an edge, but for a few) are the noise's whatever the parts' size, and the
+        # smoothed picture has little of it: Otsu's threshold of its samples splits the
+        # two populations, the background being the class of the border (or as
+        # ``invert`` says), when their levels lie ``STANDOUT`` of that noise apart. The
         # parts found so are kept only when they stand out whole (``_flat_share``).
-        s_sigma = near
-        cut = max(STANDOUT * s_sigma, MIN_STANDOUT * top / 255.0)
-        chosen, n, dark_parts = _beyond(smooth, s_base, cut, invert)
+        out = _as_picture(smooth, img.dtype, top)
+        split = _two_populations(out[0:h:step, 0:w:step], near, invert)
+        if split is None:
+            raise NoObjectError(
+                f"no part stands out from the background: Otsu's threshold {level} splits "
+                f"the background's noise (level {base:.0f}, noise {sigma:.1f} grey levels), "
+                f"and no pixel of the smoothed picture is more than {cut:.1f} grey levels "
+                "from its local background, nor its samples two populations"
+            )
+        s_base, part_level, dark_parts = split
+        return out, math.floor((s_base + part_level) / 2.0), dark_parts, near
     if n == 0:
         raise NoObjectError(
             f"no part stands out from the background: Otsu's threshold {level} splits the "
@@ -457,12 +468,16 @@ def _stand_out(
         )
     part_level = float(np.median(smooth[chosen]))
     t = math.floor((s_base + part_level) / 2.0)
+    return _as_picture(smooth, img.dtype, top), t, dark_parts, near
+
+
+def _as_picture(smooth: NDArray[np.float32], dtype: np.dtype[Any], top: float) -> NDArray[Any]:
+    """The smoothed picture in the image's dtype (clipped in place, rounded)."""
     np.clip(smooth, 0.0, top, out=smooth)
-    if img.dtype == np.uint8:
-        out: NDArray[np.generic] = cv2.convertScaleAbs(smooth)  # rounds, in one pass
-    else:
-        out = np.rint(smooth).astype(img.dtype)
-    return out, t, dark_parts, near
+    if dtype == np.uint8:
+        out: NDArray[Any] = cv2.convertScaleAbs(smooth)  # rounds, in one pass
+        return out
+    return np.rint(smooth).astype(dtype)
 
 
 def _beyond(
@@ -475,6 +490,26 @@ def _beyond(
     n_bright, n_dark = int(np.count_nonzero(bright)), int(np.count_nonzero(dark))
     dark_parts = n_dark > n_bright if invert is None else bool(invert)
     return (dark, n_dark, True) if dark_parts else (bright, n_bright, False)
+
+
+def _two_populations(
+    samples: NDArray[Any], noise: float, invert: bool | None
+) -> tuple[float, float, bool] | None:
+    """Otsu's split of a smoothed picture's samples into background and parts: the
+    background's level, the parts' and whether they are dark; ``None`` when the two
+    levels are less than ``STANDOUT`` times ``noise`` (and ``MIN_STANDOUT`` grey levels)
+    apart or a class is empty."""
+    t = _otsu(np.ascontiguousarray(samples))
+    bright = samples > t
+    # ``invert``: dark parts, a bright background.
+    bright_bg = _bright_is_background(bright) if invert is None else bool(invert)
+    if bool(bright.all()) or not bool(bright.any()):
+        return None
+    high, low = float(np.median(samples[bright])), float(np.median(samples[~bright]))
+    top = float(np.iinfo(samples.dtype).max)
+    if high - low < max(STANDOUT * noise, MIN_STANDOUT * top / 255.0):
+        return None
+    return (high, low, True) if bright_bg else (low, high, False)
 
 
 def _neighbour_sigma(samples: NDArray[np.float64]) -> float:

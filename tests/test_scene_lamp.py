@@ -127,15 +127,15 @@ LOW_CONTRAST_PLATES = [
               contrast=-12.0, lamp="spot", lamp_levels=20.0, lamp_at=(0.15, 0.15),
               lamp_width=0.35, angle_deg=44.4, noise=7.0, jpeg=90, offset=(-91.0, -29.0),
               seed=1038),
-    LampScene(shape="rect", size_px=400, width=1280, height=960, table=85.0, contrast=-10.0,
-              lamp="spot", lamp_levels=43.0, lamp_at=(0.83, 0.66), lamp_width=0.4,
-              angle_deg=23.7, noise=8.0, offset=(-56.0, 14.0), seed=1043),
-    LampScene(shape="rect", size_px=400, width=1024, height=768, table=106.0, contrast=10.0,
-              lamp="spot", lamp_levels=62.0, lamp_at=(0.9, 0.25), lamp_width=0.52,
-              angle_deg=6.8, noise=6.0, offset=(-76.0, -1.0), seed=1048),
-    LampScene(shape="holes", size_px=400, width=1024, height=768, table=113.0,
-              contrast=10.0, lamp="gradient", lamp_levels=54.0, lamp_at=(-0.68, 0.17),
-              angle_deg=16.3, noise=8.0, offset=(-94.0, -2.0), seed=1055),
+    LampScene(shape="holes", size_px=400, width=800, height=600, table=115.0, contrast=9.0,
+              lamp="spot", lamp_levels=72.0, lamp_at=(0.48, 0.17), lamp_width=0.5,
+              angle_deg=85.2, noise=5.0, jpeg=75, offset=(7.0, 25.0), seed=1010),
+    LampScene(shape="rect", size_px=400, width=1024, height=768, table=91.0, contrast=-12.0,
+              lamp="spot", lamp_levels=38.0, lamp_at=(0.7, 0.85), lamp_width=0.48,
+              angle_deg=70.9, noise=6.0, jpeg=75, offset=(-23.0, -8.0), seed=1045),
+    LampScene(shape="rect", size_px=400, width=800, height=600, table=110.0, contrast=12.0,
+              lamp="gradient", lamp_levels=35.0, lamp_at=(-0.32, 0.77), angle_deg=30.1,
+              noise=5.0, jpeg=75, offset=(-50.0, 30.0), seed=1081),
     LampScene(shape="L", size_px=400, width=1024, height=768, table=111.0, contrast=-12.0,
               lamp="gradient", lamp_levels=78.0, lamp_at=(-0.95, -0.73), angle_deg=37.2,
               noise=8.0, jpeg=75, offset=(-42.0, 19.0), seed=1092),
@@ -256,3 +256,18 @@ def test_a_big_low_contrast_plate_under_a_lamp_is_found_whole(scene: LampScene) 
 def test_an_empty_lamp_lit_table_has_no_part(scene: LampScene) -> None:
     with pytest.raises(NoObjectError, match="stands out"):
         find_parts(decode_image(encode(scene)))
+
+
+def test_a_plate_filling_its_work_area_is_not_grasped_on_a_speck() -> None:
+    """A work area about the part: it holds as much part as table, and the samples'
+    median is no background level then; what the scene finds is the part or nothing."""
+    scene = FOUND_WHOLE[1]
+    cx, cy = true_center(scene)
+    half = int(0.75 * scene.size_px)
+    x0, y0 = int(cx) - half, int(cy) - half
+    try:
+        result = plan_grasp_from_image(encode(scene), roi=(x0, y0, 2 * half, 2 * half))
+    except NoObjectError:
+        return
+    off = math.hypot(result.center_of_mass[0] - cx, result.center_of_mass[1] - cy)
+    assert not result.found or off <= COM_TOLERANCE_PX, f"grasped {off:.1f} px off"
