@@ -17,6 +17,9 @@ noise of the fit), and subtracted before Otsu's threshold is taken (see
 :func:`flatten_background`). Otsu's threshold is then checked against the background's
 noise: a tiny part in a noisy picture makes it split the noise instead, and then the
 parts are what stands out from the background in the smoothed picture (``_stand_out``).
+On a flattened or smoothed picture a region is a part only when its outline lies on
+edges all round (``_flat_share``): what the fit leaves of a lamp's light crosses the
+threshold too, and a piece of a part is not a part.
 """
 
 from __future__ import annotations
@@ -92,6 +95,21 @@ MIN_STANDOUT = 3.0
 #: polynomial leaves of a real lamp), taken on the picture shrunk ``LOCAL_STEP`` times.
 LOCAL_WINDOW = 528
 LOCAL_STEP = 16
+#: On a flattened or smoothed picture a region is a part only when its outline lies on
+#: edges all round (:func:`_flat_share`): at most this share of it may cross flat
+#: picture (a part found whole has none; a lamp-lit part cut by the threshold where the
+#: light changes, a sixth to nine tenths) ...
+MAX_FLAT_SHARE = 0.08
+#: ... an edge being a step of at least ``EDGE_FLOOR`` grey levels (8 bits) between the
+#: means of ``EDGE_BAND`` (from, to; px) inside and outside the outline, within
+#: ``EDGE_WINDOW`` px along it.
+EDGE_FLOOR = 5.0
+#: ... and in the smoothed picture of at least this many standard deviations of its noise
+#: (the threshold's choice of pixels makes up to four of the noise alone; a part found
+#: there stands out by six, ``STANDOUT``).
+EDGE_NOISE = 5.0
+EDGE_BAND = (2, 6)
+EDGE_WINDOW = 10
 #: The background fit reads every ``FLAT_STEP``-th pixel of every ``FLAT_STEP``-th row,
 #: every few more on a big picture: about ``FLAT_SAMPLES`` samples at most (ample for
 #: six coefficients and a median).
@@ -351,7 +369,7 @@ def _subtract_surface(
 
 def _stand_out(
     flat: NDArray[np.generic], level: int, invert: bool | None, fit: _Fit | None
-) -> tuple[NDArray[np.generic], int, bool] | None:
+) -> tuple[NDArray[np.generic], int, bool, float] | None:
     """Check Otsu's threshold against the background's noise; replace it when it fails.
 
     Otsu's threshold maximises the between-class variance. When the parts are a tiny
@@ -366,12 +384,16 @@ def _stand_out(
     are the parts' (on the side, bright or dark, with more of them, or as
     ``invert`` says), and the threshold is halfway between the background's level and
     the median of those pixels: on a straight edge the blur moves the half-way level
-    nowhere.
+    nowhere. When no pixel passes that cut, the noise is read again from the differences
+    of neighbouring samples (:func:`_neighbour_sigma`): a big part of low contrast
+    inflates the spread of all samples, not those.
 
     Returns
     -------
     None when Otsu's threshold stands; else the smoothed picture (the image's dtype),
-    its threshold (bright class ``> t``) and the polarity (``True``: dark parts).
+    its threshold (bright class ``> t``), the polarity (``True``: dark parts) and the
+    noise of the smoothed picture (grey levels, from neighbouring samples:
+    :func:`_neighbour_sigma`).
 
     Raises
     ------
@@ -407,18 +429,38 @@ def _stand_out(
     # The smoothed picture's level and noise from all its samples (the parts here are a
     # sliver of it): the background by Otsu's split is one side of the noise, whose spread
     # is half the noise's, which would let an empty table's JPEG blocks pass the cut.
-    sgrid = smooth[0:h:step, 0:w:step].astype(np.float64).ravel()
+    samples = smooth[0:h:step, 0:w:step].astype(np.float64)
+    sgrid = samples.ravel()
     s_base = median(sgrid)
     s_sigma = _robust_sigma(sgrid)
     s_sigma = max(s_sigma, _spread_near(sgrid - s_base, s_sigma))  # as above
     # A JPEG's block edges survive the smoothing with heavier tails than white noise: a
     # part must also stand out by a few grey levels (of 8 bits; an empty table has none).
     cut = max(STANDOUT * s_sigma, MIN_STANDOUT * top / 255.0)
-    bright = smooth > s_base + cut
-    dark = smooth < s_base - cut
-    n_bright, n_dark = int(np.count_nonzero(bright)), int(np.count_nonzero(dark))
-    dark_parts = n_dark > n_bright if invert is None else bool(invert)
-    chosen, n = (dark, n_dark) if dark_parts else (bright, n_bright)
+    chosen, n, dark_parts = _beyond(smooth, s_base, cut, invert)
+    near = _neighbour_sigma(samples)
+    if n == 0 and near < s_sigma:
+        # The spread of all samples is the noise's while the parts are a sliver of the
+        # picture; a big part of low contrast makes them two populations and inflates it
+        # (a 400 px plate 10 grey levels off a noisy table: five times the noise) until
+        # nothing passes the cut, and their median may be the part's. The differences of
+        # neighbouring samples (8 px or more apart: independent noise on the same side of
+        # an edge, but for a few) are the noise's whatever the parts' size, and the
+        # smoothed picture has little of it: Otsu's threshold of its samples splits the
+        # two populations, the background being the class of the border (or as
+        # ``invert`` says), when their levels lie ``STANDOUT`` of that noise apart. The
+        # parts found so are kept only when they stand out whole (``_flat_share``).
+        out = _as_picture(smooth, img.dtype, top)
+        split = _two_populations(out[0:h:step, 0:w:step], near, invert)
+        if split is None:
+            raise NoObjectError(
+                f"no part stands out from the background: Otsu's threshold {level} splits "
+                f"the background's noise (level {base:.0f}, noise {sigma:.1f} grey levels), "
+                f"and no pixel of the smoothed picture is more than {cut:.1f} grey levels "
+                "from its local background, nor its samples two populations"
+            )
+        s_base, part_level, dark_parts = split
+        return out, math.floor((s_base + part_level) / 2.0), dark_parts, near
     if n == 0:
         raise NoObjectError(
             f"no part stands out from the background: Otsu's threshold {level} splits the "
@@ -428,12 +470,58 @@ def _stand_out(
         )
     part_level = median(smooth[chosen])
     t = math.floor((s_base + part_level) / 2.0)
+    return _as_picture(smooth, img.dtype, top), t, dark_parts, near
+
+
+def _as_picture(smooth: NDArray[np.float32], dtype: np.dtype[Any], top: float) -> NDArray[Any]:
+    """The smoothed picture in the image's dtype (clipped in place, rounded)."""
     np.clip(smooth, 0.0, top, out=smooth)
-    if img.dtype == np.uint8:
-        out: NDArray[np.generic] = cv2.convertScaleAbs(smooth)  # rounds, in one pass
-    else:
-        out = np.rint(smooth).astype(img.dtype)
-    return out, t, dark_parts
+    if dtype == np.uint8:
+        out: NDArray[Any] = cv2.convertScaleAbs(smooth)  # rounds, in one pass
+        return out
+    return np.rint(smooth).astype(dtype)
+
+
+def _beyond(
+    smooth: NDArray[np.float32], base: float, cut: float, invert: bool | None
+) -> tuple[NDArray[np.bool_], int, bool]:
+    """The pixels farther than ``cut`` from ``base`` on the parts' side (the side with
+    more of them, or as ``invert`` says), their count, and whether the parts are dark."""
+    bright = smooth > base + cut
+    dark = smooth < base - cut
+    n_bright, n_dark = int(np.count_nonzero(bright)), int(np.count_nonzero(dark))
+    dark_parts = n_dark > n_bright if invert is None else bool(invert)
+    return (dark, n_dark, True) if dark_parts else (bright, n_bright, False)
+
+
+def _two_populations(
+    samples: NDArray[Any], noise: float, invert: bool | None
+) -> tuple[float, float, bool] | None:
+    """Otsu's split of a smoothed picture's samples into background and parts: the
+    background's level, the parts' and whether they are dark; ``None`` when the two
+    levels are less than ``STANDOUT`` times ``noise`` (and ``MIN_STANDOUT`` grey levels)
+    apart or a class is empty."""
+    t = _otsu(np.ascontiguousarray(samples))
+    bright = samples > t
+    # ``invert``: dark parts, a bright background.
+    bright_bg = _bright_is_background(bright) if invert is None else bool(invert)
+    if bool(bright.all()) or not bool(bright.any()):
+        return None
+    high, low = float(np.median(samples[bright])), float(np.median(samples[~bright]))
+    top = float(np.iinfo(samples.dtype).max)
+    if high - low < max(STANDOUT * noise, MIN_STANDOUT * top / 255.0):
+        return None
+    return (high, low, True) if bright_bg else (low, high, False)
+
+
+def _neighbour_sigma(samples: NDArray[np.float64]) -> float:
+    """The noise of a grid of samples from the differences of neighbours (along rows and
+    columns), divided by sqrt(2): blind to the level of the parts, which a neighbour
+    shares but at their edges. As :func:`_robust_sigma`, bounded below as in
+    :func:`_spread_near` (integer levels)."""
+    d = np.concatenate((np.diff(samples, axis=1).ravel(), np.diff(samples, axis=0).ravel()))
+    sigma = _robust_sigma(d)
+    return max(sigma, _spread_near(d - float(np.median(d)), sigma)) / math.sqrt(2.0)
 
 
 def _local_flatten(smooth: NDArray[np.float32], base: float, top: float) -> NDArray[np.float32]:
@@ -516,6 +604,7 @@ def find_parts(
     x0, y0, w, h = work_area(roi, shape)
     crop = img[y0 : y0 + h, x0 : x0 + w]
     flattened = smoothed = False
+    noise = 0.0
     limit = default_min_area(w * h) if min_area is None else int(min_area)
     if mask is not None:
         m = np.asarray(mask)
@@ -533,7 +622,7 @@ def find_parts(
             raise NoObjectError(f"the mask holds no part pixel ({rule}) in the work area")
         regions = _regions(objects, limit)
     else:
-        objects, flat, level, flattened, smoothed = _segment(crop, threshold, invert)
+        objects, flat, level, flattened, smoothed, noise = _segment(crop, threshold, invert)
         regions = _regions(objects, limit)
         if invert is None and _on_a_belt(regions[1], regions[2], regions[4], limit):
             # The other class is the part: segment again, that polarity given.
@@ -541,17 +630,41 @@ def find_parts(
             again = _segment(crop, threshold, other)
             turned = _regions(again[0], limit)
             if any(not _cut_edges(turned[2], k, w, h) for k in turned[4]):
-                objects, flat, level, flattened, smoothed = again
+                objects, flat, level, flattened, smoothed, noise = again
                 regions = turned
         band = _belt_band(*regions, limit) if invert is None and threshold is None else None
         if band is not None:
-            objects, flat, level, flattened, smoothed, regions = _on_the_belt(crop, band, limit)
+            objects, flat, level, flattened, smoothed, noise, regions = _on_the_belt(
+                crop, band, limit
+            )
             x0, y0, w, h = x0 + band[0], y0 + band[1], band[2], band[3]
         edges = img
         if flattened or smoothed:
             edges = img.copy()
             edges[y0 : y0 + h, x0 : x0 + w] = flat
     n, labels, stats, centroids, kept = regions
+    if (flattened or smoothed) and kept:
+        # A lamp's light that the background fit leaves crosses the threshold too: such
+        # a region's outline runs partly (or wholly) across flat picture, not along a
+        # part's edge, and its centre of mass is not a part's. Only regions that stand
+        # out all round are parts. An edge steps by a few grey levels at least, and in
+        # the smoothed picture by more than what the threshold's own choice of pixels
+        # makes of its (correlated) noise.
+        floor = max(EDGE_FLOOR * float(np.iinfo(img.dtype).max) / 255.0, EDGE_NOISE * noise)
+        share = {k: _flat_share(flat, labels, stats, k, limit, floor) for k in kept}
+        whole = [k for k in kept if share[k] <= MAX_FLAT_SHARE]
+        if not whole:
+            k = max(kept, key=lambda j: int(stats[j, cv2.CC_STAT_AREA]))
+            raise NoObjectError(
+                f"no part stands out as a whole from the background: the outline of the "
+                f"largest region ({int(stats[k, cv2.CC_STAT_AREA])} px) lies on no edge "
+                f"(a step of {floor:.1f} grey levels) along {share[k]:.0%} of its length: "
+                "the threshold crosses the lamp's light or the noise there, not a part's edge"
+            )
+        kept = whole
+        if smoothed:
+            for k in kept:
+                _fill_specks(labels, stats, centroids, k, limit)
     if not kept:
         largest = int(stats[1:, cv2.CC_STAT_AREA].max()) if n > 1 else 0
         raise NoObjectError(
@@ -669,25 +782,27 @@ def _mask_rule(given: NDArray[np.generic]) -> tuple[NDArray[np.bool_], str]:
 
 def _segment(
     crop: NDArray[np.generic], threshold: int | None, invert: bool | None
-) -> tuple[NDArray[np.bool_], NDArray[np.generic], float, bool, bool]:
+) -> tuple[NDArray[np.bool_], NDArray[np.generic], float, bool, bool, float]:
     """The object class of the work area (flattened, checked against the noise).
 
     Returns the object pixels, the picture their edges lie in, its threshold (bright
-    class ``> level``), and whether it was flattened and smoothed.
+    class ``> level``), whether it was flattened and smoothed, and the smoothed
+    picture's noise (grey levels; 0 when not smoothed).
     """
     flat = crop
     t: int | None = threshold
     polarity = invert
     flattened = smoothed = False
+    noise = 0.0
     if threshold is None and int(crop.min()) != int(crop.max()):
         flat, t, flattened, fit = _flatten(crop, invert)
         standout = _stand_out(flat, t, invert, fit)
         if standout is not None:
-            flat, t, polarity = standout
+            flat, t, polarity, noise = standout
             smoothed = True
     objects = segment_image(flat, threshold=t, invert=polarity)
     level = float(t if t is not None else _otsu(np.ascontiguousarray(crop)))
-    return objects, flat, level, flattened, smoothed
+    return objects, flat, level, flattened, smoothed, noise
 
 
 def _regions(
@@ -704,6 +819,140 @@ def _regions(
         np.asarray(centroids, dtype=np.float64),
         kept,
     )
+
+
+def _fill_specks(
+    labels: NDArray[np.int32],
+    stats: NDArray[np.int32],
+    centroids: NDArray[np.float64],
+    k: int,
+    limit: int,
+) -> None:
+    """Give region ``k`` its holes of fewer than ``limit`` px (in place: its labels,
+    area and centroid).
+
+    In a smoothed noisy picture the threshold leaves pinholes in a part where its level
+    comes near the threshold (the lamp's side of it): specks of the background class, as
+    the regions below ``limit`` are specks of the parts' class, and not holes, whose
+    absence would move the part's centre of mass to the other side (3 to 4 px on a 400
+    px plate).
+    """
+    bx, by = int(stats[k, cv2.CC_STAT_LEFT]), int(stats[k, cv2.CC_STAT_TOP])
+    bw, bh = int(stats[k, cv2.CC_STAT_WIDTH]), int(stats[k, cv2.CC_STAT_HEIGHT])
+    window = labels[by : by + bh, bx : bx + bw]  # a view: filled in place
+    rest = np.ascontiguousarray(window != k).view(np.uint8)
+    # The background's regions are 4-connected (the dual of the parts' 8).
+    n, holes, hole, _ = cv2.connectedComponentsWithStats(rest, connectivity=4)
+    x, y = hole[:, cv2.CC_STAT_LEFT], hole[:, cv2.CC_STAT_TOP]
+    speck = (
+        (x > 0)
+        & (y > 0)
+        & (x + hole[:, cv2.CC_STAT_WIDTH] < bw)
+        & (y + hole[:, cv2.CC_STAT_HEIGHT] < bh)
+        & (hole[:, cv2.CC_STAT_AREA] < limit)
+    )
+    speck[0] = False  # the region itself
+    if n < 2 or not bool(speck.any()):
+        return
+    window[speck[holes]] = k
+    mask = (window == k).view(np.uint8)
+    cols = cv2.reduce(mask, 0, cv2.REDUCE_SUM, dtype=cv2.CV_32S).ravel().astype(np.int64)
+    rows = cv2.reduce(mask, 1, cv2.REDUCE_SUM, dtype=cv2.CV_32S).ravel().astype(np.int64)
+    area = int(cols.sum())
+    stats[k, cv2.CC_STAT_AREA] = area
+    centroids[k] = (
+        int(cols @ np.arange(bx, bx + bw, dtype=np.int64)) / area,
+        int(rows @ np.arange(by, by + bh, dtype=np.int64)) / area,
+    )
+
+
+def _flat_share(
+    picture: NDArray[np.generic],
+    labels: NDArray[np.int32],
+    stats: NDArray[np.int32],
+    k: int,
+    limit: int,
+    floor: float,
+) -> float:
+    """The share of region ``k``'s outline that lies on no edge of ``picture``.
+
+    At each outline pixel the step across the outline is the mean of ``picture`` over
+    the region's pixels ``EDGE_BAND`` px inside minus that over the background's
+    (label 0) as far outside, both within ``EDGE_WINDOW`` px of it; the part's edge step
+    is the 90th percentile of the steps (signed as the region's median step). A pixel
+    lies on no edge when its step is below half the edge step, and the whole outline
+    when the edge step is below ``floor`` (grey levels): a threshold crossing a lamp's
+    smooth light steps by its slope over the bands' distance (one to three grey levels)
+    and, in a smoothed picture, by what its choice of pixels makes of their correlated
+    noise (up to four times its standard deviation); a part's edge by its contrast.
+
+    The outline is the outer one and those of the region's holes of ``limit`` px or
+    more (a hole's outside is the hole); its pixels within ``FRAME_MARGIN`` + 1 px of
+    the work area's edge are the cut, not looked at.
+    """
+    h, w = labels.shape
+    bx, by = int(stats[k, cv2.CC_STAT_LEFT]), int(stats[k, cv2.CC_STAT_TOP])
+    bw, bh = int(stats[k, cv2.CC_STAT_WIDTH]), int(stats[k, cv2.CC_STAT_HEIGHT])
+    pad = EDGE_BAND[1] + EDGE_WINDOW + 1
+    x0, y0 = max(bx - pad, 0), max(by - pad, 0)
+    x1, y1 = min(bx + bw + pad, w), min(by + bh + pad, h)
+    window = labels[y0:y1, x0:x1]
+    # Masks of 0 / 1 and OpenCV's saturating operations: each band is the difference of
+    # two nested ones.
+    region = (window == k).view(np.uint8)
+    # Square bands (separable, five times cheaper than round ones in OpenCV).
+    near, far = (np.ones((2 * r + 1, 2 * r + 1), np.uint8) for r in EDGE_BAND)
+    rep = cv2.BORDER_REPLICATE
+    inside = cv2.subtract(
+        cv2.erode(region, near, borderType=rep), cv2.erode(region, far, borderType=rep)
+    )
+    outside = cv2.bitwise_and(
+        cv2.subtract(cv2.dilate(region, far), cv2.dilate(region, near)),
+        (window == 0).view(np.uint8),
+    )
+    # The outer outline and those of holes of ``limit`` px or more (a hole of the
+    # background class moves the centre of mass as much as a missing piece does); the
+    # noise's pinholes are specks, no edge.
+    contours, tree = cv2.findContours(region, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_NONE)
+    traced = [
+        c
+        for c, (_, _, _, parent) in zip(contours, tree[0], strict=True)
+        if parent < 0 or cv2.contourArea(c) >= limit
+    ]
+    cols, rows = np.vstack(traced).reshape(-1, 2).T
+    margin = int(FRAME_MARGIN) + 1
+    on = (
+        (cols + x0 >= margin)
+        & (rows + y0 >= margin)
+        & (cols + x0 < w - margin)
+        & (rows + y0 < h - margin)
+    )
+    rows, cols = rows[on], cols[on]
+    if rows.size == 0:
+        return 0.0
+    grey: NDArray[Any] = np.ascontiguousarray(picture[y0:y1, x0:x1])
+    # Window sums at the outline pixels from integral images (a box filter would sum
+    # every pixel's window).
+    wh, ww = region.shape
+    r0, r1 = np.maximum(rows - EDGE_WINDOW, 0), np.minimum(rows + EDGE_WINDOW + 1, wh)
+    c0, c1 = np.maximum(cols - EDGE_WINDOW, 0), np.minimum(cols + EDGE_WINDOW + 1, ww)
+
+    def total(a: NDArray[Any]) -> NDArray[np.float64]:
+        s = cv2.integral(a, sdepth=cv2.CV_64F)  # exact: integers below 2^53
+        return np.asarray(s[r1, c1] - s[r0, c1] - s[r1, c0] + s[r0, c0], dtype=np.float64)
+
+    n_in, n_out = total(inside), total(outside)
+    both = (n_in > 0) & (n_out > 0)
+    if not bool(both.any()):
+        return 0.0
+    sum_in = total(cv2.bitwise_and(grey, grey, mask=inside))
+    sum_out = total(cv2.bitwise_and(grey, grey, mask=outside))
+    step = sum_in[both] / n_in[both] - sum_out[both] / n_out[both]
+    step = step if float(np.median(step)) >= 0.0 else -step
+    edge = float(np.percentile(step, 90))
+    if edge < floor:
+        return 1.0
+    return float(np.count_nonzero(step < 0.5 * edge)) / float(step.size)
 
 
 def _cut_edges(stats: NDArray[np.int32], k: int, w: int, h: int) -> list[Edge]:
@@ -841,6 +1090,7 @@ def _on_the_belt(
     float,
     bool,
     bool,
+    float,
     tuple[int, NDArray[np.int32], NDArray[np.int32], NDArray[np.float64], list[int]],
 ]:
     """:func:`_segment` and :func:`_regions` of the belt ``band`` (``x, y, w, h`` in the
