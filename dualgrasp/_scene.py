@@ -97,9 +97,10 @@ LOCAL_WINDOW = 528
 LOCAL_STEP = 16
 #: On a flattened or smoothed picture a region is a part only when its outline lies on
 #: edges all round (:func:`_flat_share`): at most this share of it may cross flat
-#: picture (a part found whole has none; a lamp-lit part cut by the threshold where the
-#: light changes, a sixth to nine tenths) ...
-MAX_FLAT_SHARE = 0.08
+#: picture (a part found whole has none, or a few hundredths at most; a lamp-lit part
+#: cut by the threshold where the light changes, from a twentieth, one arm of an L or the
+#: end of a slot, to nine tenths) ...
+MAX_FLAT_SHARE = 0.04
 #: ... an edge being a step of at least ``EDGE_FLOOR`` grey levels (8 bits) between the
 #: means of ``EDGE_BAND`` (from, to; px) inside and outside the outline, within
 #: ``EDGE_WINDOW`` px along it.

@@ -271,3 +271,61 @@ def test_a_plate_filling_its_work_area_is_not_grasped_on_a_speck() -> None:
         return
     off = math.hypot(result.center_of_mass[0] - cx, result.center_of_mass[1] - cy)
     assert not result.found or off <= COM_TOLERANCE_PX, f"grasped {off:.1f} px off"
+
+
+def _glare_tray(seed: int) -> tuple[bytes, dict[str, tuple[float, float]]]:
+    """A fresh-clone trial's tray: 1280 x 960, table 130 under a gradient of 100 grey
+    levels left to right and 30 top to bottom that does not light the parts (glare), dark
+    parts of grey 40, noise 6, JPEG 70; the parts' true centres of mass by name."""
+    import cv2
+
+    h, w, ss = 960, 1280, 8
+    yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
+    table = 130 + 100 * (xx / w - 0.5) + 30 * (yy / h - 0.5)
+
+    def turned(pts: list[tuple[float, float]], cx: float, cy: float, size: float, deg: float):
+        a = math.radians(deg)
+        rot = np.array([[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]])
+        return (np.array(pts) - 0.5) @ rot.T * size + (cx, cy)
+
+    t = 0.35
+    outlines = {
+        "L": [turned([(0, 0), (1, 0), (1, t), (t, t), (t, 1), (0, 1)], 250, 220, 260, 10)],
+        "plate": [turned([(0, 0), (1, 0), (1, 0.6), (0, 0.6)], 700, 250, 300, -8)],
+        "triangle": [turned([(0.5, 0), (1, 0.87), (0, 0.87)], 1080, 260, 220, 5)],
+        "slot": [turned([(0, 0.3), (1, 0.3), (1, 0.66), (0, 0.66)], 660, 700, 220, 30)],
+    }
+    fine = np.zeros((h * ss, w * ss), np.uint8)
+    centres = {}
+    for name, polys in outlines.items():
+        part = np.zeros_like(fine)
+        cv2.fillPoly(part, [np.round((p + 0.5) * ss - 0.5).astype(np.int32) for p in polys], 1)
+        ys, xs = np.nonzero(part)
+        centres[name] = ((xs.mean() + 0.5) / ss - 0.5, (ys.mean() + 0.5) / ss - 0.5)
+        fine |= part
+    cover_ = cv2.resize(fine.astype(np.float32), (w, h), interpolation=cv2.INTER_AREA)
+    img = table * (1 - cover_) + 40 * cover_
+    img += np.random.default_rng(seed).normal(0, 6, img.shape)
+    ok, buf = cv2.imencode(".jpg", np.clip(np.round(img), 0, 255).astype(np.uint8),
+                           [cv2.IMWRITE_JPEG_QUALITY, 70])  # fmt: skip
+    assert ok
+    return buf.tobytes(), centres
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_glare_never_gets_a_part_grasped_off_its_centre(seed: int) -> None:
+    """Under glare a dark part on the dim side nearly reaches the table's level once
+    flattened, and the threshold may cut it: every part grasped has its own centre of
+    mass (3 px), every one refused is refused, none is grasped on a piece."""
+    from dualgrasp import GraspParams
+
+    data, centres = _glare_tray(seed)
+    r = plan_grasp_from_image(data, GraspParams(objects="all"))
+    grasped = 0
+    for part, result in zip(r.objects, r.object_results, strict=True):
+        if not result.found:
+            continue
+        grasped += 1
+        off = min(math.dist(result.center_of_mass, c) for c in centres.values())
+        assert off < 3.0, (part.bbox, off)
+    assert grasped >= 2  # the parts on the lit side are found whole
