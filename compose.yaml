@@ -51,6 +51,9 @@ services:
       DUALGRASP_CALIBRATION_DIR: ${DUALGRASP_CALIBRATION_DIR:-}
       # Request bodies held at once (bytes, 256 MiB); beyond, 503 uploads_full at once.
       DUALGRASP_MAX_INFLIGHT_BYTES: ${DUALGRASP_MAX_INFLIGHT_BYTES:-268435456}
+      # Browser origins whose pages may call the API from another origin (CORS),
+      # comma-separated (https://hmi.example:8443) or * ; empty = none.
+      DUALGRASP_CORS_ORIGINS: ${DUALGRASP_CORS_ORIGINS:-}
     stop_grace_period: 20s
     restart: unless-stopped
     read_only: true

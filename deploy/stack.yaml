@@ -48,6 +48,9 @@ services:
       DUALGRASP_CALIBRATION_DIR: ${DUALGRASP_CALIBRATION_DIR:-}
       # Request bodies held at once (bytes, 256 MiB); beyond, 503 uploads_full at once.
       DUALGRASP_MAX_INFLIGHT_BYTES: ${DUALGRASP_MAX_INFLIGHT_BYTES:-268435456}
+      # Browser origins whose pages may call the API from another origin (CORS),
+      # comma-separated (https://hmi.example:8443) or * ; empty = none.
+      DUALGRASP_CORS_ORIGINS: ${DUALGRASP_CORS_ORIGINS:-}
     # Above DUALGRASP_GRACEFUL_TIMEOUT_S (+1 s for the server's own margin): a stopping
     # replica answers its queue at once and finishes what runs before any SIGKILL.
     stop_grace_period: 20s

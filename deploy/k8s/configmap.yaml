@@ -24,3 +24,5 @@ data:
   DUALGRASP_MAX_INFLIGHT_BYTES: "268435456"
   # Named calibrations: mount a ConfigMap of NAME.json files and point this at it.
   DUALGRASP_CALIBRATION_DIR: ""
+  # Browser origins allowed to call the API from another origin (CORS); empty = none.
+  DUALGRASP_CORS_ORIGINS: ""
