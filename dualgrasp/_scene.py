@@ -841,18 +841,8 @@ def _fill_specks(
     bx, by = int(stats[k, cv2.CC_STAT_LEFT]), int(stats[k, cv2.CC_STAT_TOP])
     bw, bh = int(stats[k, cv2.CC_STAT_WIDTH]), int(stats[k, cv2.CC_STAT_HEIGHT])
     window = labels[by : by + bh, bx : bx + bw]  # a view: filled in place
-    rest = np.ascontiguousarray(window != k).view(np.uint8)
-    # The background's regions are 4-connected (the dual of the parts' 8).
-    n, holes, hole, _ = cv2.connectedComponentsWithStats(rest, connectivity=4)
-    x, y = hole[:, cv2.CC_STAT_LEFT], hole[:, cv2.CC_STAT_TOP]
-    speck = (
-        (x > 0)
-        & (y > 0)
-        & (x + hole[:, cv2.CC_STAT_WIDTH] < bw)
-        & (y + hole[:, cv2.CC_STAT_HEIGHT] < bh)
-        & (hole[:, cv2.CC_STAT_AREA] < limit)
-    )
-    speck[0] = False  # the region itself
+    n, holes, hole, inside = _holes(window, k)
+    speck = inside & (hole[:, cv2.CC_STAT_AREA] < limit)
     if n < 2 or not bool(speck.any()):
         return
     window[speck[holes]] = k
@@ -865,6 +855,26 @@ def _fill_specks(
         int(cols @ np.arange(bx, bx + bw, dtype=np.int64)) / area,
         int(rows @ np.arange(by, by + bh, dtype=np.int64)) / area,
     )
+
+
+def _holes(
+    labels: NDArray[np.int32], k: int
+) -> tuple[int, NDArray[np.int32], NDArray[np.int32], NDArray[np.bool_]]:
+    """The regions of everything but region ``k`` in ``labels`` (4-connected: the dual of
+    the regions' 8-connectivity): their count, labels and statistics, and which of them
+    reach no edge of ``labels`` (the holes of ``k``; label 0, ``k`` itself, is none)."""
+    h, w = labels.shape
+    rest = np.ascontiguousarray(labels != k).view(np.uint8)
+    n, hole_labels, stats, _ = cv2.connectedComponentsWithStats(rest, connectivity=4)
+    x, y = stats[:, cv2.CC_STAT_LEFT], stats[:, cv2.CC_STAT_TOP]
+    inside = (
+        (x > 0)
+        & (y > 0)
+        & (x + stats[:, cv2.CC_STAT_WIDTH] < w)
+        & (y + stats[:, cv2.CC_STAT_HEIGHT] < h)
+    )
+    inside[0] = False
+    return int(n), np.asarray(hole_labels, np.int32), np.asarray(stats, np.int32), inside
 
 
 def _flat_share(
@@ -993,18 +1003,7 @@ def _on_a_belt(
         cut = _cut_edges(stats, k, w, h)
         if not ({"left", "right"} <= set(cut) or {"top", "bottom"} <= set(cut)):
             continue
-        # Its holes: the regions of everything else (4-connected, the dual of the
-        # region's 8-connectivity) that reach no edge.
-        rest = np.ascontiguousarray(labels != k).view(np.uint8)
-        _, hole_labels, hole, _ = cv2.connectedComponentsWithStats(rest, connectivity=4)
-        x, y = hole[:, cv2.CC_STAT_LEFT], hole[:, cv2.CC_STAT_TOP]
-        inside = (
-            (x > 0)
-            & (y > 0)
-            & (x + hole[:, cv2.CC_STAT_WIDTH] < w)
-            & (y + hole[:, cv2.CC_STAT_HEIGHT] < h)
-        )
-        inside[0] = False  # the spanning part itself
+        _, hole_labels, hole, inside = _holes(labels, k)
         if not bool(np.any(inside & (hole[:, cv2.CC_STAT_AREA] >= limit))):
             continue
         if all(inside[hole_labels[_a_pixel(labels, stats, j)]] for j in in_view):
