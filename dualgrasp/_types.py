@@ -38,7 +38,7 @@ Condition = Literal["polygon", "cross"]
 
 
 #: Why a result has ``found`` False, machine-readable (``GraspResult.reason_code``): stable
-#: codes, listed in the README and the OpenAPI.
+#: codes, listed in docs/scenes.md and the OpenAPI.
 ReasonCode = Literal[
     "no_object",
     "part_truncated",

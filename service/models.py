@@ -191,7 +191,7 @@ class GraspResponse(_Strict):
     )
     reason: str | None = Field(description="Why no grasp was found; null when found.")
     reason_code: ReasonCode | None = Field(
-        description="Stable code of `reason` (see the README); null when found."
+        description="Stable code of `reason` (docs/scenes.md, Reason codes); null when found."
     )
     contacts: list[ContactModel] = Field(description="Four contacts, or none.")
     center_of_mass: Point = Field(description="Centre of mass [x, y] used (px).")
@@ -259,7 +259,7 @@ class Problem(BaseModel):
     title: str = Field(description="The HTTP status phrase.")
     status: int = Field(description="The HTTP status code.")
     detail: str = Field(description="What went wrong with this request.")
-    code: str = Field(description="Stable machine-readable code (see the table in the README).")
+    code: str = Field(description="Stable machine-readable code (table in docs/api.md, Errors).")
     instance: str | None = Field(default=None, description="The request path.")
     request_id: str | None = Field(default=None, description="Echo of X-Request-ID.")
     errors: list[dict[str, Any]] | None = Field(

@@ -21,7 +21,8 @@ __all__ = [
 TYPE_PREFIX = "urn:dualgrasp:problem:"
 
 #: Every code the service can answer with, its status and a one-line meaning (the
-#: OpenAPI description and the README table are generated from this).
+#: OpenAPI description is generated from this; tests/test_docs.py holds docs/api.md's
+#: table to it).
 PROBLEM_TYPES: dict[str, tuple[int, str]] = {
     # 400: the request itself is malformed
     "malformed_json": (400, "The body is not valid JSON."),
