@@ -6,6 +6,7 @@
   the README stays one or two screens;
 - the errors table of ``docs/api.md`` is the service's ``PROBLEM_TYPES`` and its settings
   table lists every ``Settings`` field (the deployment page's compose table too);
+- the sample files under ``examples/`` are what ``scripts/make_examples.py`` draws.
 
 The examples' code blocks are run by ``tests/test_doc_examples.py``.
 """
@@ -13,9 +14,15 @@ The examples' code blocks are run by ``tests/test_doc_examples.py``.
 from __future__ import annotations
 
 import dataclasses
+import importlib.util
+import json
 import re
+import sys
 from pathlib import Path
+from types import ModuleType
 
+import cv2
+import numpy as np
 import pytest
 
 from service.problems import PROBLEM_TYPES
@@ -125,3 +132,26 @@ def test_every_setting_is_documented() -> None:
     # The test-only hold directory is no deployment setting.
     missing = {n for n in names if f"`{n}`" not in compose} - {"DUALGRASP_TEST_HOLD_DIR"}
     assert not missing, f"missing from docs/deployment.md's compose table: {sorted(missing)}"
+
+
+def _make_examples() -> ModuleType:
+    spec = importlib.util.spec_from_file_location(
+        "make_examples", ROOT / "scripts" / "make_examples.py"
+    )
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules.setdefault("make_examples", module)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_examples_are_what_the_script_draws() -> None:
+    make = _make_examples()
+    for name, drawn in make.pictures().items():
+        stored = cv2.imread(str(ROOT / "examples" / name), cv2.IMREAD_UNCHANGED)
+        assert stored is not None, name
+        assert stored.dtype == drawn.dtype and np.array_equal(stored, drawn), name
+    stored_boundary = json.loads((ROOT / "examples" / "boundary.json").read_text())
+    assert stored_boundary == make.boundary()
+    total = sum(p.stat().st_size for p in (ROOT / "examples").iterdir())
+    assert total < 400_000, f"examples/ holds {total} bytes"
