@@ -115,6 +115,11 @@ def _parser() -> argparse.ArgumentParser:
             "boundary (x = column, y = row, px; see docs/conventions.md). Exit status: "
             "0 grasp found, 1 no grasp, 2 bad input."
         ),
+        epilog=(
+            "subcommand: dualgrasp calibrate CHESSBOARD --inner-corners 9x6 --square-mm 25 "
+            "[--out FILE.json] writes the calibration of a cell's camera from one picture of "
+            "a chessboard, for --calibration FILE.json (dualgrasp calibrate --help)."
+        ),
     )
     source = parser.add_mutually_exclusive_group(required=False)
     source.add_argument(

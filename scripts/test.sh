@@ -9,16 +9,22 @@ venv="${DUALGRASP_TEST_VENV:-.venv-test}"
 python="${PYTHON:-python3}"
 rm -rf "$venv"
 "$python" -m venv "$venv"
-"$venv/bin/python" -m pip install --quiet --upgrade pip
-"$venv/bin/python" -m pip install --quiet -c constraints.txt -e ".[service,client,test]"
+# -qq: errors only. At -q pip passes on setuptools' BuildBackendWarning about editable
+# installs of a flat layout, a notice that is no fault, printed before the first test.
+"$venv/bin/python" -m pip install -qq --upgrade pip
+"$venv/bin/python" -m pip install -qq -c constraints.txt -e ".[service,client,test]"
 
 # The browser tests (tests/test_ui_browser.py) drive Debian's Chromium through Playwright;
 # nothing downloads a browser. As root it is installed when missing; otherwise they skip.
 if ! command -v chromium >/dev/null 2>&1; then
   if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then
     echo "== apt-get install chromium"
-    apt-get update -qq
-    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null
+    # apt's own notices (debconf's "delaying package configuration") only on failure.
+    if ! apt_log="$(apt-get update -qq 2>&1 &&
+        DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium 2>&1)"; then
+      echo "$apt_log" >&2
+      exit 1
+    fi
   else
     echo "!! chromium is not installed and this is not root: THE BROWSER TESTS WILL BE SKIPPED" >&2
     echo "!! (install Debian's chromium package to run them)" >&2
@@ -34,8 +40,8 @@ codegen="${venv}-codegen"
 case "$codegen" in /*) ;; *) codegen="$PWD/$codegen" ;; esac
 rm -rf "$codegen"
 "$python" -m venv "$codegen"
-"$codegen/bin/python" -m pip install --quiet --upgrade pip
-"$codegen/bin/python" -m pip install --quiet -r constraints-codegen.txt
+"$codegen/bin/python" -m pip install -qq --upgrade pip
+"$codegen/bin/python" -m pip install -qq -r constraints-codegen.txt
 export DUALGRASP_CODEGEN="$codegen/bin/openapi-python-client" DUALGRASP_REQUIRE_CODEGEN=1
 
 echo "== ruff"

@@ -277,3 +277,11 @@ def test_help_gives_the_unit_of_max_fit_error(capsys: pytest.CaptureFixture[str]
     start = text.rindex("--max-fit-error MAX_FIT_ERROR")  # the entry, not the usage line
     entry = text[start : text.index("--margin MARGIN", start)]
     assert "px^2" in entry and "degrees" in entry
+
+
+def test_help_names_the_calibrate_subcommand(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["--help"]) == 0
+    text = " ".join(capsys.readouterr().out.split())
+    assert "dualgrasp calibrate CHESSBOARD --inner-corners" in text
+    assert main(["calibrate", "--help"]) == 0  # and the subcommand's own help is there
+    assert "--square-mm" in capsys.readouterr().out

@@ -126,3 +126,45 @@ def test_serve_installs_only_when_the_dependencies_changed(tmp_path: Path) -> No
     assert _serve(venv) == ["-m service"]  # unchanged: straight to the service
     (venv / ".dualgrasp-deps").write_text("an older install\n")
     assert _serve(venv)[0].startswith("-m pip install")
+
+
+def test_serve_says_what_it_does_and_takes_a_port(tmp_path: Path) -> None:
+    venv = tmp_path / "venv"
+    (venv / "bin").mkdir(parents=True)
+    python = venv / "bin" / "python"
+    python.write_text(f'#!/bin/sh\necho "port=$DUALGRASP_PORT $*" >> "{tmp_path}/calls"\n')
+    python.chmod(0o755)
+
+    def serve(*args: str, **env: str) -> tuple[str, list[str]]:
+        run = subprocess.run(
+            ["bash", str(ROOT / "scripts" / "serve.sh"), *args],
+            env={**{k: v for k, v in os.environ.items() if not k.startswith("DUALGRASP_")},
+                 "DUALGRASP_VENV": str(venv), **env},
+            capture_output=True, text=True, timeout=60,
+        )  # fmt: skip
+        assert run.returncode == 0, run.stderr
+        calls = tmp_path / "calls"
+        out = calls.read_text().splitlines()
+        calls.unlink()
+        return run.stdout, out
+
+    # A venv without the stamp: the install says so before its silent minute.
+    stdout, calls = serve()
+    assert stdout.splitlines()[0].startswith(f"installing into {venv} (")
+    assert "about a minute" in stdout.splitlines()[0]
+    assert calls[-1] == "port= -m service"
+    assert "serving on http://127.0.0.1:8000/" in stdout
+    # Installed: straight to serving, on the port asked for.
+    stdout, calls = serve("--port", "8123")
+    assert calls == ["port=8123 -m service"]
+    assert stdout.startswith("serving on http://127.0.0.1:8123/")
+    stdout, calls = serve(DUALGRASP_PORT="8124")
+    assert calls == ["port=8124 -m service"] and "http://127.0.0.1:8124/" in stdout
+    stdout, calls = serve("--port=8125", DUALGRASP_PORT="8124", DUALGRASP_HOST="192.0.2.7")
+    assert calls == ["port=8125 -m service"] and "http://192.0.2.7:8125/" in stdout
+    for bad in (["--port"], ["--port", "80a"], ["--verbose"]):
+        run = subprocess.run(
+            ["bash", str(ROOT / "scripts" / "serve.sh"), *bad],
+            env={**os.environ, "DUALGRASP_VENV": str(venv)}, capture_output=True, text=True,
+        )  # fmt: skip
+        assert run.returncode == 2 and "port" in run.stderr, (bad, run.stderr)
