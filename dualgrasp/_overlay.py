@@ -154,8 +154,10 @@ def render_overlay(result: GraspResult) -> bytes:
     is drawn on the view's border, along its ray from the origin, as an outward
     triangle.
 
-    Below: the condition, the quality ``epsilon`` and torque scale, the tested counts
-    and the parameters, or the reason when no grasp was found, and the legend. Timings
+    Below: with ``objects="all"`` first what happened to the picture's parts ("4 of 6
+    parts grasped; no grasp: 1 part_truncated, ..."), then the condition, the quality
+    ``epsilon`` and torque scale of the planned part, the tested counts and the
+    parameters, or the reason when no grasp was found, and the legend. Timings
     are left out so that the same input always yields the same PNG.
 
     Parameters
@@ -463,7 +465,36 @@ def _summary_texts(result: GraspResult) -> list[str]:
         )
     else:
         head = f"no grasp: {result.reason or 'no four candidate points are in force closure'}"
+    picture = picture_summary(result)
+    if picture is not None and result.object is not None:
+        # objects=all: the picture comes first; the top level is one of its parts.
+        head = f"part {result.object.id}: {head}"
+        return [picture, head, *_parts_texts(result), tested, params]
     return [head, *_parts_texts(result), tested, params]
+
+
+def picture_summary(result: GraspResult) -> str | None:
+    """What happened to the picture's parts with ``objects="all"``, else None.
+
+    ``"4 of 6 parts grasped; no grasp: 1 part_truncated, 1 below_quality_floor"``: the
+    parts planned (``object_results``), how many hold a grasp, and the others counted by
+    ``reason_code`` in their order of first appearance. The operator page words its
+    headline the same way (``service/static/app.js``).
+    """
+    if result.object is None or not result.object_results:
+        return None
+    planned = result.object_results
+    grasped = sum(r.found for r in planned)
+    noun = "part" if len(planned) == 1 else "parts"
+    more = " (more not planned)" if result.objects_truncated else ""
+    text = f"{grasped} of {len(planned)} {noun}{more} grasped"
+    codes: dict[str, int] = {}
+    for r in planned:
+        if not r.found:
+            codes[str(r.reason_code)] = codes.get(str(r.reason_code), 0) + 1
+    if codes:
+        text += "; no grasp: " + ", ".join(f"{n} {code}" for code, n in codes.items())
+    return text
 
 
 def _parts_texts(result: GraspResult) -> list[str]:

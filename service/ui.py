@@ -12,14 +12,16 @@ typed into the page and sent only with its requests to ``/v1/*``.
 from __future__ import annotations
 
 import importlib.resources
+import json
 from pathlib import Path
+from typing import Any
 
 from fastapi import FastAPI, Request
 from fastapi.openapi.docs import get_redoc_html, get_swagger_ui_html
 from fastapi.staticfiles import StaticFiles
 from starlette.responses import FileResponse, HTMLResponse, Response
 
-__all__ = ["DOCS_ASSETS", "PAGE_ASSETS", "add_ui_routes"]
+__all__ = ["DOCS_ASSETS", "PAGE_ASSETS", "add_ui_routes", "operator_page_html"]
 
 #: The operator page's files.
 PAGE_ASSETS = Path(__file__).resolve().parent / "static"
@@ -58,10 +60,14 @@ def add_ui_routes(app: FastAPI) -> None:
         # Behind a proxy that mounts the service under a prefix (uvicorn --root-path).
         return str(request.scope.get("root_path", "")).rstrip("/")
 
+    page: list[bytes] = []  # built at the first request, once every route is added
+
     @app.get("/", include_in_schema=False)
     async def operator_page() -> Response:
-        return FileResponse(
-            PAGE_ASSETS / "index.html",
+        if not page:
+            page.append(operator_page_html(app.openapi()))
+        return Response(
+            page[0],
             media_type="text/html; charset=utf-8",
             headers={"Content-Security-Policy": _PAGE_CSP, "Cache-Control": "no-cache"},
         )
@@ -95,6 +101,55 @@ def add_ui_routes(app: FastAPI) -> None:
             with_google_fonts=False,
         )
         return _with_csp(page)
+
+
+#: Where the page's HTML receives the parameters of ``planGrasp`` (a JSON data block, which
+#: the browser does not run, so the CSP's ``script-src 'self'`` holds).
+PARAMETERS_SLOT = b'<script id="plan-parameters" type="application/json">null</script>'
+
+
+def operator_page_html(openapi: dict[str, Any]) -> bytes:
+    """``index.html`` with the query parameters of ``planGrasp`` (and the schemas they
+    refer to) written into it, so the page builds its controls as it loads instead of
+    after a second request for ``/openapi.json`` (which it still reads when the slot is
+    empty, e.g. a page saved to a file)."""
+    html = (PAGE_ASSETS / "index.html").read_bytes()
+    operation = next(
+        (
+            op
+            for item in openapi.get("paths", {}).values()
+            for op in item.values()
+            if isinstance(op, dict) and op.get("operationId") == "planGrasp"
+        ),
+        None,
+    )
+    if operation is None or PARAMETERS_SLOT not in html:
+        return html
+    schemas = openapi.get("components", {}).get("schemas", {})
+    parameters = [p for p in operation.get("parameters", []) if p.get("in") == "query"]
+    data = {"parameters": parameters, "schemas": _referenced(parameters, schemas)}
+    # "<" escaped: no "</script>" in a description can end the block.
+    text = json.dumps(data, separators=(",", ":"), sort_keys=True).replace("<", "\\u003c")
+    return html.replace(PARAMETERS_SLOT, PARAMETERS_SLOT.replace(b"null", text.encode()))
+
+
+def _referenced(node: Any, schemas: dict[str, Any]) -> dict[str, Any]:
+    """The component schemas ``node`` refers to, transitively (by ``$ref``)."""
+    found: dict[str, Any] = {}
+    todo = [node]
+    while todo:
+        item = todo.pop()
+        if isinstance(item, dict):
+            ref = item.get("$ref")
+            if isinstance(ref, str) and ref.startswith("#/components/schemas/"):
+                name = ref.rsplit("/", 1)[1]
+                if name not in found and name in schemas:
+                    found[name] = schemas[name]
+                    todo.append(schemas[name])
+            todo.extend(item.values())
+        elif isinstance(item, list):
+            todo.extend(item)
+    return found
 
 
 #: ReDoc's sidebar shows a logo fetched from Redocly's CDN, with no option to turn it off;

@@ -8,6 +8,7 @@ pipeline; the last tests render the real pipeline's results.
 from __future__ import annotations
 
 import dataclasses
+import re
 
 import cv2
 import numpy as np
@@ -380,3 +381,30 @@ def test_pipeline_boundary_result_without_grasp_renders() -> None:
     img = decode(render_overlay(result))
     assert img.shape[1] == 300 + 1 + 300
     assert not (img[HEADER : HEADER + 300] == np.array(CONTACT, np.uint8)).all(axis=2).any()
+
+
+def test_objects_all_caption_says_what_happened_to_the_picture() -> None:
+    """The caption's first line counts the grasped parts, not the largest part's verdict."""
+    from dualgrasp._overlay import _summary_texts, picture_summary
+    from tests import scenes
+
+    img, _, _ = scenes.tray()
+    result = plan_grasp_from_image(
+        scenes.encode_png(img), GraspParams(objects="all"), keep_image=True
+    )
+    verdicts = [r.found for r in result.object_results]
+    assert len(verdicts) >= 3 and any(verdicts) and not all(verdicts)
+    lines = _summary_texts(result)
+    first = lines[0]
+    assert first.startswith(f"{sum(verdicts)} of {len(verdicts)} parts grasped; no grasp: ")
+    assert first == picture_summary(result)
+    # Every refused part is counted under its reason code.
+    counted = re.findall(r"(\d+) ([a-z_]+)", first.split("no grasp: ")[1])
+    codes = [r.reason_code for r in result.object_results if not r.found]
+    assert {code: int(n) for n, code in counted} == {c: codes.count(c) for c in set(codes)}
+    assert result.object is not None
+    assert lines[1].startswith(f"part {result.object.id}: ")
+    # A single part's caption is as before: its own verdict first.
+    one = plan_grasp_from_image(scenes.encode_png(img))
+    assert picture_summary(one) is None
+    assert _summary_texts(one)[0].startswith(("grasp: ", "no grasp: "))

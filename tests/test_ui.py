@@ -5,6 +5,7 @@ In-process (ASGI); ``tests/test_ui_browser.py`` renders them in a real browser.
 
 from __future__ import annotations
 
+import json
 import re
 from typing import Any
 
@@ -132,3 +133,31 @@ def test_descriptions_are_plain_markdown(app: Any) -> None:
 )
 def test_markdown_from_rst(rst: str, markdown: str) -> None:
     assert markdown_from_rst(rst) == markdown
+
+
+def test_the_page_carries_the_parameters_it_builds_its_controls_from(app: Any) -> None:
+    """The controls need no second request: "/" holds planGrasp's query parameters and
+    the schemas they refer to, as the OpenAPI document has them, in a data block."""
+    html = _get(app, "/").text
+    found = re.search(r'<script id="plan-parameters" type="application/json">(.*?)</script>', html)
+    assert found is not None
+    data = json.loads(found.group(1))
+    doc = app.openapi()
+    query = [p for p in doc["paths"]["/v1/grasp"]["post"]["parameters"] if p["in"] == "query"]
+    assert data["parameters"] == query
+    refs = set(re.findall(r'"#/components/schemas/([^"]+)"', json.dumps(query)))
+    assert refs <= set(data["schemas"])
+    for name, schema in data["schemas"].items():
+        assert schema == doc["components"]["schemas"][name]
+    assert "<" not in found.group(1), "a '<' in the data could end the block"
+
+
+def test_the_parameters_block_cannot_be_closed_by_a_description() -> None:
+    from service.ui import operator_page_html
+
+    op = {"operationId": "planGrasp", "parameters": [
+        {"name": "x", "in": "query", "description": "</script><script>alert(1)</script>"},
+    ]}  # fmt: skip
+    html = operator_page_html({"paths": {"/v1/grasp": {"post": op}}}).decode()
+    block = html.split('type="application/json">', 1)[1].split("</script>", 1)[0]
+    assert json.loads(block)["parameters"][0]["description"].startswith("</script>")

@@ -25,6 +25,7 @@ import pytest
 
 import dualgrasp
 from dualgrasp import GraspParams
+from dualgrasp._overlay import picture_summary as _picture_summary
 from tests.service_support import ROOT, LiveServer, ellipse_boundary, encode, start_server
 
 KEY = "operator-key"
@@ -153,6 +154,19 @@ def _open(b: Browser) -> Any:
     return page
 
 
+def test_the_controls_are_there_as_the_page_loads(browser: Browser) -> None:
+    """No "loading" state to catch: the service writes the parameters into the page, so
+    its controls exist once the page's own script has run, before any other request."""
+    page = browser.page
+    page.goto(browser.origin + "/", wait_until="domcontentloaded")
+    status = page.locator("#params-status").inner_text()
+    assert status.endswith("parameters; empty ones take the service's defaults."), status
+    for name in dualgrasp.GraspParams.__dataclass_fields__:
+        assert page.locator(f"#param-{name}").count() == 1, name
+    assert not [u for u in browser.requests if "openapi.json" in u], browser.requests
+    browser.check_clean()
+
+
 def _submit_by_keyboard(page: Any) -> None:
     page.focus("#plan")
     page.keyboard.press("Enter")
@@ -190,6 +204,42 @@ def test_l_part_shows_four_contacts_epsilon_and_the_overlay(
     assert parts.count() == 1
     assert "(planned)" in parts.nth(0).inner_text()
     page.screenshot(path=str(ARTIFACTS / "operator-page.png"), full_page=True)
+    browser.check_clean()
+
+
+def test_a_tray_is_summarised_and_its_overlay_comes_first(browser: Browser) -> None:
+    """objects=all: the headline counts the grasped parts (not the largest part's
+    verdict), and the overlay comes right under it, above the parts' tables."""
+    tray = ROOT / "examples" / "tray.png"
+    local = dualgrasp.plan_grasp_from_image(tray.read_bytes(), GraspParams(objects="all"))
+    verdicts = [r.found for r in local.object_results]
+    assert any(verdicts) and not all(verdicts)
+    page = _open(browser)
+    page.fill("#api-key", KEY)
+    page.select_option("#param-objects", "all")
+    page.set_input_files("#image", str(tray))
+    page.click("#plan")
+    page.wait_for_selector("#overlay-box:not([hidden])")
+    headline = page.locator("#status .partial").inner_text()
+    assert headline.startswith(f"{sum(verdicts)} of {len(verdicts)} parts grasped; no grasp: ")
+    assert headline == _picture_summary(local)
+    assert local.object is not None
+    assert f"Planned part {local.object.id}: grasp" in page.locator("#status").inner_text()
+
+    def top(selector: str) -> float:
+        box = page.locator(selector).first.bounding_box()
+        assert box is not None, selector
+        return float(box["y"])
+
+    status_bottom = top("#status") + page.locator("#status").bounding_box()["height"]
+    assert status_bottom <= top("#overlay-box") < top("#summary") < top("table.parts")
+    # Right under the headline: on the first screen, not below the parts' tables.
+    assert top("#overlay-box") - status_bottom < 120
+    rows = page.locator("table.parts tbody tr")
+    assert rows.count() == len(local.objects)
+    # The first screen, as an operator sees it: docs/operator-page.png is this picture.
+    page.locator("header").scroll_into_view_if_needed()
+    page.screenshot(path=str(ARTIFACTS / "operator-page-tray.png"))
     browser.check_clean()
 
 
@@ -315,6 +365,13 @@ def test_calibrated_contacts_are_shown_in_mm(browser: Browser, tmp_path: Path) -
     page.locator("table.contacts").wait_for()
     head = page.locator("table.contacts thead").inner_text()
     assert "X mm" in head and "Y mm" in head
+    # The centre of mass in the part's plane (mm), its pixel beside it.
+    assert local.plane is not None and local.center_of_mass is not None
+    mm = ", ".join(f"{v:.3f}" for v in local.plane.center_of_mass)
+    px = ", ".join(f"{v:.2f}" for v in local.center_of_mass)
+    assert page.locator("#summary dd[data-term='centre of mass']").inner_text() == (
+        f"{mm} mm ({px} px)"
+    )
     rows = page.locator("table.contacts tbody tr")
     assert rows.count() == 4
     for i, c in enumerate(local.contacts):

@@ -1,7 +1,9 @@
 // The operator page: send a picture (or a boundary) to the service, show what it found.
 // Plain JavaScript, no framework, no build step, nothing from another host. The parameter
 // controls are built from the service's own OpenAPI document (the query parameters of the
-// operation planGrasp), so a parameter added to the service appears here by itself.
+// operation planGrasp), so a parameter added to the service appears here by itself. The
+// service writes those parameters into the page (service/ui.py), so the controls are there
+// as the page loads; only a page without them (saved to a file) reads /openapi.json.
 "use strict";
 
 (function () {
@@ -97,31 +99,57 @@
     return { name: param.name, kind: kind, control: input, box: box };
   }
 
-  async function loadParameters() {
-    const status = $("params-status");
+  function embeddedParameters() {
+    // {parameters, schemas} written into the page by the service, or null.
+    const slot = $("plan-parameters");
     try {
-      const r = await fetch("openapi.json");
-      if (!r.ok) throw new Error("HTTP " + r.status);
-      const doc = await r.json();
-      const components = (doc.components || {}).schemas || {};
-      let op = null;
-      for (const item of Object.values(doc.paths || {})) {
-        for (const candidate of Object.values(item)) {
-          if (candidate && candidate.operationId === OPERATION) op = candidate;
-        }
-      }
-      if (!op) throw new Error("the service has no operation " + OPERATION);
-      const query = (op.parameters || []).filter((p) => p.in === "query");
-      const rank = (p) => { const i = MAIN.indexOf(p.name); return i < 0 ? MAIN.length : i; };
-      query.sort((a, b) => rank(a) - rank(b));
-      for (const p of query) {
-        const made = control(p, components);
-        (MAIN.includes(p.name) ? $("params-main") : $("params-more")).appendChild(made.box);
-        parameters.push(made);
-      }
-      status.textContent = query.length + " parameters; empty ones take the service's defaults.";
+      const data = slot ? JSON.parse(slot.textContent) : null;
+      return data && Array.isArray(data.parameters) ? data : null;
     } catch (err) {
-      status.textContent = "Could not read the parameters (" + err.message + "); the defaults apply.";
+      return null;
+    }
+  }
+
+  async function fetchParameters() {
+    const r = await fetch("openapi.json");
+    if (!r.ok) throw new Error("HTTP " + r.status);
+    const doc = await r.json();
+    let op = null;
+    for (const item of Object.values(doc.paths || {})) {
+      for (const candidate of Object.values(item)) {
+        if (candidate && candidate.operationId === OPERATION) op = candidate;
+      }
+    }
+    if (!op) throw new Error("the service has no operation " + OPERATION);
+    return { parameters: op.parameters || [], schemas: (doc.components || {}).schemas || {} };
+  }
+
+  function buildParameters(data) {
+    const status = $("params-status");
+    const components = data.schemas || {};
+    const query = data.parameters.filter((p) => p.in === "query");
+    const rank = (p) => { const i = MAIN.indexOf(p.name); return i < 0 ? MAIN.length : i; };
+    query.sort((a, b) => rank(a) - rank(b));
+    for (const p of query) {
+      const made = control(p, components);
+      (MAIN.includes(p.name) ? $("params-main") : $("params-more")).appendChild(made.box);
+      parameters.push(made);
+    }
+    status.textContent = query.length + " parameters; empty ones take the service's defaults.";
+  }
+
+  async function loadParameters() {
+    const embedded = embeddedParameters();
+    if (embedded) {
+      buildParameters(embedded);
+    } else {
+      $("params-status").textContent = "Loading the parameter controls from the service…";
+      try {
+        buildParameters(await fetchParameters());
+      } catch (err) {
+        $("params-status").textContent =
+          "Could not read the parameters (" + err.message + "); the defaults apply.";
+      }
     }
     updateCurl();
   }
@@ -394,7 +422,29 @@
       add(dl, "tested", fmt(result.search.tested) + " of " + fmt(result.search.candidates) + " candidates (" +
         fmt(result.search.boundary_points) + " boundary points)");
     }
-    if (result.center_of_mass) add(dl, "centre of mass", result.center_of_mass.map((v) => fmt(v)).join(", ") + " px");
+    if (result.center_of_mass_world) {
+      // With a calibration: in the part's plane (mm), the picture's pixel beside it.
+      add(dl, "centre of mass", result.center_of_mass_world.map((v) => fmt(v, 3)).join(", ") + " mm" +
+        (result.center_of_mass ? " (" + result.center_of_mass.map((v) => fmt(v)).join(", ") + " px)" : ""));
+    } else if (result.center_of_mass) {
+      add(dl, "centre of mass", result.center_of_mass.map((v) => fmt(v)).join(", ") + " px");
+    }
+  }
+
+  function pictureSummary(data) {
+    // objects=all: what happened to the picture's parts, worded as the overlay's caption
+    // (dualgrasp/_overlay.py, picture_summary); null for a single part.
+    const planned = (data.objects || []).filter((obj) => obj.found !== undefined);
+    if (!data.object || !planned.length) return null;
+    const grasped = planned.filter((obj) => obj.found).length;
+    let text = grasped + " of " + planned.length + (planned.length === 1 ? " part" : " parts") +
+      (data.objects_truncated ? " (more not planned)" : "") + " grasped";
+    const codes = new Map();
+    for (const obj of planned) {
+      if (!obj.found) codes.set(String(obj.reason_code), (codes.get(String(obj.reason_code)) || 0) + 1);
+    }
+    if (codes.size) text += "; no grasp: " + [...codes].map(([code, n]) => n + " " + code).join(", ");
+    return { text: text, grasped: grasped, planned: planned.length };
   }
 
   function showResult(data) {
@@ -430,7 +480,16 @@
     const s = $("status");
     s.replaceChildren();
     const strong = document.createElement("span");
-    if (data.found) {
+    const picture = pictureSummary(data);
+    if (picture) {
+      // Several parts: the headline is the picture's, the planned part's verdict follows.
+      strong.className = picture.grasped === picture.planned ? "found"
+        : (picture.grasped ? "partial" : "notfound");
+      strong.textContent = picture.text;
+      s.append(strong, ". Planned part " + data.object.id + ": " + (data.found
+        ? "grasp (" + data.condition + "), epsilon " + fmt(data.quality.epsilon, 4) + "."
+        : "no grasp [" + (data.reason_code || "") + "]."));
+    } else if (data.found) {
       strong.className = "found";
       strong.textContent = "Grasp found";
       s.append(strong, " (" + data.condition + "), epsilon " + fmt(data.quality.epsilon, 4) + ".");
