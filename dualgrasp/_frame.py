@@ -20,7 +20,7 @@ or reported is in mm; the conversion happens here and only here
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -30,64 +30,27 @@ from ._boundary import segment_lengths
 from ._calibration import MAX_MM_PER_PX, MIN_MM_PER_PX, Calibration
 from ._errors import InvalidParameterError
 from ._subpixel import _resample
-from ._types import Boundary, Contact, GraspParams, GraspResult, Quality
+
+# PlaneFrame and LENGTH_PARAMETERS live with the result types, which hold a PlaneFrame.
+from ._types import (
+    LENGTH_PARAMETERS,
+    Boundary,
+    Contact,
+    GraspParams,
+    GraspResult,
+    PlaneFrame,
+    Quality,
+)
 
 __all__ = ["LENGTH_PARAMETERS", "PlaneFrame", "boundary_to_plane", "result_in_picture"]
 
 FloatArray = NDArray[np.float64]
 
-#: The parameters that are lengths: mm with a calibration, px without.
-LENGTH_PARAMETERS = ("contact_tolerance", "min_contact_distance", "finger_width")
 #: Holes are taken into account when the part's area falls short of its outline's by more
 #: than this share (less is the difference between a pixel count and a sub-pixel outline).
 HOLE_SHARE = 0.01
 #: Step (planning units) of the finite difference that maps a normal back to the picture.
 _DIRECTION_STEP = 1e-3
-
-
-@dataclass(frozen=True, slots=True)
-class PlaneFrame:
-    """The part's plane as the planner saw it.
-
-    Attributes
-    ----------
-    calibration : Calibration
-        How the camera sees the plane.
-    scale : float
-        Millimetres per planning unit (the mean footprint of a pixel on the part).
-    boundary : Boundary
-        The boundary planned on, in the plane (mm): ``points`` (mm), ``center_of_mass``
-        (mm), ``area`` (mm^2); the same points, in the same order, as the result's
-        ``boundary`` (px).
-    exact_scale : bool
-        The calibration is a scale alone: planning units are the picture's px exactly.
-    """
-
-    calibration: Calibration
-    scale: float
-    boundary: Boundary
-    exact_scale: bool = False
-
-    @property
-    def center_of_mass(self) -> tuple[float, float]:
-        """Centre of mass ``(X, Y)`` in the plane (mm)."""
-        c = self.boundary.center_of_mass
-        return float(c[0]), float(c[1])
-
-    def params_in_plane(self, params: GraspParams) -> GraspParams:
-        """``params`` with their lengths (mm) in planning units."""
-        values = {}
-        for name in LENGTH_PARAMETERS:
-            value = getattr(params, name)
-            if value is not None:
-                values[name] = value / self.scale
-        return replace(params, **values)
-
-    def to_picture(self, points: FloatArray) -> FloatArray:
-        """Planning units to picture pixels."""
-        if self.exact_scale:
-            return np.asarray(points, dtype=np.float64).reshape(-1, 2)
-        return self.calibration.to_picture(np.asarray(points) * self.scale)
 
 
 def boundary_to_plane(

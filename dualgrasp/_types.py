@@ -6,7 +6,7 @@ Conventions (coordinates, signs, units) are documented once in ``docs/convention
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
-from typing import TYPE_CHECKING, Any, Literal
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
@@ -14,10 +14,8 @@ from numpy.typing import NDArray
 from ._calibration import Calibration
 from ._errors import InvalidParameterError
 
-if TYPE_CHECKING:
-    from ._frame import PlaneFrame
-
 __all__ = [
+    "LENGTH_PARAMETERS",
     "PROFILE_DEFAULTS",
     "Boundary",
     "Candidates",
@@ -26,6 +24,7 @@ __all__ = [
     "GraspResult",
     "Normals",
     "Part",
+    "PlaneFrame",
     "Quality",
     "ReasonCode",
     "SearchOutcome",
@@ -446,6 +445,55 @@ class Part:
     center_of_mass: tuple[float, float]
     touches_border: bool
     cut_edges: tuple[Edge, ...] = ()
+
+
+#: The parameters that are lengths: mm with a calibration, px without.
+LENGTH_PARAMETERS = ("contact_tolerance", "min_contact_distance", "finger_width")
+
+
+@dataclass(frozen=True, slots=True)
+class PlaneFrame:
+    """The part's plane as the planner saw it.
+
+    Attributes
+    ----------
+    calibration : Calibration
+        How the camera sees the plane.
+    scale : float
+        Millimetres per planning unit (the mean footprint of a pixel on the part).
+    boundary : Boundary
+        The boundary planned on, in the plane (mm): ``points`` (mm), ``center_of_mass``
+        (mm), ``area`` (mm^2); the same points, in the same order, as the result's
+        ``boundary`` (px).
+    exact_scale : bool
+        The calibration is a scale alone: planning units are the picture's px exactly.
+    """
+
+    calibration: Calibration
+    scale: float
+    boundary: Boundary
+    exact_scale: bool = False
+
+    @property
+    def center_of_mass(self) -> tuple[float, float]:
+        """Centre of mass ``(X, Y)`` in the plane (mm)."""
+        c = self.boundary.center_of_mass
+        return float(c[0]), float(c[1])
+
+    def params_in_plane(self, params: GraspParams) -> GraspParams:
+        """``params`` with their lengths (mm) in planning units."""
+        values = {}
+        for name in LENGTH_PARAMETERS:
+            value = getattr(params, name)
+            if value is not None:
+                values[name] = value / self.scale
+        return replace(params, **values)
+
+    def to_picture(self, points: FloatArray) -> FloatArray:
+        """Planning units to picture pixels."""
+        if self.exact_scale:
+            return np.asarray(points, dtype=np.float64).reshape(-1, 2)
+        return self.calibration.to_picture(np.asarray(points) * self.scale)
 
 
 @dataclass(frozen=True, slots=True)

@@ -135,3 +135,27 @@ def test_only_the_client_module_imports_web_code() -> None:
         }
         if path.name != "client.py":
             assert not names & web, (path.name, names & web)
+
+
+def test_the_types_import_nothing_later_in_the_pipeline() -> None:
+    """``_types`` holds what every stage passes on, so it sits below all of them: it may
+    import only the calibration value and the errors, and nothing at all under
+    ``TYPE_CHECKING`` (an import hidden there is a cycle in the pipeline's order all the
+    same; ``PlaneFrame`` moved here from the later ``_frame`` for that)."""
+    import ast
+    from pathlib import Path
+
+    tree = ast.parse((Path(dualgrasp.__file__).parent / "_types.py").read_text())
+    imported = {
+        node.module
+        for node in ast.walk(tree)
+        if isinstance(node, ast.ImportFrom) and node.level == 1
+    }
+    assert imported <= {"_calibration", "_errors"}, imported
+    guarded = [
+        node
+        for node in ast.walk(tree)
+        if isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test)
+    ]
+    assert guarded == []
+    assert dualgrasp.PlaneFrame.__module__ == "dualgrasp._types"
