@@ -7,7 +7,8 @@ from each page in order and run one by one, in a scratch directory holding a cop
 of ``examples/board.png``. ``http://127.0.0.1:8000`` (or ``localhost:8000``) in a block
 is that service's address; ``dualgrasp`` is the CLI of this environment. A block fails
 the test when it exits non-zero (shell blocks under ``bash -e -o pipefail``, so any
-failing command counts) or raises.
+failing command counts, and ``curl`` with ``--fail-with-body``, so an error answer does)
+or raises.
 
 A block not meant to run says so in its info string: ```` ```sh no-run ````
 (``docs/testing.md``). Only those that need Docker, a cluster or a fresh machine do; the
@@ -40,6 +41,7 @@ SHELL = {"sh", "bash", "shell"}
 PYTHON = {"python", "py"}
 NO_RUN = "no-run"
 BLOCK_TIMEOUT_S = 120.0
+CURL_FAILS = 'curl() { command curl --fail-with-body "$@"; }\n'
 #: What a no-run block may be about: what needs Docker, a cluster or a fresh machine.
 NO_RUN_REASONS = re.compile(r"\b(docker|kubectl|scripts/serve\.sh|scripts/test\.sh|pytest)\b")
 
@@ -125,7 +127,8 @@ def test_example_runs(
     }
     code = _address(block.code, server)
     if block.lang in SHELL:
-        argv = ["bash", "-e", "-o", "pipefail", "-c", code]
+        # curl -s exits 0 on a 4xx; here an error answer fails the block, body shown.
+        argv = ["bash", "-e", "-o", "pipefail", "-c", CURL_FAILS + code]
     else:
         argv = [sys.executable, "-c", code]
     done = subprocess.run(
@@ -137,7 +140,7 @@ def test_example_runs(
     )
 
 
-def test_the_runner_sees_a_failing_block(tmp_path: Path) -> None:
+def test_the_runner_sees_a_failing_block(tmp_path: Path, server: LiveServer) -> None:
     # The extraction itself: flags, languages and bodies, on a page made up here.
     page = tmp_path / "p.md"
     page.write_text("x\n```sh\nfalse\n```\n```sh no-run\ndocker ps\n```\n```text\nout\n```\n")
@@ -148,6 +151,10 @@ def test_the_runner_sees_a_failing_block(tmp_path: Path) -> None:
         ("text", (), "out\n", 8),
     ]
     assert subprocess.run(["bash", "-e", "-o", "pipefail", "-c", "false | cat"]).returncode != 0
+    # An error answer fails a shell block, though curl -s alone would exit 0.
+    bad = f"curl -s -F image=@{ROOT / 'pyproject.toml'} {server.url}/v1/grasp\n"
+    done = subprocess.run(["bash", "-e", "-c", CURL_FAILS + bad], capture_output=True, text=True)
+    assert done.returncode != 0 and "unsupported_image" in done.stdout
 
 
 def test_there_are_examples_and_few_are_skipped() -> None:
