@@ -1,4 +1,4 @@
-# dualgrasp HTTP service (see README, "Deployment").
+# dualgrasp HTTP service (see docs/deployment.md).
 #
 #   docker compose up --build                       # python:3.12-slim, pip from the index
 #   scripts/docker-build.sh                         # no registry: a debootstrap base and,

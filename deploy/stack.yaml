@@ -1,4 +1,4 @@
-# dualgrasp on Docker Swarm: replicas behind HAProxy (README, "Swarm").
+# dualgrasp on Docker Swarm: replicas behind HAProxy (docs/deployment.md, "Swarm").
 #
 #   DUALGRASP_IMAGE=dualgrasp:latest docker stack deploy -c deploy/stack.yaml dualgrasp
 #

@@ -6,7 +6,7 @@ worker each) behind the dualgrasp-lb balancer on a free loopback port, with a qu
 per replica; the scenarios put a bounded load on loopback (at most a few hundred small
 requests at concurrency 4) and count every answer that is not a 200:
 
-- baseline throughput with two replicas, then one (printed; the README reports it);
+- baseline throughput with two replicas, then one (printed; docs/benchmarks.md reports it);
 - one replica killed (SIGKILL) mid-run: no failed request; time until two are healthy;
 - ``docker service update --force`` (a rolling restart) mid-run: no failed request;
 - a burst of 48 concurrent requests, more than every queue holds: only 200 and 503
