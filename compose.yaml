@@ -1,6 +1,6 @@
 # dualgrasp service: `docker compose up --build` (or `docker-compose up --build`) in a clone.
 # Every DUALGRASP_ setting is listed with its default; override one in the shell or in a
-# `.env` file beside this file (DUALGRASP_WORKERS=4), or edit the value here. See the
+# `.env` file beside this file (DUALGRASP_WORKERS=4), or edit the value here. See
 # docs/deployment.md. deploy/stack.yaml (Swarm) carries the same `environment:` block and
 # deploy/k8s/configmap.yaml the same defaults: tests/test_deploy.py fails when they drift.
 services:
