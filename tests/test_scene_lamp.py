@@ -15,7 +15,8 @@ import numpy as np
 import pytest
 
 from dualgrasp import NoObjectError, decode_image, plan_grasp_from_image
-from dualgrasp._scene import EDGE_FLOOR, MAX_FLAT_SHARE, _flat_share, find_parts
+from dualgrasp._scene import find_parts
+from dualgrasp._scene._regions import EDGE_FLOOR, MAX_FLAT_SHARE, _flat_share
 
 from .lamp_scenes import LampScene, cover, encode, light, true_center
 

@@ -19,7 +19,8 @@ import pytest
 
 import dualgrasp
 from dualgrasp import GraspParams, GraspResult, plan_grasp_from_image
-from dualgrasp._scene import BELT_MARGIN, find_parts
+from dualgrasp._scene import find_parts
+from dualgrasp._scene._belt import BELT_MARGIN
 from tests.rails import Belt
 from tests.scenes import distance_to_outline
 from tests.test_scene import holds

@@ -1,0 +1,55 @@
+"""Stage 1b: the scene - the parts of a picture, its frame and its work area.
+
+Between the image (stage 1a, :mod:`dualgrasp._image`) and the boundary (stage 1c,
+:mod:`dualgrasp._boundary`). The paper (section 3.1) leaves the boundary to standard
+computer vision and takes it as given: one object's, all of it a surface. A cell camera's
+picture holds several parts, some cut by the frame, under uneven light. This stage turns a
+picture into *parts*: the connected regions of the segmentation, each with its place in
+the picture and whether the picture's frame (or the work area's edge) cuts it, and says
+which boundary points lie on that cut, where there is no surface to push on
+(``Boundary.on_frame``). Coordinates as in ``docs/conventions.md``: always those of the
+whole picture, also with a work area.
+
+Uneven lighting ("a lamp to one side") is handled by *background flattening*: a smooth
+surface (a polynomial of degree 2 in ``x`` and ``y``) is fitted by least squares to the
+grey levels of the background, found robustly (within a few standard deviations of the
+noise of the fit), and subtracted before Otsu's threshold is taken (see
+:func:`flatten_background`). Otsu's threshold is then checked against the background's
+noise: a tiny part in a noisy picture makes it split the noise instead, and then the
+parts are what stands out from the background in the smoothed picture (``_stand_out``).
+On a flattened or smoothed picture a region is a part only when its outline lies on
+edges all round (``_flat_share``): what the fit leaves of a lamp's light crosses the
+threshold too, and a piece of a part is not a part.
+"""
+
+from ._find import (
+    Scene,
+    default_min_area,
+    find_parts,
+    work_area,
+)
+from ._light import flatten_background
+from ._regions import FRAME_MARGIN
+from ._select import (
+    NEAREST_PART_PX,
+    check_in_work_area,
+    choose_part,
+    frame_points,
+    part_at,
+    part_mask,
+)
+
+__all__ = [
+    "FRAME_MARGIN",
+    "NEAREST_PART_PX",
+    "Scene",
+    "check_in_work_area",
+    "choose_part",
+    "default_min_area",
+    "find_parts",
+    "flatten_background",
+    "frame_points",
+    "part_at",
+    "part_mask",
+    "work_area",
+]

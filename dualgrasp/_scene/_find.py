@@ -1,0 +1,282 @@
+"""The scene: a picture's parts, from its segmentation (:func:`find_parts`)."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from .._errors import DualGraspError, InvalidParameterError, NoObjectError
+from .._types import Part
+from ._belt import _belt_band, _on_a_belt, _on_the_belt
+from ._light import _segment
+from ._regions import (
+    EDGE_FLOOR,
+    EDGE_NOISE,
+    MAX_FLAT_SHARE,
+    _cut_edges,
+    _fill_specks,
+    _flat_share,
+    _mask_rule,
+    _regions,
+)
+
+#: Default ``min_area``: this share of the picture (or the work area), at least
+#: ``MIN_AREA_PX`` and at most ``MIN_AREA_MAX_PX``; smaller regions are specks (noise,
+#: dust), not parts. The cap keeps a small part of a camera-sized picture a part: a share
+#: alone grows with the sensor (6000 px at 12 MP would throw away a 110 x 88 px part).
+MIN_AREA_SHARE = 0.0005
+MIN_AREA_PX = 16
+MIN_AREA_MAX_PX = 1024
+
+
+@dataclass(frozen=True, slots=True)
+class Scene:
+    """The parts of a picture.
+
+    Attributes
+    ----------
+    parts : tuple of Part
+        Every part, in ``id`` order.
+    labels : (h, w) int32 array
+        Over the work area: the connected regions' labels (0 for background); part
+        ``id`` is the region ``label_of[id]``, specks are regions of no part.
+    label_of : (n,) int32 array
+        The region label of each part, by ``id``.
+    roi : (x, y, w, h) tuple of int
+        The work area (px); the whole picture when none was given. On a belt between
+        rails (``_belt_band``), the belt: the parts were looked for there alone, and its
+        edges along the rails cut them as the frame does.
+    shape : (height, width)
+        Of the whole picture.
+    edges : (height, width) uint8 or uint16 array
+        The grey image in which the parts' edges lie at grey level ``level``: the picture
+        itself, its flattened version, or the given mask (0 / 255).
+    level : float
+        Threshold ``t`` of the segmentation (bright class ``edges > t``).
+    min_area : int
+        Effective smallest part (px^2).
+    flattened : bool
+        The background was flattened (uneven lighting).
+    smoothed : bool
+        Otsu's threshold split the background's noise (a tiny part in a noisy picture):
+        the parts were found in the smoothed picture instead, which is then ``edges``
+        (see ``_stand_out``).
+    """
+
+    parts: tuple[Part, ...]
+    labels: NDArray[np.int32]
+    label_of: NDArray[np.int32]
+    roi: tuple[int, int, int, int]
+    shape: tuple[int, int]
+    edges: NDArray[np.generic]
+    level: float
+    min_area: int
+    flattened: bool
+    smoothed: bool = False
+
+
+def work_area(roi: Sequence[int] | None, shape: tuple[int, int]) -> tuple[int, int, int, int]:
+    """Validate a work area ``(x, y, w, h)`` (px) against a picture of ``shape``.
+
+    Raises
+    ------
+    InvalidParameterError
+        Not four integers, empty or negative, or not inside the picture.
+    """
+    height, width = shape
+    if roi is None:
+        return 0, 0, width, height
+    values = tuple(roi)
+    if len(values) != 4 or not all(
+        isinstance(v, int | np.integer) and not isinstance(v, bool) for v in values
+    ):
+        raise InvalidParameterError("roi must be four integers x,y,w,h (px)")
+    x, y, w, h = (int(v) for v in values)
+    if x < 0 or y < 0 or w <= 0 or h <= 0:
+        raise InvalidParameterError(f"roi {x},{y},{w},{h}: x and y must be >= 0, w and h > 0 (px)")
+    if x + w > width or y + h > height:
+        raise InvalidParameterError(
+            f"roi {x},{y},{w},{h} is not inside the {width} x {height} px picture"
+        )
+    if w < 3 or h < 3:
+        raise InvalidParameterError(f"roi {x},{y},{w},{h} is too small: at least 3 x 3 px")
+    return x, y, w, h
+
+
+def default_min_area(area_px: int) -> int:
+    """The default ``min_area`` for a picture or work area of ``area_px`` pixels.
+
+    ``MIN_AREA_SHARE`` of it, at least ``MIN_AREA_PX`` and at most ``MIN_AREA_MAX_PX``
+    (a 32 x 32 px region): 154 px at 640 x 480, 960 px at 1600 x 1200, 1024 px from
+    about 2 MP up.
+    """
+    return min(MIN_AREA_MAX_PX, max(MIN_AREA_PX, math.ceil(MIN_AREA_SHARE * area_px)))
+
+
+def find_parts(
+    image: NDArray[np.generic],
+    *,
+    threshold: int | None = None,
+    invert: bool | None = None,
+    mask: NDArray[np.generic] | None = None,
+    roi: Sequence[int] | None = None,
+    min_area: int | None = None,
+) -> Scene:
+    """Segment a picture into parts.
+
+    Parameters
+    ----------
+    image : (height, width) uint8 or uint16 array
+        The grey picture (:func:`dualgrasp.decode_image`).
+    threshold, invert
+        As in :func:`dualgrasp.segment_image`. With ``threshold`` the threshold is
+        global, as given; without it the background is flattened first when it is
+        unevenly lit (:func:`flatten_background`), and Otsu's threshold is checked
+        against the background's noise: when it splits the noise instead of separating
+        parts, the parts are the regions of the smoothed picture that stand out from the
+        background (``_stand_out``), or there is none. With ``invert=None`` the polarity
+        is the border's, except for a part on a belt between fixtures that hold most of
+        the border (``_on_a_belt``): then the other polarity, when it has a part fully in
+        view. When a part is still a belt reaching two opposite edges with every other
+        part on it (``_belt_band``), the parts are looked for on the belt alone (the
+        scene's ``roi``): rails, belt and part are three grey levels, of which one
+        threshold of the whole picture makes two classes.
+    mask : (height, width) array, optional
+        A segmentation made elsewhere; then nothing is thresholded. Part pixels: ``True``
+        in a bool mask; the 1s of a mask holding only 0 and 1 (any dtype); otherwise from
+        half the range up: ``>= 128`` in uint8, ``>= 32768`` in uint16 (a mask saved as
+        JPEG rings; its ringing stays out). Another dtype with other values is
+        ``DualGraspError`` (``invalid_input``).
+    roi : (x, y, w, h), optional
+        The work area (px): only that rectangle is looked at, and its edge cuts parts as
+        the frame does.
+    min_area : int, optional
+        Smallest part (px^2); ``None``: :func:`default_min_area` of the work area.
+
+    Returns
+    -------
+    Scene
+
+    Raises
+    ------
+    NoObjectError
+        No part (the picture is uniform, holds only specks, or nothing stands out from
+        the background's noise).
+    InvalidParameterError, DualGraspError
+        A bad ``roi`` (``invalid_parameter``), a mask of another size (``invalid_input``).
+    """
+    img = np.asarray(image)
+    shape = (int(img.shape[0]), int(img.shape[1]))
+    x0, y0, w, h = work_area(roi, shape)
+    crop = img[y0 : y0 + h, x0 : x0 + w]
+    flattened = smoothed = False
+    noise = 0.0
+    limit = default_min_area(w * h) if min_area is None else int(min_area)
+    if mask is not None:
+        m = np.asarray(mask)
+        if m.shape[:2] != shape or m.ndim != 2:
+            raise DualGraspError(
+                f"the mask is {_size(m.shape)} but the image is {shape[1]} x {shape[0]} px: "
+                "a mask must have the image's size and one channel (an encoded mask in "
+                "colour is read as its grey conversion)"
+            )
+        part_pixels, rule = _mask_rule(m)
+        edges: NDArray[np.generic] = np.where(part_pixels, 255, 0).astype(np.uint8)
+        level = 127.0
+        objects = edges[y0 : y0 + h, x0 : x0 + w] != 0
+        if not objects.any():
+            raise NoObjectError(f"the mask holds no part pixel ({rule}) in the work area")
+        regions = _regions(objects, limit)
+    else:
+        objects, flat, level, flattened, smoothed, noise = _segment(crop, threshold, invert)
+        regions = _regions(objects, limit)
+        if invert is None and _on_a_belt(regions[1], regions[2], regions[4], limit):
+            # The other class is the part: segment again, that polarity given.
+            other = bool(objects.flat[0]) == (float(flat.flat[0]) > level)
+            again = _segment(crop, threshold, other)
+            turned = _regions(again[0], limit)
+            if any(not _cut_edges(turned[2], k, w, h) for k in turned[4]):
+                objects, flat, level, flattened, smoothed, noise = again
+                regions = turned
+        band = _belt_band(*regions, limit) if invert is None and threshold is None else None
+        if band is not None:
+            objects, flat, level, flattened, smoothed, noise, regions = _on_the_belt(
+                crop, band, limit
+            )
+            x0, y0, w, h = x0 + band[0], y0 + band[1], band[2], band[3]
+        edges = img
+        if flattened or smoothed:
+            edges = img.copy()
+            edges[y0 : y0 + h, x0 : x0 + w] = flat
+    n, labels, stats, centroids, kept = regions
+    if (flattened or smoothed) and kept:
+        # A lamp's light that the background fit leaves crosses the threshold too: such
+        # a region's outline runs partly (or wholly) across flat picture, not along a
+        # part's edge, and its centre of mass is not a part's. Only regions that stand
+        # out all round are parts. An edge steps by a few grey levels at least, and in
+        # the smoothed picture by more than what the threshold's own choice of pixels
+        # makes of its (correlated) noise.
+        floor = max(EDGE_FLOOR * float(np.iinfo(img.dtype).max) / 255.0, EDGE_NOISE * noise)
+        share = {k: _flat_share(flat, labels, stats, k, limit, floor) for k in kept}
+        whole = [k for k in kept if share[k] <= MAX_FLAT_SHARE]
+        if not whole:
+            k = max(kept, key=lambda j: int(stats[j, cv2.CC_STAT_AREA]))
+            raise NoObjectError(
+                f"no part stands out as a whole from the background: the outline of the "
+                f"largest region ({int(stats[k, cv2.CC_STAT_AREA])} px) lies on no edge "
+                f"(a step of {floor:.1f} grey levels) along {share[k]:.0%} of its length: "
+                "the threshold crosses the lamp's light or the noise there, not a part's edge"
+            )
+        kept = whole
+        if smoothed:
+            for k in kept:
+                _fill_specks(labels, stats, centroids, k, limit)
+    if not kept:
+        largest = int(stats[1:, cv2.CC_STAT_AREA].max()) if n > 1 else 0
+        raise NoObjectError(
+            f"no part: the largest region has {largest} px, below min_area={limit} px; "
+            "smaller regions are ignored as specks: lower min_area to keep a smaller part"
+            + (f" (min_area={largest} keeps this one)" if largest else "")
+        )
+    # Stable ids: top to bottom, then left to right (by bounding box), then raster order
+    # of the labels (OpenCV numbers components in raster order of their first pixel).
+    kept.sort(key=lambda k: (int(stats[k, cv2.CC_STAT_TOP]), int(stats[k, cv2.CC_STAT_LEFT]), k))
+    parts = []
+    for i, k in enumerate(kept):
+        bx, by = int(stats[k, cv2.CC_STAT_LEFT]), int(stats[k, cv2.CC_STAT_TOP])
+        bw, bh = int(stats[k, cv2.CC_STAT_WIDTH]), int(stats[k, cv2.CC_STAT_HEIGHT])
+        cut = _cut_edges(stats, k, w, h)
+        parts.append(
+            Part(
+                id=i,
+                bbox=(bx + x0, by + y0, bw, bh),
+                area=int(stats[k, cv2.CC_STAT_AREA]),
+                center_of_mass=(float(centroids[k, 0]) + x0, float(centroids[k, 1]) + y0),
+                touches_border=bool(cut),
+                cut_edges=tuple(cut),
+            )
+        )
+    return Scene(
+        parts=tuple(parts),
+        labels=np.asarray(labels, dtype=np.int32),
+        label_of=np.array(kept, dtype=np.int32),
+        roi=(x0, y0, w, h),
+        shape=shape,
+        edges=edges,
+        level=level,
+        min_area=limit,
+        flattened=flattened,
+        smoothed=smoothed,
+    )
+
+
+def _size(shape: tuple[int, ...]) -> str:
+    if len(shape) < 2:
+        return f"of shape {shape}"
+    extra = f" x {shape[2]} channels" if len(shape) > 2 else ""
+    return f"{shape[1]} x {shape[0]} px{extra}"

@@ -1,0 +1,298 @@
+"""Regions and their evidence: connected regions, their holes, where the work area cuts
+them, and how much of a region's outline lies on an edge of the picture.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from .._errors import DualGraspError
+from .._types import Edge
+
+#: Boundary points closer than this (px) to the frame or the work area's edge are not a
+#: surface: the cut runs along the outermost pixel centres, and the sub-pixel stage may
+#: move them by up to a pixel either way; a real edge that close to the frame cannot be
+#: told from the cut anyway.
+FRAME_MARGIN = 2.0
+#: On a flattened or smoothed picture a region is a part only when its outline lies on
+#: edges all round (:func:`_flat_share`): at most this share of it may cross flat
+#: picture (a part found whole has none, or a few hundredths at most; a lamp-lit part
+#: cut by the threshold where the light changes, from a twentieth, one arm of an L or the
+#: end of a slot, to nine tenths) ...
+MAX_FLAT_SHARE = 0.04
+#: ... an edge being a step of at least ``EDGE_FLOOR`` grey levels (8 bits) between the
+#: means of ``EDGE_BAND`` (from, to; px) inside and outside the outline, within
+#: ``EDGE_WINDOW`` px along it.
+EDGE_FLOOR = 5.0
+#: ... and in the smoothed picture of at least this many standard deviations of its noise
+#: (the threshold's choice of pixels makes up to four of the noise alone; a part found
+#: there stands out by six, ``STANDOUT``).
+EDGE_NOISE = 5.0
+EDGE_BAND = (2, 6)
+EDGE_WINDOW = 10
+
+
+#: Up to this many regions their statistics are measured region by region
+#: (:func:`_label_regions`); beyond, in OpenCV's labelling pass.
+FEW_REGIONS = 16
+
+
+def _label_regions(
+    objects: NDArray[np.bool_],
+) -> tuple[int, NDArray[np.int32], NDArray[np.int32], NDArray[np.float64]]:
+    """The 8-connected regions of ``objects``: their count (the background's included),
+    labels, statistics and centroids, as ``cv2.connectedComponentsWithStatsWithAlgorithm``
+    gives them with Grana's block-based labelling, for every region but the background
+    (row 0, left zero).
+
+    OpenCV's statistics cost three to four times its labelling (an update of a region's
+    box and sums at every pixel; more when its threads compete for the cores), while a
+    picture holds a few parts: the labelling alone, then per region a few vectorised
+    passes (its mask, the mask's bounding box, the box's row and column counts). The
+    same integers; the centroids are the same divisions of the same exact integer sums
+    (OpenCV's ``double(sum) / area``, Python's correctly rounded ``int / int``: equal
+    below 2^53). Salt noise makes thousands of regions: OpenCV's own pass then.
+    """
+    binary = np.ascontiguousarray(objects).view(np.uint8)
+    n, found = cv2.connectedComponentsWithAlgorithm(binary, 8, cv2.CV_32S, cv2.CCL_GRANA)
+    if n - 1 > FEW_REGIONS:
+        n, found, measured, middles = cv2.connectedComponentsWithStatsWithAlgorithm(
+            binary, 8, cv2.CV_32S, cv2.CCL_GRANA
+        )
+        return (
+            n,
+            np.asarray(found, dtype=np.int32),
+            np.asarray(measured, dtype=np.int32),
+            np.asarray(middles, dtype=np.float64),
+        )
+    labels = np.asarray(found, dtype=np.int32)
+    stats = np.zeros((n, 5), dtype=np.int32)
+    centroids = np.zeros((n, 2), dtype=np.float64)
+    for k in range(1, n):
+        mask = (labels == k).view(np.uint8)  # 1 on the region
+        x, y, w, h = cv2.boundingRect(mask)
+        box = mask[y : y + h, x : x + w]
+        # Column and row counts (exact in int32), then exact int64 moments.
+        cols = cv2.reduce(box, 0, cv2.REDUCE_SUM, dtype=cv2.CV_32S).ravel().astype(np.int64)
+        rows = cv2.reduce(box, 1, cv2.REDUCE_SUM, dtype=cv2.CV_32S).ravel().astype(np.int64)
+        area = int(cols.sum())
+        sum_x = int(cols @ np.arange(x, x + w, dtype=np.int64))
+        sum_y = int(rows @ np.arange(y, y + h, dtype=np.int64))
+        stats[k] = (x, y, w, h, area)
+        centroids[k] = (sum_x / area, sum_y / area)
+    return n, labels, stats, centroids
+
+
+def _mask_rule(given: NDArray[np.generic]) -> tuple[NDArray[np.bool_], str]:
+    """A mask's part pixels, and the rule that chose them (for the reason).
+
+    A bool mask: ``True``. A mask of only 0 and 1 (any dtype): the 1s. Otherwise an 8-bit
+    mask is part from 128 up and a 16-bit one from 32768 up (half the range): a mask saved
+    as JPEG rings around its edges (grey levels 1 to 127 outside a 0/255 outline), which
+    "non-zero" would make part. Other dtypes are refused unless 0/1: no half of their
+    range is a convention.
+    """
+    mask: NDArray[Any] = np.asarray(given)
+    if mask.dtype == np.bool_:
+        return mask, "True"
+    lo, hi = mask.min(), mask.max()
+    if lo >= 0 and hi <= 1 and (mask.dtype.kind in "ui" or bool(np.all((mask == 0) | (mask == 1)))):
+        return mask != 0, "value 1 of a 0/1 mask"
+    if mask.dtype == np.uint8:
+        return mask >= 128, ">= 128, half the 8-bit range"
+    if mask.dtype == np.uint16:
+        return mask >= 32768, ">= 32768, half the 16-bit range"
+    raise DualGraspError(
+        f"a mask of {mask.dtype} with values {lo} to {hi}: a mask must be bool, uint8 or "
+        "uint16 (part from half the range up), or hold only 0 and 1"
+    )
+
+
+def _regions(
+    objects: NDArray[np.bool_], limit: int
+) -> tuple[int, NDArray[np.int32], NDArray[np.int32], NDArray[np.float64], list[int]]:
+    """Connected regions (8-connected) and the labels of those of ``limit`` px or more."""
+    n, labels, stats, centroids = _label_regions(objects)
+    # Vectorised: salt noise makes hundreds of thousands of regions, nearly all specks.
+    kept = (np.flatnonzero(stats[1:, cv2.CC_STAT_AREA] >= limit) + 1).tolist()
+    return (
+        int(n),
+        np.asarray(labels, dtype=np.int32),
+        np.asarray(stats, dtype=np.int32),
+        np.asarray(centroids, dtype=np.float64),
+        kept,
+    )
+
+
+def _fill_specks(
+    labels: NDArray[np.int32],
+    stats: NDArray[np.int32],
+    centroids: NDArray[np.float64],
+    k: int,
+    limit: int,
+) -> None:
+    """Give region ``k`` its holes of fewer than ``limit`` px (in place: its labels,
+    area and centroid).
+
+    In a smoothed noisy picture the threshold leaves pinholes in a part where its level
+    comes near the threshold (the lamp's side of it): specks of the background class, as
+    the regions below ``limit`` are specks of the parts' class, and not holes, whose
+    absence would move the part's centre of mass to the other side (3 to 4 px on a 400
+    px plate).
+    """
+    bx, by = int(stats[k, cv2.CC_STAT_LEFT]), int(stats[k, cv2.CC_STAT_TOP])
+    bw, bh = int(stats[k, cv2.CC_STAT_WIDTH]), int(stats[k, cv2.CC_STAT_HEIGHT])
+    window = labels[by : by + bh, bx : bx + bw]  # a view: filled in place
+    n, holes, hole, inside = _holes(window, k)
+    speck = inside & (hole[:, cv2.CC_STAT_AREA] < limit)
+    if n < 2 or not bool(speck.any()):
+        return
+    window[speck[holes]] = k
+    mask = (window == k).view(np.uint8)
+    cols = cv2.reduce(mask, 0, cv2.REDUCE_SUM, dtype=cv2.CV_32S).ravel().astype(np.int64)
+    rows = cv2.reduce(mask, 1, cv2.REDUCE_SUM, dtype=cv2.CV_32S).ravel().astype(np.int64)
+    area = int(cols.sum())
+    stats[k, cv2.CC_STAT_AREA] = area
+    centroids[k] = (
+        int(cols @ np.arange(bx, bx + bw, dtype=np.int64)) / area,
+        int(rows @ np.arange(by, by + bh, dtype=np.int64)) / area,
+    )
+
+
+def _holes(
+    labels: NDArray[np.int32], k: int
+) -> tuple[int, NDArray[np.int32], NDArray[np.int32], NDArray[np.bool_]]:
+    """The regions of everything but region ``k`` in ``labels`` (4-connected: the dual of
+    the regions' 8-connectivity): their count, labels and statistics, and which of them
+    reach no edge of ``labels`` (the holes of ``k``; label 0, ``k`` itself, is none)."""
+    h, w = labels.shape
+    rest = np.ascontiguousarray(labels != k).view(np.uint8)
+    n, hole_labels, stats, _ = cv2.connectedComponentsWithStats(rest, connectivity=4)
+    x, y = stats[:, cv2.CC_STAT_LEFT], stats[:, cv2.CC_STAT_TOP]
+    inside = (
+        (x > 0)
+        & (y > 0)
+        & (x + stats[:, cv2.CC_STAT_WIDTH] < w)
+        & (y + stats[:, cv2.CC_STAT_HEIGHT] < h)
+    )
+    inside[0] = False
+    return int(n), np.asarray(hole_labels, np.int32), np.asarray(stats, np.int32), inside
+
+
+def _flat_share(
+    picture: NDArray[np.generic],
+    labels: NDArray[np.int32],
+    stats: NDArray[np.int32],
+    k: int,
+    limit: int,
+    floor: float,
+) -> float:
+    """The share of region ``k``'s outline that lies on no edge of ``picture``.
+
+    At each outline pixel the step across the outline is the mean of ``picture`` over
+    the region's pixels ``EDGE_BAND`` px inside minus that over the background's
+    (label 0) as far outside, both within ``EDGE_WINDOW`` px of it; the part's edge step
+    is the 90th percentile of the steps (signed as the region's median step). A pixel
+    lies on no edge when its step is below half the edge step, and the whole outline
+    when the edge step is below ``floor`` (grey levels): a threshold crossing a lamp's
+    smooth light steps by its slope over the bands' distance (one to three grey levels)
+    and, in a smoothed picture, by what its choice of pixels makes of their correlated
+    noise (up to four times its standard deviation); a part's edge by its contrast.
+
+    The outline is the outer one and those of the region's holes of ``limit`` px or
+    more (a hole's outside is the hole); its pixels within ``FRAME_MARGIN`` + 1 px of
+    the work area's edge are the cut, not looked at.
+    """
+    h, w = labels.shape
+    bx, by = int(stats[k, cv2.CC_STAT_LEFT]), int(stats[k, cv2.CC_STAT_TOP])
+    bw, bh = int(stats[k, cv2.CC_STAT_WIDTH]), int(stats[k, cv2.CC_STAT_HEIGHT])
+    pad = EDGE_BAND[1] + EDGE_WINDOW + 1
+    x0, y0 = max(bx - pad, 0), max(by - pad, 0)
+    x1, y1 = min(bx + bw + pad, w), min(by + bh + pad, h)
+    window = labels[y0:y1, x0:x1]
+    # Masks of 0 / 1 and OpenCV's saturating operations: each band is the difference of
+    # two nested ones.
+    region = (window == k).view(np.uint8)
+    # Square bands (separable, five times cheaper than round ones in OpenCV).
+    near, far = (np.ones((2 * r + 1, 2 * r + 1), np.uint8) for r in EDGE_BAND)
+    rep = cv2.BORDER_REPLICATE
+    inside = cv2.subtract(
+        cv2.erode(region, near, borderType=rep), cv2.erode(region, far, borderType=rep)
+    )
+    outside = cv2.bitwise_and(
+        cv2.subtract(cv2.dilate(region, far), cv2.dilate(region, near)),
+        (window == 0).view(np.uint8),
+    )
+    # The outer outline and those of holes of ``limit`` px or more (a hole of the
+    # background class moves the centre of mass as much as a missing piece does); the
+    # noise's pinholes are specks, no edge.
+    contours, tree = cv2.findContours(region, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_NONE)
+    traced = [
+        c
+        for c, (_, _, _, parent) in zip(contours, tree[0], strict=True)
+        if parent < 0 or cv2.contourArea(c) >= limit
+    ]
+    cols, rows = np.vstack(traced).reshape(-1, 2).T
+    margin = int(FRAME_MARGIN) + 1
+    on = (
+        (cols + x0 >= margin)
+        & (rows + y0 >= margin)
+        & (cols + x0 < w - margin)
+        & (rows + y0 < h - margin)
+    )
+    rows, cols = rows[on], cols[on]
+    if rows.size == 0:
+        return 0.0
+    grey: NDArray[Any] = np.ascontiguousarray(picture[y0:y1, x0:x1])
+    # Window sums at the outline pixels from integral images (a box filter would sum
+    # every pixel's window).
+    wh, ww = region.shape
+    r0, r1 = np.maximum(rows - EDGE_WINDOW, 0), np.minimum(rows + EDGE_WINDOW + 1, wh)
+    c0, c1 = np.maximum(cols - EDGE_WINDOW, 0), np.minimum(cols + EDGE_WINDOW + 1, ww)
+
+    def total(a: NDArray[Any]) -> NDArray[np.float64]:
+        s = cv2.integral(a, sdepth=cv2.CV_64F)  # exact: integers below 2^53
+        return np.asarray(s[r1, c1] - s[r0, c1] - s[r1, c0] + s[r0, c0], dtype=np.float64)
+
+    n_in, n_out = total(inside), total(outside)
+    both = (n_in > 0) & (n_out > 0)
+    if not bool(both.any()):
+        return 0.0
+    sum_in = total(cv2.bitwise_and(grey, grey, mask=inside))
+    sum_out = total(cv2.bitwise_and(grey, grey, mask=outside))
+    step = sum_in[both] / n_in[both] - sum_out[both] / n_out[both]
+    step = step if float(np.median(step)) >= 0.0 else -step
+    edge = float(np.percentile(step, 90))
+    if edge < floor:
+        return 1.0
+    return float(np.count_nonzero(step < 0.5 * edge)) / float(step.size)
+
+
+def _cut_edges(stats: NDArray[np.int32], k: int, w: int, h: int) -> list[Edge]:
+    """The edges of a ``w`` x ``h`` work area that region ``k`` reaches (as a part's
+    ``cut_edges``)."""
+    bx, by = int(stats[k, cv2.CC_STAT_LEFT]), int(stats[k, cv2.CC_STAT_TOP])
+    bw, bh = int(stats[k, cv2.CC_STAT_WIDTH]), int(stats[k, cv2.CC_STAT_HEIGHT])
+    cut: list[Edge] = []
+    if bx == 0:
+        cut.append("left")
+    if by == 0:
+        cut.append("top")
+    if bx + bw == w:
+        cut.append("right")
+    if by + bh == h:
+        cut.append("bottom")
+    return cut
+
+
+def _a_pixel(labels: NDArray[np.int32], stats: NDArray[np.int32], k: int) -> tuple[int, int]:
+    """(row, column) of one pixel of region ``k``, found in its bounding box."""
+    x, y = int(stats[k, cv2.CC_STAT_LEFT]), int(stats[k, cv2.CC_STAT_TOP])
+    bh, bw = int(stats[k, cv2.CC_STAT_HEIGHT]), int(stats[k, cv2.CC_STAT_WIDTH])
+    box = labels[y : y + bh, x : x + bw]
+    row, col = np.unravel_index(int(np.argmax(box == k)), box.shape)
+    return y + int(row), x + int(col)
