@@ -361,6 +361,10 @@ def _plan_part(
     max_points: int | None = None,
 ) -> GraspResult:
     """One part: its boundary with the frame marked, then the per-boundary pipeline."""
+    if part.not_a_part is not None:
+        # Listed so that the caller sees it, never planned.
+        why = f"region {part.id} is no part: {part.not_a_part}"
+        return _refused(None, params, clock, image, why, "not_a_part")
     refuse = part.touches_border and params.truncated == "refuse"
 
     def _boundary() -> Boundary:

@@ -131,6 +131,9 @@ def part_to_dict(part: Part) -> dict[str, Any]:
         "touches_border": bool(part.touches_border),
         "cut_edges": edges,
         "note": note,
+        "not_a_part": part.not_a_part,
+        "edge_share": None if part.edge_share is None else float(part.edge_share),
+        "edge_contrast": None if part.edge_contrast is None else float(part.edge_contrast),
     }
 
 
@@ -348,6 +351,9 @@ def _part(data: Mapping[str, Any]) -> Part:
         center_of_mass=_pair(data["center_of_mass"]),
         touches_border=bool(data["touches_border"]),
         cut_edges=cast("tuple[Edge, ...]", tuple(str(e) for e in data.get("cut_edges") or ())),
+        not_a_part=None if data.get("not_a_part") is None else str(data["not_a_part"]),
+        edge_share=None if data.get("edge_share") is None else float(data["edge_share"]),
+        edge_contrast=None if data.get("edge_contrast") is None else float(data["edge_contrast"]),
     )
 
 

@@ -46,6 +46,7 @@ ReasonCode = Literal[
     "no_force_closure",
     "below_quality_floor",
     "search_exhausted",
+    "not_a_part",
 ]
 
 Profile = Literal["robust", "paper"]
@@ -438,6 +439,17 @@ class Part:
         The picture's frame (or the work area's edge) cuts the part.
     cut_edges : tuple of {"left", "top", "right", "bottom"}
         The edges that cut it, in that order; empty when ``touches_border`` is False.
+    not_a_part : str or None
+        Why this region of the segmentation is no part (what failed), or ``None`` for a
+        part. Such a region is listed, never planned (``reason_code`` ``not_a_part``).
+    edge_share : float or None
+        The evidence of its outline: the share of it (0 to 1) that lies on an edge of
+        the picture the parts were segmented in (a given mask's own: 1), ``None`` when
+        not measured (an outline wholly on the frame).
+    edge_contrast : float or None
+        The step across its outline (the 90th percentile of the outline pixels' steps,
+        grey levels) in units of the picture's noise (its standard deviation); ``None``
+        when not measured or the picture has no noise.
     """
 
     id: int
@@ -446,6 +458,9 @@ class Part:
     center_of_mass: tuple[float, float]
     touches_border: bool
     cut_edges: tuple[Edge, ...] = ()
+    not_a_part: str | None = None
+    edge_share: float | None = None
+    edge_contrast: float | None = None
 
 
 @dataclass(frozen=True, slots=True)

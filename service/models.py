@@ -150,6 +150,22 @@ class PartModel(_Strict):
         description="The edges that cut it; empty when it is fully in view."
     )
     note: str | None = Field(description="For a cut part, what that means for its grasp.")
+    not_a_part: str | None = Field(
+        default=None,
+        description="Why this region of the segmentation is no part (what failed); null for "
+        "a part. Such a region is listed, never planned (reason_code `not_a_part`).",
+    )
+    edge_share: float | None = Field(
+        default=None,
+        description="Share (0 to 1) of the region's outline on an edge of the picture it was "
+        "segmented in (a given mask's own); null when not measured (its outline all on the "
+        "frame).",
+    )
+    edge_contrast: float | None = Field(
+        default=None,
+        description="The step across the region's outline in units of the picture's noise "
+        "(its standard deviation); null when not measured or the picture has no noise.",
+    )
 
 
 class PartEntryModel(PartModel):

@@ -142,6 +142,9 @@ _SQUARE_PART: dict[str, Any] = {
     "touches_border": False,
     "cut_edges": [],
     "note": None,
+    "not_a_part": None,
+    "edge_share": 1.0,
+    "edge_contrast": None,
 }
 
 # A real answer (frozen): the paper's 50 x 50 square at (15, 15) in an 80 x 80 image.

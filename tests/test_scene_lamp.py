@@ -243,7 +243,7 @@ def test_a_big_low_contrast_plate_under_a_lamp_is_found_whole(scene: LampScene) 
     parts = find_parts(decode_image(encode(scene))).parts
     cx, cy = true_center(scene)
     drawn = float(cover(scene).sum())
-    (part,) = [p for p in parts if not p.touches_border]
+    (part,) = [p for p in parts if not p.touches_border and p.not_a_part is None]
     assert math.hypot(part.center_of_mass[0] - cx, part.center_of_mass[1] - cy) <= 2.0
     assert abs(part.area - drawn) <= 0.03 * drawn
     # Planned: a grasp on it, or a refusal for the noise of its outline (0.4-0.5 px

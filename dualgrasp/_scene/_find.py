@@ -13,14 +13,14 @@ from numpy.typing import NDArray
 from .._errors import DualGraspError, InvalidParameterError, NoObjectError
 from .._types import Part
 from ._belt import _belt_band, _on_a_belt, _on_the_belt
-from ._light import _segment
+from ._light import _curvature_sigma, _segment
 from ._regions import (
     EDGE_FLOOR,
     EDGE_NOISE,
     MAX_FLAT_SHARE,
     _cut_edges,
+    _edge_evidence,
     _fill_specks,
-    _flat_share,
     _mask_rule,
     _regions,
 )
@@ -32,6 +32,9 @@ from ._regions import (
 MIN_AREA_SHARE = 0.0005
 MIN_AREA_PX = 16
 MIN_AREA_MAX_PX = 1024
+#: The picture's noise, for a region's evidence, is read from samples this many px
+#: apart (farther than a JPEG block or a smoothing kernel reaches: independent noise).
+EVIDENCE_STEP = 8
 
 
 @dataclass(frozen=True, slots=True)
@@ -214,28 +217,52 @@ def find_parts(
             edges = img.copy()
             edges[y0 : y0 + h, x0 : x0 + w] = flat
     n, labels, stats, centroids, kept = regions
-    if (flattened or smoothed) and kept:
-        # A lamp's light that the background fit leaves crosses the threshold too: such
-        # a region's outline runs partly (or wholly) across flat picture, not along a
-        # part's edge, and its centre of mass is not a part's. Only regions that stand
-        # out all round are parts. An edge steps by a few grey levels at least, and in
-        # the smoothed picture by more than what the threshold's own choice of pixels
-        # makes of its (correlated) noise.
-        floor = max(EDGE_FLOOR * float(np.iinfo(img.dtype).max) / 255.0, EDGE_NOISE * noise)
-        share = {k: _flat_share(flat, labels, stats, k, limit, floor) for k in kept}
-        whole = [k for k in kept if share[k] <= MAX_FLAT_SHARE]
-        if not whole:
-            k = max(kept, key=lambda j: int(stats[j, cv2.CC_STAT_AREA]))
-            raise NoObjectError(
-                f"no part stands out as a whole from the background: the outline of the "
-                f"largest region ({int(stats[k, cv2.CC_STAT_AREA])} px) lies on no edge "
-                f"(a step of {floor:.1f} grey levels) along {share[k]:.0%} of its length: "
-                "the threshold crosses the lamp's light or the noise there, not a part's edge"
-            )
-        kept = whole
-        if smoothed:
+    evidence: dict[int, tuple[float, float | None]] = {}
+    refused: dict[int, str] = {}
+    sigma = 0.0
+    top = float(np.iinfo(img.dtype).max)
+    # An edge steps by a few grey levels at least, and in the smoothed picture by more
+    # than what the threshold's own choice of pixels makes of its (correlated) noise.
+    floor = max(EDGE_FLOOR * top / 255.0, EDGE_NOISE * noise)
+    if kept:
+        # Every region's evidence, measured against its own surround: the share of its
+        # outline on an edge of the picture the threshold was taken in (a given mask's
+        # own), and that edge's step. The noise of that picture as given (not smoothed)
+        # from the second differences of samples far enough apart to be independent
+        # (blind to the parts' level and to a lamp's slope).
+        measured = edges[y0 : y0 + h, x0 : x0 + w] if mask is not None else flat
+        given = measured if mask is not None else img[y0 : y0 + h, x0 : x0 + w]
+        sigma = _curvature_sigma(
+            np.asarray(given[::EVIDENCE_STEP, ::EVIDENCE_STEP], dtype=np.float64)
+        )
+        evidence = {k: _edge_evidence(measured, labels, stats, k, limit, floor) for k in kept}
+        if flattened or smoothed:
+            # A lamp's light that the background fit leaves crosses the threshold too:
+            # such a region's outline runs partly (or wholly) across flat picture, not
+            # along a part's edge, and its centre of mass is not a part's. Only regions
+            # that stand out all round are parts; the others are listed as no part.
             for k in kept:
-                _fill_specks(labels, stats, centroids, k, limit)
+                share = evidence[k][0]
+                if share > MAX_FLAT_SHARE:
+                    refused[k] = (
+                        f"its outline lies on no edge (a step of {floor:.1f} grey levels) "
+                        f"along {share:.0%} of its length, more than {MAX_FLAT_SHARE:.0%}: the "
+                        "threshold crosses the lamp's light or the noise there, not a part's edge"
+                    )
+            whole = [k for k in kept if k not in refused]
+            if not whole:
+                k = max(kept, key=lambda j: int(stats[j, cv2.CC_STAT_AREA]))
+                raise NoObjectError(
+                    f"no part stands out as a whole from the background: none of the "
+                    f"{len(kept)} regions of min_area={limit} px or more lies on edges all "
+                    f"round; the outline of the largest ({int(stats[k, cv2.CC_STAT_AREA])} px) "
+                    f"lies on no edge (a step of {floor:.1f} grey levels) along "
+                    f"{evidence[k][0]:.0%} of its length: the threshold crosses the lamp's "
+                    "light or the noise there, not a part's edge"
+                )
+            if smoothed:
+                for k in whole:
+                    _fill_specks(labels, stats, centroids, k, limit)
     if not kept:
         largest = int(stats[1:, cv2.CC_STAT_AREA].max()) if n > 1 else 0
         raise NoObjectError(
@@ -243,14 +270,24 @@ def find_parts(
             "smaller regions are ignored as specks: lower min_area to keep a smaller part"
             + (f" (min_area={largest} keeps this one)" if largest else "")
         )
-    # Stable ids: top to bottom, then left to right (by bounding box), then raster order
-    # of the labels (OpenCV numbers components in raster order of their first pixel).
-    kept.sort(key=lambda k: (int(stats[k, cv2.CC_STAT_TOP]), int(stats[k, cv2.CC_STAT_LEFT]), k))
+    # Stable ids: the parts first, then the regions that are no part (so that planning
+    # up to max_objects plans parts); each top to bottom, then left to right (by bounding
+    # box), then raster order of the labels (OpenCV numbers components in raster order
+    # of their first pixel).
+    kept.sort(
+        key=lambda k: (
+            k in refused,
+            int(stats[k, cv2.CC_STAT_TOP]),
+            int(stats[k, cv2.CC_STAT_LEFT]),
+            k,
+        )
+    )
     parts = []
     for i, k in enumerate(kept):
         bx, by = int(stats[k, cv2.CC_STAT_LEFT]), int(stats[k, cv2.CC_STAT_TOP])
         bw, bh = int(stats[k, cv2.CC_STAT_WIDTH]), int(stats[k, cv2.CC_STAT_HEIGHT])
         cut = _cut_edges(stats, k, w, h)
+        share, edge = evidence.get(k, (0.0, None))
         parts.append(
             Part(
                 id=i,
@@ -259,6 +296,9 @@ def find_parts(
                 center_of_mass=(float(centroids[k, 0]) + x0, float(centroids[k, 1]) + y0),
                 touches_border=bool(cut),
                 cut_edges=tuple(cut),
+                not_a_part=refused.get(k),
+                edge_share=None if edge is None else 1.0 - share,
+                edge_contrast=None if edge is None or sigma <= 0.0 else edge / sigma,
             )
         )
     return Scene(

@@ -371,6 +371,26 @@ def _neighbour_sigma(samples: NDArray[np.float64]) -> float:
     return max(sigma, _spread_near(d - float(np.median(d)), sigma)) / math.sqrt(2.0)
 
 
+def _curvature_sigma(samples: NDArray[np.float64]) -> float:
+    """The noise of a grid of samples from their second differences along rows and
+    columns, ``s[i-1] - 2 s[i] + s[i+1]`` (of independent noise: variance 6 sigma^2),
+    divided by sqrt(6): blind to the parts' level, as :func:`_neighbour_sigma`, and to a
+    light that varies linearly over three samples too (a lamp's slope is no noise). As
+    :func:`_robust_sigma`, bounded below as in :func:`_spread_near` (integer levels). The
+    idea of Immerkaer's estimator (J. Immerkaer, "Fast noise variance estimation", CVIU
+    64(2), 1996), which differences away the picture's structure, on a sparse grid."""
+    if min(samples.shape) < 3:
+        return 0.0
+    d = np.concatenate(
+        (
+            (samples[:, :-2] - 2.0 * samples[:, 1:-1] + samples[:, 2:]).ravel(),
+            (samples[:-2, :] - 2.0 * samples[1:-1, :] + samples[2:, :]).ravel(),
+        )
+    )
+    sigma = _robust_sigma(d)
+    return max(sigma, _spread_near(d - float(np.median(d)), sigma)) / math.sqrt(6.0)
+
+
 def _local_flatten(smooth: NDArray[np.float32], base: float, top: float) -> NDArray[np.float32]:
     """Subtract a local background: the median over ``LOCAL_WINDOW`` px around each pixel.
 

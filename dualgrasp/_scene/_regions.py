@@ -191,7 +191,21 @@ def _flat_share(
     limit: int,
     floor: float,
 ) -> float:
-    """The share of region ``k``'s outline that lies on no edge of ``picture``.
+    """The share of region ``k``'s outline that lies on no edge of ``picture``
+    (:func:`_edge_evidence`)."""
+    return _edge_evidence(picture, labels, stats, k, limit, floor)[0]
+
+
+def _edge_evidence(
+    picture: NDArray[np.generic],
+    labels: NDArray[np.int32],
+    stats: NDArray[np.int32],
+    k: int,
+    limit: int,
+    floor: float,
+) -> tuple[float, float | None]:
+    """The share of region ``k``'s outline that lies on no edge of ``picture``, and the
+    part's edge step (grey levels; ``None`` when no outline pixel has both sides in view).
 
     At each outline pixel the step across the outline is the mean of ``picture`` over
     the region's pixels ``EDGE_BAND`` px inside minus that over the background's
@@ -205,7 +219,7 @@ def _flat_share(
 
     The outline is the outer one and those of the region's holes of ``limit`` px or
     more (a hole's outside is the hole); its pixels within ``FRAME_MARGIN`` + 1 px of
-    the work area's edge are the cut, not looked at.
+    the work area's edge are the cut, not looked at (an outline all on the cut: share 0).
     """
     h, w = labels.shape
     bx, by = int(stats[k, cv2.CC_STAT_LEFT]), int(stats[k, cv2.CC_STAT_TOP])
@@ -246,7 +260,7 @@ def _flat_share(
     )
     rows, cols = rows[on], cols[on]
     if rows.size == 0:
-        return 0.0
+        return 0.0, None
     grey: NDArray[Any] = np.ascontiguousarray(picture[y0:y1, x0:x1])
     # Window sums at the outline pixels from integral images (a box filter would sum
     # every pixel's window).
@@ -261,15 +275,15 @@ def _flat_share(
     n_in, n_out = total(inside), total(outside)
     both = (n_in > 0) & (n_out > 0)
     if not bool(both.any()):
-        return 0.0
+        return 0.0, None
     sum_in = total(cv2.bitwise_and(grey, grey, mask=inside))
     sum_out = total(cv2.bitwise_and(grey, grey, mask=outside))
     step = sum_in[both] / n_in[both] - sum_out[both] / n_out[both]
     step = step if float(np.median(step)) >= 0.0 else -step
     edge = float(np.percentile(step, 90))
     if edge < floor:
-        return 1.0
-    return float(np.count_nonzero(step < 0.5 * edge)) / float(step.size)
+        return 1.0, edge
+    return float(np.count_nonzero(step < 0.5 * edge)) / float(step.size), edge
 
 
 def _cut_edges(stats: NDArray[np.int32], k: int, w: int, h: int) -> list[Edge]:

@@ -45,12 +45,14 @@ def frame_points(points: NDArray[np.float64], roi: tuple[int, int, int, int]) ->
 
 
 def choose_part(parts: Sequence[Part]) -> Part:
-    """``objects="largest"``: the largest part fully in view, else the largest cut one.
+    """``objects="largest"``: the largest part fully in view, else the largest cut one;
+    a region that is no part (``Part.not_a_part``) only when there is nothing else.
 
     Of equal areas the lowest ``id``.
     """
-    whole = [p for p in parts if not p.touches_border]
-    pool = whole or list(parts)
+    real = [p for p in parts if p.not_a_part is None] or list(parts)
+    whole = [p for p in real if not p.touches_border]
+    pool = whole or real
     return max(pool, key=lambda p: (p.area, -p.id))
 
 
