@@ -22,6 +22,7 @@ __all__ = [
     "alpha_hides",
     "colour_varies",
     "decode_image",
+    "exif_orientation",
     "otsu_threshold",
     "read_image_size",
     "segment_image",
@@ -98,6 +99,81 @@ def _jpeg_size(data: bytes) -> tuple[int, int] | None:
             return _positive(_u(data, i + 7, 2), _u(data, i + 5, 2))
         i += 2 + length
     return None
+
+
+def exif_orientation(data: bytes) -> int:
+    """The EXIF orientation (tag 0x0112 of the first IFD, 1 to 8) of a JPEG; 1 when absent,
+    damaged, or another format.
+
+    Phones store a picture as the sensor read it and record in this tag how a viewer
+    must turn it (1: as stored; 2: mirrored left-right; 3: turned 180 degrees; 4:
+    mirrored top-bottom; 5: transposed; 6: turned 90 degrees clockwise; 7: transverse;
+    8: turned 90 degrees counter-clockwise; the EXIF 2.3 / TIFF 6.0 definitions). Only
+    the APP1 segments before the first scan are read.
+    """
+    try:
+        raw = _as_bytes(data)
+    except UnsupportedImageError:
+        return 1
+    if _format_of(raw) != "JPEG":
+        return 1
+    i = 2
+    while i + 3 < len(raw) and raw[i] == 0xFF:
+        marker = raw[i + 1]
+        if marker == 0xFF:
+            i += 1
+            continue
+        if marker in _JPEG_STANDALONE:
+            i += 2
+            continue
+        if marker in (0xD9, 0xDA):
+            break
+        length = _u(raw, i + 2, 2)
+        if length is None or length < 2:
+            break
+        if marker == 0xE1 and raw[i + 4 : i + 10] == b"Exif\x00\x00":
+            return _tiff_orientation(raw[i + 10 : i + 2 + length])
+        i += 2 + length
+    return 1
+
+
+def _tiff_orientation(tiff: bytes) -> int:
+    """The orientation tag of a TIFF structure's first IFD (an EXIF block); 1 if none."""
+    order: _Order
+    if tiff[:4] == b"II*\x00":
+        order = "little"
+    elif tiff[:4] == b"MM\x00*":
+        order = "big"
+    else:
+        return 1
+    ifd = _u(tiff, 4, 4, order)
+    count = None if ifd is None else _u(tiff, ifd, 2, order)
+    if ifd is None or count is None:
+        return 1
+    for k in range(count):
+        entry = ifd + 2 + 12 * k
+        tag = _u(tiff, entry, 2, order)
+        if tag is None:
+            return 1
+        if tag == 0x0112:
+            value = _u(tiff, entry + 8, 2, order)  # a SHORT, left-justified in the field
+            return value if value is not None and 1 <= value <= 8 else 1
+    return 1
+
+
+def _as_displayed(image: NDArray[np.generic], orientation: int) -> NDArray[np.generic]:
+    """The decoded picture (rows, columns[, channels]) turned as a viewer shows it
+    (:func:`exif_orientation`); the picture itself for 1."""
+    turned = {
+        2: lambda a: a[:, ::-1],
+        3: lambda a: a[::-1, ::-1],
+        4: lambda a: a[::-1],
+        5: lambda a: a.swapaxes(0, 1),
+        6: lambda a: np.rot90(a, -1),  # clockwise
+        7: lambda a: a[::-1, ::-1].swapaxes(0, 1),
+        8: lambda a: np.rot90(a, 1),  # counter-clockwise
+    }.get(orientation)
+    return image if turned is None else np.ascontiguousarray(turned(image))
 
 
 def _bmp_size(data: bytes) -> tuple[int, int] | None:
@@ -235,7 +311,9 @@ def decode_image(data: bytes, *, max_pixels: int | None = None) -> NDArray[np.ge
     Returns
     -------
     (height, width) uint8 or uint16 array
-        Colour is converted with OpenCV's BGR -> grey weights. Alpha is composited over a
+        As displayed: a JPEG's EXIF orientation is applied (:func:`exif_orientation`),
+        so that coordinates are those of the picture every viewer shows. Colour is
+        converted with OpenCV's BGR -> grey weights. Alpha is composited over a
         backdrop that contrasts with the opaque content (black behind bright content,
         white behind dark), so that a cut-out on a transparent background segments as
         the object; a fully opaque alpha channel is ignored.
@@ -278,7 +356,10 @@ def decode_image(data: bytes, *, max_pixels: int | None = None) -> NDArray[np.ge
     if max_pixels is not None:
         # The decoder is the authority: a header that understated the size is caught too.
         _check_pixels(int(image.shape[1]), int(image.shape[0]), max_pixels)
-    return _to_grey(image, fmt)
+    # IMREAD_UNCHANGED keeps the stored orientation (OpenCV applies the EXIF tag only
+    # with the colour or grey flags, which would also drop the alpha channel and 16-bit
+    # depth): the tag is applied here, as every viewer does.
+    return _to_grey(_as_displayed(image, exif_orientation(raw)), fmt)
 
 
 def colour_varies(data: bytes, roi: tuple[int, int, int, int] | None = None) -> bool:
@@ -317,10 +398,11 @@ def _decoded_channels(
         return None
     if image is None or image.ndim != 3:
         return None
+    shown = _as_displayed(np.asarray(image), exif_orientation(data))
     if roi is not None:
         x, y, w, h = roi
-        image = image[y : y + h, x : x + w]
-    return np.asarray(image)
+        shown = shown[y : y + h, x : x + w]
+    return shown
 
 
 def _check_pixels(width: int, height: int, max_pixels: int) -> None:

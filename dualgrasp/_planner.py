@@ -22,7 +22,7 @@ from ._constraints import HandConstraints
 from ._dual import dual_points
 from ._errors import InvalidParameterError, NoObjectError, TooManyBoundaryPointsError
 from ._frame import boundary_to_plane, result_in_picture
-from ._image import alpha_hides, colour_varies, decode_image
+from ._image import alpha_hides, colour_varies, decode_image, exif_orientation
 from ._normals import BEND_REACH, _fit_adaptive, _noise, _Outline, fit_normals, robust_window
 from ._quality import (
     boundary_wrenches,
@@ -246,6 +246,7 @@ def plan_grasp_from_image(
         objects_truncated=len(scene.parts) > params.max_objects,
         work_area=scene.roi,
         outlines=outlines,
+        exif_orientation=exif_orientation(data),
     )
 
 

@@ -63,7 +63,8 @@ def result_to_dict(result: GraspResult, *, include_dual_points: bool = False) ->
         top level's ``center_of_mass`` for the planned part; the entry's
         ``center_of_mass`` stays the part's pixels' mean), ``center_of_mass_world``,
         ``frame``, ``units``, ``quality``, ``search``, ``reason``, ``reason_code``),
-        ``objects_truncated``, then
+        ``objects_truncated``, ``exif_orientation`` (the EXIF orientation applied to the
+        picture, 1 to 8; null for a boundary given as points), then
         ``dual_points`` when asked. Keys always come in this order; the nested
         ``quality``, ``search`` and ``params`` follow their dataclasses' fields.
     """
@@ -83,6 +84,7 @@ def result_to_dict(result: GraspResult, *, include_dual_points: bool = False) ->
         "object": None if result.object is None else part_to_dict(result.object),
         "objects": [part_to_dict(p) for p in result.objects],
         "objects_truncated": bool(result.objects_truncated),
+        "exif_orientation": result.exif_orientation,
     }
     for entry, part_result in zip(out["objects"], result.object_results, strict=False):
         com = part_result.center_of_mass

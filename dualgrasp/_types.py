@@ -498,3 +498,7 @@ class GraspResult:
     outlines: tuple[FloatArray, ...] = field(default=(), repr=False, compare=False)
     #: The part's plane (mm) when a calibration was given (:class:`dualgrasp.PlaneFrame`).
     plane: PlaneFrame | None = field(default=None, repr=False, compare=False)
+    #: For a picture: the EXIF orientation applied on decoding (1 to 8, 1: as stored;
+    #: :func:`dualgrasp._image.exif_orientation`): every coordinate is the displayed
+    #: picture's. ``None`` for a boundary given as points.
+    exif_orientation: int | None = None

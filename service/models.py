@@ -246,6 +246,14 @@ class GraspResponse(_Strict):
     objects_truncated: bool = Field(
         description="The picture has more parts than max_objects; the first ones are listed."
     )
+    exif_orientation: int | None = Field(
+        default=None,
+        ge=1,
+        le=8,
+        description="The EXIF orientation applied to the picture on decoding (1: as stored; "
+        "a phone JPEG's tag, as every viewer applies it): every coordinate is the displayed "
+        "picture's. Null for a boundary given as points.",
+    )
     dual_points: list[DualPointModel] | None = Field(
         default=None,
         description="Every candidate in search order; present only with include_dual_points=true.",

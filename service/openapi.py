@@ -190,6 +190,7 @@ GRASP_EXAMPLE: dict[str, Any] = {
     "object": _SQUARE_PART,
     "objects": [_SQUARE_PART],
     "objects_truncated": False,
+    "exif_orientation": 1,
 }  # fmt: skip
 
 # A real answer (frozen): an ellipse given as 400 points, asked for min_quality=0.99.
@@ -225,6 +226,7 @@ NOT_FOUND_EXAMPLE: dict[str, Any] = {
     "object": None,
     "objects": [],
     "objects_truncated": False,
+    "exif_orientation": None,
 }
 
 _EXAMPLE_DETAILS = {
