@@ -194,3 +194,24 @@ async def test_a_belt_between_rails(service_client: httpx.AsyncClient) -> None:
     empty = Belt(rail=100, rail_level=215, plate=None, noise=3.0)
     detail = problem(await post_png(service_client, empty.encoded()), 422, "no_object")
     assert "belt" in detail["detail"]
+
+
+async def test_a_region_that_is_no_part_is_listed_over_http(
+    service_client: httpx.AsyncClient,
+) -> None:
+    """The glare tray (a JPEG): the L cut by the threshold is an entry with its reason
+    and ``reason_code`` ``not_a_part``, every entry with its evidence, all in the schema."""
+    from tests.test_scene_lamp import _glare_tray
+
+    data, _ = _glare_tray(0)
+    response = await service_client.post(
+        "/v1/grasp", params={"objects": "all"}, content=data,
+        headers={"content-type": "image/jpeg"},
+    )  # fmt: skip
+    doc = answer(response)
+    expected = library(data, {"objects": "all"})
+    assert doc == expected
+    refused = [e for e in doc["objects"] if e["reason_code"] == "not_a_part"]
+    assert len(refused) == 1 and refused[0]["not_a_part"] and not refused[0]["found"]
+    assert all(e["edge_share"] is not None for e in doc["objects"])
+    assert doc["exif_orientation"] == 1
