@@ -17,9 +17,18 @@ noise of the fit), and subtracted before Otsu's threshold is taken (see
 :func:`flatten_background`). Otsu's threshold is then checked against the background's
 noise: a tiny part in a noisy picture makes it split the noise instead, and then the
 parts are what stands out from the background in the smoothed picture (``_stand_out``).
-On a flattened or smoothed picture a region is a part only when its outline lies on
-edges all round (``_flat_share``): what the fit leaves of a lamp's light crosses the
-threshold too, and a piece of a part is not a part.
+Every region is measured against its own surround (``_regions._edge_evidence``: the
+share of its outline on an edge, its edge step in units of the picture's noise). On a
+flattened or smoothed picture a region is a part only when its outline lies on edges all
+round: what the fit leaves of a lamp's light crosses the threshold too, and a piece of a
+part is not a part. Such a region is listed as no part (``Part.not_a_part``), never
+planned, and takes no other region with it: the picture is refused only when no region
+is a part.
+
+Modules, in data-flow order: ``_light`` (background surface, noise, the parts' class),
+``_regions`` (regions, holes, cut edges, edge evidence), ``_belt`` (a belt between
+rails), ``_find`` (the :class:`Scene`), ``_select`` (``at``, the largest part, part
+masks, frame points).
 """
 
 from ._find import (

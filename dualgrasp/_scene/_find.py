@@ -44,7 +44,9 @@ class Scene:
     Attributes
     ----------
     parts : tuple of Part
-        Every part, in ``id`` order.
+        Every region of ``min_area`` px or more, in ``id`` order: the parts, then the
+        regions that are no part (``Part.not_a_part`` says what failed), each with its
+        edge evidence (``Part.edge_share``, ``Part.edge_contrast``).
     labels : (h, w) int32 array
         Over the work area: the connected regions' labels (0 for background); part
         ``id`` is the region ``label_of[id]``, specks are regions of no part.
@@ -164,12 +166,16 @@ def find_parts(
     Returns
     -------
     Scene
+        Its ``parts`` are every region considered: the parts, then those that are no
+        part (on a flattened or smoothed picture, an outline off the edges along more
+        than ``MAX_FLAT_SHARE`` of it), listed with what failed.
 
     Raises
     ------
     NoObjectError
-        No part (the picture is uniform, holds only specks, or nothing stands out from
-        the background's noise).
+        No part (the picture is uniform, holds only specks, nothing stands out from
+        the background's noise, or no region of a flattened or smoothed picture lies on
+        edges all round).
     InvalidParameterError, DualGraspError
         A bad ``roi`` (``invalid_parameter``), a mask of another size (``invalid_input``).
     """
