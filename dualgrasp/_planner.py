@@ -22,7 +22,7 @@ from ._constraints import HandConstraints
 from ._dual import dual_points
 from ._errors import InvalidParameterError, NoObjectError, TooManyBoundaryPointsError
 from ._frame import boundary_to_plane, result_in_picture
-from ._image import alpha_hides, colour_varies, decode_image
+from ._image import alpha_hides, colour_varies, decode_image, exif_orientation
 from ._normals import BEND_REACH, _fit_adaptive, _noise, _Outline, fit_normals, robust_window
 from ._quality import (
     boundary_wrenches,
@@ -246,6 +246,7 @@ def plan_grasp_from_image(
         objects_truncated=len(scene.parts) > params.max_objects,
         work_area=scene.roi,
         outlines=outlines,
+        exif_orientation=exif_orientation(data),
     )
 
 
@@ -361,6 +362,10 @@ def _plan_part(
     max_points: int | None = None,
 ) -> GraspResult:
     """One part: its boundary with the frame marked, then the per-boundary pipeline."""
+    if part.not_a_part is not None:
+        # Listed so that the caller sees it, never planned.
+        why = f"region {part.id} is no part: {part.not_a_part}"
+        return _refused(None, params, clock, image, why, "not_a_part")
     refuse = part.touches_border and params.truncated == "refuse"
 
     def _boundary() -> Boundary:

@@ -150,6 +150,22 @@ class PartModel(_Strict):
         description="The edges that cut it; empty when it is fully in view."
     )
     note: str | None = Field(description="For a cut part, what that means for its grasp.")
+    not_a_part: str | None = Field(
+        default=None,
+        description="Why this region of the segmentation is no part (what failed); null for "
+        "a part. Such a region is listed, never planned (reason_code `not_a_part`).",
+    )
+    edge_share: float | None = Field(
+        default=None,
+        description="Share (0 to 1) of the region's outline on an edge of the picture it was "
+        "segmented in (a given mask's own); null when not measured (its outline all on the "
+        "frame).",
+    )
+    edge_contrast: float | None = Field(
+        default=None,
+        description="The step across the region's outline in units of the picture's noise "
+        "(its standard deviation); null when not measured or the picture has no noise.",
+    )
 
 
 class PartEntryModel(PartModel):
@@ -229,6 +245,14 @@ class GraspResponse(_Strict):
     )
     objects_truncated: bool = Field(
         description="The picture has more parts than max_objects; the first ones are listed."
+    )
+    exif_orientation: int | None = Field(
+        default=None,
+        ge=1,
+        le=8,
+        description="The EXIF orientation applied to the picture on decoding (1: as stored; "
+        "a phone JPEG's tag, as every viewer applies it): every coordinate is the displayed "
+        "picture's. Null for a boundary given as points.",
     )
     dual_points: list[DualPointModel] | None = Field(
         default=None,

@@ -142,6 +142,9 @@ _SQUARE_PART: dict[str, Any] = {
     "touches_border": False,
     "cut_edges": [],
     "note": None,
+    "not_a_part": None,
+    "edge_share": 1.0,
+    "edge_contrast": None,
 }
 
 # A real answer (frozen): the paper's 50 x 50 square at (15, 15) in an 80 x 80 image.
@@ -187,6 +190,7 @@ GRASP_EXAMPLE: dict[str, Any] = {
     "object": _SQUARE_PART,
     "objects": [_SQUARE_PART],
     "objects_truncated": False,
+    "exif_orientation": 1,
 }  # fmt: skip
 
 # A real answer (frozen): an ellipse given as 400 points, asked for min_quality=0.99.
@@ -222,6 +226,7 @@ NOT_FOUND_EXAMPLE: dict[str, Any] = {
     "object": None,
     "objects": [],
     "objects_truncated": False,
+    "exif_orientation": None,
 }
 
 _EXAMPLE_DETAILS = {

@@ -15,7 +15,8 @@ import numpy as np
 import pytest
 
 from dualgrasp import NoObjectError, decode_image, plan_grasp_from_image
-from dualgrasp._scene import EDGE_FLOOR, MAX_FLAT_SHARE, _flat_share, find_parts
+from dualgrasp._scene import find_parts
+from dualgrasp._scene._regions import EDGE_FLOOR, MAX_FLAT_SHARE, _flat_share
 
 from .lamp_scenes import LampScene, cover, encode, light, true_center
 
@@ -242,7 +243,7 @@ def test_a_big_low_contrast_plate_under_a_lamp_is_found_whole(scene: LampScene) 
     parts = find_parts(decode_image(encode(scene))).parts
     cx, cy = true_center(scene)
     drawn = float(cover(scene).sum())
-    (part,) = [p for p in parts if not p.touches_border]
+    (part,) = [p for p in parts if not p.touches_border and p.not_a_part is None]
     assert math.hypot(part.center_of_mass[0] - cx, part.center_of_mass[1] - cy) <= 2.0
     assert abs(part.area - drawn) <= 0.03 * drawn
     # Planned: a grasp on it, or a refusal for the noise of its outline (0.4-0.5 px
