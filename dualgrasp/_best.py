@@ -326,10 +326,14 @@ def _ascend(
 _DIRECTIONS = _tetrahedron_directions(_SEED_ORIENTATIONS)  # fixed: computed once
 
 
-def _seeds(w: FloatArray, extra: list[tuple[int, int, int, int]]) -> NDArray[np.intp]:
+def _seeds(
+    w: FloatArray, extra: list[tuple[int, int, int, int]], feas: HandConstraints | None = None
+) -> NDArray[np.intp]:
     unit = w / np.linalg.norm(w, axis=1, keepdims=True)
     dirs = _DIRECTIONS  # (s, 4, 3)
     seeds = np.argmax((dirs.reshape(-1, 3) @ unit.T).reshape(len(dirs), 4, -1), axis=2)
+    if feas is not None and feas.spanned:
+        seeds = _span_seeds(unit, feas, seeds)
     if extra:
         seeds = np.vstack((seeds, np.array(extra, dtype=np.intp)))
     # A seed with a repeated contact is still a valid start: ascent separates them.
@@ -339,6 +343,39 @@ def _seeds(w: FloatArray, extra: list[tuple[int, int, int, int]]) -> NDArray[np.
     return np.asarray(seeds[np.concatenate(([True], np.any(seeds[1:] != seeds[:-1], axis=1)))])
 
 
+# The hand's reach (issue 21): seeds drawn from discs of diameter max_span about this many
+# candidates evenly spread over the boundary, each with this many of the tetrahedron's
+# orientations (their four contacts are then within reach of each other from the start).
+_SPAN_CENTRES = 8
+_SPAN_ORIENTATIONS = _SEED_ORIENTATIONS // _SPAN_CENTRES
+
+
+def _span_seeds(
+    unit: FloatArray, feas: HandConstraints, seeds: NDArray[np.intp]
+) -> NDArray[np.intp]:
+    """Seeds within the hand's reach: the feasible ones of ``seeds``, then, about evenly
+    spread candidates, the tetrahedron's seeds among the candidates within half the reach
+    (any two of them within the reach). A seed with every contact out of reach of the
+    others can never climb into it: replacements keep the group feasible."""
+    k = unit.shape[0]
+    keep = seeds[feas.groups(seeds)] if len(seeds) else seeds
+    radius2 = feas.max_span2 / 4.0
+    dirs = _DIRECTIONS[:_SPAN_ORIENTATIONS].reshape(-1, 3)
+    out = [keep]
+    for c in np.linspace(0, k - 1, _SPAN_CENTRES).round().astype(np.intp):
+        gap = feas.points - feas.points[c]
+        near = np.einsum("ij,ij->i", gap, gap) <= radius2
+        if np.count_nonzero(near) < 4:
+            continue
+        score = dirs @ unit.T
+        score[:, ~near] = -np.inf
+        out.append(np.argmax(score.reshape(_SPAN_ORIENTATIONS, 4, -1), axis=2))
+    # No more seeds than without a reach: the feasible ones of the usual seeds first.
+    found = np.vstack(out)[:_SEED_ORIENTATIONS]
+    # Nothing within reach anywhere: one infeasible seed, which scores -inf.
+    return found if len(found) else seeds[:1]
+
+
 def best_grasp(
     candidates: Candidates,
     points: FloatArray,
@@ -346,6 +383,7 @@ def best_grasp(
     min_contact_distance: float = 0.0,
     com_inside: bool = False,
     start: tuple[int, int, int, int] | None = None,
+    max_span: float | None = None,
 ) -> BestOutcome:
     """The group of highest Ferrari-Canny epsilon among the candidates.
 
@@ -361,6 +399,8 @@ def best_grasp(
         Require the centre of mass strictly inside the quadrilateral of the contacts.
     start : tuple of 4 int, optional
         An extra starting group (e.g. the paper's first group).
+    max_span : float, optional
+        The hand's reach: largest distance between any two contacts (px).
 
     Returns
     -------
@@ -385,15 +425,18 @@ def best_grasp(
             min_contact_distance=min_contact_distance,
             com_inside=com_inside,
             start=None if start is None else _positions(keep, start),
+            max_span=max_span,
         )
         return _remap(out, keep)
-    feas = HandConstraints(points, min_contact_distance, com_inside)
+    feas = HandConstraints(points, min_contact_distance, com_inside, max_span)
 
     if k > _SUBSAMPLE:
         # Even subsample along the boundary (candidates sorted by boundary index).
         sub = _even(candidates.index, _SUBSAMPLE)
-        sub_feas = HandConstraints(feas.points[sub], min_contact_distance, com_inside)
-        sub_groups, sub_score = _ascend(w[sub], _seeds(w[sub], []), sub_feas, _SUB_ROUNDS)
+        sub_feas = HandConstraints(feas.points[sub], min_contact_distance, com_inside, max_span)
+        sub_groups, sub_score = _ascend(
+            w[sub], _seeds(w[sub], [], sub_feas), sub_feas, _SUB_ROUNDS
+        )
         top = sub[sub_groups[np.argsort(-sub_score, kind="stable")[:_REFINE]]]
         seeds = np.vstack((top, np.array(extra, dtype=np.intp).reshape(-1, 4)))
         # The subsample's optima are a few candidates from the full set's: polishing them
@@ -405,7 +448,7 @@ def best_grasp(
         groups = np.vstack((groups, sub[sub_groups]))
         score = np.concatenate((score, sub_score))
     else:
-        groups, score = _ascend(w, _seeds(w, extra), feas)
+        groups, score = _ascend(w, _seeds(w, extra, feas), feas)
 
     order = np.lexsort((np.arange(len(score)), -score))
     order = order[np.isfinite(score[order]) & (score[order] >= ROUNDING_EPSILON)]

@@ -28,6 +28,8 @@ class HandConstraints:
         Smallest distance between any two contacts (px), e.g. the finger width.
     com_inside : bool
         Require the centre of mass strictly inside the quadrilateral of the contacts.
+    max_span : float or None
+        The hand's reach: largest distance between any two contacts (px); None: no limit.
     """
 
     def __init__(
@@ -35,28 +37,50 @@ class HandConstraints:
         points: FloatArray,
         min_distance: float,
         com_inside: bool,
+        max_span: float | None = None,
     ) -> None:
         self.points = points  # contact positions relative to the centre of mass
         self.min_distance2 = min_distance * min_distance
         self.com_inside = com_inside
+        self.max_span2 = np.inf if max_span is None else max_span * max_span
 
     @property
     def active(self) -> bool:
-        return self.min_distance2 > 0 or self.com_inside
+        return self.min_distance2 > 0 or self.com_inside or self.spanned
+
+    @property
+    def spanned(self) -> bool:
+        """A reach limit is set (issue 21)."""
+        return bool(np.isfinite(self.max_span2))
+
+    def pair_ok(self, dist2: FloatArray) -> NDArray[np.bool_]:
+        """Whether two contacts this far apart (squared) may both be used."""
+        ok = dist2 >= self.min_distance2
+        if self.spanned:
+            ok &= dist2 <= self.max_span2
+        return np.asarray(ok)
 
     def replacements(self, groups: NDArray[np.intp], slot: int) -> NDArray[np.bool_]:
         """(s, m) mask: may candidate j take ``slot`` of group s?"""
         s, m = groups.shape[0], self.points.shape[0]
         ok = np.ones((s, m), dtype=bool)
         others = np.delete(groups, slot, axis=1)  # (s, 3)
-        if self.min_distance2 > 0:
+        if self.spanned:
+            # Squared distances as |p|^2 + |q|^2 - 2 p . q, one matrix product: the reach
+            # is checked against every candidate of every slot (the ascent's inner step).
+            sq = np.einsum("md,md->m", self.points, self.points)
+            kept_pts = self.points[others].reshape(-1, 2)  # (3s, 2)
+            d2 = sq[others.reshape(-1)][:, None] + sq[None, :] - 2.0 * (kept_pts @ self.points.T)
+            ok &= np.all(self.pair_ok(d2).reshape(s, 3, m), axis=1)
+        elif self.min_distance2 > 0:
             diff = self.points[None, :, None, :] - self.points[others][:, None, :, :]
-            ok &= np.all(np.einsum("smkd,smkd->smk", diff, diff) >= self.min_distance2, axis=2)
+            ok &= np.all(self.pair_ok(np.einsum("smkd,smkd->smk", diff, diff)), axis=2)
+        if self.min_distance2 > 0 or self.spanned:
             # The three that stay must also be far enough apart among themselves.
             kept = self.points[others]
             for a, b in ((0, 1), (0, 2), (1, 2)):
                 gap = kept[:, a] - kept[:, b]
-                ok &= (np.einsum("sd,sd->s", gap, gap) >= self.min_distance2)[:, None]
+                ok &= self.pair_ok(np.einsum("sd,sd->s", gap, gap))[:, None]
         if self.com_inside:
             ok &= _com_inside(self.points[others], self.points)
         return ok
@@ -65,11 +89,11 @@ class HandConstraints:
         """(s,) mask: does each whole group meet the constraints?"""
         pts = self.points[groups]  # (s, 4, 2)
         ok = np.ones(groups.shape[0], dtype=bool)
-        if self.min_distance2 > 0:
+        if self.min_distance2 > 0 or self.spanned:
             diff = pts[:, :, None, :] - pts[:, None, :, :]
             dist2 = np.einsum("sabd,sabd->sab", diff, diff)
             iu = np.triu_indices(4, 1)
-            ok &= np.all(dist2[:, iu[0], iu[1]] >= self.min_distance2, axis=1)
+            ok &= np.all(self.pair_ok(dist2[:, iu[0], iu[1]]), axis=1)
         if self.com_inside:
             ok &= _com_inside_groups(pts)
         return ok

@@ -29,15 +29,23 @@ from ._arrays import roll
 from ._boundary import segment_lengths
 from ._calibration import MAX_MM_PER_PX, MIN_MM_PER_PX, Calibration
 from ._errors import InvalidParameterError
+from ._keepout import scale_zones
 from ._subpixel import _resample
-from ._types import Boundary, Contact, GraspParams, GraspResult, Quality
+from ._types import Boundary, Contact, ContactRegion, GraspParams, GraspResult, Quality
 
 __all__ = ["LENGTH_PARAMETERS", "PlaneFrame", "boundary_to_plane", "result_in_picture"]
 
 FloatArray = NDArray[np.float64]
 
 #: The parameters that are lengths: mm with a calibration, px without.
-LENGTH_PARAMETERS = ("contact_tolerance", "min_contact_distance", "finger_width")
+LENGTH_PARAMETERS = (
+    "contact_tolerance",
+    "min_contact_distance",
+    "finger_width",
+    # The cell's constraints (issue 21); keep_out's coordinates are lengths too.
+    "max_span",
+    "min_region",
+)
 #: Holes are taken into account when the part's area falls short of its outline's by more
 #: than this share (less is the difference between a pixel count and a sub-pixel outline).
 HOLE_SHARE = 0.01
@@ -81,6 +89,8 @@ class PlaneFrame:
             value = getattr(params, name)
             if value is not None:
                 values[name] = value / self.scale
+        if params.keep_out:
+            values["keep_out"] = scale_zones(params.keep_out, 1.0 / self.scale)
         return replace(params, **values)
 
     def to_picture(self, points: FloatArray) -> FloatArray:
@@ -255,6 +265,7 @@ def result_in_picture(
                     float(frame.boundary.points[c.index, 1]),
                 ),
                 world_normal=(float(n[0]), float(n[1])),
+                region=_region_in_picture(c.region, px_points, s),
             )
         )
     cands = result.candidates
@@ -294,11 +305,29 @@ def _params_in_mm(planned: GraspParams, given: GraspParams, s: float) -> GraspPa
     values = {}
     for name in LENGTH_PARAMETERS:
         mine = getattr(given, name)
-        values[name] = mine if mine is not None else round(getattr(planned, name) * s, 4)
+        theirs = getattr(planned, name)
+        values[name] = mine if mine is not None or theirs is None else round(theirs * s, 4)
     if given.contact_tolerance is None and planned.contact_tolerance:
         # The profile's regions are at least a fingertip wide (not less by a rounding).
         values["contact_tolerance"] = max(values["contact_tolerance"], given.finger_width)
-    return replace(planned, calibration=given.calibration, **values)
+    return replace(planned, calibration=given.calibration, keep_out=given.keep_out, **values)
+
+
+def _region_in_picture(
+    region: ContactRegion | None, px_points: FloatArray, s: float
+) -> ContactRegion | None:
+    """A contact region planned in planning units: arcs in mm, end points in px."""
+    if region is None:
+        return None
+    a, b = region.start_index, region.end_index
+    return replace(
+        region,
+        start=region.start * s,
+        end=region.end * s,
+        length=region.length * s,
+        start_point=(float(px_points[a, 0]), float(px_points[a, 1])),
+        end_point=(float(px_points[b, 0]), float(px_points[b, 1])),
+    )
 
 
 def _area_centroid(p: FloatArray) -> tuple[float, FloatArray]:

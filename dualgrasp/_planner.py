@@ -17,12 +17,15 @@ from numpy.typing import ArrayLike, NDArray
 
 from ._best import best_grasp, region_ascent, region_reach, region_scores
 from ._boundary import _center_override, boundary_from_points, boundary_of_object
+from ._cell import Cell as _Cell
+from ._cell import with_regions as _with_regions
 from ._closure import ROUNDING_EPSILON, condition_of
 from ._constraints import HandConstraints
 from ._dual import dual_points
 from ._errors import InvalidParameterError, NoObjectError, TooManyBoundaryPointsError
 from ._frame import boundary_to_plane, result_in_picture
 from ._image import alpha_hides, colour_varies, decode_image
+from ._keepout import check_zones_in_picture
 from ._normals import BEND_REACH, _fit_adaptive, _noise, _Outline, fit_normals, robust_window
 from ._quality import (
     boundary_wrenches,
@@ -61,7 +64,7 @@ __all__ = ["plan_grasp_from_boundary", "plan_grasp_from_image"]
 
 T = TypeVar("T")
 
-STAGES = ("decode", "boundary", "normals", "duals", "search", "quality")
+STAGES = ("decode", "boundary", "normals", "duals", "search", "quality", "regions")
 # Distinct local optima of the best search re-ranked by their region epsilon, and how many
 # of the best of those then climb on the region epsilon itself.
 _RANKED = 12
@@ -173,6 +176,11 @@ def plan_grasp_from_image(
         # Checked before any work: the calibration's pixels must be this picture's (the
         # whole picture's, whatever the work area; a mask must be its size anyway).
         params.calibration.check_picture(image.shape)
+    if params.keep_out:
+        # Checked before any work: a zone off the picture is a mistake (units, axes).
+        cal = params.calibration
+        to_px = None if cal is None else cal.to_picture
+        check_zones_in_picture(params.keep_out, image.shape, to_px)
     given: NDArray[np.generic] | None = None
     if mask is not None:
         m = mask
@@ -512,15 +520,30 @@ def _normals(boundary: Boundary, params: GraspParams) -> tuple[Normals, GraspPar
     return _fit_adaptive(outline, params.neighbors), params, noise
 
 
+def _cell_search(
+    cands: Candidates, boundary: Boundary, normals: Normals, params: GraspParams, cell: _Cell
+) -> tuple[SearchOutcome, float, float]:
+    """:func:`_search` with the cell's test of a group (``min_region``), when one is set."""
+    accept = cell.accept(cands)
+    if accept is None:
+        return _search(cands, boundary, normals, params)
+    return _search(cands, boundary, normals, params, accept)
+
+
 def _search(
-    cands: Candidates, boundary: Boundary, normals: Normals, params: GraspParams
+    cands: Candidates,
+    boundary: Boundary,
+    normals: Normals,
+    params: GraspParams,
+    accept: Callable[[tuple[int, int, int, int]], bool] | None = None,
 ) -> tuple[SearchOutcome, float, float]:
     """The group (the paper's first, or the best), its region epsilon, and the best
-    epsilon at exact contacts that the search saw (for a no-grasp reason)."""
+    epsilon at exact contacts that the search saw (for a no-grasp reason). ``accept``:
+    a further test of a group (its independent regions' lengths, ``min_region``)."""
     rel = boundary.points[cands.index] - boundary.center_of_mass
     # Two fingertips cannot be closer than their width.
     min_distance = max(params.min_contact_distance, params.finger_width)
-    constraints = HandConstraints(rel, min_distance, params.com_inside)
+    constraints = HandConstraints(rel, min_distance, params.com_inside, params.max_span)
     assert params.contact_tolerance is not None
     tolerance = params.contact_tolerance
 
@@ -538,15 +561,23 @@ def _search(
         if first.group is None:
             return first, 0.0, 0.0
         nominal = ferrari_canny_epsilon(cands.wrench[list(first.group)])
+        if accept is not None and not accept(first.group):
+            return replace(first, group=None, condition=None), 0.0, nominal
         return first, float(region([first.group])[0]), nominal
     # The paper's first group (force closure alone: cheap) is one more starting point.
     seed = search_grasp(cands).group if not constraints.active else None
+    if constraints.spanned and not (constraints.min_distance2 > 0 or constraints.com_inside):
+        # A reach alone: the paper's first group is a start when it is within reach.
+        paper = search_grasp(cands).group
+        if paper is not None and constraints.groups(np.array([paper], dtype=np.intp))[0]:
+            seed = paper
     best = best_grasp(
         cands,
         rel,
         min_contact_distance=min_distance,
         com_inside=params.com_inside,
         start=seed,
+        max_span=params.max_span,
     )
     ranked = [(g, e) for g, e in best.ranked if e >= params.margin][:_RANKED]
     group, score = None, 0.0
@@ -584,6 +615,10 @@ def _search(
             climbed, _ = region_ascent(regions[:, ::2], cands.index, groups, constraints)
             groups = np.vstack((groups, climbed))
             scores = np.concatenate((scores, region_scores(regions, climbed)))
+        if accept is not None:
+            # A group may fail the further test: every ranked group is a fallback.
+            groups = np.vstack((groups, starts))
+            scores = np.concatenate((scores, region_scores(regions, starts)))
         order = np.lexsort((np.arange(len(scores)), -scores))
         for i in order:
             g = tuple(sorted(int(v) for v in groups[i]))
@@ -591,10 +626,14 @@ def _search(
             eps = ferrari_canny_epsilon(cands.wrench[list(g)])
             if eps >= max(params.margin, ROUNDING_EPSILON) and len(set(g)) == 4:
                 a, b, c, d = g
+                if accept is not None and not accept((a, b, c, d)):
+                    continue
                 group, score = (a, b, c, d), max(float(scores[i]), 0.0)
                 break
     elif ranked:
-        group, score = ranked[0][0], ranked[0][1]
+        fits = [(g, e) for g, e in ranked if accept is None or accept(g)]
+        if fits:
+            group, score = fits[0]
     condition = None if group is None else condition_of(cands.sign[list(group)])
     # The best group is chosen among all candidates: all of them were tested.
     outcome = SearchOutcome(
@@ -639,9 +678,12 @@ def _plan(
     on_frame = 0 if boundary.on_frame is None else int(np.count_nonzero(fitted & boundary.on_frame))
     passed = int(np.count_nonzero(fitted)) - on_frame
     removed = passed - cands.at_infinity - len(cands)  # by the contact-region rule
+    cell = _Cell.of(boundary, normals, params, floor)
+    unzoned = cands
+    cands = cell.restrict(cands)
     ruled = len(cands)
     outcome, region_eps, nominal = clock.run(
-        "search", lambda: _search(cands, boundary, normals, params)
+        "search", lambda: _cell_search(cands, boundary, normals, params, cell)
     )
     retried = bool(removed) and (outcome.group is None or region_eps < floor)
     retry_candidates, retry_group = 0, False
@@ -654,7 +696,8 @@ def _plan(
             every = dual_points(
                 boundary, normals, max_fit_error=max_fit_error, region=params.finger_width
             )
-            return (every, *_search(every, boundary, normals, params))
+            every = cell.restrict(every)
+            return (every, *_cell_search(every, boundary, normals, params, cell))
 
         every, again, again_eps, again_nominal = clock.run("search", _again)
         nominal = max(nominal, again_nominal)
@@ -678,9 +721,11 @@ def _plan(
         return eps, float(regional[0])
 
     epsilon, region_eps = clock.run("quality", _quality)
-    clock.timings_ms["total"] = sum(clock.timings_ms[s] for s in STAGES)
-
     found = outcome.group is not None and region_eps >= floor
+    spans = clock.run(
+        "regions", lambda: cell.regions(cands, outcome.group) if found else None
+    )
+    clock.timings_ms["total"] = sum(clock.timings_ms[s] for s in STAGES)
     contacts: tuple[Contact, ...] = ()
     reason: str | None = None
     code: ReasonCode | None = None
@@ -709,10 +754,17 @@ def _plan(
             exhausted=outcome.exhausted,
             nominal=max(nominal, epsilon),
         )
+        cell_reason = cell.reason(
+            unzoned, lambda c, p: _search(c, boundary, normals, p), unit=unit, scale=scale
+        )
+        if cell_reason is not None:
+            code, reason = cell_reason[0], f"{cell_reason[1]} ({reason})"
         epsilon = region_eps = 0.0
     else:
         assert outcome.group is not None
         contacts = tuple(_contact(g, boundary, normals, cands) for g in outcome.group)
+        if spans is not None:
+            contacts = _with_regions(contacts, spans, boundary)
     return GraspResult(
         found=found,
         condition=outcome.condition if found else None,

@@ -294,7 +294,9 @@ def _first_triple(
     m = s.shape[0]
     if m < 3:
         return None
-    pruned = constraints is not None and constraints.min_distance2 > 0
+    # Finger spacing and the hand's reach are pair constraints: pruned before any
+    # determinant.
+    pruned = constraints is not None and (constraints.min_distance2 > 0 or constraints.spanned)
     usable = np.ones(m, dtype=bool)
     pts = np.empty((0, 2))
     min_d2 = 0.0
@@ -302,9 +304,9 @@ def _first_triple(
         assert constraints is not None
         # Contacts too close to q for two fingers are pruned before any determinant.
         pts = constraints.points[: m + 1]
-        min_d2 = constraints.min_distance2
+        min_d2 = 1.0  # a flag from here on: the pairs are checked by constraints.pair_ok
         gap = pts[:m] - pts[m]
-        usable = np.einsum("ij,ij->i", gap, gap) >= min_d2
+        usable = constraints.pair_ok(np.einsum("ij,ij->i", gap, gap))
         if np.count_nonzero(usable) < 3:
             return None
     # On long prefixes the first few rows lazily (the usual case ends there), then every
@@ -340,8 +342,9 @@ def _first_in_row(
     rest = np.arange(i + 1, m)
     rest = rest[usable[rest]]
     if min_d2 > 0:
+        assert constraints is not None
         gap = pts[rest] - pts[i]
-        rest = rest[np.einsum("ij,ij->i", gap, gap) >= min_d2]
+        rest = rest[constraints.pair_ok(np.einsum("ij,ij->i", gap, gap))]
     if rest.size < 2:
         return None
     if budget is not None and not budget.spend(_CALL_COST + _PAIR_COST * rest.size):
@@ -366,8 +369,9 @@ def _first_in_row(
         mask = (sigma == s_ij) & (row[l_pos][None, :] == -s_ij)
         mask &= l_pos[None, :] > j_pos[:, None]
         if min_d2 > 0:
+            assert constraints is not None
             gap = pts[rest[j_pos]][:, None, :] - pts[rest[l_pos]][None, :, :]
-            mask &= np.einsum("ijd,ijd->ij", gap, gap) >= min_d2
+            mask &= constraints.pair_ok(np.einsum("ijd,ijd->ij", gap, gap))
         # np.nonzero walks the block in C order, lexicographic (j, l); the hits are
         # checked a batch at a time, since the first valid one is the answer.
         bj, bl = np.nonzero(mask)
@@ -406,8 +410,9 @@ def _first_in_block(
     sig = (upper - upper.T).astype(np.int8)
     lat = np.triu(np.ones((idx.size, idx.size), dtype=bool), 1)  # lat[j, l]: l > j
     if min_d2 > 0:
+        assert constraints is not None
         gap = pts[idx][:, None, :] - pts[idx][None, :, :]
-        lat &= np.einsum("ijd,ijd->ij", gap, gap) >= min_d2
+        lat &= constraints.pair_ok(np.einsum("ijd,ijd->ij", gap, gap))
     # A point with no usable face through q is in no group with q: skip it entirely.
     live = np.flatnonzero(np.any(sig != 0, axis=1))
     n = live.size

@@ -19,6 +19,7 @@ from ._types import (
     Boundary,
     Candidates,
     Contact,
+    ContactRegion,
     Edge,
     GraspParams,
     GraspResult,
@@ -147,7 +148,22 @@ def _contact(contact: Contact) -> dict[str, Any]:
             "point": [float(contact.world_point[0]), float(contact.world_point[1])],
             "normal": [float(contact.world_normal[0]), float(contact.world_normal[1])],
         }
+    if contact.region is not None:
+        out["region"] = _region(contact.region)
     return out
+
+
+def _region(region: ContactRegion) -> dict[str, Any]:
+    """A contact's independent region (issue 21): arcs in the answer's units, points px."""
+    return {
+        "start": float(region.start),
+        "end": float(region.end),
+        "length": float(region.length),
+        "start_index": int(region.start_index),
+        "end_index": int(region.end_index),
+        "start_point": [float(region.start_point[0]), float(region.start_point[1])],
+        "end_point": [float(region.end_point[0]), float(region.end_point[1])],
+    }
 
 
 def _world(result: GraspResult) -> dict[str, Any]:
@@ -328,7 +344,11 @@ def _calibration(data: Mapping[str, Any]) -> Calibration:
 
 
 def _contact_from_dict(data: Mapping[str, Any]) -> Contact:
-    contact = Contact(**_fields(Contact, data))
+    contact = Contact(**{k: v for k, v in _fields(Contact, data).items() if k != "region"})
+    region = data.get("region")
+    if isinstance(region, Mapping):
+        values = _fields(ContactRegion, region)
+        contact = dataclasses.replace(contact, region=ContactRegion(**values))
     world = data.get("world")
     if isinstance(world, Mapping) and "point" in world and "normal" in world:
         contact = dataclasses.replace(

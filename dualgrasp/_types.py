@@ -13,6 +13,7 @@ from numpy.typing import NDArray
 
 from ._calibration import Calibration
 from ._errors import InvalidParameterError
+from ._keepout import Zone, normalize_zones
 
 if TYPE_CHECKING:
     from ._frame import PlaneFrame
@@ -22,6 +23,7 @@ __all__ = [
     "Boundary",
     "Candidates",
     "Contact",
+    "ContactRegion",
     "GraspParams",
     "GraspResult",
     "Normals",
@@ -46,6 +48,10 @@ ReasonCode = Literal[
     "no_force_closure",
     "below_quality_floor",
     "search_exhausted",
+    # The cell's constraints (issue 21): keep_out, max_span, min_region.
+    "keep_out",
+    "beyond_reach",
+    "regions_too_small",
 ]
 
 Profile = Literal["robust", "paper"]
@@ -158,6 +164,21 @@ class GraspParams:
         than this along the boundary to a corner (a point whose tangent fit is rejected)
         or to another contact is not used, and the robust profile's contact regions are at
         least this long.
+    keep_out : tuple of zones
+        Keep-out zones (``docs/conventions.md``, "Keep-out zones"): each a rectangle
+        ``(x, y, w, h)`` (``w, h > 0``) or a simple polygon ``((x, y), ...)`` of 3 to 256
+        vertices, in px (mm in the part's plane with a ``calibration``), at most 64. No
+        contact, nor the fingertip's disc of diameter ``finger_width`` about it, overlaps a
+        zone; the grasp is searched among the points left. A zone wholly outside the
+        picture is refused.
+    max_span : float or None
+        The hand's reach: no two contacts farther apart than this (px, or mm with a
+        ``calibration``), > 0; applied inside the search. ``None``: no limit.
+    min_region : float
+        Smallest independent contact region (``docs/robust.md``, "Independent contact
+        regions") the grasp must have at every contact, as arc length along the boundary
+        (px, or mm with a ``calibration``), >= 0: the best grasp whose four regions are all
+        at least this long is returned. 0: any.
     """
 
     profile: Profile = "robust"
@@ -177,6 +198,10 @@ class GraspParams:
     max_objects: int = 64
     calibration: Calibration | None = None
     finger_width: float = 0.0
+    # The cell's constraints (issue 21).
+    keep_out: tuple[Zone, ...] = ()
+    max_span: float | None = None
+    min_region: float = 0.0
 
     def __post_init__(self) -> None:
         if self.profile not in PROFILE_DEFAULTS:
@@ -236,6 +261,21 @@ class GraspParams:
             raise InvalidParameterError("calibration must be a Calibration")
         if not (_is_number(self.finger_width) and 0.0 <= self.finger_width <= 1e6):
             raise InvalidParameterError("finger_width must be a finite number >= 0")
+        self._check_cell()
+
+    def _check_cell(self) -> None:
+        """The cell's constraints (issue 21): zones normalised to tuples of floats."""
+        object.__setattr__(self, "keep_out", normalize_zones(self.keep_out))
+        if self.max_span is not None and not (
+            _is_number(self.max_span) and 0.0 < self.max_span <= 1e6
+        ):
+            raise InvalidParameterError(
+                "max_span must be a number > 0 and <= 1e6 (px, or mm with a calibration)"
+            )
+        if not (_is_number(self.min_region) and 0.0 <= self.min_region <= 1e6):
+            raise InvalidParameterError(
+                "min_region must be a number from 0 to 1e6 (px, or mm with a calibration)"
+            )
 
     def with_profile_defaults(self, **auto: object) -> GraspParams:
         """These parameters with every ``None`` filled from the profile (or ``auto``)."""
@@ -365,6 +405,38 @@ class SearchOutcome:
 
 
 @dataclass(frozen=True, slots=True)
+class ContactRegion:
+    """A contact's independent region: the stretch of boundary its finger may land on.
+
+    Any four points, one in each of the grasp's four regions, are in force closure with
+    Ferrari-Canny epsilon at least ``min_quality`` (``docs/robust.md``, "Independent
+    contact regions"). The stretch runs along the boundary's direction of travel from
+    ``start_index`` to ``end_index`` (through index 0 when ``start_index > end_index``).
+
+    Attributes
+    ----------
+    start_index, end_index : int
+        Boundary indices of its first and last point.
+    start, end : float
+        Their arc positions along the boundary from its point 0 (px; mm in the part's
+        plane with a calibration).
+    length : float
+        Arc length from ``start`` to ``end`` along the stretch (px; mm with a calibration);
+        0 for a single point.
+    start_point, end_point : (x, y)
+        The end points in the picture (px).
+    """
+
+    start_index: int
+    end_index: int
+    start: float
+    end: float
+    length: float
+    start_point: tuple[float, float]
+    end_point: tuple[float, float]
+
+
+@dataclass(frozen=True, slots=True)
 class Contact:
     """One finger: where it touches and how it pushes.
 
@@ -380,6 +452,8 @@ class Contact:
     sign: int
     world_point: tuple[float, float] | None = None
     world_normal: tuple[float, float] | None = None
+    #: The contact's independent region (issue 21), None when not computed.
+    region: ContactRegion | None = None
 
 
 @dataclass(frozen=True, slots=True)

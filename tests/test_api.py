@@ -51,6 +51,7 @@ EXPORTED = {
     "SearchOutcome",
     "BestOutcome",
     "Contact",
+    "ContactRegion",
     "Quality",
     "SearchStats",
     "Part",

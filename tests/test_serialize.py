@@ -80,6 +80,7 @@ def dataclasses_replace_floats(c: dualgrasp.Contact) -> dualgrasp.Contact:
         sign=int(c.sign),
         world_point=None if c.world_point is None else _floats(c.world_point),
         world_normal=None if c.world_normal is None else _floats(c.world_normal),
+        region=c.region,  # plain Python numbers already (issue 21)
     )
 
 

@@ -1,0 +1,289 @@
+"""The cell's constraints (issue 21): the hand's reach, keep-out zones, independent
+contact regions; each checked against an independent reference (tests/reference.py)."""
+
+from __future__ import annotations
+
+import itertools
+
+import cv2
+import numpy as np
+import pytest
+
+from dualgrasp import (
+    GraspParams,
+    HandConstraints,
+    InvalidParameterError,
+    plan_grasp_from_boundary,
+    plan_grasp_from_image,
+    result_from_dict,
+    result_to_dict,
+    search_grasp,
+)
+from dualgrasp._best import best_grasp
+from dualgrasp._keepout import allowed_points, normalize_zones, zone_polygon
+from dualgrasp._quality import boundary_wrenches
+from dualgrasp._regions import independent_regions
+
+from . import shapes
+from .reference import appendix_search, exact_force_closure, face_epsilon
+from .test_best import shape_candidates
+
+
+def png(img: np.ndarray) -> bytes:
+    ok, buf = cv2.imencode(".png", img)
+    assert ok
+    return buf.tobytes()
+
+
+def _ellipse_png(size: int = 300) -> bytes:
+    part = shapes.ellipse(1.6).transformed(17.0, size * 0.8, (size / 2, size / 2))
+    return png(part.render((size, size), antialias=True))
+
+
+def _rect_png(size: int = 300) -> bytes:
+    part = shapes.rectangle(1.0, 0.6).transformed(8.0, size * 0.7, (size / 2, size / 2))
+    return png(part.render((size, size), antialias=True))
+
+
+def _pairwise(points: np.ndarray) -> np.ndarray:
+    p = np.asarray(points, dtype=np.float64)
+    return np.linalg.norm(p[:, None] - p[None], axis=-1)[np.triu_indices(len(p), 1)]
+
+
+# --------------------------------------------------------------------------- reach
+
+
+@pytest.mark.parametrize("span", [40.0, 60.0, 90.0])
+def test_max_span_inside_the_first_search(span: float) -> None:
+    """The Appendix with the reach applied to every group it considers, against the
+    reference run literally with an independent reach test."""
+    c, pts = shape_candidates(shapes.triangle(), 8.0, 90, 30)
+    cons = HandConstraints(pts, 0.0, False, span)
+
+    def accept(g: tuple[int, ...]) -> bool:
+        return bool(_pairwise(pts[list(g)]).max() <= span)
+
+    group, _, tested = appendix_search(c.wrench, accept)
+    out = search_grasp(c, constraints=cons)
+    assert (out.group, out.tested) == (group, tested)
+
+
+def test_max_span_is_searched_not_filtered() -> None:
+    """The best search keeps every contact within reach, and finds a grasp where the
+    unconstrained best one is out of reach (a filter afterwards would find none)."""
+    c, pts = shape_candidates(shapes.ellipse(1.3), 0.0, 120, 80)
+    free = best_grasp(c, pts)
+    assert free.group is not None
+    reach = 0.8 * float(_pairwise(pts[list(free.group)]).max())
+    out = best_grasp(c, pts, max_span=reach)
+    assert out.group is not None
+    assert _pairwise(pts[list(out.group)]).max() <= reach
+    assert exact_force_closure(c.wrench[list(out.group)])
+
+
+def test_max_span_in_the_pipeline_and_beyond_reach() -> None:
+    data = _ellipse_png()
+    free = plan_grasp_from_image(data, GraspParams())
+    assert free.found
+    spread = float(_pairwise([c.point for c in free.contacts]).max())
+    near = plan_grasp_from_image(data, GraspParams(max_span=0.9 * spread))
+    assert near.found
+    assert _pairwise([c.point for c in near.contacts]).max() <= 0.9 * spread + 1e-9
+    far = plan_grasp_from_image(data, GraspParams(max_span=20.0))
+    assert not far.found
+    assert far.reason_code == "beyond_reach"
+    assert "max_span=20" in (far.reason or "")
+
+
+# --------------------------------------------------------------------------- zones
+
+
+def test_zone_validation_names_the_zone() -> None:
+    with pytest.raises(InvalidParameterError, match=r"keep_out\[1\].*intersects itself"):
+        GraspParams(keep_out=((0, 0, 5, 5), ((0, 0), (10, 10), (10, 0), (0, 10))))
+    with pytest.raises(InvalidParameterError, match=r"keep_out\[0\]\[2\]"):
+        GraspParams(keep_out=((0, 0, float("nan"), 5),))
+    with pytest.raises(InvalidParameterError, match="at most 64"):
+        GraspParams(keep_out=tuple((i, 0, 1, 1) for i in range(65)))
+    with pytest.raises(InvalidParameterError, match=r"keep_out\[0\].*w and h"):
+        GraspParams(keep_out=((0, 0, 0, 5),))
+    with pytest.raises(InvalidParameterError, match=r"keep_out\[0\].*outside the 300x300"):
+        plan_grasp_from_image(_ellipse_png(), GraspParams(keep_out=((400, 0, 10, 10),)))
+    with pytest.raises(InvalidParameterError, match="max_span"):
+        GraspParams(max_span=0.0)
+    with pytest.raises(InvalidParameterError, match="min_region"):
+        GraspParams(min_region=-1.0)
+    # Lists become tuples of floats: equal parameters, the same hash.
+    a = GraspParams(keep_out=[[1, 2, 3, 4], [[0, 0], [4, 0], [0, 4]]])  # type: ignore[list-item]
+    b = GraspParams(keep_out=((1.0, 2.0, 3.0, 4.0), ((0.0, 0.0), (4.0, 0.0), (0.0, 4.0))))
+    assert a == b
+
+
+def test_allowed_points_against_opencv() -> None:
+    """Inside a zone or within the radius of it, by cv2.pointPolygonTest's distance."""
+    rng = np.random.default_rng(21)
+    zones = normalize_zones([[10, 20, 30, 15], [[50, 50], [90, 60], [70, 95], [60, 70]]])
+    pts = rng.uniform(0, 100, size=(4000, 2))
+    radius = 4.0
+    got = allowed_points(pts, zones, radius)
+    want = np.ones(len(pts), dtype=bool)
+    for zone in zones:
+        poly = zone_polygon(zone).astype(np.float32).reshape(-1, 1, 2)
+        for i, (x, y) in enumerate(pts):
+            d = cv2.pointPolygonTest(poly, (float(x), float(y)), True)  # > 0 inside
+            if d >= -radius:
+                want[i] = False
+    # Points within float rounding of the disc's edge may go either way.
+    assert np.count_nonzero(got != want) <= 2
+    assert np.count_nonzero(~got) > 200
+
+
+def _disc_clear(point: tuple[float, float], zones: tuple, radius: float) -> bool:
+    for zone in zones:
+        poly = zone_polygon(zone).astype(np.float32).reshape(-1, 1, 2)
+        if cv2.pointPolygonTest(poly, (float(point[0]), float(point[1])), True) >= -radius:
+            return False
+    return True
+
+
+def test_keep_out_is_searched_among_allowed_points() -> None:
+    data = _rect_png()
+    free = plan_grasp_from_image(data, GraspParams(finger_width=6.0))
+    assert free.found
+    # A zone over each of the free grasp's contacts.
+    zones = tuple((c.point[0] - 12, c.point[1] - 12, 24.0, 24.0) for c in free.contacts[:2])
+    out = plan_grasp_from_image(data, GraspParams(finger_width=6.0, keep_out=zones))
+    assert out.found
+    norm = normalize_zones(zones)
+    for c in out.contacts:
+        assert _disc_clear(c.point, norm, 3.0)
+        assert c.region is not None
+        for end in (c.region.start_point, c.region.end_point):
+            assert _disc_clear(end, norm, 3.0)
+    # The result says what was asked, and reproduces.
+    again = plan_grasp_from_image(data, out.params)
+    assert result_to_dict(again)["contacts"] == result_to_dict(out)["contacts"]
+    doc = result_to_dict(out)
+    assert result_from_dict(doc).params == out.params
+
+
+def test_keep_out_covering_the_part() -> None:
+    out = plan_grasp_from_image(_rect_png(), GraspParams(keep_out=((0, 0, 300, 150),)))
+    assert not out.found
+    assert out.reason_code == "keep_out"
+    share = float((out.reason or "").split(" % of the outline")[0].split()[-1])
+    assert 30.0 < share < 70.0
+
+
+def test_keep_out_in_mm_with_a_scale() -> None:
+    """With mm_per_px the zones are mm in the plane: the same zones in px, scaled."""
+    from dualgrasp import Calibration
+
+    data = _rect_png()
+    px = GraspParams(keep_out=((100, 60, 40, 200),))
+    s = 0.5
+    mm = GraspParams(keep_out=((50, 30, 20, 100),), calibration=Calibration(mm_per_px=s))
+    a, b = plan_grasp_from_image(data, px), plan_grasp_from_image(data, mm)
+    assert a.found and b.found
+    assert [c.index for c in a.contacts] == [c.index for c in b.contacts]
+    assert b.params.keep_out == mm.keep_out
+    for ca, cb in zip(a.contacts, b.contacts, strict=True):
+        assert ca.region is not None and cb.region is not None
+        assert cb.region.length == pytest.approx(ca.region.length * s, rel=1e-9)
+
+
+# --------------------------------------------------------------------------- regions
+
+
+def _regions_of(result):  # type: ignore[no-untyped-def]
+    p = result.params
+    wrench = boundary_wrenches(result.boundary, result.normals, result.quality.torque_scale)
+    eligible = result.normals.fit_error < p.max_fit_error
+    contacts = np.array([c.index for c in result.contacts], dtype=np.intp)
+    spans = independent_regions(wrench, result.boundary.points, eligible, contacts, p.min_quality)
+    return wrench, eligible, spans
+
+
+def _signs_ok(w: np.ndarray) -> np.ndarray:
+    """Force closure of (n, 4, 3) tetrahedra by numpy's determinants (float)."""
+    lam = np.stack([np.linalg.det(np.delete(w, i, axis=1)) * (-1) ** i for i in range(4)], 1)
+    return np.all(lam > 0, axis=1) | np.all(lam < 0, axis=1)
+
+
+def _star_png() -> bytes:
+    return png(shapes.star().transformed(5, 240, (150, 150)).render((300, 300), True))
+
+
+@pytest.mark.parametrize(
+    "make", [_ellipse_png, _rect_png, _star_png], ids=["ellipse", "rectangle", "star"]
+)
+def test_regions_hold_for_sampled_tuples_and_are_maximal(make) -> None:  # type: ignore[no-untyped-def]
+    result = plan_grasp_from_image(make(), GraspParams())
+    assert result.found
+    wrench, eligible, spans = _regions_of(result)
+    assert spans is not None
+    floor = max(result.params.min_quality, 1e-12)
+    # The result carries the same regions.
+    assert [(c.region.start_index, c.region.end_index) for c in result.contacts] == list(
+        zip(spans.start, spans.end, strict=True)
+    )
+    regions = spans.points
+    for r, c in zip(regions, result.contacts, strict=True):
+        assert c.index in r
+    rng = np.random.default_rng(1988)
+    # 4000 random tuples, plus the regions' ends: exact force closure and the floor.
+    picks = np.column_stack([rng.choice(r, 4000) for r in regions])
+    ends = np.array(list(itertools.product(*[(r[0], r[-1]) for r in regions])))
+    picks = np.vstack((picks, ends))
+    w = wrench[picks]
+    assert np.all(face_epsilon(w) >= floor)
+    for row in w[:300]:  # exact elimination, slower: a share of them
+        assert exact_force_closure(row)
+    assert np.all(_signs_ok(w))
+    # Maximality: one more point at either end of any region is either not a place a
+    # finger may land (a corner, another region) or breaks some tuple.
+    m = len(result.boundary.points)
+    taken = np.concatenate(regions)
+    for i, r in enumerate(regions):
+        for nxt in ((r[0] - 1) % m, (r[-1] + 1) % m):
+            if not eligible[nxt] or nxt in taken:
+                continue
+            others = [regions[j] for j in range(4) if j != i]
+            grid = np.array(list(itertools.product(*others)))
+            tuples = np.insert(grid, i, nxt, axis=1)
+            tw = wrench[tuples]
+            bad = ~_signs_ok(tw) | (face_epsilon(tw) < floor)
+            assert bad.any(), f"region {i} could take point {nxt}"
+
+
+def test_min_region() -> None:
+    data = _ellipse_png()
+    free = plan_grasp_from_image(data, GraspParams())
+    shortest = min(c.region.length for c in free.contacts if c.region is not None)
+    longest = max(c.region.length for c in free.contacts if c.region is not None)
+    # Asked for what the free grasp has: the same grasp.
+    same = plan_grasp_from_image(data, GraspParams(min_region=shortest))
+    assert [c.index for c in same.contacts] == [c.index for c in free.contacts]
+    more = plan_grasp_from_image(data, GraspParams(min_region=shortest + 1.0))
+    if more.found:
+        lengths = [c.region.length for c in more.contacts if c.region is not None]
+        assert len(lengths) == 4 and min(lengths) >= shortest + 1.0
+    else:
+        assert more.reason_code == "regions_too_small"
+    none = plan_grasp_from_image(data, GraspParams(min_region=10 * longest))
+    assert not none.found
+    assert none.reason_code == "regions_too_small"
+
+
+def test_regions_from_a_boundary_and_the_paper_profile() -> None:
+    t = np.linspace(0, 2 * np.pi, 400, endpoint=False)
+    pts = np.column_stack((150 + 100 * np.cos(t), 150 + 60 * np.sin(t)))
+    for params in (GraspParams(), GraspParams(profile="paper")):
+        out = plan_grasp_from_boundary(pts, params)
+        assert out.found
+        assert all(c.region is not None and c.region.length >= 0 for c in out.contacts)
+        doc = result_to_dict(out)
+        assert set(doc["contacts"][0]["region"]) == {
+            "start", "end", "length", "start_index", "end_index", "start_point", "end_point"
+        }
+        assert result_to_dict(result_from_dict(doc)) == doc
