@@ -24,6 +24,7 @@ from numpy.typing import NDArray
 from ._calibration import Calibration, calibration_from_dict, calibration_from_options
 from ._chessboard import calibrate_chessboard, parse_inner_corners
 from ._errors import DualGraspError, InvalidBoundaryError, InvalidParameterError
+from ._keepout import parse_zones
 from ._overlay import render_overlay
 from ._planner import plan_grasp_from_boundary, plan_grasp_from_image
 from ._serialize import result_to_dict
@@ -75,6 +76,8 @@ def _run(args: argparse.Namespace) -> GraspResult:
         for f in dataclasses.fields(GraspParams)
         if f.name != "calibration" and getattr(args, f.name) is not None
     }
+    if args.keep_out is not None:
+        given["keep_out"] = parse_zones(args.keep_out)
     params = GraspParams(**given, calibration=_calibration(args))
     com: list[float] | None = args.center_of_mass
     if args.boundary is not None:
@@ -168,6 +171,16 @@ def _parser() -> argparse.ArgumentParser:
         "planner parameters (GraspParams; unset ones take the profile's value)"
     )
     _add_param_options(params)
+    params.add_argument(
+        "--keep-out",
+        dest="keep_out",
+        action="append",
+        default=None,
+        metavar="ZONE",
+        help="a keep-out zone no finger may touch, repeatable: X,Y,W,H (a rectangle) or "
+        "JSON ([x, y, w, h], [[x, y], ...] a polygon, or a list of zones); px, mm with a "
+        "calibration (see docs/conventions.md)",
+    )
     calibration = parser.add_argument_group(
         "calibration: plan in the part's plane, in mm (at most one of --mm-per-px, "
         "--homography, --calibration; see docs/conventions.md)"
@@ -205,7 +218,7 @@ def _add_param_options(group: argparse._ArgumentGroup) -> None:
     hints = typing.get_type_hints(GraspParams)
     helps = _param_help()
     for f in dataclasses.fields(GraspParams):
-        if f.name == "calibration":  # its own options: _calibration
+        if f.name in ("calibration", "keep_out"):  # their own options: _calibration, below
             continue
         flag = "--" + f.name.replace("_", "-")
         default = f.default
@@ -260,6 +273,9 @@ _PARAM_HELP = {
     "min_quality": "quality floor in [0, 1): return a grasp only if its epsilon reaches it",
     "min_contact_distance": "smallest distance between two contacts (px), e.g. finger width",
     "com_inside": "require the centre of mass inside the quadrilateral of the contacts",
+    "max_span": "the hand's reach: no two contacts farther apart (px, mm with a calibration)",
+    "min_region": "smallest independent contact region at every contact, as arc length "
+    "(px, mm with a calibration)",
     "threshold": "fixed grey-level threshold in the image's own range; Otsu's by default",
     "invert": "object is the dark (--invert) or bright (--no-invert) class; by default "
     "the class dominating the image border is background",

@@ -132,7 +132,11 @@ def _build(
         raise ValueError("give exactly one of image= (and/or mask=) and boundary=")
     if "mask" in params:  # not a query parameter: the file goes beside the image
         raise ValueError("mask is a keyword argument of its own, sent as a multipart file")
-    query = {k: _query_value(v) for k, v in params.items() if v is not None}
+    query = {k: _query_value(v) for k, v in params.items() if v is not None and k != "keep_out"}
+    zones = params.get("keep_out")
+    if zones is not None and len(zones):
+        # Keep-out zones (issue 21): one JSON-encoded list, rectangles and polygons alike.
+        query["keep_out"] = json.dumps([np.asarray(z, dtype=np.float64).tolist() for z in zones])
     headers: dict[str, str] = {}
     if boundary is None:
         if center_of_mass is not None:
@@ -305,8 +309,9 @@ class Client(_Base):
             Override of the centre of mass (px).
         **params
             Query parameters: every field of :class:`~dualgrasp.GraspParams`
-            (``profile="paper"``, ``min_quality=0.1``, ...) and any other the service
-            documents (``include_dual_points=True``...). ``None`` values are left out.
+            (``profile="paper"``, ``min_quality=0.1``, ``keep_out=[(x, y, w, h),
+            [(x, y), ...]]``, ``max_span=300``, ...) and any other the service documents
+            (``include_dual_points=True``...). ``None`` values are left out.
 
         Returns
         -------

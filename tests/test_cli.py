@@ -71,7 +71,7 @@ def test_json_field_names_are_the_service_ones(
     doc = json.loads(out)
     assert {"found", "condition", "contacts", "center_of_mass", "quality", "search"} <= set(doc)
     assert {"timings_ms", "reason", "params", "dual_points"} <= set(doc)
-    assert set(doc["contacts"][0]) == {"index", "point", "normal", "dual", "sign"}
+    assert set(doc["contacts"][0]) == {"index", "point", "normal", "dual", "sign", "region"}
     assert {"epsilon", "torque_scale"} <= set(doc["quality"])
     assert {"tested", "tested_positive", "tested_negative", "candidates", "boundary_points"} <= set(
         doc["search"]
@@ -277,3 +277,26 @@ def test_help_gives_the_unit_of_max_fit_error(capsys: pytest.CaptureFixture[str]
     start = text.rindex("--max-fit-error MAX_FIT_ERROR")  # the entry, not the usage line
     entry = text[start : text.index("--margin MARGIN", start)]
     assert "px^2" in entry and "degrees" in entry
+
+
+def test_cell_constraints_options(square: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """--keep-out (repeated, both forms), --max-span and --min-region reach the planner and
+    come back in params (issue 21)."""
+    argv = [str(square), "--json", "--keep-out", "0,0,20,10"]
+    argv += ["--keep-out", "[[60, 60], [70, 60], [70, 70]]", "--max-span", "500"]
+    argv += ["--min-region", "1.5"]
+    code, out, _ = run(argv, capsys)
+    doc = json.loads(out)
+    zones = [[0.0, 0.0, 20.0, 10.0], [[60.0, 60.0], [70.0, 60.0], [70.0, 70.0]]]
+    assert doc["params"]["keep_out"] == zones
+    assert doc["params"]["max_span"] == 500.0
+    assert doc["params"]["min_region"] == 1.5
+    params = GraspParams(
+        keep_out=((0, 0, 20, 10), ((60, 60), (70, 60), (70, 70))), max_span=500.0, min_region=1.5
+    )
+    expected = plan_grasp_from_image(square.read_bytes(), params)
+    assert without_timings(doc) == without_timings(result_to_dict(expected))
+    assert code == (0 if expected.found else 1)
+    code, _, err = run([str(square), "--keep-out", "1,2,3"], capsys)
+    assert code == 2
+    assert "keep_out[0]" in err

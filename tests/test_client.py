@@ -79,7 +79,7 @@ def test_parameters_reach_the_planner(client: Client) -> None:
     assert remote.params == local.params
     assert remote.contacts == tuple(
         dualgrasp.Contact(int(c.index), tuple(map(float, c.point)), tuple(map(float, c.normal)),
-                          tuple(map(float, c.dual)), int(c.sign))
+                          tuple(map(float, c.dual)), int(c.sign), region=c.region)
         for c in local.contacts
     )  # fmt: skip
     # include_dual_points=True: the candidates come back too, in the search order.
@@ -632,3 +632,14 @@ async def test_async_mask_and_calibrate(server: LiveServer) -> None:
     assert _without_timings(result_to_dict(remote)) == _without_timings(result_to_dict(local))
     assert png.startswith(b"\x89PNG")
     assert cal == dualgrasp.calibrate_chessboard(board, (9, 6), 20.0)
+
+
+def test_cell_constraints_reach_the_planner(client: Client) -> None:
+    """keep_out (rectangles and polygons), max_span and min_region (issue 21)."""
+    data = encode(part_image(300))
+    zones = [(20.0, 20.0, 60.0, 40.0), [(200.0, 220.0), (280.0, 220.0), (240.0, 290.0)]]
+    params = GraspParams(keep_out=zones, max_span=250.0, min_region=2.0)  # type: ignore[arg-type]
+    remote = client.plan(data, keep_out=zones, max_span=250.0, min_region=2.0)
+    local = dualgrasp.plan_grasp_from_image(data, params)
+    assert remote.params == local.params
+    assert _without_timings(result_to_dict(remote)) == _without_timings(result_to_dict(local))
