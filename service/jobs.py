@@ -162,6 +162,7 @@ def _run(job: Job) -> Reply:
                 "malformed_boundary",
                 "center_of_mass given both in the query and in the body; give it once",
             )
+        params = _body_keep_out(job.data, params)
         result = dualgrasp.plan_grasp_from_boundary(
             points,
             params,
@@ -205,12 +206,12 @@ def parse_boundary_json(
         raise ProblemError("malformed_json", f"the body is not valid JSON: {exc}") from None
     if not isinstance(doc, dict):
         raise ProblemError("malformed_boundary", "the body must be a JSON object")
-    unknown = sorted(set(doc) - {"boundary", "center_of_mass"})
+    unknown = sorted(set(doc) - {"boundary", "center_of_mass", "keep_out"})
     if unknown:
         raise ProblemError(
             "malformed_boundary",
             f"unknown member(s) {', '.join(map(repr, unknown))}; expected 'boundary' and "
-            "optionally 'center_of_mass' (parameters go in the query)",
+            "optionally 'center_of_mass' and 'keep_out' (parameters go in the query)",
         )
     if "boundary" not in doc:
         raise ProblemError("malformed_boundary", "missing member 'boundary'")
@@ -235,6 +236,20 @@ def parse_boundary_json(
     if com is not None and com_pair is None:
         raise ProblemError("malformed_boundary", "'center_of_mass' must be [x, y] or null")
     return points, com_pair
+
+
+def _body_keep_out(data: bytes, params: Any) -> Any:
+    """``params`` with the body's ``keep_out`` member (issue 21), when it has one; a JSON
+    body already parsed once by :func:`parse_boundary_json`, so valid JSON."""
+    zones = json.loads(data).get("keep_out")
+    if zones is None:
+        return params
+    if params.keep_out:
+        raise ProblemError(
+            "invalid_parameter", "keep_out given both in the query and in the body; give it once"
+        )
+    # GraspParams checks (and normalises) the zones: a bad one is 422 naming it.
+    return dataclasses.replace(params, keep_out=zones)
 
 
 def _as_pair(p: object) -> tuple[float, float] | None:

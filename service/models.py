@@ -30,6 +30,7 @@ __all__ = [
     "Problem",
     "QualityModel",
     "Ready",
+    "RegionModel",
     "SearchModel",
     "WorldContactModel",
 ]
@@ -46,6 +47,26 @@ class WorldContactModel(_Strict):
 
     point: Point = Field(description="Contact point [X, Y] in the plane (mm).")
     normal: Point = Field(description="Unit inward normal [nx, ny] in the plane.")
+
+
+class RegionModel(_Strict):
+    """A contact's independent region (issue 21): any four points, one in each of the
+    four regions, are in force closure with epsilon at least `params.min_quality`."""
+
+    start: float = Field(
+        description="Arc position of its first point along the boundary from point 0 "
+        "(px; mm with a calibration, as `units` says)."
+    )
+    end: float = Field(description="Arc position of its last point (px or mm).")
+    length: float = Field(
+        ge=0, description="Arc length from start to end along the boundary (px or mm)."
+    )
+    start_index: int = Field(ge=0, description="Boundary index of its first point.")
+    end_index: int = Field(
+        ge=0, description="Boundary index of its last point (below start_index through 0)."
+    )
+    start_point: Point = Field(description="Its first point [x, y] (px).")
+    end_point: Point = Field(description="Its last point [x, y] (px).")
 
 
 class ContactModel(_Strict):
@@ -65,6 +86,11 @@ class ContactModel(_Strict):
     world: WorldContactModel | None = Field(
         default=None,
         description="With a calibration: the contact and its normal in the part's plane (mm).",
+    )
+    region: RegionModel | None = Field(
+        default=None,
+        description="The contact's independent region: the stretch of boundary its finger "
+        "may land anywhere on (issue 21).",
     )
 
 
@@ -247,6 +273,13 @@ class BoundaryRequest(_Strict):
         default=None,
         description="Override of the centre of mass (px); area centroid if omitted. More "
         "than the part's size outside the boundary's bounding box: 422 `invalid_parameter`.",
+    )
+    keep_out: list[tuple[float, float, float, float] | list[Point]] | None = Field(
+        default=None,
+        max_length=64,
+        description="Keep-out zones, as the `keep_out` query parameter (px, mm with a "
+        "calibration): rectangles [x, y, w, h] (w, h > 0) and simple polygons [[x, y], ...] "
+        "of 3 to 256 vertices, at most 64; given here or in the query, not both.",
     )
 
 

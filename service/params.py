@@ -24,6 +24,7 @@ from starlette.concurrency import run_in_threadpool
 from starlette.datastructures import QueryParams
 
 from dualgrasp import Calibration, GraspParams, InvalidParameterError, calibration_from_options
+from dualgrasp._keepout import parse_zones
 
 from .problems import ProblemError
 
@@ -115,8 +116,27 @@ _CALIBRATION_OPTIONS: dict[str, tuple[Any, Any, str]] = {
         "mm_per_px, homography and calibration.",
     ),
 }
+#: The keep-out zones (issue 21): a query option of its own, the one that may repeat.
+_ZONE_OPTIONS: dict[str, tuple[Any, Any, str]] = {
+    "keep_out": (
+        list[str] | None,
+        None,
+        "Keep-out zones no finger may touch (px; mm in the part's plane with a calibration, "
+        "as the answer's `units` say): repeat `keep_out=x,y,w,h` (a rectangle, w and h > 0) "
+        "or give JSON: a rectangle `[x, y, w, h]`, a simple polygon `[[x, y], ...]` (3 to "
+        "256 vertices), or a list of zones `[[x, y, w, h], [[x, y], ...]]`. At most 64 "
+        "zones. No contact, nor the fingertip's disc of diameter `finger_width` about it, "
+        "overlaps a zone; the grasp is searched among the points left (`found: false`, "
+        "`reason_code: keep_out` when none is). A self-intersecting polygon, a NaN, more "
+        "than 64 zones or a zone wholly outside the picture: 422 `invalid_parameter` "
+        "naming the zone (`keep_out[i]`). For a JSON body it may be given in the body "
+        "instead (`keep_out`), not in both.",
+    ),
+}
 #: ``GraspParams`` fields that are not query values (given through other options).
-_NOT_QUERY = frozenset({"calibration"})
+_NOT_QUERY = frozenset({"calibration", "keep_out"})
+#: Query parameters that may be given more than once.
+_REPEATABLE = frozenset({"keep_out"})
 
 
 def grasp_params_fields() -> list[tuple[str, Any, Any, str]]:
@@ -136,6 +156,7 @@ def query_parameter_names() -> frozenset[str]:
         [name for name, *_ in grasp_params_fields() if name not in _NOT_QUERY]
         + list(_OPTIONS)
         + list(_CALIBRATION_OPTIONS)
+        + list(_ZONE_OPTIONS)
     )
 
 
@@ -152,6 +173,8 @@ def _build_dependency() -> Any:
         parameters.append(_query_parameter(name, typ, default, doc))
     for name, (typ, default, doc) in _CALIBRATION_OPTIONS.items():
         parameters.append(_query_parameter(name, typ, default, doc))
+    for name, (typ, default, doc) in _ZONE_OPTIONS.items():
+        parameters.append(_query_parameter(name, typ, default, doc))
 
     # A coroutine, so FastAPI calls it on the event loop: a plain ``def`` dependency is run
     # in the threadpool, a round trip of two thread switches on every request for
@@ -161,8 +184,11 @@ def _build_dependency() -> Any:
         _reject_unknown_or_repeated(request.query_params, known)
         calibration = await _calibration(request, values)
         try:
+            zones = () if values["keep_out"] is None else parse_zones(values["keep_out"])
             params = GraspParams(
-                **{name: values[name] for name in param_names}, calibration=calibration
+                **{name: values[name] for name in param_names},
+                calibration=calibration,
+                keep_out=zones,
             )
         except InvalidParameterError as exc:
             raise ProblemError("invalid_parameter", exc.detail) from None
@@ -198,7 +224,7 @@ def _reject_unknown_or_repeated(query: QueryParams, known: frozenset[str]) -> No
                 "unknown_parameter",
                 f"unknown query parameter {key!r}; known: {', '.join(sorted(known))}",
             )
-        if key in seen:
+        if key in seen and key not in _REPEATABLE:
             raise ProblemError("malformed_request", f"query parameter {key!r} given more than once")
         seen.add(key)
 
