@@ -14,6 +14,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ._calibration import Calibration
+from ._keepout import zone_polygon
 from ._scene import frame_points
 from ._types import GraspResult
 
@@ -285,6 +286,7 @@ def _left_panel(result: GraspResult, layout: _Layout) -> NDArray[np.uint8]:
         cv2.rectangle(panel, (0, 0), (layout.left_w - 1, layout.left_h - 1), VIEW_BORDER, 1)
 
     _scene_marks(panel, result, layout)
+    _keep_out_marks(panel, result, layout)
     points = result.boundary.points
     if len(points):
         local = (points - (layout.x0, layout.y0)) * (layout.sx, layout.sy) - 0.5
@@ -295,6 +297,7 @@ def _left_panel(result: GraspResult, layout: _Layout) -> NDArray[np.uint8]:
         x, y = points[cands.index[i]]
         color = POSITIVE if cands.sign[i] > 0 else NEGATIVE
         _disc(panel, layout.left_local(float(x), float(y)), 1.6, color)
+    _region_marks(panel, result, layout)
 
     _center_mark(panel, layout.left_local(*result.center_of_mass))
 
@@ -351,6 +354,48 @@ def _scene_marks(panel: NDArray[np.uint8], result: GraspResult, layout: _Layout)
             cv2.arrowedLine(panel, _pt(p), _pt(p + arrow * n), CONTACT, 1, cv2.LINE_AA, _SHIFT, 0.3)
             _disc(panel, (float(p[0]), float(p[1])), 3.5, WHITE)
             _disc(panel, (float(p[0]), float(p[1])), 2.5, CONTACT)
+
+
+# --------------------------------------------------------------- the cell (issue 21)
+
+KEEP_OUT: Color = (40, 40, 200)
+REGION: Color = (60, 180, 60)
+
+
+def _keep_out_marks(panel: NDArray[np.uint8], result: GraspResult, layout: _Layout) -> None:
+    """The keep-out zones, shaded and outlined (mapped from the plane with a calibration)."""
+    params = result.params
+    if not params.keep_out:
+        return
+    shade = panel.copy()
+    outlines = []
+    for zone in params.keep_out:
+        poly = zone_polygon(zone)
+        if params.calibration is not None:
+            poly = params.calibration.to_picture(poly)
+        local = (np.asarray(poly) - (layout.x0, layout.y0)) * (layout.sx, layout.sy) - 0.5
+        outlines.append(_fixed(local))
+    cv2.fillPoly(shade, outlines, KEEP_OUT, cv2.LINE_AA, _SHIFT)
+    cv2.addWeighted(shade, 0.3, panel, 0.7, 0.0, dst=panel)
+    cv2.polylines(panel, outlines, True, KEEP_OUT, 1, cv2.LINE_AA, _SHIFT)
+
+
+def _region_marks(panel: NDArray[np.uint8], result: GraspResult, layout: _Layout) -> None:
+    """Each contact's independent region: a thick stretch of the boundary."""
+    points = result.boundary.points
+    m = len(points)
+    for contact in result.contacts:
+        region = contact.region
+        if region is None or m == 0 or not np.all(np.isfinite(points[region.start_index])):
+            continue
+        count = (region.end_index - region.start_index) % m + 1
+        idx = (region.start_index + np.arange(count)) % m
+        stretch = points[idx]
+        if not np.all(np.isfinite(stretch)):  # a result rebuilt from JSON: its ends only
+            stretch = np.array([region.start_point, region.end_point])
+        local = (stretch - (layout.x0, layout.y0)) * (layout.sx, layout.sy) - 0.5
+        cv2.polylines(panel, [_fixed(local)], False, WHITE, 6, cv2.LINE_AA, _SHIFT)
+        cv2.polylines(panel, [_fixed(local)], False, REGION, 4, cv2.LINE_AA, _SHIFT)
 
 
 def _part_label(img: NDArray[np.uint8], text: str, center: tuple[float, float]) -> None:

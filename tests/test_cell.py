@@ -287,3 +287,31 @@ def test_regions_from_a_boundary_and_the_paper_profile() -> None:
             "start", "end", "length", "start_index", "end_index", "start_point", "end_point"
         }
         assert result_to_dict(result_from_dict(doc)) == doc
+
+
+def test_overlay_draws_zones_and_regions() -> None:
+    """The overlay shades each zone and draws each region: the panel's pixels there
+    change against the same answer without them."""
+    import dataclasses
+
+    from dualgrasp import render_overlay
+
+    data = _rect_png()
+    zone = (10.0, 10.0, 40.0, 40.0)  # off the part: the grasp is the same
+    out = plan_grasp_from_image(data, GraspParams(keep_out=(zone,)), keep_image=True)
+    assert out.found
+    plain = dataclasses.replace(
+        out,
+        params=dataclasses.replace(out.params, keep_out=()),
+        contacts=tuple(dataclasses.replace(c, region=None) for c in out.contacts),
+    )
+    a = cv2.imdecode(np.frombuffer(render_overlay(out), np.uint8), cv2.IMREAD_COLOR)
+    b = cv2.imdecode(np.frombuffer(render_overlay(plain), np.uint8), cv2.IMREAD_COLOR)
+    # The picture's panel only (the summary below says keep_out, a line longer).
+    changed = np.any(a[: 22 + 300, :300] != b[: 22 + 300, :300], axis=2)
+    # The picture is drawn 1:1 under a header of 22 px (dualgrasp._overlay.HEADER).
+    assert changed[22 + 20 : 22 + 40, 20:40].all()  # inside the zone
+    for c in out.contacts:
+        assert c.region is not None and c.region.length > 4
+        x, y = (round(v) for v in c.region.start_point)
+        assert changed[22 + y - 2 : 22 + y + 3, x - 2 : x + 3].any()
