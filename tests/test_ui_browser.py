@@ -328,3 +328,25 @@ def test_calibrated_contacts_are_shown_in_mm(browser: Browser, tmp_path: Path) -
     assert page.locator("#summary dd[data-term=reason_code]").inner_text() == "below_quality_floor"
     assert "[below_quality_floor]" in page.locator("#status").inner_text()
     browser.check_clean()
+
+
+def test_typed_keep_out_zones_and_the_regions_shown(browser: Browser, tmp_path: Path) -> None:
+    """Zones typed as JSON reach the planner; each contact's region is in its row."""
+    data = encode(l_part())
+    zones = [[0, 0, 40, 40], [[150, 150], [190, 150], [170, 190]]]
+    local = dualgrasp.plan_grasp_from_image(data, GraspParams(keep_out=zones, max_span=400.0))  # type: ignore[arg-type]
+    assert local.found
+    page = _open(browser)
+    page.fill("#api-key", KEY)
+    page.set_input_files("#image", str(_write(tmp_path, "l-part.png", data)))
+    page.fill("#param-keep_out", json.dumps(zones))
+    page.fill("#param-max_span", "400")
+    _submit_by_keyboard(page)
+    page.wait_for_selector("#overlay-box:not([hidden])")
+    rows = page.locator("table.contacts tbody tr")
+    assert rows.count() == 4
+    head = page.locator("table.contacts thead th").all_inner_texts()
+    at = head.index("region px")
+    shown = [rows.nth(i).locator("td").nth(at).inner_text() for i in range(4)]
+    assert shown == [f"{c.region.length:.2f}" for c in local.contacts if c.region is not None]
+    browser.check_clean()

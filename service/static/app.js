@@ -9,7 +9,8 @@
   // Shown first, in this order, when the service has them; every other one goes under
   // "More parameters".
   const MAIN = ["profile", "objects", "roi", "at", "calibration", "mm_per_px", "homography",
-    "select", "min_quality", "margin", "min_contact_distance"];
+    "select", "min_quality", "margin", "min_contact_distance", "keep_out", "max_span",
+    "min_region"];
 
   const $ = (id) => document.getElementById(id);
   const form = $("form");
@@ -369,12 +370,26 @@
     return [fmt(p[0], 3), fmt(p[1], 3), fmt(n[0], 3), fmt(n[1], 3)];
   }
 
+  // Each contact's independent region: where along the boundary its finger may land.
+  function regionHead(result) {
+    const unit = result.units || "px";
+    return ["region " + unit, "region start", "region end"];
+  }
+
+  function regionCells(c) {
+    const r = c.region || {};
+    return [fmt(r.length, 2), fmt(r.start, 2), fmt(r.end, 2)];
+  }
+
   function contactsTable(result, caption) {
     const contacts = result.contacts || [];
     const world = contacts.some((c) => c.world);
-    const head = ["#", "index", "x px", "y px", "normal x", "normal y", "sign"].concat(world ? WORLD_HEAD : []);
+    const regions = contacts.some((c) => c.region);
+    const head = ["#", "index", "x px", "y px", "normal x", "normal y", "sign"]
+      .concat(world ? WORLD_HEAD : []).concat(regions ? regionHead(result) : []);
     const rows = contacts.map((c, i) => [String(i + 1), fmt(c.index), fmt(c.point[0]), fmt(c.point[1]),
-      fmt(c.normal[0], 3), fmt(c.normal[1], 3), c.sign > 0 ? "+" : "−"].concat(world ? worldCells(c) : []));
+      fmt(c.normal[0], 3), fmt(c.normal[1], 3), c.sign > 0 ? "+" : "−"]
+      .concat(world ? worldCells(c) : []).concat(regions ? regionCells(c) : []));
     return table(caption, head, rows, "contacts");
   }
 
