@@ -9,7 +9,7 @@ validating real responses with ``extra="forbid"``. Coordinates and units: see
 from __future__ import annotations
 
 import dataclasses
-from typing import Any, Literal, get_type_hints
+from typing import Annotated, Any, Literal, get_type_hints
 
 from pydantic import BaseModel, ConfigDict, Field, create_model
 
@@ -262,6 +262,13 @@ class GraspResponse(_Strict):
     )
 
 
+#: A keep-out zone's coordinate and extent (px or mm), as the library bounds them.
+_Coord = Annotated[float, Field(ge=-1e7, le=1e7)]
+_Extent = Annotated[float, Field(gt=0, le=1e7)]
+_Rectangle = tuple[_Coord, _Coord, _Extent, _Extent]
+_Polygon = Annotated[list[tuple[_Coord, _Coord]], Field(min_length=3, max_length=256)]
+
+
 class BoundaryRequest(_Strict):
     """A boundary given as points (the ``application/json`` body)."""
 
@@ -274,7 +281,7 @@ class BoundaryRequest(_Strict):
         description="Override of the centre of mass (px); area centroid if omitted. More "
         "than the part's size outside the boundary's bounding box: 422 `invalid_parameter`.",
     )
-    keep_out: list[tuple[float, float, float, float] | list[Point]] | None = Field(
+    keep_out: list[_Rectangle | _Polygon] | None = Field(
         default=None,
         max_length=64,
         description="Keep-out zones, as the `keep_out` query parameter (px, mm with a "

@@ -401,6 +401,8 @@ PARAMETER_BOUNDS: dict[str, dict[str, float]] = {
     "min_area": {"minimum": 1, "maximum": 2**40},
     "max_objects": {"minimum": 1, "maximum": 1024},
     "finger_width": {"minimum": 0, "maximum": 1e6},
+    "max_span": {"exclusiveMinimum": 0, "maximum": 1e6},
+    "min_region": {"minimum": 0, "maximum": 1e6},
     # Service options (dualgrasp.Calibration and POST /v1/calibrate check these).
     "mm_per_px": {"minimum": 1e-6, "maximum": 1e3},
     "square_mm": {"exclusiveMinimum": 0},
@@ -416,7 +418,17 @@ def _numbers(count: str) -> str:
     return f"^ *{_NUMBER}( *, *{_NUMBER}){{{count}}} *$"
 
 
+# A keep-out rectangle x,y,w,h (w, h > 0; |x|, |y| <= 1e7 as the library bounds them), or
+# a JSON zone or list of zones (its geometry, a simple polygon, is the library's check).
+_COORD = r"-?[0-9]{1,7}(\.[0-9]{0,6})?"
+_POSITIVE = r"([1-9][0-9]{0,6}(\.[0-9]{0,6})?|0?\.[0-9]{0,5}[1-9])"
+_ZONE = (
+    rf"^ *{_COORD} *, *{_COORD} *, *{_POSITIVE} *, *{_POSITIVE} *$"
+    r"|^ *\[.*\] *$"
+)
+
 PARAMETER_PATTERNS: dict[str, str] = {
+    "keep_out": _ZONE,
     "center_of_mass": _numbers("1"),
     "at": _numbers("1"),
     "roi": f"^ *{_INT} *, *{_INT} *, *{_INT} *, *{_INT} *$",
@@ -437,6 +449,9 @@ def _add_bounds(schema: dict[str, Any]) -> None:
                 for branch in param["schema"].get("anyOf", [param["schema"]]):
                     if pattern and branch.get("type") == "string":
                         branch["pattern"] = pattern
+                    items = branch.get("items", {})
+                    if pattern and branch.get("type") == "array" and items.get("type") == "string":
+                        items["pattern"] = pattern  # a repeatable parameter: each value
                 bounds = PARAMETER_BOUNDS.get(param["name"])
                 if bounds is None:
                     continue

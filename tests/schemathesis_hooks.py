@@ -6,13 +6,15 @@ keeps that allowance to refusals for what the picture or boundary *shows*, and t
 rules OpenAPI cannot state: ``center_of_mass`` in the query and the body at once; the
 calibration forms, checked together (at most one of them, ``camera_matrix`` with
 ``dist_coeffs``, an invertible homography, a named file that exists on this server); a
-work area (``roi``) inside *this* picture; ``at`` and ``roi`` with an image body only.
+work area (``roi``) inside *this* picture; ``at`` and ``roi`` with an image body only; a
+keep-out zone's geometry and its place in this picture.
 A schema-valid request refused for anything else (a parameter out of range, an unknown
 field, a malformed pair) still fails.
 """
 
 from __future__ import annotations
 
+import re
 from typing import Any
 
 import schemathesis
@@ -38,6 +40,15 @@ _CROSS_FIELD = (
 )
 
 
+#: Refusals of a keep-out zone that no schema can state (issue 21): a polygon that
+#: intersects itself, repeats a vertex or has no area, JSON in a query string, a zone
+#: outside this picture, a zone given both in the query and in the body.
+_ZONE_GEOMETRY = re.compile(
+    r"keep_out(\[\d+\](\[\d+\])*(: (the polygon|not valid JSON|a rectangle|a polygon)| lies "
+    r"outside| must be)|: \d+ zones| given both)"
+)
+
+
 @schemathesis.check
 def refused_only_for_content(ctx: Any, response: Any, case: Any) -> bool | None:
     meta = case.meta
@@ -54,6 +65,10 @@ def refused_only_for_content(ctx: Any, response: Any, case: Any) -> bool | None:
         if code == "malformed_boundary" and "given both" in detail:
             return None
         if code == "invalid_parameter" and detail.startswith(_CROSS_FIELD):
+            return None
+        # A keep-out zone's geometry (a simple polygon, a zone given as JSON in a string)
+        # and its place in *this* picture: what a schema cannot state.
+        if code == "invalid_parameter" and _ZONE_GEOMETRY.match(detail):
             return None
         raise AssertionError(f"schema-valid request refused for its form: {code!r}")
     return None
