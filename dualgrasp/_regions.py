@@ -29,6 +29,7 @@ keep-out zones and within the hand's constraints of every point of the other reg
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -72,36 +73,49 @@ class RegionSpans:
     points: tuple[NDArray[np.intp], ...]
 
 
-def _face_distance(
-    new: FloatArray, pair: tuple[FloatArray, FloatArray], sign: float
-) -> FloatArray:
-    """Per point of ``new``: the smallest signed face distance over every triple of a face
-    with it (``-inf`` when a triple has the wrong sign of its determinant, or is flat).
-
-    ``pair`` holds the face's two other regions' wrenches in the face's order after the
-    new point's slot (cyclically: ``det(x, y, z) = det(y, z, x)``), so each triple is
-    ``det(a, b, c)`` with ``a`` new, ``b`` from ``pair[0]``, ``c`` from ``pair[1]``; all in
-    matrix products: ``det = b . (c x a)``, and the face normal ``N = (b - a) x (c - a) =
-    b x u - t`` with ``u = c - a``, ``t = a x c``, so ``|N|^2 = |b|^2 |u|^2 - (b . u)^2 -
-    2 b . (u x t) + |t|^2``.
+class _Pairs(NamedTuple):
+    """What the face distance of a new point ``a`` needs of each pair ``(b, c)`` of a
+    face's two other regions (in the face's order after the new point's slot, cyclically:
+    ``det(x, y, z) = det(y, z, x)``): with ``v = b x c`` and ``e = b - c``,
+    ``det(a, b, c) = a . v`` and the face normal ``N = (b - a) x (c - a) = v + a x e``, so
+    ``|N|^2 = |v|^2 + 2 a . (e x v) + |a|^2 |e|^2 - (a . e)^2``: linear in ``a`` but for
+    its square, three matrix products for every new point and pair at once.
     """
-    b_all, c_all = pair
-    d, nc = new.shape[0], c_all.shape[0]
-    a = np.broadcast_to(new[:, None, :], (d, nc, 3))
-    c = np.broadcast_to(c_all[None, :, :], (d, nc, 3))
-    u = (c - a).reshape(-1, 3)  # (d nc, 3)
-    t = cross3(a, c).reshape(-1, 3)
-    det = b_all @ (-t).T  # (nb, d nc): b . (c x a)
-    bu = b_all @ u.T
-    but = b_all @ cross3(u, t).T
-    bb = np.einsum("ij,ij->i", b_all, b_all)[:, None]
-    uu = np.einsum("ij,ij->i", u, u)[None, :]
-    tt = np.einsum("ij,ij->i", t, t)[None, :]
-    n2 = bb * uu - bu * bu - 2.0 * but + tt
-    signed = sign * det
+
+    v: FloatArray  # (P, 3), times the face's sign: a . v > 0 for the right orientation
+    ev: FloatArray  # (P, 3) e x v
+    e: FloatArray  # (P, 3)
+    vv: FloatArray  # (P,)
+    ee: FloatArray  # (P,)
+
+
+def _pairs(faces: list[tuple[FloatArray, FloatArray, float]]) -> _Pairs:
+    """The pairs of every face ``(b's, c's, sign)``, one after the other."""
+    vs, evs, es = [], [], []
+    for b, c, sign in faces:
+        bb = np.broadcast_to(b[:, None, :], (b.shape[0], c.shape[0], 3)).reshape(-1, 3)
+        cc = np.broadcast_to(c[None, :, :], (b.shape[0], c.shape[0], 3)).reshape(-1, 3)
+        v = cross3(bb, cc)
+        e = bb - cc
+        vs.append(sign * v)
+        evs.append(cross3(e, v))
+        es.append(e)
+    v, ev, e = np.concatenate(vs), np.concatenate(evs), np.concatenate(es)
+    return _Pairs(v, ev, e, np.einsum("ij,ij->i", v, v), np.einsum("ij,ij->i", e, e))
+
+
+def _face_distance(new: FloatArray, pairs: _Pairs) -> FloatArray:
+    """Per point of ``new``: its smallest signed face distance over every pair (``-inf``
+    when a triple has the wrong sign of its determinant, or is flat)."""
+    det = new @ pairs.v.T  # (d, P), the sign folded in
+    ae = new @ pairs.e.T
+    n2 = 2.0 * (new @ pairs.ev.T)
+    n2 += pairs.vv
+    n2 += np.einsum("ij,ij->i", new, new)[:, None] * pairs.ee
+    n2 -= ae * ae
     with np.errstate(invalid="ignore", divide="ignore"):
-        dist = np.where((signed > 0) & (n2 > 0), signed / np.sqrt(n2), -np.inf)
-    return np.asarray(dist.reshape(b_all.shape[0], d, nc).min(axis=(0, 2)))
+        dist = np.where((det > 0) & (n2 > 0), det / np.sqrt(n2), -np.inf)
+    return np.asarray(dist.min(axis=1))
 
 
 def _subsample(w: FloatArray, pieces: int) -> tuple[NDArray[np.intp], float]:
@@ -155,6 +169,7 @@ def _valid_points(
     signs: FloatArray,
     floor: float,
     levels: int = 0,
+    side_of: NDArray[np.int_] | None = None,
 ) -> NDArray[np.bool_]:
     """Per new point of ``finger``'s region: whether every triple it forms with the other
     regions keeps its face's sign and the floor (points of one region are never in a
@@ -165,7 +180,9 @@ def _valid_points(
     delta`` holds against every point (``min u . w`` over a region drops by at most
     ``delta``, and the regions' validity depends on their hulls only: module docstring),
     one below ``floor`` fails against the subset itself; only the rest is checked at the
-    next, finer level, and the last level is every point.
+    next, finer level, and the last level is every point. With ``side_of`` (the end each
+    point would extend, the points in growth order), a point after its end's first
+    failing one is not checked further: it cannot be taken.
     """
     faces = []
     for l, face in enumerate(_FACES):
@@ -178,24 +195,40 @@ def _valid_points(
     for k in range(levels + 1):
         if todo.size == 0:
             break
-        dist = np.full(todo.size, np.inf)
         delta = 0.0
         every = True
+        sets = []
         for l, j, jj in faces:
             (bj, dj, fj), (bk, dk, fk) = regions[j].level(k), regions[jj].level(k)
             delta = max(delta, dj, dk)
             every &= fj and fk
-            live = np.flatnonzero(dist >= floor)
-            if live.size == 0:
-                break
-            dist[live] = np.minimum(
-                dist[live], _face_distance(new_w[todo[live]], (bj, bk), signs[l])
-            )
+            sets.append((bj, bk, float(signs[l])))
+        dist = _face_distance(new_w[todo], _pairs(sets))
         last = k == levels or every
         sure = dist >= floor + delta
         ok[todo[sure]] = True
-        todo = todo[~sure & (dist >= floor)] if not last else todo[:0]
+        if last:
+            break
+        keep = ~sure & (dist >= floor)
+        if side_of is not None:
+            # Failed here: every later point of its end is moot.
+            alive = np.ones(new_w.shape[0], dtype=bool)
+            alive[todo[dist < floor]] = False
+            keep &= _before_first_fail(alive, side_of)[todo]
+        todo = todo[keep]
     return ok
+
+
+def _before_first_fail(ok: NDArray[np.bool_], side_of: NDArray[np.int_]) -> NDArray[np.bool_]:
+    """Per point: whether no point before it of the same end (``side_of``, each end's
+    points contiguous and in growth order) is False in ``ok``."""
+    out = np.ones(ok.size, dtype=bool)
+    for side in np.unique(side_of):
+        at = np.flatnonzero(side_of == side)
+        bad = np.flatnonzero(~ok[at])
+        if bad.size:
+            out[at[bad[0] + 1 :]] = False
+    return out
 
 
 def independent_regions(
@@ -288,9 +321,14 @@ def independent_regions(
                     tries[1] = (1, tries[1][1][: int(np.argmax(clash))])
             idx = np.concatenate([t[1] for t in tries])
             ok = hard_ok(finger, idx)
+            # Only the points before each end's first refused one can be taken.
+            side_of = np.concatenate([np.full(t[1].size, k) for k, t in enumerate(tries)])
+            ok &= _before_first_fail(ok, side_of)
             live = np.flatnonzero(ok)
             if live.size:
-                ok[live] = _valid_points(w[idx[live]], regions, finger, signs, q, levels)
+                ok[live] = _valid_points(
+                    w[idx[live]], regions, finger, signs, q, levels, side_of[live]
+                )
             at = 0
             for side, want_idx in tries:
                 part = ok[at : at + want_idx.size]
