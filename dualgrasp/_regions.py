@@ -49,9 +49,15 @@ _FLOOR_SAFETY = 1e-9
 # all it could first would leave the others little), larger ones cost fewer rounds.
 _FIRST_STEP = 4
 _MAX_STEP = 64
-# The coarse checks' subsets: this many pieces of each region (only how much work the
-# exact answer takes depends on them).
-_PIECES = (8, 32)
+# The coarse checks' subsets: this many pieces of each region, for regions longer than
+# _COARSE_FROM points (on shorter ones the checks against every point cost less than the
+# coarse ones' extra passes, the face opposite the new point among them). Only how much
+# work the exact answer takes depends on them. Measured under a load of 7-10 on 2 cores:
+# the 600 px part of bench_cell (regions of about 40 points) 15-22 ms; the L plate of the
+# tests (regions of 200-400 points on straight edges) 9 s with no coarse check, 48 ms
+# with these (140-430 ms with _COARSE_FROM 24 or 64).
+_PIECES: tuple[int, ...] = (12,)
+_COARSE_FROM = 40
 # The four faces, face l opposite finger l: its three fingers in order.
 _FACES = tuple(tuple(j for j in range(4) if j != skip) for skip in range(4))
 
@@ -152,7 +158,7 @@ class _Reduced:
             levels = []
             n = self.wrench.shape[0]
             for pieces in _PIECES:
-                if n <= pieces + 1:
+                if n <= max(pieces + 1, _COARSE_FROM):
                     levels.append((self.wrench, 0.0, True))
                     continue
                 keep, worst = _subsample(self.wrench, pieces)
@@ -175,11 +181,14 @@ def _valid_points(
     regions keeps its face's sign and the floor (points of one region are never in a
     triple together, so each point is judged alone).
 
-    Coarse first: against subsets of the other regions whose dropped wrenches lie within
-    ``delta`` of their hulls, a point whose smallest face distance is at least ``floor +
-    delta`` holds against every point (``min u . w`` over a region drops by at most
-    ``delta``, and the regions' validity depends on their hulls only: module docstring),
-    one below ``floor`` fails against the subset itself; only the rest is checked at the
+    Coarse first, against subsets of the other regions whose dropped wrenches lie within
+    ``delta`` of their hulls. A tuple's epsilon is ``min_u max_i u . w_i`` over unit
+    ``u``, so over a product of regions the smallest epsilon is ``min_u max_i min_{w in
+    W_i} u . w``: it depends on the regions' hulls only, and drops by at most ``delta``
+    from the subsets to the regions. A point whose every tuple with the subsets (the faces
+    through it, and the face opposite it) reaches ``floor + delta`` therefore holds against
+    every point; one with a face below ``floor`` fails against the subset itself (a face
+    depends on its three points only); only the rest is checked at the
     next, finer level, and the last level is every point. With ``side_of`` (the end each
     point would extend, the points in growth order), a point after its end's first
     failing one is not checked further: it cannot be taken.
@@ -206,6 +215,14 @@ def _valid_points(
         dist = _face_distance(new_w[todo], _pairs(sets))
         last = k == levels or every
         sure = dist >= floor + delta
+        if not last and sure.any():
+            # A certificate needs every tuple of the subsets, the new point's, to reach
+            # floor + delta: the face opposite the new point too (its three regions only).
+            j0, j1, j2 = _FACES[finger]
+            (b0, _, _), (b1, _, _), (b2, _, _) = (regions[j].level(k) for j in (j0, j1, j2))
+            opposite = float(_face_distance(b0, _pairs([(b1, b2, float(signs[finger]))])).min())
+            if opposite < floor + delta:
+                sure[:] = False
         ok[todo[sure]] = True
         if last:
             break

@@ -315,3 +315,18 @@ def test_overlay_draws_zones_and_regions() -> None:
         assert c.region is not None and c.region.length > 4
         x, y = (round(v) for v in c.region.start_point)
         assert changed[22 + y - 2 : 22 + y + 3, x - 2 : x + 3].any()
+
+
+@pytest.mark.parametrize("make", [_ellipse_png, _rect_png], ids=["ellipse", "rectangle"])
+def test_coarse_checks_change_nothing(make, monkeypatch: pytest.MonkeyPatch) -> None:  # type: ignore[no-untyped-def]
+    """The coarse subsets only save work: the regions equal those checked against every
+    point (regions of 50-100 points, past the coarse checks' threshold)."""
+    import dualgrasp._regions as regions_module
+
+    result = plan_grasp_from_image(make(), GraspParams())
+    _, _, spans = _regions_of(result)
+    assert spans is not None and max(len(p) for p in spans.points) > regions_module._COARSE_FROM
+    monkeypatch.setattr(regions_module, "_PIECES", ())
+    _, _, exact = _regions_of(result)
+    assert exact is not None
+    assert (exact.start, exact.end) == (spans.start, spans.end)
