@@ -1,7 +1,7 @@
 """Stage 6: independent contact regions of the chosen grasp (after quality, issue 21).
 
 A hand places fingers only so precisely. Following Nguyen (1988), Cornellà and Suárez
-(2005) and Roa and Suárez (2009), each contact of the chosen grasp gets the longest
+(2005) and Roa and Suárez (2009), each contact of the chosen grasp gets a maximal
 stretch of boundary about it such that *any* four points, one in each stretch, are in
 force closure with Ferrari-Canny epsilon at least the floor (``min_quality``).
 
@@ -16,11 +16,14 @@ of ``lambda_l``. A tuple's epsilon is then its nearest face's distance from the 
 smallest epsilon over every tuple is the smallest face distance over every triple of
 every face: ``sum`` of three-region products, not the four-region product of the tuples.
 
-Growth. The regions start at the four contacts; in rounds, each region's two ends try to
-take the next points along the boundary, a doubling number at a time (halved on a
-failure), checking only the triples that hold a new point. An end stops for good when
-its very next point fails: regions only grow, so a point refused once is refused for
-ever, and the final regions are maximal (no end can take one more point). A region
+Growth. The regions start at the four contacts; in rounds, both ends of each region in
+turn look at the next points along the boundary (4, then twice as many each round, at
+most 64) and take those before the first one refused, checking only the triples that
+hold a new point (each new point is judged alone: points of one region are never in a
+triple together). An end stops for good at a refused point: regions only grow, so a
+point refused once is refused for ever, and the final regions are maximal (no end can
+take one more point). Long regions are checked against even subsets first
+(:func:`_valid_points`), which only saves work. A region
 takes only points whose tangent fit passed (no corner), off the frame, outside the
 keep-out zones and within the hand's constraints of every point of the other regions
 (finger spacing, reach), and never a point of another region.
