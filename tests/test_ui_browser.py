@@ -350,3 +350,37 @@ def test_typed_keep_out_zones_and_the_regions_shown(browser: Browser, tmp_path: 
     shown = [rows.nth(i).locator("td").nth(at).inner_text() for i in range(4)]
     assert shown == [f"{c.region.length:.2f}" for c in local.contacts if c.region is not None]
     browser.check_clean()
+
+
+def test_keep_out_zone_drawn_with_the_mouse(browser: Browser, tmp_path: Path) -> None:
+    """A rectangle dragged on the picture becomes a keep_out zone in the picture's px."""
+    data = encode(l_part())
+    page = _open(browser)
+    page.fill("#api-key", KEY)
+    page.set_input_files("#image", str(_write(tmp_path, "l-part.png", data)))
+    page.wait_for_selector("#zones-box:not([hidden])")
+    canvas = page.locator("#zones-canvas")
+    canvas.scroll_into_view_if_needed()
+    box = canvas.bounding_box()
+    assert box is not None
+    width = canvas.evaluate("c => c.width")
+    scale = box["width"] / width
+
+    def at(x: float, y: float) -> tuple[float, float]:  # picture px to the page's
+        return box["x"] + (x + 0.5) * scale, box["y"] + (y + 0.5) * scale
+
+    page.mouse.move(*at(10, 12))
+    page.mouse.down()
+    page.mouse.move(*at(30, 20))
+    page.mouse.move(*at(50, 42))
+    page.mouse.up()
+    zones = json.loads(page.locator("#param-keep_out").input_value())
+    assert len(zones) == 1
+    np.testing.assert_allclose(zones[0], [10, 12, 40, 30], atol=max(0.2, 1.0 / scale))
+    _submit_by_keyboard(page)
+    page.wait_for_selector("#overlay-box:not([hidden])")
+    answer = json.loads(page.locator("#raw").text_content() or "")
+    assert answer["params"]["keep_out"] == zones
+    page.click("#zones-clear")
+    assert page.locator("#param-keep_out").input_value() == ""
+    browser.check_clean()

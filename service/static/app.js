@@ -95,6 +95,7 @@
     }
     input.addEventListener("input", updateCurl);
     input.addEventListener("change", updateCurl);
+    if (param.name === "keep_out") input.addEventListener("input", () => drawZones());
     return { name: param.name, kind: kind, control: input, box: box };
   }
 
@@ -165,10 +166,120 @@
     return JSON.stringify(Array.isArray(value) ? { boundary: value } : value);
   }
 
+  // ------------------------------------------------------------------ keep-out zones
+  // The chosen picture on a canvas at its own size (scaled down by CSS): a rectangle
+  // dragged on it is added to the keep_out parameter, in the picture's pixels (x = column,
+  // y = row, origin at the centre of the top-left pixel: docs/conventions.md).
+
+  const canvas = $("zones-canvas");
+  let picture = null; // the decoded picture (an Image), when the browser can show it
+  let drag = null; // [x0, y0, x1, y1] while dragging (picture px)
+
+  function zonesControl() {
+    const p = parameters.find((q) => q.name === "keep_out");
+    return p ? p.control : null;
+  }
+
+  function typedZones() {
+    // The keep_out control's zones, when it holds a JSON list of zones (else none).
+    const control = zonesControl();
+    const text = control ? control.value.trim() : "";
+    if (!text) return [];
+    try {
+      const value = JSON.parse(text);
+      if (Array.isArray(value) && value.length && Array.isArray(value[0])
+          && (Array.isArray(value[0][0]) || value[0].length === 4)) return value;
+      if (Array.isArray(value) && value.length === 4 && !Array.isArray(value[0])) return [value];
+    } catch (err) { /* not JSON: "x,y,w,h" */ }
+    const parts = text.split(",").map(Number);
+    return parts.length === 4 && parts.every(Number.isFinite) ? [parts] : [];
+  }
+
+  function drawZones() {
+    if (!picture) return;
+    const g = canvas.getContext("2d");
+    g.drawImage(picture, 0, 0);
+    g.lineWidth = Math.max(1, canvas.width / 400);
+    const zones = typedZones().concat(drag ? [rectOf(drag)] : []);
+    for (const z of zones) {
+      g.beginPath();
+      if (Array.isArray(z[0])) {
+        z.forEach((v, i) => (i ? g.lineTo(v[0] + 0.5, v[1] + 0.5) : g.moveTo(v[0] + 0.5, v[1] + 0.5)));
+        g.closePath();
+      } else {
+        g.rect(z[0] + 0.5, z[1] + 0.5, z[2], z[3]);
+      }
+      g.fillStyle = "rgba(200, 40, 40, 0.3)";
+      g.strokeStyle = "rgb(200, 40, 40)";
+      g.fill();
+      g.stroke();
+    }
+  }
+
+  function rectOf(d) {
+    const x = Math.min(d[0], d[2]), y = Math.min(d[1], d[3]);
+    return [x, y, Math.abs(d[2] - d[0]), Math.abs(d[3] - d[1])];
+  }
+
+  function pictureAt(e) {
+    const box = canvas.getBoundingClientRect();
+    const x = (e.clientX - box.left) * canvas.width / box.width - 0.5;
+    const y = (e.clientY - box.top) * canvas.height / box.height - 0.5;
+    return [Math.round(x * 10) / 10, Math.round(y * 10) / 10];
+  }
+
+  canvas.addEventListener("pointerdown", (e) => {
+    const [x, y] = pictureAt(e);
+    drag = [x, y, x, y];
+    canvas.setPointerCapture(e.pointerId);
+  });
+  canvas.addEventListener("pointermove", (e) => {
+    if (!drag) return;
+    [drag[2], drag[3]] = pictureAt(e);
+    drawZones();
+  });
+  canvas.addEventListener("pointerup", (e) => {
+    if (!drag) return;
+    [drag[2], drag[3]] = pictureAt(e);
+    const r = rectOf(drag);
+    drag = null;
+    const control = zonesControl();
+    if (control && r[2] >= 1 && r[3] >= 1) {
+      control.value = JSON.stringify(typedZones().concat([r]));
+      updateCurl();
+    }
+    drawZones();
+  });
+  $("zones-clear").addEventListener("click", () => {
+    const control = zonesControl();
+    if (control) control.value = "";
+    updateCurl();
+    drawZones();
+  });
+
+  function showPicture(file) {
+    picture = null;
+    $("zones-box").hidden = true;
+    if (!file) return;
+    const img = new Image();
+    const url = URL.createObjectURL(file);
+    img.onload = () => {
+      URL.revokeObjectURL(url);
+      picture = img;
+      canvas.width = img.naturalWidth;
+      canvas.height = img.naturalHeight;
+      $("zones-box").hidden = false;
+      drawZones();
+    };
+    img.onerror = () => URL.revokeObjectURL(url); // a TIFF, say: zones are typed then
+    img.src = url;
+  }
+
   fileInput.addEventListener("change", () => {
     droppedFile = null;
     const f = chosenFile();
     $("image-name").textContent = f ? "Chosen: " + f.name : "";
+    showPicture(f);
     setSource("image");
   });
   boundaryInput.addEventListener("input", () => setSource("boundary"));
@@ -186,6 +297,7 @@
     if (!f) return;
     droppedFile = f;
     $("image-name").textContent = "Dropped: " + f.name;
+    showPicture(f);
     setSource("image");
   });
 
