@@ -43,15 +43,14 @@ class HandConstraints:
         self.min_distance2 = min_distance * min_distance
         self.com_inside = com_inside
         self.max_span2 = np.inf if max_span is None else max_span * max_span
+        #: A reach limit is set (issue 21).
+        self.spanned = max_span is not None
+        # |p|^2 of every candidate, for the reach's squared distances.
+        self._sq = np.einsum("md,md->m", points, points) if self.spanned else None
 
     @property
     def active(self) -> bool:
         return self.min_distance2 > 0 or self.com_inside or self.spanned
-
-    @property
-    def spanned(self) -> bool:
-        """A reach limit is set (issue 21)."""
-        return bool(np.isfinite(self.max_span2))
 
     def pair_ok(self, dist2: FloatArray) -> NDArray[np.bool_]:
         """Whether two contacts this far apart (squared) may both be used."""
@@ -68,10 +67,16 @@ class HandConstraints:
         if self.spanned:
             # Squared distances as |p|^2 + |q|^2 - 2 p . q, one matrix product: the reach
             # is checked against every candidate of every slot (the ascent's inner step).
-            sq = np.einsum("md,md->m", self.points, self.points)
+            sq = self._sq
+            assert sq is not None
             kept_pts = self.points[others].reshape(-1, 2)  # (3s, 2)
-            d2 = sq[others.reshape(-1)][:, None] + sq[None, :] - 2.0 * (kept_pts @ self.points.T)
-            ok &= np.all(self.pair_ok(d2).reshape(s, 3, m), axis=1)
+            d2 = (kept_pts @ self.points.T).reshape(s, 3, m)
+            d2 *= -2.0
+            d2 += sq[others][:, :, None]
+            d2 += sq[None, None, :]
+            ok &= d2.max(axis=1) <= self.max_span2
+            if self.min_distance2 > 0:
+                ok &= d2.min(axis=1) >= self.min_distance2
         elif self.min_distance2 > 0:
             diff = self.points[None, :, None, :] - self.points[others][:, None, :, :]
             ok &= np.all(self.pair_ok(np.einsum("smkd,smkd->smk", diff, diff)), axis=2)
