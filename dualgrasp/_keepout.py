@@ -142,7 +142,7 @@ def parse_zones(texts: Sequence[str]) -> tuple[Zone, ...]:
         if body.startswith("["):
             try:
                 value = json.loads(body, parse_constant=_no_constant)
-            except ValueError as exc:
+            except (ValueError, RecursionError) as exc:
                 raise InvalidParameterError(
                     f"keep_out[{len(zones)}]: not valid JSON ({exc})"
                 ) from None

@@ -74,6 +74,7 @@ async def test_keep_out_in_the_json_body(service_client: httpx.AsyncClient) -> N
         ("1,2,3", "keep_out[0]"),
         ("500,500,10,10", "keep_out[0]"),
         (json.dumps([[i, 0, 1, 1] for i in range(65)]), "at most 64"),
+        ("[" * 5000, "keep_out[0]: not valid JSON"),  # nested past Python's recursion
     ],
 )
 async def test_bad_zones_are_422_naming_the_zone(
