@@ -36,6 +36,7 @@ from ._types import (
     LENGTH_PARAMETERS,
     Boundary,
     Contact,
+    ContactRegion,
     GraspParams,
     GraspResult,
     PlaneFrame,
@@ -218,6 +219,7 @@ def result_in_picture(
                     float(frame.boundary.points[c.index, 1]),
                 ),
                 world_normal=(float(n[0]), float(n[1])),
+                region=_region_in_picture(c.region, px_points, s),
             )
         )
     cands = result.candidates
@@ -257,11 +259,29 @@ def _params_in_mm(planned: GraspParams, given: GraspParams, s: float) -> GraspPa
     values = {}
     for name in LENGTH_PARAMETERS:
         mine = getattr(given, name)
-        values[name] = mine if mine is not None else round(getattr(planned, name) * s, 4)
+        theirs = getattr(planned, name)
+        values[name] = mine if mine is not None or theirs is None else round(theirs * s, 4)
     if given.contact_tolerance is None and planned.contact_tolerance:
         # The profile's regions are at least a fingertip wide (not less by a rounding).
         values["contact_tolerance"] = max(values["contact_tolerance"], given.finger_width)
-    return replace(planned, calibration=given.calibration, **values)
+    return replace(planned, calibration=given.calibration, keep_out=given.keep_out, **values)
+
+
+def _region_in_picture(
+    region: ContactRegion | None, px_points: FloatArray, s: float
+) -> ContactRegion | None:
+    """A contact region planned in planning units: arcs in mm, end points in px."""
+    if region is None:
+        return None
+    a, b = region.start_index, region.end_index
+    return replace(
+        region,
+        start=region.start * s,
+        end=region.end * s,
+        length=region.length * s,
+        start_point=(float(px_points[a, 0]), float(px_points[a, 1])),
+        end_point=(float(px_points[b, 0]), float(px_points[b, 1])),
+    )
 
 
 def _area_centroid(p: FloatArray) -> tuple[float, FloatArray]:
