@@ -33,9 +33,11 @@ FloatArray = NDArray[np.float64]
 #: Range of the footprint of a pixel on the part (mm per px): outside it is not a camera.
 MIN_MM_PER_PX = 1e-6
 MAX_MM_PER_PX = 1e3
-#: A homography whose determinant is below this fraction of the cube of its largest entry
-#: has no inverse worth the name (the picture of the plane collapses to a line).
-SINGULAR_DET = 1e-12
+#: A homography whose smallest singular value is below this fraction of its largest
+#: (its reciprocal condition number; scale-free, as a homography is defined up to scale)
+#: has no inverse worth the name: the picture of the plane collapses towards a line, and
+#: mapping back loses more than 1e-12 / 2.2e-16 ~ 4 of float64's 16 digits.
+SINGULAR_RCOND = 1e-12
 #: Keys a calibration file may hold besides the calibration itself (for people).
 INFO_KEYS = ("note", "reprojection_error_px", "board", "name")
 #: Largest side (px) of a picture a calibration can record: beyond any camera.
@@ -129,13 +131,12 @@ class Calibration:
             object.__setattr__(self, "mm_per_px", float(s))
         if self.homography is not None:
             h = _numbers(self.homography, "homography")
-            m = np.array(h).reshape(3, 3)
-            det = float(np.linalg.det(m))
-            big = float(np.abs(m).max())
-            if not (big > 0 and abs(det) > SINGULAR_DET * big**3):
+            rcond = _reciprocal_condition(np.array(h).reshape(3, 3))
+            if not rcond >= SINGULAR_RCOND:
                 raise InvalidParameterError(
-                    "homography is singular (determinant 0): it does not map the picture "
-                    "onto a plane"
+                    "homography is singular or nearly so: its smallest singular value is "
+                    f"{rcond:.3g} of its largest (below {SINGULAR_RCOND:g}), so it does not "
+                    "map the picture onto a plane"
                 )
             object.__setattr__(self, "homography", h)
         if (self.camera_matrix is None) != (self.dist_coeffs is None):
@@ -207,7 +208,7 @@ class Calibration:
             p = self._undistort(p)
         if self.mm_per_px is not None:
             return p * self.mm_per_px
-        h = self.matrix
+        h = self._unit_matrix()
         w = p @ h[2, :2] + h[2, 2]
         _check_w(w)
         return np.asarray((p @ h[:2, :2].T + h[:2, 2]) / w[:, None], dtype=np.float64)
@@ -218,7 +219,7 @@ class Calibration:
         if self.mm_per_px is not None:
             p = q / self.mm_per_px
         else:
-            inv = np.linalg.inv(self.matrix)
+            inv = np.linalg.inv(self._unit_matrix())
             w = q @ inv[2, :2] + inv[2, 2]
             _check_w(w)
             p = (q @ inv[:2, :2].T + inv[:2, 2]) / w[:, None]
@@ -233,6 +234,12 @@ class Calibration:
             return np.array(self.homography, dtype=np.float64).reshape(3, 3)
         assert self.mm_per_px is not None
         return np.diag([self.mm_per_px, self.mm_per_px, 1.0])
+
+    def _unit_matrix(self) -> FloatArray:
+        """``H`` over its largest entry: the same mapping (``H`` is defined up to scale),
+        with no product overflowing however large the entries given."""
+        h = self.matrix
+        return h / float(np.abs(h).max())
 
     def _k(self) -> tuple[FloatArray, FloatArray]:
         assert self.camera_matrix is not None and self.dist_coeffs is not None
@@ -404,6 +411,19 @@ def _as_array(values: object) -> NDArray[Any] | None:
         return np.asarray(values, dtype=object)
     except (ValueError, TypeError):
         return None
+
+
+def _reciprocal_condition(m: FloatArray) -> float:
+    """Smallest over largest singular value of ``m`` (0 for a zero matrix).
+
+    ``m`` is divided by its largest entry first, so no entry's size (finite, up to
+    float64's 1.8e308) can overflow the computation.
+    """
+    big = float(np.abs(m).max())
+    if not big > 0:
+        return 0.0
+    s = np.linalg.svd(m / big, compute_uv=False)
+    return float(s[-1] / s[0])
 
 
 def _pinhole(k: tuple[float, ...]) -> tuple[float, ...]:

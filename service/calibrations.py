@@ -90,12 +90,16 @@ class CalibrationStore:
         try:
             doc = json.loads(path.read_text(encoding="utf-8"))
             return calibration_from_dict(doc, name=name)
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-            raise ProblemError(
-                "invalid_parameter", f"calibration {name!r}: the file cannot be read ({exc})"
-            ) from None
         except InvalidParameterError as exc:
             raise ProblemError("invalid_parameter", f"calibration {name!r}: {exc.detail}") from None
+        except (OSError, UnicodeDecodeError, ValueError, TypeError, RecursionError) as exc:
+            # Whatever the file holds (bad UTF-8, not JSON, JSON nested deeper than the
+            # parser's recursion limit, arrays numpy cannot shape), it is the file's fault:
+            # a 422 naming it, never a 500.
+            why = "nested too deeply" if isinstance(exc, RecursionError) else str(exc)
+            raise ProblemError(
+                "invalid_parameter", f"calibration {name!r}: the file cannot be read ({why})"
+            ) from None
 
     def _unknown(self, name: str) -> ProblemError:
         known = self.names()

@@ -232,3 +232,56 @@ def dataclass_replace(cal: dg.Calibration, **changes: object) -> dg.Calibration:
 def test_bad_arrays_are_parameter_errors(kwargs: dict[str, object], words: str) -> None:
     with pytest.raises(dg.InvalidParameterError, match=words):
         dg.Calibration(**kwargs)  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize(
+    "values",
+    [
+        (1e103, 0, 0, 0, 1, 0, 0, 0, 1),  # issue 19: an OverflowError (500) in big**3
+        (1e308, 0, 0, 0, 1e-308, 0, 0, 0, 1),
+        (1, 2, 3, 2, 4, 6, 0, 0, 1),  # rank 2
+        (1e15, 0, 0, 0, 1e15, 0, 0, 0, 1),  # condition number 1e15
+    ],
+)
+def test_a_singular_homography_is_refused_with_its_numbers(values: tuple[float, ...]) -> None:
+    m = np.array(values, dtype=np.float64).reshape(3, 3)
+    with pytest.raises(dg.InvalidParameterError, match="singular") as info:
+        dg.Calibration(homography=values)
+    # The message's ratio is the matrix's own (numpy's SVD on the unscaled matrix agrees
+    # wherever that does not overflow).
+    ratio = float(info.value.detail.split("value is ")[1].split(" of")[0])
+    s = np.linalg.svd(m / np.abs(m).max(), compute_uv=False)
+    assert ratio == pytest.approx(s[-1] / s[0], rel=1e-3, abs=1e-300)
+    assert "determinant 0" not in info.value.detail
+
+
+@pytest.mark.parametrize(
+    "values",
+    [
+        (1e12, 0, 0, 0, 1e12, 0, 0, 0, 1),  # determinant 1e24, condition 1e12: invertible
+        (1e300, 0, 0, 0, 1e300, 0, 0, 0, 1e300),  # the identity, scaled (H is up to scale)
+        (1e-300, 0, 0, 0, 1e-300, 0, 0, 0, 1e-300),
+    ],
+)
+def test_an_invertible_homography_is_taken_whatever_its_scale(values: tuple[float, ...]) -> None:
+    cal = dg.Calibration(homography=values)
+    m = np.array(values, dtype=np.float64).reshape(3, 3)
+    p = np.array([[10.0, 20.0], [300.0, 5.0]])
+    # The mapping is the matrix's own, computed without overflow or underflow.
+    h = m / np.abs(m).max()
+    w = p @ h[2, :2] + h[2, 2]
+    want = (p @ h[:2, :2].T + h[:2, 2]) / w[:, None]
+    np.testing.assert_allclose(cal.to_plane(p), want, rtol=1e-12)
+    np.testing.assert_allclose(cal.to_picture(cal.to_plane(p)), p, rtol=1e-9)
+
+
+def test_a_huge_identity_homography_plans_like_the_identity() -> None:
+    png = _full()
+    big = dg.plan_grasp_from_image(
+        png, dg.GraspParams(calibration=dg.Calibration(homography=np.eye(3) * 1e307))
+    )
+    unit = dg.plan_grasp_from_image(
+        png, dg.GraspParams(calibration=dg.Calibration(homography=np.eye(3)))
+    )
+    assert big.found and unit.found
+    assert [c.point for c in big.contacts] == [c.point for c in unit.contacts]

@@ -86,6 +86,8 @@ async def test_a_homography_gives_world_fields(client: httpx.AsyncClient, part_p
     "params",
     [
         {"homography": "1,2,3,2,4,6,0,0,1"},  # singular
+        {"homography": "1e103,0,0,0,1,0,0,0,1"},  # issue 19: was a 500 (OverflowError)
+        {"homography": "1e308,0,0,0,1e308,0,0,0,1e-308"},
         {"homography": "1,0,0,0,1,0,0,0"},  # 8 numbers
         {"homography": "1,0,0,0,NaN,0,0,0,1"},
         {"mm_per_px": "nan"},
@@ -247,3 +249,52 @@ async def test_a_picture_of_another_size_than_the_calibrations_is_refused(
     assert r.status_code == 422 and r.json()["code"] == "calibration_image_size"
     inline = await _grasp(client, binned, homography=H)
     assert inline.status_code == 200, inline.text
+
+
+@pytest.mark.parametrize("endpoint", ["/v1/grasp", "/v1/grasp/overlay"])
+async def test_a_huge_homography_is_a_422_on_every_form(
+    client: httpx.AsyncClient, calibration_dir: Path, part_png: bytes, endpoint: str
+) -> None:
+    """Issue 19: ``1e103`` in a homography was a 500 (OverflowError) in the query, in a
+    JSON body's request and in a calibration file alike."""
+    huge = "1e103,0,0,0,1,0,0,0,1"
+    (calibration_dir / "huge.json").write_text(
+        json.dumps({"homography": [float(v) for v in huge.split(",")]})
+    )
+    answers = [
+        await client.post(
+            endpoint, params={"homography": huge}, files={"image": ("p.png", part_png)}
+        ),
+        await client.post(
+            endpoint, params={"homography": huge}, json={"boundary": [[0, 0], [9, 0], [9, 9]]}
+        ),
+        await client.post(
+            endpoint, params={"calibration": "huge"}, files={"image": ("p.png", part_png)}
+        ),
+    ]
+    for r in answers:
+        assert r.status_code == 422, r.text
+        assert r.headers["content-type"] == "application/problem+json"
+        assert r.json()["code"] == "invalid_parameter"
+        assert "singular" in r.json()["detail"] and "1e-103" in r.json()["detail"]
+    assert "'huge'" in answers[2].json()["detail"]
+
+
+@pytest.mark.parametrize(
+    "content",
+    [
+        "[" * 30_000 + "]" * 30_000,  # issue 19: RecursionError, a 500
+        '{"homography": ' + "[" * 20_000 + "1" + "]" * 20_000 + "}",
+        '{"homography": [[[1, 0, 0]], [[0, 1, 0]], [[0, 0, 1], [1]]]}',  # ragged
+        "\ufeff{}",
+        "{\"mm_per_px\": 1e999}",
+    ],
+)
+async def test_an_unreadable_calibration_file_is_a_422_naming_it(
+    client: httpx.AsyncClient, calibration_dir: Path, part_png: bytes, content: str
+) -> None:
+    (calibration_dir / "broken-cell.json").write_text(content)
+    r = await _grasp(client, part_png, calibration="broken-cell")
+    assert r.status_code == 422, r.text
+    assert r.json()["code"] == "invalid_parameter"
+    assert "'broken-cell'" in r.json()["detail"]
