@@ -16,7 +16,6 @@ from typing import Annotated, Any, Literal
 
 from fastapi import Depends, FastAPI, Query, Request
 from fastapi.exceptions import RequestValidationError
-from fastapi.middleware.cors import CORSMiddleware
 from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.requests import ClientDisconnect
@@ -34,9 +33,14 @@ from .limits import check_image_header, read_grasp_body
 from .log import configure_logging
 from .metrics import CONTENT_TYPE as METRICS_CONTENT_TYPE
 from .metrics import Metrics
-from .middleware import BodyLimitMiddleware, RequestContextMiddleware, state
+from .middleware import (
+    BodyLimitMiddleware,
+    ProblemCORSMiddleware,
+    RequestContextMiddleware,
+    state,
+)
 from .models import GraspResponse, Health, Ready
-from .params import GraspQuery, grasp_query
+from .params import GraspQuery, grasp_query, reject_unknown_query
 from .pool import WorkerPool, worker_env
 from .problems import ProblemError
 from .settings import Settings
@@ -124,7 +128,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         # Outermost: preflights are answered before authentication, and every answer
         # (problems from the limits included) carries the headers a browser needs.
         app.add_middleware(
-            CORSMiddleware,
+            ProblemCORSMiddleware,
             allow_origins=list(settings.cors_origins),
             allow_methods=["GET", "POST"],
             allow_headers=["Authorization", "Content-Type", "X-Request-Id"],
@@ -161,7 +165,10 @@ def _give_up(app: FastAPI) -> None:
 
 
 def _add_routes(app: FastAPI) -> None:
-    v1 = [Depends(require_api_key)]
+    # Authentication first, then the query's names (every route: unknown or repeated
+    # parameters are a 400, whatever the endpoint).
+    v1 = [Depends(require_api_key), Depends(reject_unknown_query)]
+    ops = [Depends(reject_unknown_query)]
 
     @app.post(
         "/v1/grasp",
@@ -223,6 +230,7 @@ def _add_routes(app: FastAPI) -> None:
         "/healthz",
         summary="The process serves and its worker pool is alive",
         operation_id="getHealth",
+        dependencies=ops,
         response_model=Health,
         responses=api_doc.HEALTH_RESPONSES,
         tags=["operations"],
@@ -239,6 +247,7 @@ def _add_routes(app: FastAPI) -> None:
         "/readyz",
         summary="The worker pool can take work",
         operation_id="getReadiness",
+        dependencies=ops,
         response_model=Ready,
         responses=api_doc.READY_RESPONSES,
         tags=["operations"],
@@ -270,6 +279,7 @@ def _add_routes(app: FastAPI) -> None:
         "/metrics",
         summary="Prometheus metrics",
         operation_id="getMetrics",
+        dependencies=ops,
         response_class=Response,
         responses=api_doc.METRICS_RESPONSES,
         tags=["operations"],

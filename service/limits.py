@@ -72,6 +72,9 @@ async def read_grasp_body(request: Request) -> GraspBody:
         return GraspBody("image", data, mask)
     if media.startswith("image/") or media == "application/octet-stream":
         return GraspBody("image", await _nonempty(request))
+    if not media and _declares_no_body(request):
+        # Nothing sent at all: the missing body is the mistake, not its (absent) type.
+        raise ProblemError("empty_body", "the request has no body (and no Content-Type)")
     shown = repr(media) if media else "no Content-Type"
     raise ProblemError(
         "unsupported_media_type",
@@ -79,6 +82,15 @@ async def read_grasp_body(request: Request) -> GraspBody:
         "raw image bytes (image/png, image/jpeg, image/bmp, image/tiff, image/webp, "
         "application/octet-stream) or application/json (a boundary)",
     )
+
+
+def _declares_no_body(request: Request) -> bool:
+    """``Content-Length: 0``, or neither a length nor a transfer coding (RFC 9112, 6.3:
+    a request without either has no body)."""
+    length = request.headers.get("content-length")
+    if length is not None:
+        return length.strip() == "0"
+    return "transfer-encoding" not in request.headers
 
 
 async def _nonempty(request: Request) -> bytes:

@@ -12,6 +12,9 @@ import time
 import uuid
 from typing import Any
 
+from starlette.datastructures import Headers
+from starlette.middleware.cors import CORSMiddleware
+from starlette.responses import Response
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from .errors import problem_response
@@ -19,7 +22,12 @@ from .log import ACCESS_LOGGER
 from .metrics import Metrics
 from .problems import ProblemError
 
-__all__ = ["BodyLimitMiddleware", "BodyTooLargeError", "RequestContextMiddleware"]
+__all__ = [
+    "BodyLimitMiddleware",
+    "BodyTooLargeError",
+    "ProblemCORSMiddleware",
+    "RequestContextMiddleware",
+]
 
 access_log = logging.getLogger(ACCESS_LOGGER)
 error_log = logging.getLogger("dualgrasp.service")
@@ -265,3 +273,22 @@ async def _reply(scope: Scope, receive: Receive, send: Send, code: str, detail: 
     # Answered before the body was read: the client may still be sending it.
     response.headers["Connection"] = "close"
     await response(scope, receive, send)
+
+
+class ProblemCORSMiddleware(CORSMiddleware):
+    """Starlette's CORS middleware, with a refused preflight answered as a problem document
+    (400 ``malformed_request`` naming what is not allowed) instead of plain text."""
+
+    def preflight_response(self, request_headers: Headers) -> Response:
+        response = super().preflight_response(request_headers)
+        if response.status_code < 400:
+            return response
+        text = bytes(response.body).decode("latin-1")
+        problem = problem_response(
+            "malformed_request",
+            f"CORS preflight refused ({text.removeprefix('Disallowed CORS ')} not allowed)",
+        )
+        for name, value in response.headers.items():
+            if name.lower().startswith("access-control-") or name.lower() == "vary":
+                problem.headers[name] = value
+        return problem

@@ -354,6 +354,7 @@ HEALTH_RESPONSES: dict[int | str, dict[str, Any]] = {
         "when every worker is busy, or one is being replaced).",
         "content": {"application/json": {"example": {"status": "ok"}}},
     },
+    400: _problem_response(400, ["unknown_parameter", "malformed_request"]),
     503: _problem_response(503, ["not_alive"]),
 }
 READY_RESPONSES: dict[int | str, dict[str, Any]] = {
@@ -371,6 +372,7 @@ READY_RESPONSES: dict[int | str, dict[str, Any]] = {
             }
         },
     },
+    400: _problem_response(400, ["unknown_parameter", "malformed_request"]),
     503: _problem_response(503, ["not_ready"]),
 }
 METRICS_RESPONSES: dict[int | str, dict[str, Any]] = {
@@ -384,7 +386,8 @@ METRICS_RESPONSES: dict[int | str, dict[str, Any]] = {
                 "dualgrasp_pool_workers_busy 1.0\n",
             }
         },
-    }
+    },
+    400: _problem_response(400, ["unknown_parameter", "malformed_request"]),
 }
 
 

@@ -34,6 +34,7 @@ __all__ = [
     "markdown_from_rst",
     "numpydoc_section",
     "query_parameter_names",
+    "reject_unknown_query",
 ]
 
 
@@ -190,13 +191,43 @@ def _query_parameter(name: str, typ: Any, default: Any, doc: str) -> inspect.Par
     )
 
 
+async def reject_unknown_query(request: Request) -> None:
+    """Dependency of every API route: 400 for a query parameter the route does not declare
+    (``unknown_parameter``) or one given twice (``malformed_request``).
+
+    A misspelt or repeated parameter is a client's mistake; silently taking the default,
+    or the last value (``square_mm=20&square_mm=30``), would answer another question than
+    the one asked. The known names are the route's own, from its signature and its
+    dependencies', so every endpoint is covered without a list to keep up to date.
+    """
+    route = request.scope.get("route")
+    dependant = getattr(route, "dependant", None)
+    if dependant is None:
+        return
+    known = _ROUTE_QUERY.get(id(dependant))
+    if known is None:
+        known = _ROUTE_QUERY[id(dependant)] = frozenset(_query_names(dependant))
+    _reject_unknown_or_repeated(request.query_params, known)
+
+
+#: Query parameter names of each route, by its dependant (built once per route).
+_ROUTE_QUERY: dict[int, frozenset[str]] = {}
+
+
+def _query_names(dependant: Any) -> set[str]:
+    names = {getattr(f, "alias", None) or f.name for f in dependant.query_params}
+    for sub in dependant.dependencies:
+        names |= _query_names(sub)
+    return names
+
+
 def _reject_unknown_or_repeated(query: QueryParams, known: frozenset[str]) -> None:
     seen: set[str] = set()
     for key, _ in query.multi_items():
         if key not in known:
             raise ProblemError(
                 "unknown_parameter",
-                f"unknown query parameter {key!r}; known: {', '.join(sorted(known))}",
+                f"unknown query parameter {key!r}; known: {', '.join(sorted(known)) or 'none'}",
             )
         if key in seen:
             raise ProblemError("malformed_request", f"query parameter {key!r} given more than once")

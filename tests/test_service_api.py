@@ -411,6 +411,9 @@ ERROR_CASES: list[tuple[str, str, dict[str, Any], int, str]] = [
         "unsupported_media_type",
     ),
     ("no content type", "", {"content": PART_PNG}, 415, "unsupported_media_type"),
+    # Issue 19: nothing at all was a 415 (no Content-Type), the table says 400 empty_body.
+    ("nothing, no content type", "", {}, 400, "empty_body"),
+    ("empty, no content type", "", {"content": b""}, 400, "empty_body"),
     ("random bytes", "", raw(bytes(range(256)) * 4, "image/png"), 415, "unsupported_image"),
     ("GIF", "", raw(GIF, "image/gif"), 415, "unsupported_image"),
     (
@@ -465,6 +468,36 @@ async def test_errors_are_problem_documents(
     r = await service_client.post("/v1/grasp" + qs, **kwargs)
     body = assert_problem(r, status, code)
     assert body["instance"] == "/v1/grasp"
+
+
+QUERY_MISTAKES = [
+    ("/v1/calibrate?inner_corners=9x6&square_mm=20&square_mm=30", "square_mm", "malformed_request"),
+    ("/v1/calibrate?inner_corners=9x6&square_mm=20&evil=1", "evil", "unknown_parameter"),
+    ("/v1/calibrate?inner_corners=9x6&inner_corners=9x6&square_mm=20", "inner_corners",
+     "malformed_request"),
+    ("/v1/grasp/overlay?evil=1", "evil", "unknown_parameter"),
+    ("/v1/grasp/overlay?margin=0.1&margin=0.1", "margin", "malformed_request"),
+]  # fmt: skip
+
+
+@pytest.mark.parametrize(("url", "name", "code"), QUERY_MISTAKES)
+async def test_every_endpoint_refuses_unknown_and_repeated_parameters(
+    service_client: httpx.AsyncClient, url: str, name: str, code: str
+) -> None:
+    """Issue 19: ``/v1/calibrate?...&square_mm=20&square_mm=30&evil=1`` was a 200 with a
+    homography for 30 mm. Refused before the body is read (it is not even an image)."""
+    r = await service_client.post(url, content=b"x", headers={"content-type": "image/png"})
+    body = assert_problem(r, 400, code)
+    assert body["instance"] == url.split("?")[0]
+    assert repr(name) in body["detail"], body["detail"]
+
+
+@pytest.mark.parametrize("path", ["/healthz", "/readyz", "/metrics"])
+async def test_probes_refuse_unknown_parameters(
+    service_client: httpx.AsyncClient, path: str
+) -> None:
+    assert_problem(await service_client.get(path + "?verbose=1"), 400, "unknown_parameter")
+    assert (await service_client.get(path)).status_code == 200
 
 
 @pytest.mark.parametrize("twice", ["image", "mask"])
@@ -647,6 +680,14 @@ async def test_cors_lets_a_configured_origin_call_the_api(cors_app: Any) -> None
         r = await c.options("/v1/grasp", headers={**preflight, "origin": "https://evil.example"})
         assert r.status_code == 400
         assert "access-control-allow-origin" not in r.headers
+        # As a problem document (issue 19: it was plain text), naming what is refused.
+        assert r.headers["content-type"] == "application/problem+json"
+        assert r.json()["code"] == "malformed_request" and "origin" in r.json()["detail"]
+        r = await c.options(
+            "/v1/grasp", headers={**preflight, "access-control-request-method": "DELETE"}
+        )
+        assert r.status_code == 400 and r.json()["code"] == "malformed_request"
+        assert "method" in r.json()["detail"]
         key = {"authorization": "Bearer k", "origin": HMI}
         r = await c.post("/v1/grasp", json={"boundary": ellipse_boundary()}, headers=key)
         assert r.status_code == 200, r.text
