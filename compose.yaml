@@ -49,11 +49,19 @@ services:
       # empty = none. Mount the cell's directory, e.g. with
       #   volumes: ["./calibrations:/calibrations:ro"]  and  DUALGRASP_CALIBRATION_DIR=/calibrations
       DUALGRASP_CALIBRATION_DIR: ${DUALGRASP_CALIBRATION_DIR:-}
-      # Request bodies held at once (bytes, 256 MiB); beyond, 503 uploads_full at once.
+      # Request-body bytes held at once (received so far; 256 MiB); beyond, 503 uploads_full.
       DUALGRASP_MAX_INFLIGHT_BYTES: ${DUALGRASP_MAX_INFLIGHT_BYTES:-268435456}
       # Browser origins whose pages may call the API from another origin (CORS),
       # comma-separated (https://hmi.example:8443) or * ; empty = none.
       DUALGRASP_CORS_ORIGINS: ${DUALGRASP_CORS_ORIGINS:-}
+      # A request body must arrive within this (s); 0 = 2 s per MiB, at least 10 s.
+      DUALGRASP_BODY_TIMEOUT_S: ${DUALGRASP_BODY_TIMEOUT_S:-0.0}
+      # A request's headers must arrive within this (s) of connecting (slow clients cut).
+      DUALGRASP_HEADER_TIMEOUT_S: ${DUALGRASP_HEADER_TIMEOUT_S:-10.0}
+      # An idle keep-alive connection is closed after this (s).
+      DUALGRASP_KEEPALIVE_TIMEOUT_S: ${DUALGRASP_KEEPALIVE_TIMEOUT_S:-5.0}
+      # On SIGTERM, new requests are still answered (503 shutting_down) for this (s).
+      DUALGRASP_DRAIN_S: ${DUALGRASP_DRAIN_S:-1.0}
     stop_grace_period: 20s
     restart: unless-stopped
     read_only: true

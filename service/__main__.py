@@ -24,26 +24,18 @@ def main() -> int:
         print(f"dualgrasp: {exc}", file=sys.stderr)
         return 2
 
-    from types import FrameType
-
     import uvicorn
 
-    from .app import begin_shutdown, create_app
+    from .app import create_app
     from .log import uvicorn_log_config
+    from .protocol import MAX_HEADER_BYTES, protocol_class
 
     # uvicorn re-raises the signal it stopped on once it has shut down gracefully; with a
     # no-op handler installed that re-raise returns, and a graceful stop exits 0.
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda signum, frame: None)
+    # The app itself begins the shutdown at the signal (service.app._chain_server_signals).
     app = create_app(settings)
-
-    class Server(uvicorn.Server):
-        def handle_exit(self, sig: int, frame: FrameType | None) -> None:
-            super().handle_exit(sig, frame)
-            # In the main thread, maybe in the middle of the loop's own code: hand over.
-            loop = app.state.loop
-            if loop is not None and not loop.is_closed():
-                loop.call_soon_threadsafe(begin_shutdown, app)
 
     config = uvicorn.Config(
         app,
@@ -57,8 +49,12 @@ def main() -> int:
         timeout_graceful_shutdown=math.ceil(settings.graceful_timeout_s) + 1,
         proxy_headers=False,
         server_header=False,
+        # h11 with deadlines and problem documents of its own (service/protocol.py).
+        http=protocol_class(settings.header_timeout_s),
+        h11_max_incomplete_event_size=MAX_HEADER_BYTES,
+        timeout_keep_alive=settings.keepalive_timeout_s,  # type: ignore[arg-type]  # a float works
     )
-    Server(config).run()
+    uvicorn.Server(config).run()
     return 3 if app.state.fatal else 0
 
 

@@ -11,6 +11,7 @@ import contextlib
 import math
 import os
 import signal
+import threading
 from collections.abc import AsyncIterator
 from typing import Annotated, Any, Literal
 
@@ -37,6 +38,7 @@ from .middleware import (
     BodyLimitMiddleware,
     ProblemCORSMiddleware,
     RequestContextMiddleware,
+    UploadBudget,
     state,
 )
 from .models import GraspResponse, Health, Ready
@@ -83,6 +85,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.state.loop = asyncio.get_running_loop()
         try:
             await pool.start()
+            _chain_server_signals(app)
             yield
         finally:
             # uvicorn runs this after its own graceful period: every request is answered
@@ -108,6 +111,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.fatal = False
     app.state.stopping = False
     app.state.loop = None
+    app.state.uploads = UploadBudget(settings.max_body_bytes, settings.max_inflight_bytes)
     metrics = Metrics(lambda: app.state.pool.stats() if app.state.pool is not None else None)
     app.state.metrics = metrics
 
@@ -116,8 +120,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     _add_exception_handlers(app)
     app.add_middleware(
         BodyLimitMiddleware,
-        limit=settings.max_body_bytes,
-        max_inflight=settings.max_inflight_bytes,
+        budget=app.state.uploads,
+        body_timeout_s=settings.body_timeout_s,
+        stopping=lambda: app.state.stopping,
     )
     app.add_middleware(
         RequestContextMiddleware,
@@ -146,16 +151,61 @@ def begin_shutdown(app: FastAPI) -> None:
     balancer or client retries them elsewhere instead of watching them time out; running
     ones go on, and any still running when ``DUALGRASP_GRACEFUL_TIMEOUT_S`` is over is
     answered the same way, so nobody gets a cut connection. ``python -m service`` calls
-    this from its signal handler (:mod:`service.__main__`); the server's own graceful
-    timeout is set a little longer.
+    this from its signal handler (:mod:`service.__main__`), and a plain uvicorn's signal
+    handler is wrapped to call it too (:func:`_chain_server_signals`); the server's own
+    graceful timeout is set a little longer.
     """
     pool: WorkerPool | None = app.state.pool
-    if pool is None or app.state.stopping:
+    if app.state.stopping:
         return
     app.state.stopping = True
+    if pool is None:
+        return
     pool.begin_close()
     settings: Settings = app.state.settings
     asyncio.get_running_loop().call_later(settings.graceful_timeout_s, pool.cut_running)
+
+
+def _chain_server_signals(app: FastAPI) -> None:
+    """Begin the shutdown at the signal itself, however the app is served.
+
+    uvicorn installs its signal handlers (its server's ``handle_exit``) before the
+    lifespan starts, and tells the app nothing until every connection is done: under a
+    plain ``uvicorn service.app:app`` readiness stayed 200 after SIGTERM. So a handler
+    found to be a uvicorn server's is wrapped: :func:`begin_shutdown` at once (readiness
+    fails, queued requests are answered, new ``/v1`` requests get 503 ``shutting_down``),
+    and uvicorn's own stop (closing the listening socket) ``DUALGRASP_DRAIN_S`` later, so
+    connections opened meanwhile are answered rather than reset. A second signal goes to
+    uvicorn at once (a second Ctrl-C forces the exit). Anything else (a test's event
+    loop, another server) is left alone.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        return
+    try:
+        import uvicorn
+    except ImportError:  # pragma: no cover - uvicorn is the service's server
+        return
+    loop = asyncio.get_running_loop()
+    drain_s: float = app.state.settings.drain_s
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        previous = signal.getsignal(sig)
+        if not isinstance(getattr(previous, "__self__", None), uvicorn.Server):
+            continue
+
+        def on_signal(signum: int, frame: Any, previous: Any = previous) -> None:
+            # In the main thread, maybe in the middle of the loop's own code: hand over.
+            loop.call_soon_threadsafe(_stop, app, previous, signum, frame, drain_s)
+
+        signal.signal(sig, on_signal)
+
+
+def _stop(app: FastAPI, server_exit: Any, signum: int, frame: Any, drain_s: float) -> None:
+    first = not app.state.stopping
+    begin_shutdown(app)
+    if first and drain_s > 0:
+        asyncio.get_running_loop().call_later(drain_s, server_exit, signum, frame)
+    else:
+        server_exit(signum, frame)
 
 
 def _give_up(app: FastAPI) -> None:
@@ -254,24 +304,42 @@ def _add_routes(app: FastAPI) -> None:
     )
     async def readyz(request: Request) -> Response:
         pool: WorkerPool | None = request.app.state.pool
+        uploads: UploadBudget = request.app.state.uploads
         stats = pool.stats() if pool is not None else None
-        if stats is None or not stats.can_take_work:
+        stopping = request.app.state.stopping
+        if stats is None or stopping or not stats.can_take_work or uploads.exhausted:
             if stats is None:
                 why = "the worker pool is not started"
-            elif stats.closing:
+            elif stopping or stats.closing:
                 why = "the service is stopping"
             elif stats.idle + stats.busy == 0:
                 why = "no worker process is alive (replacements are starting)"
-            else:
+            elif not stats.can_take_work:
                 why = "every worker is busy and the queue is full"
-            raise ProblemError("not_ready", why)
+            else:
+                why = (
+                    f"the upload budget is exhausted: {uploads.held} bytes of request bodies "
+                    f"are held, {uploads.free} of DUALGRASP_MAX_INFLIGHT_BYTES="
+                    f"{uploads.max_inflight} are free, less than one body of "
+                    f"DUALGRASP_MAX_BODY_BYTES={uploads.limit}"
+                )
+            raise ProblemError(
+                "not_ready",
+                why,
+                extra={"upload_bytes_held": uploads.held, "upload_bytes_free": uploads.free},
+            )
+        alive = stats.idle + stats.busy
         return JSONResponse(
             {
                 "status": "ready",
-                "workers": stats.idle + stats.busy,
+                "workers": alive,
+                "workers_configured": stats.size,
+                "degraded": alive < stats.size,
                 "busy": stats.busy,
                 "waiting": stats.waiting,
                 "queue_size": stats.queue_size,
+                "upload_bytes_held": uploads.held,
+                "upload_bytes_free": uploads.free,
             }
         )
 

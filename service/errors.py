@@ -18,7 +18,15 @@ PROBLEM_CONTENT_TYPE = "application/problem+json"
 #: server's buffers), or sent by a replica that is stopping (a balancer must not reuse the
 #: connection).
 CLOSE_CONNECTION = frozenset(
-    {"unauthorized", "body_too_large", "uploads_full", "shutting_down"}
+    {
+        "unauthorized",
+        "body_too_large",
+        "body_timeout",
+        "uploads_full",
+        "shutting_down",
+        "headers_too_large",
+        "header_timeout",
+    }
 )
 
 

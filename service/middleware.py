@@ -6,6 +6,7 @@ limit can be enforced on each chunk as it arrives.
 
 from __future__ import annotations
 
+import asyncio
 import logging
 import re
 import time
@@ -27,6 +28,8 @@ __all__ = [
     "BodyTooLargeError",
     "ProblemCORSMiddleware",
     "RequestContextMiddleware",
+    "UploadBudget",
+    "body_deadline_s",
 ]
 
 access_log = logging.getLogger(ACCESS_LOGGER)
@@ -150,37 +153,123 @@ class BodyTooLargeError(ProblemError):
         super().__init__("body_too_large", f"the request body exceeds {limit} bytes")
 
 
-class BodyLimitMiddleware:
-    """Refuse a body over ``limit`` bytes, and bodies beyond ``max_inflight`` bytes in all.
+#: The body deadline when ``DUALGRASP_BODY_TIMEOUT_S`` is 0 (automatic): this many seconds
+#: per MiB of the body (its declared length, else the body limit), i.e. a client slower
+#: than 0.5 MiB/s (4 Mbit/s) is cut, ...
+BODY_S_PER_MIB = 2.0
+#: ... but never less than this (s): a small body on a slow link, or a client that opens
+#: the connection before it has the picture ready.
+BODY_FLOOR_S = 10.0
 
-    A declared length over the limit is answered 413 before anything is read. Without a
-    declared length (chunked), the running total is checked on every chunk and the
-    request fails with :class:`BodyTooLargeError` as soon as it crosses the limit, so at
-    most ``limit`` bytes plus one chunk are ever buffered. (uvicorn discards the rest of an
-    unread body, so the client still reads the 413.)
 
-    Bodies are buffered whole (the worker needs all of them) and held until the answer,
-    so the process's memory is bounded by the bodies it holds at once: each request with
-    a body reserves its declared length (``limit`` when chunked) from ``max_inflight``
-    until its answer is sent, and one that does not fit is answered 503 ``uploads_full``
-    at once, before its body is read. When the last reservation is returned after a
-    large burst, the C heap is trimmed so the memory goes back to the system.
+def body_deadline_s(length: int, fixed_s: float = 0.0) -> float:
+    """Seconds a client has to send a body of ``length`` bytes (``fixed_s`` if > 0)."""
+    if fixed_s > 0:
+        return fixed_s
+    return max(BODY_FLOOR_S, BODY_S_PER_MIB * length / (1024 * 1024))
+
+
+class UploadBudget:
+    """The request-body bytes the process holds, against ``DUALGRASP_MAX_INFLIGHT_BYTES``.
+
+    Each request holds exactly the bytes it has received so far (and keeps them until its
+    answer is sent): a client that declares 20 MiB and sends 4 bytes holds 4 bytes, so
+    idle declared-but-unsent bodies cannot lock everybody else out. The bytes are held
+    once: the body is kept as the chunks joined into one buffer, which is streamed to the
+    worker without another copy (:mod:`service.pool`).
     """
 
-    def __init__(self, app: ASGIApp, limit: int, max_inflight: int | None = None) -> None:
-        self.app = app
+    def __init__(self, limit: int, max_inflight: int) -> None:
         self.limit = limit
-        self.max_inflight = max_inflight if max_inflight is not None else 1 << 62
-        self.inflight = 0
-        self._peak = 0
+        self.max_inflight = max_inflight
+        self.held = 0
+        self.peak = 0
+
+    def take(self, n: int) -> bool:
+        if self.held + n > self.max_inflight:
+            return False
+        self.held += n
+        self.peak = max(self.peak, self.held)
+        return True
+
+    def give(self, n: int) -> None:
+        self.held -= n
+        if self.held == 0 and self.peak >= _TRIM_AFTER_BYTES:
+            self.peak = 0
+            trim_heap()
+
+    @property
+    def free(self) -> int:
+        return self.max_inflight - self.held
+
+    @property
+    def exhausted(self) -> bool:
+        """A body of the largest size could not be taken now."""
+        return self.free < self.limit
+
+
+class BodyLimitMiddleware:
+    """Framing checks, the body limit, the body deadline and the upload budget.
+
+    - ``Content-Length`` together with ``Transfer-Encoding`` is refused (400), before
+      anything is read: RFC 9112, 6.3 (a request smuggling vector), and which of the two
+      frames the body is for the server to guess.
+    - A declared length over ``limit`` is answered 413 before anything is read. Without
+      one (chunked), the running total is checked on every chunk, and the request fails
+      with :class:`BodyTooLargeError` as soon as it crosses the limit.
+    - Every chunk received is counted in the :class:`UploadBudget` (released when the
+      answer is sent); a chunk that would pass it fails the request with 503
+      ``uploads_full``; a declared length that cannot fit in what is free now is refused
+      so before its body is read.
+    - The body must arrive within :func:`body_deadline_s`, else 408 ``body_timeout``
+      (and the bytes it held are released): a stalled upload holds nothing for long.
+
+    Problems raised while the body is read reach the app's exception handlers through
+    the route that reads it; each closes the connection (``Connection: close``), as the
+    client may still be sending. ``stopping()`` true: every ``/v1`` request is answered
+    503 ``shutting_down`` at once.
+    """
+
+    def __init__(
+        self,
+        app: ASGIApp,
+        budget: UploadBudget,
+        body_timeout_s: float = 0.0,
+        stopping: Any = None,
+    ) -> None:
+        self.app = app
+        self.budget = budget
+        self.limit = budget.limit
+        self.body_timeout_s = body_timeout_s
+        self.stopping = stopping
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] != "http":
             await self.app(scope, receive, send)
             return
+        if self.stopping is not None and self.stopping() and scope["path"].startswith("/v1/"):
+            await _reply(
+                scope,
+                receive,
+                send,
+                "shutting_down",
+                "the service is stopping and takes no new work (safe to retry elsewhere)",
+            )
+            return
         declared = _content_length(scope)
         if declared == -1:
             await _reply(scope, receive, send, "malformed_request", "invalid Content-Length")
+            return
+        chunked = _chunked(scope)
+        if declared is not None and chunked:
+            await _reply(
+                scope,
+                receive,
+                send,
+                "malformed_request",
+                "Content-Length and Transfer-Encoding together: the body's framing is "
+                "ambiguous (RFC 9112, section 6.3); send one of them",
+            )
             return
         if declared is not None and declared > self.limit:
             await _reply(
@@ -191,39 +280,57 @@ class BodyLimitMiddleware:
                 f"the request body ({declared} bytes) exceeds {self.limit} bytes",
             )
             return
-        reserve = declared if declared is not None else (self.limit if _chunked(scope) else 0)
-        if reserve and self.inflight + reserve > self.max_inflight:
-            await _reply(
-                scope,
-                receive,
-                send,
-                "uploads_full",
-                f"request bodies of {self.inflight} bytes are being received or computed; "
-                f"this one ({reserve} bytes) would pass DUALGRASP_MAX_INFLIGHT_BYTES="
-                f"{self.max_inflight}",
-            )
+        budget = self.budget
+        if declared and declared > budget.free:
+            await _reply(scope, receive, send, "uploads_full", _full(budget, declared))
             return
-        received = 0
         limit = self.limit
+        held = 0
+        complete = not chunked and not declared
+        loop = asyncio.get_running_loop()
+        deadline_s = body_deadline_s(declared or limit, self.body_timeout_s)
+        deadline = loop.time() + deadline_s
 
         async def limited_receive() -> Message:
-            nonlocal received
-            message = await receive()
+            nonlocal held, complete
+            if complete:
+                return await receive()
+            try:
+                async with asyncio.timeout_at(deadline):
+                    message = await receive()
+            except TimeoutError:
+                complete = True
+                raise ProblemError(
+                    "body_timeout",
+                    f"the request body did not arrive within {deadline_s:g} s ({held} bytes "
+                    "received); see DUALGRASP_BODY_TIMEOUT_S",
+                ) from None
             if message["type"] == "http.request":
-                received += len(message.get("body", b""))
-                if received > limit:
+                n = len(message.get("body", b""))
+                if held + n > limit:
+                    complete = True
                     raise BodyTooLargeError(limit)
+                if n and not budget.take(n):
+                    complete = True
+                    raise ProblemError("uploads_full", _full(budget, held + n))
+                held += n
+                if not message.get("more_body", False):
+                    complete = True
+            else:
+                complete = True
             return message
 
-        self.inflight += reserve
-        self._peak = max(self._peak, self.inflight)
         try:
             await self.app(scope, limited_receive, send)
         finally:
-            self.inflight -= reserve
-            if self.inflight == 0 and self._peak >= _TRIM_AFTER_BYTES:
-                self._peak = 0
-                trim_heap()
+            budget.give(held)
+
+
+def _full(budget: UploadBudget, size: int) -> str:
+    return (
+        f"request bodies of {budget.held} bytes are being received or computed; this one "
+        f"({size} bytes) would pass DUALGRASP_MAX_INFLIGHT_BYTES={budget.max_inflight}"
+    )
 
 
 #: A burst of bodies at least this large is followed by a heap trim once it is over.

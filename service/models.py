@@ -278,6 +278,18 @@ class Ready(_Strict):
 
     status: Literal["ready"]
     workers: int = Field(description="Live worker processes.")
+    workers_configured: int = Field(description="DUALGRASP_WORKERS (as resolved).")
+    degraded: bool = Field(
+        description="Fewer workers are alive than configured (replacements are starting): "
+        "still ready, with less capacity."
+    )
     busy: int = Field(description="Workers computing a request.")
     waiting: int = Field(description="Requests waiting for a worker.")
     queue_size: int = Field(description="DUALGRASP_QUEUE_SIZE.")
+    upload_bytes_held: int = Field(
+        description="Request-body bytes held now (received, or waiting for their answer)."
+    )
+    upload_bytes_free: int = Field(
+        description="DUALGRASP_MAX_INFLIGHT_BYTES minus the bytes held; below one "
+        "DUALGRASP_MAX_BODY_BYTES the service is not ready (503 `not_ready`)."
+    )

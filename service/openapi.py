@@ -236,6 +236,11 @@ _EXAMPLE_DETAILS = {
     "malformed_request": "query parameter 'margin' given more than once",
     "unauthorized": "the bearer key is not valid",
     "body_too_large": "the request body (31457280 bytes) exceeds 20971520 bytes",
+    "body_timeout": "the request body did not arrive within 40 s (1048576 bytes received); "
+    "see DUALGRASP_BODY_TIMEOUT_S",
+    "header_timeout": "the request's headers did not arrive within 10 s "
+    "(DUALGRASP_HEADER_TIMEOUT_S)",
+    "headers_too_large": "the request line and headers exceed 16384 bytes",
     "image_too_large": "the image declares 50000 x 50000 = 2500000000 pixels; "
     "the limit is 40000000",
     "too_many_boundary_points": "250000 boundary points; the limit is 100000",
@@ -256,7 +261,7 @@ _EXAMPLE_DETAILS = {
     "not_ready": "every worker is busy and the queue is full",
     "shutting_down": "the service is stopping",
     "not_alive": "the worker pool has given up starting workers",
-    "uploads_full": "request bodies of 262144000 bytes are being received or computed; this one "
+    "uploads_full": "request bodies of 266338304 bytes are being received or computed; this one "
     "(4194304 bytes) would pass DUALGRASP_MAX_INFLIGHT_BYTES=268435456",
     "timeout": "the computation ran past the limit of 5 s; its worker was replaced",
     "not_found": "Not Found",
@@ -279,15 +284,18 @@ _REQUEST_ID_HEADER = {
 _STATUS_DESCRIPTIONS = {
     400: "Malformed request.",
     401: "Missing or wrong bearer key (only when DUALGRASP_API_KEYS is set).",
+    408: "The body (or the headers) did not arrive within its deadline; the connection is "
+    "closed.",
     413: "Body over the byte limit, image over the pixel limit, or too many boundary points.",
     415: "Not a supported Content-Type, or not a supported image.",
+    431: "The request line and headers exceed 16 KiB.",
     422: "Well-formed but unusable: a bad parameter value, no object, an invalid boundary.",
     500: "A bug in the service; never caused by what a client sends.",
     503: "Busy (queue full), a worker lost, or stopping: retry after Retry-After seconds.",
     504: "The computation ran past DUALGRASP_TIMEOUT_S; the worker was replaced.",
 }
 
-_V1_STATUSES = (400, 401, 413, 415, 422, 500, 503, 504)
+_V1_STATUSES = (400, 401, 408, 413, 415, 422, 431, 500, 503, 504)
 _V1_EXCLUDED = {"not_found", "method_not_allowed", "not_alive"}
 
 
@@ -365,9 +373,13 @@ READY_RESPONSES: dict[int | str, dict[str, Any]] = {
                 "example": {
                     "status": "ready",
                     "workers": 2,
+                    "workers_configured": 2,
+                    "degraded": False,
                     "busy": 1,
                     "waiting": 0,
                     "queue_size": 64,
+                    "upload_bytes_held": 1048576,
+                    "upload_bytes_free": 267386880,
                 }
             }
         },

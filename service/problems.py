@@ -43,10 +43,22 @@ PROBLEM_TYPES: dict[str, tuple[int, str]] = {
     # 404, 405
     "not_found": (404, "No such endpoint."),
     "method_not_allowed": (405, "The endpoint does not accept this method."),
+    # 408
+    "body_timeout": (
+        408,
+        "The body did not arrive within its deadline (DUALGRASP_BODY_TIMEOUT_S); its "
+        "bytes were released.",
+    ),
+    "header_timeout": (
+        408,
+        "The request's headers did not arrive within DUALGRASP_HEADER_TIMEOUT_S.",
+    ),
     # 413
     "body_too_large": (413, "The body exceeds DUALGRASP_MAX_BODY_BYTES."),
     "image_too_large": (413, "The image declares more pixels than DUALGRASP_MAX_PIXELS."),
     "too_many_boundary_points": (413, "More boundary points than DUALGRASP_MAX_BOUNDARY_POINTS."),
+    # 431
+    "headers_too_large": (431, "The request's header section exceeds 16 KiB."),
     # 415
     "unsupported_media_type": (415, "The Content-Type is not one the endpoint accepts."),
     "unsupported_image": (415, "The bytes are not a PNG, JPEG, BMP, TIFF or WebP image."),
@@ -73,7 +85,8 @@ PROBLEM_TYPES: dict[str, tuple[int, str]] = {
     "not_alive": (503, "The worker pool gave up starting workers; the process is exiting."),
     "uploads_full": (
         503,
-        "The request bodies held at once would pass DUALGRASP_MAX_INFLIGHT_BYTES.",
+        "The request-body bytes held at once (received, or waiting for their answer) would "
+        "pass DUALGRASP_MAX_INFLIGHT_BYTES.",
     ),
     # 504
     "timeout": (504, "The computation ran past DUALGRASP_TIMEOUT_S; the worker was replaced."),

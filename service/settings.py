@@ -128,13 +128,29 @@ class Settings:
         Directory of named calibrations (``calibration=NAME`` reads ``NAME.json``; files
         are read again when they change); empty: none.
     max_inflight_bytes : int
-        Request bodies the process may hold at once, being received or waiting for their
-        answer (bytes; a body of unknown length counts as ``max_body_bytes``); a request
-        that would go past it is answered 503 ``uploads_full`` before its body is read.
+        Request-body bytes the process may hold at once, received so far or waiting for
+        their answer (bytes); a request whose next chunk would go past it is answered 503
+        ``uploads_full`` (at once, before its body is read, when its declared length does
+        not fit).
     cors_origins : tuple of str
         Browser origins (``https://hmi.example:8443``, or ``*`` for any) whose pages may
         call the API from another origin (CORS); empty: none, the operator page (same
         origin) and non-browser clients need none.
+    body_timeout_s : float
+        Time a client has to send a request body (s); past it, 408 ``body_timeout`` and
+        the bytes it held are released. 0 (the default): automatic, 2 s per MiB of the
+        body (its declared length, else ``max_body_bytes``) and at least 10 s.
+    header_timeout_s : float
+        Time a client has to send a request's headers once it has connected or its
+        previous answer was sent (s); past it, the connection is closed (408
+        ``header_timeout`` if part of a request had arrived). A slowloris client holds a
+        connection no longer than this.
+    keepalive_timeout_s : float
+        An idle keep-alive connection is closed after this (s).
+    drain_s : float
+        On SIGTERM, how long the service still accepts connections (s), answering each new
+        request 503 ``shutting_down`` while readiness already fails, so that a balancer
+        which has not yet seen the change gets an answer instead of a reset.
     test_hold_dir : str
         Tests only, empty (off) by default: a directory through which a request with the
         header ``X-Dualgrasp-Test-Hold: <token>`` holds its worker until the test creates
@@ -157,6 +173,10 @@ class Settings:
     calibration_dir: str = ""
     max_inflight_bytes: int = 256 * 1024 * 1024
     cors_origins: tuple[str, ...] = ()
+    body_timeout_s: float = 0.0
+    header_timeout_s: float = 10.0
+    keepalive_timeout_s: float = 5.0
+    drain_s: float = 1.0
     test_hold_dir: str = ""
 
     def __post_init__(self) -> None:
@@ -177,6 +197,22 @@ class Settings:
                 "max_inflight_bytes",
                 self.max_inflight_bytes >= self.max_body_bytes,
                 f"an integer >= DUALGRASP_MAX_BODY_BYTES ({self.max_body_bytes})",
+            ),
+            (
+                "body_timeout_s",
+                math.isfinite(self.body_timeout_s) and self.body_timeout_s >= 0,
+                "a number of seconds >= 0 (0: 2 s per MiB, at least 10 s)",
+            ),
+            ("header_timeout_s", _positive(self.header_timeout_s), "a number of seconds > 0"),
+            (
+                "keepalive_timeout_s",
+                _positive(self.keepalive_timeout_s),
+                "a number of seconds > 0",
+            ),
+            (
+                "drain_s",
+                math.isfinite(self.drain_s) and 0 <= self.drain_s <= 60,
+                "a number of seconds from 0 to 60",
             ),
             (
                 "test_hold_dir",
@@ -219,6 +255,10 @@ class Settings:
             "calibration_dir": str,
             "max_inflight_bytes": int,
             "cors_origins": _parse_keys,
+            "body_timeout_s": float,
+            "header_timeout_s": float,
+            "keepalive_timeout_s": float,
+            "drain_s": float,
             "test_hold_dir": str,
         }
         values: dict[str, Any] = {}

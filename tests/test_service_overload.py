@@ -116,10 +116,16 @@ def test_bodies_beyond_the_inflight_bound_get_503_before_being_read(live_server:
         b"POST /v1/grasp HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\n"
         b"Content-Length: 1000000\r\n\r\n"
     )
-    # Two uploads that never finish hold the whole bound.
-    slow = [raw_request(server.port, head, b"{") for _ in range(2)]
+    # Two uploads that have sent most of their bodies (and then stall) hold 1.6 MB of the
+    # bound (bytes received count, not bytes declared: issue 19).
+    slow = [raw_request(server.port, head, b"{" + b" " * 799_999) for _ in range(2)]
+
+    def held() -> int:
+        r = httpx.get(server.url + "/readyz", timeout=WAIT_S)
+        return int(r.json()["upload_bytes_held"])  # ready or not (503 not_ready)
+
     try:
-        time.sleep(0.3)  # both are admitted (any order): the third one must not be
+        server.wait_until(lambda: held() == 1_600_000, "both bodies to be held")
         s = raw_request(server.port, head.replace(b"1000000", b"500000"), b"{")
         with s:
             reply, closed = read_reply(s)
@@ -130,7 +136,7 @@ def test_bodies_beyond_the_inflight_bound_get_503_before_being_read(live_server:
         assert h["connection"] == "close" and int(h["retry-after"]) >= 1
         assert json.loads(reply.split(b"\r\n\r\n", 1)[1])["code"] == "uploads_full"
         with server.client() as c:  # bodiless requests are not bounded
-            assert c.get("/readyz").status_code == 200
+            assert c.get("/healthz").status_code == 200
     finally:
         for sock in slow:
             sock.close()

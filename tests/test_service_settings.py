@@ -47,6 +47,10 @@ def test_every_setting_is_read_from_its_variable() -> None:
         "DUALGRASP_CALIBRATION_DIR": "/etc/dualgrasp/calibrations",
         "DUALGRASP_MAX_INFLIGHT_BYTES": "5000",
         "DUALGRASP_CORS_ORIGINS": "https://hmi.example:8443, http://10.0.0.7",
+        "DUALGRASP_BODY_TIMEOUT_S": "4",
+        "DUALGRASP_HEADER_TIMEOUT_S": "2",
+        "DUALGRASP_KEEPALIVE_TIMEOUT_S": "1.5",
+        "DUALGRASP_DRAIN_S": "0",
         "DUALGRASP_TEST_HOLD_DIR": "/tmp/holds",
     }
     assert {env_name(f.name) for f in dataclasses.fields(Settings)} == set(env)
@@ -58,6 +62,8 @@ def test_every_setting_is_read_from_its_variable() -> None:
     assert str(s.calibration_dir) == "/etc/dualgrasp/calibrations"
     assert (s.max_inflight_bytes, s.test_hold_dir) == (5000, "/tmp/holds")
     assert s.cors_origins == ("https://hmi.example:8443", "http://10.0.0.7")
+    assert (s.body_timeout_s, s.header_timeout_s, s.keepalive_timeout_s) == (4, 2, 1.5)
+    assert s.drain_s == 0
     assert Settings.from_env(s.as_env()) == s
 
 
@@ -75,6 +81,11 @@ def test_every_setting_is_read_from_its_variable() -> None:
         ("MAX_PIXELS", "1e6"),
         ("MAX_BOUNDARY_POINTS", "3"),
         ("LOG_LEVEL", "loud"),
+        ("BODY_TIMEOUT_S", "-1"),
+        ("BODY_TIMEOUT_S", "inf"),
+        ("HEADER_TIMEOUT_S", "0"),
+        ("KEEPALIVE_TIMEOUT_S", "nan"),
+        ("DRAIN_S", "61"),
         ("CORS_ORIGINS", "https://hmi.example/"),
         ("CORS_ORIGINS", "hmi.example"),
         ("CORS_ORIGINS", "*,https://hmi.example"),

@@ -26,3 +26,9 @@ data:
   DUALGRASP_CALIBRATION_DIR: ""
   # Browser origins allowed to call the API from another origin (CORS); empty = none.
   DUALGRASP_CORS_ORIGINS: ""
+  # Body and header deadlines (s; body 0 = 2 s per MiB, at least 10 s), keep-alive idle
+  # limit, and the time new requests are still answered 503 after SIGTERM.
+  DUALGRASP_BODY_TIMEOUT_S: "0.0"
+  DUALGRASP_HEADER_TIMEOUT_S: "10.0"
+  DUALGRASP_KEEPALIVE_TIMEOUT_S: "5.0"
+  DUALGRASP_DRAIN_S: "1.0"

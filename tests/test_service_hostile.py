@@ -1,0 +1,282 @@
+"""Hostile and slow clients on a real server (issue 19), over raw sockets on 127.0.0.1.
+
+Every case gets a problem document (or the documented 503), never a 500, a reset or a
+hang. The deadlines are set short for each test (``DUALGRASP_*_TIMEOUT_S=0.5``) and the
+slow clients simply stop sending: what is measured is which answer comes, not how fast.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import httpx
+
+from tests.service_support import ROOT, WAIT_S, LiveServer, ellipse_boundary, free_port
+from tests.test_service_overload import headers_of, raw_request, read_reply
+
+pytest_plugins = ["tests.service_fixtures"]
+
+Start = Callable[..., LiveServer]
+SMALL = json.dumps({"boundary": ellipse_boundary()}).encode()
+JSON_HEAD = b"POST /v1/grasp HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\n"
+
+
+def problem_of(reply: bytes, status: int, code: str) -> dict[str, Any]:
+    assert reply.startswith(b"HTTP/1.1 %d " % status), reply[:300]
+    h = headers_of(reply)
+    assert h["content-type"] == "application/problem+json", h
+    body: dict[str, Any] = json.loads(reply.split(b"\r\n\r\n", 1)[1])
+    assert body["status"] == status and body["code"] == code, body
+    assert body["request_id"] == h["x-request-id"]
+    return body
+
+
+def ready(server: LiveServer) -> httpx.Response:
+    return httpx.get(server.url + "/readyz", timeout=WAIT_S)
+
+
+def held(server: LiveServer) -> int:
+    """Request-body bytes the server holds now (from /readyz, ready or not; -2 when it
+    does not listen)."""
+    try:
+        r = ready(server)
+    except httpx.TransportError:
+        return -2  # not listening (yet)
+    return int(r.json()["upload_bytes_held"])  # in the 503 not_ready too
+
+
+# ---------------------------------------------------------------- the protocol's answers
+
+
+def test_malformed_and_oversized_requests_are_problems_not_plain_text_or_resets(
+    shared_live_server: LiveServer,
+) -> None:
+    port = shared_live_server.port
+    # A NUL in a header: uvicorn's plain "Invalid HTTP request received." before.
+    with raw_request(port, b"GET /healthz HTTP/1.1\r\nHost: x\r\nX-A: a\x00b\r\n\r\n") as s:
+        reply, closed = read_reply(s)
+    assert "illegal header" in problem_of(reply, 400, "malformed_request")["detail"]
+    assert closed
+    with raw_request(port, b"GET /healthz HTTP/9\r\n\r\n") as s:
+        problem_of(read_reply(s)[0], 400, "malformed_request")
+    # A 1 MB header, sent whole: 431, read by the client (the rest it sends is drained,
+    # so its kernel does not reset the connection before the answer is read).
+    s = socket.create_connection(("127.0.0.1", port), timeout=WAIT_S)
+    with s:
+        s.sendall(b"GET /healthz HTTP/1.1\r\nHost: x\r\nX-Big: " + b"a" * 1_000_000 + b"\r\n\r\n")
+        reply, closed = read_reply(s)
+    problem_of(reply, 431, "headers_too_large")
+    assert closed
+    assert httpx.get(shared_live_server.url + "/healthz").status_code == 200
+
+
+def test_content_length_with_chunked_is_refused(shared_live_server: LiveServer) -> None:
+    """RFC 9112, 6.3: both framings in one request; the chunked body bypassed the upload
+    bound before (issue 19: 40 of 40 18.6 MiB uploads accepted with Content-Length: 1)."""
+    body = b"5\r\nhello\r\n0\r\n\r\n"
+    for cl in (b"1", b"5", b"0"):
+        head = JSON_HEAD + b"Content-Length: " + cl + b"\r\nTransfer-Encoding: chunked\r\n\r\n"
+        with raw_request(shared_live_server.port, head, body) as s:
+            reply, closed = read_reply(s)
+        assert "RFC 9112" in problem_of(reply, 400, "malformed_request")["detail"]
+        assert closed
+
+
+def test_slowloris_headers_are_cut_at_the_header_deadline(live_server: Start) -> None:
+    server = live_server(DUALGRASP_HEADER_TIMEOUT_S="0.5", DUALGRASP_KEEPALIVE_TIMEOUT_S="30")
+    # Part of a request, then nothing more: 408 and closed.
+    with raw_request(server.port, b"GET /healthz HTTP/1.1\r\nHost: x\r\nX-Slow: ") as s:
+        reply, closed = read_reply(s)
+    problem_of(reply, 408, "header_timeout")
+    assert closed
+    # A byte now and then does not extend it: the deadline is for the whole header.
+    s = raw_request(server.port, b"G")
+    with s:
+        s.settimeout(WAIT_S)
+        got = b""
+        for byte in b"ET /healthz HTTP/1.1\r\nHost: x\r\n":
+            try:
+                s.sendall(bytes([byte]))
+            except OSError:
+                break
+            time.sleep(0.1)
+            s.setblocking(False)
+            with contextlib.suppress(BlockingIOError):
+                got += s.recv(65536)
+            s.setblocking(True)
+            if got:
+                break
+        reply, _ = read_reply(s)
+    problem_of(got + reply, 408, "header_timeout")
+    # A connection that sends nothing is closed without an answer.
+    with socket.create_connection(("127.0.0.1", server.port), timeout=WAIT_S) as s:
+        reply, closed = read_reply(s)
+    assert reply == b"" and closed
+    # After an answer, the next request's headers have the same deadline.
+    with raw_request(server.port, b"GET /healthz HTTP/1.1\r\nHost: x\r\n\r\nGET /he") as s:
+        reply, closed = read_reply(s)
+    assert reply.startswith(b"HTTP/1.1 200"), reply[:200]
+    assert b"header_timeout" in reply and closed
+    assert ready(server).status_code == 200
+
+
+# ---------------------------------------------------------------- bodies
+
+
+def test_a_stalled_body_is_a_408_and_its_bytes_are_released(live_server: Start) -> None:
+    server = live_server(DUALGRASP_BODY_TIMEOUT_S="0.5")
+    part = b"{" + b" " * 49_999
+    for head in (
+        JSON_HEAD + b"Content-Length: 100000\r\n\r\n",
+        JSON_HEAD + b"Transfer-Encoding: chunked\r\n\r\n",
+    ):
+        body = part if b"Content-Length" in head else b"%x\r\n%s\r\n" % (len(part), part)
+        with raw_request(server.port, head, body) as s:
+            reply, closed = read_reply(s)
+        detail = problem_of(reply, 408, "body_timeout")["detail"]
+        assert "50000 bytes received" in detail, detail
+        assert closed
+    server.wait_until(lambda: held(server) == 0, "the bytes to be released")
+    r = httpx.post(
+        server.url + "/v1/grasp", content=SMALL, headers={"content-type": "application/json"}
+    )
+    assert r.status_code == 200
+
+
+def test_declared_but_unsent_bodies_lock_nobody_out(live_server: Start) -> None:
+    """Issue 19: 13 connections declaring 20 MiB and sending 4 bytes held the whole bound,
+    and every upload got 503 for as long as they liked. They hold 4 bytes each."""
+    server = live_server(DUALGRASP_MAX_BODY_BYTES="1000000", DUALGRASP_MAX_INFLIGHT_BYTES="2000000")
+    idle = [
+        raw_request(server.port, JSON_HEAD + b"Content-Length: 1000000\r\n\r\n", b"{   ")
+        for _ in range(13)
+    ]
+    try:
+        server.wait_until(lambda: held(server) == 13 * 4, "the 13 idle uploads to be held")
+        for _ in range(3):
+            r = httpx.post(
+                server.url + "/v1/grasp",
+                content=SMALL,
+                headers={"content-type": "application/json"},
+                timeout=WAIT_S,
+            )
+            assert r.status_code == 200, r.text
+        assert ready(server).status_code == 200
+    finally:
+        for s in idle:
+            s.close()
+    server.wait_until(lambda: held(server) == 0, "the reservations to be returned")
+
+
+def test_bytes_received_past_the_budget_are_refused_and_readyz_says_so(
+    live_server: Start,
+) -> None:
+    server = live_server(DUALGRASP_MAX_BODY_BYTES="1000000", DUALGRASP_MAX_INFLIGHT_BYTES="2000000")
+    head = JSON_HEAD + b"Content-Length: 1000000\r\n\r\n"
+    # Two bodies of 0.9 MB that stop short of their end: 1.8 MB held.
+    slow = [raw_request(server.port, head, b"{" + b" " * 899_999) for _ in range(2)]
+    try:
+        server.wait_until(lambda: held(server) == 1_800_000, "1.8 MB to be held")
+        r = ready(server)
+        assert r.status_code == 503, r.text
+        assert r.json()["code"] == "not_ready" and "upload budget" in r.json()["detail"]
+        # A declared body that does not fit in what is free: refused before it is read.
+        with raw_request(server.port, head.replace(b"1000000", b"500000"), b"{") as s:
+            reply, closed = read_reply(s)
+        problem_of(reply, 503, "uploads_full")
+        assert closed and int(headers_of(reply)["retry-after"]) >= 1
+        # A chunked one is refused as soon as what it sent would pass the bound.
+        chunk = b" " * 300_000
+        with raw_request(
+            server.port,
+            JSON_HEAD + b"Transfer-Encoding: chunked\r\n\r\n",
+            b"%x\r\n%s\r\n" % (len(chunk), chunk),
+        ) as s:
+            reply, closed = read_reply(s)
+        problem_of(reply, 503, "uploads_full")
+        # A small body still fits in the 200 kB left.
+        r = httpx.post(
+            server.url + "/v1/grasp", content=SMALL, headers={"content-type": "application/json"}
+        )
+        assert r.status_code == 200, r.text
+    finally:
+        for s in slow:
+            s.close()
+    server.wait_until(lambda: held(server) == 0, "the bytes to be released")
+    assert ready(server).status_code == 200
+    text = server.log_path.read_text()
+    assert "Traceback" not in text and "unhandled error" not in text
+
+
+# ---------------------------------------------------------------- shutdown
+
+
+def _answer(port: int, request: bytes) -> bytes:
+    """The server's whole answer to one request on a new connection (a reset raises)."""
+    with socket.create_connection(("127.0.0.1", port), timeout=WAIT_S) as s:
+        s.sendall(request)
+        data = b""
+        while chunk := s.recv(65536):
+            data += chunk
+    return data
+
+
+def _first_moments_after_sigterm(proc: subprocess.Popen[bytes], port: int) -> None:
+    """SIGTERM, then new connections at once: each is answered (503), none reset."""
+    proc.send_signal(signal.SIGTERM)
+    grasp = JSON_HEAD + b"Content-Length: %d\r\nConnection: close\r\n\r\n%s" % (len(SMALL), SMALL)
+    probe = b"GET /readyz HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n"
+    for _ in range(10):
+        problem_of(_answer(port, grasp), 503, "shutting_down")
+    # Readiness fails as soon as the stop has begun (the drain is set long: no race).
+    problem_of(_answer(port, probe), 503, "not_ready")
+    health = _answer(port, b"GET /healthz HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n")
+    assert health.startswith(b"HTTP/1.1 200")  # alive: stopping is not dying
+
+
+def test_python_m_service_answers_connections_right_after_sigterm(live_server: Start) -> None:
+    server = live_server(DUALGRASP_DRAIN_S="30")
+    _first_moments_after_sigterm(server.proc, server.port)
+    # A second signal ends the drain: the stop goes on, exit 0.
+    server.proc.send_signal(signal.SIGTERM)
+    assert server.proc.wait(WAIT_S) == 0
+
+
+def test_plain_uvicorn_fails_readiness_at_sigterm_and_exits_promptly(tmp_path: Path) -> None:
+    """Issue 19: under ``uvicorn service.app:app`` readiness stayed 200 after SIGTERM and
+    the exit took 48 s."""
+    port = free_port()
+    env = {k: v for k, v in os.environ.items() if not k.startswith("DUALGRASP_")}
+    env.update(DUALGRASP_WORKERS="1", DUALGRASP_DRAIN_S="30")
+    log_path = tmp_path / "uvicorn.log"
+    with open(log_path, "wb") as log:
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "uvicorn", "service.app:app", "--host", "127.0.0.1",
+             "--port", str(port)],
+            cwd=ROOT, env=env, stdout=log, stderr=subprocess.STDOUT,
+        )  # fmt: skip
+    server = LiveServer(proc, port, log_path)
+    try:
+        server.wait_until(lambda: held(server) == 0, "uvicorn service.app:app to be ready")
+        _first_moments_after_sigterm(proc, port)
+        start = time.monotonic()
+        proc.send_signal(signal.SIGTERM)
+        proc.wait(WAIT_S)
+        # uvicorn re-raises SIGTERM at the end (default action): killed by it, promptly.
+        assert proc.returncode in (0, -signal.SIGTERM)
+        assert time.monotonic() - start < 10
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(WAIT_S)
+    assert "Traceback" not in log_path.read_text()
