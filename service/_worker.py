@@ -10,6 +10,7 @@ from __future__ import annotations
 import os
 import signal
 from multiprocessing.connection import Connection
+from typing import Any
 
 __all__ = ["worker_main"]
 
@@ -49,7 +50,11 @@ def worker_main(conn: Connection, env: dict[str, str]) -> None:
     conn.send(("ready", os.getpid()))
     while not state["stop"]:
         try:
-            job = conn.recv()
+            message = conn.recv()
+            if message == "ping":  # the pool checks an idle worker before giving it work
+                conn.send("pong")
+                continue
+            job = _receive_job(conn, message)
         except (EOFError, OSError):
             return  # the pool is gone
         if job is None:
@@ -61,6 +66,21 @@ def worker_main(conn: Connection, env: dict[str, str]) -> None:
         except OSError:
             return
         state["busy"] = False
+
+
+def _receive_job(conn: Connection, message: object) -> Any:
+    """The job announced by ``message``: ``("job", job without its bytes, n)`` is followed
+    by ``n`` messages of raw bytes, the body and the mask (see WorkerPool._round_trip);
+    None (the pool's stop) stays None."""
+    if not (isinstance(message, tuple) and len(message) == 3 and message[0] == "job"):
+        return None
+    _, job, count = message
+    parts = [conn.recv_bytes() for _ in range(count)]
+    import dataclasses
+
+    return dataclasses.replace(
+        job, data=parts[0] if parts else b"", mask=parts[1] if len(parts) > 1 else None
+    )
 
 
 def _warm_up() -> None:

@@ -94,9 +94,43 @@ def _declares_no_body(request: Request) -> bool:
 
 
 async def _nonempty(request: Request) -> bytes:
-    body = await request.body()
+    body = await read_body(request)
     if not body:
         raise ProblemError("empty_body", "the request has no body")
+    return body
+
+
+async def read_body(request: Request) -> bytes:
+    """The whole body as one ``bytes``, its one copy counted in the upload budget.
+
+    The body arrives in chunks (~64 KiB each), which are counted as they arrive
+    (:class:`service.middleware.BodyLimitMiddleware`); joining them into the one buffer
+    the worker gets needs as many bytes again for a moment, so those are taken from the
+    budget too for the moment of the join (503 ``uploads_full`` if they do not fit), and
+    the chunks are dropped at once. From then on the body is held once, and streamed to
+    the worker from that buffer (:mod:`service.pool`).
+    """
+    chunks: list[bytes] = []
+    async for chunk in request.stream():
+        if chunk:
+            chunks.append(chunk)
+    if len(chunks) <= 1:
+        return chunks[0] if chunks else b""  # no copy to make
+    total = sum(map(len, chunks))
+    budget = getattr(request.app.state, "uploads", None)
+    if budget is not None and not budget.take(total):
+        raise ProblemError(
+            "uploads_full",
+            f"request bodies of {budget.held} bytes are being received or computed; "
+            f"assembling this one ({total} bytes) would pass DUALGRASP_MAX_INFLIGHT_BYTES="
+            f"{budget.max_inflight}",
+        )
+    try:
+        body = b"".join(chunks)
+        chunks.clear()
+    finally:
+        if budget is not None:
+            budget.give(total)
     return body
 
 

@@ -55,10 +55,10 @@ class _PoolCollector:
         )
         restarts = CounterMetricFamily(
             "dualgrasp_pool_restarts",
-            "Workers replaced, by reason (died, timeout, startup_failed).",
+            "Workers replaced, by reason (died, timeout, hung: no ping answer, startup_failed).",
             labels=["reason"],
         )
-        for reason in ("died", "timeout", "startup_failed"):
+        for reason in ("died", "timeout", "hung", "startup_failed"):
             restarts.add_metric([reason], s.restarts.get(reason, 0))
         yield restarts
         jobs = CounterMetricFamily(

@@ -22,6 +22,7 @@ from __future__ import annotations
 import asyncio
 import collections
 import contextlib
+import dataclasses
 import logging
 import multiprocessing
 import os
@@ -51,6 +52,19 @@ State = Literal["starting", "idle", "busy", "dead"]
 _MAX_BACKOFF_S = 30.0
 #: Consecutive failed starts, with no worker alive, after which the pool gives up.
 MAX_START_FAILURES = 5
+#: An idle worker is pinged before it is given work once it has been idle this long (s):
+#: one that has just answered is known to be alive, one left alone may have hung
+#: (SIGSTOP, a stuck page-in, a debugger) and would cost a request its whole timeout.
+PING_AFTER_S = 0.5
+#: A worker that does not answer a ping within this (s) is replaced. A live worker answers
+#: in well under a millisecond; the margin is for a machine loaded far beyond its cores.
+PING_TIMEOUT_S = 2.0
+#: Idle workers are also pinged in the background this often (s), so /readyz and the
+#: metrics see a hung worker before any request does.
+CHECK_EVERY_S = 5.0
+#: A body crosses the pipe in pieces of this size (bytes): the transport then holds at
+#: most one piece of it beyond the body itself.
+_PIECE_BYTES = 1 << 20
 
 
 @dataclass(frozen=True, slots=True)
@@ -80,7 +94,17 @@ class PoolStats:
 class _Worker:
     """One process and the parent's end of its pipe."""
 
-    __slots__ = ("conn", "exited", "pid", "proc", "reader", "sentinel", "state", "writer")
+    __slots__ = (
+        "conn",
+        "exited",
+        "idle_since",
+        "pid",
+        "proc",
+        "reader",
+        "sentinel",
+        "state",
+        "writer",
+    )
 
     def __init__(self, proc: Any, conn: Connection) -> None:
         self.proc = proc
@@ -89,6 +113,7 @@ class _Worker:
         self.sentinel: int = proc.sentinel
         self.state: State = "starting"
         self.exited = False
+        self.idle_since = 0.0  # the event loop's clock
         # The pipe as an asyncio stream, once the worker is ready (see _open_stream).
         self.reader: asyncio.StreamReader | None = None
         self.writer: asyncio.StreamWriter | None = None
@@ -150,6 +175,7 @@ class WorkerPool:
         self._gave_up = False
         self._closing = False
         self._cut: asyncio.Future[None] | None = None  # set: running requests are answered
+        self._watcher: asyncio.Task[None] | None = None
         self._loop: asyncio.AbstractEventLoop | None = None
         # Start-ups (one per worker, each waits for its ready message) and the final joins;
         # requests need no thread (the pipes are asyncio streams).
@@ -174,6 +200,7 @@ class WorkerPool:
         await asyncio.wait(set(self._tasks), timeout=self.startup_timeout_s + 5)
         if not self._idle:
             raise RuntimeError("no worker process became ready")
+        self._watcher = self._loop.create_task(self._watch())
 
     def begin_close(self) -> None:
         """Take no new work and answer every waiting request now (503 ``shutting_down``).
@@ -207,6 +234,8 @@ class WorkerPool:
     async def close(self, grace_s: float) -> None:
         """Take no new work, let running jobs finish for up to ``grace_s``, stop workers."""
         self.begin_close()
+        if self._watcher is not None:
+            self._watcher.cancel()
         running = {t for t in self._tasks if not t.done()}
         if running:
             await asyncio.wait(running, timeout=grace_s)
@@ -311,7 +340,12 @@ class WorkerPool:
             worker = self._idle.popleft()
             if worker.state == "idle" and not worker.exited:
                 worker.state = "busy"
-                return worker
+                if self._loop is None or self._loop.time() - worker.idle_since <= PING_AFTER_S:
+                    return worker
+                if await self._checked(worker):
+                    return worker
+                if self._closing:
+                    raise ProblemError("shutting_down", "the service is stopping")
         if sum(1 for f in self._waiters if not f.done()) >= self.queue_size:
             raise ProblemError(
                 "queue_full",
@@ -333,6 +367,62 @@ class WorkerPool:
         finally:
             with contextlib.suppress(ValueError):
                 self._waiters.remove(fut)
+
+    async def _checked(self, worker: _Worker) -> bool:
+        """Ping a worker taken for work; False (and it is being replaced) if it is hung.
+
+        The ping runs as a task of its own: a caller cancelled meanwhile (its client went
+        away) must not leave a pong unread in the pipe for the next job, so the worker is
+        released only once the ping is over.
+        """
+        task = self._track(self._ping(worker))
+        try:
+            return await asyncio.shield(task)
+        except asyncio.CancelledError:
+            task.add_done_callback(
+                lambda t: self._release(worker) if not t.cancelled() and t.result() else None
+            )
+            raise
+
+    async def _ping(self, worker: _Worker) -> bool:
+        """True if the worker answers a ping within PING_TIMEOUT_S; else it is retired."""
+        reader, writer = worker.reader, worker.writer
+        ok = False
+        if reader is not None and writer is not None and not worker.exited:
+            payload = ForkingPickler.dumps("ping")
+            try:
+                async with asyncio.timeout(PING_TIMEOUT_S):
+                    writer.write(_header(len(payload)) + payload)
+                    await writer.drain()
+                    (size,) = struct.unpack("!i", await reader.readexactly(4))
+                    ok = pickle.loads(await reader.readexactly(size)) == "pong"
+            except (TimeoutError, asyncio.IncompleteReadError, ConnectionError, OSError):
+                ok = False
+            except Exception:  # pragma: no cover - protocol violation
+                ok = False
+        if not ok:
+            log.warning(
+                "worker %d did not answer a ping within %g s", worker.pid, PING_TIMEOUT_S
+            )
+            self._retire(worker, "hung" if not worker.exited else "died")
+        return ok
+
+    async def _watch(self) -> None:
+        """Ping the workers left idle, every CHECK_EVERY_S, and replace hung ones."""
+        assert self._loop is not None
+        while not self._closing:
+            await asyncio.sleep(CHECK_EVERY_S)
+            now = self._loop.time()
+            for worker in list(self._idle):  # close() cancels this task first
+                if worker.state != "idle" or worker.exited:
+                    continue
+                if now - worker.idle_since < CHECK_EVERY_S:
+                    continue
+                with contextlib.suppress(ValueError):
+                    self._idle.remove(worker)
+                worker.state = "busy"
+                if await self._ping(worker):
+                    self._release(worker)
 
     async def _execute(self, worker: _Worker, job: Job) -> tuple[Outcome, Reply | None]:
         try:
@@ -358,12 +448,20 @@ class WorkerPool:
         reader, writer = worker.reader, worker.writer
         if reader is None or writer is None or worker.exited:
             return "unsent", None
-        payload = ForkingPickler.dumps(job)
+        # The job without its bytes, then the bytes as messages of their own, each written
+        # from the request's buffer piece by piece (no pickled copy of an upload, and the
+        # transport never buffers more than a piece of it): the worker's _receive_job.
+        parts = [job.data] if job.mask is None else [job.data, job.mask]
+        bare = dataclasses.replace(job, data=b"", mask=None)
+        payload = ForkingPickler.dumps(("job", bare, len(parts)))
         try:
-            # Two writes, no concatenated copy of a large upload; what the socket does not
-            # take at once the transport sends as the worker reads, without blocking.
-            writer.write(_header(len(payload)))
-            writer.write(payload)
+            writer.write(_header(len(payload)) + payload)
+            for part in parts:
+                writer.write(_header(len(part)))
+                view = memoryview(part)
+                for start in range(0, len(view), _PIECE_BYTES):
+                    writer.write(view[start : start + _PIECE_BYTES])
+                    await writer.drain()
             await writer.drain()
         except (ConnectionError, OSError):
             return "unsent", None
@@ -471,6 +569,8 @@ class WorkerPool:
                 fut.set_result(worker)
                 return
         worker.state = "idle"
+        if self._loop is not None:
+            worker.idle_since = self._loop.time()
         self._idle.append(worker)
 
     def _retire(self, worker: _Worker, reason: str | None) -> None:

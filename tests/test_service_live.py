@@ -8,6 +8,7 @@ loaded the machine is.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
@@ -121,6 +122,34 @@ def test_idle_worker_killed_is_replaced_before_anyone_notices(live_server: Start
             assert r.status_code == 200, r.text
     assert server.metric('dualgrasp_pool_restarts_total{reason="died"}') == 2
     assert set(server.worker_pids()).isdisjoint(pids)
+
+
+def test_a_hung_idle_worker_is_found_by_a_ping_not_by_a_request_timeout(
+    live_server: Start,
+) -> None:
+    """Issue 19: after SIGSTOP of an idle worker the next request waited the whole
+    computation limit for a 504, though it was never computed. The worker is pinged (it
+    has been idle longer than PING_AFTER_S) and replaced before the request is sent."""
+    from service.pool import PING_AFTER_S
+
+    server = live_server(DUALGRASP_TIMEOUT_S="60")
+    with server.client() as c:
+        assert c.post("/v1/grasp", json=SMALL).status_code == 200
+    (victim,) = server.worker_pids()
+    os.kill(victim, signal.SIGSTOP)
+    try:
+        time.sleep(PING_AFTER_S + 0.1)  # idle for longer than that: it will be pinged
+        with server.client() as c:
+            r = c.post("/v1/grasp", json=SMALL)
+            assert r.status_code == 200, r.text  # by the replacement, not a 504 after 60 s
+            ready = c.get("/readyz").json()
+        assert server.metric('dualgrasp_pool_restarts_total{reason="hung"}') == 1
+        assert victim not in server.worker_pids()
+        assert ready["workers"] == ready["workers_configured"] == 1 and not ready["degraded"]
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.kill(victim, signal.SIGKILL)
+    assert_clean_log(server)
 
 
 def test_computation_past_the_time_limit_is_504_and_the_worker_replaced(

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import json
 import os
 import signal
@@ -198,3 +199,36 @@ async def test_cut_running_answers_a_running_job_and_close_stops_its_worker(hold
     assert err.value.code == "shutting_down"
     await pool.close(0.1)  # never released: the worker is killed past the grace
     assert pool.pids() == []
+
+
+async def test_a_hung_idle_worker_is_found_in_the_background(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Issue 19: an idle worker that stops answering (SIGSTOP) is found by the pool's own
+    pings, before any request, and the pool reports fewer live workers than its size while
+    the replacement cannot start (here: it never can, so the state is stable)."""
+    import service.pool as pool_module
+
+    monkeypatch.setattr(pool_module, "CHECK_EVERY_S", 0.2)
+    monkeypatch.setattr(pool_module, "PING_TIMEOUT_S", 0.5)
+    marker = tmp_path / "no-more-starts"
+    pool = WorkerPool(
+        2, queue_size=4, timeout_s=30, env={"TEST_MARKER": str(marker)}, target=flaky_worker
+    )
+    pool.backoff_s = 30.0  # one failed restart, then a long wait: the count stays at 1 of 2
+    await pool.start()
+    victim = pool.pids()[0]
+    try:
+        marker.touch()
+        os.kill(victim, signal.SIGSTOP)
+        await wait_for(lambda: pool.stats().restarts.get("hung", 0) == 1, "the hung worker")
+        await wait_for(lambda: victim not in pool.pids(), "the hung worker to be reaped")
+        stats = pool.stats()
+        assert stats.idle + stats.busy == 1 < stats.size
+        assert stats.can_take_work  # degraded, still ready
+        reply = await pool.run(boundary_job(ellipse_boundary()))
+        assert reply.ok
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.kill(victim, signal.SIGKILL)
+        await pool.close(1)
