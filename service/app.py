@@ -39,6 +39,7 @@ from .middleware import (
     ProblemCORSMiddleware,
     RequestContextMiddleware,
     UploadBudget,
+    limit_heap_retention,
     state,
 )
 from .models import GraspResponse, Health, Ready
@@ -83,6 +84,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         )
         app.state.pool = pool
         app.state.loop = asyncio.get_running_loop()
+        limit_heap_retention()
         try:
             await pool.start()
             _chain_server_signals(app)

@@ -30,6 +30,7 @@ __all__ = [
     "RequestContextMiddleware",
     "UploadBudget",
     "body_deadline_s",
+    "limit_heap_retention",
 ]
 
 access_log = logging.getLogger(ACCESS_LOGGER)
@@ -356,6 +357,28 @@ def trim_heap() -> None:
 
 
 _malloc_trim: Any = None
+
+#: glibc's ``mallopt`` parameter, and the size from which an allocation is its own mapping.
+_M_MMAP_THRESHOLD = -3
+MMAP_THRESHOLD_BYTES = 128 * 1024
+
+
+def limit_heap_retention() -> None:
+    """Fix glibc's mmap threshold at 128 KiB (its default start; no-op elsewhere).
+
+    glibc raises the threshold to the size of any mapped block that is freed (up to
+    32 MiB): after the first 20 MiB body, every later one is carved from the heap, whose
+    freed space the process keeps, and a burst of uploads left the main process at about
+    twice DUALGRASP_MAX_INFLIGHT_BYTES (bench/bench_uploads.py: 580 MiB peak for a 256 MiB
+    bound, 197 MiB with the threshold fixed). Fixed, a body's buffer is a mapping of its
+    own, returned to the system the moment it is freed.
+    """
+    try:
+        import ctypes
+
+        ctypes.CDLL("libc.so.6").mallopt(_M_MMAP_THRESHOLD, MMAP_THRESHOLD_BYTES)
+    except (OSError, AttributeError):  # pragma: no cover - not glibc
+        pass
 
 
 def _chunked(scope: Scope) -> bool:

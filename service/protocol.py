@@ -12,10 +12,12 @@ other answer, and adds the deadline uvicorn lacks.
 - A malformed request (a NUL in a header, a bad request line) is 400
   ``malformed_request`` naming h11's reason; a header section over h11's 16 KiB buffer is
   431 ``headers_too_large``.
-- After such an answer the connection is closed *lingering*: the server stops writing and
-  reads (and drops) what the client is still sending for up to :data:`LINGER_S`, so the
-  client reads the answer instead of a TCP reset (closing a socket with unread data in
-  it resets the connection, and the client's kernel may then drop the answer unread).
+- After such an answer, and after any answer of the app's sent before the request's body
+  was all read (413, 401, 503 ``uploads_full``... with ``Connection: close``), the
+  connection is closed *lingering*: the server stops writing and reads (and drops) what
+  the client is still sending for up to :data:`LINGER_S`, so the client reads the answer
+  instead of a TCP reset (closing a socket with unread data in it resets the
+  connection, and the client's kernel may then drop the answer unread).
 
 Used by ``python -m service``; a plain ``uvicorn service.app:app`` keeps uvicorn's own.
 """
@@ -40,7 +42,7 @@ log = logging.getLogger("dualgrasp.access")
 #: h11's receive buffer (the request line and headers must fit in it), uvicorn's default.
 MAX_HEADER_BYTES = 16 * 1024
 #: After an early answer, how long the rest of what the client sends is read and dropped.
-LINGER_S = 2.0
+LINGER_S = 5.0
 
 
 def protocol_class(header_timeout_s: float) -> type[H11Protocol]:
@@ -58,6 +60,7 @@ class DualgraspH11Protocol(H11Protocol):
         super().__init__(*args, **kwargs)
         self._header_timer: Any = None
         self._lingering = False
+        self._raw_transport: Any = None
         self._error: h11.RemoteProtocolError | None = None
         next_event = self.conn.next_event
 
@@ -76,6 +79,9 @@ class DualgraspH11Protocol(H11Protocol):
 
     def connection_made(self, transport: Any) -> None:
         super().connection_made(transport)
+        self._raw_transport = transport
+        # Every close, uvicorn's own included, goes through _close (lingering if need be).
+        self.transport = _LingeringTransport(transport, self)  # type: ignore[assignment]
         self._arm_header_timer()
 
     def connection_lost(self, exc: Exception | None) -> None:
@@ -116,7 +122,7 @@ class DualgraspH11Protocol(H11Protocol):
                 "(DUALGRASP_HEADER_TIMEOUT_S)",
             )
         else:
-            self.transport.close()  # idle: nothing was asked
+            self._raw_transport.close()  # idle: nothing was asked
 
     # ------------------------------------------------------------ uvicorn's own answers
 
@@ -163,13 +169,47 @@ class DualgraspH11Protocol(H11Protocol):
                 "client": self.client[0] if self.client else None,
             },
         )
+        self._raw_transport.write(head + body)
+        self._linger()
+
+    def _close(self) -> None:
+        """Close now, or lingering when the client may still be sending (see above)."""
+        if self._lingering:
+            return
+        if self.conn.their_state in (h11.SEND_BODY, h11.ERROR):
+            self._linger()
+        else:
+            self._raw_transport.close()
+
+    def _linger(self) -> None:
+        if self._lingering:
+            return
         self._lingering = True
-        self.transport.write(head + body)
-        if self.transport.can_write_eof():
-            self.transport.write_eof()
-        self.transport.resume_reading()
-        self.loop.call_later(LINGER_S, self.transport.close)
+        transport = self._raw_transport
+        if transport.is_closing():
+            return
+        if transport.can_write_eof():
+            transport.write_eof()  # after what is buffered: the answer is sent first
+        transport.resume_reading()
+        self.loop.call_later(LINGER_S, transport.close)
 
     def eof_received(self) -> None:
         if self._lingering:
-            self.transport.close()
+            self._raw_transport.close()
+
+
+class _LingeringTransport:
+    """The connection's transport, its ``close`` made :meth:`DualgraspH11Protocol._close`."""
+
+    def __init__(self, transport: Any, protocol: DualgraspH11Protocol) -> None:
+        self._transport = transport
+        self._protocol = protocol
+
+    def close(self) -> None:
+        self._protocol._close()
+
+    def is_closing(self) -> bool:
+        return bool(self._protocol._lingering or self._transport.is_closing())
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._transport, name)

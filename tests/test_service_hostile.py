@@ -92,6 +92,25 @@ def test_content_length_with_chunked_is_refused(shared_live_server: LiveServer) 
         assert closed
 
 
+def test_an_early_answer_is_read_by_a_client_still_sending(shared_live_server: LiveServer) -> None:
+    """A 413 (declared over the limit) or a 400 (both framings) is answered before the body
+    is read; a client that sends its whole 8 MB body before reading must still read it,
+    not a reset (the server drains what it sends: a lingering close)."""
+    body = b"\0" * (8 * 1024 * 1024)
+    heads = [
+        JSON_HEAD + b"Content-Length: %d\r\n\r\n" % len(body),
+        JSON_HEAD + b"Content-Length: 1\r\nTransfer-Encoding: chunked\r\n\r\n%x\r\n" % len(body),
+    ]
+    for head, (status, code) in zip(
+        heads, [(413, "body_too_large"), (400, "malformed_request")], strict=True
+    ):
+        with socket.create_connection(("127.0.0.1", shared_live_server.port), timeout=WAIT_S) as s:
+            s.sendall(head + body)
+            reply, closed = read_reply(s)
+        problem_of(reply, status, code)
+        assert closed
+
+
 def test_slowloris_headers_are_cut_at_the_header_deadline(live_server: Start) -> None:
     server = live_server(DUALGRASP_HEADER_TIMEOUT_S="0.5", DUALGRASP_KEEPALIVE_TIMEOUT_S="30")
     # Part of a request, then nothing more: 408 and closed.
