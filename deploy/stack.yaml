@@ -30,6 +30,8 @@ services:
       # Largest image (width x height, px). OpenCV's own decoder limit must be the same
       # number: the alias below copies it.
       DUALGRASP_MAX_PIXELS: &max_pixels ${DUALGRASP_MAX_PIXELS:-40000000}
+      # Largest decoded image (bytes: pixels x channels x bytes per channel), from the header.
+      DUALGRASP_MAX_DECODED_BYTES: ${DUALGRASP_MAX_DECODED_BYTES:-160000000}
       OPENCV_IO_MAX_IMAGE_PIXELS: *max_pixels
       DUALGRASP_MAX_BOUNDARY_POINTS: ${DUALGRASP_MAX_BOUNDARY_POINTS:-100000}
       # Comma-separated bearer keys for /v1/* (health and metrics stay open); empty = no

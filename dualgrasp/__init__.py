@@ -24,7 +24,7 @@ from ._errors import (
     UnsupportedImageError,
 )
 from ._frame import PlaneFrame, boundary_to_plane
-from ._image import decode_image, read_image_size, segment_image
+from ._image import decode_image, read_image_layout, read_image_size, segment_image
 from ._normals import boundary_noise, fit_normals, fit_normals_adaptive, robust_window
 from ._overlay import render_overlay
 from ._planner import plan_grasp_from_boundary, plan_grasp_from_image
@@ -94,6 +94,7 @@ __all__ = [
     "plan_grasp_from_boundary",
     "plan_grasp_from_image",
     "polygon_condition",
+    "read_image_layout",
     "read_image_size",
     "region_epsilon",
     "render_overlay",

@@ -21,6 +21,13 @@ __all__ = ["calibrate_chessboard", "parse_inner_corners"]
 
 #: Half-size (px) of the search window of :func:`cv2.cornerSubPix`.
 _SUBPIX_WINDOW = 5
+#: The board is searched for in a copy of the picture whose longer side is at most this
+#: (px): OpenCV's search grows with about the 4.5th power of the side on a picture of
+#: anything else (noise: 0.2 s at 640 px, 1.3 s at 1000, 12 s at 1600 on one loaded
+#: core), so a large picture without a board would run past any time limit. A board that
+#: fills a third of the picture still has squares of 30 px there; its corners are then
+#: refined in the full picture.
+DETECT_SIDE = 1024
 
 
 def parse_inner_corners(text: str) -> tuple[int, int]:
@@ -91,15 +98,27 @@ def calibrate_chessboard(
     # The fast check rejects a picture without a board in milliseconds (without it, the
     # search takes minutes on a large picture of anything else).
     flags = cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE | cv2.CALIB_CB_FAST_CHECK
-    found, corners = cv2.findChessboardCorners(grey, (cols, rows), flags=flags)
+    scale = min(1.0, DETECT_SIDE / max(grey.shape))
+    small = grey
+    if scale < 1.0:
+        size = (max(1, round(grey.shape[1] * scale)), max(1, round(grey.shape[0] * scale)))
+        small = np.asarray(cv2.resize(grey, size, interpolation=cv2.INTER_AREA), np.uint8)
+    found, corners = cv2.findChessboardCorners(small, (cols, rows), flags=flags)
     if not found or corners is None:
         raise NoChessboardError(
             f"no chessboard of {cols} x {rows} inner corners found in the picture: the whole "
             "board, with a light margin around it, must be in view (inner_corners counts the "
             "corners where four squares meet, per row x per column)"
         )
+    window = _SUBPIX_WINDOW
+    if scale < 1.0:
+        # Back to the full picture's pixels (OpenCV's pixel centres: x_full + 0.5 =
+        # (x_small + 0.5) / scale); the window covers the few pixels of the reduced
+        # copy's uncertainty.
+        corners = ((corners + 0.5) / scale - 0.5).astype(np.float32)
+        window = max(_SUBPIX_WINDOW, math.ceil(3 / scale))
     criteria = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 100, 1e-4)
-    corners = cv2.cornerSubPix(grey, corners, (_SUBPIX_WINDOW, _SUBPIX_WINDOW), (-1, -1), criteria)
+    corners = cv2.cornerSubPix(grey, corners, (window, window), (-1, -1), criteria)
     picture = np.asarray(corners, dtype=np.float64).reshape(-1, 2)
     k = np.arange(cols * rows)
     board = np.column_stack((k % cols, k // cols)).astype(np.float64) * float(square_mm)

@@ -23,6 +23,7 @@ __all__ = [
     "colour_varies",
     "decode_image",
     "otsu_threshold",
+    "read_image_layout",
     "read_image_size",
     "segment_image",
 ]
@@ -215,6 +216,115 @@ def read_image_size(data: bytes) -> tuple[int, int] | None:
         return None
     fmt = _format_of(raw)
     return None if fmt is None else _SIZE_READERS[fmt](raw)
+
+
+def read_image_layout(data: bytes) -> tuple[int, int, int, int] | None:
+    """Return ``(width, height, channels, bytes_per_channel)`` from the image header.
+
+    What OpenCV will allocate to decode the picture is ``width * height * channels *
+    bytes_per_channel`` bytes, known here before anything is decoded: a small file can
+    declare a huge picture (a 301 KB PNG of 6300 x 6300 16-bit RGBA decodes to 318 MB).
+    Read as :func:`read_image_size` reads the size, plus: PNG's bit depth and colour type
+    (a palette decodes to 3 channels), JPEG's frame precision and component count, BMP's
+    bits per pixel (32: 4 channels, else 3), TIFF's SamplesPerPixel and BitsPerSample
+    (tags 277, 258; TIFF's defaults 1 and 1), WebP's chunk (VP8X and VP8L may carry
+    alpha: 4 channels, VP8: 3). A depth above 8 bits is 2 bytes (above 16, 4).
+
+    Returns
+    -------
+    (int, int, int, int) or None
+        ``None`` when the size cannot be read (as :func:`read_image_size`); unreadable
+        depth fields count as the largest the format allows.
+    """
+    size = read_image_size(data)
+    if size is None:
+        return None
+    raw = _as_bytes(data)
+    fmt = _format_of(raw)
+    channels, bits = _LAYOUT_READERS[fmt](raw) if fmt is not None else (4, 16)
+    depth = 1 if bits <= 8 else 2 if bits <= 16 else 4
+    return size[0], size[1], channels, depth
+
+
+def _png_layout(data: bytes) -> tuple[int, int]:
+    bits, colour = _u(data, 24, 1), _u(data, 25, 1)
+    channels = {0: 1, 2: 3, 3: 3, 4: 2, 6: 4}.get(colour if colour is not None else -1, 4)
+    return channels, bits if bits is not None else 16
+
+
+def _jpeg_layout(data: bytes) -> tuple[int, int]:
+    i = 2
+    while i + 1 < len(data):
+        marker = data[i + 1]
+        if data[i] != 0xFF:
+            break
+        if marker == 0xFF:
+            i += 1
+            continue
+        if marker in _JPEG_STANDALONE:
+            i += 2
+            continue
+        length = _u(data, i + 2, 2)
+        if length is None or length < 2 or marker in (0xD9, 0xDA):
+            break
+        if marker in _JPEG_SOF:
+            bits, components = _u(data, i + 4, 1), _u(data, i + 9, 1)
+            return components or 4, bits if bits is not None else 16
+        i += 2 + length
+    return 4, 16
+
+
+def _bmp_layout(data: bytes) -> tuple[int, int]:
+    header = _u(data, 14, 4, "little")
+    bpp = _u(data, 24 if header == 12 else 28, 2, "little")
+    return (4 if bpp is None or bpp >= 32 else 3), 8
+
+
+def _tiff_layout(data: bytes) -> tuple[int, int]:
+    order: _Order = "little" if data[:2] == b"II" else "big"
+    big = _u(data, 2, 2, order) == 43
+    count_size, entry_size, value_size = (8, 20, 8) if big else (2, 12, 4)
+    ifd = _u(data, 8, 8, order) if big else _u(data, 4, 4, order)
+    count = None if ifd is None else _u(data, ifd, count_size, order)
+    if ifd is None or count is None:
+        return 4, 32
+    count = min(count, max(0, (len(data) - ifd - count_size) // entry_size))
+    samples, bits = 1, 1  # TIFF's defaults
+    for k in range(count):
+        entry = ifd + count_size + k * entry_size
+        tag = _u(data, entry, 2, order)
+        kind = _u(data, entry + 2, 2, order)
+        if tag not in (258, 277) or kind is None:
+            continue
+        n = _u(data, entry + 4, value_size, order) or 1
+        width_of = {3: 2, 4: 4, 16: 8}.get(kind)
+        if width_of is None:
+            return 4, 32
+        value_at = entry + (12 if big else 8)
+        if n * width_of > value_size:  # the values are elsewhere: the field is an offset
+            offset = _u(data, value_at, value_size, order)
+            value_at = offset if offset is not None else -1
+        value = _u(data, value_at, width_of, order)
+        if value is None:
+            return 4, 32
+        if tag == 277:
+            samples = value
+        else:
+            bits = value
+    return max(1, samples), bits
+
+
+def _webp_layout(data: bytes) -> tuple[int, int]:
+    return (3 if data[12:16] == b"VP8 " else 4), 8
+
+
+_LAYOUT_READERS = {
+    "PNG": _png_layout,
+    "JPEG": _jpeg_layout,
+    "BMP": _bmp_layout,
+    "TIFF": _tiff_layout,
+    "WebP": _webp_layout,
+}
 
 
 def decode_image(data: bytes, *, max_pixels: int | None = None) -> NDArray[np.generic]:

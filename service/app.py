@@ -372,9 +372,9 @@ async def _plan(request: Request, query: GraspQuery, output: Literal["json", "pn
         return Response(status_code=499)
     kind, data = body.kind, body.data
     if kind == "image":
-        check_image_header(data, settings.max_pixels)
+        check_image_header(data, settings.max_pixels, settings.max_decoded_bytes)
     if body.mask is not None:
-        check_image_header(body.mask, settings.max_pixels)
+        check_image_header(body.mask, settings.max_pixels, settings.max_decoded_bytes)
     if settings.test_hold_dir:
         kind, data = _test_hold(request, settings.test_hold_dir, kind, data)
     job = Job(
@@ -448,7 +448,7 @@ async def _calibrate(
     kind, data = body.kind, body.data
     if kind != "image":
         raise ProblemError("unsupported_media_type", "send the chessboard picture as an image")
-    check_image_header(data, settings.max_pixels)
+    check_image_header(data, settings.max_pixels, settings.max_decoded_bytes)
     job = Job(
         kind="chessboard",
         data=data,

@@ -18,7 +18,7 @@ from starlette.exceptions import HTTPException
 from starlette.requests import Request
 from starlette.types import Message
 
-from dualgrasp import DualGraspError, read_image_size
+from dualgrasp import DualGraspError, read_image_layout
 
 from .jobs import BodyKind
 from .problems import ProblemError, code_for_library_error
@@ -210,22 +210,32 @@ async def _multipart_image(request: Request) -> tuple[bytes | None, bytes | None
     return files.get("image"), files.get("mask")
 
 
-def check_image_header(data: bytes, max_pixels: int) -> None:
-    """413 when the header declares more than ``max_pixels``; nothing is decoded.
+def check_image_header(data: bytes, max_pixels: int, max_decoded_bytes: int | None = None) -> None:
+    """413 when the header declares more than ``max_pixels``, or a picture that decodes
+    to more than ``max_decoded_bytes`` (width x height x channels x bytes per channel);
+    nothing is decoded.
 
     An unreadable header is let through: the worker's decoder then refuses it (415) and
-    enforces the same limit itself.
+    enforces the pixel limit itself.
     """
     try:
-        size = read_image_size(data)
+        layout = read_image_layout(data)
     except DualGraspError as exc:
         raise ProblemError(code_for_library_error(exc.code), exc.detail) from None
-    if size is None:
+    if layout is None:
         return
-    width, height = size
+    width, height, channels, depth = layout
     if width * height > max_pixels:
         raise ProblemError(
             "image_too_large",
             f"the image declares {width} x {height} = {width * height} pixels; "
             f"the limit is {max_pixels}",
+        )
+    decoded = width * height * channels * depth
+    if max_decoded_bytes is not None and decoded > max_decoded_bytes:
+        raise ProblemError(
+            "image_too_large",
+            f"the image declares {width} x {height} pixels of {channels} channel(s) of "
+            f"{8 * depth} bits: {decoded} bytes decoded; the limit is "
+            f"DUALGRASP_MAX_DECODED_BYTES={max_decoded_bytes}",
         )

@@ -55,7 +55,11 @@ PROBLEM_TYPES: dict[str, tuple[int, str]] = {
     ),
     # 413
     "body_too_large": (413, "The body exceeds DUALGRASP_MAX_BODY_BYTES."),
-    "image_too_large": (413, "The image declares more pixels than DUALGRASP_MAX_PIXELS."),
+    "image_too_large": (
+        413,
+        "The image declares more pixels than DUALGRASP_MAX_PIXELS, or decodes to more bytes "
+        "than DUALGRASP_MAX_DECODED_BYTES.",
+    ),
     "too_many_boundary_points": (413, "More boundary points than DUALGRASP_MAX_BOUNDARY_POINTS."),
     # 431
     "headers_too_large": (431, "The request's header section exceeds 16 KiB."),

@@ -114,6 +114,11 @@ class Settings:
         Largest request body (bytes), enforced while it streams in.
     max_pixels : int
         Largest image (width x height, px), checked from the header before decoding.
+    max_decoded_bytes : int
+        Largest decoded image (bytes: width x height x channels x bytes per channel), read
+        from the header before decoding: a small file of a huge 16-bit RGBA picture is
+        refused (413) even under ``max_pixels``. The default is ``max_pixels`` pictures
+        of 8-bit RGBA (160 MB).
     max_boundary_points : int
         Largest boundary given as JSON points.
     api_keys : tuple of str
@@ -165,6 +170,7 @@ class Settings:
     timeout_s: float = 5.0
     max_body_bytes: int = 20 * 1024 * 1024
     max_pixels: int = 40_000_000
+    max_decoded_bytes: int = 160_000_000
     max_boundary_points: int = 100_000
     api_keys: tuple[str, ...] = ()
     log_level: str = "info"
@@ -189,6 +195,7 @@ class Settings:
             ("timeout_s", _positive(self.timeout_s), "a number of seconds > 0"),
             ("max_body_bytes", self.max_body_bytes >= 1, "an integer >= 1"),
             ("max_pixels", self.max_pixels >= 1, "an integer >= 1"),
+            ("max_decoded_bytes", self.max_decoded_bytes >= 1, "an integer >= 1"),
             ("max_boundary_points", self.max_boundary_points >= 8, "an integer >= 8"),
             ("log_level", self.log_level in _LOG_LEVELS, "one of " + ", ".join(_LOG_LEVELS)),
             ("graceful_timeout_s", _positive(self.graceful_timeout_s), "a number of seconds > 0"),
@@ -247,6 +254,7 @@ class Settings:
             "timeout_s": float,
             "max_body_bytes": int,
             "max_pixels": int,
+            "max_decoded_bytes": int,
             "max_boundary_points": int,
             "api_keys": _parse_keys,
             "log_level": lambda v: v.strip().lower(),

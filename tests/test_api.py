@@ -12,6 +12,7 @@ EXPORTED = {
     "result_to_dict",
     "result_from_dict",
     # stages, in the order data flows
+    "read_image_layout",
     "read_image_size",
     "decode_image",
     "segment_image",

@@ -285,3 +285,36 @@ def test_a_huge_identity_homography_plans_like_the_identity() -> None:
     )
     assert big.found and unit.found
     assert [c.point for c in big.contacts] == [c.point for c in unit.contacts]
+
+
+def _blocky_noise(side: int, block: int, seed: int = 0) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    small = rng.integers(0, 256, (side // block, side // block), dtype=np.uint8)
+    return cv2.resize(small, (side, side), interpolation=cv2.INTER_NEAREST)
+
+
+def test_a_large_picture_without_a_board_is_refused_with_bounded_work() -> None:
+    """Issue 19: a 6000 x 6000 noise picture kept OpenCV's board search busy for minutes
+    (a 504). The search runs on a copy of at most DETECT_SIDE px; noise of 6 px blocks
+    stays noise there (the hardest case for the search)."""
+    from dualgrasp._chessboard import DETECT_SIDE
+
+    assert DETECT_SIDE <= 1024
+    png = bytes(cv2.imencode(".png", _blocky_noise(6000, 6))[1].tobytes())
+    with pytest.raises(dg.NoChessboardError):
+        dg.calibrate_chessboard(png, (9, 6), 20.0)
+
+
+def test_a_board_in_a_large_picture_is_found_and_refined_at_full_resolution() -> None:
+    small = cv2.imdecode(np.frombuffer(scenes.render_chessboard(), np.uint8), cv2.IMREAD_GRAYSCALE)
+    big = cv2.resize(small, (small.shape[1] * 3, small.shape[0] * 3), interpolation=cv2.INTER_CUBIC)
+    doc_small = dg.calibrate_chessboard(scenes.render_chessboard(), (9, 6), 20.0)
+    doc_big = dg.calibrate_chessboard(bytes(cv2.imencode(".png", big)[1].tobytes()), (9, 6), 20.0)
+    assert doc_big["image_size"] == [small.shape[1] * 3, small.shape[0] * 3]
+    assert doc_big["reprojection_error_px"] < 0.5 * 3
+    cal_small = dg.calibration_from_dict(doc_small)
+    cal_big = dg.calibration_from_dict(doc_big)
+    # The same plane: a pixel p of the small picture is 3 p + 1 of the big one (centres).
+    p = np.array([[400.0, 300.0], [800.0, 600.0], [1200.0, 900.0], [600.0, 800.0]])
+    err = np.hypot(*(cal_big.to_plane(3 * p + 1) - cal_small.to_plane(p)).T)
+    assert err.max() < 0.5, err  # mm

@@ -21,6 +21,7 @@ from dualgrasp import (
     UnsupportedImageError,
     _image,
     decode_image,
+    read_image_layout,
     read_image_size,
     segment_image,
 )
@@ -578,3 +579,58 @@ def test_grey_alpha_palette_and_one_bit_pngs(mode: str) -> None:
     grey = decode_image(buf.getvalue())
     assert grey.ndim == 2 and grey.dtype == np.uint8
     np.testing.assert_array_equal(segment_image(grey), obj)
+
+
+def _alpha(image: NDArray[Any]) -> NDArray[Any]:
+    top = np.iinfo(image.dtype).max
+    return np.dstack((image, np.full(image.shape[:2], top // 2, image.dtype)))
+
+
+LAYOUT_CASES = [
+    (".png", ramp(), ()),
+    (".png", ramp(np.uint16), ()),
+    (".png", colour(), ()),
+    (".png", colour(np.uint16), ()),
+    (".png", _alpha(colour(np.uint16)), ()),
+    (".jpg", ramp(), ()),
+    (".jpg", colour(), ()),
+    (".bmp", ramp(), ()),
+    (".bmp", colour(), ()),
+    (".bmp", _alpha(colour()), ()),
+    (".tiff", ramp(), ()),
+    (".tiff", colour(np.uint16), ()),
+    (".tiff", _alpha(colour()), ()),
+    (".webp", colour(), (cv2.IMWRITE_WEBP_QUALITY, 80)),
+    (".webp", colour(), (cv2.IMWRITE_WEBP_QUALITY, 101)),
+    (".webp", _alpha(colour()), (cv2.IMWRITE_WEBP_QUALITY, 80)),
+]
+
+
+@pytest.mark.parametrize(("ext", "image", "params"), LAYOUT_CASES)
+def test_header_layout_bounds_what_the_decoder_allocates(
+    ext: str, image: NDArray[Any], params: tuple[int, ...]
+) -> None:
+    """Issue 19: the decoded size, known from the header, is never below what OpenCV's
+    decoder allocates (checked by decoding); exact for PNG, TIFF and JPEG."""
+    data = encode(ext, image, *params)
+    layout = read_image_layout(data)
+    assert layout is not None
+    width, height, channels, depth = layout
+    assert (width, height) == (W, H)
+    decoded = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
+    assert width * height * channels * depth >= decoded.nbytes
+    if ext in (".png", ".tiff", ".jpg"):
+        assert width * height * channels * depth == decoded.nbytes, (layout, decoded.shape)
+
+
+def test_layout_of_a_small_file_declaring_a_huge_deep_picture() -> None:
+    import zlib
+
+    def chunk(kind: bytes, body: bytes) -> bytes:
+        crc = zlib.crc32(kind + body) & 0xFFFFFFFF
+        return len(body).to_bytes(4, "big") + kind + body + crc.to_bytes(4, "big")
+
+    ihdr = (6300).to_bytes(4, "big") * 2 + bytes([16, 6, 0, 0, 0])  # 16-bit RGBA
+    png = b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IEND", b"")
+    assert read_image_layout(png) == (6300, 6300, 4, 2)
+    assert read_image_layout(b"not an image") is None

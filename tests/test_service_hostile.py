@@ -15,11 +15,14 @@ import socket
 import subprocess
 import sys
 import time
+import zlib
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import cv2
 import httpx
+import numpy as np
 
 from tests.service_support import ROOT, WAIT_S, LiveServer, ellipse_boundary, free_port
 from tests.test_service_overload import headers_of, raw_request, read_reply
@@ -299,3 +302,58 @@ def test_plain_uvicorn_fails_readiness_at_sigterm_and_exits_promptly(tmp_path: P
             proc.kill()
             proc.wait(WAIT_S)
     assert "Traceback" not in log_path.read_text()
+
+
+# ---------------------------------------------------------------- pictures
+
+
+def _png_header(width: int, height: int, bits: int, colour: int) -> bytes:
+    def chunk(kind: bytes, body: bytes) -> bytes:
+        crc = zlib.crc32(kind + body) & 0xFFFFFFFF
+        return len(body).to_bytes(4, "big") + kind + body + crc.to_bytes(4, "big")
+
+    ihdr = width.to_bytes(4, "big") + height.to_bytes(4, "big") + bytes([bits, colour, 0, 0, 0])
+    idat = zlib.compress(b"\0" * 65536, 9)
+    return b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IDAT", idat) + chunk(b"IEND", b"")
+
+
+def test_pictures_that_decode_huge_are_413_before_decoding_and_calibrate_is_bounded(
+    live_server: Start,
+) -> None:
+    """Issue 19: a 301 KB PNG of 6300 x 6300 16-bit RGBA passed the 40 MP limit and drove
+    a worker to 897 MB (then a 504); /v1/calibrate on a large picture of noise was a 504."""
+    server = live_server(DUALGRASP_TIMEOUT_S="20")
+    deep = _png_header(6300, 6300, 16, 6)  # 39.7 MP, 317.5 MB decoded
+    with server.client() as c:
+        for url in (
+            "/v1/grasp",
+            "/v1/grasp/overlay",
+            "/v1/calibrate?inner_corners=9x6&square_mm=20",
+        ):
+            r = c.post(url, content=deep, headers={"content-type": "image/png"})
+            assert r.status_code == 413, r.text
+            assert r.json()["code"] == "image_too_large"
+            assert "317520000 bytes decoded" in r.json()["detail"]
+            assert "DUALGRASP_MAX_DECODED_BYTES=160000000" in r.json()["detail"]
+        # The same picture in 8-bit grey is under both limits: it reaches a worker (and
+        # its data does not decode: 415), as before.
+        r = c.post(
+            "/v1/grasp",
+            content=_png_header(6300, 6300, 8, 0),
+            headers={"content-type": "image/png"},
+        )
+        assert r.status_code in (415, 422), r.text
+        # 6000 x 6000 of noise in 6 px blocks (it stays noise at the search's scale).
+        rng = np.random.default_rng(1)
+        noise = cv2.resize(rng.integers(0, 256, (1000, 1000), dtype=np.uint8), (6000, 6000),
+                           interpolation=cv2.INTER_NEAREST)  # fmt: skip
+        png = cv2.imencode(".png", noise)[1].tobytes()
+        r = c.post(
+            "/v1/calibrate",
+            params={"inner_corners": "9x6", "square_mm": "20"},
+            content=png,
+            headers={"content-type": "image/png"},
+        )
+        assert r.status_code == 422, r.text
+        assert r.json()["code"] == "no_chessboard"
+    assert server.metric('dualgrasp_pool_restarts_total{reason="timeout"}') == 0

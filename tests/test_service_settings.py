@@ -39,6 +39,7 @@ def test_every_setting_is_read_from_its_variable() -> None:
         "DUALGRASP_TIMEOUT_S": "2.5",
         "DUALGRASP_MAX_BODY_BYTES": "1000",
         "DUALGRASP_MAX_PIXELS": "250000",
+        "DUALGRASP_MAX_DECODED_BYTES": "1000000",
         "DUALGRASP_MAX_BOUNDARY_POINTS": "900",
         "DUALGRASP_API_KEYS": " a1, b2 ,,",
         "DUALGRASP_LOG_LEVEL": "WARNING",
@@ -63,7 +64,7 @@ def test_every_setting_is_read_from_its_variable() -> None:
     assert (s.max_inflight_bytes, s.test_hold_dir) == (5000, "/tmp/holds")
     assert s.cors_origins == ("https://hmi.example:8443", "http://10.0.0.7")
     assert (s.body_timeout_s, s.header_timeout_s, s.keepalive_timeout_s) == (4, 2, 1.5)
-    assert s.drain_s == 0
+    assert s.drain_s == 0 and s.max_decoded_bytes == 1_000_000
     assert Settings.from_env(s.as_env()) == s
 
 
