@@ -43,6 +43,7 @@ def worker_main(conn: Connection, env: dict[str, str]) -> None:
     _die_with_parent()
     for key, value in env.items():
         os.environ.setdefault(key, value)
+    _capture_stderr()
 
     from .jobs import run_job
 
@@ -60,12 +61,67 @@ def worker_main(conn: Connection, env: dict[str, str]) -> None:
         if job is None:
             return
         state["busy"] = True
+        _current["request_id"] = getattr(job, "request_id", None)
         reply = run_job(job)
+        _current["request_id"] = None
         try:
             conn.send(reply)
         except OSError:
             return
         state["busy"] = False
+
+
+#: The request whose job runs now, for the log lines the libraries write meanwhile.
+_current: dict[str, str | None] = {"request_id": None}
+
+
+def _capture_stderr() -> None:
+    """Everything written to this process's standard error becomes a JSON log line.
+
+    The native libraries write their warnings straight to file descriptor 2 (libpng's
+    "libpng warning: tEXt: CRC error", OpenCV's "[ WARN:0@...]", libtiff's), and so do
+    Python's warnings (numpy's RuntimeWarning); between the service's JSON lines they
+    broke every log parser. Descriptor 2 becomes a pipe, read by a thread that writes
+    each line as ``{"logger": "dualgrasp.worker", "msg": ..., "request_id": ...}`` (the
+    request being computed when it was written) to the real standard error; Python's
+    warnings go through :mod:`logging` to the same place. The thread's reads release the
+    GIL, and so do the libraries' writes (OpenCV's calls run without it), so a full pipe
+    cannot deadlock the worker.
+    """
+    import logging
+    import threading
+
+    from .log import JsonFormatter
+
+    try:
+        real = os.fdopen(os.dup(2), "w", buffering=1, encoding="utf-8", errors="replace")
+        read_end, write_end = os.pipe()
+        os.dup2(write_end, 2)
+        os.close(write_end)
+    except OSError:  # pragma: no cover - no stderr at all: nothing to capture
+        return
+    handler = logging.StreamHandler(real)
+    handler.setFormatter(JsonFormatter())
+    log = logging.getLogger("dualgrasp.worker")
+    log.addHandler(handler)
+    log.setLevel(logging.INFO)
+    log.propagate = False
+    logging.captureWarnings(True)
+    warnings_log = logging.getLogger("py.warnings")
+    warnings_log.addHandler(handler)
+    warnings_log.propagate = False
+
+    def pump() -> None:
+        with os.fdopen(read_end, "r", encoding="utf-8", errors="replace") as lines:
+            for line in lines:
+                text = line.rstrip()
+                if text:
+                    log.warning(
+                        text,
+                        extra={"request_id": _current["request_id"], "source": "stderr"},
+                    )
+
+    threading.Thread(target=pump, name="dualgrasp-stderr", daemon=True).start()
 
 
 def _receive_job(conn: Connection, message: object) -> Any:

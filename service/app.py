@@ -389,6 +389,7 @@ async def _plan(request: Request, query: GraspQuery, output: Literal["json", "pn
         mask=body.mask,
         at=query.at,
         roi=query.roi,
+        request_id=state(request.scope).get("request_id"),
     )
     reply = await _await_job(request, pool, job)
     if reply is None:
@@ -458,6 +459,7 @@ async def _calibrate(
         include_dual_points=False,
         max_pixels=settings.max_pixels,
         max_boundary_points=settings.max_boundary_points,
+        request_id=state(request.scope).get("request_id"),
     )
     reply = await _await_job(request, pool, job)
     if reply is None:

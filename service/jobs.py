@@ -63,6 +63,8 @@ class Job:
         Plan the part at this pixel.
     roi : (x, y, w, h) or None
         The work area (px).
+    request_id : str or None
+        The request's id, for the log lines written while the job runs.
     """
 
     kind: JobKind
@@ -76,6 +78,7 @@ class Job:
     mask: bytes | None = None
     at: tuple[float, float] | None = None
     roi: tuple[int, int, int, int] | None = None
+    request_id: str | None = None
 
 
 @dataclass(frozen=True, slots=True)

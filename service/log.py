@@ -54,6 +54,14 @@ def configure_logging(level: str) -> None:
         handler.setFormatter(JsonFormatter())
         logger.addHandler(handler)
     logger.propagate = False
+    # python-multipart logs its parse warnings ("Skipping data after last boundary") with
+    # no handler of its own: Python's last-resort handler printed them as bare text.
+    ours = next(h for h in logger.handlers if h.get_name() == _HANDLER_NAME)
+    for name in ("python_multipart", "multipart"):
+        third = logging.getLogger(name)
+        if ours not in third.handlers:
+            third.addHandler(ours)
+        third.propagate = False
     # One access line per request is ours; uvicorn's would double it.
     logging.getLogger("uvicorn.access").disabled = True
 

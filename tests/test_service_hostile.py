@@ -357,3 +357,44 @@ def test_pictures_that_decode_huge_are_413_before_decoding_and_calibrate_is_boun
         assert r.status_code == 422, r.text
         assert r.json()["code"] == "no_chessboard"
     assert server.metric('dualgrasp_pool_restarts_total{reason="timeout"}') == 0
+
+
+# ---------------------------------------------------------------- logs
+
+
+def test_library_warnings_are_json_log_lines_with_the_request_id(live_server: Start) -> None:
+    """Issue 19: libpng's, OpenCV's, numpy's and python-multipart's warnings went to
+    stderr as bare text between the JSON lines."""
+    from tests.service_support import encode, part_image
+
+    server = live_server()
+    png = encode(part_image(200))
+    body = b"Comment\x00hello"
+    bad_crc = len(body).to_bytes(4, "big") + b"tEXt" + body + b"\0\0\0\0"
+    png = png[:33] + bad_crc + png[33:]  # after IHDR: an ancillary chunk, its CRC wrong
+    multipart = b"--b0X\r\n\r\n"  # python-multipart warns, then fails: no CR after it
+    with server.client() as c:
+        r = c.post("/v1/grasp", content=png, headers={"content-type": "image/png"})
+        assert r.status_code == 200, r.text  # a warning, not an error: still planned
+        rid = r.headers["x-request-id"]
+        m = c.post(
+            "/v1/grasp",
+            content=multipart,
+            headers={"content-type": "multipart/form-data; boundary=b0"},
+        )
+        assert m.status_code == 400 and m.json()["code"] == "malformed_multipart", m.text
+    text = server.log_path.read_text()
+
+    def warned() -> bool:
+        return any("CRC error" in line.get("msg", "") for line in server.log_lines())
+
+    server.wait_until(warned, "libpng's warning in the log")
+    lines = server.log_path.read_text().splitlines()
+    for line in lines:
+        json.loads(line)  # every line is JSON
+    warnings = [d for d in map(json.loads, lines) if "CRC error" in d.get("msg", "")]
+    assert any(d["request_id"] == rid for d in warnings), warnings
+    assert all(d["logger"] == "dualgrasp.worker" and d["request_id"] for d in warnings)
+    parser = [d for d in map(json.loads, lines) if "Did not find CR" in d.get("msg", "")]
+    assert parser and parser[0]["logger"].startswith("python_multipart")
+    assert "Traceback" not in text
