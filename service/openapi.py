@@ -427,17 +427,22 @@ _NUMBER = r"[-+]?([0-9]+\.?[0-9]*|\.[0-9]+)([eE][-+]?[0-9]{1,2})?"
 _INT = r"[0-9]{1,6}"
 
 
-def _numbers(count: str) -> str:
-    return f"^ *{_NUMBER}( *, *{_NUMBER}){{{count}}} *$"
+#: The calibration forms' numbers may have three-digit exponents: a homography of 1e103
+#: (an OverflowError once, issue 19) is schema-valid, and refused by the library's check.
+_WIDE_NUMBER = _NUMBER.replace("{1,2}", "{1,3}")
+
+
+def _numbers(count: str, number: str = _NUMBER) -> str:
+    return f"^ *{number}( *, *{number}){{{count}}} *$"
 
 
 PARAMETER_PATTERNS: dict[str, str] = {
     "center_of_mass": _numbers("1"),
     "at": _numbers("1"),
     "roi": f"^ *{_INT} *, *{_INT} *, *{_INT} *, *{_INT} *$",
-    "homography": _numbers("8"),
-    "camera_matrix": _numbers("3"),
-    "dist_coeffs": _numbers("3,4"),
+    "homography": _numbers("8", _WIDE_NUMBER),
+    "camera_matrix": _numbers("3", _WIDE_NUMBER),
+    "dist_coeffs": _numbers("3,4", _WIDE_NUMBER),
     "calibration": r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,127}$",
     "inner_corners": r"^([3-9]|[1-9][0-9]|100)x([3-9]|[1-9][0-9]|100)$",
 }
