@@ -135,6 +135,8 @@ class DualgraspH11Protocol(H11Protocol):
             )
             return
         reason = str(exc) if exc is not None and str(exc) else "unparsable request"
+        if len(reason) > 200:  # it may quote the client's bytes: enough to find them
+            reason = reason[:200] + "..."
         self._answer_and_close("malformed_request", f"invalid HTTP request: {reason}")
 
     def _answer_and_close(self, code: str, detail: str) -> None:
