@@ -15,7 +15,8 @@ other answer, and adds the deadline uvicorn lacks.
 - After such an answer, and after any answer of the app's sent before the request's body
   was all read (413, 401, 503 ``uploads_full``... with ``Connection: close``), the
   connection is closed *lingering*: the server stops writing and reads (and drops) what
-  the client is still sending for up to :data:`LINGER_S`, so the client reads the answer
+  the client is still sending for up to :data:`LINGER_S` and :data:`LINGER_BYTES`
+  (nothing of it is kept), so the client reads the answer
   instead of a TCP reset (closing a socket with unread data in it resets the
   connection, and the client's kernel may then drop the answer unread).
 
@@ -35,14 +36,17 @@ from uvicorn.protocols.http.h11_impl import H11Protocol
 
 from .problems import PROBLEM_TYPES, problem_body
 
-__all__ = ["LINGER_S", "MAX_HEADER_BYTES", "protocol_class"]
+__all__ = ["LINGER_BYTES", "LINGER_S", "MAX_HEADER_BYTES", "protocol_class"]
 
 log = logging.getLogger("dualgrasp.access")
 
 #: h11's receive buffer (the request line and headers must fit in it), uvicorn's default.
 MAX_HEADER_BYTES = 16 * 1024
-#: After an early answer, how long the rest of what the client sends is read and dropped.
+#: After an early answer, how long the rest of what the client sends is read and dropped
+#: (s), and how much of it at most (bytes): enough for a client that sends its whole body
+#: before it reads (httpx, requests) to finish on a LAN, not an unbounded sink.
 LINGER_S = 5.0
+LINGER_BYTES = 64 * 1024 * 1024
 
 
 def protocol_class(header_timeout_s: float) -> type[H11Protocol]:
@@ -60,6 +64,7 @@ class DualgraspH11Protocol(H11Protocol):
         super().__init__(*args, **kwargs)
         self._header_timer: Any = None
         self._lingering = False
+        self._dropped = 0
         self._raw_transport: Any = None
         self._error: h11.RemoteProtocolError | None = None
         next_event = self.conn.next_event
@@ -90,7 +95,10 @@ class DualgraspH11Protocol(H11Protocol):
 
     def data_received(self, data: bytes) -> None:
         if self._lingering:
-            return  # read and dropped: see _answer_and_close
+            self._dropped += len(data)  # read and dropped: see _linger
+            if self._dropped > LINGER_BYTES:
+                self._raw_transport.close()
+            return
         super().data_received(data)
         if self.conn.their_state is not h11.IDLE:
             self._cancel_header_timer()  # the headers are in (or the request failed)

@@ -114,6 +114,26 @@ def test_an_early_answer_is_read_by_a_client_still_sending(shared_live_server: L
         assert closed
 
 
+def test_an_unauthenticated_50_mb_upload_reads_its_401_and_is_never_held(
+    live_server: Start,
+) -> None:
+    """Authentication before the body: nothing of it is counted or kept (the budget stays
+    at 0), and a client that sends it whole still reads the 401 (it is drained, up to
+    LINGER_BYTES, then the connection closes)."""
+    from service.protocol import LINGER_BYTES
+
+    server = live_server(DUALGRASP_API_KEYS="k", DUALGRASP_MAX_BODY_BYTES=str(64 << 20))
+    body = b"\0" * (50 * 1024 * 1024)
+    assert len(body) < LINGER_BYTES
+    head = JSON_HEAD + b"Content-Length: %d\r\n\r\n" % len(body)
+    with socket.create_connection(("127.0.0.1", server.port), timeout=WAIT_S) as s:
+        s.sendall(head + body)
+        reply, closed = read_reply(s)
+    problem_of(reply, 401, "unauthorized")
+    assert closed
+    assert held(server) == 0
+
+
 def test_slowloris_headers_are_cut_at_the_header_deadline(live_server: Start) -> None:
     server = live_server(DUALGRASP_HEADER_TIMEOUT_S="0.5", DUALGRASP_KEEPALIVE_TIMEOUT_S="30")
     # Part of a request, then nothing more: 408 and closed.
