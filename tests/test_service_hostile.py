@@ -114,6 +114,16 @@ def test_an_early_answer_is_read_by_a_client_still_sending(shared_live_server: L
         assert closed
 
 
+def test_an_idle_keep_alive_connection_is_closed(live_server: Start) -> None:
+    server = live_server(DUALGRASP_KEEPALIVE_TIMEOUT_S="0.5", DUALGRASP_HEADER_TIMEOUT_S="600")
+    with raw_request(server.port, b"GET /healthz HTTP/1.1\r\nHost: x\r\n\r\n") as s:
+        s.settimeout(WAIT_S)
+        reply = b""
+        while chunk := s.recv(65536):  # the answer, then the server's close (EOF)
+            reply += chunk
+    assert reply.startswith(b"HTTP/1.1 200") and reply.count(b"HTTP/1.1") == 1
+
+
 def test_an_unauthenticated_50_mb_upload_reads_its_401_and_is_never_held(
     live_server: Start,
 ) -> None:
@@ -198,7 +208,11 @@ def test_a_stalled_body_is_a_408_and_its_bytes_are_released(live_server: Start) 
 def test_declared_but_unsent_bodies_lock_nobody_out(live_server: Start) -> None:
     """Issue 19: 13 connections declaring 20 MiB and sending 4 bytes held the whole bound,
     and every upload got 503 for as long as they liked. They hold 4 bytes each."""
-    server = live_server(DUALGRASP_MAX_BODY_BYTES="1000000", DUALGRASP_MAX_INFLIGHT_BYTES="2000000")
+    server = live_server(
+        DUALGRASP_MAX_BODY_BYTES="1000000",
+        DUALGRASP_MAX_INFLIGHT_BYTES="2000000",
+        DUALGRASP_BODY_TIMEOUT_S="600",  # the stalled uploads outlast the test, however slow
+    )
     idle = [
         raw_request(server.port, JSON_HEAD + b"Content-Length: 1000000\r\n\r\n", b"{   ")
         for _ in range(13)
@@ -223,7 +237,11 @@ def test_declared_but_unsent_bodies_lock_nobody_out(live_server: Start) -> None:
 def test_bytes_received_past_the_budget_are_refused_and_readyz_says_so(
     live_server: Start,
 ) -> None:
-    server = live_server(DUALGRASP_MAX_BODY_BYTES="1000000", DUALGRASP_MAX_INFLIGHT_BYTES="2000000")
+    server = live_server(
+        DUALGRASP_MAX_BODY_BYTES="1000000",
+        DUALGRASP_MAX_INFLIGHT_BYTES="2000000",
+        DUALGRASP_BODY_TIMEOUT_S="600",  # the stalled uploads outlast the test, however slow
+    )
     head = JSON_HEAD + b"Content-Length: 1000000\r\n\r\n"
     # Two bodies of 0.9 MB that stop short of their end: 1.8 MB held.
     slow = [raw_request(server.port, head, b"{" + b" " * 899_999) for _ in range(2)]

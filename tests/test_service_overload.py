@@ -110,7 +110,9 @@ def test_early_401_closes_the_connection(live_server: Start) -> None:
 
 def test_bodies_beyond_the_inflight_bound_get_503_before_being_read(live_server: Start) -> None:
     server = live_server(
-        DUALGRASP_MAX_BODY_BYTES="1000000", DUALGRASP_MAX_INFLIGHT_BYTES="2000000"
+        DUALGRASP_MAX_BODY_BYTES="1000000",
+        DUALGRASP_MAX_INFLIGHT_BYTES="2000000",
+        DUALGRASP_BODY_TIMEOUT_S="600",  # the stalled uploads outlast the test, however slow
     )
     head = (
         b"POST /v1/grasp HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\n"
