@@ -114,7 +114,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.stopping = False
     app.state.loop = None
     app.state.uploads = UploadBudget(settings.max_body_bytes, settings.max_inflight_bytes)
-    metrics = Metrics(lambda: app.state.pool.stats() if app.state.pool is not None else None)
+    metrics = Metrics(
+        lambda: app.state.pool.stats() if app.state.pool is not None else None,
+        lambda: (app.state.uploads.held, app.state.uploads.max_inflight),
+    )
     app.state.metrics = metrics
 
     _add_routes(app)

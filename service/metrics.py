@@ -72,10 +72,32 @@ class _PoolCollector:
         yield jobs
 
 
+class _UploadCollector:
+    """The upload budget's gauges (``DUALGRASP_MAX_INFLIGHT_BYTES``), read at scrape time."""
+
+    def __init__(self, uploads: Callable[[], tuple[int, int]]) -> None:
+        self._uploads = uploads
+
+    def collect(self) -> Iterator[Metric]:
+        held, limit = self._uploads()
+        yield GaugeMetricFamily(
+            "dualgrasp_upload_bytes_held",
+            "Request-body bytes held (received, or waiting for their answer).",
+            held,
+        )
+        yield GaugeMetricFamily(
+            "dualgrasp_upload_bytes_limit", "DUALGRASP_MAX_INFLIGHT_BYTES.", limit
+        )
+
+
 class Metrics:
     """Counters and histograms of one app; :meth:`render` gives the text exposition."""
 
-    def __init__(self, pool_stats: Callable[[], PoolStats | None]) -> None:
+    def __init__(
+        self,
+        pool_stats: Callable[[], PoolStats | None],
+        uploads: Callable[[], tuple[int, int]] | None = None,
+    ) -> None:
         # ``*_created`` series double the output and carry wall-clock times; off (global).
         prometheus_client.disable_created_metrics()  # type: ignore[no-untyped-call]
         self.registry = CollectorRegistry(auto_describe=False)
@@ -111,6 +133,8 @@ class Metrics:
             registry=self.registry,
         )
         self.registry.register(_PoolCollector(pool_stats))
+        if uploads is not None:
+            self.registry.register(_UploadCollector(uploads))
 
     def observe_request(self, route: str, method: str, status: int, seconds: float) -> None:
         self.requests.labels(route, method, str(status)).inc()

@@ -250,6 +250,8 @@ def test_bytes_received_past_the_budget_are_refused_and_readyz_says_so(
         r = ready(server)
         assert r.status_code == 503, r.text
         assert r.json()["code"] == "not_ready" and "upload budget" in r.json()["detail"]
+        assert server.metric("dualgrasp_upload_bytes_held") == 1_800_000
+        assert server.metric("dualgrasp_upload_bytes_limit") == 2_000_000
         # A declared body that does not fit in what is free: refused before it is read.
         with raw_request(server.port, head.replace(b"1000000", b"500000"), b"{") as s:
             reply, closed = read_reply(s)
