@@ -10,6 +10,7 @@ from __future__ import annotations
 import os
 import signal
 from multiprocessing.connection import Connection
+from typing import Any
 
 __all__ = ["worker_main"]
 
@@ -42,6 +43,7 @@ def worker_main(conn: Connection, env: dict[str, str]) -> None:
     _die_with_parent()
     for key, value in env.items():
         os.environ.setdefault(key, value)
+    _capture_stderr()
 
     from .jobs import run_job
 
@@ -49,18 +51,92 @@ def worker_main(conn: Connection, env: dict[str, str]) -> None:
     conn.send(("ready", os.getpid()))
     while not state["stop"]:
         try:
-            job = conn.recv()
+            message = conn.recv()
+            if message == "ping":  # the pool checks an idle worker before giving it work
+                conn.send("pong")
+                continue
+            job = _receive_job(conn, message)
         except (EOFError, OSError):
             return  # the pool is gone
         if job is None:
             return
         state["busy"] = True
+        _current["request_id"] = getattr(job, "request_id", None)
         reply = run_job(job)
+        _current["request_id"] = None
         try:
             conn.send(reply)
         except OSError:
             return
         state["busy"] = False
+
+
+#: The request whose job runs now, for the log lines the libraries write meanwhile.
+_current: dict[str, str | None] = {"request_id": None}
+
+
+def _capture_stderr() -> None:
+    """Everything written to this process's standard error becomes a JSON log line.
+
+    The native libraries write their warnings straight to file descriptor 2 (libpng's
+    "libpng warning: tEXt: CRC error", OpenCV's "[ WARN:0@...]", libtiff's), and so do
+    Python's warnings (numpy's RuntimeWarning); between the service's JSON lines they
+    broke every log parser. Descriptor 2 becomes a pipe, read by a thread that writes
+    each line as ``{"logger": "dualgrasp.worker", "msg": ..., "request_id": ...}`` (the
+    request being computed when it was written) to the real standard error; Python's
+    warnings go through :mod:`logging` to the same place. The thread's reads release the
+    GIL, and so do the libraries' writes (OpenCV's calls run without it), so a full pipe
+    cannot deadlock the worker.
+    """
+    import logging
+    import threading
+
+    from .log import JsonFormatter
+
+    try:
+        real = os.fdopen(os.dup(2), "w", buffering=1, encoding="utf-8", errors="replace")
+        read_end, write_end = os.pipe()
+        os.dup2(write_end, 2)
+        os.close(write_end)
+    except OSError:  # pragma: no cover - no stderr at all: nothing to capture
+        return
+    handler = logging.StreamHandler(real)
+    handler.setFormatter(JsonFormatter())
+    log = logging.getLogger("dualgrasp.worker")
+    log.addHandler(handler)
+    log.setLevel(logging.INFO)
+    log.propagate = False
+    logging.captureWarnings(True)
+    warnings_log = logging.getLogger("py.warnings")
+    warnings_log.addHandler(handler)
+    warnings_log.propagate = False
+
+    def pump() -> None:
+        with os.fdopen(read_end, "r", encoding="utf-8", errors="replace") as lines:
+            for line in lines:
+                text = line.rstrip()
+                if text:
+                    log.warning(
+                        text,
+                        extra={"request_id": _current["request_id"], "source": "stderr"},
+                    )
+
+    threading.Thread(target=pump, name="dualgrasp-stderr", daemon=True).start()
+
+
+def _receive_job(conn: Connection, message: object) -> Any:
+    """The job announced by ``message``: ``("job", job without its bytes, n)`` is followed
+    by ``n`` messages of raw bytes, the body and the mask (see WorkerPool._round_trip);
+    None (the pool's stop) stays None."""
+    if not (isinstance(message, tuple) and len(message) == 3 and message[0] == "job"):
+        return None
+    _, job, count = message
+    parts = [conn.recv_bytes() for _ in range(count)]
+    import dataclasses
+
+    return dataclasses.replace(
+        job, data=parts[0] if parts else b"", mask=parts[1] if len(parts) > 1 else None
+    )
 
 
 def _warm_up() -> None:

@@ -11,12 +11,12 @@ import contextlib
 import math
 import os
 import signal
+import threading
 from collections.abc import AsyncIterator
 from typing import Annotated, Any, Literal
 
 from fastapi import Depends, FastAPI, Query, Request
 from fastapi.exceptions import RequestValidationError
-from fastapi.middleware.cors import CORSMiddleware
 from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.requests import ClientDisconnect
@@ -34,9 +34,16 @@ from .limits import check_image_header, read_grasp_body
 from .log import configure_logging
 from .metrics import CONTENT_TYPE as METRICS_CONTENT_TYPE
 from .metrics import Metrics
-from .middleware import BodyLimitMiddleware, RequestContextMiddleware, state
+from .middleware import (
+    BodyLimitMiddleware,
+    ProblemCORSMiddleware,
+    RequestContextMiddleware,
+    UploadBudget,
+    limit_heap_retention,
+    state,
+)
 from .models import GraspResponse, Health, Ready
-from .params import GraspQuery, grasp_query
+from .params import GraspQuery, grasp_query, reject_unknown_query
 from .pool import WorkerPool, worker_env
 from .problems import ProblemError
 from .settings import Settings
@@ -77,8 +84,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         )
         app.state.pool = pool
         app.state.loop = asyncio.get_running_loop()
+        limit_heap_retention()
         try:
             await pool.start()
+            _chain_server_signals(app)
             yield
         finally:
             # uvicorn runs this after its own graceful period: every request is answered
@@ -104,7 +113,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.fatal = False
     app.state.stopping = False
     app.state.loop = None
-    metrics = Metrics(lambda: app.state.pool.stats() if app.state.pool is not None else None)
+    app.state.uploads = UploadBudget(settings.max_body_bytes, settings.max_inflight_bytes)
+    metrics = Metrics(
+        lambda: app.state.pool.stats() if app.state.pool is not None else None,
+        lambda: (app.state.uploads.held, app.state.uploads.max_inflight),
+    )
     app.state.metrics = metrics
 
     _add_routes(app)
@@ -112,8 +125,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     _add_exception_handlers(app)
     app.add_middleware(
         BodyLimitMiddleware,
-        limit=settings.max_body_bytes,
-        max_inflight=settings.max_inflight_bytes,
+        budget=app.state.uploads,
+        body_timeout_s=settings.body_timeout_s,
+        stopping=lambda: app.state.stopping,
     )
     app.add_middleware(
         RequestContextMiddleware,
@@ -124,7 +138,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         # Outermost: preflights are answered before authentication, and every answer
         # (problems from the limits included) carries the headers a browser needs.
         app.add_middleware(
-            CORSMiddleware,
+            ProblemCORSMiddleware,
             allow_origins=list(settings.cors_origins),
             allow_methods=["GET", "POST"],
             allow_headers=["Authorization", "Content-Type", "X-Request-Id"],
@@ -142,16 +156,61 @@ def begin_shutdown(app: FastAPI) -> None:
     balancer or client retries them elsewhere instead of watching them time out; running
     ones go on, and any still running when ``DUALGRASP_GRACEFUL_TIMEOUT_S`` is over is
     answered the same way, so nobody gets a cut connection. ``python -m service`` calls
-    this from its signal handler (:mod:`service.__main__`); the server's own graceful
-    timeout is set a little longer.
+    this from its signal handler (:mod:`service.__main__`), and a plain uvicorn's signal
+    handler is wrapped to call it too (:func:`_chain_server_signals`); the server's own
+    graceful timeout is set a little longer.
     """
     pool: WorkerPool | None = app.state.pool
-    if pool is None or app.state.stopping:
+    if app.state.stopping:
         return
     app.state.stopping = True
+    if pool is None:
+        return
     pool.begin_close()
     settings: Settings = app.state.settings
     asyncio.get_running_loop().call_later(settings.graceful_timeout_s, pool.cut_running)
+
+
+def _chain_server_signals(app: FastAPI) -> None:
+    """Begin the shutdown at the signal itself, however the app is served.
+
+    uvicorn installs its signal handlers (its server's ``handle_exit``) before the
+    lifespan starts, and tells the app nothing until every connection is done: under a
+    plain ``uvicorn service.app:app`` readiness stayed 200 after SIGTERM. So a handler
+    found to be a uvicorn server's is wrapped: :func:`begin_shutdown` at once (readiness
+    fails, queued requests are answered, new ``/v1`` requests get 503 ``shutting_down``),
+    and uvicorn's own stop (closing the listening socket) ``DUALGRASP_DRAIN_S`` later, so
+    connections opened meanwhile are answered rather than reset. A second signal goes to
+    uvicorn at once (a second Ctrl-C forces the exit). Anything else (a test's event
+    loop, another server) is left alone.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        return
+    try:
+        import uvicorn
+    except ImportError:  # pragma: no cover - uvicorn is the service's server
+        return
+    loop = asyncio.get_running_loop()
+    drain_s: float = app.state.settings.drain_s
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        previous = signal.getsignal(sig)
+        if not isinstance(getattr(previous, "__self__", None), uvicorn.Server):
+            continue
+
+        def on_signal(signum: int, frame: Any, previous: Any = previous) -> None:
+            # In the main thread, maybe in the middle of the loop's own code: hand over.
+            loop.call_soon_threadsafe(_stop, app, previous, signum, frame, drain_s)
+
+        signal.signal(sig, on_signal)
+
+
+def _stop(app: FastAPI, server_exit: Any, signum: int, frame: Any, drain_s: float) -> None:
+    first = not app.state.stopping
+    begin_shutdown(app)
+    if first and drain_s > 0:
+        asyncio.get_running_loop().call_later(drain_s, server_exit, signum, frame)
+    else:
+        server_exit(signum, frame)
 
 
 def _give_up(app: FastAPI) -> None:
@@ -161,7 +220,10 @@ def _give_up(app: FastAPI) -> None:
 
 
 def _add_routes(app: FastAPI) -> None:
-    v1 = [Depends(require_api_key)]
+    # Authentication first, then the query's names (every route: unknown or repeated
+    # parameters are a 400, whatever the endpoint).
+    v1 = [Depends(require_api_key), Depends(reject_unknown_query)]
+    ops = [Depends(reject_unknown_query)]
 
     @app.post(
         "/v1/grasp",
@@ -223,6 +285,7 @@ def _add_routes(app: FastAPI) -> None:
         "/healthz",
         summary="The process serves and its worker pool is alive",
         operation_id="getHealth",
+        dependencies=ops,
         response_model=Health,
         responses=api_doc.HEALTH_RESPONSES,
         tags=["operations"],
@@ -239,30 +302,49 @@ def _add_routes(app: FastAPI) -> None:
         "/readyz",
         summary="The worker pool can take work",
         operation_id="getReadiness",
+        dependencies=ops,
         response_model=Ready,
         responses=api_doc.READY_RESPONSES,
         tags=["operations"],
     )
     async def readyz(request: Request) -> Response:
         pool: WorkerPool | None = request.app.state.pool
+        uploads: UploadBudget = request.app.state.uploads
         stats = pool.stats() if pool is not None else None
-        if stats is None or not stats.can_take_work:
+        stopping = request.app.state.stopping
+        if stats is None or stopping or not stats.can_take_work or uploads.exhausted:
             if stats is None:
                 why = "the worker pool is not started"
-            elif stats.closing:
+            elif stopping or stats.closing:
                 why = "the service is stopping"
             elif stats.idle + stats.busy == 0:
                 why = "no worker process is alive (replacements are starting)"
-            else:
+            elif not stats.can_take_work:
                 why = "every worker is busy and the queue is full"
-            raise ProblemError("not_ready", why)
+            else:
+                why = (
+                    f"the upload budget is exhausted: {uploads.held} bytes of request bodies "
+                    f"are held, {uploads.free} of DUALGRASP_MAX_INFLIGHT_BYTES="
+                    f"{uploads.max_inflight} are free, less than one body of "
+                    f"DUALGRASP_MAX_BODY_BYTES={uploads.limit}"
+                )
+            raise ProblemError(
+                "not_ready",
+                why,
+                extra={"upload_bytes_held": uploads.held, "upload_bytes_free": uploads.free},
+            )
+        alive = stats.idle + stats.busy
         return JSONResponse(
             {
                 "status": "ready",
-                "workers": stats.idle + stats.busy,
+                "workers": alive,
+                "workers_configured": stats.size,
+                "degraded": alive < stats.size,
                 "busy": stats.busy,
                 "waiting": stats.waiting,
                 "queue_size": stats.queue_size,
+                "upload_bytes_held": uploads.held,
+                "upload_bytes_free": uploads.free,
             }
         )
 
@@ -270,6 +352,7 @@ def _add_routes(app: FastAPI) -> None:
         "/metrics",
         summary="Prometheus metrics",
         operation_id="getMetrics",
+        dependencies=ops,
         response_class=Response,
         responses=api_doc.METRICS_RESPONSES,
         tags=["operations"],
@@ -292,9 +375,9 @@ async def _plan(request: Request, query: GraspQuery, output: Literal["json", "pn
         return Response(status_code=499)
     kind, data = body.kind, body.data
     if kind == "image":
-        check_image_header(data, settings.max_pixels)
+        check_image_header(data, settings.max_pixels, settings.max_decoded_bytes)
     if body.mask is not None:
-        check_image_header(body.mask, settings.max_pixels)
+        check_image_header(body.mask, settings.max_pixels, settings.max_decoded_bytes)
     if settings.test_hold_dir:
         kind, data = _test_hold(request, settings.test_hold_dir, kind, data)
     job = Job(
@@ -309,6 +392,7 @@ async def _plan(request: Request, query: GraspQuery, output: Literal["json", "pn
         mask=body.mask,
         at=query.at,
         roi=query.roi,
+        request_id=state(request.scope).get("request_id"),
     )
     reply = await _await_job(request, pool, job)
     if reply is None:
@@ -368,7 +452,7 @@ async def _calibrate(
     kind, data = body.kind, body.data
     if kind != "image":
         raise ProblemError("unsupported_media_type", "send the chessboard picture as an image")
-    check_image_header(data, settings.max_pixels)
+    check_image_header(data, settings.max_pixels, settings.max_decoded_bytes)
     job = Job(
         kind="chessboard",
         data=data,
@@ -378,6 +462,7 @@ async def _calibrate(
         include_dual_points=False,
         max_pixels=settings.max_pixels,
         max_boundary_points=settings.max_boundary_points,
+        request_id=state(request.scope).get("request_id"),
     )
     reply = await _await_job(request, pool, job)
     if reply is None:

@@ -18,7 +18,7 @@ from starlette.exceptions import HTTPException
 from starlette.requests import Request
 from starlette.types import Message
 
-from dualgrasp import DualGraspError, read_image_size
+from dualgrasp import DualGraspError, read_image_layout
 
 from .jobs import BodyKind
 from .problems import ProblemError, code_for_library_error
@@ -72,6 +72,9 @@ async def read_grasp_body(request: Request) -> GraspBody:
         return GraspBody("image", data, mask)
     if media.startswith("image/") or media == "application/octet-stream":
         return GraspBody("image", await _nonempty(request))
+    if not media and _declares_no_body(request):
+        # Nothing sent at all: the missing body is the mistake, not its (absent) type.
+        raise ProblemError("empty_body", "the request has no body (and no Content-Type)")
     shown = repr(media) if media else "no Content-Type"
     raise ProblemError(
         "unsupported_media_type",
@@ -81,10 +84,53 @@ async def read_grasp_body(request: Request) -> GraspBody:
     )
 
 
+def _declares_no_body(request: Request) -> bool:
+    """``Content-Length: 0``, or neither a length nor a transfer coding (RFC 9112, 6.3:
+    a request without either has no body)."""
+    length = request.headers.get("content-length")
+    if length is not None:
+        return length.strip() == "0"
+    return "transfer-encoding" not in request.headers
+
+
 async def _nonempty(request: Request) -> bytes:
-    body = await request.body()
+    body = await read_body(request)
     if not body:
         raise ProblemError("empty_body", "the request has no body")
+    return body
+
+
+async def read_body(request: Request) -> bytes:
+    """The whole body as one ``bytes``, its one copy counted in the upload budget.
+
+    The body arrives in chunks (~64 KiB each), which are counted as they arrive
+    (:class:`service.middleware.BodyLimitMiddleware`); joining them into the one buffer
+    the worker gets needs as many bytes again for a moment, so those are taken from the
+    budget too for the moment of the join (503 ``uploads_full`` if they do not fit), and
+    the chunks are dropped at once. From then on the body is held once, and streamed to
+    the worker from that buffer (:mod:`service.pool`).
+    """
+    chunks: list[bytes] = []
+    async for chunk in request.stream():
+        if chunk:
+            chunks.append(chunk)
+    if len(chunks) <= 1:
+        return chunks[0] if chunks else b""  # no copy to make
+    total = sum(map(len, chunks))
+    budget = getattr(request.app.state, "uploads", None)
+    if budget is not None and not budget.take(total):
+        raise ProblemError(
+            "uploads_full",
+            f"request bodies of {budget.held} bytes are being received or computed; "
+            f"assembling this one ({total} bytes) would pass DUALGRASP_MAX_INFLIGHT_BYTES="
+            f"{budget.max_inflight}",
+        )
+    try:
+        body = b"".join(chunks)
+        chunks.clear()
+    finally:
+        if budget is not None:
+            budget.give(total)
     return body
 
 
@@ -164,22 +210,32 @@ async def _multipart_image(request: Request) -> tuple[bytes | None, bytes | None
     return files.get("image"), files.get("mask")
 
 
-def check_image_header(data: bytes, max_pixels: int) -> None:
-    """413 when the header declares more than ``max_pixels``; nothing is decoded.
+def check_image_header(data: bytes, max_pixels: int, max_decoded_bytes: int | None = None) -> None:
+    """413 when the header declares more than ``max_pixels``, or a picture that decodes
+    to more than ``max_decoded_bytes`` (width x height x channels x bytes per channel);
+    nothing is decoded.
 
     An unreadable header is let through: the worker's decoder then refuses it (415) and
-    enforces the same limit itself.
+    enforces the pixel limit itself.
     """
     try:
-        size = read_image_size(data)
+        layout = read_image_layout(data)
     except DualGraspError as exc:
         raise ProblemError(code_for_library_error(exc.code), exc.detail) from None
-    if size is None:
+    if layout is None:
         return
-    width, height = size
+    width, height, channels, depth = layout
     if width * height > max_pixels:
         raise ProblemError(
             "image_too_large",
             f"the image declares {width} x {height} = {width * height} pixels; "
             f"the limit is {max_pixels}",
+        )
+    decoded = width * height * channels * depth
+    if max_decoded_bytes is not None and decoded > max_decoded_bytes:
+        raise ProblemError(
+            "image_too_large",
+            f"the image declares {width} x {height} pixels of {channels} channel(s) of "
+            f"{8 * depth} bits: {decoded} bytes decoded; the limit is "
+            f"DUALGRASP_MAX_DECODED_BYTES={max_decoded_bytes}",
         )

@@ -12,6 +12,7 @@ EXPORTED = {
     "result_to_dict",
     "result_from_dict",
     # stages, in the order data flows
+    "read_image_layout",
     "read_image_size",
     "decode_image",
     "segment_image",
@@ -140,7 +141,8 @@ def test_only_the_client_module_imports_web_code() -> None:
 
 def test_the_types_import_nothing_later_in_the_pipeline() -> None:
     """``_types`` holds what every stage passes on, so it sits below all of them: it may
-    import only the calibration value and the errors, and nothing at all under
+    import only the calibration value, the errors and the keep-out zones' validation (a
+    leaf), and nothing at all under
     ``TYPE_CHECKING`` (an import hidden there is a cycle in the pipeline's order all the
     same; ``PlaneFrame`` moved here from the later ``_frame`` for that)."""
     import ast
@@ -152,7 +154,14 @@ def test_the_types_import_nothing_later_in_the_pipeline() -> None:
         for node in ast.walk(tree)
         if isinstance(node, ast.ImportFrom) and node.level == 1
     }
-    assert imported <= {"_calibration", "_errors"}, imported
+    assert imported <= {"_calibration", "_errors", "_keepout"}, imported
+    # _keepout (the zones GraspParams validates) is a leaf: it imports only the errors.
+    keepout = ast.parse((Path(dualgrasp.__file__).parent / "_keepout.py").read_text())
+    assert {
+        node.module
+        for node in ast.walk(keepout)
+        if isinstance(node, ast.ImportFrom) and node.level == 1
+    } <= {"_errors"}
     guarded = [
         node
         for node in ast.walk(tree)
