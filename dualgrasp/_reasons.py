@@ -1,0 +1,206 @@
+"""Why a result has no grasp: the ``reason_code`` and the text of a ``found: false`` result.
+
+The planner (:mod:`dualgrasp._planner`) counts where the boundary points went and what the
+search saw; this module turns those counts into a code and a text that say only what is
+true of the part, with lengths in the unit of the answer (mm with a calibration).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ._normals import BEND_REACH
+from ._scene import FRAME_MARGIN
+from ._types import Boundary, Candidates, GraspParams, Normals, ReasonCode
+
+__all__ = ["Counts", "no_grasp_reason"]
+
+# The epsilon that normals tilted by the boundary's noise sigma (px) can fake on a round
+# part: the bend's noise over BEND_REACH, 2 sqrt(1.5) sigma / BEND_REACH radians.
+_FLOOR_PER_NOISE = 2.0 * float(np.sqrt(1.5)) / BEND_REACH
+
+
+@dataclass(frozen=True, slots=True)
+class Counts:
+    """Where the boundary points went, for a reason whose numbers are true."""
+
+    boundary_points: int
+    passed_fit: int  # fit error below the threshold
+    region_removed: int  # then removed by the contact-region rule
+    ruled: int  # candidates left by the rule
+    retried: bool  # searched again without the rule
+    cands: Candidates  # the candidates of the search that gave the answer
+    noise: float
+    on_frame: int = 0  # passed the fit but lie on the picture's frame (no surface)
+    retry_candidates: int = 0  # candidates of the search again without the rule
+    retry_group: bool = False  # that search found a group in force closure
+
+
+# A part is measured round when 90 % of its normals' lines pass within what the noise
+# explains of the centre of mass: a normal tilted by the bend's noise (radians) misses the
+# centre by rho times that, and twice that is allowed.
+_ROUND_SHARE = 0.9
+_ROUND_NOISE_WIDTHS = 2.0
+_ROUND_MAX_SHARE = 0.25
+
+
+def _measured_round(boundary: Boundary, normals: Normals, noise: float) -> tuple[bool, float]:
+    """Whether the normals' lines pass within the noise of the centre of mass, and how far
+    (px) 90 % of them pass."""
+    rel = boundary.points - boundary.center_of_mass
+    n = normals.normals
+    miss = np.abs(rel[:, 0] * n[:, 1] - rel[:, 1] * n[:, 0])  # |tau|: line to centre, px
+    reach = float(np.quantile(miss, _ROUND_SHARE))
+    rho = float(np.sqrt(np.max(np.einsum("ij,ij->i", rel, rel))))
+    allowed = _ROUND_NOISE_WIDTHS * rho * _FLOOR_PER_NOISE * max(noise, 0.0)
+    # Whatever the noise says, normals passing a quarter of the part's size from its
+    # centre are not a round part's (fine teeth can read as noise: docs/robust.md).
+    allowed = min(allowed, _ROUND_MAX_SHARE * rho)
+    return noise > 0 and reach <= allowed, reach
+
+
+def _sparse(boundary: Boundary) -> bool:
+    """Whether a boundary given as points is sparser than one point per pixel."""
+    if boundary.image_shape is not None:
+        return False
+    steps = np.diff(boundary.points, axis=0, append=boundary.points[:1])
+    return bool(np.median(np.hypot(steps[:, 0], steps[:, 1])) > 1.5)
+
+
+def no_grasp_reason(
+    counts: Counts,
+    params: GraspParams,
+    had_group: bool,
+    epsilon: float,
+    boundary: Boundary,
+    normals: Normals,
+    *,
+    unit: str = "px",
+    scale: float = 1.0,
+    exhausted: bool = False,
+    nominal: float = 0.0,
+) -> tuple[ReasonCode, str]:
+    """The code and the text of a ``found: false`` result; lengths in ``unit``, the
+    planning units times ``scale`` (mm with a calibration, ``dualgrasp._frame``).
+    ``epsilon`` is the best group's region epsilon, ``nominal`` the best epsilon at exact
+    contacts the search saw."""
+    k = len(counts.cands)
+    tolerance = (params.contact_tolerance or 0.0) * scale
+    where = (
+        f"{counts.boundary_points - counts.passed_fit} of the {counts.boundary_points} "
+        f"boundary points have a tangent fit error of {params.max_fit_error:g} or more"
+    )
+    if counts.on_frame:
+        where += f", {counts.on_frame} lie on the frame of the picture (no surface)"
+    if counts.cands.at_infinity:
+        where += f", {counts.cands.at_infinity} have a normal through the centre of mass"
+    if counts.region_removed:
+        where += (
+            f", {counts.region_removed} more lie within {tolerance:.3g} {unit} of one "
+            f"(contact-region rule); {counts.ruled} candidates remain"
+        )
+        if counts.retried:
+            where += f", {counts.retry_candidates} when searched again without the rule"
+    else:
+        where += f"; {k} candidates remain"
+    regions = (
+        f" with each finger anywhere within {tolerance:.3g} {unit} of its contact"
+        if tolerance
+        else ""
+    )
+    if counts.ruled < 4 or k < 4:
+        # The rule-free retry is a second chance for fine features, not the answer's
+        # cause: too few candidates under the rule is what stopped the search.
+        text = f"{where}: four are needed"
+        if counts.retried and counts.region_removed and counts.ruled < 4:
+            some = f"all but {counts.ruled} of" if counts.ruled else "all"
+            text += (
+                f"; the part's features are too small for its contact regions: {some} the "
+                f"points that fit a tangent lie within {tolerance:.3g} {unit} of a corner"
+            )
+            if counts.retry_candidates >= 4:
+                text += (
+                    f", and without the rule the best group reaches epsilon {epsilon:.4g}"
+                    f"{regions}, below min_quality={params.min_quality:g}"
+                    if had_group and counts.retry_group
+                    else ", and without the rule no four are in force closure"
+                )
+                if had_group and counts.retry_group and nominal >= (params.min_quality or 0.0):
+                    text += (
+                        f" (at exact contacts four points reach epsilon {nominal:.4g}: a "
+                        "hand that places its fingers more precisely can pass a smaller "
+                        "contact_tolerance)"
+                    )
+        if params.profile == "paper" and _sparse(boundary):
+            text += (
+                "; the paper profile takes the points as given, one per boundary pixel (a "
+                "polygon's vertices alone fit no tangent): give every boundary pixel, or use "
+                "the robust profile, which resamples a sparse boundary"
+            )
+        return "no_candidates", text
+    if had_group:
+        noise = f" (boundary noise {counts.noise * scale:.3g} {unit})" if counts.noise > 0 else ""
+        text = (
+            f"the best grasp found reaches epsilon {epsilon:.4g}{regions}, below the quality "
+            f"floor min_quality={params.min_quality:g}{noise}"
+        )
+        round_, reach = _measured_round(boundary, normals, counts.noise)
+        faked = _FLOOR_PER_NOISE * counts.noise
+        rest = (
+            f"outline away from the frame ({counts.on_frame} of its boundary points lie "
+            f"within {FRAME_MARGIN:g} px of the frame of the picture, where an edge cannot "
+            "be told from a cut) "
+            if counts.on_frame
+            else "part "
+        )
+        if round_:
+            text += (
+                f": the part is round (90 % of its normals pass within {reach * scale:.3g} "
+                f"{unit} of the centre of mass, as the noise explains), and a round part "
+                "has no frictionless form closure"
+            )
+        elif tolerance and nominal >= (params.min_quality or 0.0) > 0:
+            # The grasp holds at its exact contacts: what it lacks is room for the
+            # fingers, not evidence of closure (fine teeth narrower than the regions).
+            text += (
+                f": at exact contacts four points reach epsilon {nominal:.4g}, so the "
+                "features a grasp would use are narrower than the contact regions; a "
+                "hand that places its fingers more precisely can pass a smaller "
+                "contact_tolerance"
+            )
+        elif epsilon < faked:
+            # A group in strict closure (the exact predicate, far above rounding) whose
+            # margin normals tilted by the noise alone can fake: no closure to rely on.
+            text += (
+                f": normals tilted by the boundary's noise alone reach epsilon {faked:.3g}, "
+                f"so the {rest}shows no frictionless form closure the picture can vouch for"
+            )
+        else:
+            text += f": no four contacts on the {rest}hold the part at that margin"
+        if counts.on_frame and not round_:
+            # Part of the outline is no surface (within FRAME_MARGIN of the frame: a cut,
+            # or an edge that cannot be told from one): the missing side may be that one.
+            text += "; a picture with the part further from the frame may"
+        return "below_quality_floor", f"{text} ({where})"
+    constraints = []
+    if params.margin > 0:
+        constraints.append(f"epsilon >= {params.margin:g}")
+    if params.min_contact_distance > 0:
+        constraints.append(
+            f"contacts at least {params.min_contact_distance * scale:g} {unit} apart"
+        )
+    if params.com_inside:
+        constraints.append("the centre of mass inside the contacts")
+    extra = f" with {', '.join(constraints)}" if constraints else ""
+    if exhausted:
+        # The Appendix scan's work bound (dualgrasp._search): no verdict on the rest.
+        text = (
+            f"the search stopped at its work bound (docs/robust.md, \"Bounded work\") "
+            f"before it found four of the {k} candidate points in force closure{extra}; "
+            "select=best searches a bounded subsample instead"
+        )
+        return "search_exhausted", f"{text} ({where})"
+    text = f"no four of the {k} candidate points are in force closure{extra}"
+    return "no_force_closure", f"{text} ({where})"
