@@ -16,6 +16,11 @@ __all__ = ["HandConstraints"]
 
 FloatArray = NDArray[np.float64]
 
+# Relative slack on the squared minimum distance: far above the rounding of a difference
+# of coordinates about a centre of mass (1e-16 relative), far below any length that
+# matters to a hand (1e-9 of it).
+_TIE = 1e-9
+
 
 class HandConstraints:
     """What the hand needs of a group besides force closure .
@@ -37,7 +42,10 @@ class HandConstraints:
         com_inside: bool,
     ) -> None:
         self.points = points  # contact positions relative to the centre of mass
-        self.min_distance2 = min_distance * min_distance
+        # Points exactly min_distance apart (1 px steps along a straight edge) meet it
+        # whatever the rounding of the centre of mass they are measured from: the same
+        # part listed from another vertex gets the same grasp.
+        self.min_distance2 = min_distance * min_distance * (1.0 - _TIE)
         self.com_inside = com_inside
 
     @property

@@ -30,7 +30,7 @@ from ._boundary import segment_lengths
 from ._calibration import MAX_MM_PER_PX, MIN_MM_PER_PX, Calibration
 from ._errors import InvalidParameterError
 from ._subpixel import _resample
-from ._types import Boundary, Contact, GraspParams, GraspResult, Quality
+from ._types import Boundary, Contact, GraspParams, GraspResult
 
 __all__ = ["LENGTH_PARAMETERS", "PlaneFrame", "boundary_to_plane", "result_in_picture"]
 
@@ -276,11 +276,9 @@ def result_in_picture(
         result,
         contacts=tuple(contacts),
         center_of_mass=(float(com_px[0]), float(com_px[1])),
-        quality=Quality(
-            epsilon=result.quality.epsilon,
-            torque_scale=result.quality.torque_scale * s,
-            region_epsilon=result.quality.region_epsilon,
-        ),
+        # Every figure but the torque scale is dimensionless or, the noise, in pixel
+        # footprints (the planning units).
+        quality=replace(result.quality, torque_scale=result.quality.torque_scale * s),
         candidates=candidates,
         boundary=picture,
         params=params,
@@ -297,7 +295,7 @@ def _params_in_mm(planned: GraspParams, given: GraspParams, s: float) -> GraspPa
         values[name] = mine if mine is not None else round(getattr(planned, name) * s, 4)
     if given.contact_tolerance is None and planned.contact_tolerance:
         # The profile's regions are at least a fingertip wide (not less by a rounding).
-        values["contact_tolerance"] = max(values["contact_tolerance"], given.finger_width)
+        values["contact_tolerance"] = max(values["contact_tolerance"], values["finger_width"])
     return replace(planned, calibration=given.calibration, **values)
 
 

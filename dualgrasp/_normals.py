@@ -238,6 +238,11 @@ def fit_normals_adaptive(points: NDArray[np.float64], neighbors: int) -> Normals
 
 def _fit_adaptive(outline: _Outline, neighbors: int) -> Normals:
     """:func:`fit_normals_adaptive` on a boundary's :class:`_Outline`."""
+    return _fit_adaptive_windows(outline, neighbors)[0]
+
+
+def _fit_adaptive_windows(outline: _Outline, neighbors: int) -> tuple[Normals, IntArray, IntArray]:
+    """:func:`_fit_adaptive`, and each point's window: ``a`` steps behind, ``b`` ahead."""
     _checked_neighbors(neighbors)  # the points were checked by the outline
     q, spacing, reach, bend = outline.q, outline.spacing, outline.reach, outline.bend
     m = q.shape[0]
@@ -257,7 +262,7 @@ def _fit_adaptive(outline: _Outline, neighbors: int) -> Normals:
     tx, ty = tx * sense, ty * sense
     # n = (-t_y, t_x); adding 0.0 turns -0.0 into 0.0 (same answer, byte for byte).
     normals = np.column_stack((-ty + 0.0, tx + 0.0))
-    return Normals(normals=normals, fit_error=np.abs(bend))
+    return Normals(normals=normals, fit_error=np.abs(bend)), a, b
 
 
 def boundary_noise(points: NDArray[np.float64], max_bend: float = ROBUST_MAX_BEND) -> float:

@@ -23,14 +23,15 @@ from ._dual import dual_points
 from ._errors import InvalidParameterError, NoObjectError, TooManyBoundaryPointsError
 from ._frame import boundary_to_plane, result_in_picture
 from ._image import alpha_hides, colour_varies, decode_image
-from ._normals import _fit_adaptive, _noise, _Outline, fit_normals, robust_window
+from ._normals import _fit_adaptive_windows, _noise, _Outline, fit_normals, robust_window
 from ._quality import (
     boundary_wrenches,
     ferrari_canny_epsilon,
     region_epsilon,
     region_samples,
+    worst_placement,
 )
-from ._reasons import _FLOOR_PER_NOISE, Counts, no_grasp_reason
+from ._reasons import Counts, no_grasp_reason
 from ._scene import (
     Scene,
     check_in_work_area,
@@ -42,7 +43,14 @@ from ._scene import (
     work_area,
 )
 from ._search import search_grasp
-from ._subpixel import subpixel_boundary
+from ._significance import (
+    MIN_CLOSURE_PROBABILITY,
+    closure_probability,
+    epsilon_lower_bound,
+    look_elsewhere,
+    normal_uncertainty,
+)
+from ._subpixel import STAIRCASE_NOISE, picture_noise, subpixel_boundary
 from ._types import (
     Boundary,
     Candidates,
@@ -69,16 +77,6 @@ _RANKED = 12
 _REGION_SAMPLES = 5
 _REGION_STARTS = 1
 _REGION_ENOUGH = 0.95
-# Robust profile, from the boundary's measured noise sigma (px; docs/robust.md): a finger
-# lands within 25 sigma of its contact (the contact regions then span enough of the noise
-# to feel it), 2 to 20 px; the floor is the epsilon that normals tilted by the noise can
-# fake on a round part: the bend's noise over BEND_REACH, 2 sqrt(1.5) sigma / BEND_REACH
-# radians, at least 0.02.
-_TOLERANCE_PER_NOISE = 25.0
-_MIN_TOLERANCE_PX = 2.0
-_MAX_TOLERANCE_PX = 20.0
-_MIN_FLOOR = 0.02
-_MAX_FLOOR = 0.5
 
 
 class _Clock:
@@ -362,10 +360,16 @@ def _plan_part(
     """One part: its boundary with the frame marked, then the per-boundary pipeline."""
     refuse = part.touches_border and params.truncated == "refuse"
 
+    seen: float | None = None
+
     def _boundary() -> Boundary:
+        nonlocal seen
         boundary = _part_boundary(scene, part, com, max_points)
         if params.profile == "robust" and not refuse:
+            pixels = boundary.points
             boundary = subpixel_boundary(boundary, scene.edges, level=scene.level)
+            # What the picture's noise can do to the outline (docs/robust.md).
+            seen = picture_noise(pixels, boundary.points, scene.edges, scene.level)
         return replace(boundary, on_frame=frame_points(boundary.points, scene.roi))
 
     try:
@@ -386,7 +390,9 @@ def _plan_part(
             "is unknown; truncated=allow plans it on its visible boundary",
             "part_truncated",
         )
-    return _plan(boundary, params, clock, image, center_of_mass_given=com is not None)
+    return _plan(
+        boundary, params, clock, image, center_of_mass_given=com is not None, seen=seen
+    )
 
 
 def _refused(
@@ -471,8 +477,14 @@ def plan_grasp_from_boundary(
     clock = _Clock()
     clock.timings_ms["decode"] = 0.0
 
+    seen: float | None = None
+
     def _boundary() -> Boundary:
+        nonlocal seen
         boundary = boundary_from_points(points, center_of_mass=center_of_mass)
+        if np.all(boundary.points == np.rint(boundary.points)):
+            # Integer points are a pixel chain (docs/robust.md): a staircase.
+            seen = STAIRCASE_NOISE
         _near_boundary(boundary, center_of_mass)
         count = boundary.points.shape[0]
         if max_boundary_points is not None and count > max_boundary_points:
@@ -484,31 +496,39 @@ def plan_grasp_from_boundary(
         return boundary
 
     boundary = clock.run("boundary", _boundary)
-    return _plan(boundary, params, clock, None, center_of_mass_given=center_of_mass is not None)
+    return _plan(
+        boundary,
+        params,
+        clock,
+        None,
+        center_of_mass_given=center_of_mass is not None,
+        seen=seen,
+    )
 
 
-def _normals(boundary: Boundary, params: GraspParams) -> tuple[Normals, GraspParams, float]:
+def _normals(
+    boundary: Boundary, params: GraspParams, seen: float | None = None
+) -> tuple[Normals, GraspParams, float, NDArray[np.float64]]:
+    """The normals, the parameters with the profile's values filled in, the boundary's
+    noise (px: its measured roughness, at most what the picture's own noise explains,
+    ``seen``, when known) and each normal's uncertainty (radians; 0 in the paper
+    profile, which takes its normals as exact)."""
     if params.profile == "paper":
         params = params.with_profile_defaults()
         assert params.neighbors is not None
-        return fit_normals(boundary.points, params.neighbors), params, 0.0
+        m = boundary.points.shape[0]
+        return fit_normals(boundary.points, params.neighbors), params, 0.0, np.zeros(m)
     neighbors, max_fit_error = robust_window(boundary)
     # boundary_noise and fit_normals_adaptive, sharing the bends they both measure.
     outline = _Outline(boundary.points)
     noise = _noise(outline, max_fit_error)
-    tolerance = _TOLERANCE_PER_NOISE * noise
-    tolerance = min(max(tolerance, _MIN_TOLERANCE_PX), _MAX_TOLERANCE_PX)
-    # A fingertip lands anywhere on its width: the contact regions are at least that long.
-    tolerance = round(max(tolerance, params.finger_width), 2)
-    floor = round(min(max(_FLOOR_PER_NOISE * noise, _MIN_FLOOR), _MAX_FLOOR), 4)
-    params = params.with_profile_defaults(
-        neighbors=neighbors,
-        max_fit_error=max_fit_error,
-        contact_tolerance=tolerance,
-        min_quality=floor,
-    )
+    if seen is not None:
+        # Roughness beyond what the picture's noise explains is the part's shape.
+        noise = min(noise, seen)
+    params = params.with_profile_defaults(neighbors=neighbors, max_fit_error=max_fit_error)
     assert params.neighbors is not None
-    return _fit_adaptive(outline, params.neighbors), params, noise
+    normals, behind, ahead = _fit_adaptive_windows(outline, params.neighbors)
+    return normals, params, noise, normal_uncertainty(noise, behind + ahead, outline.spacing)
 
 
 def _search(
@@ -518,6 +538,7 @@ def _search(
     epsilon at exact contacts that the search saw (for a no-grasp reason)."""
     rel = boundary.points[cands.index] - boundary.center_of_mass
     # Two fingertips cannot be closer than their width.
+    assert params.min_contact_distance is not None and params.finger_width is not None
     min_distance = max(params.min_contact_distance, params.finger_width)
     constraints = HandConstraints(rel, min_distance, params.com_inside)
     assert params.contact_tolerance is not None
@@ -615,20 +636,25 @@ def _plan(
     center_of_mass_given: bool = False,
     unit: str = "px",
     scale: float = 1.0,
+    seen: float | None = None,
 ) -> GraspResult:
     """The per-boundary pipeline. ``unit`` and ``scale`` (units per planning unit) are
     for the lengths of a no-grasp reason only: mm in the plane of a calibration."""
     if params.calibration is not None:
-        return _plan_in_plane(boundary, params, clock, image, center_of_mass_given)
-    normals, params, noise = clock.run("normals", lambda: _normals(boundary, params))
-    if params.finger_width > (params.contact_tolerance or 0.0):
+        return _plan_in_plane(boundary, params, clock, image, center_of_mass_given, seen)
+    normals, params, noise, tilt = clock.run(
+        "normals", lambda: _normals(boundary, params, seen)
+    )
+    assert params.finger_width is not None
+    finger_width = params.finger_width
+    if finger_width > (params.contact_tolerance or 0.0):
         # A fingertip lands anywhere on its width: its region is at least that long,
         # whatever tolerance was asked (and the result's params say what was used).
-        params = replace(params, contact_tolerance=params.finger_width)
+        params = replace(params, contact_tolerance=finger_width)
     assert params.max_fit_error is not None and params.min_quality is not None
     # A fingertip does not fit closer than its width to a corner (a rejected point).
     max_fit_error = params.max_fit_error
-    region = max(params.contact_tolerance or 0.0, params.finger_width)
+    region = max(params.contact_tolerance or 0.0, finger_width)
     floor = params.min_quality
     cands = clock.run(
         "duals",
@@ -642,7 +668,11 @@ def _plan(
     outcome, region_eps, nominal = clock.run(
         "search", lambda: _search(cands, boundary, normals, params)
     )
-    retried = bool(removed) and (outcome.group is None or region_eps < floor)
+    # (Without the rule only a fingertip's width from a corner holds: nothing to retry
+    # when the regions are no longer than that.)
+    retried = (
+        bool(removed) and region > finger_width and (outcome.group is None or region_eps < floor)
+    )
     retry_candidates, retry_group = 0, False
     if retried:
         # The rule keeps the search off corners; a feature narrower than the contact
@@ -651,7 +681,7 @@ def _plan(
         def _again() -> tuple[Candidates, SearchOutcome, float, float]:
             # (A fingertip's own width from a corner still holds.)
             every = dual_points(
-                boundary, normals, max_fit_error=max_fit_error, region=params.finger_width
+                boundary, normals, max_fit_error=max_fit_error, region=finger_width
             )
             return (every, *_search(every, boundary, normals, params))
 
@@ -661,7 +691,10 @@ def _plan(
         if again.group is not None and (outcome.group is None or again_eps > region_eps):
             cands, outcome, region_eps = every, again, again_eps
 
+    worst: NDArray[np.intp] = np.zeros(0, dtype=np.intp)
+
     def _quality() -> tuple[float, float]:
+        nonlocal worst
         if outcome.group is None:
             return 0.0, 0.0
         # Measured again, independently of how the search ranked the group.
@@ -674,12 +707,43 @@ def _plan(
             torque_scale=cands.torque_scale,
             tolerance=region,
         )
+        worst = worst_placement(
+            boundary,
+            normals,
+            cands.index[group],
+            torque_scale=cands.torque_scale,
+            tolerance=region,
+        )
         return eps, float(regional[0])
 
     epsilon, region_eps = clock.run("quality", _quality)
+
+    def _significance() -> tuple[float, float, float]:
+        if outcome.group is None:
+            return 0.0, 0.0, 0.0
+        # The group's closure under its normals' measured uncertainty (docs/robust.md,
+        # "Significance"): the part's, or the picture's noise.
+        at = cands.index[list(outcome.group)]
+        sigma = tilt[at]
+        rel = boundary.points[at] - boundary.center_of_mass
+        # The search chose these four among all candidates, so their measured normals
+        # are the noise's extremes as much as the part's: drawn with the spread of the
+        # largest of that many draws (docs/robust.md, "Significance").
+        spread = sigma * look_elsewhere(len(cands))
+        chance = closure_probability(rel, normals.normals[at], spread, cands.torque_scale)
+        # The floor is judged on what the hand and the picture vouch for: the worst
+        # placement of the fingers, with its normals within their uncertainty (95 %).
+        placed = boundary.points[worst] - boundary.center_of_mass
+        vouched = epsilon_lower_bound(
+            placed, normals.normals[worst], tilt[worst], cands.torque_scale
+        )
+        return chance, float(np.degrees(sigma.max())), max(min(region_eps, vouched), 0.0)
+
+    chance, sigma_deg, region_eps = clock.run("quality", _significance)
     clock.timings_ms["total"] = sum(clock.timings_ms[s] for s in STAGES)
 
-    found = outcome.group is not None and region_eps >= floor
+    significant = chance >= MIN_CLOSURE_PROBABILITY
+    found = outcome.group is not None and region_eps >= floor and significant
     contacts: tuple[Contact, ...] = ()
     reason: str | None = None
     code: ReasonCode | None = None
@@ -707,8 +771,10 @@ def _plan(
             scale=scale,
             exhausted=outcome.exhausted,
             nominal=max(nominal, epsilon),
+            significance=chance,
+            normal_sigma_deg=sigma_deg,
         )
-        epsilon = region_eps = 0.0
+        epsilon = region_eps = chance = sigma_deg = 0.0
     else:
         assert outcome.group is not None
         contacts = tuple(_contact(g, boundary, normals, cands) for g in outcome.group)
@@ -722,6 +788,8 @@ def _plan(
             torque_scale=cands.torque_scale,
             region_epsilon=region_eps,
             noise_px=round(noise, 4),
+            closure_probability=chance,
+            normal_sigma_deg=round(sigma_deg, 4),
         ),
         search=SearchStats(
             tested=outcome.tested,
@@ -747,6 +815,7 @@ def _plan_in_plane(
     clock: _Clock,
     image: NDArray[np.generic] | None,
     center_of_mass_given: bool,
+    seen: float | None = None,
 ) -> GraspResult:
     """The stages on the boundary mapped into the part's plane (``dualgrasp._frame``),
     the answer mapped back to the picture, with the plane's coordinates (mm) added."""
@@ -757,7 +826,9 @@ def _plan_in_plane(
     )
     frame_ms = (time.perf_counter() - start) * 1e3
     inner = replace(frame.params_in_plane(params), calibration=None)
-    result = _plan(planned, inner, clock, image, unit="mm", scale=frame.scale)
+    result = _plan(
+        planned, inner, clock, image, unit="mm", scale=frame.scale, seen=seen
+    )
     start = time.perf_counter()
     out = result_in_picture(result, frame, params)
     frame_ms += (time.perf_counter() - start) * 1e3

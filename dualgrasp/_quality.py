@@ -17,7 +17,13 @@ from ._boundary import arc_positions
 from ._closure import is_force_closure, signed_epsilon, simplex_epsilon
 from ._types import Boundary, Normals
 
-__all__ = ["boundary_wrenches", "ferrari_canny_epsilon", "region_epsilon", "region_samples"]
+__all__ = [
+    "boundary_wrenches",
+    "ferrari_canny_epsilon",
+    "region_epsilon",
+    "region_samples",
+    "worst_placement",
+]
 
 
 def ferrari_canny_epsilon(wrenches: ArrayLike) -> float:
@@ -88,6 +94,28 @@ def region_epsilon(
     choice = wrench[:, np.arange(4)[None, :], grid]  # (g, s^4, 4, 3)
     eps = signed_epsilon(choice).min(axis=1)
     return np.maximum(np.where(np.isfinite(eps), eps, 0.0), 0.0)
+
+
+def worst_placement(
+    boundary: Boundary,
+    normals: Normals,
+    contacts: NDArray[np.intp],
+    *,
+    torque_scale: float,
+    tolerance: float,
+    samples: int = 5,
+) -> NDArray[np.intp]:
+    """Where the four fingers land for the group's :func:`region_epsilon`: the boundary
+    indices (4,) of the placement of smallest epsilon (the first such, in the order of
+    the placements; the contacts themselves when ``tolerance`` is 0)."""
+    contacts = np.asarray(contacts, dtype=np.intp).reshape(4)
+    placed = region_samples(boundary, contacts, tolerance, samples)  # (4, s)
+    wrench = _wrenches_at(boundary, normals, torque_scale, placed[None])  # (1, 4, s, 3)
+    grid = _placements(placed.shape[-1])
+    eps = signed_epsilon(wrench[:, np.arange(4)[None, :], grid])[0]  # (s^4,)
+    eps = np.where(np.isfinite(eps), eps, -np.inf)
+    pick = grid[int(np.argmin(eps))]
+    return np.asarray(placed[np.arange(4), pick], dtype=np.intp)
 
 
 @cache

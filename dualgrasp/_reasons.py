@@ -11,15 +11,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._normals import BEND_REACH
 from ._scene import FRAME_MARGIN
-from ._types import Boundary, Candidates, GraspParams, Normals, ReasonCode
+from ._significance import CLOSURE_SAMPLES, MIN_CLOSURE_PROBABILITY
+from ._types import PROFILE_DEFAULTS, Boundary, Candidates, GraspParams, Normals, ReasonCode
 
 __all__ = ["Counts", "no_grasp_reason"]
-
-# The epsilon that normals tilted by the boundary's noise sigma (px) can fake on a round
-# part: the bend's noise over BEND_REACH, 2 sqrt(1.5) sigma / BEND_REACH radians.
-_FLOOR_PER_NOISE = 2.0 * float(np.sqrt(1.5)) / BEND_REACH
 
 
 @dataclass(frozen=True, slots=True)
@@ -38,27 +34,27 @@ class Counts:
     retry_group: bool = False  # that search found a group in force closure
 
 
-# A part is measured round when 90 % of its normals' lines pass within what the noise
-# explains of the centre of mass: a normal tilted by the bend's noise (radians) misses the
-# centre by rho times that, and twice that is allowed.
-_ROUND_SHARE = 0.9
-_ROUND_NOISE_WIDTHS = 2.0
+# A part is measured round when half its normals' lines pass within a tenth of its radius
+# rho of the centre of mass (the robust profile's floor: contacts whose torques |tau| /
+# rho are below it give no grasp that reaches it) and 80 % within a quarter: a disc, a
+# coin seen at a slant, an ellipse of axis ratio below about 1.15, but not a gear whose
+# flanks (a third of its outline, pushing across the centre) give torque.
+_ROUND_MEDIAN = float(PROFILE_DEFAULTS["robust"]["min_quality"])  # type: ignore[arg-type]
+_ROUND_SHARE = 0.8
 _ROUND_MAX_SHARE = 0.25
 
 
-def _measured_round(boundary: Boundary, normals: Normals, noise: float) -> tuple[bool, float]:
-    """Whether the normals' lines pass within the noise of the centre of mass, and how far
-    (px) 90 % of them pass."""
+def _measured_round(boundary: Boundary, normals: Normals) -> tuple[bool, float]:
+    """Whether the part is round, by its normals' lines and the centre of mass, and how
+    far (px) half of them pass from it."""
     rel = boundary.points - boundary.center_of_mass
     n = normals.normals
     miss = np.abs(rel[:, 0] * n[:, 1] - rel[:, 1] * n[:, 0])  # |tau|: line to centre, px
-    reach = float(np.quantile(miss, _ROUND_SHARE))
+    if miss.size == 0:
+        return False, 0.0
+    half, most = (float(v) for v in np.quantile(miss, [0.5, _ROUND_SHARE]))
     rho = float(np.sqrt(np.max(np.einsum("ij,ij->i", rel, rel))))
-    allowed = _ROUND_NOISE_WIDTHS * rho * _FLOOR_PER_NOISE * max(noise, 0.0)
-    # Whatever the noise says, normals passing a quarter of the part's size from its
-    # centre are not a round part's (fine teeth can read as noise: docs/robust.md).
-    allowed = min(allowed, _ROUND_MAX_SHARE * rho)
-    return noise > 0 and reach <= allowed, reach
+    return half <= _ROUND_MEDIAN * rho and most <= _ROUND_MAX_SHARE * rho, half
 
 
 def _sparse(boundary: Boundary) -> bool:
@@ -81,11 +77,14 @@ def no_grasp_reason(
     scale: float = 1.0,
     exhausted: bool = False,
     nominal: float = 0.0,
+    significance: float = 1.0,
+    normal_sigma_deg: float = 0.0,
 ) -> tuple[ReasonCode, str]:
     """The code and the text of a ``found: false`` result; lengths in ``unit``, the
     planning units times ``scale`` (mm with a calibration, ``dualgrasp._frame``).
     ``epsilon`` is the best group's region epsilon, ``nominal`` the best epsilon at exact
-    contacts the search saw."""
+    contacts the search saw, ``significance`` the group's probability of force closure
+    under its normals' uncertainty (``normal_sigma_deg``, the largest of the four)."""
     k = len(counts.cands)
     tolerance = (params.contact_tolerance or 0.0) * scale
     where = (
@@ -114,13 +113,13 @@ def no_grasp_reason(
         # The rule-free retry is a second chance for fine features, not the answer's
         # cause: too few candidates under the rule is what stopped the search.
         text = f"{where}: four are needed"
-        if counts.retried and counts.region_removed and counts.ruled < 4:
+        if counts.region_removed and counts.ruled < 4:
             some = f"all but {counts.ruled} of" if counts.ruled else "all"
             text += (
                 f"; the part's features are too small for its contact regions: {some} the "
                 f"points that fit a tangent lie within {tolerance:.3g} {unit} of a corner"
             )
-            if counts.retry_candidates >= 4:
+            if counts.retried and counts.retry_candidates >= 4:
                 text += (
                     f", and without the rule the best group reaches epsilon {epsilon:.4g}"
                     f"{regions}, below min_quality={params.min_quality:g}"
@@ -142,12 +141,12 @@ def no_grasp_reason(
         return "no_candidates", text
     if had_group:
         noise = f" (boundary noise {counts.noise * scale:.3g} {unit})" if counts.noise > 0 else ""
-        text = (
-            f"the best grasp found reaches epsilon {epsilon:.4g}{regions}, below the quality "
-            f"floor min_quality={params.min_quality:g}{noise}"
+        round_, reach = _measured_round(boundary, normals)
+        is_round = (
+            f": the part is round (half its normals pass within {reach * scale:.3g} {unit} "
+            f"of the centre of mass, 80 % within a quarter of its radius), and a round part "
+            "has no frictionless form closure, a nearly round one none with a margin"
         )
-        round_, reach = _measured_round(boundary, normals, counts.noise)
-        faked = _FLOOR_PER_NOISE * counts.noise
         rest = (
             f"outline away from the frame ({counts.on_frame} of its boundary points lie "
             f"within {FRAME_MARGIN:g} px of the frame of the picture, where an edge cannot "
@@ -155,12 +154,31 @@ def no_grasp_reason(
             if counts.on_frame
             else "part "
         )
-        if round_:
-            text += (
-                f": the part is round (90 % of its normals pass within {reach * scale:.3g} "
-                f"{unit} of the centre of mass, as the noise explains), and a round part "
-                "has no frictionless form closure"
+        if significance < MIN_CLOSURE_PROBABILITY:
+            # The closure is the picture's noise, not the part's (docs/robust.md,
+            # "Significance"): whatever its epsilon, it is no grasp to rely on.
+            text = (
+                f"the best grasp found (epsilon {epsilon:.4g}{regions}) does not survive "
+                f"the uncertainty of its normals: turned within it (up to "
+                f"{normal_sigma_deg:.2g} degrees{noise}), {significance * 100:.1f} % of "
+                f"{CLOSURE_SAMPLES} draws stay in force closure, below the "
+                f"{MIN_CLOSURE_PROBABILITY * 100:.0f} % a grasp needs"
             )
+            if round_:
+                text += is_round
+            else:
+                text += (
+                    f", so the {rest}shows no frictionless form closure the picture can vouch for"
+                )
+                if counts.on_frame:
+                    text += "; a picture with the part further from the frame may"
+            return "not_significant", f"{text} ({where})"
+        text = (
+            f"the best grasp found reaches epsilon {epsilon:.4g}{regions}, below the quality "
+            f"floor min_quality={params.min_quality:g}"
+        )
+        if round_:
+            text += is_round
         elif tolerance and nominal >= (params.min_quality or 0.0) > 0:
             # The grasp holds at its exact contacts: what it lacks is room for the
             # fingers, not evidence of closure (fine teeth narrower than the regions).
@@ -169,13 +187,6 @@ def no_grasp_reason(
                 "features a grasp would use are narrower than the contact regions; a "
                 "hand that places its fingers more precisely can pass a smaller "
                 "contact_tolerance"
-            )
-        elif epsilon < faked:
-            # A group in strict closure (the exact predicate, far above rounding) whose
-            # margin normals tilted by the noise alone can fake: no closure to rely on.
-            text += (
-                f": normals tilted by the boundary's noise alone reach epsilon {faked:.3g}, "
-                f"so the {rest}shows no frictionless form closure the picture can vouch for"
             )
         else:
             text += f": no four contacts on the {rest}hold the part at that margin"
@@ -187,7 +198,7 @@ def no_grasp_reason(
     constraints = []
     if params.margin > 0:
         constraints.append(f"epsilon >= {params.margin:g}")
-    if params.min_contact_distance > 0:
+    if params.min_contact_distance:
         constraints.append(
             f"contacts at least {params.min_contact_distance * scale:g} {unit} apart"
         )
@@ -197,7 +208,7 @@ def no_grasp_reason(
     if exhausted:
         # The Appendix scan's work bound (dualgrasp._search): no verdict on the rest.
         text = (
-            f"the search stopped at its work bound (docs/robust.md, \"Bounded work\") "
+            f'the search stopped at its work bound (docs/robust.md, "Bounded work") '
             f"before it found four of the {k} candidate points in force closure{extra}; "
             "select=best searches a bounded subsample instead"
         )

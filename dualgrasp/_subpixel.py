@@ -22,7 +22,7 @@ from ._image import _otsu
 from ._normals import corner_indices
 from ._types import Boundary
 
-__all__ = ["subpixel_boundary"]
+__all__ = ["GREY_EDGE_NOISE", "STAIRCASE_NOISE", "picture_noise", "subpixel_boundary"]
 
 FloatArray = NDArray[np.float64]
 
@@ -32,6 +32,16 @@ FloatArray = NDArray[np.float64]
 #: long, rare steps of a nearly axis-aligned line are left to the tangent fit, whose
 #: window spans them.
 SIGMA_STAIRCASE = 1.5
+#: Position noise (px) a binary picture's pixel staircase leaves on the boundary after the
+#: smoothing: the edge is known to within its pixel (uniform over 1 px: ``1 / sqrt(12)``
+#: px), averaged over the ``2 sqrt(pi) SIGMA_STAIRCASE`` px a Gaussian of that width
+#: weighs: 0.125 px. A binary picture shows no sensor noise (the threshold took it): what
+#: its outline does beyond this is its shape (``docs/robust.md``, "Measurement").
+STAIRCASE_NOISE = float(1.0 / np.sqrt(12.0) / np.sqrt(2.0 * np.sqrt(np.pi) * 1.5))
+#: Position error (px) of the sub-pixel crossing itself on a clean 8-bit grey edge (the
+#: bilinear interpolant's bias, the grey levels' rounding): the boundary noise measured on
+#: anti-aliased discs of radius 20-250 px is 0.024-0.034 px.
+GREY_EDGE_NOISE = 0.035
 #: Gaussian smoothing (px) of a boundary placed on grey levels: only the crossings' noise.
 SIGMA_GREY = 0.7
 #: Smoothing (px) of the pixel chain for the directions along which grey levels are read.
@@ -284,6 +294,75 @@ def _bilinear(img: NDArray[np.generic], x: FloatArray, y: FloatArray) -> FloatAr
     top = v00 * (1.0 - fx) + v01 * fx
     bottom = v10 * (1.0 - fx) + v11 * fx
     return np.asarray(top * (1.0 - fy) + bottom * fy, dtype=np.float64)
+
+
+def picture_noise(
+    pixel_boundary: NDArray[np.float64],
+    points: NDArray[np.float64],
+    image: NDArray[np.generic],
+    level: float,
+) -> float:
+    """How far (px) the picture's own noise can move the sub-pixel boundary's points.
+
+    What a picture can get wrong about an edge, not what the edge does (a real outline's
+    detail is its shape):
+
+    - a binary picture (no grey levels across the edge, as :func:`subpixel_boundary`
+      decides it): its pixel staircase, ``STAIRCASE_NOISE``;
+    - a grey one: the sub-pixel crossing's own error on a clean 8-bit edge,
+      ``GREY_EDGE_NOISE``, and the sensor's (and JPEG's) grey-level noise over the edge's
+      slope, ``sigma_grey / g``, averaged over the ``2 sqrt(pi) SIGMA_GREY`` px the
+      crossings' smoothing weighs, added in quadrature. ``sigma_grey`` is the robust
+      spread (1.4826 x the median absolute value) of the second difference of pixels 3, 5
+      and 7 px either side of the edge along its normal, over ``sqrt(6)``, with the
+      grey levels' own quantisation (``1 / sqrt(12)``) added; ``g`` the median slope
+      (grey levels per px) across the edge, from 1 px either side.
+
+    Parameters
+    ----------
+    pixel_boundary : (m, 2) float64 array
+        The traced boundary's pixel centres (px), in ``image``'s coordinates.
+    points : (k, 2) float64 array
+        The sub-pixel boundary (:func:`subpixel_boundary`), object on the right.
+    image : (height, width) uint8, uint16 or bool array
+        The grey image the boundary was found in.
+    level : float
+        The segmentation threshold.
+
+    Returns
+    -------
+    float
+        ``sigma`` (px).
+    """
+    img = np.asarray(image)
+    if img.dtype == np.bool_:
+        img = img.view(np.uint8)
+    pixels = np.rint(np.asarray(pixel_boundary)).astype(np.intp)
+    if len(pixels) == 0 or not _iso_level(img, pixels, level)[1]:
+        return STAIRCASE_NOISE
+    q = np.asarray(points, dtype=np.float64)
+    t = roll(q, -2) - roll(q, 2)
+    t /= np.maximum(np.hypot(t[:, 0], t[:, 1]), 1e-12)[:, None]
+    out = np.column_stack((t[:, 1], -t[:, 0]))  # outward: the object is on the right
+    h, w = img.shape
+
+    def at(offset: float, exact: bool = False) -> FloatArray:
+        x, y = q[:, 0] + offset * out[:, 0], q[:, 1] + offset * out[:, 1]
+        if exact:
+            return _bilinear(img, x, y)
+        # Whole pixels: interpolation would average the noise away.
+        xi = np.clip(np.rint(x).astype(np.intp), 0, w - 1)
+        yi = np.clip(np.rint(y).astype(np.intp), 0, h - 1)
+        return np.asarray(img[yi, xi], dtype=np.float64)
+
+    slope = float(np.median(np.abs(at(-1.0, True) - at(1.0, True)))) / 2.0
+    second = np.concatenate(
+        [at(sign * 3.0) - 2.0 * at(sign * 5.0) + at(sign * 7.0) for sign in (1.0, -1.0)]
+    )
+    grey = 1.4826 * float(np.median(np.abs(second))) / float(np.sqrt(6.0))
+    grey = float(np.hypot(grey, 1.0 / np.sqrt(12.0)))
+    sensor = grey / max(slope, 1e-12) / float(np.sqrt(2.0 * np.sqrt(np.pi) * SIGMA_GREY))
+    return float(np.hypot(sensor, GREY_EDGE_NOISE))
 
 
 def _iso_level(img: NDArray[np.generic], pixels: NDArray[np.intp], t: float) -> tuple[float, bool]:

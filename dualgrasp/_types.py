@@ -45,6 +45,7 @@ ReasonCode = Literal[
     "no_candidates",
     "no_force_closure",
     "below_quality_floor",
+    "not_significant",
     "search_exhausted",
 ]
 
@@ -65,16 +66,22 @@ PROFILE_DEFAULTS: dict[str, dict[str, object]] = {
         "select": "first",
         "min_quality": 0.0,
         "contact_tolerance": 0.0,
+        "min_contact_distance": 0.0,
+        "finger_width": 0.0,
     },
-    # Sub-pixel, size-scaled normals and the best group; the contact tolerance and the
-    # floor (None: derived from the boundary's measured noise) reject grasps that hold
-    # only because of pixel noise (discs) - see docs/robust.md.
+    # Sub-pixel, size-scaled normals (None: sized from the part) and the best group, for
+    # a real hand (docs/robust.md, "The hand" and "The floor"): each finger lands within
+    # 2 px of where it is aimed (a pixel either side of the picture that placed it), a
+    # fingertip is 2 px wide, two fingers' centres are at least 10 px apart, and a grasp
+    # must resist, in every direction, a tenth of the fingers' total force.
     "robust": {
         "neighbors": None,
         "max_fit_error": None,
         "select": "best",
-        "min_quality": None,
-        "contact_tolerance": None,
+        "min_quality": 0.1,
+        "contact_tolerance": 2.0,
+        "min_contact_distance": 10.0,
+        "finger_width": 2.0,
     },
 }
 
@@ -109,18 +116,21 @@ class GraspParams:
         the group of highest ``epsilon``.
     min_quality : float or None
         A grasp is returned only when its ``epsilon`` over the contact regions (see
-        ``contact_tolerance``) reaches this floor, in ``[0, 1)``. Robust profile: derived
-        from the boundary's measured noise (:attr:`Quality.noise_px`) when ``None``
-        (``docs/robust.md``); the paper profile uses 0.
+        ``contact_tolerance``) reaches this floor, in ``[0, 1)``: the share of the
+        fingers' total force that the grasp resists in every direction, wherever each
+        finger lands in its region. Robust profile: 0.1 (``docs/robust.md``, "The
+        floor"); the paper profile uses 0.
     contact_tolerance : float or None
-        How far each finger may land from its contact, along the boundary (px, or mm with
-        a ``calibration``), while the grasp must still reach ``min_quality``
-        (``docs/robust.md``). Robust profile: derived from the boundary's measured noise
-        when ``None`` (2 px on a clean picture, more on a noisy one; pixel footprints with
-        a ``calibration``), at least ``finger_width``; the paper profile uses 0.
-    min_contact_distance : float
-        Smallest distance between any two contacts (px, or mm with a ``calibration``);
-        applied inside the search.
+        The hand's placement precision: how far each finger may land from its contact,
+        along the boundary (px, or mm with a ``calibration``), while the grasp must still
+        reach ``min_quality`` (``docs/robust.md``, "The hand"). Robust profile: 2 px (with
+        a ``calibration``, the length 2 px cover in the part's plane), at least
+        ``finger_width``; the paper profile uses 0.
+    min_contact_distance : float or None
+        Smallest distance between any two contacts (px, or mm with a ``calibration``), at
+        least ``finger_width`` (two fingertips are two bodies); applied inside the
+        search. Robust profile: 10 px (pixel footprints with a ``calibration``); the
+        paper profile uses 0.
     com_inside : bool
         Require the centre of mass strictly inside the quadrilateral of the contacts
         (parts that are lifted); applied inside the search.
@@ -153,11 +163,12 @@ class GraspParams:
         computed on the part's true shape; contacts gain their position and normal in the
         plane (mm) and the length parameters (``contact_tolerance``,
         ``min_contact_distance``, ``finger_width``) are in mm. ``None``: pixels.
-    finger_width : float
+    finger_width : float or None
         Width of a fingertip (px, or mm with a ``calibration``), >= 0: a contact closer
         than this along the boundary to a corner (a point whose tangent fit is rejected)
-        or to another contact is not used, and the robust profile's contact regions are at
-        least this long.
+        or to another contact is not used, and the contact regions are at least this
+        long. Robust profile: 2 px (pixel footprints with a ``calibration``); the paper
+        profile uses 0.
     """
 
     profile: Profile = "robust"
@@ -167,7 +178,7 @@ class GraspParams:
     select: Select | None = None
     min_quality: float | None = None
     contact_tolerance: float | None = None
-    min_contact_distance: float = 0.0
+    min_contact_distance: float | None = None
     com_inside: bool = False
     threshold: int | None = None
     invert: bool | None = None
@@ -176,7 +187,7 @@ class GraspParams:
     min_area: int | None = None
     max_objects: int = 64
     calibration: Calibration | None = None
-    finger_width: float = 0.0
+    finger_width: float | None = None
 
     def __post_init__(self) -> None:
         if self.profile not in PROFILE_DEFAULTS:
@@ -204,7 +215,9 @@ class GraspParams:
             raise InvalidParameterError(
                 "contact_tolerance must be a number from 0 to 1e6 (px, or mm with a calibration)"
             )
-        if not (_is_number(self.min_contact_distance) and self.min_contact_distance >= 0):
+        if self.min_contact_distance is not None and not (
+            _is_number(self.min_contact_distance) and self.min_contact_distance >= 0
+        ):
             raise InvalidParameterError("min_contact_distance must be a finite number >= 0")
         if not isinstance(self.com_inside, bool):
             raise InvalidParameterError("com_inside must be a boolean")
@@ -234,7 +247,9 @@ class GraspParams:
             raise InvalidParameterError("max_objects must be an integer from 1 to 1024")
         if self.calibration is not None and not isinstance(self.calibration, Calibration):
             raise InvalidParameterError("calibration must be a Calibration")
-        if not (_is_number(self.finger_width) and 0.0 <= self.finger_width <= 1e6):
+        if self.finger_width is not None and not (
+            _is_number(self.finger_width) and 0.0 <= self.finger_width <= 1e6
+        ):
             raise InvalidParameterError("finger_width must be a finite number >= 0")
 
     def with_profile_defaults(self, **auto: object) -> GraspParams:
@@ -394,17 +409,30 @@ class Quality:
         ``rho`` (px; mm with a calibration) of the wrenches.
     region_epsilon : float
         The smallest epsilon with each finger anywhere within ``contact_tolerance`` of its
-        contact (equal to ``epsilon`` when the tolerance is 0).
+        contact, and at the worst such placement no more than its normals, drawn within
+        their measured uncertainty, reach with 95 % confidence (``docs/robust.md``, "The
+        floor"); what ``min_quality`` is compared with.
     noise_px : float
         Measured noise of the boundary (px): how far its points stray from a smooth curve
-        (:func:`dualgrasp.boundary_noise`); the robust profile derives its contact
-        tolerance and quality floor from it. 0 in the paper profile (not measured).
+        (:func:`dualgrasp.boundary_noise`), the measurement behind ``normal_sigma_deg``.
+        0 in the paper profile (not measured).
+    closure_probability : float
+        The significance of the grasp: the share of draws of its four normals, each
+        turned within its measured uncertainty, that stay in force closure
+        (``docs/robust.md``, "Significance"); a grasp is returned only when it is at
+        least 0.95. 1 in the paper profile (normals taken as exact); 0 without a grasp.
+    normal_sigma_deg : float
+        Measured uncertainty of the grasp's normals: the largest standard deviation
+        (degrees) of the four contacts' fitted normal directions, from the boundary's
+        noise and each fit window's length. 0 in the paper profile and without a grasp.
     """
 
     epsilon: float
     torque_scale: float
     region_epsilon: float = 0.0
     noise_px: float = 0.0
+    closure_probability: float = 0.0
+    normal_sigma_deg: float = 0.0
 
 
 @dataclass(frozen=True, slots=True)

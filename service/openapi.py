@@ -132,6 +132,7 @@ _PAPER = {
     "com_inside": False,
     "threshold": None,
     "invert": None,
+    "finger_width": 0.0,
 }
 
 _SQUARE_PART: dict[str, Any] = {
@@ -163,6 +164,7 @@ GRASP_EXAMPLE: dict[str, Any] = {
         epsilon=0.3737923785174552,
         torque_scale=34.64823227814083,
         region_epsilon=0.3737923785174552,
+        closure_probability=1.0,
     ),
     "search": {
         "tested": 7,

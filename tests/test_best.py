@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 
 import cv2
@@ -173,6 +174,12 @@ def _even_subset(c, k: int):  # type: ignore[no-untyped-def]
     return _subset(c, keep)
 
 
+def _unconstrained(params: GraspParams) -> GraspParams:
+    """The planner's parameters without the hand's separation of the fingers, which the
+    references below do not apply."""
+    return dataclasses.replace(params, min_contact_distance=0.0, finger_width=0.0)
+
+
 REGION_CASES = [(s, a) for s in shapes.generated_shapes() for a in (7.37, 52.37)]
 
 
@@ -183,7 +190,8 @@ def test_region_search_beats_the_rerank_of_nominal_optima(
     """At least the region epsilon of the former selection (the 40 nominal optima
     re-ranked by region epsilon), on the full candidate sets."""
     res = _robust(shape, angle, 160)
-    c, b, n, p = res.candidates, res.boundary, res.normals, res.params
+    c, b, n = res.candidates, res.boundary, res.normals
+    p = _unconstrained(res.params)
     rel = b.points[c.index] - b.center_of_mass
     ranked = best_grasp(c, rel, start=search_grasp(c).group).ranked[:40]
     assert p.contact_tolerance is not None
@@ -209,7 +217,7 @@ def test_region_search_reaches_the_exhaustive_region_optimum(
     """On an even subsample of 16 candidates, against every group's region epsilon
     (``tests/reference.py``, its own placements and force-closure test)."""
     res = _robust(shape, angle, 160, antialias=True)
-    b, n, p = res.boundary, res.normals, res.params
+    b, n, p = res.boundary, res.normals, _unconstrained(res.params)
     c = _even_subset(res.candidates, 16)
     assert p.contact_tolerance is not None
     group, ours, _ = _search(c, b, n, p)

@@ -434,9 +434,10 @@ def _check_kind(kind: str, r: dualgrasp.GraspResult) -> None:
         assert r.object is not None and r.object.touches_border
         assert not r.found and r.reason_code == "part_truncated"
     if kind == "tray, roi, all, truncated allow":
-        # planned on its visible boundary (three sides of a rectangle: no closure)
+        # planned on its visible boundary (three sides of a rectangle: no closure but
+        # the noise's)
         assert r.object is not None and r.object.cut_edges == ("left",)
-        assert r.reason_code == "below_quality_floor" and r.search.candidates > 0
+        assert r.reason_code == "not_significant" and r.search.candidates > 0
     if kind == "tray, roi around a part":
         assert r.work_area is not None and r.work_area[0] > 0 and r.found
     if kind == "boundary, floor":

@@ -6,7 +6,6 @@ the part, and its lengths are in the unit of the answer (mm with a calibration).
 
 from __future__ import annotations
 
-import re
 from typing import Any
 
 import cv2
@@ -91,7 +90,7 @@ def test_a_frame_cut_part_with_three_sides_is_a_closure_the_noise_fakes(
         groups.clear()
         r = dualgrasp.plan_grasp_from_image(_cut_rectangle(seed), GraspParams(truncated="allow"))
         assert r.object is not None and r.object.cut_edges == ("right",)
-        assert not r.found and r.reason_code == "below_quality_floor"
+        assert not r.found and r.reason_code == "not_significant"
         # The group the search kept is in strict closure by the exact predicate, with a
         # margin far above rounding and far below what the noise explains.
         assert groups
@@ -99,8 +98,9 @@ def test_a_frame_cut_part_with_three_sides_is_a_closure_the_noise_fakes(
         assert is_force_closure(wrench)
         assert ROUNDING_EPSILON * 1e3 < dualgrasp.ferrari_canny_epsilon(wrench) < 1e-3
         assert r.params.min_quality is not None and eps < r.params.min_quality
-        assert "noise alone" in (r.reason or "")
+        assert "does not survive the uncertainty of its normals" in (r.reason or "")
         assert "hold the part at that margin" not in (r.reason or "")
+        assert "part further from the frame may" in (r.reason or "")
 
 
 def test_at_outside_the_picture_is_refused_before_segmenting(
@@ -196,24 +196,22 @@ def _fine_gear(blur: float, teeth: int = 60, depth: float = 8.0) -> bytes:
 
 
 @pytest.mark.parametrize("blur", [0.7, 1.0])
-def test_teeth_narrower_than_the_regions_are_named_not_called_no_closure(blur: float) -> None:
-    # Found by a new user: the teeth's corners read as noise, the contact regions derived
-    # from it cover whole flanks, and the reason claimed the part shows no closure.
+def test_teeth_narrower_than_the_fingers_are_not_called_noise_or_round(blur: float) -> None:
+    # Found by a new user: the teeth's corners read as noise, and the reason claimed the
+    # part shows no closure. Its 8 px flanks, less the fit's reach of their corners, leave
+    # no room for a 2 px fingertip landing within 2 px: refused below the floor, as a
+    # part, not as noise; a finer hand (1 px) gets a grasp.
     data = _fine_gear(blur)
     r = dualgrasp.plan_grasp_from_image(data)
-    assert not r.found and r.params.min_quality is not None
+    assert not r.found and r.reason_code == "below_quality_floor"
     reason = r.reason or ""
     assert "no frictionless form closure" not in reason and "round" not in reason
-    found = re.search(r"at exact contacts four points reach epsilon ([0-9.]+)", reason)
-    assert found is not None, reason
-    claimed = float(found.group(1))
-    assert claimed >= r.params.min_quality
-    # The claim holds: a more precise hand (smaller regions) gets a grasp that good.
-    precise = dualgrasp.plan_grasp_from_image(data, GraspParams(contact_tolerance=2.0))
+    fine = GraspParams(contact_tolerance=1.0, finger_width=1.0)
+    precise = dualgrasp.plan_grasp_from_image(data, fine)
     assert precise.found
     group = [precise.candidates.index.tolist().index(c.index) for c in precise.contacts]
     assert is_force_closure(precise.candidates.wrench[group])
-    assert precise.quality.epsilon >= 0.9 * claimed
+    assert precise.quality.region_epsilon > 0.3
 
 
 def test_a_fine_gear_is_not_called_round() -> None:

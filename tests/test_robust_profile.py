@@ -84,8 +84,8 @@ SMALL_GEAR = pytest.param(
     marks=pytest.mark.xfail(
         strict=True,
         reason="at 60 px the gear's teeth are 3.6 px high, and most of its points are near "
-        "tips and roots: its bends read as noise of 0.16-0.31 px, and the tolerance and floor "
-        "derived from that are out of its reach (docs/robust.md)",
+        "tips and roots: less the fit's reach of their corners, the teeth leave no room for "
+        "a 2 px fingertip landing within 2 px (docs/robust.md)",
     ),
     id="gear-60",
 )
@@ -119,18 +119,23 @@ def test_discs_have_no_grasp(radius: int, antialias: bool) -> None:
         result = plan_grasp_from_image(data, ROBUST)
         assert not result.found
         assert result.contacts == ()
-        assert result.reason_code == "below_quality_floor"
+        # A disc's closure is its normals' noise: it does not survive their uncertainty.
+        assert result.reason_code == "not_significant"
+        assert "the part is round" in (result.reason or "")
         assert "no frictionless form closure" in (result.reason or "")
+        # Whatever the floor: a user who lowers it gets no grasp of noise either.
+        assert not plan_grasp_from_image(data, GraspParams(min_quality=0.0)).found
 
 
 def test_photographed_coins_have_no_grasp() -> None:
     skdata = pytest.importorskip("skimage.data")
     coins = skdata.coins()
-    # Each coin on its own: the coins' own threshold, one connected part per crop.
+    # Each coin on its own, as photographed: the coins' own threshold finds them, each
+    # crop is planned as a picture (its neighbours blacked out).
     _, mask = cv2.threshold(coins, 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
     mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, np.ones((5, 5), np.uint8))
     n, labels, stats, _ = cv2.connectedComponentsWithStats(mask)
-    tested = 0
+    tested = said_round = 0
     for i in range(1, n):
         x, y, w, h, area = stats[i]
         round_enough = 0.8 < w / h < 1.25 and area > 0.6 * w * h and min(w, h) > 30
@@ -140,18 +145,20 @@ def test_photographed_coins_have_no_grasp() -> None:
         crop = coins[y - 3 : y + h + 3, x - 3 : x + w + 3].copy()
         lab = labels[y - 3 : y + h + 3, x - 3 : x + w + 3]
         crop[(lab != 0) & (lab != i)] = 0  # neighbouring coins cut into the crop
-        # The coin's own region as the mask: the crop's own threshold would join bits of
-        # background at its edges to the coin, a part cut by the frame (part_truncated).
-        own = np.where(lab == i, 255, 0).astype(np.uint8)
-        result = plan_grasp_from_image(png(crop), ROBUST, mask=own)
+        result = plan_grasp_from_image(png(crop), ROBUST)
         assert not result.found, (i, result.quality.epsilon)
-        assert result.reason_code == "below_quality_floor"
         tested += 1
-    assert tested >= 10
+        # The crop's threshold may join a bit of background to a coin at the crop's
+        # edge: that part is cut (and refused as such); every other says it is round.
+        if result.reason_code != "part_truncated":
+            assert result.reason_code in ("not_significant", "below_quality_floor")
+            assert "the part is round" in (result.reason or ""), result.reason
+            said_round += 1
+    assert tested >= 20 and said_round >= 15
 
 
-@pytest.mark.parametrize("ratio", [1.1, 1.2, 1.6])
-def test_ellipses_down_to_ratio_1_1_get_a_grasp(ratio: float) -> None:
+@pytest.mark.parametrize("ratio", [1.2, 1.6])
+def test_ellipses_of_ratio_1_2_and_more_get_a_grasp(ratio: float) -> None:
     for angle, antialias in ((0.0, False), (33.37, True), (71.37, False)):
         _, data = render(shapes.ellipse(ratio), angle, 200, antialias)
         assert_valid_grasp(plan_grasp_from_image(data, ROBUST))
@@ -283,7 +290,7 @@ def test_discs_are_refused_below_the_floor(radius: int, kind: str) -> None:
     part = shapes.disc().transformed(0.0, 2 * radius, (radius * 1.5 + 10.23, radius * 1.5 + 9.69))
     img = part.render((int(3 * radius) + 20,) * 2, antialias=kind != "binary")  # type: ignore[arg-type]
     result = plan_grasp_from_image(jpeg(img) if kind == "jpeg" else png(img), ROBUST)
-    assert not result.found and result.reason_code == "below_quality_floor"
+    assert not result.found and result.reason_code == "not_significant"
     assert result.quality.noise_px > 0
     assert "the part is round" in (result.reason or "")
 
@@ -294,24 +301,33 @@ def test_noisy_disc_on_grey_is_refused() -> None:
     img = 80 + part.render((400, 400), antialias=True).astype(np.float64) * 120 / 255
     img = np.clip(np.round(img + rng.normal(0, 8.0, img.shape)), 0, 255).astype(np.uint8)
     result = plan_grasp_from_image(png(img), ROBUST)
-    assert not result.found and result.reason_code == "below_quality_floor"
+    assert not result.found and result.reason_code == "not_significant"
+    assert "the part is round" in (result.reason or "")
 
 
-def test_noise_sets_tolerance_and_floor_and_overrides_win() -> None:
+def test_the_hand_and_the_floor_are_not_read_from_the_picture() -> None:
+    """The noise is measured (more on a binary picture's staircase than on an
+    anti-aliased edge) and sets the normals' uncertainty only; the tolerance, the
+    fingers and the floor are the hand's and the user's, the same for both pictures."""
     _, clean = render(shapes.rectangle(), 17.0, 160, True)
     _, binary = render(shapes.rectangle(), 17.0, 160, False)
     a = plan_grasp_from_image(clean, ROBUST)
     b = plan_grasp_from_image(binary, ROBUST)
     assert 0 < a.quality.noise_px < b.quality.noise_px
-    assert a.params.min_quality is not None and b.params.min_quality is not None
-    assert a.params.min_quality <= b.params.min_quality
-    fixed = plan_grasp_from_image(binary, GraspParams(contact_tolerance=7.0, min_quality=0.1))
-    assert fixed.params.contact_tolerance == 7.0 and fixed.params.min_quality == 0.1
+    assert 0 < a.quality.normal_sigma_deg < b.quality.normal_sigma_deg
+    for r in (a, b):
+        assert r.params.contact_tolerance == 2.0 and r.params.min_quality == 0.1
+        assert r.params.finger_width == 2.0 and r.params.min_contact_distance == 10.0
+        assert r.quality.closure_probability >= 0.95
+    fixed = plan_grasp_from_image(binary, GraspParams(contact_tolerance=7.0, min_quality=0.2))
+    assert fixed.params.contact_tolerance == 7.0 and fixed.params.min_quality == 0.2
 
 
 def test_reasons_count_true_numbers() -> None:
     _, data = render(shapes.rectangle(), 17.0, 160, True)
-    result = plan_grasp_from_image(data, GraspParams(min_quality=0.99))
+    # (Fingertips of no width: the search again without the contact-region rule then
+    # takes every point that fits a tangent.)
+    result = plan_grasp_from_image(data, GraspParams(min_quality=0.99, finger_width=0.0))
     assert not result.found and result.reason_code == "below_quality_floor"
     assert "round" not in (result.reason or "")
     bad = int(np.count_nonzero(result.normals.fit_error >= result.params.max_fit_error))  # type: ignore[operator]

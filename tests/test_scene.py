@@ -104,7 +104,7 @@ def test_tray_all_grasps_every_whole_part_but_the_disc() -> None:
         assert not part.touches_border
         if placed.name == "disc":
             assert not r.found
-            assert r.reason_code == "below_quality_floor"
+            assert r.reason_code == "not_significant"
             continue
         assert r.found, (placed.name, r.reason)
         assert r.reason_code is None
@@ -348,7 +348,7 @@ def test_at_picks_the_part_there_or_the_nearest() -> None:
     disc = full.objects[1]
     cx, cy = disc.center_of_mass
     on = plan_grasp_from_image(tray_png(), at=(cx, cy))
-    assert on.object == disc and on.reason_code == "below_quality_floor"
+    assert on.object == disc and on.reason_code == "not_significant"
     x, _, w, _ = disc.bbox
     near = plan_grasp_from_image(tray_png(), at=(x + w + 12, cy))  # 12 px right of it
     assert near.object == disc
@@ -430,7 +430,7 @@ def test_cli_scene_options(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -
     x, y, w, h = full.objects[1].bbox
     assert main([str(picture), "--at", str(x + w / 2), str(y + h / 2)]) == 1  # the disc
     out = capsys.readouterr().out
-    assert "below_quality_floor" in out and f"part 1 of {len(full.objects)}" in out
+    assert "not_significant" in out and f"part 1 of {len(full.objects)}" in out
     assert main([str(picture), "--roi", "0", "0", "2000", "10"]) == 2
     assert "invalid_parameter" in capsys.readouterr().err
     _, whole, _ = tray()

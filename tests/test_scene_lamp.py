@@ -184,7 +184,12 @@ def test_a_lamp_lit_part_is_grasped_whole_or_refused(scene: LampScene) -> None:
 def test_a_lamp_lit_disc_is_never_grasped(scene: LampScene) -> None:
     found, off, why = _outcome(scene)
     assert not found, f"a disc grasped ({off:.1f} px off its centre of mass)"
-    assert why.split(":")[0] in {"no_object", "below_quality_floor", "no_force_closure"}, why
+    assert why.split(":")[0] in {
+        "no_object",
+        "not_significant",
+        "below_quality_floor",
+        "no_force_closure",
+    }, why
 
 
 @pytest.mark.parametrize("scene", FOUND_WHOLE, ids=lambda s: s.name)
@@ -245,11 +250,11 @@ def test_a_big_low_contrast_plate_under_a_lamp_is_found_whole(scene: LampScene) 
     (part,) = [p for p in parts if not p.touches_border]
     assert math.hypot(part.center_of_mass[0] - cx, part.center_of_mass[1] - cy) <= 2.0
     assert abs(part.area - drawn) <= 0.03 * drawn
-    # Planned: a grasp on it, or a refusal for the noise of its outline (0.4-0.5 px
-    # here: contact regions of 11 px), never for want of a part.
+    # Planned: a grasp on it, or a refusal (its outline's closure not significant, or
+    # below the floor), never for want of a part.
     found, off, why = _outcome(scene)
     assert off <= COM_TOLERANCE_PX, why
-    assert found or why.startswith("below_quality_floor"), why
+    assert found or why.startswith(("not_significant", "below_quality_floor")), why
 
 
 @pytest.mark.parametrize("scene", EMPTY_TABLES, ids=lambda s: s.name)

@@ -73,7 +73,7 @@ async def test_objects_all_on_the_tray(service_client: httpx.AsyncClient) -> Non
     assert len(doc["objects"]) == 11 and not doc["objects_truncated"]
     codes = [e["reason_code"] for e in doc["objects"]]
     assert codes.count("part_truncated") == 2
-    assert codes.count("below_quality_floor") == 1  # the disc
+    assert codes.count("not_significant") == 1  # the disc
     assert codes.count(None) == 8
     # the top level is the planned part's entry
     entry = doc["objects"][doc["object"]["id"]]
@@ -100,7 +100,7 @@ async def test_objects_refused_when_unknown(service_client: httpx.AsyncClient) -
 async def test_at(service_client: httpx.AsyncClient) -> None:
     doc = answer(await post_png(service_client, tray_png(), at="1000,170"))
     assert doc == library(tray_png(), at=(1000, 170))
-    assert doc["object"]["id"] == 1 and doc["reason_code"] == "below_quality_floor"  # the disc
+    assert doc["object"]["id"] == 1 and doc["reason_code"] == "not_significant"  # the disc
     far = problem(await post_png(service_client, tray_png(), at="1000,20"), 422, "no_object")
     assert "px away" in far["detail"]
     problem(await post_png(service_client, tray_png(), at="1000"), 422, "invalid_parameter")

@@ -325,6 +325,6 @@ def test_calibrated_contacts_are_shown_in_mm(browser: Browser, tmp_path: Path) -
     page.set_input_files("#image", str(_write(tmp_path, "disc.png", encode(disc()))))
     page.click("#plan")
     page.locator("#status", has_text="No grasp").wait_for()
-    assert page.locator("#summary dd[data-term=reason_code]").inner_text() == "below_quality_floor"
-    assert "[below_quality_floor]" in page.locator("#status").inner_text()
+    assert page.locator("#summary dd[data-term=reason_code]").inner_text() == "not_significant"
+    assert "[not_significant]" in page.locator("#status").inner_text()
     browser.check_clean()
