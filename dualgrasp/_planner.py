@@ -50,7 +50,7 @@ from ._significance import (
     look_elsewhere,
     normal_uncertainty,
 )
-from ._subpixel import STAIRCASE_NOISE, picture_noise, subpixel_boundary
+from ._subpixel import STAIRCASE_NOISE, _subpixel_boundary, picture_noise, subpixel_boundary
 from ._types import (
     Boundary,
     Candidates,
@@ -367,9 +367,9 @@ def _plan_part(
         boundary = _part_boundary(scene, part, com, max_points)
         if params.profile == "robust" and not refuse:
             pixels = boundary.points
-            boundary = subpixel_boundary(boundary, scene.edges, level=scene.level)
+            boundary, grey = _subpixel_boundary(boundary, scene.edges, level=scene.level)
             # What the picture's noise can do to the outline (docs/robust.md).
-            seen = picture_noise(pixels, boundary.points, scene.edges, scene.level)
+            seen = picture_noise(pixels, boundary.points, scene.edges, scene.level, grey)
         return replace(boundary, on_frame=frame_points(boundary.points, scene.roi))
 
     try:
@@ -541,6 +541,29 @@ def _search(
     assert params.min_contact_distance is not None and params.finger_width is not None
     min_distance = max(params.min_contact_distance, params.finger_width)
     constraints = HandConstraints(rel, min_distance, params.com_inside)
+    if params.select == "best" and constraints.active:
+        # The best group of the search without the hand's constraints is the best with
+        # them when it meets them (no group can do better under more constraints): that
+        # search, much cheaper, first; the constrained one, inside which the constraints
+        # keep a feasible group from being lost behind an infeasible one, only if not.
+        free = HandConstraints(rel, 0.0, False)
+        found = _search_with(cands, boundary, normals, params, rel, free, 0.0)
+        group = found[0].group
+        if group is not None and bool(constraints.groups(np.array([group]))[0]):
+            return found
+    return _search_with(cands, boundary, normals, params, rel, constraints, min_distance)
+
+
+def _search_with(
+    cands: Candidates,
+    boundary: Boundary,
+    normals: Normals,
+    params: GraspParams,
+    rel: NDArray[np.float64],
+    constraints: HandConstraints,
+    min_distance: float,
+) -> tuple[SearchOutcome, float, float]:
+    """:func:`_search` under these ``constraints`` (``min_distance`` apart, px)."""
     assert params.contact_tolerance is not None
     tolerance = params.contact_tolerance
 
@@ -565,7 +588,7 @@ def _search(
         cands,
         rel,
         min_contact_distance=min_distance,
-        com_inside=params.com_inside,
+        com_inside=constraints.com_inside,
         start=seed,
     )
     ranked = [(g, e) for g, e in best.ranked if e >= params.margin][:_RANKED]
@@ -700,21 +723,14 @@ def _plan(
         # Measured again, independently of how the search ranked the group.
         group = list(outcome.group)
         eps = ferrari_canny_epsilon(cands.wrench[group])
-        regional = region_epsilon(
+        regional, worst = worst_placement(
             boundary,
             normals,
             cands.index[group],
             torque_scale=cands.torque_scale,
             tolerance=region,
         )
-        worst = worst_placement(
-            boundary,
-            normals,
-            cands.index[group],
-            torque_scale=cands.torque_scale,
-            tolerance=region,
-        )
-        return eps, float(regional[0])
+        return eps, regional
 
     epsilon, region_eps = clock.run("quality", _quality)
 

@@ -104,18 +104,19 @@ def worst_placement(
     torque_scale: float,
     tolerance: float,
     samples: int = 5,
-) -> NDArray[np.intp]:
-    """Where the four fingers land for the group's :func:`region_epsilon`: the boundary
-    indices (4,) of the placement of smallest epsilon (the first such, in the order of
-    the placements; the contacts themselves when ``tolerance`` is 0)."""
+) -> tuple[float, NDArray[np.intp]]:
+    """One group's :func:`region_epsilon`, and where the four fingers land for it: the
+    boundary indices (4,) of the placement of smallest epsilon (the first such, in the
+    order of the placements; the contacts themselves when ``tolerance`` is 0)."""
     contacts = np.asarray(contacts, dtype=np.intp).reshape(4)
     placed = region_samples(boundary, contacts, tolerance, samples)  # (4, s)
     wrench = _wrenches_at(boundary, normals, torque_scale, placed[None])  # (1, 4, s, 3)
     grid = _placements(placed.shape[-1])
     eps = signed_epsilon(wrench[:, np.arange(4)[None, :], grid])[0]  # (s^4,)
     eps = np.where(np.isfinite(eps), eps, -np.inf)
-    pick = grid[int(np.argmin(eps))]
-    return np.asarray(placed[np.arange(4), pick], dtype=np.intp)
+    pick = int(np.argmin(eps))
+    least = float(eps[pick])
+    return max(least, 0.0), np.asarray(placed[np.arange(4), grid[pick]], dtype=np.intp)
 
 
 @cache

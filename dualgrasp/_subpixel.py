@@ -42,6 +42,8 @@ STAIRCASE_NOISE = float(1.0 / np.sqrt(12.0) / np.sqrt(2.0 * np.sqrt(np.pi) * 1.5
 #: bilinear interpolant's bias, the grey levels' rounding): the boundary noise measured on
 #: anti-aliased discs of radius 20-250 px is 0.024-0.034 px.
 GREY_EDGE_NOISE = 0.035
+#: Most boundary points :func:`picture_noise` reads the grey levels about.
+NOISE_SAMPLES = 512
 #: Gaussian smoothing (px) of a boundary placed on grey levels: only the crossings' noise.
 SIGMA_GREY = 0.7
 #: Smoothing (px) of the pixel chain for the directions along which grey levels are read.
@@ -138,11 +140,23 @@ def subpixel_boundary(
     pixels about them only: 2-3 ms for 3000 points, whatever the image size (and 1 ms
     more with ``level=None``, for Otsu's threshold).
     """
+    return _subpixel_boundary(boundary, image, level=level, max_points=max_points)[0]
+
+
+def _subpixel_boundary(
+    boundary: Boundary,
+    image: NDArray[np.generic] | None,
+    *,
+    level: float | None = None,
+    max_points: int | None = None,
+) -> tuple[Boundary, bool]:
+    """:func:`subpixel_boundary`, and whether the edge has grey levels (False for a
+    binary picture's staircase and for a boundary given as points)."""
     if image is None:
         cap = MAX_RESAMPLED if max_points is None else min(MAX_RESAMPLED, int(max_points))
         if cap < 3:
             raise InvalidParameterError("max_points must be at least 3")
-        return _from_points(boundary, cap)
+        return _from_points(boundary, cap), False
     img = np.asarray(image)
     if img.dtype == np.bool_:
         img = img.view(np.uint8)
@@ -301,6 +315,7 @@ def picture_noise(
     points: NDArray[np.float64],
     image: NDArray[np.generic],
     level: float,
+    grey: bool | None = None,
 ) -> float:
     """How far (px) the picture's own noise can move the sub-pixel boundary's points.
 
@@ -328,6 +343,9 @@ def picture_noise(
         The grey image the boundary was found in.
     level : float
         The segmentation threshold.
+    grey : bool, optional
+        Whether the edge has grey levels, when the sub-pixel stage has decided it
+        (``_subpixel_boundary``); decided here as it does otherwise.
 
     Returns
     -------
@@ -337,11 +355,17 @@ def picture_noise(
     img = np.asarray(image)
     if img.dtype == np.bool_:
         img = img.view(np.uint8)
-    pixels = np.rint(np.asarray(pixel_boundary)).astype(np.intp)
-    if len(pixels) == 0 or not _iso_level(img, pixels, level)[1]:
+    if grey is None:
+        pixels = np.rint(np.asarray(pixel_boundary)).astype(np.intp)
+        grey = len(pixels) > 0 and _iso_level(img, pixels, level)[1]
+    if not grey:
         return STAIRCASE_NOISE
     q = np.asarray(points, dtype=np.float64)
     t = roll(q, -2) - roll(q, 2)
+    # Medians of a few hundred points are as good as of all: at most NOISE_SAMPLES of
+    # them, evenly spaced along the boundary.
+    every = max(1, q.shape[0] // NOISE_SAMPLES)
+    q, t = q[::every], t[::every]
     t /= np.maximum(np.hypot(t[:, 0], t[:, 1]), 1e-12)[:, None]
     out = np.column_stack((t[:, 1], -t[:, 0]))  # outward: the object is on the right
     h, w = img.shape
@@ -359,9 +383,9 @@ def picture_noise(
     second = np.concatenate(
         [at(sign * 3.0) - 2.0 * at(sign * 5.0) + at(sign * 7.0) for sign in (1.0, -1.0)]
     )
-    grey = 1.4826 * float(np.median(np.abs(second))) / float(np.sqrt(6.0))
-    grey = float(np.hypot(grey, 1.0 / np.sqrt(12.0)))
-    sensor = grey / max(slope, 1e-12) / float(np.sqrt(2.0 * np.sqrt(np.pi) * SIGMA_GREY))
+    spread = 1.4826 * float(np.median(np.abs(second))) / float(np.sqrt(6.0))
+    spread = float(np.hypot(spread, 1.0 / np.sqrt(12.0)))
+    sensor = spread / max(slope, 1e-12) / float(np.sqrt(2.0 * np.sqrt(np.pi) * SIGMA_GREY))
     return float(np.hypot(sensor, GREY_EDGE_NOISE))
 
 
@@ -391,7 +415,10 @@ def _iso_level(img: NDArray[np.generic], pixels: NDArray[np.intp], t: float) -> 
     return iso, middle >= MIN_GREY_FRACTION * v.size
 
 
-def _from_image(boundary: Boundary, img: NDArray[np.generic], t: float) -> Boundary:
+def _from_image(
+    boundary: Boundary, img: NDArray[np.generic], t: float
+) -> tuple[Boundary, bool]:
+    """The sub-pixel boundary on the image, and whether its edge has grey levels."""
     pts = np.asarray(boundary.points, dtype=np.float64)
     m = pts.shape[0]
     h, w = img.shape
@@ -413,7 +440,7 @@ def _from_image(boundary: Boundary, img: NDArray[np.generic], t: float) -> Bound
     x_hi = min(math.ceil(float(origin[:, 0].max())) + reach, w - 1)
     y_hi = min(math.ceil(float(origin[:, 1].max())) + reach, h - 1)
     if x_hi - x_lo < 1 or y_hi - y_lo < 1:  # the boundary is not in this image
-        return _from_points(boundary)
+        return _from_points(boundary), grey
     crop = img[y_lo : y_hi + 1, x_lo : x_hi + 1]  # a view: converted tile by tile
     local = origin - np.array([x_lo, y_lo], dtype=np.float64)
 
@@ -466,7 +493,7 @@ def _from_image(boundary: Boundary, img: NDArray[np.generic], t: float) -> Bound
     # them out again, or long windows would weigh one side of a point more than the other.
     moved = _resample(origin + s[:, None] * outward, m)
     moved = _smooth_between_corners(moved, SIGMA_GREY if grey else SIGMA_STAIRCASE)
-    return _with_points(boundary, moved) if _usable(moved) else _from_points(boundary)
+    return (_with_points(boundary, moved) if _usable(moved) else _from_points(boundary)), grey
 
 
 def _remap(img: NDArray[np.generic], x: FloatArray, y: FloatArray) -> FloatArray:
