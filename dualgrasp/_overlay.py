@@ -456,14 +456,23 @@ def _summary_texts(result: GraspResult) -> list[str]:
         f"{f.name}={_fmt(getattr(result.params, f.name))}"
         for f in dataclasses.fields(result.params)
     )
+    q = result.quality
     if result.found:
         head = (
-            f"grasp: {result.condition} condition, epsilon {result.quality.epsilon:.4f} "
-            f"(Ferrari-Canny, torque scale {result.quality.torque_scale:.4g} {_unit(result)})"
+            f"grasp: {result.condition} condition, epsilon {q.epsilon:.4f} "
+            f"(Ferrari-Canny, torque scale {q.torque_scale:.4g} {_unit(result)})"
         )
     else:
         head = f"no grasp: {result.reason or 'no four candidate points are in force closure'}"
-    return [head, *_parts_texts(result), tested, params]
+    # The three quality figures and the measurement behind them (docs/robust.md).
+    figures = (
+        f"quality: epsilon {q.epsilon:.4f} at the contacts, region epsilon "
+        f"{q.region_epsilon:.4f} within {_fmt(result.params.contact_tolerance)} "
+        f"{_unit(result)}, P(force closure) {q.closure_probability:.3f}; normals within "
+        f"{q.normal_sigma_deg:.2f} deg (boundary noise {q.noise_px:.3f} px)"
+    )
+    lines = [head, figures] if result.found else [head]
+    return [*lines, *_parts_texts(result), tested, params]
 
 
 def _parts_texts(result: GraspResult) -> list[str]:

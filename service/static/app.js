@@ -387,8 +387,13 @@
       if (result.reason_code !== undefined) add(dl, "reason_code", result.reason_code || "");
     }
     if (result.quality) {
-      add(dl, "epsilon", fmt(result.quality.epsilon, 4));
-      if (result.quality.region_epsilon !== undefined) add(dl, "region epsilon", fmt(result.quality.region_epsilon, 4));
+      const q = result.quality;
+      add(dl, "epsilon", fmt(q.epsilon, 4));
+      if (q.region_epsilon !== undefined) add(dl, "region epsilon", fmt(q.region_epsilon, 4));
+      // The significance and the measurement behind it (docs/robust.md).
+      if (q.closure_probability !== undefined) add(dl, "P(force closure)", fmt(q.closure_probability, 3));
+      if (q.normal_sigma_deg !== undefined) add(dl, "normal uncertainty", fmt(q.normal_sigma_deg, 2) + "°");
+      if (q.noise_px !== undefined) add(dl, "boundary noise", fmt(q.noise_px, 3) + " px");
     }
     if (result.search) {
       add(dl, "tested", fmt(result.search.tested) + " of " + fmt(result.search.candidates) + " candidates (" +
@@ -433,7 +438,9 @@
     if (data.found) {
       strong.className = "found";
       strong.textContent = "Grasp found";
-      s.append(strong, " (" + data.condition + "), epsilon " + fmt(data.quality.epsilon, 4) + ".");
+      s.append(strong, " (" + data.condition + "), epsilon " + fmt(data.quality.epsilon, 4) +
+        ", region epsilon " + fmt(data.quality.region_epsilon, 4) +
+        ", P(force closure) " + fmt(data.quality.closure_probability, 3) + ".");
     } else {
       strong.className = "notfound";
       strong.textContent = "No grasp";
