@@ -34,6 +34,7 @@ from ._serialize import result_from_dict, result_to_dict
 from ._subpixel import subpixel_boundary
 from ._types import (
     PROFILE_DEFAULTS,
+    Alternative,
     Boundary,
     Candidates,
     Contact,
@@ -50,6 +51,7 @@ __version__ = "0.1.0"
 
 __all__ = [
     "PROFILE_DEFAULTS",
+    "Alternative",
     "BestOutcome",
     "Boundary",
     "Calibration",

@@ -233,8 +233,7 @@ def result_in_picture(
     to_px = frame.to_picture
     px_points = to_px(planned.points)
     com_px = to_px(planned.center_of_mass[None])[0]
-    contacts = []
-    for c in result.contacts:
+    def in_picture(c: Contact) -> Contact:
         p = planned.points[c.index]
         n = result.normals.normals[c.index]
         if frame.exact_scale:  # a scale keeps directions
@@ -243,20 +242,29 @@ def result_in_picture(
             ends = to_px(np.array([p, p + _DIRECTION_STEP * n]))
             d = ends[1] - ends[0]
             d = d / max(float(np.hypot(d[0], d[1])), 1e-300)
-        contacts.append(
-            Contact(
-                index=c.index,
-                point=(float(px_points[c.index, 0]), float(px_points[c.index, 1])),
-                normal=(float(d[0]) + 0.0, float(d[1]) + 0.0),
-                dual=(c.dual[0] / s, c.dual[1] / s),
-                sign=c.sign,
-                world_point=(
-                    float(frame.boundary.points[c.index, 0]),
-                    float(frame.boundary.points[c.index, 1]),
-                ),
-                world_normal=(float(n[0]), float(n[1])),
-            )
+        return Contact(
+            index=c.index,
+            point=(float(px_points[c.index, 0]), float(px_points[c.index, 1])),
+            normal=(float(d[0]) + 0.0, float(d[1]) + 0.0),
+            dual=(c.dual[0] / s, c.dual[1] / s),
+            sign=c.sign,
+            world_point=(
+                float(frame.boundary.points[c.index, 0]),
+                float(frame.boundary.points[c.index, 1]),
+            ),
+            world_normal=(float(n[0]), float(n[1])),
         )
+
+    contacts = [in_picture(c) for c in result.contacts]
+    # --- issue 18: next best grasps, mapped as the grasp is
+    alternatives = tuple(
+        replace(
+            a,
+            contacts=tuple(in_picture(c) for c in a.contacts),
+            quality=replace(a.quality, torque_scale=a.quality.torque_scale * s),
+        )
+        for a in result.alternatives
+    )
     cands = result.candidates
     candidates = replace(
         cands,
@@ -283,6 +291,7 @@ def result_in_picture(
         boundary=picture,
         params=params,
         plane=frame,
+        alternatives=alternatives,
     )
 
 

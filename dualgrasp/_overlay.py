@@ -27,6 +27,8 @@ Color = tuple[int, int, int]
 POSITIVE: Color = (178, 114, 0)
 NEGATIVE: Color = (0, 159, 230)
 CONTACT: Color = (60, 20, 220)
+#: The next best grasps (``alternatives``): the contacts' colour, lighter.
+ALTERNATIVE: Color = (170, 150, 245)
 BOUNDARY: Color = (90, 90, 90)
 CENTER: Color = (0, 0, 0)
 AXIS: Color = (140, 140, 140)
@@ -299,6 +301,18 @@ def _left_panel(result: GraspResult, layout: _Layout) -> NDArray[np.uint8]:
     _center_mark(panel, layout.left_local(*result.center_of_mass))
 
     arrow = max(20.0, 0.12 * min(layout.left_w, layout.left_h))
+    # --- issue 18: the next best grasps under the grasp, lighter, numbered by rank
+    for rank, alternative in enumerate(result.alternatives, start=1):
+        for contact in alternative.contacts:
+            p = np.array(layout.left_local(*contact.point))
+            n = np.array([contact.normal[0] * layout.sx, contact.normal[1] * layout.sy])
+            n /= max(float(np.hypot(*n)), 1e-12)
+            tip = p + 0.6 * arrow * n
+            cv2.arrowedLine(panel, _pt(p), _pt(tip), ALTERNATIVE, 2, cv2.LINE_AA, _SHIFT, 0.3)
+            _disc(panel, (float(p[0]), float(p[1])), 4.0, WHITE)
+            _disc(panel, (float(p[0]), float(p[1])), 3.0, ALTERNATIVE)
+            at = (round(p[0] - 10.0 * n[0]) - 3, round(p[1] - 10.0 * n[1]) + 4)
+            _text(panel, f"{rank}", at, ALTERNATIVE)
     for k, contact in enumerate(result.contacts, start=1):
         p = np.array(layout.left_local(*contact.point))
         n = np.array([contact.normal[0] * layout.sx, contact.normal[1] * layout.sy])
@@ -472,6 +486,14 @@ def _summary_texts(result: GraspResult) -> list[str]:
         f"{q.normal_sigma_deg:.2f} deg (boundary noise {q.noise_px:.3f} px)"
     )
     lines = [head, figures] if result.found else [head]
+    if result.alternatives:
+        lines.append(
+            "next best grasps (light): "
+            + "; ".join(
+                f"{k}: region epsilon {a.quality.region_epsilon:.3f}"
+                for k, a in enumerate(result.alternatives, start=1)
+            )
+        )
     return [*lines, *_parts_texts(result), tested, params]
 
 

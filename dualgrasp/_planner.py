@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from typing import TypeVar
 
 import numpy as np
@@ -52,6 +52,7 @@ from ._significance import (
 )
 from ._subpixel import STAIRCASE_NOISE, _subpixel_boundary, picture_noise, subpixel_boundary
 from ._types import (
+    Alternative,
     Boundary,
     Candidates,
     Contact,
@@ -714,48 +715,15 @@ def _plan(
         if again.group is not None and (outcome.group is None or again_eps > region_eps):
             cands, outcome, region_eps = every, again, again_eps
 
-    worst: NDArray[np.intp] = np.zeros(0, dtype=np.intp)
-
-    def _quality() -> tuple[float, float]:
-        nonlocal worst
+    def _quality() -> _Measured:
         if outcome.group is None:
-            return 0.0, 0.0
+            return _Measured(0.0, 0.0, 0.0, 0.0)
         # Measured again, independently of how the search ranked the group.
-        group = list(outcome.group)
-        eps = ferrari_canny_epsilon(cands.wrench[group])
-        regional, worst = worst_placement(
-            boundary,
-            normals,
-            cands.index[group],
-            torque_scale=cands.torque_scale,
-            tolerance=region,
-        )
-        return eps, regional
+        return _measure(outcome.group, cands, boundary, normals, tilt, region)
 
-    epsilon, region_eps = clock.run("quality", _quality)
-
-    def _significance() -> tuple[float, float, float]:
-        if outcome.group is None:
-            return 0.0, 0.0, 0.0
-        # The group's closure under its normals' measured uncertainty (docs/robust.md,
-        # "Significance"): the part's, or the picture's noise.
-        at = cands.index[list(outcome.group)]
-        sigma = tilt[at]
-        rel = boundary.points[at] - boundary.center_of_mass
-        # The search chose these four among all candidates, so their measured normals
-        # are the noise's extremes as much as the part's: drawn with the spread of the
-        # largest of that many draws (docs/robust.md, "Significance").
-        spread = sigma * look_elsewhere(len(cands))
-        chance = closure_probability(rel, normals.normals[at], spread, cands.torque_scale)
-        # The floor is judged on what the hand and the picture vouch for: the worst
-        # placement of the fingers, with its normals within their uncertainty (95 %).
-        placed = boundary.points[worst] - boundary.center_of_mass
-        vouched = epsilon_lower_bound(
-            placed, normals.normals[worst], tilt[worst], cands.torque_scale
-        )
-        return chance, float(np.degrees(sigma.max())), max(min(region_eps, vouched), 0.0)
-
-    chance, sigma_deg, region_eps = clock.run("quality", _significance)
+    measured = clock.run("quality", _quality)
+    epsilon, region_eps = measured.epsilon, measured.region_epsilon
+    chance, sigma_deg = measured.closure_probability, measured.normal_sigma_deg
     clock.timings_ms["total"] = sum(clock.timings_ms[s] for s in STAGES)
 
     significant = chance >= MIN_CLOSURE_PROBABILITY
@@ -794,6 +762,18 @@ def _plan(
     else:
         assert outcome.group is not None
         contacts = tuple(_contact(g, boundary, normals, cands) for g in outcome.group)
+    # --- issue 18: next best grasps
+    alternatives: tuple[Alternative, ...] = ()
+    if found and params.alternatives:
+        assert outcome.group is not None
+        main = outcome.group
+        alternatives = clock.run(
+            "alternatives",
+            lambda: _alternatives(
+                main, cands, boundary, normals, tilt, params, region, noise
+            ),
+        )
+        clock.timings_ms["total"] += clock.timings_ms["alternatives"]
     return GraspResult(
         found=found,
         condition=outcome.condition if found else None,
@@ -822,7 +802,118 @@ def _plan(
         reason=reason,
         reason_code=code,
         image=image,
+        alternatives=alternatives,
     )
+
+
+@dataclass(frozen=True, slots=True)
+class _Measured:
+    """A group's quality figures (``Quality``'s, the noise apart)."""
+
+    epsilon: float
+    region_epsilon: float
+    closure_probability: float
+    normal_sigma_deg: float
+
+
+def _measure(
+    group: tuple[int, int, int, int],
+    cands: Candidates,
+    boundary: Boundary,
+    normals: Normals,
+    tilt: NDArray[np.float64],
+    region: float,
+) -> _Measured:
+    """Epsilon at the contacts, region epsilon at the hand's tolerance (what the floor
+    is judged on) and the probability of force closure of one group of candidates."""
+    eps = ferrari_canny_epsilon(cands.wrench[list(group)])
+    at = cands.index[list(group)]
+    regional, worst = worst_placement(
+        boundary, normals, at, torque_scale=cands.torque_scale, tolerance=region
+    )
+    # The group's closure under its normals' measured uncertainty (docs/robust.md,
+    # "Significance"): the part's, or the picture's noise.
+    sigma = tilt[at]
+    rel = boundary.points[at] - boundary.center_of_mass
+    # The search chose these four among all candidates, so their measured normals are
+    # the noise's extremes as much as the part's: drawn with the spread of the largest
+    # of that many draws (docs/robust.md, "Significance").
+    spread = sigma * look_elsewhere(len(cands))
+    chance = closure_probability(rel, normals.normals[at], spread, cands.torque_scale)
+    # The floor is judged on what the hand and the picture vouch for: the worst placement
+    # of the fingers, with its normals within their uncertainty (95 %).
+    placed = boundary.points[worst] - boundary.center_of_mass
+    vouched = epsilon_lower_bound(placed, normals.normals[worst], tilt[worst], cands.torque_scale)
+    return _Measured(eps, max(min(regional, vouched), 0.0), chance, float(np.degrees(sigma.max())))
+
+
+# --- issue 18: next best grasps
+
+
+def _alternatives(
+    main: tuple[int, int, int, int],
+    cands: Candidates,
+    boundary: Boundary,
+    normals: Normals,
+    tilt: NDArray[np.float64],
+    params: GraspParams,
+    region: float,
+    noise: float,
+) -> tuple[Alternative, ...]:
+    """Up to ``params.alternatives`` next best grasps: among the distinct optima of the
+    best search under the hand's constraints, those that meet everything the grasp meets,
+    in order of region epsilon, each differing from the grasp and from every one before
+    it by at least one contact farther than ``region`` from all of that one's contacts."""
+    assert params.min_contact_distance is not None and params.finger_width is not None
+    assert params.min_quality is not None
+    rel = boundary.points[cands.index] - boundary.center_of_mass
+    min_distance = max(params.min_contact_distance, params.finger_width)
+    constraints = HandConstraints(rel, min_distance, params.com_inside)
+    best = best_grasp(
+        cands, rel, min_contact_distance=min_distance, com_inside=params.com_inside
+    )
+    found: list[tuple[float, tuple[int, int, int, int], _Measured]] = []
+    for group, nominal in best.ranked:
+        if group == main or nominal < max(params.margin, ROUNDING_EPSILON):
+            continue
+        if constraints.active and not bool(constraints.groups(np.array([group]))[0]):
+            continue
+        m = _measure(group, cands, boundary, normals, tilt, region)
+        if m.region_epsilon >= params.min_quality and (
+            m.closure_probability >= MIN_CLOSURE_PROBABILITY
+        ):
+            found.append((m.region_epsilon, group, m))
+    found.sort(key=lambda f: (-f[0], f[1]))
+    taken = [boundary.points[cands.index[list(main)]]]
+    out: list[Alternative] = []
+    for _, group, m in found:
+        here = boundary.points[cands.index[list(group)]]
+        if all(_differs(here, there, region) for there in taken):
+            taken.append(here)
+            out.append(
+                Alternative(
+                    condition=condition_of(cands.sign[list(group)]),
+                    contacts=tuple(_contact(g, boundary, normals, cands) for g in group),
+                    quality=Quality(
+                        epsilon=m.epsilon,
+                        torque_scale=cands.torque_scale,
+                        region_epsilon=m.region_epsilon,
+                        noise_px=round(noise, 4),
+                        closure_probability=m.closure_probability,
+                        normal_sigma_deg=round(m.normal_sigma_deg, 4),
+                    ),
+                )
+            )
+            if len(out) == params.alternatives:
+                break
+    return tuple(out)
+
+
+def _differs(here: NDArray[np.float64], there: NDArray[np.float64], tolerance: float) -> bool:
+    """Whether some contact of ``here`` lies farther than ``tolerance`` (px) from every
+    contact of ``there``: a finger that the other grasp's fingers could not reach."""
+    gap = np.linalg.norm(here[:, None, :] - there[None, :, :], axis=-1).min(axis=1)
+    return bool(np.any(gap > tolerance))
 
 
 def _plan_in_plane(

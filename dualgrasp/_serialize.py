@@ -16,6 +16,7 @@ import numpy as np
 from ._calibration import Calibration
 from ._frame import PlaneFrame
 from ._types import (
+    Alternative,
     Boundary,
     Candidates,
     Contact,
@@ -63,7 +64,8 @@ def result_to_dict(result: GraspResult, *, include_dual_points: bool = False) ->
         top level's ``center_of_mass`` for the planned part; the entry's
         ``center_of_mass`` stays the part's pixels' mean), ``center_of_mass_world``,
         ``frame``, ``units``, ``quality``, ``search``, ``reason``, ``reason_code``),
-        ``objects_truncated``, then
+        ``objects_truncated``, then ``alternatives`` when ``params.alternatives`` asks
+        for them (each ``condition``, ``contacts``, ``quality`` as the grasp's), then
         ``dual_points`` when asked. Keys always come in this order; the nested
         ``quality``, ``search`` and ``params`` follow their dataclasses' fields.
     """
@@ -99,6 +101,16 @@ def result_to_dict(result: GraspResult, *, include_dual_points: bool = False) ->
             reason=part_result.reason,
             reason_code=part_result.reason_code,
         )
+    # --- issue 18: next best grasps, when asked for (the key is absent otherwise)
+    if result.params.alternatives:
+        out["alternatives"] = [
+            {
+                "condition": a.condition,
+                "contacts": [_contact(c) for c in a.contacts],
+                "quality": _plain(dataclasses.asdict(a.quality)),
+            }
+            for a in result.alternatives
+        ]
     if include_dual_points:
         cands = result.candidates
         points = result.boundary.points
@@ -229,7 +241,8 @@ def result_from_dict(data: Mapping[str, Any]) -> GraspResult:
 _HANDLED = frozenset(
     {"contacts", "quality", "search", "params", "center_of_mass", "boundary", "normals",
      "candidates", "image", "timings_ms", "orientation_reversed", "object", "objects",
-     "object_results", "objects_truncated", "work_area", "outlines", "plane"}
+     "object_results", "objects_truncated", "work_area", "outlines", "plane",
+     "alternatives"}
 )  # fmt: skip
 
 
@@ -250,12 +263,21 @@ def _result_from_dict(data: Mapping[str, Any]) -> GraspResult:
             else:
                 com = part.center_of_mass if planned is None else _pair(planned)
                 results.append(_planned(entry, params, com, top_level=False))
+    alternatives = tuple(
+        Alternative(
+            condition=a["condition"],
+            contacts=tuple(_contact_from_dict(c) for c in a["contacts"]),
+            quality=Quality(**_fields(Quality, a["quality"])),
+        )
+        for a in data.get("alternatives") or ()
+    )
     return dataclasses.replace(
         top,
         object=chosen,
         objects=parts,
         object_results=tuple(results),
         objects_truncated=bool(data.get("objects_truncated", False)),
+        alternatives=alternatives,
     )
 
 

@@ -19,6 +19,7 @@ if TYPE_CHECKING:
 
 __all__ = [
     "PROFILE_DEFAULTS",
+    "Alternative",
     "Boundary",
     "Candidates",
     "Contact",
@@ -50,6 +51,8 @@ ReasonCode = Literal[
 ]
 
 Profile = Literal["robust", "paper"]
+#: Most next best grasps a result lists (``GraspParams.alternatives``).
+MAX_ALTERNATIVES = 8
 Select = Literal["best", "first"]
 Objects = Literal["largest", "all"]
 Truncated = Literal["refuse", "allow"]
@@ -169,6 +172,14 @@ class GraspParams:
         or to another contact is not used, and the contact regions are at least this
         long. Robust profile: 2 px (pixel footprints with a ``calibration``); the paper
         profile uses 0.
+    alternatives : int
+        How many next best grasps to return besides the grasp (0 to 8), in
+        :attr:`GraspResult.alternatives`: each meets everything the grasp meets (force
+        closure, the hand's constraints, significance, ``min_quality``) and differs from
+        the grasp and from every alternative before it by at least one contact farther
+        than ``contact_tolerance`` from all of that one's contacts, in order of region
+        epsilon; fewer when the search's distinct optima hold no more. For the planned
+        part only (not each part of ``objects="all"``).
     """
 
     profile: Profile = "robust"
@@ -188,6 +199,8 @@ class GraspParams:
     max_objects: int = 64
     calibration: Calibration | None = None
     finger_width: float | None = None
+    # --- issue 18: next best grasps
+    alternatives: int = 0
 
     def __post_init__(self) -> None:
         if self.profile not in PROFILE_DEFAULTS:
@@ -251,6 +264,15 @@ class GraspParams:
             _is_number(self.finger_width) and 0.0 <= self.finger_width <= 1e6
         ):
             raise InvalidParameterError("finger_width must be a finite number >= 0")
+        # --- issue 18: next best grasps
+        if (
+            isinstance(self.alternatives, bool)
+            or not isinstance(self.alternatives, int)
+            or not 0 <= self.alternatives <= MAX_ALTERNATIVES
+        ):
+            raise InvalidParameterError(
+                f"alternatives must be an integer from 0 to {MAX_ALTERNATIVES}"
+            )
 
     def with_profile_defaults(self, **auto: object) -> GraspParams:
         """These parameters with every ``None`` filled from the profile (or ``auto``)."""
@@ -436,6 +458,16 @@ class Quality:
 
 
 @dataclass(frozen=True, slots=True)
+class Alternative:
+    """A next best grasp (:attr:`GraspParams.alternatives`): the same fields as the
+    result's own grasp, in the same units."""
+
+    condition: Condition
+    contacts: tuple[Contact, ...]
+    quality: Quality
+
+
+@dataclass(frozen=True, slots=True)
 class SearchStats:
     """Counts the paper reports, plus the sizes of the problem."""
 
@@ -511,3 +543,5 @@ class GraspResult:
     outlines: tuple[FloatArray, ...] = field(default=(), repr=False, compare=False)
     #: The part's plane (mm) when a calibration was given (:class:`dualgrasp.PlaneFrame`).
     plane: PlaneFrame | None = field(default=None, repr=False, compare=False)
+    #: The next best grasps, best first (``params.alternatives`` of them at most).
+    alternatives: tuple[Alternative, ...] = ()

@@ -19,6 +19,7 @@ from dualgrasp._types import ReasonCode
 from .params import grasp_params_fields, numpydoc_section
 
 __all__ = [
+    "AlternativeModel",
     "BoundaryRequest",
     "ContactModel",
     "DualPointModel",
@@ -182,6 +183,17 @@ class PartEntryModel(PartModel):
     reason_code: ReasonCode | None = Field(default=None)
 
 
+# --- issue 18: next best grasps
+class AlternativeModel(_Strict):
+    """A next best grasp (``alternatives``): the same fields as the answer's own grasp."""
+
+    condition: Literal["polygon", "cross"] = Field(
+        description="Which condition of paper section 2.2 the group satisfies."
+    )
+    contacts: list[ContactModel] = Field(description="Four contacts.")
+    quality: QualityModel  # type: ignore[valid-type]
+
+
 class GraspResponse(_Strict):
     """The planner's answer. ``found: false`` is an answer too, with ``contacts: []``."""
 
@@ -229,6 +241,13 @@ class GraspResponse(_Strict):
     )
     objects_truncated: bool = Field(
         description="The picture has more parts than max_objects; the first ones are listed."
+    )
+    # --- issue 18: next best grasps
+    alternatives: list[AlternativeModel] | None = Field(
+        default=None,
+        description="With alternatives=K (1-8): up to K next best grasps, best first, each "
+        "differing from the grasp and from those before it by at least one contact farther "
+        "than the contact tolerance, each meeting all the grasp meets. Absent otherwise.",
     )
     dual_points: list[DualPointModel] | None = Field(
         default=None,

@@ -52,6 +52,7 @@ EXPORTED = {
     "BestOutcome",
     "Contact",
     "Quality",
+    "Alternative",
     "SearchStats",
     "Part",
     # errors

@@ -408,6 +408,13 @@
     dl.hidden = false;
     const tables = $("tables");
     if ((data.contacts || []).length) tables.appendChild(contactsTable(data, "Contacts"));
+    // --- issue 18: the next best grasps (alternatives=K), best first
+    (data.alternatives || []).forEach((alt, k) => {
+      tables.appendChild(contactsTable(alt, "Next best grasp " + (k + 1) + " (" + alt.condition +
+        "), epsilon " + fmt(alt.quality.epsilon, 4) + ", region epsilon " +
+        fmt(alt.quality.region_epsilon, 4) + ", P(force closure) " +
+        fmt(alt.quality.closure_probability, 3)));
+    });
     // The parts of the picture (`objects`): one row each; with objects=all every entry also
     // has its own grasp (`found`, `contacts`, ...), shown under it.
     if (Array.isArray(data.objects) && data.objects.length) {
