@@ -17,6 +17,11 @@ stages, and the ratio to the baseline run in the same process, the PNG decode al
 (``cv2.imdecode``); with ``--job`` also the worker's job (``service.jobs.run_job``: the
 same plus JSON encoding). Prints figures; asserts nothing. The load average is printed
 first: on a shared machine the figures move with it.
+
+Last, on the 600 px part: what the quality stage's significance test costs (the
+probability of force closure and the epsilon's lower confidence bound, 256 draws each,
+timed alone on the grasp's contacts) against the whole request, and what
+``alternatives=K`` costs (p50 of the whole request with K = 0, 1, 4, 8).
 """
 
 from __future__ import annotations
@@ -37,7 +42,17 @@ import cv2  # noqa: E402
 import numpy as np  # noqa: E402
 
 from bench.bench_pipeline import part_png  # noqa: E402
-from dualgrasp import DualGraspError, GraspResult, plan_grasp_from_image  # noqa: E402
+from dualgrasp import (  # noqa: E402
+    DualGraspError,
+    GraspParams,
+    GraspResult,
+    plan_grasp_from_image,
+)
+from dualgrasp._significance import (  # noqa: E402
+    closure_probability,
+    epsilon_lower_bound,
+    look_elsewhere,
+)
 
 SERVICE_MAX_BOUNDARY_POINTS = 100_000  # the service's default DUALGRASP_MAX_BOUNDARY_POINTS
 
@@ -193,7 +208,50 @@ def main() -> None:
             job = min(_job_seconds(data) for _ in range(min(runs, 3)))
             line += f"; worker job {job * 1e3:.1f} ms"
         print(line, flush=True)
+    _significance_and_alternatives(args.small_repeat)
     print(f"load average after: {_load()}")
+
+
+def _p50(fn: Callable[[], object], runs: int) -> float:
+    times = []
+    for _ in range(runs):
+        start = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - start)
+    return statistics.median(times)
+
+
+def _significance_and_alternatives(runs: int) -> None:
+    """The cost of the significance test and of ``alternatives`` on the 600 px part."""
+    data = part_png(True)
+    result = plan_grasp_from_image(data)
+    whole = _p50(lambda: plan_grasp_from_image(data), runs)
+    if result.found:
+        at = np.array([c.index for c in result.contacts])
+        b, n = result.boundary, result.normals.normals[at]
+        rel = b.points[at] - b.center_of_mass
+        sigma = np.full(4, np.radians(result.quality.normal_sigma_deg))
+        spread = sigma * look_elsewhere(result.search.candidates)
+        rho = result.quality.torque_scale
+
+        def test() -> None:
+            closure_probability(rel, n, spread, rho)
+            epsilon_lower_bound(rel, n, sigma, rho)
+
+        cost = _p50(test, 200)
+        print(
+            f"significance test on the 600 px part: {cost * 1e3:.2f} ms, "
+            f"{100 * cost / whole:.1f} % of the whole request (p50 {whole * 1e3:.1f} ms)"
+        )
+    for k in (1, 4, 8):
+        params = GraspParams(alternatives=k)
+        got = plan_grasp_from_image(data, params)
+        with_k = _p50(lambda p=params: plan_grasp_from_image(data, p), max(runs // 4, 5))
+        print(
+            f"alternatives={k}: {len(got.alternatives)} found, whole request p50 "
+            f"{with_k * 1e3:.1f} ms, x{with_k / whole:.2f} of alternatives=0 "
+            f"(the alternatives stage {got.timings_ms.get('alternatives', 0.0):.1f} ms)"
+        )
 
 
 if __name__ == "__main__":

@@ -869,14 +869,37 @@ def _alternatives(
     rel = boundary.points[cands.index] - boundary.center_of_mass
     min_distance = max(params.min_contact_distance, params.finger_width)
     constraints = HandConstraints(rel, min_distance, params.com_inside)
-    best = best_grasp(
-        cands, rel, min_contact_distance=min_distance, com_inside=params.com_inside
+    # The distinct optima of the search without the hand's constraints (the cheap one),
+    # those that meet them kept; with the constraints inside the search when too few do.
+    pool = [g for g, e in best_grasp(cands, rel).ranked if e >= params.margin]
+    if constraints.active:
+        pool = [g for g, ok in zip(pool, _meets(constraints, pool), strict=True) if ok]
+    if len(pool) <= params.alternatives:
+        best = best_grasp(
+            cands, rel, min_contact_distance=min_distance, com_inside=params.com_inside
+        )
+        pool += [g for g, e in best.ranked if e >= params.margin and g not in pool]
+    pool = [g for g in pool if g != main]
+    if not pool:
+        return ()
+    # Measured in full (placements and draws of the normals) only the best few by their
+    # region epsilon at the contacts' placements alone: three times as many as asked.
+    plain = region_epsilon(
+        boundary,
+        normals,
+        cands.index[np.array(pool, dtype=np.intp)],
+        torque_scale=cands.torque_scale,
+        tolerance=region,
     )
+    order = np.lexsort((np.arange(len(pool)), -plain))[: 3 * params.alternatives]
     found: list[tuple[float, tuple[int, int, int, int], _Measured]] = []
-    for group, nominal in best.ranked:
-        if group == main or nominal < max(params.margin, ROUNDING_EPSILON):
-            continue
-        if constraints.active and not bool(constraints.groups(np.array([group]))[0]):
+    for i in order:
+        group = pool[int(i)]
+        if plain[i] < params.min_quality:
+            break
+        if ferrari_canny_epsilon(cands.wrench[list(group)]) < max(
+            params.margin, ROUNDING_EPSILON
+        ):
             continue
         m = _measure(group, cands, boundary, normals, tilt, region)
         if m.region_epsilon >= params.min_quality and (
@@ -907,6 +930,12 @@ def _alternatives(
             if len(out) == params.alternatives:
                 break
     return tuple(out)
+
+
+def _meets(constraints: HandConstraints, groups: list[tuple[int, int, int, int]]) -> list[bool]:
+    if not groups:
+        return []
+    return [bool(v) for v in constraints.groups(np.array(groups, dtype=np.intp))]
 
 
 def _differs(here: NDArray[np.float64], there: NDArray[np.float64], tolerance: float) -> bool:
