@@ -140,7 +140,11 @@ def no_grasp_reason(
             )
         return "no_candidates", text
     if had_group:
-        noise = f" (boundary noise {counts.noise * scale:.3g} {unit})" if counts.noise > 0 else ""
+        noise = (
+            f", from a boundary noise of {counts.noise * scale:.3g} {unit}"
+            if counts.noise > 0
+            else ""
+        )
         round_, reach = _measured_round(boundary, normals)
         is_round = (
             f": the part is round (half its normals pass within {reach * scale:.3g} {unit} "
@@ -158,7 +162,7 @@ def no_grasp_reason(
             # The closure is the picture's noise, not the part's (docs/robust.md,
             # "Significance"): whatever its epsilon, it is no grasp to rely on.
             text = (
-                f"the best grasp found (epsilon {epsilon:.4g}{regions}) does not survive "
+                f"the best grasp found (epsilon {nominal:.4g} at its contacts) does not survive "
                 f"the uncertainty of its normals: turned within it (up to "
                 f"{normal_sigma_deg:.2g} degrees{noise}), {significance * 100:.1f} % of "
                 f"{CLOSURE_SAMPLES} draws stay in force closure, below the "

@@ -319,7 +319,9 @@ def test_the_overlay_draws_a_calibrated_grasp_on_the_picture() -> None:
 def test_params_field_calibration_is_typed() -> None:
     with pytest.raises(dg.InvalidParameterError, match="calibration"):
         dg.GraspParams(calibration={"mm_per_px": 1})  # type: ignore[arg-type]
-    assert dataclasses.fields(dg.GraspParams)[-2].name == "calibration"
+    names = [f.name for f in dataclasses.fields(dg.GraspParams)]
+    # (Fields added since follow it: finger_width, then issue 18's alternatives.)
+    assert names[names.index("calibration") + 1] == "finger_width"
 
 
 def _area_centroid(p: np.ndarray) -> tuple[float, np.ndarray]:
