@@ -70,6 +70,7 @@ class Cell:
     @classmethod
     def of(cls, boundary: Boundary, normals: Normals, params: GraspParams, floor: float) -> Cell:
         allowed = None
+        assert params.finger_width is not None  # the profile's defaults are filled in
         if params.keep_out:
             allowed = allowed_points(boundary.points, params.keep_out, params.finger_width / 2)
         assert params.max_fit_error is not None
@@ -119,6 +120,8 @@ class Cell:
             self._wrench = boundary_wrenches(self.boundary, self.normals, torque_scale)
             self._wrench_scale = torque_scale
         p = self.params
+        # The profile's defaults are filled in before the cell is made.
+        assert p.min_contact_distance is not None and p.finger_width is not None
         spans = independent_regions(
             self._wrench,
             self.boundary.points,
@@ -180,6 +183,7 @@ class Cell:
 
         zoned = self.allowed is not None and not bool(np.all(self.allowed))
         share = 100.0 * self.covered_share()
+        assert p.finger_width is not None
         zones = (
             f"the {len(p.keep_out)} keep-out zone{'s' if len(p.keep_out) > 1 else ''} (with "
             f"the fingertip's clearance of {p.finger_width / 2 * scale:g} {unit}) cover "

@@ -40,7 +40,6 @@ from ._types import (
     GraspParams,
     GraspResult,
     PlaneFrame,
-    Quality,
 )
 
 __all__ = ["LENGTH_PARAMETERS", "PlaneFrame", "boundary_to_plane", "result_in_picture"]
@@ -197,8 +196,7 @@ def result_in_picture(
     to_px = frame.to_picture
     px_points = to_px(planned.points)
     com_px = to_px(planned.center_of_mass[None])[0]
-    contacts = []
-    for c in result.contacts:
+    def in_picture(c: Contact) -> Contact:
         p = planned.points[c.index]
         n = result.normals.normals[c.index]
         if frame.exact_scale:  # a scale keeps directions
@@ -207,21 +205,30 @@ def result_in_picture(
             ends = to_px(np.array([p, p + _DIRECTION_STEP * n]))
             d = ends[1] - ends[0]
             d = d / max(float(np.hypot(d[0], d[1])), 1e-300)
-        contacts.append(
-            Contact(
-                index=c.index,
-                point=(float(px_points[c.index, 0]), float(px_points[c.index, 1])),
-                normal=(float(d[0]) + 0.0, float(d[1]) + 0.0),
-                dual=(c.dual[0] / s, c.dual[1] / s),
-                sign=c.sign,
-                world_point=(
-                    float(frame.boundary.points[c.index, 0]),
-                    float(frame.boundary.points[c.index, 1]),
-                ),
-                world_normal=(float(n[0]), float(n[1])),
-                region=_region_in_picture(c.region, px_points, s),
-            )
+        return Contact(
+            index=c.index,
+            point=(float(px_points[c.index, 0]), float(px_points[c.index, 1])),
+            normal=(float(d[0]) + 0.0, float(d[1]) + 0.0),
+            dual=(c.dual[0] / s, c.dual[1] / s),
+            sign=c.sign,
+            world_point=(
+                float(frame.boundary.points[c.index, 0]),
+                float(frame.boundary.points[c.index, 1]),
+            ),
+            world_normal=(float(n[0]), float(n[1])),
+            region=_region_in_picture(c.region, px_points, s),
         )
+
+    contacts = [in_picture(c) for c in result.contacts]
+    # Next best grasps, mapped as the grasp is
+    alternatives = tuple(
+        replace(
+            a,
+            contacts=tuple(in_picture(c) for c in a.contacts),
+            quality=replace(a.quality, torque_scale=a.quality.torque_scale * s),
+        )
+        for a in result.alternatives
+    )
     cands = result.candidates
     candidates = replace(
         cands,
@@ -241,15 +248,14 @@ def result_in_picture(
         result,
         contacts=tuple(contacts),
         center_of_mass=(float(com_px[0]), float(com_px[1])),
-        quality=Quality(
-            epsilon=result.quality.epsilon,
-            torque_scale=result.quality.torque_scale * s,
-            region_epsilon=result.quality.region_epsilon,
-        ),
+        # Every figure but the torque scale is dimensionless or, the noise, in pixel
+        # footprints (the planning units).
+        quality=replace(result.quality, torque_scale=result.quality.torque_scale * s),
         candidates=candidates,
         boundary=picture,
         params=params,
         plane=frame,
+        alternatives=alternatives,
     )
 
 
@@ -263,7 +269,7 @@ def _params_in_mm(planned: GraspParams, given: GraspParams, s: float) -> GraspPa
         values[name] = mine if mine is not None or theirs is None else round(theirs * s, 4)
     if given.contact_tolerance is None and planned.contact_tolerance:
         # The profile's regions are at least a fingertip wide (not less by a rounding).
-        values["contact_tolerance"] = max(values["contact_tolerance"], given.finger_width)
+        values["contact_tolerance"] = max(values["contact_tolerance"], values["finger_width"])
     return replace(planned, calibration=given.calibration, keep_out=given.keep_out, **values)
 
 

@@ -28,6 +28,8 @@ Color = tuple[int, int, int]
 POSITIVE: Color = (178, 114, 0)
 NEGATIVE: Color = (0, 159, 230)
 CONTACT: Color = (60, 20, 220)
+#: The next best grasps (``alternatives``): the contacts' colour, lighter.
+ALTERNATIVE: Color = (170, 150, 245)
 BOUNDARY: Color = (90, 90, 90)
 CENTER: Color = (0, 0, 0)
 AXIS: Color = (140, 140, 140)
@@ -304,6 +306,18 @@ def _left_panel(result: GraspResult, layout: _Layout) -> NDArray[np.uint8]:
     _center_mark(panel, layout.left_local(*result.center_of_mass))
 
     arrow = max(20.0, 0.12 * min(layout.left_w, layout.left_h))
+    # The next best grasps under the grasp, lighter, numbered by rank
+    for rank, alternative in enumerate(result.alternatives, start=1):
+        for contact in alternative.contacts:
+            p = np.array(layout.left_local(*contact.point))
+            n = np.array([contact.normal[0] * layout.sx, contact.normal[1] * layout.sy])
+            n /= max(float(np.hypot(*n)), 1e-12)
+            tip = p + 0.6 * arrow * n
+            cv2.arrowedLine(panel, _pt(p), _pt(tip), ALTERNATIVE, 2, cv2.LINE_AA, _SHIFT, 0.3)
+            _disc(panel, (float(p[0]), float(p[1])), 4.0, WHITE)
+            _disc(panel, (float(p[0]), float(p[1])), 3.0, ALTERNATIVE)
+            at = (round(p[0] - 10.0 * n[0]) - 3, round(p[1] - 10.0 * n[1]) + 4)
+            _text(panel, f"{rank}", at, ALTERNATIVE)
     for k, contact in enumerate(result.contacts, start=1):
         p = np.array(layout.left_local(*contact.point))
         n = np.array([contact.normal[0] * layout.sx, contact.normal[1] * layout.sy])
@@ -503,19 +517,36 @@ def _summary_texts(result: GraspResult) -> list[str]:
         f"{f.name}={_fmt(getattr(result.params, f.name))}"
         for f in dataclasses.fields(result.params)
     )
+    q = result.quality
     if result.found:
         head = (
-            f"grasp: {result.condition} condition, epsilon {result.quality.epsilon:.4f} "
-            f"(Ferrari-Canny, torque scale {result.quality.torque_scale:.4g} {_unit(result)})"
+            f"grasp: {result.condition} condition, epsilon {q.epsilon:.4f} "
+            f"(Ferrari-Canny, torque scale {q.torque_scale:.4g} {_unit(result)})"
         )
     else:
         head = f"no grasp: {result.reason or 'no four candidate points are in force closure'}"
+    # The three quality figures and the measurement behind them (docs/robust.md).
+    figures = (
+        f"quality: epsilon {q.epsilon:.4f} at the contacts, region epsilon "
+        f"{q.region_epsilon:.4f} within {_fmt(result.params.contact_tolerance)} "
+        f"{_unit(result)}, P(force closure) {q.closure_probability:.3f}; normals within "
+        f"{q.normal_sigma_deg:.2f} deg (boundary noise {q.noise_px:.3f} px)"
+    )
+    lines = [head, figures] if result.found else [head]
+    if result.alternatives:
+        lines.append(
+            "next best grasps (light): "
+            + "; ".join(
+                f"{k}: region epsilon {a.quality.region_epsilon:.3f}"
+                for k, a in enumerate(result.alternatives, start=1)
+            )
+        )
     picture = picture_summary(result)
     if picture is not None and result.object is not None:
         # objects=all: the picture comes first; the top level is one of its parts.
-        head = f"part {result.object.id}: {head}"
-        return [picture, head, *_parts_texts(result), tested, params]
-    return [head, *_parts_texts(result), tested, params]
+        lines[0] = f"part {result.object.id}: {head}"
+        return [picture, *lines, *_parts_texts(result), tested, params]
+    return [*lines, *_parts_texts(result), tested, params]
 
 
 def picture_summary(result: GraspResult) -> str | None:

@@ -26,15 +26,16 @@ from ._errors import InvalidParameterError, NoObjectError, TooManyBoundaryPoints
 from ._frame import boundary_to_plane, result_in_picture
 from ._image import alpha_hides, colour_varies, decode_image, exif_orientation
 from ._keepout import check_zones_in_picture
-from ._normals import BEND_REACH, _fit_adaptive, _noise, _Outline, fit_normals, robust_window
+from ._normals import _fit_adaptive_windows, _noise, _Outline, fit_normals, robust_window
 from ._quality import (
     boundary_wrenches,
     ferrari_canny_epsilon,
     region_epsilon,
     region_samples,
+    worst_placement,
 )
+from ._reasons import Counts, no_grasp_reason
 from ._scene import (
-    FRAME_MARGIN,
     Scene,
     check_in_work_area,
     choose_part,
@@ -45,8 +46,16 @@ from ._scene import (
     work_area,
 )
 from ._search import search_grasp
-from ._subpixel import subpixel_boundary
+from ._significance import (
+    MIN_CLOSURE_PROBABILITY,
+    closure_probability,
+    epsilon_lower_bound,
+    look_elsewhere,
+    normal_uncertainty,
+)
+from ._subpixel import STAIRCASE_NOISE, _subpixel_boundary, picture_noise, subpixel_boundary
 from ._types import (
+    Alternative,
     Boundary,
     Candidates,
     Contact,
@@ -72,17 +81,6 @@ _RANKED = 12
 _REGION_SAMPLES = 5
 _REGION_STARTS = 1
 _REGION_ENOUGH = 0.95
-# Robust profile, from the boundary's measured noise sigma (px; docs/robust.md): a finger
-# lands within 25 sigma of its contact (the contact regions then span enough of the noise
-# to feel it), 2 to 20 px; the floor is the epsilon that normals tilted by the noise can
-# fake on a round part: the bend's noise over BEND_REACH, 2 sqrt(1.5) sigma / BEND_REACH
-# radians, at least 0.02.
-_TOLERANCE_PER_NOISE = 25.0
-_MIN_TOLERANCE_PX = 2.0
-_MAX_TOLERANCE_PX = 20.0
-_FLOOR_PER_NOISE = 2.0 * float(np.sqrt(1.5)) / BEND_REACH
-_MIN_FLOOR = 0.02
-_MAX_FLOOR = 0.5
 
 
 class _Clock:
@@ -376,10 +374,16 @@ def _plan_part(
         return _refused(None, params, clock, image, why, "not_a_part")
     refuse = part.touches_border and params.truncated == "refuse"
 
+    seen: float | None = None
+
     def _boundary() -> Boundary:
+        nonlocal seen
         boundary = _part_boundary(scene, part, com, max_points)
         if params.profile == "robust" and not refuse:
-            boundary = subpixel_boundary(boundary, scene.edges, level=scene.level)
+            pixels = boundary.points
+            boundary, grey = _subpixel_boundary(boundary, scene.edges, level=scene.level)
+            # What the picture's noise can do to the outline (docs/robust.md).
+            seen = picture_noise(pixels, boundary.points, scene.edges, scene.level, grey)
         return replace(boundary, on_frame=frame_points(boundary.points, scene.roi))
 
     try:
@@ -400,7 +404,9 @@ def _plan_part(
             "is unknown; truncated=allow plans it on its visible boundary",
             "part_truncated",
         )
-    return _plan(boundary, params, clock, image, center_of_mass_given=com is not None)
+    return _plan(
+        boundary, params, clock, image, center_of_mass_given=com is not None, seen=seen
+    )
 
 
 def _refused(
@@ -485,8 +491,14 @@ def plan_grasp_from_boundary(
     clock = _Clock()
     clock.timings_ms["decode"] = 0.0
 
+    seen: float | None = None
+
     def _boundary() -> Boundary:
+        nonlocal seen
         boundary = boundary_from_points(points, center_of_mass=center_of_mass)
+        if np.all(boundary.points == np.rint(boundary.points)):
+            # Integer points are a pixel chain (docs/robust.md): a staircase.
+            seen = STAIRCASE_NOISE
         _near_boundary(boundary, center_of_mass)
         count = boundary.points.shape[0]
         if max_boundary_points is not None and count > max_boundary_points:
@@ -498,31 +510,39 @@ def plan_grasp_from_boundary(
         return boundary
 
     boundary = clock.run("boundary", _boundary)
-    return _plan(boundary, params, clock, None, center_of_mass_given=center_of_mass is not None)
+    return _plan(
+        boundary,
+        params,
+        clock,
+        None,
+        center_of_mass_given=center_of_mass is not None,
+        seen=seen,
+    )
 
 
-def _normals(boundary: Boundary, params: GraspParams) -> tuple[Normals, GraspParams, float]:
+def _normals(
+    boundary: Boundary, params: GraspParams, seen: float | None = None
+) -> tuple[Normals, GraspParams, float, NDArray[np.float64]]:
+    """The normals, the parameters with the profile's values filled in, the boundary's
+    noise (px: its measured roughness, at most what the picture's own noise explains,
+    ``seen``, when known) and each normal's uncertainty (radians; 0 in the paper
+    profile, which takes its normals as exact)."""
     if params.profile == "paper":
         params = params.with_profile_defaults()
         assert params.neighbors is not None
-        return fit_normals(boundary.points, params.neighbors), params, 0.0
+        m = boundary.points.shape[0]
+        return fit_normals(boundary.points, params.neighbors), params, 0.0, np.zeros(m)
     neighbors, max_fit_error = robust_window(boundary)
     # boundary_noise and fit_normals_adaptive, sharing the bends they both measure.
     outline = _Outline(boundary.points)
     noise = _noise(outline, max_fit_error)
-    tolerance = _TOLERANCE_PER_NOISE * noise
-    tolerance = min(max(tolerance, _MIN_TOLERANCE_PX), _MAX_TOLERANCE_PX)
-    # A fingertip lands anywhere on its width: the contact regions are at least that long.
-    tolerance = round(max(tolerance, params.finger_width), 2)
-    floor = round(min(max(_FLOOR_PER_NOISE * noise, _MIN_FLOOR), _MAX_FLOOR), 4)
-    params = params.with_profile_defaults(
-        neighbors=neighbors,
-        max_fit_error=max_fit_error,
-        contact_tolerance=tolerance,
-        min_quality=floor,
-    )
+    if seen is not None:
+        # Roughness beyond what the picture's noise explains is the part's shape.
+        noise = min(noise, seen)
+    params = params.with_profile_defaults(neighbors=neighbors, max_fit_error=max_fit_error)
     assert params.neighbors is not None
-    return _fit_adaptive(outline, params.neighbors), params, noise
+    normals, behind, ahead = _fit_adaptive_windows(outline, params.neighbors)
+    return normals, params, noise, normal_uncertainty(noise, behind + ahead, outline.spacing)
 
 
 def _cell_search(
@@ -547,8 +567,35 @@ def _search(
     a further test of a group (its independent regions' lengths, ``min_region``)."""
     rel = boundary.points[cands.index] - boundary.center_of_mass
     # Two fingertips cannot be closer than their width.
+    assert params.min_contact_distance is not None and params.finger_width is not None
     min_distance = max(params.min_contact_distance, params.finger_width)
     constraints = HandConstraints(rel, min_distance, params.com_inside, params.max_span)
+    if params.select == "best" and constraints.active:
+        # The best group of the search without the hand's constraints is the best with
+        # them when it meets them (no group can do better under more constraints): that
+        # search, much cheaper, first; the constrained one, inside which the constraints
+        # keep a feasible group from being lost behind an infeasible one, only if not.
+        free = HandConstraints(rel, 0.0, False)
+        found = _search_with(cands, boundary, normals, params, rel, free, 0.0, accept)
+        group = found[0].group
+        if group is not None and bool(constraints.groups(np.array([group]))[0]):
+            return found
+    return _search_with(
+        cands, boundary, normals, params, rel, constraints, min_distance, accept
+    )
+
+
+def _search_with(
+    cands: Candidates,
+    boundary: Boundary,
+    normals: Normals,
+    params: GraspParams,
+    rel: NDArray[np.float64],
+    constraints: HandConstraints,
+    min_distance: float,
+    accept: Callable[[tuple[int, int, int, int]], bool] | None,
+) -> tuple[SearchOutcome, float, float]:
+    """:func:`_search` under these ``constraints`` (``min_distance`` apart, px)."""
     assert params.contact_tolerance is not None
     tolerance = params.contact_tolerance
 
@@ -580,9 +627,9 @@ def _search(
         cands,
         rel,
         min_contact_distance=min_distance,
-        com_inside=params.com_inside,
+        com_inside=constraints.com_inside,
         start=seed,
-        max_span=params.max_span,
+        max_span=params.max_span if constraints.spanned else None,
     )
     ranked = [(g, e) for g, e in best.ranked if e >= params.margin][:_RANKED]
     group, score = None, 0.0
@@ -660,20 +707,25 @@ def _plan(
     center_of_mass_given: bool = False,
     unit: str = "px",
     scale: float = 1.0,
+    seen: float | None = None,
 ) -> GraspResult:
     """The per-boundary pipeline. ``unit`` and ``scale`` (units per planning unit) are
     for the lengths of a no-grasp reason only: mm in the plane of a calibration."""
     if params.calibration is not None:
-        return _plan_in_plane(boundary, params, clock, image, center_of_mass_given)
-    normals, params, noise = clock.run("normals", lambda: _normals(boundary, params))
-    if params.finger_width > (params.contact_tolerance or 0.0):
+        return _plan_in_plane(boundary, params, clock, image, center_of_mass_given, seen)
+    normals, params, noise, tilt = clock.run(
+        "normals", lambda: _normals(boundary, params, seen)
+    )
+    assert params.finger_width is not None
+    finger_width = params.finger_width
+    if finger_width > (params.contact_tolerance or 0.0):
         # A fingertip lands anywhere on its width: its region is at least that long,
         # whatever tolerance was asked (and the result's params say what was used).
-        params = replace(params, contact_tolerance=params.finger_width)
+        params = replace(params, contact_tolerance=finger_width)
     assert params.max_fit_error is not None and params.min_quality is not None
     # A fingertip does not fit closer than its width to a corner (a rejected point).
     max_fit_error = params.max_fit_error
-    region = max(params.contact_tolerance or 0.0, params.finger_width)
+    region = max(params.contact_tolerance or 0.0, finger_width)
     floor = params.min_quality
     cands = clock.run(
         "duals",
@@ -690,7 +742,11 @@ def _plan(
     outcome, region_eps, nominal = clock.run(
         "search", lambda: _cell_search(cands, boundary, normals, params, cell)
     )
-    retried = bool(removed) and (outcome.group is None or region_eps < floor)
+    # (Without the rule only a fingertip's width from a corner holds: nothing to retry
+    # when the regions are no longer than that.)
+    retried = (
+        bool(removed) and region > finger_width and (outcome.group is None or region_eps < floor)
+    )
     retry_candidates, retry_group = 0, False
     if retried:
         # The rule keeps the search off corners; a feature narrower than the contact
@@ -699,7 +755,7 @@ def _plan(
         def _again() -> tuple[Candidates, SearchOutcome, float, float]:
             # (A fingertip's own width from a corner still holds.)
             every = dual_points(
-                boundary, normals, max_fit_error=max_fit_error, region=params.finger_width
+                boundary, normals, max_fit_error=max_fit_error, region=finger_width
             )
             every = cell.restrict(every)
             return (every, *_cell_search(every, boundary, normals, params, cell))
@@ -710,23 +766,17 @@ def _plan(
         if again.group is not None and (outcome.group is None or again_eps > region_eps):
             cands, outcome, region_eps = every, again, again_eps
 
-    def _quality() -> tuple[float, float]:
+    def _quality() -> _Measured:
         if outcome.group is None:
-            return 0.0, 0.0
+            return _Measured(0.0, 0.0, 0.0, 0.0)
         # Measured again, independently of how the search ranked the group.
-        group = list(outcome.group)
-        eps = ferrari_canny_epsilon(cands.wrench[group])
-        regional = region_epsilon(
-            boundary,
-            normals,
-            cands.index[group],
-            torque_scale=cands.torque_scale,
-            tolerance=region,
-        )
-        return eps, float(regional[0])
+        return _measure(outcome.group, cands, boundary, normals, tilt, region)
 
-    epsilon, region_eps = clock.run("quality", _quality)
-    found = outcome.group is not None and region_eps >= floor
+    measured = clock.run("quality", _quality)
+    epsilon, region_eps = measured.epsilon, measured.region_epsilon
+    chance, sigma_deg = measured.closure_probability, measured.normal_sigma_deg
+    significant = chance >= MIN_CLOSURE_PROBABILITY
+    found = outcome.group is not None and region_eps >= floor and significant
     spans = clock.run(
         "regions", lambda: cell.regions(cands, outcome.group) if found else None
     )
@@ -735,7 +785,7 @@ def _plan(
     reason: str | None = None
     code: ReasonCode | None = None
     if not found:
-        counts = _Counts(
+        counts = Counts(
             int(boundary.points.shape[0]),
             passed,
             removed,
@@ -747,7 +797,7 @@ def _plan(
             retry_candidates,
             retry_group,
         )
-        code, reason = _no_grasp_reason(
+        code, reason = no_grasp_reason(
             counts,
             params,
             outcome.group is not None,
@@ -758,18 +808,32 @@ def _plan(
             scale=scale,
             exhausted=outcome.exhausted,
             nominal=max(nominal, epsilon),
+            significance=chance,
+            normal_sigma_deg=sigma_deg,
         )
         cell_reason = cell.reason(
             unzoned, lambda c, p: _search(c, boundary, normals, p), unit=unit, scale=scale
         )
         if cell_reason is not None:
             code, reason = cell_reason[0], f"{cell_reason[1]} ({reason})"
-        epsilon = region_eps = 0.0
+        epsilon = region_eps = chance = sigma_deg = 0.0
     else:
         assert outcome.group is not None
         contacts = tuple(_contact(g, boundary, normals, cands) for g in outcome.group)
         if spans is not None:
             contacts = _with_regions(contacts, spans, boundary)
+    # The next best grasps.
+    alternatives: tuple[Alternative, ...] = ()
+    if found and params.alternatives:
+        assert outcome.group is not None
+        main = outcome.group
+        alternatives = clock.run(
+            "alternatives",
+            lambda: _alternatives(
+                main, cands, boundary, normals, tilt, params, region, noise
+            ),
+        )
+        clock.timings_ms["total"] += clock.timings_ms["alternatives"]
     return GraspResult(
         found=found,
         condition=outcome.condition if found else None,
@@ -780,6 +844,8 @@ def _plan(
             torque_scale=cands.torque_scale,
             region_epsilon=region_eps,
             noise_px=round(noise, 4),
+            closure_probability=chance,
+            normal_sigma_deg=round(sigma_deg, 4),
         ),
         search=SearchStats(
             tested=outcome.tested,
@@ -796,7 +862,147 @@ def _plan(
         reason=reason,
         reason_code=code,
         image=image,
+        alternatives=alternatives,
     )
+
+
+@dataclass(frozen=True, slots=True)
+class _Measured:
+    """A group's quality figures (``Quality``'s, the noise apart)."""
+
+    epsilon: float
+    region_epsilon: float
+    closure_probability: float
+    normal_sigma_deg: float
+
+
+def _measure(
+    group: tuple[int, int, int, int],
+    cands: Candidates,
+    boundary: Boundary,
+    normals: Normals,
+    tilt: NDArray[np.float64],
+    region: float,
+) -> _Measured:
+    """Epsilon at the contacts, region epsilon at the hand's tolerance (what the floor
+    is judged on) and the probability of force closure of one group of candidates."""
+    eps = ferrari_canny_epsilon(cands.wrench[list(group)])
+    at = cands.index[list(group)]
+    regional, worst = worst_placement(
+        boundary, normals, at, torque_scale=cands.torque_scale, tolerance=region
+    )
+    # The group's closure under its normals' measured uncertainty (docs/robust.md,
+    # "Significance"): the part's, or the picture's noise.
+    sigma = tilt[at]
+    rel = boundary.points[at] - boundary.center_of_mass
+    # The search chose these four among all candidates, so their measured normals are
+    # the noise's extremes as much as the part's: drawn with the spread of the largest
+    # of that many draws (docs/robust.md, "Significance").
+    spread = sigma * look_elsewhere(len(cands))
+    chance = closure_probability(rel, normals.normals[at], spread, cands.torque_scale)
+    # The floor is judged on what the hand and the picture vouch for: the worst placement
+    # of the fingers, with its normals within their uncertainty (95 %).
+    placed = boundary.points[worst] - boundary.center_of_mass
+    vouched = epsilon_lower_bound(placed, normals.normals[worst], tilt[worst], cands.torque_scale)
+    return _Measured(eps, max(min(regional, vouched), 0.0), chance, float(np.degrees(sigma.max())))
+
+
+# Next best grasps
+
+
+def _alternatives(
+    main: tuple[int, int, int, int],
+    cands: Candidates,
+    boundary: Boundary,
+    normals: Normals,
+    tilt: NDArray[np.float64],
+    params: GraspParams,
+    region: float,
+    noise: float,
+) -> tuple[Alternative, ...]:
+    """Up to ``params.alternatives`` next best grasps: among the distinct optima of the
+    best search under the hand's constraints, those that meet everything the grasp meets,
+    in order of region epsilon, each differing from the grasp and from every one before
+    it by at least one contact farther than ``region`` from all of that one's contacts."""
+    assert params.min_contact_distance is not None and params.finger_width is not None
+    assert params.min_quality is not None
+    rel = boundary.points[cands.index] - boundary.center_of_mass
+    min_distance = max(params.min_contact_distance, params.finger_width)
+    constraints = HandConstraints(rel, min_distance, params.com_inside)
+    # The distinct optima of the search without the hand's constraints (the cheap one),
+    # those that meet them kept; with the constraints inside the search when too few do.
+    pool = [g for g, e in best_grasp(cands, rel).ranked if e >= params.margin]
+    if constraints.active:
+        pool = [g for g, ok in zip(pool, _meets(constraints, pool), strict=True) if ok]
+    if len(pool) <= params.alternatives:
+        best = best_grasp(
+            cands, rel, min_contact_distance=min_distance, com_inside=params.com_inside
+        )
+        pool += [g for g, e in best.ranked if e >= params.margin and g not in pool]
+    pool = [g for g in pool if g != main]
+    if not pool:
+        return ()
+    # Measured in full (placements and draws of the normals) only the best few by their
+    # region epsilon at the contacts' placements alone: three times as many as asked.
+    plain = region_epsilon(
+        boundary,
+        normals,
+        cands.index[np.array(pool, dtype=np.intp)],
+        torque_scale=cands.torque_scale,
+        tolerance=region,
+    )
+    order = np.lexsort((np.arange(len(pool)), -plain))[: 3 * params.alternatives]
+    found: list[tuple[float, tuple[int, int, int, int], _Measured]] = []
+    for i in order:
+        group = pool[int(i)]
+        if plain[i] < params.min_quality:
+            break
+        if ferrari_canny_epsilon(cands.wrench[list(group)]) < max(
+            params.margin, ROUNDING_EPSILON
+        ):
+            continue
+        m = _measure(group, cands, boundary, normals, tilt, region)
+        if m.region_epsilon >= params.min_quality and (
+            m.closure_probability >= MIN_CLOSURE_PROBABILITY
+        ):
+            found.append((m.region_epsilon, group, m))
+    found.sort(key=lambda f: (-f[0], f[1]))
+    taken = [boundary.points[cands.index[list(main)]]]
+    out: list[Alternative] = []
+    for _, group, m in found:
+        here = boundary.points[cands.index[list(group)]]
+        if all(_differs(here, there, region) for there in taken):
+            taken.append(here)
+            out.append(
+                Alternative(
+                    condition=condition_of(cands.sign[list(group)]),
+                    contacts=tuple(_contact(g, boundary, normals, cands) for g in group),
+                    quality=Quality(
+                        epsilon=m.epsilon,
+                        torque_scale=cands.torque_scale,
+                        region_epsilon=m.region_epsilon,
+                        noise_px=round(noise, 4),
+                        closure_probability=m.closure_probability,
+                        normal_sigma_deg=round(m.normal_sigma_deg, 4),
+                    ),
+                )
+            )
+            if len(out) == params.alternatives:
+                break
+    return tuple(out)
+
+
+def _meets(constraints: HandConstraints, groups: list[tuple[int, int, int, int]]) -> list[bool]:
+    if not groups:
+        return []
+    return [bool(v) for v in constraints.groups(np.array(groups, dtype=np.intp))]
+
+
+def _differs(here: NDArray[np.float64], there: NDArray[np.float64], tolerance: float) -> bool:
+    """Whether some contact of ``here`` lies farther than ``tolerance`` (px) from every
+    contact of ``there``: a finger that the other grasp's fingers could not reach."""
+    gap = np.linalg.norm(here[:, None, :] - there[None, :, :], axis=-1).min(axis=1)
+    return bool(np.any(gap > tolerance))
 
 
 def _plan_in_plane(
@@ -805,6 +1011,7 @@ def _plan_in_plane(
     clock: _Clock,
     image: NDArray[np.generic] | None,
     center_of_mass_given: bool,
+    seen: float | None = None,
 ) -> GraspResult:
     """The stages on the boundary mapped into the part's plane (``dualgrasp._frame``),
     the answer mapped back to the picture, with the plane's coordinates (mm) added."""
@@ -815,7 +1022,9 @@ def _plan_in_plane(
     )
     frame_ms = (time.perf_counter() - start) * 1e3
     inner = replace(frame.params_in_plane(params), calibration=None)
-    result = _plan(planned, inner, clock, image, unit="mm", scale=frame.scale)
+    result = _plan(
+        planned, inner, clock, image, unit="mm", scale=frame.scale, seen=seen
+    )
     start = time.perf_counter()
     out = result_in_picture(result, frame, params)
     frame_ms += (time.perf_counter() - start) * 1e3
@@ -836,187 +1045,3 @@ def _contact(g: int, boundary: Boundary, normals: Normals, cands: Candidates) ->
         dual=(float(cands.dual[g, 0]), float(cands.dual[g, 1])),
         sign=int(cands.sign[g]),
     )
-
-
-@dataclass(frozen=True, slots=True)
-class _Counts:
-    """Where the boundary points went, for a reason whose numbers are true."""
-
-    boundary_points: int
-    passed_fit: int  # fit error below the threshold
-    region_removed: int  # then removed by the contact-region rule
-    ruled: int  # candidates left by the rule
-    retried: bool  # searched again without the rule
-    cands: Candidates  # the candidates of the search that gave the answer
-    noise: float
-    on_frame: int = 0  # passed the fit but lie on the picture's frame (no surface)
-    retry_candidates: int = 0  # candidates of the search again without the rule
-    retry_group: bool = False  # that search found a group in force closure
-
-
-# A part is measured round when 90 % of its normals' lines pass within what the noise
-# explains of the centre of mass: a normal tilted by the bend's noise (radians) misses the
-# centre by rho times that, and twice that is allowed.
-_ROUND_SHARE = 0.9
-_ROUND_NOISE_WIDTHS = 2.0
-_ROUND_MAX_SHARE = 0.25
-
-
-def _measured_round(boundary: Boundary, normals: Normals, noise: float) -> tuple[bool, float]:
-    """Whether the normals' lines pass within the noise of the centre of mass, and how far
-    (px) 90 % of them pass."""
-    rel = boundary.points - boundary.center_of_mass
-    n = normals.normals
-    miss = np.abs(rel[:, 0] * n[:, 1] - rel[:, 1] * n[:, 0])  # |tau|: line to centre, px
-    reach = float(np.quantile(miss, _ROUND_SHARE))
-    rho = float(np.sqrt(np.max(np.einsum("ij,ij->i", rel, rel))))
-    allowed = _ROUND_NOISE_WIDTHS * rho * _FLOOR_PER_NOISE * max(noise, 0.0)
-    # Whatever the noise says, normals passing a quarter of the part's size from its
-    # centre are not a round part's (fine teeth can read as noise: docs/robust.md).
-    allowed = min(allowed, _ROUND_MAX_SHARE * rho)
-    return noise > 0 and reach <= allowed, reach
-
-
-def _sparse(boundary: Boundary) -> bool:
-    """Whether a boundary given as points is sparser than one point per pixel."""
-    if boundary.image_shape is not None:
-        return False
-    steps = np.diff(boundary.points, axis=0, append=boundary.points[:1])
-    return bool(np.median(np.hypot(steps[:, 0], steps[:, 1])) > 1.5)
-
-
-def _no_grasp_reason(
-    counts: _Counts,
-    params: GraspParams,
-    had_group: bool,
-    epsilon: float,
-    boundary: Boundary,
-    normals: Normals,
-    *,
-    unit: str = "px",
-    scale: float = 1.0,
-    exhausted: bool = False,
-    nominal: float = 0.0,
-) -> tuple[ReasonCode, str]:
-    """The code and the text of a ``found: false`` result; lengths in ``unit``, the
-    planning units times ``scale`` (mm with a calibration, ``dualgrasp._frame``).
-    ``epsilon`` is the best group's region epsilon, ``nominal`` the best epsilon at exact
-    contacts the search saw."""
-    k = len(counts.cands)
-    tolerance = (params.contact_tolerance or 0.0) * scale
-    where = (
-        f"{counts.boundary_points - counts.passed_fit} of the {counts.boundary_points} "
-        f"boundary points have a tangent fit error of {params.max_fit_error:g} or more"
-    )
-    if counts.on_frame:
-        where += f", {counts.on_frame} lie on the frame of the picture (no surface)"
-    if counts.cands.at_infinity:
-        where += f", {counts.cands.at_infinity} have a normal through the centre of mass"
-    if counts.region_removed:
-        where += (
-            f", {counts.region_removed} more lie within {tolerance:.3g} {unit} of one "
-            f"(contact-region rule); {counts.ruled} candidates remain"
-        )
-        if counts.retried:
-            where += f", {counts.retry_candidates} when searched again without the rule"
-    else:
-        where += f"; {k} candidates remain"
-    regions = (
-        f" with each finger anywhere within {tolerance:.3g} {unit} of its contact"
-        if tolerance
-        else ""
-    )
-    if counts.ruled < 4 or k < 4:
-        # The rule-free retry is a second chance for fine features, not the answer's
-        # cause: too few candidates under the rule is what stopped the search.
-        text = f"{where}: four are needed"
-        if counts.retried and counts.region_removed and counts.ruled < 4:
-            some = f"all but {counts.ruled} of" if counts.ruled else "all"
-            text += (
-                f"; the part's features are too small for its contact regions: {some} the "
-                f"points that fit a tangent lie within {tolerance:.3g} {unit} of a corner"
-            )
-            if counts.retry_candidates >= 4:
-                text += (
-                    f", and without the rule the best group reaches epsilon {epsilon:.4g}"
-                    f"{regions}, below min_quality={params.min_quality:g}"
-                    if had_group and counts.retry_group
-                    else ", and without the rule no four are in force closure"
-                )
-                if had_group and counts.retry_group and nominal >= (params.min_quality or 0.0):
-                    text += (
-                        f" (at exact contacts four points reach epsilon {nominal:.4g}: a "
-                        "hand that places its fingers more precisely can pass a smaller "
-                        "contact_tolerance)"
-                    )
-        if params.profile == "paper" and _sparse(boundary):
-            text += (
-                "; the paper profile takes the points as given, one per boundary pixel (a "
-                "polygon's vertices alone fit no tangent): give every boundary pixel, or use "
-                "the robust profile, which resamples a sparse boundary"
-            )
-        return "no_candidates", text
-    if had_group:
-        noise = f" (boundary noise {counts.noise * scale:.3g} {unit})" if counts.noise > 0 else ""
-        text = (
-            f"the best grasp found reaches epsilon {epsilon:.4g}{regions}, below the quality "
-            f"floor min_quality={params.min_quality:g}{noise}"
-        )
-        round_, reach = _measured_round(boundary, normals, counts.noise)
-        faked = _FLOOR_PER_NOISE * counts.noise
-        rest = (
-            f"outline away from the frame ({counts.on_frame} of its boundary points lie "
-            f"within {FRAME_MARGIN:g} px of the frame of the picture, where an edge cannot "
-            "be told from a cut) "
-            if counts.on_frame
-            else "part "
-        )
-        if round_:
-            text += (
-                f": the part is round (90 % of its normals pass within {reach * scale:.3g} "
-                f"{unit} of the centre of mass, as the noise explains), and a round part "
-                "has no frictionless form closure"
-            )
-        elif tolerance and nominal >= (params.min_quality or 0.0) > 0:
-            # The grasp holds at its exact contacts: what it lacks is room for the
-            # fingers, not evidence of closure (fine teeth narrower than the regions).
-            text += (
-                f": at exact contacts four points reach epsilon {nominal:.4g}, so the "
-                "features a grasp would use are narrower than the contact regions; a "
-                "hand that places its fingers more precisely can pass a smaller "
-                "contact_tolerance"
-            )
-        elif epsilon < faked:
-            # A group in strict closure (the exact predicate, far above rounding) whose
-            # margin normals tilted by the noise alone can fake: no closure to rely on.
-            text += (
-                f": normals tilted by the boundary's noise alone reach epsilon {faked:.3g}, "
-                f"so the {rest}shows no frictionless form closure the picture can vouch for"
-            )
-        else:
-            text += f": no four contacts on the {rest}hold the part at that margin"
-        if counts.on_frame and not round_:
-            # Part of the outline is no surface (within FRAME_MARGIN of the frame: a cut,
-            # or an edge that cannot be told from one): the missing side may be that one.
-            text += "; a picture with the part further from the frame may"
-        return "below_quality_floor", f"{text} ({where})"
-    constraints = []
-    if params.margin > 0:
-        constraints.append(f"epsilon >= {params.margin:g}")
-    if params.min_contact_distance > 0:
-        constraints.append(
-            f"contacts at least {params.min_contact_distance * scale:g} {unit} apart"
-        )
-    if params.com_inside:
-        constraints.append("the centre of mass inside the contacts")
-    extra = f" with {', '.join(constraints)}" if constraints else ""
-    if exhausted:
-        # The Appendix scan's work bound (dualgrasp._search): no verdict on the rest.
-        text = (
-            f"the search stopped at its work bound (docs/robust.md, \"Bounded work\") "
-            f"before it found four of the {k} candidate points in force closure{extra}; "
-            "select=best searches a bounded subsample instead"
-        )
-        return "search_exhausted", f"{text} ({where})"
-    text = f"no four of the {k} candidate points are in force closure{extra}"
-    return "no_force_closure", f"{text} ({where})"

@@ -22,7 +22,7 @@ from ._image import _otsu
 from ._normals import corner_indices
 from ._types import Boundary
 
-__all__ = ["subpixel_boundary"]
+__all__ = ["GREY_EDGE_NOISE", "STAIRCASE_NOISE", "picture_noise", "subpixel_boundary"]
 
 FloatArray = NDArray[np.float64]
 
@@ -32,6 +32,18 @@ FloatArray = NDArray[np.float64]
 #: long, rare steps of a nearly axis-aligned line are left to the tangent fit, whose
 #: window spans them.
 SIGMA_STAIRCASE = 1.5
+#: Position noise (px) a binary picture's pixel staircase leaves on the boundary after the
+#: smoothing: the edge is known to within its pixel (uniform over 1 px: ``1 / sqrt(12)``
+#: px), averaged over the ``2 sqrt(pi) SIGMA_STAIRCASE`` px a Gaussian of that width
+#: weighs: 0.125 px. A binary picture shows no sensor noise (the threshold took it): what
+#: its outline does beyond this is its shape (``docs/robust.md``, "Measurement").
+STAIRCASE_NOISE = float(1.0 / np.sqrt(12.0) / np.sqrt(2.0 * np.sqrt(np.pi) * 1.5))
+#: Position error (px) of the sub-pixel crossing itself on a clean 8-bit grey edge (the
+#: bilinear interpolant's bias, the grey levels' rounding): the boundary noise measured on
+#: anti-aliased discs of radius 20-250 px is 0.024-0.034 px.
+GREY_EDGE_NOISE = 0.035
+#: Most boundary points :func:`picture_noise` reads the grey levels about.
+NOISE_SAMPLES = 512
 #: Gaussian smoothing (px) of a boundary placed on grey levels: only the crossings' noise.
 SIGMA_GREY = 0.7
 #: Smoothing (px) of the pixel chain for the directions along which grey levels are read.
@@ -128,11 +140,23 @@ def subpixel_boundary(
     pixels about them only: 2-3 ms for 3000 points, whatever the image size (and 1 ms
     more with ``level=None``, for Otsu's threshold).
     """
+    return _subpixel_boundary(boundary, image, level=level, max_points=max_points)[0]
+
+
+def _subpixel_boundary(
+    boundary: Boundary,
+    image: NDArray[np.generic] | None,
+    *,
+    level: float | None = None,
+    max_points: int | None = None,
+) -> tuple[Boundary, bool]:
+    """:func:`subpixel_boundary`, and whether the edge has grey levels (False for a
+    binary picture's staircase and for a boundary given as points)."""
     if image is None:
         cap = MAX_RESAMPLED if max_points is None else min(MAX_RESAMPLED, int(max_points))
         if cap < 3:
             raise InvalidParameterError("max_points must be at least 3")
-        return _from_points(boundary, cap)
+        return _from_points(boundary, cap), False
     img = np.asarray(image)
     if img.dtype == np.bool_:
         img = img.view(np.uint8)
@@ -286,6 +310,85 @@ def _bilinear(img: NDArray[np.generic], x: FloatArray, y: FloatArray) -> FloatAr
     return np.asarray(top * (1.0 - fy) + bottom * fy, dtype=np.float64)
 
 
+def picture_noise(
+    pixel_boundary: NDArray[np.float64],
+    points: NDArray[np.float64],
+    image: NDArray[np.generic],
+    level: float,
+    grey: bool | None = None,
+) -> float:
+    """How far (px) the picture's own noise can move the sub-pixel boundary's points.
+
+    What a picture can get wrong about an edge, not what the edge does (a real outline's
+    detail is its shape):
+
+    - a binary picture (no grey levels across the edge, as :func:`subpixel_boundary`
+      decides it): its pixel staircase, ``STAIRCASE_NOISE``;
+    - a grey one: the sub-pixel crossing's own error on a clean 8-bit edge,
+      ``GREY_EDGE_NOISE``, and the sensor's (and JPEG's) grey-level noise over the edge's
+      slope, ``sigma_grey / g``, averaged over the ``2 sqrt(pi) SIGMA_GREY`` px the
+      crossings' smoothing weighs, added in quadrature. ``sigma_grey`` is the robust
+      spread (1.4826 x the median absolute value) of the second difference of pixels 3, 5
+      and 7 px either side of the edge along its normal, over ``sqrt(6)``, with the
+      grey levels' own quantisation (``1 / sqrt(12)``) added; ``g`` the median slope
+      (grey levels per px) across the edge, from 1 px either side.
+
+    Parameters
+    ----------
+    pixel_boundary : (m, 2) float64 array
+        The traced boundary's pixel centres (px), in ``image``'s coordinates.
+    points : (k, 2) float64 array
+        The sub-pixel boundary (:func:`subpixel_boundary`), object on the right.
+    image : (height, width) uint8, uint16 or bool array
+        The grey image the boundary was found in.
+    level : float
+        The segmentation threshold.
+    grey : bool, optional
+        Whether the edge has grey levels, when the sub-pixel stage has decided it
+        (``_subpixel_boundary``); decided here as it does otherwise.
+
+    Returns
+    -------
+    float
+        ``sigma`` (px).
+    """
+    img = np.asarray(image)
+    if img.dtype == np.bool_:
+        img = img.view(np.uint8)
+    if grey is None:
+        pixels = np.rint(np.asarray(pixel_boundary)).astype(np.intp)
+        grey = len(pixels) > 0 and _iso_level(img, pixels, level)[1]
+    if not grey:
+        return STAIRCASE_NOISE
+    q = np.asarray(points, dtype=np.float64)
+    t = roll(q, -2) - roll(q, 2)
+    # Medians of a few hundred points are as good as of all: at most NOISE_SAMPLES of
+    # them, evenly spaced along the boundary.
+    every = max(1, q.shape[0] // NOISE_SAMPLES)
+    q, t = q[::every], t[::every]
+    t /= np.maximum(np.hypot(t[:, 0], t[:, 1]), 1e-12)[:, None]
+    out = np.column_stack((t[:, 1], -t[:, 0]))  # outward: the object is on the right
+    h, w = img.shape
+
+    def at(offset: float, exact: bool = False) -> FloatArray:
+        x, y = q[:, 0] + offset * out[:, 0], q[:, 1] + offset * out[:, 1]
+        if exact:
+            return _bilinear(img, x, y)
+        # Whole pixels: interpolation would average the noise away.
+        xi = np.clip(np.rint(x).astype(np.intp), 0, w - 1)
+        yi = np.clip(np.rint(y).astype(np.intp), 0, h - 1)
+        return np.asarray(img[yi, xi], dtype=np.float64)
+
+    slope = float(np.median(np.abs(at(-1.0, True) - at(1.0, True)))) / 2.0
+    second = np.concatenate(
+        [at(sign * 3.0) - 2.0 * at(sign * 5.0) + at(sign * 7.0) for sign in (1.0, -1.0)]
+    )
+    spread = 1.4826 * float(np.median(np.abs(second))) / float(np.sqrt(6.0))
+    spread = float(np.hypot(spread, 1.0 / np.sqrt(12.0)))
+    sensor = spread / max(slope, 1e-12) / float(np.sqrt(2.0 * np.sqrt(np.pi) * SIGMA_GREY))
+    return float(np.hypot(sensor, GREY_EDGE_NOISE))
+
+
 def _iso_level(img: NDArray[np.generic], pixels: NDArray[np.intp], t: float) -> tuple[float, bool]:
     """The crossing level about the boundary pixels, and whether their edge has grey levels."""
     h, w = img.shape
@@ -312,7 +415,10 @@ def _iso_level(img: NDArray[np.generic], pixels: NDArray[np.intp], t: float) -> 
     return iso, middle >= MIN_GREY_FRACTION * v.size
 
 
-def _from_image(boundary: Boundary, img: NDArray[np.generic], t: float) -> Boundary:
+def _from_image(
+    boundary: Boundary, img: NDArray[np.generic], t: float
+) -> tuple[Boundary, bool]:
+    """The sub-pixel boundary on the image, and whether its edge has grey levels."""
     pts = np.asarray(boundary.points, dtype=np.float64)
     m = pts.shape[0]
     h, w = img.shape
@@ -334,7 +440,7 @@ def _from_image(boundary: Boundary, img: NDArray[np.generic], t: float) -> Bound
     x_hi = min(math.ceil(float(origin[:, 0].max())) + reach, w - 1)
     y_hi = min(math.ceil(float(origin[:, 1].max())) + reach, h - 1)
     if x_hi - x_lo < 1 or y_hi - y_lo < 1:  # the boundary is not in this image
-        return _from_points(boundary)
+        return _from_points(boundary), grey
     crop = img[y_lo : y_hi + 1, x_lo : x_hi + 1]  # a view: converted tile by tile
     local = origin - np.array([x_lo, y_lo], dtype=np.float64)
 
@@ -387,7 +493,7 @@ def _from_image(boundary: Boundary, img: NDArray[np.generic], t: float) -> Bound
     # them out again, or long windows would weigh one side of a point more than the other.
     moved = _resample(origin + s[:, None] * outward, m)
     moved = _smooth_between_corners(moved, SIGMA_GREY if grey else SIGMA_STAIRCASE)
-    return _with_points(boundary, moved) if _usable(moved) else _from_points(boundary)
+    return (_with_points(boundary, moved) if _usable(moved) else _from_points(boundary)), grey
 
 
 def _remap(img: NDArray[np.generic], x: FloatArray, y: FloatArray) -> FloatArray:

@@ -54,6 +54,7 @@ EXPORTED = {
     "Contact",
     "ContactRegion",
     "Quality",
+    "Alternative",
     "SearchStats",
     "Part",
     # errors
