@@ -200,7 +200,16 @@ def _regions_of(result):  # type: ignore[no-untyped-def]
     wrench = boundary_wrenches(result.boundary, result.normals, result.quality.torque_scale)
     eligible = result.normals.fit_error < p.max_fit_error
     contacts = np.array([c.index for c in result.contacts], dtype=np.intp)
-    spans = independent_regions(wrench, result.boundary.points, eligible, contacts, p.min_quality)
+    # The same hand as the planner's: fingertips apart, within reach.
+    spans = independent_regions(
+        wrench,
+        result.boundary.points,
+        eligible,
+        contacts,
+        p.min_quality,
+        min_distance=max(p.min_contact_distance, p.finger_width),
+        max_span=p.max_span,
+    )
     return wrench, eligible, spans
 
 
@@ -241,14 +250,20 @@ def test_regions_hold_for_sampled_tuples_and_are_maximal(make) -> None:  # type:
         assert exact_force_closure(row)
     assert np.all(_signs_ok(w))
     # Maximality: one more point at either end of any region is either not a place a
-    # finger may land (a corner, another region) or breaks some tuple.
+    # finger may land (a corner, another region, closer to another region than the
+    # fingertips' separation) or breaks some tuple.
     m = len(result.boundary.points)
     taken = np.concatenate(regions)
+    pts = result.boundary.points
+    apart = max(result.params.min_contact_distance, result.params.finger_width)
     for i, r in enumerate(regions):
         for nxt in ((r[0] - 1) % m, (r[-1] + 1) % m):
             if not eligible[nxt] or nxt in taken:
                 continue
             others = [regions[j] for j in range(4) if j != i]
+            gaps = np.hypot(*(pts[np.concatenate(others)] - pts[nxt]).T)
+            if gaps.min() < apart:
+                continue
             grid = np.array(list(itertools.product(*others)))
             tuples = np.insert(grid, i, nxt, axis=1)
             tw = wrench[tuples]
