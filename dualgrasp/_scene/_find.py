@@ -23,6 +23,7 @@ from ._regions import (
     _fill_specks,
     _mask_rule,
     _regions,
+    _support_holes,
 )
 
 #: Default ``min_area``: this share of the picture (or the work area), at least
@@ -168,7 +169,10 @@ def find_parts(
     Scene
         Its ``parts`` are every region considered: the parts, then those that are no
         part (on a flattened or smoothed picture, an outline off the edges along more
-        than ``MAX_FLAT_SHARE`` of it), listed with what failed.
+        than ``MAX_FLAT_SHARE`` of it), listed with what failed. A region that is no
+        part and reaches the frame may be the support the parts lie on (a sheet, a
+        tray): its holes of ``min_area`` px or more that lie on edges all round against
+        it are parts (``_parts_on_supports``).
 
     Raises
     ------
@@ -255,6 +259,9 @@ def find_parts(
                         f"along {share:.0%} of its length, more than {MAX_FLAT_SHARE:.0%}: the "
                         "threshold crosses the lamp's light or the noise there, not a part's edge"
                     )
+            stats, centroids = _parts_on_supports(
+                measured, labels, stats, centroids, kept, refused, evidence, limit, floor
+            )
             whole = [k for k in kept if k not in refused]
             if not whole:
                 k = max(kept, key=lambda j: int(stats[j, cv2.CC_STAT_AREA]))
@@ -319,6 +326,70 @@ def find_parts(
         flattened=flattened,
         smoothed=smoothed,
     )
+
+
+def _parts_on_supports(
+    picture: NDArray[np.generic],
+    labels: NDArray[np.int32],
+    stats: NDArray[np.int32],
+    centroids: NDArray[np.float64],
+    kept: list[int],
+    refused: dict[int, str],
+    evidence: dict[int, tuple[float, float | None]],
+    limit: int,
+    floor: float,
+) -> tuple[NDArray[np.int32], NDArray[np.float64]]:
+    """Give the parts that lie on a region that is no part their own regions (in place:
+    ``labels``, ``kept``, ``refused``, ``evidence``; the grown statistics returned).
+
+    One threshold of the picture makes two classes, and the border's class the
+    background; a sheet, a tray or a light box under the parts is a third level, which
+    falls into the parts' class: the "part" is then the support, whose outline runs
+    partly across flat picture or along the frame (no part), and the real parts are its
+    holes. So every hole of ``min_area`` px or more of a region that is no part is judged
+    against that region as its surround (:func:`_support_holes`), with the same evidence
+    and the same rule as every region of the picture: a part when its outline lies on
+    edges all round. What lies inside it (print, a bore's rim) is the part's. The
+    largest support first, so that a support nested in a hole of another is the
+    other's part's.
+    """
+    h, w = labels.shape
+    for k in sorted(refused, key=lambda j: (-int(stats[j, cv2.CC_STAT_AREA]), j)):
+        if k not in kept:
+            continue  # inside a part found on a larger support
+        if not _cut_edges(stats, k, w, h):
+            # Fully in view: a part that the threshold or its light cut (a key's
+            # highlights), whose holes are its own (a bore, print).
+            continue
+        for origin, mask, share, edge in _support_holes(picture, labels, stats, k, limit, floor):
+            if edge is None or share > MAX_FLAT_SHARE:
+                continue
+            ox, oy = int(origin[0]), int(origin[1])
+            window = labels[oy : oy + mask.shape[0], ox : ox + mask.shape[1]]
+            nested = {int(v) for v in np.unique(window[mask])} - {0}
+            new = int(stats.shape[0])
+            window[mask] = new
+            rows, cols = np.nonzero(mask)
+            x, y = int(cols.min()), int(rows.min())
+            area = int(rows.size)
+            stats = np.vstack(
+                (
+                    stats,
+                    np.array(
+                        [[x + ox, y + oy, int(cols.max()) - x + 1, int(rows.max()) - y + 1, area]],
+                        np.int32,
+                    ),
+                )
+            )
+            centroids = np.vstack(
+                (centroids, [[float(cols.sum()) / area + ox, float(rows.sum()) / area + oy]])
+            )
+            kept[:] = [j for j in kept if j not in nested] + [new]
+            for j in nested:
+                refused.pop(j, None)
+                evidence.pop(j, None)
+            evidence[new] = (share, edge)
+    return stats, centroids
 
 
 def _size(shape: tuple[int, ...]) -> str:

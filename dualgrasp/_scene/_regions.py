@@ -310,3 +310,49 @@ def _a_pixel(labels: NDArray[np.int32], stats: NDArray[np.int32], k: int) -> tup
     box = labels[y : y + bh, x : x + bw]
     row, col = np.unravel_index(int(np.argmax(box == k)), box.shape)
     return y + int(row), x + int(col)
+
+
+def _support_holes(
+    picture: NDArray[np.generic],
+    labels: NDArray[np.int32],
+    stats: NDArray[np.int32],
+    k: int,
+    limit: int,
+    floor: float,
+) -> list[tuple[NDArray[np.int32], NDArray[np.bool_], float, float | None]]:
+    """The holes of region ``k`` of ``limit`` px or more, each judged against ``k`` as
+    its surround: what a part of the other polarity lying on ``k`` (a sheet, a tray, a
+    light box under the parts) would be.
+
+    A hole is everything that region ``k`` encloses (4-connected, the dual of the
+    regions' 8-connectivity), nested regions included: what lies inside a part is the
+    part's. Its evidence is :func:`_edge_evidence` with ``k`` as the outside (the hole
+    shows its support, not the picture's border, around it).
+
+    Returns, per hole: its window's origin ``(x, y)`` in ``labels``, its mask in that
+    window (its bounding box, grown by as far as its evidence looks), and its share of
+    outline on no edge and edge step (grey levels).
+    """
+    bx, by = int(stats[k, cv2.CC_STAT_LEFT]), int(stats[k, cv2.CC_STAT_TOP])
+    bw, bh = int(stats[k, cv2.CC_STAT_WIDTH]), int(stats[k, cv2.CC_STAT_HEIGHT])
+    window = labels[by : by + bh, bx : bx + bw]
+    _, hole_labels, hole, inside = _holes(window, k)
+    found = []
+    pad = EDGE_BAND[1] + EDGE_WINDOW + 1  # as far as the hole's evidence looks
+    for j in np.flatnonzero(inside & (hole[:, cv2.CC_STAT_AREA] >= limit)).tolist():
+        hx, hy, hw, hh = (int(v) for v in hole[j, :4])
+        x0, y0 = max(hx - pad, 0), max(hy - pad, 0)
+        x1, y1 = min(hx + hw + pad, bw), min(hy + hh + pad, bh)
+        mask = hole_labels[y0:y1, x0:x1] == j
+        # The hole as region 1 on the support (label 0); everything else (other
+        # regions, the picture beyond the support) neither (label 2). The hole lies
+        # strictly inside the support's box, framed by the support.
+        trial = np.where(window[y0:y1, x0:x1] == k, 0, 2).astype(np.int32)
+        trial[mask] = 1
+        tstats = np.zeros((2, 5), np.int32)
+        tstats[1] = (hx - x0, hy - y0, hw, hh, int(hole[j, cv2.CC_STAT_AREA]))
+        share, edge = _edge_evidence(
+            picture[by + y0 : by + y1, bx + x0 : bx + x1], trial, tstats, 1, limit, floor
+        )
+        found.append((np.array([bx + x0, by + y0], np.int32), mask, share, edge))
+    return found
