@@ -346,12 +346,14 @@ def _parts_on_supports(
     background; a sheet, a tray or a light box under the parts is a third level, which
     falls into the parts' class: the "part" is then the support, whose outline runs
     partly across flat picture or along the frame (no part), and the real parts are its
-    holes. So every hole of ``min_area`` px or more of a region that is no part is judged
-    against that region as its surround (:func:`_support_holes`), with the same evidence
-    and the same rule as every region of the picture: a part when its outline lies on
-    edges all round. What lies inside it (print, a bore's rim) is the part's. The
-    largest support first, so that a support nested in a hole of another is the
-    other's part's.
+    holes. A support continues beyond the view (it reaches the frame); a region that is
+    no part fully in view may be a part that its own light cut, whose holes are its own.
+    So every hole of ``min_area`` px or more of a region that is no part and reaches the
+    frame is judged against that region as its surround (:func:`_support_holes`), with
+    the same evidence and the same rule as every region of the picture: a part when its
+    outline lies on edges all round. What lies inside it (print, a bore's rim) is the
+    part's. The largest support first, so that a support nested in a hole of another is
+    the other's part's.
     """
     h, w = labels.shape
     for k in sorted(refused, key=lambda j: (-int(stats[j, cv2.CC_STAT_AREA]), j)):
