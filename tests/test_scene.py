@@ -867,8 +867,11 @@ def test_a_thin_part_below_min_area_says_how_to_keep_it() -> None:
     detail = err.value.detail
     assert "906 px" in detail and "min_area=1024" in detail
     assert "lower min_area" in detail
-    scene = find_parts(img, min_area=900)
+    # The advice is exact: min_area is inclusive, a part of exactly min_area px is kept.
+    scene = find_parts(img, min_area=906)
     assert [p.area for p in scene.parts] == [906]
+    with pytest.raises(dualgrasp.NoObjectError, match="min_area=907"):
+        find_parts(img, min_area=907)
 
 
 def test_at_outside_the_work_area_says_so() -> None:
@@ -910,3 +913,53 @@ def test_an_empty_dark_table_at_12_mp_is_no_object(noise: float, quality: int) -
     assert ok
     with pytest.raises(dualgrasp.NoObjectError):
         plan_grasp_from_image(buf.tobytes(), GraspParams(objects="all"))
+
+
+# ----------------------------------------------------- each parameter exposed on its own
+# Pictures chosen so that a wrong offset, a wrong comparison or a wrong tie-break gives
+# another answer (the whole-pipeline scenes above land on the same one either way).
+
+
+def _squares(size: tuple[int, int], *boxes: tuple[int, int, int, int]) -> np.ndarray:
+    """A light picture with dark filled rectangles ``(x, y, w, h)`` (px, exact areas)."""
+    img = np.full(size, 200, np.uint8)
+    for x, y, w, h in boxes:
+        img[y : y + h, x : x + w] = 40
+    return img
+
+
+def test_a_part_of_exactly_min_area_is_a_part() -> None:
+    img = _squares((240, 320), (40, 50, 30, 30), (200, 120, 20, 20))  # 900 and 400 px
+    assert [p.area for p in find_parts(img, min_area=900).parts] == [900]
+    assert [p.area for p in find_parts(img, min_area=400).parts] == [900, 400]
+    assert [p.area for p in find_parts(img, min_area=401).parts] == [900]
+
+
+def test_the_default_min_area_is_the_work_areas_not_the_pictures() -> None:
+    # A 10 x 10 px part (100 px) in a 100 x 80 px work area far from the origin and from
+    # the centre of a 640 x 480 px picture: the work area's default (16 px) keeps it, the
+    # picture's (154 px) would not.
+    from dualgrasp._scene import default_min_area
+
+    roi = (480, 30, 100, 80)
+    img = _squares((480, 640), (520, 60, 10, 10))
+    assert default_min_area(640 * 480) > 100 > default_min_area(100 * 80)
+    scene = find_parts(img, roi=roi)
+    assert scene.min_area == default_min_area(100 * 80)
+    assert [(p.bbox, p.area) for p in scene.parts] == [((520, 60, 10, 10), 100)]
+    assert scene.parts[0].center_of_mass == (524.5, 64.5)
+    with pytest.raises(dualgrasp.NoObjectError):
+        find_parts(img)  # the whole picture: a speck
+    result = plan_grasp_from_image(encode_png(img), roi=roi)
+    assert result.object is not None and result.object.bbox == (520, 60, 10, 10)
+
+
+def test_of_two_parts_of_equal_area_largest_is_the_lower_id() -> None:
+    # Equal areas, neither cut: the documented tie-break is the lower id (top to bottom,
+    # then left to right), in either placement of the two.
+    for boxes in [((40, 40, 60, 60), (200, 120, 60, 60)), ((200, 40, 60, 60), (40, 120, 60, 60))]:
+        img = _squares((240, 320), *boxes)
+        result = plan_grasp_from_image(encode_png(img))
+        assert [p.area for p in result.objects] == [3600, 3600]
+        assert result.object is not None and result.object.id == 0
+        assert result.object.bbox == boxes[0]

@@ -255,3 +255,23 @@ def test_a_point_on_a_rail_is_no_part_there() -> None:
     with pytest.raises(dualgrasp.NoObjectError) as err:
         plan_grasp_from_image(b.encoded(), at=(cx, cy))
     assert abs(nearest_said(err) - 30.0) <= 1.0
+
+
+def test_a_belt_in_a_work_area_keeps_the_pictures_coordinates() -> None:
+    # The belt band is found within the work area: its offset is the work area's plus the
+    # band's. A work area away from the origin (and not centred) moves nothing.
+    b = scaled("640x480", rail=100, rail_level=205, belt=140, plate_level=55,
+               plate=(150.0, 110.0), angle=0.0, noise=0.0)  # fmt: skip
+    grey = b.grey()
+    whole = find_parts(grey)
+    placed = b.placed()
+    assert placed is not None
+    roi = (20, 10, 600, 460)
+    scene = find_parts(grey, roi=roi)
+    assert scene.roi != roi  # the belt: parts were looked for on it alone
+    assert scene.roi[0] >= 20 and scene.roi[1] >= 10 + 90  # within the rails, not above
+    assert [p.bbox for p in scene.parts] == [p.bbox for p in whole.parts]
+    assert abs(np.array(scene.parts[0].bbox) - np.array(placed.bbox(b.size))).max() <= 1
+    assert np.hypot(*(np.array(scene.parts[0].center_of_mass) - b.center_of_mass())) <= 1.0
+    result = plan_grasp_from_image(b.encoded(), roi=roi)
+    assert_plate_grasped(b, result)
