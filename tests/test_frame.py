@@ -398,3 +398,76 @@ def test_any_homography_gives_a_result_or_a_parameter_error() -> None:
         outcomes.add("answered")
         json.dumps(dg.result_to_dict(result), allow_nan=False)
     assert outcomes == {"refused", "answered"}
+
+
+# ------------------------------------- the frame stage under maps that expose each step
+# An affine map with different x and y scales and a shear: each axis of the Jacobian, the
+# normal's length and the flags' resampling give another answer when any is wrong. Under
+# an affine map centroids map to centroids and areas scale by |det A|: exact references.
+A_SHEAR = np.array([[0.21, 0.06], [-0.02, 0.37]])  # mm per px, det 0.0789
+T_SHEAR = np.array([3.0, -2.0])
+H_SHEAR = (*A_SHEAR[0], T_SHEAR[0], *A_SHEAR[1], T_SHEAR[1], 0.0, 0.0, 1.0)
+
+
+def _plate_px() -> dg.Boundary:
+    """A 120 x 80 px rectangle sampled at every px, away from the origin."""
+    top = [(x, 40.0) for x in np.arange(30.0, 150.0)]
+    right = [(150.0, y) for y in np.arange(40.0, 120.0)]
+    bottom = [(x, 120.0) for x in np.arange(150.0, 30.0, -1.0)]
+    left = [(30.0, y) for y in np.arange(120.0, 40.0, -1.0)]
+    return dg.boundary_from_points(np.array(top + right + bottom + left))
+
+
+@pytest.mark.parametrize("area_share", [0.995, 0.9], ids=["pixel count", "with holes"])
+def test_the_centre_of_mass_maps_as_a_point_under_an_anisotropic_sheared_map(
+    area_share: float,
+) -> None:
+    # The part's pixels' centre is off the outline's (a bore, or the pixel count): 0.995 of
+    # the area goes through the Jacobian (a swapped column moves it by a mm), 0.9 through
+    # the holes' lump.
+    b = _plate_px()
+    offset = np.array([4.0, -3.0])
+    given = dataclasses.replace(
+        b, center_of_mass=b.center_of_mass + offset, area=b.area * area_share
+    )
+    planned, frame = dg.boundary_to_plane(given, dg.Calibration(homography=H_SHEAR))
+    true_com = A_SHEAR @ given.center_of_mass + T_SHEAR
+    assert np.hypot(*(np.array(frame.center_of_mass) - true_com)) < 1e-6
+    true_area = given.area * abs(float(np.linalg.det(A_SHEAR)))
+    assert frame.boundary.area == pytest.approx(true_area, rel=1e-9)
+    # planning units: the mean footprint of a pixel
+    assert frame.scale == pytest.approx(np.sqrt(abs(float(np.linalg.det(A_SHEAR)))), rel=1e-9)
+    np.testing.assert_allclose(planned.center_of_mass * frame.scale, true_com, atol=1e-6)
+
+
+def test_contact_normals_in_the_picture_are_unit_and_the_planes_mapped_back() -> None:
+    result = dg.plan_grasp_from_boundary(
+        _plate_px().points, dg.GraspParams(calibration=dg.Calibration(homography=H_SHEAR))
+    )
+    assert result.found and result.plane is not None
+    inverse = np.linalg.inv(A_SHEAR)
+    for c in result.contacts:
+        n = np.array(c.normal)
+        assert np.hypot(*n) == pytest.approx(1.0, abs=1e-9)
+        assert c.world_normal is not None
+        assert np.hypot(*c.world_normal) == pytest.approx(1.0, abs=1e-9)
+        # a push along world_normal, seen in the picture
+        seen = inverse @ np.array(c.world_normal)
+        np.testing.assert_allclose(n, seen / np.hypot(*seen), atol=1e-6)
+
+
+def test_frame_flags_follow_the_nearest_source_point_when_resampled() -> None:
+    b = _plate_px()
+    m = len(b.points)
+    flags = np.zeros(m, bool)
+    flags[17:61] = True  # along the top side, mid-side to mid-side
+    flags[203:251] = True  # and along the bottom one
+    cal = dg.Calibration(homography=H_SHEAR)
+    planned, frame = dg.boundary_to_plane(dataclasses.replace(b, on_frame=flags), cal)
+    assert planned.on_frame is not None and len(planned.on_frame) == m
+    source = cal.to_plane(b.points)  # mm, the picture's points mapped
+    resampled = planned.points * frame.scale
+    assert np.abs(resampled - source).max() > 0.05  # the resampling moved them
+    gaps = resampled[:, None, :] - source[None, :, :]
+    nearest = np.argmin(np.hypot(gaps[..., 0], gaps[..., 1]), axis=1)
+    np.testing.assert_array_equal(planned.on_frame, flags[nearest])
