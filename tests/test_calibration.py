@@ -232,3 +232,44 @@ def dataclass_replace(cal: dg.Calibration, **changes: object) -> dg.Calibration:
 def test_bad_arrays_are_parameter_errors(kwargs: dict[str, object], words: str) -> None:
     with pytest.raises(dg.InvalidParameterError, match=words):
         dg.Calibration(**kwargs)  # type: ignore[arg-type]
+
+
+# ------------------------------------------ the chessboard (``dualgrasp._chessboard``)
+# The board's corners in the picture are known (drawn through the camera): the
+# calibration's own figure and its accuracy are checked against them.
+BOARD = np.column_stack((np.arange(54) % 9, np.arange(54) // 9)).astype(np.float64)
+
+
+@cache
+def _blurred_noisy_board(sigma: float = 2.0, noise: float = 6.0) -> bytes:
+    """The board out of focus (Gaussian blur, px) with sensor noise (grey levels)."""
+    grey = cv2.imdecode(np.frombuffer(scenes.render_chessboard(), np.uint8), cv2.IMREAD_GRAYSCALE)
+    g = cv2.GaussianBlur(grey.astype(np.float64), (0, 0), sigma)
+    g += np.random.default_rng(3).normal(0.0, noise, g.shape)
+    ok, buf = cv2.imencode(".png", np.clip(np.rint(g), 0, 255).astype(np.uint8))
+    assert ok
+    return bytes(buf.tobytes())
+
+
+def test_a_blurred_noisy_board_is_located_to_sub_pixel_accuracy() -> None:
+    # The corners are refined to sub-pixel accuracy: found only to the board search's own
+    # accuracy, the corners of this board are 0.15 px off (RMS) and its reported error 0.65
+    # px; refined, 0.08 px and 0.2 px.
+    doc = dg.calibrate_chessboard(_blurred_noisy_board(), (9, 6), 20.0)
+    cal = dg.calibration_from_dict(doc)
+    truth = scenes.apply(scenes.camera_homography(), BOARD * 20.0 + np.array([-80.0, -50.0]))
+    error = float(np.sqrt(np.mean(np.sum((cal.to_picture(BOARD * 20.0) - truth) ** 2, axis=1))))
+    assert error < 0.11
+    assert doc["reprojection_error_px"] < 0.4
+
+
+def test_the_reprojection_error_is_in_pixels_whatever_the_square_size() -> None:
+    # The same picture: the same corners, the same error in px; only the plane's mm scale.
+    docs = [dg.calibrate_chessboard(_blurred_noisy_board(), (9, 6), s) for s in (20.0, 4.0)]
+    assert docs[0]["reprojection_error_px"] > 0.01
+    assert docs[0]["reprojection_error_px"] == pytest.approx(
+        docs[1]["reprojection_error_px"], abs=2e-4
+    )
+    c20, c4 = (dg.calibration_from_dict(d) for d in docs)
+    seen = np.array([[400.0, 300.0], [1200.0, 900.0]])
+    np.testing.assert_allclose(c20.to_plane(seen), 5.0 * c4.to_plane(seen), rtol=1e-4, atol=1e-3)
