@@ -169,9 +169,13 @@ def test_exactly_one_input() -> None:
 # ---------------------------------------------------------------- retry rules
 
 
+@cache
+def _answer_json() -> str:
+    return json.dumps(result_to_dict(dualgrasp.plan_grasp_from_boundary(ellipse_boundary())))
+
+
 def _answer() -> dict[str, Any]:
-    d = result_to_dict(dualgrasp.plan_grasp_from_boundary(ellipse_boundary()))
-    out: dict[str, Any] = json.loads(json.dumps(d))
+    out: dict[str, Any] = json.loads(_answer_json())
     return out
 
 
@@ -298,6 +302,146 @@ def test_async_retries(monkeypatch: pytest.MonkeyPatch) -> None:
     result = asyncio.run(run())
     assert result.search.boundary_points == _answer()["search"]["boundary_points"]
     assert waited == [3.0] and script.calls == 2
+
+
+# ---------------------------------- the retry rules, for both clients, status by status
+# Each rule is played on the sync and the async client alike: a scripted transport, the
+# waits recorded instead of slept, the clock fixed.
+NOW = 1_900_000_000.0  # a fixed "now" (s since the epoch) for HTTP-date Retry-After
+#: What may be retried: 503 (busy, a worker restarting, stopping). Everything else an
+#: answer says is final (a refused request is refused again).
+RETRIED = (503,)
+NOT_RETRIED = (400, 401, 403, 404, 405, 408, 409, 413, 415, 422, 429, 500, 501, 502, 504)
+
+
+def _play(kind: str, script: Script, monkeypatch: pytest.MonkeyPatch, **kw: Any) -> Any:
+    """Run one ``plan`` on the ``kind`` ("sync" or "async") client over ``script``:
+    ``(outcome, waits)``, the outcome the result or the ServiceError raised."""
+    waits: list[float] = []
+    monkeypatch.setattr("dualgrasp.client.time.time", lambda: NOW)
+    transport = httpx.MockTransport(script)
+    if kind == "sync":
+        monkeypatch.setattr("dualgrasp.client.time.sleep", waits.append)
+        try:
+            with Client("http://svc", transport=transport, **kw) as c:
+                return c.plan(image=b"x"), waits
+        except ServiceError as exc:
+            return exc, waits
+
+    async def fake_sleep(seconds: float) -> None:
+        waits.append(seconds)
+
+    monkeypatch.setattr("dualgrasp.client.asyncio.sleep", fake_sleep)
+
+    async def run() -> Any:
+        async with AsyncClient("http://svc", transport=transport, **kw) as c:
+            return await c.plan(image=b"x")
+
+    import asyncio
+
+    try:
+        return asyncio.run(run()), waits
+    except ServiceError as exc:
+        return exc, waits
+
+
+BOTH = pytest.mark.parametrize("kind", ["sync", "async"])
+
+
+def _http_date(offset_s: float) -> str:
+    import email.utils
+
+    return email.utils.formatdate(NOW + offset_s, usegmt=True)
+
+
+@BOTH
+@pytest.mark.parametrize(
+    ("retry_after", "waited"),
+    [
+        ("7", 7.0),  # delta-seconds
+        ("0", 0.0),
+        (_http_date(12.0), 12.0),  # a date in the future: until then
+        (_http_date(-40.0), 0.0),  # a date in the past: at once
+        (_http_date(3600.0), 30.0),  # far in the future: max_retry_wait
+        ("soon", 0.5),  # unreadable: the backoff
+    ],
+    ids=["seconds", "zero", "date-future", "date-past", "date-far", "unreadable"],
+)
+def test_retry_after_as_seconds_and_as_http_dates(
+    kind: str, retry_after: str, waited: float, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    script = Script(
+        _problem(503, "queue_full", **{"Retry-After": retry_after}),
+        httpx.Response(200, json=_answer()),
+    )
+    outcome, waits = _play(kind, script, monkeypatch, backoff=0.5, max_retry_wait=30.0)
+    assert isinstance(outcome, dualgrasp.GraspResult)
+    assert script.calls == 2
+    assert waits == [pytest.approx(waited, abs=1e-6)]
+
+
+@BOTH
+@pytest.mark.parametrize("status", RETRIED)
+def test_a_status_that_may_be_retried_is_retried_up_to_retries(
+    kind: str, status: int, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    script = Script(_problem(status, "queue_full"))
+    outcome, waits = _play(kind, script, monkeypatch, retries=3, backoff=0.1)
+    assert isinstance(outcome, ServiceError) and outcome.status == status
+    assert script.calls == 4 and waits == pytest.approx([0.1, 0.2, 0.4])
+
+
+@BOTH
+@pytest.mark.parametrize("status", NOT_RETRIED)
+def test_a_status_that_must_not_be_retried_is_sent_once(
+    kind: str, status: int, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # A Retry-After on a refusal changes nothing: the request was refused for its content.
+    script = Script(
+        _problem(status, f"code_{status}", **{"Retry-After": "1"}),
+        httpx.Response(200, json=_answer()),
+    )
+    outcome, waits = _play(kind, script, monkeypatch, retries=3)
+    assert isinstance(outcome, ServiceError) and outcome.status == status
+    assert script.calls == 1 and waits == []
+
+
+@BOTH
+@pytest.mark.parametrize("retries", [0, 1, 3])
+def test_connection_errors_are_retried_exactly_retries_times(
+    kind: str, retries: int, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    refused = [httpx.ConnectError("refused")] * (retries + 3)
+    script = Script(*refused, httpx.Response(200, json=_answer()))
+    outcome, waits = _play(kind, script, monkeypatch, retries=retries, backoff=0.1)
+    assert isinstance(outcome, ServiceError) and outcome.code == "connection_error"
+    assert outcome.status is None
+    assert script.calls == retries + 1
+    assert waits == pytest.approx([0.1 * 2**k for k in range(retries)])
+    # ... and as many failures as retries still end in the answer.
+    script = Script(*refused[:retries], httpx.Response(200, json=_answer()))
+    outcome, waits = _play(kind, script, monkeypatch, retries=retries, backoff=0.1)
+    assert isinstance(outcome, dualgrasp.GraspResult)
+    assert script.calls == retries + 1 and len(waits) == retries
+
+
+@BOTH
+def test_connection_errors_and_503_share_one_count(
+    kind: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    steps = [
+        httpx.ConnectError("refused"),
+        _problem(503, "worker_lost", **{"Retry-After": "2"}),
+        httpx.RemoteProtocolError("dropped"),
+    ]
+    script = Script(*steps, httpx.Response(200, json=_answer()))
+    outcome, waits = _play(kind, script, monkeypatch, retries=3, backoff=0.25)
+    assert isinstance(outcome, dualgrasp.GraspResult)
+    assert script.calls == 4 and waits == pytest.approx([0.25, 2.0, 1.0])
+    script = Script(*steps, httpx.Response(200, json=_answer()))
+    outcome, _ = _play(kind, script, monkeypatch, retries=2, backoff=0.25)
+    assert isinstance(outcome, ServiceError) and outcome.code == "connection_error"
+    assert script.calls == 3
 
 
 # ------------------------------------------- one model on both sides: every kind of result
