@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
+import math
 from typing import Any
 
 import cv2
@@ -37,6 +39,16 @@ def _results() -> list[tuple[str, GraspResult]]:
             "ellipse points, floor",
             dualgrasp.plan_grasp_from_boundary(
                 ellipse_boundary(), GraspParams(profile="paper", min_quality=0.99)
+            ),
+        ),
+        # A boundary given the other way round (orientation_reversed), planned in mm with
+        # a scale alone (the plane's scale is then carried by the calibration).
+        ("ellipse points reversed", dualgrasp.plan_grasp_from_boundary(ellipse_boundary()[::-1])),
+        (
+            "ellipse points reversed, mm_per_px",
+            dualgrasp.plan_grasp_from_boundary(
+                ellipse_boundary()[::-1],
+                GraspParams(calibration=dualgrasp.Calibration(mm_per_px=0.25)),
             ),
         ),
         ("tray, objects=all, homography", calibrated_tray()),
@@ -177,3 +189,88 @@ def test_parts_without_a_calibration_say_they_are_in_the_picture() -> None:
         assert (entry["frame"], entry["units"]) == ("image", "px")
         assert entry["planned_center_of_mass"] == list(part.center_of_mass)
     assert all(r.plane is None for r in result_from_dict(d).object_results)
+
+
+# ------------------------------------------------ every field of every result, by value
+#: GraspResult fields the JSON does not carry (result_from_dict's docstring): rebuilt as
+#: ``None`` / ``()``.
+NOT_CARRIED = {"image": None, "work_area": None, "outlines": ()}
+
+
+def _assert_same_by_value(rebuilt: GraspResult, result: GraspResult, *, top: bool) -> set[str]:
+    """Every field of ``rebuilt`` against ``result``, as far as the JSON carries it; the
+    names of the fields checked."""
+    checked = set()
+    for name in ("found", "condition", "contacts", "center_of_mass", "quality", "search",
+                 "reason", "reason_code", "object", "objects"):  # fmt: skip
+        assert getattr(rebuilt, name) == getattr(result, name), name
+        checked.add(name)
+    if top:  # every other part: the top level's params, no timings (not in the JSON)
+        assert rebuilt.params == result.params
+        assert rebuilt.timings_ms == result.timings_ms
+        assert rebuilt.objects_truncated == result.objects_truncated
+    checked |= {"params", "timings_ms", "objects_truncated"}
+    # The boundary and normals: known at the contacts, NaN elsewhere; the orientation.
+    assert len(rebuilt.boundary.points) == result.search.boundary_points
+    assert rebuilt.boundary.orientation_reversed == (
+        result.boundary.orientation_reversed if top else False
+    )
+    for c in result.contacts:
+        assert tuple(rebuilt.boundary.points[c.index]) == c.point
+        assert tuple(rebuilt.normals.normals[c.index]) == c.normal
+    checked |= {"boundary", "normals", "candidates"}
+    for name, value in NOT_CARRIED.items():
+        assert getattr(rebuilt, name) == value, name
+        checked.add(name)
+    # The plane: its calibration, centre of mass, the contacts' world points, and its
+    # scale when the calibration is a scale alone (else not in the JSON: NaN).
+    assert (rebuilt.plane is None) == (result.plane is None)
+    if result.plane is not None:
+        mine, theirs = rebuilt.plane, result.plane
+        assert mine is not None
+        assert mine.calibration == theirs.calibration == result.params.calibration
+        assert mine.center_of_mass == theirs.center_of_mass
+        assert mine.exact_scale == theirs.exact_scale
+        if theirs.exact_scale:
+            assert mine.scale == theirs.scale
+        else:
+            assert math.isnan(mine.scale)
+        if top:
+            assert mine.boundary.orientation_reversed == theirs.boundary.orientation_reversed
+        for c in result.contacts:
+            assert tuple(mine.boundary.points[c.index]) == c.world_point
+    checked.add("plane")
+    assert len(rebuilt.object_results) == len(result.object_results)
+    chosen = None if result.object is None else result.object.id
+    for part, mine_r, theirs_r in zip(
+        result.objects, rebuilt.object_results, result.object_results, strict=False
+    ):
+        _assert_same_by_value(mine_r, theirs_r, top=part.id == chosen)
+    checked.add("object_results")
+    return checked
+
+
+@pytest.mark.parametrize("dual_points", [False, True])
+@pytest.mark.parametrize(("name", "result"), RESULTS, ids=[n for n, _ in RESULTS])
+def test_every_field_comes_back_by_value(name: str, result: GraspResult, dual_points: bool) -> None:
+    d = _through_json(result_to_dict(result, include_dual_points=dual_points))
+    rebuilt = result_from_dict(d)
+    checked = _assert_same_by_value(rebuilt, result, top=True)
+    # No field is left out: a field added to GraspResult must be added here.
+    assert checked == {f.name for f in dataclasses.fields(GraspResult)}
+    if dual_points:
+        np.testing.assert_array_equal(rebuilt.candidates.index, result.candidates.index)
+        np.testing.assert_array_equal(rebuilt.candidates.sign, result.candidates.sign)
+        np.testing.assert_array_equal(rebuilt.candidates.dual, result.candidates.dual)
+    else:
+        assert len(rebuilt.candidates) == 0
+
+
+def test_the_kinds_include_a_reversed_boundary_and_a_calibrated_scale() -> None:
+    kinds = dict(RESULTS)
+    assert kinds["ellipse points reversed"].boundary.orientation_reversed
+    scaled = kinds["ellipse points reversed, mm_per_px"]
+    assert scaled.plane is not None and scaled.plane.exact_scale and scaled.plane.scale == 0.25
+    rebuilt = result_from_dict(_through_json(result_to_dict(scaled)))
+    assert rebuilt.boundary.orientation_reversed
+    assert rebuilt.plane is not None and rebuilt.plane.scale == 0.25
