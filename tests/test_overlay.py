@@ -380,3 +380,32 @@ def test_pipeline_boundary_result_without_grasp_renders() -> None:
     img = decode(render_overlay(result))
     assert img.shape[1] == 300 + 1 + 300
     assert not (img[HEADER : HEADER + 300] == np.array(CONTACT, np.uint8)).all(axis=2).any()
+
+
+def test_every_parts_contacts_are_drawn_where_they_are_on_a_scaled_panel() -> None:
+    # objects="all" on a 200 x 150 px picture: the panel shows it at twice its size, so a
+    # contact drawn at its picture coordinates is in the wrong place. Every part's four
+    # contacts (the planned part's and every other's) carry the contact colour at the
+    # panel position computed here from the scale alone.
+    img = np.full((150, 200), 215, np.uint8)
+    for x, y, w, h in [(20, 20, 50, 36), (110, 15, 44, 44), (60, 90, 70, 40)]:
+        img[y : y + h, x : x + w] = 35
+    ok, buf = cv2.imencode(".png", img)
+    assert ok
+    result = plan_grasp_from_image(buf.tobytes(), GraspParams(objects="all"), keep_image=True)
+    assert len(result.object_results) == 3 and all(r.found for r in result.object_results)
+    canvas = decode(render_overlay(result))
+    factor = 2  # ceil(300 / 200): the smallest whole upscale to the 300 px minimum
+
+    def on_canvas(x: float, y: float) -> tuple[float, float]:
+        return (x + 0.5) * factor - 0.5, HEADER + (y + 0.5) * factor - 0.5
+
+    drawn = 0
+    for part in result.object_results:
+        for contact in part.contacts:
+            assert pixel(canvas, *on_canvas(*contact.point)) == CONTACT, contact.point
+            drawn += 1
+    assert drawn == 12
+    # ... and not at the picture coordinates (up and to the left of them).
+    far = [c.point for r in result.object_results for c in r.contacts]
+    assert sum(near(canvas, x, HEADER + y, CONTACT, 1) > 0 for x, y in far) < len(far) // 2
