@@ -524,6 +524,21 @@ async def test_oversized_declared_image_never_reaches_a_worker(
     assert sum(pool.stats().jobs.values()) == before
 
 
+async def test_an_oversized_declared_mask_never_reaches_a_worker(
+    service_client: httpx.AsyncClient, service_app: Any
+) -> None:
+    # The mask's header is checked as the image's is: a small upload declaring 2.5 GP.
+    pool = service_app.state.pool
+    before = sum(pool.stats().jobs.values())
+    files = {
+        "image": ("part.png", PART_PNG, "image/png"),
+        "mask": ("mask.png", png_declaring(50000, 50000), "image/png"),
+    }
+    r = await service_client.post("/v1/grasp", files=files)
+    assert_problem(r, 413, "image_too_large")
+    assert sum(pool.stats().jobs.values()) == before
+
+
 # ---------------------------------------------------------------- request id, ops
 
 
@@ -613,6 +628,42 @@ async def test_api_keys(keyed_app: Any) -> None:
         assert_problem(r, 401, "unauthorized")
         for path in ("/healthz", "/readyz", "/metrics", "/openapi.json"):
             assert (await c.get(path)).status_code == 200, path
+
+
+def _v1_operations(app: Any) -> list[tuple[str, str]]:
+    """Every ``(method, path)`` of the app's ``/v1/*`` routes, from the app itself."""
+    ops = sorted(
+        (method, route.path)
+        for route in app.routes
+        if getattr(route, "path", "").startswith("/v1/")
+        for method in getattr(route, "methods", ()) or ()
+        if method not in ("HEAD", "OPTIONS")
+    )
+    # The generation finds what the API has (a guard against finding nothing).
+    assert {p for _, p in ops} >= {"/v1/grasp", "/v1/grasp/overlay", "/v1/calibrate"}
+    return ops
+
+
+async def test_every_v1_route_refuses_a_request_without_a_key_or_with_a_wrong_one(
+    keyed_app: Any,
+) -> None:
+    # Generated from the app's routes: a route added under /v1/ is covered without being
+    # listed. Refused before anything is read (the body is not even an image).
+    transport = httpx.ASGITransport(app=keyed_app)
+    async with httpx.AsyncClient(transport=transport, base_url="http://t") as c:
+        for method, path in _v1_operations(keyed_app):
+            for auth in (None, "Bearer wrong-key", "Bearer k-onex", "Bearer K-ONE", "k-one"):
+                headers = {"content-type": "image/png"}
+                if auth is not None:
+                    headers["authorization"] = auth
+                r = await c.request(method, path, content=b"x", headers=headers)
+                assert r.status_code == 401, (method, path, auth, r.text)
+                assert r.json()["code"] == "unauthorized"
+                assert r.headers["www-authenticate"].startswith("Bearer")
+            # The right key passes the door (and the garbage body is refused after it).
+            headers = {"content-type": "image/png", "authorization": "Bearer k-two"}
+            r = await c.request(method, path, content=b"x", headers=headers)
+            assert r.status_code != 401 and 400 <= r.status_code < 500, (method, path, r.text)
 
 
 # ---------------------------------------------------------------- CORS
