@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import json
 import os
+import sys
 import tempfile
 from collections.abc import AsyncIterator, Iterator
 from pathlib import Path
 from typing import Any
+from urllib.parse import quote
 
 import httpx
 import pytest
@@ -247,3 +249,81 @@ async def test_a_picture_of_another_size_than_the_calibrations_is_refused(
     assert r.status_code == 422 and r.json()["code"] == "calibration_image_size"
     inline = await _grasp(client, binned, homography=H)
     assert inline.status_code == 200, inline.text
+
+
+# ------------------------------------------------ names: no way out of their folder
+# Generated from the app: every query parameter that takes a NAME (a file of a folder, as
+# its description says) on every /v1/* route is tried with traversal in its plain and
+# URL-encoded forms, absolute paths and NUL. Each must be a 422 naming the parameter,
+# refused before the body is read, and no file outside the folder may be opened (an audit
+# hook records every open of the process; a canary calibration lies just outside).
+_OPENED: list[str] | None = None
+
+
+def _record_opens(event: str, args: tuple[Any, ...]) -> None:
+    if _OPENED is not None and event == "open" and isinstance(args[0], str | bytes | os.PathLike):
+        _OPENED.append(os.path.abspath(os.fsdecode(args[0])))
+
+
+sys.addaudithook(_record_opens)  # inert but while a test below records (_OPENED is a list)
+
+
+def _name_parameters(app: Any) -> list[tuple[str, str]]:
+    """``(path, parameter)`` of every /v1/* query parameter that names a file."""
+    found = [
+        (path, p["name"])
+        for path, ops in app.openapi()["paths"].items()
+        if path.startswith("/v1/")
+        for op in ops.values()
+        for p in op.get("parameters", ())
+        if p["in"] == "query" and "NAME" in p.get("description", "")
+    ]
+    assert ("/v1/grasp", "calibration") in found  # the generation finds what there is
+    return found
+
+
+def _traversals(outside: Path) -> list[str]:
+    """Query values (as sent, already URL-encoded) that try to leave the folder."""
+    absolute = quote(str(outside.with_suffix("")), safe="")
+    return [
+        "../outside", "..%2Foutside", "%2E%2E%2Foutside", "%2e%2e/outside", "..%5Coutside",
+        "..\\\\outside", "%252E%252E%252Foutside", "cells%2F..%2F..%2Foutside", "..", ".",
+        "../other/x", absolute, quote(str(outside), safe="/"), "%2Fetc%2Fpasswd",
+        "inside%00", "inside%00.json", "%00", "%00..%2Foutside", "~%2Foutside", "inside%2F",
+    ]  # fmt: skip
+
+
+async def test_every_name_parameter_refuses_traversal_and_reads_nothing_outside(
+    app: Any, client: httpx.AsyncClient, monkeypatch: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
+    global _OPENED
+    from service.calibrations import CalibrationStore
+
+    cells, other = tmp_path / "cells", tmp_path / "other"
+    cells.mkdir()
+    other.mkdir()
+    canary = {"mm_per_px": 0.5}
+    (cells / "inside.json").write_text(json.dumps(canary))
+    outside = tmp_path / "outside.json"
+    outside.write_text(json.dumps(canary))
+    (other / "x.json").write_text(json.dumps(canary))
+    monkeypatch.setattr(app.state, "calibrations", CalibrationStore(str(cells)))
+    headers = {"content-type": "image/png"}
+    root, folder = str(tmp_path), str(cells) + os.sep
+    _OPENED = []
+    try:
+        for path, name in _name_parameters(app):
+            # The control: a name in the folder is read, and the request goes on to the
+            # body (refused as no image: after the name, so nothing else differs).
+            r = await client.post(f"{path}?{name}=inside", content=b"x", headers=headers)
+            assert r.json()["code"] == "unsupported_image", r.text
+            assert str(cells / "inside.json") in _OPENED
+            for value in _traversals(outside):
+                r = await client.post(f"{path}?{name}={value}", content=b"x", headers=headers)
+                strays = [p for p in _OPENED if p.startswith(root) and not p.startswith(folder)]
+                assert strays == [], (path, name, value)
+                assert r.status_code == 422, (path, name, value, r.text)
+                assert r.json()["code"] == "invalid_parameter", (value, r.text)
+                assert name in r.json()["detail"]
+    finally:
+        _OPENED = None
