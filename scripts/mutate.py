@@ -1,0 +1,344 @@
+"""Mutation testing: plant small bugs in a module, run that module's own tests, count kills.
+
+A small runner of our own (no dependency beyond the test extra): it parses a module,
+lists every place where one of these mutations applies, draws a seeded sample of them,
+and for each one writes the mutated module into a copy of the repository and runs the
+module's own test files there (``MODULE_TESTS``) with ``pytest -x``. A mutant is *killed*
+when the tests fail (or error, or exceed the time limit), *survives* when they pass. The
+kill rate per module is printed at the end, with every survivor (file, line, mutation)
+to write a test for, or to show equivalent.
+
+Mutations (the kinds of bug an audit plants by hand):
+
+- ``compare``: a comparison flipped (``<`` to ``>=``, ``==`` to ``!=``, ...) or its
+  boundary moved (``<`` to ``<=``, ``>`` to ``>=`` and back);
+- ``constant``: an integer constant off by one (``n`` to ``n + 1`` and ``n - 1``), a
+  float constant by 10 % (``x`` to ``1.1 x``);
+- ``arith``: ``+`` and ``-`` swapped, ``*`` and ``/`` swapped;
+- ``boolean``: ``and`` and ``or`` swapped, a ``not`` dropped;
+- ``swap``: the first two positional arguments of a call swapped;
+- ``drop``: a call made for its effect (a statement of its own) dropped.
+
+Docstrings, ``__all__``, annotations and ``raise`` statements' messages are not
+mutated. Not part of CI (a module takes minutes); its latest figures are in
+docs/testing.md. Usage::
+
+    .venv/bin/python scripts/mutate.py dualgrasp/_frame.py service/calibrations.py \\
+        --per-module 20 --seed 1
+
+The repository itself is never modified: every mutant is written into a temporary copy.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ast
+import dataclasses
+import os
+import random
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+#: The test files that are each module's own (what a change to the module must keep
+#: green); pytest ``-k`` expressions after a ``::``. Modules not listed have no mutable
+#: logic of their own worth the time (``_errors``, ``log``) or are covered by Docker.
+MODULE_TESTS: dict[str, list[str]] = {
+    "dualgrasp/_arrays.py": ["tests/test_arrays.py"],
+    "dualgrasp/_best.py": ["tests/test_best.py"],
+    "dualgrasp/_boundary.py": ["tests/test_boundary.py"],
+    "dualgrasp/_calibration.py": ["tests/test_calibration.py"],
+    "dualgrasp/_chessboard.py": ["tests/test_calibration.py", "tests/test_frame.py::chessboard"],
+    "dualgrasp/_cli.py": ["tests/test_cli.py"],
+    "dualgrasp/_closure.py": ["tests/test_search.py", "tests/test_paper.py"],
+    "dualgrasp/_constraints.py": ["tests/test_best.py"],
+    "dualgrasp/_dual.py": ["tests/test_search.py", "tests/test_paper.py"],
+    "dualgrasp/_frame.py": ["tests/test_frame.py"],
+    "dualgrasp/_image.py": ["tests/test_image.py"],
+    "dualgrasp/_normals.py": ["tests/test_normals.py", "tests/test_robust_normals.py"],
+    "dualgrasp/_overlay.py": ["tests/test_overlay.py"],
+    "dualgrasp/_planner.py": ["tests/test_api.py", "tests/test_reasons.py"],
+    "dualgrasp/_quality.py": ["tests/test_search.py", "tests/test_best.py"],
+    "dualgrasp/_scene.py": ["tests/test_scene.py", "tests/test_scene_rails.py"],
+    "dualgrasp/_search.py": ["tests/test_search.py", "tests/test_paper.py"],
+    "dualgrasp/_serialize.py": ["tests/test_serialize.py"],
+    "dualgrasp/_subpixel.py": ["tests/test_robust_normals.py"],
+    "dualgrasp/_types.py": ["tests/test_api.py"],
+    "dualgrasp/client.py": ["tests/test_client.py::not live and not server"],
+    "service/app.py": ["tests/test_service_api.py"],
+    "service/auth.py": ["tests/test_service_api.py::api_key or v1_route"],
+    "service/calibrations.py": ["tests/test_service_calibration.py"],
+    "service/jobs.py": ["tests/test_service_pool.py"],
+    "service/limits.py": ["tests/test_service_api.py", "tests/test_service_overload.py"],
+    "service/metrics.py": ["tests/test_service_api.py::metrics"],
+    "service/middleware.py": ["tests/test_service_api.py", "tests/test_service_overload.py"],
+    "service/models.py": ["tests/test_service_api.py", "tests/test_service_openapi.py"],
+    "service/openapi.py": ["tests/test_service_openapi.py"],
+    "service/params.py": ["tests/test_service_api.py", "tests/test_service_scene.py"],
+    "service/pool.py": ["tests/test_service_pool.py"],
+    "service/problems.py": ["tests/test_service_api.py"],
+    "service/settings.py": ["tests/test_service_settings.py"],
+    "service/ui.py": ["tests/test_ui.py"],
+}
+
+_FLIP = {
+    ast.Lt: ast.GtE, ast.GtE: ast.Lt, ast.Gt: ast.LtE, ast.LtE: ast.Gt,
+    ast.Eq: ast.NotEq, ast.NotEq: ast.Eq, ast.Is: ast.IsNot, ast.IsNot: ast.Is,
+    ast.In: ast.NotIn, ast.NotIn: ast.In,
+}  # fmt: skip
+_BOUNDARY = {ast.Lt: ast.LtE, ast.LtE: ast.Lt, ast.Gt: ast.GtE, ast.GtE: ast.Gt}
+_ARITH = {ast.Add: ast.Sub, ast.Sub: ast.Add, ast.Mult: ast.Div, ast.Div: ast.Mult}
+
+
+@dataclasses.dataclass(frozen=True)
+class Mutant:
+    """One mutation: the source span it replaces and the text it puts there."""
+
+    kind: str
+    line: int
+    col: int
+    end_line: int
+    end_col: int
+    replacement: str
+    description: str
+
+    def apply(self, source: str) -> str:
+        lines = source.splitlines(keepends=True)
+        start = sum(len(x) for x in lines[: self.line - 1]) + _byte_to_char(
+            lines[self.line - 1], self.col
+        )
+        end = sum(len(x) for x in lines[: self.end_line - 1]) + _byte_to_char(
+            lines[self.end_line - 1], self.end_col
+        )
+        return source[:start] + self.replacement + source[end:]
+
+
+def _byte_to_char(line: str, offset: int) -> int:
+    """ast offsets count UTF-8 bytes."""
+    return len(line.encode("utf-8")[:offset].decode("utf-8", errors="ignore"))
+
+
+def _skipped_nodes(tree: ast.AST) -> set[int]:
+    """ids of nodes never mutated: docstrings, ``__all__``, annotations, raise messages."""
+    skip: set[int] = set()
+
+    def mark(node: ast.AST | None) -> None:
+        if node is not None:
+            skip.update(id(n) for n in ast.walk(node))
+
+    for node in ast.walk(tree):
+        body = getattr(node, "body", None)
+        if isinstance(body, list) and body and isinstance(body[0], ast.Expr):
+            value = body[0].value
+            if isinstance(value, ast.Constant) and isinstance(value.value, str):
+                mark(body[0])
+        if isinstance(node, ast.Assign | ast.AnnAssign):
+            targets = node.targets if isinstance(node, ast.Assign) else [node.target]
+            if any(isinstance(t, ast.Name) and t.id == "__all__" for t in targets):
+                mark(node)
+        if isinstance(node, ast.AnnAssign):
+            mark(node.annotation)
+        if isinstance(node, ast.arg):
+            mark(node.annotation)
+        if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+            mark(node.returns)
+        if isinstance(node, ast.Raise):
+            mark(node.exc)
+        if isinstance(node, ast.JoinedStr):
+            mark(node)
+    return skip
+
+
+def mutants(source: str) -> list[Mutant]:
+    """Every mutation that applies to ``source``, in source order."""
+    tree = ast.parse(source)
+    skip = _skipped_nodes(tree)
+    out: list[Mutant] = []
+
+    def span(node: ast.AST) -> tuple[int, int, int, int]:
+        return (
+            node.lineno,  # type: ignore[attr-defined]
+            node.col_offset,  # type: ignore[attr-defined]
+            node.end_lineno,  # type: ignore[attr-defined]
+            node.end_col_offset,  # type: ignore[attr-defined]
+        )
+
+    def add(kind: str, node: ast.AST, new: ast.AST, what: str) -> None:
+        try:
+            text = ast.unparse(new)
+        except Exception:  # pragma: no cover - an exotic node
+            return
+        if isinstance(new, ast.expr) and not isinstance(new, ast.Constant | ast.Name):
+            text = f"({text})"
+        out.append(Mutant(kind, *span(node), text, what))
+
+    for node in ast.walk(tree):
+        if id(node) in skip or not hasattr(node, "lineno"):
+            continue
+        if isinstance(node, ast.Compare) and len(node.ops) == 1:
+            op = type(node.ops[0])
+            for table, kind in ((_FLIP, "flip"), (_BOUNDARY, "boundary")):
+                if op in table:
+                    new = ast.Compare(node.left, [table[op]()], node.comparators)
+                    add("compare", node, new, f"{kind} {op.__name__} -> {table[op].__name__}")
+        elif isinstance(node, ast.Constant) and type(node.value) in (int, float):
+            v = node.value
+            if isinstance(v, int):
+                for d in (1, -1):
+                    add("constant", node, ast.Constant(v + d), f"{v} -> {v + d}")
+            elif v != 0.0:
+                add("constant", node, ast.Constant(v * 1.1), f"{v} -> {v * 1.1:g}")
+        elif isinstance(node, ast.BinOp) and type(node.op) in _ARITH:
+            new_op = _ARITH[type(node.op)]()
+            add("arith", node, ast.BinOp(node.left, new_op, node.right),
+                f"{type(node.op).__name__} -> {type(new_op).__name__}")  # fmt: skip
+        elif isinstance(node, ast.BoolOp):
+            other = ast.Or() if isinstance(node.op, ast.And) else ast.And()
+            add("boolean", node, ast.BoolOp(other, node.values),
+                f"{type(node.op).__name__} -> {type(other).__name__}")  # fmt: skip
+        elif isinstance(node, ast.UnaryOp) and isinstance(node.op, ast.Not):
+            add("boolean", node, node.operand, "not dropped")
+        elif isinstance(node, ast.Call) and len(node.args) >= 2:
+            a, b = node.args[0], node.args[1]
+            plain = not any(isinstance(x, ast.Starred) for x in (a, b))
+            if plain and ast.dump(a) != ast.dump(b):
+                new = ast.Call(node.func, [b, a, *node.args[2:]], node.keywords)
+                add("swap", node, new, "first two arguments swapped")
+        elif isinstance(node, ast.Expr) and isinstance(node.value, ast.Call | ast.Await):
+            out.append(Mutant("drop", *span(node), "pass", "call dropped"))
+    out.sort(key=lambda m: (m.line, m.col, m.kind, m.replacement))
+    return out
+
+
+def _copy_tree(dest: Path) -> None:
+    for name in ("dualgrasp", "service", "tests", "openapi", "deploy", "docs", "bench"):
+        if (ROOT / name).exists():
+            shutil.copytree(ROOT / name, dest / name, ignore=shutil.ignore_patterns("__pycache__"))
+    for name in ("pyproject.toml", "README.md", "Dockerfile", "compose.yaml", "constraints.txt"):
+        if (ROOT / name).exists():
+            shutil.copy2(ROOT / name, dest / name)
+
+
+def _check_imports_from(copy: Path) -> None:
+    """The tests run in the copy must import the copy's packages, not the installed ones
+    (an editable install points at the repository)."""
+    env = {**os.environ, "PYTHONPATH": str(copy)}
+    code = "import dualgrasp, service; print(dualgrasp.__file__); print(service.__file__)"
+    out = subprocess.run(
+        [sys.executable, "-c", code], cwd=copy, env=env, capture_output=True, text=True, check=True
+    ).stdout.split()
+    if not all(Path(f).resolve().is_relative_to(copy.resolve()) for f in out):
+        raise SystemExit(f"the copy's packages are not the ones imported: {out}")
+
+
+def _pytest_args(specs: list[str]) -> list[list[str]]:
+    """One pytest argument list per test spec (``file`` or ``file::-k expression``)."""
+    runs = []
+    for spec in specs:
+        path, _, expr = spec.partition("::")
+        runs.append([path, *(["-k", expr] if expr else [])])
+    return runs
+
+
+def run_tests(copy: Path, specs: list[str], limit_s: float) -> tuple[bool, float]:
+    """Whether the tests pass in ``copy``, and how long they took (s)."""
+    env = {**os.environ, "PYTHONPATH": str(copy), "PYTHONDONTWRITEBYTECODE": "1"}
+    start = time.perf_counter()
+    for args in _pytest_args(specs):
+        left = limit_s - (time.perf_counter() - start)
+        if left <= 0:
+            return False, time.perf_counter() - start
+        cmd = [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider",
+               "-p", "no:randomly", "--timeout", "120", *args]  # fmt: skip
+        try:
+            rc = subprocess.run(
+                cmd, cwd=copy, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                timeout=left, check=False,
+            ).returncode  # fmt: skip
+        except subprocess.TimeoutExpired:
+            return False, time.perf_counter() - start
+        if rc != 0:
+            return False, time.perf_counter() - start
+    return True, time.perf_counter() - start
+
+
+def sample(all_mutants: list[Mutant], n: int, seed: int, module: str) -> list[Mutant]:
+    rng = random.Random(f"{seed}:{module}")
+    if n <= 0 or n >= len(all_mutants):
+        return list(all_mutants)
+    return sorted(rng.sample(all_mutants, n), key=lambda m: (m.line, m.col))
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("modules", nargs="*", help="modules (paths); default: every one mapped")
+    parser.add_argument("--per-module", type=int, default=20, help="mutants drawn per module")
+    parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--list", action="store_true", help="list the mutants, run nothing")
+    args = parser.parse_args(argv)
+    modules = args.modules or list(MODULE_TESTS)
+    unknown = [m for m in modules if m not in MODULE_TESTS]
+    if unknown:
+        parser.error(f"no tests mapped for {', '.join(unknown)} (see MODULE_TESTS)")
+    summary: list[tuple[str, int, int, int, list[Mutant]]] = []
+    with tempfile.TemporaryDirectory(prefix="dualgrasp-mutate-") as tmp:
+        copy = Path(tmp)
+        _copy_tree(copy)
+        _check_imports_from(copy)
+        for module in modules:
+            source = (ROOT / module).read_text(encoding="utf-8")
+            found = mutants(source)
+            drawn = sample(found, args.per_module, args.seed, module)
+            if args.list:
+                for m in drawn:
+                    print(f"{module}:{m.line}: {m.kind}: {m.description}")
+                continue
+            specs = MODULE_TESTS[module]
+            ok, base_s = run_tests(copy, specs, 3600.0)
+            if not ok:
+                print(f"{module}: its tests fail unmutated; skipped", flush=True)
+                continue
+            limit = max(60.0, 3.0 * base_s)
+            killed = 0
+            survivors: list[Mutant] = []
+            print(f"{module}: {len(found)} mutants, {len(drawn)} drawn; tests {base_s:.0f} s",
+                  flush=True)  # fmt: skip
+            target = copy / module
+            for k, m in enumerate(drawn, 1):
+                try:
+                    mutated = m.apply(source)
+                    compile(mutated, module, "exec")
+                except SyntaxError:
+                    continue  # not a program: no mutant
+                target.write_text(mutated, encoding="utf-8")
+                try:
+                    passed, took = run_tests(copy, specs, limit)
+                finally:
+                    target.write_text(source, encoding="utf-8")
+                verdict = "survived" if passed else "killed"
+                killed += not passed
+                if passed:
+                    survivors.append(m)
+                print(f"  [{k}/{len(drawn)}] {module}:{m.line} {m.kind} ({m.description}): "
+                      f"{verdict} in {took:.0f} s", flush=True)  # fmt: skip
+            summary.append((module, len(found), len(drawn), killed, survivors))
+    if args.list:
+        return 0
+    print("\nmodule                        mutants  drawn  killed  kill rate")
+    for module, n_all, n_drawn, killed, _ in summary:
+        tried = killed + len(next(s for mod, *_, s in summary if mod == module))
+        rate = 100.0 * killed / tried if tried else float("nan")
+        print(f"{module:30s} {n_all:7d} {n_drawn:6d} {killed:7d}  {rate:8.0f} %")
+    for module, *_, survivors in summary:
+        for m in survivors:
+            print(f"survived: {module}:{m.line}: {m.kind}: {m.description}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
