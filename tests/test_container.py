@@ -34,7 +34,8 @@ import pytest
 
 from tests.docker_support import docker_unavailable
 
-pytestmark = pytest.mark.docker
+# Builds an image and starts compose stacks: minutes, not the default per-test limit.
+pytestmark = [pytest.mark.docker, pytest.mark.timeout(1800)]
 pytest_plugins = ["tests.docker_fixtures"]
 
 REPO = Path(__file__).resolve().parents[1]

@@ -34,6 +34,9 @@ from tests.service_support import (
     start_server,
 )
 
+# The first test's setup runs the generator (given 300 s of its own).
+pytestmark = pytest.mark.timeout(600)
+
 KEY = "generated-client-key"
 PACKAGE = "dualgrasp_generated_client"
 

@@ -64,6 +64,7 @@ def test_our_own_deprecations_fail_the_run() -> None:
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(900)  # an isolated build (its pip is given 600 s)
 def test_the_wheel_builds_without_warnings_and_ships_the_pages(tmp_path: Path) -> None:
     """An isolated build, as a user's pip does it, with the pinned backend (of a copy of
     the sources, so that the build leaves nothing in the work tree)."""

@@ -34,7 +34,8 @@ import pytest
 
 from tests.docker_support import Images, clean_env, docker_unavailable, run, say
 
-pytestmark = pytest.mark.docker
+# Builds an image, starts a Swarm and rolls an update: minutes, not the default limit.
+pytestmark = [pytest.mark.docker, pytest.mark.timeout(1800)]
 pytest_plugins = ["tests.docker_fixtures"]
 
 _reason = docker_unavailable()
