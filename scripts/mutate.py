@@ -33,10 +33,12 @@ from __future__ import annotations
 
 import argparse
 import ast
+import contextlib
 import dataclasses
 import os
 import random
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
@@ -246,22 +248,38 @@ def _pytest_args(specs: list[str]) -> list[list[str]]:
 
 
 def run_tests(copy: Path, specs: list[str], limit_s: float) -> tuple[bool, float]:
-    """Whether the tests pass in ``copy``, and how long they took (s)."""
-    env = {**os.environ, "PYTHONPATH": str(copy), "PYTHONDONTWRITEBYTECODE": "1"}
+    """Whether the tests pass in ``copy``, and how long they took (s).
+
+    Only the plugins the tests need are loaded (pytest's start is most of a small test
+    file's time); each run is a session of its own, killed whole (the service's worker
+    processes too) past ``limit_s``.
+    """
+    env = {
+        **os.environ,
+        "PYTHONPATH": str(copy),
+        "PYTHONDONTWRITEBYTECODE": "1",
+        "PYTEST_DISABLE_PLUGIN_AUTOLOAD": "1",
+    }
     start = time.perf_counter()
     for args in _pytest_args(specs):
         left = limit_s - (time.perf_counter() - start)
         if left <= 0:
             return False, time.perf_counter() - start
         cmd = [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider",
-               "-p", "no:randomly", "--timeout", "120", *args]  # fmt: skip
+               "-p", "anyio", "-p", "pytest_timeout", "--timeout", "120", *args]  # fmt: skip
+        proc = subprocess.Popen(
+            cmd, cwd=copy, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+            start_new_session=True,
+        )  # fmt: skip
         try:
-            rc = subprocess.run(
-                cmd, cwd=copy, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                timeout=left, check=False,
-            ).returncode  # fmt: skip
+            rc = proc.wait(timeout=left)
         except subprocess.TimeoutExpired:
-            return False, time.perf_counter() - start
+            rc = -1
+        finally:
+            # Whatever the run left behind in its session (a worker process) goes too.
+            with contextlib.suppress(ProcessLookupError, PermissionError):
+                os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
         if rc != 0:
             return False, time.perf_counter() - start
     return True, time.perf_counter() - start
@@ -281,6 +299,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--list", action="store_true", help="list the mutants, run nothing")
     args = parser.parse_args(argv)
+    # Stopped by a signal, the copy is still removed and no test run is left behind.
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
     modules = args.modules or list(MODULE_TESTS)
     unknown = [m for m in modules if m not in MODULE_TESTS]
     if unknown:
