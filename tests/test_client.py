@@ -6,6 +6,7 @@ this process on the same input: one model on both sides of the wire.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from collections.abc import Callable, Iterator
 from functools import cache
@@ -510,6 +511,9 @@ def _results_of_every_kind() -> dict[str, Callable[[], dualgrasp.GraspResult]]:
         "boundary, mm_per_px": lambda: points(
             ellipse_boundary(), GraspParams(calibration=Calibration(mm_per_px=0.5))
         ),
+        "boundary reversed, mm_per_px": lambda: points(
+            ellipse_boundary()[::-1], GraspParams(calibration=Calibration(mm_per_px=0.5))
+        ),
         "plate, homography": lambda: image(
             plate_scenes.render(plate), GraspParams(calibration=Calibration(homography=H_PLATE))
         ),
@@ -558,6 +562,7 @@ def _check_kind(kind: str, r: dualgrasp.GraspResult) -> None:
     if calibrated and r.found:
         assert r.plane is not None
         assert all(c.world_point is not None and c.world_normal is not None for c in r.contacts)
+    assert r.boundary.orientation_reversed == ("reversed" in kind)
     if kind.startswith("boundary"):
         assert r.object is None and r.objects == ()
     else:
@@ -644,6 +649,21 @@ def test_round_trip_of_every_kind_of_result(kind: str, dual_points: bool) -> Non
         np.testing.assert_array_equal(rebuilt.candidates.sign, result.candidates.sign)
     else:
         assert len(rebuilt.candidates) == 0
+
+
+@pytest.mark.parametrize("dual_points", [False, True], ids=["plain", "dual_points"])
+@pytest.mark.parametrize("kind", list(KINDS))
+def test_every_field_of_every_kind_comes_back_by_value(kind: str, dual_points: bool) -> None:
+    # Field by field (tests.test_serialize.assert_same_by_value, which fails on a field
+    # it does not know): camera models, named calibrations, work areas and cut parts too.
+    from tests.test_serialize import assert_same_by_value
+
+    result = _result(kind)
+    rebuilt = dualgrasp.result_from_dict(
+        _json(result_to_dict(result, include_dual_points=dual_points))
+    )
+    checked = assert_same_by_value(rebuilt, result, top=True)
+    assert checked == {f.name for f in dataclasses.fields(dualgrasp.GraspResult)}
 
 
 def test_newer_members_are_ignored_inside_parts_contacts_and_the_calibration() -> None:

@@ -197,7 +197,7 @@ def test_parts_without_a_calibration_say_they_are_in_the_picture() -> None:
 NOT_CARRIED = {"image": None, "work_area": None, "outlines": ()}
 
 
-def _assert_same_by_value(rebuilt: GraspResult, result: GraspResult, *, top: bool) -> set[str]:
+def assert_same_by_value(rebuilt: GraspResult, result: GraspResult, *, top: bool) -> set[str]:
     """Every field of ``rebuilt`` against ``result``, as far as the JSON carries it; the
     names of the fields checked."""
     checked = set()
@@ -245,7 +245,7 @@ def _assert_same_by_value(rebuilt: GraspResult, result: GraspResult, *, top: boo
     for part, mine_r, theirs_r in zip(
         result.objects, rebuilt.object_results, result.object_results, strict=False
     ):
-        _assert_same_by_value(mine_r, theirs_r, top=part.id == chosen)
+        assert_same_by_value(mine_r, theirs_r, top=part.id == chosen)
     checked.add("object_results")
     return checked
 
@@ -255,7 +255,7 @@ def _assert_same_by_value(rebuilt: GraspResult, result: GraspResult, *, top: boo
 def test_every_field_comes_back_by_value(name: str, result: GraspResult, dual_points: bool) -> None:
     d = _through_json(result_to_dict(result, include_dual_points=dual_points))
     rebuilt = result_from_dict(d)
-    checked = _assert_same_by_value(rebuilt, result, top=True)
+    checked = assert_same_by_value(rebuilt, result, top=True)
     # No field is left out: a field added to GraspResult must be added here.
     assert checked == {f.name for f in dataclasses.fields(GraspResult)}
     if dual_points:
