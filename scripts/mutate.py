@@ -55,7 +55,7 @@ MODULE_TESTS: dict[str, list[str]] = {
     "dualgrasp/_best.py": ["tests/test_best.py"],
     "dualgrasp/_boundary.py": ["tests/test_boundary.py"],
     "dualgrasp/_calibration.py": ["tests/test_calibration.py"],
-    "dualgrasp/_chessboard.py": ["tests/test_calibration.py", "tests/test_frame.py::chessboard"],
+    "dualgrasp/_chessboard.py": ["tests/test_calibration.py", "tests/test_frame.py::board"],
     "dualgrasp/_cli.py": ["tests/test_cli.py"],
     "dualgrasp/_closure.py": ["tests/test_search.py", "tests/test_paper.py"],
     "dualgrasp/_constraints.py": ["tests/test_best.py"],

@@ -363,7 +363,7 @@ def _http_date(offset_s: float) -> str:
         ("0", 0.0),
         (_http_date(12.0), 12.0),  # a date in the future: until then
         (_http_date(-40.0), 0.0),  # a date in the past: at once
-        (_http_date(3600.0), 30.0),  # far in the future: max_retry_wait
+        (_http_date(3600.0), 30.0),  # far in the future: max_retry_wait (30 s by default)
         ("soon", 0.5),  # unreadable: the backoff
     ],
     ids=["seconds", "zero", "date-future", "date-past", "date-far", "unreadable"],
@@ -375,7 +375,8 @@ def test_retry_after_as_seconds_and_as_http_dates(
         _problem(503, "queue_full", **{"Retry-After": retry_after}),
         httpx.Response(200, json=_answer()),
     )
-    outcome, waits = _play(kind, script, monkeypatch, backoff=0.5, max_retry_wait=30.0)
+    # max_retry_wait as documented by default: 30 s
+    outcome, waits = _play(kind, script, monkeypatch, backoff=0.5)
     assert isinstance(outcome, dualgrasp.GraspResult)
     assert script.calls == 2
     assert waits == [pytest.approx(waited, abs=1e-6)]
