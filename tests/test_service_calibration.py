@@ -261,7 +261,11 @@ _OPENED: list[str] | None = None
 
 
 def _record_opens(event: str, args: tuple[Any, ...]) -> None:
-    if _OPENED is not None and event == "open" and isinstance(args[0], str | bytes | os.PathLike):
+    """Every file opened to be read (the tests' own writes are not)."""
+    if _OPENED is None or event != "open" or not isinstance(args[0], str | bytes | os.PathLike):
+        return
+    mode = args[1] if isinstance(args[1], str) else ""
+    if not set(mode) & set("wax"):
         _OPENED.append(os.path.abspath(os.fsdecode(args[0])))
 
 
@@ -327,3 +331,36 @@ async def test_every_name_parameter_refuses_traversal_and_reads_nothing_outside(
                 assert name in r.json()["detail"]
     finally:
         _OPENED = None
+
+
+def test_an_unchanged_file_is_read_once_and_a_changed_one_again(tmp_path: Path) -> None:
+    global _OPENED
+    from service.calibrations import CalibrationStore
+
+    path = tmp_path / "cell.json"
+    path.write_text(json.dumps({"mm_per_px": 0.5}))
+    store = CalibrationStore(str(tmp_path))
+    _OPENED = []
+    try:
+        assert store.get("cell").mm_per_px == 0.5
+        assert store.get("cell").mm_per_px == 0.5
+        assert _OPENED.count(str(path)) == 1  # the second lookup is the cached one
+        path.write_text(json.dumps({"mm_per_px": 0.25}))
+        os.utime(path, ns=(1, 2_000_000_000))  # another modification time, whatever the clock
+        assert store.get("cell").mm_per_px == 0.25
+        assert _OPENED.count(str(path)) == 2
+    finally:
+        _OPENED = None
+
+
+def test_a_calibration_file_of_64_kib_is_read_and_a_larger_one_refused(tmp_path: Path) -> None:
+    from service.calibrations import CalibrationStore
+    from service.problems import ProblemError
+
+    doc = json.dumps({"mm_per_px": 0.5})
+    (tmp_path / "full.json").write_text(doc + " " * (64 * 1024 - len(doc)))
+    (tmp_path / "over.json").write_text(doc + " " * (64 * 1024 + 1 - len(doc)))
+    store = CalibrationStore(str(tmp_path))
+    assert store.get("full").mm_per_px == 0.5
+    with pytest.raises(ProblemError, match="over 64 KiB"):
+        store.get("over")
