@@ -186,10 +186,11 @@ def mutants(source: str) -> list[Mutant]:
             op = type(node.ops[0])
             for table, kind in ((_FLIP, "flip"), (_BOUNDARY, "boundary")):
                 if op in table:
-                    new = ast.Compare(node.left, [table[op]()], node.comparators)
-                    add("compare", node, new, f"{kind} {op.__name__} -> {table[op].__name__}")
+                    flipped = ast.Compare(node.left, [table[op]()], node.comparators)
+                    add("compare", node, flipped, f"{kind} {op.__name__} -> {table[op].__name__}")
         elif isinstance(node, ast.Constant) and type(node.value) in (int, float):
             v = node.value
+            assert isinstance(v, int | float)  # not bool: type() is exact
             if isinstance(v, int):
                 for d in (1, -1):
                     add("constant", node, ast.Constant(v + d), f"{v} -> {v + d}")
@@ -209,8 +210,8 @@ def mutants(source: str) -> list[Mutant]:
             a, b = node.args[0], node.args[1]
             plain = not any(isinstance(x, ast.Starred) for x in (a, b))
             if plain and ast.dump(a) != ast.dump(b):
-                new = ast.Call(node.func, [b, a, *node.args[2:]], node.keywords)
-                add("swap", node, new, "first two arguments swapped")
+                swapped = ast.Call(node.func, [b, a, *node.args[2:]], node.keywords)
+                add("swap", node, swapped, "first two arguments swapped")
         elif isinstance(node, ast.Expr) and isinstance(node.value, ast.Call | ast.Await):
             out.append(Mutant("drop", *span(node), "pass", "call dropped"))
     out.sort(key=lambda m: (m.line, m.col, m.kind, m.replacement))
@@ -350,8 +351,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.list:
         return 0
     print("\nmodule                        mutants  drawn  killed  kill rate")
-    for module, n_all, n_drawn, killed, _ in summary:
-        tried = killed + len(next(s for mod, *_, s in summary if mod == module))
+    for module, n_all, n_drawn, killed, survivors in summary:
+        tried = killed + len(survivors)
         rate = 100.0 * killed / tried if tried else float("nan")
         print(f"{module:30s} {n_all:7d} {n_drawn:6d} {killed:7d}  {rate:8.0f} %")
     for module, *_, survivors in summary:
