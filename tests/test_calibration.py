@@ -273,3 +273,16 @@ def test_the_reprojection_error_is_in_pixels_whatever_the_square_size() -> None:
     c20, c4 = (dg.calibration_from_dict(d) for d in docs)
     seen = np.array([[400.0, 300.0], [1200.0, 900.0]])
     np.testing.assert_allclose(c20.to_plane(seen), 5.0 * c4.to_plane(seen), rtol=1e-4, atol=1e-3)
+
+
+@pytest.mark.parametrize(
+    ("text", "corners"), [("3x3", (3, 3)), ("100x100", (100, 100)), ("9*6", (9, 6))]
+)
+def test_inner_corners_from_3_to_100_each_way_are_read(text: str, corners: tuple[int, int]) -> None:
+    assert dg.parse_inner_corners(text) == corners
+
+
+@pytest.mark.parametrize("text", ["2x3", "3x2", "101x3", "3x101", "9x6x2", "nine by six"])
+def test_inner_corners_outside_3_to_100_are_refused(text: str) -> None:
+    with pytest.raises(dg.InvalidParameterError, match="inner_corners"):
+        dg.parse_inner_corners(text)
