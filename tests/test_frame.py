@@ -456,13 +456,20 @@ def test_contact_normals_in_the_picture_are_unit_and_the_planes_mapped_back() ->
         np.testing.assert_allclose(n, seen / np.hypot(*seen), atol=1e-6)
 
 
-def test_frame_flags_follow_the_nearest_source_point_when_resampled() -> None:
+#: The same map mirrored (x to -x): the boundary is reversed to keep the object on the right.
+H_MIRRORED = (-A_SHEAR[0, 0], -A_SHEAR[0, 1], T_SHEAR[0], *A_SHEAR[1], T_SHEAR[1], 0.0, 0.0, 1.0)
+
+
+@pytest.mark.parametrize("h", [H_SHEAR, H_MIRRORED], ids=["sheared", "mirrored"])
+def test_frame_flags_follow_the_nearest_source_point_when_resampled(
+    h: tuple[float, ...],
+) -> None:
     b = _plate_px()
     m = len(b.points)
     flags = np.zeros(m, bool)
     flags[17:61] = True  # along the top side, mid-side to mid-side
     flags[203:251] = True  # and along the bottom one
-    cal = dg.Calibration(homography=H_SHEAR)
+    cal = dg.Calibration(homography=h)
     planned, frame = dg.boundary_to_plane(dataclasses.replace(b, on_frame=flags), cal)
     assert planned.on_frame is not None and len(planned.on_frame) == m
     source = cal.to_plane(b.points)  # mm, the picture's points mapped
