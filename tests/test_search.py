@@ -167,3 +167,38 @@ def test_vectorized_reference_equals_literal_reference(seed: int, k: int, lattic
     rng = np.random.default_rng(seed)
     w = as_candidates((lattice_wrenches if lattice else random_wrenches)(rng, k)).wrench
     assert appendix_search_vectorized(w) == appendix_search(w)
+
+
+# ------------------------------------------------------ the dual points' own quantities
+def test_the_torque_scale_is_the_farthest_boundary_point_from_the_centre_of_mass() -> None:
+    # A 4 x 6 px rectangle far from the origin: rho = |(2, 3)| whatever its place.
+    from dualgrasp import boundary_from_points, torque_scale
+
+    corners = np.array([[300.0, 200.0], [304.0, 200.0], [304.0, 206.0], [300.0, 206.0]])
+    assert torque_scale(boundary_from_points(corners)) == pytest.approx(np.hypot(2.0, 3.0))
+    off = boundary_from_points(corners, center_of_mass=(301.0, 201.0))
+    assert torque_scale(off) == pytest.approx(np.hypot(3.0, 5.0))
+
+
+def test_each_candidates_d_is_its_dual_points_distance_to_the_origin() -> None:
+    # Paper section 3.3: the dual point of a unit force of torque tau is (-n_y, n_x) / tau,
+    # at distance d = 1 / |tau| from the origin; the search orders by it.
+    from dualgrasp import plan_grasp_from_boundary
+    from tests.service_support import ellipse_boundary
+
+    c = plan_grasp_from_boundary(ellipse_boundary()).candidates
+    assert len(c) > 10
+    np.testing.assert_allclose(c.d, np.hypot(c.dual[:, 0], c.dual[:, 1]), rtol=1e-12)
+    np.testing.assert_allclose(c.d, 1.0 / np.abs(c.torque), rtol=1e-12)
+    assert np.all(np.diff(c.d) >= 0)
+    np.testing.assert_allclose(c.wrench[:, 2], c.torque / c.torque_scale, rtol=1e-12)
+
+
+def test_a_group_with_a_degenerate_face_has_epsilon_zero() -> None:
+    from dualgrasp._closure import simplex_epsilon
+
+    good = np.array([[1.0, 0, 0], [0, 1.0, 0], [0, 0, 1.0], [-1.0, -1.0, -1.0]])
+    flat = good.copy()
+    flat[2] = flat[0]  # two equal wrenches: the faces through both have no normal
+    eps = simplex_epsilon(np.stack([good, flat]))
+    assert eps[0] > 0 and eps[1] == 0.0
