@@ -963,3 +963,24 @@ def test_of_two_parts_of_equal_area_largest_is_the_lower_id() -> None:
         assert [p.area for p in result.objects] == [3600, 3600]
         assert result.object is not None and result.object.id == 0
         assert result.object.bbox == boxes[0]
+
+
+@pytest.mark.parametrize(
+    "roi", [(0, 0, 3, 3), (0, 0, 320, 240), (317, 237, 3, 3), (5, 0, 315, 240), (0, 7, 320, 233)]
+)
+def test_a_work_area_reaching_the_pictures_edges_is_taken(roi: tuple[int, int, int, int]) -> None:
+    from dualgrasp._scene import work_area
+
+    assert work_area(roi, (240, 320)) == roi
+
+
+@pytest.mark.parametrize(
+    "roi",
+    [(-1, 0, 3, 3), (0, -1, 3, 3), (0, 0, 0, 5), (0, 0, 5, 0), (318, 0, 3, 3), (0, 238, 3, 3),
+     (0, 0, 2, 3), (0, 0, 3, 2), (0, 0, 3), (0, 0, 3.0, 3), (0, 0, True, 3)],
+)  # fmt: skip
+def test_a_work_area_not_inside_the_picture_or_under_3_px_is_refused(roi: tuple[int, ...]) -> None:
+    from dualgrasp._scene import work_area
+
+    with pytest.raises(dualgrasp.InvalidParameterError, match="roi"):
+        work_area(roi, (240, 320))
