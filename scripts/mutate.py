@@ -66,7 +66,9 @@ MODULE_TESTS: dict[str, list[str]] = {
     "dualgrasp/_overlay.py": ["tests/test_overlay.py"],
     "dualgrasp/_planner.py": ["tests/test_api.py", "tests/test_reasons.py"],
     "dualgrasp/_quality.py": ["tests/test_search.py", "tests/test_best.py"],
-    "dualgrasp/_scene.py": ["tests/test_scene.py", "tests/test_scene_rails.py"],
+    "dualgrasp/_scene.py": [
+        "tests/test_scene.py", "tests/test_scene_rails.py", "tests/test_scene_lamp.py",
+    ],
     "dualgrasp/_search.py": ["tests/test_search.py", "tests/test_paper.py"],
     "dualgrasp/_serialize.py": ["tests/test_serialize.py"],
     "dualgrasp/_subpixel.py": ["tests/test_robust_normals.py"],
