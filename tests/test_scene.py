@@ -984,3 +984,16 @@ def test_a_work_area_not_inside_the_picture_or_under_3_px_is_refused(roi: tuple[
 
     with pytest.raises(dualgrasp.InvalidParameterError, match="roi"):
         work_area(roi, (240, 320))
+
+
+def test_a_parts_mask_in_a_work_area_away_from_the_origin_is_its_pixels() -> None:
+    from dualgrasp._scene import part_mask
+
+    img = _squares((240, 320), (150, 90, 12, 9), (200, 150, 20, 20))
+    scene = find_parts(img, roi=(140, 80, 100, 100))
+    masks = [part_mask(scene, p) for p in scene.parts]
+    assert [(offset, mask.shape, int(mask.sum())) for mask, offset in masks] == [
+        ((150, 90), (9, 12), 108),
+        ((200, 150), (20, 20), 400),
+    ]
+    assert all(mask.all() for mask, _ in masks)
