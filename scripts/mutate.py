@@ -50,6 +50,15 @@ ROOT = Path(__file__).resolve().parent.parent
 #: The test files that are each module's own (what a change to the module must keep
 #: green); pytest ``-k`` expressions after a ``::``. Modules not listed have no mutable
 #: logic of their own worth the time (``_errors``, ``log``) or are covered by Docker.
+#: The scene package's modules share the scene's tests.
+_SCENE_TESTS = [
+        "tests/test_scene.py",
+        "tests/test_scene_rails.py",
+        "tests/test_scene_lamp.py",
+        "tests/test_scene_evidence.py",
+        "tests/test_scene_support.py",
+    ]
+
 MODULE_TESTS: dict[str, list[str]] = {
     "dualgrasp/_arrays.py": ["tests/test_arrays.py"],
     "dualgrasp/_best.py": ["tests/test_best.py"],
@@ -64,11 +73,22 @@ MODULE_TESTS: dict[str, list[str]] = {
     "dualgrasp/_image.py": ["tests/test_image.py"],
     "dualgrasp/_normals.py": ["tests/test_normals.py", "tests/test_robust_normals.py"],
     "dualgrasp/_overlay.py": ["tests/test_overlay.py"],
-    "dualgrasp/_planner.py": ["tests/test_api.py", "tests/test_reasons.py"],
-    "dualgrasp/_quality.py": ["tests/test_search.py", "tests/test_best.py"],
-    "dualgrasp/_scene.py": [
-        "tests/test_scene.py", "tests/test_scene_rails.py", "tests/test_scene_lamp.py",
+    "dualgrasp/_planner.py": [
+        "tests/test_api.py",
+        "tests/test_reasons.py",
+        "tests/test_significance.py",
+        "tests/test_alternatives.py",
     ],
+    "dualgrasp/_quality.py": ["tests/test_search.py", "tests/test_best.py"],
+    "dualgrasp/_scene/_belt.py": _SCENE_TESTS,
+    "dualgrasp/_scene/_find.py": _SCENE_TESTS,
+    "dualgrasp/_scene/_light.py": _SCENE_TESTS,
+    "dualgrasp/_scene/_regions.py": _SCENE_TESTS,
+    "dualgrasp/_scene/_select.py": _SCENE_TESTS,
+    "dualgrasp/_keepout.py": ["tests/test_cell.py"],
+    "dualgrasp/_regions.py": ["tests/test_cell.py"],
+    "dualgrasp/_cell.py": ["tests/test_cell.py", "tests/test_service_cell.py"],
+    "dualgrasp/_reasons.py": ["tests/test_reasons.py", "tests/test_significance.py"],
     "dualgrasp/_search.py": ["tests/test_search.py", "tests/test_paper.py"],
     "dualgrasp/_serialize.py": ["tests/test_serialize.py"],
     "dualgrasp/_subpixel.py": ["tests/test_robust_normals.py"],
@@ -83,6 +103,7 @@ MODULE_TESTS: dict[str, list[str]] = {
     "service/middleware.py": ["tests/test_service_api.py", "tests/test_service_overload.py"],
     "service/models.py": ["tests/test_service_api.py", "tests/test_service_openapi.py"],
     "service/openapi.py": ["tests/test_service_openapi.py"],
+    "service/protocol.py": ["tests/test_service_hostile.py"],
     "service/params.py": ["tests/test_service_api.py", "tests/test_service_scene.py"],
     "service/pool.py": ["tests/test_service_pool.py"],
     "service/problems.py": ["tests/test_service_api.py"],
