@@ -244,15 +244,17 @@ def plan_grasp_from_image(
     outlines: tuple[NDArray[np.float64], ...] = ()
     if keep_image:
         outlines = tuple(_outline(scene, p) for p in listed)
+    # Every part of the picture is in its displayed orientation, as the whole answer is.
+    orientation = exif_orientation(data)
     return replace(
         top,
         object=chosen,
         objects=listed,
-        object_results=tuple(results),
+        object_results=tuple(replace(r, exif_orientation=orientation) for r in results),
         objects_truncated=len(scene.parts) > params.max_objects,
         work_area=scene.roi,
         outlines=outlines,
-        exif_orientation=exif_orientation(data),
+        exif_orientation=orientation,
     )
 
 
@@ -777,8 +779,9 @@ def _plan(
     chance, sigma_deg = measured.closure_probability, measured.normal_sigma_deg
     significant = chance >= MIN_CLOSURE_PROBABILITY
     found = outcome.group is not None and region_eps >= floor and significant
+    asked = params.contact_regions or params.min_region > 0
     spans = clock.run(
-        "regions", lambda: cell.regions(cands, outcome.group) if found else None
+        "regions", lambda: cell.regions(cands, outcome.group) if found and asked else None
     )
     clock.timings_ms["total"] = sum(clock.timings_ms[s] for s in STAGES)
     contacts: tuple[Contact, ...] = ()

@@ -284,7 +284,13 @@ def _result_from_dict(data: Mapping[str, Any]) -> GraspResult:
                 results.append(_planned({**data, **entry}, params, com))
             else:
                 com = part.center_of_mass if planned is None else _pair(planned)
-                results.append(_planned(entry, params, com, top_level=False))
+                results.append(
+                    dataclasses.replace(
+                        _planned(entry, params, com, top_level=False),
+                        # Every part of the picture shares its orientation.
+                        exif_orientation=top.exif_orientation,
+                    )
+                )
     alternatives = tuple(
         Alternative(
             condition=a["condition"],

@@ -193,6 +193,11 @@ class GraspParams:
         regions") the grasp must have at every contact, as arc length along the boundary
         (px, or mm with a ``calibration``), >= 0: the best grasp whose four regions are all
         at least this long is returned. 0: any.
+    contact_regions : bool
+        Compute each contact's independent region (``Contact.region``; ``docs/robust.md``,
+        "Independent contact regions"). Its cost grows with the regions' lengths (a few
+        ms on a 600 px part, seconds on a part of tens of thousands of boundary points),
+        so it is asked for; ``min_region > 0`` computes them anyway.
     alternatives : int
         How many next best grasps to return besides the grasp (0 to 8), in
         :attr:`GraspResult.alternatives`: each meets everything the grasp meets (force
@@ -224,6 +229,7 @@ class GraspParams:
     keep_out: tuple[Zone, ...] = ()
     max_span: float | None = None
     min_region: float = 0.0
+    contact_regions: bool = False
     # The next best grasps.
     alternatives: int = 0
 
@@ -312,6 +318,8 @@ class GraspParams:
             raise InvalidParameterError(
                 "min_region must be a number from 0 to 1e6 (px, or mm with a calibration)"
             )
+        if not isinstance(self.contact_regions, bool):
+            raise InvalidParameterError("contact_regions must be a boolean")
 
     def with_profile_defaults(self, **auto: object) -> GraspParams:
         """These parameters with every ``None`` filled from the profile (or ``auto``)."""

@@ -83,7 +83,7 @@ def test_max_span_is_searched_not_filtered() -> None:
 
 def test_max_span_in_the_pipeline_and_beyond_reach() -> None:
     data = _ellipse_png()
-    free = plan_grasp_from_image(data, GraspParams())
+    free = plan_grasp_from_image(data, GraspParams(contact_regions=True))
     assert free.found
     spread = float(_pairwise([c.point for c in free.contacts]).max())
     near = plan_grasp_from_image(data, GraspParams(max_span=0.9 * spread))
@@ -152,7 +152,9 @@ def test_keep_out_is_searched_among_allowed_points() -> None:
     assert free.found
     # A zone over each of the free grasp's contacts.
     zones = tuple((c.point[0] - 12, c.point[1] - 12, 24.0, 24.0) for c in free.contacts[:2])
-    out = plan_grasp_from_image(data, GraspParams(finger_width=6.0, keep_out=zones))
+    out = plan_grasp_from_image(
+        data, GraspParams(finger_width=6.0, keep_out=zones, contact_regions=True)
+    )
     assert out.found
     norm = normalize_zones(zones)
     for c in out.contacts:
@@ -168,7 +170,9 @@ def test_keep_out_is_searched_among_allowed_points() -> None:
 
 
 def test_keep_out_covering_the_part() -> None:
-    out = plan_grasp_from_image(_rect_png(), GraspParams(keep_out=((0, 0, 300, 150),)))
+    out = plan_grasp_from_image(
+        _rect_png(), GraspParams(keep_out=((0, 0, 300, 150),), contact_regions=True)
+    )
     assert not out.found
     assert out.reason_code == "keep_out"
     share = float((out.reason or "").split(" % of the outline")[0].split()[-1])
@@ -180,9 +184,11 @@ def test_keep_out_in_mm_with_a_scale() -> None:
     from dualgrasp import Calibration
 
     data = _rect_png()
-    px = GraspParams(keep_out=((100, 60, 40, 200),))
+    px = GraspParams(keep_out=((100, 60, 40, 200),), contact_regions=True)
     s = 0.5
-    mm = GraspParams(keep_out=((50, 30, 20, 100),), calibration=Calibration(mm_per_px=s))
+    mm = GraspParams(
+        keep_out=((50, 30, 20, 100),), calibration=Calibration(mm_per_px=s), contact_regions=True
+    )
     a, b = plan_grasp_from_image(data, px), plan_grasp_from_image(data, mm)
     assert a.found and b.found
     assert [c.index for c in a.contacts] == [c.index for c in b.contacts]
@@ -227,7 +233,7 @@ def _star_png() -> bytes:
     "make", [_ellipse_png, _rect_png, _star_png], ids=["ellipse", "rectangle", "star"]
 )
 def test_regions_hold_for_sampled_tuples_and_are_maximal(make) -> None:  # type: ignore[no-untyped-def]
-    result = plan_grasp_from_image(make(), GraspParams())
+    result = plan_grasp_from_image(make(), GraspParams(contact_regions=True))
     assert result.found
     wrench, eligible, spans = _regions_of(result)
     assert spans is not None
@@ -273,7 +279,7 @@ def test_regions_hold_for_sampled_tuples_and_are_maximal(make) -> None:  # type:
 
 def test_min_region() -> None:
     data = _ellipse_png()
-    free = plan_grasp_from_image(data, GraspParams())
+    free = plan_grasp_from_image(data, GraspParams(contact_regions=True))
     shortest = min(c.region.length for c in free.contacts if c.region is not None)
     longest = max(c.region.length for c in free.contacts if c.region is not None)
     # Asked for what the free grasp has: the same grasp.
@@ -293,7 +299,7 @@ def test_min_region() -> None:
 def test_regions_from_a_boundary_and_the_paper_profile() -> None:
     t = np.linspace(0, 2 * np.pi, 400, endpoint=False)
     pts = np.column_stack((150 + 100 * np.cos(t), 150 + 60 * np.sin(t)))
-    for params in (GraspParams(), GraspParams(profile="paper")):
+    for params in (GraspParams(contact_regions=True), GraspParams(profile="paper", contact_regions=True)):
         out = plan_grasp_from_boundary(pts, params)
         assert out.found
         assert all(c.region is not None and c.region.length >= 0 for c in out.contacts)
@@ -313,7 +319,7 @@ def test_overlay_draws_zones_and_regions() -> None:
 
     data = _rect_png()
     zone = (10.0, 10.0, 40.0, 40.0)  # off the part: the grasp is the same
-    out = plan_grasp_from_image(data, GraspParams(keep_out=(zone,)), keep_image=True)
+    out = plan_grasp_from_image(data, GraspParams(keep_out=(zone,), contact_regions=True), keep_image=True)
     assert out.found
     plain = dataclasses.replace(
         out,
@@ -338,10 +344,25 @@ def test_coarse_checks_change_nothing(make, monkeypatch: pytest.MonkeyPatch) -> 
     point (regions of 50-100 points, past the coarse checks' threshold)."""
     import dualgrasp._regions as regions_module
 
-    result = plan_grasp_from_image(make(), GraspParams())
+    result = plan_grasp_from_image(make(), GraspParams(contact_regions=True))
     _, _, spans = _regions_of(result)
     assert spans is not None and max(len(p) for p in spans.points) > regions_module._COARSE_FROM
     monkeypatch.setattr(regions_module, "_PIECES", ())
     _, _, exact = _regions_of(result)
     assert exact is not None
     assert (exact.start, exact.end) == (spans.start, spans.end)
+
+
+def test_regions_are_computed_when_asked_for() -> None:
+    """Their cost grows with their length: a default plan has none, contact_regions or
+    min_region asks for them."""
+    data = _ellipse_png()
+    plain = plan_grasp_from_image(data)
+    asked = plan_grasp_from_image(data, GraspParams(contact_regions=True))
+    assert plain.found and asked.found
+    assert all(c.region is None for c in plain.contacts)
+    assert all(c.region is not None for c in asked.contacts)
+    assert [c.index for c in plain.contacts] == [c.index for c in asked.contacts]
+    shortest = min(c.region.length for c in asked.contacts if c.region is not None)
+    needed = plan_grasp_from_image(data, GraspParams(min_region=shortest))
+    assert all(c.region is not None for c in needed.contacts)

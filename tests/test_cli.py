@@ -71,7 +71,11 @@ def test_json_field_names_are_the_service_ones(
     doc = json.loads(out)
     assert {"found", "condition", "contacts", "center_of_mass", "quality", "search"} <= set(doc)
     assert {"timings_ms", "reason", "params", "dual_points"} <= set(doc)
-    assert set(doc["contacts"][0]) == {"index", "point", "normal", "dual", "sign", "region"}
+    assert set(doc["contacts"][0]) == {"index", "point", "normal", "dual", "sign"}
+    # A contact's independent region is there when asked for.
+    _, out, _ = run([str(square), "--json", "--contact-regions"], capsys)
+    contact = json.loads(out)["contacts"][0]
+    assert set(contact) == {"index", "point", "normal", "dual", "sign", "region"}
     assert {"epsilon", "torque_scale"} <= set(doc["quality"])
     assert {"tested", "tested_positive", "tested_negative", "candidates", "boundary_points"} <= set(
         doc["search"]

@@ -31,6 +31,12 @@ def _results() -> list[tuple[str, GraspResult]]:
     return [
         ("part, robust", dualgrasp.plan_grasp_from_image(encode(part_image(300)))),
         (
+            "part, regions and alternatives",
+            dualgrasp.plan_grasp_from_image(
+                encode(part_image(300)), GraspParams(contact_regions=True, alternatives=2)
+            ),
+        ),
+        (
             "square, paper",
             dualgrasp.plan_grasp_from_image(encode(square_image()), GraspParams(profile="paper")),
         ),
@@ -203,7 +209,8 @@ def assert_same_by_value(rebuilt: GraspResult, result: GraspResult, *, top: bool
     names of the fields checked."""
     checked = set()
     for name in ("found", "condition", "contacts", "center_of_mass", "quality", "search",
-                 "reason", "reason_code", "object", "objects"):  # fmt: skip
+                 "reason", "reason_code", "object", "objects", "exif_orientation",
+                 "alternatives"):  # fmt: skip
         assert getattr(rebuilt, name) == getattr(result, name), name
         checked.add(name)
     if top:  # every other part: the top level's params, no timings (not in the JSON)

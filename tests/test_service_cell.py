@@ -28,11 +28,13 @@ async def _grasp(client: httpx.AsyncClient, params: Any, **kw: Any) -> httpx.Res
 async def test_keep_out_json_and_repeated_forms_match_the_library(
     service_client: httpx.AsyncClient,
 ) -> None:
-    expected = library_doc("image", PART_PNG, {"keep_out": ZONES, "max_span": 150.0})
+    expected = library_doc(
+        "image", PART_PNG, {"keep_out": ZONES, "max_span": 150.0, "contact_regions": True}
+    )
     assert expected["params"]["keep_out"] == ZONES
     as_json = await _grasp(
         service_client,
-        {"keep_out": json.dumps(ZONES), "max_span": "150"},
+        {"keep_out": json.dumps(ZONES), "max_span": "150", "contact_regions": "true"},
         content=PART_PNG,
         headers={"content-type": "image/png"},
     )
@@ -41,7 +43,12 @@ async def test_keep_out_json_and_repeated_forms_match_the_library(
     assert without_timings(as_json.json()) == expected
     repeated = await _grasp(
         service_client,
-        [("keep_out", "20,20,40,30"), ("keep_out", json.dumps(ZONES[1])), ("max_span", "150")],
+        [
+            ("keep_out", "20,20,40,30"),
+            ("keep_out", json.dumps(ZONES[1])),
+            ("max_span", "150"),
+            ("contact_regions", "true"),
+        ],
         content=PART_PNG,
         headers={"content-type": "image/png"},
     )
@@ -106,7 +113,7 @@ async def test_beyond_reach_and_keep_out_reasons(service_client: httpx.AsyncClie
 async def test_params_reproduce_the_answer(service_client: httpx.AsyncClient) -> None:
     r = await _grasp(
         service_client,
-        {"keep_out": json.dumps(ZONES), "max_span": "150"},
+        {"keep_out": json.dumps(ZONES), "max_span": "150", "contact_regions": "true"},
         content=PART_PNG,
         headers={"content-type": "image/png"},
     )

@@ -12,7 +12,7 @@
   // "More parameters".
   const MAIN = ["profile", "objects", "roi", "at", "calibration", "mm_per_px", "homography",
     "select", "min_quality", "margin", "min_contact_distance", "keep_out", "max_span",
-    "min_region"];
+    "min_region", "contact_regions"];
 
   const $ = (id) => document.getElementById(id);
   const form = $("form");
