@@ -44,6 +44,7 @@ def main() -> None:
     cases = {
         "no constraint": GraspParams(),
         "2 zones + max_span": GraspParams(keep_out=ZONES, max_span=MAX_SPAN),
+        "contact regions": GraspParams(contact_regions=True),
     }
     runs: dict[str, list[dict[str, float]]] = {name: [] for name in cases}
     results = {}
@@ -71,16 +72,20 @@ def main() -> None:
             f"{float(np.median(regions)):.2f} ms; found {r.found} {r.reason_code or ''}, "
             f"region epsilon {r.quality.region_epsilon:.3f}, region lengths [{lengths}] px"
         )
-    # The regions alone, on the unconstrained grasp.
-    r = results["no constraint"]
+    # The regions alone, on the grasp found with them (the planner's hand).
+    r = results["contact regions"]
     assert r.params.max_fit_error is not None and r.params.min_quality is not None
+    assert r.params.min_contact_distance is not None and r.params.finger_width is not None
+    apart = max(r.params.min_contact_distance, r.params.finger_width)
     wrench = boundary_wrenches(r.boundary, r.normals, r.quality.torque_scale)
     eligible = r.normals.fit_error < r.params.max_fit_error
     contacts = np.array([c.index for c in r.contacts], dtype=np.intp)
     times = []
     for _ in range(RUNS):
         start = time.perf_counter()
-        independent_regions(wrench, r.boundary.points, eligible, contacts, r.params.min_quality)
+        independent_regions(
+            wrench, r.boundary.points, eligible, contacts, r.params.min_quality, min_distance=apart
+        )
         times.append((time.perf_counter() - start) * 1e3)
     print(
         f"independent_regions alone: best {min(times):.2f} ms, median "
