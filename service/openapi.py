@@ -425,6 +425,7 @@ PARAMETER_BOUNDS: dict[str, dict[str, float]] = {
     "finger_width": {"minimum": 0, "maximum": 1e6},
     "max_span": {"exclusiveMinimum": 0, "maximum": 1e6},
     "min_region": {"minimum": 0, "maximum": 1e6},
+    "alternatives": {"minimum": 0, "maximum": 8},
     # Service options (dualgrasp.Calibration and POST /v1/calibrate check these).
     "mm_per_px": {"minimum": 1e-6, "maximum": 1e3},
     "square_mm": {"exclusiveMinimum": 0},

@@ -116,7 +116,7 @@ def test_operations_endpoints_are_documented(document: dict[str, Any]) -> None:
 def _accepted(name: str, value: float) -> bool:
     from dualgrasp import Calibration, GraspParams, InvalidParameterError, calibrate_chessboard
 
-    integers = ("neighbors", "threshold", "min_area", "max_objects")
+    integers = ("neighbors", "threshold", "min_area", "max_objects", "alternatives")
     typed = int(value) if name in integers else float(value)
     try:
         if name == "mm_per_px":

@@ -391,13 +391,17 @@ def test_typed_keep_out_zones_and_the_regions_shown(browser: Browser, tmp_path: 
     """Zones typed as JSON reach the planner; each contact's region is in its row."""
     data = encode(l_part())
     zones = [[0, 0, 40, 40], [[150, 150], [190, 150], [170, 190]]]
-    local = dualgrasp.plan_grasp_from_image(data, GraspParams(keep_out=zones, max_span=400.0))  # type: ignore[arg-type]
+    local = dualgrasp.plan_grasp_from_image(
+        data,
+        GraspParams(keep_out=zones, max_span=400.0, contact_regions=True),  # type: ignore[arg-type]
+    )
     assert local.found
     page = _open(browser)
     page.fill("#api-key", KEY)
     page.set_input_files("#image", str(_write(tmp_path, "l-part.png", data)))
     page.fill("#param-keep_out", json.dumps(zones))
     page.fill("#param-max_span", "400")
+    page.select_option("#param-contact_regions", "true")
     _submit_by_keyboard(page)
     page.wait_for_selector("#overlay-box:not([hidden])")
     rows = page.locator("table.contacts tbody tr")
