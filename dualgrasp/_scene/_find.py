@@ -13,16 +13,20 @@ from numpy.typing import NDArray
 from .._errors import DualGraspError, InvalidParameterError, NoObjectError
 from .._types import Part
 from ._belt import _belt_band, _on_a_belt, _on_the_belt
-from ._light import _curvature_sigma, _segment
+from ._light import _background_residual, _curvature_sigma, _segment
 from ._regions import (
     EDGE_FLOOR,
     EDGE_NOISE,
     MAX_FLAT_SHARE,
+    MIN_SURROUND_SHARE,
+    SURROUND_BAND,
+    _carriers,
     _cut_edges,
     _edge_evidence,
     _fill_specks,
     _mask_rule,
     _regions,
+    _surround_share,
 )
 
 #: Default ``min_area``: this share of the picture (or the work area), at least
@@ -269,6 +273,20 @@ def find_parts(
             if smoothed:
                 for k in whole:
                     _fill_specks(labels, stats, centroids, k, limit)
+        if mask is None:
+            _refuse_enclosed(
+                img[y0 : y0 + h, x0 : x0 + w],
+                flat,
+                objects,
+                level,
+                labels,
+                stats,
+                kept,
+                refused,
+                flat,
+                limit,
+                floor,
+            )
     if not kept:
         largest = int(stats[1:, cv2.CC_STAT_AREA].max()) if n > 1 else 0
         raise NoObjectError(
@@ -319,6 +337,90 @@ def find_parts(
         flattened=flattened,
         smoothed=smoothed,
     )
+
+
+def _refuse_enclosed(
+    picture: NDArray[np.generic],
+    segmented: NDArray[np.generic],
+    objects: NDArray[np.bool_],
+    level: float,
+    labels: NDArray[np.int32],
+    stats: NDArray[np.int32],
+    kept: list[int],
+    refused: dict[int, str],
+    measured: NDArray[np.generic],
+    limit: int,
+    floor: float,
+) -> None:
+    """List as no part (in ``refused``) every region of ``kept`` that does not lie on the
+    background: the ring ``SURROUND_BAND`` px outside its outline is the background's
+    (:func:`_surround_share`) over less than ``MIN_SURROUND_SHARE`` of it.
+
+    Blob analysis takes a connected region of the object class as an object when it
+    lies on the background; a threshold also cuts out what lies *on* an object: a
+    card's print, a label, letters engraved in a key, a die's pips are regions of the
+    object class whose surround is the object (of the background's class at that
+    threshold, not of its grey level). The background is what the scene's background
+    fit says it is, in the picture the threshold was taken in (flattened under a lamp,
+    the belt between rails), with the fit's own tolerance (its noise).
+    """
+    if not kept:
+        return
+    # The polarity the segmentation took: the object class is the bright one or not.
+    dark_parts = bool(objects.flat[0]) != (float(segmented.flat[0]) > level)
+    model = _background_residual(picture, dark_parts)
+    if model is None:
+        return
+    carriers: tuple[NDArray[np.int32], NDArray[np.int32]] | None = None
+    edge_of: dict[int, float | None] = {}
+    for k in kept:
+        if k in refused:
+            continue
+        share = _surround_share(picture, labels, stats, k, model)
+        if share is None or share >= MIN_SURROUND_SHARE:
+            continue
+        if carriers is None:
+            carriers = _carriers(picture, labels, model)
+        held, held_stats = carriers
+        c = _carrier_of(labels, stats, k, held)
+        if c == 0:
+            continue
+        if c not in edge_of:
+            # Its outer outline only (holes of the whole work area's size are none): the
+            # region and its neighbours are holes of the carrier.
+            edge_of[c] = _edge_evidence(measured, held, held_stats, c, held.size + 1, floor)[1]
+        step = edge_of[c]
+        if step is None or step < floor:
+            continue  # off the background under a smooth light: no object under it
+        refused[k] = (
+            f"what surrounds it ({SURROUND_BAND[0]} to {SURROUND_BAND[1]} px outside its "
+            f"outline) is the background along only {share:.0%} of it, less than "
+            f"{MIN_SURROUND_SHARE:.0%}, and what it lies on has an outline on edges: it lies "
+            "on another object (a print, a label, letters or a mark on a part), not on the "
+            "background"
+        )
+
+
+def _carrier_of(
+    labels: NDArray[np.int32], stats: NDArray[np.int32], k: int, held: NDArray[np.int32]
+) -> int:
+    """The carrier (a label of ``held``, 0 for none) that holds most of the ring
+    ``SURROUND_BAND`` px outside region ``k``."""
+    bx, by = int(stats[k, cv2.CC_STAT_LEFT]), int(stats[k, cv2.CC_STAT_TOP])
+    bw, bh = int(stats[k, cv2.CC_STAT_WIDTH]), int(stats[k, cv2.CC_STAT_HEIGHT])
+    h, w = labels.shape
+    pad = SURROUND_BAND[1] + 1
+    x0, y0 = max(bx - pad, 0), max(by - pad, 0)
+    x1, y1 = min(bx + bw + pad, w), min(by + bh + pad, h)
+    region = (labels[y0:y1, x0:x1] == k).view(np.uint8)
+    far = np.ones((2 * SURROUND_BAND[1] + 1,) * 2, np.uint8)
+    near = np.ones((2 * SURROUND_BAND[0] + 1,) * 2, np.uint8)
+    ring = cv2.subtract(cv2.dilate(region, far), cv2.dilate(region, near)).astype(bool)
+    found = held[y0:y1, x0:x1][ring]
+    found = found[found > 0]
+    if found.size == 0:
+        return 0
+    return int(np.argmax(np.bincount(found)))
 
 
 def _size(shape: tuple[int, ...]) -> str:

@@ -116,7 +116,7 @@ def _grid_step(h: int, w: int) -> int:
 
 
 def _fit_background(
-    image: NDArray[np.generic], invert: bool | None, level: int
+    image: NDArray[np.generic], invert: bool | None, level: int, *, from_border: bool = False
 ) -> _Fit | None:
     """Robust fit of the background surface on the sample grid, from the classes of
     Otsu's threshold ``level`` of the picture.
@@ -133,6 +133,23 @@ def _fit_background(
     # invert=True: the dark class is the object, so the bright one is the background.
     bright_bg = _bright_is_background(img > level) if invert is None else bool(invert)
     background = (sample > level) if bright_bg else (sample <= level)
+    if from_border:
+        # The background's level to start is that of its class on the grid's outermost
+        # rows and columns (the border is the background): of the rest of its class only
+        # what lies within the clip of that level, not an object the threshold put in
+        # the background's class (a key's body around its engraved letters).
+        grid = np.zeros((math.ceil(h / step), math.ceil(w / step)), dtype=np.bool_)
+        grid[[0, -1], :] = grid[:, [0, -1]] = True
+        on = background & grid.ravel()
+        if int(np.count_nonzero(on)) >= 12:
+            # A plane through the border (a lamp to one side tilts it), by least squares:
+            # a quadric is undetermined when the background meets only two opposite edges
+            # of the border (a belt between rails).
+            plane = basis[on][:, :3]
+            tilt = np.linalg.lstsq(plane, sample[on], rcond=None)[0]
+            residual = sample - basis[:, :3] @ tilt
+            spread = _robust_sigma(residual[on])
+            background &= np.abs(residual) <= max(FLAT_CLIP * spread, 1.0)
     result = None
     for _ in range(FLAT_ROUNDS):
         if int(np.count_nonzero(background)) < basis.shape[1] * 4:
@@ -437,3 +454,42 @@ def _segment(
     objects = segment_image(flat, threshold=t, invert=polarity)
     level = float(t if t is not None else _otsu(np.ascontiguousarray(crop)))
     return objects, flat, level, flattened, smoothed, noise
+
+
+def _background_residual(
+    picture: NDArray[np.generic], dark_parts: bool
+) -> tuple[NDArray[np.float64], NDArray[np.float64], float] | None:
+    """The background model of ``picture`` (a work area as given): the coefficients of
+    its robust surface, the fit that :func:`flatten_background` makes
+    (:func:`_fit_background` from the classes of Otsu's threshold, the background the
+    bright one when ``dark_parts``), the picture's size (h, w) for :func:`_surface_at`,
+    and the tolerance (grey levels) within which a pixel is background: the test by
+    which the fit takes a sample as background, ``FLAT_CLIP`` robust standard
+    deviations of its residuals (the noise, and what the surface does not follow of the
+    light), at least one grey level. ``None`` when there is nothing to fit.
+    """
+    img = np.ascontiguousarray(picture)
+    fit = _fit_background(img, dark_parts, _otsu(img), from_border=True)
+    if fit is None:
+        return None
+    coef, _, _, sigma, _ = fit
+    h, w = img.shape[:2]
+    return coef, np.array([h, w], dtype=np.float64), max(FLAT_CLIP * sigma, 1.0)
+
+
+def _surface_at(
+    coef: NDArray[np.float64],
+    size: NDArray[np.float64],
+    rows: NDArray[np.intp],
+    cols: NDArray[np.intp],
+) -> NDArray[np.float64]:
+    """The background surface of :func:`_fit_background` (coefficients ``coef``, fitted
+    on a picture of ``size`` (h, w)) at the pixels ``rows``, ``cols``."""
+    h, w = float(size[0]), float(size[1])
+    u = cols.astype(np.float64) / max(w - 1.0, 1.0) - 0.5
+    v = rows.astype(np.float64) / max(h - 1.0, 1.0) - 0.5
+    c = [float(x) for x in coef]
+    return np.asarray(
+        c[0] + c[1] * u + c[2] * v + c[3] * u * u + c[4] * u * v + c[5] * v * v,
+        dtype=np.float64,
+    )

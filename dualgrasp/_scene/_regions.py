@@ -12,6 +12,7 @@ from numpy.typing import NDArray
 
 from .._errors import DualGraspError
 from .._types import Edge
+from ._light import _surface_at
 
 #: Boundary points closer than this (px) to the frame or the work area's edge are not a
 #: surface: the cut runs along the outermost pixel centres, and the sub-pixel stage may
@@ -284,6 +285,111 @@ def _edge_evidence(
     if edge < floor:
         return 1.0, edge
     return float(np.count_nonzero(step < 0.5 * edge)) / float(step.size), edge
+
+
+#: A region is a part only when what surrounds it is the background (blob analysis: a
+#: blob is an object when it is a connected region of the object class *on the
+#: background*): the ring ``SURROUND_BAND`` (from, to; px) outside its outline, beyond
+#: the blur and a JPEG's ringing of its own edge (``EDGE_BAND`` reaches 6 px), within
+#: reach of what it lies on (a letter's stroke on a key, a pip on a die, a card's print
+#: lie a few px from the edge of their carrier) ...
+SURROUND_BAND = (3, 8)
+#: ... must be background (within the background fit's own tolerance of its surface)
+#: over at least this share of its pixels: a part lying alone, all of it (a hole shows
+#: the background too); a part in a row of others, a shadow on one side, still most of
+#: it; a print, a label, letters or pips on an object, little or none of it.
+MIN_SURROUND_SHARE = 0.5
+#: ... a ring pixel being background when its grey level departs from the background
+#: surface by no more than the fit's tolerance (its noise) or this share of the region's
+#: own contrast (the median departure of its pixels), whichever is larger: a quarter is
+#: halfway from the background to a threshold halfway between it and the region. On the
+#: photographs a part on the background (a tile, a sheet, a scanner's lid under it) has
+#: its surround within 0.12 of its contrast, a key's engraved letters within 0.19 to 0.7.
+SURROUND_CONTRAST = 0.25
+
+
+def _surround_share(
+    picture: NDArray[np.generic],
+    labels: NDArray[np.int32],
+    stats: NDArray[np.int32],
+    k: int,
+    model: tuple[NDArray[np.float64], NDArray[np.float64], float],
+) -> float | None:
+    """The share of the ring ``SURROUND_BAND`` px outside region ``k``'s outline (its
+    holes' outlines too) whose grey level in ``picture`` is the background's: within the
+    tolerance of the background surface ``model`` (:func:`._light._background_residual`).
+    ``None`` when the ring is empty (the region fills the work area).
+
+    The ring is the difference of two square dilations of the region (separable, as
+    :func:`_edge_evidence`'s bands), clipped to the work area: what the frame cuts away
+    is not counted either way.
+    """
+    h, w = labels.shape
+    bx, by = int(stats[k, cv2.CC_STAT_LEFT]), int(stats[k, cv2.CC_STAT_TOP])
+    bw, bh = int(stats[k, cv2.CC_STAT_WIDTH]), int(stats[k, cv2.CC_STAT_HEIGHT])
+    pad = SURROUND_BAND[1] + 1
+    x0, y0 = max(bx - pad, 0), max(by - pad, 0)
+    x1, y1 = min(bx + bw + pad, w), min(by + bh + pad, h)
+    region = (labels[y0:y1, x0:x1] == k).view(np.uint8)
+    near, far = (np.ones((2 * r + 1, 2 * r + 1), np.uint8) for r in SURROUND_BAND)
+    ring = cv2.subtract(cv2.dilate(region, far), cv2.dilate(region, near))
+    rows, cols = np.nonzero(ring)
+    if rows.size == 0:
+        return None
+    coef, size, tolerance = model
+    window = np.asarray(picture[y0:y1, x0:x1], dtype=np.float64)
+    off = window[rows, cols] - _surface_at(coef, size, rows + y0, cols + x0)
+    inside_rows, inside_cols = np.nonzero(region)
+    own = float(
+        np.median(
+            window[inside_rows, inside_cols]
+            - _surface_at(coef, size, inside_rows + y0, inside_cols + x0)
+        )
+    )
+    # The surround is background within the noise, and within a quarter of the region's
+    # own contrast: halfway from the background to the threshold that would cut the
+    # region out of it (which lies halfway to the region). What the region lies on
+    # when it is no part, its carrier, differs from the background by more.
+    tolerance = max(tolerance, SURROUND_CONTRAST * abs(own))
+    return float(np.count_nonzero(np.abs(off) <= tolerance)) / float(rows.size)
+
+
+#: ... and only when what it lies on, its carrier (the connected pixels of the
+#: background's class off the background, most of its ring), is an object: its outer
+#: outline has an edge (:func:`_edge_evidence`, a step of ``EDGE_FLOOR`` grey levels at
+#: least). A lamp's spot that the background surface does not follow lies as far off
+#: it, but its light is smooth: no edge, and the part under it is a part.
+
+
+def _carriers(
+    picture: NDArray[np.generic],
+    labels: NDArray[np.int32],
+    model: tuple[NDArray[np.float64], NDArray[np.float64], float],
+) -> tuple[NDArray[np.int32], NDArray[np.int32]]:
+    """The connected components (8-connected) of the pixels of the background's class
+    (``labels`` 0) whose grey level departs from the background surface ``model`` by
+    more than its tolerance: their labels (-1 on the regions) and statistics, as
+    :func:`_regions` gives."""
+    coef, size, tolerance = model
+    h, w = labels.shape
+    rows = np.arange(h, dtype=np.intp)
+    cols = np.arange(w, dtype=np.intp)
+    # The surface row by row (separable but for the cross term): a float32 picture.
+    surface = np.empty((h, w), dtype=np.float32)
+    for r in range(0, h, 256):
+        block = rows[r : r + 256]
+        rr, cc = np.meshgrid(block, cols, indexing="ij")
+        surface[r : r + block.size] = _surface_at(coef, size, rr.ravel(), cc.ravel()).reshape(
+            block.size, w
+        )
+    off = np.abs(np.asarray(picture, dtype=np.float32) - surface) > tolerance
+    held = np.ascontiguousarray(off & (labels == 0)).view(np.uint8)
+    _, found, stats, _ = cv2.connectedComponentsWithStats(held, connectivity=8)
+    carriers = np.asarray(found, dtype=np.int32)
+    # The regions are neither a carrier nor its outside: a carrier's outline along them
+    # (the region it carries, a neighbour) is no evidence of its own edge.
+    carriers[labels > 0] = -1
+    return carriers, np.asarray(stats, dtype=np.int32)
 
 
 def _cut_edges(stats: NDArray[np.int32], k: int, w: int, h: int) -> list[Edge]:

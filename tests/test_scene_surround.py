@@ -1,0 +1,79 @@
+"""A region is a part only when what surrounds it is the background: marks that lie on
+another object (letters on a key, print on a card) are listed as no part, never planned;
+a part on the background, with a bore that shows the background, is planned as before."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+from dualgrasp import GraspParams, plan_grasp_from_image
+from dualgrasp._scene import find_parts
+
+MARKS_X = (180, 280, 380)
+
+
+def _marks(carrier: float | None, seed: int = 0) -> bytes:
+    """A 640 x 480 table (grey 200), three dark bars (grey 40, 60 x 120 px) and, unless
+    ``carrier`` is None, a 360 x 240 plate of grey ``carrier`` under them; blurred by
+    1 px, sensor noise of 3 grey levels, as PNG."""
+    img = np.full((480, 640), 200.0)
+    if carrier is not None:
+        img[120:360, 140:500] = carrier
+    for x in MARKS_X:
+        img[180:300, x : x + 60] = 40.0
+    img = cv2.GaussianBlur(img, (0, 0), 1.0)
+    img += np.random.default_rng(seed).normal(0.0, 3.0, img.shape)
+    ok, buf = cv2.imencode(".png", np.clip(np.rint(img), 0, 255).astype(np.uint8))
+    assert ok
+    return buf.tobytes()
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_marks_on_an_object_are_no_part(seed: int) -> None:
+    """Otsu's threshold puts the plate (grey 150, the table 200) in the table's class:
+    the bars are regions of their own, whose surround is the plate, 50 grey levels off
+    the table (more than a quarter of the bars' contrast, and than the noise)."""
+    r = plan_grasp_from_image(_marks(150.0, seed), GraspParams(objects="all"))
+    bars = [p for p in r.objects if p.bbox[1] < 200 and p.bbox[3] > 100]
+    assert len(bars) == 3
+    for part, result in zip(r.objects, r.object_results, strict=True):
+        if part in bars:
+            assert part.not_a_part is not None and "surrounds it" in part.not_a_part
+            assert (result.found, result.reason_code) == (False, "not_a_part")
+    assert not any(g.found for g in r.object_results)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_the_same_marks_on_the_background_are_parts(seed: int) -> None:
+    r = plan_grasp_from_image(_marks(None, seed), GraspParams(objects="all"))
+    assert len(r.objects) == 3
+    assert all(p.not_a_part is None for p in r.objects)
+    assert all(g.found for g in r.object_results)
+
+
+def test_a_part_on_a_tile_a_little_off_the_table_is_a_part() -> None:
+    """A tray (a sheet) under the bars, 15 grey levels off the table: within a quarter
+    of the bars' contrast (160), their background there."""
+    r = plan_grasp_from_image(_marks(185.0), GraspParams(objects="all"))
+    assert len(r.objects) == 3
+    assert all(p.not_a_part is None for p in r.objects)
+
+
+def test_a_plate_with_a_bore_is_a_part_and_its_bore_a_hole() -> None:
+    """The bore shows the table: the ring inside it is background, the plate is a part
+    (the bore no region of its own)."""
+    img = np.full((480, 640), 200.0)
+    img[140:340, 200:440] = 60.0
+    cv2.circle(img, (320, 240), 40, 200.0, -1)
+    img = cv2.GaussianBlur(img, (0, 0), 1.0)
+    img += np.random.default_rng(0).normal(0.0, 3.0, img.shape)
+    ok, buf = cv2.imencode(".png", np.clip(np.rint(img), 0, 255).astype(np.uint8))
+    assert ok
+    scene = find_parts(cv2.imdecode(buf, cv2.IMREAD_GRAYSCALE))
+    assert len(scene.parts) == 1 and scene.parts[0].not_a_part is None
+    r = plan_grasp_from_image(buf.tobytes())
+    assert r.found and r.object is not None
+    cx, cy = r.center_of_mass
+    assert abs(cx - 319.5) < 1.0 and abs(cy - 239.5) < 1.0
