@@ -21,9 +21,12 @@ Every region is measured against its own surround (``_regions._edge_evidence``: 
 share of its outline on an edge, its edge step in units of the picture's noise). On a
 flattened or smoothed picture a region is a part only when its outline lies on edges all
 round: what the fit leaves of a lamp's light crosses the threshold too, and a piece of a
-part is not a part. Such a region is listed as no part (``Part.not_a_part``), never
-planned, and takes no other region with it: the picture is refused only when no region
-is a part.
+part is not a part. Nor is what lies on an object (a card's print, a key's engraved
+letters, a die's pips): a region is a part only when what surrounds it is the
+background (``_regions._surround_share``: the ring 3 to 8 px outside its outline against
+the background surface fitted from the border). Such a region is listed as no part
+(``Part.not_a_part``), never planned, and takes no other region with it: the picture is
+refused only when no region is a part.
 
 Modules, in data-flow order: ``_light`` (background surface, noise, the parts' class),
 ``_regions`` (regions, holes, cut edges, edge evidence), ``_belt`` (a belt between

@@ -172,7 +172,8 @@ def find_parts(
     Scene
         Its ``parts`` are every region considered: the parts, then those that are no
         part (on a flattened or smoothed picture, an outline off the edges along more
-        than ``MAX_FLAT_SHARE`` of it), listed with what failed.
+        than ``MAX_FLAT_SHARE`` of it; without a mask, a region whose surround is not the
+        background but an object: ``_refuse_enclosed``), listed with what failed.
 
     Raises
     ------
@@ -283,8 +284,6 @@ def find_parts(
                 stats,
                 kept,
                 refused,
-                flat,
-                limit,
                 floor,
             )
     if not kept:
@@ -348,21 +347,23 @@ def _refuse_enclosed(
     stats: NDArray[np.int32],
     kept: list[int],
     refused: dict[int, str],
-    measured: NDArray[np.generic],
-    limit: int,
     floor: float,
 ) -> None:
     """List as no part (in ``refused``) every region of ``kept`` that does not lie on the
-    background: the ring ``SURROUND_BAND`` px outside its outline is the background's
-    (:func:`_surround_share`) over less than ``MIN_SURROUND_SHARE`` of it.
+    background: the ring ``SURROUND_BAND`` px outside its outline in ``picture`` (the work
+    area as given) is the background's (:func:`_surround_share`) over less than
+    ``MIN_SURROUND_SHARE`` of it, and what it lies on, its carrier (:func:`_carriers`),
+    has an edge in ``segmented`` (the picture the threshold ``level`` was taken in): a
+    step of ``floor`` grey levels at least somewhere along its outer outline.
 
     Blob analysis takes a connected region of the object class as an object when it
     lies on the background; a threshold also cuts out what lies *on* an object: a
     card's print, a label, letters engraved in a key, a die's pips are regions of the
     object class whose surround is the object (of the background's class at that
-    threshold, not of its grey level). The background is what the scene's background
-    fit says it is, in the picture the threshold was taken in (flattened under a lamp,
-    the belt between rails), with the fit's own tolerance (its noise).
+    threshold, not of its grey level). The background is the robust surface fitted
+    from the border (:func:`._light._background_residual`); a belt between rails is the
+    work area there, and its own background. A lamp's light that the surface does not
+    follow is off it as a carrier is, but has no edge.
     """
     if not kept:
         return
@@ -388,16 +389,16 @@ def _refuse_enclosed(
         if c not in edge_of:
             # Its outer outline only (holes of the whole work area's size are none): the
             # region and its neighbours are holes of the carrier.
-            edge_of[c] = _edge_evidence(measured, held, held_stats, c, held.size + 1, floor)[1]
+            edge_of[c] = _edge_evidence(segmented, held, held_stats, c, held.size + 1, floor)[1]
         step = edge_of[c]
         if step is None or step < floor:
             continue  # off the background under a smooth light: no object under it
         refused[k] = (
             f"what surrounds it ({SURROUND_BAND[0]} to {SURROUND_BAND[1]} px outside its "
             f"outline) is the background along only {share:.0%} of it, less than "
-            f"{MIN_SURROUND_SHARE:.0%}, and what it lies on has an outline on edges: it lies "
-            "on another object (a print, a label, letters or a mark on a part), not on the "
-            "background"
+            f"{MIN_SURROUND_SHARE:.0%}, and what it lies on has an edge (a step of {step:.0f} "
+            "grey levels): it lies on another object (a print, a label, letters or a mark on "
+            "a part), not on the background"
         )
 
 
