@@ -10,6 +10,7 @@ import pytest
 
 from dualgrasp import GraspParams, plan_grasp_from_image
 from dualgrasp._scene import find_parts
+from tests.rails import Belt
 
 MARKS_X = (180, 280, 380)
 
@@ -77,3 +78,13 @@ def test_a_plate_with_a_bore_is_a_part_and_its_bore_a_hole() -> None:
     assert r.found and r.object is not None
     cx, cy = r.center_of_mass
     assert abs(cx - 319.5) < 1.0 and abs(cy - 239.5) < 1.0
+
+
+@pytest.mark.parametrize("bore", [0.0, 50.0])
+def test_a_plate_on_a_belt_between_light_rails_lies_on_its_background(bore: float) -> None:
+    """The border is mostly the rails (grey 205) and the belt (155) is off them, with an
+    edge along each rail: but it reaches the frame, so it is background, not a carrier."""
+    b = Belt(rail=50, rail_level=205.0, belt=155.0, plate_level=45.0, bore=bore, noise=3.0)
+    r = plan_grasp_from_image(b.encoded())
+    assert r.object is not None and r.object.not_a_part is None
+    assert r.found and r.reason_code is None

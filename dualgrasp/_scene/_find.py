@@ -354,7 +354,8 @@ def _refuse_enclosed(
     area as given) is the background's (:func:`_surround_share`) over less than
     ``MIN_SURROUND_SHARE`` of it, and what it lies on, its carrier (:func:`_carriers`),
     has an edge in ``segmented`` (the picture the threshold ``level`` was taken in): a
-    step of ``floor`` grey levels at least somewhere along its outer outline.
+    step of ``floor`` grey levels at least somewhere along its outer outline, and does
+    not reach the work area's edge (what does is of the border: the background).
 
     Blob analysis takes a connected region of the object class as an object when it
     lies on the background; a threshold also cuts out what lies *on* an object: a
@@ -384,7 +385,9 @@ def _refuse_enclosed(
             carriers = _carriers(picture, labels, model)
         held, held_stats = carriers
         c = _carrier_of(labels, stats, k, held)
-        if c == 0:
+        if c == 0 or _cut_edges(held_stats, c, held.shape[1], held.shape[0]):
+            # None, or one that reaches the work area's edge: of the border, which is the
+            # background (a belt between rails, a second board of the table).
             continue
         if c not in edge_of:
             # Its outer outline only (holes of the whole work area's size are none): the
