@@ -134,9 +134,9 @@ def _fit_background(
     bright_bg = _bright_is_background(img > level) if invert is None else bool(invert)
     background = (sample > level) if bright_bg else (sample <= level)
     if from_border:
-        # The background's level to start is that of its class on the grid's outermost
-        # rows and columns (the border is the background): of the rest of its class only
-        # what lies within the clip of that level, not an object the threshold put in
+        # The background to start is its class on the grid's outermost rows and columns
+        # (the border is the background), and of the rest of its class only what lies
+        # within the clip of a plane through those: not an object the threshold put in
         # the background's class (a key's body around its engraved letters).
         grid = np.zeros((math.ceil(h / step), math.ceil(w / step)), dtype=np.bool_)
         grid[[0, -1], :] = grid[:, [0, -1]] = True
@@ -460,9 +460,10 @@ def _background_residual(
     picture: NDArray[np.generic], dark_parts: bool
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], float] | None:
     """The background model of ``picture`` (a work area as given): the coefficients of
-    its robust surface, the fit that :func:`flatten_background` makes
-    (:func:`_fit_background` from the classes of Otsu's threshold, the background the
-    bright one when ``dark_parts``), the picture's size (h, w) for :func:`_surface_at`,
+    its robust surface, fitted as :func:`flatten_background` fits it but started from
+    the border (:func:`_fit_background` with ``from_border``; the background the bright
+    class of Otsu's threshold when ``dark_parts``), the picture's size (h, w) for
+    :func:`_surface_at`,
     and the tolerance (grey levels) within which a pixel is background: the test by
     which the fit takes a sample as background, ``FLAT_CLIP`` robust standard
     deviations of its residuals (the noise, and what the surface does not follow of the

@@ -346,7 +346,7 @@ def _surround_share(
             - _surface_at(coef, size, inside_rows + y0, inside_cols + x0)
         )
     )
-    # The surround is background within the noise, and within a quarter of the region's
+    # The surround is background within the noise, or within a quarter of the region's
     # own contrast: halfway from the background to the threshold that would cut the
     # region out of it (which lies halfway to the region). What the region lies on
     # when it is no part, its carrier, differs from the background by more.
@@ -354,11 +354,12 @@ def _surround_share(
     return float(np.count_nonzero(np.abs(off) <= tolerance)) / float(rows.size)
 
 
-#: ... and only when what it lies on, its carrier (the connected pixels of the
-#: background's class off the background, most of its ring), is an object: its outer
-#: outline has an edge (:func:`_edge_evidence`, a step of ``EDGE_FLOOR`` grey levels at
-#: least). A lamp's spot that the background surface does not follow lies as far off
-#: it, but its light is smooth: no edge, and the part under it is a part.
+# ... and only when what it lies on, its carrier (the connected pixels of the
+# background's class off the background, most of its ring), is an object: its outer
+# outline has an edge (:func:`_edge_evidence`, a step of ``EDGE_FLOOR`` grey levels at
+# least), and it does not reach the work area's edge (the border is the background). A
+# lamp's spot that the background surface does not follow lies as far off it, but its
+# light is smooth: no edge, and the part under it is a part.
 
 
 def _carriers(
@@ -374,7 +375,7 @@ def _carriers(
     h, w = labels.shape
     rows = np.arange(h, dtype=np.intp)
     cols = np.arange(w, dtype=np.intp)
-    # The surface row by row (separable but for the cross term): a float32 picture.
+    # The surface over the work area, in blocks of rows (bounded temporaries).
     surface = np.empty((h, w), dtype=np.float32)
     for r in range(0, h, 256):
         block = rows[r : r + 256]
