@@ -4,6 +4,8 @@ them, and how much of a region's outline lies on an edge of the picture.
 
 from __future__ import annotations
 
+import math
+
 from typing import Any
 
 import cv2
@@ -306,6 +308,9 @@ MIN_SURROUND_SHARE = 0.5
 #: photographs a part on the background (a tile, a sheet, a scanner's lid under it) has
 #: its surround within 0.12 of its contrast, a key's engraved letters within 0.19 to 0.7.
 SURROUND_CONTRAST = 0.25
+#: Pixels of a region read for its contrast (a median: a few thousand fix it to well
+#: within a grey level).
+CONTRAST_SAMPLES = 1 << 14
 
 
 def _surround_share(
@@ -339,7 +344,11 @@ def _surround_share(
     coef, size, tolerance = model
     window = np.asarray(picture[y0:y1, x0:x1], dtype=np.float64)
     off = window[rows, cols] - _surface_at(coef, size, rows + y0, cols + x0)
-    inside_rows, inside_cols = np.nonzero(region)
+    # The region's contrast is a median: its pixels on an even grid of about
+    # CONTRAST_SAMPLES of them read it (a 36 MP part has ten million).
+    step = max(1, math.isqrt(int(stats[k, cv2.CC_STAT_AREA]) // CONTRAST_SAMPLES))
+    inside_rows, inside_cols = np.nonzero(region[::step, ::step])
+    inside_rows, inside_cols = inside_rows * step, inside_cols * step
     own = float(
         np.median(
             window[inside_rows, inside_cols]
