@@ -434,9 +434,7 @@ def best_grasp(
         # Even subsample along the boundary (candidates sorted by boundary index).
         sub = _even(candidates.index, _SUBSAMPLE)
         sub_feas = HandConstraints(feas.points[sub], min_contact_distance, com_inside, max_span)
-        sub_groups, sub_score = _ascend(
-            w[sub], _seeds(w[sub], [], sub_feas), sub_feas, _SUB_ROUNDS
-        )
+        sub_groups, sub_score = _ascend(w[sub], _seeds(w[sub], [], sub_feas), sub_feas, _SUB_ROUNDS)
         top = sub[sub_groups[np.argsort(-sub_score, kind="stable")[:_REFINE]]]
         seeds = np.vstack((top, np.array(extra, dtype=np.intp).reshape(-1, 4)))
         # The subsample's optima are a few candidates from the full set's: polishing them

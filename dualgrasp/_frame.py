@@ -196,6 +196,7 @@ def result_in_picture(
     to_px = frame.to_picture
     px_points = to_px(planned.points)
     com_px = to_px(planned.center_of_mass[None])[0]
+
     def in_picture(c: Contact) -> Contact:
         p = planned.points[c.index]
         n = result.normals.normals[c.index]

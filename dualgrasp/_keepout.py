@@ -146,8 +146,10 @@ def parse_zones(texts: Sequence[str]) -> tuple[Zone, ...]:
                 raise InvalidParameterError(
                     f"keep_out[{len(zones)}]: not valid JSON ({exc})"
                 ) from None
-            if isinstance(value, list) and value and all(
-                isinstance(z, list) and z and isinstance(z[0], list) for z in value
+            if (
+                isinstance(value, list)
+                and value
+                and all(isinstance(z, list) and z and isinstance(z[0], list) for z in value)
             ):
                 zones.extend(value)  # a list of polygons
             elif (

@@ -406,9 +406,7 @@ def _plan_part(
             "is unknown; truncated=allow plans it on its visible boundary",
             "part_truncated",
         )
-    return _plan(
-        boundary, params, clock, image, center_of_mass_given=com is not None, seen=seen
-    )
+    return _plan(boundary, params, clock, image, center_of_mass_given=com is not None, seen=seen)
 
 
 def _refused(
@@ -582,9 +580,7 @@ def _search(
         group = found[0].group
         if group is not None and bool(constraints.groups(np.array([group]))[0]):
             return found
-    return _search_with(
-        cands, boundary, normals, params, rel, constraints, min_distance, accept
-    )
+    return _search_with(cands, boundary, normals, params, rel, constraints, min_distance, accept)
 
 
 def _search_with(
@@ -715,9 +711,7 @@ def _plan(
     for the lengths of a no-grasp reason only: mm in the plane of a calibration."""
     if params.calibration is not None:
         return _plan_in_plane(boundary, params, clock, image, center_of_mass_given, seen)
-    normals, params, noise, tilt = clock.run(
-        "normals", lambda: _normals(boundary, params, seen)
-    )
+    normals, params, noise, tilt = clock.run("normals", lambda: _normals(boundary, params, seen))
     assert params.finger_width is not None
     finger_width = params.finger_width
     if finger_width > (params.contact_tolerance or 0.0):
@@ -756,9 +750,7 @@ def _plan(
         # again without the rule and the region epsilon alone judges (docs/robust.md).
         def _again() -> tuple[Candidates, SearchOutcome, float, float]:
             # (A fingertip's own width from a corner still holds.)
-            every = dual_points(
-                boundary, normals, max_fit_error=max_fit_error, region=finger_width
-            )
+            every = dual_points(boundary, normals, max_fit_error=max_fit_error, region=finger_width)
             every = cell.restrict(every)
             return (every, *_cell_search(every, boundary, normals, params, cell))
 
@@ -832,9 +824,7 @@ def _plan(
         main = outcome.group
         alternatives = clock.run(
             "alternatives",
-            lambda: _alternatives(
-                main, cands, boundary, normals, tilt, params, region, noise
-            ),
+            lambda: _alternatives(main, cands, boundary, normals, tilt, params, region, noise),
         )
         clock.timings_ms["total"] += clock.timings_ms["alternatives"]
     return GraspResult(
@@ -960,9 +950,7 @@ def _alternatives(
         group = pool[int(i)]
         if plain[i] < params.min_quality:
             break
-        if ferrari_canny_epsilon(cands.wrench[list(group)]) < max(
-            params.margin, ROUNDING_EPSILON
-        ):
+        if ferrari_canny_epsilon(cands.wrench[list(group)]) < max(params.margin, ROUNDING_EPSILON):
             continue
         m = _measure(group, cands, boundary, normals, tilt, region)
         if m.region_epsilon >= params.min_quality and (
@@ -1025,9 +1013,7 @@ def _plan_in_plane(
     )
     frame_ms = (time.perf_counter() - start) * 1e3
     inner = replace(frame.params_in_plane(params), calibration=None)
-    result = _plan(
-        planned, inner, clock, image, unit="mm", scale=frame.scale, seen=seen
-    )
+    result = _plan(planned, inner, clock, image, unit="mm", scale=frame.scale, seen=seen)
     start = time.perf_counter()
     out = result_in_picture(result, frame, params)
     frame_ms += (time.perf_counter() - start) * 1e3

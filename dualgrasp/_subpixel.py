@@ -415,9 +415,7 @@ def _iso_level(img: NDArray[np.generic], pixels: NDArray[np.intp], t: float) -> 
     return iso, middle >= MIN_GREY_FRACTION * v.size
 
 
-def _from_image(
-    boundary: Boundary, img: NDArray[np.generic], t: float
-) -> tuple[Boundary, bool]:
+def _from_image(boundary: Boundary, img: NDArray[np.generic], t: float) -> tuple[Boundary, bool]:
     """The sub-pixel boundary on the image, and whether its edge has grey levels."""
     pts = np.asarray(boundary.points, dtype=np.float64)
     m = pts.shape[0]

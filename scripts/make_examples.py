@@ -37,7 +37,14 @@ PART = 60  # grey level of the parts: dark metal
 SUPERSAMPLE = 4  # drawn at 4x and area-averaged: edges anti-aliased like a camera's
 
 #: The L of part.png (px): 200 x 160 px, arms 60 px wide.
-L_PART: list[tuple[float, float]] = [(220, 160), (420, 160), (420, 220), (280, 220), (280, 320), (220, 320)]
+L_PART: list[tuple[float, float]] = [
+    (220, 160),
+    (420, 160),
+    (420, 220),
+    (280, 220),
+    (280, 320),
+    (220, 320),
+]
 
 SQUARES = (10, 7)  # chessboard squares (columns, rows): 9 x 6 inner corners
 SQUARE_MM = 25.0

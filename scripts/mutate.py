@@ -52,12 +52,12 @@ ROOT = Path(__file__).resolve().parent.parent
 #: logic of their own worth the time (``_errors``, ``log``) or are covered by Docker.
 #: The scene package's modules share the scene's tests.
 _SCENE_TESTS = [
-        "tests/test_scene.py",
-        "tests/test_scene_rails.py",
-        "tests/test_scene_lamp.py",
-        "tests/test_scene_evidence.py",
-        "tests/test_scene_support.py",
-    ]
+    "tests/test_scene.py",
+    "tests/test_scene_rails.py",
+    "tests/test_scene_lamp.py",
+    "tests/test_scene_evidence.py",
+    "tests/test_scene_support.py",
+]
 
 MODULE_TESTS: dict[str, list[str]] = {
     "dualgrasp/_arrays.py": ["tests/test_arrays.py"],

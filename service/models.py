@@ -161,8 +161,6 @@ def _params_model() -> type[BaseModel]:
 GraspParamsModel = _params_model()
 
 
-
-
 class PartModel(_Strict):
     """One part of the picture (a connected region of the segmentation)."""
 

@@ -291,8 +291,7 @@ _REQUEST_ID_HEADER = {
 _STATUS_DESCRIPTIONS = {
     400: "Malformed request.",
     401: "Missing or wrong bearer key (only when DUALGRASP_API_KEYS is set).",
-    408: "The body (or the headers) did not arrive within its deadline; the connection is "
-    "closed.",
+    408: "The body (or the headers) did not arrive within its deadline; the connection is closed.",
     413: "Body over the byte limit, image over the pixel limit, or too many boundary points.",
     415: "Not a supported Content-Type, or not a supported image.",
     431: "The request line and headers exceed 16 KiB.",
@@ -622,6 +621,8 @@ def _v1_problems(excluded: Collection[str]) -> dict[int | str, dict[str, Any]]:
         )
         for status in _V1_STATUSES
     }
+
+
 def operation_id(route: APIRoute) -> str:
     """The operationId of a route that does not set one: its function's name in lowerCamelCase
     (``get_calibration`` -> ``getCalibration``), never FastAPI's ``name_path_method``, so

@@ -401,9 +401,7 @@ class WorkerPool:
             except Exception:  # pragma: no cover - protocol violation
                 ok = False
         if not ok:
-            log.warning(
-                "worker %d did not answer a ping within %g s", worker.pid, PING_TIMEOUT_S
-            )
+            log.warning("worker %d did not answer a ping within %g s", worker.pid, PING_TIMEOUT_S)
             self._retire(worker, "hung" if not worker.exited else "died")
         return ok
 

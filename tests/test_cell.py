@@ -299,13 +299,22 @@ def test_min_region() -> None:
 def test_regions_from_a_boundary_and_the_paper_profile() -> None:
     t = np.linspace(0, 2 * np.pi, 400, endpoint=False)
     pts = np.column_stack((150 + 100 * np.cos(t), 150 + 60 * np.sin(t)))
-    for params in (GraspParams(contact_regions=True), GraspParams(profile="paper", contact_regions=True)):
+    for params in (
+        GraspParams(contact_regions=True),
+        GraspParams(profile="paper", contact_regions=True),
+    ):
         out = plan_grasp_from_boundary(pts, params)
         assert out.found
         assert all(c.region is not None and c.region.length >= 0 for c in out.contacts)
         doc = result_to_dict(out)
         assert set(doc["contacts"][0]["region"]) == {
-            "start", "end", "length", "start_index", "end_index", "start_point", "end_point"
+            "start",
+            "end",
+            "length",
+            "start_index",
+            "end_index",
+            "start_point",
+            "end_point",
         }
         assert result_to_dict(result_from_dict(doc)) == doc
 
@@ -319,7 +328,9 @@ def test_overlay_draws_zones_and_regions() -> None:
 
     data = _rect_png()
     zone = (10.0, 10.0, 40.0, 40.0)  # off the part: the grasp is the same
-    out = plan_grasp_from_image(data, GraspParams(keep_out=(zone,), contact_regions=True), keep_image=True)
+    out = plan_grasp_from_image(
+        data, GraspParams(keep_out=(zone,), contact_regions=True), keep_image=True
+    )
     assert out.found
     plain = dataclasses.replace(
         out,

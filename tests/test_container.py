@@ -220,8 +220,9 @@ def image(docker_images: Images, request: pytest.FixtureRequest) -> str:
     """The service image, built from this checkout by the CI path (scripts/), once per
     session (tests/docker_support.py), removed with its own build stage only."""
     size = int(
-        _run(["docker", "image", "inspect", "--format", "{{.Size}}", docker_images.service])
-        .stdout.strip()
+        _run(
+            ["docker", "image", "inspect", "--format", "{{.Size}}", docker_images.service]
+        ).stdout.strip()
     )
     _say(request.config, f"image {docker_images.service}: {size / 1e6:.0f} MB")
     return docker_images.service

@@ -76,9 +76,7 @@ def test_the_evidence_survives_the_json_round_trip() -> None:
     assert [(p.not_a_part, p.edge_share, p.edge_contrast) for p in back.objects] == [
         (p.not_a_part, p.edge_share, p.edge_contrast) for p in r.objects
     ]
-    assert [g.reason_code for g in back.object_results] == [
-        g.reason_code for g in r.object_results
-    ]
+    assert [g.reason_code for g in back.object_results] == [g.reason_code for g in r.object_results]
 
 
 def test_a_mask_is_its_own_evidence() -> None:

@@ -78,9 +78,7 @@ def test_round_trip_is_exact(name: str, result: GraspResult, dual_points: bool) 
     # The rebuilt result is the library's own type with the same values, not a look-alike.
     assert isinstance(rebuilt, GraspResult)
     assert rebuilt.found == result.found
-    assert rebuilt.contacts == tuple(
-        dataclasses_replace_floats(c) for c in result.contacts
-    )
+    assert rebuilt.contacts == tuple(dataclasses_replace_floats(c) for c in result.contacts)
     assert rebuilt.quality == result.quality
     assert rebuilt.search == result.search
     assert rebuilt.params == result.params
@@ -187,9 +185,7 @@ def test_every_part_of_a_calibrated_tray_carries_its_plane() -> None:
 
 
 def test_parts_without_a_calibration_say_they_are_in_the_picture() -> None:
-    tray = dualgrasp.plan_grasp_from_image(
-        encode(part_image(300)), GraspParams(objects="all")
-    )
+    tray = dualgrasp.plan_grasp_from_image(encode(part_image(300)), GraspParams(objects="all"))
     d = result_to_dict(tray)
     for entry, part in zip(d["objects"], tray.object_results, strict=True):
         assert entry["center_of_mass_world"] is None

@@ -289,7 +289,7 @@ async def test_a_huge_homography_is_a_422_on_every_form(
         '{"homography": ' + "[" * 20_000 + "1" + "]" * 20_000 + "}",
         '{"homography": [[[1, 0, 0]], [[0, 1, 0]], [[0, 0, 1], [1]]]}',  # ragged
         "\ufeff{}",
-        "{\"mm_per_px\": 1e999}",
+        '{"mm_per_px": 1e999}',
     ],
 )
 async def test_an_unreadable_calibration_file_is_a_422_naming_it(

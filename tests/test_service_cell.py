@@ -61,9 +61,7 @@ async def test_keep_out_in_the_json_body(service_client: httpx.AsyncClient) -> N
     pts = ellipse_boundary()
     zones = [[170.0, 120.0, 60.0, 160.0]]
     expected = library_doc("boundary", pts, {"keep_out": zones, "min_region": 2.0})
-    r = await _grasp(
-        service_client, {"min_region": "2"}, json={"boundary": pts, "keep_out": zones}
-    )
+    r = await _grasp(service_client, {"min_region": "2"}, json={"boundary": pts, "keep_out": zones})
     assert r.status_code == 200, r.text
     GraspResponse.model_validate(r.json())
     assert without_timings(r.json()) == expected

@@ -142,6 +142,7 @@ def test_bodies_beyond_the_inflight_bound_get_503_before_being_read(live_server:
     finally:
         for sock in slow:
             sock.close()
+
     # The clients went away: their reservations are returned.
     def small_ok() -> bool:
         with server.client() as c:

@@ -86,7 +86,9 @@ class Swarm:
 
     def tasks(self) -> list[dict[str, Any]]:
         """Containers of the service on this node: id, health, start time."""
-        ids = run(["docker", "ps", "-q", "--filter", f"label=com.docker.swarm.service.name={SERVICE}"]).stdout.split()  # noqa: E501
+        ids = run(
+            ["docker", "ps", "-q", "--filter", f"label=com.docker.swarm.service.name={SERVICE}"]
+        ).stdout.split()
         if not ids:
             return []
         out = json.loads(run(["docker", "inspect", *ids]).stdout)
@@ -190,7 +192,9 @@ def swarm(docker_images: Images, request: pytest.FixtureRequest) -> Iterator[Swa
     if made:
         init = run(["docker", "swarm", "init"], check=False)
         if init.returncode != 0:  # several addresses: name the default route's
-            addr = run(["sh", "-c", "ip -4 route get 1 | sed -n 's/.* src \\([0-9.]*\\).*/\\1/p'"]).stdout.strip()  # noqa: E501
+            addr = run(
+                ["sh", "-c", "ip -4 route get 1 | sed -n 's/.* src \\([0-9.]*\\).*/\\1/p'"]
+            ).stdout.strip()
             run(["docker", "swarm", "init", "--advertise-addr", addr])
     port = _free_port()
     sw = Swarm(port=port, url=f"http://127.0.0.1:{port}", made_swarm=made)
@@ -213,7 +217,9 @@ def swarm(docker_images: Images, request: pytest.FixtureRequest) -> Iterator[Swa
         if request.session.testsfailed > failed_before:
             for svc in (SERVICE, f"{STACK}_lb"):
                 logs = run(["docker", "service", "logs", "--tail", "40", svc], check=False)
-                say(request.config, f"{svc} log (tail):\n{logs.stdout[-3000:]}{logs.stderr[-2000:]}")  # noqa: E501
+                say(
+                    request.config, f"{svc} log (tail):\n{logs.stdout[-3000:]}{logs.stderr[-2000:]}"
+                )
         _remove_stack()
         if made:
             run(["docker", "swarm", "leave", "--force"], check=False)

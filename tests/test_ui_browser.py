@@ -34,8 +34,10 @@ OPERATIONS = ("planGrasp", "renderOverlay", "getHealth", "getReadiness", "getMet
 
 
 def _chromium() -> str | None:
-    return os.environ.get("DUALGRASP_CHROMIUM") or shutil.which("chromium") or shutil.which(
-        "chromium-browser"
+    return (
+        os.environ.get("DUALGRASP_CHROMIUM")
+        or shutil.which("chromium")
+        or shutil.which("chromium-browser")
     )
 
 
@@ -84,9 +86,11 @@ class Browser:
         self.page.on("pageerror", lambda e: self.errors.append(f"pageerror: {e}"))
         self.page.on(
             "console",
-            lambda m: self.errors.append(f"console {m.type}: {m.text}")
-            if m.type == "error" and not self._expected(m.text)
-            else None,
+            lambda m: (
+                self.errors.append(f"console {m.type}: {m.text}")
+                if m.type == "error" and not self._expected(m.text)
+                else None
+            ),
         )
 
     @staticmethod
@@ -285,9 +289,7 @@ def test_a_text_file_and_a_missing_key_show_the_problem_detail(
     browser.check_clean()
 
 
-def test_boundary_parameters_and_the_curl_command(
-    browser: Browser, server: LiveServer
-) -> None:
+def test_boundary_parameters_and_the_curl_command(browser: Browser, server: LiveServer) -> None:
     page = _open(browser)
     # Every planner parameter has a labelled control, built from the OpenAPI document.
     for name in dualgrasp.GraspParams.__dataclass_fields__:

@@ -5,7 +5,6 @@ them, and how much of a region's outline lies on an edge of the picture.
 from __future__ import annotations
 
 import math
-
 from typing import Any
 
 import cv2
