@@ -45,7 +45,8 @@ rm -rf "$codegen"
 export DUALGRASP_CODEGEN="$codegen/bin/openapi-python-client" DUALGRASP_REQUIRE_CODEGEN=1
 
 echo "== ruff"
-"$venv/bin/ruff" check dualgrasp service tests bench
+"$venv/bin/ruff" check dualgrasp service tests bench scripts
+"$venv/bin/ruff" format --check dualgrasp service tests bench scripts
 echo "== mypy"
 "$venv/bin/mypy"
 echo "== pytest"
