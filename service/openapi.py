@@ -437,7 +437,7 @@ _INT = r"[0-9]{1,6}"
 
 
 #: The calibration forms' numbers may have three-digit exponents: a homography of 1e103
-#: (an OverflowError once, issue 19) is schema-valid, and refused by the library's check.
+#: (which once overflowed in the library) is schema-valid, and refused by the library's check.
 _WIDE_NUMBER = _NUMBER.replace("{1,2}", "{1,3}")
 
 
