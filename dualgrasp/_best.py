@@ -420,7 +420,7 @@ def best_grasp(
         picks = _even(candidates.index, _FINEST - 4 * len(extra))
         keep = _sorted_unique(np.concatenate((picks, *map(list, extra))))
         out = best_grasp(
-            _subset(candidates, keep),
+            candidates.subset(keep),
             points[keep],
             min_contact_distance=min_contact_distance,
             com_inside=com_inside,
@@ -484,19 +484,6 @@ def _sorted_unique(values: NDArray[np.intp]) -> NDArray[np.intp]:
     """``np.unique`` of a small integer array (sorting: cheaper than its hashing here)."""
     out = np.sort(values)
     return out[np.concatenate(([True], out[1:] != out[:-1]))]
-
-
-def _subset(c: Candidates, keep: NDArray[np.intp]) -> Candidates:
-    return Candidates(
-        index=c.index[keep],
-        wrench=c.wrench[keep],
-        torque=c.torque[keep],
-        dual=c.dual[keep],
-        sign=c.sign[keep],
-        d=c.d[keep],
-        torque_scale=c.torque_scale,
-        at_infinity=c.at_infinity,
-    )
 
 
 def _positions(

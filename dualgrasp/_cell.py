@@ -90,16 +90,7 @@ class Cell:
         keep = np.flatnonzero(self.allowed[cands.index])
         if keep.size == len(cands):
             return cands
-        return Candidates(
-            index=cands.index[keep],
-            wrench=cands.wrench[keep],
-            torque=cands.torque[keep],
-            dual=cands.dual[keep],
-            sign=cands.sign[keep],
-            d=cands.d[keep],
-            torque_scale=cands.torque_scale,
-            at_infinity=cands.at_infinity,
-        )
+        return cands.subset(keep)
 
     def covered_share(self) -> float:
         """Share of the outline's points the zones (with the fingertip's clearance) take."""

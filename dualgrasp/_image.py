@@ -5,6 +5,7 @@ See ``docs/conventions.md`` for coordinates.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from typing import Literal
 
 import cv2
@@ -77,12 +78,16 @@ def _png_size(data: bytes) -> tuple[int, int] | None:
     return _positive(_u(data, 16, 4), _u(data, 20, 4))
 
 
-def _jpeg_size(data: bytes) -> tuple[int, int] | None:
+def _jpeg_segments(data: bytes) -> Iterator[tuple[int, int, int]]:
+    """``(marker, offset, length)`` of each marker segment of a JPEG before its first scan:
+    ``data[offset]`` is the segment's 0xFF, ``length`` its own (the two length bytes
+    included). Ends at the start of scan or the end of image, at a byte that is no
+    marker, or at a length that cannot be (a damaged file)."""
     i = 2
     # Every step advances by at least two bytes: the loop ends with the data.
     while i + 1 < len(data):
         if data[i] != 0xFF:
-            return None
+            return
         marker = data[i + 1]
         if marker == 0xFF:  # fill byte before a marker
             i += 1
@@ -90,15 +95,20 @@ def _jpeg_size(data: bytes) -> tuple[int, int] | None:
         if marker in _JPEG_STANDALONE:
             i += 2
             continue
-        if marker in (0xD9, 0xDA):  # end of image or start of scan before any frame
-            return None
+        if marker in (0xD9, 0xDA):  # end of image, or start of scan
+            return
         length = _u(data, i + 2, 2)
         if length is None or length < 2:
-            return None
+            return
+        yield marker, i, length
+        i += 2 + length
+
+
+def _jpeg_size(data: bytes) -> tuple[int, int] | None:
+    for marker, i, _ in _jpeg_segments(data):
         if marker in _JPEG_SOF:
             # A height of 0 is defined later by a DNL marker: not measurable up front.
             return _positive(_u(data, i + 7, 2), _u(data, i + 5, 2))
-        i += 2 + length
     return None
 
 
@@ -118,23 +128,9 @@ def exif_orientation(data: bytes) -> int:
         return 1
     if _format_of(raw) != "JPEG":
         return 1
-    i = 2
-    while i + 3 < len(raw) and raw[i] == 0xFF:
-        marker = raw[i + 1]
-        if marker == 0xFF:
-            i += 1
-            continue
-        if marker in _JPEG_STANDALONE:
-            i += 2
-            continue
-        if marker in (0xD9, 0xDA):
-            break
-        length = _u(raw, i + 2, 2)
-        if length is None or length < 2:
-            break
+    for marker, i, length in _jpeg_segments(raw):
         if marker == 0xE1 and raw[i + 4 : i + 10] == b"Exif\x00\x00":
             return _tiff_orientation(raw[i + 10 : i + 2 + length])
-        i += 2 + length
     return 1
 
 
@@ -329,24 +325,10 @@ def _png_layout(data: bytes) -> tuple[int, int]:
 
 
 def _jpeg_layout(data: bytes) -> tuple[int, int]:
-    i = 2
-    while i + 1 < len(data):
-        marker = data[i + 1]
-        if data[i] != 0xFF:
-            break
-        if marker == 0xFF:
-            i += 1
-            continue
-        if marker in _JPEG_STANDALONE:
-            i += 2
-            continue
-        length = _u(data, i + 2, 2)
-        if length is None or length < 2 or marker in (0xD9, 0xDA):
-            break
+    for marker, i, _ in _jpeg_segments(data):
         if marker in _JPEG_SOF:
             bits, components = _u(data, i + 4, 1), _u(data, i + 9, 1)
             return components or 4, bits if bits is not None else 16
-        i += 2 + length
     return 4, 16
 
 

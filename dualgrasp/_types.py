@@ -420,6 +420,20 @@ class Candidates:
     def __len__(self) -> int:
         return int(self.index.shape[0])
 
+    def subset(self, keep: IntArray) -> Candidates:
+        """The candidates at positions ``keep``, in that order (the torque scale and the
+        count at infinity are the whole set's)."""
+        return Candidates(
+            index=self.index[keep],
+            wrench=self.wrench[keep],
+            torque=self.torque[keep],
+            dual=self.dual[keep],
+            sign=self.sign[keep],
+            d=self.d[keep],
+            torque_scale=self.torque_scale,
+            at_infinity=self.at_infinity,
+        )
+
 
 @dataclass(frozen=True, slots=True)
 class SearchOutcome:

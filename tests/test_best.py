@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from dualgrasp import GraspParams, plan_grasp_from_image, region_epsilon, search_grasp
-from dualgrasp._best import _subset, best_grasp, region_ascent, region_reach
+from dualgrasp._best import best_grasp, region_ascent, region_reach
 from dualgrasp._constraints import HandConstraints
 from dualgrasp._planner import _search
 
@@ -71,7 +71,7 @@ def shape_candidates(shape: shapes.Shape, angle: float, size: int, k: int) -> tu
     c = res.candidates
     by_index = np.argsort(c.index)
     keep = np.sort(by_index[np.linspace(0, len(c) - 1, min(k, len(c))).round().astype(int)])
-    c = _subset(c, np.unique(keep))
+    c = c.subset(np.unique(keep))
     pts = res.boundary.points[c.index] - res.boundary.center_of_mass
     return c, pts
 
@@ -115,7 +115,7 @@ def test_best_on_the_horse() -> None:
     res = plan_grasp_from_image(png(horse), PAPER)
     c = res.candidates
     keep = np.unique(np.argsort(c.index)[np.linspace(0, len(c) - 1, 60).round().astype(int)])
-    c = _subset(c, keep)
+    c = c.subset(keep)
     pts = res.boundary.points[c.index] - res.boundary.center_of_mass
     out = best_grasp(c, pts)
     assert out.epsilon >= 0.95 * exhaustive_best(c.wrench, pts)
@@ -171,7 +171,7 @@ def _robust(shape: shapes.Shape, angle: float, size: int, antialias: bool = Fals
 def _even_subset(c, k: int):  # type: ignore[no-untyped-def]
     by_index = np.argsort(c.index)
     keep = np.unique(by_index[np.linspace(0, len(c) - 1, k).round().astype(int)])
-    return _subset(c, keep)
+    return c.subset(keep)
 
 
 def _unconstrained(params: GraspParams) -> GraspParams:
