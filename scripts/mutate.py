@@ -27,6 +27,21 @@ docs/testing.md. Usage::
         --per-module 20 --seed 1
 
 The repository itself is never modified: every mutant is written into a temporary copy.
+
+Equivalent mutants (a change no caller can observe: an argument swap of a commutative
+call, a bound that a later clip masks) are listed, each with the argument that shows it
+equivalent, in ``scripts/equivalent-mutants/<module>.toml`` (``dualgrasp._frame.toml``
+for ``dualgrasp/_frame.py``), as mutation-testing tools do with their "no mutate" marks,
+but per mutation rather than per line::
+
+    [[mutant]]
+    line = "lo = np.clip(t, 0, None)"   # the source line, stripped of indentation
+    mutation = "constant (0 -> -1)"     # as printed: kind (description)
+    reason = "t >= 0 here: ..."         # why no caller can tell the difference
+
+They are left out before the sample is drawn, so a module's rate is over the mutants that
+can be caught; the count left out is printed, and an entry that no longer matches a
+mutant is reported (stale) so the list follows the code.
 """
 
 from __future__ import annotations
@@ -43,6 +58,7 @@ import subprocess
 import sys
 import tempfile
 import time
+import tomllib
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -309,6 +325,38 @@ def run_tests(copy: Path, specs: list[str], limit_s: float) -> tuple[bool, float
     return True, time.perf_counter() - start
 
 
+EQUIVALENT_DIR = ROOT / "scripts" / "equivalent-mutants"
+
+
+def _equivalent_file(module: str) -> Path:
+    return EQUIVALENT_DIR / (module.removesuffix(".py").replace("/", ".") + ".toml")
+
+
+def equivalent(module: str, source: str, found: list[Mutant]) -> tuple[set[Mutant], list[str]]:
+    """The mutants of ``module`` listed as equivalent, and the listed entries (as text)
+    that match no mutant of today's source (stale)."""
+    path = _equivalent_file(module)
+    if not path.exists():
+        return set(), []
+    entries = tomllib.loads(path.read_text(encoding="utf-8")).get("mutant", [])
+    lines = source.splitlines()
+    matched: set[Mutant] = set()
+    stale: list[str] = []
+    for entry in entries:
+        if not str(entry.get("reason", "")).strip():
+            raise SystemExit(f"{path}: an entry without a reason: {entry}")
+        hits = {
+            m
+            for m in found
+            if lines[m.line - 1].strip() == entry["line"]
+            and f"{m.kind} ({m.description})" == entry["mutation"]
+        }
+        if not hits:
+            stale.append(f"{entry['line']!r}: {entry['mutation']}")
+        matched |= hits
+    return matched, stale
+
+
 def sample(all_mutants: list[Mutant], n: int, seed: int, module: str) -> list[Mutant]:
     rng = random.Random(f"{seed}:{module}")
     if n <= 0 or n >= len(all_mutants):
@@ -337,10 +385,16 @@ def main(argv: list[str] | None = None) -> int:
         for module in modules:
             source = (ROOT / module).read_text(encoding="utf-8")
             found = mutants(source)
-            drawn = sample(found, args.per_module, args.seed, module)
+            same, stale = equivalent(module, source, found)
+            for entry in stale:
+                print(f"{module}: stale equivalent-mutant entry {entry}", flush=True)
+            candidates = [m for m in found if m not in same]
+            drawn = sample(candidates, args.per_module, args.seed, module)
             if args.list:
+                lines = source.splitlines()
                 for m in drawn:
-                    print(f"{module}:{m.line}: {m.kind}: {m.description}")
+                    print(f"{module}:{m.line}: {m.kind} ({m.description}): "
+                          f"{lines[m.line - 1].strip()}")  # fmt: skip
                 continue
             specs = MODULE_TESTS[module]
             ok, base_s = run_tests(copy, specs, 3600.0)
@@ -350,8 +404,8 @@ def main(argv: list[str] | None = None) -> int:
             limit = max(60.0, 3.0 * base_s)
             killed = 0
             survivors: list[Mutant] = []
-            print(f"{module}: {len(found)} mutants, {len(drawn)} drawn; tests {base_s:.0f} s",
-                  flush=True)  # fmt: skip
+            print(f"{module}: {len(found)} mutants ({len(same)} listed equivalent), "
+                  f"{len(drawn)} drawn; tests {base_s:.0f} s", flush=True)  # fmt: skip
             target = copy / module
             for k, m in enumerate(drawn, 1):
                 try:
@@ -380,7 +434,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{module:30s} {n_all:7d} {n_drawn:6d} {killed:7d}  {rate:8.0f} %")
     for module, *_, survivors in summary:
         for m in survivors:
-            print(f"survived: {module}:{m.line}: {m.kind}: {m.description}")
+            print(f"survived: {module}:{m.line}: {m.kind} ({m.description})")
     return 0
 
 
