@@ -378,6 +378,7 @@ def main(argv: list[str] | None = None) -> int:
     if unknown:
         parser.error(f"no tests mapped for {', '.join(unknown)} (see MODULE_TESTS)")
     summary: list[tuple[str, int, int, int, list[Mutant]]] = []
+    by_time: list[str] = []
     with tempfile.TemporaryDirectory(prefix="dualgrasp-mutate-") as tmp:
         copy = Path(tmp)
         _copy_tree(copy)
@@ -418,8 +419,15 @@ def main(argv: list[str] | None = None) -> int:
                     passed, took = run_tests(copy, specs, limit)
                 finally:
                     target.write_text(source, encoding="utf-8")
-                verdict = "survived" if passed else "killed"
+                # A kill by the time limit alone may be the machine's load, not the
+                # tests: it is named so that it can be run again on a quieter machine.
+                timed_out = not passed and took >= 0.99 * limit
+                verdict = (
+                    "survived" if passed else "killed by the time limit" if timed_out else "killed"
+                )
                 killed += not passed
+                if timed_out:
+                    by_time.append(f"{module}:{m.line}: {m.kind} ({m.description})")
                 if passed:
                     survivors.append(m)
                 print(f"  [{k}/{len(drawn)}] {module}:{m.line} {m.kind} ({m.description}): "
@@ -435,6 +443,8 @@ def main(argv: list[str] | None = None) -> int:
     for module, *_, survivors in summary:
         for m in survivors:
             print(f"survived: {module}:{m.line}: {m.kind} ({m.description})")
+    for entry in by_time:
+        print(f"killed by the time limit only (run again unloaded): {entry}")
     return 0
 
 
