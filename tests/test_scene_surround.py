@@ -88,3 +88,43 @@ def test_a_plate_on_a_belt_between_light_rails_lies_on_its_background(bore: floa
     r = plan_grasp_from_image(b.encoded())
     assert r.object is not None and r.object.not_a_part is None
     assert r.found and r.reason_code is None
+
+
+def test_nonzero_is_numpys() -> None:
+    """The regions' pixel lists (``_nonzero``, from OpenCV) are ``np.nonzero``'s: the
+    same indices in the same order, on masks dense and sparse, strided and empty."""
+    from dualgrasp._scene._regions import _nonzero
+
+    rng = np.random.default_rng(7)
+    for density in (0.0, 0.01, 0.5, 1.0):
+        mask = (rng.random((97, 131)) < density).view(np.uint8)
+        for view in (mask, mask[::2, ::3], mask[5:50, 7:9]):
+            got = _nonzero(view)
+            want = np.nonzero(view)
+            assert all(np.array_equal(g, w) for g, w in zip(got, want, strict=True))
+
+
+@pytest.mark.parametrize("carrier", [None, 150.0, 185.0])
+def test_surround_share_enough_is_a_lower_bound_with_the_same_verdict(
+    carrier: float | None,
+) -> None:
+    """Asked only whether the share reaches a value, the ring's share within the fit's
+    own tolerance is returned when it does (a lower bound of the share); the verdict
+    is the full share's either way."""
+    from dualgrasp._image import decode_image
+    from dualgrasp._scene._light import _background_residual
+    from dualgrasp._scene._regions import MIN_SURROUND_SHARE, _regions, _surround_share
+
+    img = decode_image(_marks(carrier))
+    _, labels, stats, _, kept = _regions(img < 100, 500)
+    model = _background_residual(img, True)
+    assert model is not None and kept
+    for k in kept:
+        full = _surround_share(img, labels, stats, k, model)
+        for enough in (0.0, 0.3, MIN_SURROUND_SHARE, 0.9, 1.0):
+            least = _surround_share(img, labels, stats, k, model, enough)
+            assert full is not None and least is not None
+            assert least <= full
+            assert (least >= enough) == (full >= enough)
+            if least < enough:
+                assert least == full

@@ -451,7 +451,9 @@ def _refuse_enclosed(
     for k in kept:
         if k in refused:
             continue
-        share = _surround_share(picture, labels, stats, k, model)
+        # (Whether the share reaches MIN_SURROUND_SHARE is asked: the exact share only
+        # when it does not, for the reason.)
+        share = _surround_share(picture, labels, stats, k, model, MIN_SURROUND_SHARE)
         if share is None or share >= MIN_SURROUND_SHARE:
             continue
         if carriers is None:

@@ -318,6 +318,7 @@ def _surround_share(
     stats: NDArray[np.int32],
     k: int,
     model: tuple[NDArray[np.float64], NDArray[np.float64], float],
+    enough: float | None = None,
 ) -> float | None:
     """The share of the ring ``SURROUND_BAND`` px outside region ``k``'s outline (its
     holes' outlines too) whose grey level in ``picture`` is the background's: within the
@@ -327,6 +328,12 @@ def _surround_share(
     The ring is the difference of two square dilations of the region (separable, as
     :func:`_edge_evidence`'s bands), clipped to the work area: what the frame cuts away
     is not counted either way.
+
+    ``enough``: a caller that only asks whether the share reaches it. The tolerance is
+    the fit's own or wider (a share of the region's contrast), so the share within the
+    fit's tolerance alone is a lower bound of the share: when that bound reaches
+    ``enough`` it is returned, and the region's contrast (a median over its pixels, the
+    larger part of the work) is not read.
     """
     h, w = labels.shape
     bx, by = int(stats[k, cv2.CC_STAT_LEFT]), int(stats[k, cv2.CC_STAT_TOP])
@@ -337,20 +344,27 @@ def _surround_share(
     region = (labels[y0:y1, x0:x1] == k).view(np.uint8)
     near, far = (np.ones((2 * r + 1, 2 * r + 1), np.uint8) for r in SURROUND_BAND)
     ring = cv2.subtract(cv2.dilate(region, far), cv2.dilate(region, near))
-    rows, cols = np.nonzero(ring)
+    rows, cols = _nonzero(ring)
     if rows.size == 0:
         return None
     coef, size, tolerance = model
-    window = np.asarray(picture[y0:y1, x0:x1], dtype=np.float64)
-    off = window[rows, cols] - _surface_at(coef, size, rows + y0, cols + x0)
+    # Only the pixels read are converted (the same values as converting the window).
+    window = picture[y0:y1, x0:x1]
+    off = np.abs(
+        window[rows, cols].astype(np.float64) - _surface_at(coef, size, rows + y0, cols + x0)
+    )
+    if enough is not None:
+        least = float(np.count_nonzero(off <= tolerance)) / float(rows.size)
+        if least >= enough:
+            return least
     # The region's contrast is a median: its pixels on an even grid of about
     # CONTRAST_SAMPLES of them read it (a 36 MP part has ten million).
     step = max(1, math.isqrt(int(stats[k, cv2.CC_STAT_AREA]) // CONTRAST_SAMPLES))
-    inside_rows, inside_cols = np.nonzero(region[::step, ::step])
+    inside_rows, inside_cols = _nonzero(region[::step, ::step])
     inside_rows, inside_cols = inside_rows * step, inside_cols * step
     own = float(
         np.median(
-            window[inside_rows, inside_cols]
+            window[inside_rows, inside_cols].astype(np.float64)
             - _surface_at(coef, size, inside_rows + y0, inside_cols + x0)
         )
     )
@@ -359,7 +373,18 @@ def _surround_share(
     # region out of it (which lies halfway to the region). What the region lies on
     # when it is no part, its carrier, differs from the background by more.
     tolerance = max(tolerance, SURROUND_CONTRAST * abs(own))
-    return float(np.count_nonzero(np.abs(off) <= tolerance)) / float(rows.size)
+    return float(np.count_nonzero(off <= tolerance)) / float(rows.size)
+
+
+def _nonzero(mask: NDArray[np.uint8]) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+    """``np.nonzero`` of a 2-D uint8 mask (the same indices, in the same raster order),
+    from OpenCV's ``findNonZero``: ten times cheaper on a region's window."""
+    found = cv2.findNonZero(np.ascontiguousarray(mask))
+    if found is None:
+        empty = np.zeros(0, dtype=np.intp)
+        return empty, empty
+    points = found.reshape(-1, 2).astype(np.intp)
+    return points[:, 1], points[:, 0]
 
 
 # ... and only when what it lies on, its carrier (the connected pixels of the
