@@ -376,10 +376,11 @@ def _surround_share(
     return float(np.count_nonzero(off <= tolerance)) / float(rows.size)
 
 
-def _nonzero(mask: NDArray[np.uint8]) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+def _nonzero(mask: NDArray[Any]) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
     """``np.nonzero`` of a 2-D uint8 mask (the same indices, in the same raster order),
     from OpenCV's ``findNonZero``: ten times cheaper on a region's window."""
-    found = cv2.findNonZero(np.ascontiguousarray(mask))
+    # None for an empty mask (the stubs do not say so).
+    found: Any = cv2.findNonZero(np.ascontiguousarray(mask))
     if found is None:
         empty = np.zeros(0, dtype=np.intp)
         return empty, empty
