@@ -270,16 +270,28 @@ def _edge_evidence(
     r0, r1 = np.maximum(rows - EDGE_WINDOW, 0), np.minimum(rows + EDGE_WINDOW + 1, wh)
     c0, c1 = np.maximum(cols - EDGE_WINDOW, 0), np.minimum(cols + EDGE_WINDOW + 1, ww)
 
-    def total(a: NDArray[Any]) -> NDArray[np.float64]:
-        s = cv2.integral(a, sdepth=cv2.CV_64F)  # exact: integers below 2^53
-        return np.asarray(s[r1, c1] - s[r0, c1] - s[r1, c0] + s[r0, c0], dtype=np.float64)
+    # The four sums (the inner and outer bands' pixel counts and grey levels) as the
+    # channels of one integral image: one pass, one look-up per corner. Exact: integers
+    # below 2^53, whatever the order they are added in.
+    layers = [
+        inside,
+        outside,
+        cv2.bitwise_and(grey, grey, mask=inside),
+        cv2.bitwise_and(grey, grey, mask=outside),
+    ]
+    if grey.dtype != np.uint8:  # one depth for all channels: the masks are 0 / 1
+        layers[0], layers[1] = inside.astype(grey.dtype), outside.astype(grey.dtype)
+    s = cv2.integral(cv2.merge(layers), sdepth=cv2.CV_64F).reshape(-1, 4)
+    r0, r1 = r0 * (ww + 1), r1 * (ww + 1)  # rows of the integral image, flattened
 
-    n_in, n_out = total(inside), total(outside)
+    def at(i: NDArray[np.intp]) -> NDArray[np.float64]:
+        return np.asarray(s.take(i, axis=0), dtype=np.float64)
+
+    sums = at(r1 + c1) - at(r0 + c1) - at(r1 + c0) + at(r0 + c0)
+    n_in, n_out, sum_in, sum_out = sums.T
     both = (n_in > 0) & (n_out > 0)
     if not bool(both.any()):
         return 0.0, None
-    sum_in = total(cv2.bitwise_and(grey, grey, mask=inside))
-    sum_out = total(cv2.bitwise_and(grey, grey, mask=outside))
     step = sum_in[both] / n_in[both] - sum_out[both] / n_out[both]
     step = step if float(np.median(step)) >= 0.0 else -step
     edge = float(np.percentile(step, 90))
