@@ -1,6 +1,6 @@
 """Benchmark: the default (robust) planner at every scale, the inputs of issue 9.
 
-Run: ``python -m bench.bench_scale [--repeat N] [--job]``. Generates, in memory:
+Run: ``python -m bench.bench_scale [--repeat N] [--job] [--costs-only]``. Generates, in memory:
 
 - ``part 600``: the 600 x 600 anti-aliased part of ``bench_pipeline`` (p50 of many runs);
 - ``part 12 MP``: the same outline at 5x, anti-aliased, rendered natively (4000 x 3000);
@@ -18,9 +18,14 @@ stages, and the ratio to the baseline run in the same process, the PNG decode al
 same plus JSON encoding). Prints figures; asserts nothing. The load average is printed
 first: on a shared machine the figures move with it.
 
-Last, on the 600 px part: what the quality stage's significance test costs (the
-probability of force closure and the epsilon's lower confidence bound, 256 draws each,
-timed alone on the grasp's contacts) against the whole request, and what
+Last, on the 600 px part, what each test added to the default answer costs, against
+the whole request: the scene stage's edge evidence of every region
+(``_edge_evidence``) and its surround rule (``_refuse_enclosed``: the background fit
+from the border and each region's ring), timed inside the requests by wrapping them;
+the 10 px finger separation (p50 of the whole request with the default
+``min_contact_distance`` against 0, the fingertips' own width still kept apart); the
+quality stage's significance test (the probability of force closure and the epsilon's
+lower confidence bound, 256 draws each, timed alone on the grasp's contacts); and what
 ``alternatives=K`` costs (p50 of the whole request with K = 0, 1, 4, 8).
 """
 
@@ -172,13 +177,16 @@ def main() -> None:
     parser.add_argument("--repeat", type=int, default=3, help="runs per big input (best kept)")
     parser.add_argument("--small-repeat", type=int, default=40, help="runs of the 600 px part")
     parser.add_argument("--job", action="store_true", help="also time the worker's job")
+    parser.add_argument(
+        "--costs-only", action="store_true", help="only the added tests' costs (600 px part)"
+    )
     args = parser.parse_args()
     print(
         f"machine: {platform.machine()}, {os.cpu_count()} cores, Python "
         f"{platform.python_version()}, numpy {np.__version__}, opencv {cv2.__version__}; "
         f"load average {_load()}"
     )
-    for name, make in INPUTS:
+    for name, make in [] if args.costs_only else INPUTS:
         data = make()
         decode = min(_timed(lambda d=data: _decode(d))[0] for _ in range(3))
         runs = args.small_repeat if name == "part 600" else args.repeat
@@ -221,11 +229,78 @@ def _p50(fn: Callable[[], object], runs: int) -> float:
     return statistics.median(times)
 
 
+def _scene_tests(data: bytes, runs: int) -> None:
+    """What the scene stage's edge evidence and surround rule cost, timed inside the
+    whole requests (their p50 per request, and its share of the request's p50)."""
+    from dualgrasp._scene import _find
+
+    spent = {"_edge_evidence": 0.0, "_refuse_enclosed": 0.0}
+    depth = [0]  # the surround rule's own edge evidence (of carriers) counts as its own
+
+    def timed(name: str, fn: Callable[..., object]) -> Callable[..., object]:
+        def run(*args: object, **kwargs: object) -> object:
+            if name == "_edge_evidence" and depth[0]:
+                return fn(*args, **kwargs)
+            depth[0] += name == "_refuse_enclosed"
+            start = time.perf_counter()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                spent[name] += time.perf_counter() - start
+                depth[0] -= name == "_refuse_enclosed"
+
+        return run
+
+    originals = {name: getattr(_find, name) for name in spent}
+    per_run: dict[str, list[float]] = {name: [] for name in spent}
+    wholes: list[float] = []
+    try:
+        for name, fn in originals.items():
+            setattr(_find, name, timed(name, fn))
+        for _ in range(runs):
+            for name in spent:
+                spent[name] = 0.0
+            start = time.perf_counter()
+            plan_grasp_from_image(data)
+            wholes.append(time.perf_counter() - start)
+            for name in spent:
+                per_run[name].append(spent[name])
+    finally:
+        for name, fn in originals.items():
+            setattr(_find, name, fn)
+    whole = statistics.median(wholes)
+    for name, label in (
+        ("_edge_evidence", "edge evidence of every region"),
+        ("_refuse_enclosed", "surround rule (background fit from the border, rings)"),
+    ):
+        cost = statistics.median(per_run[name])
+        print(
+            f"scene stage's {label} on the 600 px part: {cost * 1e3:.2f} ms, "
+            f"{100 * cost / whole:.1f} % of the whole request (p50 {whole * 1e3:.1f} ms)"
+        )
+
+
 def _significance_and_alternatives(runs: int) -> None:
-    """The cost of the significance test and of ``alternatives`` on the 600 px part."""
+    """The cost of the tests added to the default answer (the scene's edge evidence and
+    surround rule, the finger separation, the significance test) and of
+    ``alternatives`` on the 600 px part."""
     data = part_png(True)
     result = plan_grasp_from_image(data)
-    whole = _p50(lambda: plan_grasp_from_image(data), runs)
+    _scene_tests(data, runs)
+    # Interleaved, so that drift in the machine's load weighs on both alike.
+    apart = GraspParams(min_contact_distance=0.0)
+    both: tuple[list[float], list[float]] = ([], [])
+    for _ in range(runs):
+        for times, params in zip(both, (None, apart), strict=True):
+            start = time.perf_counter()
+            plan_grasp_from_image(data, params)
+            times.append(time.perf_counter() - start)
+    whole, closer = (statistics.median(times) for times in both)
+    print(
+        f"10 px finger separation on the 600 px part: whole request p50 {whole * 1e3:.1f} ms "
+        f"against {closer * 1e3:.1f} ms with min_contact_distance=0: "
+        f"{(whole - closer) * 1e3:+.2f} ms, x{whole / closer:.3f}"
+    )
     if result.found:
         at = np.array([c.index for c in result.contacts])
         b, n = result.boundary, result.normals.normals[at]
