@@ -282,6 +282,10 @@ def find_parts(
                 for k in whole:
                     _fill_specks(labels, stats, centroids, k, limit)
         if mask is None:
+            # The work area as given was thresholded at its own Otsu's threshold unless a
+            # threshold was given, the picture flattened or smoothed, or a belt looked at:
+            # the background fit starts from that threshold, known then.
+            otsu = threshold is None and not (flattened or smoothed) and band is None
             _refuse_enclosed(
                 img[y0 : y0 + h, x0 : x0 + w],
                 flat,
@@ -292,6 +296,7 @@ def find_parts(
                 kept,
                 refused,
                 floor,
+                otsu=int(level) if otsu else None,
             )
     if not kept:
         largest = int(stats[1:, cv2.CC_STAT_AREA].max()) if n > 1 else 0
@@ -421,6 +426,8 @@ def _refuse_enclosed(
     kept: list[int],
     refused: dict[int, str],
     floor: float,
+    *,
+    otsu: int | None = None,
 ) -> None:
     """List as no part (in ``refused``) every region of ``kept`` that does not lie on the
     background: the ring ``SURROUND_BAND`` px outside its outline in ``picture`` (the work
@@ -438,12 +445,15 @@ def _refuse_enclosed(
     from the border (:func:`._light._background_residual`); a belt between rails is the
     work area there, and its own background. A lamp's light that the surface does not
     follow is off it as a carrier is, but has no edge.
+
+    ``otsu``: Otsu's threshold of ``picture`` when the caller has it (the fit starts
+    from its classes), computed here otherwise.
     """
     if not kept:
         return
     # The polarity the segmentation took: the object class is the bright one or not.
     dark_parts = bool(objects.flat[0]) != (float(segmented.flat[0]) > level)
-    model = _background_residual(picture, dark_parts)
+    model = _background_residual(picture, dark_parts, otsu)
     if model is None:
         return
     carriers: tuple[NDArray[np.int32], NDArray[np.int32]] | None = None

@@ -457,7 +457,7 @@ def _segment(
 
 
 def _background_residual(
-    picture: NDArray[np.generic], dark_parts: bool
+    picture: NDArray[np.generic], dark_parts: bool, otsu: int | None = None
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], float] | None:
     """The background model of ``picture`` (a work area as given): the coefficients of
     its robust surface, fitted as :func:`flatten_background` fits it but started from
@@ -467,10 +467,12 @@ def _background_residual(
     and the tolerance (grey levels) within which a pixel is background: the test by
     which the fit takes a sample as background, ``FLAT_CLIP`` robust standard
     deviations of its residuals (the noise, and what the surface does not follow of the
-    light), at least one grey level. ``None`` when there is nothing to fit.
+    light), at least one grey level. ``None`` when there is nothing to fit. ``otsu``:
+    Otsu's threshold of ``picture``, when known.
     """
     img = np.ascontiguousarray(picture)
-    fit = _fit_background(img, dark_parts, _otsu(img), from_border=True)
+    level = _otsu(img) if otsu is None else otsu
+    fit = _fit_background(img, dark_parts, level, from_border=True)
     if fit is None:
         return None
     coef, _, _, sigma, _ = fit
