@@ -1,6 +1,7 @@
 """Benchmark: the default (robust) planner at every scale, the inputs of issue 9.
 
-Run: ``python -m bench.bench_scale [--repeat N] [--job] [--costs-only]``. Generates, in memory:
+Run: ``python -m bench.bench_scale [--repeat N] [--job] [--input NAME] [--costs-only]``.
+Generates, in memory:
 
 - ``part 600``: the 600 x 600 anti-aliased part of ``bench_pipeline`` (p50 of many runs);
 - ``part 12 MP``: the same outline at 5x, anti-aliased, rendered natively (4000 x 3000);
@@ -180,13 +181,17 @@ def main() -> None:
     parser.add_argument(
         "--costs-only", action="store_true", help="only the added tests' costs (600 px part)"
     )
+    parser.add_argument(
+        "--input", action="append", choices=[name for name, _ in INPUTS], help="only these inputs"
+    )
     args = parser.parse_args()
     print(
         f"machine: {platform.machine()}, {os.cpu_count()} cores, Python "
         f"{platform.python_version()}, numpy {np.__version__}, opencv {cv2.__version__}; "
         f"load average {_load()}"
     )
-    for name, make in [] if args.costs_only else INPUTS:
+    inputs = [(n, m) for n, m in INPUTS if args.input is None or n in args.input]
+    for name, make in [] if args.costs_only else inputs:
         data = make()
         decode = min(_timed(lambda d=data: _decode(d))[0] for _ in range(3))
         runs = args.small_repeat if name == "part 600" else args.repeat
