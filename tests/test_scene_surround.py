@@ -128,3 +128,27 @@ def test_surround_share_enough_is_a_lower_bound_with_the_same_verdict(
             assert (least >= enough) == (full >= enough)
             if least < enough:
                 assert least == full
+
+
+@pytest.mark.parametrize("carrier", [None, 150.0])
+def test_a_recent_background_fit_is_the_fit_made_anew(carrier: float | None) -> None:
+    """The surround rule's fit from the border may reuse the segmentation's when it
+    starts from the same background samples: the same coefficients and tolerance as a
+    fit made with nothing kept, and the kept arrays cannot be changed by a caller."""
+    from dualgrasp._image import _otsu, decode_image
+    from dualgrasp._scene import _light
+
+    img = decode_image(_marks(carrier))
+    find_parts(img)  # leaves its fits behind
+    kept = _light._background_residual(img, True)
+    _light._forget_fits()
+    fresh = _light._background_residual(img, True)
+    assert kept is not None and fresh is not None
+    assert np.array_equal(kept[0], fresh[0]) and kept[2] == fresh[2]
+    fit = _light._fit_background(img, True, _otsu(img), from_border=True)
+    assert fit is not None and not fit[0].flags.writeable and not fit[2].flags.writeable
+    # A new picture forgets the last one's fits.
+    find_parts(decode_image(_marks(185.0)))
+    assert all(
+        k[3] != img[:: k[2], :: k[2]].astype(np.float64).tobytes() for k in _light._RECENT_FITS
+    )

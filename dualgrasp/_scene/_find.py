@@ -13,7 +13,7 @@ from numpy.typing import NDArray
 from .._errors import DualGraspError, InvalidParameterError, NoObjectError
 from .._types import Part
 from ._belt import _belt_band, _on_a_belt, _on_the_belt
-from ._light import _background_residual, _curvature_sigma, _segment
+from ._light import _background_residual, _curvature_sigma, _forget_fits, _segment
 from ._regions import (
     EDGE_FLOOR,
     EDGE_NOISE,
@@ -189,6 +189,7 @@ def find_parts(
         A bad ``roi`` (``invalid_parameter``), a mask of another size (``invalid_input``).
     """
     img = np.asarray(image)
+    _forget_fits()  # a new picture: its background fits are its own
     shape = (int(img.shape[0]), int(img.shape[1]))
     x0, y0, w, h = work_area(roi, shape)
     crop = img[y0 : y0 + h, x0 : x0 + w]

@@ -150,6 +150,43 @@ def _fit_background(
             residual = sample - basis[:, :3] @ tilt
             spread = _robust_sigma(residual[on])
             background &= np.abs(residual) <= max(FLAT_CLIP * spread, 1.0)
+    # The rounds depend on the samples, the grid and the starting background alone: a
+    # fit that starts where a recent one did ends where it did (the surround rule's fit
+    # from the border, on a picture whose border plane keeps the first fit's background).
+    key = (h, w, step, sample.tobytes(), background.tobytes())
+    try:  # (one look-up: another thread may drop the entry meanwhile)
+        return _RECENT_FITS[key]
+    except KeyError:
+        pass
+    result = _robust_rounds(sample, basis, background, step)
+    _RECENT_FITS[key] = result
+    while len(_RECENT_FITS) > _RECENT_FITS_KEPT:
+        _RECENT_FITS.pop(next(iter(_RECENT_FITS)), None)  # the oldest (insertion order)
+    return result
+
+
+#: The last few background fits by their exact inputs (a picture is fitted twice at
+#: most: its segmentation's fit, and the surround rule's from the border). Forgotten
+#: when the next picture's parts are looked for (:func:`_forget_fits`): a picture planned
+#: again is fitted again, so that planning one picture over and over (a benchmark) costs
+#: what a new picture costs.
+_RECENT_FITS: dict[tuple[int, int, int, bytes, bytes], _Fit | None] = {}
+_RECENT_FITS_KEPT = 2
+
+
+def _forget_fits() -> None:
+    """Forget the recent background fits (a new picture)."""
+    _RECENT_FITS.clear()
+
+
+def _robust_rounds(
+    sample: NDArray[np.float64],
+    basis: NDArray[np.float64],
+    background: NDArray[np.bool_],
+    step: int,
+) -> _Fit | None:
+    """The rounds of :func:`_fit_background` from the background samples ``background``
+    (its result, read-only)."""
     result = None
     for _ in range(FLAT_ROUNDS):
         if int(np.count_nonzero(background)) < basis.shape[1] * 4:
@@ -173,6 +210,9 @@ def _fit_background(
         if np.array_equal(again, background):
             break
         background = again
+    if result is not None:
+        for array in result[:3]:
+            array.flags.writeable = False  # shared by the fits that start alike
     return result
 
 
