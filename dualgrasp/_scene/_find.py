@@ -13,7 +13,7 @@ from numpy.typing import NDArray
 from .._errors import DualGraspError, InvalidParameterError, NoObjectError
 from .._types import Part
 from ._belt import _belt_band, _on_a_belt, _on_the_belt
-from ._light import _background_residual, _curvature_sigma, _segment
+from ._light import _background_residual, _curvature_sigma, _forget_fits, _segment
 from ._regions import (
     EDGE_FLOOR,
     EDGE_NOISE,
@@ -189,6 +189,7 @@ def find_parts(
         A bad ``roi`` (``invalid_parameter``), a mask of another size (``invalid_input``).
     """
     img = np.asarray(image)
+    _forget_fits()  # a new picture: its background fits are its own
     shape = (int(img.shape[0]), int(img.shape[1]))
     x0, y0, w, h = work_area(roi, shape)
     crop = img[y0 : y0 + h, x0 : x0 + w]
@@ -282,6 +283,10 @@ def find_parts(
                 for k in whole:
                     _fill_specks(labels, stats, centroids, k, limit)
         if mask is None:
+            # The work area as given was thresholded at its own Otsu's threshold unless a
+            # threshold was given, the picture flattened or smoothed, or a belt looked at:
+            # the background fit starts from that threshold, known then.
+            otsu = threshold is None and not (flattened or smoothed) and band is None
             _refuse_enclosed(
                 img[y0 : y0 + h, x0 : x0 + w],
                 flat,
@@ -292,6 +297,7 @@ def find_parts(
                 kept,
                 refused,
                 floor,
+                otsu=int(level) if otsu else None,
             )
     if not kept:
         largest = int(stats[1:, cv2.CC_STAT_AREA].max()) if n > 1 else 0
@@ -421,6 +427,8 @@ def _refuse_enclosed(
     kept: list[int],
     refused: dict[int, str],
     floor: float,
+    *,
+    otsu: int | None = None,
 ) -> None:
     """List as no part (in ``refused``) every region of ``kept`` that does not lie on the
     background: the ring ``SURROUND_BAND`` px outside its outline in ``picture`` (the work
@@ -438,12 +446,15 @@ def _refuse_enclosed(
     from the border (:func:`._light._background_residual`); a belt between rails is the
     work area there, and its own background. A lamp's light that the surface does not
     follow is off it as a carrier is, but has no edge.
+
+    ``otsu``: Otsu's threshold of ``picture`` when the caller has it (the fit starts
+    from its classes), computed here otherwise.
     """
     if not kept:
         return
     # The polarity the segmentation took: the object class is the bright one or not.
     dark_parts = bool(objects.flat[0]) != (float(segmented.flat[0]) > level)
-    model = _background_residual(picture, dark_parts)
+    model = _background_residual(picture, dark_parts, otsu)
     if model is None:
         return
     carriers: tuple[NDArray[np.int32], NDArray[np.int32]] | None = None
@@ -451,7 +462,9 @@ def _refuse_enclosed(
     for k in kept:
         if k in refused:
             continue
-        share = _surround_share(picture, labels, stats, k, model)
+        # (Whether the share reaches MIN_SURROUND_SHARE is asked: the exact share only
+        # when it does not, for the reason.)
+        share = _surround_share(picture, labels, stats, k, model, MIN_SURROUND_SHARE)
         if share is None or share >= MIN_SURROUND_SHARE:
             continue
         if carriers is None:

@@ -270,16 +270,28 @@ def _edge_evidence(
     r0, r1 = np.maximum(rows - EDGE_WINDOW, 0), np.minimum(rows + EDGE_WINDOW + 1, wh)
     c0, c1 = np.maximum(cols - EDGE_WINDOW, 0), np.minimum(cols + EDGE_WINDOW + 1, ww)
 
-    def total(a: NDArray[Any]) -> NDArray[np.float64]:
-        s = cv2.integral(a, sdepth=cv2.CV_64F)  # exact: integers below 2^53
-        return np.asarray(s[r1, c1] - s[r0, c1] - s[r1, c0] + s[r0, c0], dtype=np.float64)
+    # The four sums (the inner and outer bands' pixel counts and grey levels) as the
+    # channels of one integral image: one pass, one look-up per corner. Exact: integers
+    # below 2^53, whatever the order they are added in.
+    layers = [
+        inside,
+        outside,
+        cv2.bitwise_and(grey, grey, mask=inside),
+        cv2.bitwise_and(grey, grey, mask=outside),
+    ]
+    if grey.dtype != np.uint8:  # one depth for all channels: the masks are 0 / 1
+        layers[0], layers[1] = inside.astype(grey.dtype), outside.astype(grey.dtype)
+    s = cv2.integral(cv2.merge(layers), sdepth=cv2.CV_64F).reshape(-1, 4)
+    r0, r1 = r0 * (ww + 1), r1 * (ww + 1)  # rows of the integral image, flattened
 
-    n_in, n_out = total(inside), total(outside)
+    def at(i: NDArray[np.intp]) -> NDArray[np.float64]:
+        return np.asarray(s.take(i, axis=0), dtype=np.float64)
+
+    sums = at(r1 + c1) - at(r0 + c1) - at(r1 + c0) + at(r0 + c0)
+    n_in, n_out, sum_in, sum_out = sums.T
     both = (n_in > 0) & (n_out > 0)
     if not bool(both.any()):
         return 0.0, None
-    sum_in = total(cv2.bitwise_and(grey, grey, mask=inside))
-    sum_out = total(cv2.bitwise_and(grey, grey, mask=outside))
     step = sum_in[both] / n_in[both] - sum_out[both] / n_out[both]
     step = step if float(np.median(step)) >= 0.0 else -step
     edge = float(np.percentile(step, 90))
@@ -318,6 +330,7 @@ def _surround_share(
     stats: NDArray[np.int32],
     k: int,
     model: tuple[NDArray[np.float64], NDArray[np.float64], float],
+    enough: float | None = None,
 ) -> float | None:
     """The share of the ring ``SURROUND_BAND`` px outside region ``k``'s outline (its
     holes' outlines too) whose grey level in ``picture`` is the background's: within the
@@ -327,6 +340,12 @@ def _surround_share(
     The ring is the difference of two square dilations of the region (separable, as
     :func:`_edge_evidence`'s bands), clipped to the work area: what the frame cuts away
     is not counted either way.
+
+    ``enough``: a caller that only asks whether the share reaches it. The tolerance is
+    the fit's own or wider (a share of the region's contrast), so the share within the
+    fit's tolerance alone is a lower bound of the share: when that bound reaches
+    ``enough`` it is returned, and the region's contrast (a median over its pixels, the
+    larger part of the work) is not read.
     """
     h, w = labels.shape
     bx, by = int(stats[k, cv2.CC_STAT_LEFT]), int(stats[k, cv2.CC_STAT_TOP])
@@ -337,20 +356,27 @@ def _surround_share(
     region = (labels[y0:y1, x0:x1] == k).view(np.uint8)
     near, far = (np.ones((2 * r + 1, 2 * r + 1), np.uint8) for r in SURROUND_BAND)
     ring = cv2.subtract(cv2.dilate(region, far), cv2.dilate(region, near))
-    rows, cols = np.nonzero(ring)
+    rows, cols = _nonzero(ring)
     if rows.size == 0:
         return None
     coef, size, tolerance = model
-    window = np.asarray(picture[y0:y1, x0:x1], dtype=np.float64)
-    off = window[rows, cols] - _surface_at(coef, size, rows + y0, cols + x0)
+    # Only the pixels read are converted (the same values as converting the window).
+    window = picture[y0:y1, x0:x1]
+    off = np.abs(
+        window[rows, cols].astype(np.float64) - _surface_at(coef, size, rows + y0, cols + x0)
+    )
+    if enough is not None:
+        least = float(np.count_nonzero(off <= tolerance)) / float(rows.size)
+        if least >= enough:
+            return least
     # The region's contrast is a median: its pixels on an even grid of about
     # CONTRAST_SAMPLES of them read it (a 36 MP part has ten million).
     step = max(1, math.isqrt(int(stats[k, cv2.CC_STAT_AREA]) // CONTRAST_SAMPLES))
-    inside_rows, inside_cols = np.nonzero(region[::step, ::step])
+    inside_rows, inside_cols = _nonzero(region[::step, ::step])
     inside_rows, inside_cols = inside_rows * step, inside_cols * step
     own = float(
         np.median(
-            window[inside_rows, inside_cols]
+            window[inside_rows, inside_cols].astype(np.float64)
             - _surface_at(coef, size, inside_rows + y0, inside_cols + x0)
         )
     )
@@ -359,7 +385,19 @@ def _surround_share(
     # region out of it (which lies halfway to the region). What the region lies on
     # when it is no part, its carrier, differs from the background by more.
     tolerance = max(tolerance, SURROUND_CONTRAST * abs(own))
-    return float(np.count_nonzero(np.abs(off) <= tolerance)) / float(rows.size)
+    return float(np.count_nonzero(off <= tolerance)) / float(rows.size)
+
+
+def _nonzero(mask: NDArray[Any]) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+    """``np.nonzero`` of a 2-D uint8 mask (the same indices, in the same raster order),
+    from OpenCV's ``findNonZero``: ten times cheaper on a region's window."""
+    # None for an empty mask (the stubs do not say so).
+    found: Any = cv2.findNonZero(np.ascontiguousarray(mask))
+    if found is None:
+        empty = np.zeros(0, dtype=np.intp)
+        return empty, empty
+    points = found.reshape(-1, 2).astype(np.intp)
+    return points[:, 1], points[:, 0]
 
 
 # ... and only when what it lies on, its carrier (the connected pixels of the
