@@ -86,7 +86,7 @@ MODULE_TESTS: dict[str, list[str]] = {
     "dualgrasp/_constraints.py": ["tests/test_best.py"],
     "dualgrasp/_dual.py": ["tests/test_search.py", "tests/test_paper.py"],
     "dualgrasp/_frame.py": ["tests/test_frame.py"],
-    "dualgrasp/_image.py": ["tests/test_image.py"],
+    "dualgrasp/_image.py": ["tests/test_image.py", "tests/test_image_orientation.py"],
     "dualgrasp/_normals.py": ["tests/test_normals.py", "tests/test_robust_normals.py"],
     "dualgrasp/_overlay.py": ["tests/test_overlay.py"],
     "dualgrasp/_planner.py": [
@@ -108,7 +108,7 @@ MODULE_TESTS: dict[str, list[str]] = {
     "dualgrasp/_search.py": ["tests/test_search.py", "tests/test_paper.py"],
     "dualgrasp/_serialize.py": ["tests/test_serialize.py"],
     "dualgrasp/_subpixel.py": ["tests/test_robust_normals.py"],
-    "dualgrasp/_types.py": ["tests/test_api.py"],
+    "dualgrasp/_types.py": ["tests/test_types.py", "tests/test_api.py"],
     "dualgrasp/client.py": ["tests/test_client.py::not live and not server"],
     "service/app.py": ["tests/test_service_api.py"],
     "service/auth.py": ["tests/test_service_api.py::api_key or v1_route"],

@@ -372,3 +372,58 @@ def test_inner_corners_from_3_to_100_each_way_are_read(text: str, corners: tuple
 def test_inner_corners_outside_3_to_100_are_refused(text: str) -> None:
     with pytest.raises(dg.InvalidParameterError, match="inner_corners"):
         dg.parse_inner_corners(text)
+
+
+# --------------------------------------------------------------------------- lens model
+
+
+def test_the_lens_model_is_opencvs_on_every_coefficient() -> None:
+    """to_picture's distortion is OpenCV's model (checked against cv2.projectPoints, an
+    independent implementation): every coefficient, radial and tangential, and a camera
+    matrix with different x and y focal lengths and centre (an axis mixed up, a factor
+    of the tangential terms off, would move the points by pixels)."""
+    k = (1400.0, 1250.0, 810.0, 590.0)
+    d = (-0.21, 0.04, 0.0013, -0.0009, 0.011)
+    cal = dg.Calibration(mm_per_px=0.25, camera_matrix=k, dist_coeffs=d)
+    plane = np.array([[12.0, 30.0], [350.0, 40.0], [60.0, 280.0], [390.0, 290.0]])
+    got = cal.to_picture(plane)
+    fx, fy, cx, cy = k
+    ideal = plane / 0.25  # undistorted pixels
+    rays = np.column_stack([(ideal[:, 0] - cx) / fx, (ideal[:, 1] - cy) / fy, np.ones(4)])
+    kk = np.array([[fx, 0, cx], [0, fy, cy], [0, 0, 1.0]])
+    want, _ = cv2.projectPoints(rays, np.zeros(3), np.zeros(3), kk, np.array(d))
+    np.testing.assert_allclose(got, want.reshape(-1, 2), atol=1e-6)
+    # And back: to_plane undoes it.
+    np.testing.assert_allclose(cal.to_plane(got), plane, atol=1e-6)
+
+
+@pytest.mark.parametrize("shape", [(4,), (5,), (1, 4), (1, 5), (4, 1), (5, 1)])
+def test_distortion_is_taken_in_every_shape_opencv_gives(shape: tuple[int, ...]) -> None:
+    n = int(np.prod(shape))
+    d = np.array([-0.2, 0.01, 0.001, -0.002, 0.003][:n]).reshape(shape)
+    cal = dg.Calibration(mm_per_px=1.0, camera_matrix=(1000, 1000, 500, 400), dist_coeffs=d)
+    assert cal.dist_coeffs == tuple(d.ravel())
+
+
+def test_a_homography_squashing_one_direction_beyond_1e12_is_singular() -> None:
+    """The condition is the smallest singular value over the largest (not over the
+    middle one): singular values 1, 1e-8, 1e-13 are refused, 1, 1e-8, 1e-11 taken."""
+    with pytest.raises(dg.InvalidParameterError, match="singular"):
+        dg.Calibration(homography=np.diag([1.0, 1e-8, 1e-13]))
+    dg.Calibration(homography=np.diag([1.0, 1e-8, 1e-11]))
+
+
+@pytest.mark.parametrize("at", [1, 3, 6, 7, 8])  # skew, the zeros, the one
+def test_a_camera_matrix_with_anything_but_opencvs_zeros_and_one_is_refused(at: int) -> None:
+    k = np.array([[1500.0, 0, 800], [0, 1500, 600], [0, 0, 1]]).ravel()
+    assert dg.Calibration(mm_per_px=1, camera_matrix=k.reshape(3, 3), dist_coeffs=np.zeros(4))
+    k[at] += 2.0
+    with pytest.raises(dg.InvalidParameterError, match="camera_matrix"):
+        dg.Calibration(mm_per_px=1, camera_matrix=k.reshape(3, 3), dist_coeffs=np.zeros(4))
+
+
+def test_a_matrix_of_the_wrong_shape_names_the_shape_given() -> None:
+    with pytest.raises(dg.InvalidParameterError, match="got 2 x 2"):
+        dg.Calibration(homography=np.eye(2))
+    with pytest.raises(dg.InvalidParameterError, match="got str"):
+        dg.Calibration(homography="eye")

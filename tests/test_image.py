@@ -634,3 +634,57 @@ def test_layout_of_a_small_file_declaring_a_huge_deep_picture() -> None:
     png = b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IEND", b"")
     assert read_image_layout(png) == (6300, 6300, 4, 2)
     assert read_image_layout(b"not an image") is None
+
+
+# --------------------------------------------------------------------------- header fields
+
+
+def jpeg_with(marker: int, width: int, height: int, components: int = 3) -> bytes:
+    """SOI, one marker segment laid out as a frame header (precision 8, the size, the
+    components), EOI: a frame header only if ``marker`` is a SOFn."""
+    body = struct.pack(">BHHB", 8, height, width, components) + b"\x01\x11\x00" * components
+    return b"\xff\xd8" + bytes([0xFF, marker]) + struct.pack(">H", 2 + len(body)) + body + b"\xff\xd9"
+
+
+@pytest.mark.parametrize("marker", range(0xC0, 0xD0), ids=lambda m: f"{m:02X}")
+def test_every_start_of_frame_marker_and_only_those_give_the_size(marker: int) -> None:
+    """C0-CF are the frame headers (baseline, extended, progressive, lossless, and their
+    arithmetic-coded forms C9-CB, CD-CF) except DHT (C4), JPG (C8) and DAC (CC), which
+    are tables or reserved: their bytes are no size (ITU T.81, table B.1)."""
+    data = jpeg_with(marker, 300, 41, components=1)
+    if marker in (0xC4, 0xC8, 0xCC):
+        assert read_image_size(data) is None
+        # The frame header after such a segment is the one read.
+        frame = jpeg_with(0xC0, 77, 55)[2:]
+        assert read_image_size(data[:-2] + frame) == (77, 55)
+        assert read_image_layout(data[:-2] + frame) == (77, 55, 3, 1)
+    else:
+        assert read_image_size(data) == (300, 41)
+        assert read_image_layout(data) == (300, 41, 1, 1)
+
+
+def bigtiff_header(width: int, height: int, kind: int) -> bytes:
+    """A minimal BigTIFF (8-byte offsets and counts, 20-byte entries) whose first IFD
+    holds ImageWidth and ImageLength as SHORT (3), LONG (4) or LONG8 (16)."""
+    fmt = {3: "<H6x", 4: "<I4x", 16: "<Q"}[kind]
+    head = b"II" + struct.pack("<HHHQ", 43, 8, 0, 16)
+    entries = b"".join(
+        struct.pack("<HHQ", tag, kind, 1) + struct.pack(fmt, value)
+        for tag, value in ((256, width), (257, height))
+    )
+    return head + struct.pack("<Q", 2) + entries + struct.pack("<Q", 0)
+
+
+@pytest.mark.parametrize("kind", [3, 4, 16])
+def test_bigtiff_sizes_of_every_integer_type(kind: int) -> None:
+    assert read_image_size(bigtiff_header(300, 41 if kind == 3 else 70000, kind)) == (
+        300,
+        41 if kind == 3 else 70000,
+    )
+
+
+@pytest.mark.parametrize("kind", [1, 5, 16])
+def test_classic_tiff_sizes_of_another_type_are_not_read(kind: int) -> None:
+    """BYTE (1) and RATIONAL (5) are no sizes; LONG8 (16) does not fit a classic TIFF's
+    4-byte value field."""
+    assert read_image_size(tiff_header("II", 300, 400, kind)) is None
