@@ -688,3 +688,37 @@ def test_classic_tiff_sizes_of_another_type_are_not_read(kind: int) -> None:
     """BYTE (1) and RATIONAL (5) are no sizes; LONG8 (16) does not fit a classic TIFF's
     4-byte value field."""
     assert read_image_size(tiff_header("II", 300, 400, kind)) is None
+
+
+def test_polarity_follows_the_border_pixels_each_counted_once() -> None:
+    """The automatic polarity against a direct count: the border is the first and last
+    rows and columns, each pixel once (a 1-px-wide or -high picture too); the class
+    holding most of it is the background, on a tie the one holding most of the picture,
+    then the dark class. Small random two-level pictures of every shape up to 6 x 6."""
+    rng = np.random.default_rng(20261223)
+    for _ in range(300):
+        h, w = (int(v) for v in rng.integers(1, 7, 2))
+        bright = rng.random((h, w)) < rng.uniform(0.2, 0.8)
+        if bright.all() or not bright.any():
+            continue
+        border = np.zeros((h, w), bool)
+        border[[0, -1], :] = True
+        border[:, [0, -1]] = True
+        on, n = int(bright[border].sum()), int(border.sum())
+        bright_is_background = 2 * on > n if 2 * on != n else 2 * int(bright.sum()) > bright.size
+        want = ~bright if bright_is_background else bright
+        got = segment_image(np.where(bright, 200, 10).astype(np.uint8), threshold=100)
+        np.testing.assert_array_equal(got, want, err_msg=f"{h} x {w}")
+
+
+@pytest.mark.parametrize(
+    "image",
+    [np.zeros((4, 4, 3), np.uint8), np.zeros((4, 4), np.float32), np.zeros(16, np.uint16)],
+    ids=["colour", "float", "1-D"],
+)
+def test_otsu_threshold_refuses_what_is_no_2d_grey_image(image: NDArray[np.generic]) -> None:
+    """Either fault alone (not 2-D, or not uint8/uint16) is refused, naming what it got."""
+    image = image.copy()
+    image.flat[0] = 1
+    with pytest.raises(InvalidParameterError, match=str(image.dtype)):
+        _image.otsu_threshold(image)

@@ -278,3 +278,21 @@ def test_the_kinds_include_a_reversed_boundary_and_a_calibrated_scale() -> None:
     rebuilt = result_from_dict(_through_json(result_to_dict(scaled)))
     assert rebuilt.boundary.orientation_reversed
     assert rebuilt.plane is not None and rebuilt.plane.scale == 0.25
+
+
+def test_points_indexed_past_the_declared_boundary_size_are_kept() -> None:
+    """The rebuilt boundary holds every point the JSON indexes, whatever its
+    ``search.boundary_points`` says (a hand-written or trimmed answer may say 0): the
+    last contact and the last dual point keep their place and their coordinates."""
+    _, result = RESULTS[0]
+    d = _through_json(result_to_dict(result, include_dual_points=True))
+    d["search"]["boundary_points"] = 0
+    last_dual = max(d["dual_points"], key=lambda p: p["index"])
+    back = result_from_dict(d)
+    assert len(back.boundary.points) == last_dual["index"] + 1
+    np.testing.assert_array_equal(back.boundary.points[last_dual["index"]], last_dual["point"])
+    d["dual_points"] = []
+    back = result_from_dict(d)
+    last = max(result.contacts, key=lambda c: c.index)
+    assert len(back.boundary.points) == last.index + 1
+    np.testing.assert_array_equal(back.boundary.points[last.index], last.point)
