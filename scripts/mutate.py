@@ -90,6 +90,7 @@ MODULE_TESTS: dict[str, list[str]] = {
     "dualgrasp/_normals.py": ["tests/test_normals.py", "tests/test_robust_normals.py"],
     "dualgrasp/_overlay.py": ["tests/test_overlay.py"],
     "dualgrasp/_planner.py": [
+        "tests/test_planner.py",
         "tests/test_api.py",
         "tests/test_reasons.py",
         "tests/test_significance.py",

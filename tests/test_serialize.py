@@ -296,3 +296,19 @@ def test_points_indexed_past_the_declared_boundary_size_are_kept() -> None:
     last = max(result.contacts, key=lambda c: c.index)
     assert len(back.boundary.points) == last.index + 1
     np.testing.assert_array_equal(back.boundary.points[last.index], last.point)
+
+
+def test_wrenches_are_rebuilt_with_a_torque_scale_below_one() -> None:
+    """A part smaller than 1 mm across (torque scale 0.3 mm): the rebuilt wrenches divide
+    the torques by that scale, as the planner's do; with a torque scale of 0 (given by a
+    caller) they stay finite, divided by 1 as :func:`dualgrasp.torque_scale` falls back."""
+    cal = dualgrasp.Calibration(mm_per_px=0.004)
+    result = dualgrasp.plan_grasp_from_boundary(ellipse_boundary(), GraspParams(calibration=cal))
+    assert 0 < result.quality.torque_scale < 1
+    d = _through_json(result_to_dict(result, include_dual_points=True))
+    back = result_from_dict(d).candidates
+    np.testing.assert_allclose(back.wrench, result.candidates.wrench, rtol=1e-9, atol=1e-12)
+    d["quality"]["torque_scale"] = 0.0
+    wrench = result_from_dict(d).candidates.wrench
+    assert np.isfinite(wrench).all()
+    np.testing.assert_allclose(wrench[:, 2], back.torque, rtol=1e-12)

@@ -1,0 +1,97 @@
+"""The planner's own steps, each on an input that exposes it (the pipeline's scenarios are
+in test_api, test_reasons, test_significance, test_alternatives): the calibration's
+picture size checked first, the uniform picture's two messages, the contact region's
+length, a refused part's empty search, the contacts' normals."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+import dualgrasp as dg
+from tests.service_support import encode, part_image, square_image
+
+
+def test_a_picture_of_another_size_than_the_calibrations_is_refused_before_planning() -> None:
+    cal = dg.Calibration(mm_per_px=0.2, image_size=(81, 80))
+    with pytest.raises(dg.CalibrationImageSizeError):
+        dg.plan_grasp_from_image(encode(square_image()), dg.GraspParams(calibration=cal))
+    same = dg.Calibration(mm_per_px=0.2, image_size=(80, 80))
+    assert dg.plan_grasp_from_image(encode(square_image()), dg.GraspParams(calibration=same)).found
+
+
+def test_a_uniform_picture_and_a_picture_uniform_only_in_grey_get_their_own_message() -> None:
+    """A picture of one grey level is no part; one whose colours differ only where the
+    grey conversion cannot see it is told so (give a mask)."""
+    with pytest.raises(dg.NoObjectError) as plain:
+        dg.plan_grasp_from_image(encode(np.full((40, 40), 128, np.uint8)))
+    assert "uniform" in plain.value.detail and "colour" not in plain.value.detail
+    # Two BGR colours of the same grey level (OpenCV's weights): blue on dark red.
+    same = np.zeros((40, 40, 3), np.uint8)
+    same[:] = (255, 0, 0)  # grey 0.114 * 255 = 29.07 -> 29
+    same[10:30, 10:30] = (0, 0, 97)  # grey 0.299 * 97 = 29.0 -> 29
+    assert len(np.unique(cv2.cvtColor(same, cv2.COLOR_BGR2GRAY))) == 1
+    with pytest.raises(dg.NoObjectError, match="colour"):
+        dg.plan_grasp_from_image(encode(same))
+
+
+def _arc_gap_to_rejected(result: dg.GraspResult) -> np.ndarray:
+    """Per candidate, the arc length (px) to the nearest point the normals rejected,
+    both ways round the closed boundary (a direct computation)."""
+    p = result.boundary.points
+    step = np.hypot(*(np.roll(p, -1, axis=0) - p).T)
+    arc = np.concatenate([[0.0], np.cumsum(step)[:-1]])
+    length = float(step.sum())
+    assert result.params.max_fit_error is not None
+    rejected = arc[result.normals.fit_error >= result.params.max_fit_error]
+    assert rejected.size > 0  # the corners
+    d = np.abs(arc[result.candidates.index][:, None] - rejected[None, :])
+    return np.asarray(np.minimum(d, length - d).min(axis=1))
+
+
+@pytest.mark.parametrize(("tolerance", "finger"), [(9.0, 2.0), (2.0, 9.0)])
+def test_no_candidate_lies_within_the_contact_region_of_a_rejected_point(
+    tolerance: float, finger: float
+) -> None:
+    """A finger aimed at a candidate lands anywhere within max(contact_tolerance,
+    finger_width) of arc: no candidate lies that close to a corner (a rejected point),
+    whichever of the two is the larger."""
+    result = dg.plan_grasp_from_image(
+        encode(square_image()), dg.GraspParams(contact_tolerance=tolerance, finger_width=finger)
+    )
+    assert len(result.candidates) > 4
+    assert _arc_gap_to_rejected(result).min() > max(tolerance, finger)
+
+
+def test_a_part_refused_unplanned_has_an_empty_search() -> None:
+    """A part cut by the picture's edge is refused before any search: nothing tested,
+    no candidate, zero quality, its boundary's points counted."""
+    img = np.full((120, 120), 30, np.uint8)
+    img[20:100, 0:70] = 220  # runs off the left edge
+    result = dg.plan_grasp_from_image(encode(img))
+    assert not result.found and result.reason_code == "part_truncated"
+    s = result.search
+    assert (s.tested, s.tested_positive, s.tested_negative, s.candidates) == (0, 0, 0, 0)
+    assert s.boundary_points == len(result.boundary.points) > 0
+    assert (result.quality.epsilon, result.quality.torque_scale) == (0.0, 0.0)
+
+
+def test_every_contact_normal_is_the_unit_inward_normal_of_the_boundary_there() -> None:
+    """Each contact's normal, checked against the outline itself: of unit length, across
+    the chord through the neighbouring boundary points, and pointing into the part (a
+    step along it lands on the part in the picture)."""
+    img = part_image(300)
+    result = dg.plan_grasp_from_image(encode(img))
+    assert result.found
+    p = result.boundary.points
+    m = len(p)
+    for c in result.contacts:
+        n = np.array(c.normal)
+        assert np.hypot(*n) == pytest.approx(1.0, abs=1e-9)
+        chord = p[(c.index + 3) % m] - p[(c.index - 3) % m]
+        assert abs(float(n @ chord)) / float(np.hypot(*chord)) < 0.35
+        x, y = np.rint(np.array(c.point) + 4.0 * n).astype(int)
+        assert img[y, x] == 220, (c.index, c.point, c.normal)
+        x, y = np.rint(np.array(c.point) - 4.0 * n).astype(int)
+        assert img[y, x] == 30, (c.index, c.point, c.normal)
