@@ -427,3 +427,16 @@ def test_a_matrix_of_the_wrong_shape_names_the_shape_given() -> None:
         dg.Calibration(homography=np.eye(2))
     with pytest.raises(dg.InvalidParameterError, match="got str"):
         dg.Calibration(homography="eye")
+
+
+def test_a_sixteen_bit_board_calibrates_as_its_eight_bit_reduction() -> None:
+    """A 16-bit picture is brought to 8 bits as ``level // 257`` (65535 -> 255, each 8-bit
+    level the 257 16-bit ones that round down to it): it calibrates number for number as
+    that 8-bit picture. A dim picture (levels up to 60 * 257, an under-exposed board)
+    with blur and noise, where a divisor one off moves the rounding of many levels and so
+    the corners."""
+    grey = cv2.imdecode(np.frombuffer(_blurred_noisy_board(), np.uint8), cv2.IMREAD_GRAYSCALE)
+    dim = np.rint(grey / 255.0 * 60 * 257).astype(np.uint16)
+    pngs = [cv2.imencode(".png", a)[1].tobytes() for a in (dim, (dim // 257).astype(np.uint8))]
+    sixteen, eight = (dg.calibrate_chessboard(p, (9, 6), 20.0) for p in pngs)
+    assert sixteen == eight
