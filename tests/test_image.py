@@ -643,7 +643,9 @@ def jpeg_with(marker: int, width: int, height: int, components: int = 3) -> byte
     """SOI, one marker segment laid out as a frame header (precision 8, the size, the
     components), EOI: a frame header only if ``marker`` is a SOFn."""
     body = struct.pack(">BHHB", 8, height, width, components) + b"\x01\x11\x00" * components
-    return b"\xff\xd8" + bytes([0xFF, marker]) + struct.pack(">H", 2 + len(body)) + body + b"\xff\xd9"
+    return (
+        b"\xff\xd8" + bytes([0xFF, marker]) + struct.pack(">H", 2 + len(body)) + body + b"\xff\xd9"
+    )
 
 
 @pytest.mark.parametrize("marker", range(0xC0, 0xD0), ids=lambda m: f"{m:02X}")
