@@ -312,3 +312,67 @@ def test_cell_constraints_options(square: Path, capsys: pytest.CaptureFixture[st
     code, _, err = run([str(square), "--keep-out", "1,2,3"], capsys)
     assert code == 2
     assert "keep_out[0]" in err
+
+
+def small_board_png(square: int = 24) -> bytes:
+    """A flat 6 x 4 inner-corner chessboard (7 x 5 squares of ``square`` px) on a white
+    margin: found and calibrated in milliseconds."""
+    cols, rows = 7, 5
+    img = np.full(((rows + 2) * square, (cols + 2) * square), 255, np.uint8)
+    for i in range(cols):
+        for j in range(rows):
+            if (i + j) % 2 == 0:
+                y, x = (j + 1) * square, (i + 1) * square
+                img[y : y + square, x : x + square] = 0
+    ok, buf = cv2.imencode(".png", cv2.GaussianBlur(img, (5, 5), 1.0))
+    assert ok
+    return bytes(buf.tobytes())
+
+
+def test_calibrate_prints_the_librarys_calibration_as_json(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``dualgrasp calibrate BOARD`` (the subcommand's own arguments, after its name)
+    prints calibrate_chessboard's document, as JSON indented by 2, and --out writes the
+    same text."""
+    from dualgrasp import calibrate_chessboard
+
+    board = tmp_path / "board.png"
+    board.write_bytes(small_board_png())
+    argv = ["calibrate", str(board), "--inner-corners", "6x4", "--square-mm", "10"]
+    code, out, _ = run(argv, capsys)
+    assert code == 0
+    doc = calibrate_chessboard(board.read_bytes(), (6, 4), 10.0)
+    assert out == json.dumps(doc, indent=2) + "\n"
+    target = tmp_path / "cell.json"
+    assert run([*argv, "--out", str(target)], capsys)[0] == 0
+    assert target.read_text(encoding="utf-8") == out
+
+
+def test_the_summary_lists_each_contact_in_the_plane_numbered_from_1(
+    square: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    code, out, _ = run([str(square), "--mm-per-px", "0.5"], capsys)
+    assert code == 0
+    from dualgrasp import Calibration
+
+    result = plan_grasp_from_image(
+        square.read_bytes(), GraspParams(calibration=Calibration(mm_per_px=0.5))
+    )
+    lines = [line.strip() for line in out.splitlines() if "in the plane:" in line]
+    assert len(lines) == 4
+    for k, (line, c) in enumerate(zip(lines, result.contacts, strict=True), start=1):
+        assert c.world_point is not None and c.world_normal is not None
+        assert line.startswith(f"contact {k} in the plane: ")
+        assert f"{c.world_point[0]:8.2f}, {c.world_point[1]:8.2f}) mm" in line
+        assert f"normal ({c.world_normal[0]:+.3f}, {c.world_normal[1]:+.3f})" in line
+
+
+def test_help_gives_each_options_default_and_none_where_there_is_none(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    assert main(["--help"]) == 0
+    text = " ".join(capsys.readouterr().out.split())
+    start = text.rindex("--max-objects MAX_OBJECTS")
+    assert "(default: 64)" in text[start : start + 400]
+    assert "(default: None)" not in text
