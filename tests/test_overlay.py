@@ -437,3 +437,36 @@ def test_every_parts_contacts_are_drawn_where_they_are_on_a_scaled_panel() -> No
     # ... and not at the picture coordinates (up and to the left of them).
     far = [c.point for r in result.object_results for c in r.contacts]
     assert sum(near(canvas, x, HEADER + y, CONTACT, 1) > 0 for x, y in far) < len(far) // 2
+
+
+#: The overlay's palette as docs/overlay.md documents it (BGR), written out here rather
+#: than read from the module, so that a colour changed in the code is caught: Okabe-Ito
+#: blue (RGB 0, 114, 178) and orange (RGB 230, 159, 0) for the signs, the contacts' red,
+#: the axes' and separator's grey.
+DOCUMENTED_PALETTE: dict[str, Color] = {
+    "positive": (178, 114, 0),
+    "negative": (0, 159, 230),
+    "contact": (60, 20, 220),
+    "axis": (140, 140, 140),
+}
+
+
+def test_the_overlay_draws_in_the_documented_palette() -> None:
+    img70 = np.zeros((70, 70), np.uint8)
+    img70[10:60, 10:60] = 255
+    result = square_result(offset=10.0, image=img70)
+    img = decode(render_overlay(result))
+    layout = _layout(result)
+    # The separator between the panels, the full body height.
+    assert (img[HEADER : HEADER + 350, 350] == np.array(DOCUMENTED_PALETTE["axis"])).all()
+    for contact in result.contacts:
+        assert pixel(img, *layout.left_to_canvas(*contact.point)) == DOCUMENTED_PALETTE["contact"]
+    contacts = np.array([layout.left_to_canvas(*c.point) for c in result.contacts])
+    signs = set()
+    for i, s in zip(result.candidates.index, result.candidates.sign, strict=True):
+        col, row = layout.left_to_canvas(*result.boundary.points[i])
+        if np.hypot(*(contacts - (col, row)).T).min() >= 45:
+            want = DOCUMENTED_PALETTE["positive" if s > 0 else "negative"]
+            assert pixel(img, col, row) == want
+            signs.add(int(s))
+    assert signs == {-1, 1}
