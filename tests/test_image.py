@@ -665,24 +665,35 @@ def test_every_start_of_frame_marker_and_only_those_give_the_size(marker: int) -
         assert read_image_layout(data) == (300, 41, 1, 1)
 
 
-def bigtiff_header(width: int, height: int, kind: int) -> bytes:
+def bigtiff_header(width: int, height: int, kind: int, order: str = "II") -> bytes:
     """A minimal BigTIFF (8-byte offsets and counts, 20-byte entries) whose first IFD
-    holds ImageWidth and ImageLength as SHORT (3), LONG (4) or LONG8 (16)."""
-    fmt = {3: "<H6x", 4: "<I4x", 16: "<Q"}[kind]
-    head = b"II" + struct.pack("<HHHQ", 43, 8, 0, 16)
+    holds ImageWidth and ImageLength as SHORT (3), LONG (4) or LONG8 (16), left-justified
+    in the 8-byte value field, in either byte order."""
+    e = "<" if order == "II" else ">"
+    fmt = {3: "H6x", 4: "I4x", 16: "Q"}[kind]
+    head = order.encode() + struct.pack(e + "HHHQ", 43, 8, 0, 16)
     entries = b"".join(
-        struct.pack("<HHQ", tag, kind, 1) + struct.pack(fmt, value)
+        struct.pack(e + "HHQ", tag, kind, 1) + struct.pack(e + fmt, value)
         for tag, value in ((256, width), (257, height))
     )
-    return head + struct.pack("<Q", 2) + entries + struct.pack("<Q", 0)
+    return head + struct.pack(e + "Q", 2) + entries + struct.pack(e + "Q", 0)
 
 
+@pytest.mark.parametrize("order", ["II", "MM"])
 @pytest.mark.parametrize("kind", [3, 4, 16])
-def test_bigtiff_sizes_of_every_integer_type(kind: int) -> None:
-    assert read_image_size(bigtiff_header(300, 41 if kind == 3 else 70000, kind)) == (
-        300,
-        41 if kind == 3 else 70000,
-    )
+def test_bigtiff_sizes_of_every_integer_type(kind: int, order: str) -> None:
+    height = 41 if kind == 3 else 70000
+    assert read_image_size(bigtiff_header(300, height, kind, order)) == (300, height)
+
+
+def test_an_ifd_entry_cut_short_by_the_end_of_the_data_is_not_read() -> None:
+    """The declared entry count is bounded by the whole entries the data holds: a last
+    entry cut after its value's first bytes (10 of its 12) is not read, so the size is
+    unknown (None), not made of half an entry."""
+    whole = tiff_header("II", 300, 400, 3)
+    ifd_end = 8 + 2 + 2 * 12
+    assert read_image_size(whole[:ifd_end]) == (300, 400)
+    assert read_image_size(whole[: ifd_end - 2]) is None
 
 
 @pytest.mark.parametrize("kind", [1, 5, 16])
