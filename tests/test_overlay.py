@@ -470,3 +470,58 @@ def test_the_overlay_draws_in_the_documented_palette() -> None:
             assert pixel(img, col, row) == want
             signs.add(int(s))
     assert signs == {-1, 1}
+
+
+@pytest.mark.parametrize(("a", "b"), [(120.0, 70.0), (30.0, 45.0), (500.0, 200.0)])
+def test_a_boundary_given_as_points_is_framed_by_its_bounding_box(a: float, b: float) -> None:
+    """Without a picture the left panel shows the boundary's bounding box with a margin of
+    8 % of its longer side all round, scaled (equally in x and y) so that the panel's
+    longer side is from 300 to 800 px: each contact is drawn at the place that rule puts
+    it (small, medium and large parts; wider and taller ones)."""
+    t = np.linspace(0.0, 2 * np.pi, 400, endpoint=False)
+    pts = np.column_stack([300 + a * np.cos(t), 200 + b * np.sin(t)])
+    result = plan_grasp_from_boundary(pts)
+    assert result.found
+    img = decode(render_overlay(result))
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    margin = 0.08 * float((hi - lo).max())
+    span = float((hi - lo).max()) + 2 * margin
+    scale = min(max(span, 300.0), 800.0) / span
+    for c in result.contacts:
+        col = (c.point[0] - lo[0] + margin) * scale
+        row = HEADER + (c.point[1] - lo[1] + margin) * scale
+        assert pixel(img, col, row) == DOCUMENTED_PALETTE["contact"], (c.point, col, row)
+
+
+def _reddish(img: NDArray[np.uint8], col: float, row: float, radius: int) -> int:
+    """Pixels within ``radius`` of ``(col, row)`` that are mostly the contacts' red (an
+    anti-aliased 1 px line is blended with what lies under it)."""
+    c, r = round(col), round(row)
+    win = img[r - radius : r + radius + 1, c - radius : c + radius + 1].astype(int)
+    return int(((win[..., 2] - win[..., 1]) > 80).sum())
+
+
+def test_every_contact_has_its_normal_arrow_pointing_into_its_part() -> None:
+    """Each contact's inward normal is drawn as an arrow in the contacts' colour from the
+    contact into the part (the planned part's 0.12 of the panel's shorter side long, the
+    other parts' 0.06): its red is found half-way along it, never as far outside."""
+    img = np.full((150, 200), 215, np.uint8)
+    for x, y, w, h in [(20, 20, 50, 36), (110, 15, 44, 44), (60, 90, 70, 40)]:
+        img[y : y + h, x : x + w] = 35
+    ok, buf = cv2.imencode(".png", img)
+    assert ok
+    result = plan_grasp_from_image(buf.tobytes(), GraspParams(objects="all"), keep_image=True)
+    canvas = decode(render_overlay(result))
+    factor = 2  # a 200 x 150 picture on a 400 x 300 panel
+    planned = result.object.id if result.object is not None else None
+    checked = 0
+    for part, part_result in zip(result.objects, result.object_results, strict=True):
+        arrow = max(20.0, 0.12 * 300) if part.id == planned else max(14.0, 0.06 * 300)
+        for c in part_result.contacts:
+            x, y = c.point
+            p = np.array([(x + 0.5) * factor - 0.5, HEADER + (y + 0.5) * factor - 0.5])
+            n = np.array(c.normal)
+            assert _reddish(canvas, *(p + 0.6 * arrow * n), 1) > 0, (part.id, c.point)
+            assert _reddish(canvas, *(p - 0.6 * arrow * n), 1) == 0, (part.id, c.point)
+            checked += 1
+    assert checked == 12
