@@ -703,17 +703,31 @@ def test_classic_tiff_sizes_of_another_type_are_not_read(kind: int) -> None:
     assert read_image_size(tiff_header("II", 300, 400, kind)) is None
 
 
+def _two_level_pictures() -> list[NDArray[np.bool_]]:
+    """Every two-level picture of at most 6 pixels (every shape, 1 px wide or high
+    included), then random ones of every shape up to 6 x 6."""
+    out = []
+    for h in range(1, 7):
+        for w in range(1, 6 // h + 1):
+            n = h * w
+            if n > 6:
+                continue
+            for bits in range(1, (1 << n) - 1):
+                out.append(((bits >> np.arange(n)) & 1).astype(bool).reshape(h, w))
+    rng = np.random.default_rng(20261223)
+    for _ in range(100):
+        h, w = (int(v) for v in rng.integers(1, 7, 2))
+        out.append(rng.random((h, w)) < rng.uniform(0.2, 0.8))
+    return [b for b in out if b.any() and not b.all()]
+
+
 def test_polarity_follows_the_border_pixels_each_counted_once() -> None:
     """The automatic polarity against a direct count: the border is the first and last
     rows and columns, each pixel once (a 1-px-wide or -high picture too); the class
     holding most of it is the background, on a tie the one holding most of the picture,
-    then the dark class. Small random two-level pictures of every shape up to 6 x 6."""
-    rng = np.random.default_rng(20261223)
-    for _ in range(300):
-        h, w = (int(v) for v in rng.integers(1, 7, 2))
-        bright = rng.random((h, w)) < rng.uniform(0.2, 0.8)
-        if bright.all() or not bright.any():
-            continue
+    then the dark class."""
+    for bright in _two_level_pictures():
+        h, w = bright.shape
         border = np.zeros((h, w), bool)
         border[[0, -1], :] = True
         border[:, [0, -1]] = True
@@ -721,7 +735,7 @@ def test_polarity_follows_the_border_pixels_each_counted_once() -> None:
         bright_is_background = 2 * on > n if 2 * on != n else 2 * int(bright.sum()) > bright.size
         want = ~bright if bright_is_background else bright
         got = segment_image(np.where(bright, 200, 10).astype(np.uint8), threshold=100)
-        np.testing.assert_array_equal(got, want, err_msg=f"{h} x {w}")
+        np.testing.assert_array_equal(got, want, err_msg=f"{bright.astype(int)}")
 
 
 @pytest.mark.parametrize(
@@ -735,3 +749,24 @@ def test_otsu_threshold_refuses_what_is_no_2d_grey_image(image: NDArray[np.gener
     image.flat[0] = 1
     with pytest.raises(InvalidParameterError, match=str(image.dtype)):
         _image.otsu_threshold(image)
+
+
+def tiff_layout_header(order: str, kind: int, samples: int, bits: int) -> bytes:
+    """A minimal TIFF: ImageWidth 300, ImageLength 41, BitsPerSample, SamplesPerPixel,
+    each one value of type SHORT (3) or LONG (4), left-justified in its value field."""
+    e = "<" if order == "II" else ">"
+    value = e + ("H2x" if kind == 3 else "I")
+    tags = ((256, 300), (257, 41), (258, bits), (277, samples))
+    entries = b"".join(struct.pack(e + "HHI", t, kind, 1) + struct.pack(value, v) for t, v in tags)
+    head = order.encode() + struct.pack(e + "HI", 42, 8)
+    return head + struct.pack(e + "H", len(tags)) + entries + struct.pack(e + "I", 0)
+
+
+@pytest.mark.parametrize("order", ["II", "MM"])
+@pytest.mark.parametrize("kind", [3, 4])
+@pytest.mark.parametrize(("samples", "bits", "depth"), [(1, 8, 1), (3, 16, 2), (4, 32, 4)])
+def test_tiff_layout_reads_samples_and_bits_of_either_integer_type(
+    order: str, kind: int, samples: int, bits: int, depth: int
+) -> None:
+    data = tiff_layout_header(order, kind, samples, bits)
+    assert read_image_layout(data) == (300, 41, samples, depth)
