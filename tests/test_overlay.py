@@ -525,3 +525,20 @@ def test_every_contact_has_its_normal_arrow_pointing_into_its_part() -> None:
             assert _reddish(canvas, *(p - 0.6 * arrow * n), 1) == 0, (part.id, c.point)
             checked += 1
     assert checked == 12
+
+
+def test_the_chosen_dual_points_are_numbered_radially_outward() -> None:
+    """Each chosen dual point's number is written 15 px from it, away from the origin of
+    the dual view (the chosen points sit near it, on different rays): the digit's
+    contact-coloured strokes are there, on the far side of its ring."""
+    result = square_result()
+    img = decode(render_overlay(result))
+    layout = _layout(result)
+    left = layout.left_w + 1  # the dual panel starts after the separator
+    o_u, o_v, _ = layout.dual_local(0.0, 0.0)
+    for c in result.contacts:
+        u, v, _ = layout.dual_local(*c.dual)
+        ray = np.array([u - o_u, v - o_v])
+        ray /= np.hypot(*ray)
+        col, row = np.array([u, v]) + 15.0 * ray + (left, HEADER)
+        assert near(img, col, row, DOCUMENTED_PALETTE["contact"], 3) >= 3, c.dual
