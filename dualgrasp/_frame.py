@@ -268,8 +268,10 @@ def _params_in_mm(planned: GraspParams, given: GraspParams, s: float) -> GraspPa
         mine = getattr(given, name)
         theirs = getattr(planned, name)
         values[name] = mine if mine is not None or theirs is None else round(theirs * s, 4)
-    if given.contact_tolerance is None and planned.contact_tolerance:
-        # The profile's regions are at least a fingertip wide (not less by a rounding).
+    if planned.contact_tolerance and values["finger_width"] is not None:
+        # The regions planned are at least a fingertip wide: a smaller tolerance given is
+        # reported as the width, as in px (the planner raised it), and the profile's not
+        # less by a rounding.
         values["contact_tolerance"] = max(values["contact_tolerance"], values["finger_width"])
     return replace(planned, calibration=given.calibration, keep_out=given.keep_out, **values)
 

@@ -298,6 +298,25 @@ def test_a_tolerance_below_the_finger_width_is_the_width() -> None:
     assert larger.params.contact_tolerance == 9.0
 
 
+@pytest.mark.parametrize(
+    "calibration",
+    [dg.Calibration(mm_per_px=0.5), dg.Calibration(homography=(0.5, 0, 0, 0, 0.5, 0, 0, 0, 1))],
+    ids=["mm_per_px", "homography"],
+)
+def test_a_tolerance_below_the_finger_width_is_the_width_in_mm_too(
+    calibration: dg.Calibration,
+) -> None:
+    """In the plane (mm) as in the picture: the result's params report the tolerance the
+    search used, raised to the finger width; a larger one as given."""
+    img = picture("L")
+    asked = dg.GraspParams(finger_width=6.0, contact_tolerance=1.0, calibration=calibration)
+    result = dg.plan_grasp_from_image(img, asked)
+    assert (result.params.contact_tolerance, result.params.finger_width) == (6.0, 6.0)
+    larger = dataclasses.replace(asked, finger_width=2.0, contact_tolerance=4.5)
+    result = dg.plan_grasp_from_image(img, larger)
+    assert (result.params.contact_tolerance, result.params.finger_width) == (4.5, 2.0)
+
+
 def test_finger_width_is_validated() -> None:
     for bad in (-1.0, float("nan"), True):
         with pytest.raises(dg.InvalidParameterError, match="finger_width"):
