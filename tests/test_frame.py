@@ -497,3 +497,23 @@ def test_frame_flags_follow_the_nearest_source_point_when_resampled(
     gaps = resampled[:, None, :] - source[None, :, :]
     nearest = np.argmin(np.hypot(gaps[..., 0], gaps[..., 1]), axis=1)
     np.testing.assert_array_equal(planned.on_frame, flags[nearest])
+
+
+def test_the_lengths_a_profile_filled_in_are_reported_in_mm_to_1e_4() -> None:
+    """With a calibration, every length the profile sized from the part (none given) is
+    the px value times the scale, rounded to 1e-4 mm, in the result's params."""
+    img = picture("L")
+    s = 0.1234567
+    px = dg.plan_grasp_from_image(img)
+    mm = dg.plan_grasp_from_image(img, dg.GraspParams(calibration=dg.Calibration(mm_per_px=s)))
+    checked = 0
+    for name in ("contact_tolerance", "min_contact_distance", "finger_width"):
+        v_px, v_mm = getattr(px.params, name), getattr(mm.params, name)
+        if v_px is None or v_px == 0:
+            continue
+        want = round(v_px * s, 4)
+        if name == "contact_tolerance":
+            want = max(want, round(px.params.finger_width * s, 4))
+        assert v_mm == want, name
+        checked += 1
+    assert checked >= 2
