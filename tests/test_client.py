@@ -809,3 +809,15 @@ def test_cell_constraints_reach_the_planner(client: Client) -> None:
     local = dualgrasp.plan_grasp_from_image(data, params)
     assert remote.params == local.params
     assert _without_timings(result_to_dict(remote)) == _without_timings(result_to_dict(local))
+
+
+@BOTH
+def test_the_default_backoff_is_half_a_second_doubling_for_three_retries(
+    kind: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """As documented (``retries=3``, ``backoff=0.5``): without a Retry-After, the waits
+    are 0.5, 1 and 2 s, then the error is raised."""
+    script = Script(_problem(503, "not_ready"))
+    outcome, waits = _play(kind, script, monkeypatch)
+    assert isinstance(outcome, ServiceError) and outcome.status == 503
+    assert waits == [0.5, 1.0, 2.0] and script.calls == 4
