@@ -439,8 +439,8 @@ def test_every_parts_contacts_are_drawn_where_they_are_on_a_scaled_panel() -> No
     assert sum(near(canvas, x, HEADER + y, CONTACT, 1) > 0 for x, y in far) < len(far) // 2
 
 
-#: The overlay's palette as docs/overlay.md documents it (BGR), written out here rather
-#: than read from the module, so that a colour changed in the code is caught: Okabe-Ito
+#: The overlay's palette as docs/library.md ("The overlay") documents it (BGR), written here
+#: rather than read from the module, so that a colour changed in the code is caught: Okabe-Ito
 #: blue (RGB 0, 114, 178) and orange (RGB 230, 159, 0) for the signs, the contacts' red,
 #: the axes' and separator's grey.
 DOCUMENTED_PALETTE: dict[str, Color] = {
