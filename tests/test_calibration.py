@@ -440,3 +440,11 @@ def test_a_sixteen_bit_board_calibrates_as_its_eight_bit_reduction() -> None:
     pngs = [cv2.imencode(".png", a)[1].tobytes() for a in (dim, (dim // 257).astype(np.uint8))]
     sixteen, eight = (dg.calibrate_chessboard(p, (9, 6), 20.0) for p in pngs)
     assert sixteen == eight
+
+
+def test_a_board_calibrations_note_is_the_callers_or_says_what_board() -> None:
+    png = scenes.render_chessboard()
+    given = dg.calibrate_chessboard(png, (9, 6), 20.0, note="cell 3, camera B")
+    assert given["note"] == "cell 3, camera B"
+    default = dg.calibrate_chessboard(png, (9, 6), 20.0)
+    assert default["note"].startswith("chessboard 9x6 inner corners, 20 mm squares")
