@@ -27,7 +27,7 @@ def test_a_uniform_picture_and_a_picture_uniform_only_in_grey_get_their_own_mess
     with pytest.raises(dg.NoObjectError) as plain:
         dg.plan_grasp_from_image(encode(np.full((40, 40), 128, np.uint8)))
     assert "uniform" in plain.value.detail and "colour" not in plain.value.detail
-    # Two BGR colours of the same grey level (OpenCV's weights): blue on dark red.
+    # Two BGR colours of the same grey level (OpenCV's weights): a dark red square on blue.
     same = np.zeros((40, 40, 3), np.uint8)
     same[:] = (255, 0, 0)  # grey 0.114 * 255 = 29.07 -> 29
     same[10:30, 10:30] = (0, 0, 97)  # grey 0.299 * 97 = 29.0 -> 29
