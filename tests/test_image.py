@@ -634,3 +634,139 @@ def test_layout_of_a_small_file_declaring_a_huge_deep_picture() -> None:
     png = b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IEND", b"")
     assert read_image_layout(png) == (6300, 6300, 4, 2)
     assert read_image_layout(b"not an image") is None
+
+
+# --------------------------------------------------------------------------- header fields
+
+
+def jpeg_with(marker: int, width: int, height: int, components: int = 3) -> bytes:
+    """SOI, one marker segment laid out as a frame header (precision 8, the size, the
+    components), EOI: a frame header only if ``marker`` is a SOFn."""
+    body = struct.pack(">BHHB", 8, height, width, components) + b"\x01\x11\x00" * components
+    return (
+        b"\xff\xd8" + bytes([0xFF, marker]) + struct.pack(">H", 2 + len(body)) + body + b"\xff\xd9"
+    )
+
+
+@pytest.mark.parametrize("marker", range(0xC0, 0xD0), ids=lambda m: f"{m:02X}")
+def test_every_start_of_frame_marker_and_only_those_give_the_size(marker: int) -> None:
+    """C0-CF are the frame headers (baseline, extended, progressive, lossless, and their
+    arithmetic-coded forms C9-CB, CD-CF) except DHT (C4), JPG (C8) and DAC (CC), which
+    are tables or reserved: their bytes are no size (ITU T.81, table B.1)."""
+    data = jpeg_with(marker, 300, 41, components=1)
+    if marker in (0xC4, 0xC8, 0xCC):
+        assert read_image_size(data) is None
+        # The frame header after such a segment is the one read.
+        frame = jpeg_with(0xC0, 77, 55)[2:]
+        assert read_image_size(data[:-2] + frame) == (77, 55)
+        assert read_image_layout(data[:-2] + frame) == (77, 55, 3, 1)
+    else:
+        assert read_image_size(data) == (300, 41)
+        assert read_image_layout(data) == (300, 41, 1, 1)
+
+
+def bigtiff_header(width: int, height: int, kind: int, order: str = "II") -> bytes:
+    """A minimal BigTIFF (8-byte offsets and counts, 20-byte entries) whose first IFD
+    holds ImageWidth and ImageLength as SHORT (3), LONG (4) or LONG8 (16), left-justified
+    in the 8-byte value field, in either byte order."""
+    e = "<" if order == "II" else ">"
+    fmt = {3: "H6x", 4: "I4x", 16: "Q"}[kind]
+    head = order.encode() + struct.pack(e + "HHHQ", 43, 8, 0, 16)
+    entries = b"".join(
+        struct.pack(e + "HHQ", tag, kind, 1) + struct.pack(e + fmt, value)
+        for tag, value in ((256, width), (257, height))
+    )
+    return head + struct.pack(e + "Q", 2) + entries + struct.pack(e + "Q", 0)
+
+
+@pytest.mark.parametrize("order", ["II", "MM"])
+@pytest.mark.parametrize("kind", [3, 4, 16])
+def test_bigtiff_sizes_of_every_integer_type(kind: int, order: str) -> None:
+    height = 41 if kind == 3 else 70000
+    assert read_image_size(bigtiff_header(300, height, kind, order)) == (300, height)
+
+
+def test_an_ifd_entry_cut_short_by_the_end_of_the_data_is_not_read() -> None:
+    """The declared entry count is bounded by the whole entries the data holds: a last
+    entry cut after its value's first bytes (10 of its 12) is not read, so the size is
+    unknown (None), not made of half an entry."""
+    whole = tiff_header("II", 300, 400, 3)
+    ifd_end = 8 + 2 + 2 * 12
+    assert read_image_size(whole[:ifd_end]) == (300, 400)
+    assert read_image_size(whole[: ifd_end - 2]) is None
+
+
+@pytest.mark.parametrize("kind", [1, 5, 16])
+def test_classic_tiff_sizes_of_another_type_are_not_read(kind: int) -> None:
+    """BYTE (1) and RATIONAL (5) are no sizes; LONG8 (16) does not fit a classic TIFF's
+    4-byte value field."""
+    assert read_image_size(tiff_header("II", 300, 400, kind)) is None
+
+
+def _two_level_pictures() -> list[NDArray[np.bool_]]:
+    """Every two-level picture of at most 6 pixels (every shape, 1 px wide or high
+    included), then random ones of every shape up to 6 x 6."""
+    out = []
+    for h in range(1, 7):
+        for w in range(1, 6 // h + 1):
+            n = h * w
+            if n > 6:
+                continue
+            for bits in range(1, (1 << n) - 1):
+                out.append(((bits >> np.arange(n)) & 1).astype(bool).reshape(h, w))
+    rng = np.random.default_rng(20261223)
+    for _ in range(100):
+        h, w = (int(v) for v in rng.integers(1, 7, 2))
+        out.append(rng.random((h, w)) < rng.uniform(0.2, 0.8))
+    return [b for b in out if b.any() and not b.all()]
+
+
+def test_polarity_follows_the_border_pixels_each_counted_once() -> None:
+    """The automatic polarity against a direct count: the border is the first and last
+    rows and columns, each pixel once (a 1-px-wide or -high picture too); the class
+    holding most of it is the background, on a tie the one holding most of the picture,
+    then the dark class."""
+    for bright in _two_level_pictures():
+        h, w = bright.shape
+        border = np.zeros((h, w), bool)
+        border[[0, -1], :] = True
+        border[:, [0, -1]] = True
+        on, n = int(bright[border].sum()), int(border.sum())
+        bright_is_background = 2 * on > n if 2 * on != n else 2 * int(bright.sum()) > bright.size
+        want = ~bright if bright_is_background else bright
+        got = segment_image(np.where(bright, 200, 10).astype(np.uint8), threshold=100)
+        np.testing.assert_array_equal(got, want, err_msg=f"{bright.astype(int)}")
+
+
+@pytest.mark.parametrize(
+    "image",
+    [np.zeros((4, 4, 3), np.uint8), np.zeros((4, 4), np.float32), np.zeros(16, np.uint16)],
+    ids=["colour", "float", "1-D"],
+)
+def test_otsu_threshold_refuses_what_is_no_2d_grey_image(image: NDArray[np.generic]) -> None:
+    """Either fault alone (not 2-D, or not uint8/uint16) is refused, naming what it got."""
+    image = image.copy()
+    image.flat[0] = 1
+    with pytest.raises(InvalidParameterError, match=str(image.dtype)):
+        _image.otsu_threshold(image)
+
+
+def tiff_layout_header(order: str, kind: int, samples: int, bits: int) -> bytes:
+    """A minimal TIFF: ImageWidth 300, ImageLength 41, BitsPerSample, SamplesPerPixel,
+    each one value of type SHORT (3) or LONG (4), left-justified in its value field."""
+    e = "<" if order == "II" else ">"
+    value = e + ("H2x" if kind == 3 else "I")
+    tags = ((256, 300), (257, 41), (258, bits), (277, samples))
+    entries = b"".join(struct.pack(e + "HHI", t, kind, 1) + struct.pack(value, v) for t, v in tags)
+    head = order.encode() + struct.pack(e + "HI", 42, 8)
+    return head + struct.pack(e + "H", len(tags)) + entries + struct.pack(e + "I", 0)
+
+
+@pytest.mark.parametrize("order", ["II", "MM"])
+@pytest.mark.parametrize("kind", [3, 4])
+@pytest.mark.parametrize(("samples", "bits", "depth"), [(1, 8, 1), (3, 16, 2), (4, 32, 4)])
+def test_tiff_layout_reads_samples_and_bits_of_either_integer_type(
+    order: str, kind: int, samples: int, bits: int, depth: int
+) -> None:
+    data = tiff_layout_header(order, kind, samples, bits)
+    assert read_image_layout(data) == (300, 41, samples, depth)
