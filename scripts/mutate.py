@@ -39,7 +39,9 @@ but per mutation rather than per line::
     mutation = "constant (0 -> -1)"     # as printed: kind (description)
     reason = "t >= 0 here: ..."         # why no caller can tell the difference
 
-They are left out before the sample is drawn, so a module's rate is over the mutants that
+A line holding the same mutation twice (two calls whose arguments can be swapped) takes
+``column = N`` too, the mutated node's offset in the line (``--list`` prints it). They
+are left out before the sample is drawn, so a module's rate is over the mutants that
 can be caught; the count left out is printed, and an entry that no longer matches a
 mutant is reported (stale) so the list follows the code.
 """
@@ -351,6 +353,7 @@ def equivalent(module: str, source: str, found: list[Mutant]) -> tuple[set[Mutan
             for m in found
             if lines[m.line - 1].strip() == entry["line"]
             and f"{m.kind} ({m.description})" == entry["mutation"]
+            and entry.get("column", m.col) == m.col
         }
         if not hits:
             stale.append(f"{entry['line']!r}: {entry['mutation']}")
@@ -395,7 +398,7 @@ def main(argv: list[str] | None = None) -> int:
             if args.list:
                 lines = source.splitlines()
                 for m in drawn:
-                    print(f"{module}:{m.line}: {m.kind} ({m.description}): "
+                    print(f"{module}:{m.line}:{m.col}: {m.kind} ({m.description}): "
                           f"{lines[m.line - 1].strip()}")  # fmt: skip
                 continue
             specs = MODULE_TESTS[module]
