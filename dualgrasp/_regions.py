@@ -61,6 +61,17 @@ _MAX_STEP = 64
 # with these (140-430 ms with _COARSE_FROM 24 or 64).
 _PIECES: tuple[int, ...] = (12,)
 _COARSE_FROM = 40
+# The runs of consecutive points the branch and bound of :func:`_face_distance` cuts each
+# chain into, coarsest first: each holds _SPLIT of the next. Only how much work the exact
+# answer takes depends on them.
+_SPLIT = 8
+_SIZES = (64, 8, 1)
+# Triples (new points times pairs) below which a face is evaluated whole.
+_DIRECT = 4096
+# Added to the floor when triples are set aside by a bound rather than evaluated: the
+# bound's float evaluation is good to a few units of 2^-53 of the wrenches' size (about
+# 1); this covers it many times over, and a pair kept for nothing costs only time.
+_BOUND_SLACK = 1e-9
 # The four faces, face l opposite finger l: its three fingers in order.
 _FACES = tuple(tuple(j for j in range(4) if j != skip) for skip in range(4))
 
@@ -82,6 +93,121 @@ class RegionSpans:
     points: tuple[NDArray[np.intp], ...]
 
 
+class _Chunks(NamedTuple):
+    """A chain of wrenches cut into runs of ``size`` consecutive points: each run's
+    centre (its mean) and radius (its farthest point's distance from the centre)."""
+
+    centre: FloatArray  # (k, 3)
+    radius: FloatArray  # (k,)
+
+
+class _Chain:
+    """Wrenches of consecutive boundary points, and their runs at every size of
+    :data:`_SIZES` (coarsest first; the last, single points), made when first asked."""
+
+    def __init__(self, wrench: FloatArray) -> None:
+        self.wrench = wrench
+        self._runs: list[_Chunks] | None = None
+
+    @property
+    def runs(self) -> list[_Chunks]:
+        if self._runs is None:
+            w = self.wrench
+            n = w.shape[0]
+            runs = []
+            for size in _SIZES[:-1]:
+                starts = np.arange(0, n, size)
+                centre = np.add.reduceat(w, starts, axis=0) / np.diff(np.append(starts, n))[:, None]
+                gap = w - np.repeat(centre, size, axis=0)[:n]
+                far = np.maximum.reduceat(np.einsum("ij,ij->i", gap, gap), starts)
+                runs.append(_Chunks(centre, np.sqrt(far)))
+            runs.append(_Chunks(w, np.zeros(n)))
+            self._runs = runs
+        return self._runs
+
+
+def _norm(x: FloatArray) -> FloatArray:
+    return np.sqrt(np.einsum("ij,ij->i", x, x))
+
+
+def _lower_bound(
+    a: FloatArray,
+    b: FloatArray,
+    c: FloatArray,
+    ea: FloatArray,
+    eb: FloatArray,
+    ec: FloatArray,
+    sign: float,
+) -> FloatArray:
+    """Per row: a lower bound of the signed face distance ``sign det(a', b', c') / |N'|``
+    over every ``a'``, ``b'``, ``c'`` within ``ea``, ``eb``, ``ec`` of ``a``, ``b``, ``c``
+    (``-inf`` where none is known); with zero radii, the distance itself.
+
+    The plane through a line ``L`` and a point ``z`` turns about ``L`` as ``z`` moves:
+    by at most ``|dz| / r`` radians while ``z`` stays ``r`` or more from ``L``, and its
+    distance from the origin changes by at most the origin's distance from ``L`` times
+    that. The three points move in turn, each about the line through the other two:
+    ``a`` about ``bc`` (the origin ``|b x c| / |b - c|`` from it), ``b`` about ``a'c``
+    (which passes through ``c``: at most ``|c|`` from the origin), ``c`` about ``a'b'``
+    (at most ``|a| + ea``). Each point's distance from its line, ``|N|`` over the
+    opposite side, is lowered by how far that line can have turned: a line through a
+    fixed point ``p`` and a point moved by ``eps`` at distance ``s`` from ``p`` turns by
+    at most ``arcsin(eps / s) <= eps / (s - eps)``, which moves its distance from a point
+    ``t`` from ``p`` by at most ``t`` times that.
+    """
+    bc, ac, ab = b - c, a - c, a - b
+    n = _norm(cross3(b - a, c - a))
+    det = sign * np.einsum("ij,ij->i", a, cross3(b, c))
+    lbc, lac, lab = _norm(bc), _norm(ac), _norm(ab)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        dist = np.where((det > 0) & (n > 0), det / n, -np.inf)
+        if not (ea.any() or eb.any() or ec.any()):
+            return dist
+        r1 = n / lbc - ea
+        r2 = n / lac - lbc * ea / (lac - ea) - eb
+        s3 = lab - ea - eb
+        r3 = n / lab - lbc * ea / (lab - ea) - (lac + ea) * eb / s3 - ec
+        turn_c = ea / (lac - ea)  # a'c against ac, about c
+        turn_b = ea / (lab - ea)  # a'b against ab, about b
+        rho2 = _norm(cross3(a, c)) / lac + _norm(c) * turn_c
+        rho3 = _norm(cross3(a, b)) / lab + _norm(b) * turn_b + (_norm(a) + ea) * eb / s3
+        drop = _norm(cross3(b, c)) / lbc * ea / r1
+        drop += rho2 * eb / r2
+        drop += rho3 * ec / r3
+        ok = (r1 > 0) & (r2 > 0) & (r3 > 0) & (lac > ea) & (s3 > 0)
+        return np.where(ok, dist - drop, -np.inf)
+
+
+def _exact_into(
+    out: FloatArray,
+    new: FloatArray,
+    b: FloatArray,
+    c: FloatArray,
+    sign: float,
+    ia: NDArray[np.intp],
+    ib: NDArray[np.intp],
+    ic: NDArray[np.intp],
+) -> None:
+    """Lower ``out`` to every exact face distance of the runs ``(ia, ib, ic)`` of the
+    finest size (:data:`_SPLIT` points each): per run of new points, the pairs of every
+    kept run pair, then :func:`_distances`."""
+    step = np.arange(_SPLIT)
+    for run in np.unique(ia):
+        at = ia == run
+        # The kept (b run, c run) pairs of this run, as point pairs.
+        pb = ((ib[at] * _SPLIT)[:, None, None] + step[None, :, None]).repeat(_SPLIT, axis=2)
+        pc = ((ic[at] * _SPLIT)[:, None, None] + step[None, None, :]).repeat(_SPLIT, axis=1)
+        pb, pc = pb.ravel(), pc.ravel()
+        inside = (pb < b.shape[0]) & (pc < c.shape[0])
+        points = new[run * _SPLIT : (run + 1) * _SPLIT]
+        pairs = _pairs(b[pb[inside]], c[pc[inside]], sign)
+        np.minimum(
+            out[run * _SPLIT : (run + 1) * _SPLIT],
+            _distances(points, pairs).min(axis=1, initial=np.inf),
+            out=out[run * _SPLIT : (run + 1) * _SPLIT],
+        )
+
+
 class _Pairs(NamedTuple):
     """What the face distance of a new point ``a`` needs of each pair ``(b, c)`` of a
     face's two other regions (in the face's order after the new point's slot, cyclically:
@@ -98,24 +224,18 @@ class _Pairs(NamedTuple):
     ee: FloatArray  # (P,)
 
 
-def _pairs(faces: list[tuple[FloatArray, FloatArray, float]]) -> _Pairs:
-    """The pairs of every face ``(b's, c's, sign)``, one after the other."""
-    vs, evs, es = [], [], []
-    for b, c, sign in faces:
-        bb = np.broadcast_to(b[:, None, :], (b.shape[0], c.shape[0], 3)).reshape(-1, 3)
-        cc = np.broadcast_to(c[None, :, :], (b.shape[0], c.shape[0], 3)).reshape(-1, 3)
-        v = cross3(bb, cc)
-        e = bb - cc
-        vs.append(sign * v)
-        evs.append(cross3(e, v))
-        es.append(e)
-    v, ev, e = np.concatenate(vs), np.concatenate(evs), np.concatenate(es)
-    return _Pairs(v, ev, e, np.einsum("ij,ij->i", v, v), np.einsum("ij,ij->i", e, e))
+def _pairs(b: FloatArray, c: FloatArray, sign: float) -> _Pairs:
+    """The pairs ``(b[i], c[i])`` of a face of that ``sign``."""
+    v = cross3(b, c)
+    e = b - c
+    # e x v of the unsigned v: the normal's length does not depend on the face's sign.
+    return _Pairs(
+        sign * v, cross3(e, v), e, np.einsum("ij,ij->i", v, v), np.einsum("ij,ij->i", e, e)
+    )
 
 
-def _face_distance(new: FloatArray, pairs: _Pairs) -> FloatArray:
-    """Per point of ``new``: its smallest signed face distance over every pair (``-inf``
-    when a triple has the wrong sign of its determinant, or is flat)."""
+def _distances(new: FloatArray, pairs: _Pairs) -> FloatArray:
+    """Every signed face distance ``(len(new), P)`` (``-inf`` for a wrong sign, or flat)."""
     det = new @ pairs.v.T  # (d, P), the sign folded in
     ae = new @ pairs.e.T
     n2 = 2.0 * (new @ pairs.ev.T)
@@ -123,8 +243,74 @@ def _face_distance(new: FloatArray, pairs: _Pairs) -> FloatArray:
     n2 += np.einsum("ij,ij->i", new, new)[:, None] * pairs.ee
     n2 -= ae * ae
     with np.errstate(invalid="ignore", divide="ignore"):
-        dist = np.where((det > 0) & (n2 > 0), det / np.sqrt(n2), -np.inf)
-    return np.asarray(dist.min(axis=1))
+        return np.where((det > 0) & (n2 > 0), det / np.sqrt(n2), -np.inf)
+
+
+def _face_distance(
+    new: _Chain, faces: list[tuple[_Chain, _Chain, float]], at_least: float
+) -> FloatArray:
+    """Per point of ``new``: its smallest signed face distance over every pair of every
+    face ``(b's, c's, sign)`` (``-inf`` when a triple has the wrong sign of its
+    determinant, or is flat), exact where it is below ``at_least``; where it is not, some
+    value at least ``at_least``.
+
+    Branch and bound: the three chains (the new points, the face's two regions) are cut
+    into runs of consecutive points (:data:`_SIZES`), whose wrenches lie close together.
+    A triple of runs whose lower bound (:func:`_lower_bound`) reaches ``at_least`` holds
+    no triple below it and is set aside; the others are cut into their smaller runs, down
+    to single points, whose distances are exact. Most triples are far above the floor:
+    the work goes to those near it. Small products are evaluated whole (below
+    :data:`_DIRECT` triples the bounds cost more than they save).
+    """
+    out = np.full(new.wrench.shape[0], np.inf)
+    last = len(_SIZES) - 1
+    for b_chain, c_chain, sign in faces:
+        b, c = b_chain.wrench, c_chain.wrench
+        if out.size * b.shape[0] * c.shape[0] <= _DIRECT:
+            bb = np.repeat(b, c.shape[0], axis=0)
+            cc = np.tile(c, (b.shape[0], 1))
+            np.minimum(out, _distances(new.wrench, _pairs(bb, cc, sign)).min(axis=1), out=out)
+            continue
+        a_runs, b_runs, c_runs = new.runs, b_chain.runs, c_chain.runs
+        ia, ib, ic = (
+            g.ravel()
+            for g in np.meshgrid(
+                np.arange(a_runs[0].radius.size),
+                np.arange(b_runs[0].radius.size),
+                np.arange(c_runs[0].radius.size),
+                indexing="ij",
+            )
+        )
+        for level in range(last + 1):
+            (ca, ra), (cb, rb), (cc, rc) = a_runs[level], b_runs[level], c_runs[level]
+            if level == last:
+                # Single points: every pair of the kept runs, a chunk of new points at a
+                # time (the pairs' products once, then three matrix products).
+                _exact_into(out, new.wrench, b, c, sign, ia, ib, ic)
+                break
+            low = _lower_bound(ca[ia], cb[ib], cc[ic], ra[ia], rb[ib], rc[ic], sign)
+            keep = ~(low >= at_least + _BOUND_SLACK)
+            ia, ib, ic = ia[keep], ib[keep], ic[keep]
+            if level == last - 1:
+                continue  # the runs of the finest size, in points below
+            # Each run's smaller runs (a run of `size` holds `_SPLIT` of the next size).
+            step = np.arange(_SPLIT)
+            sizes = (a_runs[level + 1], b_runs[level + 1], c_runs[level + 1])
+            ia, ib, ic = (
+                g.ravel()
+                for g in np.broadcast_arrays(
+                    (ia * _SPLIT)[:, None, None, None] + step[None, :, None, None],
+                    (ib * _SPLIT)[:, None, None, None] + step[None, None, :, None],
+                    (ic * _SPLIT)[:, None, None, None] + step[None, None, None, :],
+                )
+            )
+            inside = (
+                (ia < sizes[0].radius.size)
+                & (ib < sizes[1].radius.size)
+                & (ic < sizes[2].radius.size)
+            )
+            ia, ib, ic = ia[inside], ib[inside], ic[inside]
+    return out
 
 
 def _subsample(w: FloatArray, pieces: int) -> tuple[NDArray[np.intp], float]:
@@ -152,21 +338,22 @@ class _Reduced:
 
     def __init__(self, wrench: FloatArray) -> None:
         self.wrench = wrench
-        self._levels: list[tuple[FloatArray, float, bool]] | None = None
+        self._levels: list[tuple[_Chain, float, bool]] | None = None
 
-    def level(self, k: int) -> tuple[FloatArray, float, bool]:
+    def level(self, k: int) -> tuple[_Chain, float, bool]:
         """Level ``k``: its wrenches, how far the others lie from their hull, and whether
         that is every wrench (the last level always is)."""
         if self._levels is None:
             levels = []
             n = self.wrench.shape[0]
+            whole = _Chain(self.wrench)
             for pieces in _PIECES:
                 if n <= max(pieces + 1, _COARSE_FROM):
-                    levels.append((self.wrench, 0.0, True))
+                    levels.append((whole, 0.0, True))
                     continue
                 keep, worst = _subsample(self.wrench, pieces)
-                levels.append((self.wrench[keep], worst, False))
-            levels.append((self.wrench, 0.0, True))
+                levels.append((_Chain(self.wrench[keep]), worst, False))
+            levels.append((whole, 0.0, True))
             self._levels = levels
         return self._levels[k]
 
@@ -215,7 +402,7 @@ def _valid_points(
             delta = max(delta, dj, dk)
             every &= fj and fk
             sets.append((bj, bk, float(signs[l])))
-        dist = _face_distance(new_w[todo], _pairs(sets))
+        dist = _face_distance(_Chain(new_w[todo]), sets, floor + delta)
         last = k == levels or every
         sure = dist >= floor + delta
         if not last and sure.any():
@@ -223,7 +410,8 @@ def _valid_points(
             # floor + delta: the face opposite the new point too (its three regions only).
             j0, j1, j2 = _FACES[finger]
             (b0, _, _), (b1, _, _), (b2, _, _) = (regions[j].level(k) for j in (j0, j1, j2))
-            opposite = float(_face_distance(b0, _pairs([(b1, b2, float(signs[finger]))])).min())
+            opposite_face = [(b1, b2, float(signs[finger]))]
+            opposite = float(_face_distance(b0, opposite_face, floor + delta).min())
             if opposite < floor + delta:
                 sure[:] = False
         ok[todo[sure]] = True
@@ -316,10 +504,23 @@ def independent_regions(
         """Per point: free, eligible, and within the hand's constraints of the others."""
         ok = eligible[idx] & (owner[idx] == -1)
         if min2 > 0 or np.isfinite(span2):
-            rest = np.concatenate([members[j] for j in range(4) if j != finger])
-            gap = points[idx][:, None, :] - points[rest][None, :, :]
-            d2 = np.einsum("kjd,kjd->kj", gap, gap)
-            ok &= np.all((d2 >= min2) & (d2 <= span2), axis=1)
+            here = points[idx]
+            low, high = here.min(axis=0), here.max(axis=0)
+            for j in range(4):
+                if j == finger:
+                    continue
+                # A region whose bounding box is neither nearer the new points' box than
+                # the spacing nor farther than the reach (box corners) passes them all.
+                there = points[members[j]]
+                near = np.maximum(
+                    0.0, np.maximum(there.min(axis=0) - high, low - there.max(axis=0))
+                )
+                far = np.maximum(np.abs(there.max(axis=0) - low), np.abs(high - there.min(axis=0)))
+                if near @ near >= min2 and far @ far <= span2:
+                    continue
+                gap = here[:, None, :] - there[None, :, :]
+                d2 = np.einsum("kjd,kjd->kj", gap, gap)
+                ok &= np.all((d2 >= min2) & (d2 <= span2), axis=1)
         return np.asarray(ok)
 
     while any(o for row in open_ for o in row):
