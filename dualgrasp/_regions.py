@@ -22,8 +22,13 @@ most 64) and take those before the first one refused, checking only the triples 
 hold a new point (each new point is judged alone: points of one region are never in a
 triple together). An end stops for good at a refused point: regions only grow, so a
 point refused once is refused for ever, and the final regions are maximal (no end can
-take one more point). Long regions are checked against even subsets first
-(:func:`_valid_points`), which only saves work. A region
+take one more point). Two things only save work, and leave every answer as the check of
+every triple gives it: long regions are checked against even subsets first
+(:func:`_valid_points`), and each face's triples are bounded a run of consecutive points
+at a time (:func:`_face_distance`): a run's wrenches lie close together, and a plane
+through three points turns by a bounded angle as they move, so the runs whose every
+triple is far above the floor are set aside without their points. The work then grows
+with the triples near the floor, not with the product of the regions' lengths. A region
 takes only points whose tangent fit passed (no corner), off the frame, outside the
 keep-out zones and within the hand's constraints of every point of the other regions
 (finger spacing, reach), and never a point of another region.
@@ -67,7 +72,7 @@ _COARSE_FROM = 40
 _SPLIT = 8
 _SIZES = (64, 8, 1)
 # Triples (new points times pairs) below which a face is evaluated whole.
-_DIRECT = 4096
+_DIRECT = 32768
 # Added to the floor when triples are set aside by a bound rather than evaluated: the
 # bound's float evaluation is good to a few units of 2^-53 of the wrenches' size (about
 # 1); this covers it many times over, and a pair kept for nothing costs only time.

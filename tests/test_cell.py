@@ -377,3 +377,95 @@ def test_regions_are_computed_when_asked_for() -> None:
     shortest = min(c.region.length for c in asked.contacts if c.region is not None)
     needed = plan_grasp_from_image(data, GraspParams(min_region=shortest))
     assert all(c.region is not None for c in needed.contacts)
+
+
+def _signed_face_distance(a: np.ndarray, b: np.ndarray, c: np.ndarray, sign: float) -> np.ndarray:
+    """The plane through each row's three wrenches: its signed distance from the origin
+    (positive on the face's side), by numpy's cross products, independently."""
+    normal = np.cross(b - a, c - a)
+    det = sign * np.einsum("ij,ij->i", a, np.cross(b, c))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return det / np.linalg.norm(normal, axis=1)
+
+
+def test_the_runs_lower_bound_holds_for_every_moved_triple() -> None:
+    """The branch and bound's bound (a plane turning about a line as a point moves): for
+    triples of a real part's wrenches and points moved within the radii, never above the
+    moved triple's own face distance; with zero radii, that distance itself."""
+    import dualgrasp._regions as regions_module
+
+    result = plan_grasp_from_image(_ellipse_png(), GraspParams(contact_regions=True))
+    wrench, _, spans = _regions_of(result)
+    assert spans is not None
+    rng = np.random.default_rng(2005)
+    k = 4000
+    # Triples of the three regions of face 0 (fingers 1, 2, 3), as the search sees them.
+    a, b, c = (wrench[rng.choice(spans.points[f], k)] for f in (1, 2, 3))
+    sign = float(np.sign(np.linalg.det(wrench[[c_.index for c_ in result.contacts[1:]]])))
+    zero = np.zeros(k)
+    exact = _signed_face_distance(a, b, c, sign)
+    assert np.all(exact > 0)
+    got = regions_module._lower_bound(a, b, c, zero, zero, zero, sign)
+    np.testing.assert_allclose(got, exact, rtol=1e-12)
+    for radius in (0.002, 0.02, 0.1):
+        ea, eb, ec = (np.full(k, radius) * rng.uniform(0, 1, k) for _ in range(3))
+        low = regions_module._lower_bound(a, b, c, ea, eb, ec, sign)
+        assert np.isfinite(low).mean() > 0.5  # a bound that says something
+        assert np.all(low <= exact)
+        for _ in range(20):  # points anywhere within the radii, the ball's surface too
+
+            def moved(x: np.ndarray, e: np.ndarray) -> np.ndarray:
+                u = rng.normal(size=x.shape)
+                u /= np.linalg.norm(u, axis=1)[:, None]
+                return x + u * (e * rng.uniform(0.5, 1.0, k) ** (1 / 3))[:, None]
+
+            there = _signed_face_distance(moved(a, ea), moved(b, eb), moved(c, ec), sign)
+            assert np.all(low <= there + 1e-12)
+
+
+@pytest.mark.parametrize(
+    "make", [_ellipse_png, _rect_png, _star_png], ids=["ellipse", "rectangle", "star"]
+)
+def test_branch_and_bound_changes_nothing(make, monkeypatch: pytest.MonkeyPatch) -> None:  # type: ignore[no-untyped-def]
+    """The runs only save work: the regions equal those of every triple evaluated whole,
+    and the exact face distances below the threshold equal a brute force's."""
+    import dualgrasp._regions as regions_module
+
+    result = plan_grasp_from_image(make(), GraspParams(contact_regions=True))
+    monkeypatch.setattr(regions_module, "_DIRECT", 0)  # every face through the runs
+    _, _, bounded = _regions_of(result)
+    monkeypatch.setattr(regions_module, "_DIRECT", 10**12)  # every face whole
+    wrench, _, whole = _regions_of(result)
+    assert bounded is not None and whole is not None
+    assert (bounded.start, bounded.end) == (whole.start, whole.end)
+    # The face distance itself, on the regions grown by 40 points at either end of the
+    # first one (some of those points below the floor): exact below the threshold.
+    m = len(wrench)
+    r = whole.points
+    grown = (
+        np.concatenate((np.arange(r[0][0] - 40, r[0][0]), np.arange(r[0][-1] + 1, r[0][-1] + 41)))
+        % m
+    )
+    new = wrench[grown]
+    sign = float(np.sign(np.linalg.det(wrench[[p[0] for p in r[:3]]])))
+    b, c = wrench[r[1]], wrench[r[2]]
+    monkeypatch.setattr(regions_module, "_DIRECT", 0)
+    floor = result.params.min_quality
+    got = regions_module._face_distance(
+        regions_module._Chain(new),
+        [(regions_module._Chain(b), regions_module._Chain(c), sign)],
+        floor,
+    )
+    bb, cc = np.repeat(b, len(c), axis=0), np.tile(c, (len(b), 1))
+    ref = np.array(
+        [
+            np.min(np.where(d > 0, d, -np.inf))
+            for d in (
+                _signed_face_distance(np.broadcast_to(x, bb.shape), bb, cc, sign) for x in new
+            )
+        ]
+    )
+    below = ref < floor
+    assert below.any() and (~below).any()
+    np.testing.assert_allclose(got[below], ref[below], rtol=1e-9)
+    assert np.all(got[~below] >= floor)
