@@ -132,7 +132,7 @@ class _Chain:
 
 
 def _norm(x: FloatArray) -> FloatArray:
-    return np.sqrt(np.einsum("ij,ij->i", x, x))
+    return np.asarray(np.sqrt(np.einsum("ij,ij->i", x, x)))
 
 
 def _lower_bound(
