@@ -391,7 +391,8 @@ def _signed_face_distance(a: np.ndarray, b: np.ndarray, c: np.ndarray, sign: flo
 def test_the_runs_lower_bound_holds_for_every_moved_triple() -> None:
     """The branch and bound's bound (a plane turning about a line as a point moves): for
     triples of a real part's wrenches and points moved within the radii, never above the
-    moved triple's own face distance; with zero radii, that distance itself."""
+    moved triple's own face distance, nor far below it; with zero radii, that distance
+    itself."""
     import dualgrasp._regions as regions_module
 
     result = plan_grasp_from_image(_ellipse_png(), GraspParams(contact_regions=True))
@@ -410,8 +411,11 @@ def test_the_runs_lower_bound_holds_for_every_moved_triple() -> None:
     for radius in (0.002, 0.02, 0.1):
         ea, eb, ec = (np.full(k, radius) * rng.uniform(0, 1, k) for _ in range(3))
         low = regions_module._lower_bound(a, b, c, ea, eb, ec, sign)
-        assert np.isfinite(low).mean() > 0.5  # a bound that says something
         assert np.all(low <= exact)
+        # And it says something: on these wrenches (about 1 from the origin, triangles
+        # about 1 across) it loses at most a few radii (2.2 measured), so that the runs
+        # far above the floor are set aside and the work stays near the floor.
+        assert np.all(exact - low <= 4 * radius)
         for _ in range(20):  # points anywhere within the radii, the ball's surface too
 
             def moved(x: np.ndarray, e: np.ndarray) -> np.ndarray:
