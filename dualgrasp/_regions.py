@@ -229,13 +229,17 @@ class _Pairs(NamedTuple):
     ee: FloatArray  # (P,)
 
 
-def _pairs(b: FloatArray, c: FloatArray, sign: float) -> _Pairs:
-    """The pairs ``(b[i], c[i])`` of a face of that ``sign``."""
+def _pairs(b: FloatArray, c: FloatArray, sign: float | FloatArray) -> _Pairs:
+    """The pairs ``(b[i], c[i])`` of a face of that ``sign`` (or of each pair's)."""
     v = cross3(b, c)
     e = b - c
     # e x v of the unsigned v: the normal's length does not depend on the face's sign.
     return _Pairs(
-        sign * v, cross3(e, v), e, np.einsum("ij,ij->i", v, v), np.einsum("ij,ij->i", e, e)
+        np.asarray(sign)[..., None] * v,
+        cross3(e, v),
+        e,
+        np.einsum("ij,ij->i", v, v),
+        np.einsum("ij,ij->i", e, e),
     )
 
 
@@ -249,6 +253,11 @@ def _distances(new: FloatArray, pairs: _Pairs) -> FloatArray:
     n2 -= ae * ae
     with np.errstate(invalid="ignore", divide="ignore"):
         return np.where((det > 0) & (n2 > 0), det / np.sqrt(n2), -np.inf)
+
+
+def _is_small(d: int, b: _Chain, c: _Chain) -> bool:
+    """Whether a face of ``d`` new points and the regions ``b``, ``c`` is evaluated whole."""
+    return bool(d * b.wrench.shape[0] * c.wrench.shape[0] <= _DIRECT)
 
 
 def _face_distance(
@@ -269,13 +278,17 @@ def _face_distance(
     """
     out = np.full(new.wrench.shape[0], np.inf)
     last = len(_SIZES) - 1
+    small = [(b.wrench, c.wrench, sign) for b, c, sign in faces if _is_small(out.size, b, c)]
+    if small:
+        # Every pair of the small faces at once (few calls: their cost is the calls').
+        bb = np.concatenate([np.repeat(b, c.shape[0], axis=0) for b, c, _ in small])
+        cc = np.concatenate([np.tile(c, (b.shape[0], 1)) for b, c, _ in small])
+        signs = np.concatenate([np.full(b.shape[0] * c.shape[0], s) for b, c, s in small])
+        np.minimum(out, _distances(new.wrench, _pairs(bb, cc, signs)).min(axis=1), out=out)
     for b_chain, c_chain, sign in faces:
-        b, c = b_chain.wrench, c_chain.wrench
-        if out.size * b.shape[0] * c.shape[0] <= _DIRECT:
-            bb = np.repeat(b, c.shape[0], axis=0)
-            cc = np.tile(c, (b.shape[0], 1))
-            np.minimum(out, _distances(new.wrench, _pairs(bb, cc, sign)).min(axis=1), out=out)
+        if _is_small(out.size, b_chain, c_chain):
             continue
+        b, c = b_chain.wrench, c_chain.wrench
         a_runs, b_runs, c_runs = new.runs, b_chain.runs, c_chain.runs
         ia, ib, ic = (
             g.ravel()
