@@ -228,6 +228,10 @@ class _Pairs(NamedTuple):
     vv: FloatArray  # (P,)
     ee: FloatArray  # (P,)
 
+    def subset(self, keep: NDArray[np.bool_]) -> _Pairs:
+        """The pairs where ``keep`` is True."""
+        return _Pairs(self.v[keep], self.ev[keep], self.e[keep], self.vv[keep], self.ee[keep])
+
 
 def _pairs(b: FloatArray, c: FloatArray, sign: float | FloatArray) -> _Pairs:
     """The pairs ``(b[i], c[i])`` of a face of that ``sign`` (or of each pair's)."""
@@ -253,6 +257,34 @@ def _distances(new: FloatArray, pairs: _Pairs) -> FloatArray:
     n2 -= ae * ae
     with np.errstate(invalid="ignore", divide="ignore"):
         return np.where((det > 0) & (n2 > 0), det / np.sqrt(n2), -np.inf)
+
+
+def _pruned_into(out: FloatArray, new: FloatArray, pairs: _Pairs, at_least: float) -> None:
+    """Lower ``out`` to every face distance of ``new`` with ``pairs`` below ``at_least``
+    (:func:`_face_distance`'s contract), the new points :data:`_SPLIT` at a time: a pair
+    whose bound (:func:`_lower_bound` with the pair's own points fixed, from the run's
+    centre by its radius) reaches ``at_least`` is set aside for the whole run."""
+    root_vv, root_ee = np.sqrt(pairs.vv), np.sqrt(pairs.ee)
+    for start in range(0, new.shape[0], _SPLIT):
+        run = new[start : start + _SPLIT]
+        centre = run.mean(axis=0)
+        gap = run - centre
+        eps = float(np.sqrt(np.max(np.einsum("ij,ij->i", gap, gap))))
+        # As _distances for one point, and the first of _lower_bound's three turns: the
+        # plane about the pair's line, |v| / |e| from the origin, the centre |N| / |e|.
+        n2 = pairs.vv + 2.0 * (pairs.ev @ centre) + float(centre @ centre) * pairs.ee
+        n2 -= np.square(pairs.e @ centre)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            n = np.sqrt(n2)
+            room = n - eps * root_ee
+            low = (pairs.v @ centre) / n - root_vv * eps / room
+        needed = ~((room > 0) & (low >= at_least + _BOUND_SLACK))
+        if needed.any():
+            np.minimum(
+                out[start : start + _SPLIT],
+                _distances(run, pairs.subset(needed)).min(axis=1),
+                out=out[start : start + _SPLIT],
+            )
 
 
 def _is_small(d: int, b: _Chain, c: _Chain) -> bool:
@@ -284,7 +316,7 @@ def _face_distance(
         bb = np.concatenate([np.repeat(b, c.shape[0], axis=0) for b, c, _ in small])
         cc = np.concatenate([np.tile(c, (b.shape[0], 1)) for b, c, _ in small])
         signs = np.concatenate([np.full(b.shape[0] * c.shape[0], s) for b, c, s in small])
-        np.minimum(out, _distances(new.wrench, _pairs(bb, cc, signs)).min(axis=1), out=out)
+        _pruned_into(out, new.wrench, _pairs(bb, cc, signs), at_least)
     for b_chain, c_chain, sign in faces:
         if _is_small(out.size, b_chain, c_chain):
             continue
