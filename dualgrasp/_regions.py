@@ -152,13 +152,13 @@ def _lower_bound(
     by at most ``|dz| / r`` radians while ``z`` stays ``r`` or more from ``L``, and its
     distance from the origin changes by at most the origin's distance from ``L`` times
     that. The three points move in turn, each about the line through the other two:
-    ``a`` about ``bc`` (the origin ``|b x c| / |b - c|`` from it), ``b`` about ``a'c``
-    (which passes through ``c``: at most ``|c|`` from the origin), ``c`` about ``a'b'``
-    (at most ``|a| + ea``). Each point's distance from its line, ``|N|`` over the
-    opposite side, is lowered by how far that line can have turned: a line through a
-    fixed point ``p`` and a point moved by ``eps`` at distance ``s`` from ``p`` turns by
-    at most ``arcsin(eps / s) <= eps / (s - eps)``, which moves its distance from a point
-    ``t`` from ``p`` by at most ``t`` times that.
+    ``a`` about ``bc``, ``b`` about ``a'c``, ``c`` about ``a'b'``. A line through a fixed
+    point ``p`` and a point moved by ``eps`` at distance ``s`` from ``p`` turns by at
+    most ``arcsin(eps / s) <= eps / (s - eps)`` radians, which moves its distance from a
+    point ``t`` from ``p`` by at most ``t`` times that: so each moving point's distance
+    from its line (``|N|`` over the opposite side, less its own move) and the origin's
+    (``|x x y| / |x - y|`` for the line ``xy``) are bounded from the centres' triangle,
+    ``a'c`` turned about ``c``, ``a'b'`` about ``b`` and then about ``a'``.
     """
     bc, ac, ab = b - c, a - c, a - b
     n = _norm(cross3(b - a, c - a))
