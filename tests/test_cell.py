@@ -473,3 +473,40 @@ def test_branch_and_bound_changes_nothing(make, monkeypatch: pytest.MonkeyPatch)
     assert below.any() and (~below).any()
     np.testing.assert_allclose(got[below], ref[below], rtol=1e-9)
     assert np.all(got[~below] >= floor)
+
+
+def test_zones_that_are_not_a_list_of_zones_are_refused_by_name() -> None:
+    """A string, a number or a mapping is not a list of zones; a polygon's vertex that is
+    a number or a string is not a vertex: each a clear InvalidParameterError."""
+    for bad in ("0,0,10,10", b"0,0,10,10", 5, 2.5, {"x": 0}):
+        with pytest.raises(InvalidParameterError, match="keep_out must be a list of zones"):
+            normalize_zones(bad)
+    for vertex in (5, "ab"):
+        with pytest.raises(InvalidParameterError, match=r"keep_out\[0\]\[2\] must be a vertex"):
+            normalize_zones([[[0, 0], [10, 0], vertex]])
+
+
+def test_a_zone_is_in_the_picture_up_to_its_frame() -> None:
+    """The frame runs half a pixel beyond the outermost pixel centres: a zone 0.02 px
+    beyond it on any side is refused, one 0.02 px inside it on that side is kept."""
+    from dualgrasp._keepout import check_zones_in_picture
+
+    width, height = 300, 200
+    shape = (height, width)
+    # Per side: a 10 px square just beyond the frame, and the same just inside it.
+    beyond = {
+        "left": (-10.52, 50, 10, 10),
+        "top": (50, -10.52, 10, 10),
+        "right": (width - 0.48, 50, 10, 10),
+        "bottom": (50, height - 0.48, 10, 10),
+    }
+    inside = {
+        "left": (-10.48, 50, 10, 10),
+        "top": (50, -10.48, 10, 10),
+        "right": (width - 0.52, 50, 10, 10),
+        "bottom": (50, height - 0.52, 10, 10),
+    }
+    for side, zone in beyond.items():
+        with pytest.raises(InvalidParameterError, match=r"keep_out\[0\].*outside the 300x200"):
+            check_zones_in_picture((zone,), shape)
+        check_zones_in_picture((inside[side],), shape)  # no error
