@@ -510,3 +510,14 @@ def test_a_zone_is_in_the_picture_up_to_its_frame() -> None:
         with pytest.raises(InvalidParameterError, match=r"keep_out\[0\].*outside the 300x200"):
             check_zones_in_picture((zone,), shape)
         check_zones_in_picture((inside[side],), shape)  # no error
+
+
+def test_a_polygon_of_no_area_is_refused() -> None:
+    """A triangle whose area is below what a float holds (legs of 1e-200 px: no
+    self-intersection, no repeated vertex) covers nothing: refused by name."""
+    with pytest.raises(InvalidParameterError, match=r"keep_out\[0\]: the polygon has no area"):
+        normalize_zones([[[0, 0], [1e-200, 0], [0, 1e-200]]])
+    # A thin one that does have an area is kept.
+    assert normalize_zones([[[0, 0], [1, 1e-300], [2, 0]]]) == (
+        ((0.0, 0.0), (1.0, 1e-300), (2.0, 0.0)),
+    )
