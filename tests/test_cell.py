@@ -521,3 +521,28 @@ def test_a_polygon_of_no_area_is_refused() -> None:
     assert normalize_zones([[[0, 0], [1, 1e-300], [2, 0]]]) == (
         ((0.0, 0.0), (1.0, 1e-300), (2.0, 0.0)),
     )
+
+
+def test_zones_from_their_text_forms() -> None:
+    """The CLI's and the query's forms: 'x,y,w,h', a JSON rectangle, a JSON polygon, a
+    JSON list of polygons, of rectangles, of mixed zones; zones counted over all texts."""
+    from dualgrasp._keepout import parse_zones
+
+    tri = ((0.0, 0.0), (10.0, 0.0), (0.0, 10.0))
+    assert parse_zones([" 1,2,3,4 "]) == ((1.0, 2.0, 3.0, 4.0),)
+    assert parse_zones(["[1, 2, 3, 4]"]) == ((1.0, 2.0, 3.0, 4.0),)
+    assert parse_zones(["[[0, 0], [10, 0], [0, 10]]"]) == (tri,)
+    assert parse_zones(["[[[0, 0], [10, 0], [0, 10]], [[0, 0], [10, 0], [0, 10]]]"]) == (tri, tri)
+    assert parse_zones(["[[1, 2, 3, 4], [5, 6, 7, 8]]"]) == (
+        (1.0, 2.0, 3.0, 4.0),
+        (5.0, 6.0, 7.0, 8.0),
+    )
+    assert parse_zones(["[[1, 2, 3, 4], [[0, 0], [10, 0], [0, 10]]]"]) == (
+        (1.0, 2.0, 3.0, 4.0),
+        tri,
+    )
+    assert parse_zones(["1,2,3,4", "[[0, 0], [10, 0], [0, 10]]"]) == ((1.0, 2.0, 3.0, 4.0), tri)
+    with pytest.raises(InvalidParameterError, match=r"keep_out\[1\] must be 'x,y,w,h'"):
+        parse_zones(["1,2,3,4", "1,2,3"])
+    with pytest.raises(InvalidParameterError, match=r"keep_out\[0\]: not valid JSON"):
+        parse_zones(["[1, 2, NaN, 4]"])
