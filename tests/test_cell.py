@@ -546,3 +546,15 @@ def test_zones_from_their_text_forms() -> None:
         parse_zones(["1,2,3,4", "1,2,3"])
     with pytest.raises(InvalidParameterError, match=r"keep_out\[0\]: not valid JSON"):
         parse_zones(["[1, 2, NaN, 4]"])
+
+
+def test_scale_zones_multiplies_every_coordinate() -> None:
+    """mm to planning units: a rectangle's x, y, w, h and every vertex of a polygon (a
+    four-vertex polygon too, which is not a rectangle) times the factor."""
+    from dualgrasp._keepout import scale_zones
+
+    zones = ((1.0, 2.0, 3.0, 4.0), ((0.0, 1.0), (4.0, 1.0), (4.0, 5.0), (0.0, 5.0)))
+    assert scale_zones(zones, 2.5) == (
+        (2.5, 5.0, 7.5, 10.0),
+        ((0.0, 2.5), (10.0, 2.5), (10.0, 12.5), (0.0, 12.5)),
+    )
