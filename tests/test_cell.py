@@ -558,3 +558,29 @@ def test_scale_zones_multiplies_every_coordinate() -> None:
         (2.5, 5.0, 7.5, 10.0),
         ((0.0, 2.5), (10.0, 2.5), (10.0, 12.5), (0.0, 12.5)),
     )
+
+
+@pytest.mark.parametrize("apart", [0.5, 1.0])
+def test_regions_keep_the_fingertips_apart_below_a_pixel(apart: float) -> None:
+    """The spacing holds between every two regions however small it is: on the rectangle's
+    outline shrunk tenfold (its points 0.1-0.15 apart, the regions' nearest points 0.15
+    apart with no spacing), no two points of different regions nearer than asked."""
+    result = plan_grasp_from_image(_rect_png(), GraspParams(contact_regions=True))
+    wrench = boundary_wrenches(result.boundary, result.normals, result.quality.torque_scale)
+    pts = np.asarray(result.boundary.points) * 0.1
+    contacts = np.array([c.index for c in result.contacts], dtype=np.intp)
+    every = np.ones(len(wrench), dtype=bool)  # corners too: the regions meet there
+
+    def nearest(spans) -> float:  # type: ignore[no-untyped-def]
+        r = [pts[p] for p in spans.points]
+        return min(
+            float(np.min(np.hypot(*(r[i][:, None] - r[j][None]).T)))
+            for i in range(4)
+            for j in range(i + 1, 4)
+        )
+
+    free = independent_regions(wrench, pts, every, contacts, 1e-9)
+    kept = independent_regions(wrench, pts, every, contacts, 1e-9, min_distance=apart)
+    assert free is not None and kept is not None
+    assert nearest(free) < apart  # the spacing binds here
+    assert nearest(kept) >= apart
