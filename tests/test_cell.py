@@ -377,3 +377,210 @@ def test_regions_are_computed_when_asked_for() -> None:
     shortest = min(c.region.length for c in asked.contacts if c.region is not None)
     needed = plan_grasp_from_image(data, GraspParams(min_region=shortest))
     assert all(c.region is not None for c in needed.contacts)
+
+
+def _signed_face_distance(a: np.ndarray, b: np.ndarray, c: np.ndarray, sign: float) -> np.ndarray:
+    """The plane through each row's three wrenches: its signed distance from the origin
+    (positive on the face's side), by numpy's cross products, independently."""
+    normal = np.cross(b - a, c - a)
+    det = sign * np.einsum("ij,ij->i", a, np.cross(b, c))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return det / np.linalg.norm(normal, axis=1)
+
+
+def test_the_runs_lower_bound_holds_for_every_moved_triple() -> None:
+    """The branch and bound's bound (a plane turning about a line as a point moves): for
+    triples of a real part's wrenches and points moved within the radii, never above the
+    moved triple's own face distance, nor far below it; with zero radii, that distance
+    itself."""
+    import dualgrasp._regions as regions_module
+
+    result = plan_grasp_from_image(_ellipse_png(), GraspParams(contact_regions=True))
+    wrench, _, spans = _regions_of(result)
+    assert spans is not None
+    rng = np.random.default_rng(2005)
+    k = 4000
+    # Triples of the three regions of face 0 (fingers 1, 2, 3), as the search sees them.
+    a, b, c = (wrench[rng.choice(spans.points[f], k)] for f in (1, 2, 3))
+    sign = float(np.sign(np.linalg.det(wrench[[c_.index for c_ in result.contacts[1:]]])))
+    zero = np.zeros(k)
+    exact = _signed_face_distance(a, b, c, sign)
+    assert np.all(exact > 0)
+    got = regions_module._lower_bound(a, b, c, zero, zero, zero, sign)
+    np.testing.assert_allclose(got, exact, rtol=1e-12)
+    for radius in (0.002, 0.02, 0.1):
+        ea, eb, ec = (np.full(k, radius) * rng.uniform(0, 1, k) for _ in range(3))
+        low = regions_module._lower_bound(a, b, c, ea, eb, ec, sign)
+        assert np.all(low <= exact)
+        # And it says something: on these wrenches (about 1 from the origin, triangles
+        # about 1 across) it loses at most a few radii (2.2 measured), so that the runs
+        # far above the floor are set aside and the work stays near the floor.
+        assert np.all(exact - low <= 4 * radius)
+        for _ in range(20):  # points anywhere within the radii, the ball's surface too
+
+            def moved(x: np.ndarray, e: np.ndarray) -> np.ndarray:
+                u = rng.normal(size=x.shape)
+                u /= np.linalg.norm(u, axis=1)[:, None]
+                return x + u * (e * rng.uniform(0.5, 1.0, k) ** (1 / 3))[:, None]
+
+            there = _signed_face_distance(moved(a, ea), moved(b, eb), moved(c, ec), sign)
+            assert np.all(low <= there + 1e-12)
+
+
+@pytest.mark.parametrize(
+    "make", [_ellipse_png, _rect_png, _star_png], ids=["ellipse", "rectangle", "star"]
+)
+def test_branch_and_bound_changes_nothing(make, monkeypatch: pytest.MonkeyPatch) -> None:  # type: ignore[no-untyped-def]
+    """The runs only save work: the regions equal those of every triple evaluated whole,
+    and the exact face distances below the threshold equal a brute force's."""
+    import dualgrasp._regions as regions_module
+
+    result = plan_grasp_from_image(make(), GraspParams(contact_regions=True))
+    monkeypatch.setattr(regions_module, "_DIRECT", 0)  # every face through the runs
+    _, _, bounded = _regions_of(result)
+    monkeypatch.setattr(regions_module, "_DIRECT", 10**12)  # every face whole
+    wrench, _, whole = _regions_of(result)
+    assert bounded is not None and whole is not None
+    assert (bounded.start, bounded.end) == (whole.start, whole.end)
+    # The face distance itself, on the regions grown by 40 points at either end of the
+    # first one (some of those points below the floor): exact below the threshold.
+    m = len(wrench)
+    r = whole.points
+    grown = (
+        np.concatenate((np.arange(r[0][0] - 40, r[0][0]), np.arange(r[0][-1] + 1, r[0][-1] + 41)))
+        % m
+    )
+    new = wrench[grown]
+    sign = float(np.sign(np.linalg.det(wrench[[p[0] for p in r[:3]]])))
+    b, c = wrench[r[1]], wrench[r[2]]
+    monkeypatch.setattr(regions_module, "_DIRECT", 0)
+    floor = result.params.min_quality
+    got = regions_module._face_distance(
+        regions_module._Chain(new),
+        [(regions_module._Chain(b), regions_module._Chain(c), sign)],
+        floor,
+    )
+    bb, cc = np.repeat(b, len(c), axis=0), np.tile(c, (len(b), 1))
+    ref = np.array(
+        [
+            np.min(np.where(d > 0, d, -np.inf))
+            for d in (
+                _signed_face_distance(np.broadcast_to(x, bb.shape), bb, cc, sign) for x in new
+            )
+        ]
+    )
+    below = ref < floor
+    assert below.any() and (~below).any()
+    np.testing.assert_allclose(got[below], ref[below], rtol=1e-9)
+    assert np.all(got[~below] >= floor)
+
+
+def test_zones_that_are_not_a_list_of_zones_are_refused_by_name() -> None:
+    """A string, a number or a mapping is not a list of zones; a polygon's vertex that is
+    a number or a string is not a vertex: each a clear InvalidParameterError."""
+    for bad in ("0,0,10,10", b"0,0,10,10", 5, 2.5, {"x": 0}):
+        with pytest.raises(InvalidParameterError, match="keep_out must be a list of zones"):
+            normalize_zones(bad)
+    for vertex in (5, "ab"):
+        with pytest.raises(InvalidParameterError, match=r"keep_out\[0\]\[2\] must be a vertex"):
+            normalize_zones([[[0, 0], [10, 0], vertex]])
+
+
+def test_a_zone_is_in_the_picture_up_to_its_frame() -> None:
+    """The frame runs half a pixel beyond the outermost pixel centres: a zone 0.02 px
+    beyond it on any side is refused, one 0.02 px inside it on that side is kept."""
+    from dualgrasp._keepout import check_zones_in_picture
+
+    width, height = 300, 200
+    shape = (height, width)
+    # Per side: a 10 px square just beyond the frame, and the same just inside it.
+    beyond = {
+        "left": (-10.52, 50, 10, 10),
+        "top": (50, -10.52, 10, 10),
+        "right": (width - 0.48, 50, 10, 10),
+        "bottom": (50, height - 0.48, 10, 10),
+    }
+    inside = {
+        "left": (-10.48, 50, 10, 10),
+        "top": (50, -10.48, 10, 10),
+        "right": (width - 0.52, 50, 10, 10),
+        "bottom": (50, height - 0.52, 10, 10),
+    }
+    for side, zone in beyond.items():
+        with pytest.raises(InvalidParameterError, match=r"keep_out\[0\].*outside the 300x200"):
+            check_zones_in_picture((zone,), shape)
+        check_zones_in_picture((inside[side],), shape)  # no error
+
+
+def test_a_polygon_of_no_area_is_refused() -> None:
+    """A triangle whose area is below what a float holds (legs of 1e-200 px: no
+    self-intersection, no repeated vertex) covers nothing: refused by name."""
+    with pytest.raises(InvalidParameterError, match=r"keep_out\[0\]: the polygon has no area"):
+        normalize_zones([[[0, 0], [1e-200, 0], [0, 1e-200]]])
+    # A thin one that does have an area is kept.
+    assert normalize_zones([[[0, 0], [1, 1e-300], [2, 0]]]) == (
+        ((0.0, 0.0), (1.0, 1e-300), (2.0, 0.0)),
+    )
+
+
+def test_zones_from_their_text_forms() -> None:
+    """The CLI's and the query's forms: 'x,y,w,h', a JSON rectangle, a JSON polygon, a
+    JSON list of polygons, of rectangles, of mixed zones; zones counted over all texts."""
+    from dualgrasp._keepout import parse_zones
+
+    tri = ((0.0, 0.0), (10.0, 0.0), (0.0, 10.0))
+    assert parse_zones([" 1,2,3,4 "]) == ((1.0, 2.0, 3.0, 4.0),)
+    assert parse_zones(["[1, 2, 3, 4]"]) == ((1.0, 2.0, 3.0, 4.0),)
+    assert parse_zones(["[[0, 0], [10, 0], [0, 10]]"]) == (tri,)
+    assert parse_zones(["[[[0, 0], [10, 0], [0, 10]], [[0, 0], [10, 0], [0, 10]]]"]) == (tri, tri)
+    assert parse_zones(["[[1, 2, 3, 4], [5, 6, 7, 8]]"]) == (
+        (1.0, 2.0, 3.0, 4.0),
+        (5.0, 6.0, 7.0, 8.0),
+    )
+    assert parse_zones(["[[1, 2, 3, 4], [[0, 0], [10, 0], [0, 10]]]"]) == (
+        (1.0, 2.0, 3.0, 4.0),
+        tri,
+    )
+    assert parse_zones(["1,2,3,4", "[[0, 0], [10, 0], [0, 10]]"]) == ((1.0, 2.0, 3.0, 4.0), tri)
+    with pytest.raises(InvalidParameterError, match=r"keep_out\[1\] must be 'x,y,w,h'"):
+        parse_zones(["1,2,3,4", "1,2,3"])
+    with pytest.raises(InvalidParameterError, match=r"keep_out\[0\]: not valid JSON"):
+        parse_zones(["[1, 2, NaN, 4]"])
+
+
+def test_scale_zones_multiplies_every_coordinate() -> None:
+    """mm to planning units: a rectangle's x, y, w, h and every vertex of a polygon (a
+    four-vertex polygon too, which is not a rectangle) times the factor."""
+    from dualgrasp._keepout import scale_zones
+
+    zones = ((1.0, 2.0, 3.0, 4.0), ((0.0, 1.0), (4.0, 1.0), (4.0, 5.0), (0.0, 5.0)))
+    assert scale_zones(zones, 2.5) == (
+        (2.5, 5.0, 7.5, 10.0),
+        ((0.0, 2.5), (10.0, 2.5), (10.0, 12.5), (0.0, 12.5)),
+    )
+
+
+@pytest.mark.parametrize("apart", [0.5, 1.0])
+def test_regions_keep_the_fingertips_apart_below_a_pixel(apart: float) -> None:
+    """The spacing holds between every two regions however small it is: on the rectangle's
+    outline shrunk tenfold (its points 0.1-0.15 apart, the regions' nearest points 0.15
+    apart with no spacing), no two points of different regions nearer than asked."""
+    result = plan_grasp_from_image(_rect_png(), GraspParams(contact_regions=True))
+    wrench = boundary_wrenches(result.boundary, result.normals, result.quality.torque_scale)
+    pts = np.asarray(result.boundary.points) * 0.1
+    contacts = np.array([c.index for c in result.contacts], dtype=np.intp)
+    every = np.ones(len(wrench), dtype=bool)  # corners too: the regions meet there
+
+    def nearest(spans) -> float:  # type: ignore[no-untyped-def]
+        r = [pts[p] for p in spans.points]
+        return min(
+            float(np.min(np.hypot(*(r[i][:, None] - r[j][None]).T)))
+            for i in range(4)
+            for j in range(i + 1, 4)
+        )
+
+    free = independent_regions(wrench, pts, every, contacts, 1e-9)
+    kept = independent_regions(wrench, pts, every, contacts, 1e-9, min_distance=apart)
+    assert free is not None and kept is not None
+    assert nearest(free) < apart  # the spacing binds here
+    assert nearest(kept) >= apart
