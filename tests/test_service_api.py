@@ -770,3 +770,133 @@ async def test_no_keys_means_no_auth(service_client: httpx.AsyncClient) -> None:
         "/v1/grasp", json={"boundary": ellipse_boundary()}, headers={"authorization": "Bearer x"}
     )
     assert r.status_code == 200
+
+
+# ---------------------------------------------------------------- calibrate, disconnects
+
+
+@pytest.mark.parametrize(
+    ("square_mm", "status", "code"),
+    [
+        # Any finite size > 0 passes to the body (here a JSON body: 415, not a picture).
+        ("0.5", 415, "unsupported_media_type"),
+        ("25", 415, "unsupported_media_type"),
+        ("0", 422, "invalid_parameter"),
+        ("-1", 422, "invalid_parameter"),
+        ("inf", 422, "invalid_parameter"),
+        ("nan", 422, "invalid_parameter"),
+    ],
+)
+async def test_calibrate_takes_any_finite_square_size_above_zero(
+    service_client: httpx.AsyncClient, square_mm: str, status: int, code: str
+) -> None:
+    r = await service_client.post(
+        f"/v1/calibrate?inner_corners=9x6&square_mm={square_mm}", json={"boundary": []}
+    )
+    assert_problem(r, status, code)
+
+
+async def test_calibrate_without_a_chessboard_is_a_422_from_the_worker(
+    service_client: httpx.AsyncClient,
+) -> None:
+    r = await service_client.post(
+        "/v1/calibrate?inner_corners=9x6&square_mm=25",
+        content=encode(uniform_image()),
+        headers={"content-type": "image/png"},
+    )
+    assert_problem(r, 422, "no_chessboard")
+
+
+@pytest.mark.parametrize("path", ["/v1/grasp", "/v1/calibrate?inner_corners=9x6&square_mm=25"])
+async def test_a_client_gone_while_uploading_is_logged_as_499(
+    service_app: Any, service_client: httpx.AsyncClient, path: str
+) -> None:
+    # The client sends part of a picture and goes away: nothing reaches a worker, and the
+    # log and the metrics count a 499 (client closed request), not an error.
+    route, _, query_string = path.partition("?")
+    messages: list[dict[str, Any]] = [
+        {"type": "http.request", "body": PART_PNG[:100], "more_body": True},
+    ]
+    sent: list[dict[str, Any]] = []
+
+    async def receive() -> dict[str, Any]:
+        return messages.pop(0) if messages else {"type": "http.disconnect"}
+
+    async def send(message: dict[str, Any]) -> None:
+        sent.append(message)
+
+    scope = {
+        "type": "http", "asgi": {"version": "3.0"}, "http_version": "1.1", "method": "POST",
+        "scheme": "http", "path": route, "raw_path": route.encode(), "root_path": "",
+        "query_string": query_string.encode(), "client": ("127.0.0.1", 1),
+        "server": ("dualgrasp.test", 80),
+        "headers": [(b"host", b"dualgrasp.test"), (b"content-type", b"image/png"),
+                    (b"content-length", str(len(PART_PNG)).encode())],
+    }  # fmt: skip
+    await service_app(scope, receive, send)
+    assert [m["status"] for m in sent if m["type"] == "http.response.start"] == [499]
+    text = (await service_client.get("/metrics")).text
+    assert re.search(rf'route="{route}",status="499"\}} [1-9]', text), text
+
+
+def _stats(**kw: Any) -> Any:
+    from service.pool import PoolStats
+
+    base: dict[str, Any] = {
+        "size": 2, "idle": 0, "busy": 0, "starting": 0, "waiting": 0, "queue_size": 4,
+        "restarts": {}, "jobs": {}, "closing": False,
+    }  # fmt: skip
+    return PoolStats(**{**base, **kw})
+
+
+@pytest.mark.parametrize(
+    ("stats", "why"),
+    [
+        ({"starting": 2}, "no worker process is alive"),
+        ({"busy": 2, "waiting": 4}, "every worker is busy and the queue is full"),
+        ({"idle": 1, "closing": True}, "the service is stopping"),
+    ],
+)
+async def test_readiness_names_why_the_pool_cannot_take_work(
+    stats: dict[str, Any], why: str
+) -> None:
+    # An operator reads the cause in /readyz's detail: no worker alive (replacements
+    # starting) is not the same trouble as a full queue.
+    app = create_app(Settings(workers=1))
+
+    class Pool:
+        alive = True
+
+        def stats(self) -> Any:
+            return _stats(**stats)
+
+    app.state.pool = Pool()
+    transport = httpx.ASGITransport(app=app)
+    async with httpx.AsyncClient(transport=transport, base_url="http://t") as c:
+        body = assert_problem(await c.get("/readyz"), 503, "not_ready")
+    assert why in body["detail"]
+
+
+async def test_a_pool_that_gives_up_fails_liveness_and_stops_the_process(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    # The pool's on_fatal: /healthz fails (an orchestrator replaces the replica) and the
+    # process sends itself SIGTERM (python -m service then exits 3).
+    import os
+    import signal
+
+    from service.app import _give_up
+
+    kills: list[tuple[int, int]] = []
+    monkeypatch.setattr(os, "kill", lambda pid, sig: kills.append((pid, sig)))
+    app = create_app(Settings(workers=1))
+
+    class Pool:
+        alive = True
+
+    app.state.pool = Pool()
+    _give_up(app)
+    assert kills == [(os.getpid(), signal.SIGTERM)]
+    transport = httpx.ASGITransport(app=app)
+    async with httpx.AsyncClient(transport=transport, base_url="http://t") as c:
+        assert_problem(await c.get("/healthz"), 503, "not_alive")

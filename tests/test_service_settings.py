@@ -147,3 +147,101 @@ def test_workers_follow_a_quota_below_the_cpuset(tmp_path: Path) -> None:
     if len(os.sched_getaffinity(0)) < 2:
         pytest.skip("needs 2 CPUs to tell a quota from the cpuset")
     assert default_workers(_fake_cgroup(tmp_path, {"cpu.max": "100000 100000"})) == 1
+
+
+def test_defaults_of_the_decoded_image_limit() -> None:
+    # 40 Mpx of 8-bit RGBA: the documented default of DUALGRASP_MAX_DECODED_BYTES.
+    assert Settings.from_env({}).max_decoded_bytes == 160_000_000
+
+
+@pytest.mark.parametrize(
+    ("name", "value"),
+    [
+        ("PORT", "0"),  # let the system choose a port
+        ("PORT", "65535"),
+        ("WORKERS", "1"),
+        ("WORKERS", "256"),
+        ("QUEUE_SIZE", "0"),  # no waiting: 503 at once when every worker is busy
+        ("QUEUE_SIZE", "100000"),
+        ("MAX_BOUNDARY_POINTS", "8"),
+        ("BODY_TIMEOUT_S", "0"),  # automatic
+        ("DRAIN_S", "0"),
+        ("DRAIN_S", "60"),
+    ],
+)
+def test_the_ends_of_every_documented_range_are_accepted(name: str, value: str) -> None:
+    s = Settings.from_env({f"DUALGRASP_{name}": value})
+    assert getattr(s, name.lower()) == type(getattr(s, name.lower()))(value)
+
+
+def test_one_cpu_in_the_cpuset_means_one_worker(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # docker --cpuset-cpus 0: one worker, not two.
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0})
+    assert default_workers(str(tmp_path)) == 1
+
+
+@pytest.mark.parametrize(("count", "workers"), [(None, 1), (1, 1), (3, 3)])
+def test_without_a_cpuset_the_cpu_count_is_used(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, count: int | None, workers: int
+) -> None:
+    # A system without sched_getaffinity (not Linux): os.cpu_count(), None meaning unknown.
+    monkeypatch.delattr(os, "sched_getaffinity")
+    monkeypatch.setattr(os, "cpu_count", lambda: count)
+    assert default_workers(str(tmp_path)) == workers
+
+
+def _with_own_cgroup(monkeypatch: pytest.MonkeyPatch, text: str) -> None:
+    """This process's /proc/self/cgroup reads ``text`` (a container's, say)."""
+    import service.settings as settings_module
+
+    read = settings_module._read
+    monkeypatch.setattr(
+        settings_module, "_read", lambda path: text if path == "/proc/self/cgroup" else read(path)
+    )
+
+
+@pytest.mark.parametrize(
+    ("own", "files", "quota"),
+    [
+        # v2: the process's own cgroup's cpu.max, not the root's.
+        ("0::/system.slice/dualgrasp.service",
+         {"system.slice/dualgrasp.service/cpu.max": "200000 100000", "cpu.max": "max 100000"},
+         2.0),
+        # v1: the quota of the process's own cpu cgroup, under its controller's mount.
+        ("12:cpu,cpuacct:/docker/abc\n11:memory:/docker/abc",
+         {"cpu,cpuacct/docker/abc/cpu.cfs_quota_us": "50000",
+          "cpu,cpuacct/docker/abc/cpu.cfs_period_us": "100000"},
+         0.5),
+        # v1 in a container whose cgroup is mounted at the hierarchy's root: the path in
+        # /proc/self/cgroup does not exist under the mount, the controller's root holds it.
+        ("12:cpu,cpuacct:/docker/abc",
+         {"cpu,cpuacct/cpu.cfs_quota_us": "300000", "cpu,cpuacct/cpu.cfs_period_us": "100000"},
+         3.0),
+    ],
+    ids=["v2-own", "v1-own", "v1-mounted-at-root"],
+)  # fmt: skip
+def test_cfs_quota_is_looked_up_in_the_process_own_cgroup(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, own: str, files: dict[str, str], quota: float
+) -> None:
+    _with_own_cgroup(monkeypatch, own)
+    assert cfs_quota_cpus(_fake_cgroup(tmp_path, files)) == quota
+
+
+def test_every_default_is_the_one_docs_api_md_publishes() -> None:
+    # An operator reads the defaults from docs/api.md's Settings table: they are the ones
+    # the service runs with.
+    section = (ROOT / "docs" / "api.md").read_text().split("\n## Settings\n", 1)[1]
+    rows = [line for line in section.split("\n## ", 1)[0].splitlines() if line.startswith("|")]
+    documented = {}
+    for row in rows[2:]:
+        name, default = (c.strip() for c in row.strip("|").split("|")[:2])
+        documented[name.strip("`")] = default
+    for f in dataclasses.fields(Settings):
+        cell = documented[env_name(f.name)]
+        if cell.startswith("empty"):
+            assert f.default in ("", ()), f.name
+        else:
+            published = cell.split("`")[1]
+            assert f.default == type(f.default)(published), (f.name, published)
