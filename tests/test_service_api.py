@@ -900,3 +900,101 @@ async def test_a_pool_that_gives_up_fails_liveness_and_stops_the_process(
     transport = httpx.ASGITransport(app=app)
     async with httpx.AsyncClient(transport=transport, base_url="http://t") as c:
         assert_problem(await c.get("/healthz"), 503, "not_alive")
+
+
+# ---------------------------------------------------------------- metrics, unit
+
+
+def test_metrics_report_the_pool_and_upload_figures_exactly() -> None:
+    # Every gauge and counter is the pool's figure at scrape time; a reason or outcome the
+    # pool has not seen yet is 0, not absent and not 1 (an alert on a rate of restarts
+    # reads these series).
+    from service.metrics import Metrics
+
+    stats = _stats(size=3, idle=1, busy=2, starting=1, waiting=5, queue_size=9,
+                   restarts={"hung": 2}, jobs={"ok": 7, "unsent": 1})  # fmt: skip
+    text = Metrics(lambda: stats, lambda: (1234, 5678)).render().decode()
+    samples = dict(
+        line.rsplit(" ", 1) for line in text.splitlines() if line and not line.startswith("#")
+    )
+    expected = {
+        "dualgrasp_pool_workers": 3, "dualgrasp_pool_workers_idle": 1,
+        "dualgrasp_pool_workers_busy": 2, "dualgrasp_pool_workers_starting": 1,
+        "dualgrasp_pool_queue_depth": 5, "dualgrasp_pool_queue_size": 9,
+        'dualgrasp_pool_restarts_total{reason="died"}': 0,
+        'dualgrasp_pool_restarts_total{reason="timeout"}': 0,
+        'dualgrasp_pool_restarts_total{reason="hung"}': 2,
+        'dualgrasp_pool_restarts_total{reason="startup_failed"}': 0,
+        'dualgrasp_pool_jobs_total{outcome="ok"}': 7,
+        'dualgrasp_pool_jobs_total{outcome="timeout"}': 0,
+        'dualgrasp_pool_jobs_total{outcome="died"}': 0,
+        'dualgrasp_pool_jobs_total{outcome="unsent"}': 1,
+        "dualgrasp_upload_bytes_held": 1234, "dualgrasp_upload_bytes_limit": 5678,
+    }  # fmt: skip
+    assert {k: float(samples[k]) for k in expected} == expected
+    # Before the pool exists (lifespan not started) there are no pool series, no error.
+    assert "dualgrasp_pool_workers" not in Metrics(lambda: None).render().decode()
+
+
+def test_metrics_histogram_buckets_are_the_published_ladders() -> None:
+    # Dashboards and alerts name bucket edges (le="0.5"): request and compute times on
+    # the 1-2.5-5 ladder from 1 ms to 10 s, then 30 s; tested points on powers of two from
+    # 4 to 1024, then 4096 and 16384.
+    from service.metrics import Metrics
+
+    m = Metrics(lambda: None)
+    m.observe_request("/v1/grasp", "POST", 200, 0.03)
+    m.observe_compute(0.03, 100, True)
+    m.observe_compute(0.02, None, False)
+    text = m.render().decode()
+
+    def edges(name: str) -> list[float]:
+        found = re.findall(rf'^{name}_bucket\{{[^}}]*?le="([^"]+)"', text, re.M)
+        return [float(le) for le in found if le != "+Inf"]
+
+    seconds = [k * 10.0**e for e in range(-3, 1) for k in (1, 2.5, 5)] + [10.0, 30.0]
+    assert edges("dualgrasp_http_request_duration_seconds") == pytest.approx(seconds)
+    assert edges("dualgrasp_compute_duration_seconds") == pytest.approx(seconds)
+    points = [2.0**k for k in range(2, 11)] + [4096.0, 16384.0]
+    assert edges("dualgrasp_search_tested_points") == points
+    # A grasp found and one not found are counted apart; the tested count only when known.
+    assert 'dualgrasp_grasps_total{found="true"} 1.0' in text
+    assert 'dualgrasp_grasps_total{found="false"} 1.0' in text
+    assert "dualgrasp_search_tested_points_count 1.0" in text
+    assert "dualgrasp_compute_duration_seconds_count 2.0" in text
+
+
+# ---------------------------------------------------------------- query parsing
+
+
+async def test_an_overlong_roi_number_is_refused_before_a_worker(
+    service_client: httpx.AsyncClient, service_app: Any
+) -> None:
+    # A roi is four integers of at most 9 digits (px): a 10-digit one is a 422 from the
+    # query itself, not a job for a worker.
+    pool = service_app.state.pool
+    before = sum(pool.stats().jobs.values())
+    for roi in ("0,0,1000000000,10", "-1000000000,0,10,10"):
+        r = await service_client.post(
+            f"/v1/grasp?roi={roi}", content=PART_PNG, headers={"content-type": "image/png"}
+        )
+        body = assert_problem(r, 422, "invalid_parameter")
+        assert "roi must be" in body["detail"]
+    assert sum(pool.stats().jobs.values()) == before
+    r = await service_client.post(
+        "/v1/grasp?roi=0,0,200,200", content=PART_PNG, headers={"content-type": "image/png"}
+    )
+    assert r.status_code == 200, r.text
+
+
+async def test_a_named_calibration_alone_is_one_calibration_form(tmp_path: Any) -> None:
+    # calibration=NAME by itself is accepted (here the app has no pool: 503 after the
+    # query is parsed), with another form it is a 422 naming the conflict.
+    (tmp_path / "cell.json").write_text(json.dumps({"mm_per_px": 0.5}))
+    app = create_app(Settings(workers=1, calibration_dir=str(tmp_path)))
+    transport = httpx.ASGITransport(app=app)
+    async with httpx.AsyncClient(transport=transport, base_url="http://t") as c:
+        body = {"json": {"boundary": square_boundary()}}
+        assert_problem(await c.post("/v1/grasp?calibration=cell", **body), 503, "not_ready")
+        r = await c.post("/v1/grasp?calibration=cell&mm_per_px=0.5", **body)
+        assert "one calibration form" in assert_problem(r, 422, "invalid_parameter")["detail"]
