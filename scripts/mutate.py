@@ -122,7 +122,7 @@ MODULE_TESTS: dict[str, list[str]] = {
     "service/protocol.py": ["tests/test_service_hostile.py"],
     "service/params.py": ["tests/test_service_api.py", "tests/test_service_scene.py"],
     "service/pool.py": ["tests/test_service_pool.py"],
-    "service/problems.py": ["tests/test_service_api.py"],
+    "service/problems.py": ["tests/test_docs.py::errors_table", "tests/test_service_api.py"],
     "service/settings.py": ["tests/test_service_settings.py"],
     "service/ui.py": ["tests/test_ui.py"],
 }

@@ -998,3 +998,25 @@ async def test_a_named_calibration_alone_is_one_calibration_form(tmp_path: Any) 
         assert_problem(await c.post("/v1/grasp?calibration=cell", **body), 503, "not_ready")
         r = await c.post("/v1/grasp?calibration=cell&mm_per_px=0.5", **body)
         assert "one calibration form" in assert_problem(r, 422, "invalid_parameter")["detail"]
+
+
+def test_a_library_error_is_never_answered_as_a_500() -> None:
+    # Every library error's code is the problem's code (its status as published); a code
+    # the service does not know, or one that would be a 500 (the service's own bugs only),
+    # is a 422 invalid_input: bad input is never a 500.
+    import inspect
+
+    from dualgrasp import _errors
+    from service.problems import code_for_library_error
+
+    library_codes = {
+        cls.code
+        for _, cls in inspect.getmembers(_errors, inspect.isclass)
+        if issubclass(cls, Exception) and isinstance(getattr(cls, "code", None), str)
+    }
+    assert len(library_codes) >= 8
+    for code in library_codes:
+        assert code_for_library_error(code) == code
+        assert 400 <= PROBLEM_TYPES[code][0] < 500
+    assert code_for_library_error("internal_error") == "invalid_input"
+    assert code_for_library_error("no_such_code") == "invalid_input"
