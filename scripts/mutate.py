@@ -113,7 +113,7 @@ MODULE_TESTS: dict[str, list[str]] = {
     "service/app.py": ["tests/test_service_api.py"],
     "service/auth.py": ["tests/test_service_api.py::api_key or v1_route"],
     "service/calibrations.py": ["tests/test_service_calibration.py"],
-    "service/jobs.py": ["tests/test_service_pool.py"],
+    "service/jobs.py": ["tests/test_service_jobs.py", "tests/test_service_pool.py"],
     "service/limits.py": ["tests/test_service_api.py", "tests/test_service_overload.py"],
     "service/metrics.py": ["tests/test_service_api.py::metrics"],
     "service/middleware.py": ["tests/test_service_api.py", "tests/test_service_overload.py"],

@@ -1020,3 +1020,18 @@ def test_a_library_error_is_never_answered_as_a_500() -> None:
         assert 400 <= PROBLEM_TYPES[code][0] < 500
     assert code_for_library_error("internal_error") == "invalid_input"
     assert code_for_library_error("no_such_code") == "invalid_input"
+
+
+async def test_an_oversized_declared_chessboard_picture_never_reaches_a_worker(
+    service_client: httpx.AsyncClient, service_app: Any
+) -> None:
+    # POST /v1/calibrate checks the picture's header as /v1/grasp does.
+    pool = service_app.state.pool
+    before = sum(pool.stats().jobs.values())
+    r = await service_client.post(
+        "/v1/calibrate?inner_corners=9x6&square_mm=25",
+        content=png_declaring(50000, 50000),
+        headers={"content-type": "image/png"},
+    )
+    assert_problem(r, 413, "image_too_large")
+    assert sum(pool.stats().jobs.values()) == before

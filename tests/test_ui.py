@@ -161,3 +161,28 @@ def test_the_parameters_block_cannot_be_closed_by_a_description() -> None:
     html = operator_page_html({"paths": {"/v1/grasp": {"post": op}}}).decode()
     block = html.split('type="application/json">', 1)[1].split("</script>", 1)[0]
     assert json.loads(block)["parameters"][0]["description"].startswith("</script>")
+
+
+def test_the_parameters_block_carries_the_schemas_they_refer_to_and_no_other() -> None:
+    # A query parameter whose schema is a $ref (an enum, say): the page builds its control
+    # from the block alone, so the block holds that schema and those it refers to in turn,
+    # each once, and nothing else; a header parameter is not a control.
+    from service.ui import operator_page_html
+
+    ref = "#/components/schemas/"
+    op = {"operationId": "planGrasp", "parameters": [
+        {"name": "profile", "in": "query", "schema": {"$ref": ref + "Profile"}},
+        {"name": "again", "in": "query", "schema": {"$ref": ref + "Profile"}},
+        {"name": "x-key", "in": "header", "schema": {"$ref": ref + "Key"}},
+    ]}  # fmt: skip
+    schemas = {
+        "Profile": {"anyOf": [{"$ref": ref + "Name"}, {"type": "null"}]},
+        "Name": {"enum": ["robust", "paper"]},
+        "Key": {"type": "string"},
+        "Unused": {"type": "integer"},
+    }
+    doc = {"paths": {"/v1/grasp": {"post": op}}, "components": {"schemas": schemas}}
+    html = operator_page_html(doc).decode()
+    data = json.loads(html.split('type="application/json">', 1)[1].split("</script>", 1)[0])
+    assert [p["name"] for p in data["parameters"]] == ["profile", "again"]
+    assert data["schemas"] == {"Profile": schemas["Profile"], "Name": schemas["Name"]}
