@@ -807,16 +807,10 @@ async def test_calibrate_without_a_chessboard_is_a_422_from_the_worker(
     assert_problem(r, 422, "no_chessboard")
 
 
-@pytest.mark.parametrize("path", ["/v1/grasp", "/v1/calibrate?inner_corners=9x6&square_mm=25"])
-async def test_a_client_gone_while_uploading_is_logged_as_499(
-    service_app: Any, service_client: httpx.AsyncClient, path: str
-) -> None:
-    # The client sends part of a picture and goes away: nothing reaches a worker, and the
-    # log and the metrics count a 499 (client closed request), not an error.
+async def _statuses_then_gone(app: Any, path: str, messages: list[dict[str, Any]]) -> list[int]:
+    """The statuses ``app`` answers a POST of a PNG whose client sends ``messages`` and then
+    goes away (every later receive is ``http.disconnect``), driven at the ASGI level."""
     route, _, query_string = path.partition("?")
-    messages: list[dict[str, Any]] = [
-        {"type": "http.request", "body": PART_PNG[:100], "more_body": True},
-    ]
     sent: list[dict[str, Any]] = []
 
     async def receive() -> dict[str, Any]:
@@ -833,9 +827,20 @@ async def test_a_client_gone_while_uploading_is_logged_as_499(
         "headers": [(b"host", b"dualgrasp.test"), (b"content-type", b"image/png"),
                     (b"content-length", str(len(PART_PNG)).encode())],
     }  # fmt: skip
-    await service_app(scope, receive, send)
-    assert [m["status"] for m in sent if m["type"] == "http.response.start"] == [499]
+    await app(scope, receive, send)
+    return [m["status"] for m in sent if m["type"] == "http.response.start"]
+
+
+@pytest.mark.parametrize("path", ["/v1/grasp", "/v1/calibrate?inner_corners=9x6&square_mm=25"])
+async def test_a_client_gone_while_uploading_is_logged_as_499(
+    service_app: Any, service_client: httpx.AsyncClient, path: str
+) -> None:
+    # The client sends part of a picture and goes away: nothing reaches a worker, and the
+    # log and the metrics count a 499 (client closed request), not an error.
+    part = {"type": "http.request", "body": PART_PNG[:100], "more_body": True}
+    assert await _statuses_then_gone(service_app, path, [part]) == [499]
     text = (await service_client.get("/metrics")).text
+    route = path.partition("?")[0]
     assert re.search(rf'route="{route}",status="499"\}} [1-9]', text), text
 
 
@@ -1035,3 +1040,30 @@ async def test_an_oversized_declared_chessboard_picture_never_reaches_a_worker(
     )
     assert_problem(r, 413, "image_too_large")
     assert sum(pool.stats().jobs.values()) == before
+
+
+@pytest.mark.parametrize("path", ["/v1/grasp", "/v1/calibrate?inner_corners=9x6&square_mm=25"])
+async def test_a_client_gone_while_its_job_waits_is_a_499_and_the_job_is_dropped(
+    path: str,
+) -> None:
+    # The whole body arrived, the job waits for a worker (here a pool that never answers),
+    # the client goes away: the job is cancelled (it leaves the queue), the log says 499.
+    import asyncio
+
+    cancelled = asyncio.Event()
+
+    class Pool:
+        alive = True
+
+        async def run(self, job: Any) -> Any:
+            try:
+                await asyncio.Event().wait()  # never answers
+            except asyncio.CancelledError:
+                cancelled.set()
+                raise
+
+    app = create_app(Settings(workers=1))
+    app.state.pool = Pool()
+    whole = {"type": "http.request", "body": PART_PNG}
+    assert await asyncio.wait_for(_statuses_then_gone(app, path, [whole]), 30) == [499]
+    await asyncio.wait_for(cancelled.wait(), 5)

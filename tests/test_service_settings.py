@@ -130,8 +130,20 @@ def _fake_cgroup(root: Path, files: dict[str, str]) -> str:
         ({"cpu,cpuacct/cpu.cfs_quota_us": "2000", "cpu,cpuacct/cpu.cfs_period_us": "1000"}, 2.0),
         ({"cpu/cpu.cfs_quota_us": "-1", "cpu/cpu.cfs_period_us": "100000"}, None),  # v1, none
         ({}, None),  # no cgroup file system at all
+        ({"cpu/cpu.cfs_quota_us": "50000"}, None),  # half a v1 pair: no quota, no crash
+        ({"cpu/cpu.cfs_period_us": "100000"}, None),
     ],
-    ids=["v2-1", "v2-1.5", "v2-max", "v1-0.5", "v1-cpu,cpuacct-2", "v1-unlimited", "none"],
+    ids=[
+        "v2-1",
+        "v2-1.5",
+        "v2-max",
+        "v1-0.5",
+        "v1-cpu,cpuacct-2",
+        "v1-unlimited",
+        "none",
+        "v1-quota-only",
+        "v1-period-only",
+    ],
 )
 def test_cfs_quota_is_read_from_cgroup_v2_and_v1(
     tmp_path: Path, files: dict[str, str], quota: float | None
