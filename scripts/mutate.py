@@ -110,7 +110,7 @@ MODULE_TESTS: dict[str, list[str]] = {
     "dualgrasp/_subpixel.py": ["tests/test_robust_normals.py"],
     "dualgrasp/_types.py": ["tests/test_api.py"],
     "dualgrasp/client.py": ["tests/test_client.py::not live and not server"],
-    "service/app.py": ["tests/test_service_api.py"],
+    "service/app.py": ["tests/test_service_api.py", "tests/test_ui.py"],
     "service/auth.py": ["tests/test_service_api.py::api_key or v1_route"],
     "service/calibrations.py": ["tests/test_service_calibration.py"],
     "service/jobs.py": ["tests/test_service_jobs.py", "tests/test_service_pool.py"],

@@ -1067,3 +1067,58 @@ async def test_a_client_gone_while_its_job_waits_is_a_499_and_the_job_is_dropped
     whole = {"type": "http.request", "body": PART_PNG}
     assert await asyncio.wait_for(_statuses_then_gone(app, path, [whole]), 30) == [499]
     await asyncio.wait_for(cancelled.wait(), 5)
+
+
+async def test_readiness_reports_the_pool_figures() -> None:
+    # 200: workers alive are the idle and the busy ones; fewer than configured is degraded.
+    app = create_app(Settings(workers=3))
+
+    class Pool:
+        alive = True
+
+        def stats(self) -> Any:
+            return _stats(size=3, idle=0, busy=2, starting=1, waiting=1, queue_size=4)
+
+    app.state.pool = Pool()
+    transport = httpx.ASGITransport(app=app)
+    async with httpx.AsyncClient(transport=transport, base_url="http://t") as c:
+        r = await c.get("/readyz")
+    assert r.status_code == 200, r.text
+    doc = r.json()
+    assert (doc["workers"], doc["workers_configured"], doc["degraded"]) == (2, 3, True)
+    assert (doc["busy"], doc["waiting"], doc["queue_size"]) == (2, 1, 4)
+
+
+async def test_the_test_hold_header_holds_only_with_the_setting_and_a_sane_token(
+    tmp_path: Any,
+) -> None:
+    # DUALGRASP_TEST_HOLD_DIR on (loopback only): a request with the header becomes the
+    # holding job on <dir>/<token>; one without is an ordinary job; a bad token is a 400.
+    from service._testhold import HOLD_HEADER
+
+    jobs: list[Any] = []
+
+    class Pool:
+        alive = True
+
+        async def run(self, job: Any) -> Any:
+            jobs.append(job)
+            from service.jobs import Reply
+
+            return Reply(ok=True, content=b"{}")
+
+    app = create_app(Settings(workers=1, host="127.0.0.1", test_hold_dir=str(tmp_path)))
+    app.state.pool = Pool()
+    transport = httpx.ASGITransport(app=app)
+    png = {"content": PART_PNG, "headers": {"content-type": "image/png"}}
+    async with httpx.AsyncClient(transport=transport, base_url="http://t") as c:
+        assert (await c.post("/v1/grasp", **png)).status_code == 200
+        held = {"content-type": "image/png", HOLD_HEADER: "t-1"}
+        assert (await c.post("/v1/grasp", content=PART_PNG, headers=held)).status_code == 200
+        bad = {"content-type": "image/png", HOLD_HEADER: "../t"}
+        r = await c.post("/v1/grasp", content=PART_PNG, headers=bad)
+        assert_problem(r, 400, "malformed_request")
+    assert [(j.kind, j.data) for j in jobs] == [
+        ("image", PART_PNG),
+        ("hold", str(tmp_path / "t-1").encode()),
+    ]
