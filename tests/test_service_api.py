@@ -1122,3 +1122,151 @@ async def test_the_test_hold_header_holds_only_with_the_setting_and_a_sane_token
         ("image", PART_PNG),
         ("hold", str(tmp_path / "t-1").encode()),
     ]
+
+
+# ---------------------------------------------------------------- limits, in-process
+
+
+def _png_header(width: int, height: int, bit_depth: int = 8, colour_type: int = 0) -> bytes:
+    """A PNG signature and IHDR declaring a picture (nothing decodable after it)."""
+    import zlib
+
+    ihdr = width.to_bytes(4, "big") + height.to_bytes(4, "big")
+    ihdr += bytes([bit_depth, colour_type, 0, 0, 0])
+    crc = zlib.crc32(b"IHDR" + ihdr).to_bytes(4, "big")
+    return b"\x89PNG\r\n\x1a\n" + len(ihdr).to_bytes(4, "big") + b"IHDR" + ihdr + crc
+
+
+def test_the_pixel_and_decoded_limits_are_inclusive_and_count_every_byte() -> None:
+    # A picture of exactly DUALGRASP_MAX_PIXELS, or decoding to exactly
+    # DUALGRASP_MAX_DECODED_BYTES, passes; one more is a 413. 16-bit RGBA is 8 bytes a px.
+    from service.limits import check_image_header
+    from service.problems import ProblemError
+
+    def refused(data: bytes, max_pixels: int, max_decoded: int | None) -> bool:
+        try:
+            check_image_header(data, max_pixels, max_decoded)
+        except ProblemError as exc:
+            assert exc.code == "image_too_large"
+            return True
+        return False
+
+    assert not refused(_png_header(100, 100), 10_000, None)
+    assert refused(_png_header(101, 100), 10_000, None)
+    rgba16 = _png_header(100, 100, bit_depth=16, colour_type=6)
+    assert not refused(rgba16, 10_000, 80_000)
+    assert refused(rgba16, 10_000, 79_999)
+    assert not refused(rgba16, 10_000, None)  # no decoded limit: pixels only
+    assert refused(_png_header(100, 100, colour_type=2), 10_000, 29_999)  # 8-bit RGB: 3 B/px
+
+
+def test_body_deadlines_are_two_seconds_a_mib_and_at_least_ten() -> None:
+    # DUALGRASP_BODY_TIMEOUT_S=0 (automatic), as docs/api.md gives it: 40 s for 20 MiB.
+    from service.middleware import body_deadline_s
+
+    mib = 1024 * 1024
+    assert body_deadline_s(20 * mib) == 40.0
+    assert body_deadline_s(6 * mib) == 12.0
+    assert body_deadline_s(1 * mib) == 10.0
+    assert body_deadline_s(0) == 10.0
+    assert body_deadline_s(20 * mib, 3.0) == 3.0  # a fixed DUALGRASP_BODY_TIMEOUT_S
+
+
+def test_the_heap_is_trimmed_after_a_burst_of_32_mib_once_it_is_over(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    import service.middleware as middleware
+
+    trims: list[int] = []
+    monkeypatch.setattr(middleware, "trim_heap", lambda: trims.append(1))
+    mib = 1024 * 1024
+    budget = middleware.UploadBudget(20 * mib, 256 * mib)
+    for _ in range(3):  # small bodies: the heap is left alone
+        assert budget.take(mib)
+        budget.give(mib)
+    assert trims == []
+    assert budget.take(20 * mib) and budget.take(12 * mib)  # a 32 MiB burst ...
+    budget.give(20 * mib)
+    assert trims == []  # ... not over yet
+    budget.give(12 * mib)
+    assert trims == [1] and budget.held == 0
+    assert budget.take(mib)
+    budget.give(mib)
+    assert trims == [1]  # the peak was reset with the trim
+
+
+async def _chunks(*parts: bytes) -> Any:
+    for part in parts:
+        yield part
+
+
+async def test_a_chunked_body_is_counted_against_the_body_limit(
+    service_client: httpx.AsyncClient, service_app: Any
+) -> None:
+    # No Content-Length (Transfer-Encoding: chunked): the chunks are counted as they
+    # arrive, 413 past DUALGRASP_MAX_BODY_BYTES (2 MB here), and nothing is held after.
+    big = b"x" * 800_000
+    r = await service_client.post(
+        "/v1/grasp", content=_chunks(big, big, big), headers={"content-type": "image/png"}
+    )
+    assert_problem(r, 413, "body_too_large")
+    assert service_app.state.uploads.held == 0
+
+
+async def test_a_body_in_many_chunks_is_planned_and_releases_its_bytes(
+    service_client: httpx.AsyncClient, service_app: Any
+) -> None:
+    body = json.dumps({"boundary": ellipse_boundary()}).encode()
+    pieces = [body[i : i + 1000] for i in range(0, len(body), 1000)]
+    assert len(pieces) >= 3
+    r = await service_client.post(
+        "/v1/grasp", content=_chunks(*pieces), headers={"content-type": JSON}
+    )
+    assert r.status_code == 200, r.text
+    assert service_app.state.uploads.held == 0
+    ready = (await service_client.get("/readyz")).json()
+    assert ready["upload_bytes_held"] == 0
+
+
+@pytest.mark.parametrize("declared", [True, False])
+async def test_a_stalled_body_is_a_408_at_its_deadline(declared: bool) -> None:
+    # The client sends part of its body and then nothing: at DUALGRASP_BODY_TIMEOUT_S it
+    # gets 408 body_timeout (declared length or chunked alike), and its bytes are released.
+    import asyncio
+
+    app = create_app(Settings(workers=1, body_timeout_s=0.2))
+
+    class Pool:
+        alive = True
+
+    app.state.pool = Pool()
+    first = [{"type": "http.request", "body": PART_PNG[:100], "more_body": True}]
+    sent: list[dict[str, Any]] = []
+
+    async def receive() -> dict[str, Any]:
+        if first:
+            return first.pop()
+        await asyncio.Event().wait()  # the rest never comes
+        raise AssertionError
+
+    async def send(message: dict[str, Any]) -> None:
+        sent.append(message)
+
+    framing = (
+        (b"content-length", str(len(PART_PNG)).encode())
+        if declared
+        else (b"transfer-encoding", b"chunked")
+    )
+    scope = {
+        "type": "http", "asgi": {"version": "3.0"}, "http_version": "1.1", "method": "POST",
+        "scheme": "http", "path": "/v1/grasp", "raw_path": b"/v1/grasp", "root_path": "",
+        "query_string": b"", "client": ("127.0.0.1", 1), "server": ("dualgrasp.test", 80),
+        "headers": [(b"host", b"dualgrasp.test"), (b"content-type", b"image/png"), framing],
+    }  # fmt: skip
+    await asyncio.wait_for(app(scope, receive, send), 30)
+    assert [m["status"] for m in sent if m["type"] == "http.response.start"] == [408]
+    body = json.loads(
+        b"".join(m.get("body", b"") for m in sent if m["type"] == "http.response.body")
+    )
+    assert body["code"] == "body_timeout"
+    assert app.state.uploads.held == 0
