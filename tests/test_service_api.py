@@ -1270,3 +1270,85 @@ async def test_a_stalled_body_is_a_408_at_its_deadline(declared: bool) -> None:
     )
     assert body["code"] == "body_timeout"
     assert app.state.uploads.held == 0
+
+
+async def test_the_access_log_gives_times_in_ms_to_the_microsecond(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    # The access log line's compute_ms is the worker's figure rounded to 1 µs (3 decimals
+    # of ms), and the grasp's tested count and outcome are carried.
+    import logging
+
+    from service.jobs import Reply
+    from service.middleware import access_log
+
+    class Pool:
+        alive = True
+
+        async def run(self, job: Any) -> Any:
+            return Reply(ok=True, content=b"{}", compute_ms=1.23456789, tested=5, found=True)
+
+    app = create_app(Settings(workers=1))
+    app.state.pool = Pool()
+    records: list[logging.LogRecord] = []
+    handler = logging.Handler()
+    handler.emit = records.append  # type: ignore[method-assign]
+    access_log.addHandler(handler)
+    try:
+        transport = httpx.ASGITransport(app=app)
+        async with httpx.AsyncClient(transport=transport, base_url="http://t") as c:
+            r = await c.post("/v1/grasp", content=PART_PNG, headers={"content-type": "image/png"})
+    finally:
+        access_log.removeHandler(handler)
+    assert r.status_code == 200
+    (record,) = [x for x in records if getattr(x, "route", None) == "/v1/grasp"]
+    assert record.compute_ms == 1.235  # type: ignore[attr-defined]
+    assert (record.tested, record.found, record.status) == (5, True, 200)  # type: ignore[attr-defined]
+
+
+@pytest.mark.parametrize("length", [b"abc", b"-5", b"1e3"])
+async def test_a_content_length_that_is_not_a_number_is_a_400(
+    service_app: Any, length: bytes
+) -> None:
+    sent: list[dict[str, Any]] = []
+
+    async def receive() -> dict[str, Any]:
+        return {"type": "http.request", "body": b"", "more_body": False}
+
+    async def send(message: dict[str, Any]) -> None:
+        sent.append(message)
+
+    scope = {
+        "type": "http", "asgi": {"version": "3.0"}, "http_version": "1.1", "method": "POST",
+        "scheme": "http", "path": "/v1/grasp", "raw_path": b"/v1/grasp", "root_path": "",
+        "query_string": b"", "client": ("127.0.0.1", 1), "server": ("dualgrasp.test", 80),
+        "headers": [(b"host", b"t"), (b"content-type", b"image/png"), (b"content-length", length)],
+    }  # fmt: skip
+    await service_app(scope, receive, send)
+    assert [m["status"] for m in sent if m["type"] == "http.response.start"] == [400]
+    body = json.loads(
+        b"".join(m.get("body", b"") for m in sent if m["type"] == "http.response.body")
+    )
+    assert body["code"] == "malformed_request" and "Content-Length" in body["detail"]
+
+
+def test_glibc_keeps_bodies_of_128_kib_and_more_in_mappings_of_their_own(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    # mallopt(M_MMAP_THRESHOLD, 128 KiB): glibc's malloc.h defines M_MMAP_THRESHOLD as -3
+    # (-1 is M_TRIM_THRESHOLD, -2 M_TOP_PAD), and 128 KiB is its default threshold
+    # (DEFAULT_MMAP_THRESHOLD_MIN), which glibc would otherwise raise after a large free.
+    import ctypes
+
+    from service.middleware import limit_heap_retention
+
+    calls: list[tuple[int, int]] = []
+
+    class Libc:
+        def mallopt(self, param: int, value: int) -> int:
+            calls.append((param, value))
+            return 1
+
+    monkeypatch.setattr(ctypes, "CDLL", lambda name: Libc())
+    limit_heap_retention()
+    assert calls == [(-3, 128 * 1024)]
