@@ -173,3 +173,26 @@ def test_multipart_allows_only_the_image_and_security_is_optional() -> None:
         form = op["requestBody"]["content"]["multipart/form-data"]["schema"]
         assert form["additionalProperties"] is False and form["required"] == ["image"]
         assert op["security"] == [{"bearer": []}, {}]
+
+
+def test_only_descriptions_and_summaries_are_rewritten_as_markdown() -> None:
+    # Docstrings' reST becomes Markdown in descriptions and summaries; an example, an enum
+    # value or a pattern is what a client sends or receives, and is kept as given, even
+    # when it looks like reST. A property named "description" is a schema, not text.
+    from service.openapi import _plain_markdown
+
+    doc: dict[str, Any] = {
+        "description": "the ``profile`` of :class:`GraspParams`",
+        "properties": {
+            "description": {"type": "string", "summary": "``x``", "example": "``kept``"},
+        },
+        "example": "``kept``",
+        "enum": [":class:`kept`"],
+    }
+    _plain_markdown(doc)
+    assert doc == {
+        "description": "the `profile` of `GraspParams`",
+        "properties": {"description": {"type": "string", "summary": "`x`", "example": "``kept``"}},
+        "example": "``kept``",
+        "enum": [":class:`kept`"],
+    }
