@@ -173,6 +173,13 @@ def test_every_grasp_param_is_a_documented_query_parameter(service_app: Any) -> 
     assert fields | options | calibration_forms == names
     overlay = {p["name"] for p in doc["paths"]["/v1/grasp/overlay"]["post"]["parameters"]}
     assert overlay == names
+    # Each is described, with its entry of GraspParams' numpydoc Parameters section.
+    described = {
+        p["name"]: p.get("description") or ""
+        for p in doc["paths"]["/v1/grasp"]["post"]["parameters"]
+    }
+    assert all(described[name] for name in names), [n for n in names if not described[n]]
+    assert described["neighbors"].startswith("`n` of paper section 3.2")
 
 
 @pytest.mark.parametrize(
