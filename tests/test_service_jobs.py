@@ -43,7 +43,7 @@ def _library(result: dualgrasp.GraspResult) -> dict[str, Any]:
 
 
 BOUNDARY = ellipse_boundary()
-COM = (3.0, -2.0)
+COM = (315.0, 205.0)  # inside the ellipse, off its centre (300, 200): a grasp is found
 
 
 def test_a_boundary_job_is_the_library_answer() -> None:
