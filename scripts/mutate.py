@@ -117,7 +117,7 @@ MODULE_TESTS: dict[str, list[str]] = {
     "service/limits.py": ["tests/test_service_api.py", "tests/test_service_overload.py"],
     "service/metrics.py": ["tests/test_service_api.py::metrics"],
     "service/middleware.py": ["tests/test_service_api.py", "tests/test_service_overload.py"],
-    "service/models.py": ["tests/test_service_api.py", "tests/test_service_openapi.py"],
+    "service/models.py": ["tests/test_service_openapi.py", "tests/test_service_api.py"],
     "service/openapi.py": ["tests/test_service_openapi.py"],
     "service/protocol.py": ["tests/test_service_hostile.py"],
     "service/params.py": ["tests/test_service_api.py", "tests/test_service_scene.py"],
