@@ -232,3 +232,25 @@ async def test_a_hung_idle_worker_is_found_in_the_background(
         with contextlib.suppress(ProcessLookupError):
             os.kill(victim, signal.SIGKILL)
         await pool.close(1)
+
+
+@pytest.mark.parametrize(
+    ("idle", "busy", "waiting", "queue_size", "closing", "takes"),
+    [
+        (1, 0, 0, 0, False, True),  # DUALGRASP_QUEUE_SIZE=0: an idle worker still serves
+        (1, 1, 3, 3, False, True),  # an idle worker, whatever the queue
+        (0, 2, 2, 3, False, True),  # all busy, room in the queue
+        (0, 2, 3, 3, False, False),  # all busy, queue full: 503 queue_full, not ready
+        (0, 0, 0, 3, False, False),  # no worker alive (replacements starting)
+        (2, 0, 0, 3, True, False),  # stopping
+    ],
+)
+def test_a_pool_takes_work_when_a_worker_is_idle_or_the_queue_has_room(
+    idle: int, busy: int, waiting: int, queue_size: int, closing: bool, takes: bool
+) -> None:
+    # What /readyz reports (ready or 503 not_ready) and what a new request meets.
+    from service.pool import PoolStats
+
+    stats = PoolStats(size=2, idle=idle, busy=busy, starting=0, waiting=waiting,
+                      queue_size=queue_size, restarts={}, jobs={}, closing=closing)  # fmt: skip
+    assert stats.can_take_work is takes
