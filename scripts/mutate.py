@@ -65,7 +65,7 @@ ROOT = Path(__file__).resolve().parent.parent
 
 #: The test files that are each module's own (what a change to the module must keep
 #: green); pytest ``-k`` expressions after a ``::``. Modules not listed have no mutable
-#: logic of their own worth the time (``_errors``, ``log``) or are covered by Docker.
+#: logic of their own worth the time (``dualgrasp/_errors``) or are covered by Docker.
 #: The scene package's modules share the scene's tests.
 _SCENE_TESTS = [
     "tests/test_scene.py",
@@ -113,8 +113,13 @@ MODULE_TESTS: dict[str, list[str]] = {
     "service/app.py": ["tests/test_service_api.py", "tests/test_ui.py"],
     "service/auth.py": ["tests/test_service_api.py::api_key or v1_route"],
     "service/calibrations.py": ["tests/test_service_calibration.py"],
+    "service/errors.py": ["tests/test_service_api.py"],
     "service/jobs.py": ["tests/test_service_jobs.py", "tests/test_service_pool.py"],
     "service/limits.py": ["tests/test_service_api.py", "tests/test_service_overload.py"],
+    "service/log.py": [
+        "tests/test_service_overload.py::log",
+        "tests/test_service_hostile.py::json_log_lines",
+    ],
     "service/metrics.py": ["tests/test_service_api.py::metrics"],
     "service/middleware.py": ["tests/test_service_api.py", "tests/test_service_overload.py"],
     "service/models.py": ["tests/test_service_openapi.py", "tests/test_service_api.py"],
@@ -125,6 +130,7 @@ MODULE_TESTS: dict[str, list[str]] = {
     "service/problems.py": ["tests/test_docs.py::errors_table", "tests/test_service_api.py"],
     "service/settings.py": ["tests/test_service_settings.py"],
     "service/ui.py": ["tests/test_ui.py"],
+    "service/_worker.py": ["tests/test_service_pool.py", "tests/test_service_api.py"],
 }
 
 _FLIP = {
