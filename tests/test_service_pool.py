@@ -8,6 +8,7 @@ import json
 import os
 import signal
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -254,3 +255,36 @@ def test_a_pool_takes_work_when_a_worker_is_idle_or_the_queue_has_room(
     stats = PoolStats(size=2, idle=idle, busy=busy, starting=0, waiting=waiting,
                       queue_size=queue_size, restarts={}, jobs={}, closing=closing)  # fmt: skip
     assert stats.can_take_work is takes
+
+
+async def test_failed_starts_back_off_from_half_a_second_doubling(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # A worker that cannot start is retried after 0.5 s, then 1, 2, 4 s (a crash loop does
+    # not spin the CPU). The delays asked of the event loop are recorded, and granted at
+    # once so that the test does not wait them out.
+    marker = tmp_path / "broken"
+    fatal = asyncio.Event()
+    pool = WorkerPool(1, queue_size=4, timeout_s=5, env={"TEST_MARKER": str(marker)},
+                      target=flaky_worker, on_fatal=fatal.set)  # fmt: skip
+    await pool.start()
+    loop = asyncio.get_running_loop()
+    asked: list[float] = []
+    call_later = loop.call_later
+
+    def record(delay: float, callback: Any, *args: Any) -> Any:
+        if getattr(callback, "__name__", "") == "_spawn":
+            asked.append(delay)
+            delay = 0.0
+        return call_later(delay, callback, *args)
+
+    monkeypatch.setattr(loop, "call_later", record)
+    try:
+        marker.touch()
+        (pid,) = pool.pids()
+        os.kill(pid, signal.SIGKILL)
+        await asyncio.wait_for(fatal.wait(), 60)
+    finally:
+        await pool.close(1)
+    # The first replacement of a worker that died is at once; then each failed start.
+    assert asked[:5] == [0.0, 0.5, 1.0, 2.0, 4.0]
