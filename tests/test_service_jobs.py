@@ -114,3 +114,20 @@ def test_pairs_of_ints_and_floats_are_points() -> None:
         b'{"boundary": [[0, 1.5], [2.5, 3]], "center_of_mass": [1, 2]}', 8
     )
     assert points == [(0.0, 1.5), (2.5, 3.0)] and com == (1.0, 2.0)
+
+
+@pytest.mark.parametrize("where", [{"at": (300.0, 200.0)}, {"roi": (0, 0, 50, 50)}])
+def test_at_or_roi_with_a_boundary_is_refused(where: dict[str, Any]) -> None:
+    # Either of them alone: they apply to pictures only.
+    reply = run_job(_job("boundary", json.dumps({"boundary": BOUNDARY}).encode(), **where))
+    assert (reply.ok, reply.code) == (False, "invalid_parameter")
+
+
+def test_the_compute_time_is_the_time_the_job_took() -> None:
+    # compute_ms (the access log's, the compute histogram's) is within the call's own time.
+    import time
+
+    start = time.perf_counter()
+    reply = run_job(_job("boundary", json.dumps({"boundary": BOUNDARY}).encode()))
+    elapsed_ms = (time.perf_counter() - start) * 1e3
+    assert 0.0 < reply.compute_ms <= elapsed_ms

@@ -130,6 +130,7 @@ def _fake_cgroup(root: Path, files: dict[str, str]) -> str:
         ({"cpu,cpuacct/cpu.cfs_quota_us": "2000", "cpu,cpuacct/cpu.cfs_period_us": "1000"}, 2.0),
         ({"cpu/cpu.cfs_quota_us": "-1", "cpu/cpu.cfs_period_us": "100000"}, None),  # v1, none
         ({}, None),  # no cgroup file system at all
+        ({"cpu.max": "150000"}, None),  # one field: not the v2 format, no quota, no crash
         ({"cpu/cpu.cfs_quota_us": "50000"}, None),  # half a v1 pair: no quota, no crash
         ({"cpu/cpu.cfs_period_us": "100000"}, None),
     ],
@@ -141,6 +142,7 @@ def _fake_cgroup(root: Path, files: dict[str, str]) -> str:
         "v1-cpu,cpuacct-2",
         "v1-unlimited",
         "none",
+        "v2-one-field",
         "v1-quota-only",
         "v1-period-only",
     ],
@@ -257,3 +259,12 @@ def test_every_default_is_the_one_docs_api_md_publishes() -> None:
         else:
             published = cell.split("`")[1]
             assert f.default == type(f.default)(published), (f.name, published)
+
+
+def test_the_inflight_bound_may_equal_the_body_limit() -> None:
+    # DUALGRASP_MAX_INFLIGHT_BYTES "at least DUALGRASP_MAX_BODY_BYTES": equal is allowed
+    # (one body at a time), one byte less is refused.
+    env = {"DUALGRASP_MAX_BODY_BYTES": "5000", "DUALGRASP_MAX_INFLIGHT_BYTES": "5000"}
+    assert Settings.from_env(env).max_inflight_bytes == 5000
+    with pytest.raises(SettingsError, match="DUALGRASP_MAX_INFLIGHT_BYTES"):
+        Settings.from_env({**env, "DUALGRASP_MAX_INFLIGHT_BYTES": "4999"})
