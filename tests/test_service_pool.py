@@ -194,12 +194,15 @@ async def test_cut_running_answers_a_running_job_and_close_stops_its_worker(hold
     await pool.start()
     running = asyncio.ensure_future(pool.run(hold_job(hold)))
     await wait_for(hold.held, "the worker to hold the job")
+    (pid,) = pool.pids()
     pool.cut_running()
     with pytest.raises(ProblemError) as err:
         await asyncio.wait_for(running, 5)
     assert err.value.code == "shutting_down"
     await pool.close(0.1)  # never released: the worker is killed past the grace
     assert pool.pids() == []
+    with pytest.raises(ProcessLookupError):  # the process itself is gone (and reaped)
+        os.kill(pid, 0)
 
 
 async def test_a_hung_idle_worker_is_found_in_the_background(
