@@ -90,7 +90,26 @@ async def test_a_pool_whose_workers_cannot_start_fails_start_and_leaves_nothing(
     assert pool.pids() == []
 
 
-async def test_repeated_start_failures_fail_waiters_and_report_fatal(tmp_path: Path) -> None:
+def _record_respawn_delays(monkeypatch: pytest.MonkeyPatch) -> list[float]:
+    """The delays the pool asks of the event loop before each respawn, granted at once
+    (a test does not wait out a back-off)."""
+    loop = asyncio.get_running_loop()
+    asked: list[float] = []
+    call_later = loop.call_later
+
+    def record(delay: float, callback: Any, *args: Any) -> Any:
+        if getattr(callback, "__name__", "") == "_spawn":
+            asked.append(delay)
+            delay = 0.0
+        return call_later(delay, callback, *args)
+
+    monkeypatch.setattr(loop, "call_later", record)
+    return asked
+
+
+async def test_repeated_start_failures_fail_waiters_and_report_fatal(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     marker = tmp_path / "broken"
     fatal = asyncio.Event()
     pool = WorkerPool(
@@ -101,8 +120,8 @@ async def test_repeated_start_failures_fail_waiters_and_report_fatal(tmp_path: P
         target=flaky_worker,
         on_fatal=fatal.set,
     )
-    pool.backoff_s = 0.01
     await pool.start()
+    asked = _record_respawn_delays(monkeypatch)
     try:
         assert pool.alive
         marker.touch()
@@ -118,6 +137,9 @@ async def test_repeated_start_failures_fail_waiters_and_report_fatal(tmp_path: P
         assert stats.restarts.get("startup_failed", 0) >= MAX_START_FAILURES
         assert not stats.can_take_work
         assert not pool.alive  # /healthz now fails: a supervisor should restart the process
+        # The worker that died is replaced at once; each failed start is retried after
+        # 0.5 s, then 1, 2, 4 s: a crash loop does not spin the CPU.
+        assert asked[:MAX_START_FAILURES] == [0.0, 0.5, 1.0, 2.0, 4.0]
     finally:
         await pool.close(1)
 
@@ -258,36 +280,3 @@ def test_a_pool_takes_work_when_a_worker_is_idle_or_the_queue_has_room(
     stats = PoolStats(size=2, idle=idle, busy=busy, starting=0, waiting=waiting,
                       queue_size=queue_size, restarts={}, jobs={}, closing=closing)  # fmt: skip
     assert stats.can_take_work is takes
-
-
-async def test_failed_starts_back_off_from_half_a_second_doubling(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    # A worker that cannot start is retried after 0.5 s, then 1, 2, 4 s (a crash loop does
-    # not spin the CPU). The delays asked of the event loop are recorded, and granted at
-    # once so that the test does not wait them out.
-    marker = tmp_path / "broken"
-    fatal = asyncio.Event()
-    pool = WorkerPool(1, queue_size=4, timeout_s=5, env={"TEST_MARKER": str(marker)},
-                      target=flaky_worker, on_fatal=fatal.set)  # fmt: skip
-    await pool.start()
-    loop = asyncio.get_running_loop()
-    asked: list[float] = []
-    call_later = loop.call_later
-
-    def record(delay: float, callback: Any, *args: Any) -> Any:
-        if getattr(callback, "__name__", "") == "_spawn":
-            asked.append(delay)
-            delay = 0.0
-        return call_later(delay, callback, *args)
-
-    monkeypatch.setattr(loop, "call_later", record)
-    try:
-        marker.touch()
-        (pid,) = pool.pids()
-        os.kill(pid, signal.SIGKILL)
-        await asyncio.wait_for(fatal.wait(), 60)
-    finally:
-        await pool.close(1)
-    # The first replacement of a worker that died is at once; then each failed start.
-    assert asked[:5] == [0.0, 0.5, 1.0, 2.0, 4.0]
