@@ -131,6 +131,9 @@ def _fake_cgroup(root: Path, files: dict[str, str]) -> str:
         ({"cpu/cpu.cfs_quota_us": "-1", "cpu/cpu.cfs_period_us": "100000"}, None),  # v1, none
         ({}, None),  # no cgroup file system at all
         ({"cpu.max": "150000"}, None),  # one field: not the v2 format, no quota, no crash
+        # Not values the kernel accepts (1 ms a period at least), but never zero workers:
+        ({"cpu.max": "0 100000"}, 0.0),  # a zero v2 quota: one worker, not none
+        ({"cpu/cpu.cfs_quota_us": "0", "cpu/cpu.cfs_period_us": "100000"}, None),  # v1 0: none
         ({"cpu/cpu.cfs_quota_us": "50000"}, None),  # half a v1 pair: no quota, no crash
         ({"cpu/cpu.cfs_period_us": "100000"}, None),
     ],
@@ -143,6 +146,8 @@ def _fake_cgroup(root: Path, files: dict[str, str]) -> str:
         "v1-unlimited",
         "none",
         "v2-one-field",
+        "v2-zero",
+        "v1-zero",
         "v1-quota-only",
         "v1-period-only",
     ],
