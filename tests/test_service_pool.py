@@ -280,3 +280,33 @@ def test_a_pool_takes_work_when_a_worker_is_idle_or_the_queue_has_room(
     stats = PoolStats(size=2, idle=idle, busy=busy, starting=0, waiting=waiting,
                       queue_size=queue_size, restarts={}, jobs={}, closing=closing)  # fmt: skip
     assert stats.can_take_work is takes
+
+
+async def test_a_caller_gone_during_the_ping_gives_its_worker_back(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    # A worker idle for a while is pinged before it gets a job; a caller that goes away
+    # meanwhile must not take the worker with it: once the pong is read the worker is
+    # free again, and the next request is served by it (no restart, no hang). The worker
+    # is stopped (SIGSTOP) so that the ping is certainly still out when the caller leaves.
+    import service.pool as pool_module
+
+    monkeypatch.setattr(pool_module, "PING_AFTER_S", 0.0)  # every take is pinged
+    pool = WorkerPool(1, queue_size=1, timeout_s=60)
+    await pool.start()
+    try:
+        (pid,) = pool.pids()
+        os.kill(pid, signal.SIGSTOP)
+        try:
+            caller = asyncio.ensure_future(pool.run(boundary_job(ellipse_boundary())))
+            await wait_for(lambda: pool.stats().busy == 1, "the worker to be taken")
+            caller.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await caller
+        finally:
+            os.kill(pid, signal.SIGCONT)
+        reply = await asyncio.wait_for(pool.run(boundary_job(ellipse_boundary())), 20)
+        assert reply.ok
+        assert pool.pids() == [pid] and pool.stats().restarts.get("hung", 0) == 0
+    finally:
+        await pool.close(5)
