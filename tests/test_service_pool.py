@@ -310,3 +310,18 @@ async def test_a_caller_gone_during_the_ping_gives_its_worker_back(
         assert pool.pids() == [pid] and pool.stats().restarts.get("hung", 0) == 0
     finally:
         await pool.close(5)
+
+
+async def test_an_idle_worker_that_dies_is_reaped_and_replaced() -> None:
+    # No zombie is left behind: the dead process's exit status is collected at once (its
+    # /proc entry goes), and a new worker takes its place.
+    pool = WorkerPool(1, queue_size=1, timeout_s=60)
+    await pool.start()
+    try:
+        (pid,) = pool.pids()
+        os.kill(pid, signal.SIGKILL)
+        await wait_for(lambda: not os.path.exists(f"/proc/{pid}"), "the dead worker to be reaped")
+        await wait_for(lambda: pool.stats().idle == 1, "its replacement")
+        assert pool.pids() != [pid] and pool.stats().restarts["died"] == 1
+    finally:
+        await pool.close(5)
