@@ -67,7 +67,7 @@ ROOT = Path(__file__).resolve().parent.parent
 
 #: The test files that are each module's own (what a change to the module must keep
 #: green); pytest ``-k`` expressions after a ``::``. Modules not listed have no mutable
-#: logic of their own worth the time (``_errors``, ``log``) or are covered by Docker.
+#: logic of their own worth the time (``dualgrasp/_errors``) or are covered by Docker.
 #: The scene package's modules share the scene's tests.
 _SCENE_TESTS = [
     "tests/test_scene.py",
@@ -113,21 +113,27 @@ MODULE_TESTS: dict[str, list[str]] = {
     "dualgrasp/_subpixel.py": ["tests/test_robust_normals.py"],
     "dualgrasp/_types.py": ["tests/test_types.py", "tests/test_api.py"],
     "dualgrasp/client.py": ["tests/test_client.py::not live and not server"],
-    "service/app.py": ["tests/test_service_api.py"],
+    "service/app.py": ["tests/test_service_api.py", "tests/test_ui.py"],
     "service/auth.py": ["tests/test_service_api.py::api_key or v1_route"],
     "service/calibrations.py": ["tests/test_service_calibration.py"],
-    "service/jobs.py": ["tests/test_service_pool.py"],
+    "service/errors.py": ["tests/test_service_api.py"],
+    "service/jobs.py": ["tests/test_service_jobs.py", "tests/test_service_pool.py"],
     "service/limits.py": ["tests/test_service_api.py", "tests/test_service_overload.py"],
+    "service/log.py": [
+        "tests/test_service_overload.py::log",
+        "tests/test_service_hostile.py::json_log_lines",
+    ],
     "service/metrics.py": ["tests/test_service_api.py::metrics"],
     "service/middleware.py": ["tests/test_service_api.py", "tests/test_service_overload.py"],
-    "service/models.py": ["tests/test_service_api.py", "tests/test_service_openapi.py"],
+    "service/models.py": ["tests/test_service_openapi.py", "tests/test_service_api.py"],
     "service/openapi.py": ["tests/test_service_openapi.py"],
     "service/protocol.py": ["tests/test_service_hostile.py"],
     "service/params.py": ["tests/test_service_api.py", "tests/test_service_scene.py"],
     "service/pool.py": ["tests/test_service_pool.py"],
-    "service/problems.py": ["tests/test_service_api.py"],
+    "service/problems.py": ["tests/test_docs.py::errors_table", "tests/test_service_api.py"],
     "service/settings.py": ["tests/test_service_settings.py"],
     "service/ui.py": ["tests/test_ui.py"],
+    "service/_worker.py": ["tests/test_service_pool.py", "tests/test_service_api.py"],
 }
 
 _FLIP = {

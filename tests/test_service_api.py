@@ -173,6 +173,13 @@ def test_every_grasp_param_is_a_documented_query_parameter(service_app: Any) -> 
     assert fields | options | calibration_forms == names
     overlay = {p["name"] for p in doc["paths"]["/v1/grasp/overlay"]["post"]["parameters"]}
     assert overlay == names
+    # Each is described, with its entry of GraspParams' numpydoc Parameters section.
+    described = {
+        p["name"]: p.get("description") or ""
+        for p in doc["paths"]["/v1/grasp"]["post"]["parameters"]
+    }
+    assert all(described[name] for name in names), [n for n in names if not described[n]]
+    assert described["neighbors"].startswith("`n` of paper section 3.2")
 
 
 @pytest.mark.parametrize(
@@ -770,3 +777,585 @@ async def test_no_keys_means_no_auth(service_client: httpx.AsyncClient) -> None:
         "/v1/grasp", json={"boundary": ellipse_boundary()}, headers={"authorization": "Bearer x"}
     )
     assert r.status_code == 200
+
+
+# ---------------------------------------------------------------- calibrate, disconnects
+
+
+@pytest.mark.parametrize(
+    ("square_mm", "status", "code"),
+    [
+        # Any finite size > 0 passes to the body (here a JSON body: 415, not a picture).
+        ("0.5", 415, "unsupported_media_type"),
+        ("25", 415, "unsupported_media_type"),
+        ("0", 422, "invalid_parameter"),
+        ("-1", 422, "invalid_parameter"),
+        ("inf", 422, "invalid_parameter"),
+        ("nan", 422, "invalid_parameter"),
+    ],
+)
+async def test_calibrate_takes_any_finite_square_size_above_zero(
+    service_client: httpx.AsyncClient, square_mm: str, status: int, code: str
+) -> None:
+    r = await service_client.post(
+        f"/v1/calibrate?inner_corners=9x6&square_mm={square_mm}", json={"boundary": []}
+    )
+    assert_problem(r, status, code)
+
+
+async def test_calibrate_without_a_chessboard_is_a_422_from_the_worker(
+    service_client: httpx.AsyncClient,
+) -> None:
+    r = await service_client.post(
+        "/v1/calibrate?inner_corners=9x6&square_mm=25",
+        content=encode(uniform_image()),
+        headers={"content-type": "image/png"},
+    )
+    assert_problem(r, 422, "no_chessboard")
+
+
+async def _statuses_then_gone(app: Any, path: str, messages: list[dict[str, Any]]) -> list[int]:
+    """The statuses ``app`` answers a POST of a PNG whose client sends ``messages`` and then
+    goes away (every later receive is ``http.disconnect``), driven at the ASGI level."""
+    route, _, query_string = path.partition("?")
+    sent: list[dict[str, Any]] = []
+
+    async def receive() -> dict[str, Any]:
+        return messages.pop(0) if messages else {"type": "http.disconnect"}
+
+    async def send(message: dict[str, Any]) -> None:
+        sent.append(message)
+
+    scope = {
+        "type": "http", "asgi": {"version": "3.0"}, "http_version": "1.1", "method": "POST",
+        "scheme": "http", "path": route, "raw_path": route.encode(), "root_path": "",
+        "query_string": query_string.encode(), "client": ("127.0.0.1", 1),
+        "server": ("dualgrasp.test", 80),
+        "headers": [(b"host", b"dualgrasp.test"), (b"content-type", b"image/png"),
+                    (b"content-length", str(len(PART_PNG)).encode())],
+    }  # fmt: skip
+    await app(scope, receive, send)
+    return [m["status"] for m in sent if m["type"] == "http.response.start"]
+
+
+@pytest.mark.parametrize("path", ["/v1/grasp", "/v1/calibrate?inner_corners=9x6&square_mm=25"])
+async def test_a_client_gone_while_uploading_is_logged_as_499(
+    service_app: Any, service_client: httpx.AsyncClient, path: str
+) -> None:
+    # The client sends part of a picture and goes away: nothing reaches a worker, and the
+    # log and the metrics count a 499 (client closed request), not an error.
+    part = {"type": "http.request", "body": PART_PNG[:100], "more_body": True}
+    assert await _statuses_then_gone(service_app, path, [part]) == [499]
+    text = (await service_client.get("/metrics")).text
+    route = path.partition("?")[0]
+    assert re.search(rf'route="{route}",status="499"\}} [1-9]', text), text
+
+
+def _stats(**kw: Any) -> Any:
+    from service.pool import PoolStats
+
+    base: dict[str, Any] = {
+        "size": 2, "idle": 0, "busy": 0, "starting": 0, "waiting": 0, "queue_size": 4,
+        "restarts": {}, "jobs": {}, "closing": False,
+    }  # fmt: skip
+    return PoolStats(**{**base, **kw})
+
+
+@pytest.mark.parametrize(
+    ("stats", "why"),
+    [
+        ({"starting": 2}, "no worker process is alive"),
+        ({"busy": 2, "waiting": 4}, "every worker is busy and the queue is full"),
+        ({"idle": 1, "closing": True}, "the service is stopping"),
+    ],
+)
+async def test_readiness_names_why_the_pool_cannot_take_work(
+    stats: dict[str, Any], why: str
+) -> None:
+    # An operator reads the cause in /readyz's detail: no worker alive (replacements
+    # starting) is not the same trouble as a full queue.
+    app = create_app(Settings(workers=1))
+
+    class Pool:
+        alive = True
+
+        def stats(self) -> Any:
+            return _stats(**stats)
+
+    app.state.pool = Pool()
+    transport = httpx.ASGITransport(app=app)
+    async with httpx.AsyncClient(transport=transport, base_url="http://t") as c:
+        body = assert_problem(await c.get("/readyz"), 503, "not_ready")
+    assert why in body["detail"]
+
+
+async def test_a_pool_that_gives_up_fails_liveness_and_stops_the_process(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    # The pool's on_fatal: /healthz fails (an orchestrator replaces the replica) and the
+    # process sends itself SIGTERM (python -m service then exits 3).
+    import os
+    import signal
+
+    from service.app import _give_up
+
+    kills: list[tuple[int, int]] = []
+    monkeypatch.setattr(os, "kill", lambda pid, sig: kills.append((pid, sig)))
+    app = create_app(Settings(workers=1))
+
+    class Pool:
+        alive = True
+
+    app.state.pool = Pool()
+    _give_up(app)
+    assert kills == [(os.getpid(), signal.SIGTERM)]
+    transport = httpx.ASGITransport(app=app)
+    async with httpx.AsyncClient(transport=transport, base_url="http://t") as c:
+        assert_problem(await c.get("/healthz"), 503, "not_alive")
+
+
+# ---------------------------------------------------------------- metrics, unit
+
+
+def test_metrics_report_the_pool_and_upload_figures_exactly() -> None:
+    # Every gauge and counter is the pool's figure at scrape time; a reason or outcome the
+    # pool has not seen yet is 0, not absent and not 1 (an alert on a rate of restarts
+    # reads these series).
+    from service.metrics import Metrics
+
+    stats = _stats(size=3, idle=1, busy=2, starting=1, waiting=5, queue_size=9,
+                   restarts={"hung": 2}, jobs={"ok": 7, "unsent": 1})  # fmt: skip
+    text = Metrics(lambda: stats, lambda: (1234, 5678)).render().decode()
+    samples = dict(
+        line.rsplit(" ", 1) for line in text.splitlines() if line and not line.startswith("#")
+    )
+    expected = {
+        "dualgrasp_pool_workers": 3, "dualgrasp_pool_workers_idle": 1,
+        "dualgrasp_pool_workers_busy": 2, "dualgrasp_pool_workers_starting": 1,
+        "dualgrasp_pool_queue_depth": 5, "dualgrasp_pool_queue_size": 9,
+        'dualgrasp_pool_restarts_total{reason="died"}': 0,
+        'dualgrasp_pool_restarts_total{reason="timeout"}': 0,
+        'dualgrasp_pool_restarts_total{reason="hung"}': 2,
+        'dualgrasp_pool_restarts_total{reason="startup_failed"}': 0,
+        'dualgrasp_pool_jobs_total{outcome="ok"}': 7,
+        'dualgrasp_pool_jobs_total{outcome="timeout"}': 0,
+        'dualgrasp_pool_jobs_total{outcome="died"}': 0,
+        'dualgrasp_pool_jobs_total{outcome="unsent"}': 1,
+        "dualgrasp_upload_bytes_held": 1234, "dualgrasp_upload_bytes_limit": 5678,
+    }  # fmt: skip
+    assert {k: float(samples[k]) for k in expected} == expected
+    # Before the pool exists (lifespan not started) there are no pool series, no error.
+    assert "dualgrasp_pool_workers" not in Metrics(lambda: None).render().decode()
+
+
+def test_metrics_histogram_buckets_are_the_published_ladders() -> None:
+    # Dashboards and alerts name bucket edges (le="0.5"): request and compute times on
+    # the 1-2.5-5 ladder from 1 ms to 10 s, then 30 s; tested points on powers of two from
+    # 4 to 1024, then 4096 and 16384.
+    from service.metrics import Metrics
+
+    m = Metrics(lambda: None)
+    m.observe_request("/v1/grasp", "POST", 200, 0.03)
+    m.observe_compute(0.03, 100, True)
+    m.observe_compute(0.02, None, False)
+    text = m.render().decode()
+
+    def edges(name: str) -> list[float]:
+        found = re.findall(rf'^{name}_bucket\{{[^}}]*?le="([^"]+)"', text, re.M)
+        return [float(le) for le in found if le != "+Inf"]
+
+    seconds = [k * 10.0**e for e in range(-3, 1) for k in (1, 2.5, 5)] + [10.0, 30.0]
+    assert edges("dualgrasp_http_request_duration_seconds") == pytest.approx(seconds)
+    assert edges("dualgrasp_compute_duration_seconds") == pytest.approx(seconds)
+    points = [2.0**k for k in range(2, 11)] + [4096.0, 16384.0]
+    assert edges("dualgrasp_search_tested_points") == points
+    # A grasp found and one not found are counted apart; the tested count only when known.
+    assert 'dualgrasp_grasps_total{found="true"} 1.0' in text
+    assert 'dualgrasp_grasps_total{found="false"} 1.0' in text
+    assert "dualgrasp_search_tested_points_count 1.0" in text
+    assert "dualgrasp_compute_duration_seconds_count 2.0" in text
+
+
+# ---------------------------------------------------------------- query parsing
+
+
+async def test_an_overlong_roi_number_is_refused_before_a_worker(
+    service_client: httpx.AsyncClient, service_app: Any
+) -> None:
+    # A roi is four integers of at most 9 digits (px): a 10-digit one is a 422 from the
+    # query itself, not a job for a worker.
+    pool = service_app.state.pool
+    before = sum(pool.stats().jobs.values())
+    for roi in ("0,0,1000000000,10", "-1000000000,0,10,10"):
+        r = await service_client.post(
+            f"/v1/grasp?roi={roi}", content=PART_PNG, headers={"content-type": "image/png"}
+        )
+        body = assert_problem(r, 422, "invalid_parameter")
+        assert "roi must be" in body["detail"]
+    assert sum(pool.stats().jobs.values()) == before
+    r = await service_client.post(
+        "/v1/grasp?roi=0,0,200,200", content=PART_PNG, headers={"content-type": "image/png"}
+    )
+    assert r.status_code == 200, r.text
+
+
+async def test_a_named_calibration_alone_is_one_calibration_form(tmp_path: Any) -> None:
+    # calibration=NAME by itself is accepted (here the app has no pool: 503 after the
+    # query is parsed), with another form it is a 422 naming the conflict.
+    (tmp_path / "cell.json").write_text(json.dumps({"mm_per_px": 0.5}))
+    app = create_app(Settings(workers=1, calibration_dir=str(tmp_path)))
+    transport = httpx.ASGITransport(app=app)
+    async with httpx.AsyncClient(transport=transport, base_url="http://t") as c:
+        body = {"json": {"boundary": square_boundary()}}
+        assert_problem(await c.post("/v1/grasp?calibration=cell", **body), 503, "not_ready")
+        r = await c.post("/v1/grasp?calibration=cell&mm_per_px=0.5", **body)
+        assert "one calibration form" in assert_problem(r, 422, "invalid_parameter")["detail"]
+
+
+def test_a_library_error_is_never_answered_as_a_500() -> None:
+    # Every library error's code is the problem's code (its status as published); a code
+    # the service does not know, or one that would be a 500 (the service's own bugs only),
+    # is a 422 invalid_input: bad input is never a 500.
+    import inspect
+
+    from dualgrasp import _errors
+    from service.problems import code_for_library_error
+
+    library_codes = {
+        cls.code
+        for _, cls in inspect.getmembers(_errors, inspect.isclass)
+        if issubclass(cls, Exception) and isinstance(getattr(cls, "code", None), str)
+    }
+    assert len(library_codes) >= 8
+    for code in library_codes:
+        assert code_for_library_error(code) == code
+        assert 400 <= PROBLEM_TYPES[code][0] < 500
+    assert code_for_library_error("internal_error") == "invalid_input"
+    assert code_for_library_error("no_such_code") == "invalid_input"
+
+
+async def test_an_oversized_declared_chessboard_picture_never_reaches_a_worker(
+    service_client: httpx.AsyncClient, service_app: Any
+) -> None:
+    # POST /v1/calibrate checks the picture's header as /v1/grasp does.
+    pool = service_app.state.pool
+    before = sum(pool.stats().jobs.values())
+    r = await service_client.post(
+        "/v1/calibrate?inner_corners=9x6&square_mm=25",
+        content=png_declaring(50000, 50000),
+        headers={"content-type": "image/png"},
+    )
+    assert_problem(r, 413, "image_too_large")
+    assert sum(pool.stats().jobs.values()) == before
+
+
+@pytest.mark.parametrize("path", ["/v1/grasp", "/v1/calibrate?inner_corners=9x6&square_mm=25"])
+async def test_a_client_gone_while_its_job_waits_is_a_499_and_the_job_is_dropped(
+    path: str,
+) -> None:
+    # The whole body arrived, the job waits for a worker (here a pool that never answers),
+    # the client goes away: the job is cancelled (it leaves the queue), the log says 499.
+    import asyncio
+
+    cancelled = asyncio.Event()
+
+    class Pool:
+        alive = True
+
+        async def run(self, job: Any) -> Any:
+            try:
+                await asyncio.Event().wait()  # never answers
+            except asyncio.CancelledError:
+                cancelled.set()
+                raise
+
+    app = create_app(Settings(workers=1))
+    app.state.pool = Pool()
+    whole = {"type": "http.request", "body": PART_PNG}
+    assert await asyncio.wait_for(_statuses_then_gone(app, path, [whole]), 30) == [499]
+    await asyncio.wait_for(cancelled.wait(), 5)
+
+
+async def test_readiness_reports_the_pool_figures() -> None:
+    # 200: workers alive are the idle and the busy ones; fewer than configured is degraded.
+    app = create_app(Settings(workers=3))
+
+    class Pool:
+        alive = True
+
+        def stats(self) -> Any:
+            return _stats(size=3, idle=0, busy=2, starting=1, waiting=1, queue_size=4)
+
+    app.state.pool = Pool()
+    transport = httpx.ASGITransport(app=app)
+    async with httpx.AsyncClient(transport=transport, base_url="http://t") as c:
+        r = await c.get("/readyz")
+    assert r.status_code == 200, r.text
+    doc = r.json()
+    assert (doc["workers"], doc["workers_configured"], doc["degraded"]) == (2, 3, True)
+    assert (doc["busy"], doc["waiting"], doc["queue_size"]) == (2, 1, 4)
+
+
+async def test_the_test_hold_header_holds_only_with_the_setting_and_a_sane_token(
+    tmp_path: Any,
+) -> None:
+    # DUALGRASP_TEST_HOLD_DIR on (loopback only): a request with the header becomes the
+    # holding job on <dir>/<token>; one without is an ordinary job; a bad token is a 400.
+    from service._testhold import HOLD_HEADER
+
+    jobs: list[Any] = []
+
+    class Pool:
+        alive = True
+
+        async def run(self, job: Any) -> Any:
+            jobs.append(job)
+            from service.jobs import Reply
+
+            return Reply(ok=True, content=b"{}")
+
+    app = create_app(Settings(workers=1, host="127.0.0.1", test_hold_dir=str(tmp_path)))
+    app.state.pool = Pool()
+    transport = httpx.ASGITransport(app=app)
+    png = {"content": PART_PNG, "headers": {"content-type": "image/png"}}
+    async with httpx.AsyncClient(transport=transport, base_url="http://t") as c:
+        assert (await c.post("/v1/grasp", **png)).status_code == 200
+        held = {"content-type": "image/png", HOLD_HEADER: "t-1"}
+        assert (await c.post("/v1/grasp", content=PART_PNG, headers=held)).status_code == 200
+        bad = {"content-type": "image/png", HOLD_HEADER: "../t"}
+        r = await c.post("/v1/grasp", content=PART_PNG, headers=bad)
+        assert_problem(r, 400, "malformed_request")
+    assert [(j.kind, j.data) for j in jobs] == [
+        ("image", PART_PNG),
+        ("hold", str(tmp_path / "t-1").encode()),
+    ]
+
+
+# ---------------------------------------------------------------- limits, in-process
+
+
+def _png_header(width: int, height: int, bit_depth: int = 8, colour_type: int = 0) -> bytes:
+    """A PNG signature and IHDR declaring a picture (nothing decodable after it)."""
+    import zlib
+
+    ihdr = width.to_bytes(4, "big") + height.to_bytes(4, "big")
+    ihdr += bytes([bit_depth, colour_type, 0, 0, 0])
+    crc = zlib.crc32(b"IHDR" + ihdr).to_bytes(4, "big")
+    return b"\x89PNG\r\n\x1a\n" + len(ihdr).to_bytes(4, "big") + b"IHDR" + ihdr + crc
+
+
+def test_the_pixel_and_decoded_limits_are_inclusive_and_count_every_byte() -> None:
+    # A picture of exactly DUALGRASP_MAX_PIXELS, or decoding to exactly
+    # DUALGRASP_MAX_DECODED_BYTES, passes; one more is a 413. 16-bit RGBA is 8 bytes a px.
+    from service.limits import check_image_header
+    from service.problems import ProblemError
+
+    def refused(data: bytes, max_pixels: int, max_decoded: int | None) -> bool:
+        try:
+            check_image_header(data, max_pixels, max_decoded)
+        except ProblemError as exc:
+            assert exc.code == "image_too_large"
+            return True
+        return False
+
+    assert not refused(_png_header(100, 100), 10_000, None)
+    assert refused(_png_header(101, 100), 10_000, None)
+    rgba16 = _png_header(100, 100, bit_depth=16, colour_type=6)
+    assert not refused(rgba16, 10_000, 80_000)
+    assert refused(rgba16, 10_000, 79_999)
+    assert not refused(rgba16, 10_000, None)  # no decoded limit: pixels only
+    assert refused(_png_header(100, 100, colour_type=2), 10_000, 29_999)  # 8-bit RGB: 3 B/px
+
+
+def test_body_deadlines_are_two_seconds_a_mib_and_at_least_ten() -> None:
+    # DUALGRASP_BODY_TIMEOUT_S=0 (automatic), as docs/api.md gives it: 40 s for 20 MiB.
+    from service.middleware import body_deadline_s
+
+    mib = 1024 * 1024
+    assert body_deadline_s(20 * mib) == 40.0
+    assert body_deadline_s(6 * mib) == 12.0
+    assert body_deadline_s(1 * mib) == 10.0
+    assert body_deadline_s(0) == 10.0
+    assert body_deadline_s(20 * mib, 3.0) == 3.0  # a fixed DUALGRASP_BODY_TIMEOUT_S
+
+
+def test_the_heap_is_trimmed_after_a_burst_of_32_mib_once_it_is_over(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    import service.middleware as middleware
+
+    trims: list[int] = []
+    monkeypatch.setattr(middleware, "trim_heap", lambda: trims.append(1))
+    mib = 1024 * 1024
+    budget = middleware.UploadBudget(20 * mib, 256 * mib)
+    for _ in range(3):  # small bodies: the heap is left alone
+        assert budget.take(mib)
+        budget.give(mib)
+    assert trims == []
+    assert budget.take(20 * mib) and budget.take(12 * mib)  # a 32 MiB burst ...
+    budget.give(20 * mib)
+    assert trims == []  # ... not over yet
+    budget.give(12 * mib)
+    assert trims == [1] and budget.held == 0
+    assert budget.take(mib)
+    budget.give(mib)
+    assert trims == [1]  # the peak was reset with the trim
+
+
+async def _chunks(*parts: bytes) -> Any:
+    for part in parts:
+        yield part
+
+
+async def test_a_chunked_body_is_counted_against_the_body_limit(
+    service_client: httpx.AsyncClient, service_app: Any
+) -> None:
+    # No Content-Length (Transfer-Encoding: chunked): the chunks are counted as they
+    # arrive, 413 past DUALGRASP_MAX_BODY_BYTES (2 MB here), and nothing is held after.
+    big = b"x" * 800_000
+    r = await service_client.post(
+        "/v1/grasp", content=_chunks(big, big, big), headers={"content-type": "image/png"}
+    )
+    assert_problem(r, 413, "body_too_large")
+    assert service_app.state.uploads.held == 0
+
+
+async def test_a_body_in_many_chunks_is_planned_and_releases_its_bytes(
+    service_client: httpx.AsyncClient, service_app: Any
+) -> None:
+    body = json.dumps({"boundary": ellipse_boundary()}).encode()
+    pieces = [body[i : i + 1000] for i in range(0, len(body), 1000)]
+    assert len(pieces) >= 3
+    r = await service_client.post(
+        "/v1/grasp", content=_chunks(*pieces), headers={"content-type": JSON}
+    )
+    assert r.status_code == 200, r.text
+    assert service_app.state.uploads.held == 0
+    ready = (await service_client.get("/readyz")).json()
+    assert ready["upload_bytes_held"] == 0
+
+
+@pytest.mark.parametrize("declared", [True, False])
+async def test_a_stalled_body_is_a_408_at_its_deadline(declared: bool) -> None:
+    # The client sends part of its body and then nothing: at DUALGRASP_BODY_TIMEOUT_S it
+    # gets 408 body_timeout (declared length or chunked alike), and its bytes are released.
+    import asyncio
+
+    app = create_app(Settings(workers=1, body_timeout_s=0.2))
+
+    class Pool:
+        alive = True
+
+    app.state.pool = Pool()
+    first = [{"type": "http.request", "body": PART_PNG[:100], "more_body": True}]
+    sent: list[dict[str, Any]] = []
+
+    async def receive() -> dict[str, Any]:
+        if first:
+            return first.pop()
+        await asyncio.Event().wait()  # the rest never comes
+        raise AssertionError
+
+    async def send(message: dict[str, Any]) -> None:
+        sent.append(message)
+
+    framing = (
+        (b"content-length", str(len(PART_PNG)).encode())
+        if declared
+        else (b"transfer-encoding", b"chunked")
+    )
+    scope = {
+        "type": "http", "asgi": {"version": "3.0"}, "http_version": "1.1", "method": "POST",
+        "scheme": "http", "path": "/v1/grasp", "raw_path": b"/v1/grasp", "root_path": "",
+        "query_string": b"", "client": ("127.0.0.1", 1), "server": ("dualgrasp.test", 80),
+        "headers": [(b"host", b"dualgrasp.test"), (b"content-type", b"image/png"), framing],
+    }  # fmt: skip
+    await asyncio.wait_for(app(scope, receive, send), 30)
+    assert [m["status"] for m in sent if m["type"] == "http.response.start"] == [408]
+    body = json.loads(
+        b"".join(m.get("body", b"") for m in sent if m["type"] == "http.response.body")
+    )
+    assert body["code"] == "body_timeout"
+    assert app.state.uploads.held == 0
+
+
+async def test_the_access_log_gives_times_in_ms_to_the_microsecond(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    # The access log line's compute_ms is the worker's figure rounded to 1 µs (3 decimals
+    # of ms), and the grasp's tested count and outcome are carried.
+    import logging
+
+    from service.jobs import Reply
+    from service.middleware import access_log
+
+    class Pool:
+        alive = True
+
+        async def run(self, job: Any) -> Any:
+            return Reply(ok=True, content=b"{}", compute_ms=1.23456789, tested=5, found=True)
+
+    app = create_app(Settings(workers=1))
+    app.state.pool = Pool()
+    records: list[logging.LogRecord] = []
+    handler = logging.Handler()
+    handler.emit = records.append  # type: ignore[method-assign]
+    access_log.addHandler(handler)
+    try:
+        transport = httpx.ASGITransport(app=app)
+        async with httpx.AsyncClient(transport=transport, base_url="http://t") as c:
+            r = await c.post("/v1/grasp", content=PART_PNG, headers={"content-type": "image/png"})
+    finally:
+        access_log.removeHandler(handler)
+    assert r.status_code == 200
+    (record,) = [x for x in records if getattr(x, "route", None) == "/v1/grasp"]
+    assert record.compute_ms == 1.235  # type: ignore[attr-defined]
+    assert (record.tested, record.found, record.status) == (5, True, 200)  # type: ignore[attr-defined]
+
+
+@pytest.mark.parametrize("length", [b"abc", b"-5", b"1e3"])
+async def test_a_content_length_that_is_not_a_number_is_a_400(
+    service_app: Any, length: bytes
+) -> None:
+    sent: list[dict[str, Any]] = []
+
+    async def receive() -> dict[str, Any]:
+        return {"type": "http.request", "body": b"", "more_body": False}
+
+    async def send(message: dict[str, Any]) -> None:
+        sent.append(message)
+
+    scope = {
+        "type": "http", "asgi": {"version": "3.0"}, "http_version": "1.1", "method": "POST",
+        "scheme": "http", "path": "/v1/grasp", "raw_path": b"/v1/grasp", "root_path": "",
+        "query_string": b"", "client": ("127.0.0.1", 1), "server": ("dualgrasp.test", 80),
+        "headers": [(b"host", b"t"), (b"content-type", b"image/png"), (b"content-length", length)],
+    }  # fmt: skip
+    await service_app(scope, receive, send)
+    assert [m["status"] for m in sent if m["type"] == "http.response.start"] == [400]
+    body = json.loads(
+        b"".join(m.get("body", b"") for m in sent if m["type"] == "http.response.body")
+    )
+    assert body["code"] == "malformed_request" and "Content-Length" in body["detail"]
+
+
+def test_glibc_keeps_bodies_of_128_kib_and_more_in_mappings_of_their_own(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    # mallopt(M_MMAP_THRESHOLD, 128 KiB): glibc's malloc.h defines M_MMAP_THRESHOLD as -3
+    # (-1 is M_TRIM_THRESHOLD, -2 M_TOP_PAD), and 128 KiB is its default threshold
+    # (DEFAULT_MMAP_THRESHOLD_MIN), which glibc would otherwise raise after a large free.
+    import ctypes
+
+    from service.middleware import limit_heap_retention
+
+    calls: list[tuple[int, int]] = []
+
+    class Libc:
+        def mallopt(self, param: int, value: int) -> int:
+            calls.append((param, value))
+            return 1
+
+    monkeypatch.setattr(ctypes, "CDLL", lambda name: Libc())
+    limit_heap_retention()
+    assert calls == [(-3, 128 * 1024)]

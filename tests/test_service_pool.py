@@ -8,6 +8,7 @@ import json
 import os
 import signal
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -89,7 +90,26 @@ async def test_a_pool_whose_workers_cannot_start_fails_start_and_leaves_nothing(
     assert pool.pids() == []
 
 
-async def test_repeated_start_failures_fail_waiters_and_report_fatal(tmp_path: Path) -> None:
+def _record_respawn_delays(monkeypatch: pytest.MonkeyPatch) -> list[float]:
+    """The delays the pool asks of the event loop before each respawn, granted at once
+    (a test does not wait out a back-off)."""
+    loop = asyncio.get_running_loop()
+    asked: list[float] = []
+    call_later = loop.call_later
+
+    def record(delay: float, callback: Any, *args: Any) -> Any:
+        if getattr(callback, "__name__", "") == "_spawn":
+            asked.append(delay)
+            delay = 0.0
+        return call_later(delay, callback, *args)
+
+    monkeypatch.setattr(loop, "call_later", record)
+    return asked
+
+
+async def test_repeated_start_failures_fail_waiters_and_report_fatal(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     marker = tmp_path / "broken"
     fatal = asyncio.Event()
     pool = WorkerPool(
@@ -100,8 +120,8 @@ async def test_repeated_start_failures_fail_waiters_and_report_fatal(tmp_path: P
         target=flaky_worker,
         on_fatal=fatal.set,
     )
-    pool.backoff_s = 0.01
     await pool.start()
+    asked = _record_respawn_delays(monkeypatch)
     try:
         assert pool.alive
         marker.touch()
@@ -117,6 +137,9 @@ async def test_repeated_start_failures_fail_waiters_and_report_fatal(tmp_path: P
         assert stats.restarts.get("startup_failed", 0) >= MAX_START_FAILURES
         assert not stats.can_take_work
         assert not pool.alive  # /healthz now fails: a supervisor should restart the process
+        # The worker that died is replaced at once; each failed start is retried after
+        # 0.5 s, then 1, 2, 4 s: a crash loop does not spin the CPU.
+        assert asked[:MAX_START_FAILURES] == [0.0, 0.5, 1.0, 2.0, 4.0]
     finally:
         await pool.close(1)
 
@@ -193,12 +216,15 @@ async def test_cut_running_answers_a_running_job_and_close_stops_its_worker(hold
     await pool.start()
     running = asyncio.ensure_future(pool.run(hold_job(hold)))
     await wait_for(hold.held, "the worker to hold the job")
+    (pid,) = pool.pids()
     pool.cut_running()
     with pytest.raises(ProblemError) as err:
         await asyncio.wait_for(running, 5)
     assert err.value.code == "shutting_down"
     await pool.close(0.1)  # never released: the worker is killed past the grace
     assert pool.pids() == []
+    with pytest.raises(ProcessLookupError):  # the process itself is gone (and reaped)
+        os.kill(pid, 0)
 
 
 async def test_a_hung_idle_worker_is_found_in_the_background(
@@ -232,3 +258,70 @@ async def test_a_hung_idle_worker_is_found_in_the_background(
         with contextlib.suppress(ProcessLookupError):
             os.kill(victim, signal.SIGKILL)
         await pool.close(1)
+
+
+@pytest.mark.parametrize(
+    ("idle", "busy", "waiting", "queue_size", "closing", "takes"),
+    [
+        (1, 0, 0, 0, False, True),  # DUALGRASP_QUEUE_SIZE=0: an idle worker still serves
+        (1, 1, 3, 3, False, True),  # an idle worker, whatever the queue
+        (0, 2, 2, 3, False, True),  # all busy, room in the queue
+        (0, 2, 3, 3, False, False),  # all busy, queue full: 503 queue_full, not ready
+        (0, 0, 0, 3, False, False),  # no worker alive (replacements starting)
+        (2, 0, 0, 3, True, False),  # stopping
+    ],
+)
+def test_a_pool_takes_work_when_a_worker_is_idle_or_the_queue_has_room(
+    idle: int, busy: int, waiting: int, queue_size: int, closing: bool, takes: bool
+) -> None:
+    # What /readyz reports (ready or 503 not_ready) and what a new request meets.
+    from service.pool import PoolStats
+
+    stats = PoolStats(size=2, idle=idle, busy=busy, starting=0, waiting=waiting,
+                      queue_size=queue_size, restarts={}, jobs={}, closing=closing)  # fmt: skip
+    assert stats.can_take_work is takes
+
+
+async def test_a_caller_gone_during_the_ping_gives_its_worker_back(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    # A worker idle for a while is pinged before it gets a job; a caller that goes away
+    # meanwhile must not take the worker with it: once the pong is read the worker is
+    # free again, and the next request is served by it (no restart, no hang). The worker
+    # is stopped (SIGSTOP) so that the ping is certainly still out when the caller leaves.
+    import service.pool as pool_module
+
+    monkeypatch.setattr(pool_module, "PING_AFTER_S", 0.0)  # every take is pinged
+    pool = WorkerPool(1, queue_size=1, timeout_s=60)
+    await pool.start()
+    try:
+        (pid,) = pool.pids()
+        os.kill(pid, signal.SIGSTOP)
+        try:
+            caller = asyncio.ensure_future(pool.run(boundary_job(ellipse_boundary())))
+            await wait_for(lambda: pool.stats().busy == 1, "the worker to be taken")
+            caller.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await caller
+        finally:
+            os.kill(pid, signal.SIGCONT)
+        reply = await asyncio.wait_for(pool.run(boundary_job(ellipse_boundary())), 20)
+        assert reply.ok
+        assert pool.pids() == [pid] and pool.stats().restarts.get("hung", 0) == 0
+    finally:
+        await pool.close(5)
+
+
+async def test_an_idle_worker_that_dies_is_reaped_and_replaced() -> None:
+    # No zombie is left behind: the dead process's exit status is collected at once (its
+    # /proc entry goes), and a new worker takes its place.
+    pool = WorkerPool(1, queue_size=1, timeout_s=60)
+    await pool.start()
+    try:
+        (pid,) = pool.pids()
+        os.kill(pid, signal.SIGKILL)
+        await wait_for(lambda: not os.path.exists(f"/proc/{pid}"), "the dead worker to be reaped")
+        await wait_for(lambda: pool.stats().idle == 1, "its replacement")
+        assert pool.pids() != [pid] and pool.stats().restarts["died"] == 1
+    finally:
+        await pool.close(5)
