@@ -164,7 +164,6 @@ def query_parameter_names() -> frozenset[str]:
 def _build_dependency() -> Any:
     fields = [f for f in grasp_params_fields() if f[0] not in _NOT_QUERY]
     param_names = [name for name, *_ in fields]
-    known = query_parameter_names()
     parameters = [
         inspect.Parameter("request", inspect.Parameter.POSITIONAL_OR_KEYWORD, annotation=Request)
     ]
@@ -181,8 +180,9 @@ def _build_dependency() -> Any:
     # in the threadpool, a round trip of two thread switches on every request for
     # microseconds of parsing. Only the one blocking step, reading a named calibration's
     # file, goes to a thread (see _calibration).
+    # Unknown and repeated parameters are refused before this runs, by the routes'
+    # reject_unknown_query dependency (one check, for every route).
     async def grasp_query(request: Request, **values: Any) -> GraspQuery:
-        _reject_unknown_or_repeated(request.query_params, known)
         calibration = await _calibration(request, values)
         try:
             zones = () if values["keep_out"] is None else parse_zones(values["keep_out"])
