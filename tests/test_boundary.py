@@ -623,3 +623,89 @@ def test_orientation_sign_is_exact_near_degeneracy() -> None:
         Fraction(0.3) - Fraction(0.1)
     ) * (Fraction(0.7) - Fraction(0.1))
     assert _boundary._orient_sign(p, q, r2)[0] == (exact2 > 0) - (exact2 < 0)
+
+
+def _stars(seed: int) -> list[NDArray[np.float64]]:
+    """Closed polygons of 60-120 short edges spread over many grid cells: star polygons
+    (simple), the same with two neighbouring vertices swapped (one small crossing) and
+    with one vertex pinched onto another (touching), on a 0.5 px lattice so that
+    vertices fall on cell lines."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(4):
+        m = int(rng.integers(60, 120))
+        t = np.sort(rng.uniform(0, 2 * np.pi, m))
+        r = rng.uniform(20, 40, m)
+        star = np.column_stack((r * np.cos(t), r * np.sin(t)))
+        swapped, pinched = star.copy(), star.copy()
+        k = int(rng.integers(0, m - 1))
+        swapped[[k, k + 1]] = swapped[[k + 1, k]]
+        pinched[m // 2] = pinched[m // 2 - 7]
+        out += [np.round(p * 2) / 2 for p in (star, swapped, pinched)]
+    return [dedupe(p) for p in out]
+
+
+@pytest.mark.parametrize("shift", [(-7000.0, -3000.0), (4000.0, 2500.0)])
+def test_grid_search_finds_every_crossing_wherever_the_boundary_lies(
+    shift: tuple[float, float], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The grid (taken when no sweep is selective: forced here with a sweep budget of
+    nothing) finds a meeting pair exactly when brute force does, in negative coordinates
+    as in positive ones (its box starts at the lowest extent, spans the largest), with
+    crowded cells refined or not."""
+    monkeypatch.setattr(_boundary, "_SWEEP_PAIRS_PER_EDGE", 0)
+    answers = set()
+    for limit in (_boundary._CELL_LIMIT, 2):
+        monkeypatch.setattr(_boundary, "_CELL_LIMIT", limit)
+        for p in _stars(22):
+            p = p + np.array(shift)
+            m = p.shape[0]
+            a, b = p, np.roll(p, -1, axis=0)
+            i, j = np.triu_indices(m, 2)
+            meet = _boundary._meeting_pair(a, b, i.astype(np.intp), j.astype(np.intp), m)
+            # Adjacent edges folding back (exact: the coordinates are halves).
+            u, v = b - a, np.roll(b - a, -1, axis=0)
+            fold = (u[:, 0] * v[:, 1] == u[:, 1] * v[:, 0]) & (np.einsum("ij,ij->i", u, v) < 0)
+            found = _boundary._first_crossing(p)
+            assert (found is None) == (meet is None and not fold.any())
+            answers.add(found is None)
+    assert answers == {True, False}
+
+
+def test_grid_search_keeps_the_edges_on_its_box_far_from_the_origin(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """At 300 000 px with 0.01 px edges the box's rounding pad (1e-9 of a cell) is below
+    the coordinates' spacing, so the leftmost, vertical edges lie exactly on the box's
+    side: they are still clipped to it (not divided 0 / 0), and a vertex pinched onto one
+    of them is found."""
+    monkeypatch.setattr(_boundary, "_SWEEP_PAIRS_PER_EDGE", 0)
+    k = np.arange(100) / 100.0
+    one, zero = np.ones(100), np.zeros(100)
+    square = np.vstack(
+        (
+            np.column_stack((k, zero)),
+            np.column_stack((one, k)),
+            np.column_stack((1.0 - k, one)),
+            np.column_stack((zero, 1.0 - k)),
+        )
+    )
+    p = square + 300_000.0
+    assert _boundary._first_crossing(p) is None
+    p[390] = p[350]  # a vertex of the top side moved onto the left side
+    p[390, 0] = p[0, 0]
+    assert _boundary._first_crossing(p) is not None
+
+
+def test_orientation_of_pixel_coordinates_beyond_2_to_the_25_is_exact() -> None:
+    """Integers below 2^26 of both signs: the products of their differences need 54
+    bits, so the float determinant (0 here) is not the exact one (1)."""
+    p = np.array([[-67108223.0, -67108269.0]])
+    q = np.array([[67108796.0, 66473846.0]])
+    r = np.array([[26937593.0, 26492670.0]])
+    exact = (Fraction(q[0, 0]) - Fraction(p[0, 0])) * (Fraction(r[0, 1]) - Fraction(p[0, 1])) - (
+        Fraction(q[0, 1]) - Fraction(p[0, 1])
+    ) * (Fraction(r[0, 0]) - Fraction(p[0, 0]))
+    assert exact == 1
+    assert _boundary._orient_sign(p, q, r)[0] == 1
+    assert _boundary._orient_sign(p, r, q)[0] == -1

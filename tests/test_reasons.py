@@ -262,3 +262,26 @@ def test_the_paper_profile_on_a_polygon_of_vertices_says_what_to_give() -> None:
     dense += [[x, 59] for x in range(98, -1, -1)] + [[0, y] for y in range(58, 0, -1)]
     r = dualgrasp.plan_grasp_from_boundary(dense, GraspParams(profile="paper", neighbors=2))
     assert "resamples" not in (r.reason or "")
+
+
+@pytest.mark.parametrize(("offset", "round_"), [(0.0, True), (3.0, True), (20.0, False)])
+def test_the_round_verdict_measures_how_far_the_normals_lines_pass_from_the_centre(
+    offset: float, round_: bool
+) -> None:
+    """A circle of radius 50 px with its exact (radial) normals and its centre of mass
+    ``offset`` px from its centre: every normal's line passes through the centre, so its
+    distance to the centre of mass is ``offset |sin(theta)|``, whose median over the
+    circle is ``offset sin(pi / 4)``. Round when that is small beside the radius."""
+    from dualgrasp._reasons import _measured_round
+
+    theta = np.linspace(0.0, 2 * np.pi, 2000, endpoint=False)
+    normal = np.column_stack((np.cos(theta), np.sin(theta)))
+    boundary = dualgrasp.Boundary(
+        points=50.0 * normal,
+        center_of_mass=offset * np.array([0.6, 0.8]),
+        area=float(np.pi * 2500),
+    )
+    normals = dualgrasp.Normals(normals=-normal, fit_error=np.zeros(len(theta)))
+    is_round, reach = _measured_round(boundary, normals)
+    assert is_round is round_
+    assert reach == pytest.approx(offset * np.sin(np.pi / 4), rel=1e-3, abs=1e-9)
