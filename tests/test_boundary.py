@@ -692,8 +692,7 @@ def test_grid_search_keeps_the_edges_on_its_box_far_from_the_origin(
     )
     p = square + 300_000.0
     assert _boundary._first_crossing(p) is None
-    p[390] = p[350]  # a vertex of the top side moved onto the left side
-    p[390, 0] = p[0, 0]
+    p[250] = p[350]  # a vertex of the top side moved onto one of the left side
     assert _boundary._first_crossing(p) is not None
 
 

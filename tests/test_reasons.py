@@ -285,3 +285,59 @@ def test_the_round_verdict_measures_how_far_the_normals_lines_pass_from_the_cent
     is_round, reach = _measured_round(boundary, normals)
     assert is_round is round_
     assert reach == pytest.approx(offset * np.sin(np.pi / 4), rel=1e-3, abs=1e-9)
+
+
+def _counts(k: int, **kw: Any) -> Any:
+    from dualgrasp._reasons import Counts
+
+    from .wrench_sets import as_candidates, random_wrenches
+
+    cands = as_candidates(random_wrenches(np.random.default_rng(k), k))
+    base = dict(boundary_points=100, passed_fit=80, region_removed=0, ruled=k, retried=False)
+    return Counts(**{**base, **kw}, cands=cands, noise=0.0)
+
+
+def _reason(counts: Any, profile: str = "robust", step: float = 1.0) -> tuple[str, str]:
+    from dualgrasp._reasons import no_grasp_reason
+
+    t = np.arange(0.0, 40.0, step)
+    sides = [(t, 0 * t), (40 + 0 * t, t), (40 - t, 40 + 0 * t), (0 * t, 40 - t)]
+    square = np.vstack([np.column_stack(side) for side in sides])
+    centre = np.array([20.0, 20.0])
+    boundary = dualgrasp.Boundary(points=square, center_of_mass=centre, area=1600.0)
+    normals = dualgrasp.Normals(normals=np.zeros_like(square), fit_error=np.zeros(len(square)))
+    params = GraspParams(profile=profile, contact_tolerance=2.0, max_fit_error=1.0)
+    params = params.with_profile_defaults()
+    return no_grasp_reason(counts, params, False, 0.0, boundary, normals)
+
+
+def test_four_candidates_are_enough_to_search_and_three_are_not() -> None:
+    """The search needs four: four candidates (under the contact-region rule or not) is a
+    search that found no closure, three is no candidates."""
+    assert _reason(_counts(4))[0] == "no_force_closure"
+    assert _reason(_counts(4, region_removed=5, ruled=4))[0] == "no_force_closure"
+    assert _reason(_counts(3))[0] == "no_candidates"
+    code, text = _reason(_counts(3, region_removed=5, ruled=3))
+    assert code == "no_candidates" and "too small for its contact regions" in text
+    # Four left by the rule: the rule is not what stopped it (the search's own three are).
+    code, text = _reason(_counts(3, region_removed=5, ruled=4))
+    assert code == "no_candidates" and "too small for its contact regions" not in text
+
+
+def test_the_rule_free_retry_is_reported_from_four_candidates() -> None:
+    """Searched again without the rule on four candidates: the text says what that found;
+    on three there was nothing to search, and it says nothing of it."""
+    four = _counts(2, region_removed=5, ruled=2, retried=True, retry_candidates=4)
+    assert "without the rule no four are in force closure" in _reason(four)[1]
+    three = _counts(2, region_removed=5, ruled=2, retried=True, retry_candidates=3)
+    assert "and without the rule" not in _reason(three)[1]
+
+
+@pytest.mark.parametrize(("step", "sparse"), [(1.0, False), (1.4, False), (1.6, True), (4.0, True)])
+def test_the_paper_profile_calls_points_sparse_beyond_one_and_a_half_px(
+    step: float, sparse: bool
+) -> None:
+    """A boundary given as points more than 1.5 px apart (the median step; a pixel walk's
+    steps are 1 and 1.41 px) is told it gives too few points for the paper profile."""
+    text = _reason(_counts(3), profile="paper", step=step)[1]
+    assert ("one per boundary pixel" in text) is sparse
