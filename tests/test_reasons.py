@@ -297,7 +297,9 @@ def _counts(k: int, **kw: Any) -> Any:
     return Counts(**{**base, **kw}, cands=cands, noise=0.0)
 
 
-def _reason(counts: Any, profile: str = "robust", step: float = 1.0) -> tuple[str, str]:
+def _reason(
+    counts: Any, profile: str = "robust", step: float = 1.0, **params_kw: Any
+) -> tuple[str, str]:
     from dualgrasp._reasons import no_grasp_reason
 
     t = np.arange(0.0, 40.0, step)
@@ -306,7 +308,7 @@ def _reason(counts: Any, profile: str = "robust", step: float = 1.0) -> tuple[st
     centre = np.array([20.0, 20.0])
     boundary = dualgrasp.Boundary(points=square, center_of_mass=centre, area=1600.0)
     normals = dualgrasp.Normals(normals=np.zeros_like(square), fit_error=np.zeros(len(square)))
-    params = GraspParams(profile=profile, contact_tolerance=2.0, max_fit_error=1.0)
+    params = GraspParams(profile=profile, contact_tolerance=2.0, max_fit_error=1.0, **params_kw)
     params = params.with_profile_defaults()
     return no_grasp_reason(counts, params, False, 0.0, boundary, normals)
 
@@ -341,3 +343,10 @@ def test_the_paper_profile_calls_points_sparse_beyond_one_and_a_half_px(
     steps are 1 and 1.41 px) is told it gives too few points for the paper profile."""
     text = _reason(_counts(3), profile="paper", step=step)[1]
     assert ("one per boundary pixel" in text) is sparse
+
+
+def test_no_force_closure_names_the_margin_the_search_required() -> None:
+    """With a margin the search asked more than closure: the reason says so."""
+    code, text = _reason(_counts(6), margin=0.05)
+    assert code == "no_force_closure" and "with epsilon >= 0.05" in text
+    assert "epsilon >=" not in _reason(_counts(6))[1]

@@ -22,6 +22,7 @@ from dualgrasp._significance import (
     TILT_PER_NOISE,
     closure_probability,
     look_elsewhere,
+    normal_uncertainty,
 )
 from dualgrasp._subpixel import GREY_EDGE_NOISE, STAIRCASE_NOISE, picture_noise
 
@@ -197,3 +198,15 @@ def test_the_same_picture_gives_the_same_answer_byte_for_byte() -> None:
         da.pop("timings_ms"), db.pop("timings_ms")
         assert da == db
         assert a.quality.closure_probability == b.quality.closure_probability
+
+
+def test_normal_uncertainty_is_set_by_the_window_length_in_px() -> None:
+    """A tangent fitted over a window tilts by the noise over the window's length in px
+    (steps times spacing): 10 steps of 2 px tilt as 20 of 1 px, half as much as 10 of
+    1 px; a window of no step counts as one step; no noise, no tilt."""
+    steps = np.array([10, 20, 0, 1])
+    wide = normal_uncertainty(0.5, steps, 2.0)
+    np.testing.assert_allclose(wide, normal_uncertainty(0.5, 2 * steps.clip(1), 1.0), rtol=1e-12)
+    np.testing.assert_allclose(wide, 0.5 * normal_uncertainty(0.5, steps, 1.0), rtol=1e-12)
+    assert wide[2] == wide[3]
+    assert not normal_uncertainty(0.0, steps, 2.0).any()
