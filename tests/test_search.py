@@ -202,3 +202,29 @@ def test_a_group_with_a_degenerate_face_has_epsilon_zero() -> None:
     flat[2] = flat[0]  # two equal wrenches: the faces through both have no normal
     eps = simplex_epsilon(np.stack([good, flat]))
     assert eps[0] > 0 and eps[1] == 0.0
+
+
+def _near_singular_triples(seed: int, count: int) -> np.ndarray:
+    """(count, 3, 3) triples ``a, b, c`` with ``c`` nearly in the plane of ``a`` and
+    ``b``, each vector's components of very different sizes (1e-8 to 1e8), so that the
+    determinant is of the order of its own rounding error, one term dominating it."""
+    rng = np.random.default_rng(seed)
+    scale = 10.0 ** rng.uniform(-8, 8, (count, 2, 3))
+    a, b = rng.uniform(-1, 1, (2, count, 3)) * scale.transpose(1, 0, 2)
+    mix = rng.uniform(-1, 1, (count, 2, 1))
+    c = (mix[:, 0] * a + mix[:, 1] * b) * (1.0 + rng.uniform(-1, 1, (count, 3)) * 1e-15)
+    return np.stack((a, b, c), axis=1)
+
+
+def test_single_group_closure_signs_are_exact_near_singular_triples() -> None:
+    """``is_force_closure``'s per-group determinant (Python floats, the float filter with
+    its error bound, the exact fallback) has the exact sign of the floats' determinant,
+    on triples whose float value is within its rounding of zero: a bound that
+    underestimates any term of the error lets a wrong sign through."""
+    from dualgrasp._closure import _det_sign_of
+
+    triples = _near_singular_triples(22, 3000)
+    got = [_det_sign_of(*(tuple(float(v) for v in row) for row in t)) for t in triples]
+    want = [det_sign_reference(*t) for t in triples]
+    assert got == want
+    assert np.array_equal(det_sign(triples[:, 0], triples[:, 1], triples[:, 2]), want)
