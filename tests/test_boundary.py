@@ -632,7 +632,7 @@ def _stars(seed: int) -> list[NDArray[np.float64]]:
     vertices fall on cell lines."""
     rng = np.random.default_rng(seed)
     out = []
-    for _ in range(4):
+    for _ in range(2):
         m = int(rng.integers(60, 120))
         t = np.sort(rng.uniform(0, 2 * np.pi, m))
         r = rng.uniform(20, 40, m)

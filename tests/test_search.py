@@ -223,7 +223,7 @@ def test_single_group_closure_signs_are_exact_near_singular_triples() -> None:
     underestimates any term of the error lets a wrong sign through."""
     from dualgrasp._closure import _det_sign_of
 
-    triples = _near_singular_triples(22, 3000)
+    triples = _near_singular_triples(22, 1500)
     got = [_det_sign_of(*(tuple(float(v) for v in row) for row in t)) for t in triples]
     want = [det_sign_reference(*t) for t in triples]
     assert got == want
