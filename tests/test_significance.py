@@ -21,6 +21,7 @@ from dualgrasp._significance import (
     MIN_CLOSURE_PROBABILITY,
     TILT_PER_NOISE,
     closure_probability,
+    epsilon_lower_bound,
     look_elsewhere,
     normal_uncertainty,
 )
@@ -210,3 +211,15 @@ def test_normal_uncertainty_is_set_by_the_window_length_in_px() -> None:
     np.testing.assert_allclose(wide, 0.5 * normal_uncertainty(0.5, steps, 1.0), rtol=1e-12)
     assert wide[2] == wide[3]
     assert not normal_uncertainty(0.0, steps, 2.0).any()
+
+
+@pytest.mark.parametrize("rho", [1.0, 10 * np.sqrt(2), 40.0])
+def test_epsilon_lower_bound_without_uncertainty_is_the_grasps_epsilon(rho: float) -> None:
+    """With exact normals every draw is the grasp itself: the bound is its epsilon, of the
+    wrenches (n, (p x n) / rho) built here, in the torque units ``rho`` sets."""
+    pts, nrm = _square_grasp()
+    tau = pts[:, 0] * nrm[:, 1] - pts[:, 1] * nrm[:, 0]
+    wrenches = np.column_stack((nrm, tau / rho))
+    want = dualgrasp.ferrari_canny_epsilon(wrenches)
+    assert want > 0
+    assert epsilon_lower_bound(pts, nrm, np.zeros(4), rho) == pytest.approx(want, rel=1e-12)
