@@ -31,9 +31,10 @@ def direct(pts: np.ndarray, min_distance: float, com_inside: bool, max_span: flo
 
 
 GRID = np.array(list(itertools.product(range(-2, 3), repeat=2)), dtype=np.float64)
+# 0.8 px: below one px, only coincident contacts are refused on the integer grid.
 SETTINGS = [
     (md, com, span)
-    for md, com, span in itertools.product([0.0, 2.0, 2.5], [False, True], [None, 4.5, 5.0])
+    for md, com, span in itertools.product([0.0, 0.8, 2.0, 2.5], [False, True], [None, 4.5, 5.0])
 ]
 
 
