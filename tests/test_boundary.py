@@ -677,8 +677,8 @@ def test_grid_search_keeps_the_edges_on_its_box_far_from_the_origin(
 ) -> None:
     """At 300 000 px with 0.01 px edges the box's rounding pad (1e-9 of a cell) is below
     the coordinates' spacing, so the leftmost, vertical edges lie exactly on the box's
-    side: they are still clipped to it (not divided 0 / 0), and a vertex pinched onto one
-    of them is found."""
+    side, as the rightmost on its far side: they are still clipped to it (not divided
+    0 / 0, not left out), and a vertex pinched onto one of them is found."""
     monkeypatch.setattr(_boundary, "_SWEEP_PAIRS_PER_EDGE", 0)
     k = np.arange(100) / 100.0
     one, zero = np.ones(100), np.zeros(100)
@@ -692,8 +692,12 @@ def test_grid_search_keeps_the_edges_on_its_box_far_from_the_origin(
     )
     p = square + 300_000.0
     assert _boundary._first_crossing(p) is None
-    p[250] = p[350]  # a vertex of the top side moved onto one of the left side
-    assert _boundary._first_crossing(p) is not None
+    left = p.copy()
+    left[250] = left[350]  # a vertex of the top side moved onto one of the left side
+    assert _boundary._first_crossing(left) is not None
+    right = p.copy()
+    right[250] = right[150]  # and one onto the right side, on the box's far side
+    assert _boundary._first_crossing(right) is not None
 
 
 def test_orientation_of_pixel_coordinates_beyond_2_to_the_25_is_exact() -> None:
