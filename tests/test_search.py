@@ -228,3 +228,13 @@ def test_single_group_closure_signs_are_exact_near_singular_triples() -> None:
     want = [det_sign_reference(*t) for t in triples]
     assert got == want
     assert np.array_equal(det_sign(triples[:, 0], triples[:, 1], triples[:, 2]), want)
+
+
+def test_a_face_whose_normal_underflows_is_degenerate() -> None:
+    """Three wrenches 1e-160 apart span a face whose normal's length squares to below the
+    smallest double (0 computed): it is a degenerate face, distance 0, not its normal's
+    subnormal dot product over a placeholder length."""
+    from dualgrasp._closure import simplex_epsilon
+
+    w = np.array([[1.0, 0.0, 0.0], [1.0, 1e-160, 0.0], [1.0, 0.0, 1e-160], [-1.0, -1.0, -1.0]])
+    assert simplex_epsilon(w[None])[0] == 0.0
