@@ -712,3 +712,16 @@ def test_orientation_of_pixel_coordinates_beyond_2_to_the_25_is_exact() -> None:
     assert exact == 1
     assert _boundary._orient_sign(p, q, r)[0] == 1
     assert _boundary._orient_sign(p, r, q)[0] == -1
+
+
+def test_grid_lists_an_edge_in_every_cell_it_crosses() -> None:
+    """An edge across a cell line (from column 0 into column 1) crossed, in column 0, by
+    an edge lying in that column alone: the pair is found in the cell they share."""
+    a = np.array([[0.6, 0.5], [5.0, 5.0], [0.7, 0.2], [9.0, 9.0]])
+    b = np.array([[1.05, 0.5], [5.5, 5.0], [0.7, 0.8], [9.5, 9.0]])
+    ids = np.array([0, 2], dtype=np.intp)
+    found = _boundary._grid_crossing(a, b, ids, 4, np.zeros(2), 2.0, 1.0, 0)
+    assert found == (0, 2)
+    # The same across a row line.
+    a2, b2 = a[:, ::-1].copy(), b[:, ::-1].copy()
+    assert _boundary._grid_crossing(a2, b2, ids, 4, np.zeros(2), 2.0, 1.0, 0) == (0, 2)
