@@ -21,7 +21,9 @@ from dualgrasp._significance import (
     MIN_CLOSURE_PROBABILITY,
     TILT_PER_NOISE,
     closure_probability,
+    epsilon_lower_bound,
     look_elsewhere,
+    normal_uncertainty,
 )
 from dualgrasp._subpixel import GREY_EDGE_NOISE, STAIRCASE_NOISE, picture_noise
 
@@ -197,3 +199,27 @@ def test_the_same_picture_gives_the_same_answer_byte_for_byte() -> None:
         da.pop("timings_ms"), db.pop("timings_ms")
         assert da == db
         assert a.quality.closure_probability == b.quality.closure_probability
+
+
+def test_normal_uncertainty_is_set_by_the_window_length_in_px() -> None:
+    """A tangent fitted over a window tilts by the noise over the window's length in px
+    (steps times spacing): 10 steps of 2 px tilt as 20 of 1 px, half as much as 10 of
+    1 px; a window of no step counts as one step; no noise, no tilt."""
+    steps = np.array([10, 20, 0, 1])
+    wide = normal_uncertainty(0.5, steps, 2.0)
+    np.testing.assert_allclose(wide, normal_uncertainty(0.5, 2 * steps.clip(1), 1.0), rtol=1e-12)
+    np.testing.assert_allclose(wide, 0.5 * normal_uncertainty(0.5, steps, 1.0), rtol=1e-12)
+    assert wide[2] == wide[3]
+    assert not normal_uncertainty(0.0, steps, 2.0).any()
+
+
+@pytest.mark.parametrize("rho", [1.0, 10 * np.sqrt(2), 40.0])
+def test_epsilon_lower_bound_without_uncertainty_is_the_grasps_epsilon(rho: float) -> None:
+    """With exact normals every draw is the grasp itself: the bound is its epsilon, of the
+    wrenches (n, (p x n) / rho) built here, in the torque units ``rho`` sets."""
+    pts, nrm = _square_grasp()
+    tau = pts[:, 0] * nrm[:, 1] - pts[:, 1] * nrm[:, 0]
+    wrenches = np.column_stack((nrm, tau / rho))
+    want = dualgrasp.ferrari_canny_epsilon(wrenches)
+    assert want > 0
+    assert epsilon_lower_bound(pts, nrm, np.zeros(4), rho) == pytest.approx(want, rel=1e-12)
