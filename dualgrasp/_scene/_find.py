@@ -21,6 +21,7 @@ from ._regions import (
     MIN_SURROUND_SHARE,
     SURROUND_BAND,
     _carriers,
+    _continues_into,
     _cut_edges,
     _edge_evidence,
     _fill_specks,
@@ -293,6 +294,7 @@ def find_parts(
                 refused,
                 floor,
             )
+        _refuse_fragments(labels, stats, kept, refused, (x0, y0))
     if not kept:
         largest = int(stats[1:, cv2.CC_STAT_AREA].max()) if n > 1 else 0
         raise NoObjectError(
@@ -475,6 +477,36 @@ def _refuse_enclosed(
             f"{MIN_SURROUND_SHARE:.0%}, and what it lies on has an edge (a step of {step:.0f} "
             "grey levels): it lies on another object (a print, a label, letters or a mark on "
             "a part), not on the background"
+        )
+
+
+def _refuse_fragments(
+    labels: NDArray[np.int32],
+    stats: NDArray[np.int32],
+    kept: list[int],
+    refused: dict[int, str],
+    origin: tuple[int, int],
+) -> None:
+    """List as no part (in ``refused``) every region of ``kept`` that continues into a
+    region already refused (:func:`._regions._continues_into`): a fragment of an object
+    the threshold cut apart, not a whole part on the background. ``origin`` is the work
+    area's corner (px), for the text."""
+    before = {k for k in kept if k in refused}
+    for k in kept:
+        if k in refused:
+            continue
+        j = _continues_into(labels, stats, k, before)
+        if j is None:
+            continue
+        x, y = (
+            int(stats[j, cv2.CC_STAT_LEFT]) + origin[0],
+            int(stats[j, cv2.CC_STAT_TOP]) + origin[1],
+        )
+        refused[k] = (
+            f"it continues, within {SURROUND_BAND[1]} px of its outline, into a region that "
+            f"is no part ({int(stats[j, cv2.CC_STAT_AREA])} px, its box at {x}, {y}): a "
+            "fragment of a larger object that the threshold cut apart (along print, shading "
+            "or texture), not a whole part on the background"
         )
 
 

@@ -471,3 +471,51 @@ def _support_holes(
         )
         found.append((np.array([bx + x0, by + y0], np.int32), mask, share, edge))
     return found
+
+
+def _continues_into(
+    labels: NDArray[np.int32],
+    stats: NDArray[np.int32],
+    k: int,
+    refused: set[int],
+) -> int | None:
+    """The region of ``refused`` (none reaching the work area's edge) that the ring
+    ``SURROUND_BAND`` px outside region ``k``'s outline meets most, or ``None``.
+
+    A fragment of an object is a region of the parts' class that the threshold cut out of
+    a larger one along interior print, shading or texture: across that stretch of its
+    outline lies, a few px away, the rest of the object, a region too, which failed on
+    its own evidence (an outline across flat picture, a surround that is no background).
+    Blob analysis takes a blob as an object only when it is an object *on the background*
+    (Gonzalez & Woods, *Digital Image Processing*, 4th ed., 2018, section 10.3 and chapter
+    11: a region and its adjacency); a region adjacent to a region that is no part is not
+    a whole object on the background, so it is no part either. A region refused that
+    reaches the work area's edge is a support the parts lie on (a sheet, a tray, the
+    table's other board: :func:`._find._parts_on_supports`), whose holes are parts: not
+    counted. Only the refusals already made count (no chain of refusals spreads through
+    a row of parts).
+    """
+    if not refused:
+        return None
+    h, w = labels.shape
+    bx, by = int(stats[k, cv2.CC_STAT_LEFT]), int(stats[k, cv2.CC_STAT_TOP])
+    bw, bh = int(stats[k, cv2.CC_STAT_WIDTH]), int(stats[k, cv2.CC_STAT_HEIGHT])
+    pad = SURROUND_BAND[1] + 1
+    x0, y0 = max(bx - pad, 0), max(by - pad, 0)
+    x1, y1 = min(bx + bw + pad, w), min(by + bh + pad, h)
+    window = labels[y0:y1, x0:x1]
+    region = (window == k).view(np.uint8)
+    # The whole ring out to SURROUND_BAND[1]: a neighbour within 3 px reaches beyond.
+    far = np.ones((2 * SURROUND_BAND[1] + 1,) * 2, np.uint8)
+    ring = cv2.subtract(cv2.dilate(region, far), region).astype(bool)
+    found = window[ring]
+    found = found[(found > 0) & (found != k)]
+    if found.size == 0:
+        return None
+    counts = np.bincount(found)
+    for j in np.argsort(-counts, kind="stable").tolist():
+        if counts[j] == 0:
+            break
+        if j in refused and not _cut_edges(stats, j, w, h):
+            return int(j)
+    return None
