@@ -302,11 +302,16 @@ SURROUND_BAND = (3, 8)
 MIN_SURROUND_SHARE = 0.5
 #: ... a ring pixel being background when its grey level departs from the background
 #: surface by no more than the fit's tolerance (its noise) or this share of the region's
-#: own contrast (the median departure of its pixels), whichever is larger: a quarter is
-#: halfway from the background to a threshold halfway between it and the region. On the
-#: photographs a part on the background (a tile, a sheet, a scanner's lid under it) has
-#: its surround within 0.12 of its contrast, a key's engraved letters within 0.19 to 0.7.
-SURROUND_CONTRAST = 0.25
+#: own contrast (the median departure of its pixels), whichever is larger: what the
+#: region's own edge, blurred by up to 5 px (the Gaussian's sigma: a soft phone photo),
+#: leaves of its contrast at the ring's middle, 5.5 px out (Phi(-5.5 / 5) = 0.14); what
+#: departs by more lies under the ring, not the region's blur. On the photographs a part
+#: on the background has its surround within 0.10 of its contrast (rice under a lamp;
+#: a tile, a sheet, a scanner's lid under it within 0.06), a carrier 0.17 or more (a
+#: light jigsaw piece under the shadow band of its edge on a scanner 0.17 to 0.23, a
+#: key's engraved letters 0.19 to 0.8, the paper's marks on an A4 sheet 0.12 to 0.14,
+#: which stay parts).
+SURROUND_CONTRAST = 0.15
 #: Pixels of a region read for its contrast (a median: a few thousand fix it to well
 #: within a grey level).
 CONTRAST_SAMPLES = 1 << 14
@@ -354,10 +359,10 @@ def _surround_share(
             - _surface_at(coef, size, inside_rows + y0, inside_cols + x0)
         )
     )
-    # The surround is background within the noise, or within a quarter of the region's
-    # own contrast: halfway from the background to the threshold that would cut the
-    # region out of it (which lies halfway to the region). What the region lies on
-    # when it is no part, its carrier, differs from the background by more.
+    # The surround is background within the noise, or within what the region's own
+    # blurred edge leaves at the ring (SURROUND_CONTRAST of its contrast). What the
+    # region lies on when it is no part, its carrier, differs from the background by
+    # more: a light piece beside its edge's shadow band, a key under its letters.
     tolerance = max(tolerance, SURROUND_CONTRAST * abs(own))
     return float(np.count_nonzero(np.abs(off) <= tolerance)) / float(rows.size)
 
