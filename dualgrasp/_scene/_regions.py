@@ -492,9 +492,10 @@ def _continues_into(
     outline lies, a few px away, the rest of the object, a region too, which failed on
     its own evidence (an outline across flat picture, a surround that is no background).
     Blob analysis takes a blob as an object only when it is an object *on the background*
-    (Gonzalez & Woods, *Digital Image Processing*, 4th ed., 2018, section 10.3 and chapter
-    11: a region and its adjacency); a region adjacent to a region that is no part is not
-    a whole object on the background, so it is no part either. A region refused that
+    (:func:`._find._refuse_enclosed`); read on the regions' adjacency (the region
+    adjacency graph of scikit-image's ``skimage.graph.RAG``, its edges here the regions
+    within ``SURROUND_BAND[1]`` px of each other), a region adjacent to a region that is
+    no part is not a whole object on the background, so it is no part either. A region refused that
     reaches the work area's edge is a support the parts lie on (a sheet, a tray, the
     table's other board: :func:`._find._parts_on_supports`), whose holes are parts: not
     counted. Only the refusals already made count (no chain of refusals spreads through
