@@ -45,6 +45,7 @@ from ._scene import (
     part_mask,
     work_area,
 )
+from ._scene._split import TOUCHING
 from ._search import search_grasp
 from ._significance import (
     MIN_CLOSURE_PROBABILITY,
@@ -372,6 +373,9 @@ def _plan_part(
     """One part: its boundary with the frame marked, then the per-boundary pipeline."""
     if part.not_a_part is not None:
         # Listed so that the caller sees it, never planned.
+        if part.not_a_part.startswith(TOUCHING):
+            why = f"region {part.id} is {part.not_a_part}"
+            return _refused(None, params, clock, image, why, "parts_touching")
         why = f"region {part.id} is no part: {part.not_a_part}"
         return _refused(None, params, clock, image, why, "not_a_part")
     refuse = part.touches_border and params.truncated == "refuse"

@@ -50,6 +50,7 @@ ReasonCode = Literal[
     "not_significant",
     "search_exhausted",
     "not_a_part",
+    "parts_touching",
     # The cell's constraints: keep_out, max_span, min_region.
     "keep_out",
     "beyond_reach",

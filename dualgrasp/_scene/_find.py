@@ -30,6 +30,7 @@ from ._regions import (
     _support_holes,
     _surround_share,
 )
+from ._split import TOUCHING, _touching
 
 #: Default ``min_area``: this share of the picture (or the work area), at least
 #: ``MIN_AREA_PX`` and at most ``MIN_AREA_MAX_PX``; smaller regions are specks (noise,
@@ -295,6 +296,7 @@ def find_parts(
                 floor,
             )
         _refuse_fragments(labels, stats, kept, refused, (x0, y0))
+        _refuse_touching(labels, stats, kept, refused, limit)
     if not kept:
         largest = int(stats[1:, cv2.CC_STAT_AREA].max()) if n > 1 else 0
         raise NoObjectError(
@@ -507,6 +509,39 @@ def _refuse_fragments(
             f"is no part ({int(stats[j, cv2.CC_STAT_AREA])} px, its box at {x}, {y}): a "
             "fragment of a larger object that the threshold cut apart (along print, shading "
             "or texture), not a whole part on the background"
+        )
+
+
+def _refuse_touching(
+    labels: NDArray[np.int32],
+    stats: NDArray[np.int32],
+    kept: list[int],
+    refused: dict[int, str],
+    limit: int,
+) -> None:
+    """List as touching parts (in ``refused``, the text beginning with
+    :data:`._split.TOUCHING`) every region of ``kept`` that is two convex pieces of
+    ``limit`` px or more touching through a narrow neck (:func:`._split._touching`):
+    grasped as one part, its contacts and centre of mass would be neither's."""
+    h, w = labels.shape
+    for k in kept:
+        if k in refused:
+            continue
+        bx, by = int(stats[k, cv2.CC_STAT_LEFT]), int(stats[k, cv2.CC_STAT_TOP])
+        bw, bh = int(stats[k, cv2.CC_STAT_WIDTH]), int(stats[k, cv2.CC_STAT_HEIGHT])
+        x0, y0 = max(bx - 1, 0), max(by - 1, 0)
+        mask = np.ascontiguousarray(
+            (labels[y0 : min(by + bh + 1, h), x0 : min(bx + bw + 1, w)] == k).view(np.uint8)
+        )
+        found = _touching(mask, limit)
+        if found is None:
+            continue
+        neck, thinner = found
+        refused[k] = TOUCHING + (
+            f"convex pieces of {limit} px or more meet through a neck {neck:.0f} px wide, "
+            f"less than half the thinner one's width ({thinner:.0f} px), between two "
+            "concavities of the outline: parts that touch, to be split (a mask, or moved "
+            "apart), not one part"
         )
 
 

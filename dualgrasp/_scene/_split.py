@@ -1,0 +1,100 @@
+"""Touching parts: a region that is two convex parts touching through a narrow neck
+(:func:`_touching`), refused as one part (``reason_code`` ``parts_touching``).
+
+Parts of one shade that touch are one region of any threshold; grasped as one, the
+contacts and the centre of mass are those of neither. Clumps of convex objects (rice
+grains, tablets, sweets, washers) are split in the literature at *pairs of concavity
+points*: the deepest points of the outline's convexity defects (its recesses from the
+convex hull, OpenCV's ``cv2.convexityDefects``), two of them joined by a chord that cuts
+the clump into convex pieces (Farhan, Yli-Harja & Niemisto, "A novel method for
+splitting clumps of convex objects incorporating image intensity and using rectangular
+window-based concavity point-pair search", *Pattern Recognition* 46(3), 2013; Kumar et
+al., "Automated detection of cells in clumps", 2006). A single part has such pairs too
+(a screw's head and shank, a T): there the chord is as wide as the thinner piece, while
+two parts touch through a neck much narrower than both (two grains tip to side).
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+#: The text a region refused as touching parts begins with: the planner answers it with
+#: ``reason_code`` ``parts_touching`` (``not_a_part`` for every other refusal).
+TOUCHING = "two parts touching: "
+#: Recesses of the outline shallower than this (px) are its roughness (the threshold's
+#: and JPEG's pixel steps), no concavity.
+MIN_DEFECT_DEPTH = 2.0
+#: The deepest concavities considered (a clump of two has two; more only cost pairs).
+MAX_DEFECTS = 8
+#: A piece is convex when its area is at least this share of its convex hull's
+#: (solidity; a rice grain or a coin 0.95 to 1 in a threshold's pixels, a jigsaw piece,
+#: a key or a bracket far below).
+MIN_SOLIDITY = 0.9
+#: Two pieces touch when the neck between them (the chord) is narrower than this share
+#: of the thinner piece's width (the diameter of its largest inscribed disc): a part's
+#: own waist (a screw's shank under its head, a T's stem) is as wide as the thinner
+#: piece, two parts touching meet in a neck of a fraction of it.
+MAX_NECK = 0.5
+
+
+def _touching(mask: NDArray[np.uint8], min_piece: int) -> tuple[float, float] | None:
+    """Whether the region ``mask`` (1 on it, a window around its bounding box with a
+    margin of a pixel at least) is two convex pieces of ``min_piece`` px or more touching
+    through a neck: the neck's width and the thinner piece's width (px), or ``None``.
+
+    Every pair of the outline's ``MAX_DEFECTS`` deepest convexity defects (deeper than
+    ``MIN_DEFECT_DEPTH``) whose chord is shorter than ``MAX_NECK`` of the region's own
+    width is tried: the mask cut along the chord must fall into exactly two pieces of
+    ``min_piece`` px or more, each of solidity ``MIN_SOLIDITY`` at least, and the chord
+    be shorter than ``MAX_NECK`` of the thinner's width.
+    """
+    contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    if len(contours) != 1 or len(contours[0]) < 8:
+        return None
+    outline = contours[0]
+    points = outline.reshape(-1, 2)
+    hull = cv2.convexHull(outline, returnPoints=False)
+    if hull is None or len(hull) < 4:
+        return None
+    try:
+        # Rows of start, end, farthest point, depth * 256; None (no recess) fails the
+        # conversion.
+        found = np.asarray(cv2.convexityDefects(outline, hull), np.int64).reshape(-1, 4)
+    except (cv2.error, TypeError):  # a self-touching outline (a one-px bridge): no order
+        return None
+    deep = found[found[:, 3] / 256.0 >= MIN_DEFECT_DEPTH]
+    if len(deep) < 2:
+        return None
+    deep = deep[np.argsort(-deep[:, 3], kind="stable")[:MAX_DEFECTS]]
+    far = points[deep[:, 2]].astype(np.float64)
+    dist = cv2.distanceTransform(mask, cv2.DIST_L2, 5)
+    width = 2.0 * float(dist.max())
+    for i, j in itertools.combinations(range(len(far)), 2):
+        neck = float(np.hypot(*(far[i] - far[j])))
+        if neck >= MAX_NECK * width:
+            continue
+        cut = mask.copy()
+        a = (int(far[i, 0]), int(far[i, 1]))
+        b = (int(far[j, 0]), int(far[j, 1]))
+        cv2.line(cut, a, b, 0, 2)
+        n, labels, stats, _ = cv2.connectedComponentsWithStats(cut, connectivity=4)
+        big = [k for k in range(1, n) if stats[k, cv2.CC_STAT_AREA] >= min_piece]
+        if len(big) != 2:
+            continue
+        thinner = np.inf
+        convex = True
+        for k in big:
+            piece = (labels == k).view(np.uint8)
+            rim, _ = cv2.findContours(piece, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+            hull_area = cv2.contourArea(cv2.convexHull(np.vstack(rim)))
+            if hull_area <= 0 or stats[k, cv2.CC_STAT_AREA] < MIN_SOLIDITY * hull_area:
+                convex = False
+                break
+            thinner = min(thinner, 2.0 * float(cv2.distanceTransform(piece, cv2.DIST_L2, 5).max()))
+        if convex and neck < MAX_NECK * thinner:
+            return neck, float(thinner)
+    return None
