@@ -176,7 +176,9 @@ def find_parts(
         Its ``parts`` are every region considered: the parts, then those that are no
         part (on a flattened or smoothed picture, an outline off the edges along more
         than ``MAX_FLAT_SHARE`` of it; without a mask, a region whose surround is not the
-        background but an object: ``_refuse_enclosed``), listed with what failed. A
+        background but an object: ``_refuse_enclosed``; a region that continues into one
+        of those, a fragment: ``_refuse_fragments``; two convex parts touching through a
+        narrow neck: ``_refuse_touching``), listed with what failed. A
         region that is no part and reaches the frame may be the support the parts lie on
         (a sheet, a tray): its holes of ``min_area`` px or more that lie on edges all
         round against it are parts (``_parts_on_supports``).
