@@ -21,6 +21,7 @@ from ._regions import (
     MIN_SURROUND_SHARE,
     SURROUND_BAND,
     _carriers,
+    _continues_into,
     _cut_edges,
     _edge_evidence,
     _fill_specks,
@@ -29,6 +30,7 @@ from ._regions import (
     _support_holes,
     _surround_share,
 )
+from ._split import TOUCHING, _touching
 
 #: Default ``min_area``: this share of the picture (or the work area), at least
 #: ``MIN_AREA_PX`` and at most ``MIN_AREA_MAX_PX``; smaller regions are specks (noise,
@@ -174,7 +176,9 @@ def find_parts(
         Its ``parts`` are every region considered: the parts, then those that are no
         part (on a flattened or smoothed picture, an outline off the edges along more
         than ``MAX_FLAT_SHARE`` of it; without a mask, a region whose surround is not the
-        background but an object: ``_refuse_enclosed``), listed with what failed. A
+        background but an object: ``_refuse_enclosed``; a region that continues into one
+        of those, a fragment: ``_refuse_fragments``; two convex parts touching through a
+        narrow neck: ``_refuse_touching``), listed with what failed. A
         region that is no part and reaches the frame may be the support the parts lie on
         (a sheet, a tray): its holes of ``min_area`` px or more that lie on edges all
         round against it are parts (``_parts_on_supports``).
@@ -299,6 +303,8 @@ def find_parts(
                 floor,
                 otsu=int(level) if otsu else None,
             )
+        _refuse_fragments(labels, stats, kept, refused, (x0, y0))
+        _refuse_touching(labels, stats, kept, refused, limit)
     if not kept:
         largest = int(stats[1:, cv2.CC_STAT_AREA].max()) if n > 1 else 0
         raise NoObjectError(
@@ -488,6 +494,69 @@ def _refuse_enclosed(
             f"{MIN_SURROUND_SHARE:.0%}, and what it lies on has an edge (a step of {step:.0f} "
             "grey levels): it lies on another object (a print, a label, letters or a mark on "
             "a part), not on the background"
+        )
+
+
+def _refuse_fragments(
+    labels: NDArray[np.int32],
+    stats: NDArray[np.int32],
+    kept: list[int],
+    refused: dict[int, str],
+    origin: tuple[int, int],
+) -> None:
+    """List as no part (in ``refused``) every region of ``kept`` that continues into a
+    region already refused (:func:`._regions._continues_into`): a fragment of an object
+    the threshold cut apart, not a whole part on the background. ``origin`` is the work
+    area's corner (px), for the text."""
+    before = {k for k in kept if k in refused}
+    for k in kept:
+        if k in refused:
+            continue
+        j = _continues_into(labels, stats, k, before)
+        if j is None:
+            continue
+        x, y = (
+            int(stats[j, cv2.CC_STAT_LEFT]) + origin[0],
+            int(stats[j, cv2.CC_STAT_TOP]) + origin[1],
+        )
+        refused[k] = (
+            f"it continues, within {SURROUND_BAND[1]} px of its outline, into a region that "
+            f"is no part ({int(stats[j, cv2.CC_STAT_AREA])} px, its box at {x}, {y}): a "
+            "fragment of a larger object that the threshold cut apart (along print, shading "
+            "or texture), not a whole part on the background"
+        )
+
+
+def _refuse_touching(
+    labels: NDArray[np.int32],
+    stats: NDArray[np.int32],
+    kept: list[int],
+    refused: dict[int, str],
+    limit: int,
+) -> None:
+    """List as touching parts (in ``refused``, the text beginning with
+    :data:`._split.TOUCHING`) every region of ``kept`` that is two convex pieces of
+    ``limit`` px or more touching through a narrow neck (:func:`._split._touching`):
+    grasped as one part, its contacts and centre of mass would be neither's."""
+    h, w = labels.shape
+    for k in kept:
+        if k in refused:
+            continue
+        bx, by = int(stats[k, cv2.CC_STAT_LEFT]), int(stats[k, cv2.CC_STAT_TOP])
+        bw, bh = int(stats[k, cv2.CC_STAT_WIDTH]), int(stats[k, cv2.CC_STAT_HEIGHT])
+        x0, y0 = max(bx - 1, 0), max(by - 1, 0)
+        mask = np.ascontiguousarray(
+            (labels[y0 : min(by + bh + 1, h), x0 : min(bx + bw + 1, w)] == k).view(np.uint8)
+        )
+        found = _touching(mask, limit)
+        if found is None:
+            continue
+        neck, thinner = found
+        refused[k] = TOUCHING + (
+            f"convex pieces of {limit} px or more meet through a neck {neck:.0f} px wide, "
+            f"less than half the thinner one's width ({thinner:.0f} px), between two "
+            "concavities of the outline: parts that touch, to be split (a mask, or moved "
+            "apart), not one part"
         )
 
 

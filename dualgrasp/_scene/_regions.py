@@ -314,11 +314,16 @@ SURROUND_BAND = (3, 8)
 MIN_SURROUND_SHARE = 0.5
 #: ... a ring pixel being background when its grey level departs from the background
 #: surface by no more than the fit's tolerance (its noise) or this share of the region's
-#: own contrast (the median departure of its pixels), whichever is larger: a quarter is
-#: halfway from the background to a threshold halfway between it and the region. On the
-#: photographs a part on the background (a tile, a sheet, a scanner's lid under it) has
-#: its surround within 0.12 of its contrast, a key's engraved letters within 0.19 to 0.7.
-SURROUND_CONTRAST = 0.25
+#: own contrast (the median departure of its pixels), whichever is larger: what the
+#: region's own edge, blurred by up to 5 px (the Gaussian's sigma: a soft phone photo),
+#: leaves of its contrast at the ring's middle, 5.5 px out (Phi(-5.5 / 5) = 0.14); what
+#: departs by more lies under the ring, not the region's blur. On the photographs a part
+#: on the background has its surround within 0.10 of its contrast (rice under a lamp;
+#: a tile, a sheet, a scanner's lid under it within 0.06), a carrier 0.17 or more (a
+#: light jigsaw piece under the shadow band of its edge on a scanner 0.17 to 0.23, a
+#: key's engraved letters 0.19 to 0.8, the paper's marks on an A4 sheet 0.12 to 0.14,
+#: which stay parts).
+SURROUND_CONTRAST = 0.15
 #: Pixels of a region read for its contrast (a median: a few thousand fix it to well
 #: within a grey level).
 CONTRAST_SAMPLES = 1 << 14
@@ -380,10 +385,10 @@ def _surround_share(
             - _surface_at(coef, size, inside_rows + y0, inside_cols + x0)
         )
     )
-    # The surround is background within the noise, or within a quarter of the region's
-    # own contrast: halfway from the background to the threshold that would cut the
-    # region out of it (which lies halfway to the region). What the region lies on
-    # when it is no part, its carrier, differs from the background by more.
+    # The surround is background within the noise, or within what the region's own
+    # blurred edge leaves at the ring (SURROUND_CONTRAST of its contrast). What the
+    # region lies on when it is no part, its carrier, differs from the background by
+    # more: a light piece beside its edge's shadow band, a key under its letters.
     tolerance = max(tolerance, SURROUND_CONTRAST * abs(own))
     return float(np.count_nonzero(off <= tolerance)) / float(rows.size)
 
@@ -509,3 +514,52 @@ def _support_holes(
         )
         found.append((np.array([bx + x0, by + y0], np.int32), mask, share, edge))
     return found
+
+
+def _continues_into(
+    labels: NDArray[np.int32],
+    stats: NDArray[np.int32],
+    k: int,
+    refused: set[int],
+) -> int | None:
+    """The region of ``refused`` (none reaching the work area's edge) that the ring
+    ``SURROUND_BAND`` px outside region ``k``'s outline meets most, or ``None``.
+
+    A fragment of an object is a region of the parts' class that the threshold cut out of
+    a larger one along interior print, shading or texture: across that stretch of its
+    outline lies, a few px away, the rest of the object, a region too, which failed on
+    its own evidence (an outline across flat picture, a surround that is no background).
+    Blob analysis takes a blob as an object only when it is an object *on the background*
+    (:func:`._find._refuse_enclosed`); read on the regions' adjacency (the region
+    adjacency graph of scikit-image's ``skimage.graph.RAG``, its edges here the regions
+    within ``SURROUND_BAND[1]`` px of each other), a region adjacent to a region that is
+    no part is not a whole object on the background, so it is no part either. A region refused that
+    reaches the work area's edge is a support the parts lie on (a sheet, a tray, the
+    table's other board: :func:`._find._parts_on_supports`), whose holes are parts: not
+    counted. Only the refusals already made count (no chain of refusals spreads through
+    a row of parts).
+    """
+    if not refused:
+        return None
+    h, w = labels.shape
+    bx, by = int(stats[k, cv2.CC_STAT_LEFT]), int(stats[k, cv2.CC_STAT_TOP])
+    bw, bh = int(stats[k, cv2.CC_STAT_WIDTH]), int(stats[k, cv2.CC_STAT_HEIGHT])
+    pad = SURROUND_BAND[1] + 1
+    x0, y0 = max(bx - pad, 0), max(by - pad, 0)
+    x1, y1 = min(bx + bw + pad, w), min(by + bh + pad, h)
+    window = labels[y0:y1, x0:x1]
+    region = (window == k).view(np.uint8)
+    # The whole ring out to SURROUND_BAND[1]: a neighbour within 3 px reaches beyond.
+    far = np.ones((2 * SURROUND_BAND[1] + 1,) * 2, np.uint8)
+    ring = cv2.subtract(cv2.dilate(region, far), region).astype(bool)
+    found = window[ring]
+    found = found[(found > 0) & (found != k)]
+    if found.size == 0:
+        return None
+    counts = np.bincount(found)
+    for j in np.argsort(-counts, kind="stable").tolist():
+        if counts[j] == 0:
+            break
+        if j in refused and not _cut_edges(stats, j, w, h):
+            return int(j)
+    return None
