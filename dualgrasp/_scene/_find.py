@@ -13,7 +13,7 @@ from numpy.typing import NDArray
 from .._errors import DualGraspError, InvalidParameterError, NoObjectError
 from .._types import Part
 from ._belt import _belt_band, _on_a_belt, _on_the_belt
-from ._light import _background_residual, _curvature_sigma, _segment
+from ._light import _background_residual, _curvature_sigma, _segment, _sure_step
 from ._regions import (
     EDGE_FLOOR,
     EDGE_NOISE,
@@ -250,7 +250,8 @@ def find_parts(
         sigma = _curvature_sigma(
             np.asarray(given[::EVIDENCE_STEP, ::EVIDENCE_STEP], dtype=np.float64)
         )
-        evidence = {k: _edge_evidence(measured, labels, stats, k, limit, floor) for k in kept}
+        sure = _sure_step(measured, objects, level, floor)
+        evidence = {k: _edge_evidence(measured, labels, stats, k, limit, floor, sure) for k in kept}
         if flattened or smoothed:
             # A lamp's light that the background fit leaves crosses the threshold too:
             # such a region's outline runs partly (or wholly) across flat picture, not

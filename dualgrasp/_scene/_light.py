@@ -46,6 +46,13 @@ LOCAL_STEP = 16
 #: six coefficients and a median).
 FLAT_STEP = 8
 FLAT_SAMPLES = 40_000
+#: A sure edge (:func:`_sure_step`) steps by at least this share of the threshold's
+#: distance from the background's level: the whole of it, the step of an edge whose
+#: inside lies past the threshold and whose outside lies at the background's level.
+SURE_EDGE = 1.0
+#: The background's level for :func:`_sure_step` is read on every ``SURE_GRID``-th pixel
+#: of every ``SURE_GRID``-th row (a median: a sixteenth of the pixels fix it).
+SURE_GRID = 4
 
 
 def flatten_background(
@@ -454,6 +461,34 @@ def _segment(
     objects = segment_image(flat, threshold=t, invert=polarity)
     level = float(t if t is not None else _otsu(np.ascontiguousarray(crop)))
     return objects, flat, level, flattened, smoothed, noise
+
+
+def _sure_step(
+    picture: NDArray[np.generic], objects: NDArray[np.bool_], level: float, floor: float
+) -> float:
+    """The step (grey levels) from which an outline pixel lies on an edge whatever the
+    rest of its region's outline steps: ``SURE_EDGE`` times the distance between the
+    threshold ``level`` of ``picture`` (bright class ``> level``) and the background's
+    level (the median of the pixels outside ``objects``), at least ``floor``; infinite
+    when every pixel is an object's.
+
+    The edge rule (:func:`._regions._edge_evidence`) calls an outline pixel flat when its
+    step is below half its region's edge step (the 90th percentile of its steps): a
+    threshold crossing a lamp's smooth light steps by the light's slope over the bands'
+    few pixels, a part's edge by its contrast. A part whose own contrast varies along its
+    outline (a key's highlights beside its shaded blade, a printed jigsaw piece) then
+    has flat stretches where its edge is plain: a silver key on dark wood steps by 60 to
+    90 grey levels along its blade and by 175 at its highlights. A step as large as the
+    threshold's distance from the background is an edge of its own: the pixels inside
+    lie past the threshold and those outside at the background's level, which a
+    threshold crossing of smooth light (inside and outside both within its slope of the
+    threshold) never gives.
+    """
+    grid = np.asarray(picture)[::SURE_GRID, ::SURE_GRID][~objects[::SURE_GRID, ::SURE_GRID]]
+    if grid.size == 0:
+        return math.inf
+    base = float(np.median(grid))
+    return max(SURE_EDGE * abs(level + 0.5 - base), floor)
 
 
 def _background_residual(

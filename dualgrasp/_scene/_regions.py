@@ -205,6 +205,7 @@ def _edge_evidence(
     k: int,
     limit: int,
     floor: float,
+    sure: float = math.inf,
 ) -> tuple[float, float | None]:
     """The share of region ``k``'s outline that lies on no edge of ``picture``, and the
     part's edge step (grey levels; ``None`` when no outline pixel has both sides in view).
@@ -213,7 +214,9 @@ def _edge_evidence(
     the region's pixels ``EDGE_BAND`` px inside minus that over the background's
     (label 0) as far outside, both within ``EDGE_WINDOW`` px of it; the part's edge step
     is the 90th percentile of the steps (signed as the region's median step). A pixel
-    lies on no edge when its step is below half the edge step, and the whole outline
+    lies on no edge when its step is below half the edge step and below ``sure`` (grey
+    levels: the step no threshold crossing of smooth light makes, :func:`._light._sure_step`;
+    infinite: none), and the whole outline
     when the edge step is below ``floor`` (grey levels): a threshold crossing a lamp's
     smooth light steps by its slope over the bands' distance (one to three grey levels)
     and, in a smoothed picture, by what its choice of pixels makes of their correlated
@@ -285,7 +288,8 @@ def _edge_evidence(
     edge = float(np.percentile(step, 90))
     if edge < floor:
         return 1.0, edge
-    return float(np.count_nonzero(step < 0.5 * edge)) / float(step.size), edge
+    flat = (step < 0.5 * edge) & (step < sure)
+    return float(np.count_nonzero(flat)) / float(step.size), edge
 
 
 #: A region is a part only when what surrounds it is the background (blob analysis: a
