@@ -81,8 +81,13 @@ def _touching(mask: NDArray[np.uint8], min_piece: int) -> tuple[float, float] | 
         a = (int(far[i, 0]), int(far[i, 1]))
         b = (int(far[j, 0]), int(far[j, 1]))
         cv2.line(cut, a, b, 0, 2)
-        n, labels, stats, _ = cv2.connectedComponentsWithStats(cut, connectivity=4)
-        big = [k for k in range(1, n) if stats[k, cv2.CC_STAT_AREA] >= min_piece]
+        # The labels alone, their areas counted after: OpenCV's statistics cost four
+        # times the labelling, and only the areas are read (the same labels either way).
+        n, labels = cv2.connectedComponents(cut, connectivity=4)
+        if n < 3:  # the cut separates nothing
+            continue
+        area = np.bincount(labels.ravel(), minlength=n)
+        big = [k for k in range(1, n) if area[k] >= min_piece]
         if len(big) != 2:
             continue
         thinner = np.inf
@@ -91,7 +96,7 @@ def _touching(mask: NDArray[np.uint8], min_piece: int) -> tuple[float, float] | 
             piece = (labels == k).view(np.uint8)
             rim, _ = cv2.findContours(piece, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
             hull_area = cv2.contourArea(cv2.convexHull(np.vstack(rim)))
-            if hull_area <= 0 or stats[k, cv2.CC_STAT_AREA] < MIN_SOLIDITY * hull_area:
+            if hull_area <= 0 or area[k] < MIN_SOLIDITY * hull_area:
                 convex = False
                 break
             thinner = min(thinner, 2.0 * float(cv2.distanceTransform(piece, cv2.DIST_L2, 5).max()))
