@@ -75,3 +75,98 @@ def test_the_neck_must_be_narrow_against_both_pieces() -> None:
     cv2.circle(overlapping, (100, 100), 40, 1, -1)
     cv2.circle(overlapping, (160, 100), 40, 1, -1)
     assert _touching(overlapping, 100) is None
+
+
+def test_the_distance_transform_is_monotone_in_the_background() -> None:
+    """The premise of ``_touching``'s cheap bound on the thinner piece's width: OpenCV's
+    ``DIST_L2`` 5 x 5 transform of a sub-mask is at most the mask's at every pixel."""
+    rng = np.random.default_rng(7)
+    for _ in range(20):
+        mask = (cv2.GaussianBlur(rng.random((90, 120)), (0, 0), 4.0) > 0.5).astype(np.uint8)
+        sub = mask & (rng.random(mask.shape) > 0.02).astype(np.uint8)
+        whole = cv2.distanceTransform(mask, cv2.DIST_L2, 5)
+        part = cv2.distanceTransform(sub, cv2.DIST_L2, 5)
+        assert np.all(part <= whole)
+
+
+def _touching_reference(mask: np.ndarray, min_piece: int) -> tuple[float, float] | None:
+    """``_touching`` as first written (every cut labelled with bincount, every pair of
+    big pieces' outlines, hulls and distance transforms computed): the answers of the
+    faster one must be these."""
+    import itertools
+
+    from dualgrasp._scene._split import MAX_DEFECTS, MAX_NECK, MIN_DEFECT_DEPTH, MIN_SOLIDITY
+
+    contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    if len(contours) != 1 or len(contours[0]) < 8:
+        return None
+    outline = contours[0]
+    points = outline.reshape(-1, 2)
+    hull = cv2.convexHull(outline, returnPoints=False)
+    if hull is None or len(hull) < 4:
+        return None
+    try:
+        found = np.asarray(cv2.convexityDefects(outline, hull), np.int64).reshape(-1, 4)
+    except (cv2.error, TypeError):
+        return None
+    deep = found[found[:, 3] / 256.0 >= MIN_DEFECT_DEPTH]
+    if len(deep) < 2:
+        return None
+    deep = deep[np.argsort(-deep[:, 3], kind="stable")[:MAX_DEFECTS]]
+    far = points[deep[:, 2]].astype(np.float64)
+    width = 2.0 * float(cv2.distanceTransform(mask, cv2.DIST_L2, 5).max())
+    for i, j in itertools.combinations(range(len(far)), 2):
+        neck = float(np.hypot(*(far[i] - far[j])))
+        if neck >= MAX_NECK * width:
+            continue
+        cut = mask.copy()
+        a = (int(far[i, 0]), int(far[i, 1]))
+        b = (int(far[j, 0]), int(far[j, 1]))
+        cv2.line(cut, a, b, 0, 2)
+        n, labels = cv2.connectedComponents(cut, connectivity=4)
+        if n < 3:
+            continue
+        area = np.bincount(labels.ravel(), minlength=n)
+        big = [k for k in range(1, n) if area[k] >= min_piece]
+        if len(big) != 2:
+            continue
+        thinner = np.inf
+        convex = True
+        for k in big:
+            piece = (labels == k).view(np.uint8)
+            rim, _ = cv2.findContours(piece, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+            hull_area = cv2.contourArea(cv2.convexHull(np.vstack(rim)))
+            if hull_area <= 0 or area[k] < MIN_SOLIDITY * hull_area:
+                convex = False
+                break
+            thinner = min(thinner, 2.0 * float(cv2.distanceTransform(piece, cv2.DIST_L2, 5).max()))
+        if convex and neck < MAX_NECK * thinner:
+            return neck, float(thinner)
+    return None
+
+
+def test_touching_answers_as_its_reference() -> None:
+    """Pairs of ellipses, touching, overlapping or apart, and L, T and cross shapes: the
+    faster ``_touching`` answers each as the plain one."""
+    rng = np.random.default_rng(3)
+    masks = []
+    for _ in range(40):
+        img = np.zeros((160, 200), np.uint8)
+        for _ in range(int(rng.integers(1, 4))):
+            centre = (int(rng.integers(40, 160)), int(rng.integers(40, 120)))
+            axes = (int(rng.integers(8, 45)), int(rng.integers(8, 45)))
+            cv2.ellipse(img, centre, axes, float(rng.uniform(0, 180)), 0, 360, 1, -1)
+        for _ in range(int(rng.integers(0, 3))):
+            x, y = int(rng.integers(10, 150)), int(rng.integers(10, 110))
+            cv2.rectangle(img, (x, y), (x + int(rng.integers(5, 60)), y + 8), 1, -1)
+        n, labels, stats, _ = cv2.connectedComponentsWithStats(img, connectivity=8)
+        for k in range(1, n):
+            x, y, w, h, _ = (int(v) for v in stats[k])
+            window = labels[max(y - 1, 0) : y + h + 1, max(x - 1, 0) : x + w + 1] == k
+            masks.append(np.ascontiguousarray(window.view(np.uint8)))
+    found = 0
+    for mask in masks:
+        want = _touching_reference(mask, 60)
+        assert _touching(mask, 60) == want
+        found += want is not None
+    assert 0 < found < len(masks)

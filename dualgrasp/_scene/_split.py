@@ -39,6 +39,9 @@ MIN_SOLIDITY = 0.9
 #: own waist (a screw's shank under its head, a T's stem) is as wide as the thinner
 #: piece, two parts touching meet in a neck of a fraction of it.
 MAX_NECK = 0.5
+#: Up to this many labels (background included) a cut's pieces are counted one label at
+#: a time, beyond it in one pass (a cost choice only: the counts are the same).
+_FEW_LABELS = 8
 
 
 def _touching(mask: NDArray[np.uint8], min_piece: int) -> tuple[float, float] | None:
@@ -86,9 +89,27 @@ def _touching(mask: NDArray[np.uint8], min_piece: int) -> tuple[float, float] | 
         n, labels = cv2.connectedComponents(cut, connectivity=4)
         if n < 3:  # the cut separates nothing
             continue
-        area = np.bincount(labels.ravel(), minlength=n)
+        # The same counts either way: one comparison per label is a tenth of bincount's
+        # time for the few pieces a cut makes, bincount for many.
+        if n <= _FEW_LABELS:
+            area = np.array([np.count_nonzero(labels == k) for k in range(n)], np.int64)
+        else:
+            area = np.bincount(labels.ravel(), minlength=n)
         big = [k for k in range(1, n) if area[k] >= min_piece]
         if len(big) != 2:
+            continue
+        # A cheap bound first: the thinner width is at most twice the region's distance
+        # transform's greatest value on the smaller piece, so a neck of MAX_NECK of that
+        # or more fails the test below without the pieces' outlines, hulls and own
+        # distance transforms (a corner the chord cuts off, the usual case on a single
+        # part). Proof: a piece's background (0 in its mask) contains the region's, and
+        # the distance transform is monotone in its background: OpenCV's chamfer passes
+        # set the background to 0 and every other pixel to the minimum of its
+        # neighbours' earlier values plus fixed weights (min and + only, both monotone),
+        # so the piece's transform is at most the region's at every pixel, zero off the
+        # piece, and its greatest value at most the region's greatest on the piece.
+        small = min(big, key=lambda k: int(area[k]))
+        if neck >= MAX_NECK * (2.0 * float(dist[labels == small].max())):
             continue
         thinner = np.inf
         convex = True
