@@ -159,6 +159,8 @@ def test_touching_answers_as_its_reference() -> None:
         for _ in range(int(rng.integers(0, 3))):
             x, y = int(rng.integers(10, 150)), int(rng.integers(10, 110))
             cv2.rectangle(img, (x, y), (x + int(rng.integers(5, 60)), y + 8), 1, -1)
+        if rng.random() < 0.3:  # holes of a pixel: blocks of two diagonal pixels alone
+            img &= (rng.random(img.shape) > 0.01).astype(np.uint8)
         n, labels, stats, _ = cv2.connectedComponentsWithStats(img, connectivity=8)
         for k in range(1, n):
             x, y, w, h, _ = (int(v) for v in stats[k])
@@ -170,3 +172,25 @@ def test_touching_answers_as_its_reference() -> None:
         assert _touching(mask, 60) == want
         found += want is not None
     assert 0 < found < len(masks)
+
+
+def test_without_diagonal_pairs_4_and_8_connected_pieces_agree() -> None:
+    """The premise of ``_touching``'s 8-connected labelling: a mask with no 2 x 2 block of
+    two diagonal pixels alone has the same pieces in either connectivity."""
+    from dualgrasp._scene._split import _diagonal_pair
+
+    rng = np.random.default_rng(11)
+    seen = {False: 0, True: 0}
+    for _ in range(60):
+        mask = (cv2.GaussianBlur(rng.random((60, 80)), (0, 0), 2.0) > 0.5).astype(np.uint8)
+        if rng.random() < 0.5:
+            mask &= (rng.random(mask.shape) > 0.05).astype(np.uint8)
+        _, four = cv2.connectedComponents(mask, connectivity=4)
+        _, eight = cv2.connectedComponents(mask, connectivity=8)
+        pairs = {(int(a), int(b)) for a, b in zip(four.ravel(), eight.ravel(), strict=True)}
+        same = len(pairs) == len({a for a, _ in pairs}) == len({b for _, b in pairs})
+        diagonal = _diagonal_pair(mask)
+        seen[diagonal] += 1
+        if not diagonal:
+            assert same
+    assert seen[False] > 0 and seen[True] > 0

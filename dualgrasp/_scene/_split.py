@@ -76,6 +76,7 @@ def _touching(mask: NDArray[np.uint8], min_piece: int) -> tuple[float, float] | 
     far = points[deep[:, 2]].astype(np.float64)
     dist = cv2.distanceTransform(mask, cv2.DIST_L2, 5)
     width = 2.0 * float(dist.max())
+    diagonal = _diagonal_pair(mask)
     for i, j in itertools.combinations(range(len(far)), 2):
         neck = float(np.hypot(*(far[i] - far[j])))
         if neck >= MAX_NECK * width:
@@ -86,7 +87,17 @@ def _touching(mask: NDArray[np.uint8], min_piece: int) -> tuple[float, float] | 
         cv2.line(cut, a, b, 0, 2)
         # The labels alone, their areas counted after: OpenCV's statistics cost four
         # times the labelling, and only the areas are read (the same labels either way).
-        n, labels = cv2.connectedComponents(cut, connectivity=4)
+        # Where no 2 x 2 block of the cut holds two diagonal pixels alone, its 8-connected
+        # pieces are its 4-connected ones (two diagonal neighbours with a third pixel of
+        # their block are 4-connected through it), and 8-connected labelling costs half.
+        # Only the blocks the line changed can differ from the region's, checked once.
+        if diagonal:
+            pieces = 4
+        else:
+            x, y, w, h = cv2.boundingRect(cv2.bitwise_xor(mask, cut))
+            near = cut[max(y - 1, 0) : y + h + 1, max(x - 1, 0) : x + w + 1]
+            pieces = 4 if _diagonal_pair(near) else 8
+        n, labels = cv2.connectedComponents(cut, connectivity=pieces)
         if n < 3:  # the cut separates nothing
             continue
         # The same counts either way: one comparison per label is a tenth of bincount's
@@ -124,3 +135,11 @@ def _touching(mask: NDArray[np.uint8], min_piece: int) -> tuple[float, float] | 
         if convex and neck < MAX_NECK * thinner:
             return neck, float(thinner)
     return None
+
+
+def _diagonal_pair(mask: NDArray[np.uint8]) -> bool:
+    """Whether a 2 x 2 block of ``mask`` holds two diagonal pixels and nothing else: the
+    only way two of its pixels are 8-connected and not 4-connected."""
+    on = mask.astype(bool)
+    a, b, c, d = on[:-1, :-1], on[:-1, 1:], on[1:, :-1], on[1:, 1:]
+    return bool(np.any((a & d & ~b & ~c) | (b & c & ~a & ~d)))
