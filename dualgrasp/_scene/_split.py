@@ -17,6 +17,7 @@ two parts touch through a neck much narrower than both (two grains tip to side).
 from __future__ import annotations
 
 import itertools
+from typing import Any
 
 import cv2
 import numpy as np
@@ -97,6 +98,8 @@ def _touching(mask: NDArray[np.uint8], min_piece: int) -> tuple[float, float] | 
             x, y, w, h = cv2.boundingRect(cv2.bitwise_xor(mask, cut))
             near = cut[max(y - 1, 0) : y + h + 1, max(x - 1, 0) : x + w + 1]
             pieces = 4 if _diagonal_pair(near) else 8
+        if _cut_off(cut, dist, points, (int(deep[i, 2]), int(deep[j, 2])), neck, min_piece):
+            continue
         n, labels = cv2.connectedComponents(cut, connectivity=pieces)
         if n < 3:  # the cut separates nothing
             continue
@@ -143,3 +146,40 @@ def _diagonal_pair(mask: NDArray[np.uint8]) -> bool:
     on = mask.astype(bool)
     a, b, c, d = on[:-1, :-1], on[:-1, 1:], on[1:, :-1], on[1:, 1:]
     return bool(np.any((a & d & ~b & ~c) | (b & c & ~a & ~d)))
+
+
+def _cut_off(
+    cut: NDArray[np.uint8],
+    dist: NDArray[np.integer[Any] | np.floating[Any]],
+    points: NDArray[np.integer[Any] | np.floating[Any]],
+    ends: tuple[int, int],
+    neck: float,
+    min_piece: int,
+) -> bool:
+    """Whether one piece of ``cut`` alone proves the cut fails (without labelling the
+    whole window): the 4-connected piece holding the outline's point midway along the
+    shorter of its two arcs between the chord's ends (``ends``, indices of ``points``;
+    the likelier small piece, so a cheap fill), when it has ``min_piece`` px or more and
+    ``neck`` is at least ``MAX_NECK`` of twice ``dist`` (the region's distance
+    transform) at its greatest on it.
+
+    Proof: if the cut has two pieces of ``min_piece`` px or more, this piece is one of
+    them, and the thinner width is at most twice its own transform's greatest value,
+    at most the region's there (the bound in :func:`_touching`); if it has not, the cut
+    fails anyway. The piece's pixels are set to 2 in ``cut`` (still foreground).
+    """
+    lo, hi = sorted(ends)
+    count = len(points)
+    if hi - lo <= count - (hi - lo):
+        mid = (lo + hi) // 2
+    else:
+        mid = (hi + (count - (hi - lo)) // 2) % count
+    x, y = int(points[mid, 0]), int(points[mid, 1])
+    if cut[y, x] != 1:
+        return False
+    filled, _, _, (rx, ry, rw, rh) = cv2.floodFill(cut, None, (x, y), 2, 0, 0, 4)
+    if filled < min_piece:
+        return False
+    window = (slice(ry, ry + rh), slice(rx, rx + rw))
+    top = float(cv2.minMaxLoc(dist[window], (cut[window] == 2).view(np.uint8))[1])
+    return neck >= MAX_NECK * (2.0 * top)
