@@ -77,7 +77,7 @@ def _touching(mask: NDArray[np.uint8], min_piece: int) -> tuple[float, float] | 
     far = points[deep[:, 2]].astype(np.float64)
     dist = cv2.distanceTransform(mask, cv2.DIST_L2, 5)
     width = 2.0 * float(dist.max())
-    diagonal = _diagonal_pair(mask)
+    diagonal: bool | None = None  # the region's blocks checked at the first labelling
     for i, j in itertools.combinations(range(len(far)), 2):
         neck = float(np.hypot(*(far[i] - far[j])))
         if neck >= MAX_NECK * width:
@@ -86,20 +86,24 @@ def _touching(mask: NDArray[np.uint8], min_piece: int) -> tuple[float, float] | 
         a = (int(far[i, 0]), int(far[i, 1]))
         b = (int(far[j, 0]), int(far[j, 1]))
         cv2.line(cut, a, b, 0, 2)
+        if _cut_off(cut, dist, points, (int(deep[i, 2]), int(deep[j, 2])), neck, min_piece):
+            continue
         # The labels alone, their areas counted after: OpenCV's statistics cost four
         # times the labelling, and only the areas are read (the same labels either way).
         # Where no 2 x 2 block of the cut holds two diagonal pixels alone, its 8-connected
         # pieces are its 4-connected ones (two diagonal neighbours with a third pixel of
         # their block are 4-connected through it), and 8-connected labelling costs half.
-        # Only the blocks the line changed can differ from the region's, checked once.
+        # Only the blocks the line changed can differ from the region's, checked once
+        # (the box of the changes also holds the piece _cut_off set to 2: more blocks
+        # checked, unchanged ones, none of them a diagonal pair alone).
+        if diagonal is None:
+            diagonal = _diagonal_pair(mask)
         if diagonal:
             pieces = 4
         else:
             x, y, w, h = cv2.boundingRect(cv2.bitwise_xor(mask, cut))
             near = cut[max(y - 1, 0) : y + h + 1, max(x - 1, 0) : x + w + 1]
             pieces = 4 if _diagonal_pair(near) else 8
-        if _cut_off(cut, dist, points, (int(deep[i, 2]), int(deep[j, 2])), neck, min_piece):
-            continue
         n, labels = cv2.connectedComponents(cut, connectivity=pieces)
         if n < 3:  # the cut separates nothing
             continue
