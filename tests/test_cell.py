@@ -584,3 +584,78 @@ def test_regions_keep_the_fingertips_apart_below_a_pixel(apart: float) -> None:
     assert free is not None and kept is not None
     assert nearest(free) < apart  # the spacing binds here
     assert nearest(kept) >= apart
+
+
+# --------------------------------------------------------------------------- the cell
+
+
+def _ellipse_cell(floor: float, fit_error: np.ndarray | None = None):  # type: ignore[no-untyped-def]
+    """A cell (no zones, the paper profile's defaults) on a sampled 120 x 50 px ellipse
+    of 200 points; ``fit_error`` replaces the fitted one when given."""
+    from dualgrasp import fit_normals
+    from dualgrasp._boundary import boundary_from_points
+    from dualgrasp._cell import Cell
+    from dualgrasp._types import Normals
+
+    t = np.linspace(0.0, 2.0 * np.pi, 200, endpoint=False)
+    boundary = boundary_from_points(np.c_[100 + 60 * np.cos(t), 100 + 25 * np.sin(t)])
+    normals = fit_normals(boundary.points, 5)
+    if fit_error is not None:
+        normals = Normals(normals.normals, fit_error)
+    params = GraspParams(profile="paper").with_profile_defaults()
+    return Cell.of(boundary, normals, params, floor)
+
+
+def test_regions_follow_the_torque_scale() -> None:
+    """The regions a cell remembers are those of the torque scale asked for: asked at
+    10 px, then at 60 px, the second answer is a fresh cell's at 60 px (and differs)."""
+    index = np.array([10, 60, 110, 160])
+    cell = _ellipse_cell(0.05)
+    first = cell.regions_of(index, 10.0)
+    second = cell.regions_of(index, 60.0)
+    fresh = _ellipse_cell(0.05).regions_of(index, 60.0)
+    assert first is not None and second is not None and fresh is not None
+    assert (second.start, second.end) == (fresh.start, fresh.end)
+    assert (first.start, first.end) != (second.start, second.end)
+
+
+def test_a_point_at_the_fit_error_threshold_is_not_eligible() -> None:
+    """``max_fit_error`` is exclusive ("points at or above it are not candidates"): a
+    point of exactly that fit error is no contact of a region, one just below it is."""
+    limit = GraspParams(profile="paper").with_profile_defaults().max_fit_error
+    assert limit is not None
+    error = np.zeros(200)
+    error[7] = limit
+    error[8] = np.nextafter(limit, 0.0)
+    cell = _ellipse_cell(0.05, error)
+    assert not cell.eligible[7] and cell.eligible[8]
+
+
+def test_beyond_reach_without_zones_names_no_zone() -> None:
+    """Without keep-out zones a grasp beyond the hand's reach is explained by the reach
+    alone: no zone is named."""
+    far = plan_grasp_from_image(_ellipse_png(), GraspParams(max_span=20.0))
+    assert far.reason_code == "beyond_reach"
+    assert "keep-out" not in (far.reason or "")
+
+
+def test_a_refused_closure_is_not_blamed_on_the_regions() -> None:
+    """A disc with no quality floor (``min_quality=0``): the search keeps a group, which
+    is refused as not significant (the noise explains its closure); with no
+    ``min_region`` asked and none rejected, the cell's constraints are not named."""
+    part = shapes.disc().transformed(0.0, 80, (70.23, 69.69))
+    data = png(part.render((140, 140), antialias=False))
+    r = plan_grasp_from_image(data, GraspParams(min_quality=0.0))
+    assert not r.found and r.reason_code == "not_significant"
+
+
+def test_region_ends_are_outline_points() -> None:
+    """Each contact region's ``start_point`` and ``end_point`` are the outline's points
+    at its ``start_index`` and ``end_index`` (x, y)."""
+    r = plan_grasp_from_image(_ellipse_png(), GraspParams(contact_regions=True))
+    assert r.found and r.boundary is not None
+    for c in r.contacts:
+        assert c.region is not None
+        pts = r.boundary.points
+        assert c.region.start_point == tuple(float(v) for v in pts[c.region.start_index])
+        assert c.region.end_point == tuple(float(v) for v in pts[c.region.end_index])
