@@ -464,3 +464,31 @@ def test_adaptive_fit_rejects_bad_arguments() -> None:
         fit_normals_adaptive(good, 1)
     with pytest.raises(InvalidParameterError):
         fit_normals_adaptive(good, 4.0)  # type: ignore[arg-type]
+
+
+def test_the_picture_noise_does_not_depend_on_the_edges_direction() -> None:
+    """``picture_noise`` samples the picture along each point's unit normal: a wide bar
+    (mostly horizontal edges) and the same picture transposed (mostly vertical ones),
+    with the same sensor noise, give the same figure to within 10 %."""
+    import cv2
+
+    from dualgrasp import plan_grasp_from_image
+    from dualgrasp._subpixel import picture_noise
+
+    img = np.full((200, 320), 40.0)
+    img[80:120, 30:290] = 200.0
+    img = cv2.GaussianBlur(img, (0, 0), 1.0)
+    img = img + np.random.default_rng(3).normal(0.0, 6.0, img.shape)
+    figures = []
+    for picture in (img, img.T):
+        grey = np.ascontiguousarray(np.clip(np.rint(picture), 0, 255).astype(np.uint8))
+        ok, buf = cv2.imencode(".png", grey)
+        assert ok
+        r = plan_grasp_from_image(buf.tobytes())
+        assert r.boundary is not None
+        found, _ = cv2.findContours(
+            (grey > 120).astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE
+        )
+        pixels = np.asarray(max(found, key=len)[:, 0, :], dtype=np.float64)
+        figures.append(picture_noise(pixels, r.boundary.points, grey, 120.0))
+    assert figures[0] == pytest.approx(figures[1], rel=0.1)
