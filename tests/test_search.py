@@ -238,3 +238,20 @@ def test_a_face_whose_normal_underflows_is_degenerate() -> None:
 
     w = np.array([[1.0, 0.0, 0.0], [1.0, 1e-160, 0.0], [1.0, 0.0, 1e-160], [-1.0, -1.0, -1.0]])
     assert simplex_epsilon(w[None])[0] == 0.0
+
+
+@pytest.mark.parametrize("k", [1100, 1500])
+def test_a_late_grasp_on_a_long_prefix_is_found_lazily_as_at_once(
+    k: int, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Past 1,024 candidates the first rows' pair signs are computed lazily: the group
+    and the count tested are those of the search computing every pair at once, and the
+    group is the first one, completed by the last candidate."""
+    from dualgrasp import _search
+
+    cands = as_candidates(first_grasp_at(np.random.default_rng(1), k))
+    lazy = search_grasp(cands)
+    monkeypatch.setattr(_search, "_LAZY_FROM", 10**9)
+    eager = search_grasp(cands)
+    assert (lazy.group, lazy.tested) == (eager.group, eager.tested)
+    assert lazy.group is not None and lazy.group[-1] == k - 1 and lazy.tested == k
