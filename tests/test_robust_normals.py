@@ -492,3 +492,17 @@ def test_the_picture_noise_does_not_depend_on_the_edges_direction() -> None:
         pixels = np.asarray(max(found, key=len)[:, 0, :], dtype=np.float64)
         figures.append(picture_noise(pixels, r.boundary.points, grey, 120.0))
     assert figures[0] == pytest.approx(figures[1], rel=0.1)
+
+
+def test_boundary_noise_is_the_radial_noise_of_a_circle() -> None:
+    """A circle's bend is its curvature, no noise: ``boundary_noise`` of a clean circle
+    of radius 120 px (800 points) is zero, of one with 0.3 px of radial noise 0.3 px to
+    within 15 %."""
+    from dualgrasp._normals import boundary_noise
+
+    t = np.linspace(0.0, 2.0 * np.pi, 800, endpoint=False)
+    clean = np.c_[200 + 120 * np.cos(t), 200 + 120 * np.sin(t)]
+    assert boundary_noise(clean) < 1e-6
+    r = 120 + np.random.default_rng(2).normal(0.0, 0.3, t.size)
+    noisy = np.c_[200 + r * np.cos(t), 200 + r * np.sin(t)]
+    assert boundary_noise(noisy) == pytest.approx(0.3, rel=0.15)
