@@ -659,3 +659,14 @@ def test_region_ends_are_outline_points() -> None:
         pts = r.boundary.points
         assert c.region.start_point == tuple(float(v) for v in pts[c.region.start_index])
         assert c.region.end_point == tuple(float(v) for v in pts[c.region.end_index])
+
+
+@pytest.mark.parametrize("cell", [{"max_span": 1000.0}, {"min_region": 1.0}])
+def test_a_grasp_below_the_floor_is_not_blamed_on_the_cell(cell: dict) -> None:  # type: ignore[type-arg]
+    """An ellipse asked for a quality no grasp of it has (``min_quality=0.9``), with a
+    reach far beyond the part or a short ``min_region``: groups are found, none reaches
+    the floor, and the reason is the one given without the constraint."""
+    free = plan_grasp_from_image(_ellipse_png(), GraspParams(min_quality=0.9))
+    r = plan_grasp_from_image(_ellipse_png(), GraspParams(min_quality=0.9, **cell))
+    assert not r.found and r.reason_code == free.reason_code
+    assert r.reason_code in ("below_quality_floor", "no_force_closure")
