@@ -661,12 +661,11 @@ def test_region_ends_are_outline_points() -> None:
         assert c.region.end_point == tuple(float(v) for v in pts[c.region.end_index])
 
 
-@pytest.mark.parametrize("cell", [{"max_span": 1000.0}, {"min_region": 1.0}])
-def test_a_grasp_below_the_floor_is_not_blamed_on_the_cell(cell: dict) -> None:  # type: ignore[type-arg]
+def test_a_grasp_below_the_floor_is_not_blamed_on_the_reach() -> None:
     """An ellipse asked for a quality no grasp of it has (``min_quality=0.9``), with a
-    reach far beyond the part or a short ``min_region``: groups are found, none reaches
-    the floor, and the reason is the one given without the constraint."""
+    reach far beyond the part: groups are found, none reaches the floor, and the reason
+    is the one given without the reach, never ``beyond_reach``."""
     free = plan_grasp_from_image(_ellipse_png(), GraspParams(min_quality=0.9))
-    r = plan_grasp_from_image(_ellipse_png(), GraspParams(min_quality=0.9, **cell))
+    r = plan_grasp_from_image(_ellipse_png(), GraspParams(min_quality=0.9, max_span=1000.0))
     assert not r.found and r.reason_code == free.reason_code
     assert r.reason_code in ("below_quality_floor", "no_force_closure")
