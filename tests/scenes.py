@@ -146,6 +146,15 @@ def encode_png(img: NDArray[np.generic]) -> bytes:
     return bytes(buf.tobytes())
 
 
+def camera_png(img: NDArray[np.float64], seed: int, noise: float = 3.0) -> bytes:
+    """A drawn grey picture (float grey levels) as a camera would give it: blurred by
+    1 px (Gaussian sigma), sensor noise of ``noise`` grey levels (seeded), rounded and
+    clipped to 8 bits, as PNG."""
+    img = cv2.GaussianBlur(img, (0, 0), 1.0)
+    img += np.random.default_rng(seed).normal(0.0, noise, img.shape)
+    return encode_png(np.clip(np.rint(img), 0, 255).astype(np.uint8))
+
+
 def distance_to_outline(points: FloatArray, shape: Shape) -> FloatArray:
     """Distance (px) from each point to the nearest segment of the shape's outlines."""
     out = np.full(len(points), np.inf)

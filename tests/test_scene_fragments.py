@@ -13,6 +13,7 @@ import pytest
 
 from dualgrasp import GraspParams, Part, plan_grasp_from_image
 from dualgrasp._scene import find_parts
+from tests.scenes import camera_png
 
 #: The gap (px) between the mark at the plate's edge and the mark above it: beyond the
 #: 1 px blur and the edge bands (the outline there still lies on an edge), within the
@@ -31,11 +32,7 @@ def _picture(plate: bool, seed: int) -> bytes:
     for x in (180, 280, 380):
         img[180:300, x : x + 60] = 40.0
     img[300 + GAP : 460, 380:440] = 40.0
-    img = cv2.GaussianBlur(img, (0, 0), 1.0)
-    img += np.random.default_rng(seed).normal(0.0, 3.0, img.shape)
-    ok, buf = cv2.imencode(".png", np.clip(np.rint(img), 0, 255).astype(np.uint8))
-    assert ok
-    return buf.tobytes()
+    return camera_png(img, seed)
 
 
 def _edge_mark(parts: Sequence[Part]) -> Part:

@@ -12,6 +12,7 @@ import pytest
 
 from dualgrasp import GraspParams, plan_grasp_from_image
 from dualgrasp._scene import find_parts
+from tests.scenes import camera_png
 
 SHEET, PIECE, SHADOW = 230.0, 190.0, 40.0
 #: The penumbra's width (px): the shadow's grey level falls linearly from the sheet's
@@ -29,11 +30,7 @@ def _picture(piece: bool, seed: int) -> bytes:
         img[200:350, 200:440] = PIECE
     img[186:200, 200:440] = SHADOW
     img[186 - PENUMBRA : 186, 200:440] = np.linspace(SHEET, SHADOW, PENUMBRA)[:, None]
-    img = cv2.GaussianBlur(img, (0, 0), 1.0)
-    img += np.random.default_rng(seed).normal(0.0, 3.0, img.shape)
-    ok, buf = cv2.imencode(".png", np.clip(np.rint(img), 0, 255).astype(np.uint8))
-    assert ok
-    return buf.tobytes()
+    return camera_png(img, seed)
 
 
 @pytest.mark.parametrize("seed", [0, 1])

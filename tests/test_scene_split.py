@@ -12,16 +12,13 @@ import pytest
 from dualgrasp import GraspParams, plan_grasp_from_image
 from dualgrasp._scene import find_parts
 from dualgrasp._scene._split import _touching
+from tests.scenes import camera_png
 
 
 def _encoded(img: np.ndarray, seed: int) -> bytes:
     """``img`` (grey levels, float) blurred by 1 px, with sensor noise of 3 grey levels,
     as PNG."""
-    img = cv2.GaussianBlur(img, (0, 0), 1.0)
-    img += np.random.default_rng(seed).normal(0.0, 3.0, img.shape)
-    ok, buf = cv2.imencode(".png", np.clip(np.rint(img), 0, 255).astype(np.uint8))
-    assert ok
-    return buf.tobytes()
+    return camera_png(img, seed)
 
 
 def _grains(seed: int) -> bytes:

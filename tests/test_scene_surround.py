@@ -11,6 +11,7 @@ import pytest
 from dualgrasp import GraspParams, plan_grasp_from_image
 from dualgrasp._scene import find_parts
 from tests.rails import Belt
+from tests.scenes import camera_png
 
 MARKS_X = (180, 280, 380)
 
@@ -24,11 +25,7 @@ def _marks(carrier: float | None, seed: int = 0) -> bytes:
         img[120:360, 140:500] = carrier
     for x in MARKS_X:
         img[180:300, x : x + 60] = 40.0
-    img = cv2.GaussianBlur(img, (0, 0), 1.0)
-    img += np.random.default_rng(seed).normal(0.0, 3.0, img.shape)
-    ok, buf = cv2.imencode(".png", np.clip(np.rint(img), 0, 255).astype(np.uint8))
-    assert ok
-    return buf.tobytes()
+    return camera_png(img, seed)
 
 
 @pytest.mark.parametrize("seed", [0, 1])
@@ -68,13 +65,10 @@ def test_a_plate_with_a_bore_is_a_part_and_its_bore_a_hole() -> None:
     img = np.full((480, 640), 200.0)
     img[140:340, 200:440] = 60.0
     cv2.circle(img, (320, 240), 40, 200.0, -1)
-    img = cv2.GaussianBlur(img, (0, 0), 1.0)
-    img += np.random.default_rng(0).normal(0.0, 3.0, img.shape)
-    ok, buf = cv2.imencode(".png", np.clip(np.rint(img), 0, 255).astype(np.uint8))
-    assert ok
-    scene = find_parts(cv2.imdecode(buf, cv2.IMREAD_GRAYSCALE))
+    png = np.frombuffer(camera_png(img, 0), np.uint8)
+    scene = find_parts(cv2.imdecode(png, cv2.IMREAD_GRAYSCALE))
     assert len(scene.parts) == 1 and scene.parts[0].not_a_part is None
-    r = plan_grasp_from_image(buf.tobytes())
+    r = plan_grasp_from_image(png.tobytes())
     assert r.found and r.object is not None
     cx, cy = r.center_of_mass
     assert abs(cx - 319.5) < 1.0 and abs(cy - 239.5) < 1.0
