@@ -784,6 +784,21 @@ def _plan(
     reason: str | None = None
     code: ReasonCode | None = None
     if not found:
+        had_group, why_eps, exhausted = outcome.group is not None, region_eps, outcome.exhausted
+        plain_holds = False
+        if outcome.group is None and cell.rejected_regions:
+            # min_region turned every group down. What else the answer lacks is what the
+            # best group without that test lacks (the floor, or closure itself); when that
+            # group holds, the regions alone are the reason (``Cell.reason``).
+            plain, _, plain_nominal = _search(cands, boundary, normals, params)
+            had_group, exhausted = plain.group is not None, plain.exhausted
+            nominal = max(nominal, plain_nominal)
+            if plain.group is not None:
+                again_measured = _measure(plain.group, cands, boundary, normals, tilt, region)
+                why_eps = again_measured.region_epsilon
+                chance = again_measured.closure_probability
+                sigma_deg = again_measured.normal_sigma_deg
+                plain_holds = why_eps >= floor and chance >= MIN_CLOSURE_PROBABILITY
         counts = Counts(
             int(boundary.points.shape[0]),
             passed,
@@ -799,17 +814,19 @@ def _plan(
         code, reason = no_grasp_reason(
             counts,
             params,
-            outcome.group is not None,
-            region_eps,
+            had_group,
+            why_eps,
             boundary,
             normals,
             unit=unit,
             scale=scale,
-            exhausted=outcome.exhausted,
+            exhausted=exhausted,
             nominal=max(nominal, epsilon),
             significance=chance,
             normal_sigma_deg=sigma_deg,
         )
+        if plain_holds:
+            reason = f"without min_region the best grasp reaches region epsilon {why_eps:.4g}"
         cell_reason = cell.reason(
             unzoned, lambda c, p: _search(c, boundary, normals, p), unit=unit, scale=scale
         )

@@ -294,6 +294,21 @@ def test_min_region() -> None:
     none = plan_grasp_from_image(data, GraspParams(min_region=10 * longest))
     assert not none.found
     assert none.reason_code == "regions_too_small"
+    # The grasp that the regions turned down is named, with its quality.
+    assert f"region epsilon {free.quality.region_epsilon:.4g}" in (none.reason or "")
+
+
+def test_min_region_does_not_hide_the_floor() -> None:
+    """With ``min_region``, a part whose best grasp is below ``min_quality`` is refused
+    for the floor, as without it, not as if no four points were in force closure."""
+    data = _ellipse_png()
+    floor = GraspParams(min_quality=0.95)
+    alone = plan_grasp_from_image(data, floor)
+    assert alone.reason_code == "below_quality_floor"
+    both = plan_grasp_from_image(data, GraspParams(min_quality=0.95, min_region=5.0))
+    assert not both.found
+    assert both.reason_code == "below_quality_floor"
+    assert both.reason == alone.reason
 
 
 def test_regions_from_a_boundary_and_the_paper_profile() -> None:
