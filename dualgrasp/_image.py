@@ -23,6 +23,7 @@ __all__ = [
     "alpha_hides",
     "colour_varies",
     "decode_image",
+    "decode_picture",
     "exif_orientation",
     "otsu_threshold",
     "read_image_layout",
@@ -385,6 +386,42 @@ _LAYOUT_READERS = {
 }
 
 
+def _decoded(data: bytes, max_pixels: int | None) -> tuple[NDArray[np.generic], str]:
+    """The picture as decoded (its channels kept) and displayed, and its format."""
+    raw = _as_bytes(data)
+    if max_pixels is not None and (
+        isinstance(max_pixels, bool) or not isinstance(max_pixels, int) or max_pixels <= 0
+    ):
+        raise InvalidParameterError("max_pixels must be a positive integer")
+    if not raw:
+        raise UnsupportedImageError("the image is empty (0 bytes)")
+    fmt = _format_of(raw)
+    if fmt is None:
+        raise UnsupportedImageError(
+            "not a supported image: expected " + ", ".join(_FORMATS) + " (by signature)"
+        )
+    size = _SIZE_READERS[fmt](raw)
+    if max_pixels is not None:
+        if size is None:
+            raise UnsupportedImageError(
+                f"cannot read the image size from the {fmt} header (truncated or damaged)"
+            )
+        _check_pixels(size[0], size[1], max_pixels)
+    try:
+        image = cv2.imdecode(np.frombuffer(raw, dtype=np.uint8), cv2.IMREAD_UNCHANGED)
+    except cv2.error as exc:
+        raise UnsupportedImageError(f"the {fmt} image could not be decoded") from exc
+    if image is None or image.size == 0:
+        raise UnsupportedImageError(f"the {fmt} image could not be decoded")
+    if max_pixels is not None:
+        # The decoder is the authority: a header that understated the size is caught too.
+        _check_pixels(int(image.shape[1]), int(image.shape[0]), max_pixels)
+    # IMREAD_UNCHANGED keeps the stored orientation (OpenCV applies the EXIF tag only
+    # with the colour or grey flags, which would also drop the alpha channel and 16-bit
+    # depth): the tag is applied here, as every viewer does.
+    return _as_displayed(image, exif_orientation(raw)), fmt
+
+
 def decode_image(data: bytes, *, max_pixels: int | None = None) -> NDArray[np.generic]:
     """Decode PNG, JPEG, BMP, TIFF or WebP bytes to a 2-D grey image (uint8 or uint16).
 
@@ -420,38 +457,37 @@ def decode_image(data: bytes, *, max_pixels: int | None = None) -> NDArray[np.ge
     InvalidParameterError
         ``max_pixels`` is not a positive integer.
     """
-    raw = _as_bytes(data)
-    if max_pixels is not None and (
-        isinstance(max_pixels, bool) or not isinstance(max_pixels, int) or max_pixels <= 0
-    ):
-        raise InvalidParameterError("max_pixels must be a positive integer")
-    if not raw:
-        raise UnsupportedImageError("the image is empty (0 bytes)")
-    fmt = _format_of(raw)
-    if fmt is None:
-        raise UnsupportedImageError(
-            "not a supported image: expected " + ", ".join(_FORMATS) + " (by signature)"
-        )
-    size = _SIZE_READERS[fmt](raw)
-    if max_pixels is not None:
-        if size is None:
-            raise UnsupportedImageError(
-                f"cannot read the image size from the {fmt} header (truncated or damaged)"
-            )
-        _check_pixels(size[0], size[1], max_pixels)
-    try:
-        image = cv2.imdecode(np.frombuffer(raw, dtype=np.uint8), cv2.IMREAD_UNCHANGED)
-    except cv2.error as exc:
-        raise UnsupportedImageError(f"the {fmt} image could not be decoded") from exc
-    if image is None or image.size == 0:
-        raise UnsupportedImageError(f"the {fmt} image could not be decoded")
-    if max_pixels is not None:
-        # The decoder is the authority: a header that understated the size is caught too.
-        _check_pixels(int(image.shape[1]), int(image.shape[0]), max_pixels)
-    # IMREAD_UNCHANGED keeps the stored orientation (OpenCV applies the EXIF tag only
-    # with the colour or grey flags, which would also drop the alpha channel and 16-bit
-    # depth): the tag is applied here, as every viewer does.
-    return _to_grey(_as_displayed(image, exif_orientation(raw)), fmt)
+    return _to_grey(*_decoded(data, max_pixels))
+
+
+def decode_picture(
+    data: bytes, *, max_pixels: int | None = None
+) -> tuple[NDArray[np.generic], NDArray[np.generic] | None]:
+    """:func:`decode_image`'s grey image, and the picture in colour when it is one.
+
+    Returns
+    -------
+    grey : (height, width) uint8 or uint16 array
+        As :func:`decode_image`.
+    colour : (height, width, 3) uint8 or uint16 array or None
+        The BGR picture as displayed, for a colour picture whose alpha (if any) is fully
+        opaque; ``None`` otherwise (grey, grey and alpha, or transparent pixels, whose
+        colour is no one's).
+
+    Raises
+    ------
+    As :func:`decode_image`.
+    """
+    image, fmt = _decoded(data, max_pixels)
+    grey = _to_grey(image, fmt)
+    colour: NDArray[np.generic] | None = None
+    if image.ndim == 3 and image.shape[2] in (3, 4):
+        top = 255 if image.dtype == np.uint8 else 65535
+        if image.shape[2] == 3:
+            colour = image
+        elif bool(np.all(image[:, :, 3] == top)):
+            colour = image[:, :, :3]
+    return grey, colour
 
 
 def colour_varies(data: bytes, roi: tuple[int, int, int, int] | None = None) -> bool:

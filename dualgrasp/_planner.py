@@ -24,7 +24,7 @@ from ._constraints import HandConstraints
 from ._dual import dual_points
 from ._errors import InvalidParameterError, NoObjectError, TooManyBoundaryPointsError
 from ._frame import boundary_to_plane, result_in_picture
-from ._image import alpha_hides, colour_varies, decode_image, exif_orientation
+from ._image import alpha_hides, colour_varies, decode_image, decode_picture, exif_orientation
 from ._keepout import check_zones_in_picture
 from ._normals import _fit_adaptive_windows, _noise, _Outline, fit_normals, robust_window
 from ._quality import (
@@ -170,7 +170,7 @@ def plan_grasp_from_image(
     asked = params
     started = time.perf_counter()
     clock = _Clock()
-    image = clock.run("decode", lambda: decode_image(data, max_pixels=max_pixels))
+    image, colour = clock.run("decode", lambda: decode_picture(data, max_pixels=max_pixels))
     if params.calibration is not None:
         # Checked before any work: the calibration's pixels must be this picture's (the
         # whole picture's, whatever the work area; a mask must be its size anyway).
@@ -208,6 +208,7 @@ def plan_grasp_from_image(
                 mask=given,
                 roi=roi,
                 min_area=asked.min_area,
+                colour=colour,
             ),
         )
     except NoObjectError:

@@ -105,6 +105,7 @@ MODULE_TESTS: dict[str, list[str]] = {
     "dualgrasp/_scene/_regions.py": _SCENE_TESTS,
     "dualgrasp/_scene/_select.py": _SCENE_TESTS,
     "dualgrasp/_scene/_split.py": ["tests/test_scene_split.py"],
+    "dualgrasp/_scene/_colour.py": ["tests/test_scene_colour.py"],
     "dualgrasp/_keepout.py": ["tests/test_cell.py"],
     "dualgrasp/_regions.py": ["tests/test_cell.py"],
     "dualgrasp/_cell.py": ["tests/test_cell.py", "tests/test_service_cell.py"],

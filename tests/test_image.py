@@ -770,3 +770,31 @@ def test_tiff_layout_reads_samples_and_bits_of_either_integer_type(
 ) -> None:
     data = tiff_layout_header(order, kind, samples, bits)
     assert read_image_layout(data) == (300, 41, samples, depth)
+
+
+# --------------------------------------------------------------------------- colour kept
+
+
+@pytest.mark.parametrize("ext", LOSSLESS)
+def test_decode_picture_keeps_the_colour_beside_the_grey(ext: str) -> None:
+    """The scene's colour evidence reads the picture as decoded: the same pixels as the
+    BGR file holds, and the grey image decode_image gives."""
+    bgr = colour()
+    data = encode(ext, bgr)
+    grey, kept = _image.decode_picture(data)
+    assert np.array_equal(grey, decode_image(data))
+    assert kept is not None and kept.shape == (H, W, 3)
+    assert np.array_equal(kept, bgr)
+    wide = colour(np.uint16)
+    grey16, kept16 = _image.decode_picture(encode(".png", wide))
+    assert kept16 is not None and kept16.dtype == np.uint16 and np.array_equal(kept16, wide)
+    assert grey16.dtype == np.uint16
+
+
+def test_decode_picture_has_no_colour_for_grey_or_transparent_pixels() -> None:
+    assert _image.decode_picture(encode(".png", ramp()))[1] is None
+    bgra = np.dstack((colour(), np.full((H, W), 255, np.uint8)))
+    opaque = _image.decode_picture(encode(".png", bgra))[1]
+    assert opaque is not None and np.array_equal(opaque, colour())
+    bgra[0, 0, 3] = 0  # one transparent pixel: its colour is no one's
+    assert _image.decode_picture(encode(".png", bgra))[1] is None

@@ -24,12 +24,15 @@ round: what the fit leaves of a lamp's light crosses the threshold too, and a pi
 part is not a part. Nor is what lies on an object (a card's print, a key's engraved
 letters, a die's pips): a region is a part only when what surrounds it is the
 background (``_regions._surround_share``: the ring 3 to 8 px outside its outline against
-the background surface fitted from the border). Such a region is listed as no part
+the background surface fitted from the border), and, in a colour picture, when that
+ring is not of another object's colour (``_colour.foreign_share``: a dark piece of a
+coloured object of the table's grey). Such a region is listed as no part
 (``Part.not_a_part``), never planned, and takes no other region with it: the picture is
 refused only when no region is a part.
 
 Modules, in data-flow order: ``_light`` (background surface, noise, the parts' class),
-``_regions`` (regions, holes, cut edges, edge evidence), ``_belt`` (a belt between
+``_regions`` (regions, holes, cut edges, edge evidence), ``_colour`` (the surround's
+colour), ``_split`` (touching parts), ``_belt`` (a belt between
 rails), ``_find`` (the :class:`Scene`), ``_select`` (``at``, the largest part, part
 masks, frame points).
 """

@@ -13,6 +13,7 @@ from numpy.typing import NDArray
 from .._errors import DualGraspError, InvalidParameterError, NoObjectError
 from .._types import Part
 from ._belt import _belt_band, _on_a_belt, _on_the_belt
+from ._colour import MAX_FOREIGN_SHARE, background_chroma, foreign_share
 from ._light import (
     _background_residual,
     _curvature_sigma,
@@ -144,6 +145,7 @@ def find_parts(
     mask: NDArray[np.generic] | None = None,
     roi: Sequence[int] | None = None,
     min_area: int | None = None,
+    colour: NDArray[np.generic] | None = None,
 ) -> Scene:
     """Segment a picture into parts.
 
@@ -175,6 +177,11 @@ def find_parts(
         the frame does.
     min_area : int, optional
         Smallest part (px^2); ``None``: :func:`default_min_area` of the work area.
+    colour : (height, width, 3) uint8 or uint16 array, optional
+        The picture in colour (BGR, as displayed), when it is one: without a mask, a
+        region whose surround is of a foreign colour (neither the background's nor the
+        blend of its own with it, ``._colour``) along more than ``MAX_FOREIGN_SHARE`` of
+        it is no part (``_refuse_foreign``). ``image`` is its grey conversion.
 
     Returns
     -------
@@ -310,6 +317,15 @@ def find_parts(
                 floor,
                 otsu=int(level) if otsu else None,
             )
+            if colour is not None:
+                _refuse_foreign(
+                    np.asarray(colour)[y0 : y0 + h, x0 : x0 + w],
+                    objects,
+                    labels,
+                    stats,
+                    kept,
+                    refused,
+                )
         _refuse_fragments(labels, stats, kept, refused, (x0, y0))
         _refuse_touching(labels, stats, kept, refused, limit)
     if not kept:
@@ -501,6 +517,41 @@ def _refuse_enclosed(
             f"{MIN_SURROUND_SHARE:.0%}, and what it lies on has an edge (a step of {step:.0f} "
             "grey levels): it lies on another object (a print, a label, letters or a mark on "
             "a part), not on the background"
+        )
+
+
+def _refuse_foreign(
+    colour: NDArray[np.generic],
+    objects: NDArray[np.bool_],
+    labels: NDArray[np.int32],
+    stats: NDArray[np.int32],
+    kept: list[int],
+    refused: dict[int, str],
+) -> None:
+    """List as no part (in ``refused``) every region of ``kept`` fully in the work area
+    whose surround in ``colour`` (the work area's) is of a foreign colour along more
+    than ``MAX_FOREIGN_SHARE`` of it (:func:`._colour.foreign_share`): it lies against
+    another object, most often the rest of a coloured object that the grey threshold
+    cut apart (a key's bow, a coin's rim, a jigsaw piece's face), whose grey is the
+    background's. A region reaching the work area's edge is left to the cut rule (and
+    may be a support)."""
+    h, w = labels.shape
+    todo = [k for k in kept if k not in refused and not _cut_edges(stats, k, w, h)]
+    if not todo:
+        return
+    model = background_chroma(colour, objects)
+    if model is None:
+        return
+    for k in todo:
+        share = foreign_share(colour, labels, stats, k, model)
+        if share is None or share <= MAX_FOREIGN_SHARE:
+            continue
+        refused[k] = (
+            f"what surrounds it ({SURROUND_BAND[0]} to {SURROUND_BAND[1]} px outside its "
+            f"outline) is of another colour than the background's and its own along "
+            f"{share:.0%} of it, more than {MAX_FOREIGN_SHARE:.0%}: it lies against another "
+            "object (the rest of an object the grey threshold cut apart, or a part "
+            "touching it), not on the background alone"
         )
 
 
