@@ -179,3 +179,144 @@ def test_find_parts_without_the_colour_keeps_the_piece() -> None:
     assert colour is not None
     assert find_parts(grey).parts[0].not_a_part is None
     assert find_parts(grey, colour=colour).parts[0].not_a_part is not None
+
+
+@pytest.mark.parametrize("edges", ["top and bottom", "left and right"])
+def test_the_background_is_read_on_every_side_of_the_border(edges: str) -> None:
+    """With objects along two opposite sides of the border, the background's chroma is
+    that of the other two: each side's band counts."""
+    h, w = 120, 160
+    colour = np.full((h, w, 3), (60, 160, 90), np.uint8)  # a green table
+    objects = np.zeros((h, w), bool)
+    if edges == "top and bottom":
+        objects[:, :20] = objects[:, -20:] = True  # the left and right bands are objects
+    else:
+        objects[:20, :] = objects[-20:, :] = True
+    colour[objects] = (200, 40, 40)  # and blue
+    model = background_chroma(colour, objects)
+    assert model is not None
+    green = chroma_of(colour, np.array([60]), np.array([80]))[0]
+    assert np.allclose(model[0], green, atol=1e-6)
+
+
+def test_chroma_of_no_pixel_is_an_empty_pair_array() -> None:
+    none = np.zeros(0, np.intp)
+    assert chroma_of(np.zeros((4, 4, 3), np.uint8), none, none).shape == (0, 2)
+
+
+def test_no_background_on_the_border_and_no_ring() -> None:
+    """A work area whose border band is all objects has no background chroma; a region
+    that fills the work area has no ring."""
+    colour = np.full((60, 80, 3), 128, np.uint8)
+    assert background_chroma(colour, np.ones((60, 80), bool)) is None
+    one = np.zeros((60, 80), bool)
+    one[0, 0] = True
+    assert background_chroma(colour, ~one) is not None  # one background pixel is enough
+    labels = np.ones((60, 80), np.int32)
+    stats = np.array([[0, 0, 0, 0, 0], [0, 0, 80, 60, 4800]], np.int32)
+    model = (np.zeros(2), CHROMA_JND)
+    assert foreign_share(colour, labels, stats, 1, model) is None
+
+
+def test_the_background_tolerance_is_the_99th_percentile_of_its_departures() -> None:
+    """Against numpy on the same pixels: a table whose colour varies at random."""
+    rng = np.random.default_rng(5)
+    colour = np.clip(rng.normal(128, 12, (90, 120, 3)), 0, 255).astype(np.uint8)
+    objects = np.zeros((90, 120), bool)
+    objects[30:60, 40:80] = True
+    model = background_chroma(colour, objects)
+    assert model is not None
+    band = np.zeros((90, 120), bool)
+    b = 16
+    band[:b] = band[-b:] = band[:, :b] = band[:, -b:] = True
+    rows, cols = np.nonzero(band & ~objects)
+    ab = chroma_of(colour, rows, cols)
+    ref = np.median(ab, axis=0)
+    expected = np.percentile(np.linalg.norm(ab - ref, axis=1), 99)
+    assert np.allclose(model[0], ref) and model[1] == pytest.approx(expected)
+    assert model[1] > 2 * CHROMA_JND  # the premise: the spread, not the floor
+
+
+def test_the_regions_own_chroma_is_read_over_all_its_pixels() -> None:
+    """A region of red and grey pixels in a checkerboard (its own chroma, the median
+    departure, half the red's) in a ring of a colour 0.6 to 0.9 of the red's departure:
+    beyond the region's own, so foreign. Read on every second pixel only (the grid of
+    the red ones), the region would look as red as the ring could be its blend."""
+    h, w = 120, 120
+    colour = np.full((h, w, 3), 128, np.uint8)
+    labels = np.zeros((h, w), np.int32)
+    labels[20:100, 20:100] = 1
+    stats = np.array([[0, 0, w, h, h * w - 6400], [20, 20, 80, 80, 6400]], np.int32)
+    x0 = y0 = 20 - (SURROUND_BAND[1] + 1)  # the window's origin
+    yy, xx = np.mgrid[0:h, 0:w]
+    red = (labels == 1) & ((yy + xx) % 2 == (y0 + x0) % 2)
+    colour[red] = (0, 0, 255)
+    big = float(np.hypot(*chroma_of(colour, np.array([y0 + 20]), np.array([x0 + 20]))[0]))
+    assert big > 50
+    # A ring colour between grey and red, departing by 0.6 to 0.9 of the red's.
+    for f in np.linspace(0.3, 1.0, 71):
+        ring_bgr = np.array([128 * (1 - f), 128 * (1 - f), 128 + 127 * f]).astype(np.uint8)
+        d = float(np.hypot(*chroma_of(ring_bgr.reshape(1, 1, 3), np.array([0]), np.array([0]))[0]))
+        if 0.6 * big < d < 0.9 * big:
+            break
+    else:
+        raise AssertionError("no ring colour found")
+    ring = (labels == 0) & (np.abs(xx - 59.5) < 49) & (np.abs(yy - 59.5) < 49)
+    colour[ring] = ring_bgr
+    model = (np.zeros(2), CHROMA_JND)
+    assert foreign_share(colour, labels, stats, 1, model) == pytest.approx(1.0)
+
+
+@pytest.mark.parametrize("bgr", [(0, 0, 255), (255, 0, 0)])
+def test_a_ring_of_the_regions_own_colour_is_not_foreign_on_a_coloured_table(
+    bgr: tuple[int, int, int],
+) -> None:
+    """Region and ring both red (or blue), the table's chroma (the model) elsewhere: the
+    ring is as far from the table's chroma as the region itself, the region's own blend,
+    not foreign; its departure is measured from the table's chroma, on both axes."""
+    h, w = 100, 100
+    colour = np.full((h, w, 3), bgr, np.uint8)
+    labels = np.zeros((h, w), np.int32)
+    labels[30:70, 30:70] = 1
+    stats = np.array([[0, 0, w, h, h * w - 1600], [30, 30, 40, 40, 1600]], np.int32)
+    red = chroma_of(colour, np.array([0]), np.array([0]))[0]
+    model = (-0.5 * red, CHROMA_JND)  # a table of the opposite hue
+    assert foreign_share(colour, labels, stats, 1, model) == 0.0
+    # A ring of a more saturated colour than the region is beyond its blend: foreign.
+    colour[labels == 1] = tuple(60 if v == 0 else 200 for v in bgr)
+    assert foreign_share(colour, labels, stats, 1, model) == pytest.approx(1.0)
+
+
+def _square(size: int, x: int, y: int, side: int) -> tuple[NDArray[np.int32], NDArray[np.int32]]:
+    labels = np.zeros((size, size), np.int32)
+    labels[y : y + side, x : x + side] = 1
+    stats = np.array(
+        [[0, 0, size, size, size * size - side * side], [x, y, side, side, side * side]],
+        np.int32,
+    )
+    return labels, stats
+
+
+def test_the_ring_of_a_region_near_the_work_areas_corner() -> None:
+    """A region 4 px from the top and left edges (not cut): its ring, clipped there, is
+    read whole (the window starts at the edge, not past it)."""
+    labels, stats = _square(60, 4, 4, 20)
+    colour = np.full((60, 60, 3), 128, np.uint8)
+    colour[labels == 0] = (0, 0, 255)  # all around it, red
+    share = foreign_share(colour, labels, stats, 1, (np.zeros(2), CHROMA_JND))
+    assert share == pytest.approx(1.0)
+
+
+def test_a_surround_more_saturated_than_the_table_is_no_shadow() -> None:
+    """A shadow or a lamp moves the table's chroma towards neutral, never beyond the
+    table's own: a ring 7 % more saturated than the table along its hue (4.6 units, twice
+    a just-noticeable difference) around a region of the table's colour is foreign."""
+    labels, stats = _square(80, 30, 30, 20)
+    colour = np.full((80, 80, 3), (50, 170, 80), np.uint8)  # the ring's green
+    ring = chroma_of(colour, np.array([0]), np.array([0]))[0]
+    ref = ring / 1.07  # the table, a little less saturated
+    colour[labels == 1] = (54, 166, 84)  # the region, of the table's colour
+    own = chroma_of(colour, np.array([40]), np.array([40]))[0]
+    assert np.linalg.norm(own - ref) < 1.0 and np.linalg.norm(ring - ref) > 2 * CHROMA_JND
+    share = foreign_share(colour, labels, stats, 1, (ref, CHROMA_JND))
+    assert share == pytest.approx(1.0)
