@@ -137,6 +137,16 @@ MODULE_TESTS: dict[str, list[str]] = {
     "service/settings.py": ["tests/test_service_settings.py"],
     "service/ui.py": ["tests/test_ui.py"],
     "service/_worker.py": ["tests/test_service_pool.py", "tests/test_service_api.py"],
+    # The entry points and the package fronts: what little they decide (an exit status,
+    # a re-export, the schema file's text) their callers' tests see.
+    "dualgrasp/__init__.py": ["tests/test_api.py"],
+    "dualgrasp/__main__.py": ["tests/test_cli.py"],
+    "dualgrasp/_errors.py": ["tests/test_api.py"],
+    "dualgrasp/_scene/__init__.py": _SCENE_TESTS,
+    "service/__init__.py": ["tests/test_service_api.py"],
+    "service/__main__.py": ["tests/test_service_settings.py"],
+    "service/openapi_export.py": ["tests/test_service_openapi.py"],
+    "service/_testhold.py": ["tests/test_service_api.py::hold"],
 }
 
 _FLIP = {
