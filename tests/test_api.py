@@ -100,6 +100,12 @@ def test_errors_are_value_errors_with_stable_codes() -> None:
         assert cls.code == code
     # A calibration that does not fit the picture is a parameter error with its own code.
     assert issubclass(dualgrasp.CalibrationImageSizeError, dualgrasp.InvalidParameterError)
+    # The detail is the message: what str() and a traceback show, and what the service
+    # sends as a problem's detail.
+    for cls in (dualgrasp.DualGraspError, *codes):
+        err = cls("the part is cut by the frame")
+        assert str(err) == err.detail == "the part is cut by the frame"
+        assert err.args == ("the part is cut by the frame",)
 
 
 def test_client_is_a_separate_module_with_a_pinned_api() -> None:
