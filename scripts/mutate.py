@@ -144,9 +144,9 @@ MODULE_TESTS: dict[str, list[str]] = {
     "dualgrasp/_errors.py": ["tests/test_api.py"],
     "dualgrasp/_scene/__init__.py": _SCENE_TESTS,
     "service/__init__.py": ["tests/test_service_api.py"],
-    "service/__main__.py": ["tests/test_service_settings.py"],
+    "service/__main__.py": ["tests/test_service_main.py", "tests/test_service_settings.py"],
     "service/openapi_export.py": ["tests/test_service_openapi.py"],
-    "service/_testhold.py": ["tests/test_service_api.py::hold"],
+    "service/_testhold.py": ["tests/test_service_testhold.py", "tests/test_service_api.py::hold"],
 }
 
 _FLIP = {

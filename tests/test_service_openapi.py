@@ -31,6 +31,32 @@ def test_committed_file_is_the_generated_document(document: dict[str, Any]) -> N
     )
 
 
+def test_the_export_writes_and_checks_the_file(
+    document: dict[str, Any],
+    tmp_path: Any,
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    """``python -m service.openapi_export [--check] [--output F]``: writes the rendered
+    document (making its folder), says so, and ``--check`` exits 1 with the command to
+    run when the file is missing or differs, 0 when it is the document."""
+    from service import openapi_export
+
+    text = render(document)
+    monkeypatch.setattr(openapi_export, "render", lambda: text)  # the app built once
+    out = tmp_path / "new" / "openapi.json"
+    assert openapi_export.main(["--check", "--output", str(out)]) == 1
+    assert "is out of date: run python -m service.openapi_export" in capsys.readouterr().err
+    assert not out.exists()
+    assert openapi_export.main(["--output", str(out)]) == 0
+    assert out.read_text() == text
+    assert f"wrote {out}" in capsys.readouterr().out
+    assert openapi_export.main(["--check", "--output", str(out)]) == 0
+    out.write_text(text.replace("dualgrasp", "dualgrasp ", 1))
+    assert openapi_export.main(["--check", "--output", str(out)]) == 1
+    assert "out of date" in capsys.readouterr().err
+
+
 @pytest.mark.anyio
 async def test_served_document_is_the_committed_file(service_app: Any) -> None:
     transport = httpx.ASGITransport(app=service_app)
