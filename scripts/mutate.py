@@ -79,7 +79,7 @@ _SCENE_TESTS = [
 
 MODULE_TESTS: dict[str, list[str]] = {
     "dualgrasp/_arrays.py": ["tests/test_arrays.py"],
-    "dualgrasp/_best.py": ["tests/test_best.py"],
+    "dualgrasp/_best.py": ["tests/test_best_fast.py"],
     "dualgrasp/_boundary.py": ["tests/test_boundary.py"],
     "dualgrasp/_calibration.py": ["tests/test_calibration.py"],
     "dualgrasp/_chessboard.py": ["tests/test_calibration.py", "tests/test_frame.py::board"],
@@ -98,7 +98,7 @@ MODULE_TESTS: dict[str, list[str]] = {
         "tests/test_significance.py",
         "tests/test_alternatives.py",
     ],
-    "dualgrasp/_quality.py": ["tests/test_search.py", "tests/test_best.py"],
+    "dualgrasp/_quality.py": ["tests/test_quality.py"],
     "dualgrasp/_scene/_belt.py": _SCENE_TESTS,
     "dualgrasp/_scene/_find.py": _SCENE_TESTS,
     "dualgrasp/_scene/_light.py": _SCENE_TESTS,
@@ -129,7 +129,7 @@ MODULE_TESTS: dict[str, list[str]] = {
     "service/middleware.py": ["tests/test_service_api.py", "tests/test_service_overload.py"],
     "service/models.py": ["tests/test_service_openapi.py", "tests/test_service_api.py"],
     "service/openapi.py": ["tests/test_service_openapi.py"],
-    "service/protocol.py": ["tests/test_service_hostile.py"],
+    "service/protocol.py": ["tests/test_service_protocol.py"],
     "service/params.py": ["tests/test_service_api.py", "tests/test_service_scene.py"],
     "service/pool.py": ["tests/test_service_pool.py"],
     "service/problems.py": ["tests/test_docs.py::errors_table", "tests/test_service_api.py"],

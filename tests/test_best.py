@@ -10,8 +10,7 @@ import numpy as np
 import pytest
 
 from dualgrasp import GraspParams, plan_grasp_from_image, region_epsilon, search_grasp
-from dualgrasp._best import best_grasp, region_ascent, region_reach
-from dualgrasp._constraints import HandConstraints
+from dualgrasp._best import best_grasp
 from dualgrasp._planner import _search
 
 from . import shapes
@@ -54,11 +53,12 @@ def exhaustive_best(
             d = np.linalg.norm(p[:, :, None] - p[:, None], axis=-1)
             iu = np.triu_indices(4, 1)
             ok &= (d[:, iu[0], iu[1]] >= min_distance).all(axis=1)
-        if com_inside:
-            ok &= np.array([com_strictly_inside(pts[g]) for g in chunk], dtype=bool)
-        for i in np.argsort(-np.where(ok, eps, -1.0))[:50]:
+        # The centre-of-mass test (exact, slow) only on the groups tried, best first.
+        for i in np.argsort(-np.where(ok, eps, -1.0)):
             if not ok[i] or eps[i] <= best:
                 break
+            if com_inside and not com_strictly_inside(pts[chunk[i]]):
+                continue
             if exact_force_closure(w[chunk[i]]):
                 best = float(eps[i])
                 break
@@ -281,67 +281,6 @@ def test_best_beyond_2000_candidates_maps_its_group_back() -> None:
 # --------------------------------------------------------------------------- issue 9 speed
 
 
-def test_replacement_scores_are_the_signed_epsilon_of_each_group() -> None:
-    """The one-product form of the best search's inner step against the plain formula
-    (``tests/reference.py``'s face distances, signed), flat tetrahedra included."""
-    from dualgrasp._best import _forms_basis, _replacement_scores
-
-    rng = np.random.default_rng(11)
-    w = random_wrenches(rng, 60)
-    w[5] = w[4]  # a repeated wrench: flat tetrahedra through both
-    w[7] = 0.5 * (w[2] + w[3])  # three collinear wrenches
-    tri = w[rng.integers(0, 60, size=(9, 3))]
-    tri[0] = w[[2, 3, 7]]  # a flat triangle (as reals)
-    val = _replacement_scores(_forms_basis(w), tri)
-    assert val.shape == (9, 60)
-    checked = 0
-    for s in range(9):
-        for j in range(60):
-            g = np.vstack((tri[s], w[j]))
-            normal_dist = []
-            for skip in range(4):
-                a, b, c = (g[i] for i in range(4) if i != skip)
-                n = np.cross(b - a, c - a)
-                side = float(n @ (g[skip] - a))
-                if np.linalg.norm(n) < 1e-9 or abs(side) < 1e-9:
-                    normal_dist.append(-np.inf)
-                else:
-                    normal_dist.append(-float(n @ a) * np.sign(side) / np.linalg.norm(n))
-            expected = min(normal_dist)
-            # A flat tetrahedron's value is rounding (the search masks a group's own
-            # contacts, and a flat group is never in force closure): not compared.
-            if np.isfinite(expected):
-                assert val[s, j] == pytest.approx(expected, rel=1e-9, abs=1e-12)
-                checked += 1
-    assert checked > 300
-    # An exactly flat triangle scores -inf against every candidate.
-    flat = _replacement_scores(_forms_basis(w), np.array([[w[1], w[1], w[2]]]))
-    assert np.all(flat == -np.inf)
-
-
-def test_face_ceiling_bounds_every_replacement() -> None:
-    """The bound the ascent prunes with: no fourth wrench lifts a triangle's group above
-    the origin's distance to the triangle's own plane (a face whatever the fourth), and a
-    flat triangle bounds nothing."""
-    from dualgrasp._best import _faces, _forms_basis, _replacement_scores
-
-    rng = np.random.default_rng(12)
-    w = random_wrenches(rng, 80)
-    tri = w[np.array([rng.choice(80, 3, replace=False) for _ in range(40)])]
-    tri[0] = w[[3, 3, 5]]
-    with np.errstate(invalid="ignore", divide="ignore"):
-        ceiling = _faces(tri).ceiling
-    val = _replacement_scores(_forms_basis(w), tri)
-    assert ceiling[0] == np.inf
-    for s in range(1, 40):
-        a, b, c = tri[s]
-        n = np.cross(b - a, c - a)
-        assert ceiling[s] == pytest.approx(abs(float(n @ a)) / np.linalg.norm(n), rel=1e-9)
-        assert np.all(val[s] <= ceiling[s])
-    # Some candidate reaches it: the bound is the own plane's, not a looser one.
-    assert np.sum(np.isclose(val.max(axis=1)[1:], ceiling[1:], rtol=1e-12)) >= 1
-
-
 def test_exact_det_sign_matches_rational_arithmetic() -> None:
     """The integer form of the exact determinant sign against ``fractions.Fraction``, on
     nearly dependent rows over a wide range of exponents, zeros and exact dependence."""
@@ -359,24 +298,3 @@ def test_exact_det_sign_matches_rational_arithmetic() -> None:
         assert got == det_sign_reference(a, b, c)
         signs.add(got)
     assert signs == {-1, 0, 1}
-
-
-@pytest.mark.parametrize("seed", range(6))
-def test_region_ascent_reads_only_the_candidates_region_reach_names(seed: int) -> None:
-    # The planner places only the candidates region_reach names: the climb must give
-    # the same groups when every other candidate's placements are NaN.
-    rng = np.random.default_rng(seed)
-    k, s = 300, 3
-    regions = rng.normal(size=(k, s, 3))
-    regions[..., :2] /= np.linalg.norm(regions[..., :2], axis=-1, keepdims=True)
-    index = rng.permutation(4 * k)[:k]
-    starts = np.sort(rng.choice(k, size=(2, 4), replace=False), axis=1)
-    feas = HandConstraints(np.zeros((k, 2)), 0.0, False)
-    full = region_ascent(regions, index, starts, feas)
-    sparse = np.full_like(regions, np.nan)
-    reach = region_reach(index, starts)
-    sparse[reach] = regions[reach]
-    assert len(reach) < k
-    lazy = region_ascent(sparse, index, starts, feas)
-    assert np.array_equal(full[0], lazy[0]) and np.array_equal(full[1], lazy[1])
-    assert np.any(full[0] != starts)  # the climb moved: the check is not vacuous
