@@ -40,7 +40,9 @@ but per mutation rather than per line::
     reason = "t >= 0 here: ..."         # why no caller can tell the difference
 
 A line holding the same mutation twice (two calls whose arguments can be swapped) takes
-``column = N`` too, the mutated node's offset in the line (``--list`` prints it). They
+``column = N`` too, the mutated node's offset in the line (``--list`` prints it); the
+same line in several functions takes ``function = "name"``, the innermost ``def``
+around it. They
 are left out before the sample is drawn, so a module's rate is over the mutants that
 can be caught; the count left out is printed, and an entry that no longer matches a
 mutant is reported (stale) so the list follows the code.
@@ -118,13 +120,10 @@ MODULE_TESTS: dict[str, list[str]] = {
     "service/app.py": ["tests/test_service_api.py", "tests/test_ui.py"],
     "service/auth.py": ["tests/test_service_api.py::api_key or v1_route"],
     "service/calibrations.py": ["tests/test_service_calibration.py"],
-    "service/errors.py": ["tests/test_service_api.py"],
+    "service/errors.py": ["tests/test_service_errors.py"],
     "service/jobs.py": ["tests/test_service_jobs.py", "tests/test_service_pool.py"],
     "service/limits.py": ["tests/test_service_api.py", "tests/test_service_overload.py"],
-    "service/log.py": [
-        "tests/test_service_overload.py::log",
-        "tests/test_service_hostile.py::json_log_lines",
-    ],
+    "service/log.py": ["tests/test_service_log.py"],
     "service/metrics.py": ["tests/test_service_api.py::metrics"],
     "service/middleware.py": ["tests/test_service_api.py", "tests/test_service_overload.py"],
     "service/models.py": ["tests/test_service_openapi.py", "tests/test_service_api.py"],
@@ -135,7 +134,7 @@ MODULE_TESTS: dict[str, list[str]] = {
     "service/problems.py": ["tests/test_docs.py::errors_table", "tests/test_service_api.py"],
     "service/settings.py": ["tests/test_service_settings.py"],
     "service/ui.py": ["tests/test_ui.py"],
-    "service/_worker.py": ["tests/test_service_pool.py", "tests/test_service_api.py"],
+    "service/_worker.py": ["tests/test_service_worker.py"],
 }
 
 _FLIP = {
@@ -351,6 +350,7 @@ def equivalent(module: str, source: str, found: list[Mutant]) -> tuple[set[Mutan
         return set(), []
     entries = tomllib.loads(path.read_text(encoding="utf-8")).get("mutant", [])
     lines = source.splitlines()
+    where = _functions(source)
     matched: set[Mutant] = set()
     stale: list[str] = []
     for entry in entries:
@@ -362,11 +362,24 @@ def equivalent(module: str, source: str, found: list[Mutant]) -> tuple[set[Mutan
             if lines[m.line - 1].strip() == entry["line"]
             and f"{m.kind} ({m.description})" == entry["mutation"]
             and entry.get("column", m.col) == m.col
+            and entry.get("function", where.get(m.line)) == where.get(m.line)
         }
         if not hits:
             stale.append(f"{entry['line']!r}: {entry['mutation']}")
         matched |= hits
     return matched, stale
+
+
+def _functions(source: str) -> dict[int, str]:
+    """The innermost function (``def``) around each line of ``source``, by line number."""
+    out: dict[int, tuple[int, str]] = {}
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+            span = node.end_lineno - node.lineno  # type: ignore[operator]
+            for line in range(node.lineno, node.end_lineno + 1):  # type: ignore[operator]
+                if line not in out or span < out[line][0]:
+                    out[line] = (span, node.name)
+    return {line: name for line, (_, name) in out.items()}
 
 
 def sample(all_mutants: list[Mutant], n: int, seed: int, module: str) -> list[Mutant]:

@@ -18,9 +18,6 @@ import pytest
 from numpy.typing import NDArray
 
 from dualgrasp._best import (
-    _REGION_NEAR,
-    _REGION_POOL,
-    _REGION_ROUNDS,
     _faces,
     _forms_basis,
     _replacement_scores,
@@ -378,6 +375,11 @@ def test_face_ceiling_bounds_every_replacement() -> None:
 # --------------------------------------------------------------------------- the region search
 
 
+# docs/robust.md: region_ascent runs "two rounds: each contact in turn moves to the
+# candidate within 4 candidates of it along the boundary"; up to 32 candidates, to any.
+_REGION_ROUNDS, _REGION_NEAR, _REGION_POOL = 2, 4, 32
+
+
 def random_regions(rng: np.random.Generator, k: int, s: int) -> FloatArray:
     """(k, s, 3): each candidate's ``s`` placements, unit normals near each other."""
     base = rng.uniform(0, 2 * np.pi, k)
@@ -472,6 +474,19 @@ def test_region_ascent_over_32_candidates_moves_along_the_boundary() -> None:
                 h = g.copy()
                 h[slot] = j
                 assert region_scores(regions, h[None])[0] <= v + 1e-12
+    # One round: each contact moves to a candidate at most 4 places along the boundary
+    # (wrapping) from the contact of the same slot of some group: the groups climb at
+    # once on their pools joined (so not only near its own contact, as docs/robust.md
+    # reads; with one group, near its own).
+    one, _ = region_ascent(regions, index, starts, feas, max_rounds=1)
+    for slot in range(4):
+        step = (rank[one[:, slot], None] - rank[starts[None, :, slot]]) % k
+        assert np.all(np.minimum(step, k - step).min(axis=1) <= _REGION_NEAR)
+    assert np.any(one != starts)
+    for start in starts:
+        alone, _ = region_ascent(regions, index, start[None], feas, max_rounds=1)
+        step = (rank[alone[0]] - rank[start]) % k
+        assert np.all(np.minimum(step, k - step) <= _REGION_NEAR)
     # The default rounds stay within what region_reach names.
     short, _ = region_ascent(regions, index, starts, feas)
     reach = set(region_reach(index, starts).tolist())
@@ -520,3 +535,116 @@ def test_region_ascent_reads_only_the_candidates_region_reach_names(seed: int) -
     lazy = region_ascent(sparse, index, starts, feas)
     assert np.array_equal(full[0], lazy[0]) and np.array_equal(full[1], lazy[1])
     assert np.any(full[0] != starts)  # the climb moved: the check is not vacuous
+
+
+# --------------------------------------------------------------------------- the seeds
+
+
+def test_the_seeds_are_32_orientations_of_a_regular_tetrahedron() -> None:
+    """docs/robust.md: "seeds from 32 fixed orientations of a regular tetrahedron in
+    wrench space": unit vertices 109.47 degrees apart (dot products -1/3) about the
+    origin, each orientation a rotation of the others (same handedness), all distinct."""
+    from dualgrasp._best import _DIRECTIONS, _tetrahedron_directions
+
+    d = _DIRECTIONS
+    assert d.shape == (32, 4, 3)
+    assert np.allclose(np.linalg.norm(d, axis=2), 1.0, atol=1e-12)
+    gram = np.einsum("sai,sbi->sab", d, d)
+    assert np.allclose(gram, np.where(np.eye(4, dtype=bool), 1.0, -1 / 3), atol=1e-12)
+    assert np.allclose(d.sum(axis=1), 0.0, atol=1e-12)
+    hand = np.linalg.det(d[:, :3])
+    assert np.allclose(hand, hand[0], atol=1e-12)
+    assert len({tuple(np.round(x.ravel(), 6)) for x in d}) == 32
+    # Spread, not 32 copies of nearly one: some vertex of every pair of orientations
+    # is more than 10 degrees from the other's nearest.
+    nearest = np.einsum("sai,tbi->stab", d, d).max(axis=3).min(axis=2)
+    off = ~np.eye(32, dtype=bool)
+    assert np.all(nearest[off] < np.cos(np.radians(10)))
+    again = _tetrahedron_directions(32)
+    assert np.array_equal(again, d)  # fixed: the search is deterministic
+
+
+def test_the_seeds_are_the_candidates_nearest_each_vertex() -> None:
+    """Each seed holds, for one orientation, the candidate whose unit wrench is nearest
+    each of its four vertices; the rows distinct and in lexicographic order, the extra
+    start among them."""
+    from dualgrasp._best import _DIRECTIONS, _seeds
+
+    rng = np.random.default_rng(14)
+    w = random_wrenches(rng, 50) * rng.uniform(0.5, 2.0, size=(50, 1))  # not unit
+    extra = (3, 9, 27, 44)
+    seeds = _seeds(w, [extra])
+    unit = w / np.linalg.norm(w, axis=1, keepdims=True)
+    want = {tuple(int(np.argmax(unit @ v)) for v in orient) for orient in _DIRECTIONS}
+    want.add(extra)
+    assert {tuple(int(x) for x in r) for r in seeds} == want
+    rows = [tuple(r) for r in seeds.tolist()]
+    assert rows == sorted(set(rows))
+
+
+def test_span_seeds_start_within_reach() -> None:
+    """With a reach, every seed's contacts are within it of each other (they are drawn
+    from discs of half the reach about candidates spread along the boundary), at most
+    32 of them; with nothing within reach, one seed (which then scores -inf)."""
+    from dualgrasp._best import _seeds
+
+    rng = np.random.default_rng(15)
+    k = 120
+    w = random_wrenches(rng, k)
+    ang = np.linspace(0, 2 * np.pi, k, endpoint=False)
+    pts = np.column_stack((100 * np.cos(ang), 60 * np.sin(ang)))  # along an outline
+    for reach in (40.0, 90.0):
+        feas = HandConstraints(pts, 0.0, False, reach)
+        seeds = _seeds(w, [], feas)
+        assert 8 <= len(seeds) <= 32
+        for g in seeds:
+            p = pts[g]
+            d = np.linalg.norm(p[:, None] - p[None], axis=-1)
+            assert d.max() <= reach + 1e-9
+        # Drawn about candidates spread over the whole outline, not one place.
+        centres = np.angle(np.exp(1j * ang[seeds]).mean(axis=1))
+        assert np.ptp(np.unwrap(np.sort(centres))) > np.pi
+    far = HandConstraints(pts * 100, 0.0, False, 1.0)
+    assert len(_seeds(w, [], far)) == 1
+
+
+# --------------------------------------------------------------------------- the large paths
+
+
+def even_positions(c, count: int) -> set[int]:  # type: ignore[no-untyped-def]
+    """Positions of ``count`` candidates evenly spread along the boundary (by index)."""
+    by_index = np.argsort(c.index, kind="stable")
+    return {int(by_index[i]) for i in np.linspace(0, len(c) - 1, count).round().astype(int)}
+
+
+def test_over_200_candidates_the_subsample_is_200_and_three_are_polished() -> None:
+    """docs/robust.md: "for large boundaries three rounds on a 200-point subsample first
+    and the best three polished on all candidates": every group ranked lies on the even
+    200-point subsample, but for the polished ones (at most three), which leave it."""
+    rng = np.random.default_rng(600)
+    c = as_candidates(random_wrenches(rng, 600))
+    c = c.subset(np.arange(len(c)))
+    sub = even_positions(c, 200)
+    out = best_grasp(c, np.zeros((len(c), 2)))
+    check_outcome(out, c.wrench)
+    off = [g for g, _ in out.ranked if not set(g) <= sub]
+    assert 1 <= len(off) <= 3
+    assert out.group in off  # the best is a polished one
+    assert len(out.ranked) - len(off) >= 5  # the subsample's optima stay ranked
+
+
+def test_beyond_2000_candidates_only_an_even_2000_are_searched() -> None:
+    """docs/robust.md: "at most 2000" candidates: every group found lies on the even
+    subsample of 2000 less the start's four, or is the start's."""
+    rng = np.random.default_rng(3000)
+    w, rows = planted(rng, 3000)
+    c = as_candidates(w)
+    want = positions(c, rows)
+    out = best_grasp(c, np.zeros((len(c), 2)), start=want)
+    allowed = even_positions(c, 2000 - 4) | set(want)
+    for g, _ in out.ranked:
+        assert set(g) <= allowed
+    assert out.group == want
+    plain = best_grasp(c, np.zeros((len(c), 2)))
+    allowed = even_positions(c, 2000)
+    assert plain.ranked and all(set(g) <= allowed for g, _ in plain.ranked)

@@ -222,3 +222,19 @@ def test_worst_placement_out_of_force_closure_scores_zero_at_an_open_placement()
     assert len(set(where.tolist())) < 4 or not exact_force_closure(wrench[where])
     placements = nearest_placements(boundary, c, 3.0, 5)
     assert all(int(w) in p for w, p in zip(where, placements, strict=True))
+
+
+def test_five_placements_per_finger_by_default() -> None:
+    """The documented default (``samples=5``): the contact, and two either side."""
+    boundary, normals = uneven_ellipse(40.0, 25.0, 150, seed=3)
+    index = np.array([10, 80])
+    got = region_samples(boundary, index, 2.5)
+    assert got.shape == (2, 5)
+    assert got.tolist() == nearest_placements(boundary, index, 2.5, 5)
+    rel = boundary.points - boundary.center_of_mass
+    rho = float(np.max(np.hypot(*rel.T)))
+    group = np.array([11, 48, 86, 124])
+    five = region_epsilon(boundary, normals, group, torque_scale=rho, tolerance=2.5, samples=5)
+    assert region_epsilon(boundary, normals, group, torque_scale=rho, tolerance=2.5) == five
+    eps, _ = worst_placement(boundary, normals, group, torque_scale=rho, tolerance=2.5)
+    assert eps == float(five[0])

@@ -232,11 +232,11 @@ def only_problem(c: Connection, status: int, code: str) -> dict[str, Any]:
 
 def lingered(c: Connection) -> None:
     """Closed lingering: EOF written after the answer, reading on, the close scheduled
-    LINGER_S later (not yet done), and done when that time comes."""
+    5 s later (docs/api.md: "up to 5 s and 64 MiB"; not yet done), and done then."""
     t = c.transport
     assert t.eof_written and not t.closed and t.reading
     close = [x for x in c.clock.timers if x.callback == t.close]
-    assert [x.delay for x in close] == [LINGER_S]
+    assert [x.delay for x in close] == [5.0] == [LINGER_S]
     close[0].fire()
     assert t.closed
 
@@ -434,10 +434,11 @@ def test_lingering_stops_past_its_byte_budget(connect) -> None:  # type: ignore[
     c = connect(refuse_before_reading)
     c.send(b"POST / HTTP/1.1\r\nHost: x\r\nContent-Length: 999999999\r\n\r\n")
     assert not c.transport.closed
+    assert LINGER_BYTES == 64 << 20  # docs/api.md: "up to 5 s and 64 MiB"
     chunk = b"x" * (1 << 20)
-    for _ in range(LINGER_BYTES // len(chunk)):
+    for _ in range(64):
         c.protocol.data_received(chunk)
-    assert not c.transport.closed  # exactly LINGER_BYTES dropped: still reading
+    assert not c.transport.closed  # exactly 64 MiB dropped: still reading
     c.protocol.data_received(b"x")
     assert c.transport.closed
 
