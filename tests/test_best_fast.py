@@ -648,3 +648,57 @@ def test_beyond_2000_candidates_only_an_even_2000_are_searched() -> None:
     plain = best_grasp(c, np.zeros((len(c), 2)))
     allowed = even_positions(c, 2000)
     assert plain.ranked and all(set(g) <= allowed for g, _ in plain.ranked)
+
+
+def test_after_three_rounds_only_the_best_eight_groups_climb_on() -> None:
+    """docs/robust.md: "after three rounds only the best eight groups climb on". Each
+    group's climb depends on no other's, so: after 30 rounds the best eight of round 3
+    are where each alone climbs from there, and every other is where round 3 left it,
+    though some of those could still climb (the limit bites: the check is not vacuous)."""
+    from dualgrasp._best import _ascend, _seeds
+
+    rng = np.random.default_rng(77)
+    w = random_wrenches(rng, 160)
+    feas = HandConstraints(np.zeros((160, 2)), 0.0, False)
+    seeds = _seeds(w, [], feas)
+    assert len(seeds) > 8
+    after3, score3 = _ascend(w, seeds, feas, 3)
+    final, _ = _ascend(w, seeds, feas, 30)
+    top = np.argsort(-score3, kind="stable")[:8]
+    rest = np.setdiff1d(np.arange(len(seeds)), top)
+    alone = {int(i): _ascend(w, after3[i][None], feas, 27)[0][0] for i in range(len(seeds))}
+    for i in top:
+        assert np.array_equal(final[i], alone[int(i)])
+    assert np.array_equal(final[rest], after3[rest])
+    assert sum(not np.array_equal(alone[int(i)], after3[i]) for i in rest) >= 2
+
+
+def test_the_subsample_climbs_three_rounds() -> None:
+    """docs/robust.md: "three rounds on a 200-point subsample first": the subsample's
+    groups in the ranking are those three rounds of ascent end on (mapped to the full
+    set), though some would climb further."""
+    from dualgrasp._best import _ascend, _seeds
+
+    rng = np.random.default_rng(601)
+    c = as_candidates(random_wrenches(rng, 600))
+    sub = np.array(sorted(even_positions(c, 200)))
+    feas = HandConstraints(np.zeros((200, 2)), 0.0, False)
+    seeds = _seeds(c.wrench[sub], [], feas)
+    three, _ = _ascend(c.wrench[sub], seeds, feas, 3)
+    four, _ = _ascend(c.wrench[sub], seeds, feas, 4)
+    mapped = {tuple(sorted(int(v) for v in sub[g])) for g in three}
+    out = best_grasp(c, np.zeros((len(c), 2)))
+    on_sub = [g for g, _ in out.ranked if set(g) <= set(sub.tolist())]
+    assert len(on_sub) >= 5
+    assert set(on_sub) <= mapped
+    assert any(not np.array_equal(a, b) for a, b in zip(three, four, strict=True))
+
+
+def test_four_candidates_are_enough() -> None:
+    """Exactly four candidates in force closure: that group (three: never a group)."""
+    rng = np.random.default_rng(4)
+    w, _ = planted(rng, 4, radius=0.5)
+    c = as_candidates(w)
+    out = best_grasp(c, np.zeros((4, 2)))
+    assert out.group == (0, 1, 2, 3) and out.epsilon == pytest.approx(0.5 / 3, rel=1e-12)
+    assert best_grasp(c.subset(np.arange(3)), np.zeros((3, 2))).group is None

@@ -225,16 +225,29 @@ def test_worst_placement_out_of_force_closure_scores_zero_at_an_open_placement()
 
 
 def test_five_placements_per_finger_by_default() -> None:
-    """The documented default (``samples=5``): the contact, and two either side."""
-    boundary, normals = uneven_ellipse(40.0, 25.0, 150, seed=3)
+    """The documented default (``samples=5``): the contact, and two either side, in
+    region_samples, region_epsilon and worst_placement alike."""
+    boundary, normals = uneven_ellipse(45.0, 28.0, 180, seed=5)
     index = np.array([10, 80])
-    got = region_samples(boundary, index, 2.5)
+    got = region_samples(boundary, index, 4.1)
     assert got.shape == (2, 5)
-    assert got.tolist() == nearest_placements(boundary, index, 2.5, 5)
+    assert got.tolist() == nearest_placements(boundary, index, 4.1, 5)
     rel = boundary.points - boundary.center_of_mass
     rho = float(np.max(np.hypot(*rel.T)))
-    group = np.array([11, 48, 86, 124])
-    five = region_epsilon(boundary, normals, group, torque_scale=rho, tolerance=2.5, samples=5)
-    assert region_epsilon(boundary, normals, group, torque_scale=rho, tolerance=2.5) == five
-    eps, _ = worst_placement(boundary, normals, group, torque_scale=rho, tolerance=2.5)
-    assert eps == float(five[0])
+    wrench = wrenches_by_hand(boundary, normals, rho)
+    group = np.array([20, 70, 110, 160])
+    placements = nearest_placements(boundary, group, 4.1, 5)
+    want = region_epsilon_reference(wrench, placements)
+    assert want > 0
+    got_eps = region_epsilon(boundary, normals, group, torque_scale=rho, tolerance=4.1)
+    assert float(got_eps[0]) == pytest.approx(want, rel=1e-9)
+    eps, where = worst_placement(boundary, normals, group, torque_scale=rho, tolerance=4.1)
+    assert eps == pytest.approx(want, rel=1e-9)
+    assert all(int(w) in p for w, p in zip(where, placements, strict=True))
+    # A group whose worst placement lies inside a region, not at its ends (which any
+    # count of samples shares): there the count shows.
+    group = np.array([35, 49, 101, 155])
+    placements = nearest_placements(boundary, group, 4.1, 5)
+    eps, where = worst_placement(boundary, normals, group, torque_scale=rho, tolerance=4.1)
+    assert not all(int(w) in (p[0], p[-1]) for w, p in zip(where, placements, strict=True))
+    assert eps == pytest.approx(region_epsilon_reference(wrench, placements), rel=1e-9)

@@ -430,6 +430,36 @@ def test_an_early_answer_closes_lingering_and_drops_what_follows(connect) -> Non
     lingered(c)
 
 
+def test_lingering_reads_again_a_connection_uvicorn_paused(connect) -> None:  # type: ignore[no-untyped-def]
+    """Over 64 KiB of body unread, uvicorn stops reading the socket (flow control); an
+    early answer must read again, or the client still sending blocks and never reads
+    the answer (and the linger's byte budget never counts)."""
+    c = connect(refuse_before_reading)
+    head = b"POST / HTTP/1.1\r\nHost: x\r\nContent-Length: 1000000\r\n\r\n"
+    c.protocol.data_received(head + b"x" * (100 << 10))
+    assert not c.transport.reading  # paused by uvicorn, before the app answers
+    c.settle()
+    assert [s for s, _, _ in c.answers()] == [413]
+    assert c.transport.reading and c.transport.resumed >= 1
+    lingered(c)
+
+
+def test_a_deadline_left_armed_for_a_pipelined_request_does_nothing(connect) -> None:  # type: ignore[no-untyped-def]
+    """The second of two pipelined requests, its body still coming, with the app: any
+    header deadline that fires then finds a request in progress and leaves it be."""
+    c = connect()
+    c.send(
+        b"POST / HTTP/1.1\r\nHost: x\r\nContent-Length: 1\r\n\r\na"
+        b"POST / HTTP/1.1\r\nHost: x\r\nContent-Length: 4\r\n\r\nbc"
+    )
+    assert [(s, b) for s, _, b in c.answers()] == [(200, b"1")]
+    for timer in [t for t in c.clock.timers if t.name == "_header_timeout"]:
+        timer.callback()
+    assert not c.transport.closed and [s for s, _, _ in c.answers()] == [200]
+    c.send(b"de")
+    assert [(s, b) for s, _, b in c.answers()] == [(200, b"1"), (200, b"4")]
+
+
 def test_lingering_stops_past_its_byte_budget(connect) -> None:  # type: ignore[no-untyped-def]
     c = connect(refuse_before_reading)
     c.send(b"POST / HTTP/1.1\r\nHost: x\r\nContent-Length: 999999999\r\n\r\n")
