@@ -88,7 +88,7 @@ MODULE_TESTS: dict[str, list[str]] = {
     "dualgrasp/_cli.py": ["tests/test_cli.py"],
     "dualgrasp/_closure.py": ["tests/test_search.py", "tests/test_paper.py"],
     "dualgrasp/_constraints.py": ["tests/test_constraints.py"],
-    "dualgrasp/_dual.py": ["tests/test_search.py", "tests/test_paper.py"],
+    "dualgrasp/_dual.py": ["tests/test_dual.py"],
     "dualgrasp/_frame.py": ["tests/test_frame.py"],
     "dualgrasp/_image.py": ["tests/test_image.py", "tests/test_image_orientation.py"],
     "dualgrasp/_normals.py": ["tests/test_normals.py", "tests/test_robust_normals.py"],

@@ -251,3 +251,16 @@ def test_five_placements_per_finger_by_default() -> None:
     eps, where = worst_placement(boundary, normals, group, torque_scale=rho, tolerance=4.1)
     assert not all(int(w) in (p[0], p[-1]) for w, p in zip(where, placements, strict=True))
     assert eps == pytest.approx(region_epsilon_reference(wrench, placements), rel=1e-9)
+
+
+def test_a_placement_halfway_between_two_points_takes_the_earlier() -> None:
+    """On pixel outlines (1 px steps) a tolerance of 2.5 px puts the ends of a region
+    exactly halfway between two points: the tie goes to the point earlier along the
+    boundary, both sides of the contact and across the first point, so that a region
+    and its epsilon do not depend on rounding."""
+    side = [(x, 0) for x in range(20)] + [(20, y) for y in range(20)]
+    side += [(x, 20) for x in range(20, 0, -1)] + [(0, y) for y in range(20, 0, -1)]
+    pts = np.array(side, dtype=np.float64)
+    boundary = Boundary(points=pts, center_of_mass=np.array([10.0, 10.0]), area=400.0)
+    got = region_samples(boundary, np.array([10, 1, 78]), 2.5, 3)
+    assert got.tolist() == [[7, 10, 12], [78, 1, 3], [75, 78, 0]]

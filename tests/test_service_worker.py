@@ -26,7 +26,8 @@ from service._worker import _receive_job, worker_main
 from service.jobs import Job, Reply
 
 CTX = multiprocessing.get_context("spawn")
-WAIT_S = 60.0  # a bound on a loaded machine; the facts come in well under a second
+WAIT_S = 30.0  # a bound on a loaded machine; the facts come in well under a second
+_STDERR: dict[str, str] = {}  # in a probe worker: the file its standard error goes to
 
 
 def _job(**kw: Any) -> Job:
@@ -44,8 +45,16 @@ def _probe(job: Job) -> Reply:
     native library does, and warns as numpy does."""
     import warnings
 
+    path = _STDERR["path"]
+    seen = Path(path).read_text().count("bad CRC")
     os.write(2, b"libfoo warning: bad CRC\n")
     warnings.warn("overflow in probe", RuntimeWarning, stacklevel=1)
+    # The line is logged by the worker's reader thread, which names the request being
+    # computed when it reads the line, not when it was written: the job waits for it
+    # here (a line read after its job ended would carry no request id, or the next's).
+    deadline = time.monotonic() + WAIT_S
+    while Path(path).read_text().count("bad CRC") == seen and time.monotonic() < deadline:
+        time.sleep(0.01)
     doc = {
         "data": job.data.decode(),
         "mask": None if job.mask is None else job.mask.decode(),
@@ -62,6 +71,7 @@ def probe_worker(conn: Connection, env: dict[str, str], stderr_path: str) -> Non
     fd = os.open(stderr_path, os.O_WRONLY | os.O_CREAT | os.O_APPEND)
     os.dup2(fd, 2)
     os.close(fd)
+    _STDERR["path"] = stderr_path
     service.jobs.run_job = _probe  # type: ignore[assignment]
     worker_main(conn, env)
 
