@@ -27,6 +27,7 @@ from service.jobs import Job, Reply
 
 CTX = multiprocessing.get_context("spawn")
 WAIT_S = 30.0  # a bound on a loaded machine; the facts come in well under a second
+LINE_S = 10.0  # for a line to pass the worker's stderr reader thread (milliseconds)
 _STDERR: dict[str, str] = {}  # in a probe worker: the file its standard error goes to
 
 
@@ -52,7 +53,7 @@ def _probe(job: Job) -> Reply:
     # The line is logged by the worker's reader thread, which names the request being
     # computed when it reads the line, not when it was written: the job waits for it
     # here (a line read after its job ended would carry no request id, or the next's).
-    deadline = time.monotonic() + WAIT_S
+    deadline = time.monotonic() + LINE_S
     while Path(path).read_text().count("bad CRC") == seen and time.monotonic() < deadline:
         time.sleep(0.01)
     doc = {
@@ -164,13 +165,8 @@ def test_the_job_gets_its_bytes_its_env_and_its_stderr_as_json(
     got = json.loads(w.ask(("job", _job(data=b"stale"), 0)).content)
     assert (got["data"], got["mask"]) == ("", None)  # no raw parts: no body
 
-    deadline = time.monotonic() + WAIT_S
-    while time.monotonic() < deadline:
-        lines = err.read_text().splitlines()
-        if sum("bad CRC" in x for x in lines) == 3 and sum("probe" in x for x in lines) >= 1:
-            break
-        time.sleep(0.05)
-    docs = [json.loads(x) for x in lines]  # every line is JSON
+    # Each job waited for its line (the probe): they are all there, or never came.
+    docs = [json.loads(x) for x in err.read_text().splitlines()]  # every line is JSON
     native = [d for d in docs if d["msg"] == "libfoo warning: bad CRC"]
     assert [d["request_id"] for d in native] == ["rid-7", None, None]
     assert all(d["logger"] == "dualgrasp.worker" and d["source"] == "stderr" for d in native)
