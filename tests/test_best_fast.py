@@ -169,10 +169,10 @@ def test_constrained_best_against_brute_force(
     constrained optimum.
 
     Not every set: the ascent moves one contact at a time and a constraint can wall a
-    group off from a better one (on these random sets down to 0.13 of the optimum with
+    group off from a better one (on such random sets down to 0.13 of the optimum with
     the centre of mass inside and an 80 px reach, 0.54 with 15 px apart and a 70 px
     reach; a real boundary's contacts are not scattered like these). What is asserted
-    is the search's record on the sets drawn here, which a weaker search would not keep.
+    is most of the search's record on the sets drawn here.
     """
     rng = np.random.default_rng(int(min_distance + 3 * com_inside + (max_span or 0)))
     found = at_optimum = 0
