@@ -61,6 +61,7 @@ def _probe(job: Job) -> Reply:
         "mask": None if job.mask is None else job.mask.decode(),
         "request_id": job.request_id,
         "env": {k: os.environ.get(k) for k in ("DUALGRASP_T_SET", "DUALGRASP_T_NEW")},
+        "cv2_threads": __import__("cv2").getNumThreads(),
     }
     return Reply(ok=True, content=json.dumps(doc).encode())
 
@@ -154,6 +155,8 @@ def test_the_job_gets_its_bytes_its_env_and_its_stderr_as_json(
     env = {"DUALGRASP_T_SET": "default", "DUALGRASP_T_NEW": "default"}
     w = spawn(probe_worker, env, str(err))
     got = json.loads(w.ask(("job", _job(request_id="rid-7"), 2), b"body", b"mask").content)
+    # One OpenCV thread: the parallelism is the pool's processes (the warm-up sets it).
+    assert got.pop("cv2_threads") == 1
     assert got == {
         "data": "body",
         "mask": "mask",
