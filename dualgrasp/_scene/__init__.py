@@ -26,12 +26,14 @@ letters, a die's pips): a region is a part only when what surrounds it is the
 background (``_regions._surround_share``: the ring 3 to 8 px outside its outline against
 the background surface fitted from the border). Such a region is listed as no part
 (``Part.not_a_part``), never planned, and takes no other region with it: the picture is
-refused only when no region is a part.
+refused only when no region is a part. So is a printed fiducial marker's print
+(``_fiducials``: a region whose outline lies within a decoded ArUco or AprilTag marker).
 
 Modules, in data-flow order: ``_light`` (background surface, noise, the parts' class),
 ``_regions`` (regions, holes, cut edges, edge evidence), ``_belt`` (a belt between
-rails), ``_find`` (the :class:`Scene`), ``_select`` (``at``, the largest part, part
-masks, frame points).
+rails), ``_split`` (touching parts), ``_fiducials`` (printed ArUco and AprilTag markers),
+``_find`` (the :class:`Scene`), ``_select`` (``at``, the largest part, part masks, frame
+points).
 """
 
 from ._find import (

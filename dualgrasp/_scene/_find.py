@@ -13,6 +13,7 @@ from numpy.typing import NDArray
 from .._errors import DualGraspError, InvalidParameterError, NoObjectError
 from .._types import Part
 from ._belt import _belt_band, _on_a_belt, _on_the_belt
+from ._fiducials import _refuse_fiducials
 from ._light import (
     _background_residual,
     _curvature_sigma,
@@ -311,6 +312,9 @@ def find_parts(
                 otsu=int(level) if otsu else None,
             )
         _refuse_fragments(labels, stats, kept, refused, (x0, y0))
+        if mask is None:
+            # After the fragments: a part lying beside a marker is no fragment of it.
+            _refuse_fiducials(img[y0 : y0 + h, x0 : x0 + w], labels, stats, kept, refused, (x0, y0))
         _refuse_touching(labels, stats, kept, refused, limit)
     if not kept:
         largest = int(stats[1:, cv2.CC_STAT_AREA].max()) if n > 1 else 0

@@ -1,0 +1,103 @@
+"""Printed fiducial markers (ArUco, AprilTag) on the sheet are print, not parts: a region
+that is a decoded marker's print, or lies within one, is listed as no part and never
+planned; a part beside it is planned, and a square plate with bores that reads no code
+stays a part."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+from dualgrasp import GraspParams, plan_grasp_from_image
+from dualgrasp._scene import find_parts
+from dualgrasp._scene._fiducials import FIDUCIAL
+from tests.scenes import camera_png
+
+#: The sheet's and the print's grey levels (a white sheet, black toner, a dark part).
+SHEET, INK, PART = 215.0, 35.0, 60.0
+#: A marker's side (px), its cells about 19 to 25 px: as the markers of a cell's camera.
+SIDE = 150
+
+
+def _marker(name: str, marker_id: int) -> np.ndarray:
+    """The marker ``marker_id`` of dictionary ``name`` drawn ``SIDE`` px wide in grey
+    levels ``INK`` and ``SHEET`` (a one-cell black border, as printed)."""
+    d = cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, name))
+    bits = cv2.aruco.generateImageMarker(d, marker_id, SIDE, borderBits=1)
+    return np.where(bits > 127, SHEET, INK)
+
+
+def _sheet(*, mirrored: bool = False, plate: bool = False) -> np.ndarray:
+    """A 900 x 600 white sheet holding an ArUco 4 x 4 marker (id 7) at the upper left,
+    an AprilTag 36h11 (id 3) at the lower right and a dark L-shaped part between them;
+    with ``plate`` a 150 px square dark plate with four round bores (no code) at the
+    upper right. ``mirrored``: the picture as a webcam gives it, flipped left to right."""
+    img = np.full((600, 900), SHEET)
+    img[60 : 60 + SIDE, 60 : 60 + SIDE] = _marker("DICT_4X4_50", 7)
+    img[390 : 390 + SIDE, 690 : 690 + SIDE] = _marker("DICT_APRILTAG_36h11", 3)
+    # The L: a 220 x 60 bar and a 60 x 160 arm.
+    img[360:420, 300:520] = PART
+    img[260:420, 300:360] = PART
+    if plate:
+        img[60 : 60 + SIDE, 690 : 690 + SIDE] = PART
+        yy, xx = np.mgrid[0:600, 0:900]
+        for cx, cy in ((730, 100), (800, 100), (730, 170), (800, 170)):
+            img[(xx - cx) ** 2 + (yy - cy) ** 2 <= 14**2] = SHEET
+    return img[:, ::-1].copy() if mirrored else img
+
+
+def _inside(bbox: tuple[int, int, int, int], x: int, y: int, side: int, width: int) -> bool:
+    """Whether ``bbox`` lies within the square at ``x, y`` of ``side`` px (a picture
+    ``width`` px wide, mirrored when ``x`` is negative: then from the right edge)."""
+    if x < 0:
+        x = width + x - side
+    bx, by, bw, bh = bbox
+    return x - 2 <= bx and y - 2 <= by and bx + bw <= x + side + 2 and by + bh <= y + side + 2
+
+
+@pytest.mark.parametrize(("mirrored", "seed"), [(False, 0), (True, 1)])
+def test_markers_are_print_and_the_part_beside_them_is_grasped(mirrored: bool, seed: int) -> None:
+    """Both markers' regions (their border and any cell apart from it) are no part,
+    decoded (named in the text, mirrored or not); the L is the one part and is grasped."""
+    data = camera_png(_sheet(mirrored=mirrored), seed)
+    r = plan_grasp_from_image(data, GraspParams(objects="all"))
+    sign = -1 if mirrored else 1
+    boxes = ((60 if sign > 0 else -60, 60), (690 if sign > 0 else -690, 390))
+    print_regions = [
+        p for p in r.objects if any(_inside(p.bbox, x, y, SIDE, 900) for x, y in boxes)
+    ]
+    assert len(print_regions) >= 2
+    for p in print_regions:
+        assert p.not_a_part is not None and FIDUCIAL in p.not_a_part
+        assert ("mirrored" in p.not_a_part) == mirrored
+    texts = " ".join(p.not_a_part or "" for p in print_regions)
+    assert "4X4_50 id 7" in texts and "APRILTAG_36h11 id 3" in texts
+    parts = [p for p in r.objects if p.not_a_part is None]
+    assert len(parts) == 1
+    (grasp,) = [g for p, g in zip(r.objects, r.object_results, strict=True) if p is parts[0]]
+    assert grasp.found
+    w, h = parts[0].bbox[2:]
+    assert abs(w - 220) <= 3 and abs(h - 160) <= 3
+    assert {g.reason_code for g in r.object_results if not g.found} == {"not_a_part"}
+
+
+def test_a_square_plate_with_bores_is_no_marker() -> None:
+    """A dark square with four white bores is the shape the detector is run on (a convex
+    quadrilateral with holes) but reads no code: it stays a part beside the markers."""
+    img = cv2.imdecode(np.frombuffer(camera_png(_sheet(plate=True), 2), np.uint8), 0)
+    scene = find_parts(img)
+    (plate,) = [p for p in scene.parts if _inside(p.bbox, 690, 60, SIDE, 900)]
+    assert plate.not_a_part is None
+    assert sum(p.not_a_part is None for p in scene.parts) == 2
+    assert sum(FIDUCIAL in (p.not_a_part or "") for p in scene.parts) >= 2
+
+
+def test_a_given_mask_is_taken_as_it_is() -> None:
+    """With a mask the caller's segmentation says what the parts are: a marker's print
+    in it is a part (nothing is decoded)."""
+    img = _sheet()
+    mask = np.where(img < (SHEET + INK) / 2, 255, 0).astype(np.uint8)
+    scene = find_parts(img.astype(np.uint8), mask=mask)
+    assert not any(FIDUCIAL in (p.not_a_part or "") for p in scene.parts)
+    assert any(_inside(p.bbox, 60, 60, SIDE, 900) for p in scene.parts)
