@@ -61,3 +61,30 @@ def test_marks_close_together_on_the_background_are_parts(seed: int) -> None:
     scene = find_parts(cv2.imdecode(np.frombuffer(_picture(False, seed), np.uint8), 0))
     assert len(scene.parts) == 4
     assert all(p.not_a_part is None for p in scene.parts)
+
+
+def _plate_with_print(seed: int) -> bytes:
+    """A 640 x 480 table (grey 200) holding a dark 300 x 200 plate (grey 90) with a light
+    120 x 80 inlay (grey 165: a label, a polished face) at its right end (its right side
+    on the table: an object with an edge) and, printed on the inlay 4 px from its upper
+    edge, a dark mark (grey 40, 60 x 20 px): within 8 px of the plate's own pixels.
+    Blurred by 1 px, sensor noise of 3 grey levels, as PNG."""
+    img = np.full((480, 640), 200.0)
+    img[140:340, 170:470] = 90.0
+    img[200:280, 350:470] = 165.0
+    img[204:224, 380:440] = 40.0
+    return camera_png(img, seed)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_a_part_is_no_fragment_of_the_print_on_it(seed: int) -> None:
+    """The mark lies on the inlay (its surround is no background: no part) and within
+    8 px of the plate; the mark's box lies within the plate's, so it is the plate's
+    print, and the plate is a part, grasped, not a fragment of it."""
+    r = plan_grasp_from_image(_plate_with_print(seed), GraspParams(objects="all"))
+    (mark,) = [p for p in r.objects if p.bbox[3] < 40]
+    assert mark.not_a_part is not None and "lies on another object" in mark.not_a_part
+    (plate,) = [p for p in r.objects if p.bbox[2] > 250]
+    assert plate.not_a_part is None
+    (grasp,) = [g for p, g in zip(r.objects, r.object_results, strict=True) if p is plate]
+    assert grasp.found

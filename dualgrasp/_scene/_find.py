@@ -294,12 +294,13 @@ def find_parts(
             if smoothed:
                 for k in whole:
                     _fill_specks(labels, stats, centroids, k, limit)
+        enclosed: set[int] = set()
         if mask is None:
             # The work area as given was thresholded at its own Otsu's threshold unless a
             # threshold was given, the picture flattened or smoothed, or a belt looked at:
             # the background fit starts from that threshold, known then.
             otsu = threshold is None and not (flattened or smoothed) and band is None
-            _refuse_enclosed(
+            enclosed = _refuse_enclosed(
                 img[y0 : y0 + h, x0 : x0 + w],
                 flat,
                 objects,
@@ -311,7 +312,7 @@ def find_parts(
                 floor,
                 otsu=int(level) if otsu else None,
             )
-        _refuse_fragments(labels, stats, kept, refused, (x0, y0))
+        _refuse_fragments(labels, stats, kept, refused, (x0, y0), enclosed)
         if mask is None:
             # After the fragments: a part lying beside a marker is no fragment of it.
             _refuse_fiducials(img[y0 : y0 + h, x0 : x0 + w], labels, stats, kept, refused, (x0, y0))
@@ -446,7 +447,7 @@ def _refuse_enclosed(
     floor: float,
     *,
     otsu: int | None = None,
-) -> None:
+) -> set[int]:
     """List as no part (in ``refused``) every region of ``kept`` that does not lie on the
     background: the ring ``SURROUND_BAND`` px outside its outline in ``picture`` (the work
     area as given) is the background's (:func:`_surround_share`) over less than
@@ -465,15 +466,16 @@ def _refuse_enclosed(
     follow is off it as a carrier is, but has no edge.
 
     ``otsu``: Otsu's threshold of ``picture`` when the caller has it (the fit starts
-    from its classes), computed here otherwise.
+    from its classes), computed here otherwise. Returns the regions it refused.
     """
+    found: set[int] = set()
     if not kept:
-        return
+        return found
     # The polarity the segmentation took: the object class is the bright one or not.
     dark_parts = bool(objects.flat[0]) != (float(segmented.flat[0]) > level)
     model = _background_residual(picture, dark_parts, otsu)
     if model is None:
-        return
+        return found
     carriers: tuple[NDArray[np.int32], NDArray[np.int32]] | None = None
     edge_of: dict[int, float | None] = {}
     for k in kept:
@@ -506,6 +508,8 @@ def _refuse_enclosed(
             "grey levels): it lies on another object (a print, a label, letters or a mark on "
             "a part), not on the background"
         )
+        found.add(k)
+    return found
 
 
 def _refuse_fragments(
@@ -514,16 +518,23 @@ def _refuse_fragments(
     kept: list[int],
     refused: dict[int, str],
     origin: tuple[int, int],
+    enclosed: set[int],
 ) -> None:
     """List as no part (in ``refused``) every region of ``kept`` that continues into a
     region already refused (:func:`._regions._continues_into`): a fragment of an object
     the threshold cut apart, not a whole part on the background. ``origin`` is the work
-    area's corner (px), for the text."""
+    area's corner (px), for the text.
+
+    A region is no fragment of what lies on it: a region refused for lying on an object
+    (``enclosed``, :func:`_refuse_enclosed`) whose bounding box lies within this region's
+    is print on this region (a key's engraved letters beside the bow's polished face they
+    lie on), not the rest of an object this region is a piece of; it is not counted."""
     before = {k for k in kept if k in refused}
     for k in kept:
         if k in refused:
             continue
-        j = _continues_into(labels, stats, k, before)
+        own = {j for j in enclosed if _box_within(stats, j, k)}
+        j = _continues_into(labels, stats, k, before - own)
         if j is None:
             continue
         x, y = (
@@ -536,6 +547,18 @@ def _refuse_fragments(
             "fragment of a larger object that the threshold cut apart (along print, shading "
             "or texture), not a whole part on the background"
         )
+
+
+def _box_within(stats: NDArray[np.int32], j: int, k: int) -> bool:
+    """Whether region ``j``'s bounding box lies within region ``k``'s."""
+    bx, by = int(stats[k, cv2.CC_STAT_LEFT]), int(stats[k, cv2.CC_STAT_TOP])
+    jx, jy = int(stats[j, cv2.CC_STAT_LEFT]), int(stats[j, cv2.CC_STAT_TOP])
+    return (
+        bx <= jx
+        and by <= jy
+        and jx + int(stats[j, cv2.CC_STAT_WIDTH]) <= bx + int(stats[k, cv2.CC_STAT_WIDTH])
+        and jy + int(stats[j, cv2.CC_STAT_HEIGHT]) <= by + int(stats[k, cv2.CC_STAT_HEIGHT])
+    )
 
 
 def _refuse_touching(
