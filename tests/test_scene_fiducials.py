@@ -101,3 +101,16 @@ def test_a_given_mask_is_taken_as_it_is() -> None:
     scene = find_parts(img.astype(np.uint8), mask=mask)
     assert not any(FIDUCIAL in (p.not_a_part or "") for p in scene.parts)
     assert any(_inside(p.bbox, 60, 60, SIDE, 900) for p in scene.parts)
+
+
+def test_in_a_work_area_the_marker_is_named_in_whole_picture_coordinates() -> None:
+    """With a ``roi`` the marker is still refused, its corners given in the whole
+    picture's pixels (the ArUco marker's box at 60, 60), and a 16-bit picture reads as
+    its 8-bit one."""
+    img = cv2.imdecode(np.frombuffer(camera_png(_sheet(), 3), np.uint8), 0)
+    for picture in (img, img.astype(np.uint16) * 257):
+        scene = find_parts(picture, roi=(20, 30, 860, 560))
+        texts = [p.not_a_part for p in scene.parts if "4X4_50 id 7" in (p.not_a_part or "")]
+        assert texts
+        x, y = (int(v) for v in texts[0].split("corners from ")[1].split(")")[0].split(", "))
+        assert abs(x - 60) <= 2 and abs(y - 60) <= 2
