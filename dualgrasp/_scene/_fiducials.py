@@ -31,7 +31,9 @@ from numpy.typing import NDArray
 #: of 4 x 4 random bits decodes in one of the 50 words of ``DICT_4X4_50`` (each in four
 #: rotations, and mirrored) with probability 50 * 4 * 2 / 2^16 = 0.6 %; in ``4X4_1000``
 #: 12 %. The 5 x 5 and 6 x 6 families and 36h11 have more bits per word and larger
-#: distances between words: below 0.1 % at 250 words and more.
+#: distances between words: below 0.1 % at 250 words and more. On the 245 pictures of
+#: the shared corpora ``4X4_1000`` reads three false markers on two key photos,
+#: ``4X4_50`` and the other three none (``docs/scenes.md``).
 DICTIONARIES = ("DICT_4X4_50", "DICT_5X5_250", "DICT_6X6_250", "DICT_APRILTAG_36h11")
 #: A window is shrunk (area interpolation) until its longer side is at most this
 #: (px): a marker then spans about 170 px, 21 px a cell for the 8 x 8 cells (with the
