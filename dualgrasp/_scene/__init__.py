@@ -28,13 +28,14 @@ the background surface fitted from the border), and, in a colour picture, when t
 ring is not of another object's colour (``_colour.foreign_share``: a dark piece of a
 coloured object of the table's grey). Such a region is listed as no part
 (``Part.not_a_part``), never planned, and takes no other region with it: the picture is
-refused only when no region is a part.
+refused only when no region is a part. So is a printed fiducial marker's print
+(``_fiducials``: a region whose outline lies within a decoded ArUco or AprilTag marker).
 
 Modules, in data-flow order: ``_light`` (background surface, noise, the parts' class),
 ``_regions`` (regions, holes, cut edges, edge evidence), ``_colour`` (the surround's
-colour), ``_split`` (touching parts), ``_belt`` (a belt between
-rails), ``_find`` (the :class:`Scene`), ``_select`` (``at``, the largest part, part
-masks, frame points).
+colour), ``_split`` (touching parts), ``_fiducials`` (printed ArUco and AprilTag
+markers), ``_belt`` (a belt between rails), ``_find`` (the :class:`Scene`), ``_select``
+(``at``, the largest part, part masks, frame points).
 """
 
 from ._find import (
