@@ -11,7 +11,7 @@ import pytest
 
 from dualgrasp import GraspParams, plan_grasp_from_image
 from dualgrasp._scene import find_parts
-from dualgrasp._scene._split import _touching
+from dualgrasp._scene._split import _pieces, _touching
 from tests.scenes import camera_png
 
 
@@ -74,125 +74,6 @@ def test_the_neck_must_be_narrow_against_both_pieces() -> None:
     assert _touching(overlapping, 100) is None
 
 
-def test_the_distance_transform_is_monotone_in_the_background() -> None:
-    """The premise of ``_touching``'s cheap bound on the thinner piece's width: OpenCV's
-    ``DIST_L2`` 5 x 5 transform of a sub-mask is at most the mask's at every pixel."""
-    rng = np.random.default_rng(7)
-    for _ in range(20):
-        mask = (cv2.GaussianBlur(rng.random((90, 120)), (0, 0), 4.0) > 0.5).astype(np.uint8)
-        sub = mask & (rng.random(mask.shape) > 0.02).astype(np.uint8)
-        whole = cv2.distanceTransform(mask, cv2.DIST_L2, 5)
-        part = cv2.distanceTransform(sub, cv2.DIST_L2, 5)
-        assert np.all(part <= whole)
-
-
-def _touching_reference(mask: np.ndarray, min_piece: int) -> tuple[float, float] | None:
-    """``_touching`` as first written (every cut labelled with bincount, every pair of
-    big pieces' outlines, hulls and distance transforms computed): the answers of the
-    faster one must be these."""
-    import itertools
-
-    from dualgrasp._scene._split import MAX_DEFECTS, MAX_NECK, MIN_DEFECT_DEPTH, MIN_SOLIDITY
-
-    contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
-    if len(contours) != 1 or len(contours[0]) < 8:
-        return None
-    outline = contours[0]
-    points = outline.reshape(-1, 2)
-    hull = cv2.convexHull(outline, returnPoints=False)
-    if hull is None or len(hull) < 4:
-        return None
-    try:
-        found = np.asarray(cv2.convexityDefects(outline, hull), np.int64).reshape(-1, 4)
-    except (cv2.error, TypeError):
-        return None
-    deep = found[found[:, 3] / 256.0 >= MIN_DEFECT_DEPTH]
-    if len(deep) < 2:
-        return None
-    deep = deep[np.argsort(-deep[:, 3], kind="stable")[:MAX_DEFECTS]]
-    far = points[deep[:, 2]].astype(np.float64)
-    width = 2.0 * float(cv2.distanceTransform(mask, cv2.DIST_L2, 5).max())
-    for i, j in itertools.combinations(range(len(far)), 2):
-        neck = float(np.hypot(*(far[i] - far[j])))
-        if neck >= MAX_NECK * width:
-            continue
-        cut = mask.copy()
-        a = (int(far[i, 0]), int(far[i, 1]))
-        b = (int(far[j, 0]), int(far[j, 1]))
-        cv2.line(cut, a, b, 0, 2)
-        n, labels = cv2.connectedComponents(cut, connectivity=4)
-        if n < 3:
-            continue
-        area = np.bincount(labels.ravel(), minlength=n)
-        big = [k for k in range(1, n) if area[k] >= min_piece]
-        if len(big) != 2:
-            continue
-        thinner = np.inf
-        convex = True
-        for k in big:
-            piece = (labels == k).view(np.uint8)
-            rim, _ = cv2.findContours(piece, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
-            hull_area = cv2.contourArea(cv2.convexHull(np.vstack(rim)))
-            if hull_area <= 0 or area[k] < MIN_SOLIDITY * hull_area:
-                convex = False
-                break
-            thinner = min(thinner, 2.0 * float(cv2.distanceTransform(piece, cv2.DIST_L2, 5).max()))
-        if convex and neck < MAX_NECK * thinner:
-            return neck, float(thinner)
-    return None
-
-
-def test_touching_answers_as_its_reference() -> None:
-    """Pairs of ellipses, touching, overlapping or apart, and L, T and cross shapes: the
-    faster ``_touching`` answers each as the plain one."""
-    rng = np.random.default_rng(3)
-    masks = []
-    for _ in range(40):
-        img = np.zeros((160, 200), np.uint8)
-        for _ in range(int(rng.integers(1, 4))):
-            centre = (int(rng.integers(40, 160)), int(rng.integers(40, 120)))
-            axes = (int(rng.integers(8, 45)), int(rng.integers(8, 45)))
-            cv2.ellipse(img, centre, axes, float(rng.uniform(0, 180)), 0, 360, 1, -1)
-        for _ in range(int(rng.integers(0, 3))):
-            x, y = int(rng.integers(10, 150)), int(rng.integers(10, 110))
-            cv2.rectangle(img, (x, y), (x + int(rng.integers(5, 60)), y + 8), 1, -1)
-        if rng.random() < 0.3:  # holes of a pixel: blocks of two diagonal pixels alone
-            img &= (rng.random(img.shape) > 0.01).astype(np.uint8)
-        n, labels, stats, _ = cv2.connectedComponentsWithStats(img, connectivity=8)
-        for k in range(1, n):
-            x, y, w, h, _ = (int(v) for v in stats[k])
-            window = labels[max(y - 1, 0) : y + h + 1, max(x - 1, 0) : x + w + 1] == k
-            masks.append(np.ascontiguousarray(window.view(np.uint8)))
-    found = 0
-    for mask in masks:
-        want = _touching_reference(mask, 60)
-        assert _touching(mask, 60) == want
-        found += want is not None
-    assert 0 < found < len(masks)
-
-
-def test_without_diagonal_pairs_4_and_8_connected_pieces_agree() -> None:
-    """The premise of ``_touching``'s 8-connected labelling: a mask with no 2 x 2 block of
-    two diagonal pixels alone has the same pieces in either connectivity."""
-    from dualgrasp._scene._split import _diagonal_pair
-
-    rng = np.random.default_rng(11)
-    seen = {False: 0, True: 0}
-    for _ in range(60):
-        mask = (cv2.GaussianBlur(rng.random((60, 80)), (0, 0), 2.0) > 0.5).astype(np.uint8)
-        if rng.random() < 0.5:
-            mask &= (rng.random(mask.shape) > 0.05).astype(np.uint8)
-        _, four = cv2.connectedComponents(mask, connectivity=4)
-        _, eight = cv2.connectedComponents(mask, connectivity=8)
-        pairs = {(int(a), int(b)) for a, b in zip(four.ravel(), eight.ravel(), strict=True)}
-        same = len(pairs) == len({a for a, _ in pairs}) == len({b for _, b in pairs})
-        diagonal = _diagonal_pair(mask)
-        seen[diagonal] += 1
-        if not diagonal:
-            assert same
-    assert seen[False] > 0 and seen[True] > 0
-
-
 def _square_touching_disc(chip: tuple[int, int] = (0, 0), tab: int = 0) -> np.ndarray:
     """A 60 x 60 px square (x 60 to 119, y 70 to 129) touching a disc of radius 30 px
     on its right through a neck of 14 px; ``chip`` (depth, width px) bitten out of the
@@ -231,21 +112,218 @@ def test_triangles_tip_to_tip_are_touching() -> None:
     assert _touching(mask, 100) is not None
 
 
+def _discs(count: int) -> list[tuple[tuple[int, int], int]]:
+    """Centres and radii (px) of ``count`` touching discs (3, 5 or 8) in a 640 x 480
+    picture, each overlapping its neighbours by 2 px at most: 3 in a triangle, each
+    touching the other two (the gap between them a hole); 5 of radii 30 to 40 px in a
+    zigzag chain; 8 as a disc of radius 40 px ringed by seven of 30 px that also touch
+    one another, so that the middle one's necks are set back from the convex hull."""
+    if count == 3:
+        return [((250, 240), 40), ((328, 240), 40), ((289, 173), 40)]
+    if count == 5:
+        found = [((100, 240), 36)]
+        for k, r in enumerate([30, 40, 33, 38], 1):
+            (px, py), pr = found[-1]
+            d, turn = pr + r - 2, 0.5 if k % 2 else -0.5
+            found.append(((round(px + d * np.cos(turn)), round(py + d * np.sin(turn))), r))
+        return found
+    ring = [2 * np.pi * k / 7 for k in range(7)]
+    return [((320, 240), 40)] + [
+        ((round(320 + 68 * np.cos(a)), round(240 + 68 * np.sin(a))), 30) for a in ring
+    ]
+
+
+def _clump(count: int) -> np.ndarray:
+    """The discs of :func:`_discs` as a mask (1 on them), or for ``count`` 4, four
+    60 x 100 px rectangles in a staircase, each overlapping the next by 3 x 3 px at a
+    corner."""
+    mask = np.zeros((480, 640), np.uint8)
+    if count == 4:
+        for k in range(4):
+            x, y = 60 + 97 * k, 60 + 57 * k
+            mask[y : y + 60, x : x + 100] = 1
+        return mask
+    for centre, r in _discs(count):
+        cv2.circle(mask, centre, r, 1, -1)
+    return mask
+
+
+@pytest.mark.parametrize("count", [3, 4, 5, 8])
+def test_a_clump_of_touching_parts_is_refused_with_its_pieces_counted(count: int) -> None:
+    """Clumps of 3, 5 and 8 touching discs and of 4 rectangles touching at corners, drawn
+    dark on a light table (blurred, noisy, as PNG): one region, refused as touching parts
+    (never planned), its pieces counted right, on the drawn mask and in the picture."""
+    mask = _clump(count)
+    assert cv2.connectedComponents(mask)[0] == 2  # one region
+    found = _touching(mask, 500)
+    assert found is not None and found.pieces == count
+    assert found.neck < 0.5 * found.thinner
+    img = np.where(mask > 0, 50.0, 200.0)
+    r = plan_grasp_from_image(_encoded(img, count), GraspParams(objects="all"))
+    (part,) = r.objects
+    assert part.not_a_part is not None
+    assert part.not_a_part.startswith(f"touching parts: {count} convex pieces")
+    assert (r.object_results[0].found, r.object_results[0].reason_code) == (
+        False,
+        "parts_touching",
+    )
+
+
+def _waisted(shape: str) -> np.ndarray:
+    """One part with a waist, as a mask (1 on it) of 300 x 400 px: ``dumbbell`` two discs
+    of radius 30 px joined by a bar 20 px wide and 60 px long; ``key`` a round bow of
+    radius 40 px with a hole, its blade 26 px wide and 180 px long with five teeth cut
+    8 px deep; ``ell`` an L of arms 40 px wide; ``jigsaw`` a 160 px square with knobs of
+    radius 22 px on necks 16 px wide on two sides and blanks of the same shape cut into
+    the other two; ``knobbed`` a blade 24 px wide ending in a disc of radius 36 px (a
+    pin, a lollipop)."""
+    mask = np.zeros((300, 400), np.uint8)
+    if shape == "dumbbell":
+        cv2.circle(mask, (100, 150), 30, 1, -1)
+        cv2.circle(mask, (220, 150), 30, 1, -1)
+        mask[140:160, 100:220] = 1
+    elif shape == "key":
+        cv2.circle(mask, (70, 150), 40, 1, -1)
+        cv2.circle(mask, (60, 150), 10, 0, -1)
+        mask[137:163, 100:290] = 1
+        for x in range(170, 290, 24):
+            mask[155:163, x : x + 10] = 0
+    elif shape == "ell":
+        mask[40:260, 80:120] = 1
+        mask[220:260, 80:320] = 1
+    elif shape == "jigsaw":
+        mask[70:230, 120:280] = 1
+        mask[50:70, 192:208] = 1  # the top knob's neck and knob
+        cv2.circle(mask, (200, 35), 22, 1, -1)
+        mask[142:158, 280:300] = 1  # the right one's
+        cv2.circle(mask, (315, 150), 22, 1, -1)
+        mask[210:230, 188:212] = 0  # the bottom blank
+        cv2.circle(mask, (200, 195), 22, 0, -1)
+        mask[138:162, 120:140] = 0  # the left one
+        cv2.circle(mask, (155, 150), 22, 0, -1)
+    else:
+        mask[138:162, 60:260] = 1
+        cv2.circle(mask, (290, 150), 36, 1, -1)
+    return mask
+
+
+@pytest.mark.parametrize("shape", ["dumbbell", "key", "ell", "jigsaw", "knobbed"])
+def test_one_part_with_a_waist_is_not_touching_parts(shape: str) -> None:
+    """A dumbbell whose bar is as long as its discs are wide, a key, an L, a jigsaw piece
+    with two knobs and two blanks, a pin's blade with a round end: one region each, not
+    touching parts. The dumbbell's discs and a jigsaw knob stand out as pieces of their
+    own (each half of the dumbbell holds half the bar, not convex; the knob's neighbour
+    is the piece's body, not convex); the L's arms, the key's blade and the pin's blade
+    do not (their waist is as wide as they are)."""
+    mask = _waisted(shape)
+    assert cv2.connectedComponents(mask)[0] == 2
+    assert _touching(mask, 500) is None
+    lumps = _pieces(cv2.distanceTransform(mask, cv2.DIST_L2, 5))
+    assert (lumps is not None) is (shape in ("dumbbell", "jigsaw"))
+
+
+def test_a_dumbbell_with_a_short_bar_is_two_parts_touching() -> None:
+    """The limit of the rule, documented: two discs of radius 30 px joined by a bar 20 px
+    wide are two parts touching through a neck when the bar is 20 px long (each disc
+    with half of it still convex), one part when it is 60 px long (each disc's half,
+    solidity below ``MIN_SOLIDITY``)."""
+    for bar, touching in ((20, True), (60, False)):
+        mask = np.zeros((300, 400), np.uint8)
+        cv2.circle(mask, (100, 150), 30, 1, -1)
+        cv2.circle(mask, (160 + bar, 150), 30, 1, -1)
+        mask[140:160, 100 : 160 + bar] = 1
+        assert (_touching(mask, 500) is not None) is touching
+
+
+def _reference_peaks(dist: np.ndarray) -> set[tuple[int, int]]:
+    """The peaks of ``dist`` that are pieces of their own, found another way: the
+    distance transform's merge tree by union-find over its pixels taken highest first
+    (8-connected), where each peak's *saddle* is the level at which its component first
+    joins one holding a higher peak (higher: taller, ties in raster order); a peak is a
+    piece when its saddle is below its level (``LEVEL_STEP ** k``, the highest at most
+    ``MAX_NECK`` of its height). The highest peak is always one; none below two."""
+    from dualgrasp._scene._split import LEVEL_STEP, MAX_NECK
+
+    h, w = dist.shape
+    flat = dist.ravel().astype(np.float64)
+    peak = (dist >= cv2.dilate(dist, np.ones((3, 3), np.uint8))) & (dist >= 1.0 / MAX_NECK)
+    peaks = sorted(np.flatnonzero(peak).tolist(), key=lambda p: (-flat[p], p))
+    rank = {p: k for k, p in enumerate(peaks)}
+    parent: dict[int, int] = {}
+    best: dict[int, int | None] = {}
+
+    def root(p: int) -> int:
+        while parent[p] != p:
+            parent[p] = parent[parent[p]]
+            p = parent[p]
+        return p
+
+    saddle: dict[int, float] = {}
+    for p in sorted(np.flatnonzero(flat > 0).tolist(), key=lambda q: -flat[q]):
+        parent[p], best[p] = p, rank.get(p)
+        y, x = divmod(p, w)
+        for dy in (-1, 0, 1):
+            for dx in (-1, 0, 1):
+                q = (y + dy) * w + (x + dx)
+                if (dy or dx) and 0 <= y + dy < h and 0 <= x + dx < w and q in parent:
+                    a, b = root(p), root(q)
+                    if a == b:
+                        continue
+                    ka, kb = best[a], best[b]
+                    if ka is not None and kb is not None:
+                        saddle[max(ka, kb)] = flat[p]
+                    parent[b] = a
+                    best[a] = kb if ka is None else ka if kb is None else min(ka, kb)
+    found = {0} if peaks else set()
+    for k in range(1, len(peaks)):
+        level = LEVEL_STEP ** np.floor(
+            np.log(MAX_NECK * flat[peaks[k]]) / np.log(LEVEL_STEP) + 1e-9
+        )
+        if saddle[k] < level:
+            found.add(k)
+    if len(found) < 2:
+        return set()
+    return {divmod(peaks[k], w) for k in found}
+
+
+def test_the_pieces_are_those_of_the_merge_tree() -> None:
+    """Clumps of random ellipses (touching, overlapping) and bars: the peaks that
+    ``_pieces`` keeps (after its cheap exclusion by the distance transform's slope, and
+    its labelling at levels) are exactly those of an independent union-find merge tree."""
+    rng = np.random.default_rng(5)
+    seen = 0
+    for _ in range(24):
+        mask = np.zeros((90, 120), np.uint8)
+        for _ in range(int(rng.integers(2, 5))):
+            centre = (int(rng.integers(20, 100)), int(rng.integers(20, 70)))
+            axes = (int(rng.integers(6, 22)), int(rng.integers(6, 22)))
+            cv2.ellipse(mask, centre, axes, float(rng.uniform(0, 180)), 0, 360, 1, -1)
+        if rng.random() < 0.5:
+            x, y = int(rng.integers(5, 80)), int(rng.integers(5, 80))
+            cv2.rectangle(mask, (x, y), (x + int(rng.integers(5, 40)), y + 6), 1, -1)
+        _, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
+        largest = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+        mask = (labels == largest).view(np.uint8)  # a region: one component
+        dist = cv2.distanceTransform(mask, cv2.DIST_L2, 5)
+        found = _pieces(dist)
+        got = set() if found is None else set(found.peaks)
+        assert got == _reference_peaks(dist)
+        seen += bool(got)
+    assert 0 < seen < 24
+
+
 def test_a_piece_of_exactly_min_piece_px_counts() -> None:
-    """Two touching discs cut along the chord between the outline's two deepest
-    concavities (2 px wide, pieces 4-connected, as documented): with ``min_piece`` the
-    smaller piece's area they touch, with one px more they do not."""
+    """Two touching discs of radii 40 and 34 px: with ``min_piece`` the smaller piece's
+    area (as the region is shared out) they are touching parts, with one px more not."""
+    from dualgrasp._scene._split import _partition
+
     mask = np.zeros((200, 300), np.uint8)
     cv2.circle(mask, (100, 100), 40, 1, -1)
     cv2.circle(mask, (173, 100), 34, 1, -1)
-    outline = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)[0][0]
-    defects = cv2.convexityDefects(outline, cv2.convexHull(outline, returnPoints=False))
-    deepest = defects.reshape(-1, 4)[np.argsort(-defects.reshape(-1, 4)[:, 3])[:2]]
-    a, b = (tuple(int(v) for v in outline[k, 0]) for k in deepest[:, 2])
-    cut = mask.copy()
-    cv2.line(cut, a, b, 0, 2)
-    _, labels = cv2.connectedComponents(cut, connectivity=4)
-    smaller = int(np.sort(np.bincount(labels.ravel())[1:])[-2])
-    assert smaller > 100
+    found = _pieces(cv2.distanceTransform(mask, cv2.DIST_L2, 5))
+    assert found is not None and len(found.cores) == 2
+    owner = _partition(mask, found.cores, found.levels)
+    smaller = int(min(np.count_nonzero(owner == 1), np.count_nonzero(owner == 2)))
+    assert abs(smaller - np.pi * 34**2) < 0.05 * np.pi * 34**2  # the smaller disc
     assert _touching(mask, smaller) is not None
     assert _touching(mask, smaller + 1) is None

@@ -183,8 +183,8 @@ def find_parts(
         part (on a flattened or smoothed picture, an outline off the edges along more
         than ``MAX_FLAT_SHARE`` of it; without a mask, a region whose surround is not the
         background but an object: ``_refuse_enclosed``; a region that continues into one
-        of those, a fragment: ``_refuse_fragments``; two convex parts touching through a
-        narrow neck: ``_refuse_touching``), listed with what failed. A
+        of those, a fragment: ``_refuse_fragments``; convex parts touching through
+        narrow necks: ``_refuse_touching``), listed with what failed. A
         region that is no part and reaches the frame may be the support the parts lie on
         (a sheet, a tray): its holes of ``min_area`` px or more that lie on edges all
         round against it are parts (``_parts_on_supports``).
@@ -542,9 +542,9 @@ def _refuse_touching(
     limit: int,
 ) -> None:
     """List as touching parts (in ``refused``, the text beginning with
-    :data:`._split.TOUCHING`) every region of ``kept`` that is two convex pieces of
-    ``limit`` px or more touching through a narrow neck (:func:`._split._touching`):
-    grasped as one part, its contacts and centre of mass would be neither's."""
+    :data:`._split.TOUCHING`) every region of ``kept`` that is convex pieces of ``limit``
+    px or more touching through narrow necks (:func:`._split._touching`): grasped as one
+    part, its contacts and centre of mass would be none of theirs."""
     h, w = labels.shape
     for k in kept:
         if k in refused:
@@ -558,12 +558,11 @@ def _refuse_touching(
         found = _touching(mask, limit)
         if found is None:
             continue
-        neck, thinner = found
         refused[k] = TOUCHING + (
-            f"convex pieces of {limit} px or more meet through a neck {neck:.0f} px wide, "
-            f"less than half the thinner one's width ({thinner:.0f} px), between two "
-            "concavities of the outline: parts that touch, to be split (a mask, or moved "
-            "apart), not one part"
+            f"{found.pieces} convex pieces of {limit} px or more, peaks of the distance "
+            f"transform apart, meet through necks narrower than half their widths (the "
+            f"widest {found.neck:.0f} px, the thinner piece of that pair {found.thinner:.0f} "
+            "px wide): parts that touch, to be split (a mask, or moved apart), not one part"
         )
 
 

@@ -1,23 +1,29 @@
-"""Touching parts: a region that is two convex parts touching through a narrow neck
-(:func:`_touching`), refused as one part (``reason_code`` ``parts_touching``).
+"""Touching parts: a region that is two or more convex parts touching through narrow
+necks (:func:`_touching`), refused as one part (``reason_code`` ``parts_touching``).
 
 Parts of one shade that touch are one region of any threshold; grasped as one, the
-contacts and the centre of mass are those of neither. Clumps of convex objects (rice
-grains, tablets, sweets, washers) are split in the literature at *pairs of concavity
-points*: the deepest points of the outline's convexity defects (its recesses from the
-convex hull, OpenCV's ``cv2.convexityDefects``), two of them joined by a chord that cuts
-the clump into convex pieces (Farhan, Yli-Harja & Niemisto, "A novel method for
-splitting clumps of convex objects incorporating image intensity and using rectangular
-window-based concavity point-pair search", *Pattern Recognition* 46(3), 2013; Kumar et
-al., "Automated detection of cells in clumps", 2006). A single part has such pairs too
-(a screw's head and shank, a T): there the chord is as wide as the thinner piece, while
-two parts touch through a neck much narrower than both (two grains tip to side).
+contacts and the centre of mass are those of none of them. The standard way to find the
+parts of such a clump (coins, washers, grains, tablets, sweets) is the *distance-transform
+watershed* (Soille, *Morphological Image Analysis*, 2nd ed., Springer 2003, sections 6.3.5
+and 9.4; scikit-image's "Watershed segmentation" example; OpenCV's "Image Segmentation with
+Distance Transform and Watershed Algorithm" tutorial): the distance transform ``D`` (each
+pixel's distance to the background) has one *peak* per part, at the centre of its largest
+inscribed disc, and falls between two parts to half the width of the neck that joins them.
+Its peaks are kept as markers only where they stand out: Soille's *h-maxima*, the peaks
+whose *dynamic* (how far ``D`` must fall on every path to a higher peak) is ``h`` or more.
+Here ``h`` is relative, on ``log D``: a peak of height ``r`` is a piece when every path
+from it to a higher peak passes where ``D`` is below ``MAX_NECK * r``, i.e. when the piece
+meets the rest through necks narrower than ``MAX_NECK`` of its own width (``2 r``). A
+part's own waist (a key's shoulder, a screw's shank under its head, a T's stem) is about
+as wide as its thinner side; two parts touching meet through a fraction of their widths.
+Each piece is then given its pixels (a partition of the region, below) and is a part's
+outline only when convex (a coin, a grain, a tangram piece; not a key's blade, a jigsaw
+piece's body, the stub of a bar).
 """
 
 from __future__ import annotations
 
-import itertools
-from typing import Any
+from typing import NamedTuple
 
 import cv2
 import numpy as np
@@ -25,165 +31,271 @@ from numpy.typing import NDArray
 
 #: The text a region refused as touching parts begins with: the planner answers it with
 #: ``reason_code`` ``parts_touching`` (``not_a_part`` for every other refusal).
-TOUCHING = "two parts touching: "
-#: Recesses of the outline shallower than this (px) are its roughness (the threshold's
-#: and JPEG's pixel steps), no concavity.
-MIN_DEFECT_DEPTH = 2.0
-#: The deepest concavities considered (a clump of two has two; more only cost pairs).
-MAX_DEFECTS = 8
-#: A piece is convex when its area is at least this share of its convex hull's
-#: (solidity; a rice grain or a coin 0.95 to 1 in a threshold's pixels, a jigsaw piece,
-#: a key or a bracket far below).
-MIN_SOLIDITY = 0.9
-#: Two pieces touch when the neck between them (the chord) is narrower than this share
-#: of the thinner piece's width (the diameter of its largest inscribed disc): a part's
-#: own waist (a screw's shank under its head, a T's stem) is as wide as the thinner
-#: piece, two parts touching meet in a neck of a fraction of it.
+TOUCHING = "touching parts: "
+#: A peak of the distance transform is a piece of its own when every path from it to a
+#: higher peak passes through a neck narrower than this share of the piece's width (the
+#: diameter of its largest inscribed disc): a part's own waist (a screw's shank under its
+#: head, a T's stem, a key's blade) is about as wide as its thinner side, two parts touching
+#: meet in a neck of a fraction of it (two coins side by side: a few px). The same share
+#: as the concavity point-pair rule this replaces (Farhan, Yli-Harja & Niemisto, *Pattern
+#: Recognition* 46(3), 2013), there on the chord between two concavities.
 MAX_NECK = 0.5
-#: Up to this many labels (background included) a cut's pieces are counted one label at
-#: a time, beyond it in one pass (a cost choice only: the counts are the same).
-_FEW_LABELS = 8
+#: The distance transform is cut at levels this ratio apart (1, 1.09, 1.19, ... px): a
+#: neck is found when a level lies between its half-width and ``MAX_NECK`` of the peak's
+#: height, so necks narrower than ``MAX_NECK / LEVEL_STEP`` (0.46) of the piece's width are
+#: always found, those between that and ``MAX_NECK`` may be. A cost choice: each level
+#: looked at is one labelling of the region.
+LEVEL_STEP = 2.0**0.125
+#: A piece is a part's outline when it is convex: its outline's area at least this share
+#: of its convex hull's (solidity; a coin, a grain or a tangram piece 0.95 to 1 in a
+#: threshold's pixels; a jigsaw piece's body, a key, a bracket, a bar's end with half the
+#: bar far below).
+MIN_SOLIDITY = 0.9
+#: A piece holds the pixels of the region nearer its core than to any other's, in units
+#: of the cores' levels (:func:`_partition`), up to this many: a convex piece's own
+#: outline is 1 level from its core, so what lies farther than this from every core is a
+#: part of the region that is no lump (a bar's middle, a blade) and belongs to no piece,
+#: while a piece with a stub of up to 2 levels beyond its outline still shows it (its
+#: solidity falls).
+REACH = 3.0
+#: OpenCV's 5 x 5 distance (``cv2.DIST_L2`` with mask 5) between two pixels is at most
+#: this many times their Euclidean distance (1.0192 at most, along the direction (3, 1)):
+#: the distance transform changes by at most this much per px.
+_CHAMFER = 1.02
+#: The highest peaks every peak is compared with before any labelling (a cost choice).
+_FEW = 32
+_SQUARE3 = np.ones((3, 3), np.uint8)
 
 
-def _touching(mask: NDArray[np.uint8], min_piece: int) -> tuple[float, float] | None:
+class _Pieces(NamedTuple):
+    """The pieces of a region (:func:`_pieces`), highest peak first: each one's core (a
+    bool mask), its level (px), its peak's height (px) and place (row, column)."""
+
+    cores: list[NDArray[np.bool_]]
+    levels: list[float]
+    heights: list[float]
+    peaks: list[tuple[int, int]]
+
+
+class Touching(NamedTuple):
+    """What :func:`_touching` found: ``pieces`` convex pieces of ``min_piece`` px or more
+    (two of them, at least, next to each other), the widest ``neck`` (px) between two such
+    neighbours, and the thinner of that pair's widths (px, the diameter of its largest
+    inscribed disc)."""
+
+    pieces: int
+    neck: float
+    thinner: float
+
+
+def _touching(mask: NDArray[np.uint8], min_piece: int) -> Touching | None:
     """Whether the region ``mask`` (1 on it, a window around its bounding box with a
-    margin of a pixel at least) is two convex pieces of ``min_piece`` px or more touching
-    through a neck: the neck's width and the thinner piece's width (px), or ``None``.
+    margin of a pixel at least) is convex parts of ``min_piece`` px or more touching
+    through narrow necks: what was found, or ``None``.
 
-    Every pair of the outline's ``MAX_DEFECTS`` deepest convexity defects (deeper than
-    ``MIN_DEFECT_DEPTH``) whose chord is shorter than ``MAX_NECK`` of the region's own
-    width is tried: the mask cut along the chord must fall into exactly two pieces of
-    ``min_piece`` px or more, each of solidity ``MIN_SOLIDITY`` at least, and the chord
-    be shorter than ``MAX_NECK`` of the thinner's width.
+    The peaks of the region's distance transform ``D`` (``cv2.DIST_L2``, 5 x 5 mask) that
+    are pieces of their own (every path to a higher peak, ties broken in raster order,
+    passes where ``D`` is below ``MAX_NECK`` of the peak's height: :func:`_pieces`) share
+    the region out (:func:`_partition`); it is touching parts when two of the pieces that
+    are next to each other both have ``min_piece`` px or more and are convex (solidity
+    ``MIN_SOLIDITY`` at least). Pieces smaller or not convex (a jigsaw piece's body, a
+    key's blade) are no parts and refuse nothing; a jigsaw piece's knob next to its body
+    is no pair of parts.
     """
-    contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
-    if len(contours) != 1 or len(contours[0]) < 8:
+    dist = np.asarray(cv2.distanceTransform(mask, cv2.DIST_L2, 5), np.float32)
+    found = _pieces(dist)
+    if found is None:
         return None
-    outline = contours[0]
-    points = outline.reshape(-1, 2)
-    hull = cv2.convexHull(outline, returnPoints=False)
-    if hull is None or len(hull) < 4:
+    owner = _partition(mask, found.cores, found.levels)
+    convex = set()
+    for m in range(1, len(found.cores) + 1):
+        piece = (owner == m).view(np.uint8)
+        area = int(cv2.countNonZero(piece))
+        if area < min_piece:
+            continue
+        rims, _ = cv2.findContours(piece, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+        hull = cv2.contourArea(cv2.convexHull(np.vstack(rims)))
+        if hull > 0 and sum(cv2.contourArea(c) for c in rims) >= MIN_SOLIDITY * hull:
+            convex.add(m)
+    best: tuple[float, float] | None = None
+    for (a, b), neck in _necks(owner, dist).items():
+        if a in convex and b in convex:
+            thinner = 2.0 * min(found.heights[a - 1], found.heights[b - 1])
+            if best is None or neck > best[0]:
+                best = (neck, thinner)
+    if best is None:
         return None
-    try:
-        # Rows of start, end, farthest point, depth * 256; None (no recess) fails the
-        # conversion.
-        found = np.asarray(cv2.convexityDefects(outline, hull), np.int64).reshape(-1, 4)
-    except (cv2.error, TypeError):  # a self-touching outline (a one-px bridge): no order
-        return None
-    deep = found[found[:, 3] / 256.0 >= MIN_DEFECT_DEPTH]
-    if len(deep) < 2:
-        return None
-    deep = deep[np.argsort(-deep[:, 3], kind="stable")[:MAX_DEFECTS]]
-    far = points[deep[:, 2]].astype(np.float64)
-    dist = cv2.distanceTransform(mask, cv2.DIST_L2, 5)
-    width = 2.0 * float(dist.max())
-    diagonal: bool | None = None  # the region's blocks checked at the first labelling
-    for i, j in itertools.combinations(range(len(far)), 2):
-        neck = float(np.hypot(*(far[i] - far[j])))
-        if neck >= MAX_NECK * width:
-            continue
-        cut = mask.copy()
-        a = (int(far[i, 0]), int(far[i, 1]))
-        b = (int(far[j, 0]), int(far[j, 1]))
-        cv2.line(cut, a, b, 0, 2)
-        if _cut_off(cut, dist, points, (int(deep[i, 2]), int(deep[j, 2])), neck, min_piece):
-            continue
-        # The labels alone, their areas counted after: OpenCV's statistics cost four
-        # times the labelling, and only the areas are read (the same labels either way).
-        # Where no 2 x 2 block of the cut holds two diagonal pixels alone, its 8-connected
-        # pieces are its 4-connected ones (two diagonal neighbours with a third pixel of
-        # their block are 4-connected through it), and 8-connected labelling costs half.
-        # Only the blocks the line changed can differ from the region's, checked once
-        # (the box of the changes also holds the piece _cut_off set to 2: more blocks
-        # checked, unchanged ones, none of them a diagonal pair alone).
-        if diagonal is None:
-            diagonal = _diagonal_pair(mask)
-        if diagonal:
-            pieces = 4
-        else:
-            x, y, w, h = cv2.boundingRect(cv2.bitwise_xor(mask, cut))
-            near = cut[max(y - 1, 0) : y + h + 1, max(x - 1, 0) : x + w + 1]
-            pieces = 4 if _diagonal_pair(near) else 8
-        n, labels = cv2.connectedComponents(cut, connectivity=pieces)
-        if n < 3:  # the cut separates nothing
-            continue
-        # The same counts either way: one comparison per label is a tenth of bincount's
-        # time for the few pieces a cut makes, bincount for many.
-        if n <= _FEW_LABELS:
-            area = np.array([np.count_nonzero(labels == k) for k in range(n)], np.int64)
-        else:
-            area = np.bincount(labels.ravel(), minlength=n)
-        big = [k for k in range(1, n) if area[k] >= min_piece]
-        if len(big) != 2:
-            continue
-        # A cheap bound first: the thinner width is at most twice the region's distance
-        # transform's greatest value on the smaller piece, so a neck of MAX_NECK of that
-        # or more fails the test below without the pieces' outlines, hulls and own
-        # distance transforms (a corner the chord cuts off, the usual case on a single
-        # part). Proof: a piece's background (0 in its mask) contains the region's, and
-        # the distance transform is monotone in its background: OpenCV's chamfer passes
-        # set the background to 0 and every other pixel to the minimum of its
-        # neighbours' earlier values plus fixed weights (min and + only, both monotone),
-        # so the piece's transform is at most the region's at every pixel, zero off the
-        # piece, and its greatest value at most the region's greatest on the piece.
-        small = min(big, key=lambda k: int(area[k]))
-        if neck >= MAX_NECK * (2.0 * float(dist[labels == small].max())):
-            continue
-        thinner = np.inf
-        convex = True
-        for k in big:
-            piece = (labels == k).view(np.uint8)
-            rim, _ = cv2.findContours(piece, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
-            hull_area = cv2.contourArea(cv2.convexHull(np.vstack(rim)))
-            if hull_area <= 0 or area[k] < MIN_SOLIDITY * hull_area:
-                convex = False
-                break
-            thinner = min(thinner, 2.0 * float(cv2.distanceTransform(piece, cv2.DIST_L2, 5).max()))
-        if convex and neck < MAX_NECK * thinner:
-            return neck, float(thinner)
-    return None
+    return Touching(len(convex), *best)
 
 
-def _diagonal_pair(mask: NDArray[np.uint8]) -> bool:
-    """Whether a 2 x 2 block of ``mask`` holds two diagonal pixels and nothing else: the
-    only way two of its pixels are 8-connected and not 4-connected."""
-    on = mask.astype(bool)
-    a, b, c, d = on[:-1, :-1], on[:-1, 1:], on[1:, :-1], on[1:, 1:]
-    return bool(np.any((a & d & ~b & ~c) | (b & c & ~a & ~d)))
+def _pieces(dist: NDArray[np.float32]) -> _Pieces | None:
+    """The peaks of ``dist`` that are pieces of their own (see :func:`_touching`), when
+    two or more: each one's *core* (its component of ``dist >= t``, ``t`` the highest
+    level ``LEVEL_STEP ** k`` at most ``MAX_NECK`` of its height, which holds no higher
+    peak), ``t``, its height and its place, highest first; ``None`` for fewer than two.
 
-
-def _cut_off(
-    cut: NDArray[np.uint8],
-    dist: NDArray[np.integer[Any] | np.floating[Any]],
-    points: NDArray[np.integer[Any] | np.floating[Any]],
-    ends: tuple[int, int],
-    neck: float,
-    min_piece: int,
-) -> bool:
-    """Whether one piece of ``cut`` alone proves the cut fails (without labelling the
-    whole window): the 4-connected piece holding the outline's point midway along the
-    shorter of its two arcs between the chord's ends (``ends``, indices of ``points``;
-    the likelier small piece, so a cheap fill), when it has ``min_piece`` px or more and
-    ``neck`` is at least ``MAX_NECK`` of twice ``dist`` (the region's distance
-    transform) at its greatest on it.
-
-    Proof: if the cut has two pieces of ``min_piece`` px or more, this piece is one of
-    them, and the thinner width is at most twice its own transform's greatest value,
-    at most the region's there (the bound in :func:`_touching`); if it has not, the cut
-    fails anyway. The piece's pixels are set to 2 in ``cut`` (still foreground).
+    Peak ``i`` of height ``r`` is a piece when its component of ``dist >= t`` holds no
+    higher peak: every path to one passes below ``t <= MAX_NECK * r``. The cores are
+    disjoint (two nested components at two levels would put a higher peak in the lower
+    one's). Cheap exclusions first, each a proof that a peak is joined to a higher one at
+    its level (:func:`_exclude_by_slope`, :func:`_joined_by_segments`); then the levels
+    left are labelled, highest first, each labelling deciding the peaks of its level and
+    excluding the lower ones it already finds joined to a higher peak.
     """
-    lo, hi = sorted(ends)
-    count = len(points)
-    if hi - lo <= count - (hi - lo):
-        mid = (lo + hi) // 2
-    else:
-        mid = (hi + (count - (hi - lo)) // 2) % count
-    x, y = int(points[mid, 0]), int(points[mid, 1])
-    if cut[y, x] != 1:
-        return False
-    filled, _, _, (rx, ry, rw, rh) = cv2.floodFill(cut, None, (x, y), 2, 0, 0, 4)
-    if filled < min_piece:
-        return False
-    window = (slice(ry, ry + rh), slice(rx, rx + rw))
-    top = float(cv2.minMaxLoc(dist[window], (cut[window] == 2).view(np.uint8))[1])
-    return neck >= MAX_NECK * (2.0 * top)
+    top = float(dist.max())
+    if top * MAX_NECK < 1.0:  # no level between 1 px (the outline) and MAX_NECK r
+        return None
+    # Every peak's pixels (a plateau's each one: ties are broken below), high enough
+    # that a neck of 1 px (the narrowest a region holds) is below MAX_NECK of it.
+    # (OpenCV's comparisons and point list: faster than numpy's, the same pixels in
+    # the same raster order.)
+    peak = cv2.bitwise_and(
+        cv2.compare(dist, cv2.dilate(dist, _SQUARE3), cv2.CMP_GE),
+        _at_least(dist, 1.0 / MAX_NECK),
+    )
+    points = cv2.findNonZero(peak)
+    if points is None or len(points) < 2:
+        return None
+    xs, ys = points.reshape(-1, 2).T.astype(np.intp)
+    height = dist[ys, xs].astype(np.float64)
+    order = np.lexsort((ys * dist.shape[1] + xs, -height))  # highest first, then raster
+    ys, xs, height = ys[order], xs[order], height[order]
+    # Each peak's level: the highest LEVEL_STEP ** k at most MAX_NECK of its height.
+    level = np.floor(np.log(MAX_NECK * height) / np.log(LEVEL_STEP) + 1e-9).astype(np.int64)
+    cut = LEVEL_STEP ** level.astype(np.float64)
+    candidate = _exclude_by_slope(ys, xs, height, cut)
+    if not candidate.any():
+        return None
+    found: dict[int, NDArray[np.bool_]] = {}
+    levels: dict[int, float] = {}
+    while candidate.any():
+        # The highest level left: there the candidates of that level that are the highest
+        # peak of their component are pieces; every candidate (of any level below) that
+        # shares its component with a higher peak is not (joined at this level, so at its
+        # own, lower one).
+        k = int(level[candidate].max())
+        t = float(LEVEL_STEP**k)
+        _, labels = cv2.connectedComponents(_at_least(dist, t), connectivity=8)
+        component = labels[ys, xs]
+        _, first = np.unique(component, return_index=True)  # the highest of each
+        highest = np.zeros(len(ys), bool)
+        highest[first] = True
+        standing = candidate & (height >= t)
+        candidate &= ~(standing & ~highest)
+        for i in np.nonzero(candidate & (level == k))[0].tolist():
+            found[i] = labels == component[i]
+            levels[i] = t
+        candidate &= level < k
+    if not found:
+        return None
+    # The highest peak's core: its component at its own level, which holds no other
+    # piece's peak (each is cut from every higher peak below its own level, at most this).
+    t = float(LEVEL_STEP ** level[0])
+    _, labels = cv2.connectedComponents(_at_least(dist, t), connectivity=8)
+    found[0] = labels == labels[ys[0], xs[0]]
+    levels[0] = t
+    keys = sorted(found)
+    return _Pieces(
+        [found[i] for i in keys],
+        [levels[i] for i in keys],
+        [float(height[i]) for i in keys],
+        [(int(ys[i]), int(xs[i])) for i in keys],
+    )
+
+
+def _at_least(dist: NDArray[np.float32], level: float) -> NDArray[np.uint8]:
+    """``dist >= level`` as 255 and 0 (OpenCV's comparison with a scalar, faster than
+    numpy's; its stubs know no scalar operand)."""
+    return np.asarray(cv2.compare(dist, level, cv2.CMP_GE), np.uint8)  # type: ignore[call-overload]
+
+
+def _exclude_by_slope(
+    ys: NDArray[np.intp],
+    xs: NDArray[np.intp],
+    height: NDArray[np.float64],
+    cut: NDArray[np.float64],
+) -> NDArray[np.bool_]:
+    """The peaks (highest first) that may be pieces: not joined at their level to one of
+    the ``_FEW`` highest peaks by the slope bound; the highest peak left out (always a
+    piece).
+
+    ``dist`` changes by ``_CHAMFER`` px at most per px, so along the segment from peak
+    ``i`` to a higher peak ``j`` (``d`` px apart) it stays at or above ``(r_i + r_j -
+    _CHAMFER d) / 2``; when that is ``i``'s level ``cut[i]`` or more, ``i`` is joined to
+    ``j`` there: no piece. Most peaks of a region (its ridges' and its outline's small
+    ones) lie so near a higher one; the labelling of levels decides the others, many at
+    once.
+    """
+    count = len(ys)
+    few = min(_FEW, count)
+    fy, fx = ys.astype(np.float64), xs.astype(np.float64)
+    # Compared squared: d_ij <= (r_i + r_j - 2 cut_i) / _CHAMFER.
+    reach = np.maximum((height - 2.0 * cut)[:, None] + height[None, :few], 0.0) / _CHAMFER
+    d2 = (fy[:, None] - fy[None, :few]) ** 2 + (fx[:, None] - fx[None, :few]) ** 2
+    higher = np.arange(few)[None, :] < np.arange(count)[:, None]
+    candidate = np.asarray(~np.any((d2 <= reach * reach) & higher, axis=1), bool)
+    candidate[0] = False
+    return candidate
+
+
+def _partition(
+    mask: NDArray[np.uint8], cores: list[NDArray[np.bool_]], levels: list[float]
+) -> NDArray[np.int32]:
+    """Each pixel of ``mask`` given to a piece (1, 2, ... in the order of ``cores``; 0 off
+    the mask and for no piece): the one whose core is nearest in units of its level,
+    ``distance / t``, up to ``REACH``.
+
+    A core at level ``t`` is the piece shrunk by ``t`` (where the piece is wider than
+    ``2 t``), so a piece's own outline is ``t`` from its core: 1 in these units, for a
+    small piece and a large one alike, and two discs touching are parted at the point
+    where they touch. This stands for the watershed of ``-D`` from the cores (OpenCV's
+    ``cv2.watershed`` floods by colour differences, not by grey level); ties go to the
+    earlier piece. Each core's distances are taken in its box widened by ``REACH`` of
+    its level only.
+    """
+    rows, cols = mask.shape
+    owner = np.zeros(mask.shape, np.int32)
+    best = np.full(mask.shape, np.float32(REACH), np.float32)
+    for m, (core, t) in enumerate(zip(cores, levels, strict=True), 1):
+        x, y, w, h = cv2.boundingRect(core.view(np.uint8))
+        pad = int(np.ceil(REACH * t))
+        box = (
+            slice(max(y - pad, 0), min(y + h + pad, rows)),
+            slice(max(x - pad, 0), min(x + w + pad, cols)),
+        )
+        far = np.asarray(cv2.distanceTransform((~core[box]).view(np.uint8), cv2.DIST_L2, 5))
+        far = far * np.float32(1.0 / t)
+        near, mine = best[box], owner[box]
+        nearer = far < near
+        near[nearer] = far[nearer]
+        mine[nearer] = m
+    owner[mask == 0] = 0
+    return owner
+
+
+def _necks(owner: NDArray[np.int32], dist: NDArray[np.float32]) -> dict[tuple[int, int], float]:
+    """For each pair of pieces of ``owner`` next to each other (8-connected), the width of
+    the neck between them (px): twice the greatest ``dist`` on a pixel of one next to the
+    other, at least the diameter of the largest disc that passes from one to the other
+    (every path between them crosses such a pixel)."""
+    rows, cols = owner.shape
+    keys: list[NDArray[np.int64]] = []
+    widths: list[NDArray[np.float32]] = []
+    count = int(owner.max()) + 1
+    for dy, dx in ((0, 1), (1, 0), (1, 1), (1, -1)):
+        a = owner[: rows - dy, max(-dx, 0) : cols - max(dx, 0)]
+        b = owner[dy:, max(dx, 0) : cols - max(-dx, 0)]
+        meet = (a != b) & (a > 0) & (b > 0)
+        pa, pb = a[meet].astype(np.int64), b[meet].astype(np.int64)
+        keys.append(np.minimum(pa, pb) * count + np.maximum(pa, pb))
+        widths.append(dist[: rows - dy, max(-dx, 0) : cols - max(dx, 0)][meet])
+    key, width = np.concatenate(keys), np.concatenate(widths)
+    if len(key) == 0:
+        return {}
+    found, where = np.unique(key, return_inverse=True)
+    widest = np.zeros(len(found), np.float64)
+    np.maximum.at(widest, where, width)
+    return {
+        (int(k) // count, int(k) % count): 2.0 * float(v)
+        for k, v in zip(found.tolist(), widest.tolist(), strict=True)
+    }
