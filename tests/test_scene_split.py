@@ -327,3 +327,21 @@ def test_a_piece_of_exactly_min_piece_px_counts() -> None:
     assert abs(smaller - np.pi * 34**2) < 0.05 * np.pi * 34**2  # the smaller disc
     assert _touching(mask, smaller) is not None
     assert _touching(mask, smaller + 1) is None
+
+
+def test_a_piece_the_frame_cuts_is_no_part() -> None:
+    """Three discs of radius 40 px in a row, touching, the first reaching the window's
+    left edge: with that edge the frame, the first piece's outline is partly the frame's
+    and it is no part, the other two still are (two pieces); two discs of which one is cut
+    so are no touching parts."""
+    mask = np.zeros((120, 300), np.uint8)
+    for x in (39, 117, 195):
+        cv2.circle(mask, (x, 60), 40, 1, -1)
+    assert mask[:, 0].any()
+    assert _touching(mask, 500) == _touching(mask, 500, (False, False, False, False))
+    whole = _touching(mask, 500)
+    cut = _touching(mask, 500, (True, False, False, False))
+    assert whole is not None and whole.pieces == 3
+    assert cut is not None and cut.pieces == 2
+    assert _touching(np.ascontiguousarray(mask[:, :160]), 500, (True, False, False, False)) is None
+    assert _touching(np.ascontiguousarray(mask[:, :160]), 500) is not None

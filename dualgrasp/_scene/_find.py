@@ -552,10 +552,9 @@ def _refuse_touching(
         bx, by = int(stats[k, cv2.CC_STAT_LEFT]), int(stats[k, cv2.CC_STAT_TOP])
         bw, bh = int(stats[k, cv2.CC_STAT_WIDTH]), int(stats[k, cv2.CC_STAT_HEIGHT])
         x0, y0 = max(bx - 1, 0), max(by - 1, 0)
-        mask = np.ascontiguousarray(
-            (labels[y0 : min(by + bh + 1, h), x0 : min(bx + bw + 1, w)] == k).view(np.uint8)
-        )
-        found = _touching(mask, limit)
+        x1, y1 = min(bx + bw + 1, w), min(by + bh + 1, h)
+        mask = np.ascontiguousarray((labels[y0:y1, x0:x1] == k).view(np.uint8))
+        found = _touching(mask, limit, (x0 == 0, y0 == 0, x1 == w, y1 == h))
         if found is None:
             continue
         refused[k] = TOUCHING + (

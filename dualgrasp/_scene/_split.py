@@ -88,10 +88,16 @@ class Touching(NamedTuple):
     thinner: float
 
 
-def _touching(mask: NDArray[np.uint8], min_piece: int) -> Touching | None:
+def _touching(
+    mask: NDArray[np.uint8],
+    min_piece: int,
+    frame: tuple[bool, bool, bool, bool] = (False, False, False, False),
+) -> Touching | None:
     """Whether the region ``mask`` (1 on it, a window around its bounding box with a
-    margin of a pixel at least) is convex parts of ``min_piece`` px or more touching
-    through narrow necks: what was found, or ``None``.
+    margin of a pixel at least where it is not on the frame) is convex parts of
+    ``min_piece`` px or more touching through narrow necks: what was found, or ``None``.
+    ``frame`` says which of the window's edges (left, top, right, bottom) are the
+    picture's frame (or the work area's edge).
 
     The peaks of the region's distance transform ``D`` (``cv2.DIST_L2``, 5 x 5 mask) that
     are pieces of their own (every path to a higher peak, ties broken in raster order,
@@ -100,18 +106,23 @@ def _touching(mask: NDArray[np.uint8], min_piece: int) -> Touching | None:
     are next to each other both have ``min_piece`` px or more and are convex (solidity
     ``MIN_SOLIDITY`` at least). Pieces smaller or not convex (a jigsaw piece's body, a
     key's blade) are no parts and refuse nothing; a jigsaw piece's knob next to its body
-    is no pair of parts.
+    is no pair of parts. Nor is a piece that the frame cuts (its outline there is the
+    frame's: a belt's ends beside the part lying on it).
     """
     dist = np.asarray(cv2.distanceTransform(mask, cv2.DIST_L2, 5), np.float32)
     found = _pieces(dist)
     if found is None:
         return None
     owner = _partition(mask, found.cores, found.levels)
+    left, top, right, bottom = frame
+    edges = [owner[:, 0] if left else None, owner[0] if top else None]
+    edges += [owner[:, -1] if right else None, owner[-1] if bottom else None]
+    cut = {int(m) for edge in edges if edge is not None for m in np.unique(edge)}
     convex = set()
     for m in range(1, len(found.cores) + 1):
         piece = (owner == m).view(np.uint8)
         area = int(cv2.countNonZero(piece))
-        if area < min_piece:
+        if area < min_piece or m in cut:
             continue
         rims, _ = cv2.findContours(piece, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
         hull = cv2.contourArea(cv2.convexHull(np.vstack(rims)))
