@@ -1,7 +1,7 @@
-"""Touching parts are refused as one: two convex parts of one shade that touch through a
-narrow neck are one region of the threshold; it is listed with ``reason_code``
-``parts_touching``, never planned. One part with a waist (a screw's head and shank, a
-T) is a part."""
+"""Touching parts are refused as one: convex parts of one shade that touch through narrow
+necks, two of them or a clump of many, are one region of the threshold; it is listed with
+``reason_code`` ``parts_touching``, never planned. One part with a waist (a screw's head
+and shank, a T, a key, a dumbbell, an L, a jigsaw piece) is a part."""
 
 from __future__ import annotations
 
@@ -345,3 +345,20 @@ def test_a_piece_the_frame_cuts_is_no_part() -> None:
     assert cut is not None and cut.pieces == 2
     assert _touching(np.ascontiguousarray(mask[:, :160]), 500, (True, False, False, False)) is None
     assert _touching(np.ascontiguousarray(mask[:, :160]), 500) is not None
+
+
+def test_the_distance_transform_changes_by_at_most_chamfer_per_px() -> None:
+    """The premise of ``_pieces``' cheap exclusion: OpenCV's 5 x 5 ``DIST_L2`` distance
+    from a pixel to every other of a 401 x 401 square is at most ``_CHAMFER`` times the
+    Euclidean one (and above it somewhere: the bound is needed)."""
+    from dualgrasp._scene._split import _CHAMFER
+
+    grid = np.ones((401, 401), np.uint8)
+    grid[200, 200] = 0
+    chamfer = cv2.distanceTransform(grid, cv2.DIST_L2, 5).astype(np.float64)
+    yy, xx = np.mgrid[:401, :401]
+    euclid = np.hypot(yy - 200.0, xx - 200.0)
+    euclid[200, 200] = 1.0
+    ratio = chamfer / euclid
+    assert ratio.max() <= _CHAMFER
+    assert ratio.max() > 1.0

@@ -4,11 +4,12 @@ necks (:func:`_touching`), refused as one part (``reason_code`` ``parts_touching
 Parts of one shade that touch are one region of any threshold; grasped as one, the
 contacts and the centre of mass are those of none of them. The standard way to find the
 parts of such a clump (coins, washers, grains, tablets, sweets) is the *distance-transform
-watershed* (Soille, *Morphological Image Analysis*, 2nd ed., Springer 2003, sections 6.3.5
-and 9.4; scikit-image's "Watershed segmentation" example; OpenCV's "Image Segmentation with
-Distance Transform and Watershed Algorithm" tutorial): the distance transform ``D`` (each
-pixel's distance to the background) has one *peak* per part, at the centre of its largest
-inscribed disc, and falls between two parts to half the width of the neck that joins them.
+watershed* (Soille, *Morphological Image Analysis*, 2nd ed., Springer 2003, on h-maxima
+and the watershed; scikit-image's "Watershed segmentation" example; OpenCV's "Image
+Segmentation with Distance Transform and Watershed Algorithm" tutorial): the distance
+transform ``D`` (each pixel's distance to the background) has one *peak* per part, at the
+centre of its largest inscribed disc, and falls between two parts to half the width of
+the neck that joins them.
 Its peaks are kept as markers only where they stand out: Soille's *h-maxima*, the peaks
 whose *dynamic* (how far ``D`` must fall on every path to a higher peak) is ``h`` or more.
 Here ``h`` is relative, on ``log D``: a peak of height ``r`` is a piece when every path
@@ -59,8 +60,8 @@ MIN_SOLIDITY = 0.9
 #: solidity falls).
 REACH = 3.0
 #: OpenCV's 5 x 5 distance (``cv2.DIST_L2`` with mask 5) between two pixels is at most
-#: this many times their Euclidean distance (1.0192 at most, along the direction (3, 1)):
-#: the distance transform changes by at most this much per px.
+#: this many times their Euclidean distance (1.0192 at most within 400 px, near the
+#: direction (1, 5)): the distance transform changes by at most this much per px.
 _CHAMFER = 1.02
 #: The highest peaks every peak is compared with before any labelling (a cost choice).
 _FEW = 32
@@ -148,10 +149,10 @@ def _pieces(dist: NDArray[np.float32]) -> _Pieces | None:
     Peak ``i`` of height ``r`` is a piece when its component of ``dist >= t`` holds no
     higher peak: every path to one passes below ``t <= MAX_NECK * r``. The cores are
     disjoint (two nested components at two levels would put a higher peak in the lower
-    one's). Cheap exclusions first, each a proof that a peak is joined to a higher one at
-    its level (:func:`_exclude_by_slope`, :func:`_joined_by_segments`); then the levels
-    left are labelled, highest first, each labelling deciding the peaks of its level and
-    excluding the lower ones it already finds joined to a higher peak.
+    one's). A cheap exclusion first, a proof that a peak is joined to a higher one at its
+    level (:func:`_exclude_by_slope`); then the levels left are labelled, highest first,
+    each labelling deciding the peaks of its level and excluding the lower ones it
+    already finds joined to a higher peak.
     """
     top = float(dist.max())
     if top * MAX_NECK < 1.0:  # no level between 1 px (the outline) and MAX_NECK r
