@@ -31,6 +31,10 @@ def test_committed_file_is_the_generated_document(document: dict[str, Any]) -> N
     )
 
 
+def test_render_builds_the_apps_document(document: dict[str, Any]) -> None:
+    assert render() == render(document)
+
+
 def test_the_export_writes_and_checks_the_file(
     document: dict[str, Any],
     tmp_path: Any,
