@@ -63,6 +63,7 @@ def worker_main(conn: Connection, env: dict[str, str]) -> None:
         state["busy"] = True
         _current["request_id"] = getattr(job, "request_id", None)
         reply = run_job(job)
+        _drain_stderr()  # what the job wrote is logged under its request
         _current["request_id"] = None
         try:
             conn.send(reply)
@@ -73,6 +74,27 @@ def worker_main(conn: Connection, env: dict[str, str]) -> None:
 
 #: The request whose job runs now, for the log lines the libraries write meanwhile.
 _current: dict[str, str | None] = {"request_id": None}
+#: A line the worker writes to its own standard error after each job; the reader thread
+#: answers it (``_drained``) once every line written before it has been logged, so that
+#: a job's last lines carry its request id, not the next job's or none.
+_DRAIN = "\x00dualgrasp-drained"
+_drained: dict[str, Any] = {}
+#: How long a job's end waits for its lines (s): a pipe's round trip takes microseconds;
+#: a reader stalled longer (a machine out of CPU) only costs the lines' ids.
+_DRAIN_WAIT_S = 1.0
+
+
+def _drain_stderr() -> None:
+    """Wait until the reader thread has logged every line written to fd 2 so far."""
+    event = _drained.get("event")
+    if event is None:
+        return  # standard error is not captured
+    event.clear()
+    try:
+        os.write(2, (_DRAIN + "\n").encode())
+    except OSError:  # pragma: no cover - the pipe is gone
+        return
+    event.wait(_DRAIN_WAIT_S)
 
 
 def _capture_stderr() -> None:
@@ -111,17 +133,25 @@ def _capture_stderr() -> None:
     warnings_log.addHandler(handler)
     warnings_log.propagate = False
 
+    drained = threading.Event()
+
     def pump() -> None:
         with os.fdopen(read_end, "r", encoding="utf-8", errors="replace") as lines:
             for line in lines:
                 text = line.rstrip()
+                mark = text.endswith(_DRAIN)
+                if mark:  # (after a native write's unterminated tail, if any)
+                    text = text[: -len(_DRAIN)].rstrip()
                 if text:
                     log.warning(
                         text,
                         extra={"request_id": _current["request_id"], "source": "stderr"},
                     )
+                if mark:
+                    drained.set()
 
     threading.Thread(target=pump, name="dualgrasp-stderr", daemon=True).start()
+    _drained["event"] = drained
 
 
 def _receive_job(conn: Connection, message: object) -> Any:

@@ -27,8 +27,6 @@ from service.jobs import Job, Reply
 
 CTX = multiprocessing.get_context("spawn")
 WAIT_S = 30.0  # a bound on a loaded machine; the facts come in well under a second
-LINE_S = 10.0  # for a line to pass the worker's stderr reader thread (milliseconds)
-_STDERR: dict[str, str] = {}  # in a probe worker: the file its standard error goes to
 
 
 def _job(**kw: Any) -> Job:
@@ -46,16 +44,8 @@ def _probe(job: Job) -> Reply:
     native library does, and warns as numpy does."""
     import warnings
 
-    path = _STDERR["path"]
-    seen = Path(path).read_text().count("bad CRC")
     os.write(2, b"libfoo warning: bad CRC\n")
     warnings.warn("overflow in probe", RuntimeWarning, stacklevel=1)
-    # The line is logged by the worker's reader thread, which names the request being
-    # computed when it reads the line, not when it was written: the job waits for it
-    # here (a line read after its job ended would carry no request id, or the next's).
-    deadline = time.monotonic() + LINE_S
-    while Path(path).read_text().count("bad CRC") == seen and time.monotonic() < deadline:
-        time.sleep(0.01)
     doc = {
         "data": job.data.decode(),
         "mask": None if job.mask is None else job.mask.decode(),
@@ -66,6 +56,22 @@ def _probe(job: Job) -> Reply:
     return Reply(ok=True, content=json.dumps(doc).encode())
 
 
+def _quick(job: Job) -> Reply:
+    """Writes its request id to fd 2 as a native library does, and returns at once."""
+    os.write(2, f"libfoo: done {job.request_id}\n".encode())
+    return Reply(ok=True, content=b"{}")
+
+
+def quick_worker(conn: Connection, env: dict[str, str], stderr_path: str) -> None:
+    import service.jobs
+
+    fd = os.open(stderr_path, os.O_WRONLY | os.O_CREAT | os.O_APPEND)
+    os.dup2(fd, 2)
+    os.close(fd)
+    service.jobs.run_job = _quick  # type: ignore[assignment]
+    worker_main(conn, env)
+
+
 def probe_worker(conn: Connection, env: dict[str, str], stderr_path: str) -> None:
     """The worker with the probe for a job and its standard error going to a file."""
     import service.jobs
@@ -73,7 +79,6 @@ def probe_worker(conn: Connection, env: dict[str, str], stderr_path: str) -> Non
     fd = os.open(stderr_path, os.O_WRONLY | os.O_CREAT | os.O_APPEND)
     os.dup2(fd, 2)
     os.close(fd)
-    _STDERR["path"] = stderr_path
     service.jobs.run_job = _probe  # type: ignore[assignment]
     worker_main(conn, env)
 
@@ -168,7 +173,7 @@ def test_the_job_gets_its_bytes_its_env_and_its_stderr_as_json(
     got = json.loads(w.ask(("job", _job(data=b"stale"), 0)).content)
     assert (got["data"], got["mask"]) == ("", None)  # no raw parts: no body
 
-    # Each job waited for its line (the probe): they are all there, or never came.
+    # The worker logs what a job wrote before it answers (_drain_stderr).
     docs = [json.loads(x) for x in err.read_text().splitlines()]  # every line is JSON
     native = [d for d in docs if d["msg"] == "libfoo warning: bad CRC"]
     assert [d["request_id"] for d in native] == ["rid-7", None, None]
@@ -176,6 +181,20 @@ def test_the_job_gets_its_bytes_its_env_and_its_stderr_as_json(
     assert all(d["level"] == "warning" for d in native)
     warned = [d for d in docs if "overflow in probe" in d["msg"]]
     assert warned and warned[0]["logger"] == "py.warnings"
+
+
+def test_a_jobs_last_line_carries_its_request_id(spawn: Any, tmp_path: Path) -> None:
+    """A line written to fd 2 just before a job returns is logged under that job's
+    request, not the next one's and not none: the job's end waits for the reader."""
+    err = tmp_path / "stderr.txt"
+    w = spawn(quick_worker, {}, str(err))
+    for i in range(30):
+        assert w.ask(("job", _job(request_id=f"r{i}"), 0)).ok
+    w.conn.send(None)
+    assert w.ended() == 0
+    docs = [json.loads(x) for x in err.read_text().splitlines()]
+    lines = [(d["msg"], d["request_id"]) for d in docs if d["msg"].startswith("libfoo: done")]
+    assert lines == [(f"libfoo: done r{i}", f"r{i}") for i in range(30)]
 
 
 def test_sigterm_stops_an_idle_worker_at_once(spawn: Any) -> None:
