@@ -609,7 +609,9 @@ def region_ascent(
                 continue
             seen[slot] = moves
             # All groups at once: their pools joined, each group's own placements. A
-            # contact moves along the boundary near where it is (not to another's place).
+            # contact moves along the boundary near where it is, or near where the same
+            # contact of another climbing group is (the joined pool: a larger one, never
+            # a worse answer), not anywhere.
             if k > _REGION_POOL:
                 near = rank[groups[:, slot], None] + np.arange(-_REGION_NEAR, _REGION_NEAR + 1)
                 pool = _sorted_unique(by_index[near.ravel() % k])
