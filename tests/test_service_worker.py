@@ -57,8 +57,10 @@ def _probe(job: Job) -> Reply:
 
 
 def _quick(job: Job) -> Reply:
-    """Writes its request id to fd 2 as a native library does, and returns at once."""
-    os.write(2, f"libfoo: done {job.request_id}\n".encode())
+    """Writes 200 lines naming its request to fd 2 as a native library does (more than
+    the reader thread logs in the time the job takes to return), and returns at once."""
+    for n in range(200):
+        os.write(2, f"libfoo: line {n} of {job.request_id}\n".encode())
     return Reply(ok=True, content=b"{}")
 
 
@@ -193,8 +195,8 @@ def test_a_jobs_last_line_carries_its_request_id(spawn: Any, tmp_path: Path) -> 
     w.conn.send(None)
     assert w.ended() == 0
     docs = [json.loads(x) for x in err.read_text().splitlines()]
-    lines = [(d["msg"], d["request_id"]) for d in docs if d["msg"].startswith("libfoo: done")]
-    assert lines == [(f"libfoo: done r{i}", f"r{i}") for i in range(30)]
+    lines = [(d["msg"], d["request_id"]) for d in docs if d["msg"].startswith("libfoo: line")]
+    assert lines == [(f"libfoo: line {n} of r{i}", f"r{i}") for i in range(30) for n in range(200)]
 
 
 def test_sigterm_stops_an_idle_worker_at_once(spawn: Any) -> None:
