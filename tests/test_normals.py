@@ -318,3 +318,36 @@ def test_regular_polygon_whole_window_is_isotropic_but_finite() -> None:
     # Whatever axis is taken, the error lies between the distance residual (radius^2 * 8 / 2
     # on each axis) and the whole scatter.
     assert np.all(out.fit_error >= 100.0 - 1e-9) and np.all(out.fit_error <= 200.0 + 1e-9)
+
+
+def _teardrop(wrap: bool) -> NDArray[np.float64]:
+    """A circle of radius 30 px closed by two tangents meeting at a 60-degree tip, sampled
+    every px or so, mirror-symmetric about the x axis to the last bit (coordinates on a
+    1/1024 px grid, so that their mean is exact too), the tip halfway between two points.
+    ``wrap``: those two points are the last and the first."""
+    r, tip = 30.0, 60.0
+    touch = np.array([r * 0.5, r * np.sqrt(3.0) / 2.0])  # where the upper tangent meets
+    line_length = float(np.hypot(tip - touch[0], touch[1]))
+    along = (np.arange(int(line_length)) + 0.5) / line_length
+    line = np.array([tip, 0.0]) + along[:, None] * (touch - np.array([tip, 0.0]))
+    theta = np.linspace(np.pi / 3.0, np.pi, int(r * 2.0 * np.pi / 3.0))[1:]
+    arc = r * np.column_stack((np.cos(theta), np.sin(theta)))
+    upper = np.round(np.vstack((line, arc)) * 1024.0) / 1024.0
+    upper[-1, 1] = 0.0  # the point at 180 degrees, on the axis
+    lower = upper[-2::-1] * np.array([1.0, -1.0])
+    loop = np.vstack((upper, lower))  # from just above the tip, counter-clockwise
+    return loop if wrap else np.roll(loop, 7, axis=0)
+
+
+@pytest.mark.parametrize("wrap", [False, True])
+def test_a_corner_between_two_points_is_one_corner_at_the_first(wrap: bool) -> None:
+    """A corner halfway between two points bends them equally (a flat top): it is one
+    corner, at the first of the two along the boundary (the last point, when the pair
+    wraps around), not two. A teardrop has exactly this one corner."""
+    from dualgrasp._normals import corner_indices
+
+    p = _teardrop(wrap)
+    m = len(p)
+    first = m - 1 if wrap else 6  # the point just below the tip (x axis), then above it
+    assert np.array_equal(p[first] * [1.0, -1.0], p[(first + 1) % m])
+    assert corner_indices(p).tolist() == [first]

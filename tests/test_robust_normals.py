@@ -506,3 +506,148 @@ def test_boundary_noise_is_the_radial_noise_of_a_circle() -> None:
     r = 120 + np.random.default_rng(2).normal(0.0, 0.3, t.size)
     noisy = np.c_[200 + r * np.cos(t), 200 + r * np.sin(t)]
     assert boundary_noise(noisy) == pytest.approx(0.3, rel=0.15)
+
+
+def test_the_picture_noise_is_the_sensor_noise_over_the_edges_slope() -> None:
+    """``picture_noise`` of a grey edge is ``sigma_grey / g`` averaged over the
+    ``2 sqrt(pi) SIGMA_GREY`` px the crossings' smoothing weighs, with the clean edge's
+    own error in quadrature. A bar from 40 to 200 grey levels blurred by 1 px, 8 grey
+    levels of sensor noise: the expected figure is computed here from the noise put in
+    and the slope of the clean picture across its edge (the difference of the grey
+    levels 1 px either side of it, over 2 px), to within 10 %."""
+    import cv2
+
+    from dualgrasp._subpixel import GREY_EDGE_NOISE, SIGMA_GREY, picture_noise
+
+    clean = np.full((200, 320), 40.0)
+    clean[80:120, 30:290] = 200.0  # the top edge at y = 79.5 (pixel centres are integers)
+    clean = cv2.GaussianBlur(clean, (0, 0), 1.0)
+    noise = 8.0
+    noisy = clean + np.random.default_rng(4).normal(0.0, noise, clean.shape)
+    img = np.clip(np.rint(noisy), 0, 255).astype(np.uint8)
+    pixel = boundary_from_mask(segment_image(img, threshold=120))
+    sub = subpixel_boundary(pixel, img, level=120)
+    # Bilinear samples at y = 78.5 and 80.5: the means of rows 78, 79 and of 80, 81.
+    slope = float(clean[80:82, 160].mean() - clean[78:80, 160].mean()) / 2.0
+    sigma_grey = math.hypot(noise, 1.0 / math.sqrt(12.0))
+    sensor = sigma_grey / slope / math.sqrt(2.0 * math.sqrt(math.pi) * SIGMA_GREY)
+    figure = picture_noise(pixel.points, sub.points, img, 120.0, grey=True)
+    assert figure == pytest.approx(math.hypot(sensor, GREY_EDGE_NOISE), rel=0.1)
+
+
+def test_the_iso_level_reads_the_pixels_about_a_boundary_pixel_in_the_pictures_corners() -> None:
+    """The crossing level comes from the 3 x 3 pixels about each boundary pixel, clipped
+    to the picture: about a pixel in a corner, the corner pixel itself and its three
+    neighbours inside the picture. Each corner alone holds the level below ``t``."""
+    from dualgrasp._subpixel import _iso_level
+
+    h, w = 7, 9
+    for x, y in ((0, 0), (w - 1, 0), (0, h - 1), (w - 1, h - 1)):
+        img = np.full((h, w), 200, np.uint8)
+        img[y, x] = 10
+        iso, grey = _iso_level(img, np.array([[x, y]], dtype=np.intp), 100.0)
+        assert iso == 105.0, (x, y)  # midway between 10 and 200
+        assert not grey  # 10 and 200 only: no intermediate level
+
+
+@pytest.mark.parametrize("side", ["top", "bottom", "left", "right"])
+def test_an_edge_in_the_pictures_last_row_or_column_is_found_there(side: str) -> None:
+    """A part reaching to within a pixel of one side of the picture, its edge there in the
+    picture's last row or column (20 % covered, grey level 51), the rest binary: its
+    profiles there read that row or column, and the edge is found where the bilinear
+    interpolant crosses the iso-level (153, midway between 51 and 255), halfway between
+    the two pixels. Were the row or column not read, the crossing would be missing and
+    the points moved as the others (0.4 px: to where 0 and 255 interpolate to 153)."""
+    h, w = 40, 50
+    image = np.zeros((h, w), np.uint8)
+    rows, cols = slice(10, 30), slice(10, 40)
+    if side == "top":
+        image[1:30, cols], image[0, cols] = 255, 51
+    elif side == "bottom":
+        image[10 : h - 1, cols], image[h - 1, cols] = 255, 51
+    elif side == "left":
+        image[rows, 1:40], image[rows, 0] = 255, 51
+    else:
+        image[rows, 10 : w - 1], image[rows, w - 1] = 255, 51
+    pixel = boundary_from_mask(segment_image(image, threshold=127))
+    x, y = subpixel_boundary(pixel, image, level=127).points.T
+    along, across, want = {
+        "top": (x, y, 0.5),
+        "bottom": (x, y, h - 1.5),
+        "left": (y, x, 0.5),
+        "right": (y, x, w - 1.5),
+    }[side]
+    lo, hi = (15, 25) if side in ("left", "right") else (15, 35)  # away from the corners
+    on = (np.abs(across - want) < 2.0) & (along > lo) & (along < hi)
+    assert on.sum() >= 9
+    # The smoothing along the edge mixes in its corners' few hundredths of a px.
+    np.testing.assert_allclose(across[on], want, atol=0.01)
+
+
+def test_a_boundary_beyond_the_pictures_reach_is_taken_as_given_without_one() -> None:
+    """A boundary is read in the pixels within ``reach`` (5 px: the profiles and the
+    pixel beyond them) of its points, rounded outwards; where those hold a single row or
+    column of the picture at most, its profiles cannot cross it: the boundary is not in
+    the picture and gets what it would get without one. Squares 5 px beyond each side
+    of a 40 x 50 picture (their crops: the picture's first or last row or column)."""
+    h, w = 40, 50
+    image = np.zeros((h, w), np.uint8)
+    image[10:30, 10:40] = 255
+    side = np.arange(0.0, 20.0)
+    square = np.vstack(
+        (
+            np.c_[side, np.zeros(20)],
+            np.c_[np.full(20, 20.0), side],
+            np.c_[20.0 - side, np.full(20, 20.0)],
+            np.c_[np.zeros(20), 20.0 - side],
+        )
+    )
+    for shift in ((10.0, h + 4.0), (w + 4.0, 10.0), (10.0, -25.0), (-25.0, 10.0)):
+        b = boundary_from_points(square + np.array(shift))
+        alone = subpixel_boundary(b, None).points
+        np.testing.assert_array_equal(subpixel_boundary(b, image).points, alone, err_msg=shift)
+
+
+def test_a_large_picture_read_tile_by_tile_gives_the_same_edge(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """A picture larger than ``_WHOLE_IMAGE`` px about the boundary is converted tile by
+    tile (each with the pixel beyond it): every sample reads the same four pixels as from
+    the whole picture, so the sub-pixel boundary is the same to the last bit. Forced on a
+    314 x 314 picture (tiles of 128 px, samples across every tile border)."""
+    from dualgrasp import _subpixel
+
+    part, size = place(SHAPES["triangle"], 33.37, 200)
+    image = part.render(size, antialias=True)
+    pixel = boundary_from_mask(segment_image(image))
+    whole = subpixel_boundary(pixel, image).points
+    monkeypatch.setattr(_subpixel, "_WHOLE_IMAGE", 0)
+    np.testing.assert_array_equal(subpixel_boundary(pixel, image).points, whole)
+
+
+def test_a_crossing_the_quantised_profile_misplaces_stays_in_its_bracket(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """OpenCV's bilinear weights are quantised (1/32 px): its profile only brackets the
+    crossing, which is then refined on the exact interpolant. Where the bracket holds no
+    exact crossing (the quantised samples one step off), the point stays at the bracket
+    (both of its ends converge to the one nearer the crossing), never beyond it. Here
+    every profile is read one step (0.25 px) too far out: the binary edge at x = 19.5
+    comes out within that step of it."""
+    from dualgrasp import _subpixel
+
+    image = np.zeros((60, 80), np.uint8)
+    image[10:50, 20:70] = 255  # object pixel centres x = 20..69: the left edge at 19.5
+    pixel = boundary_from_mask(segment_image(image))
+    remap = _subpixel._remap
+
+    def one_step_out(img: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        # Each point's samples run along its row, a step apart: each is read where the
+        # next one lies.
+        return remap(img, x + (x[:, 1:2] - x[:, :1]), y + (y[:, 1:2] - y[:, :1]))
+
+    monkeypatch.setattr(_subpixel, "_remap", one_step_out)
+    sub = subpixel_boundary(pixel, image).points
+    left = (sub[:, 0] < 30) & (sub[:, 1] > 15) & (sub[:, 1] < 44)
+    assert left.sum() > 20
+    assert np.all(np.abs(sub[left, 0] - 19.5) <= 0.25 + 1e-9)

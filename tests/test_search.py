@@ -255,3 +255,123 @@ def test_a_late_grasp_on_a_long_prefix_is_found_lazily_as_at_once(
     eager = search_grasp(cands)
     assert (lazy.group, lazy.tested) == (eager.group, eager.tested)
     assert lazy.group is not None and lazy.group[-1] == k - 1 and lazy.tested == k
+
+
+# ------------------------------------------------ the hand constraints and the work bound
+@pytest.mark.parametrize("seed", range(12))
+def test_finger_spacing_and_reach_prune_as_the_appendix_filters_groups(seed: int) -> None:
+    """With a finger spacing and a reach, the pairs are pruned before any determinant
+    (against the new point ``q`` first: its position is the last of the prefix's
+    ``points[: m + 1]``); the group is the Appendix's first group whose six pairs all
+    meet both distances, checked here pair by pair on the positions themselves."""
+    from dualgrasp import HandConstraints
+
+    rng = np.random.default_rng(seed)
+    k = int(rng.integers(8, 19))
+    cands = as_candidates(random_wrenches(rng, k))
+    points = rng.uniform(-50.0, 50.0, (k, 2))[cands.index]  # contacts in candidate order
+    min_distance, max_span = 30.0, 110.0
+
+    def meets(g: tuple[int, int, int, int]) -> bool:
+        return all(
+            min_distance <= np.hypot(*(points[a] - points[b])) <= max_span
+            for a, b in itertools.combinations(g, 2)
+        )
+
+    group, _, tested = appendix_search(cands.wrench, accept=meets)
+    out = search_grasp(cands, constraints=HandConstraints(points, min_distance, False, max_span))
+    assert (out.group, out.tested) == (group, tested)
+
+
+def _antipodal_first(k: int, seed: int) -> np.ndarray:
+    """``k`` wrenches: first one opposite the last (``-c q``, ``c`` a power of two, so
+    exactly), then ``k - 2`` pushing down (no group among them), then ``q`` pushing up.
+    Every face through the first and ``q`` is flat, so the first row holds no group and
+    the group found starts at the second."""
+    w = first_grasp_at(np.random.default_rng(seed), k - 1)
+    q = w[-1]
+    c = 2.0 ** np.ceil(np.log2(2.0 / abs(q[2])))  # |tau| twice the largest: it comes first
+    return np.vstack((-c * q, w))
+
+
+@pytest.mark.parametrize(("k", "lazy"), [(1025, False), (1026, True)])
+def test_the_scan_costs_its_documented_price_and_stops_exactly_at_the_bound(
+    k: int, lazy: bool, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Step 2's work bound, charged as documented in ``_search``: each vectorised call
+    2^14 elements, each exact pair sign 8, each checked triple 64. A prefix longer than
+    1,024 candidates is scanned row by row (the first rows lazily), a shorter one with
+    every pair at once. On the lazy scan every charge is one of those calls, counted
+    here as they are made: with exactly that budget the group is found (the second
+    row's: the first holds none, and its emptiness must not end the scan), with one
+    element less the search says it ran out, with no group."""
+    from dualgrasp import _search
+
+    cands = as_candidates(_antipodal_first(k, 5))
+    made: list[tuple[str, int]] = []
+    face_signs, first_valid = _search._face_signs, _search._first_valid
+
+    def counted_face_signs(q, a, b, floor):  # type: ignore[no-untyped-def]
+        made.append(("pairs", a.shape[0] * b.shape[0]))
+        return face_signs(q, a, b, floor)
+
+    def counted_first_valid(s, q, i, *rest):  # type: ignore[no-untyped-def]
+        made.append(("triples", i.size))
+        return first_valid(s, q, i, *rest)
+
+    monkeypatch.setattr(_search, "_face_signs", counted_face_signs)
+    monkeypatch.setattr(_search, "_first_valid", counted_first_valid)
+    free = search_grasp(cands)
+    assert free.group is not None and free.group[0] == 1 and free.group[-1] == k - 1
+    assert free.tested == k and not free.exhausted
+    # The first pair signs: one row (lazily) or the whole prefix's (k - 1)^2 at once.
+    assert made[0] == ("pairs", k - 2 if lazy else (k - 1) ** 2)
+    if not lazy:
+        return
+    price = {"pairs": 8, "triples": 64}
+    cost = sum((1 << 14) + price[what] * n for what, n in made)
+    monkeypatch.setattr(_search, "_face_signs", face_signs)
+    monkeypatch.setattr(_search, "_first_valid", first_valid)
+    monkeypatch.setattr(_search, "MAX_SCAN_ELEMENTS", cost)
+    assert search_grasp(cands) == free
+    monkeypatch.setattr(_search, "MAX_SCAN_ELEMENTS", cost - 1)
+    short = search_grasp(cands)
+    assert short.exhausted and short.group is None and short.tested == k
+
+
+def test_closures_by_rounding_alone_are_ruled_out_at_once() -> None:
+    """A disc: every normal passes through the centre, the torques are rounding
+    (1e-17 of the force). Its force closures are artefacts (epsilon far below the
+    rounding floor): after the first scan finds no group the floor's bound rules every
+    longer prefix out at once. Scanned one prefix after another instead, the 400
+    candidates' pair signs alone would cost 8 x 400^3 / 3 elements, past the bound."""
+    rng = np.random.default_rng(9)
+    k = 400
+    ang = rng.uniform(0.0, 2.0 * np.pi, k)
+    tau = rng.choice([-1.0, 1.0], k) * rng.uniform(0.5, 1.0, k) * 1e-17
+    out = search_grasp(as_candidates(np.column_stack((np.cos(ang), np.sin(ang), tau))))
+    assert out.group is None and out.tested == k
+    assert not out.exhausted
+
+
+def test_with_no_margin_the_floors_bound_waits_for_a_first_scan_without_a_group(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """The usual search (no margin, a group at the first prefix scanned) never computes
+    the rounding floor's bound (step 3); with a margin it is computed before any scan,
+    since the margin, not force closure, is then what usually fails."""
+    from dualgrasp import _search
+
+    calls: list[float] = []
+    bound = _search._prefix_without_quality
+
+    def counted(w: np.ndarray, floor: float) -> int:
+        calls.append(floor)
+        return bound(w, floor)
+
+    monkeypatch.setattr(_search, "_prefix_without_quality", counted)
+    cands = as_candidates(first_grasp_at(np.random.default_rng(3), 40))
+    assert search_grasp(cands).group is not None
+    assert calls == []
+    search_grasp(cands, margin=0.01)
+    assert calls[:1] == [0.01]
