@@ -511,10 +511,12 @@ def test_boundary_noise_is_the_radial_noise_of_a_circle() -> None:
 def test_the_picture_noise_is_the_sensor_noise_over_the_edges_slope() -> None:
     """``picture_noise`` of a grey edge is ``sigma_grey / g`` averaged over the
     ``2 sqrt(pi) SIGMA_GREY`` px the crossings' smoothing weighs, with the clean edge's
-    own error in quadrature. A bar from 40 to 200 grey levels blurred by 1 px, 8 grey
-    levels of sensor noise: the expected figure is computed here from the noise put in
-    and the slope of the clean picture across its edge (the difference of the grey
-    levels 1 px either side of it, over 2 px), to within 10 %."""
+    own error in quadrature, the grey levels' quantisation (``1 / sqrt(12)``) added to
+    ``sigma_grey``. A bar from 40 to 200 grey levels blurred by 1 px, 5 grey levels of
+    sensor noise: the expected figure is computed here from the noise put in and the
+    slope of the clean picture across its edge (the difference of the grey levels 1 px
+    either side of it, over 2 px), to within 10 % (the median of the integer grey
+    levels' differences moves it by 3 % on most draws, 7 % on some)."""
     import cv2
 
     from dualgrasp._subpixel import GREY_EDGE_NOISE, SIGMA_GREY, picture_noise
@@ -522,8 +524,8 @@ def test_the_picture_noise_is_the_sensor_noise_over_the_edges_slope() -> None:
     clean = np.full((200, 320), 40.0)
     clean[80:120, 30:290] = 200.0  # the top edge at y = 79.5 (pixel centres are integers)
     clean = cv2.GaussianBlur(clean, (0, 0), 1.0)
-    noise = 8.0
-    noisy = clean + np.random.default_rng(4).normal(0.0, noise, clean.shape)
+    noise = 5.0
+    noisy = clean + np.random.default_rng(3).normal(0.0, noise, clean.shape)
     img = np.clip(np.rint(noisy), 0, 255).astype(np.uint8)
     pixel = boundary_from_mask(segment_image(img, threshold=120))
     sub = subpixel_boundary(pixel, img, level=120)
@@ -651,3 +653,20 @@ def test_a_crossing_the_quantised_profile_misplaces_stays_in_its_bracket(
     left = (sub[:, 0] < 30) & (sub[:, 1] > 15) & (sub[:, 1] < 44)
     assert left.sum() > 20
     assert np.all(np.abs(sub[left, 0] - 19.5) <= 0.25 + 1e-9)
+
+
+def test_an_edge_has_grey_levels_from_two_percent_of_its_pixels_between() -> None:
+    """``MIN_GREY_FRACTION``: the edge counts as grey when at least 2 % of the pixels
+    about the boundary pixels hold a level in the middle half between the background's
+    and the object's. 100 boundary pixels whose 3 x 3 blocks (900 pixels) are 0 and 200,
+    with 18 of them (2.0 %) at 90: grey; with 17 (1.9 %): binary."""
+    from dualgrasp._subpixel import _iso_level
+
+    blocks = 100
+    pixels = np.column_stack((3 * np.arange(blocks) + 1, np.ones(blocks))).astype(np.intp)
+    for between, grey in ((18, True), (17, False)):
+        img = np.zeros((3, 3 * blocks), np.uint8)
+        img[:, 1::2] = 200  # about half the pixels the object's
+        img[1, 0 : 3 * between : 3] = 90  # one in each of the first blocks
+        assert int(np.count_nonzero(img == 90)) == between
+        assert _iso_level(img, pixels, 100.0)[1] is grey, between
