@@ -508,39 +508,48 @@ def test_boundary_noise_is_the_radial_noise_of_a_circle() -> None:
     assert boundary_noise(noisy) == pytest.approx(0.3, rel=0.15)
 
 
-def test_the_picture_noise_is_the_sensor_noise_over_the_edges_slope() -> None:
+@pytest.mark.parametrize(("dark", "bright", "noise"), [(40, 200, 10), (40, 200, 0), (100, 110, 0)])
+def test_the_picture_noise_is_the_sensor_noise_over_the_edges_slope(
+    dark: int, bright: int, noise: int
+) -> None:
     """``picture_noise`` of a grey edge is ``sigma_grey / g`` averaged over the
     ``2 sqrt(pi) SIGMA_GREY`` px the crossings' smoothing weighs, with the clean edge's
-    own error in quadrature, the grey levels' quantisation (``1 / sqrt(12)``) added to
-    ``sigma_grey``. A bar from 40 to 200 grey levels blurred by 1 px, 5 grey levels of
-    sensor noise: the expected figure is computed here from the noise put in and the
-    slope of the clean picture across its edge (the difference of the grey levels 1 px
-    either side of it, over 2 px), to within 10 % (the median of the integer grey
-    levels' differences moves it by 3 % on most draws, 7 % on some)."""
+    own error ``GREY_EDGE_NOISE`` in quadrature; ``sigma_grey`` is 1.4826 times the median
+    absolute second difference of the pixels 3, 5 and 7 px either side of the edge, over
+    ``sqrt(6)``, with the quantisation ``1 / sqrt(12)`` added. A bar from ``dark`` to
+    ``bright`` blurred by 0.8 px (its pixels 2.5 px and more from the edge flat once
+    rounded), plus a sensor noise of +-``noise`` grey levels (random signs): a second
+    difference of three such pixels is 0, +-2 or +-4 ``noise`` (a quarter, a half, a
+    quarter), so its median absolute value is exactly 2 ``noise``. The expected figure is
+    computed from that and the slope of the picture across its edge (its grey levels 1
+    px either side, over 2 px), to within what the median slope of the noisy picture
+    leaves (1 %). Noiseless, the edge's own error shows (a high contrast) and the
+    quantisation (a low one: 10 grey levels, a slope of 3)."""
     import cv2
 
     from dualgrasp._subpixel import GREY_EDGE_NOISE, SIGMA_GREY, picture_noise
 
-    clean = np.full((200, 320), 40.0)
-    clean[80:120, 30:290] = 200.0  # the top edge at y = 79.5 (pixel centres are integers)
-    clean = cv2.GaussianBlur(clean, (0, 0), 1.0)
-    noise = 5.0
-    noisy = clean + np.random.default_rng(3).normal(0.0, noise, clean.shape)
-    img = np.clip(np.rint(noisy), 0, 255).astype(np.uint8)
-    pixel = boundary_from_mask(segment_image(img, threshold=120))
-    sub = subpixel_boundary(pixel, img, level=120)
+    clean = np.full((200, 320), float(dark))
+    clean[80:120, 30:290] = bright  # the top edge at y = 79.5 (pixel centres are integers)
+    rounded = np.rint(cv2.GaussianBlur(clean, (0, 0), 0.8))
+    signs = np.random.default_rng(3).choice([-1, 1], clean.shape)
+    img = np.clip(rounded + noise * signs, 0, 255).astype(np.uint8)
+    level = (dark + bright) // 2
+    pixel = boundary_from_mask(segment_image(img, threshold=level))
+    sub = subpixel_boundary(pixel, img, level=level)
     # Bilinear samples at y = 78.5 and 80.5: the means of rows 78, 79 and of 80, 81.
-    slope = float(clean[80:82, 160].mean() - clean[78:80, 160].mean()) / 2.0
-    sigma_grey = math.hypot(noise, 1.0 / math.sqrt(12.0))
+    slope = float(rounded[80:82, 160].mean() - rounded[78:80, 160].mean()) / 2.0
+    sigma_grey = math.hypot(1.4826 * 2.0 * noise / math.sqrt(6.0), 1.0 / math.sqrt(12.0))
     sensor = sigma_grey / slope / math.sqrt(2.0 * math.sqrt(math.pi) * SIGMA_GREY)
-    figure = picture_noise(pixel.points, sub.points, img, 120.0, grey=True)
-    assert figure == pytest.approx(math.hypot(sensor, GREY_EDGE_NOISE), rel=0.1)
+    figure = picture_noise(pixel.points, sub.points, img, level, grey=True)
+    assert figure == pytest.approx(math.hypot(sensor, GREY_EDGE_NOISE), rel=0.01)
 
 
 def test_the_iso_level_reads_the_pixels_about_a_boundary_pixel_in_the_pictures_corners() -> None:
     """The crossing level comes from the 3 x 3 pixels about each boundary pixel, clipped
     to the picture: about a pixel in a corner, the corner pixel itself and its three
-    neighbours inside the picture. Each corner alone holds the level below ``t``."""
+    neighbours inside the picture, and nothing across the picture (no wrap-around to the
+    other side). Each corner alone holds the level below ``t``."""
     from dualgrasp._subpixel import _iso_level
 
     h, w = 7, 9
@@ -550,6 +559,11 @@ def test_the_iso_level_reads_the_pixels_about_a_boundary_pixel_in_the_pictures_c
         iso, grey = _iso_level(img, np.array([[x, y]], dtype=np.intp), 100.0)
         assert iso == 105.0, (x, y)  # midway between 10 and 200
         assert not grey  # 10 and 200 only: no intermediate level
+        # The corners across the picture, in the same row and in the same column: only 200
+        # about them, so the level is t + 0.5 (the binary case's midpoint rule).
+        for across in ((w - 1 - x, y), (x, h - 1 - y)):
+            iso, grey = _iso_level(img, np.array([across], dtype=np.intp), 100.0)
+            assert (iso, grey) == (100.5, False), (x, y, across)
 
 
 @pytest.mark.parametrize("side", ["top", "bottom", "left", "right"])
@@ -670,3 +684,35 @@ def test_an_edge_has_grey_levels_from_two_percent_of_its_pixels_between() -> Non
         img[1, 0 : 3 * between : 3] = 90  # one in each of the first blocks
         assert int(np.count_nonzero(img == 90)) == between
         assert _iso_level(img, pixels, 100.0)[1] is grey, between
+
+
+def test_a_polygon_resampled_sparsely_keeps_its_corners_sharp() -> None:
+    """With few points (``max_points``: a service's point limit), a pixel polygon is
+    resampled 7 px apart and its staircase smoothing is a fifth of a step wide (1.5 / 7
+    px): still a kernel, with taps of 1e-5 on either side, and still cut at the corners.
+    A 70 px square sampled on its vertices: every point stays on its outline (the
+    corners move along the edge ahead of them, never inside the square)."""
+    square = np.array([[10, 10], [80, 10], [80, 80], [10, 80]], dtype=np.float64)
+    sub = subpixel_boundary(boundary_from_points(square), None, max_points=40).points
+    assert sub.shape == (40, 2)
+    x, y = sub.T
+    off = np.minimum(
+        np.minimum(np.abs(x - 10), np.abs(x - 80)), np.minimum(np.abs(y - 10), np.abs(y - 80))
+    )
+    assert off.max() < 1e-9
+    assert np.all((x > 10 - 1e-9) & (x < 80 + 1e-9) & (y > 10 - 1e-9) & (y < 80 + 1e-9))
+
+
+def test_samples_at_opencvs_limit_are_read_in_rows() -> None:
+    """cv2.remap takes no map of 32,767 samples (SHRT_MAX) or more in a row: from that many
+    on, the samples are laid out in rows of 1,024. 32,766, 32,767 and 40,000 samples of a
+    float32 picture: each is the exact bilinear value to float32 precision."""
+    from dualgrasp._subpixel import _bilinear, _remap_float
+
+    rng = np.random.default_rng(5)
+    img = rng.uniform(0.0, 255.0, (50, 60)).astype(np.float32)
+    for n in (32766, 32767, 40000):
+        x, y = rng.uniform(0.0, 59.0, n), rng.uniform(0.0, 49.0, n)
+        got = _remap_float(img, x, y)
+        # OpenCV's weights are quantised to 1/32 px: a value moves by at most 255 / 32.
+        np.testing.assert_allclose(got, _bilinear(img, x, y), atol=255.0 / 32.0, err_msg=n)
