@@ -716,3 +716,57 @@ def test_samples_at_opencvs_limit_are_read_in_rows() -> None:
         got = _remap_float(img, x, y)
         # OpenCV's weights are quantised to 1/32 px: a value moves by at most 255 / 32.
         np.testing.assert_allclose(got, _bilinear(img, x, y), atol=255.0 / 32.0, err_msg=n)
+
+
+def test_a_hairline_polygon_is_resampled_as_any_other() -> None:
+    """A part 0.4 px thick along a diagonal, given as its four vertices, is resampled on
+    its edges like any sparse polygon: its signed area (the shoelace formula over the
+    resampled points) is its own, positive, however thin. A sum of ``y (x_i -
+    x_{i+1})`` alone would be off by half the sum of the steps' ``dx dy``, more than
+    the area here, and call the outline folded."""
+    t = 0.4
+    poly = np.array([[0.0, 40.0], [40.0, 0.0], [40.0, t], [0.0, 40.0 + t]])
+    sub = subpixel_boundary(boundary_from_points(poly), None).points
+    assert len(sub) == 114  # ceil(2 x 40 sqrt(2) + 2 x 0.4) points, 1 px apart
+    x, y = sub.T
+    # Every point on an edge: the two long ones (x + y = 40 and x + y = 40 + t) or the
+    # two short ones (x = 0 and x = 40).
+    on_long = np.minimum(np.abs(x + y - 40.0), np.abs(x + y - 40.0 - t)) < 1e-9
+    on_short = np.minimum(np.abs(x), np.abs(x - 40.0)) < 1e-9
+    assert np.all(on_long | on_short)
+
+
+def test_boundary_noise_is_in_px_whatever_the_spacing() -> None:
+    """The bends' spread is turned into px with the chords' length in px (``r`` steps of
+    the boundary's spacing): the same 0.3 px of radial noise on a circle of radius 120 px
+    sampled 2.5 px apart (300 points, chords of 2 steps) reads 0.3 px to within 15 %, as
+    at 1 px (``test_boundary_noise_is_the_radial_noise_of_a_circle``)."""
+    from dualgrasp._normals import boundary_noise
+
+    t = np.linspace(0.0, 2.0 * np.pi, 300, endpoint=False)
+    r = 120 + np.random.default_rng(2).normal(0.0, 0.3, t.size)
+    assert boundary_noise(np.c_[200 + r * np.cos(t), 200 + r * np.sin(t)]) == pytest.approx(
+        0.3, rel=0.15
+    )
+
+
+def test_the_robust_window_is_an_eighth_of_the_points_even() -> None:
+    """``robust_window``: an eighth of the boundary's points, rounded to an even number:
+    400 points -> 50, 800 -> 100, 1100 (137.5) -> 138."""
+    for m, want in ((400, 50), (800, 100), (1100, 138)):
+        t = np.linspace(0.0, 2.0 * np.pi, m, endpoint=False)
+        circle = boundary_from_points(np.c_[200 + 120 * np.cos(t), 200 + 120 * np.sin(t)])
+        assert robust_window(circle)[0] == want, m
+
+
+def test_a_picture_with_a_side_past_opencvs_limit_is_read_tile_by_tile() -> None:
+    """A picture of few pixels (400,000: below ``_WHOLE_IMAGE``) but 40,000 px wide (a
+    line camera's strip) cannot be handed to cv2.remap whole (no side of 32,767 px or
+    more): it is read tile by tile, each sample the exact bilinear value to OpenCV's
+    1/32 px."""
+    from dualgrasp._subpixel import _bilinear, _remap
+
+    rng = np.random.default_rng(6)
+    img = rng.integers(0, 256, (10, 40000)).astype(np.uint8)
+    x, y = rng.uniform(0.0, 39999.0, (3, 500)), rng.uniform(0.0, 9.0, (3, 500))
+    np.testing.assert_allclose(_remap(img, x, y), _bilinear(img, x, y), atol=255.0 / 32.0)
