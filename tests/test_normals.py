@@ -351,3 +351,33 @@ def test_a_corner_between_two_points_is_one_corner_at_the_first(wrap: bool) -> N
     first = m - 1 if wrap else 6  # the point just below the tip (x axis), then above it
     assert np.array_equal(p[first] * [1.0, -1.0], p[(first + 1) % m])
     assert corner_indices(p).tolist() == [first]
+
+
+@pytest.mark.parametrize("chamfer", [1.0, 2.0])
+def test_a_window_starting_at_a_corner_holds_no_point_behind_it(chamfer: float) -> None:
+    """Right after a corner (within ``CORNER_GUARD``), a point's window lies all ahead of
+    it, from the point itself: with no room behind it, it takes not one point from behind
+    (the corner's, off the edge's line). A square of 100 px with its corners cut by
+    ``chamfer`` px at 45 degrees, as exact points: every point of the four straight edges
+    has that edge's inward normal exactly, the first of each edge included."""
+    from dualgrasp import boundary_from_points
+    from dualgrasp._normals import fit_normals_adaptive, robust_window
+    from dualgrasp._subpixel import subpixel_boundary
+
+    o, side, c = 10.25, 100.0, chamfer
+    lo, hi = o, o + side
+    octagon = [(lo + c, lo), (hi - c, lo), (hi, lo + c), (hi, hi - c)]
+    octagon += [(hi - c, hi), (lo + c, hi), (lo, hi - c), (lo, lo + c)]
+    sub = subpixel_boundary(boundary_from_points(np.array(octagon)), None)
+    normals = fit_normals_adaptive(sub.points, robust_window(sub)[0]).normals
+    x, y = sub.points.T
+    inside = (x >= lo + c - 1e-9) & (x <= hi - c + 1e-9)
+    across = (y >= lo + c - 1e-9) & (y <= hi - c + 1e-9)
+    for on, normal in (
+        (inside & (np.abs(y - lo) < 1e-9), (0.0, 1.0)),
+        (inside & (np.abs(y - hi) < 1e-9), (0.0, -1.0)),
+        (across & (np.abs(x - lo) < 1e-9), (1.0, 0.0)),
+        (across & (np.abs(x - hi) < 1e-9), (-1.0, 0.0)),
+    ):
+        assert on.sum() > 90
+        np.testing.assert_allclose(normals[on], np.broadcast_to(normal, (on.sum(), 2)), atol=1e-12)
