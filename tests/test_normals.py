@@ -130,9 +130,12 @@ def polygon_samples(vertices: list[tuple[float, float]], step: float) -> NDArray
     return np.array(out)
 
 
-@pytest.mark.parametrize("theta", [0.0, math.pi / 2, 0.3, 1.1, -0.7, math.pi / 4])
+@pytest.mark.parametrize("theta", [0.0, math.pi / 2, 0.3, 1.1, -0.7, math.pi / 4, 1e-6])
 def test_exact_straight_edges_give_the_analytic_normal(theta: float) -> None:
     # A rectangle rotated by theta, sampled finely along its edges (clockwise on screen).
+    # 1e-6 rad: nearly axis-aligned, where only the better conditioned of the two
+    # eigenvectors keeps the tiny slope (the other's component is a difference of
+    # nearly equal sums).
     c, s = math.cos(theta), math.sin(theta)
     local = [(0.0, 0.0), (80.0, 0.0), (80.0, 40.0), (0.0, 40.0)]
     verts = [(100 + c * x - s * y, 50 + s * x + c * y) for x, y in local]

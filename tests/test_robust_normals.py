@@ -770,3 +770,18 @@ def test_a_picture_with_a_side_past_opencvs_limit_is_read_tile_by_tile() -> None
     img = rng.integers(0, 256, (10, 40000)).astype(np.uint8)
     x, y = rng.uniform(0.0, 39999.0, (3, 500)), rng.uniform(0.0, 9.0, (3, 500))
     np.testing.assert_allclose(_remap(img, x, y), _bilinear(img, x, y), atol=255.0 / 32.0)
+
+
+@pytest.mark.parametrize("transposed", [False, True])
+def test_a_picture_two_pixels_thin_is_read(transposed: bool) -> None:
+    """Two rows (or columns) are the fewest the bilinear interpolant reads: in a picture
+    that thin, a part's ends are found on the grey levels, past its end pixels' centres
+    (x = 8 and 19; the edges at 7.5 and 19.5, which a 2 x 12 px part's smoothing leaves
+    0.26 to 0.44 px short), not kept inside them (8.33 and 18.67) as without the picture."""
+    image = np.zeros((2, 30), np.uint8)
+    image[:, 8:20] = 255
+    if transposed:
+        image = np.ascontiguousarray(image.T)
+    sub = subpixel_boundary(boundary_from_mask(segment_image(image, threshold=127)), image)
+    along = sub.points[:, 1 if transposed else 0]
+    assert 7.5 <= along.min() < 8.0 and 19.0 < along.max() <= 19.5
