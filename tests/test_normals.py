@@ -384,3 +384,48 @@ def test_a_window_starting_at_a_corner_holds_no_point_behind_it(chamfer: float) 
     ):
         assert on.sum() > 90
         np.testing.assert_allclose(normals[on], np.broadcast_to(normal, (on.sum(), 2)), atol=1e-12)
+
+
+def _windows_by_the_rule(corners: list[int], m: int, n: int, guard: int) -> list[tuple[int, int]]:
+    """Step 2 of ``fit_normals_adaptive``, point by point: ``a`` steps behind and ``b``
+    ahead, ``n / 2`` each away from corners; nearer, the window stops ``guard`` steps
+    short of the corner and extends on the other side (``n`` in all); a window left
+    shorter than ``MIN_WINDOW`` (within the guard) takes the side away from the corner,
+    as far as it goes (``MIN_WINDOW`` to ``n`` steps); at a corner itself, ahead."""
+    from dualgrasp._normals import MIN_WINDOW
+
+    half, out = n // 2, []
+    for i in range(m):
+        to_next = min((c - i) % m for c in corners)  # a corner at i: both, 0 steps away
+        to_prev = min((i - c) % m for c in corners)
+        behind, ahead = to_prev - guard, to_next - guard
+        a = max(min(half, behind), 0)
+        b = max(min(n - half, ahead), 0)
+        if a < half:
+            b = max(min(n - a, ahead), 0)
+        if b < n - half:
+            a = max(min(n - b, behind), 0)
+        if a + b < min(MIN_WINDOW, n):
+            if ahead >= behind:
+                a, b = 0, min(max(ahead, MIN_WINDOW), n)
+            else:
+                a, b = min(max(behind, MIN_WINDOW), n), 0
+        out.append((a, b))
+    return out
+
+
+@pytest.mark.parametrize("corners", [[10, 50], [10, 13], [0, 30, 33, 57], [20]])
+def test_the_windows_stop_short_of_the_corners_as_documented(corners: list[int]) -> None:
+    """The windows of every point of a 60-point boundary with corners at the given
+    places (far apart, 3 steps apart, at the first point and 3 steps before it, alone):
+    those of the rule written out point by point. Windows of 12 steps, a guard of 2."""
+    from dualgrasp._normals import CORNER_BEND, _corner_free_windows, _corners
+
+    m, n, reach, guard = 60, 12, 1, 2
+    bend = np.zeros(m)
+    bend[corners] = CORNER_BEND + 10.0
+    assert _corners(bend, reach).tolist() == corners
+    a, b = _corner_free_windows(bend, reach, guard, n, m)
+    assert list(zip(a.tolist(), b.tolist(), strict=True)) == _windows_by_the_rule(
+        corners, m, n, guard
+    )
