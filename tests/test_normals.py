@@ -414,10 +414,11 @@ def _windows_by_the_rule(corners: list[int], m: int, n: int, guard: int) -> list
     return out
 
 
-@pytest.mark.parametrize("corners", [[10, 50], [10, 13], [0, 30, 33, 57], [20]])
+@pytest.mark.parametrize("corners", [[10, 50], [10, 13], [10, 18], [0, 30, 33, 57], [20]])
 def test_the_windows_stop_short_of_the_corners_as_documented(corners: list[int]) -> None:
     """The windows of every point of a 60-point boundary with corners at the given
-    places (far apart, 3 steps apart, at the first point and 3 steps before it, alone):
+    places (far apart, 3 and 8 steps apart, at the first point and 3 steps before it,
+    alone):
     those of the rule written out point by point. Windows of 12 steps, a guard of 2."""
     from dualgrasp._normals import CORNER_BEND, _corner_free_windows, _corners
 
