@@ -130,9 +130,12 @@ def polygon_samples(vertices: list[tuple[float, float]], step: float) -> NDArray
     return np.array(out)
 
 
-@pytest.mark.parametrize("theta", [0.0, math.pi / 2, 0.3, 1.1, -0.7, math.pi / 4])
+@pytest.mark.parametrize("theta", [0.0, math.pi / 2, 0.3, 1.1, -0.7, math.pi / 4, 1e-6])
 def test_exact_straight_edges_give_the_analytic_normal(theta: float) -> None:
     # A rectangle rotated by theta, sampled finely along its edges (clockwise on screen).
+    # 1e-6 rad: nearly axis-aligned, where only the better conditioned of the two
+    # eigenvectors keeps the tiny slope (the other's component is a difference of
+    # nearly equal sums).
     c, s = math.cos(theta), math.sin(theta)
     local = [(0.0, 0.0), (80.0, 0.0), (80.0, 40.0), (0.0, 40.0)]
     verts = [(100 + c * x - s * y, 50 + s * x + c * y) for x, y in local]
@@ -318,3 +321,112 @@ def test_regular_polygon_whole_window_is_isotropic_but_finite() -> None:
     # Whatever axis is taken, the error lies between the distance residual (radius^2 * 8 / 2
     # on each axis) and the whole scatter.
     assert np.all(out.fit_error >= 100.0 - 1e-9) and np.all(out.fit_error <= 200.0 + 1e-9)
+
+
+def _teardrop(wrap: bool) -> NDArray[np.float64]:
+    """A circle of radius 30 px closed by two tangents meeting at a 60-degree tip, sampled
+    every px or so, mirror-symmetric about the x axis to the last bit (coordinates on a
+    1/1024 px grid, so that their mean is exact too), the tip halfway between two points.
+    ``wrap``: those two points are the last and the first."""
+    r, tip = 30.0, 60.0
+    touch = np.array([r * 0.5, r * np.sqrt(3.0) / 2.0])  # where the upper tangent meets
+    line_length = float(np.hypot(tip - touch[0], touch[1]))
+    along = (np.arange(int(line_length)) + 0.5) / line_length
+    line = np.array([tip, 0.0]) + along[:, None] * (touch - np.array([tip, 0.0]))
+    theta = np.linspace(np.pi / 3.0, np.pi, int(r * 2.0 * np.pi / 3.0))[1:]
+    arc = r * np.column_stack((np.cos(theta), np.sin(theta)))
+    upper = np.round(np.vstack((line, arc)) * 1024.0) / 1024.0
+    upper[-1, 1] = 0.0  # the point at 180 degrees, on the axis
+    lower = upper[-2::-1] * np.array([1.0, -1.0])
+    loop = np.vstack((upper, lower))  # from just above the tip, counter-clockwise
+    return loop if wrap else np.roll(loop, 7, axis=0)
+
+
+@pytest.mark.parametrize("wrap", [False, True])
+def test_a_corner_between_two_points_is_one_corner_at_the_first(wrap: bool) -> None:
+    """A corner halfway between two points bends them equally (a flat top): it is one
+    corner, at the first of the two along the boundary (the last point, when the pair
+    wraps around), not two. A teardrop has exactly this one corner."""
+    from dualgrasp._normals import corner_indices
+
+    p = _teardrop(wrap)
+    m = len(p)
+    first = m - 1 if wrap else 6  # the point just below the tip (x axis), then above it
+    assert np.array_equal(p[first] * [1.0, -1.0], p[(first + 1) % m])
+    assert corner_indices(p).tolist() == [first]
+
+
+@pytest.mark.parametrize("chamfer", [1.0, 2.0])
+def test_a_window_starting_at_a_corner_holds_no_point_behind_it(chamfer: float) -> None:
+    """Right after a corner (within ``CORNER_GUARD``), a point's window lies all ahead of
+    it, from the point itself: with no room behind it, it takes not one point from behind
+    (the corner's, off the edge's line). A square of 100 px with its corners cut by
+    ``chamfer`` px at 45 degrees, as exact points: every point of the four straight edges
+    has that edge's inward normal exactly, the first of each edge included."""
+    from dualgrasp import boundary_from_points
+    from dualgrasp._normals import fit_normals_adaptive, robust_window
+    from dualgrasp._subpixel import subpixel_boundary
+
+    o, side, c = 10.25, 100.0, chamfer
+    lo, hi = o, o + side
+    octagon = [(lo + c, lo), (hi - c, lo), (hi, lo + c), (hi, hi - c)]
+    octagon += [(hi - c, hi), (lo + c, hi), (lo, hi - c), (lo, lo + c)]
+    sub = subpixel_boundary(boundary_from_points(np.array(octagon)), None)
+    normals = fit_normals_adaptive(sub.points, robust_window(sub)[0]).normals
+    x, y = sub.points.T
+    inside = (x >= lo + c - 1e-9) & (x <= hi - c + 1e-9)
+    across = (y >= lo + c - 1e-9) & (y <= hi - c + 1e-9)
+    for on, normal in (
+        (inside & (np.abs(y - lo) < 1e-9), (0.0, 1.0)),
+        (inside & (np.abs(y - hi) < 1e-9), (0.0, -1.0)),
+        (across & (np.abs(x - lo) < 1e-9), (1.0, 0.0)),
+        (across & (np.abs(x - hi) < 1e-9), (-1.0, 0.0)),
+    ):
+        assert on.sum() > 90
+        np.testing.assert_allclose(normals[on], np.broadcast_to(normal, (on.sum(), 2)), atol=1e-12)
+
+
+def _windows_by_the_rule(corners: list[int], m: int, n: int, guard: int) -> list[tuple[int, int]]:
+    """Step 2 of ``fit_normals_adaptive``, point by point: ``a`` steps behind and ``b``
+    ahead, ``n / 2`` each away from corners; nearer, the window stops ``guard`` steps
+    short of the corner and extends on the other side (``n`` in all); a window left
+    shorter than ``MIN_WINDOW`` (within the guard) takes the side away from the corner,
+    as far as it goes (``MIN_WINDOW`` to ``n`` steps); at a corner itself, ahead."""
+    from dualgrasp._normals import MIN_WINDOW
+
+    half, out = n // 2, []
+    for i in range(m):
+        to_next = min((c - i) % m for c in corners)  # a corner at i: both, 0 steps away
+        to_prev = min((i - c) % m for c in corners)
+        behind, ahead = to_prev - guard, to_next - guard
+        a = max(min(half, behind), 0)
+        b = max(min(n - half, ahead), 0)
+        if a < half:
+            b = max(min(n - a, ahead), 0)
+        if b < n - half:
+            a = max(min(n - b, behind), 0)
+        if a + b < min(MIN_WINDOW, n):
+            if ahead >= behind:
+                a, b = 0, min(max(ahead, MIN_WINDOW), n)
+            else:
+                a, b = min(max(behind, MIN_WINDOW), n), 0
+        out.append((a, b))
+    return out
+
+
+@pytest.mark.parametrize("corners", [[10, 50], [10, 13], [10, 18], [0, 30, 33, 57], [20]])
+def test_the_windows_stop_short_of_the_corners_as_documented(corners: list[int]) -> None:
+    """The windows of every point of a 60-point boundary with corners at the given
+    places (far apart, 3 and 8 steps apart, at the first point and 3 steps before it,
+    alone):
+    those of the rule written out point by point. Windows of 12 steps, a guard of 2."""
+    from dualgrasp._normals import CORNER_BEND, _corner_free_windows, _corners
+
+    m, n, reach, guard = 60, 12, 1, 2
+    bend = np.zeros(m)
+    bend[corners] = CORNER_BEND + 10.0
+    assert _corners(bend, reach).tolist() == corners
+    a, b = _corner_free_windows(bend, reach, guard, n, m)
+    assert list(zip(a.tolist(), b.tolist(), strict=True)) == _windows_by_the_rule(
+        corners, m, n, guard
+    )

@@ -506,3 +506,282 @@ def test_boundary_noise_is_the_radial_noise_of_a_circle() -> None:
     r = 120 + np.random.default_rng(2).normal(0.0, 0.3, t.size)
     noisy = np.c_[200 + r * np.cos(t), 200 + r * np.sin(t)]
     assert boundary_noise(noisy) == pytest.approx(0.3, rel=0.15)
+
+
+@pytest.mark.parametrize(("dark", "bright", "noise"), [(40, 200, 10), (40, 200, 0), (100, 110, 0)])
+def test_the_picture_noise_is_the_sensor_noise_over_the_edges_slope(
+    dark: int, bright: int, noise: int
+) -> None:
+    """``picture_noise`` of a grey edge is ``sigma_grey / g`` averaged over the
+    ``2 sqrt(pi) SIGMA_GREY`` px the crossings' smoothing weighs, with the clean edge's
+    own error ``GREY_EDGE_NOISE`` in quadrature; ``sigma_grey`` is 1.4826 times the median
+    absolute second difference of the pixels 3, 5 and 7 px either side of the edge, over
+    ``sqrt(6)``, with the quantisation ``1 / sqrt(12)`` added. A bar from ``dark`` to
+    ``bright`` blurred by 0.8 px (its pixels 2.5 px and more from the edge flat once
+    rounded), plus a sensor noise of +-``noise`` grey levels (random signs): a second
+    difference of three such pixels is 0, +-2 or +-4 ``noise`` (a quarter, a half, a
+    quarter), so its median absolute value is exactly 2 ``noise``. The expected figure is
+    computed from that and the slope of the picture across its edge (its grey levels 1
+    px either side, over 2 px), to within what the median slope of the noisy picture
+    leaves (1 %). Noiseless, the edge's own error shows (a high contrast) and the
+    quantisation (a low one: 10 grey levels, a slope of 3)."""
+    import cv2
+
+    from dualgrasp._subpixel import GREY_EDGE_NOISE, SIGMA_GREY, picture_noise
+
+    clean = np.full((200, 320), float(dark))
+    clean[80:120, 30:290] = bright  # the top edge at y = 79.5 (pixel centres are integers)
+    rounded = np.rint(cv2.GaussianBlur(clean, (0, 0), 0.8))
+    signs = np.random.default_rng(3).choice([-1, 1], clean.shape)
+    img = np.clip(rounded + noise * signs, 0, 255).astype(np.uint8)
+    level = (dark + bright) // 2
+    pixel = boundary_from_mask(segment_image(img, threshold=level))
+    sub = subpixel_boundary(pixel, img, level=level)
+    # Bilinear samples at y = 78.5 and 80.5: the means of rows 78, 79 and of 80, 81.
+    slope = float(rounded[80:82, 160].mean() - rounded[78:80, 160].mean()) / 2.0
+    sigma_grey = math.hypot(1.4826 * 2.0 * noise / math.sqrt(6.0), 1.0 / math.sqrt(12.0))
+    sensor = sigma_grey / slope / math.sqrt(2.0 * math.sqrt(math.pi) * SIGMA_GREY)
+    figure = picture_noise(pixel.points, sub.points, img, level, grey=True)
+    assert figure == pytest.approx(math.hypot(sensor, GREY_EDGE_NOISE), rel=0.01)
+
+
+def test_the_iso_level_reads_the_pixels_about_a_boundary_pixel_in_the_pictures_corners() -> None:
+    """The crossing level comes from the 3 x 3 pixels about each boundary pixel, clipped
+    to the picture: about a pixel in a corner, the corner pixel itself and its three
+    neighbours inside the picture, and nothing across the picture (no wrap-around to the
+    other side). Each corner alone holds the level below ``t``."""
+    from dualgrasp._subpixel import _iso_level
+
+    h, w = 7, 9
+    for x, y in ((0, 0), (w - 1, 0), (0, h - 1), (w - 1, h - 1)):
+        img = np.full((h, w), 200, np.uint8)
+        img[y, x] = 10
+        iso, grey = _iso_level(img, np.array([[x, y]], dtype=np.intp), 100.0)
+        assert iso == 105.0, (x, y)  # midway between 10 and 200
+        assert not grey  # 10 and 200 only: no intermediate level
+        # The corners across the picture, in the same row and in the same column: only 200
+        # about them, so the level is t + 0.5 (the binary case's midpoint rule).
+        for across in ((w - 1 - x, y), (x, h - 1 - y)):
+            iso, grey = _iso_level(img, np.array([across], dtype=np.intp), 100.0)
+            assert (iso, grey) == (100.5, False), (x, y, across)
+
+
+@pytest.mark.parametrize("side", ["top", "bottom", "left", "right"])
+def test_an_edge_in_the_pictures_last_row_or_column_is_found_there(side: str) -> None:
+    """A part reaching to within a pixel of one side of the picture, its edge there in the
+    picture's last row or column (20 % covered, grey level 51), the rest binary: its
+    profiles there read that row or column, and the edge is found where the bilinear
+    interpolant crosses the iso-level (153, midway between 51 and 255), halfway between
+    the two pixels. Were the row or column not read, the crossing would be missing and
+    the points moved as the others (0.4 px: to where 0 and 255 interpolate to 153)."""
+    h, w = 40, 50
+    image = np.zeros((h, w), np.uint8)
+    rows, cols = slice(10, 30), slice(10, 40)
+    if side == "top":
+        image[1:30, cols], image[0, cols] = 255, 51
+    elif side == "bottom":
+        image[10 : h - 1, cols], image[h - 1, cols] = 255, 51
+    elif side == "left":
+        image[rows, 1:40], image[rows, 0] = 255, 51
+    else:
+        image[rows, 10 : w - 1], image[rows, w - 1] = 255, 51
+    pixel = boundary_from_mask(segment_image(image, threshold=127))
+    x, y = subpixel_boundary(pixel, image, level=127).points.T
+    along, across, want = {
+        "top": (x, y, 0.5),
+        "bottom": (x, y, h - 1.5),
+        "left": (y, x, 0.5),
+        "right": (y, x, w - 1.5),
+    }[side]
+    lo, hi = (15, 25) if side in ("left", "right") else (15, 35)  # away from the corners
+    on = (np.abs(across - want) < 2.0) & (along > lo) & (along < hi)
+    assert on.sum() >= 9
+    # The smoothing along the edge mixes in its corners' few hundredths of a px.
+    np.testing.assert_allclose(across[on], want, atol=0.01)
+
+
+def test_a_boundary_beyond_the_pictures_reach_is_taken_as_given_without_one() -> None:
+    """A boundary is read in the pixels within ``reach`` (5 px: the profiles and the
+    pixel beyond them) of its points, rounded outwards; where those hold a single row or
+    column of the picture at most, its profiles cannot cross it: the boundary is not in
+    the picture and gets what it would get without one. Squares 5 px beyond each side
+    of a 40 x 50 picture (their crops: the picture's first or last row or column)."""
+    h, w = 40, 50
+    image = np.zeros((h, w), np.uint8)
+    image[10:30, 10:40] = 255
+    side = np.arange(0.0, 20.0)
+    square = np.vstack(
+        (
+            np.c_[side, np.zeros(20)],
+            np.c_[np.full(20, 20.0), side],
+            np.c_[20.0 - side, np.full(20, 20.0)],
+            np.c_[np.zeros(20), 20.0 - side],
+        )
+    )
+    for shift in ((10.0, h + 4.0), (w + 4.0, 10.0), (10.0, -25.0), (-25.0, 10.0)):
+        b = boundary_from_points(square + np.array(shift))
+        alone = subpixel_boundary(b, None).points
+        np.testing.assert_array_equal(subpixel_boundary(b, image).points, alone, err_msg=shift)
+
+
+def test_a_large_picture_read_tile_by_tile_gives_the_same_edge(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """A picture larger than ``_WHOLE_IMAGE`` px about the boundary is converted tile by
+    tile (each with the pixel beyond it): every sample reads the same four pixels as from
+    the whole picture, so the sub-pixel boundary is the same to the last bit. Forced on a
+    314 x 314 picture (tiles of 128 px, samples across every tile border)."""
+    from dualgrasp import _subpixel
+
+    part, size = place(SHAPES["triangle"], 33.37, 200)
+    image = part.render(size, antialias=True)
+    pixel = boundary_from_mask(segment_image(image))
+    whole = subpixel_boundary(pixel, image).points
+    monkeypatch.setattr(_subpixel, "_WHOLE_IMAGE", 0)
+    np.testing.assert_array_equal(subpixel_boundary(pixel, image).points, whole)
+
+
+def test_a_crossing_the_quantised_profile_misplaces_stays_in_its_bracket(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """OpenCV's bilinear weights are quantised (1/32 px): its profile only brackets the
+    crossing, which is then refined on the exact interpolant. Where the bracket holds no
+    exact crossing (the quantised samples one step off), the point stays at the bracket
+    (both of its ends converge to the one nearer the crossing), never beyond it. Here
+    every profile is read one step (0.25 px) too far out: the binary edge at x = 19.5
+    comes out within that step of it."""
+    from dualgrasp import _subpixel
+
+    image = np.zeros((60, 80), np.uint8)
+    image[10:50, 20:70] = 255  # object pixel centres x = 20..69: the left edge at 19.5
+    pixel = boundary_from_mask(segment_image(image))
+    remap = _subpixel._remap
+
+    def one_step_out(img: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        # Each point's samples run along its row, a step apart: each is read where the
+        # next one lies.
+        return remap(img, x + (x[:, 1:2] - x[:, :1]), y + (y[:, 1:2] - y[:, :1]))
+
+    monkeypatch.setattr(_subpixel, "_remap", one_step_out)
+    sub = subpixel_boundary(pixel, image).points
+    left = (sub[:, 0] < 30) & (sub[:, 1] > 15) & (sub[:, 1] < 44)
+    assert left.sum() > 20
+    assert np.all(np.abs(sub[left, 0] - 19.5) <= 0.25 + 1e-9)
+
+
+def test_an_edge_has_grey_levels_from_two_percent_of_its_pixels_between() -> None:
+    """``MIN_GREY_FRACTION``: the edge counts as grey when at least 2 % of the pixels
+    about the boundary pixels hold a level in the middle half between the background's
+    and the object's. 100 boundary pixels whose 3 x 3 blocks (900 pixels) are 0 and 200,
+    with 18 of them (2.0 %) at 90: grey; with 17 (1.9 %): binary."""
+    from dualgrasp._subpixel import _iso_level
+
+    blocks = 100
+    pixels = np.column_stack((3 * np.arange(blocks) + 1, np.ones(blocks))).astype(np.intp)
+    for between, grey in ((18, True), (17, False)):
+        img = np.zeros((3, 3 * blocks), np.uint8)
+        img[:, 1::2] = 200  # about half the pixels the object's
+        img[1, 0 : 3 * between : 3] = 90  # one in each of the first blocks
+        assert int(np.count_nonzero(img == 90)) == between
+        assert _iso_level(img, pixels, 100.0)[1] is grey, between
+
+
+def test_a_polygon_resampled_sparsely_keeps_its_corners_sharp() -> None:
+    """With few points (``max_points``: a service's point limit), a pixel polygon is
+    resampled 7 px apart and its staircase smoothing is a fifth of a step wide (1.5 / 7
+    px): still a kernel, with taps of 1e-5 on either side, and still cut at the corners.
+    A 70 px square sampled on its vertices: every point stays on its outline (the
+    corners move along the edge ahead of them, never inside the square)."""
+    square = np.array([[10, 10], [80, 10], [80, 80], [10, 80]], dtype=np.float64)
+    sub = subpixel_boundary(boundary_from_points(square), None, max_points=40).points
+    assert sub.shape == (40, 2)
+    x, y = sub.T
+    off = np.minimum(
+        np.minimum(np.abs(x - 10), np.abs(x - 80)), np.minimum(np.abs(y - 10), np.abs(y - 80))
+    )
+    assert off.max() < 1e-9
+    assert np.all((x > 10 - 1e-9) & (x < 80 + 1e-9) & (y > 10 - 1e-9) & (y < 80 + 1e-9))
+
+
+def test_samples_at_opencvs_limit_are_read_in_rows() -> None:
+    """cv2.remap takes no map of 32,767 samples (SHRT_MAX) or more in a row: from that many
+    on, the samples are laid out in rows of 1,024. 32,766, 32,767 and 40,000 samples of a
+    float32 picture: each is the exact bilinear value to float32 precision."""
+    from dualgrasp._subpixel import _bilinear, _remap_float
+
+    rng = np.random.default_rng(5)
+    img = rng.uniform(0.0, 255.0, (50, 60)).astype(np.float32)
+    for n in (32766, 32767, 40000):
+        x, y = rng.uniform(0.0, 59.0, n), rng.uniform(0.0, 49.0, n)
+        got = _remap_float(img, x, y)
+        # OpenCV's weights are quantised to 1/32 px: a value moves by at most 255 / 32.
+        np.testing.assert_allclose(got, _bilinear(img, x, y), atol=255.0 / 32.0, err_msg=n)
+
+
+def test_a_hairline_polygon_is_resampled_as_any_other() -> None:
+    """A part 0.4 px thick along a diagonal, given as its four vertices, is resampled on
+    its edges like any sparse polygon: its signed area (the shoelace formula over the
+    resampled points) is its own, positive, however thin. A sum of ``y (x_i -
+    x_{i+1})`` alone would be off by half the sum of the steps' ``dx dy``, more than
+    the area here, and call the outline folded."""
+    t = 0.4
+    poly = np.array([[0.0, 40.0], [40.0, 0.0], [40.0, t], [0.0, 40.0 + t]])
+    sub = subpixel_boundary(boundary_from_points(poly), None).points
+    assert len(sub) == 114  # ceil(2 x 40 sqrt(2) + 2 x 0.4) points, 1 px apart
+    x, y = sub.T
+    # Every point on an edge: the two long ones (x + y = 40 and x + y = 40 + t) or the
+    # two short ones (x = 0 and x = 40).
+    on_long = np.minimum(np.abs(x + y - 40.0), np.abs(x + y - 40.0 - t)) < 1e-9
+    on_short = np.minimum(np.abs(x), np.abs(x - 40.0)) < 1e-9
+    assert np.all(on_long | on_short)
+
+
+def test_boundary_noise_is_in_px_whatever_the_spacing() -> None:
+    """The bends' spread is turned into px with the chords' length in px (``r`` steps of
+    the boundary's spacing): the same 0.3 px of radial noise on a circle of radius 120 px
+    sampled 2.5 px apart (300 points, chords of 2 steps) reads 0.3 px to within 15 %, as
+    at 1 px (``test_boundary_noise_is_the_radial_noise_of_a_circle``)."""
+    from dualgrasp._normals import boundary_noise
+
+    t = np.linspace(0.0, 2.0 * np.pi, 300, endpoint=False)
+    r = 120 + np.random.default_rng(2).normal(0.0, 0.3, t.size)
+    assert boundary_noise(np.c_[200 + r * np.cos(t), 200 + r * np.sin(t)]) == pytest.approx(
+        0.3, rel=0.15
+    )
+
+
+def test_the_robust_window_is_an_eighth_of_the_points_even() -> None:
+    """``robust_window``: an eighth of the boundary's points, rounded to an even number:
+    400 points -> 50, 800 -> 100, 1100 (137.5) -> 138."""
+    for m, want in ((400, 50), (800, 100), (1100, 138)):
+        t = np.linspace(0.0, 2.0 * np.pi, m, endpoint=False)
+        circle = boundary_from_points(np.c_[200 + 120 * np.cos(t), 200 + 120 * np.sin(t)])
+        assert robust_window(circle)[0] == want, m
+
+
+def test_a_picture_with_a_side_past_opencvs_limit_is_read_tile_by_tile() -> None:
+    """A picture of few pixels (400,000: below ``_WHOLE_IMAGE``) but 40,000 px wide (a
+    line camera's strip) cannot be handed to cv2.remap whole (no side of 32,767 px or
+    more): it is read tile by tile, each sample the exact bilinear value to OpenCV's
+    1/32 px."""
+    from dualgrasp._subpixel import _bilinear, _remap
+
+    rng = np.random.default_rng(6)
+    img = rng.integers(0, 256, (10, 40000)).astype(np.uint8)
+    x, y = rng.uniform(0.0, 39999.0, (3, 500)), rng.uniform(0.0, 9.0, (3, 500))
+    np.testing.assert_allclose(_remap(img, x, y), _bilinear(img, x, y), atol=255.0 / 32.0)
+
+
+@pytest.mark.parametrize("transposed", [False, True])
+def test_a_picture_two_pixels_thin_is_read(transposed: bool) -> None:
+    """Two rows (or columns) are the fewest the bilinear interpolant reads: in a picture
+    that thin, a part's ends are found on the grey levels, past its end pixels' centres
+    (x = 8 and 19; the edges at 7.5 and 19.5, which a 2 x 12 px part's smoothing leaves
+    0.26 to 0.44 px short), not kept inside them (8.33 and 18.67) as without the picture."""
+    image = np.zeros((2, 30), np.uint8)
+    image[:, 8:20] = 255
+    if transposed:
+        image = np.ascontiguousarray(image.T)
+    sub = subpixel_boundary(boundary_from_mask(segment_image(image, threshold=127)), image)
+    along = sub.points[:, 1 if transposed else 0]
+    assert 7.5 <= along.min() < 8.0 and 19.0 < along.max() <= 19.5
