@@ -68,12 +68,13 @@ ROOT = Path(__file__).resolve().parent.parent
 #: The test files that are each module's own (what a change to the module must keep
 #: green); pytest ``-k`` expressions after a ``::``. Modules not listed have no mutable
 #: logic of their own worth the time (``dualgrasp/_errors``) or are covered by Docker.
-#: The scene package's modules share the scene's tests.
-_SCENE_TESTS = [
-    "tests/test_scene.py",
-    "tests/test_scene_rails.py",
-    "tests/test_scene_lamp.py",
-    "tests/test_scene_evidence.py",
+#: The scene package's modules each have their own tests, the fast focused files first
+#: (``pytest -x`` stops at the first failure: a mutant is mostly killed in seconds), the
+#: whole-pipeline scene files last.
+_SCENE_FOCUSED = [
+    "tests/test_scene_fragments.py",
+    "tests/test_scene_shadow.py",
+    "tests/test_scene_surround.py",
     "tests/test_scene_support.py",
 ]
 
@@ -99,11 +100,34 @@ MODULE_TESTS: dict[str, list[str]] = {
         "tests/test_alternatives.py",
     ],
     "dualgrasp/_quality.py": ["tests/test_search.py", "tests/test_best.py"],
-    "dualgrasp/_scene/_belt.py": _SCENE_TESTS,
-    "dualgrasp/_scene/_find.py": _SCENE_TESTS,
-    "dualgrasp/_scene/_light.py": _SCENE_TESTS,
-    "dualgrasp/_scene/_regions.py": _SCENE_TESTS,
-    "dualgrasp/_scene/_select.py": _SCENE_TESTS,
+    "dualgrasp/_scene/_belt.py": ["tests/test_scene_rails.py", "tests/test_scene.py::belt"],
+    "dualgrasp/_scene/_find.py": [
+        *_SCENE_FOCUSED,
+        "tests/test_scene_split.py",
+        "tests/test_scene_evidence.py",
+        "tests/test_scene.py",
+        "tests/test_scene_rails.py",
+        "tests/test_scene_lamp.py",
+    ],
+    "dualgrasp/_scene/_light.py": [
+        "tests/test_scene_light_edges.py",
+        "tests/test_scene_shadow.py",
+        "tests/test_scene_evidence.py",
+        "tests/test_scene_lamp.py",
+        "tests/test_scene.py",
+        "tests/test_scene_rails.py::lamp or dark_plate",
+    ],
+    "dualgrasp/_scene/_regions.py": [
+        *_SCENE_FOCUSED,
+        "tests/test_scene_evidence.py",
+        "tests/test_scene_lamp.py",
+        "tests/test_scene.py",
+    ],
+    "dualgrasp/_scene/_select.py": [
+        "tests/test_scene_select.py",
+        "tests/test_scene.py",
+        "tests/test_scene_rails.py::point_on_a_rail or work_area",
+    ],
     "dualgrasp/_scene/_split.py": ["tests/test_scene_split.py"],
     "dualgrasp/_keepout.py": ["tests/test_cell.py"],
     "dualgrasp/_regions.py": ["tests/test_cell.py"],

@@ -249,3 +249,67 @@ def test_a_piece_of_exactly_min_piece_px_counts() -> None:
     assert smaller > 100
     assert _touching(mask, smaller) is not None
     assert _touching(mask, smaller + 1) is None
+
+
+def test_a_cut_leaving_diagonal_pairs_is_labelled_4_connected(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Smooth random blobs without a 2 x 2 block of two diagonal pixels alone:
+    a chord's 2 px line ending on the outline can leave such a block beside it, and the
+    cut's pieces are then labelled 4-connected (``_touching``'s check of the blocks the
+    line changed). The answers are the plain reference's, and such a cut is met."""
+    import dualgrasp._scene._split as split
+
+    checked = split._diagonal_pair
+    near_pairs = 0
+
+    def counting(mask: np.ndarray) -> bool:
+        nonlocal near_pairs
+        found = checked(mask)
+        near_pairs += found and mask is not region
+        return found
+
+    monkeypatch.setattr(split, "_diagonal_pair", counting)
+    rng = np.random.default_rng(5)
+    for _ in range(16):
+        blobs = cv2.GaussianBlur(rng.random((90, 120)), (0, 0), float(rng.uniform(2, 5))) > 0.5
+        n, labels, stats, _ = cv2.connectedComponentsWithStats(blobs.view(np.uint8))
+        for k in range(1, n):
+            x, y, w, h, area = (int(v) for v in stats[k])
+            region = np.pad((labels[y : y + h, x : x + w] == k).view(np.uint8), 1)
+            if area < 100 or checked(region):
+                continue  # a speck, or a region with such a block of its own
+            for min_piece in (20, 60):
+                assert _touching(region, min_piece) == _touching_reference(region, min_piece)
+    assert near_pairs > 0
+
+
+def test_shallow_bites_out_of_a_long_outline_are_one_part() -> None:
+    """Discs of radius 40 to 130 px with two to four small bites out of their rim: an
+    outline of up to 800 points whose concavities are a few px deep. Each is one part,
+    answered as the plain reference (the chord's ends, indices of the outline, pick the
+    piece ``_cut_off`` fills: a depth taken for an index runs off the outline)."""
+    rng = np.random.default_rng(9)
+    for _ in range(16):
+        r = int(rng.integers(40, 130))
+        mask = np.zeros((2 * r + 20, 2 * r + 20), np.uint8)
+        cv2.circle(mask, (r + 10, r + 10), r, 1, -1)
+        for _ in range(int(rng.integers(2, 5))):
+            a, depth = rng.uniform(0, 2 * np.pi), rng.uniform(1.5, 5.0)
+            x = r + 10 + (r + rng.uniform(2, 10)) * np.cos(a)
+            y = r + 10 + (r + rng.uniform(2, 10)) * np.sin(a)
+            cv2.circle(mask, (int(x), int(y)), int(rng.integers(3, 14)) + int(depth), 0, -1)
+        assert _touching(mask, 20) is None
+        assert _touching_reference(mask, 20) is None
+
+
+def test_a_piece_of_exactly_min_solidity_is_convex() -> None:
+    """``MIN_SOLIDITY`` is inclusive: a 51 x 51 px square with a 28 x 12 px chip out of
+    its top edge, touching a disc of radius 30 px, is cut into the disc and a piece of
+    2250 px whose hull holds 2500 px^2 (solidity 0.9 exactly): convex, so the two are
+    refused as touching."""
+    mask = np.zeros((240, 280), np.uint8)
+    mask[70:121, 60:111] = 1
+    mask[70:82, 80:108] = 0
+    cv2.circle(mask, (140, 95), 30, 1, -1)
+    assert _touching(mask, 100) == (14.0, 40.0)

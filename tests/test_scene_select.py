@@ -1,0 +1,76 @@
+"""Selection (``dualgrasp._scene._select``) on its own: each rule at its exact boundary, in
+a work area away from the picture's origin (``x0 != y0``), so that an offset, a margin or
+a distance off by a little gives another answer."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from dualgrasp import InvalidParameterError, NoObjectError
+from dualgrasp._scene import FRAME_MARGIN, check_in_work_area, find_parts, frame_points, part_at
+
+#: The work area: x from 30, y from 40 (its pixels' outer edges at x = 29.5 and 209.5,
+#: y = 39.5 and 189.5).
+ROI = (30, 40, 180, 150)
+
+
+def _picture() -> np.ndarray:
+    """A light 240 x 200 px picture (grey 200) with two dark 21 x 21 px squares (grey
+    40): A at x 56 to 76, y 80 to 100; B at x 90 to 110, y 120 to 140."""
+    img = np.full((200, 240), 200, np.uint8)
+    img[80:101, 56:77] = 40
+    img[120:141, 90:111] = 40
+    return img
+
+
+def test_frame_points_lie_within_the_margin_of_each_edge_of_the_work_area() -> None:
+    """A point is on the work area's edge when it is less than ``FRAME_MARGIN`` px from
+    it (the edge half a pixel beyond the outermost pixel centres): on each of the four
+    edges, ``FRAME_MARGIN`` - 0.02 px is on it, ``FRAME_MARGIN`` px is not."""
+    x0, y0, w, h = ROI
+    edges = {"left": x0 - 0.5, "right": x0 + w - 0.5, "top": y0 - 0.5, "bottom": y0 + h - 0.5}
+    inward = {"left": 1.0, "right": -1.0, "top": 1.0, "bottom": -1.0}
+    for edge, at in edges.items():
+        for d, on in ((FRAME_MARGIN - 0.02, True), (FRAME_MARGIN, False)):
+            c = at + inward[edge] * d
+            point = [c, 110.0] if edge in ("left", "right") else [120.0, c]
+            assert frame_points(np.array([point]), ROI).tolist() == [on], (edge, d)
+
+
+def test_at_must_lie_within_the_work_areas_pixels_edges() -> None:
+    """``at`` on the work area's outer pixel edge (half a pixel beyond the outermost
+    centres) is in it, 0.01 px beyond is not: on each of the four edges."""
+    x0, y0, w, h = ROI
+    inside = [(x0 - 0.5, 100.0), (x0 + w - 0.5, 100.0), (100.0, y0 - 0.5), (100.0, y0 + h - 0.5)]
+    for x, y in inside:
+        check_in_work_area(x, y, ROI)
+    for x, y in [
+        (x0 - 0.51, 100.0),
+        (x0 + w - 0.49, 100.0),
+        (100.0, y0 - 0.51),
+        (100.0, y0 + h - 0.49),
+    ]:
+        with pytest.raises(InvalidParameterError, match="outside the work area"):
+            check_in_work_area(x, y, ROI)
+
+
+def test_no_part_at_a_point_reports_the_exact_distance_to_the_nearest() -> None:
+    """At (100, 90): A's nearest pixel is 24 px to the left, B's 30 px straight below,
+    both beyond the window ``NEAREST_PART_PX`` + 1 px around the point; the distance
+    reported is A's, exactly (a window reaching lower, or a part's offset off, would
+    report B's or another)."""
+    scene = find_parts(_picture(), roi=ROI)
+    assert [p.bbox for p in scene.parts] == [(56, 80, 21, 21), (90, 120, 21, 21)]
+    with pytest.raises(NoObjectError, match=r"the nearest one is 24\.0 px away"):
+        part_at(scene, 100.0, 90.0)
+
+
+def test_no_part_at_a_point_reports_the_distance_to_a_part_in_its_window() -> None:
+    """At (125, 105) B's corner pixel (110, 120) is 15 px right and 15 below: in the
+    window around the point, 21.2 px away, beyond ``NEAREST_PART_PX`` (20): no part,
+    that distance reported; 1 px closer in x and in y (19.8 px), B is the part there."""
+    scene = find_parts(_picture(), roi=ROI)
+    with pytest.raises(NoObjectError, match=r"the nearest one is 21\.2 px away"):
+        part_at(scene, 125.0, 105.0)
+    assert part_at(scene, 124.0, 106.0).bbox == (90, 120, 21, 21)
