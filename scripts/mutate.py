@@ -100,7 +100,11 @@ MODULE_TESTS: dict[str, list[str]] = {
         "tests/test_alternatives.py",
     ],
     "dualgrasp/_quality.py": ["tests/test_search.py", "tests/test_best.py"],
-    "dualgrasp/_scene/_belt.py": ["tests/test_scene_rails.py", "tests/test_scene.py::belt"],
+    "dualgrasp/_scene/_belt.py": [
+        "tests/test_scene_belt.py",
+        "tests/test_scene_rails.py",
+        "tests/test_scene.py::belt",
+    ],
     "dualgrasp/_scene/_find.py": [
         *_SCENE_FOCUSED,
         "tests/test_scene_split.py",
