@@ -57,10 +57,14 @@ def test_a_belt_meets_each_edge_along_a_third_of_its_width_at_least() -> None:
 
 def test_a_belt_band_holds_three_px_at_least() -> None:
     """A belt 5 rows high leaves a band of 3 rows inside its margins: a belt; 4 rows
-    leave 2: none. A belt from the second row (a rail of one px above) is one too."""
+    leave 2: none; likewise a belt 5 or 4 columns wide from top to bottom. A belt from the
+    second row (a rail of one px above) is one too."""
     assert _band(np.pad(np.ones((5, W), bool), ((20, H - 25), (0, 0)))) == (0, 21, W, 3)
     assert _band(np.pad(np.ones((4, W), bool), ((20, H - 24), (0, 0)))) is None
     assert _band(_across(1, H - 3)) == (0, 2, W, H - 6)
+    # turned: a belt 5 columns wide, from top to bottom
+    assert _band(np.pad(np.ones((H, 5), bool), ((0, 0), (20, W - 25)))) == (21, 0, 3, H)
+    assert _band(np.pad(np.ones((H, 4), bool), ((0, 0), (20, W - 24)))) is None
 
 
 def test_a_belt_holds_every_other_part() -> None:
@@ -102,13 +106,18 @@ def _on_a_belt_of(objects: np.ndarray, limit: int = LIMIT) -> bool:
 def test_the_border_class_is_a_belt_when_a_spanning_region_has_a_part_sized_hole() -> None:
     """A region reaching the left and the right edge with a hole fully in view is the
     belt (the real part its hole) when the hole has ``limit`` px or more: 100 px with
-    ``limit`` 100, not with 101. A region reaching only the left and top edges is no
-    belt."""
+    ``limit`` 100, not with 101; likewise from top to bottom. A region reaching only
+    the left and top edges, or none (a plate with a bore), is no belt."""
     objects = np.zeros((H, W), bool)
     objects[15:45, :] = True
     objects[25:35, 35:45] = False  # the part: a 10 x 10 px hole
     assert _on_a_belt_of(objects, 100)
     assert not _on_a_belt_of(objects, 101)
+    assert _on_a_belt_of(np.ascontiguousarray(objects.T), 100)  # from top to bottom
+    plate = np.zeros((H, W), bool)
+    plate[15:45, 10:70] = True  # fully in view: a plate with a bore, no belt
+    plate[25:35, 35:45] = False
+    assert not _on_a_belt_of(plate, 100)
     corner = objects.copy()
     corner[:, W - 10 :] = False
     corner[0:15, 0:10] = True  # up to the top edge, no longer to the right one
