@@ -122,6 +122,7 @@ MODULE_TESTS: dict[str, list[str]] = {
         "tests/test_scene_rails.py::lamp or dark_plate",
     ],
     "dualgrasp/_scene/_regions.py": [
+        "tests/test_scene_regions.py",
         *_SCENE_FOCUSED,
         "tests/test_scene_evidence.py",
         "tests/test_scene_lamp.py",

@@ -1,0 +1,108 @@
+"""Regions (``dualgrasp._scene._regions``) on their own: segmentations drawn exactly, away
+from the origin and not square, so that a swapped axis, an offset or a boundary moved
+gives another answer. Truth is counted from the drawn pixels with numpy."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from dualgrasp._scene._regions import _fill_specks, _mask_rule, _regions
+
+
+def _truth(mask: np.ndarray) -> tuple[tuple[int, int, int, int, int], tuple[float, float]]:
+    """Bounding box, area and centre of mass (x, y) of a mask's pixels, by numpy."""
+    rows, cols = np.nonzero(mask)
+    x, y = int(cols.min()), int(rows.min())
+    box = (x, y, int(cols.max()) - x + 1, int(rows.max()) - y + 1, int(rows.size))
+    return box, (float(cols.mean()), float(rows.mean()))
+
+
+def test_regions_measure_each_region_exactly() -> None:
+    """Two regions off the origin, wider than high and higher than wide, one an L (its
+    centre of mass off its box's centre): boxes, areas and centres of mass as numpy
+    counts them; only those of ``limit`` px or more are kept (``limit`` inclusive)."""
+    objects = np.zeros((90, 120), bool)
+    objects[10:20, 30:80] = True  # a 50 x 10 px bar
+    objects[40:85, 90:100] = True  # an L: a 10 x 45 px stem
+    objects[75:85, 100:115] = True  # and a 15 x 10 px foot
+    n, labels, stats, centroids, kept = _regions(objects, 500)
+    assert n == 3 and kept == [1, 2]
+    for k in kept:
+        box, centre = _truth(labels == k)
+        assert tuple(int(v) for v in stats[k]) == box
+        assert centroids[k] == pytest.approx(centre, abs=1e-12)
+    assert _regions(objects, 600)[4] == [2]  # the bar has 500 px, the L 600
+
+
+def test_a_0_1_mask_is_part_on_its_ones() -> None:
+    """A mask holding only 0 and 1 (uint8, int32 or float) is part where it is 1; a bool
+    mask where True; an 8-bit one from 128 up."""
+    mask = np.zeros((20, 30), np.uint8)
+    mask[5:10, 8:20] = 1
+    for given in (mask, mask.astype(np.int32), mask.astype(np.float64)):
+        part, rule = _mask_rule(given)
+        assert np.array_equal(part, mask == 1) and "0/1" in rule
+    assert np.array_equal(_mask_rule(mask.astype(bool))[0], mask == 1)
+    grey = mask * 127 + 1  # 1 and 128
+    assert np.array_equal(_mask_rule(grey)[0], mask == 1)
+
+
+def test_fill_specks_gives_a_region_its_pinholes_and_measures_it_again() -> None:
+    """A 40 x 25 px plate off the origin with two pinholes (1 and 4 px, below ``limit``)
+    near one end and a bore of 36 px (not below it): the pinholes become the plate's, the
+    bore stays a hole; its area and centre of mass are then the filled plate's, as numpy
+    counts them."""
+    objects = np.zeros((80, 100), bool)
+    objects[30:55, 20:60] = True
+    objects[33, 24] = False  # pinholes
+    objects[40:42, 26:28] = False
+    objects[36:42, 45:51] = False  # a bore of 36 px
+    _, labels, stats, centroids, kept = _regions(objects, 30)
+    (k,) = kept
+    _fill_specks(labels, stats, centroids, k, 30)
+    filled = objects.copy()
+    filled[33, 24] = True
+    filled[40:42, 26:28] = True
+    assert np.array_equal(labels == k, filled)
+    box, centre = _truth(filled)
+    assert tuple(int(v) for v in stats[k]) == box
+    assert tuple(centroids[k]) == pytest.approx(centre, abs=1e-12)
+
+
+def test_a_region_continues_into_a_refused_one_by_a_single_pixel() -> None:
+    """Region 2's ring (``SURROUND_BAND`` px around it, square) holds exactly one pixel of
+    region 1, the tip of a diagonal line 8 px from its corner: region 1 refused, 2
+    continues into it; not refused, or one px farther, it does not."""
+    from dualgrasp._scene._regions import SURROUND_BAND, _continues_into
+
+    assert SURROUND_BAND[1] == 8
+    for gap, into in [(8, 1), (9, None)]:
+        objects = np.zeros((80, 90), bool)
+        objects[10:20, 10:20] = True  # region 2's box ends at (19, 19)
+        for i in range(20):  # region 1: a diagonal line from (19 + gap, 19 + gap) on
+            objects[19 + gap + i, 19 + gap + i] = True
+        _, labels, stats, _, _ = _regions(objects, 1)
+        line, square = int(labels[19 + gap, 19 + gap]), int(labels[10, 10])
+        assert _continues_into(labels, stats, square, {line}) == (line if into else None)
+        assert _continues_into(labels, stats, square, set()) is None
+
+
+def test_the_surround_is_read_against_the_background_surface_where_it_lies() -> None:
+    """Under a lamp (the background rising 60 grey levels from left to right), a dark
+    square far from the origin lies on the background all round: the ring around it is
+    the background's within the fit's tolerance (its share 1), read at the ring's own
+    place on the surface."""
+    from dualgrasp._scene._light import _background_residual
+    from dualgrasp._scene._regions import _surround_share
+
+    rng = np.random.default_rng(0)
+    h, w = 120, 200
+    picture = 120.0 + 60.0 * np.arange(w)[None, :] / (w - 1) + rng.normal(0, 1.5, (h, w))
+    picture[60:80, 150:175] = 30.0
+    img = np.clip(picture, 0, 255).astype(np.uint8)
+    model = _background_residual(img, True)
+    assert model is not None
+    _, labels, stats, _, kept = _regions(img < 80, 100)
+    (k,) = kept
+    assert _surround_share(img, labels, stats, k, model) == pytest.approx(1.0, abs=0.01)
