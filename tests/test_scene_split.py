@@ -284,21 +284,27 @@ def test_a_cut_leaving_diagonal_pairs_is_labelled_4_connected(
     assert near_pairs > 0
 
 
-def test_shallow_bites_out_of_a_long_outline_are_one_part() -> None:
-    """Discs of radius 40 to 130 px with two to four small bites out of their rim: an
-    outline of up to 800 points whose concavities are a few px deep. Each is one part,
+@pytest.mark.parametrize(
+    ("radii", "depths", "sizes", "count"),
+    [((40, 130), (1.5, 5.0), (3, 14), 16), ((150, 260), (0.5, 2.0), (4, 9), 2)],
+)
+def test_shallow_bites_out_of_a_long_outline_are_one_part(
+    radii: tuple[int, int], depths: tuple[float, float], sizes: tuple[int, int], count: int
+) -> None:
+    """Discs (radius in ``radii`` px) with two to four small bites out of their rim: an
+    outline of up to 1,500 points whose concavities are a few px deep. Each is one part,
     answered as the plain reference (the chord's ends, indices of the outline, pick the
     piece ``_cut_off`` fills: a depth taken for an index runs off the outline)."""
     rng = np.random.default_rng(9)
-    for _ in range(16):
-        r = int(rng.integers(40, 130))
+    for _ in range(count):
+        r = int(rng.integers(*radii))
         mask = np.zeros((2 * r + 20, 2 * r + 20), np.uint8)
         cv2.circle(mask, (r + 10, r + 10), r, 1, -1)
         for _ in range(int(rng.integers(2, 5))):
-            a, depth = rng.uniform(0, 2 * np.pi), rng.uniform(1.5, 5.0)
+            a, depth = rng.uniform(0, 2 * np.pi), rng.uniform(*depths)
             x = r + 10 + (r + rng.uniform(2, 10)) * np.cos(a)
             y = r + 10 + (r + rng.uniform(2, 10)) * np.sin(a)
-            cv2.circle(mask, (int(x), int(y)), int(rng.integers(3, 14)) + int(depth), 0, -1)
+            cv2.circle(mask, (int(x), int(y)), int(rng.integers(*sizes)) + int(depth), 0, -1)
         assert _touching(mask, 20) is None
         assert _touching_reference(mask, 20) is None
 
