@@ -17,10 +17,12 @@ ROI = (30, 40, 180, 150)
 
 def _picture() -> np.ndarray:
     """A light 240 x 200 px picture (grey 200) with two dark 21 x 21 px squares (grey
-    40): A at x 56 to 76, y 80 to 100; B at x 90 to 110, y 120 to 140."""
+    40), A at x 56 to 76, y 80 to 100 and B at x 90 to 110, y 120 to 140, and an 12 x 11
+    px one, C, at x 39 to 50, y 136 to 146."""
     img = np.full((200, 240), 200, np.uint8)
     img[80:101, 56:77] = 40
     img[120:141, 90:111] = 40
+    img[136:147, 39:51] = 40
     return img
 
 
@@ -61,7 +63,7 @@ def test_no_part_at_a_point_reports_the_exact_distance_to_the_nearest() -> None:
     reported is A's, exactly (a window reaching lower, or a part's offset off, would
     report B's or another)."""
     scene = find_parts(_picture(), roi=ROI)
-    assert [p.bbox for p in scene.parts] == [(56, 80, 21, 21), (90, 120, 21, 21)]
+    assert [p.bbox for p in scene.parts] == [(56, 80, 21, 21), (90, 120, 21, 21), (39, 136, 12, 11)]
     with pytest.raises(NoObjectError, match=r"the nearest one is 24\.0 px away"):
         part_at(scene, 100.0, 90.0)
 
@@ -74,3 +76,28 @@ def test_no_part_at_a_point_reports_the_distance_to_a_part_in_its_window() -> No
     with pytest.raises(NoObjectError, match=r"the nearest one is 21\.2 px away"):
         part_at(scene, 125.0, 105.0)
     assert part_at(scene, 124.0, 106.0).bbox == (90, 120, 21, 21)
+
+
+def test_the_window_around_a_point_holds_every_pixel_within_reach() -> None:
+    """At (66, 121) A's pixel (66, 100) is 21 px straight above, C's corner (50, 136)
+    16 px left and 15 below (21.9 px): the window looked in reaches 21 px
+    (``NEAREST_PART_PX`` + 1) each way, so the distance reported is A's, the nearest."""
+    scene = find_parts(_picture(), roi=ROI)
+    with pytest.raises(NoObjectError, match=r"the nearest one is 21\.0 px away, more than 20 px$"):
+        part_at(scene, 66.0, 121.0)
+
+
+def test_a_point_outside_the_scenes_area_is_said_to_be_so() -> None:
+    """A point beyond the scene's area (a belt's, once the rails are off) is named so in
+    the refusal; one inside it, though within a pixel of its edge, is not."""
+    scene = find_parts(_picture(), roi=ROI)
+    x0, y0, w, _ = ROI
+    for x, y, off in [
+        (x0 + w - 0.3, 110.0, True),
+        (x0 + w - 0.7, 110.0, False),
+        (150.0, y0 - 0.3, False),
+        (150.0, y0 - 0.7, True),
+    ]:
+        with pytest.raises(NoObjectError) as err:
+            part_at(scene, x, y)
+        assert ("were looked for only in 30,40,180,150" in err.value.detail) is off, (x, y)
