@@ -114,6 +114,7 @@ MODULE_TESTS: dict[str, list[str]] = {
         "tests/test_scene_lamp.py",
     ],
     "dualgrasp/_scene/_light.py": [
+        "tests/test_scene_light.py",
         "tests/test_scene_light_edges.py",
         "tests/test_scene_shadow.py",
         "tests/test_scene_evidence.py",

@@ -1,0 +1,101 @@
+"""Light (``dualgrasp._scene._light``) on its own: the background surface, the noise
+estimates and the sure step, on pictures whose truth is known by construction (a
+quadratic light drawn exactly, noise of a given deviation), not square, so that a
+swapped axis or a shifted coordinate gives another answer."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from dualgrasp._scene import flatten_background
+from dualgrasp._scene._light import (
+    _background_residual,
+    _curvature_sigma,
+    _neighbour_sigma,
+    _sure_step,
+    _surface_at,
+)
+
+H, W = 90, 160
+
+
+def _lamp(noise: float = 0.0, seed: int = 0) -> np.ndarray:
+    """A quadratic light, as a float picture: 150 grey levels at the centre, rising 40
+    towards the right, falling 20 towards the bottom, curved in both, with a cross term;
+    plus noise of ``noise`` grey levels."""
+    u = np.arange(W)[None, :] / (W - 1) - 0.5
+    v = np.arange(H)[:, None] / (H - 1) - 0.5
+    light = 150.0 + 40.0 * u - 20.0 * v + 30.0 * u * u + 16.0 * u * v - 24.0 * v * v
+    return light + np.random.default_rng(seed).normal(0.0, noise, (H, W)) if noise else light
+
+
+def test_the_background_surface_is_the_light_at_every_pixel() -> None:
+    """Fitted from the border of a picture that is all background (a quadratic light,
+    rounded to integer levels), the surface evaluated at any pixel is that light there
+    within the rounding (half a grey level), in the picture's own coordinates."""
+    light = _lamp()
+    img = np.rint(light).astype(np.uint8)
+    model = _background_residual(img, True)
+    assert model is not None
+    coef, size, _ = model
+    rows, cols = np.mgrid[0:H, 0:W]
+    surface = _surface_at(coef, size, rows.ravel(), cols.ravel()).reshape(H, W)
+    assert np.abs(surface - light).max() <= 0.6
+
+
+def test_flattening_removes_the_light_and_keeps_the_part() -> None:
+    """A dark 30 x 20 px part (60 grey levels below the light) under the quadratic light
+    with noise of 1.5 grey levels: flattened, every pixel is the picture less the light
+    plus the light's mean (within the fit's error and the rounding), and the threshold
+    separates the part."""
+    picture = _lamp(1.5)
+    picture[30:50, 100:130] -= 60.0
+    img = np.clip(np.rint(picture), 0, 255).astype(np.uint8)
+    flat, level, flattened = flatten_background(img)
+    assert flattened
+    part = np.zeros((H, W), bool)
+    part[30:50, 100:130] = True
+    want = img.astype(float) - _lamp() + float(_lamp().mean())
+    assert np.abs(flat.astype(float) - want).max() <= 1.5
+    assert np.array_equal(flat <= level, part)
+
+
+@pytest.mark.parametrize("shape", [(3, 40), (40, 3), (12, 30)])
+def test_curvature_noise_is_read_from_three_samples_across(shape: tuple[int, int]) -> None:
+    """Second differences need three samples: a grid of 3 rows (or columns) of noise of
+    4 grey levels on a lamp's slope reads about 4 (not 0, "no estimate")."""
+    rng = np.random.default_rng(1)
+    rows, cols = np.mgrid[0 : shape[0], 0 : shape[1]]
+    samples = 100.0 + 3.0 * cols + 2.0 * rows + rng.normal(0.0, 4.0, shape)
+    assert _curvature_sigma(samples) == pytest.approx(4.0, rel=0.25)
+    assert _curvature_sigma(samples[:2, :2]) == 0.0
+
+
+def test_neighbour_noise_is_blind_to_a_lamps_slope() -> None:
+    """Neighbour differences on a steep lamp (10 grey levels a sample along rows and
+    down columns) with noise of 2: the noise read is 2, the slope taken out by the
+    differences' median."""
+    rng = np.random.default_rng(2)
+    rows, cols = np.mgrid[0:40, 0:60]
+    samples = 10.0 * cols + 10.0 * rows + rng.normal(0.0, 2.0, (40, 60))
+    assert _neighbour_sigma(samples) == pytest.approx(2.0, rel=0.15)
+    # Integer levels of noise 0.5 (a spread of 0.58 once rounded): most differences are
+    # the slope exactly, the median absolute deviation is 0, and the spread of those
+    # within a few levels of the slope is the noise.
+    rounded = np.rint(10.0 * cols + 10.0 * rows + rng.normal(0.0, 0.5, (40, 60)))
+    assert _neighbour_sigma(rounded) == pytest.approx(math.sqrt(0.25 + 1 / 12), rel=0.15)
+
+
+def test_the_sure_step_is_read_from_the_background_samples_alone() -> None:
+    """The threshold's distance from the background's level (the median of the samples
+    every ``SURE_GRID`` px outside the objects), at least ``floor``: with a single
+    background sample it is that sample's; with none, infinite."""
+    picture = np.full((16, 16), 50, np.uint8)
+    picture[0, 0] = 200  # the one background sample, on the grid
+    objects = np.ones((16, 16), bool)
+    objects[0, 0] = False
+    assert _sure_step(picture, objects, 120.0, 5.0) == pytest.approx(79.5)
+    assert _sure_step(picture, np.ones((16, 16), bool), 120.0, 5.0) == math.inf
