@@ -106,6 +106,7 @@ MODULE_TESTS: dict[str, list[str]] = {
         "tests/test_scene.py::belt",
     ],
     "dualgrasp/_scene/_find.py": [
+        "tests/test_scene_find.py",
         *_SCENE_FOCUSED,
         "tests/test_scene_split.py",
         "tests/test_scene_evidence.py",

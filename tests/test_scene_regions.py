@@ -50,17 +50,17 @@ def test_a_0_1_mask_is_part_on_its_ones() -> None:
 
 def test_fill_specks_gives_a_region_its_pinholes_and_measures_it_again() -> None:
     """A 40 x 25 px plate off the origin with two pinholes (1 and 4 px, below ``limit``)
-    near one end and a bore of 36 px (not below it): the pinholes become the plate's, the
-    bore stays a hole; its area and centre of mass are then the filled plate's, as numpy
-    counts them."""
+    near one end and a bore of 36 px, exactly ``limit`` (not below it): the pinholes
+    become the plate's, the bore stays a hole; its area and centre of mass are then the
+    filled plate's, as numpy counts them."""
     objects = np.zeros((80, 100), bool)
     objects[30:55, 20:60] = True
     objects[33, 24] = False  # pinholes
     objects[40:42, 26:28] = False
     objects[36:42, 45:51] = False  # a bore of 36 px
-    _, labels, stats, centroids, kept = _regions(objects, 30)
+    _, labels, stats, centroids, kept = _regions(objects, 36)
     (k,) = kept
-    _fill_specks(labels, stats, centroids, k, 30)
+    _fill_specks(labels, stats, centroids, k, 36)
     filled = objects.copy()
     filled[33, 24] = True
     filled[40:42, 26:28] = True
