@@ -40,14 +40,10 @@ def test_a_mask_of_another_size_is_refused() -> None:
             find_parts(img, mask=mask)
 
 
-def test_touching_parts_are_checked_on_the_whole_region() -> None:
-    """Two touching discs (radius 34 px above, 40 below, dark on light), with
-    ``min_area`` the upper piece's area after the cut: refused as touching, which needs
-    the upper disc's top row in the window the check looks at (its pieces 1 px smaller
-    would be below ``min_area``)."""
-    img = np.full((240, 200), 200, np.uint8)
-    cv2.circle(img, (100, 60), 34, 40, -1)
-    cv2.circle(img, (100, 133), 40, 40, -1)
+def _upper_piece(img: np.ndarray) -> int:
+    """The area of the smaller piece of the dark region of ``img`` cut along the chord
+    between its outline's two deepest concavities (2 px wide, 4-connected pieces), as
+    ``_touching`` cuts it."""
     mask = (img < 128).astype(np.uint8)
     outline = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)[0][0]
     defects = cv2.convexityDefects(outline, cv2.convexHull(outline, returnPoints=False))
@@ -57,7 +53,20 @@ def test_touching_parts_are_checked_on_the_whole_region() -> None:
     cut = mask.copy()
     cv2.line(cut, a, b, 0, 2)
     _, labels = cv2.connectedComponents(cut, connectivity=4)
-    upper = int(np.sort(np.bincount(labels.ravel())[1:])[-2])
+    return int(np.sort(np.bincount(labels.ravel())[1:])[-2])
+
+
+@pytest.mark.parametrize("top", [60, 24])
+def test_touching_parts_are_checked_on_the_whole_region(top: int) -> None:
+    """Two touching discs (radius 34 px above, 40 below, dark on light; the upper one
+    fully in view, or cut by the picture's top edge), with ``min_area`` the upper
+    piece's area after the cut: refused as touching, which needs the upper disc's top
+    row in the window the check looks at (its piece 1 px smaller would be below
+    ``min_area``)."""
+    img = np.full((240, 200), 200, np.uint8)
+    cv2.circle(img, (100, top), 34, 40, -1)
+    cv2.circle(img, (100, top + 73), 40, 40, -1)
+    upper = _upper_piece(img)
     (part,) = find_parts(img, min_area=upper).parts
     assert part.not_a_part is not None and part.not_a_part.startswith(TOUCHING)
     (part,) = find_parts(img, min_area=upper + 1).parts
