@@ -99,3 +99,19 @@ def test_the_sure_step_is_read_from_the_background_samples_alone() -> None:
     objects[0, 0] = False
     assert _sure_step(picture, objects, 120.0, 5.0) == pytest.approx(79.5)
     assert _sure_step(picture, np.ones((16, 16), bool), 120.0, 5.0) == math.inf
+
+
+def test_a_background_fit_needs_four_samples_per_unknown() -> None:
+    """The surface has six unknowns, fitted from 4 background samples each at least: a
+    48 x 32 px picture sampled every 8 px has 24 samples; with a dark part between them
+    all 24 are background and the light is fitted; one of them dark too (23), it is
+    not."""
+    from dualgrasp._image import _otsu
+    from dualgrasp._scene._light import _fit_background
+
+    img = np.rint(150.0 + np.arange(48)[None, :] + 0.5 * np.arange(32)[:, None])
+    img = np.broadcast_to(img, (32, 48)).astype(np.uint8).copy()
+    img[9:15, 9:23] = 40  # the part, off the sampled rows and columns
+    assert _fit_background(img, None, _otsu(img)) is not None
+    img[16, 16] = 40  # a sample of the part
+    assert _fit_background(img, None, _otsu(img)) is None
