@@ -10,7 +10,7 @@ import math
 import numpy as np
 import pytest
 
-from dualgrasp._scene import flatten_background
+from dualgrasp._scene import find_parts, flatten_background
 from dualgrasp._scene._light import (
     _background_residual,
     _curvature_sigma,
@@ -115,3 +115,20 @@ def test_a_background_fit_needs_four_samples_per_unknown() -> None:
     assert _fit_background(img, None, _otsu(img)) is not None
     img[16, 16] = 40  # a sample of the part
     assert _fit_background(img, None, _otsu(img)) is None
+
+
+@pytest.mark.parametrize("height", [160, 161])
+def test_a_small_part_in_noise_stands_out_of_the_smoothed_picture(height: int) -> None:
+    """A 14 x 14 px part 45 grey levels dark in noise of 8 (Otsu's threshold splits the
+    noise): found in the smoothed picture, where it is; also when the picture's height
+    leaves one row beyond the last sampled one (161 = 20 x 8 + 1), the background read
+    on the fit's own grid."""
+    rng = np.random.default_rng(0)
+    img = np.clip(120 + rng.normal(0, 8, (height, 200)), 0, 255)
+    img[70:84, 90:104] -= 45
+    scene = find_parts(img.astype(np.uint8))
+    assert scene.smoothed
+    (part,) = scene.parts
+    x, y, w, h = part.bbox
+    assert abs(x - 90) <= 1 and abs(y - 70) <= 1 and abs(w - 14) <= 2 and abs(h - 14) <= 2
+    assert part.center_of_mass == pytest.approx((96.5, 76.5), abs=1.0)
