@@ -74,6 +74,17 @@ def test_curvature_noise_is_read_from_three_samples_across(shape: tuple[int, int
     assert _curvature_sigma(samples[:2, :2]) == 0.0
 
 
+def test_curvature_noise_on_integer_levels_of_a_curved_light() -> None:
+    """Integer levels of noise 0.3 (its spread once rounded 0.42) on a light curved by 4 grey levels
+    a sample squared (second differences of 4 along rows and columns): most second
+    differences are 4 exactly, their median absolute deviation 0, and the spread of those
+    within a few levels of their median reads the noise (0.29 here), not 0."""
+    rng = np.random.default_rng(3)
+    rows, cols = np.mgrid[0:40, 0:60]
+    samples = np.rint(2.0 * cols * cols + 2.0 * rows * rows + rng.normal(0.0, 0.3, (40, 60)))
+    assert 0.2 <= _curvature_sigma(samples) <= 0.45
+
+
 def test_neighbour_noise_is_blind_to_a_lamps_slope() -> None:
     """Neighbour differences on a steep lamp (10 grey levels a sample along rows and
     down columns) with noise of 2: the noise read is 2, the slope taken out by the
