@@ -128,17 +128,21 @@ def test_a_background_fit_needs_four_samples_per_unknown() -> None:
     assert _fit_background(img, None, _otsu(img)) is None
 
 
-@pytest.mark.parametrize("height", [160, 161])
-def test_a_small_part_in_noise_stands_out_of_the_smoothed_picture(height: int) -> None:
+@pytest.mark.parametrize(("height", "dtype"), [(160, np.uint8), (161, np.uint8), (160, np.uint16)])
+def test_a_small_part_in_noise_stands_out_of_the_smoothed_picture(
+    height: int, dtype: type[np.unsignedinteger]
+) -> None:
     """A 14 x 14 px part 45 grey levels dark in noise of 8 (Otsu's threshold splits the
     noise): found in the smoothed picture, where it is; also when the picture's height
     leaves one row beyond the last sampled one (161 = 20 x 8 + 1), the background read
-    on the fit's own grid."""
+    on the fit's own grid; and in 16 bits (the levels times 257), the smoothed picture
+    in 16 bits too."""
     rng = np.random.default_rng(0)
     img = np.clip(120 + rng.normal(0, 8, (height, 200)), 0, 255)
     img[70:84, 90:104] -= 45
-    scene = find_parts(img.astype(np.uint8))
-    assert scene.smoothed
+    scale = 257 if dtype == np.uint16 else 1
+    scene = find_parts(np.rint(img * scale).astype(dtype))
+    assert scene.smoothed and scene.edges.dtype == dtype
     (part,) = scene.parts
     x, y, w, h = part.bbox
     assert abs(x - 90) <= 1 and abs(y - 70) <= 1 and abs(w - 14) <= 2 and abs(h - 14) <= 2
