@@ -10,6 +10,7 @@ import pytest
 from dualgrasp import DualGraspError, InvalidParameterError
 from dualgrasp._scene import find_parts, work_area
 from dualgrasp._scene._split import TOUCHING
+from tests.scenes import camera_png
 
 
 @pytest.mark.parametrize(
@@ -71,3 +72,18 @@ def test_touching_parts_are_checked_on_the_whole_region(top: int) -> None:
     assert part.not_a_part is not None and part.not_a_part.startswith(TOUCHING)
     (part,) = find_parts(img, min_area=upper + 1).parts
     assert part.not_a_part is None
+
+
+def test_a_mark_on_a_plate_near_the_work_areas_edge_is_no_part() -> None:
+    """A dark bar (grey 40) on a plate (grey 150, in the table's class at Otsu's threshold)
+    on a table (grey 200); in the work area the plate starts 4 px from its left edge and
+    the bar 7 px, closer than the ring read around the bar reaches (8 px): the bar's
+    carrier, the plate, is found all the same (the ring clipped to the work area), and
+    the bar is no part."""
+    img = np.full((240, 320), 200.0)
+    img[60:160, 20:110] = 150.0  # the plate
+    img[80:140, 24:54] = 40.0  # the bar
+    grey = cv2.imdecode(np.frombuffer(camera_png(img, 0), np.uint8), cv2.IMREAD_GRAYSCALE)
+    (bar,) = find_parts(grey, roi=(16, 10, 280, 220)).parts
+    assert bar.bbox[0] - 16 < 8
+    assert bar.not_a_part is not None and "surrounds it" in bar.not_a_part
