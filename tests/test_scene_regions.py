@@ -106,3 +106,38 @@ def test_the_surround_is_read_against_the_background_surface_where_it_lies() -> 
     _, labels, stats, _, kept = _regions(img < 80, 100)
     (k,) = kept
     assert _surround_share(img, labels, stats, k, model) == pytest.approx(1.0, abs=0.01)
+
+
+def test_a_pixel_of_a_region_is_the_regions() -> None:
+    """``_a_pixel`` finds a pixel of the region in its box, also when the box's first
+    pixels are not the region's (an L whose top left is another region's and the
+    background)."""
+    from dualgrasp._scene._regions import _a_pixel
+
+    objects = np.zeros((40, 50), bool)
+    objects[10:30, 30:35] = True  # the L's stem
+    objects[25:30, 12:30] = True  # its foot
+    objects[10:14, 12:16] = True  # another region in the L's box
+    _, labels, stats, _, kept = _regions(objects, 1)
+    for k in kept:
+        row, col = _a_pixel(labels, stats, k)
+        assert labels[row, col] == k
+
+
+def test_the_edge_evidence_of_a_16_bit_picture_is_the_8_bit_ones() -> None:
+    """The same picture in 16 bits (levels times 257): every region's edge evidence as in
+    8 bits (the share on an edge the same, the step 257 times the 8-bit one)."""
+    from dualgrasp._scene._regions import _edge_evidence
+
+    img = np.full((80, 120), 200, np.uint8)
+    img[20:50, 30:70] = 60
+    img[55:70, 80:110] = 90
+    objects = img < 128
+    _, labels, stats, _, kept = _regions(objects, 30)
+    for k in kept:
+        share8, step8 = _edge_evidence(img, labels, stats, k, 30, 3.0)
+        share16, step16 = _edge_evidence(
+            img.astype(np.uint16) * 257, labels, stats, k, 30, 3.0 * 257
+        )
+        assert share16 == share8
+        assert step8 is not None and step16 == pytest.approx(257 * step8)
