@@ -141,3 +141,25 @@ def test_the_edge_evidence_of_a_16_bit_picture_is_the_8_bit_ones() -> None:
         )
         assert share16 == share8
         assert step8 is not None and step16 == pytest.approx(257 * step8)
+
+
+def test_the_surround_ring_reaches_8_px_each_way_and_no_farther() -> None:
+    """A dark square on a flat table, dark bars 9 px from it on its four sides (just
+    beyond ``SURROUND_BAND``'s 8 px): the ring around the square, 3 to 8 px out on every
+    side alike, is all the table's (share 1)."""
+    from dualgrasp._scene._light import _background_residual
+    from dualgrasp._scene._regions import SURROUND_BAND, _surround_share
+
+    assert SURROUND_BAND == (3, 8)
+    rng = np.random.default_rng(4)
+    img = np.clip(200 + rng.normal(0, 1.0, (100, 160)), 0, 255).astype(np.uint8)
+    img[40:60, 60:80] = 60  # the square, x 60 to 79
+    img[30:70, 45:52] = 60  # a bar ending at x 51: 9 px left of the square
+    img[30:70, 88:95] = 60  # a bar from x 88: 9 px right of it
+    img[25:32, 55:85] = 60  # a bar ending at y 31: 9 px above the square (y 40 to 59)
+    img[68:75, 55:85] = 60  # a bar from y 68: 9 px below it
+    model = _background_residual(img, True)
+    assert model is not None
+    _, labels, stats, _, _ = _regions(img < 128, 50)
+    k = int(labels[50, 70])
+    assert _surround_share(img, labels, stats, k, model) == 1.0
