@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from fractions import Fraction
+from typing import Any
 
 import cv2
 import numpy as np
@@ -725,3 +726,36 @@ def test_grid_lists_an_edge_in_every_cell_it_crosses() -> None:
     # The same across a row line.
     a2, b2 = a[:, ::-1].copy(), b[:, ::-1].copy()
     assert _boundary._grid_crossing(a2, b2, ids, 4, np.zeros(2), 2.0, 1.0, 0) == (0, 2)
+
+
+def test_the_grid_starts_from_cells_of_the_mean_edge_length(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """The grid's first cells are as long as the mean edge (not the whole box, which
+    would need level after level of refinement to separate anything, down to the pair
+    by pair test past _MAX_DEPTH): a 10,000-edge spiral (the grid forced by a sweep
+    budget of nothing) is separated with one refinement at most, where its centre
+    crowds, no cell left to the pair by pair test, and found simple."""
+    monkeypatch.setattr(_boundary, "_SWEEP_PAIRS_PER_EDGE", 0)
+    th = np.linspace(0, 60 * np.pi, 5000)
+    r = 1 + th
+    spiral = np.vstack(
+        (
+            np.column_stack((r * np.cos(th), r * np.sin(th))),
+            np.column_stack(((r - 0.5) * np.cos(th), (r - 0.5) * np.sin(th)))[::-1],
+        )
+    )
+    depths: list[int] = []
+    grid = _boundary._grid_crossing
+
+    def record(*args: Any) -> tuple[int, int] | None:
+        depths.append(args[-1])
+        return grid(*args)
+
+    def no_brute(*args: Any) -> tuple[int, int] | None:
+        raise AssertionError("a cell of the spiral was tested pair by pair")
+
+    monkeypatch.setattr(_boundary, "_grid_crossing", record)
+    monkeypatch.setattr(_boundary, "_brute_crossing", no_brute)
+    assert _boundary._first_crossing(spiral) is None
+    assert depths and max(depths) <= 1, depths

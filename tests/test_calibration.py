@@ -448,3 +448,37 @@ def test_a_board_calibrations_note_is_the_callers_or_says_what_board() -> None:
     assert given["note"] == "cell 3, camera B"
     default = dg.calibrate_chessboard(png, (9, 6), 20.0)
     assert default["note"].startswith("chessboard 9x6 inner corners, 20 mm squares")
+
+
+@pytest.mark.parametrize("shape", [(1, 3000), (3000, 1)])
+def test_a_picture_far_longer_than_wide_has_no_board_and_no_opencv_error(
+    shape: tuple[int, int],
+) -> None:
+    """A 3000 x 1 px picture (and 1 x 3000) is reduced for the board search to 1024 px
+    along its length and, its width rounding to 0, to at least 1 px across: the search
+    then finds no board (a ``NoChessboardError``, the service's 422), never an OpenCV
+    error on an empty copy (a 500)."""
+    png = bytes(cv2.imencode(".png", np.full(shape, 128, np.uint8))[1].tobytes())
+    with pytest.raises(dg.NoChessboardError):
+        dg.calibrate_chessboard(png, (9, 6), 20.0)
+
+
+def test_a_picture_within_the_search_size_is_searched_as_it_is(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """A picture whose longer side is at most DETECT_SIDE is searched and refined as it
+    is: no copy resampled at scale 1 (a copy of the picture for nothing, and its corners
+    moved through float32 rounding before the refinement)."""
+    from dualgrasp import _chessboard
+
+    grey = cv2.imdecode(np.frombuffer(scenes.render_chessboard(), np.uint8), cv2.IMREAD_GRAYSCALE)
+    side = _chessboard.DETECT_SIDE
+    small = cv2.resize(grey, (side, side * 3 // 4), interpolation=cv2.INTER_AREA)
+    png = bytes(cv2.imencode(".png", small)[1].tobytes())
+
+    def no_resize(*args: object, **kwargs: object) -> None:
+        raise AssertionError("a picture within DETECT_SIDE was resampled")
+
+    monkeypatch.setattr(_chessboard.cv2, "resize", no_resize)
+    doc = dg.calibrate_chessboard(png, (9, 6), 20.0)
+    assert doc["image_size"] == [side, side * 3 // 4]

@@ -230,6 +230,28 @@ def test_single_group_closure_signs_are_exact_near_singular_triples() -> None:
     assert np.array_equal(det_sign(triples[:, 0], triples[:, 1], triples[:, 2]), want)
 
 
+def test_closure_signs_are_exact_when_one_product_overflows() -> None:
+    """A product of the determinant that overflows (``1e200 * 1e200``, scaled back by a
+    ``1e-300`` factor) makes the float value infinite, of the wrong sign here (exactly
+    ``1e100 - 1e101 < 0``): only the error bound's own matching term, infinite too, sends
+    it to the exact path. Each of the bound's six products in turn is the overflowing
+    one (cyclic shifts of the coordinates keep the determinant, swapping ``b`` and ``c``
+    negates it): a bound that misses or misplaces any one of them trusts the infinity."""
+    from dualgrasp._closure import _det_sign_of
+
+    base = np.array([[1.0, 0.0, 1e-300], [1e200, 0.0, 1e-99], [0.0, 1e200, 0.0]])
+    triples = []
+    for shift in range(3):
+        a, b, c = np.roll(base, shift, axis=1)
+        triples += [(a, b, c), (a, c, b)]
+    want = [det_sign_reference(*t) for t in triples]
+    assert want == [-1, 1] * 3
+    got = [_det_sign_of(*(tuple(float(v) for v in row) for row in t)) for t in triples]
+    assert got == want
+    stacked = np.array(triples)
+    assert det_sign(stacked[:, 0], stacked[:, 1], stacked[:, 2]).tolist() == want
+
+
 def test_a_face_whose_normal_underflows_is_degenerate() -> None:
     """Three wrenches 1e-160 apart span a face whose normal's length squares to below the
     smallest double (0 computed): it is a degenerate face, distance 0, not its normal's

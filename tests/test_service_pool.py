@@ -82,6 +82,38 @@ async def test_a_job_larger_than_the_pipes_buffer_crosses_whole() -> None:
         await pool.close(5)
 
 
+async def test_a_large_body_is_paced_by_the_pipe_not_buffered_whole(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """A 6 MiB upload crosses to the worker piece by piece, each piece waiting for the
+    pipe to take the last (``drain``): the transport never holds more than a piece of
+    it beyond its own high-water mark, not a second copy of the whole body (the memory
+    bound of ``DUALGRASP_MAX_INFLIGHT_BYTES`` counts each body once)."""
+    from service import pool as pool_module
+
+    held: list[int] = []
+    write = asyncio.StreamWriter.write
+
+    def record(self: asyncio.StreamWriter, data: Any) -> None:
+        write(self, data)
+        held.append(self.transport.get_write_buffer_size())
+
+    monkeypatch.setattr(asyncio.StreamWriter, "write", record)
+    points = ellipse_boundary(a=70.0, b=45.0)
+    padded = Job("boundary", b'{"boundary": ' + b" " * (6 << 20) + json.dumps(points).encode()
+                 + b"}", {}, None, "json", False, 10**9, 10**8)  # fmt: skip
+    pool = WorkerPool(1, queue_size=4, timeout_s=60)
+    await pool.start()
+    try:
+        reply = await pool.run(padded)
+        assert reply.ok, (reply.code, reply.detail)
+    finally:
+        await pool.close(5)
+    piece = pool_module._PIECE_BYTES
+    assert len(held) >= (6 << 20) // piece  # the body went through the recorded writer
+    assert max(held) <= 2 * piece, max(held)
+
+
 async def test_a_pool_whose_workers_cannot_start_fails_start_and_leaves_nothing() -> None:
     pool = WorkerPool(2, queue_size=4, timeout_s=5, startup_timeout_s=20, target=exiting_worker)
     with pytest.raises(RuntimeError, match="no worker"):
