@@ -669,3 +669,38 @@ def test_a_grasp_below_the_floor_is_not_blamed_on_the_reach() -> None:
     r = plan_grasp_from_image(_ellipse_png(), GraspParams(min_quality=0.9, max_span=1000.0))
     assert not r.found and r.reason_code == free.reason_code
     assert r.reason_code in ("below_quality_floor", "no_force_closure")
+
+
+def _segment_distance_reference(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
+    """Distance from ``p`` to the segment ``ab``: to the line through it (the cross
+    product's area over the base) where the foot falls between the ends, else to the
+    nearer end (no clipped projection, as the library computes it)."""
+    d = b - a
+    if np.dot(p - a, d) >= 0 and np.dot(p - b, -d) >= 0 and np.dot(d, d) > 0:
+        return float(np.linalg.norm(np.cross(p - a, d)) / np.linalg.norm(d))
+    return float(min(np.linalg.norm(p - a), np.linalg.norm(p - b)))
+
+
+def test_a_subsample_covers_its_chain_by_the_distance_to_its_segments() -> None:
+    """A region's coarse subset (about ``pieces + 1`` evenly spaced points, both ends
+    kept) comes with the largest distance of any point of the chain from the segment
+    between the kept points about it: that distance, to the segment and not to its line
+    (a point beyond a kept end is as far as that end), nor to the segment's first end,
+    on random-walk chains of short steps (segments shorter than 1, as wrenches' are) and
+    of long ones, turning back on themselves."""
+    from dualgrasp._regions import _subsample
+
+    rng = np.random.default_rng(22)
+    for _ in range(40):
+        n = int(rng.integers(3, 40))
+        pieces = int(rng.integers(1, 8))
+        step = 0.05 if rng.random() < 0.5 else 0.8
+        w = np.cumsum(rng.normal(0.0, step, (n, 3)), axis=0)
+        keep, gap = _subsample(w, pieces)
+        assert keep[0] == 0 and keep[-1] == n - 1 and np.all(np.diff(keep) > 0)
+        assert keep.size <= pieces + 2
+        want = 0.0
+        for lo, hi in itertools.pairwise(keep):
+            for i in range(lo, hi + 1):
+                want = max(want, _segment_distance_reference(w[i], w[lo], w[hi]))
+        assert gap == pytest.approx(want, rel=1e-6, abs=1e-9), (n, pieces)

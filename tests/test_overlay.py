@@ -8,6 +8,7 @@ pipeline; the last tests render the real pipeline's results.
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import re
 
 import cv2
@@ -32,6 +33,7 @@ from dualgrasp._overlay import (
     AXIS,
     CONTACT,
     HEADER,
+    LINE,
     NEGATIVE,
     POSITIVE,
     _layout,
@@ -542,3 +544,112 @@ def test_the_chosen_dual_points_are_numbered_radially_outward() -> None:
         ray /= np.hypot(*ray)
         col, row = np.array([u, v]) + 15.0 * ray + (left, HEADER)
         assert near(img, col, row, DOCUMENTED_PALETTE["contact"], 3) >= 3, c.dual
+
+
+def _axis_grey(img: NDArray[np.uint8]) -> NDArray[np.bool_]:
+    """Pixels mostly the axes' grey (anti-aliased text is blended with the white)."""
+    return np.asarray(np.abs(img.astype(int) - np.array(AXIS)).max(axis=2) < 60)
+
+
+def test_the_axes_are_labelled_where_the_documented_layout_puts_them() -> None:
+    """The dual view's axis names and its half-width: "u" 14 px from the panel's right
+    edge, 6 px above the u axis; "v" 6 px right of the v axis, 6 px above the panel's
+    bottom; the view's half-width 40 px left of the view's right border, 15 px below
+    the u axis, and 4 px right of the v axis, 4 px above the view's top border (text
+    baselines). Each is drawn there: its grey strokes match the text written at that
+    place and not one pixel to any side (compared in the text's own box)."""
+    from dualgrasp._overlay import _text
+
+    result = square_result()
+    img = decode(render_overlay(result))
+    layout = _layout(result)
+    side, left = layout.side, layout.left_w + 1
+    panel = img[HEADER : HEADER + side, left : left + side]
+    o_u, o_v, _ = layout.dual_local(0.0, 0.0)
+    hi_u, hi_v, _ = layout.dual_local(layout.view, layout.view)
+    view = f"{layout.view:.3g}"
+    labels = [
+        ("u", (side - 14, round(o_v) - 6)),
+        ("v", (round(o_u) + 6, side - 6)),
+        (view, (round(hi_u) - 40, round(o_v) + 15)),
+        (view, (round(o_u) + 4, round(hi_v) - 4)),
+    ]
+    for text, (x, y) in labels:
+        (w, h), base = cv2.getTextSize(text, cv2.FONT_HERSHEY_SIMPLEX, 0.45, 1)
+        box = (slice(y - h - 3, y + base + 3), slice(x - 3, x + w + 3))
+        seen = _axis_grey(panel[box])
+        misfit = {}
+        for dx, dy in itertools.product((-1, 0, 1), repeat=2):
+            alone = np.full_like(panel, 255)
+            _text(alone, text, (x + dx, y + dy), AXIS)
+            misfit[dx, dy] = int((_axis_grey(alone[box]) ^ seen).sum())
+        best = min(misfit.values())
+        assert misfit[0, 0] == best and sorted(misfit.values())[1] > best + 5, (text, misfit)
+
+
+def _reddish_mask(img: NDArray[np.uint8]) -> NDArray[np.bool_]:
+    a = img.astype(int)
+    return np.asarray((a[..., 2] - a[..., 1]) > 80)
+
+
+def test_the_chosen_dual_points_carry_their_contacts_numbers_1_to_4() -> None:
+    """The k-th contact's dual point is numbered k (1 to 4, as the left panel's contacts
+    are): the red digit beside each ringed point matches the digit k written there
+    better than any other digit (compared away from the ring)."""
+    from dualgrasp._overlay import _label
+
+    result = square_result()
+    img = decode(render_overlay(result))
+    layout = _layout(result)
+    left = layout.left_w + 1
+    o_u, o_v, _ = layout.dual_local(0.0, 0.0)
+    for k, c in enumerate(result.contacts, start=1):
+        u, v, _ = layout.dual_local(*c.dual)
+        ray = np.array([u - o_u, v - o_v])
+        at = np.array([u, v]) + 15.0 * ray / np.hypot(*ray)
+        cx, cy = round(at[0] + left), round(at[1] + HEADER)
+        seen = _reddish_mask(img[cy - 8 : cy + 9, cx - 7 : cx + 8])
+        rows, cols = np.mgrid[cy - 8 : cy + 9, cx - 7 : cx + 8]
+        off_ring = np.hypot(cols - (u + left), rows - (v + HEADER)) > 10.5
+        misfit = {}
+        for digit in "0123456789":
+            alone = np.full((60, 60, 3), 255, np.uint8)
+            _label(alone, digit, (30 + at[0] - round(at[0]), 30 + at[1] - round(at[1])))
+            drawn = _reddish_mask(alone[22:39, 23:38])
+            misfit[digit] = int(((drawn ^ seen) & off_ring).sum())
+        assert min(misfit, key=lambda d: misfit[d]) == str(k), (k, misfit)
+
+
+def test_the_centre_of_mass_is_a_black_cross_16_px_across() -> None:
+    """The centre of mass is marked by a black cross, each arm 7 px from the centre plus
+    its 2 px stroke's round end (16 px across in all), on a white halo: black exactly
+    within 8 px of the centre along its row and its column."""
+    result = square_result()
+    img = decode(render_overlay(result))
+    col, row = (round(v) for v in _layout(result).left_to_canvas(*result.center_of_mass))
+    along_row = img[row, col - 12 : col + 13].max(axis=1)
+    along_col = img[row - 12 : row + 13, col].max(axis=1)
+    black = np.abs(np.arange(-12, 13)) <= 8
+    for line in (along_row, along_col):
+        assert ((line < 60) == black).all(), line.tolist()
+
+
+def test_the_legend_entries_stand_apart() -> None:
+    """Each legend entry (symbol, then its label) is followed by a blank gap before the
+    next one on its row, wider than any space between the words of a label: in every
+    legend row, the blank stretches of 12 px or more between its first and last ink
+    are exactly one fewer than its entries."""
+    result = square_result()
+    img = decode(render_overlay(result))
+    layout = _layout(result)
+    y = HEADER + layout.body_h + LINE - 4 + LINE * len(layout.summary)
+    assert len(layout.legend_rows) >= 1
+    for row in layout.legend_rows:
+        band = img[y - 13 : y + 5]
+        ink = (band.astype(int) < 200).any(axis=2).any(axis=0)
+        cols = np.flatnonzero(ink)
+        blank = ~ink[cols[0] : cols[-1] + 1]
+        edges = np.flatnonzero(np.diff(np.r_[0, blank.astype(int), 0]))
+        runs = edges[1::2] - edges[::2]
+        assert int((runs >= 12).sum()) == len(row) - 1, (row, runs.tolist())
+        y += LINE
