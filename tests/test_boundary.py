@@ -759,3 +759,60 @@ def test_the_grid_starts_from_cells_of_the_mean_edge_length(
     monkeypatch.setattr(_boundary, "_brute_crossing", no_brute)
     assert _boundary._first_crossing(spiral) is None
     assert depths and max(depths) <= 1, depths
+
+
+@pytest.mark.parametrize(
+    ("points", "distinct"),
+    [([(2.0, 3.0), (2.0, 3.0)], 1), ([(2.0, 3.0), (5.0, 3.0)], 2), ([(2.0, 3.0)], 1)],
+)
+def test_too_few_points_are_counted_after_their_repeats(
+    points: list[tuple[float, float]], distinct: int
+) -> None:
+    """The refusal of a boundary of fewer than 3 points counts its distinct points, as
+    its message says ("after dropping consecutive repeats"): two equal points are one,
+    however few were given."""
+    with pytest.raises(InvalidBoundaryError, match=f"distinct points, got {distinct} "):
+        boundary_from_points(points)
+
+
+def test_the_angle_sweeps_arcs_cover_every_direction_of_their_edges() -> None:
+    """Each edge's arc of directions, seen from the vertices' mean (``_angle_intervals``,
+    arcs across the branch cut listed twice), holds the direction of every point along
+    the edge: checked at 33 points of each edge of random polygons about and away from
+    their mean, short and long edges, turning either way."""
+    rng = np.random.default_rng(22)
+    wholes = 0
+    # The first polygon's first edge runs through its vertices' mean (the origin).
+    polygons = [np.array([(-2.0, 0.0), (2.0, 0.0), (1.0, 3.0), (-1.0, -3.0)])]
+    for _ in range(20):
+        m = int(rng.integers(5, 40))
+        scale = rng.uniform(0.5, 50.0)
+        polygons.append(rng.normal(0.0, 1.0, (m, 2)) * scale + rng.normal(0, 20, 2))
+    for p in polygons:
+        m = p.shape[0]
+        a, b = p, np.roll(p, -1, axis=0)
+        lo, hi, edge = _boundary._angle_intervals(a, b)
+        c = a.mean(axis=0)
+        t = np.linspace(0.0, 1.0, 33)[:, None]
+        for k in range(m):
+            along = a[k] + t * (b[k] - a[k]) - c
+            ang = np.arctan2(along[:, 1], along[:, 0])
+            arcs = edge == k
+            inside = (ang[:, None] >= lo[arcs] - 1e-12) & (ang[:, None] <= hi[arcs] + 1e-12)
+            # A point on the mean itself has no direction.
+            assert (inside.any(axis=1) | (np.hypot(*along.T) == 0)).all(), (m, k)
+            # ... and no wider than the edge's own turn (its directions turn monotonically),
+            # widened by the 1e-9 rad pad, unless the whole circle is taken: for an edge
+            # passing within 1e-6 of the picture's scale of the mean, or turning by pi.
+            first = int(np.flatnonzero(arcs)[0])
+            turn = abs(float(np.unwrap(ang)[-1] - ang[0]))
+            d = b[k] - a[k]
+            foot = np.clip(-np.dot(a[k] - c, d) / np.dot(d, d), 0.0, 1.0)
+            gap = float(np.hypot(*(a[k] - c + foot * d)))
+            if (lo[first], hi[first]) == (-4.0, 4.0):
+                scale = float(np.abs(np.vstack((a, b)) - c).max())
+                assert gap <= 1e-6 * scale or turn >= math.pi - 1e-6, (m, k)
+            else:
+                assert hi[first] - lo[first] <= turn + 2e-9 + 1e-12, (m, k)
+            wholes += (lo[first], hi[first]) == (-4.0, 4.0)
+    assert wholes >= 1

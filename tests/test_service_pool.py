@@ -357,3 +357,109 @@ async def test_an_idle_worker_that_dies_is_reaped_and_replaced() -> None:
         assert pool.pids() != [pid] and pool.stats().restarts["died"] == 1
     finally:
         await pool.close(5)
+
+
+class _Recorder:
+    """Stands for a Connection: records what ``_send_bytes`` writes."""
+
+    def __init__(self) -> None:
+        self.sent: list[bytes] = []
+
+    def _send(self, data: Any) -> None:
+        self.sent.append(bytes(data) if isinstance(data, bytes) else b"<body>")
+
+
+class _Body:
+    """A body of ``n`` bytes that is never allocated (only its length is read)."""
+
+    def __init__(self, n: int) -> None:
+        self.n = n
+
+    def __len__(self) -> int:
+        return self.n
+
+
+@pytest.mark.parametrize("size", [16385, 0x7FFFFFFF, 0x80000000, 1 << 40])
+def test_a_bodys_length_header_is_the_one_the_workers_connection_reads(size: int) -> None:
+    """The pool frames what it streams to a worker as multiprocessing.connection does
+    (the worker reads it with ``Connection.recv_bytes``): a 4-byte big-endian length up
+    to 2 GiB - 1, beyond it -1 and an 8-byte length. Compared with the standard
+    library's own writer at the boundary and past it (bodies never allocated)."""
+    from multiprocessing.connection import Connection
+
+    from service.pool import _header
+
+    recorder = _Recorder()
+    Connection._send_bytes(recorder, _Body(size))  # type: ignore[arg-type]
+    assert recorder.sent[-1] == b"<body>"
+    assert _header(size) == b"".join(recorder.sent[:-1])
+
+
+async def test_a_worker_whose_pipe_cannot_be_opened_is_logged(
+    monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
+) -> None:
+    """A worker whose pipe cannot be opened as a stream does not start, and the log says
+    which and why (the start then fails as any other)."""
+
+    async def refuse(*args: Any, **kwargs: Any) -> Any:
+        raise OSError("no stream")
+
+    monkeypatch.setattr(asyncio, "open_unix_connection", refuse)
+    pool = WorkerPool(1, queue_size=4, timeout_s=5, startup_timeout_s=20)
+    with caplog.at_level("ERROR", logger="service.pool"), pytest.raises(RuntimeError):
+        await pool.start()
+    await pool.close(1)
+    assert any(
+        "cannot open its pipe as a stream" in r.getMessage() and r.exc_info for r in caplog.records
+    )
+
+
+async def test_a_job_every_pipe_refuses_is_tried_once_more_than_there_are_workers(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """A job the pipe refused was never started, so it is handed to another worker: at
+    most ``size + 1`` tries (here 2: the one worker, then its replacement), then
+    ``worker_lost``."""
+    from service import pool as pool_module
+
+    tries = 0
+
+    async def unsent(self: WorkerPool, worker: Any, job: Job) -> tuple[str, None]:
+        nonlocal tries
+        tries += 1
+        return "unsent", None
+
+    monkeypatch.setattr(pool_module.WorkerPool, "_round_trip", unsent)
+    _record_respawn_delays(monkeypatch)
+    pool = WorkerPool(1, queue_size=4, timeout_s=30)
+    await pool.start()
+    try:
+        with pytest.raises(ProblemError) as info:
+            await pool.run(boundary_job(ellipse_boundary(a=60.0, b=40.0)))
+        assert info.value.code == "worker_lost"
+        assert tries == 2
+    finally:
+        await pool.close(5)
+
+
+async def test_a_worker_assigned_just_as_its_caller_goes_away_is_given_back() -> None:
+    """A waiting request whose worker is handed to it in the same turn of the event loop
+    as its client goes away (the cancellation arrives before the request resumes): the
+    worker is released again, not kept busy for ever by a request that no longer
+    exists. The only worker is taken by hand, handed over, and the waiter cancelled at
+    once."""
+    pool = WorkerPool(1, queue_size=2, timeout_s=30)
+    await pool.start()
+    try:
+        worker = await pool._acquire()
+        caller = asyncio.ensure_future(pool.run(boundary_job(ellipse_boundary())))
+        await wait_for(lambda: pool.stats().waiting == 1, "the request to wait")
+        pool._release(worker)  # the worker is the waiter's now ...
+        caller.cancel()  # ... and its client is gone before it resumes
+        with pytest.raises(asyncio.CancelledError):
+            await caller
+        assert pool.stats().idle == 1 and pool.stats().busy == 0
+        reply = await asyncio.wait_for(pool.run(boundary_job(ellipse_boundary())), 20)
+        assert reply.ok
+    finally:
+        await pool.close(5)
