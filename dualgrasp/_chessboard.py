@@ -74,9 +74,10 @@ def calibrate_chessboard(
     Returns
     -------
     dict
-        ``homography`` (9 numbers, row-major: pixel ``(x, y, 1)`` to the board's plane
-        ``(X, Y, W)`` in mm; origin at the first inner corner OpenCV reports, ``X`` along
-        its row, ``Y`` along its column), ``reprojection_error_px`` (RMS distance in the
+        ``homography`` (9 numbers, row-major, scaled so that the last is exactly 1:
+        pixel ``(x, y, 1)`` to the board's plane ``(X, Y, W)`` in mm; origin at the first
+        inner corner OpenCV reports, ``X`` along its row, ``Y`` along its column),
+        ``reprojection_error_px`` (RMS distance in the
         picture between the detected corners and the board's corners mapped back, px),
         ``board`` (``inner_corners``, ``square_mm``), ``image_size`` ``[width, height]``
         (px: the calibration then refuses pictures of another size, whose pixels are not

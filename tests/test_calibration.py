@@ -482,3 +482,21 @@ def test_a_picture_within_the_search_size_is_searched_as_it_is(
     monkeypatch.setattr(_chessboard.cv2, "resize", no_resize)
     doc = dg.calibrate_chessboard(png, (9, 6), 20.0)
     assert doc["image_size"] == [side, side * 3 // 4]
+
+
+def test_a_board_calibrations_homography_is_scaled_to_a_last_entry_of_1() -> None:
+    """A homography is defined up to scale; the file holds the one whose last entry is
+    exactly 1 (what ``calibration_from_dict`` and a reader of the file expect). OpenCV's
+    own normalisation leaves it 1 - 2^-53 for this board (first inner corner at
+    -90, -45 mm: found by trying origins), which the division by it corrects; the
+    plane's points are the same as with OpenCV's matrix."""
+    png = scenes.render_chessboard(origin=(-90, -45))
+    grey = cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_GRAYSCALE)
+    doc = dg.calibrate_chessboard(png, (9, 6), 20.0)
+    assert doc["homography"][8] == 1.0
+    assert grey.shape[1] > 1024  # found in the reduced copy, refined in the full picture
+    seen = np.array([[400.0, 300.0], [1200.0, 900.0]])
+    plane = dg.calibration_from_dict(doc).to_plane(seen)
+    h = np.array(doc["homography"]).reshape(3, 3) * (1.0 - 2.0**-53)
+    scaled = dict(doc, homography=[float(v) for v in h.ravel()])
+    np.testing.assert_allclose(dg.calibration_from_dict(scaled).to_plane(seen), plane, rtol=1e-12)
