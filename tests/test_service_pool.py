@@ -463,3 +463,28 @@ async def test_a_worker_assigned_just_as_its_caller_goes_away_is_given_back() ->
         assert reply.ok
     finally:
         await pool.close(5)
+
+
+async def test_an_empty_job_on_a_lost_pipe_is_unsent_not_lost() -> None:
+    """A job is "unsent" (never started: another worker may take it) when the pipe is
+    found lost while it is written, also when its body is empty and nothing but length
+    headers goes out (the final ``drain`` is then the only check): not "died", which
+    would answer 503 ``worker_lost`` for a job no worker ever saw. A stand-in pipe whose
+    transport is already lost."""
+    from types import SimpleNamespace
+
+    class LostWriter:
+        def write(self, data: Any) -> None:  # a closing transport drops writes
+            pass
+
+        async def drain(self) -> None:
+            raise ConnectionResetError("Connection lost")
+
+    class EmptyReader:
+        async def readexactly(self, n: int) -> bytes:
+            raise asyncio.IncompleteReadError(b"", n)
+
+    worker = SimpleNamespace(reader=EmptyReader(), writer=LostWriter(), exited=False)
+    pool = WorkerPool(1, queue_size=1, timeout_s=5)
+    empty = Job("image", b"", {}, None, "json", False, 10**9, 10**8)
+    assert await pool._round_trip(worker, empty) == ("unsent", None)  # type: ignore[arg-type]
