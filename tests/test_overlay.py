@@ -653,3 +653,34 @@ def test_the_legend_entries_stand_apart() -> None:
         runs = edges[1::2] - edges[::2]
         assert int((runs >= 12).sum()) == len(row) - 1, (row, runs.tolist())
         y += LINE
+
+
+def test_the_work_area_is_framed_on_its_pixels_outer_edges() -> None:
+    """The work area (``roi``) is framed by a 2 px green line centred on the outer edges
+    of its first and last columns (pixel corners, half a pixel outside their centres):
+    across the frame's left and right sides, the green's weighted centre is there to
+    within 0.05 px, on a panel showing the picture at twice its size."""
+    from dualgrasp._overlay import WORK_AREA
+
+    img = np.full((150, 200), 215, np.uint8)
+    for x, y, w, h in [(30, 30, 50, 36), (110, 25, 44, 44), (60, 90, 70, 40)]:
+        img[y : y + h, x : x + w] = 35
+    ok, buf = cv2.imencode(".png", img)
+    assert ok
+    roi = (12, 9, 176, 131)
+    result = plan_grasp_from_image(
+        buf.tobytes(), GraspParams(objects="all"), roi=roi, keep_image=True
+    )
+    assert result.work_area == roi
+    canvas = decode(render_overlay(result))
+    layout = _layout(result)
+    x, y, w, h = roi
+    row = round(layout.left_to_canvas(x + w / 2, y + h / 2)[1])
+    background = float(canvas[row, 5, 2])  # left of the frame: the lightened picture
+    assert background > 200 and WORK_AREA[2] < 50
+    for edge in (x - 0.5, x + w - 0.5):
+        want = layout.left_to_canvas(edge, y)[0]
+        cols = np.arange(round(want) - 4, round(want) + 5)
+        weight = np.clip(background - canvas[row, cols, 2].astype(float), 0.0, None)
+        assert weight.sum() > 300
+        assert abs(float((cols * weight).sum() / weight.sum()) - want) < 0.05, (edge, want)
