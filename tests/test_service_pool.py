@@ -144,13 +144,19 @@ async def test_repeated_start_failures_fail_waiters_and_report_fatal(
 ) -> None:
     marker = tmp_path / "broken"
     fatal = asyncio.Event()
+    failed_when_fatal: list[int] = []
+
+    def on_fatal() -> None:
+        failed_when_fatal.append(pool.stats().restarts.get("startup_failed", 0))
+        fatal.set()
+
     pool = WorkerPool(
         1,
         queue_size=4,
         timeout_s=5,
         env={"TEST_MARKER": str(marker)},
         target=flaky_worker,
-        on_fatal=fatal.set,
+        on_fatal=on_fatal,
     )
     await pool.start()
     asked = _record_respawn_delays(monkeypatch)
@@ -167,6 +173,8 @@ async def test_repeated_start_failures_fail_waiters_and_report_fatal(
         stats = pool.stats()
         assert stats.idle + stats.busy == 0
         assert stats.restarts.get("startup_failed", 0) >= MAX_START_FAILURES
+        # It gives up at the MAX_START_FAILURES-th failed start in a row, not one later.
+        assert failed_when_fatal == [MAX_START_FAILURES]
         assert not stats.can_take_work
         assert not pool.alive  # /healthz now fails: a supervisor should restart the process
         # The worker that died is replaced at once; each failed start is retried after
