@@ -140,7 +140,7 @@ def _record_respawn_delays(monkeypatch: pytest.MonkeyPatch) -> list[float]:
 
 
 async def test_repeated_start_failures_fail_waiters_and_report_fatal(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
 ) -> None:
     marker = tmp_path / "broken"
     fatal = asyncio.Event()
@@ -173,8 +173,12 @@ async def test_repeated_start_failures_fail_waiters_and_report_fatal(
         stats = pool.stats()
         assert stats.idle + stats.busy == 0
         assert stats.restarts.get("startup_failed", 0) >= MAX_START_FAILURES
-        # It gives up at the MAX_START_FAILURES-th failed start in a row, not one later.
+        # It gives up at the MAX_START_FAILURES-th failed start in a row, not one later,
+        # and says so in the log (the operator's first clue).
         assert failed_when_fatal == [MAX_START_FAILURES]
+        giving_up = [r for r in caplog.records if "giving up" in r.getMessage()]
+        assert [r.levelname for r in giving_up] == ["CRITICAL"]
+        assert giving_up[0].getMessage().startswith(f"{MAX_START_FAILURES} worker starts")
         assert not stats.can_take_work
         assert not pool.alive  # /healthz now fails: a supervisor should restart the process
         # The worker that died is replaced at once; each failed start is retried after
