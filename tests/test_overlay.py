@@ -684,3 +684,25 @@ def test_the_work_area_is_framed_on_its_pixels_outer_edges() -> None:
         weight = np.clip(background - canvas[row, cols, 2].astype(float), 0.0, None)
         assert weight.sum() > 300
         assert abs(float((cols * weight).sum() / weight.sum()) - want) < 0.05, (edge, want)
+
+
+def test_each_parts_id_is_written_above_it_in_dark_text() -> None:
+    """With ``objects="all"`` each part's id is written centred 9 px above its bounding
+    box in dark text: the strokes are found there for every part. (The white halo
+    drawn under the text does not show with opencv-python-headless 5.1: the text's own
+    pass repaints it, see docs/incoming-mut-b.md; not asserted.)"""
+    img = np.full((150, 200), 215, np.uint8)
+    for x, y, w, h in [(20, 20, 50, 36), (110, 15, 44, 44), (60, 90, 70, 40)]:
+        img[y : y + h, x : x + w] = 35
+    ok, buf = cv2.imencode(".png", img)
+    assert ok
+    result = plan_grasp_from_image(buf.tobytes(), GraspParams(objects="all"), keep_image=True)
+    canvas = decode(render_overlay(result))
+    layout = _layout(result)
+    assert len(result.objects) == 3
+    for part in result.objects:
+        bx, by, bw, _ = part.bbox
+        u, v = layout.left_to_canvas(bx + bw / 2, by)
+        col, row = round(u), round(v - 9.0)
+        win = canvas[row - 7 : row + 8, col - 7 : col + 8].astype(int)
+        assert (win.max(axis=2) < 80).sum() >= 10, part.id
