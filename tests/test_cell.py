@@ -704,3 +704,7 @@ def test_a_subsample_covers_its_chain_by_the_distance_to_its_segments() -> None:
             for i in range(lo, hi + 1):
                 want = max(want, _segment_distance_reference(w[i], w[lo], w[hi]))
         assert gap == pytest.approx(want, rel=1e-6, abs=1e-9), (n, pieces)
+    # A chain of one or two points is its own subset, covered at distance 0.
+    for n in (1, 2):
+        keep, gap = _subsample(np.arange(3.0 * n).reshape(n, 3), 4)
+        assert keep.tolist() == list(range(n)) and gap == 0.0
