@@ -706,3 +706,19 @@ def test_each_parts_id_is_written_above_it_in_dark_text() -> None:
         col, row = round(u), round(v - 9.0)
         win = canvas[row - 7 : row + 8, col - 7 : col + 8].astype(int)
         assert (win.max(axis=2) < 80).sum() >= 10, part.id
+
+
+def test_the_cross_conditions_segments_join_the_equal_sign_dual_points() -> None:
+    """For a Cross grasp the dual panel joins the two positive chosen dual points, and
+    the two negative ones, by a red segment (paper 2.2, figure 4): red is found half-way
+    along each, away from the rings and numbers."""
+    result = square_result()
+    assert result.condition == "cross"
+    img = decode(render_overlay(result))
+    layout = _layout(result)
+    left = layout.left_w + 1
+    for sign in (1, -1):
+        ends = [layout.dual_local(*c.dual)[:2] for c in result.contacts if c.sign == sign]
+        assert len(ends) == 2
+        mid = (np.array(ends[0]) + np.array(ends[1])) / 2 + (left, HEADER)
+        assert _reddish(img, mid[0], mid[1], 1) > 0, sign
