@@ -448,3 +448,55 @@ def test_a_board_calibrations_note_is_the_callers_or_says_what_board() -> None:
     assert given["note"] == "cell 3, camera B"
     default = dg.calibrate_chessboard(png, (9, 6), 20.0)
     assert default["note"].startswith("chessboard 9x6 inner corners, 20 mm squares")
+
+
+@pytest.mark.parametrize("shape", [(1, 3000), (3000, 1)])
+def test_a_picture_far_longer_than_wide_has_no_board_and_no_opencv_error(
+    shape: tuple[int, int],
+) -> None:
+    """A 3000 x 1 px picture (and 1 x 3000) is reduced for the board search to 1024 px
+    along its length and, its width rounding to 0, to at least 1 px across: the search
+    then finds no board (a ``NoChessboardError``, the service's 422), never an OpenCV
+    error on an empty copy (a 500)."""
+    png = bytes(cv2.imencode(".png", np.full(shape, 128, np.uint8))[1].tobytes())
+    with pytest.raises(dg.NoChessboardError):
+        dg.calibrate_chessboard(png, (9, 6), 20.0)
+
+
+def test_a_picture_within_the_search_size_is_searched_as_it_is(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """A picture whose longer side is at most DETECT_SIDE is searched and refined as it
+    is: no copy resampled at scale 1 (a copy of the picture for nothing, and its corners
+    moved through float32 rounding before the refinement)."""
+    from dualgrasp import _chessboard
+
+    grey = cv2.imdecode(np.frombuffer(scenes.render_chessboard(), np.uint8), cv2.IMREAD_GRAYSCALE)
+    side = _chessboard.DETECT_SIDE
+    small = cv2.resize(grey, (side, side * 3 // 4), interpolation=cv2.INTER_AREA)
+    png = bytes(cv2.imencode(".png", small)[1].tobytes())
+
+    def no_resize(*args: object, **kwargs: object) -> None:
+        raise AssertionError("a picture within DETECT_SIDE was resampled")
+
+    monkeypatch.setattr(_chessboard.cv2, "resize", no_resize)
+    doc = dg.calibrate_chessboard(png, (9, 6), 20.0)
+    assert doc["image_size"] == [side, side * 3 // 4]
+
+
+def test_a_board_calibrations_homography_is_scaled_to_a_last_entry_of_1() -> None:
+    """A homography is defined up to scale; the file holds the one whose last entry is
+    exactly 1 (what ``calibration_from_dict`` and a reader of the file expect). OpenCV's
+    own normalisation leaves it 1 - 2^-53 for this board (first inner corner at
+    -90, -45 mm: found by trying origins), which the division by it corrects; the
+    plane's points are the same as with OpenCV's matrix."""
+    png = scenes.render_chessboard(origin=(-90, -45))
+    grey = cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_GRAYSCALE)
+    doc = dg.calibrate_chessboard(png, (9, 6), 20.0)
+    assert doc["homography"][8] == 1.0
+    assert grey.shape[1] > 1024  # found in the reduced copy, refined in the full picture
+    seen = np.array([[400.0, 300.0], [1200.0, 900.0]])
+    plane = dg.calibration_from_dict(doc).to_plane(seen)
+    h = np.array(doc["homography"]).reshape(3, 3) * (1.0 - 2.0**-53)
+    scaled = dict(doc, homography=[float(v) for v in h.ravel()])
+    np.testing.assert_allclose(dg.calibration_from_dict(scaled).to_plane(seen), plane, rtol=1e-12)

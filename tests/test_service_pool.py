@@ -82,6 +82,38 @@ async def test_a_job_larger_than_the_pipes_buffer_crosses_whole() -> None:
         await pool.close(5)
 
 
+async def test_a_large_body_is_paced_by_the_pipe_not_buffered_whole(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """A 6 MiB upload crosses to the worker piece by piece, each piece waiting for the
+    pipe to take the last (``drain``): the transport never holds more than a piece of
+    it beyond its own high-water mark, not a second copy of the whole body (the memory
+    bound of ``DUALGRASP_MAX_INFLIGHT_BYTES`` counts each body once)."""
+    from service import pool as pool_module
+
+    held: list[int] = []
+    write = asyncio.StreamWriter.write
+
+    def record(self: asyncio.StreamWriter, data: Any) -> None:
+        write(self, data)
+        held.append(self.transport.get_write_buffer_size())
+
+    monkeypatch.setattr(asyncio.StreamWriter, "write", record)
+    points = ellipse_boundary(a=70.0, b=45.0)
+    padded = Job("boundary", b'{"boundary": ' + b" " * (6 << 20) + json.dumps(points).encode()
+                 + b"}", {}, None, "json", False, 10**9, 10**8)  # fmt: skip
+    pool = WorkerPool(1, queue_size=4, timeout_s=60)
+    await pool.start()
+    try:
+        reply = await pool.run(padded)
+        assert reply.ok, (reply.code, reply.detail)
+    finally:
+        await pool.close(5)
+    piece = pool_module._PIECE_BYTES
+    assert len(held) >= (6 << 20) // piece  # the body went through the recorded writer
+    assert max(held) <= 2 * piece, max(held)
+
+
 async def test_a_pool_whose_workers_cannot_start_fails_start_and_leaves_nothing() -> None:
     pool = WorkerPool(2, queue_size=4, timeout_s=5, startup_timeout_s=20, target=exiting_worker)
     with pytest.raises(RuntimeError, match="no worker"):
@@ -108,17 +140,23 @@ def _record_respawn_delays(monkeypatch: pytest.MonkeyPatch) -> list[float]:
 
 
 async def test_repeated_start_failures_fail_waiters_and_report_fatal(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
 ) -> None:
     marker = tmp_path / "broken"
     fatal = asyncio.Event()
+    failed_when_fatal: list[int] = []
+
+    def on_fatal() -> None:
+        failed_when_fatal.append(pool.stats().restarts.get("startup_failed", 0))
+        fatal.set()
+
     pool = WorkerPool(
         1,
         queue_size=4,
         timeout_s=5,
         env={"TEST_MARKER": str(marker)},
         target=flaky_worker,
-        on_fatal=fatal.set,
+        on_fatal=on_fatal,
     )
     await pool.start()
     asked = _record_respawn_delays(monkeypatch)
@@ -135,6 +173,12 @@ async def test_repeated_start_failures_fail_waiters_and_report_fatal(
         stats = pool.stats()
         assert stats.idle + stats.busy == 0
         assert stats.restarts.get("startup_failed", 0) >= MAX_START_FAILURES
+        # It gives up at the MAX_START_FAILURES-th failed start in a row, not one later,
+        # and says so in the log (the operator's first clue).
+        assert failed_when_fatal == [MAX_START_FAILURES]
+        giving_up = [r for r in caplog.records if "giving up" in r.getMessage()]
+        assert [r.levelname for r in giving_up] == ["CRITICAL"]
+        assert giving_up[0].getMessage().startswith(f"{MAX_START_FAILURES} worker starts")
         assert not stats.can_take_work
         assert not pool.alive  # /healthz now fails: a supervisor should restart the process
         # The worker that died is replaced at once; each failed start is retried after
@@ -325,3 +369,134 @@ async def test_an_idle_worker_that_dies_is_reaped_and_replaced() -> None:
         assert pool.pids() != [pid] and pool.stats().restarts["died"] == 1
     finally:
         await pool.close(5)
+
+
+class _Recorder:
+    """Stands for a Connection: records what ``_send_bytes`` writes."""
+
+    def __init__(self) -> None:
+        self.sent: list[bytes] = []
+
+    def _send(self, data: Any) -> None:
+        self.sent.append(bytes(data) if isinstance(data, bytes) else b"<body>")
+
+
+class _Body:
+    """A body of ``n`` bytes that is never allocated (only its length is read)."""
+
+    def __init__(self, n: int) -> None:
+        self.n = n
+
+    def __len__(self) -> int:
+        return self.n
+
+
+@pytest.mark.parametrize("size", [16385, 0x7FFFFFFF, 0x80000000, 1 << 40])
+def test_a_bodys_length_header_is_the_one_the_workers_connection_reads(size: int) -> None:
+    """The pool frames what it streams to a worker as multiprocessing.connection does
+    (the worker reads it with ``Connection.recv_bytes``): a 4-byte big-endian length up
+    to 2 GiB - 1, beyond it -1 and an 8-byte length. Compared with the standard
+    library's own writer at the boundary and past it (bodies never allocated)."""
+    from multiprocessing.connection import Connection
+
+    from service.pool import _header
+
+    recorder = _Recorder()
+    Connection._send_bytes(recorder, _Body(size))  # type: ignore[arg-type]
+    assert recorder.sent[-1] == b"<body>"
+    assert _header(size) == b"".join(recorder.sent[:-1])
+
+
+async def test_a_worker_whose_pipe_cannot_be_opened_is_logged(
+    monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
+) -> None:
+    """A worker whose pipe cannot be opened as a stream does not start, and the log says
+    which and why (the start then fails as any other)."""
+
+    async def refuse(*args: Any, **kwargs: Any) -> Any:
+        raise OSError("no stream")
+
+    monkeypatch.setattr(asyncio, "open_unix_connection", refuse)
+    pool = WorkerPool(1, queue_size=4, timeout_s=5, startup_timeout_s=20)
+    with caplog.at_level("ERROR", logger="service.pool"), pytest.raises(RuntimeError):
+        await pool.start()
+    await pool.close(1)
+    assert any(
+        "cannot open its pipe as a stream" in r.getMessage() and r.exc_info for r in caplog.records
+    )
+
+
+async def test_a_job_every_pipe_refuses_is_tried_once_more_than_there_are_workers(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """A job the pipe refused was never started, so it is handed to another worker: at
+    most ``size + 1`` tries (here 2: the one worker, then its replacement), then
+    ``worker_lost``."""
+    from service import pool as pool_module
+
+    tries = 0
+
+    async def unsent(self: WorkerPool, worker: Any, job: Job) -> tuple[str, None]:
+        nonlocal tries
+        tries += 1
+        return "unsent", None
+
+    monkeypatch.setattr(pool_module.WorkerPool, "_round_trip", unsent)
+    _record_respawn_delays(monkeypatch)
+    pool = WorkerPool(1, queue_size=4, timeout_s=30)
+    await pool.start()
+    try:
+        with pytest.raises(ProblemError) as info:
+            await pool.run(boundary_job(ellipse_boundary(a=60.0, b=40.0)))
+        assert info.value.code == "worker_lost"
+        assert tries == 2
+    finally:
+        await pool.close(5)
+
+
+async def test_a_worker_assigned_just_as_its_caller_goes_away_is_given_back() -> None:
+    """A waiting request whose worker is handed to it in the same turn of the event loop
+    as its client goes away (the cancellation arrives before the request resumes): the
+    worker is released again, not kept busy for ever by a request that no longer
+    exists. The only worker is taken by hand, handed over, and the waiter cancelled at
+    once."""
+    pool = WorkerPool(1, queue_size=2, timeout_s=30)
+    await pool.start()
+    try:
+        worker = await pool._acquire()
+        caller = asyncio.ensure_future(pool.run(boundary_job(ellipse_boundary())))
+        await wait_for(lambda: pool.stats().waiting == 1, "the request to wait")
+        pool._release(worker)  # the worker is the waiter's now ...
+        caller.cancel()  # ... and its client is gone before it resumes
+        with pytest.raises(asyncio.CancelledError):
+            await caller
+        assert pool.stats().idle == 1 and pool.stats().busy == 0
+        reply = await asyncio.wait_for(pool.run(boundary_job(ellipse_boundary())), 20)
+        assert reply.ok
+    finally:
+        await pool.close(5)
+
+
+async def test_an_empty_job_on_a_lost_pipe_is_unsent_not_lost() -> None:
+    """A job is "unsent" (never started: another worker may take it) when the pipe is
+    found lost while it is written, also when its body is empty and nothing but length
+    headers goes out (the final ``drain`` is then the only check): not "died", which
+    would answer 503 ``worker_lost`` for a job no worker ever saw. A stand-in pipe whose
+    transport is already lost."""
+    from types import SimpleNamespace
+
+    class LostWriter:
+        def write(self, data: Any) -> None:  # a closing transport drops writes
+            pass
+
+        async def drain(self) -> None:
+            raise ConnectionResetError("Connection lost")
+
+    class EmptyReader:
+        async def readexactly(self, n: int) -> bytes:
+            raise asyncio.IncompleteReadError(b"", n)
+
+    worker = SimpleNamespace(reader=EmptyReader(), writer=LostWriter(), exited=False)
+    pool = WorkerPool(1, queue_size=1, timeout_s=5)
+    empty = Job("image", b"", {}, None, "json", False, 10**9, 10**8)
+    assert await pool._round_trip(worker, empty) == ("unsent", None)  # type: ignore[arg-type]
