@@ -320,3 +320,31 @@ def test_a_surround_more_saturated_than_the_table_is_no_shadow() -> None:
     assert np.linalg.norm(own - ref) < 1.0 and np.linalg.norm(ring - ref) > 2 * CHROMA_JND
     share = foreign_share(colour, labels, stats, 1, (ref, CHROMA_JND))
     assert share == pytest.approx(1.0)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_the_shadow_of_a_light_part_is_never_grasped(seed: int) -> None:
+    """A blue block of about the grey of a wood-brown table casts a soft shadow down and
+    right (a darker copy of the table). The
+    threshold takes the shadow as the darker class, a region of its own, and the block
+    as the table's; the shadow's surround is, beside the table and its own penumbra, the
+    block: of another colour, so the shadow is no part. Without the colour it is
+    grasped."""
+    table = (60.0, 110.0, 170.0)
+    img = np.empty((480, 640, 3))
+    img[:] = table
+    shade = np.zeros((480, 640))
+    shade[208:268, 278:378] = 1.0
+    shade = cv2.GaussianBlur(shade, (0, 0), 3.0)
+    img *= 1.0 - 0.45 * shade[..., None]
+    img[200:260, 270:370] = (220.0, 130.0, 80.0)  # the block: grey 125, the table 122
+    data = _camera(img, seed, ".jpg")
+    r = plan_grasp_from_image(data, GraspParams(objects="all"))
+    shadows = [p for p in r.objects if p.bbox[0] > 300 and p.bbox[1] > 230]
+    assert shadows and all(p.not_a_part is not None for p in shadows)
+    assert not any(
+        g.found for p, g in zip(r.objects, r.object_results, strict=True) if p in shadows
+    )
+    grey = cv2.cvtColor(cv2.imdecode(np.frombuffer(data, np.uint8), 1), cv2.COLOR_BGR2GRAY)
+    plain = plan_grasp_from_image(cv2.imencode(".png", grey)[1].tobytes())
+    assert plain.found  # the premise: the grey picture alone plans the shadow
