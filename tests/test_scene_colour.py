@@ -340,11 +340,10 @@ def test_the_shadow_of_a_light_part_is_never_grasped(seed: int) -> None:
     img[200:260, 270:370] = (220.0, 130.0, 80.0)  # the block: grey 125, the table 122
     data = _camera(img, seed, ".jpg")
     r = plan_grasp_from_image(data, GraspParams(objects="all"))
-    shadows = [p for p in r.objects if p.bbox[0] > 300 and p.bbox[1] > 230]
-    assert shadows and all(p.not_a_part is not None for p in shadows)
-    assert not any(
-        g.found for p, g in zip(r.objects, r.object_results, strict=True) if p in shadows
-    )
+    (shadow,) = r.objects  # the block is of the table's class
+    assert shadow.bbox[0] >= 274 and shadow.bbox[1] >= 204  # the block starts at 270, 200
+    assert shadow.not_a_part is not None and "another colour" in shadow.not_a_part
+    assert not r.found
     grey = cv2.cvtColor(cv2.imdecode(np.frombuffer(data, np.uint8), 1), cv2.COLOR_BGR2GRAY)
     plain = plan_grasp_from_image(cv2.imencode(".png", grey)[1].tobytes())
     assert plain.found  # the premise: the grey picture alone plans the shadow
