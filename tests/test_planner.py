@@ -95,3 +95,22 @@ def test_every_contact_normal_is_the_unit_inward_normal_of_the_boundary_there() 
         assert img[y, x] == 220, (c.index, c.point, c.normal)
         x, y = np.rint(np.array(c.point) - 4.0 * n).astype(int)
         assert img[y, x] == 30, (c.index, c.point, c.normal)
+
+
+@pytest.mark.parametrize(
+    ("params", "code", "says"),
+    [
+        ({"max_span": 40.0}, "beyond_reach", "max_span=40"),
+        ({"keep_out": ((0, 0, 600, 600),)}, "keep_out", "keep-out zone"),
+        ({"min_region": 10_000.0}, "regions_too_small", "min_region=10000"),
+    ],
+)
+def test_a_cell_constraint_that_leaves_no_grasp_is_the_answers_code(
+    params: dict[str, object], code: str, says: str
+) -> None:
+    """When the cell's constraints (not the part) leave no grasp, the code names the
+    constraint and the reason says it, followed by the search's own account."""
+    result = dg.plan_grasp_from_image(encode(part_image()), dg.GraspParams(**params))
+    assert not result.found
+    assert result.reason_code == code
+    assert result.reason is not None and says in result.reason and "(" in result.reason
