@@ -798,3 +798,50 @@ def test_decode_picture_has_no_colour_for_grey_or_transparent_pixels() -> None:
     assert opaque is not None and np.array_equal(opaque, colour())
     bgra[0, 0, 3] = 0  # one transparent pixel: its colour is no one's
     assert _image.decode_picture(encode(".png", bgra))[1] is None
+
+
+def _png_header(width: int, height: int, colour_type: int, bits: int = 8) -> bytes:
+    """A PNG signature and IHDR chunk only: what the header readers look at."""
+    ihdr = struct.pack(">IIBBBBB", width, height, bits, colour_type, 0, 0, 0)
+    chunk = b"IHDR" + ihdr
+    return (
+        b"\x89PNG\r\n\x1a\n"
+        + struct.pack(">I", 13)
+        + chunk
+        + struct.pack(">I", zlib.crc32(chunk) & 0xFFFFFFFF)
+    )
+
+
+@pytest.mark.parametrize(("colour_type", "channels"), [(0, 1), (2, 3), (3, 3), (4, 2), (6, 4)])
+def test_png_layout_by_colour_type(colour_type: int, channels: int) -> None:
+    """The PNG colour types: grey 1 channel, RGB 3, palette 3 (decoded as BGR), grey and
+    alpha 2, RGBA 4; 16 bits are 2 bytes a channel."""
+    assert read_image_layout(_png_header(40, 30, colour_type)) == (40, 30, channels, 1)
+    if colour_type != 3:  # (a palette holds 8 bits at most)
+        assert read_image_layout(_png_header(40, 30, colour_type, 16)) == (40, 30, channels, 2)
+
+
+@pytest.mark.parametrize(("width", "height"), [(0, 30), (40, 0), (0, 0)])
+def test_a_header_of_no_pixels_has_no_size(width: int, height: int) -> None:
+    assert read_image_size(_png_header(width, height, 2)) is None
+    assert read_image_size(_png_header(1, 1, 2)) == (1, 1)
+
+
+def test_whether_the_colour_varies_and_the_alpha_hides() -> None:
+    """The two questions a no-object reason asks of the picture as decoded: a colour
+    picture uniform in grey whose colour varies (a red part on a green table of one
+    grey), within a roi or not, and a picture whose alpha hides all of a roi."""
+    bgr = np.zeros((40, 60, 3), np.uint8)
+    bgr[:] = (0, 128, 0)
+    bgr[10:30, 30:50] = (0, 0, 255)
+    data = encode(".png", bgr)
+    assert _image.colour_varies(data)
+    assert _image.colour_varies(data, (20, 5, 20, 20))  # across the red part's edge
+    assert not _image.colour_varies(data, (0, 0, 20, 40))  # the green table alone
+    assert not _image.colour_varies(encode(".png", ramp()))  # grey: no colour at all
+    bgra = np.dstack((bgr, np.full((40, 60), 255, np.uint8)))
+    bgra[:, :20, 3] = 0
+    with_alpha = encode(".png", bgra)
+    assert _image.alpha_hides(with_alpha, (0, 0, 20, 40))
+    assert not _image.alpha_hides(with_alpha, (10, 0, 20, 40))
+    assert not _image.alpha_hides(data, (0, 0, 20, 40))  # no alpha channel
