@@ -258,6 +258,9 @@ def test_boundary_walk_splitting_on_a_random_blob_is_simple() -> None:
     [
         (np.zeros((10, 10), bool), "no object pixel"),
         (np.pad(np.ones((2, 2), bool), 3), "too small"),  # 4 boundary pixels
+        # 3 pixels in an L: a simple walk of exactly 3 pixels enclosing area (a triangle),
+        # so too small, not too thin.
+        (np.pad(np.array([[1, 1], [1, 0]], bool), 3), "too small"),
         (np.pad(np.ones((1, 8), bool), 3), "too thin"),  # a line: no area
         (np.eye(12, dtype=bool), "too thin"),  # a diagonal line
     ],
@@ -816,3 +819,109 @@ def test_the_angle_sweeps_arcs_cover_every_direction_of_their_edges() -> None:
                 assert hi[first] - lo[first] <= turn + 2e-9 + 1e-12, (m, k)
             wholes += (lo[first], hi[first]) == (-4.0, 4.0)
     assert wholes >= 1
+
+
+def _crowded_crossing_case() -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.intp]]:
+    """35 short vertical edges across the row line y = 2 in column 0 of a 3 x 3 grid of
+    unit cells, and beside them an edge ``A`` across that line crossed at y = 1.91 (in
+    row 1) by an edge ``B`` lying in row 1 alone. Every edge is one piece (shorter than
+    half a cell). Edges at even indices only, so that no two of them are adjacent."""
+    segments = [((0.1 + 0.02 * k, 1.8), (0.1 + 0.02 * k, 2.2)) for k in range(35)]
+    segments += [((0.85, 1.8), (0.95, 2.2)), ((0.95, 1.8), (0.85, 1.95))]
+    n = len(segments)
+    a = np.full((2 * n + 1, 2), 50.0)
+    b = np.full((2 * n + 1, 2), 51.0)
+    ids = np.arange(0, 2 * n, 2, dtype=np.intp)
+    for k, (start, end) in zip(ids, segments, strict=True):
+        a[k], b[k] = start, end
+    return a, b, ids
+
+
+def test_the_grid_lists_a_piece_in_the_cells_of_its_own_rows_and_columns() -> None:
+    """A crossing inside a crowded cell is searched in that cell's own box: each piece must
+    be listed in the cells of its own rows and columns (a piece listed in the rows above
+    and below its own sends the crowded cell's search to a box without the crossing),
+    here in row 1 of column 0, along y and, transposed, along x."""
+    a, b, ids = _crowded_crossing_case()
+    m = a.shape[0]
+    want = (int(ids[-2]), int(ids[-1]))
+    assert _boundary._meeting_pair(a, b, ids[-2:-1], ids[-1:], m) == want
+    assert _boundary._grid_crossing(a, b, ids, m, np.zeros(2), 3.0, 1.0, 0) == want
+    at, bt = a[:, ::-1].copy(), b[:, ::-1].copy()
+    assert _boundary._grid_crossing(at, bt, ids, m, np.zeros(2), 3.0, 1.0, 0) == want
+
+
+@pytest.mark.parametrize("side", [1.0, -1.0])
+@pytest.mark.parametrize("touching", ["q1", "q2", "p1", "p2"])
+def test_a_vertex_on_another_edge_is_a_meeting_whichever_end_and_side(
+    touching: str, side: float
+) -> None:
+    """Edges 0 and 2 (of 5: not adjacent) where one end of one edge lies inside the other
+    edge and its other end is off the line on either side: one orientation of the pair is
+    zero, so their product, not their ratio, decides (a ratio is infinite or NaN)."""
+    flat = ((0.0, 0.0), (4.0, 0.0))
+    foot = ((2.0, side), (2.0, 0.0))  # ends on the flat edge
+    ends = {
+        "q2": (flat, foot),
+        "q1": (flat, foot[::-1]),
+        "p2": (foot, flat),
+        "p1": (foot[::-1], flat),
+    }[touching]
+    a = np.full((5, 2), 50.0)
+    b = np.full((5, 2), 51.0)
+    (a[0], b[0]), (a[2], b[2]) = ends
+    i, j = np.array([0], dtype=np.intp), np.array([2], dtype=np.intp)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        assert _boundary._meeting_pair(a, b, i, j, 5) == (0, 2)
+
+
+@pytest.mark.parametrize("angle", [0.4, 1.2, 2.5])
+def test_the_sweep_across_a_combs_teeth_is_selective_at_any_angle(angle: float) -> None:
+    """A comb of 500 long teeth turned by ``angle``: along x and along y every tooth
+    overlaps hundreds of others, but across the teeth' (length-weighted mean) direction
+    only its neighbours. That sweep is within the pair budget, so no grid is needed."""
+    teeth = []
+    for k in range(500):
+        teeth += [(k * 1.0, 0.0), (k * 1.0, 300.0), (k + 0.5, 300.0), (k + 0.5, 1.0)]
+    teeth += [(500.0, 1.0), (500.0, -5.0), (-1.0, -5.0), (-1.0, 0.0)]
+    rot = np.array([[math.cos(angle), -math.sin(angle)], [math.sin(angle), math.cos(angle)]])
+    a = np.array(teeth) @ rot.T
+    b = np.roll(a, -1, axis=0)
+    m = a.shape[0]
+    budget = _boundary._SWEEP_PAIRS_PER_EDGE * m
+    lo, hi = np.minimum(a, b), np.maximum(a, b)
+    edges = np.arange(m, dtype=np.intp)
+    for axis in (0, 1):
+        assert _boundary._Sweep(lo[:, axis], hi[:, axis], edges).pairs > budget
+    across = _boundary._Sweep(*_boundary._across_intervals(a, b))
+    assert across.pairs <= 4 * m
+    assert across.run(a, b, m) is None
+
+
+def test_an_area_of_exactly_1e_12_of_the_extent_squared_is_no_area() -> None:
+    """The zero-area threshold, 1e-12 of the squared extent, is exclusive: a sliver triangle
+    whose area is that threshold exactly (all in powers of two, so both the shoelace sum
+    and the threshold are exact) is refused, and the same triangle one unit in the last
+    place taller is accepted."""
+    side = 2.0**20
+    threshold = 1e-12 * side * side
+    height = threshold / 2.0**19  # area = side * height / 2 = threshold, exactly
+    with pytest.raises(InvalidBoundaryError, match="encloses no area"):
+        boundary_from_points([(0.0, 0.0), (side, 0.0), (side / 2, height)])
+    taller = float(np.nextafter(height, 1.0))
+    out = boundary_from_points([(0.0, 0.0), (side, 0.0), (side / 2, taller)])
+    assert out.area > threshold
+
+
+@pytest.mark.parametrize("leftmost", [0, 2])
+def test_the_sweep_tests_the_pairs_of_its_first_edge(leftmost: int) -> None:
+    """Edges 0 and 2 (of 5) cross; the other edges lie far to the right. Along x the
+    crossing edge ``leftmost`` comes first in the sweep's order: its pairs are the ones
+    holding the crossing."""
+    a = np.array([[1.0, 0.0], [20.0, 0.0], [1.0, 1.0], [30.0, 0.0], [40.0, 0.0]])
+    b = np.array([[2.0, 1.0], [21.0, 0.0], [2.0, 0.0], [31.0, 0.0], [41.0, 0.0]])
+    a[leftmost, 0] = 0.5  # the same crossing, this edge now starting further left
+    lo, hi = np.minimum(a, b), np.maximum(a, b)
+    sweep = _boundary._Sweep(lo[:, 0], hi[:, 0], np.arange(5, dtype=np.intp))
+    assert int(sweep.edge[0]) == leftmost
+    assert sweep.run(a, b, 5) == (0, 2)

@@ -361,6 +361,35 @@ def test_the_reprojection_error_is_in_pixels_whatever_the_square_size() -> None:
     np.testing.assert_allclose(c20.to_plane(seen), 5.0 * c4.to_plane(seen), rtol=1e-4, atol=1e-3)
 
 
+def test_the_refinement_starts_from_the_reduced_searchs_corners_in_full_picture_pixels(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """The board of 1600 x 1200 px is searched on a copy reduced to 1024 px (scale 0.64)
+    and its corners mapped back by OpenCV's pixel-centre convention (x_full + 0.5 =
+    (x_small + 0.5) / scale) before cornerSubPix. The start is checked against the drawn
+    corners: within the search's own accuracy (RMS 0.19 px here, mean within 0.06 px per
+    axis), no systematic shift. The refinement mostly hides a wrong start (a shift of
+    1 / scale = 1.6 px per axis changes no corner of a sharp board by 1e-3 px, but a
+    heavily blurred board's by up to 1.7 px), so the start is read where it is handed to
+    OpenCV."""
+    starts: list[np.ndarray] = []
+    real = cv2.cornerSubPix
+
+    def spy(image: np.ndarray, corners: np.ndarray, *args: object) -> np.ndarray:
+        starts.append(np.asarray(corners, dtype=np.float64).reshape(-1, 2).copy())
+        return real(image, corners, *args)
+
+    monkeypatch.setattr(cv2, "cornerSubPix", spy)
+    png = scenes.render_chessboard()
+    assert max(cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_GRAYSCALE).shape) > 1024
+    dg.calibrate_chessboard(png, (9, 6), 20.0)
+    truth = scenes.apply(scenes.camera_homography(), BOARD * 20.0 + np.array([-80.0, -50.0]))
+    (start,) = starts
+    offset = start - truth
+    assert np.all(np.abs(offset.mean(axis=0)) < 0.3), offset.mean(axis=0)
+    assert float(np.sqrt(np.mean(np.sum(offset**2, axis=1)))) < 0.5
+
+
 @pytest.mark.parametrize(
     ("text", "corners"), [("3x3", (3, 3)), ("100x100", (100, 100)), ("9*6", (9, 6))]
 )
