@@ -925,3 +925,47 @@ def test_the_sweep_tests_the_pairs_of_its_first_edge(leftmost: int) -> None:
     sweep = _boundary._Sweep(lo[:, 0], hi[:, 0], np.arange(5, dtype=np.intp))
     assert int(sweep.edge[0]) == leftmost
     assert sweep.run(a, b, 5) == (0, 2)
+
+
+def test_an_arc_across_the_branch_cut_is_copied_a_whole_turn_away() -> None:
+    """``_angle_intervals`` lists an arc reaching below -pi or above pi a second time, a
+    whole turn (2 pi) up or down: the copy is the same arc, as wide as its original, and
+    the arcs within [-pi, pi] have no copy. Random polygons about their vertices' mean,
+    with copies on both sides of the cut."""
+    rng = np.random.default_rng(23)
+    copies = {1.0: 0, -1.0: 0}
+    for _ in range(20):
+        p = rng.normal(0.0, 1.0, (int(rng.integers(5, 40)), 2)) * 10.0
+        a, b = p, np.roll(p, -1, axis=0)
+        m = p.shape[0]
+        lo, hi, edge = _boundary._angle_intervals(a, b)
+        base_lo, base_hi = lo[:m], hi[:m]
+        np.testing.assert_array_equal(edge[:m], np.arange(m))
+        crossing = int(np.sum(base_lo < -math.pi) + np.sum(base_hi > math.pi))
+        assert lo.size == m + crossing
+        below = int(np.sum(base_lo < -math.pi))
+        for k in range(m, lo.size):
+            e = int(edge[k])
+            # First the arcs below -pi moved up, then those above pi moved down.
+            shift = 2 * math.pi if k < m + below else -2 * math.pi
+            assert lo[k] == pytest.approx(base_lo[e] + shift, abs=1e-12)
+            assert hi[k] == pytest.approx(base_hi[e] + shift, abs=1e-12)
+            copies[math.copysign(1.0, shift)] += 1
+    assert min(copies.values()) >= 3, copies
+
+
+def test_an_edge_passing_within_1e_6_of_the_scale_of_the_mean_takes_the_whole_circle() -> None:
+    """Seen from the vertices' mean ``c`` (here the origin), directions are ill-conditioned
+    near it: an edge whose closest point to ``c`` is within 1e-6 of the scale gets the whole
+    circle, even when its ends' directions turn by much less than pi. Edge 0 runs along
+    y = 5e-6 from x = -1e-5 to 10 (closest point 5e-6 from ``c``, its foot inside the
+    edge; turn 2.68 rad; scale 10, so within 1e-5); edge 1, far from ``c``, keeps its arc."""
+    a = np.array([[-1e-5, 5e-6], [0.0, 8.0], [1e-5, -8.0 - 5e-6]])
+    b = np.array([[10.0, 5e-6], [1.0, 8.0], [-1.0, -8.0]])
+    c = a.mean(axis=0)
+    assert np.abs(c).max() < 1e-12
+    lo, hi, _ = _boundary._angle_intervals(a, b)
+    ta, tb = (math.atan2(*(p - c)[::-1]) for p in (a[0], b[0]))
+    assert abs(tb - ta) < math.pi - 0.4
+    assert (lo[0], hi[0]) == (-4.0, 4.0)
+    assert hi[1] - lo[1] < 0.2
