@@ -785,3 +785,49 @@ def test_a_picture_two_pixels_thin_is_read(transposed: bool) -> None:
     sub = subpixel_boundary(boundary_from_mask(segment_image(image, threshold=127)), image)
     along = sub.points[:, 1 if transposed else 0]
     assert 7.5 <= along.min() < 8.0 and 19.0 < along.max() <= 19.5
+
+
+def test_each_crossing_is_on_the_exact_interpolants_level_to_2e4_px(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Each point is moved to where the exact bilinear interpolant crosses the iso-level:
+    the quantised profile brackets it to 0.25 px, then regula falsi refines it. Along an
+    oblique profile the interpolant is quadratic (its ``x y`` term), so one secant step
+    on the bracket leaves about 1e-3 px; the refinement's two leave 1e-5 to 1e-4 px.
+    Here a disc with a smooth (logistic, 0.8 px) edge: the crossings, read before they
+    are evened out and smoothed, against the level recomputed from the four pixels about
+    each one (bilinear written out here, its gradient giving the distance in px)."""
+    from dualgrasp import _subpixel
+
+    yy, xx = np.mgrid[0:64, 0:64].astype(np.float64)
+    r = np.hypot(xx - 31.3, yy - 30.6)
+    image = np.rint(20.0 + 230.0 / (1.0 + np.exp((r - 14.0) / 0.8))).astype(np.uint8)
+    pixel = boundary_from_mask(image > 128)
+    iso_level, resample = _subpixel._iso_level, _subpixel._resample
+    seen: dict[str, float] = {}
+    moved: list[FloatArray] = []
+
+    def recorded_iso(*args):  # type: ignore[no-untyped-def]
+        out = iso_level(*args)
+        seen["iso"] = out[0]
+        return out
+
+    def recorded_resample(points: FloatArray, count: int) -> FloatArray:
+        moved.append(points.copy())
+        return resample(points, count)
+
+    monkeypatch.setattr(_subpixel, "_iso_level", recorded_iso)
+    monkeypatch.setattr(_subpixel, "_resample", recorded_resample)
+    subpixel_boundary(pixel, image, level=128)
+    p = moved[1]  # the first call evens out the pixel chain, the second the crossings
+    img = image.astype(np.float64)
+    x0, y0 = np.floor(p[:, 0]).astype(np.intp), np.floor(p[:, 1]).astype(np.intp)
+    fx, fy = p[:, 0] - x0, p[:, 1] - y0
+    v00, v01 = img[y0, x0], img[y0, x0 + 1]
+    v10, v11 = img[y0 + 1, x0], img[y0 + 1, x0 + 1]
+    value = (v00 * (1 - fx) + v01 * fx) * (1 - fy) + (v10 * (1 - fx) + v11 * fx) * fy
+    gx = (v01 - v00) * (1 - fy) + (v11 - v10) * fy
+    gy = (v10 - v00) * (1 - fx) + (v11 - v01) * fx
+    off = np.abs(value - seen["iso"]) / np.hypot(gx, gy)
+    assert p.shape[0] > 70
+    assert off.max() < 2e-4, off.max()
