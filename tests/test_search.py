@@ -375,3 +375,47 @@ def test_with_no_margin_the_floors_bound_waits_for_a_first_scan_without_a_group(
     assert calls == []
     search_grasp(cands, margin=0.01)
     assert calls[:1] == [0.01]
+
+
+def test_on_a_long_prefix_the_rows_prune_every_pair_before_its_triple_is_checked(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Finger spacing and reach on a prefix past ``_LAZY_FROM`` (scanned row by row): the
+    pairs with the row's point are pruned before any pair sign is computed, and the pairs
+    of each triple handed to the quality check already meet both distances (so that the
+    triples checked, hence the budget charged, are only the admissible ones). Checked on
+    every call, against the positions themselves."""
+    from dualgrasp import HandConstraints, _search
+
+    k = 1026
+    w = _antipodal_first(k, 5)
+    cands = as_candidates(w)
+    points = np.random.default_rng(7).uniform(-50.0, 50.0, (k, 2))
+    min_distance, max_span = 30.0, 110.0
+    hand = HandConstraints(points, min_distance, False, max_span)
+    where = {row.tobytes(): n for n, row in enumerate(np.asarray(cands.wrench))}
+
+    def meets(a: int, b: int) -> bool:
+        return bool(min_distance <= np.hypot(*(points[a] - points[b])) <= max_span)
+
+    face_signs, first_valid = _search._face_signs, _search._first_valid
+    rows: list[int] = []
+    triples: list[tuple[int, int, int]] = []
+
+    def checked_face_signs(q, a, b, floor):  # type: ignore[no-untyped-def]
+        if a.shape[0] == 1 and b.shape[0] > 1:  # a row's signs: (i, j) for every j
+            i = where[a[0].tobytes()]
+            rows.append(i)
+            assert all(meets(i, where[r.tobytes()]) for r in b)
+        return face_signs(q, a, b, floor)
+
+    def checked_first_valid(s, q, i, j, l, *rest):  # type: ignore[no-untyped-def]
+        triples.extend(zip(i.tolist(), j.tolist(), l.tolist(), strict=True))
+        return first_valid(s, q, i, j, l, *rest)
+
+    monkeypatch.setattr(_search, "_face_signs", checked_face_signs)
+    monkeypatch.setattr(_search, "_first_valid", checked_first_valid)
+    out = search_grasp(cands, constraints=hand)
+    assert rows and triples and out.group is not None
+    assert all(meets(a, b) and meets(a, c) and meets(b, c) for a, b, c in triples)
+    assert all(meets(a, b) for a, b in itertools.combinations(out.group, 2))
