@@ -403,10 +403,14 @@ def test_on_a_long_prefix_the_rows_prune_every_pair_before_its_triple_is_checked
     triples: list[tuple[int, int, int]] = []
 
     def checked_face_signs(q, a, b, floor):  # type: ignore[no-untyped-def]
+        first_a = [where[r.tobytes()] for r in a]
+        first_b = [where[r.tobytes()] for r in b]
+        if first_a != first_b:  # a row's signs or a block of j: each pair once, j < l
+            assert min(first_b) > min(first_a)
         if a.shape[0] == 1 and b.shape[0] > 1:  # a row's signs: (i, j) for every j
-            i = where[a[0].tobytes()]
+            i = first_a[0]
             rows.append(i)
-            assert all(meets(i, where[r.tobytes()]) for r in b)
+            assert all(meets(i, j) for j in first_b)
         return face_signs(q, a, b, floor)
 
     def checked_first_valid(s, q, i, j, l, *rest):  # type: ignore[no-untyped-def]
@@ -419,3 +423,112 @@ def test_on_a_long_prefix_the_rows_prune_every_pair_before_its_triple_is_checked
     assert rows and triples and out.group is not None
     assert all(meets(a, b) and meets(a, c) and meets(b, c) for a, b, c in triples)
     assert all(meets(a, b) for a, b in itertools.combinations(out.group, 2))
+
+
+def test_a_pair_sign_whose_products_underflow_is_exact() -> None:
+    """Components of 1e-90 and 1e-200, none zero: every product of the determinant
+    underflows (about 1e-380), so its permanent computes to 0, yet the determinant is
+    not 0. The pair sign is the exact one (``Fraction`` arithmetic), not the 0 that a
+    zero permanent means for inputs that cannot underflow."""
+    from dualgrasp._closure import ROUNDING_EPSILON
+    from dualgrasp._search import _face_signs
+
+    q = np.full(3, 1.5e-90)
+    a = np.array([[1e-90, 2e-90, 3e-90], [3e-90, 2e-90, 1e-90]])
+    b = np.array([[1e-200, 2e-200, 4e-200], [4e-200, 2e-200, 1e-200]])
+    got = _face_signs(q, a, b, ROUNDING_EPSILON)
+    want = np.array([[det_sign_reference(q, x, y) for y in b] for x in a])
+    assert np.count_nonzero(want) == 4
+    assert np.array_equal(got, want)
+
+
+def test_a_group_whose_epsilon_equals_the_margin_is_accepted() -> None:
+    """``epsilon >= margin`` (docs/conventions.md): with the margin set to the first
+    group's own epsilon, to the last bit, that group is still the answer; a margin one
+    ulp above it rules the group out."""
+    from dualgrasp._closure import simplex_epsilon
+
+    cands = as_candidates(first_grasp_at(np.random.default_rng(3), 12))
+    free = search_grasp(cands)
+    assert free.group is not None
+    eps = float(simplex_epsilon(np.asarray(cands.wrench)[list(free.group)][None])[0])
+    assert 0.0 < eps < 1.0
+    assert search_grasp(cands, margin=eps).group == free.group
+    assert search_grasp(cands, margin=float(np.nextafter(eps, 1.0))).group != free.group
+
+
+def test_a_row_with_no_admissible_pair_is_scanned_to_its_end_and_the_next_row_taken(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """On a prefix past ``_LAZY_FROM`` the first row's point sees only a tight cluster of
+    contacts (within the finger spacing of one another, so no two of them make a group
+    with it): its blocks of j run to the row's end, and the search goes on to the next
+    rows, whose points reach a wider group. The group and the count tested are those of
+    the search computing every pair at once."""
+    from dualgrasp import HandConstraints, _search
+
+    k = 1026
+    rng = np.random.default_rng(11)
+    cands = as_candidates(first_grasp_at(rng, k))
+    # In candidate order: the first row's point at the origin, the second at (110, 20),
+    # the last (q) at (75, 60); the others in a cluster 5 px wide at (40, 0) or
+    # in a disc of 30 px about (150, 60), past the reach of the first point.
+    points = np.empty((k, 2))
+    points[0], points[1], points[-1] = (0.0, 0.0), (110.0, 20.0), (75.0, 60.0)
+    # 122 in the cluster: blocks of 8, 16, 32 and 64 j end at the 120th, one before the
+    # row's last j, so the row ends with a block of one j.
+    cluster = np.zeros(k - 3, dtype=bool)
+    cluster[rng.choice(k - 3, 122, replace=False)] = True
+    r, t = np.sqrt(rng.random(k - 3)), rng.uniform(0.0, 2.0 * np.pi, k - 3)
+    disc = np.column_stack((np.cos(t), np.sin(t))) * r[:, None]
+    points[1:-1][1:] = np.where(
+        cluster[:, None], (40.0, 0.0) + 2.5 * disc, (150.0, 60.0) + 30.0 * disc
+    )
+    hand = HandConstraints(points, 30.0, False, 110.0)
+    where = {row.tobytes(): n for n, row in enumerate(np.asarray(cands.wrench))}
+    calls: list[tuple[int, int]] = []  # (the first j of the call, how many j)
+    pairs: list[set[tuple[int, int]]] = []  # each call's pairs j < l
+    face_signs = _search._face_signs
+
+    def counted(q, a, b, floor):  # type: ignore[no-untyped-def]
+        ja, lb = [where[r.tobytes()] for r in a], [where[r.tobytes()] for r in b]
+        calls.append((ja[0], a.shape[0]))
+        pairs.append({(j, l) for j in ja for l in lb if j < l})
+        return face_signs(q, a, b, floor)
+
+    monkeypatch.setattr(_search, "_face_signs", counted)
+    lazy = search_grasp(cands, constraints=hand)
+    # The first row's signs, its blocks of j (each twice the last, the row's end
+    # clipping the last one: O(log n) calls a row), then the second row's signs.
+    assert calls[0] == (0, 1)
+    second = next(n for n, (j, _) in enumerate(calls) if j == 1)
+    blocks = [size for _, size in calls[1:second]]
+    assert blocks == [8, 16, 32, 64, 1]
+    # Together the blocks sign every pair j < l of the row's points, none twice.
+    row_pairs = [p for n in range(1, second) for p in pairs[n]]
+    live = sorted({j for j, _ in row_pairs} | {l for _, l in row_pairs})
+    assert sorted(row_pairs) == list(itertools.combinations(live, 2))
+    monkeypatch.setattr(_search, "_LAZY_FROM", 10**9)
+    eager = search_grasp(cands, constraints=hand)
+    assert lazy.group is not None and lazy.group[0] >= 1
+    assert (lazy.group, lazy.tested) == (eager.group, eager.tested)
+
+
+def test_a_group_of_the_last_three_points_of_a_prefix_is_found() -> None:
+    """Prefixes whose only group (with the new point) is made of their last three
+    points, so that the scan of every pair at once must reach its last block of first
+    indices: the group and the count tested are the literal Appendix's. Random sets of
+    5 to 9 wrenches, kept where the Appendix's first group is of that kind."""
+    rng = np.random.default_rng(427)
+    kept = 0
+    for _ in range(4000):
+        cands = as_candidates(random_wrenches(rng, int(rng.integers(5, 10))))
+        group, _, tested = appendix_search(cands.wrench)
+        if group is None or group[0] != group[3] - 3:
+            continue
+        kept += 1
+        out = search_grasp(cands)
+        assert (out.group, out.tested) == (group, tested)
+        if kept == 40:
+            break
+    assert kept == 40
