@@ -508,6 +508,15 @@ def test_a_row_with_no_admissible_pair_is_scanned_to_its_end_and_the_next_row_ta
     row_pairs = [p for n in range(1, second) for p in pairs[n]]
     live = sorted({j for j, _ in row_pairs} | {l for _, l in row_pairs})
     assert sorted(row_pairs) == list(itertools.combinations(live, 2))
+    # A block's j x l elements are capped (``_BLOCK_ELEMENTS``), never below 8 j a call,
+    # so that each call's fixed cost is spread over 8 j at least: with no cap at all,
+    # blocks of 8 to the row's end, the same answer.
+    calls.clear()
+    monkeypatch.setattr(_search, "_BLOCK_ELEMENTS", 0)
+    assert search_grasp(cands, constraints=hand) == lazy
+    second = next(n for n, (j, _) in enumerate(calls) if j == 1)
+    assert [size for _, size in calls[1:second]] == [8] * 15 + [1]
+    monkeypatch.setattr(_search, "_BLOCK_ELEMENTS", 1 << 21)
     monkeypatch.setattr(_search, "_LAZY_FROM", 10**9)
     eager = search_grasp(cands, constraints=hand)
     assert lazy.group is not None and lazy.group[0] >= 1
