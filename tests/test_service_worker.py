@@ -65,7 +65,12 @@ def _quick(job: Job) -> Reply:
 
 
 def quick_worker(conn: Connection, env: dict[str, str], stderr_path: str) -> None:
+    import service._worker
     import service.jobs
+
+    # A drain that timed out instead of being answered would hold each job this long,
+    # past the test's wait for the answer: the drain must be answered.
+    service._worker._DRAIN_WAIT_S = 120.0
 
     fd = os.open(stderr_path, os.O_WRONLY | os.O_CREAT | os.O_APPEND)
     os.dup2(fd, 2)
