@@ -32,6 +32,7 @@ from dualgrasp import (
 from dualgrasp._overlay import (
     AXIS,
     CONTACT,
+    DUAL_PAD,
     HEADER,
     LINE,
     NEGATIVE,
@@ -684,6 +685,19 @@ def test_the_work_area_is_framed_on_its_pixels_outer_edges() -> None:
         weight = np.clip(background - canvas[row, cols, 2].astype(float), 0.0, None)
         assert weight.sum() > 300
         assert abs(float((cols * weight).sum() / weight.sum()) - want) < 0.05, (edge, want)
+    # The top and bottom sides, across them at the frame's middle column (no part and no
+    # label there): each within 0.2 px of its pixels' outer edge (OpenCV's anti-aliasing
+    # leaves them about 0.15 px low), and h picture px apart to within 0.05 px.
+    col = round(layout.left_to_canvas(x + w / 2, y)[0])
+    found = []
+    for edge in (y - 0.5, y + h - 0.5):
+        want = layout.left_to_canvas(x + w / 2, edge)[1]
+        rows = np.arange(round(want) - 4, round(want) + 5)
+        weight = np.clip(background - canvas[rows, col, 2].astype(float), 0.0, None)
+        assert weight.sum() > 300
+        found.append(float((rows * weight).sum() / weight.sum()))
+        assert abs(found[-1] - want) < 0.2, (edge, want, found[-1])
+    assert abs((found[1] - found[0]) - h * layout.sy) < 0.05, found
 
 
 def test_each_parts_id_is_written_above_it_in_dark_text() -> None:
@@ -722,3 +736,125 @@ def test_the_cross_conditions_segments_join_the_equal_sign_dual_points() -> None
         assert len(ends) == 2
         mid = (np.array(ends[0]) + np.array(ends[1])) / 2 + (left, HEADER)
         assert _reddish(img, mid[0], mid[1], 1) > 0, sign
+
+
+# --- stroke widths and radii, measured across the drawn strokes ----------------------
+
+
+def _ink(values: NDArray[np.generic], background: float, ink: float) -> NDArray[np.float64]:
+    """Each pixel's share of a stroke of colour channel value ``ink`` drawn over
+    ``background`` (0: background alone, 1: the stroke's full colour); an anti-aliased
+    stroke's shares summed across it give its width in px."""
+    share = (background - np.asarray(values, float)) / (background - ink)
+    return np.asarray(np.clip(share, 0.0, 1.0))
+
+
+def test_the_dual_axes_are_1_px_lines() -> None:
+    """The u and v axes are 1 px grey lines: across each, between the view's border and
+    the axis' end (no dual point there), the grey's shares sum to 1 px plus at most
+    its anti-aliased fringes (OpenCV spreads a line over 2 to 3 px; a 2 px line sums to
+    3 and more)."""
+    result = square_result()
+    img = decode(render_overlay(result))
+    layout = _layout(result)
+    side, left = layout.side, layout.left_w + 1
+    panel = img[HEADER : HEADER + side, left : left + side, 0]
+    o_u, o_v, _ = layout.dual_local(0.0, 0.0)
+    hi_u, hi_v, _ = layout.dual_local(layout.view, layout.view)
+    # 3 px inside the axes' ends, past the clipped dual points' triangles (their tips
+    # 5 px outside the view's border).
+    out = round(side - DUAL_PAD / 2) - 3
+    assert out > hi_u + 7 and out > hi_v + 7
+    across_u = panel[round(o_v) - 4 : round(o_v) + 5, out]
+    across_v = panel[out, round(o_u) - 4 : round(o_u) + 5]
+    for name, values in (("u", across_u), ("v", across_v)):
+        width = float(_ink(values, 255.0, AXIS[0]).sum())
+        assert 1.0 <= width < 2.0, (name, values)
+
+
+def test_the_contacts_normal_arrows_are_2_px_strokes() -> None:
+    """Each contact's normal arrow is a 2 px red stroke (over a 4 px white one): across
+    its shaft, 0.3 of its length from the contact, the red's shares sum to 2 px plus
+    its anti-aliased fringes, between 2.5 and 4 (a 1 px stroke sums to under 2)."""
+    result = square_result()
+    img = decode(render_overlay(result))
+    layout = _layout(result)
+    arrow = max(20.0, 0.12 * min(layout.left_w, layout.left_h))
+    for c in result.contacts:
+        p = np.array(layout.left_to_canvas(*c.point))
+        n = np.array(c.normal)
+        across = p + 0.3 * arrow * n + np.arange(-4, 5)[:, None] * np.array([-n[1], n[0]])
+        green = np.array([img[round(y), round(x), 1] for x, y in across])
+        width = float(_ink(green, 255.0, CONTACT[1]).sum())
+        assert 2.5 < width < 4.0, (c.point, green)
+
+
+def test_the_chosen_dual_points_rings_have_a_radius_of_7_px() -> None:
+    """Each chosen dual point is ringed by a 2 px red circle of radius 7 px: on the
+    square, whose dual points all lie on the axes, the red across the axis through the
+    ring (both ways, pixels 4 to 11 px from its centre) has its weighted distance from
+    the centre at 7 px to within 0.3 px (a 7.7 px ring: 0.6 off)."""
+    result = square_result()
+    img = decode(render_overlay(result))
+    layout = _layout(result)
+    left = layout.left_w + 1
+    ys, xs = np.mgrid[0 : img.shape[0], 0 : img.shape[1]]
+    for c in result.contacts:
+        u, v, _ = layout.dual_local(*c.dual)
+        u, v = u + left, v + HEADER
+        on_u_axis = abs(c.dual[1]) < abs(c.dual[0])
+        for sense in (1, -1):
+            off = (ys - v) * sense if on_u_axis else (xs - u) * sense
+            side_ways = np.abs(xs - u) if on_u_axis else np.abs(ys - v)
+            d = np.hypot(xs - u, ys - v)
+            keep = (off > 0) & (side_ways < 1.0) & (d >= 4.0) & (d <= 11.0)
+            w = _ink(img[..., 1][keep], 255.0, CONTACT[1])
+            radius = float((w * d[keep]).sum() / w.sum())
+            assert abs(radius - 7.0) < 0.3, (c.dual, sense, radius)
+
+
+def test_a_one_channel_picture_is_drawn_as_its_grey() -> None:
+    """A picture given as rows x columns x 1 (a hand-built result's, an OpenCV read with
+    one channel kept) is drawn exactly as the same grey picture in two dimensions."""
+    img70 = np.zeros((70, 70), np.uint8)
+    img70[10:60, 10:60] = 255
+    img70[20:30, 40:50] = 128
+    flat = render_overlay(square_result(offset=10.0, image=img70))
+    one_channel = render_overlay(square_result(offset=10.0, image=img70[:, :, None]))
+    assert one_channel == flat
+
+
+def test_the_arrows_follow_slanted_normals_on_a_scaled_panel() -> None:
+    """On a panel showing the picture at twice its size, a slanted normal keeps its
+    direction (both of its components scaled alike): around each of a diamond's contacts
+    (another part's, beside the planned rectangle) the contacts' red 6 to 12 px away
+    (past the contact's disc, short of the next contact's marks) lies along the
+    normal, its mean direction within 10 degrees of it (a normal with one component
+    scaled by 1/2 and the other by 2 is 31 degrees off)."""
+    img = np.full((150, 200), 215, np.uint8)
+    img[15:65, 10:75] = 35  # 3,250 px: the planned part, the diamond (2,450 px) another
+    diamond = np.array([[140, 40], [175, 75], [140, 110], [105, 75]], np.int32)
+    cv2.fillConvexPoly(img, diamond, 35)
+    ok, buf = cv2.imencode(".png", img)
+    assert ok
+    result = plan_grasp_from_image(buf.tobytes(), GraspParams(objects="all"), keep_image=True)
+    canvas = decode(render_overlay(result)).astype(int)
+    red = np.clip(canvas[..., 2] - canvas[..., 1] - 80, 0, None).astype(float)
+    ys, xs = np.mgrid[0 : canvas.shape[0], 0 : canvas.shape[1]]
+    factor = 2
+    slanted = 0
+    for part_result in result.object_results:
+        for c in part_result.contacts:
+            n = np.array(c.normal)
+            if min(abs(n[0]), abs(n[1])) < 0.5:
+                continue  # an axis-aligned normal keeps its direction anyway
+            x, y = c.point
+            px, py = (x + 0.5) * factor - 0.5, HEADER + (y + 0.5) * factor - 0.5
+            d = np.hypot(xs - px, ys - py)
+            ring = (d >= 6.0) & (d <= 12.0)
+            w = red[ring]
+            mean = np.array([(w * (xs[ring] - px)).sum(), (w * (ys[ring] - py)).sum()])
+            angle = np.degrees(np.arccos(mean @ n / np.hypot(*mean)))
+            assert angle < 10.0, (c.point, c.normal, angle)
+            slanted += 1
+    assert slanted == 4
