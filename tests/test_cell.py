@@ -723,3 +723,64 @@ def test_a_subsample_covers_its_chain_by_the_distance_to_its_segments() -> None:
     for n in (1, 2):
         keep, gap = _subsample(np.arange(3.0 * n).reshape(n, 3), 4)
         assert keep.tolist() == list(range(n)) and gap == 0.0
+
+
+@pytest.mark.parametrize("moving", [0, 1, 2], ids=["a", "b", "c"])
+@pytest.mark.parametrize("reach", [0.5, 2.0])
+def test_the_runs_lower_bound_holds_where_a_plane_turns_the_most(moving: int, reach: float) -> None:
+    """The bound's worst case, one point moving: the plane through a line 1 from the
+    origin (``x`` from -1 to 1 at ``z = 1``) and a point ``reach`` from that line, tilted
+    0.1 off the origin, turns by ``eps / reach`` when the point moves ``eps`` across it,
+    so the face distance drops by about ``eps / reach`` (the origin's distance from the
+    line, 1, times the turn). The bound of :func:`_lower_bound` with that point's radius
+    (each of the three in turn) is below every moved point's distance (its ball's
+    surface, densely) and, being that turn to first order, below the lowest one by
+    less than a tenth of the drop; with no radius, the distance itself."""
+    import dualgrasp._regions as regions_module
+
+    eps = 0.01
+    line = [np.array([-1.0, 0.0, 1.0]), np.array([1.0, 0.0, 1.0])]
+    point = np.array([0.0, 0.1, 1.0 - reach])
+    order = [*line]
+    order.insert(moving, point)
+    a, b, c = (x[None, :] for x in order)
+    sign = float(np.sign(np.einsum("ij,ij->i", a, np.cross(b, c))[0]))
+    radii = [np.zeros(1), np.zeros(1), np.zeros(1)]
+    exact = float(_signed_face_distance(a, b, c, sign)[0])
+    assert exact > 0
+    got = regions_module._lower_bound(a, b, c, *radii, sign)
+    np.testing.assert_allclose(got, exact, rtol=1e-12)
+    radii[moving] = np.full(1, eps)
+    low = float(regions_module._lower_bound(a, b, c, *radii, sign)[0])
+    # The moved point over its ball's surface: a Fibonacci sphere of 4,000 directions.
+    k = np.arange(4000) + 0.5
+    z = 1.0 - 2.0 * k / 4000
+    phi = np.pi * (1.0 + 5**0.5) * k
+    u = np.column_stack((np.sqrt(1 - z * z) * np.cos(phi), np.sqrt(1 - z * z) * np.sin(phi), z))
+    moved = [np.repeat(x, 4000, axis=0) for x in (a, b, c)]
+    moved[moving] = moved[moving] + eps * u
+    lowest = float(_signed_face_distance(*moved, sign).min())
+    assert exact - lowest > 0.5 * eps / reach  # the plane does turn that much
+    assert low <= lowest
+    assert lowest - low < 0.1 * (exact - lowest), (low, lowest)
+
+
+def test_the_floor_is_raised_by_one_billionth_before_triples_are_accepted() -> None:
+    """A triple's float face distance is accepted at the floor raised by 1e-9 of it (a
+    margin over its few units of 2^-53, no more): four contacts whose lowest face is
+    1.05e-9 of the floor above it hold (regions about them), at 0.95e-9 they do not
+    (None: the contacts themselves do not reach the raised floor)."""
+    # Four wrenches about the origin (a tetrahedron, every face at its own distance).
+    w = np.array([[1.0, 0.0, -0.3], [-0.5, 0.8, -0.2], [-0.5, -0.8, -0.25], [0.1, 0.0, 1.0]])
+    faces = [[j for j in range(4) if j != skip] for skip in range(4)]
+    lowest = min(
+        abs(np.linalg.det(w[f])) / np.linalg.norm(np.cross(w[f[1]] - w[f[0]], w[f[2]] - w[f[0]]))
+        for f in faces
+    )
+    points = np.array([[0.0, 0.0], [10.0, 0.0], [10.0, 10.0], [0.0, 10.0]])
+    eligible = np.ones(4, dtype=bool)
+    contacts = np.arange(4, dtype=np.intp)
+    held = independent_regions(w, points, eligible, contacts, lowest / (1 + 1.05e-9))
+    assert held is not None
+    assert held.start == (0, 1, 2, 3) and held.end == (0, 1, 2, 3)
+    assert independent_regions(w, points, eligible, contacts, lowest / (1 + 0.95e-9)) is None
