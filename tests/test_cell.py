@@ -784,3 +784,38 @@ def test_the_floor_is_raised_by_one_billionth_before_triples_are_accepted() -> N
     assert held is not None
     assert held.start == (0, 1, 2, 3) and held.end == (0, 1, 2, 3)
     assert independent_regions(w, points, eligible, contacts, lowest / (1 + 0.95e-9)) is None
+
+
+def test_runs_set_aside_by_the_pair_bound_are_never_below_the_threshold() -> None:
+    """The small faces' pruning (each run of 8 new points against every pair, by the
+    plane through the pair and the run's centre, turned by the run's radius): every face
+    distance below the threshold is still found, exactly as evaluated without pruning,
+    on wrenches of the module's kind (unit normal, torque within 1) in tight runs."""
+    import dualgrasp._regions as regions_module
+
+    rng = np.random.default_rng(2212)
+
+    def wrenches(k: int, spread: float) -> np.ndarray:
+        angle = rng.uniform(0, 2 * np.pi) + spread * rng.normal(size=k)
+        torque = rng.uniform(-1, 1) + spread * rng.normal(size=k)
+        return np.column_stack((np.cos(angle), np.sin(angle), torque))
+
+    checked = 0
+    for _ in range(40):
+        new = np.concatenate([wrenches(8, 0.02) for _ in range(4)])
+        b, c = wrenches(300, 1.0), wrenches(300, 1.0)
+        sign = 1.0 if rng.uniform() < 0.5 else -1.0
+        pairs = regions_module._pairs(b, c, sign)
+        # The pairs of the face's orientation for every new point (a wrong sign is -inf).
+        pairs = pairs.subset(np.all(regions_module._distances(new, pairs) > 0, axis=0))
+        if pairs.vv.size == 0:
+            continue
+        exact = regions_module._distances(new, pairs).min(axis=1)
+        at_least = float(np.quantile(exact[np.isfinite(exact)], 0.7))
+        out = np.full(new.shape[0], np.inf)
+        regions_module._pruned_into(out, new, pairs, at_least)
+        below = exact < at_least
+        np.testing.assert_allclose(out[below], exact[below], rtol=1e-12)
+        assert np.all(out[~below] >= at_least)
+        checked += int(below.sum())
+    assert checked > 100
