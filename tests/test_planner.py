@@ -5,6 +5,8 @@ length, a refused part's empty search, the contacts' normals."""
 
 from __future__ import annotations
 
+import time
+
 import cv2
 import numpy as np
 import pytest
@@ -114,3 +116,45 @@ def test_a_cell_constraint_that_leaves_no_grasp_is_the_answers_code(
     assert not result.found
     assert result.reason_code == code
     assert result.reason is not None and says in result.reason and "(" in result.reason
+
+
+def test_a_part_too_thin_for_a_boundary_is_outlined_by_its_box_of_its_own_pixels() -> None:
+    """A one-pixel line has no boundary to trace: its kept outline is its bounding box,
+    whose corners are pixel centres of the line itself (the box's last pixel, x + w - 1
+    and y + h - 1, not one beyond it)."""
+    img = np.full((80, 120), 255, np.uint8)
+    img[15:65, 15:65] = 0  # the planned square
+    img[20:60, 90] = 0  # a line 1 px wide, 40 px long
+    result = dg.plan_grasp_from_image(encode(img), dg.GraspParams(min_area=10), keep_image=True)
+    assert [p.bbox for p in result.objects] == [(15, 15, 50, 50), (90, 20, 1, 40)]
+    line = result.outlines[1]
+    assert len(line) == 4
+    xs, ys = np.rint(line).astype(int).T
+    assert np.all(img[ys, xs] == 0), line
+    assert (xs.min(), xs.max(), ys.min(), ys.max()) == (90, 90, 20, 59)
+
+
+def test_the_first_group_under_min_region_is_kept_when_its_regions_are_long_enough() -> None:
+    """``select="first"`` with ``min_region``: the paper's first group is the answer when
+    each of its contacts has an independent region that long, and refused (the regions
+    the reason) when none has."""
+    short = dg.GraspParams(profile="paper", select="first", min_region=1.0)
+    result = dg.plan_grasp_from_image(encode(square_image()), short)
+    assert result.found, result.reason
+    assert all(c.region is not None and c.region.length >= 1.0 for c in result.contacts)
+    long = dg.GraspParams(profile="paper", select="first", min_region=10_000.0)
+    refused = dg.plan_grasp_from_image(encode(square_image()), long)
+    assert not refused.found and refused.reason_code == "regions_too_small"
+
+
+def test_the_frame_stage_time_is_a_duration_within_the_call() -> None:
+    """With a calibration the mapping to the plane and back is timed as ``frame``: a
+    duration (ms) no longer than the whole call as measured around it, and counted in
+    the total."""
+    cal = dg.Calibration(mm_per_px=0.2)
+    start = time.perf_counter()
+    result = dg.plan_grasp_from_image(encode(square_image()), dg.GraspParams(calibration=cal))
+    elapsed_ms = (time.perf_counter() - start) * 1e3
+    t = result.timings_ms
+    assert 0.0 <= t["frame"] <= elapsed_ms
+    assert t["frame"] <= t["total"] <= elapsed_ms
