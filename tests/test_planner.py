@@ -158,3 +158,34 @@ def test_the_frame_stage_time_is_a_duration_within_the_call() -> None:
     t = result.timings_ms
     assert 0.0 <= t["frame"] <= elapsed_ms
     assert t["frame"] <= t["total"] <= elapsed_ms
+    # The total is the sum of the stages, the frame's included.
+    assert t["total"] == pytest.approx(sum(v for k, v in t.items() if k != "total"), rel=1e-9)
+
+
+def test_the_centre_of_mass_is_the_parts_pixel_centroid() -> None:
+    """On an asymmetric part (its two coordinates differ), the answer's centre of mass is
+    the mean of the part's pixel centres, computed here from the picture itself."""
+    img = part_image(300)
+    result = dg.plan_grasp_from_image(encode(img))
+    assert result.found
+    ys, xs = np.nonzero(img == 220)
+    assert abs(xs.mean() - ys.mean()) > 0.05  # the check could tell x from y
+    assert result.center_of_mass == pytest.approx((xs.mean(), ys.mean()), abs=1e-6)
+
+
+def test_the_alternatives_meet_the_floor_and_are_measured_like_the_grasp() -> None:
+    """Asked for two next best grasps, each is in force closure above the floor at its
+    placements, significant, no better than the grasp, and its figures are those of a
+    measured grasp (normal uncertainty in degrees, positive in the robust profile)."""
+    params = dg.GraspParams(alternatives=2)
+    result = dg.plan_grasp_from_image(encode(part_image(300)), params)
+    assert result.found and len(result.alternatives) == 2
+    floor = result.params.min_quality
+    assert floor is not None
+    for alt in result.alternatives:
+        q = alt.quality
+        assert floor <= q.region_epsilon <= result.quality.region_epsilon
+        assert q.closure_probability >= 0.95
+        assert 0.0 < q.normal_sigma_deg < 10.0
+        assert len(alt.contacts) == 4
+        assert {c.index for c in alt.contacts} != {c.index for c in result.contacts}
