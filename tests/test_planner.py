@@ -189,3 +189,27 @@ def test_the_alternatives_meet_the_floor_and_are_measured_like_the_grasp() -> No
         assert 0.0 < q.normal_sigma_deg < 10.0
         assert len(alt.contacts) == 4
         assert {c.index for c in alt.contacts} != {c.index for c in result.contacts}
+
+
+def test_contact_regions_wider_than_the_sides_allow_are_searched_again_without_the_rule() -> None:
+    """On the 50 px square, 16 px regions leave only the sides' middles as candidates and
+    no grasp holds there: the search runs again without the contact-region rule (only a
+    fingertip's width from a corner), and the reason counts that search's candidates,
+    those of a plan whose regions are the fingertip's width alone."""
+    wide = dg.plan_grasp_from_image(encode(square_image()), dg.GraspParams(contact_tolerance=16.0))
+    narrow = dg.plan_grasp_from_image(encode(square_image()), dg.GraspParams(contact_tolerance=0.0))
+    assert not wide.found and wide.reason is not None
+    assert len(wide.candidates) < len(narrow.candidates)
+    assert f"{len(narrow.candidates)} when searched again without the rule" in wide.reason
+
+
+def test_min_region_refusing_every_group_below_the_floor_anyway_gives_the_floors_reason() -> None:
+    """min_region turns down every group of the square, and the best group without it
+    is below a floor of 0.34 too: the answer's code and reason are the floor's, those
+    of the same plan without min_region (a group exists: not "no force closure")."""
+    both = dg.GraspParams(min_region=14.0, min_quality=0.34)
+    result = dg.plan_grasp_from_image(encode(square_image()), both)
+    plain = dg.plan_grasp_from_image(encode(square_image()), dg.GraspParams(min_quality=0.34))
+    assert not result.found and not plain.found
+    assert plain.reason_code == "below_quality_floor"
+    assert (result.reason_code, result.reason) == (plain.reason_code, plain.reason)
