@@ -77,6 +77,8 @@ def test_a_part_refused_unplanned_has_an_empty_search() -> None:
     assert (s.tested, s.tested_positive, s.tested_negative, s.candidates) == (0, 0, 0, 0)
     assert s.boundary_points == len(result.boundary.points) > 0
     assert (result.quality.epsilon, result.quality.torque_scale) == (0.0, 0.0)
+    # One normal (two components) and no fit for each boundary point.
+    assert result.normals.normals.shape == (s.boundary_points, 2)
 
 
 def test_every_contact_normal_is_the_unit_inward_normal_of_the_boundary_there() -> None:
@@ -213,3 +215,18 @@ def test_min_region_refusing_every_group_below_the_floor_anyway_gives_the_floors
     assert not result.found and not plain.found
     assert plain.reason_code == "below_quality_floor"
     assert (result.reason_code, result.reason) == (plain.reason_code, plain.reason)
+
+
+def test_each_contacts_dual_point_is_its_normal_over_its_torque_turned_a_quarter() -> None:
+    """The dual point of a contact (paper, section 3) is ``(-n_y, n_x) / tau``, with
+    ``tau`` the torque of its unit normal about the centre of mass (px): perpendicular
+    to the normal, of length ``1 / |tau|``, computed here from the contact's point and
+    normal and the answer's centre of mass; the search counts every boundary point."""
+    result = dg.plan_grasp_from_image(encode(part_image(300)))
+    assert result.found
+    assert result.search.boundary_points == len(result.boundary.points)
+    com = np.array(result.center_of_mass)
+    for c in result.contacts:
+        n, r, dual = np.array(c.normal), np.array(c.point) - com, np.array(c.dual)
+        tau = float(r[0] * n[1] - r[1] * n[0])
+        assert dual == pytest.approx(np.array([-n[1], n[0]]) / tau, rel=1e-9, abs=1e-12)
