@@ -230,3 +230,28 @@ def test_each_contacts_dual_point_is_its_normal_over_its_torque_turned_a_quarter
         n, r, dual = np.array(c.normal), np.array(c.point) - com, np.array(c.dual)
         tau = float(r[0] * n[1] - r[1] * n[0])
         assert dual == pytest.approx(np.array([-n[1], n[0]]) / tau, rel=1e-9, abs=1e-12)
+
+
+def test_the_boundary_of_a_part_inside_the_work_area_is_its_own_outer_pixels() -> None:
+    """The square lies inside the picture (the fast padded window): its traced boundary
+    runs along its own outermost pixels, 15 to 64 in x and in y, each a pixel of the
+    square with a background pixel beside it."""
+    img = square_image()
+    result = dg.plan_grasp_from_image(encode(img), dg.GraspParams(profile="paper"))
+    p = result.boundary.points
+    assert (p.min(axis=0).tolist(), p.max(axis=0).tolist()) == ([15.0, 15.0], [64.0, 64.0])
+    xs, ys = p.astype(int).T
+    assert np.all(img[ys, xs] == 0)
+    assert np.all((xs == 15) | (xs == 64) | (ys == 15) | (ys == 64))
+
+
+def test_com_inside_puts_the_centre_of_mass_inside_the_contacts_quadrilateral() -> None:
+    """With ``com_inside`` the four contacts, taken round the boundary, enclose the
+    centre of mass (the cross products of consecutive sides all have one sign)."""
+    result = dg.plan_grasp_from_image(encode(part_image(300)), dg.GraspParams(com_inside=True))
+    assert result.found, result.reason
+    corners = np.array(sorted((c.index, *c.point) for c in result.contacts))[:, 1:]
+    rel = corners - np.array(result.center_of_mass)
+    side = np.roll(rel, -1, axis=0) - rel
+    turns = side[:, 0] * -rel[:, 1] - side[:, 1] * -rel[:, 0]
+    assert np.all(turns > 0) or np.all(turns < 0)
