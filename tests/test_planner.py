@@ -232,12 +232,15 @@ def test_each_contacts_dual_point_is_its_normal_over_its_torque_turned_a_quarter
         assert dual == pytest.approx(np.array([-n[1], n[0]]) / tau, rel=1e-9, abs=1e-12)
 
 
-def test_the_boundary_of_a_part_inside_the_work_area_is_its_own_outer_pixels() -> None:
-    """The square lies inside the picture (the fast padded window): its traced boundary
-    runs along its own outermost pixels, 15 to 64 in x and in y, each a pixel of the
-    square with a background pixel beside it."""
+@pytest.mark.parametrize("roi", [None, (5, 9, 70, 66)])
+def test_the_boundary_of_a_part_inside_the_work_area_is_its_own_outer_pixels(
+    roi: tuple[int, int, int, int] | None,
+) -> None:
+    """The square lies inside the picture, or a work area away from the origin (the fast
+    padded window, offset by the area's corner): its traced boundary runs along its own
+    outermost pixels, 15 to 64 in x and in y (the whole picture's coordinates)."""
     img = square_image()
-    result = dg.plan_grasp_from_image(encode(img), dg.GraspParams(profile="paper"))
+    result = dg.plan_grasp_from_image(encode(img), dg.GraspParams(profile="paper"), roi=roi)
     p = result.boundary.points
     assert (p.min(axis=0).tolist(), p.max(axis=0).tolist()) == ([15.0, 15.0], [64.0, 64.0])
     xs, ys = p.astype(int).T
