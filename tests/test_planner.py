@@ -258,3 +258,23 @@ def test_com_inside_puts_the_centre_of_mass_inside_the_contacts_quadrilateral() 
     side = np.roll(rel, -1, axis=0) - rel
     turns = side[:, 0] * -rel[:, 1] - side[:, 1] * -rel[:, 0]
     assert np.all(turns > 0) or np.all(turns < 0)
+
+
+def test_a_boundary_given_as_points_counts_its_rejected_points_in_the_reason() -> None:
+    """A boundary given as points has no picture frame: the no-grasp reason counts as
+    rejected exactly the points whose tangent fit error reaches max_fit_error."""
+    side = np.arange(15, 65, dtype=np.float64)
+    ring = np.concatenate(
+        [
+            np.column_stack((side, np.full(50, 15.0))),
+            np.column_stack((np.full(50, 64.0), side)),
+            np.column_stack((side[::-1], np.full(50, 64.0))),
+            np.column_stack((np.full(50, 15.0), side[::-1])),
+        ]
+    )
+    result = dg.plan_grasp_from_boundary(ring, dg.GraspParams(min_quality=0.9))
+    assert not result.found and result.reason is not None
+    assert result.params.max_fit_error is not None
+    rejected = int(np.count_nonzero(result.normals.fit_error >= result.params.max_fit_error))
+    m = len(result.boundary.points)
+    assert f"{rejected} of the {m} boundary points have a tangent fit error" in result.reason
