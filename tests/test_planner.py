@@ -5,6 +5,8 @@ length, a refused part's empty search, the contacts' normals."""
 
 from __future__ import annotations
 
+import time
+
 import cv2
 import numpy as np
 import pytest
@@ -75,6 +77,8 @@ def test_a_part_refused_unplanned_has_an_empty_search() -> None:
     assert (s.tested, s.tested_positive, s.tested_negative, s.candidates) == (0, 0, 0, 0)
     assert s.boundary_points == len(result.boundary.points) > 0
     assert (result.quality.epsilon, result.quality.torque_scale) == (0.0, 0.0)
+    # One normal (two components) and no fit for each boundary point.
+    assert result.normals.normals.shape == (s.boundary_points, 2)
 
 
 def test_every_contact_normal_is_the_unit_inward_normal_of_the_boundary_there() -> None:
@@ -114,3 +118,163 @@ def test_a_cell_constraint_that_leaves_no_grasp_is_the_answers_code(
     assert not result.found
     assert result.reason_code == code
     assert result.reason is not None and says in result.reason and "(" in result.reason
+
+
+def test_a_part_too_thin_for_a_boundary_is_outlined_by_its_box_of_its_own_pixels() -> None:
+    """A one-pixel line has no boundary to trace: its kept outline is its bounding box,
+    whose corners are pixel centres of the line itself (the box's last pixel, x + w - 1
+    and y + h - 1, not one beyond it)."""
+    img = np.full((80, 120), 255, np.uint8)
+    img[15:65, 15:65] = 0  # the planned square
+    img[20:60, 90] = 0  # a line 1 px wide, 40 px long
+    result = dg.plan_grasp_from_image(encode(img), dg.GraspParams(min_area=10), keep_image=True)
+    assert [p.bbox for p in result.objects] == [(15, 15, 50, 50), (90, 20, 1, 40)]
+    line = result.outlines[1]
+    assert len(line) == 4
+    xs, ys = np.rint(line).astype(int).T
+    assert np.all(img[ys, xs] == 0), line
+    assert (xs.min(), xs.max(), ys.min(), ys.max()) == (90, 90, 20, 59)
+
+
+def test_the_first_group_under_min_region_is_kept_when_its_regions_are_long_enough() -> None:
+    """``select="first"`` with ``min_region``: the paper's first group is the answer when
+    each of its contacts has an independent region that long, and refused (the regions
+    the reason) when none has."""
+    short = dg.GraspParams(profile="paper", select="first", min_region=1.0)
+    result = dg.plan_grasp_from_image(encode(square_image()), short)
+    assert result.found, result.reason
+    assert all(c.region is not None and c.region.length >= 1.0 for c in result.contacts)
+    long = dg.GraspParams(profile="paper", select="first", min_region=10_000.0)
+    refused = dg.plan_grasp_from_image(encode(square_image()), long)
+    assert not refused.found and refused.reason_code == "regions_too_small"
+
+
+def test_the_frame_stage_time_is_a_duration_within_the_call() -> None:
+    """With a calibration the mapping to the plane and back is timed as ``frame``: a
+    duration (ms) no longer than the whole call as measured around it, and counted in
+    the total."""
+    cal = dg.Calibration(mm_per_px=0.2)
+    start = time.perf_counter()
+    result = dg.plan_grasp_from_image(encode(square_image()), dg.GraspParams(calibration=cal))
+    elapsed_ms = (time.perf_counter() - start) * 1e3
+    t = result.timings_ms
+    assert 0.0 <= t["frame"] <= elapsed_ms
+    assert t["frame"] <= t["total"] <= elapsed_ms
+    # The total is the sum of the stages, the frame's included.
+    assert t["total"] == pytest.approx(sum(v for k, v in t.items() if k != "total"), rel=1e-9)
+
+
+def test_the_centre_of_mass_is_the_parts_pixel_centroid() -> None:
+    """On an asymmetric part (its two coordinates differ), the answer's centre of mass is
+    the mean of the part's pixel centres, computed here from the picture itself."""
+    img = part_image(300)
+    result = dg.plan_grasp_from_image(encode(img))
+    assert result.found
+    ys, xs = np.nonzero(img == 220)
+    assert abs(xs.mean() - ys.mean()) > 0.05  # the check could tell x from y
+    assert result.center_of_mass == pytest.approx((xs.mean(), ys.mean()), abs=1e-6)
+
+
+def test_the_alternatives_meet_the_floor_and_are_measured_like_the_grasp() -> None:
+    """Asked for two next best grasps, each is in force closure above the floor at its
+    placements, significant, no better than the grasp, and its figures are those of a
+    measured grasp (normal uncertainty in degrees, positive in the robust profile)."""
+    params = dg.GraspParams(alternatives=2)
+    result = dg.plan_grasp_from_image(encode(part_image(300)), params)
+    assert result.found and len(result.alternatives) == 2
+    floor = result.params.min_quality
+    assert floor is not None
+    for alt in result.alternatives:
+        q = alt.quality
+        assert floor <= q.region_epsilon <= result.quality.region_epsilon
+        assert q.closure_probability >= 0.95
+        assert 0.0 < q.normal_sigma_deg < 10.0
+        assert len(alt.contacts) == 4
+        assert {c.index for c in alt.contacts} != {c.index for c in result.contacts}
+
+
+def test_contact_regions_wider_than_the_sides_allow_are_searched_again_without_the_rule() -> None:
+    """On the 50 px square, 16 px regions leave only the sides' middles as candidates and
+    no grasp holds there: the search runs again without the contact-region rule (only a
+    fingertip's width from a corner), and the reason counts that search's candidates,
+    those of a plan whose regions are the fingertip's width alone."""
+    wide = dg.plan_grasp_from_image(encode(square_image()), dg.GraspParams(contact_tolerance=16.0))
+    narrow = dg.plan_grasp_from_image(encode(square_image()), dg.GraspParams(contact_tolerance=0.0))
+    assert not wide.found and wide.reason is not None
+    assert len(wide.candidates) < len(narrow.candidates)
+    assert f"{len(narrow.candidates)} when searched again without the rule" in wide.reason
+
+
+def test_min_region_refusing_every_group_below_the_floor_anyway_gives_the_floors_reason() -> None:
+    """min_region turns down every group of the square, and the best group without it
+    is below a floor of 0.34 too: the answer's code and reason are the floor's, those
+    of the same plan without min_region (a group exists: not "no force closure")."""
+    both = dg.GraspParams(min_region=14.0, min_quality=0.34)
+    result = dg.plan_grasp_from_image(encode(square_image()), both)
+    plain = dg.plan_grasp_from_image(encode(square_image()), dg.GraspParams(min_quality=0.34))
+    assert not result.found and not plain.found
+    assert plain.reason_code == "below_quality_floor"
+    assert (result.reason_code, result.reason) == (plain.reason_code, plain.reason)
+
+
+def test_each_contacts_dual_point_is_its_normal_over_its_torque_turned_a_quarter() -> None:
+    """The dual point of a contact (paper, section 3) is ``(-n_y, n_x) / tau``, with
+    ``tau`` the torque of its unit normal about the centre of mass (px): perpendicular
+    to the normal, of length ``1 / |tau|``, computed here from the contact's point and
+    normal and the answer's centre of mass; the search counts every boundary point."""
+    result = dg.plan_grasp_from_image(encode(part_image(300)))
+    assert result.found
+    assert result.search.boundary_points == len(result.boundary.points)
+    com = np.array(result.center_of_mass)
+    for c in result.contacts:
+        n, r, dual = np.array(c.normal), np.array(c.point) - com, np.array(c.dual)
+        tau = float(r[0] * n[1] - r[1] * n[0])
+        assert dual == pytest.approx(np.array([-n[1], n[0]]) / tau, rel=1e-9, abs=1e-12)
+
+
+@pytest.mark.parametrize("roi", [None, (5, 9, 70, 66)])
+def test_the_boundary_of_a_part_inside_the_work_area_is_its_own_outer_pixels(
+    roi: tuple[int, int, int, int] | None,
+) -> None:
+    """The square lies inside the picture, or a work area away from the origin (the fast
+    padded window, offset by the area's corner): its traced boundary runs along its own
+    outermost pixels, 15 to 64 in x and in y (the whole picture's coordinates)."""
+    img = square_image()
+    result = dg.plan_grasp_from_image(encode(img), dg.GraspParams(profile="paper"), roi=roi)
+    p = result.boundary.points
+    assert (p.min(axis=0).tolist(), p.max(axis=0).tolist()) == ([15.0, 15.0], [64.0, 64.0])
+    xs, ys = p.astype(int).T
+    assert np.all(img[ys, xs] == 0)
+    assert np.all((xs == 15) | (xs == 64) | (ys == 15) | (ys == 64))
+
+
+def test_com_inside_puts_the_centre_of_mass_inside_the_contacts_quadrilateral() -> None:
+    """With ``com_inside`` the four contacts, taken round the boundary, enclose the
+    centre of mass (the cross products of consecutive sides all have one sign)."""
+    result = dg.plan_grasp_from_image(encode(part_image(300)), dg.GraspParams(com_inside=True))
+    assert result.found, result.reason
+    corners = np.array(sorted((c.index, *c.point) for c in result.contacts))[:, 1:]
+    rel = corners - np.array(result.center_of_mass)
+    side = np.roll(rel, -1, axis=0) - rel
+    turns = side[:, 0] * -rel[:, 1] - side[:, 1] * -rel[:, 0]
+    assert np.all(turns > 0) or np.all(turns < 0)
+
+
+def test_a_boundary_given_as_points_counts_its_rejected_points_in_the_reason() -> None:
+    """A boundary given as points has no picture frame: the no-grasp reason counts as
+    rejected exactly the points whose tangent fit error reaches max_fit_error."""
+    side = np.arange(15, 65, dtype=np.float64)
+    ring = np.concatenate(
+        [
+            np.column_stack((side, np.full(50, 15.0))),
+            np.column_stack((np.full(50, 64.0), side)),
+            np.column_stack((side[::-1], np.full(50, 64.0))),
+            np.column_stack((np.full(50, 15.0), side[::-1])),
+        ]
+    )
+    result = dg.plan_grasp_from_boundary(ring, dg.GraspParams(min_quality=0.9))
+    assert not result.found and result.reason is not None
+    assert result.params.max_fit_error is not None
+    rejected = int(np.count_nonzero(result.normals.fit_error >= result.params.max_fit_error))
+    m = len(result.boundary.points)
+    assert f"{rejected} of the {m} boundary points have a tangent fit error" in result.reason
