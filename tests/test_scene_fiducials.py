@@ -114,3 +114,63 @@ def test_in_a_work_area_the_marker_is_named_in_whole_picture_coordinates() -> No
         assert texts
         x, y = (int(v) for v in texts[0].split("corners from ")[1].split(")")[0].split(", "))
         assert abs(x - 60) <= 2 and abs(y - 60) <= 2
+
+
+def _clean_marker_sheet(shape: tuple[int, int], at: tuple[int, int]) -> np.ndarray:
+    """A sheet of ``shape`` px holding the ArUco 4 x 4 marker (id 7) with its upper left
+    corner at ``at`` (row, column), drawn exactly (no camera): its cells 25 px."""
+    img = np.full(shape, SHEET)
+    y, x = at
+    img[y : y + SIDE, x : x + SIDE] = _marker("DICT_4X4_50", 7)
+    return img
+
+
+@pytest.mark.parametrize(("left", "within"), [(218, True), (219, False)])
+def test_a_speck_is_the_markers_print_within_half_a_cell_of_its_edge(
+    left: int, within: bool
+) -> None:
+    """A dark speck (4 px wide, 5 tall) beside the marker's right edge, in its white quiet
+    zone. The detector puts the marker's corners on its border's outermost pixels (columns
+    60 and 209: a side of 149 px, a cell of 24.8 px, half a cell 12.4 px): the speck's
+    farthest column 12 px beyond column 209 lies within half a cell and it is refused with
+    the marker; 13 px beyond, it is a part. (A cell measured on the marker's diagonals, a
+    wider tolerance, gives the other answer.)"""
+    img = _clean_marker_sheet((300, 300), (60, 60))
+    img[120:125, left : left + 4] = PART
+    scene = find_parts(img.astype(np.uint8), min_area=10)
+    (speck,) = [p for p in scene.parts if p.bbox[0] == left]
+    assert (speck.not_a_part is not None and FIDUCIAL in speck.not_a_part) == within
+    assert any(FIDUCIAL in (p.not_a_part or "") for p in scene.parts if p.area > 10000)
+
+
+def test_a_speck_in_the_corner_of_a_turned_markers_box_is_not_within_it() -> None:
+    """The marker turned by 30 degrees: a dark speck (6 x 6 px) 3 px inside the corner of
+    the marker's bounding box lies within the box but far (30 px and more) outside the
+    marker's quadrilateral: a part, while the marker is refused (the outline is tested
+    against the quadrilateral, not only the box)."""
+    canvas = _clean_marker_sheet((400, 400), (125, 125))
+    turn = cv2.getRotationMatrix2D((199.5, 199.5), 30, 1.0)
+    img = cv2.warpAffine(canvas, turn, (400, 400), flags=cv2.INTER_LINEAR, borderValue=SHEET)
+    square = np.array([[[124.5, 124.5], [274.5, 124.5], [274.5, 274.5], [124.5, 274.5]]])
+    x0, y0 = (int(v) for v in np.ceil(cv2.transform(square, turn)[0].min(axis=0)))
+    img[y0 + 3 : y0 + 9, x0 + 3 : x0 + 9] = PART
+    scene = find_parts(np.clip(np.rint(img), 0, 255).astype(np.uint8), min_area=10)
+    (speck,) = [p for p in scene.parts if p.bbox == (x0 + 3, y0 + 3, 6, 6)]
+    assert speck.not_a_part is None
+    (marker,) = [p for p in scene.parts if p.area > 10000]
+    assert marker.not_a_part is not None and FIDUCIAL in marker.not_a_part
+
+
+def test_a_plate_with_bores_a_px_from_the_pictures_corner_is_a_part() -> None:
+    """The square plate with four bores (a convex quadrilateral with holes: the detector
+    is run around it) 1 px from the picture's top and left edges, not on them: its
+    outline's window is taken with a margin of one px (row and column 0), and it stays a
+    part."""
+    img = np.full((300, 300), SHEET)
+    img[1:151, 1:151] = PART
+    yy, xx = np.mgrid[0:300, 0:300]
+    for cx, cy in ((41, 41), (111, 41), (41, 111), (111, 111)):
+        img[(xx - cx) ** 2 + (yy - cy) ** 2 <= 14**2] = SHEET
+    (plate,) = find_parts(img.astype(np.uint8)).parts
+    assert plate.bbox == (1, 1, 150, 150)
+    assert plate.not_a_part is None

@@ -9,7 +9,7 @@ import pytest
 
 from dualgrasp import DualGraspError, InvalidParameterError
 from dualgrasp._scene import find_parts, work_area
-from dualgrasp._scene._split import TOUCHING
+from dualgrasp._scene._split import TOUCHING, _partition, _pieces
 from tests.scenes import camera_png
 
 
@@ -42,36 +42,53 @@ def test_a_mask_of_another_size_is_refused() -> None:
 
 
 def _upper_piece(img: np.ndarray) -> int:
-    """The area of the smaller piece of the dark region of ``img`` cut along the chord
-    between its outline's two deepest concavities (2 px wide, 4-connected pieces), as
-    ``_touching`` cuts it."""
-    mask = (img < 128).astype(np.uint8)
-    outline = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)[0][0]
-    defects = cv2.convexityDefects(outline, cv2.convexHull(outline, returnPoints=False))
-    rows = defects.reshape(-1, 4)
-    deepest = rows[np.argsort(-rows[:, 3])[:2]]
-    a, b = (tuple(int(v) for v in outline[k, 0]) for k in deepest[:, 2])
-    cut = mask.copy()
-    cv2.line(cut, a, b, 0, 2)
-    _, labels = cv2.connectedComponents(cut, connectivity=4)
-    return int(np.sort(np.bincount(labels.ravel())[1:])[-2])
+    """The area of the upper disc's piece of the dark region of ``img`` as the watershed
+    of :mod:`._split` shares it out (its pieces and partition), computed on the region
+    with a margin of 4 px on every side: what the check sees when its window holds the
+    whole region."""
+    mask = np.pad((img < 128).astype(np.uint8), 4)
+    dist = np.asarray(cv2.distanceTransform(mask, cv2.DIST_L2, 5), np.float32)
+    found = _pieces(dist)
+    assert found is not None and len(found.cores) == 2
+    owner = _partition(mask, found.cores, found.levels)
+    upper = 1 + int(np.argmin([y for y, _ in found.peaks]))
+    return int(np.count_nonzero(owner == upper))
 
 
-@pytest.mark.parametrize("top", [60, 24])
-def test_touching_parts_are_checked_on_the_whole_region(top: int) -> None:
-    """Two touching discs (radius 34 px above, 40 below, dark on light; the upper one
-    fully in view, or cut by the picture's top edge), with ``min_area`` the upper
-    piece's area after the cut: refused as touching, which needs the upper disc's top
-    row in the window the check looks at (its piece 1 px smaller would be below
-    ``min_area``)."""
+def _two_discs(top: int) -> np.ndarray:
+    """Two touching discs, dark (40) on light (200): radius 34 px centred at row ``top``,
+    radius 40 px 73 px below it (they overlap by a px: a neck of about 24 px)."""
     img = np.full((240, 200), 200, np.uint8)
     cv2.circle(img, (100, top), 34, 40, -1)
     cv2.circle(img, (100, top + 73), 40, 40, -1)
+    return img
+
+
+@pytest.mark.parametrize("top", [60, 36])
+def test_touching_parts_are_checked_on_the_whole_region(top: int) -> None:
+    """Two touching discs (the upper one 26 px from the picture's top edge, or 2 px: its
+    top row at row 2, the check's window then reaching row 1, not the frame), with
+    ``min_area`` the upper piece's area: refused as touching, which needs the whole region
+    in the window the check looks at, with background around it (the upper piece 1 px
+    smaller would be below ``min_area``; a window cut or without its margin changes the
+    distance transform and the pieces)."""
+    img = _two_discs(top)
     upper = _upper_piece(img)
     (part,) = find_parts(img, min_area=upper).parts
     assert part.not_a_part is not None and part.not_a_part.startswith(TOUCHING)
     (part,) = find_parts(img, min_area=upper + 1).parts
     assert part.not_a_part is None
+
+
+def test_a_disc_cut_by_the_pictures_top_edge_is_no_touching_part() -> None:
+    """The same two discs with the upper one centred at row 24, cut by the picture's top
+    edge: its piece's outline there is the frame's (the window's top edge is the frame),
+    so it is no part and the pair refuses nothing, for a ``min_area`` well below its
+    area, while the same discs 2 px clear of the edge are refused at that ``min_area``."""
+    (part,) = find_parts(_two_discs(24), min_area=2000).parts
+    assert part.not_a_part is None
+    (part,) = find_parts(_two_discs(36), min_area=2000).parts
+    assert part.not_a_part is not None and part.not_a_part.startswith(TOUCHING)
 
 
 def test_a_mark_on_a_plate_near_the_work_areas_edge_is_no_part() -> None:

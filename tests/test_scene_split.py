@@ -362,3 +362,111 @@ def test_the_distance_transform_changes_by_at_most_chamfer_per_px() -> None:
     ratio = chamfer / euclid
     assert ratio.max() <= _CHAMFER
     assert ratio.max() > 1.0
+
+
+def _edges(mask: np.ndarray) -> list[np.ndarray]:
+    """The window's edges in ``frame``'s order: left, top, right, bottom."""
+    return [mask[:, 0], mask[0], mask[:, -1], mask[-1]]
+
+
+@pytest.mark.parametrize("turns", [0, 1, 2, 3])
+def test_only_a_piece_on_the_frame_edge_itself_is_cut(turns: int) -> None:
+    """Two touching discs of radius 40 px, turned so that the first lies at each of the
+    window's four edges in turn, that edge the frame: cut by it (its pixels on the edge's
+    own row or column), the pair is no touching parts; 1 px clear of it (the edge's row
+    or column background, the next one the disc's), it is. A check of the row or column
+    next to the edge, or of the opposite edge, gives the other answer."""
+    cut = np.zeros((120, 160), np.uint8)
+    clear = np.zeros((120, 162), np.uint8)
+    for img, x in ((cut, 39), (clear, 41)):
+        cv2.circle(img, (x, 60), 40, 1, -1)
+        cv2.circle(img, (x + 78, 60), 40, 1, -1)
+    cut, clear = (np.ascontiguousarray(np.rot90(m, turns)) for m in (cut, clear))
+    (side,) = [i for i, edge in enumerate(_edges(cut)) if edge.any()]
+    frame = tuple(i == side for i in range(4))
+    assert not _edges(clear)[side].any()
+    assert _touching(cut, 500) is not None  # without the frame: two convex pieces
+    assert _touching(cut, 500, frame) is None  # type: ignore[arg-type]
+    assert _touching(clear, 500, frame) is not None  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize(
+    "owner",
+    [[[1, 2]], [[1], [2]], [[1, 0], [0, 2]], [[0, 1], [2, 0]]],
+    ids=["across", "down", "diagonal", "anti-diagonal"],
+)
+def test_pieces_meeting_in_one_direction_only_are_neighbours(owner: list[list[int]]) -> None:
+    """Two pieces whose pixels meet only side by side, one above the other, on a diagonal
+    or on the other diagonal (8-connected neighbours each): ``_necks`` finds the pair,
+    its neck twice their ``dist`` (4 px each: 8 px)."""
+    from dualgrasp._scene._split import _necks
+
+    grid = np.pad(np.array(owner, np.int32), 2)
+    dist = np.where(grid > 0, 4.0, 0.0).astype(np.float32)
+    assert _necks(grid, dist) == {(1, 2): 8.0}
+
+
+def test_peaks_of_equal_height_are_taken_in_raster_order() -> None:
+    """Two equal squares (21 px, the same distance transform), the first in raster order
+    up and to the right (row 20, column 70), the other down and to the left (row 70,
+    column 20): the tie is broken in raster order, the upper one's peak first."""
+    mask = np.zeros((100, 100), np.uint8)
+    mask[10:31, 60:81] = 1
+    mask[60:81, 10:31] = 1
+    found = _pieces(cv2.distanceTransform(mask, cv2.DIST_L2, 5))
+    assert found is not None and found.heights[0] == found.heights[1]
+    assert found.peaks == [(20, 70), (70, 20)]
+
+
+def test_a_pixel_as_near_two_cores_goes_to_the_earlier_piece() -> None:
+    """A row of 5 px with one-pixel cores of level 1 at its ends, 4 px apart: the middle
+    pixel is 2 levels from each (within ``REACH``) and goes to the earlier piece of the
+    two (ties to the earlier, in either order); its neighbours to their nearer core's."""
+    from dualgrasp._scene._split import _partition
+
+    mask = np.zeros((5, 11), np.uint8)
+    mask[2, 2:7] = 1
+    first, second = np.zeros((5, 11), bool), np.zeros((5, 11), bool)
+    first[2, 2] = True
+    second[2, 6] = True
+    owner = _partition(mask, [first, second], [1.0, 1.0])
+    assert owner[2, 4] == 1  # 2 from each core: the earlier one's
+    assert owner[2, 3] == 1 and owner[2, 5] == 2
+    owner = _partition(mask, [second, first], [1.0, 1.0])
+    assert owner[2, 4] == 1 and owner[2, 5] == 1 and owner[2, 3] == 2
+
+
+def test_the_widest_neck_and_its_pairs_thinner_width_are_reported() -> None:
+    """Three discs in a row, touching, radii 44, 40 and 38 px (pieces 1, 2, 3, highest
+    first): pieces 1 and 2 meet in a narrow neck, 2 and 3 in a wide one. ``_touching``
+    reports the widest neck of a convex pair (the later pair's, found after the narrower
+    one: each neck compared with the widest so far) and that pair's thinner width, twice
+    the 38 px disc's largest inscribed radius (not the 40 px disc's, nor a tenth more)."""
+    from dualgrasp._scene._split import _necks, _partition
+
+    mask = np.zeros((120, 300), np.uint8)
+    cv2.circle(mask, (50, 60), 44, 1, -1)
+    cv2.circle(mask, (134, 60), 40, 1, -1)
+    cv2.circle(mask, (208, 60), 38, 1, -1)
+    dist = cv2.distanceTransform(mask, cv2.DIST_L2, 5)
+    pieces = _pieces(dist)
+    assert pieces is not None and len(pieces.cores) == 3
+    necks = _necks(_partition(mask, pieces.cores, pieces.levels), dist)
+    assert necks[(1, 2)] + 8.0 < necks[(2, 3)]
+    found = _touching(mask, 500)
+    assert found is not None and found.pieces == 3
+    assert found.neck == necks[(2, 3)]
+    assert abs(found.thinner - 76.0) <= 3.0
+
+
+def test_the_thinner_width_is_the_reported_pairs_own() -> None:
+    """Three discs in a row, radii 44, 40 and 30 px: the widest neck is between the first
+    two (pieces 1 and 2), so the thinner width is twice the 40 px disc's largest inscribed
+    radius, not the third, smallest disc's (60 px)."""
+    mask = np.zeros((120, 300), np.uint8)
+    cv2.circle(mask, (50, 60), 44, 1, -1)
+    cv2.circle(mask, (129, 60), 40, 1, -1)
+    cv2.circle(mask, (197, 60), 30, 1, -1)
+    found = _touching(mask, 500)
+    assert found is not None and found.pieces == 3
+    assert abs(found.thinner - 80.0) <= 3.0
