@@ -174,3 +174,30 @@ def test_a_plate_with_bores_a_px_from_the_pictures_corner_is_a_part() -> None:
     (plate,) = find_parts(img.astype(np.uint8)).parts
     assert plate.bbox == (1, 1, 150, 150)
     assert plate.not_a_part is None
+
+
+@pytest.mark.parametrize("side", ["left", "top", "right", "bottom"])
+@pytest.mark.parametrize(("beyond", "within"), [(12, True), (13, False)])
+def test_a_speck_exactly_half_a_cell_from_the_marker_is_its_print(
+    side: str, beyond: int, within: bool
+) -> None:
+    """The marker drawn 145 px wide at 60, 60: the detector's corners at columns and rows
+    60 and 204 (a side of 144 px, a cell of 24 px, half a cell exactly 12 px). A speck (4
+    by 5 px) beside each side, its farthest pixel exactly 12 px beyond the marker's
+    outline, lies within the tolerance (``>=``, and its box not beyond the grown box) and
+    is refused with the marker; 13 px beyond, it is a part."""
+    d = cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_4X4_50)
+    bits = cv2.aruco.generateImageMarker(d, 7, 145, borderBits=1)
+    img = np.full((300, 300), SHEET)
+    img[60:205, 60:205] = np.where(bits > 127, SHEET, INK)
+    near, far = 60 - beyond, 204 + beyond  # the speck's outermost row or column
+    across = {"left": (near, near + 4), "top": (near, near + 4)}
+    across |= {"right": (far - 3, far + 1), "bottom": (far - 3, far + 1)}
+    a, b = across[side]
+    if side in ("left", "right"):
+        img[120:125, a:b] = PART
+    else:
+        img[a:b, 120:125] = PART
+    scene = find_parts(img.astype(np.uint8), min_area=10)
+    (speck,) = [p for p in scene.parts if p.area == 20]
+    assert (speck.not_a_part is not None and FIDUCIAL in speck.not_a_part) == within
