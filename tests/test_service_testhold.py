@@ -21,9 +21,11 @@ def test_a_hold_announces_itself_and_ends_when_released(tmp_path: Path) -> None:
     worker = threading.Thread(target=lambda: out.append(hold(path)))
     worker.start()
     deadline = time.monotonic() + 10
-    while not os.path.exists(path + ".held") and time.monotonic() < deadline:
+    held = Path(path + ".held")
+    # (The file is created, then its pid written: wait for both.)
+    while not (held.exists() and held.read_text()) and time.monotonic() < deadline:
         time.sleep(0.005)
-    assert Path(path + ".held").read_text() == str(os.getpid())
+    assert held.read_text() == str(os.getpid())
     time.sleep(0.2)
     assert worker.is_alive() and not out  # held: not released yet
     Path(path + ".release").touch()
