@@ -413,17 +413,23 @@ def test_objects_all_caption_says_what_happened_to_the_picture() -> None:
     assert _summary_texts(one)[0].startswith(("grasp: ", "no grasp: "))
 
 
-def test_every_parts_contacts_are_drawn_where_they_are_on_a_scaled_panel() -> None:
-    # objects="all" on a 200 x 150 px picture: the panel shows it at twice its size, so a
-    # contact drawn at its picture coordinates is in the wrong place. Every part's four
-    # contacts (the planned part's and every other's) carry the contact colour at the
-    # panel position computed here from the scale alone.
+def _three_parts() -> GraspResult:
+    """``objects="all"`` on a 200 x 150 px picture of three dark rectangles on light
+    grey (the panel shows it at twice its size), the picture kept for the overlay."""
     img = np.full((150, 200), 215, np.uint8)
     for x, y, w, h in [(20, 20, 50, 36), (110, 15, 44, 44), (60, 90, 70, 40)]:
         img[y : y + h, x : x + w] = 35
     ok, buf = cv2.imencode(".png", img)
     assert ok
-    result = plan_grasp_from_image(buf.tobytes(), GraspParams(objects="all"), keep_image=True)
+    return plan_grasp_from_image(buf.tobytes(), GraspParams(objects="all"), keep_image=True)
+
+
+def test_every_parts_contacts_are_drawn_where_they_are_on_a_scaled_panel() -> None:
+    # objects="all" on a 200 x 150 px picture: the panel shows it at twice its size, so a
+    # contact drawn at its picture coordinates is in the wrong place. Every part's four
+    # contacts (the planned part's and every other's) carry the contact colour at the
+    # panel position computed here from the scale alone.
+    result = _three_parts()
     assert len(result.object_results) == 3 and all(r.found for r in result.object_results)
     canvas = decode(render_overlay(result))
     factor = 2  # ceil(300 / 200): the smallest whole upscale to the 300 px minimum
@@ -508,12 +514,7 @@ def test_every_contact_has_its_normal_arrow_pointing_into_its_part() -> None:
     """Each contact's inward normal is drawn as an arrow in the contacts' colour from the
     contact into the part (the planned part's 0.12 of the panel's shorter side long, the
     other parts' 0.06): its red is found half-way along it, never as far outside."""
-    img = np.full((150, 200), 215, np.uint8)
-    for x, y, w, h in [(20, 20, 50, 36), (110, 15, 44, 44), (60, 90, 70, 40)]:
-        img[y : y + h, x : x + w] = 35
-    ok, buf = cv2.imencode(".png", img)
-    assert ok
-    result = plan_grasp_from_image(buf.tobytes(), GraspParams(objects="all"), keep_image=True)
+    result = _three_parts()
     canvas = decode(render_overlay(result))
     factor = 2  # a 200 x 150 picture on a 400 x 300 panel
     planned = result.object.id if result.object is not None else None
@@ -704,13 +705,8 @@ def test_each_parts_id_is_written_above_it_in_dark_text() -> None:
     """With ``objects="all"`` each part's id is written centred 9 px above its bounding
     box in dark text: the strokes are found there for every part. (The white halo
     drawn under the text does not show with opencv-python-headless 5.1: the text's own
-    pass repaints it, see docs/incoming-mut-b.md; not asserted.)"""
-    img = np.full((150, 200), 215, np.uint8)
-    for x, y, w, h in [(20, 20, 50, 36), (110, 15, 44, 44), (60, 90, 70, 40)]:
-        img[y : y + h, x : x + w] = 35
-    ok, buf = cv2.imencode(".png", img)
-    assert ok
-    result = plan_grasp_from_image(buf.tobytes(), GraspParams(objects="all"), keep_image=True)
+    pass repaints it; not asserted.)"""
+    result = _three_parts()
     canvas = decode(render_overlay(result))
     layout = _layout(result)
     assert len(result.objects) == 3

@@ -56,6 +56,13 @@ def _probe(job: Job) -> Reply:
     return Reply(ok=True, content=json.dumps(doc).encode())
 
 
+def _stderr_to(path: str) -> None:
+    """This process's standard error (fd 2) appended to the file ``path``."""
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_APPEND)
+    os.dup2(fd, 2)
+    os.close(fd)
+
+
 def _quick(job: Job) -> Reply:
     """Writes 200 lines naming its request to fd 2 as a native library does (more than
     the reader thread logs in the time the job takes to return), and returns at once."""
@@ -72,9 +79,7 @@ def quick_worker(conn: Connection, env: dict[str, str], stderr_path: str) -> Non
     # past the test's wait for the answer: the drain must be answered.
     service._worker._DRAIN_WAIT_S = 120.0
 
-    fd = os.open(stderr_path, os.O_WRONLY | os.O_CREAT | os.O_APPEND)
-    os.dup2(fd, 2)
-    os.close(fd)
+    _stderr_to(stderr_path)
     service.jobs.run_job = _quick  # type: ignore[assignment]
     worker_main(conn, env)
 
@@ -83,9 +88,7 @@ def probe_worker(conn: Connection, env: dict[str, str], stderr_path: str) -> Non
     """The worker with the probe for a job and its standard error going to a file."""
     import service.jobs
 
-    fd = os.open(stderr_path, os.O_WRONLY | os.O_CREAT | os.O_APPEND)
-    os.dup2(fd, 2)
-    os.close(fd)
+    _stderr_to(stderr_path)
     service.jobs.run_job = _probe  # type: ignore[assignment]
     worker_main(conn, env)
 

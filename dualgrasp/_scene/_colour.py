@@ -19,13 +19,11 @@ both is neither background nor the region's blur: another object lies there.
 
 from __future__ import annotations
 
-import math
-
 import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from ._regions import SURROUND_BAND, _nonzero
+from ._regions import SURROUND_BAND, _inside_samples, _nonzero, _surround_ring
 
 #: The smallest chroma difference told apart (Delta E*ab, just noticeable; module
 #: docstring): the tolerance of a background whose colour does not vary at all (a
@@ -113,26 +111,17 @@ def foreign_share(
     pixels): neither the background nor the blend of the region's colour with it.
     ``None`` when the ring is empty.
     """
-    h, w = labels.shape
-    bx, by = int(stats[k, cv2.CC_STAT_LEFT]), int(stats[k, cv2.CC_STAT_TOP])
-    bw, bh = int(stats[k, cv2.CC_STAT_WIDTH]), int(stats[k, cv2.CC_STAT_HEIGHT])
-    pad = SURROUND_BAND[1] + 1
-    x0, y0 = max(bx - pad, 0), max(by - pad, 0)
-    x1, y1 = min(bx + bw + pad, w), min(by + bh + pad, h)
-    region = (labels[y0:y1, x0:x1] == k).view(np.uint8)
-    near, far = (np.ones((2 * r + 1, 2 * r + 1), np.uint8) for r in SURROUND_BAND)
-    ring = cv2.subtract(cv2.dilate(region, far), cv2.dilate(region, near))
-    rows, cols = _nonzero(ring)
+    (y0, x0), region, rows, cols = _surround_ring(labels, stats, k)
     if rows.size == 0:
         return None
     ref, tolerance = model
-    window = colour[y0:y1, x0:x1]
+    h, w = region.shape
+    window = colour[y0 : y0 + h, x0 : x0 + w]
     ab = chroma_of(window, rows, cols)
     off = np.hypot(ab[:, 0] - ref[0], ab[:, 1] - ref[1])
-    # The region's own chroma: its pixels on an even grid of about CHROMA_SAMPLES.
-    step = max(1, math.isqrt(int(stats[k, cv2.CC_STAT_AREA]) // CHROMA_SAMPLES))
-    inside_rows, inside_cols = _nonzero(region[::step, ::step])
-    inside = chroma_of(window, inside_rows * step, inside_cols * step)
+    # The region's own chroma, over an even grid of its pixels.
+    area = int(stats[k, cv2.CC_STAT_AREA])
+    inside = chroma_of(window, *_inside_samples(region, area, CHROMA_SAMPLES))
     own = float(np.median(np.hypot(inside[:, 0] - ref[0], inside[:, 1] - ref[1])))
     # A shadow, or a lamp's fall-off or glare, on the background changes the light, not
     # the surface: under a white light its chroma moves from the background's towards

@@ -25,6 +25,8 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from ._regions import _cut_edges
+
 #: The marker dictionaries looked for: the common ArUco families of 4 x 4, 5 x 5 and
 #: 6 x 6 bits and AprilTag's 36h11 (the ROS and most robotics default). A larger
 #: dictionary reads more of the random patterns a part could show as a code: a square
@@ -145,7 +147,7 @@ def _refuse_fiducials(
             continue
         bx, by = int(stats[k, cv2.CC_STAT_LEFT]), int(stats[k, cv2.CC_STAT_TOP])
         bw, bh = int(stats[k, cv2.CC_STAT_WIDTH]), int(stats[k, cv2.CC_STAT_HEIGHT])
-        if bx == 0 or by == 0 or bx + bw == w or by + bh == h:
+        if _cut_edges(stats, k, w, h):
             continue  # cut: no whole marker to decode
         if any(_inside(labels, stats, k, q, t) for q, t, _ in quads):
             continue  # within a marker already found: refused below

@@ -333,6 +333,45 @@ SURROUND_CONTRAST = 0.15
 CONTRAST_SAMPLES = 1 << 14
 
 
+def _surround_window(
+    labels: NDArray[np.int32], stats: NDArray[np.int32], k: int
+) -> tuple[int, int, int, int]:
+    """``(y0, y1, x0, x1)``: region ``k``'s box grown by ``SURROUND_BAND[1] + 1`` px each
+    way (the surround's reach and one more), clipped to ``labels``."""
+    h, w = labels.shape
+    bx, by = int(stats[k, cv2.CC_STAT_LEFT]), int(stats[k, cv2.CC_STAT_TOP])
+    bw, bh = int(stats[k, cv2.CC_STAT_WIDTH]), int(stats[k, cv2.CC_STAT_HEIGHT])
+    pad = SURROUND_BAND[1] + 1
+    return max(by - pad, 0), min(by + bh + pad, h), max(bx - pad, 0), min(bx + bw + pad, w)
+
+
+def _surround_ring(
+    labels: NDArray[np.int32], stats: NDArray[np.int32], k: int
+) -> tuple[tuple[int, int], NDArray[np.uint8], NDArray[np.intp], NDArray[np.intp]]:
+    """Region ``k``'s ring ``SURROUND_BAND`` px outside its outline (its holes' outlines
+    too): the window's origin ``(y0, x0)`` (:func:`_surround_window`), the region's mask
+    in the window, and the ring's rows and columns in the window. The ring is the
+    difference of two square dilations of the region (separable, as
+    :func:`_edge_evidence`'s bands), clipped to the work area."""
+    y0, y1, x0, x1 = _surround_window(labels, stats, k)
+    region = (labels[y0:y1, x0:x1] == k).view(np.uint8)
+    near, far = (np.ones((2 * r + 1, 2 * r + 1), np.uint8) for r in SURROUND_BAND)
+    ring = cv2.subtract(cv2.dilate(region, far), cv2.dilate(region, near))
+    rows, cols = _nonzero(ring)
+    return (y0, x0), region, rows, cols
+
+
+def _inside_samples(
+    region: NDArray[np.uint8], area: int, samples: int
+) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+    """The rows and columns of ``region``'s pixels on an even grid of about ``samples``
+    of them (a median over a few thousand is fixed to well within its noise; a 36 MP
+    part has ten million)."""
+    step = max(1, math.isqrt(area // samples))
+    rows, cols = _nonzero(region[::step, ::step])
+    return rows * step, cols * step
+
+
 def _surround_share(
     picture: NDArray[np.generic],
     labels: NDArray[np.int32],
@@ -346,9 +385,8 @@ def _surround_share(
     tolerance of the background surface ``model`` (:func:`._light._background_residual`).
     ``None`` when the ring is empty (the region fills the work area).
 
-    The ring is the difference of two square dilations of the region (separable, as
-    :func:`_edge_evidence`'s bands), clipped to the work area: what the frame cuts away
-    is not counted either way.
+    The ring is :func:`_surround_ring`'s, clipped to the work area: what the frame cuts
+    away is not counted either way.
 
     ``enough``: a caller that only asks whether the share reaches it. The tolerance is
     the fit's own or wider (a share of the region's contrast), so the share within the
@@ -356,21 +394,13 @@ def _surround_share(
     ``enough`` it is returned, and the region's contrast (a median over its pixels, the
     larger part of the work) is not read.
     """
-    h, w = labels.shape
-    bx, by = int(stats[k, cv2.CC_STAT_LEFT]), int(stats[k, cv2.CC_STAT_TOP])
-    bw, bh = int(stats[k, cv2.CC_STAT_WIDTH]), int(stats[k, cv2.CC_STAT_HEIGHT])
-    pad = SURROUND_BAND[1] + 1
-    x0, y0 = max(bx - pad, 0), max(by - pad, 0)
-    x1, y1 = min(bx + bw + pad, w), min(by + bh + pad, h)
-    region = (labels[y0:y1, x0:x1] == k).view(np.uint8)
-    near, far = (np.ones((2 * r + 1, 2 * r + 1), np.uint8) for r in SURROUND_BAND)
-    ring = cv2.subtract(cv2.dilate(region, far), cv2.dilate(region, near))
-    rows, cols = _nonzero(ring)
+    (y0, x0), region, rows, cols = _surround_ring(labels, stats, k)
     if rows.size == 0:
         return None
     coef, size, tolerance = model
     # Only the pixels read are converted (the same values as converting the window).
-    window = picture[y0:y1, x0:x1]
+    h, w = region.shape
+    window = picture[y0 : y0 + h, x0 : x0 + w]
     off = np.abs(
         window[rows, cols].astype(np.float64) - _surface_at(coef, size, rows + y0, cols + x0)
     )
@@ -378,11 +408,9 @@ def _surround_share(
         least = float(np.count_nonzero(off <= tolerance)) / float(rows.size)
         if least >= enough:
             return least
-    # The region's contrast is a median: its pixels on an even grid of about
-    # CONTRAST_SAMPLES of them read it (a 36 MP part has ten million).
-    step = max(1, math.isqrt(int(stats[k, cv2.CC_STAT_AREA]) // CONTRAST_SAMPLES))
-    inside_rows, inside_cols = _nonzero(region[::step, ::step])
-    inside_rows, inside_cols = inside_rows * step, inside_cols * step
+    # The region's contrast is a median, over an even grid of its pixels.
+    area = int(stats[k, cv2.CC_STAT_AREA])
+    inside_rows, inside_cols = _inside_samples(region, area, CONTRAST_SAMPLES)
     own = float(
         np.median(
             window[inside_rows, inside_cols].astype(np.float64)
@@ -546,11 +574,7 @@ def _continues_into(
     if not refused:
         return None
     h, w = labels.shape
-    bx, by = int(stats[k, cv2.CC_STAT_LEFT]), int(stats[k, cv2.CC_STAT_TOP])
-    bw, bh = int(stats[k, cv2.CC_STAT_WIDTH]), int(stats[k, cv2.CC_STAT_HEIGHT])
-    pad = SURROUND_BAND[1] + 1
-    x0, y0 = max(bx - pad, 0), max(by - pad, 0)
-    x1, y1 = min(bx + bw + pad, w), min(by + bh + pad, h)
+    y0, y1, x0, x1 = _surround_window(labels, stats, k)
     window = labels[y0:y1, x0:x1]
     region = (window == k).view(np.uint8)
     # The whole ring out to SURROUND_BAND[1]: a neighbour within 3 px reaches beyond.
