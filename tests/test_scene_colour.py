@@ -347,3 +347,18 @@ def test_the_shadow_of_a_light_part_is_never_grasped(seed: int) -> None:
     grey = cv2.cvtColor(cv2.imdecode(np.frombuffer(data, np.uint8), 1), cv2.COLOR_BGR2GRAY)
     plain = plan_grasp_from_image(cv2.imencode(".png", grey)[1].tobytes())
     assert plain.found  # the premise: the grey picture alone plans the shadow
+
+
+def test_a_neutral_background_has_a_point_for_its_shadow_segment() -> None:
+    """A background of no chroma at all (a drawn grey table): the shadow's segment is
+    the point (0, 0), each chroma's distance to it its length, with no division by zero
+    (a numpy warning would be a log line of the service's worker)."""
+    import warnings
+
+    from dualgrasp._scene._colour import _off_segment
+
+    ab = np.array([[3.0, 4.0], [0.0, 0.0], [-6.0, 8.0]])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        off = _off_segment(ab, np.zeros(2))
+    assert np.allclose(off, [5.0, 0.0, 10.0])
