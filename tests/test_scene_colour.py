@@ -17,9 +17,13 @@ from dualgrasp._scene import find_parts
 from dualgrasp._scene._colour import (
     CHROMA_JND,
     MAX_FOREIGN_SHARE,
+    BackgroundLight,
     background_chroma,
+    background_light,
     chroma_of,
     foreign_share,
+    light_departure,
+    shadow_departure,
 )
 from dualgrasp._scene._regions import SURROUND_BAND
 
@@ -362,3 +366,160 @@ def test_a_neutral_background_has_a_point_for_its_shadow_segment() -> None:
         warnings.simplefilter("error")
         off = _off_segment(ab, np.zeros(2))
     assert np.allclose(off, [5.0, 0.0, 10.0])
+
+
+def _srgb_to_linear(v: NDArray[np.float64]) -> NDArray[np.float64]:
+    c = v / 255.0
+    out: NDArray[np.float64] = np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
+    return out
+
+
+def _linear_to_srgb(v: NDArray[np.float64]) -> NDArray[np.float64]:
+    c = np.clip(v, 0.0, 1.0)
+    out: NDArray[np.float64] = 255.0 * np.where(
+        c <= 0.0031308, 12.92 * c, 1.055 * c ** (1 / 2.4) - 0.055
+    )
+    return out
+
+
+def _under_light(bgr: tuple[float, float, float], k: float) -> tuple[float, float, float]:
+    """The sRGB colour ``bgr`` under ``k`` times the light (scaled in linear light, as a
+    camera's sensor sees a shadow), still sRGB."""
+    b, g, r = _linear_to_srgb(k * _srgb_to_linear(np.array(bgr, dtype=np.float64)))
+    return float(b), float(g), float(r)
+
+
+#: A yellow table (BGR), as under a desk lamp.
+YELLOW = (60.0, 175.0, 195.0)
+
+
+def _lab_exact(bgr: tuple[float, float, float]) -> NDArray[np.float64]:
+    """CIE L*a*b* of one sRGB colour (0-255, not rounded), as a (1, 3) array."""
+    one = np.array([[bgr]], dtype=np.float32) / np.float32(255.0)
+    return cv2.cvtColor(one, cv2.COLOR_BGR2Lab).reshape(1, 3).astype(np.float64)
+
+
+def _light_of(bgr: tuple[float, float, float], tolerance: float = CHROMA_JND) -> BackgroundLight:
+    lab = _lab_exact(bgr)
+    return BackgroundLight(lab[0, 1:] / (lab[0, 0] + 16.0), float(lab[0, 0]), tolerance)
+
+
+@pytest.mark.parametrize("k", [0.1, 0.3, 0.6, 0.9])
+def test_the_table_under_less_light_is_the_tables_colour(k: float) -> None:
+    """Scaled light leaves ``(a*, b*) / (L* + 16)`` as it is (the CIE formulas' cube
+    root), so the table under any light departs from its colour by a rounding only,
+    while a neutral grey of the same lightness departs by its chroma there."""
+    light = _light_of(YELLOW)
+    lab = _lab_exact(_under_light(YELLOW, k))
+    assert lab[0, 0] < light.lightness  # darker, as a shadow is
+    assert light_departure(lab, light)[0] < 0.5
+    neutral = lab.copy()
+    neutral[0, 1:] = 0.0
+    expected = float(np.hypot(*light.chromaticity)) * (lab[0, 0] + 16.0)
+    assert light_departure(neutral, light)[0] == pytest.approx(expected)
+    assert expected > 5.0
+
+
+def test_a_glare_on_the_table_departs_little_a_darker_neutral_much() -> None:
+    """A glare adds the light's own (neutral) colour: brighter and towards neutral, on
+    the segment from the table's chroma to neutral. Below the table's lightness the same
+    chroma is no light's doing."""
+    light = _light_of(YELLOW)
+    ref = light.chromaticity * (light.lightness + 16.0)
+    glare = np.array([[light.lightness + 10.0, 0.4 * ref[0], 0.4 * ref[1]]])
+    assert light_departure(glare, light)[0] < 1e-9
+    darker = glare.copy()
+    darker[0, 0] = light.lightness - 10.0
+    assert light_departure(darker, light)[0] > 10.0
+
+
+def _shadow_scene(band: tuple[float, float, float]) -> NDArray[np.float64]:
+    """A yellow table; a dark grey 80 x 80 px square (x 400-480, y 200-280) inside a
+    light grey rim 6 px wide of about the table's grey (a metal part's lit bevel: the
+    table's class at the threshold); beyond the rim, right and below, a band 12 px wide
+    of colour ``band``: dark enough to be a region of its own, apart from the square."""
+    img = np.empty((480, 640, 3))
+    img[:] = YELLOW
+    img[194:286, 394:486] = (_grey(YELLOW),) * 3
+    img[200:280, 400:480] = DARK
+    img[200:298, 486:498] = band
+    img[286:298, 400:498] = band
+    return img
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_a_shadow_apart_from_its_part_is_no_part(seed: int) -> None:
+    """The part's cast shadow (the table under a quarter of the light) beyond its lit
+    rim: the grey threshold takes it as a region of its own, which the grey picture
+    alone plans; its colour is the table's under less light, a shadow, no part, while
+    the part is planned."""
+    data = _camera(_shadow_scene(_under_light(YELLOW, 0.25)), seed, ".jpg")
+    r = plan_grasp_from_image(data, GraspParams(objects="all"))
+    (band,) = [p for p in r.objects if p.bbox[2] > 90]  # the part is 80 px wide
+    assert band.not_a_part is not None and "less light" in band.not_a_part
+    (part,) = [p for p in r.objects if p.bbox[2] < 90]
+    assert part.not_a_part is None
+    result = r.object_results[r.objects.index(part)]
+    assert result.found
+    grey = cv2.cvtColor(cv2.imdecode(np.frombuffer(data, np.uint8), 1), cv2.COLOR_BGR2GRAY)
+    plain = plan_grasp_from_image(
+        cv2.imencode(".png", grey)[1].tobytes(), GraspParams(objects="all")
+    )
+    assert any(
+        p.bbox[2] > 90 and g.found for p, g in zip(plain.objects, plain.object_results, strict=True)
+    )
+
+
+@pytest.mark.parametrize("band", [(140.0, 40.0, 30.0), (40.0, 40.0, 40.0)], ids=["blue", "grey"])
+def test_a_dark_band_of_another_colour_is_no_shadow(band: tuple[float, float, float]) -> None:
+    """The same band, dark blue or dark grey: not the table's colour under any light,
+    so colour does not call it a shadow (whatever else it is)."""
+    r = plan_grasp_from_image(_camera(_shadow_scene(band), 0, ".jpg"), GraspParams(objects="all"))
+    (found,) = [p for p in r.objects if p.bbox[2] > 90]
+    assert found.not_a_part is None or "less light" not in found.not_a_part
+
+
+def test_on_a_grey_table_colour_tells_no_shadow() -> None:
+    """On a neutral table a shadow and a neutral part have the same chroma: no region
+    is called a shadow by colour (``SHADOW_CONTRAST``)."""
+    img = _shadow_scene(_under_light(TABLE, 0.25))
+    img[:] = np.where(img == np.array(YELLOW), np.array(TABLE), img)
+    img[194:286, 394:486] = (_grey(TABLE),) * 3
+    img[200:280, 400:480] = DARK
+    grey_band = _under_light(TABLE, 0.25)
+    img[200:298, 486:498] = grey_band
+    img[286:298, 400:498] = grey_band
+    colour = cv2.imdecode(np.frombuffer(_camera(img, 0, ".png"), np.uint8), 1)
+    grey = cv2.cvtColor(colour, cv2.COLOR_BGR2GRAY)
+    scene = find_parts(grey, colour=colour)
+    assert len(scene.parts) >= 1
+    assert all(p.not_a_part is None or "less light" not in p.not_a_part for p in scene.parts)
+    light = background_light(colour, np.zeros(grey.shape, bool))
+    assert light is not None
+    labels, stats = scene.labels, np.zeros((int(scene.labels.max()) + 1, 5), np.int32)
+    for k in range(1, stats.shape[0]):
+        ys, xs = np.nonzero(labels == k)
+        stats[k] = (xs.min(), ys.min(), xs.max() - xs.min() + 1, ys.max() - ys.min() + 1, xs.size)
+        assert shadow_departure(colour, labels, stats, k, light) is None
+
+
+def test_the_backgrounds_tolerance_leaves_a_glare_out() -> None:
+    """A glare spot on the border (brighter, towards neutral) is the light's doing: the
+    tolerance stays the noise's, not the glare's distance from the table's colour."""
+    img = np.empty((480, 640, 3))
+    img[:] = YELLOW
+    yy, xx = np.mgrid[0:480, 0:640]
+    spot = np.exp(-((xx - 40.0) ** 2 + (yy - 40.0) ** 2) / (2 * 60.0**2))[..., None]
+    plain = img.copy()
+    img = (1 - 0.6 * spot) * img + 0.6 * spot * 255.0
+    none = np.zeros((480, 640), bool)
+    spread = []
+    for picture in (plain, img):
+        colour = cv2.imdecode(np.frombuffer(_camera(picture, 0, ".png"), np.uint8), 1)
+        light = background_light(colour, none)
+        chroma = background_chroma(colour, none)
+        assert light is not None and chroma is not None
+        spread.append((light.tolerance, chroma[1]))
+    (noise, _), (with_glare, chroma_spread) = spread
+    assert chroma_spread > 3.0 * with_glare  # the plain chroma spread takes the glare in
+    assert with_glare < 1.25 * noise

@@ -13,7 +13,13 @@ from numpy.typing import NDArray
 from .._errors import DualGraspError, InvalidParameterError, NoObjectError
 from .._types import Part
 from ._belt import _belt_band, _on_a_belt, _on_the_belt
-from ._colour import MAX_FOREIGN_SHARE, background_chroma, foreign_share
+from ._colour import (
+    MAX_FOREIGN_SHARE,
+    background_chroma,
+    background_light,
+    foreign_share,
+    shadow_departure,
+)
 from ._fiducials import _refuse_fiducials
 from ._light import (
     _background_residual,
@@ -182,7 +188,9 @@ def find_parts(
         The picture in colour (BGR, as displayed), when it is one: without a mask, a
         region whose surround is of a foreign colour (neither the background's nor the
         blend of its own with it, ``._colour``) along more than ``MAX_FOREIGN_SHARE`` of
-        it is no part (``_refuse_foreign``). ``image`` is its grey conversion.
+        it is no part (``_refuse_foreign``), and so is a region darker than the
+        background whose colour is the background's under less light: a cast shadow.
+        ``image`` is its grey conversion.
 
     Returns
     -------
@@ -302,6 +310,7 @@ def find_parts(
                 for k in whole:
                     _fill_specks(labels, stats, centroids, k, limit)
         enclosed: set[int] = set()
+        shadows: set[int] = set()
         if mask is None:
             # The work area as given was thresholded at its own Otsu's threshold unless a
             # threshold was given, the picture flattened or smoothed, or a belt looked at:
@@ -320,7 +329,7 @@ def find_parts(
                 otsu=int(level) if otsu else None,
             )
             if colour is not None:
-                _refuse_foreign(
+                shadows = _refuse_foreign(
                     np.asarray(colour)[y0 : y0 + h, x0 : x0 + w],
                     objects,
                     labels,
@@ -328,7 +337,7 @@ def find_parts(
                     kept,
                     refused,
                 )
-        _refuse_fragments(labels, stats, kept, refused, (x0, y0), enclosed)
+        _refuse_fragments(labels, stats, kept, refused, (x0, y0), enclosed, shadows)
         if mask is None:
             # After the fragments: a part lying beside a marker is no fragment of it.
             _refuse_fiducials(img[y0 : y0 + h, x0 : x0 + w], labels, stats, kept, refused, (x0, y0))
@@ -535,22 +544,36 @@ def _refuse_foreign(
     stats: NDArray[np.int32],
     kept: list[int],
     refused: dict[int, str],
-) -> None:
+) -> set[int]:
     """List as no part (in ``refused``) every region of ``kept`` fully in the work area
     whose surround in ``colour`` (the work area's) is of a foreign colour along more
     than ``MAX_FOREIGN_SHARE`` of it (:func:`._colour.foreign_share`): it lies against
     another object, most often the rest of a coloured object that the grey threshold
     cut apart (a key's bow, a coin's rim, a jigsaw piece's face), whose grey is the
-    background's. A region reaching the work area's edge is left to the cut rule (and
-    may be a support)."""
+    background's; and, first, every such region darker than the background whose colour
+    is the background's under less light (:func:`._colour.shadow_departure` within the
+    background's tolerance): a cast shadow, which the grey threshold takes as a region
+    beside the part that casts it. A region reaching the work area's edge is left to
+    the cut rule (and may be a support). Returns the shadows."""
     h, w = labels.shape
+    shadows: set[int] = set()
     todo = [k for k in kept if k not in refused and not _cut_edges(stats, k, w, h)]
     if not todo:
-        return
+        return shadows
     model = background_chroma(colour, objects)
-    if model is None:
-        return
+    light = background_light(colour, objects)
+    if model is None or light is None:
+        return shadows
     for k in todo:
+        off = shadow_departure(colour, labels, stats, k, light)
+        if off is not None and off <= light.tolerance:
+            refused[k] = (
+                f"its colour is the background's under less light (it departs from that "
+                f"by {off:.1f}, within the background's own spread of {light.tolerance:.1f} "
+                "Delta E): a cast shadow, not a part"
+            )
+            shadows.add(k)
+            continue
         share = foreign_share(colour, labels, stats, k, model)
         if share is None or share <= MAX_FOREIGN_SHARE:
             continue
@@ -561,6 +584,7 @@ def _refuse_foreign(
             "object (the rest of an object the grey threshold cut apart, or a part "
             "touching it), not on the background alone"
         )
+    return shadows
 
 
 def _refuse_fragments(
@@ -570,6 +594,7 @@ def _refuse_fragments(
     refused: dict[int, str],
     origin: tuple[int, int],
     enclosed: set[int],
+    shadows: set[int],
 ) -> None:
     """List as no part (in ``refused``) every region of ``kept`` that continues into a
     region already refused (:func:`._regions._continues_into`): a fragment of an object
@@ -579,8 +604,10 @@ def _refuse_fragments(
     A region is no fragment of what lies on it: a region refused for lying on an object
     (``enclosed``, :func:`_refuse_enclosed`) whose bounding box lies within this region's
     is print on this region (a key's engraved letters beside the bow's polished face they
-    lie on), not the rest of an object this region is a piece of; it is not counted."""
-    before = {k for k in kept if k in refused}
+    lie on), not the rest of an object this region is a piece of; it is not counted. Nor
+    is a cast shadow (``shadows``, :func:`_refuse_foreign`): it lies beside the part that
+    casts it."""
+    before = {k for k in kept if k in refused and k not in shadows}
     for k in kept:
         if k in refused:
             continue
