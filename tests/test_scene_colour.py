@@ -18,10 +18,12 @@ from dualgrasp._scene._colour import (
     CHROMA_JND,
     MAX_FOREIGN_SHARE,
     BackgroundLight,
+    _off_segment,
     background_chroma,
     background_light,
     chroma_of,
     foreign_share,
+    lab_of,
     light_departure,
     shadow_departure,
 )
@@ -61,6 +63,17 @@ def _scene(body: bool, table: tuple[float, float, float] = TABLE) -> NDArray[np.
 def _grey(bgr: tuple[float, float, float]) -> float:
     b, g, r = bgr
     return 0.114 * b + 0.587 * g + 0.299 * r
+
+
+def _light_at(
+    ref: NDArray[np.float64], lightness: float, tolerance: float = CHROMA_JND
+) -> BackgroundLight:
+    """The background light of a table of chroma ``ref`` at ``L*`` ``lightness``."""
+    return BackgroundLight(np.asarray(ref, np.float64) / (lightness + 16.0), lightness, tolerance)
+
+
+def _lightness(colour: NDArray[np.generic], row: int, col: int) -> float:
+    return float(lab_of(colour, np.array([row]), np.array([col]))[0, 0])
 
 
 def test_the_orange_is_the_tables_grey() -> None:
@@ -157,12 +170,14 @@ def test_foreign_share_is_the_ring_beside_another_colour() -> None:
     dist = np.maximum(np.maximum(60 - xx, xx - 139), np.maximum(60 - yy, yy - 139))
     ring = (dist >= SURROUND_BAND[0] + 1) & (dist <= SURROUND_BAND[1])
     expected = np.count_nonzero(ring & (xx >= 140)) / np.count_nonzero(ring)
-    share = foreign_share(colour, labels, stats, 1, model)
+    light = background_light(colour, objects)
+    assert light is not None
+    share = foreign_share(colour, labels, stats, 1, model, light)
     assert share == pytest.approx(expected, abs=1e-9)
     assert share > MAX_FOREIGN_SHARE
     # A region as red as what lies beside it: that is its own blend, nothing foreign.
     colour[60:140, 60:140] = (0, 0, 255)
-    assert foreign_share(colour, labels, stats, 1, model) == 0.0
+    assert foreign_share(colour, labels, stats, 1, model, light) == 0.0
 
 
 def test_chroma_is_lab_a_and_b() -> None:
@@ -219,7 +234,7 @@ def test_no_background_on_the_border_and_no_ring() -> None:
     labels = np.ones((60, 80), np.int32)
     stats = np.array([[0, 0, 0, 0, 0], [0, 0, 80, 60, 4800]], np.int32)
     model = (np.zeros(2), CHROMA_JND)
-    assert foreign_share(colour, labels, stats, 1, model) is None
+    assert foreign_share(colour, labels, stats, 1, model, _light_at(np.zeros(2), 50.0)) is None
 
 
 def test_the_background_tolerance_is_the_99th_percentile_of_its_departures() -> None:
@@ -268,7 +283,8 @@ def test_the_regions_own_chroma_is_read_over_all_its_pixels() -> None:
     ring = (labels == 0) & (np.abs(xx - 59.5) < 49) & (np.abs(yy - 59.5) < 49)
     colour[ring] = ring_bgr
     model = (np.zeros(2), CHROMA_JND)
-    assert foreign_share(colour, labels, stats, 1, model) == pytest.approx(1.0)
+    light = _light_at(np.zeros(2), _lightness(colour, 0, 0))
+    assert foreign_share(colour, labels, stats, 1, model, light) == pytest.approx(1.0)
 
 
 @pytest.mark.parametrize("bgr", [(0, 0, 255), (255, 0, 0)])
@@ -285,10 +301,11 @@ def test_a_ring_of_the_regions_own_colour_is_not_foreign_on_a_coloured_table(
     stats = np.array([[0, 0, w, h, h * w - 1600], [30, 30, 40, 40, 1600]], np.int32)
     red = chroma_of(colour, np.array([0]), np.array([0]))[0]
     model = (-0.5 * red, CHROMA_JND)  # a table of the opposite hue
-    assert foreign_share(colour, labels, stats, 1, model) == 0.0
+    light = _light_at(-0.5 * red, _lightness(colour, 0, 0))
+    assert foreign_share(colour, labels, stats, 1, model, light) == 0.0
     # A ring of a more saturated colour than the region is beyond its blend: foreign.
     colour[labels == 1] = tuple(60 if v == 0 else 200 for v in bgr)
-    assert foreign_share(colour, labels, stats, 1, model) == pytest.approx(1.0)
+    assert foreign_share(colour, labels, stats, 1, model, light) == pytest.approx(1.0)
 
 
 def _square(size: int, x: int, y: int, side: int) -> tuple[NDArray[np.int32], NDArray[np.int32]]:
@@ -307,7 +324,8 @@ def test_the_ring_of_a_region_near_the_work_areas_corner() -> None:
     labels, stats = _square(60, 4, 4, 20)
     colour = np.full((60, 60, 3), 128, np.uint8)
     colour[labels == 0] = (0, 0, 255)  # all around it, red
-    share = foreign_share(colour, labels, stats, 1, (np.zeros(2), CHROMA_JND))
+    light = _light_at(np.zeros(2), 53.0)
+    share = foreign_share(colour, labels, stats, 1, (np.zeros(2), CHROMA_JND), light)
     assert share == pytest.approx(1.0)
 
 
@@ -322,7 +340,8 @@ def test_a_surround_more_saturated_than_the_table_is_no_shadow() -> None:
     colour[labels == 1] = (54, 166, 84)  # the region, of the table's colour
     own = chroma_of(colour, np.array([40]), np.array([40]))[0]
     assert np.linalg.norm(own - ref) < 1.0 and np.linalg.norm(ring - ref) > 2 * CHROMA_JND
-    share = foreign_share(colour, labels, stats, 1, (ref, CHROMA_JND))
+    light = _light_at(ref, _lightness(colour, 40, 40))  # the table: the region's colour
+    share = foreign_share(colour, labels, stats, 1, (ref, CHROMA_JND), light)
     assert share == pytest.approx(1.0)
 
 
@@ -359,7 +378,6 @@ def test_a_neutral_background_has_a_point_for_its_shadow_segment() -> None:
     (a numpy warning would be a log line of the service's worker)."""
     import warnings
 
-    from dualgrasp._scene._colour import _off_segment
 
     ab = np.array([[3.0, 4.0], [0.0, 0.0], [-6.0, 8.0]])
     with warnings.catch_warnings():
@@ -523,3 +541,32 @@ def test_the_backgrounds_tolerance_leaves_a_glare_out() -> None:
     (noise, _), (with_glare, chroma_spread) = spread
     assert chroma_spread > 3.0 * with_glare  # the plain chroma spread takes the glare in
     assert with_glare < 1.25 * noise
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_a_grey_object_darker_than_a_coloured_table_is_no_shadow(seed: int) -> None:
+    """A silver key's shaded rest beside its dark piece: a neutral block a little darker
+    than a red table (both of the table's class at the threshold) against a quarter of
+    a dark square's surround. A shadow of the red table keeps its chromaticity; a
+    neutral grey at that lightness is no light's doing: foreign, and the square no part.
+    On the segment from the table's chroma to neutral, as the rule before read a
+    shadow, it passed."""
+    red = (70.0, 90.0, 230.0)  # grey 140
+    img = np.empty((480, 640, 3))
+    img[:] = red
+    img[180:300, 200:400] = (_grey(red) - 10.0,) * 3  # neutral, darker than the table
+    img[200:280, 400:480] = DARK
+    data = _camera(img, seed, ".jpg")
+    grey, colour = decode_picture(data)
+    assert colour is not None
+    scene = find_parts(grey, colour=colour)
+    (square,) = scene.parts
+    assert square.not_a_part is not None and "another colour" in square.not_a_part
+    # The premise: the old rule's segment holds the grey ring (a shadow's chroma there).
+    light = background_light(colour, scene.labels > 0)
+    assert light is not None
+    ring = lab_of(colour, np.array([240]), np.array([390]))
+    assert ring[0, 0] < light.lightness
+    ref = light.chromaticity * (light.lightness + 16.0)
+    assert _off_segment(ring[:, 1:], ref)[0] < light.tolerance
+    assert light_departure(ring, light)[0] > 3 * light.tolerance

@@ -158,49 +158,6 @@ def background_chroma(
     return ref, max(float(np.percentile(off, BACKGROUND_QUANTILE)), CHROMA_JND)
 
 
-def foreign_share(
-    colour: NDArray[np.generic],
-    labels: NDArray[np.int32],
-    stats: NDArray[np.int32],
-    k: int,
-    model: tuple[NDArray[np.float64], float],
-) -> float | None:
-    """The share of the ring ``SURROUND_BAND`` px outside region ``k``'s outline (its
-    holes' too, as :func:`._regions._surround_share`) whose chroma departs from the
-    background's (``model``, :func:`background_chroma`) by more than the background's
-    tolerance and more than the region's own chroma does (the median departure of its
-    pixels): neither the background nor the blend of the region's colour with it.
-    ``None`` when the ring is empty.
-    """
-    (y0, x0), region, rows, cols = _surround_ring(labels, stats, k)
-    if rows.size == 0:
-        return None
-    ref, tolerance = model
-    h, w = region.shape
-    window = colour[y0 : y0 + h, x0 : x0 + w]
-    ab = chroma_of(window, rows, cols)
-    off = np.hypot(ab[:, 0] - ref[0], ab[:, 1] - ref[1])
-    # The region's own chroma, over an even grid of its pixels.
-    area = int(stats[k, cv2.CC_STAT_AREA])
-    inside = chroma_of(window, *_inside_samples(region, area, CHROMA_SAMPLES))
-    own = float(np.median(np.hypot(inside[:, 0] - ref[0], inside[:, 1] - ref[1])))
-    # A shadow, or a lamp's fall-off or glare, on the background changes the light, not
-    # the surface: under a white light its chroma moves from the background's towards
-    # the neutral (0, 0) (a*, b* scale with the cube root of the light, as L* + 16
-    # does), along the segment from one to the other.
-    lit = _off_segment(ab, ref) <= tolerance
-    foreign = (off > max(tolerance, own)) & ~lit
-    return float(np.count_nonzero(foreign)) / float(rows.size)
-
-
-def _off_segment(ab: NDArray[np.float64], ref: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Each chroma's distance to the segment from the neutral ``(0, 0)`` to ``ref``."""
-    length2 = float(ref @ ref)
-    t = np.clip(ab @ ref / length2, 0.0, 1.0) if length2 > 0.0 else np.zeros(len(ab))
-    off: NDArray[np.float64] = np.hypot(ab[:, 0] - t * ref[0], ab[:, 1] - t * ref[1])
-    return off
-
-
 def background_light(
     colour: NDArray[np.generic], objects: NDArray[np.bool_]
 ) -> BackgroundLight | None:
@@ -236,6 +193,51 @@ def light_departure(lab: NDArray[np.float64], light: BackgroundLight) -> NDArray
     if np.any(brighter):
         glare = _off_segment(lab[brighter, 1:], q * (light.lightness + 16.0))
         off[brighter] = np.minimum(off[brighter], glare)
+    return off
+
+
+def foreign_share(
+    colour: NDArray[np.generic],
+    labels: NDArray[np.int32],
+    stats: NDArray[np.int32],
+    k: int,
+    model: tuple[NDArray[np.float64], float],
+    light: BackgroundLight,
+) -> float | None:
+    """The share of the ring ``SURROUND_BAND`` px outside region ``k``'s outline (its
+    holes' too, as :func:`._regions._surround_share`) whose chroma departs from the
+    background's (``model``, :func:`background_chroma`) by more than the background's
+    tolerance and more than the region's own chroma does (the median departure of its
+    pixels), and which is not the background under another light either (``light``,
+    :func:`background_light`: a shadow, a lamp's fall-off or its glare, within the
+    tolerance of :func:`light_departure`): neither the background nor the blend of the
+    region's colour with it. ``None`` when the ring is empty.
+    """
+    (y0, x0), region, rows, cols = _surround_ring(labels, stats, k)
+    if rows.size == 0:
+        return None
+    ref, tolerance = model
+    h, w = region.shape
+    window = colour[y0 : y0 + h, x0 : x0 + w]
+    lab = lab_of(window, rows, cols)
+    off = np.hypot(lab[:, 1] - ref[0], lab[:, 2] - ref[1])
+    # The region's own chroma, over an even grid of its pixels.
+    area = int(stats[k, cv2.CC_STAT_AREA])
+    inside = chroma_of(window, *_inside_samples(region, area, CHROMA_SAMPLES))
+    own = float(np.median(np.hypot(inside[:, 0] - ref[0], inside[:, 1] - ref[1])))
+    # A shadow, or a lamp's fall-off or glare, on the background changes the light, not
+    # the surface: its colour is the background's under that light (module docstring),
+    # which a neutral object darker than the background is not.
+    lit = light_departure(lab, light) <= light.tolerance
+    foreign = (off > max(tolerance, own)) & ~lit
+    return float(np.count_nonzero(foreign)) / float(rows.size)
+
+
+def _off_segment(ab: NDArray[np.float64], ref: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Each chroma's distance to the segment from the neutral ``(0, 0)`` to ``ref``."""
+    length2 = float(ref @ ref)
+    t = np.clip(ab @ ref / length2, 0.0, 1.0) if length2 > 0.0 else np.zeros(len(ab))
+    off: NDArray[np.float64] = np.hypot(ab[:, 0] - t * ref[0], ab[:, 1] - t * ref[1])
     return off
 
 

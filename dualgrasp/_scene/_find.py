@@ -574,7 +574,7 @@ def _refuse_foreign(
             )
             shadows.add(k)
             continue
-        share = foreign_share(colour, labels, stats, k, model)
+        share = foreign_share(colour, labels, stats, k, model, light)
         if share is None or share <= MAX_FOREIGN_SHARE:
             continue
         refused[k] = (
