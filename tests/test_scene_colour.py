@@ -16,7 +16,9 @@ from dualgrasp._image import decode_picture
 from dualgrasp._scene import find_parts
 from dualgrasp._scene._colour import (
     CHROMA_JND,
+    CHROMA_SAMPLES,
     MAX_FOREIGN_SHARE,
+    SHADOW_CONTRAST,
     BackgroundLight,
     _off_segment,
     background_chroma,
@@ -378,7 +380,6 @@ def test_a_neutral_background_has_a_point_for_its_shadow_segment() -> None:
     (a numpy warning would be a log line of the service's worker)."""
     import warnings
 
-
     ab = np.array([[3.0, 4.0], [0.0, 0.0], [-6.0, 8.0]])
     with warnings.catch_warnings():
         warnings.simplefilter("error")
@@ -570,3 +571,113 @@ def test_a_grey_object_darker_than_a_coloured_table_is_no_shadow(seed: int) -> N
     ref = light.chromaticity * (light.lightness + 16.0)
     assert _off_segment(ring[:, 1:], ref)[0] < light.tolerance
     assert light_departure(ring, light)[0] > 3 * light.tolerance
+
+
+def _segment_distance(ab: NDArray[np.float64], end: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Distance of each point to the segment from (0, 0) to ``end``, by projection."""
+    t = np.clip(ab @ end / float(end @ end), 0.0, 1.0)
+    return np.asarray(np.linalg.norm(ab - t[:, None] * end[None, :], axis=1))
+
+
+def test_light_departure_against_its_formula() -> None:
+    """Against the model written out here, on 2,000 random colours darker and brighter
+    than the table: darker, the distance from the table's chromaticity times L* + 16;
+    brighter, the smaller of that and the distance from the segment from the table's
+    chroma (at its own lightness) to neutral."""
+    light = _light_of(YELLOW)
+    rng = np.random.default_rng(11)
+    lab = np.column_stack(
+        (rng.uniform(5.0, 95.0, 2000), rng.uniform(-60, 60, 2000), rng.uniform(-60, 80, 2000))
+    )
+    scaled = np.linalg.norm(lab[:, 1:] - np.outer(lab[:, 0] + 16.0, light.chromaticity), axis=1)
+    ref = light.chromaticity * (light.lightness + 16.0)
+    glare = _segment_distance(lab[:, 1:], ref)
+    expected = np.where(lab[:, 0] > light.lightness, np.minimum(scaled, glare), scaled)
+    assert np.allclose(light_departure(lab, light), expected, rtol=0, atol=1e-9)
+    assert np.count_nonzero(glare < scaled) > 100  # the premise: glares where brighter
+
+
+def test_at_the_tables_lightness_a_paler_colour_is_no_glare() -> None:
+    """A glare brightens: a pixel exactly as light as the table, half its chroma, departs
+    by that half (the scaled light's distance), not 0 (the glare's segment)."""
+    light = _light_of(YELLOW)
+    ref = light.chromaticity * (light.lightness + 16.0)
+    pale = np.array([[light.lightness, 0.5 * ref[0], 0.5 * ref[1]]])
+    assert light_departure(pale, light)[0] == pytest.approx(0.5 * float(np.hypot(*ref)))
+
+
+def test_no_background_light_without_background_pixels() -> None:
+    colour = np.full((60, 80, 3), (60, 175, 195), np.uint8)
+    assert background_light(colour, np.ones((60, 80), bool)) is None
+    one = np.zeros((60, 80), bool)
+    one[0, 0] = True
+    light = background_light(colour, ~one)  # one background pixel is enough
+    assert light is not None
+    assert light.lightness == pytest.approx(_lightness(colour, 0, 0))
+
+
+def test_a_region_as_light_as_the_table_is_no_shadow() -> None:
+    """A shadow is darker than the table: a region of exactly the table's colour (its
+    departure 0) is none, however close its colour."""
+    colour = np.full((100, 100, 3), YELLOW, np.uint8)
+    labels, stats = _square(100, 40, 40, 20)
+    light = background_light(colour, labels > 0)
+    assert light is not None
+    assert shadow_departure(colour, labels, stats, 1, light) is None
+    # The same region a little darker (the table under 0.8 of the light): a shadow's.
+    colour[labels == 1] = np.rint(_under_light(YELLOW, 0.8)).astype(np.uint8)
+    off = shadow_departure(colour, labels, stats, 1, light)
+    assert off is not None and off < light.tolerance
+
+
+def test_a_region_with_no_pixel_on_the_sample_grid_is_no_shadow() -> None:
+    """A one-pixel region whose area (its statistics') makes the sample grid 2 px, lying
+    off that grid: no sample, no verdict (and no median of nothing)."""
+    colour = np.full((100, 100, 3), _under_light(YELLOW, 0.3), np.uint8)
+    colour[:10] = colour[-10:] = np.array(YELLOW, np.uint8)
+    labels = np.zeros((100, 100), np.int32)
+    labels[51, 51] = 1
+    stats = np.array([[0, 0, 100, 100, 0], [51, 51, 1, 1, 4 * CHROMA_SAMPLES]], np.int32)
+    light = background_light(colour, labels > 0)
+    assert light is not None
+    assert shadow_departure(colour, labels, stats, 1, light) is None
+
+
+@pytest.mark.parametrize("times", [1.5, 2.0, 2.5])
+def test_a_shadow_is_told_only_where_its_colour_is_far_from_neutral(times: float) -> None:
+    """A region that is the table under half the light: called a shadow only when the
+    table's colour at its lightness departs from neutral by more than SHADOW_CONTRAST
+    (2) tolerances, so that a neutral part lies at least that far from it; at exactly
+    2, not yet."""
+    colour = np.full((100, 100, 3), YELLOW, np.uint8)
+    labels, stats = _square(100, 40, 40, 20)
+    colour[labels == 1] = np.rint(_under_light(YELLOW, 0.5)).astype(np.uint8)
+    light = _light_of(YELLOW)
+    inside = lab_of(colour, *np.nonzero(labels == 1))
+    neutral = float(np.hypot(*light.chromaticity)) * (float(np.median(inside[:, 0])) + 16.0)
+    told = BackgroundLight(light.chromaticity, light.lightness, neutral / times)
+    off = shadow_departure(colour, labels, stats, 1, told)
+    if times <= SHADOW_CONTRAST:
+        assert off is None
+    else:
+        assert off is not None and off < 1.0
+
+
+def test_a_ring_at_exactly_the_lights_tolerance_is_the_background_under_that_light() -> None:
+    """The ring: the table under half the light (rounded to 8 bits, so a small
+    departure), with the light's tolerance set to exactly that departure: within it
+    (inclusive), the background under another light, not foreign; a hair tighter, foreign."""
+    shade = np.rint(_under_light(YELLOW, 0.5)).astype(np.uint8)
+    colour = np.full((100, 100, 3), shade, np.uint8)
+    labels, stats = _square(100, 40, 40, 20)
+    colour[labels == 1] = np.array(YELLOW, np.uint8)  # the region: the table's colour
+    ref = chroma_of(np.array([[YELLOW]], np.uint8), np.array([0]), np.array([0]))[0]
+    model = (ref, CHROMA_JND)
+    base = _light_of(YELLOW)
+    ring = lab_of(colour, np.array([0]), np.array([0]))
+    exact = float(light_departure(ring, base)[0])
+    assert 0.0 < exact < CHROMA_JND
+    light = BackgroundLight(base.chromaticity, base.lightness, exact)
+    assert foreign_share(colour, labels, stats, 1, model, light) == 0.0
+    tighter = BackgroundLight(base.chromaticity, base.lightness, float(np.nextafter(exact, 0.0)))
+    assert foreign_share(colour, labels, stats, 1, model, tighter) == pytest.approx(1.0)
