@@ -350,3 +350,26 @@ def test_no_force_closure_names_the_margin_the_search_required() -> None:
     code, text = _reason(_counts(6), margin=0.05)
     assert code == "no_force_closure" and "with epsilon >= 0.05" in text
     assert "epsilon >=" not in _reason(_counts(6))[1]
+
+
+def test_no_force_closure_names_the_finger_separation_the_search_required() -> None:
+    """The robust profile's default separation is a constraint of the search: the reason
+    names it (in px here, no calibration), and says nothing of it when it is 0."""
+    separation = float(dualgrasp.PROFILE_DEFAULTS["robust"]["min_contact_distance"])  # type: ignore[arg-type]
+    code, text = _reason(_counts(6))
+    assert code == "no_force_closure"
+    assert f"with contacts at least {separation:g} px apart" in text
+    assert "apart" not in _reason(_counts(6), min_contact_distance=0.0)[1]
+
+
+def test_the_counts_clause_says_where_the_points_went_and_no_frame_unless_counted() -> None:
+    """The clause in a reason's text gives the counts as they are: the points that failed
+    the fit (boundary minus passed) and the candidates left; a part with no points on the
+    picture's frame (the counts' default) is told nothing of the frame, one with some is
+    told how many."""
+    text = _reason(_counts(3))[1]
+    assert text.startswith(
+        "20 of the 100 boundary points have a tangent fit error of 1 or more; 3 candidates"
+    )
+    assert "frame" not in text
+    assert ", 7 lie on the frame of the picture" in _reason(_counts(3, on_frame=7))[1]
