@@ -499,6 +499,27 @@ def test_frame_flags_follow_the_nearest_source_point_when_resampled(
     np.testing.assert_array_equal(planned.on_frame, flags[nearest])
 
 
+def test_frame_flags_on_the_closing_segment_follow_its_nearer_end() -> None:
+    """A resampled point on the outline's closing segment (last point back to the first)
+    takes the flag of the nearer of its two ends, the first point past its middle: the
+    segments of a mapped outline differ in length, and its closing one may be long.
+
+    The outline's segments are 1, 1, 1, 4 and 5 long (12 in all), so twelve points
+    resampled along it lie at arc lengths 0 to 11: 0 to 3 on points 0 to 3; 4 and 5 on
+    the 4-long segment (3 to 7) up to its middle (a point at the middle keeps the start),
+    point 3; 6 past it, point 4; 7 to 9 on the closing segment (7 to 12) up to its
+    middle, point 4; 10 and 11 past it, point 0.
+    """
+    from dualgrasp._frame import _carry_flags
+
+    src = np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 0.0], [3.0, 0.0], [3.0, 4.0]])
+    dst = np.zeros((12, 2))  # only their number counts: they are evenly spaced along src
+    nearer = [0, 1, 2, 3, 3, 3, 4, 4, 4, 4, 0, 0]
+    for k in range(len(src)):
+        flags = np.arange(len(src)) == k
+        np.testing.assert_array_equal(_carry_flags(src, dst, flags), np.array(nearer) == k)
+
+
 def test_the_lengths_a_profile_filled_in_are_reported_in_mm_to_1e_4() -> None:
     """With a calibration, every length the profile sized from the part (none given) is
     the px value times the scale, rounded to 1e-4 mm, in the result's params."""
