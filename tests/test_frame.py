@@ -457,6 +457,8 @@ def test_the_centre_of_mass_maps_as_a_point_under_an_anisotropic_sheared_map(
     # planning units: the mean footprint of a pixel
     assert frame.scale == pytest.approx(np.sqrt(abs(float(np.linalg.det(A_SHEAR)))), rel=1e-9)
     np.testing.assert_allclose(planned.center_of_mass * frame.scale, true_com, atol=1e-6)
+    # In planning units the area is the picture's again: the plane's over a footprint's.
+    assert planned.area == pytest.approx(given.area, rel=1e-9)
 
 
 def test_contact_normals_in_the_picture_are_unit_and_the_planes_mapped_back() -> None:
@@ -497,6 +499,36 @@ def test_frame_flags_follow_the_nearest_source_point_when_resampled(
     gaps = resampled[:, None, :] - source[None, :, :]
     nearest = np.argmin(np.hypot(gaps[..., 0], gaps[..., 1]), axis=1)
     np.testing.assert_array_equal(planned.on_frame, flags[nearest])
+
+
+def test_contact_regions_end_on_the_picture_boundary_under_a_sheared_map() -> None:
+    """Each contact region's end points (px) are the picture's boundary points at its end
+    indices, x and y each in place, however the plane's map shears."""
+    result = dg.plan_grasp_from_boundary(
+        _plate_px().points,
+        dg.GraspParams(calibration=dg.Calibration(homography=H_SHEAR), contact_regions=True),
+    )
+    assert result.found and result.contacts
+    for c in result.contacts:
+        assert c.region is not None
+        for index, point in (
+            (c.region.start_index, c.region.start_point),
+            (c.region.end_index, c.region.end_point),
+        ):
+            assert point == tuple(result.boundary.points[index])
+
+
+def test_the_area_centroid_is_the_polygons_not_its_points_mean() -> None:
+    """The shoelace area and centroid of a 4 x 2 rectangle whose points crowd on its
+    bottom and left sides: the centroid is the rectangle's centre (2, 1), not the mean of
+    its points (11/7, 5/7), in both coordinates."""
+    from dualgrasp._frame import _area_centroid
+
+    pts = np.array([[0, 0], [1, 0], [2, 0], [4, 0], [4, 2], [0, 2], [0, 1]], dtype=np.float64)
+    area, centroid = _area_centroid(pts)
+    assert abs(area) == pytest.approx(8.0, rel=1e-12)
+    np.testing.assert_allclose(centroid, [2.0, 1.0], rtol=0, atol=1e-12)
+    assert np.abs(pts.mean(axis=0) - centroid).min() > 0.2  # the mean is elsewhere
 
 
 def test_frame_flags_on_the_closing_segment_follow_its_nearer_end() -> None:
