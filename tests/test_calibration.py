@@ -235,6 +235,42 @@ def test_bad_arrays_are_parameter_errors(kwargs: dict[str, object], words: str) 
 
 
 @pytest.mark.parametrize(
+    "camera_matrix",
+    [
+        (0.0, 1500.0, 800.0, 600.0),
+        (1500.0, 0.0, 800.0, 600.0),
+        [[0.0, 0.0, 800.0], [0.0, 1500.0, 600.0], [0.0, 0.0, 1.0]],
+    ],
+    ids=["fx 0", "fy 0", "3 x 3 fx 0"],
+)
+def test_a_focal_length_of_zero_is_refused(camera_matrix: object) -> None:
+    """fx and fy are px per unit of the ray's slope: 0 maps every ray to the principal
+    point (no inverse), so 0 is refused as a negative one is."""
+    with pytest.raises(dg.InvalidParameterError, match="fx and fy must be > 0"):
+        dg.Calibration(mm_per_px=1, camera_matrix=camera_matrix, dist_coeffs=np.zeros(4))
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "detail"),
+    [
+        ({"homography": np.eye(2)}, "homography must be 9 numbers (3 x 3), got 2 x 2"),
+        (
+            {"mm_per_px": 1, "camera_matrix": np.ones(4), "dist_coeffs": np.zeros((2, 5))},
+            "dist_coeffs must be 4 or 5 numbers (1 x 4, 1 x 5, 4 x 1, 5 x 1), got 2 x 5",
+        ),
+    ],
+)
+def test_a_matrix_of_a_wrong_shape_is_told_the_counts_and_the_other_forms(
+    kwargs: dict[str, object], detail: str
+) -> None:
+    """The message names the numbers' count (the flat form) once, then the array shapes
+    the matrix may also come in, then the shape it came in."""
+    with pytest.raises(dg.InvalidParameterError) as info:
+        dg.Calibration(**kwargs)  # type: ignore[arg-type]
+    assert info.value.detail == detail
+
+
+@pytest.mark.parametrize(
     "values",
     [
         (1e103, 0, 0, 0, 1, 0, 0, 0, 1),  # issue 19: an OverflowError (500) in big**3
