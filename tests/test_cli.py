@@ -100,8 +100,11 @@ def test_human_summary_lists_the_four_contacts(
     assert code == 0
     assert f"grasp found: {result.condition} condition" in out
     assert f"epsilon {result.quality.epsilon:.4f}" in out
-    for c in result.contacts:
-        assert f"index {c.index:>5}  point ({c.point[0]:8.2f}, {c.point[1]:8.2f})" in out
+    for k, c in enumerate(result.contacts, start=1):
+        assert (
+            f"  contact {k}: index {c.index:>5}  point ({c.point[0]:8.2f}, {c.point[1]:8.2f})"
+            f"  normal ({c.normal[0]:+.3f}, {c.normal[1]:+.3f})  sign {c.sign:+d}"
+        ) in out.splitlines()
     s = result.search
     assert f"tested {s.tested} of {s.candidates} candidates" in out
     assert f"({s.tested_positive} positive, {s.tested_negative} negative)" in out
@@ -376,3 +379,61 @@ def test_help_gives_each_options_default_and_none_where_there_is_none(
     start = text.rindex("--max-objects MAX_OBJECTS")
     assert "(default: 64)" in text[start : start + 400]
     assert "(default: None)" not in text
+
+
+def test_the_summary_says_a_counter_clockwise_boundary_was_reversed(
+    tmp_path: Path, square: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A boundary given counter-clockwise on screen is planned reversed, and the summary
+    says so; a picture's own outline (clockwise) is not reversed, and it says nothing."""
+    path = tmp_path / "b.json"
+    path.write_text(json.dumps(ellipse_boundary()))
+    note = "boundary given counter-clockwise on screen: reversed"
+    _, out, _ = run(["--boundary", str(path)], capsys)
+    assert note in out.splitlines()
+    _, out, _ = run([str(square)], capsys)
+    assert note not in out
+
+
+def test_the_summary_lists_every_part_with_its_own_result(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """With --objects all, the summary names the part planned among how many, then each
+    part's box and its own result, as the library planned them."""
+    img = np.zeros((120, 220), np.uint8)
+    img[20:80, 20:80] = 255
+    img[30:100, 120:200] = 255
+    ok, buf = cv2.imencode(".png", img)
+    assert ok
+    path = tmp_path / "two.png"
+    path.write_bytes(buf.tobytes())
+    code, out, _ = run([str(path), "--objects", "all"], capsys)
+    result = plan_grasp_from_image(path.read_bytes(), GraspParams(objects="all"))
+    assert code == 0 and result.object is not None
+    assert len(result.objects) == len(result.object_results) == 2
+    lines = out.splitlines()
+    p = result.object
+    assert f"part {p.id} of 2: bbox {list(p.bbox)}, area {p.area} px" in lines
+    for part, r in zip(result.objects, result.object_results, strict=True):
+        assert r.found
+        want = f"  part {part.id}: bbox {list(part.bbox)}: grasp, epsilon {r.quality.epsilon:.4f}"
+        assert want in lines
+
+
+def test_pretty_json_indents_two_spaces_a_level_and_keeps_short_containers_on_a_line() -> None:
+    """--json's layout: a container that fits in 96 characters at its indent stays on one
+    line, a longer one has one item a line, indented two spaces deeper than its opener."""
+    from dualgrasp._cli import _pretty_json
+
+    doc = {"point": [1.5, 2.5], "long": [list(range(20)), list(range(20, 40))]}
+    text = _pretty_json(doc)
+    assert json.loads(text) == doc
+    assert text.splitlines() == [
+        "{",
+        '  "point": [1.5, 2.5],',
+        '  "long": [',
+        f"    {json.dumps(list(range(20)))},",  # 70 characters: fits at its indent
+        f"    {json.dumps(list(range(20, 40)))}",
+        "  ]",
+        "}",
+    ]
