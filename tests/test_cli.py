@@ -428,6 +428,15 @@ def test_pretty_json_indents_two_spaces_a_level_and_keeps_short_containers_on_a_
     doc = {"point": [1.5, 2.5], "long": [list(range(20)), list(range(20, 40))]}
     text = _pretty_json(doc)
     assert json.loads(text) == doc
+    # A list in a list, each too long for one line: its items four levels in.
+    nested = _pretty_json({"deep": [[list(range(20)), list(range(20, 40))]]})
+    assert nested.splitlines()[2:7] == [
+        "    [",
+        f"      {json.dumps(list(range(20)))},",
+        f"      {json.dumps(list(range(20, 40)))}",
+        "    ]",
+        "  ]",
+    ]
     assert text.splitlines() == [
         "{",
         '  "point": [1.5, 2.5],',
@@ -437,3 +446,26 @@ def test_pretty_json_indents_two_spaces_a_level_and_keeps_short_containers_on_a_
         "  ]",
         "}",
     ]
+
+
+def test_an_option_without_a_help_of_its_own_has_its_fields_first_sentence(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    """--min-area has no help written in the CLI: its help is the first sentence of its
+    field's entry in GraspParams' docstring, without the rest."""
+    first = "Smallest part (px^2); smaller regions are specks, not parts"
+    doc = " ".join((GraspParams.__doc__ or "").split())
+    assert f"min_area : int or None {first}. " in doc
+    assert main(["--help"]) == 0
+    text = " ".join(capsys.readouterr().out.split())
+    assert f"--min-area MIN_AREA {first} --max-objects" in text
+
+
+def test_calibrate_a_board_file_that_cannot_be_read_exits_2(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A chessboard picture that cannot be read is an io_error on stderr, exit status 2."""
+    argv = ["calibrate", str(tmp_path / "missing.png"), "--inner-corners", "6x4"]
+    code, out, err = run([*argv, "--square-mm", "10"], capsys)
+    assert code == 2 and out == ""
+    assert err.startswith("error: io_error: ") and "missing.png" in err
