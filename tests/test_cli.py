@@ -469,3 +469,16 @@ def test_calibrate_a_board_file_that_cannot_be_read_exits_2(
     code, out, err = run([*argv, "--square-mm", "10"], capsys)
     assert code == 2 and out == ""
     assert err.startswith("error: io_error: ") and "missing.png" in err
+
+
+def test_pretty_json_counts_the_indent_in_the_96_characters_a_line_may_take() -> None:
+    """A container stays on one line when its text plus its indent (two spaces a level)
+    is 96 characters at most: 92 characters fit two levels in (4 spaces), 94 do not,
+    and 96 fit at the top."""
+    from dualgrasp._cli import _pretty_json
+
+    fits, too_long, widest = ["x" * 88], ["x" * 90], ["x" * 92]  # 92, 94, 96 as JSON
+    assert [len(json.dumps(v)) for v in (fits, too_long, widest)] == [92, 94, 96]
+    assert _pretty_json(fits, 2) == json.dumps(fits)
+    assert _pretty_json(too_long, 2) == "[\n" + "      " + json.dumps("x" * 90) + "\n    ]"
+    assert _pretty_json(widest, 0) == json.dumps(widest)
