@@ -71,6 +71,10 @@ def test_a_pair_at_the_slack_of_the_minimum_distance_meets_it() -> None:
     assert HandConstraints(pts, md, False, max_span=20.0).groups(group).tolist() == [True]
     assert HandConstraints(pts, md, False).replacements(group, 3)[0, 3]
     assert HandConstraints(pts, md, False, max_span=20.0).replacements(group, 3)[0, 3]
+    # The pair at the slack as the replaced contact and a kept one (the reach's path
+    # measures it from |p|^2 + |q|^2 - 2 p . q: 4 exactly here).
+    assert HandConstraints(pts, md, False).replacements(group, 1)[0, 1]
+    assert HandConstraints(pts, md, False, max_span=20.0).replacements(group, 1)[0, 1]
     # Just past the slack, it is refused.
     assert HandConstraints(pts, 2.00001, False).groups(group).tolist() == [False]
 
