@@ -6,6 +6,7 @@ the part, and its lengths are in the unit of the answer (mm with a calibration).
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
 import cv2
@@ -298,7 +299,14 @@ def _counts(k: int, **kw: Any) -> Any:
 
 
 def _reason(
-    counts: Any, profile: str = "robust", step: float = 1.0, **params_kw: Any
+    counts: Any,
+    profile: str = "robust",
+    step: float = 1.0,
+    *,
+    had_group: bool = False,
+    epsilon: float = 0.0,
+    reason_kw: dict[str, Any] | None = None,
+    **params_kw: Any,
 ) -> tuple[str, str]:
     from dualgrasp._reasons import no_grasp_reason
 
@@ -310,7 +318,9 @@ def _reason(
     normals = dualgrasp.Normals(normals=np.zeros_like(square), fit_error=np.zeros(len(square)))
     params = GraspParams(profile=profile, contact_tolerance=2.0, max_fit_error=1.0, **params_kw)
     params = params.with_profile_defaults()
-    return no_grasp_reason(counts, params, False, 0.0, boundary, normals)
+    return no_grasp_reason(
+        counts, params, had_group, epsilon, boundary, normals, **(reason_kw or {})
+    )
 
 
 def test_four_candidates_are_enough_to_search_and_three_are_not() -> None:
@@ -324,6 +334,11 @@ def test_four_candidates_are_enough_to_search_and_three_are_not() -> None:
     # Four left by the rule: the rule is not what stopped it (the search's own three are).
     code, text = _reason(_counts(3, region_removed=5, ruled=4))
     assert code == "no_candidates" and "too small for its contact regions" not in text
+    # Three under the rule, six searched again without it: the rule stopped the search
+    # (the retry is a second chance, not the cause); four under it searched.
+    retry = {"region_removed": 5, "retried": True, "retry_candidates": 6}
+    assert _reason(_counts(6, ruled=3, **retry))[0] == "no_candidates"
+    assert _reason(_counts(6, ruled=4, **retry))[0] == "no_force_closure"
 
 
 def test_the_rule_free_retry_is_reported_from_four_candidates() -> None:
@@ -373,3 +388,29 @@ def test_the_counts_clause_says_where_the_points_went_and_no_frame_unless_counte
     )
     assert "frame" not in text
     assert ", 7 lie on the frame of the picture" in _reason(_counts(3, on_frame=7))[1]
+
+
+def test_the_rule_free_retrys_group_names_exact_contacts_only_when_they_reach_the_floor() -> None:
+    """Too few candidates under the rule, a group without it below the floor: the text
+    gives that group's epsilon; it adds that exact contacts reach the floor only when
+    they do (nominal 0.2 against min_quality 0.1), not for a nominal below it."""
+    counts = _counts(
+        2, region_removed=5, ruled=2, retried=True, retry_candidates=6, retry_group=True
+    )
+    below = _reason(counts, had_group=True, epsilon=0.05, reason_kw={"nominal": 0.05})[1]
+    assert "without the rule the best group reaches epsilon 0.05" in below
+    assert "at exact contacts" not in below
+    above = _reason(counts, had_group=True, epsilon=0.05, reason_kw={"nominal": 0.2})[1]
+    assert "at exact contacts four points reach epsilon 0.2" in above
+
+
+def test_a_closure_the_noise_fakes_names_the_noise_only_when_there_is_one() -> None:
+    """not_significant says from what boundary noise its normals' spread comes, when the
+    noise is measured (above 0); a noise of 0 is not named."""
+    kw = {"nominal": 0.3, "significance": 0.5, "normal_sigma_deg": 2.0}
+    code, quiet = _reason(_counts(6), had_group=True, epsilon=0.3, reason_kw=kw)
+    assert code == "not_significant" and "boundary noise" not in quiet
+    noisy = dataclasses.replace(_counts(6), noise=0.25)
+    code, text = _reason(noisy, had_group=True, epsilon=0.3, reason_kw=kw)
+    assert code == "not_significant"
+    assert "(up to 2 degrees, from a boundary noise of 0.25 px)" in text
