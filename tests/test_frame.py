@@ -503,7 +503,8 @@ def test_frame_flags_follow_the_nearest_source_point_when_resampled(
 
 def test_contact_regions_end_on_the_picture_boundary_under_a_sheared_map() -> None:
     """Each contact region's end points (px) are the picture's boundary points at its end
-    indices, x and y each in place, however the plane's map shears."""
+    indices, x and y each in place, however the plane's map shears; its arc positions and
+    its length are all in mm (the length is the arc from start to end)."""
     result = dg.plan_grasp_from_boundary(
         _plate_px().points,
         dg.GraspParams(calibration=dg.Calibration(homography=H_SHEAR), contact_regions=True),
@@ -516,6 +517,10 @@ def test_contact_regions_end_on_the_picture_boundary_under_a_sheared_map() -> No
             (c.region.end_index, c.region.end_point),
         ):
             assert point == tuple(result.boundary.points[index])
+    unwrapped = [c.region for c in result.contacts if c.region and c.region.end > c.region.start]
+    assert unwrapped
+    for region in unwrapped:
+        assert region.length == pytest.approx(region.end - region.start, rel=1e-9)
 
 
 def test_the_area_centroid_is_the_polygons_not_its_points_mean() -> None:
@@ -529,6 +534,32 @@ def test_the_area_centroid_is_the_polygons_not_its_points_mean() -> None:
     assert abs(area) == pytest.approx(8.0, rel=1e-12)
     np.testing.assert_allclose(centroid, [2.0, 1.0], rtol=0, atol=1e-12)
     assert np.abs(pts.mean(axis=0) - centroid).min() > 0.2  # the mean is elsewhere
+
+
+def test_a_mirroring_map_of_a_part_under_a_square_mm_keeps_the_object_on_the_right() -> None:
+    """However small the part in the plane (0.24 mm^2 here: 120 x 80 px at 5 um a px),
+    a mirroring map is told by its area's sign and the outline reversed."""
+    from dualgrasp._frame import _area_centroid
+
+    s = 0.005
+    mirror = dg.Calibration(homography=(s, 0.0, 0.0, 0.0, -s, 1.0, 0.0, 0.0, 1.0))
+    planned, frame = dg.boundary_to_plane(_plate_px(), mirror)
+    assert frame.boundary.area == pytest.approx(120 * 80 * s * s, rel=1e-9)
+    assert _area_centroid(frame.boundary.points)[0] > 0  # the object on the right
+    assert _area_centroid(planned.points)[0] > 0
+
+
+def test_a_part_whose_area_in_the_plane_is_0_is_a_degenerate_shape() -> None:
+    """A part of positive area in the picture whose mapped area comes out 0 (1e-320 px^2
+    at 1 um a px underflows) is refused as a degenerate shape, not told a pixel covers
+    0 mm (the scale check's message, which would be wrong: the calibration's is 1 um)."""
+    side = 1e-160
+    pts = np.array([[0.0, 0.0], [0.0, side], [side, side], [side, 0.0]])
+    b = dg.boundary_from_points(pts)
+    assert b.area > 0
+    s = 1e-3
+    with pytest.raises(dg.InvalidParameterError, match="degenerate shape"):
+        dg.boundary_to_plane(b, dg.Calibration(homography=(s, 0, 0, 0, s, 0, 0, 0, 1)))
 
 
 def test_frame_flags_on_the_closing_segment_follow_its_nearer_end() -> None:
