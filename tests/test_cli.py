@@ -482,3 +482,25 @@ def test_pretty_json_counts_the_indent_in_the_96_characters_a_line_may_take() ->
     assert _pretty_json(fits, 2) == json.dumps(fits)
     assert _pretty_json(too_long, 2) == "[\n" + "      " + json.dumps("x" * 90) + "\n    ]"
     assert _pretty_json(widest, 0) == json.dumps(widest)
+
+
+def test_an_options_help_with_a_percent_sign_is_printed_as_written(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """argparse reads % in a help as a format: a help text holding one (a share) is
+    escaped, and printed as written."""
+    from dualgrasp import _cli
+
+    monkeypatch.setitem(_cli._PARAM_HELP, "threshold", "grey level; 50 % is mid-grey")
+    assert main(["--help"]) == 0
+    assert "grey level; 50 % is mid-grey" in " ".join(capsys.readouterr().out.split())
+
+
+def test_the_summary_gives_the_torque_scale_in_the_answers_unit(
+    square: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """px without a calibration, mm with one (the torque scale is a length)."""
+    _, out, _ = run([str(square)], capsys)
+    assert out.splitlines()[0].endswith(" px)")
+    _, out, _ = run([str(square), "--mm-per-px", "0.5"], capsys)
+    assert out.splitlines()[0].endswith(" mm)")
