@@ -18,6 +18,7 @@ from dualgrasp import PROFILE_DEFAULTS, GraspParams, plan_grasp_from_image
 from dualgrasp._normals import _fit_adaptive_windows, _Outline
 from dualgrasp._serialize import result_to_dict
 from dualgrasp._significance import (
+    CLOSURE_SAMPLES,
     MIN_CLOSURE_PROBABILITY,
     TILT_PER_NOISE,
     closure_probability,
@@ -104,6 +105,8 @@ def test_look_elsewhere_is_the_extreme_of_k_draws() -> None:
     for k in (100, 1000, 3000):
         largest = np.abs(rng.standard_normal((400, k))).max(axis=1)
         assert 0.75 < look_elsewhere(k) / float(np.median(largest)) < 1.25
+        # ... and by its definition, the Gaussian extreme-value bound itself.
+        assert look_elsewhere(k) == pytest.approx(np.sqrt(2.0 * np.log(k)), rel=1e-12)
 
 
 def _boundary_pixels(img: np.ndarray) -> np.ndarray:
@@ -223,3 +226,19 @@ def test_epsilon_lower_bound_without_uncertainty_is_the_grasps_epsilon(rho: floa
     want = dualgrasp.ferrari_canny_epsilon(wrenches)
     assert want > 0
     assert epsilon_lower_bound(pts, nrm, np.zeros(4), rho) == pytest.approx(want, rel=1e-12)
+
+
+def test_epsilon_lower_bound_is_the_5th_percentile_of_the_draws() -> None:
+    """Under a spread of its normals the bound is the draws' lower 5 % quantile: at most
+    5 % of the 256 draws (12.8) reach less, at least 5 % reach it or less."""
+    from dualgrasp._closure import signed_epsilon
+    from dualgrasp._significance import _draws
+
+    pts, nrm = _square_grasp()
+    rho = 10 * np.sqrt(2)
+    sigma = np.full(4, 0.3)
+    eps = signed_epsilon(_draws(pts, nrm, sigma, rho, CLOSURE_SAMPLES))
+    assert np.all(np.isfinite(eps)) and np.ptp(eps) > 0.05  # the draws spread
+    bound = epsilon_lower_bound(pts, nrm, sigma, rho)
+    share = 0.05 * CLOSURE_SAMPLES
+    assert np.count_nonzero(eps < bound) <= share <= np.count_nonzero(eps <= bound)
