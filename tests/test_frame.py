@@ -562,6 +562,33 @@ def test_a_part_whose_area_in_the_plane_is_0_is_a_degenerate_shape() -> None:
         dg.boundary_to_plane(b, dg.Calibration(homography=(s, 0, 0, 0, s, 0, 0, 0, 1)))
 
 
+def test_a_boundary_of_no_area_in_the_picture_is_a_degenerate_shape() -> None:
+    """A Boundary built by hand on collinear points (boundary_from_points refuses them),
+    mapped by a perspective map whose rounding leaves its area a little off 0 in the
+    plane: refused as a degenerate shape, for its area of 0 in the picture."""
+    from dualgrasp._frame import _area_centroid
+
+    pts = np.array([[0.0, 0.0], [1.0, 1.0], [2.0, 2.0], [3.3, 3.3], [7.1, 7.1], [2.9, 2.9]])
+    pts = pts * 13.7 + 5.0
+    cal = dg.Calibration(homography=(*H_SHEAR[:6], 1e-4, 2e-4, 1.0))
+    assert _area_centroid(pts)[0] == 0.0 and _area_centroid(cal.to_plane(pts))[0] != 0.0
+    flat = dg.Boundary(points=pts, center_of_mass=pts.mean(axis=0), area=0.0)
+    with pytest.raises(dg.InvalidParameterError, match="degenerate shape"):
+        dg.boundary_to_plane(flat, cal)
+
+
+def test_the_next_best_grasps_torque_scale_is_in_mm_as_the_grasps() -> None:
+    """Under a calibration every alternative's torque scale is the part's in mm, the
+    grasp's own (one part, one radius)."""
+    result = dg.plan_grasp_from_boundary(
+        _plate_px().points,
+        dg.GraspParams(calibration=dg.Calibration(homography=H_SHEAR), alternatives=2),
+    )
+    assert result.found and result.alternatives
+    for a in result.alternatives:
+        assert a.quality.torque_scale == pytest.approx(result.quality.torque_scale, rel=1e-12)
+
+
 def test_frame_flags_on_the_closing_segment_follow_its_nearer_end() -> None:
     """A resampled point on the outline's closing segment (last point back to the first)
     takes the flag of the nearer of its two ends, the first point past its middle: the
