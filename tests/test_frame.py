@@ -457,6 +457,8 @@ def test_the_centre_of_mass_maps_as_a_point_under_an_anisotropic_sheared_map(
     # planning units: the mean footprint of a pixel
     assert frame.scale == pytest.approx(np.sqrt(abs(float(np.linalg.det(A_SHEAR)))), rel=1e-9)
     np.testing.assert_allclose(planned.center_of_mass * frame.scale, true_com, atol=1e-6)
+    # In planning units the area is the picture's again: the plane's over a footprint's.
+    assert planned.area == pytest.approx(given.area, rel=1e-9)
 
 
 def test_contact_normals_in_the_picture_are_unit_and_the_planes_mapped_back() -> None:
@@ -497,6 +499,115 @@ def test_frame_flags_follow_the_nearest_source_point_when_resampled(
     gaps = resampled[:, None, :] - source[None, :, :]
     nearest = np.argmin(np.hypot(gaps[..., 0], gaps[..., 1]), axis=1)
     np.testing.assert_array_equal(planned.on_frame, flags[nearest])
+
+
+def test_contact_regions_end_on_the_picture_boundary_under_a_sheared_map() -> None:
+    """Each contact region's end points (px) are the picture's boundary points at its end
+    indices, x and y each in place, however the plane's map shears; its arc positions and
+    its length are all in mm (the length is the arc from start to end)."""
+    result = dg.plan_grasp_from_boundary(
+        _plate_px().points,
+        dg.GraspParams(calibration=dg.Calibration(homography=H_SHEAR), contact_regions=True),
+    )
+    assert result.found and result.contacts
+    for c in result.contacts:
+        assert c.region is not None
+        for index, point in (
+            (c.region.start_index, c.region.start_point),
+            (c.region.end_index, c.region.end_point),
+        ):
+            assert point == tuple(result.boundary.points[index])
+    unwrapped = [c.region for c in result.contacts if c.region and c.region.end > c.region.start]
+    assert unwrapped
+    for region in unwrapped:
+        assert region.length == pytest.approx(region.end - region.start, rel=1e-9)
+
+
+def test_the_area_centroid_is_the_polygons_not_its_points_mean() -> None:
+    """The shoelace area and centroid of a 4 x 2 rectangle whose points crowd on its
+    bottom and left sides: the centroid is the rectangle's centre (2, 1), not the mean of
+    its points (11/7, 5/7), in both coordinates."""
+    from dualgrasp._frame import _area_centroid
+
+    pts = np.array([[0, 0], [1, 0], [2, 0], [4, 0], [4, 2], [0, 2], [0, 1]], dtype=np.float64)
+    area, centroid = _area_centroid(pts)
+    assert abs(area) == pytest.approx(8.0, rel=1e-12)
+    np.testing.assert_allclose(centroid, [2.0, 1.0], rtol=0, atol=1e-12)
+    assert np.abs(pts.mean(axis=0) - centroid).min() > 0.2  # the mean is elsewhere
+
+
+def test_a_mirroring_map_of_a_part_under_a_square_mm_keeps_the_object_on_the_right() -> None:
+    """However small the part in the plane (0.24 mm^2 here: 120 x 80 px at 5 um a px),
+    a mirroring map is told by its area's sign and the outline reversed."""
+    from dualgrasp._frame import _area_centroid
+
+    s = 0.005
+    mirror = dg.Calibration(homography=(s, 0.0, 0.0, 0.0, -s, 1.0, 0.0, 0.0, 1.0))
+    planned, frame = dg.boundary_to_plane(_plate_px(), mirror)
+    assert frame.boundary.area == pytest.approx(120 * 80 * s * s, rel=1e-9)
+    assert _area_centroid(frame.boundary.points)[0] > 0  # the object on the right
+    assert _area_centroid(planned.points)[0] > 0
+
+
+def test_a_part_whose_area_in_the_plane_is_0_is_a_degenerate_shape() -> None:
+    """A part of positive area in the picture whose mapped area comes out 0 (1e-320 px^2
+    at 1 um a px underflows) is refused as a degenerate shape, not told a pixel covers
+    0 mm (the scale check's message, which would be wrong: the calibration's is 1 um)."""
+    side = 1e-160
+    pts = np.array([[0.0, 0.0], [0.0, side], [side, side], [side, 0.0]])
+    b = dg.boundary_from_points(pts)
+    assert b.area > 0
+    s = 1e-3
+    with pytest.raises(dg.InvalidParameterError, match="degenerate shape"):
+        dg.boundary_to_plane(b, dg.Calibration(homography=(s, 0, 0, 0, s, 0, 0, 0, 1)))
+
+
+def test_a_boundary_of_no_area_in_the_picture_is_a_degenerate_shape() -> None:
+    """A Boundary built by hand on collinear points (boundary_from_points refuses them),
+    mapped by a perspective map whose rounding leaves its area a little off 0 in the
+    plane: refused as a degenerate shape, for its area of 0 in the picture."""
+    from dualgrasp._frame import _area_centroid
+
+    pts = np.array([[0.0, 0.0], [1.0, 1.0], [2.0, 2.0], [3.3, 3.3], [7.1, 7.1], [2.9, 2.9]])
+    pts = pts * 13.7 + 5.0
+    cal = dg.Calibration(homography=(*H_SHEAR[:6], 1e-4, 2e-4, 1.0))
+    assert _area_centroid(pts)[0] == 0.0 and _area_centroid(cal.to_plane(pts))[0] != 0.0
+    flat = dg.Boundary(points=pts, center_of_mass=pts.mean(axis=0), area=0.0)
+    with pytest.raises(dg.InvalidParameterError, match="degenerate shape"):
+        dg.boundary_to_plane(flat, cal)
+
+
+def test_the_next_best_grasps_torque_scale_is_in_mm_as_the_grasps() -> None:
+    """Under a calibration every alternative's torque scale is the part's in mm, the
+    grasp's own (one part, one radius)."""
+    result = dg.plan_grasp_from_boundary(
+        _plate_px().points,
+        dg.GraspParams(calibration=dg.Calibration(homography=H_SHEAR), alternatives=2),
+    )
+    assert result.found and result.alternatives
+    for a in result.alternatives:
+        assert a.quality.torque_scale == pytest.approx(result.quality.torque_scale, rel=1e-12)
+
+
+def test_frame_flags_on_the_closing_segment_follow_its_nearer_end() -> None:
+    """A resampled point on the outline's closing segment (last point back to the first)
+    takes the flag of the nearer of its two ends, the first point past its middle: the
+    segments of a mapped outline differ in length, and its closing one may be long.
+
+    The outline's segments are 1, 1, 1, 4 and 5 long (12 in all), so twelve points
+    resampled along it lie at arc lengths 0 to 11: 0 to 3 on points 0 to 3; 4 and 5 on
+    the 4-long segment (3 to 7) up to its middle (a point at the middle keeps the start),
+    point 3; 6 past it, point 4; 7 to 9 on the closing segment (7 to 12) up to its
+    middle, point 4; 10 and 11 past it, point 0.
+    """
+    from dualgrasp._frame import _carry_flags
+
+    src = np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 0.0], [3.0, 0.0], [3.0, 4.0]])
+    dst = np.zeros((12, 2))  # only their number counts: they are evenly spaced along src
+    nearer = [0, 1, 2, 3, 3, 3, 4, 4, 4, 4, 0, 0]
+    for k in range(len(src)):
+        flags = np.arange(len(src)) == k
+        np.testing.assert_array_equal(_carry_flags(src, dst, flags), np.array(nearer) == k)
 
 
 def test_the_lengths_a_profile_filled_in_are_reported_in_mm_to_1e_4() -> None:
