@@ -819,3 +819,84 @@ def test_runs_set_aside_by_the_pair_bound_are_never_below_the_threshold() -> Non
         assert np.all(out[~below] >= at_least)
         checked += int(below.sum())
     assert checked > 100
+
+
+def _points_on_a_line(m: int = 60, contacts: tuple[int, ...] = (10, 25, 40, 55)):  # type: ignore[no-untyped-def]
+    """Boundary points 1 px apart on a line (exact integer distances), each point's wrench
+    that of the tetrahedron's corner of its nearest contact: every triple of three regions
+    is then the contacts' own face, so only the hand's constraints stop the regions."""
+    corners = np.array([[1.0, 0.0, -0.3], [-0.5, 0.8, -0.2], [-0.5, -0.8, -0.25], [0.1, 0.0, 1.0]])
+    at = np.asarray(contacts, dtype=np.intp)
+    nearest = np.argmin(np.abs(np.arange(m)[:, None] - at[None, :]), axis=1)
+    points = np.column_stack((np.arange(m, dtype=np.float64), np.zeros(m)))
+    return corners[nearest], points, np.ones(m, dtype=bool), at
+
+
+def _region_gaps(points: np.ndarray, spans) -> tuple[float, float]:  # type: ignore[no-untyped-def]
+    """The nearest and the farthest distance between points of two different regions."""
+    r = [points[p] for p in spans.points]
+    gaps = [np.hypot(*(r[i][:, None] - r[j][None]).T) for i in range(4) for j in range(i + 1, 4)]
+    return float(min(g.min() for g in gaps)), float(max(g.max() for g in gaps))
+
+
+@pytest.mark.parametrize("spacing", [2.0, 3.0, 4.0, 5.0, 6.0])
+def test_regions_take_a_point_exactly_the_finger_spacing_away(spacing: float) -> None:
+    """``min_distance`` is inclusive: on points 1 px apart the maximal regions stop where
+    the next point would come nearer than the spacing, so two regions end exactly
+    ``min_distance`` apart (a region refusing a pair at exactly the spacing ends 1 px
+    short)."""
+    wrench, points, eligible, contacts = _points_on_a_line()
+    spans = independent_regions(wrench, points, eligible, contacts, 0.01, min_distance=spacing)
+    assert spans is not None
+    nearest, _ = _region_gaps(points, spans)
+    assert nearest == spacing
+
+
+@pytest.mark.parametrize("reach", [50.0, 52.0, 55.0])
+def test_regions_take_a_point_exactly_the_hands_reach_away(reach: float) -> None:
+    """``max_span`` is inclusive: the outer regions grow outwards until the next point
+    would be farther than the reach from the other outer region, so their farthest points
+    end exactly ``max_span`` apart (the contacts themselves are 45 px apart)."""
+    wrench, points, eligible, contacts = _points_on_a_line()
+    spans = independent_regions(wrench, points, eligible, contacts, 0.01, max_span=reach)
+    assert spans is not None
+    _, farthest = _region_gaps(points, spans)
+    assert farthest == reach
+
+
+def test_zones_and_a_short_reach_together_are_named_as_the_zones_within_the_reach() -> None:
+    """Zones over the whole part and a reach too short for any grasp: neither alone
+    explains the answer (without the zones the reach still leaves none, without the reach
+    the zones do), the part without both has a grasp, so the zones are named, within the
+    reach."""
+    out = plan_grasp_from_image(
+        _ellipse_png(), GraspParams(keep_out=((0, 0, 300, 300),), max_span=20.0)
+    )
+    assert not out.found
+    assert out.reason_code == "keep_out"
+    assert "no grasp is left on the rest of it within max_span=20" in (out.reason or "")
+
+
+def test_a_face_distance_just_below_the_threshold_is_found_by_the_branch_and_bound() -> None:
+    """``_face_distance`` is exact below ``at_least``, however close below: runs of equal
+    wrenches (radius 0: their bound is their exact distance) whose face lies within the
+    bound's slack below ``at_least`` are still cut down to points and their distance
+    returned, not set aside as if they reached it. Three chains of 40 points: a product
+    above ``_DIRECT``, so the branch and bound runs."""
+    import dualgrasp._regions as regions_module
+
+    a, b, c = (
+        np.array([1.0, 0.0, -0.25]),
+        np.array([-0.5, 0.75, -0.25]),
+        np.array([-0.5, -0.75, -0.5]),
+    )
+    new, bb, cc = (regions_module._Chain(np.tile(x, (40, 1))) for x in (a, b, c))
+    assert not regions_module._is_small(40, bb, cc)
+    sign = float(np.sign(np.linalg.det(np.array([a, b, c]))))
+    exact = float(
+        regions_module._distances(a[None], regions_module._pairs(b[None], c[None], sign))[0, 0]
+    )
+    assert exact > 0
+    for below in (0.2e-9, 0.9e-9):
+        out = regions_module._face_distance(new, [(bb, cc, sign)], exact + below)
+        np.testing.assert_array_equal(out, np.full(40, exact))
