@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 import dualgrasp as dg
+from tests import shapes
 from tests.service_support import encode, part_image, square_image
 
 
@@ -278,3 +279,60 @@ def test_a_boundary_given_as_points_counts_its_rejected_points_in_the_reason() -
     rejected = int(np.count_nonzero(result.normals.fit_error >= result.params.max_fit_error))
     m = len(result.boundary.points)
     assert f"{rejected} of the {m} boundary points have a tangent fit error" in result.reason
+
+
+def _gear_image(size: int = 200, teeth: int = 12) -> np.ndarray:
+    """A dark gear (``tests/shapes.gear``) ``size`` px across on a bright field."""
+    img = np.full((size + 40, size + 40), 255, np.uint8)
+    outer = np.rint(shapes.gear(teeth).outer * size + (size + 40) / 2).astype(np.int32)
+    cv2.fillPoly(img, [outer], 0)
+    return img
+
+
+def test_a_grasp_only_the_search_again_without_the_rule_finds_is_the_answer() -> None:
+    """On a 200 px gear of 12 teeth, 10 px contact regions: every boundary point lies
+    within 10 px (along the boundary) of a point whose tangent fit failed, so the
+    contact-region rule leaves no candidate; the search again without the rule finds a
+    grasp whose region epsilon at 10 px reaches the floor, and that grasp is the answer."""
+    from dualgrasp._dual import _far_from_rejected
+
+    result = dg.plan_grasp_from_image(encode(_gear_image()), dg.GraspParams(contact_tolerance=10.0))
+    assert result.params.max_fit_error is not None and result.params.min_quality is not None
+    smooth = result.normals.fit_error < result.params.max_fit_error
+    assert not np.any(_far_from_rejected(result.boundary.points, smooth, 10.0))
+    assert result.found
+    assert result.quality.region_epsilon >= result.params.min_quality
+    assert all(smooth[c.index] for c in result.contacts)
+
+
+def test_under_a_reach_alone_the_search_does_at_least_as_well_as_the_papers_group() -> None:
+    """``_search_with`` under a reach and no other constraint of the hand (the paper
+    profile's zero spacing): the paper's first group, when it is within reach, is a start
+    of the search, so the group found is within reach and reaches at least its epsilon.
+    On a 160 px ellipse (330 candidates), the reach the paper group's own span: the
+    search's own starts under that reach end 1 % below it. (``_search`` comes here only
+    when the best group without the reach is out of it.)"""
+    from dataclasses import replace
+
+    from dualgrasp._planner import _search_with
+
+    part = shapes.ellipse().transformed(0.0, 160, (120.0, 120.0))
+    res = dg.plan_grasp_from_image(encode(part.render((240, 240))), dg.GraspParams(profile="paper"))
+    cands = res.candidates
+    paper = dg.search_grasp(cands).group
+    assert paper is not None
+    rel = res.boundary.points[cands.index] - res.boundary.center_of_mass
+
+    def span(group: tuple[int, int, int, int]) -> float:
+        return max(float(np.hypot(*(rel[i] - rel[j]))) for i in group for j in group)
+
+    reach = span(paper)
+    params = replace(res.params, select="best", max_span=reach)
+    constraints = dg.HandConstraints(rel, 0.0, False, reach)
+    outcome, _, _ = _search_with(
+        cands, res.boundary, res.normals, params, rel, constraints, 0.0, None
+    )
+    assert outcome.group is not None
+    assert span(outcome.group) <= reach
+    epsilon = dg.ferrari_canny_epsilon
+    assert epsilon(cands.wrench[list(outcome.group)]) >= epsilon(cands.wrench[list(paper)])
