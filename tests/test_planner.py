@@ -336,3 +336,33 @@ def test_under_a_reach_alone_the_search_does_at_least_as_well_as_the_papers_grou
     assert span(outcome.group) <= reach
     epsilon = dg.ferrari_canny_epsilon
     assert epsilon(cands.wrench[list(outcome.group)]) >= epsilon(cands.wrench[list(paper)])
+
+
+@pytest.mark.parametrize("sigma", [0.12, 0.2])
+def test_a_grasps_measured_quality_does_not_depend_on_where_the_part_lies(sigma: float) -> None:
+    """``_measure``: the contacts' closure probability, region epsilon and epsilon are the
+    part's, not its place in the picture: the same boundary moved by (1024, 512) px gives
+    the same figures. Points and centre of mass on a 1/8 px grid, so that the move and
+    every position relative to the centre of mass are exact (the draws of the normals are
+    seeded from those positions' bytes); normals uncertain by ``sigma`` rad, so that the
+    probability is neither 0 nor 1 (a reference point other than the centre of mass moves
+    the draws and changes it)."""
+    from dataclasses import replace
+
+    from dualgrasp._planner import _measure
+
+    res = dg.plan_grasp_from_image(encode(part_image(300)))
+    assert res.found and res.params.contact_tolerance is not None
+    points = np.round(res.boundary.points * 8) / 8
+    com = np.round(np.asarray(res.boundary.center_of_mass) * 8) / 8
+    here = replace(res.boundary, points=points, center_of_mass=com)
+    move = np.array([1024.0, 512.0])
+    there = replace(res.boundary, points=points + move, center_of_mass=com + move)
+    position = {int(i): k for k, i in enumerate(res.candidates.index)}
+    a, b, c, d = sorted(position[contact.index] for contact in res.contacts)
+    tilt = np.full(len(points), sigma)
+    tolerance = res.params.contact_tolerance
+    at_here = _measure((a, b, c, d), res.candidates, here, res.normals, tilt, tolerance)
+    at_there = _measure((a, b, c, d), res.candidates, there, res.normals, tilt, tolerance)
+    assert 0.0 < at_here.closure_probability < 1.0
+    assert at_there == at_here
