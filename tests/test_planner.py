@@ -366,3 +366,19 @@ def test_a_grasps_measured_quality_does_not_depend_on_where_the_part_lies(sigma:
     at_there = _measure((a, b, c, d), res.candidates, there, res.normals, tilt, tolerance)
     assert 0.0 < at_here.closure_probability < 1.0
     assert at_there == at_here
+
+
+def test_a_best_grasp_exactly_at_a_floor_of_0_leaves_min_region_alone_to_blame() -> None:
+    """The floor is inclusive for the no-grasp reason as for the answer: on the square,
+    16 px regions put the best group's region epsilon at exactly 0 (its worst placement
+    loses closure), which a floor of 0 (the paper profile's) accepts; with min_region
+    refusing every group the reason says that without min_region that grasp holds, and
+    never that 0 is below a floor of 0."""
+    params = dg.GraspParams(
+        profile="paper", select="best", contact_tolerance=16.0, min_region=10000.0
+    )
+    result = dg.plan_grasp_from_image(encode(square_image()), params)
+    assert not result.found and result.reason_code == "regions_too_small"
+    assert result.reason is not None
+    assert "without min_region the best grasp reaches region epsilon 0)" in result.reason
+    assert "below the quality floor" not in result.reason
