@@ -382,3 +382,17 @@ def test_a_best_grasp_exactly_at_a_floor_of_0_leaves_min_region_alone_to_blame()
     assert result.reason is not None
     assert "without min_region the best grasp reaches region epsilon 0)" in result.reason
     assert "below the quality floor" not in result.reason
+
+
+def test_a_grasp_differs_from_another_by_a_contact_none_of_the_others_reaches() -> None:
+    """``_differs(here, there)`` asks whether a finger of ``here`` lies beyond the
+    tolerance of every finger of ``there``, and is not symmetric: a grasp with one finger
+    9 px from all of another's differs from it, while that other one, whose fourth finger
+    is 1 px from one of the first's, does not differ from the first at 2 px."""
+    from dualgrasp._planner import _differs
+
+    here = np.array([[0.0, 0.0], [10.0, 0.0], [20.0, 0.0], [30.0, 0.0]])
+    there = np.array([[0.0, 0.0], [10.0, 0.0], [20.0, 0.0], [21.0, 0.0]])
+    assert _differs(here, there, 2.0)
+    assert not _differs(there, here, 2.0)
+    assert not _differs(here, there, 9.0)
