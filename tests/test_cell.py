@@ -138,6 +138,18 @@ def test_allowed_points_against_opencv() -> None:
     assert np.count_nonzero(~got) > 200
 
 
+@pytest.mark.parametrize("near", [0, 1, 2])
+def test_a_zone_refuses_the_points_near_it_however_few(near: int) -> None:
+    """Each zone is measured against the points in its box grown by the radius, however
+    few: with ``near`` points inside the zone (the rest far from it) exactly those are
+    refused, one alone too."""
+    zones = normalize_zones([[10, 10, 20, 20]])
+    inside = [(15.0 + 5.0 * k, 20.0) for k in range(near)]
+    far = [(80.0, 80.0), (90.0, 5.0)]
+    ok = allowed_points(np.array(inside + far, dtype=np.float64).reshape(-1, 2), zones, 2.0)
+    assert ok.tolist() == [False] * near + [True] * len(far)
+
+
 def _disc_clear(point: tuple[float, float], zones: tuple, radius: float) -> bool:
     for zone in zones:
         poly = zone_polygon(zone).astype(np.float32).reshape(-1, 1, 2)
