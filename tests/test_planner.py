@@ -396,3 +396,14 @@ def test_a_grasp_differs_from_another_by_a_contact_none_of_the_others_reaches() 
     assert _differs(here, there, 2.0)
     assert not _differs(there, here, 2.0)
     assert not _differs(here, there, 9.0)
+
+
+def test_a_grasp_whose_epsilon_is_exactly_the_margin_is_accepted() -> None:
+    """``margin`` is inclusive ("at least ``margin``"): asked for the epsilon of the grasp
+    found without a margin, the planner still finds a grasp, of at least that epsilon."""
+    data = encode(part_image(200))
+    free = dg.plan_grasp_from_image(data)
+    assert free.found
+    at_margin = dg.plan_grasp_from_image(data, dg.GraspParams(margin=free.quality.epsilon))
+    assert at_margin.found
+    assert at_margin.quality.epsilon >= free.quality.epsilon
