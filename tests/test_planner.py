@@ -407,3 +407,12 @@ def test_a_grasp_whose_epsilon_is_exactly_the_margin_is_accepted() -> None:
     at_margin = dg.plan_grasp_from_image(data, dg.GraspParams(margin=free.quality.epsilon))
     assert at_margin.found
     assert at_margin.quality.epsilon >= free.quality.epsilon
+
+
+def test_a_boundary_given_as_points_is_held_to_the_point_limit() -> None:
+    """``max_boundary_points`` counts the points given: eight points pass a limit of
+    eight and are refused, counted, under a limit of seven."""
+    rectangle = [(0, 0), (40, 0), (80, 0), (80, 30), (80, 60), (40, 60), (0, 60), (0, 30)]
+    dg.plan_grasp_from_boundary(rectangle, max_boundary_points=8)
+    with pytest.raises(dg.TooManyBoundaryPointsError, match=r"^8 boundary points; the limit is 7$"):
+        dg.plan_grasp_from_boundary(rectangle, max_boundary_points=7)
