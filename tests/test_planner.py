@@ -416,3 +416,18 @@ def test_a_boundary_given_as_points_is_held_to_the_point_limit() -> None:
     dg.plan_grasp_from_boundary(rectangle, max_boundary_points=8)
     with pytest.raises(dg.TooManyBoundaryPointsError, match=r"^8 boundary points; the limit is 7$"):
         dg.plan_grasp_from_boundary(rectangle, max_boundary_points=7)
+
+
+def test_alternatives_the_free_search_runs_short_of_come_from_the_constrained_one() -> None:
+    """On the square, few of the optima of the search without the hand's constraints keep
+    the fingers 10 px apart: asked for four next best grasps, the search under the
+    constraints supplies the rest, four grasps in all, every two contacts of each at
+    least ``min_contact_distance`` apart."""
+    result = dg.plan_grasp_from_image(encode(square_image()), dg.GraspParams(alternatives=4))
+    assert result.found and len(result.alternatives) == 4
+    spacing = result.params.min_contact_distance
+    assert spacing is not None
+    for alt in result.alternatives:
+        points = np.array([c.point for c in alt.contacts])
+        gaps = np.hypot(*(points[:, None] - points[None]).T)
+        assert gaps[~np.eye(4, dtype=bool)].min() >= spacing
