@@ -912,3 +912,32 @@ def test_a_face_distance_just_below_the_threshold_is_found_by_the_branch_and_bou
     for below in (0.2e-9, 0.9e-9):
         out = regions_module._face_distance(new, [(bb, cc, sign)], exact + below)
         np.testing.assert_array_equal(out, np.full(40, exact))
+
+
+def test_the_pair_bound_holds_where_a_runs_plane_turns_the_most() -> None:
+    """The small faces' pruning, at its worst case: a run of 8 new points within
+    ``eps`` = 0.05 of a centre only 2 ``eps`` from the pair's line (1 from the origin),
+    the plane through them 60 degrees off the origin's foot. A point ``eps`` across the
+    plane turns it by atan(1/2) about the line, and the face distance drops from 0.5 to
+    0.06: the run's bound (its turn at most ``eps / (d - eps)``) must not set it aside
+    at a threshold of 0.1, and every distance below it is returned exactly."""
+    import dualgrasp._regions as regions_module
+
+    alpha, eps, d = np.radians(60.0), 0.05, 0.1
+    b, c = np.array([-1.0, 0.0, 1.0]), np.array([1.0, 0.0, 1.0])
+    across = np.array([0.0, -np.sin(alpha), np.cos(alpha)])  # the plane's normal
+    away = np.array([0.0, np.cos(alpha), np.sin(alpha)])  # in the plane, from the line
+    along = np.array([1.0, 0.0, 0.0])
+    centre = np.array([0.0, 0.0, 1.0]) + d * away
+    tilted = (across + along) / np.sqrt(2.0)
+    directions = [across, -across, along, -along, away, -away, tilted, -tilted]
+    run = np.array([centre + eps * u for u in directions])
+    pairs = regions_module._pairs(b[None], c[None], 1.0)
+    exact = regions_module._distances(run, pairs)[:, 0]
+    assert float(regions_module._distances(centre[None], pairs)[0, 0]) == pytest.approx(0.5)
+    assert exact.min() < 0.1
+    out = np.full(8, np.inf)
+    regions_module._pruned_into(out, run, pairs, 0.1)
+    below = exact < 0.1
+    np.testing.assert_array_equal(out[below], exact[below])
+    assert np.all(out[~below] >= 0.1)
