@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 import dualgrasp as dg
+from tests import shapes
 from tests.service_support import encode, part_image, square_image
 
 
@@ -278,3 +279,155 @@ def test_a_boundary_given_as_points_counts_its_rejected_points_in_the_reason() -
     rejected = int(np.count_nonzero(result.normals.fit_error >= result.params.max_fit_error))
     m = len(result.boundary.points)
     assert f"{rejected} of the {m} boundary points have a tangent fit error" in result.reason
+
+
+def _gear_image(size: int = 200, teeth: int = 12) -> np.ndarray:
+    """A dark gear (``tests/shapes.gear``) ``size`` px across on a bright field."""
+    img = np.full((size + 40, size + 40), 255, np.uint8)
+    outer = np.rint(shapes.gear(teeth).outer * size + (size + 40) / 2).astype(np.int32)
+    cv2.fillPoly(img, [outer], 0)
+    return img
+
+
+def test_a_grasp_only_the_search_again_without_the_rule_finds_is_the_answer() -> None:
+    """On a 200 px gear of 12 teeth, 10 px contact regions: every boundary point lies
+    within 10 px (along the boundary) of a point whose tangent fit failed, so the
+    contact-region rule leaves no candidate; the search again without the rule finds a
+    grasp whose region epsilon at 10 px reaches the floor, and that grasp is the answer."""
+    from dualgrasp._dual import _far_from_rejected
+
+    result = dg.plan_grasp_from_image(encode(_gear_image()), dg.GraspParams(contact_tolerance=10.0))
+    assert result.params.max_fit_error is not None and result.params.min_quality is not None
+    smooth = result.normals.fit_error < result.params.max_fit_error
+    assert not np.any(_far_from_rejected(result.boundary.points, smooth, 10.0))
+    assert result.found
+    assert result.quality.region_epsilon >= result.params.min_quality
+    assert all(smooth[c.index] for c in result.contacts)
+
+
+def test_under_a_reach_alone_the_search_does_at_least_as_well_as_the_papers_group() -> None:
+    """``_search_with`` under a reach and no other constraint of the hand (the paper
+    profile's zero spacing): the paper's first group, when it is within reach, is a start
+    of the search, so the group found is within reach and reaches at least its epsilon.
+    On a 160 px ellipse (330 candidates), the reach the paper group's own span: the
+    search's own starts under that reach end 1 % below it. (``_search`` comes here only
+    when the best group without the reach is out of it.)"""
+    from dataclasses import replace
+
+    from dualgrasp._planner import _search_with
+
+    part = shapes.ellipse().transformed(0.0, 160, (120.0, 120.0))
+    res = dg.plan_grasp_from_image(encode(part.render((240, 240))), dg.GraspParams(profile="paper"))
+    cands = res.candidates
+    paper = dg.search_grasp(cands).group
+    assert paper is not None
+    rel = res.boundary.points[cands.index] - res.boundary.center_of_mass
+
+    def span(group: tuple[int, int, int, int]) -> float:
+        return max(float(np.hypot(*(rel[i] - rel[j]))) for i in group for j in group)
+
+    reach = span(paper)
+    params = replace(res.params, select="best", max_span=reach)
+    constraints = dg.HandConstraints(rel, 0.0, False, reach)
+    outcome, _, _ = _search_with(
+        cands, res.boundary, res.normals, params, rel, constraints, 0.0, None
+    )
+    assert outcome.group is not None
+    assert span(outcome.group) <= reach
+    epsilon = dg.ferrari_canny_epsilon
+    assert epsilon(cands.wrench[list(outcome.group)]) >= epsilon(cands.wrench[list(paper)])
+
+
+@pytest.mark.parametrize("sigma", [0.12, 0.2])
+def test_a_grasps_measured_quality_does_not_depend_on_where_the_part_lies(sigma: float) -> None:
+    """``_measure``: the contacts' closure probability, region epsilon and epsilon are the
+    part's, not its place in the picture: the same boundary moved by (1024, 512) px gives
+    the same figures. Points and centre of mass on a 1/8 px grid, so that the move and
+    every position relative to the centre of mass are exact (the draws of the normals are
+    seeded from those positions' bytes); normals uncertain by ``sigma`` rad, so that the
+    probability is neither 0 nor 1 (a reference point other than the centre of mass moves
+    the draws and changes it)."""
+    from dataclasses import replace
+
+    from dualgrasp._planner import _measure
+
+    res = dg.plan_grasp_from_image(encode(part_image(300)))
+    assert res.found and res.params.contact_tolerance is not None
+    points = np.round(res.boundary.points * 8) / 8
+    com = np.round(np.asarray(res.boundary.center_of_mass) * 8) / 8
+    here = replace(res.boundary, points=points, center_of_mass=com)
+    move = np.array([1024.0, 512.0])
+    there = replace(res.boundary, points=points + move, center_of_mass=com + move)
+    position = {int(i): k for k, i in enumerate(res.candidates.index)}
+    a, b, c, d = sorted(position[contact.index] for contact in res.contacts)
+    tilt = np.full(len(points), sigma)
+    tolerance = res.params.contact_tolerance
+    at_here = _measure((a, b, c, d), res.candidates, here, res.normals, tilt, tolerance)
+    at_there = _measure((a, b, c, d), res.candidates, there, res.normals, tilt, tolerance)
+    assert 0.0 < at_here.closure_probability < 1.0
+    assert at_there == at_here
+
+
+def test_a_best_grasp_exactly_at_a_floor_of_0_leaves_min_region_alone_to_blame() -> None:
+    """The floor is inclusive for the no-grasp reason as for the answer: on the square,
+    16 px regions put the best group's region epsilon at exactly 0 (its worst placement
+    loses closure), which a floor of 0 (the paper profile's) accepts; with min_region
+    refusing every group the reason says that without min_region that grasp holds, and
+    never that 0 is below a floor of 0."""
+    params = dg.GraspParams(
+        profile="paper", select="best", contact_tolerance=16.0, min_region=10000.0
+    )
+    result = dg.plan_grasp_from_image(encode(square_image()), params)
+    assert not result.found and result.reason_code == "regions_too_small"
+    assert result.reason is not None
+    assert "without min_region the best grasp reaches region epsilon 0)" in result.reason
+    assert "below the quality floor" not in result.reason
+
+
+def test_a_grasp_differs_from_another_by_a_contact_none_of_the_others_reaches() -> None:
+    """``_differs(here, there)`` asks whether a finger of ``here`` lies beyond the
+    tolerance of every finger of ``there``, and is not symmetric: a grasp with one finger
+    9 px from all of another's differs from it, while that other one, whose fourth finger
+    is 1 px from one of the first's, does not differ from the first at 2 px."""
+    from dualgrasp._planner import _differs
+
+    here = np.array([[0.0, 0.0], [10.0, 0.0], [20.0, 0.0], [30.0, 0.0]])
+    there = np.array([[0.0, 0.0], [10.0, 0.0], [20.0, 0.0], [21.0, 0.0]])
+    assert _differs(here, there, 2.0)
+    assert not _differs(there, here, 2.0)
+    assert not _differs(here, there, 9.0)
+
+
+def test_a_grasp_whose_epsilon_is_exactly_the_margin_is_accepted() -> None:
+    """``margin`` is inclusive ("at least ``margin``"): asked for the epsilon of the grasp
+    found without a margin, the planner still finds a grasp, of at least that epsilon."""
+    data = encode(part_image(200))
+    free = dg.plan_grasp_from_image(data)
+    assert free.found
+    at_margin = dg.plan_grasp_from_image(data, dg.GraspParams(margin=free.quality.epsilon))
+    assert at_margin.found
+    assert at_margin.quality.epsilon >= free.quality.epsilon
+
+
+def test_a_boundary_given_as_points_is_held_to_the_point_limit() -> None:
+    """``max_boundary_points`` counts the points given: eight points pass a limit of
+    eight and are refused, counted, under a limit of seven."""
+    rectangle = [(0, 0), (40, 0), (80, 0), (80, 30), (80, 60), (40, 60), (0, 60), (0, 30)]
+    dg.plan_grasp_from_boundary(rectangle, max_boundary_points=8)
+    with pytest.raises(dg.TooManyBoundaryPointsError, match=r"^8 boundary points; the limit is 7$"):
+        dg.plan_grasp_from_boundary(rectangle, max_boundary_points=7)
+
+
+def test_alternatives_the_free_search_runs_short_of_come_from_the_constrained_one() -> None:
+    """On the square, few of the optima of the search without the hand's constraints keep
+    the fingers 10 px apart: asked for four next best grasps, the search under the
+    constraints supplies the rest, four grasps in all, every two contacts of each at
+    least ``min_contact_distance`` apart."""
+    result = dg.plan_grasp_from_image(encode(square_image()), dg.GraspParams(alternatives=4))
+    assert result.found and len(result.alternatives) == 4
+    spacing = result.params.min_contact_distance
+    assert spacing is not None
+    for alt in result.alternatives:
+        points = np.array([c.point for c in alt.contacts])
+        gaps = np.hypot(*(points[:, None] - points[None]).T)
+        assert gaps[~np.eye(4, dtype=bool)].min() >= spacing
