@@ -104,3 +104,68 @@ def test_a_mark_on_a_plate_near_the_work_areas_edge_is_no_part() -> None:
     (bar,) = find_parts(grey, roi=(16, 10, 280, 220)).parts
     assert bar.bbox[0] - 16 < 8
     assert bar.not_a_part is not None and "surrounds it" in bar.not_a_part
+
+
+def _two_squares() -> np.ndarray:
+    """Two dark squares (60 px, grey 40 on 200) one above the other, joined by a neck 20
+    px wide and 20 long that runs along their left sides, 2 px from the picture's left
+    edge: the neck's outline on that side is the squares' left edge."""
+    img = np.full((180, 160), 200, np.uint8)
+    img[10:70, 2:62] = 40
+    img[70:90, 2:22] = 40
+    img[90:150, 2:62] = 40
+    return img
+
+
+@pytest.mark.parametrize("side", ["left", "top", "right", "bottom"])
+def test_the_touching_check_sees_the_background_beside_a_neck_on_the_windows_edge(
+    side: str,
+) -> None:
+    """The two squares joined by a neck along one side of their bounding box, 2 px from
+    the picture's edge on that side (turned and mirrored for each side): refused as
+    touching parts. The check's window must hold a px of background beyond the region on
+    every side: without it the distance transform (which takes what lies beyond its
+    picture as far) sees no edge beside the neck, finds it as thick as the squares'
+    half-width, and the two squares one piece."""
+    img = _two_squares()
+    turned = {"left": img, "top": img.T, "right": img[:, ::-1], "bottom": img.T[::-1]}[side]
+    (part,) = find_parts(np.ascontiguousarray(turned), min_area=500).parts
+    assert part.not_a_part is not None and part.not_a_part.startswith(TOUCHING)
+
+
+def test_a_mark_on_a_plate_cut_by_the_work_areas_bottom_edge_is_a_part() -> None:
+    """The dark bar on the plate of the test above, in a work area whose bottom edge
+    cuts the plate (a work area wider than tall): the bar's carrier reaches the work
+    area's edge, so it is of the border, the background (a belt, a second board of the
+    table), and the bar is a part; the same bar in a work area holding the whole plate is
+    no part."""
+    img = np.full((240, 320), 200.0)
+    img[60:160, 20:110] = 150.0  # the plate
+    img[80:140, 40:70] = 40.0  # the bar
+    grey = cv2.imdecode(np.frombuffer(camera_png(img, 0), np.uint8), cv2.IMREAD_GRAYSCALE)
+    (bar,) = find_parts(grey, roi=(16, 10, 280, 140)).parts
+    assert bar.bbox[1] + bar.bbox[3] < 140 + 10 and bar.not_a_part is None
+    (bar,) = find_parts(grey, roi=(16, 10, 280, 220)).parts
+    assert bar.not_a_part is not None and "surrounds it" in bar.not_a_part
+
+
+def test_the_belts_other_polarity_is_read_from_one_and_the_same_pixel() -> None:
+    """A dark part (grey 40) on a bright belt (200) between dark rails (35) along the top
+    and bottom edges: the border's class, dark, is the rails, the bright belt spans the
+    picture with the part as its hole, and the other polarity, dark, is taken: the rails
+    (cut) and the part. A bright speck (4 x 4 px, below ``min_area``) in the picture's
+    last corner, on the lower rail, changes nothing: the polarity the segmentation took
+    is read from its first pixel, in ``objects`` and in the picture alike."""
+    img = np.full((240, 320), 200, np.uint8)
+    img[:60] = 35
+    img[180:] = 35
+    img[95:145, 120:200] = 40
+    speck = img.copy()
+    speck[-4:, -4:] = 200
+    for picture in (img, speck):
+        scene = find_parts(picture)
+        assert scene.roi == (0, 0, 320, 240)
+        boxes = sorted(p.bbox for p in scene.parts)
+        assert boxes == [(0, 0, 320, 60), (0, 180, 320, 60), (120, 95, 80, 50)]
+        (part,) = [p for p in scene.parts if not p.cut_edges]
+        assert part.not_a_part is None
