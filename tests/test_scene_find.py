@@ -80,14 +80,21 @@ def test_touching_parts_are_checked_on_the_whole_region(top: int) -> None:
     assert part.not_a_part is None
 
 
-def test_a_disc_cut_by_the_pictures_top_edge_is_no_touching_part() -> None:
+@pytest.mark.parametrize("turned", [False, True])
+def test_a_disc_cut_by_the_pictures_top_edge_is_no_touching_part(turned: bool) -> None:
     """The same two discs with the upper one centred at row 24, cut by the picture's top
     edge: its piece's outline there is the frame's (the window's top edge is the frame),
     so it is no part and the pair refuses nothing, for a ``min_area`` well below its
-    area, while the same discs 2 px clear of the edge are refused at that ``min_area``."""
-    (part,) = find_parts(_two_discs(24), min_area=2000).parts
+    area, while the same discs 2 px clear of the edge are refused at that ``min_area``.
+    ``turned``: the picture transposed, the disc cut by the left edge."""
+
+    def picture(top: int) -> np.ndarray:
+        img = _two_discs(top)
+        return np.ascontiguousarray(img.T) if turned else img
+
+    (part,) = find_parts(picture(24), min_area=2000).parts
     assert part.not_a_part is None
-    (part,) = find_parts(_two_discs(36), min_area=2000).parts
+    (part,) = find_parts(picture(36), min_area=2000).parts
     assert part.not_a_part is not None and part.not_a_part.startswith(TOUCHING)
 
 
@@ -169,3 +176,18 @@ def test_the_belts_other_polarity_is_read_from_one_and_the_same_pixel() -> None:
         assert boxes == [(0, 0, 320, 60), (0, 180, 320, 60), (120, 95, 80, 50)]
         (part,) = [p for p in scene.parts if not p.cut_edges]
         assert part.not_a_part is None
+
+
+def test_a_fragment_names_what_it_continues_into_in_the_pictures_coordinates() -> None:
+    """The fragments' scene (tests/test_scene_fragments.py: three dark marks on a plate,
+    a fourth across the plate's lower edge 6 px below the right one) in a work area at
+    20, 30: the fourth is a fragment, and its text gives the right mark's box in the
+    whole picture's pixels (at 380, 180), not the work area's."""
+    from tests.test_scene_fragments import _picture
+
+    grey = cv2.imdecode(np.frombuffer(_picture(True, 0), np.uint8), cv2.IMREAD_GRAYSCALE)
+    scene = find_parts(grey, roi=(20, 30, 600, 440))
+    (mark,) = [p for p in scene.parts if p.bbox[1] > 300]
+    assert mark.not_a_part is not None and "continues" in mark.not_a_part
+    x, y = (int(v) for v in mark.not_a_part.split("its box at ")[1].split(")")[0].split(", "))
+    assert abs(x - 380) <= 2 and abs(y - 180) <= 2
