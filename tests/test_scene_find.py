@@ -191,3 +191,19 @@ def test_a_fragment_names_what_it_continues_into_in_the_pictures_coordinates() -
     assert mark.not_a_part is not None and "continues" in mark.not_a_part
     x, y = (int(v) for v in mark.not_a_part.split("its box at ")[1].split(")")[0].split(", "))
     assert abs(x - 380) <= 2 and abs(y - 180) <= 2
+
+
+def test_a_mark_on_a_plate_held_all_round_by_a_frame_is_a_part() -> None:
+    """A dark bar (grey 40) on a plate (150) that a dark frame (40, 20 px wide) holds all
+    round, on a table (200): the bar's surround is the plate, off the background, but the
+    plate's whole outline runs along the frame, a region: no pixel of it has both sides in
+    view, so the plate shows no edge (no step at all) and the bar is not refused for lying
+    on it; the frame and the bar are the parts."""
+    img = np.full((240, 320), 200.0)
+    img[40:200, 60:260] = 40.0  # the frame
+    img[60:180, 80:240] = 150.0  # the plate inside it
+    img[90:150, 130:160] = 40.0  # the bar
+    grey = cv2.imdecode(np.frombuffer(camera_png(img, 0), np.uint8), cv2.IMREAD_GRAYSCALE)
+    scene = find_parts(grey)
+    assert sorted(p.bbox for p in scene.parts) == [(60, 40, 200, 160), (130, 90, 30, 60)]
+    assert all(p.not_a_part is None for p in scene.parts)
