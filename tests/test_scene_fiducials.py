@@ -384,3 +384,18 @@ def test_a_faint_marker_in_a_16_bit_picture_reads_as_in_its_8_bit_one() -> None:
         assert marker.not_a_part is not None and "4X4_50 id 7" in marker.not_a_part
         texts.append(marker.not_a_part)
     assert texts[0] == texts[1]
+
+
+@pytest.mark.parametrize(("sheet", "ink"), [(255, 241), (14, 0)])
+def test_a_marker_at_the_ends_of_the_grey_scale_keeps_its_contrast(sheet: int, ink: int) -> None:
+    """The detector reads a marker of 14 grey levels of contrast and not one of 13
+    (checked: ink 242 on 255, or 0 on 13, is not decoded). Printed at 14 levels at an end
+    of the scale (ink 241 on a white 255 sheet, or ink 0 on a 14 sheet), the marker is
+    decoded: the window is passed to the detector level for level, its white and black
+    not clipped a level in."""
+    d = cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_4X4_50)
+    bits = cv2.aruco.generateImageMarker(d, 7, SIDE, borderBits=1)
+    img = np.full((300, 300), sheet, np.uint8)
+    img[60 : 60 + SIDE, 60 : 60 + SIDE] = np.where(bits > 127, sheet, ink)
+    (marker,) = find_parts(img).parts
+    assert marker.not_a_part is not None and "4X4_50 id 7" in marker.not_a_part
