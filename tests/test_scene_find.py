@@ -207,3 +207,20 @@ def test_a_mark_on_a_plate_held_all_round_by_a_frame_is_a_part() -> None:
     scene = find_parts(grey)
     assert sorted(p.bbox for p in scene.parts) == [(60, 40, 200, 160), (130, 90, 30, 60)]
     assert all(p.not_a_part is None for p in scene.parts)
+
+
+def test_the_polarity_is_read_right_when_the_first_pixel_is_at_the_threshold() -> None:
+    """The surround tests' scene inverted (a dark table, grey 55; a plate, 105; three
+    bright bars, 215) thresholded at 160 as given, with the picture's first pixel at
+    exactly 160: that pixel is of the dark class (the bright class is above the
+    threshold), so the polarity read from it is bright parts, the background model is
+    the dark table's, and the bars, which lie on the plate, are no part."""
+    img = np.full((480, 640), 55.0)
+    img[120:360, 140:500] = 105.0  # the plate
+    for x in (180, 280, 380):
+        img[180:300, x : x + 60] = 215.0  # the bars
+    grey = cv2.imdecode(np.frombuffer(camera_png(img, 0), np.uint8), cv2.IMREAD_GRAYSCALE)
+    grey[0, 0] = 160
+    scene = find_parts(grey, threshold=160)
+    assert len(scene.parts) == 3
+    assert all(p.not_a_part is not None and "surrounds it" in p.not_a_part for p in scene.parts)
