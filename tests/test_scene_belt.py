@@ -82,14 +82,15 @@ def test_a_belt_holds_every_other_part() -> None:
 
 
 def test_a_region_within_rail_edge_px_of_a_rail_is_the_rails_edge() -> None:
-    """On the belt alone, a dark streak along the upper rail reaching ``RAIL_EDGE`` px
-    into the belt is the rail's edge (blur, JPEG ringing), dropped; one px deeper it is
-    kept, as the part in the middle is."""
+    """On the belt alone, a dark streak along either rail reaching ``RAIL_EDGE`` px into
+    the belt is the rail's edge (blur, JPEG ringing), dropped; one px deeper it is kept,
+    as the part in the middle is."""
     assert RAIL_EDGE == 8
     rng = np.random.default_rng(0)
-    for depth, kept in [(RAIL_EDGE, 1), (RAIL_EDGE + 1, 2)]:
+    for depth, kept in [(RAIL_EDGE, 1), (RAIL_EDGE + 1, 3)]:
         belt = np.clip(200 + rng.normal(0, 2, (60, 200)), 0, 255).astype(np.uint8)
-        belt[0:depth, 20:60] = 60  # the streak along the rail
+        belt[0:depth, 20:60] = 60  # the streak along the upper rail
+        belt[60 - depth : 60, 150:190] = 60  # and one along the lower rail
         belt[25:40, 90:130] = 60  # the part
         *_, (_, _, stats, _, found) = _on_the_belt(belt, (0, 0, 200, 60), LIMIT)
         assert len(found) == kept, depth

@@ -12,8 +12,11 @@ import pytest
 
 from dualgrasp._scene import find_parts, flatten_background
 from dualgrasp._scene._light import (
+    LOCAL_STEP,
+    LOCAL_WINDOW,
     _background_residual,
     _curvature_sigma,
+    _local_flatten,
     _neighbour_sigma,
     _sure_step,
     _surface_at,
@@ -147,3 +150,20 @@ def test_a_small_part_in_noise_stands_out_of_the_smoothed_picture(
     x, y, w, h = part.bbox
     assert abs(x - 90) <= 1 and abs(y - 70) <= 1 and abs(w - 14) <= 2 and abs(h - 14) <= 2
     assert part.center_of_mass == pytest.approx((96.5, 76.5), abs=1.0)
+
+
+def test_the_local_background_is_the_median_of_a_local_window_px_square() -> None:
+    """The local background under a pixel is the median of the ``LOCAL_WINDOW`` px
+    square around it (33 steps of ``LOCAL_STEP`` px): a part 20 grey levels darker
+    filling more than half of that square (24 x 24 steps: 576 of 1089) is the
+    background's level there and is flattened away; one filling less (22 x 22: 484) is
+    kept. (A square of 35 steps would keep both: 576 is less than half of 1225.)"""
+    assert LOCAL_WINDOW // LOCAL_STEP == 33
+    h, w = 640, 672  # not square; 40 x 42 steps
+    for side, kept in [(22, True), (24, False)]:
+        img = np.full((h, w), 200.0, np.float32)
+        top, left = h // 2 - side * LOCAL_STEP // 2, w // 2 - side * LOCAL_STEP // 2
+        img[top : top + side * LOCAL_STEP, left : left + side * LOCAL_STEP] = 180.0
+        out = _local_flatten(img, 200.0, 255.0)
+        assert out[h // 2, w // 2] == pytest.approx(180.0 if kept else 200.0, abs=0.5), side
+        assert out[5, 5] == pytest.approx(200.0, abs=0.5)

@@ -163,3 +163,78 @@ def test_the_surround_ring_reaches_8_px_each_way_and_no_farther() -> None:
     _, labels, stats, _, _ = _regions(img < 128, 50)
     k = int(labels[50, 70])
     assert _surround_share(img, labels, stats, k, model) == 1.0
+
+
+def test_an_outline_across_flat_picture_is_all_on_no_edge() -> None:
+    """A region drawn where the picture is flat (no grey step at its outline): its edge
+    step is below ``floor`` and the whole of its outline lies on no edge, a share of
+    exactly 1 (``Part.edge_share`` 0); the same region drawn dark on the picture, share
+    0 and its step the contrast."""
+    from dualgrasp._scene._regions import _edge_evidence
+
+    objects = np.zeros((70, 110), bool)
+    objects[20:45, 40:80] = True
+    _, labels, stats, _, (k,) = _regions(objects, 30)
+    flat = np.full((70, 110), 150, np.uint8)
+    share, step = _edge_evidence(flat, labels, stats, k, 30, 3.0)
+    assert share == 1.0 and step is not None and abs(step) < 3.0
+    drawn = flat.copy()
+    drawn[objects] = 50
+    share, step = _edge_evidence(drawn, labels, stats, k, 30, 3.0)
+    assert share == 0.0 and step == pytest.approx(100.0)
+
+
+def test_the_edge_of_a_region_with_a_single_inner_band_pixel_is_read() -> None:
+    """A 5 x 5 px region: its inner band (2 to 6 px inside) is its one centre pixel, in
+    every outline pixel's window; the outline's step is read from it (the contrast, no
+    pixel on no edge), not taken for an outline with no inside in view."""
+    from dualgrasp._scene._regions import _edge_evidence
+
+    img = np.full((50, 70), 200, np.uint8)
+    img[20:25, 31:36] = 60
+    _, labels, stats, _, (k,) = _regions(img < 128, 20)
+    share, step = _edge_evidence(img, labels, stats, k, 20, 3.0)
+    assert share == 0.0 and step == pytest.approx(140.0)
+
+
+def test_cut_edges_are_the_work_areas_edges_a_region_reaches() -> None:
+    """A region reaching each edge of the work area (its box starting at column or row 0,
+    ending at the last) is cut there; one pixel short of it, not."""
+    from dualgrasp._scene._regions import _cut_edges
+
+    h, w = 40, 60
+    for box, cut in [
+        ((0, 10, 5, 5), ["left"]),
+        ((10, 0, 5, 5), ["top"]),
+        ((55, 10, 5, 5), ["right"]),
+        ((10, 35, 5, 5), ["bottom"]),
+        ((1, 1, 58, 38), []),
+        ((0, 0, 60, 40), ["left", "top", "right", "bottom"]),
+    ]:
+        stats = np.array([[0, 0, w, h, 0], [*box, 25]], np.int32)
+        assert _cut_edges(stats, 1, w, h) == cut, box
+
+
+def test_a_supports_holes_of_limit_px_are_judged_against_it() -> None:
+    """A light sheet (grey 200) off the origin on a dark table, with a dark part (grey 60)
+    in a 12 x 12 px hole and a pinhole of 9 px (below ``limit``): the one hole of
+    ``limit`` px or more is returned, its mask placed by its origin on exactly its
+    pixels, its outline all on an edge of the part's contrast (140 grey levels)."""
+    from dualgrasp._scene._regions import _support_holes
+
+    picture = np.full((70, 120), 30, np.uint8)
+    picture[10:60, 20:100] = 200  # the sheet, x 20 to 99, y 10 to 59
+    picture[30:42, 50:62] = 60  # the part in its hole
+    picture[20:23, 80:83] = 60  # a pinhole
+    _, labels, stats, _, kept = _regions(picture == 200, 50)
+    (k,) = kept
+    found = _support_holes(picture, labels, stats, k, 50, 3.0)
+    assert len(found) == 1
+    (origin, mask, share, edge) = found[0]
+    rows, cols = np.nonzero(mask)
+    placed = np.zeros(labels.shape, bool)
+    placed[rows + int(origin[1]), cols + int(origin[0])] = True
+    truth = np.zeros(labels.shape, bool)
+    truth[30:42, 50:62] = True
+    assert np.array_equal(placed, truth)
+    assert share == 0.0 and edge == pytest.approx(140.0)

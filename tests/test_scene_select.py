@@ -89,15 +89,67 @@ def test_the_window_around_a_point_holds_every_pixel_within_reach() -> None:
 
 def test_a_point_outside_the_scenes_area_is_said_to_be_so() -> None:
     """A point beyond the scene's area (a belt's, once the rails are off) is named so in
-    the refusal; one inside it, though within a pixel of its edge, is not."""
+    the refusal; one inside it, though within a pixel of its edge, is not: on each of the
+    four edges."""
     scene = find_parts(_picture(), roi=ROI)
     x0, y0, w, _ = ROI
+    h = ROI[3]
     for x, y, off in [
         (x0 + w - 0.3, 110.0, True),
         (x0 + w - 0.7, 110.0, False),
         (150.0, y0 - 0.3, False),
         (150.0, y0 - 0.7, True),
+        (x0 - 0.3, 110.0, False),
+        (x0 - 0.7, 110.0, True),
+        (150.0, y0 + h - 0.7, False),
+        (150.0, y0 + h - 0.3, True),
     ]:
         with pytest.raises(NoObjectError) as err:
             part_at(scene, x, y)
         assert ("were looked for only in 30,40,180,150" in err.value.detail) is off, (x, y)
+
+
+def _edge_picture() -> np.ndarray:
+    """A light 240 x 200 px picture (grey 200) with three dark 12 x 12 px squares (grey
+    40): D at x 150 to 161, y 81 to 92; E at x 95 to 106, y 55 to 66; F, 24 px wide, at
+    x 18 to 41, y 100 to 111, across the work area's left edge (x 30 to 41 in view)."""
+    img = np.full((200, 240), 200, np.uint8)
+    img[81:93, 150:162] = 40
+    img[55:67, 95:107] = 40
+    img[100:112, 18:42] = 40
+    return img
+
+
+def test_no_part_at_a_point_reports_the_nearest_beyond_its_window_too() -> None:
+    """At (129, 60) D's corner pixel (150, 81) is 21 px right and 21 below: in the window
+    around the point, 29.7 px away; E's pixel (106, 60) is 23 px straight left, beyond
+    the window (21 px each way), and the nearest: the distance reported is E's. The
+    window's nearest is the nearest of all only when a pixel beyond it cannot be nearer
+    (``NEAREST_PART_PX`` + 1.5 px: beyond the window a pixel is 21.5 px off in x or y)."""
+    scene = find_parts(_edge_picture(), roi=ROI)
+    boxes = sorted(p.bbox for p in scene.parts)
+    assert boxes == [(30, 100, 12, 12), (95, 55, 12, 12), (150, 81, 12, 12)]
+    with pytest.raises(NoObjectError, match=r"the nearest one is 23\.0 px away"):
+        part_at(scene, 129.0, 60.0)
+
+
+def test_the_window_around_a_point_reaches_its_last_row_and_column() -> None:
+    """At (97.4, 99) B's pixel (97, 120) is 21.004 px away, in the window's last row (21
+    px below the point's), A's (76, 99) 21.4 px away in its first column: the distance
+    reported is B's, the nearest. (A window one row shorter below would report A's,
+    taken for exact within 21.5 px.)"""
+    scene = find_parts(_picture(), roi=ROI)
+    with pytest.raises(NoObjectError, match=r"the nearest one is 21\.0 px away"):
+        part_at(scene, 97.4, 99.0)
+
+
+def test_a_point_beyond_the_scenes_area_finds_a_part_at_its_edge() -> None:
+    """F is cut by the work area's left edge: its pixels in view begin at its first
+    column, x = 30. A point 19.5 px left of it, beyond the scene's area (on a rail, once
+    a belt is the scene), is within ``NEAREST_PART_PX`` of F: F is the part there; 20.5
+    px left, none is (the window around the point holds the area's first column)."""
+    scene = find_parts(_edge_picture(), roi=ROI)
+    f = next(p for p in scene.parts if p.bbox[0] == ROI[0])
+    assert part_at(scene, ROI[0] - 19.5, 105.0).id == f.id
+    with pytest.raises(NoObjectError, match=r"the nearest one is 20\.5 px away"):
+        part_at(scene, ROI[0] - 20.5, 105.0)

@@ -94,8 +94,13 @@ def part_at(scene: Scene, x: float, y: float) -> Part:
             best = (float(d[k]), int(window[rows[k], cols[k]]))
     if best is not None and best[0] <= NEAREST_PART_PX:
         return part_of[best[1]]
-    # Nothing in the window: the distance to the nearest part's pixels, exactly.
-    dist = min(_distance_to_part(scene, p, x, y) for p in scene.parts) if best is None else best[0]
+    # The window's nearest is the nearest of all only within reach + 0.5 px (a pixel
+    # beyond the window is that far in x or y at least); else, or with nothing in the
+    # window, the distance to the nearest part's pixels, exactly.
+    if best is not None and best[0] <= reach + 0.5:
+        dist = best[0]
+    else:
+        dist = min(_distance_to_part(scene, p, x, y) for p in scene.parts)
     off = ""
     if not (rx - 0.5 <= x <= rx + rw - 0.5 and ry - 0.5 <= y <= ry + rh - 0.5):
         # Not the caller's work area (checked before segmenting): a belt's, the rails off.
