@@ -12,6 +12,7 @@ import pytest
 
 from dualgrasp._scene import find_parts, flatten_background
 from dualgrasp._scene._light import (
+    FLAT_CLIP,
     LOCAL_STEP,
     LOCAL_WINDOW,
     _background_residual,
@@ -167,3 +168,16 @@ def test_the_local_background_is_the_median_of_a_local_window_px_square() -> Non
         out = _local_flatten(img, 200.0, 255.0)
         assert out[h // 2, w // 2] == pytest.approx(180.0 if kept else 200.0, abs=0.5), side
         assert out[5, 5] == pytest.approx(200.0, abs=0.5)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_the_background_tolerance_is_flat_clip_deviations_of_its_noise(seed: int) -> None:
+    """A table with noise of 4 grey levels under a dark part: the background model's
+    tolerance is ``FLAT_CLIP`` (3) robust deviations of the noise, about 12 grey levels
+    (the robust deviation of 8-bit samples reads 3.7 to 4)."""
+    rng = np.random.default_rng(seed)
+    img = np.clip(150 + rng.normal(0, 4, (H, W)), 0, 255).astype(np.uint8)
+    img[30:60, 50:100] = 30
+    model = _background_residual(img, True)
+    assert model is not None
+    assert model[2] == pytest.approx(FLAT_CLIP * 4.0, rel=0.1)

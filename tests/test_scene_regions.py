@@ -238,3 +238,192 @@ def test_a_supports_holes_of_limit_px_are_judged_against_it() -> None:
     truth[30:42, 50:62] = True
     assert np.array_equal(placed, truth)
     assert share == 0.0 and edge == pytest.approx(140.0)
+
+
+def test_an_outline_pixel_with_no_inner_band_in_view_is_not_read() -> None:
+    """A bar 3 px high has no inner band (2 to 6 px inside): no outline pixel has both
+    sides in view, and there is no step (``None``), rather than one of no pixels."""
+    from dualgrasp._scene._regions import _edge_evidence
+
+    img = np.full((50, 80), 200, np.uint8)
+    img[20:23, 10:60] = 60
+    _, labels, stats, _, (k,) = _regions(img < 128, 20)
+    assert _edge_evidence(img, labels, stats, k, 20, 3.0) == (0.0, None)
+
+
+def test_a_step_of_just_over_half_the_edge_step_is_an_edge() -> None:
+    """A dark part (grey 60) on a light table (200) but for its right side, where the
+    table is 133: that side steps by 73, 0.52 of the part's edge step (140), and is an
+    edge still (below half it would be on no edge): no outline pixel on no edge."""
+    from dualgrasp._scene._regions import _edge_evidence
+
+    objects = np.zeros((70, 110), bool)
+    objects[20:45, 30:80] = True
+    picture = np.full((70, 110), 200, np.uint8)
+    picture[:, 80:] = 133
+    picture[objects] = 60
+    _, labels, stats, _, (k,) = _regions(objects, 30)
+    assert _edge_evidence(picture, labels, stats, k, 30, 3.0) == (0.0, 140.0)
+
+
+def test_an_outline_within_the_frame_margin_is_the_cut() -> None:
+    """Outline pixels within ``FRAME_MARGIN`` + 1 = 3 px of the work area's edge are the
+    cut, not looked at: a region of the top 3 rows has its outline all on the cut (share
+    0, no step); one of the top 4 rows has its lowest row looked at (its step the
+    contrast)."""
+    from dualgrasp._scene._regions import FRAME_MARGIN, _edge_evidence
+
+    assert FRAME_MARGIN == 2.0
+    for rows, evidence in [(3, (0.0, None)), (4, (0.0, 140.0))]:
+        objects = np.zeros((40, 60), bool)
+        objects[0:rows, 10:50] = True
+        picture = np.where(objects, 60, 200).astype(np.uint8)
+        _, labels, stats, _, (k,) = _regions(objects, 30)
+        assert _edge_evidence(picture, labels, stats, k, 30, 3.0) == evidence, rows
+
+
+def test_the_edge_bands_skip_the_blur_of_the_outermost_two_px() -> None:
+    """A long dark part (grey 60) whose outermost two px are blurred (grey 130) on a
+    light table (200): its edge steps by its full contrast, 140 (the bands begin 2 px
+    from the outline, beyond the blur, above and below as left and right)."""
+    from dualgrasp._scene._regions import _edge_evidence
+
+    objects = np.zeros((60, 340), bool)
+    objects[20:40, 20:320] = True
+    picture = np.full((60, 340), 200, np.uint8)
+    picture[objects] = 130
+    picture[22:38, 22:318] = 60
+    _, labels, stats, _, (k,) = _regions(objects, 30)
+    assert _edge_evidence(picture, labels, stats, k, 30, 3.0) == (0.0, 140.0)
+
+
+def test_one_background_pixel_beside_an_outline_is_its_outside_in_view() -> None:
+    """A dark part in the opening of another region (a tray) that leaves 2 px of table
+    around it, all of its outer band (3 to 6 px out) the tray's but for one table pixel
+    in a notch: the outline pixels within ``EDGE_WINDOW`` of that pixel have their
+    outside in view and step by the contrast (140); the rest are not read."""
+    from dualgrasp._scene._regions import _edge_evidence
+
+    objects = np.zeros((60, 80), bool)
+    objects[12:38, 22:48] = True  # the tray, from 8 px out ...
+    objects[18:32, 28:42] = False  # ... to 3 px out: 2 px of table around the part
+    objects[17, 35] = False  # the notch: one table pixel 3 px above the part
+    objects[20:30, 30:40] = True  # the part, 10 x 10 px
+    picture = np.where(objects, 60, 200).astype(np.uint8)
+    _, labels, stats, _, _ = _regions(objects, 30)
+    k = int(labels[25, 35])
+    assert k != int(labels[12, 22])
+    assert _edge_evidence(picture, labels, stats, k, 30, 3.0) == (0.0, 140.0)
+
+
+def test_the_surround_is_read_at_its_own_rows_of_the_surface() -> None:
+    """Under a lamp rising 40 grey levels from left to right and 40 from top to bottom, a
+    dark square far from the origin (rows 60 to 79) lies on the background all round:
+    its ring is the surface's at its own rows and columns (share 1), not at rows 100 px
+    off (35 grey levels off, beyond the tolerance)."""
+    from dualgrasp._scene._light import _background_residual
+    from dualgrasp._scene._regions import _surround_share
+
+    rng = np.random.default_rng(0)
+    h, w = 120, 200
+    u, v = np.arange(w)[None, :] / (w - 1), np.arange(h)[:, None] / (h - 1)
+    picture = 110.0 + 40.0 * u + 40.0 * v + rng.normal(0, 1.5, (h, w))
+    picture[60:80, 150:175] = 30.0
+    img = np.clip(picture, 0, 255).astype(np.uint8)
+    model = _background_residual(img, True)
+    assert model is not None
+    _, labels, stats, _, (k,) = _regions(img < 80, 100)
+    assert _surround_share(img, labels, stats, k, model) == pytest.approx(1.0, abs=0.01)
+
+
+def test_a_surround_asked_whether_it_reaches_a_share_is_its_share_when_short() -> None:
+    """A dark square in a faint shadow (10 grey levels below the table, beyond the fit's
+    tolerance of about 3, within ``SURROUND_CONTRAST`` of its contrast, 140) that covers
+    most of its ring: asked whether the share reaches 0.5 or 0.99, the answer is the share
+    itself (1: the shadow is within the region's own tolerance), not the lower bound read
+    within the fit's tolerance alone, which falls short."""
+    from dualgrasp._scene._light import _background_residual
+    from dualgrasp._scene._regions import _surround_share
+
+    rng = np.random.default_rng(1)
+    img = np.clip(200 + rng.normal(0, 1.0, (100, 160)), 0, 255).astype(np.uint8)
+    img[35:65, 52:88] = 190  # the shadow, over the ring (3 to 8 px out) but its top
+    img[40:60, 60:80] = 60  # the square
+    model = _background_residual(img, True)
+    assert model is not None and model[2] < 10.0
+    _, labels, stats, _, (k,) = _regions(img < 128, 50)
+    assert _surround_share(img, labels, stats, k, model) == 1.0
+    for enough in (0.5, 0.99):
+        assert _surround_share(img, labels, stats, k, model, enough) == 1.0, enough
+
+
+def test_a_region_continues_only_into_a_refused_region_its_ring_meets() -> None:
+    """A refused region far from the square (above and left of it: a lower label) is not
+    what the square continues into, though a region that is no refusal lies in its ring:
+    none."""
+    from dualgrasp._scene._regions import _continues_into
+
+    objects = np.zeros((80, 90), bool)
+    objects[2:8, 2:8] = True  # the refused region, far away: label 1
+    objects[30:40, 30:40] = True  # the square
+    objects[30:40, 45:50] = True  # a region 5 px right of it, in its ring
+    _, labels, stats, _, _ = _regions(objects, 1)
+    far, square, beside = int(labels[2, 2]), int(labels[30, 30]), int(labels[30, 45])
+    assert far < beside
+    assert _continues_into(labels, stats, square, {far}) is None
+    assert _continues_into(labels, stats, square, {far, beside}) == beside
+
+
+def _square_in_a_shade(ring: int, square: np.ndarray | None = None) -> float | None:
+    """The surround share of a 20 x 20 px square (grey 60, or ``square``) at x 60, y 40 on
+    a flat table (grey 200, no noise: a tolerance of 1 grey level) in a shade of grey
+    ``ring`` over its whole ring (3 to 8 px out)."""
+    from dualgrasp._scene._light import _background_residual
+    from dualgrasp._scene._regions import _surround_share
+
+    img = np.full((100, 160), 200, np.uint8)
+    img[31:69, 51:89] = ring
+    img[40:60, 60:80] = 60 if square is None else square
+    model = _background_residual(img, True)
+    assert model is not None and model[2] == 1.0
+    _, labels, stats, _, (k,) = _regions(img < 128, 50)
+    return _surround_share(img, labels, stats, k, model)
+
+
+def test_the_surround_is_background_within_a_share_of_the_regions_contrast() -> None:
+    """A ring departing from the table by ``SURROUND_CONTRAST`` (0.15) of the square's
+    contrast or less is background: 20 grey levels of 140 (0.143) are, 22 (0.157) not."""
+    from dualgrasp._scene._regions import SURROUND_CONTRAST
+
+    assert SURROUND_CONTRAST == 0.15
+    assert _square_in_a_shade(180) == 1.0
+    assert _square_in_a_shade(178) == 0.0
+
+
+def test_the_contrast_of_a_small_region_is_the_median_of_all_its_pixels() -> None:
+    """A square striped at the pixel pitch (rows of grey 40 and 100, 200 px each): its
+    contrast is the median of all of its pixels, 130 below the table (a tolerance of
+    19.5), not that of every other row (100 or 160): a ring 18 below is background, 22
+    below is not."""
+    stripes = np.full((20, 20), 100, np.uint8)
+    stripes[0::2] = 40
+    assert _square_in_a_shade(182, stripes) == 1.0
+    assert _square_in_a_shade(178, stripes) == 0.0
+
+
+def test_the_share_on_no_edge_is_the_outlines_stretch_across_flat_picture() -> None:
+    """A dark part (grey 60) on a light table (200) whose right part lies on a dark
+    board (62, from x 65): its outline over the board steps by 2 grey levels, below half
+    its edge step (140), and is on no edge; the rest is on an edge: a share of about
+    55 of its 146 outline pixels (0.38: the board holds the right 15 columns of its top
+    and bottom rows and its right side), give or take those whose window reaches x 65."""
+    from dualgrasp._scene._regions import _edge_evidence
+
+    objects = np.zeros((70, 110), bool)
+    objects[20:45, 30:80] = True
+    picture = np.full((70, 110), 200, np.uint8)
+    picture[:, 65:] = 62
+    picture[objects] = 60
+    _, labels, stats, _, (k,) = _regions(objects, 30)
+    share, step = _edge_evidence(picture, labels, stats, k, 30, 3.0)
+    assert step == 140.0 and 0.3 < share < 0.45

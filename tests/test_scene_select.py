@@ -89,20 +89,21 @@ def test_the_window_around_a_point_holds_every_pixel_within_reach() -> None:
 
 def test_a_point_outside_the_scenes_area_is_said_to_be_so() -> None:
     """A point beyond the scene's area (a belt's, once the rails are off) is named so in
-    the refusal; one inside it, though within a pixel of its edge, is not: on each of the
-    four edges."""
+    the refusal; one inside it, though 0.01 px from its pixels' outer edge (half a pixel
+    beyond the outermost centres), is not: on each of the four edges, 0.01 px inside and
+    0.01 px beyond."""
     scene = find_parts(_picture(), roi=ROI)
     x0, y0, w, _ = ROI
     h = ROI[3]
     for x, y, off in [
-        (x0 + w - 0.3, 110.0, True),
-        (x0 + w - 0.7, 110.0, False),
-        (150.0, y0 - 0.3, False),
-        (150.0, y0 - 0.7, True),
-        (x0 - 0.3, 110.0, False),
-        (x0 - 0.7, 110.0, True),
-        (150.0, y0 + h - 0.7, False),
-        (150.0, y0 + h - 0.3, True),
+        (x0 + w - 0.49, 110.0, True),
+        (x0 + w - 0.51, 110.0, False),
+        (150.0, y0 - 0.49, False),
+        (150.0, y0 - 0.51, True),
+        (x0 - 0.49, 110.0, False),
+        (x0 - 0.51, 110.0, True),
+        (150.0, y0 + h - 0.51, False),
+        (150.0, y0 + h - 0.49, True),
     ]:
         with pytest.raises(NoObjectError) as err:
             part_at(scene, x, y)
