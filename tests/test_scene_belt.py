@@ -31,12 +31,17 @@ def _across(top: int, bottom: int) -> np.ndarray:
 @pytest.mark.parametrize("turned", [False, True])
 def test_a_belt_must_be_narrower_than_the_work_area_by_its_margins(turned: bool) -> None:
     """A region reaching two opposite edges is a belt when its extent across is less than
-    the work area's less ``2 * BELT_MARGIN`` px: with rails of 2 px it is, with a rail of
-    one px on each side (an extent of exactly the work area's less 2 px) it is not: no
-    room for the margins. Across (rails above and below) and along (rails left and
-    right, the picture turned)."""
+    the work area's less ``2 * BELT_MARGIN`` px: with rails of 2 px it is, with rails of
+    1 and 2 px (the work area's less 3 px) too, with a rail of one px on each side (an
+    extent of exactly the work area's less 2 px) it is not: no room for the margins.
+    Across (rails above and below) and along (rails left and right, the picture
+    turned)."""
     assert BELT_MARGIN == 1
-    for top, bottom, band in [(2, H - 2, (0, 3, W, H - 6)), (1, H - 1, None)]:
+    for top, bottom, band in [
+        (2, H - 2, (0, 3, W, H - 6)),
+        (1, H - 2, (0, 2, W, H - 5)),  # a rail of 1 px and one of 2: room for both margins
+        (1, H - 1, None),
+    ]:
         objects = _across(top, bottom)
         if turned:
             objects = np.ascontiguousarray(objects.T)
@@ -46,13 +51,14 @@ def test_a_belt_must_be_narrower_than_the_work_area_by_its_margins(turned: bool)
 
 def test_a_belt_meets_each_edge_along_a_third_of_its_width_at_least() -> None:
     """A region spanning the work area along a chord is a large part cut by the frame, not
-    a belt: at the right edge the belt (30 rows high) is cut to ``30 / BELT_REACH`` = 10
-    rows, still a belt; to 9 rows, no belt."""
+    a belt: at the right edge, or the left, the belt (30 rows high) is cut to
+    ``30 / BELT_REACH`` = 10 rows, still a belt; to 9 rows, no belt."""
     assert BELT_REACH == 3
-    for reach, band in [(10, (0, 16, W, 28)), (9, None)]:
-        objects = _across(15, 45)
-        objects[15 + reach : 45, W - 1] = False
-        assert _band(objects) == band, reach
+    for edge in (0, W - 1):
+        for reach, band in [(10, (0, 16, W, 28)), (9, None)]:
+            objects = _across(15, 45)
+            objects[15 + reach : 45, edge] = False
+            assert _band(objects) == band, (edge, reach)
 
 
 def test_a_belt_band_holds_three_px_at_least() -> None:

@@ -427,3 +427,49 @@ def test_the_share_on_no_edge_is_the_outlines_stretch_across_flat_picture() -> N
     _, labels, stats, _, (k,) = _regions(objects, 30)
     share, step = _edge_evidence(picture, labels, stats, k, 30, 3.0)
     assert step == 140.0 and 0.3 < share < 0.45
+
+
+def test_a_mask_of_other_values_than_0_and_1_is_no_0_1_mask() -> None:
+    """A uint8 mask of 0, 1 and 2 (a label image) is an 8-bit mask, part from 128 up (no
+    pixel); a float mask of 0, 0.5 and 1 is refused (no half of a float's range is a
+    convention), not taken for a 0/1 mask."""
+    from dualgrasp import DualGraspError
+
+    labels = np.zeros((20, 30), np.uint8)
+    labels[5:10, 8:20] = 1
+    labels[12:16, 8:20] = 2
+    part, rule = _mask_rule(labels)
+    assert not part.any() and "128" in rule
+    with pytest.raises(DualGraspError, match="float64"):
+        _mask_rule(labels.astype(np.float64) / 2.0)
+
+
+def test_the_edge_is_read_near_the_pictures_edge_too() -> None:
+    """A dark bar 8 px wide, 4 px from the picture's left edge (its window clipped
+    there): every outline pixel's window sums begin at the picture's first column, and
+    the bar's outline is all on its edge (step 140)."""
+    from dualgrasp._scene._regions import _edge_evidence
+
+    objects = np.zeros((60, 80), bool)
+    objects[5:55, 4:12] = True
+    picture = np.where(objects, 60, 200).astype(np.uint8)
+    _, labels, stats, _, (k,) = _regions(objects, 30)
+    assert _edge_evidence(picture, labels, stats, k, 30, 3.0) == (0.0, 140.0)
+
+
+def test_the_surround_reaches_the_pictures_first_row() -> None:
+    """A dark square 4 px below the picture's top edge, its ring (3 to 8 px out) reaching
+    the first row, which is dark (a fixture's edge): the ring's pixels on that row are
+    read (not background), and the share is below 1."""
+    from dualgrasp._scene._light import _background_residual
+    from dualgrasp._scene._regions import _surround_share
+
+    img = np.full((60, 100), 200, np.uint8)
+    img[0, 20:80] = 100
+    img[4:24, 40:60] = 60
+    model = _background_residual(img, True)
+    assert model is not None
+    _, labels, stats, _, _ = _regions(img < 80, 50)
+    k = int(labels[10, 50])
+    share = _surround_share(img, labels, stats, k, model)
+    assert share is not None and 0.8 < share < 1.0

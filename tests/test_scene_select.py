@@ -113,11 +113,13 @@ def test_a_point_outside_the_scenes_area_is_said_to_be_so() -> None:
 def _edge_picture() -> np.ndarray:
     """A light 240 x 200 px picture (grey 200) with three dark 12 x 12 px squares (grey
     40): D at x 150 to 161, y 81 to 92; E at x 95 to 106, y 55 to 66; F, 24 px wide, at
-    x 18 to 41, y 100 to 111, across the work area's left edge (x 30 to 41 in view)."""
+    x 18 to 41, y 100 to 111, across the work area's left edge (x 30 to 41 in view); G,
+    24 px high, at x 180 to 191, y 28 to 51, across its top edge (y 40 to 51 in view)."""
     img = np.full((200, 240), 200, np.uint8)
     img[81:93, 150:162] = 40
     img[55:67, 95:107] = 40
     img[100:112, 18:42] = 40
+    img[28:52, 180:192] = 40
     return img
 
 
@@ -129,7 +131,7 @@ def test_no_part_at_a_point_reports_the_nearest_beyond_its_window_too() -> None:
     (``NEAREST_PART_PX`` + 1.5 px: beyond the window a pixel is 21.5 px off in x or y)."""
     scene = find_parts(_edge_picture(), roi=ROI)
     boxes = sorted(p.bbox for p in scene.parts)
-    assert boxes == [(30, 100, 12, 12), (95, 55, 12, 12), (150, 81, 12, 12)]
+    assert boxes == [(30, 100, 12, 12), (95, 55, 12, 12), (150, 81, 12, 12), (180, 40, 12, 12)]
     with pytest.raises(NoObjectError, match=r"the nearest one is 23\.0 px away"):
         part_at(scene, 129.0, 60.0)
 
@@ -148,9 +150,15 @@ def test_a_point_beyond_the_scenes_area_finds_a_part_at_its_edge() -> None:
     """F is cut by the work area's left edge: its pixels in view begin at its first
     column, x = 30. A point 19.5 px left of it, beyond the scene's area (on a rail, once
     a belt is the scene), is within ``NEAREST_PART_PX`` of F: F is the part there; 20.5
-    px left, none is (the window around the point holds the area's first column)."""
+    px left, none is (the window around the point holds the area's first column).
+    Likewise G above the top edge (its first row in view, y = 40)."""
     scene = find_parts(_edge_picture(), roi=ROI)
     f = next(p for p in scene.parts if p.bbox[0] == ROI[0])
     assert part_at(scene, ROI[0] - 19.5, 105.0).id == f.id
     with pytest.raises(NoObjectError, match=r"the nearest one is 20\.5 px away"):
         part_at(scene, ROI[0] - 20.5, 105.0)
+    # likewise G, cut by the top edge (its first row in view y = 40), from above
+    g = next(p for p in scene.parts if p.bbox[1] == ROI[1])
+    assert part_at(scene, 185.0, ROI[1] - 19.5).id == g.id
+    with pytest.raises(NoObjectError, match=r"the nearest one is 20\.5 px away"):
+        part_at(scene, 185.0, ROI[1] - 20.5)
