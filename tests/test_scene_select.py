@@ -4,11 +4,20 @@ a distance off by a little gives another answer."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
 from dualgrasp import InvalidParameterError, NoObjectError
-from dualgrasp._scene import FRAME_MARGIN, check_in_work_area, find_parts, frame_points, part_at
+from dualgrasp._scene import (
+    FRAME_MARGIN,
+    check_in_work_area,
+    choose_part,
+    find_parts,
+    frame_points,
+    part_at,
+)
 
 #: The work area: x from 30, y from 40 (its pixels' outer edges at x = 29.5 and 209.5,
 #: y = 39.5 and 189.5).
@@ -162,3 +171,18 @@ def test_a_point_beyond_the_scenes_area_finds_a_part_at_its_edge() -> None:
     assert part_at(scene, 185.0, ROI[1] - 19.5).id == g.id
     with pytest.raises(NoObjectError, match=r"the nearest one is 20\.5 px away"):
         part_at(scene, 185.0, ROI[1] - 20.5)
+
+
+def test_the_largest_part_is_chosen_among_the_regions_that_are_parts() -> None:
+    """``objects="largest"``: a region that is no part is passed over however large: of
+    A and B (441 px each) and C (132 px), with A no part, B (the lowest ``id`` of the
+    largest parts left); with A and B no part, C; with all three no part, A again (the
+    largest region, when there is nothing else)."""
+    parts = find_parts(_picture(), roi=ROI).parts
+    a, b, c = parts
+    assert (a.area, b.area, c.area) == (441, 441, 132)
+    refused = [dataclasses.replace(p, not_a_part="no edge") for p in parts]
+    assert choose_part(parts).id == a.id
+    assert choose_part([refused[0], b, c]).id == b.id
+    assert choose_part([refused[0], refused[1], c]).id == c.id
+    assert choose_part(refused).id == a.id
