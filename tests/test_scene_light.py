@@ -21,6 +21,7 @@ from dualgrasp._scene._light import (
     _neighbour_sigma,
     _sure_step,
     _surface_at,
+    _two_populations,
 )
 
 H, W = 90, 160
@@ -181,3 +182,15 @@ def test_the_background_tolerance_is_flat_clip_deviations_of_its_noise(seed: int
     model = _background_residual(img, True)
     assert model is not None
     assert model[2] == pytest.approx(FLAT_CLIP * 4.0, rel=0.1)
+
+
+def test_two_populations_take_the_borders_class_for_the_background_unless_told() -> None:
+    """Otsu's split of a light table's samples (grey 200) with a dark part (60) in the
+    middle: with ``invert=None`` the background is the border's class, the bright one
+    (levels 200 and 60, dark parts); told ``invert=False`` (bright parts), the dark one;
+    ``invert=True``, the bright one again."""
+    samples = np.full((40, 60), 200, np.uint8)
+    samples[15:25, 25:35] = 60
+    assert _two_populations(samples, 1.0, None) == (200.0, 60.0, True)
+    assert _two_populations(samples, 1.0, False) == (60.0, 200.0, False)
+    assert _two_populations(samples, 1.0, True) == (200.0, 60.0, True)
