@@ -194,3 +194,16 @@ def test_two_populations_take_the_borders_class_for_the_background_unless_told()
     assert _two_populations(samples, 1.0, None) == (200.0, 60.0, True)
     assert _two_populations(samples, 1.0, False) == (60.0, 200.0, False)
     assert _two_populations(samples, 1.0, True) == (200.0, 60.0, True)
+
+
+def test_the_local_background_of_a_picture_narrower_than_a_step_is_its_median() -> None:
+    """A work area 12 px wide and 40 high (less than ``LOCAL_STEP`` across) is shrunk to
+    one column, not none: its local background is about the picture's level (within the
+    2 grey levels its dark part moves the two shrunk pixels' average), flattened to
+    ``base`` 150, and the part (20 grey levels darker) is kept."""
+    img = np.full((40, 12), 150.0, np.float32)
+    img[15:20, 4:8] = 130.0
+    out = _local_flatten(img, 150.0, 255.0)
+    assert out.shape == (40, 12)
+    assert abs(float(out[2, 2]) - 150.0) <= 2.0
+    assert float(out[2, 2]) - float(out[17, 6]) == pytest.approx(20.0, abs=1.0)

@@ -238,6 +238,9 @@ def test_a_supports_holes_of_limit_px_are_judged_against_it() -> None:
     truth[30:42, 50:62] = True
     assert np.array_equal(placed, truth)
     assert share == 0.0 and edge == pytest.approx(140.0)
+    # ``limit`` inclusive: the 144 px hole with a limit of 144 px, not 145
+    assert len(_support_holes(picture, labels, stats, k, 144, 3.0)) == 1
+    assert _support_holes(picture, labels, stats, k, 145, 3.0) == []
 
 
 def test_an_outline_pixel_with_no_inner_band_in_view_is_not_read() -> None:
@@ -445,22 +448,28 @@ def test_a_mask_of_other_values_than_0_and_1_is_no_0_1_mask() -> None:
 
 
 def test_the_edge_is_read_near_the_pictures_edge_too() -> None:
-    """A dark bar 8 px wide, 4 px from the picture's left edge (its window clipped
-    there): every outline pixel's window sums begin at the picture's first column, and
-    the bar's outline is all on its edge (step 140)."""
+    """A dark bar 6 px wide, 7 px from the picture's left edge (its bands whole, its
+    window clipped there), under a light rising 1 grey level a row: every outline
+    pixel's window sums begin at the picture's first column, and its evidence is that of
+    the same bar 30 px to the right (its window whole)."""
     from dualgrasp._scene._regions import _edge_evidence
 
-    objects = np.zeros((60, 80), bool)
-    objects[5:55, 4:12] = True
-    picture = np.where(objects, 60, 200).astype(np.uint8)
-    _, labels, stats, _, (k,) = _regions(objects, 30)
-    assert _edge_evidence(picture, labels, stats, k, 30, 3.0) == (0.0, 140.0)
+    evidence = []
+    for x in (7, 37):
+        objects = np.zeros((60, 80), bool)
+        objects[5:55, x : x + 6] = True
+        picture = (140 + np.arange(60)[:, None] + np.zeros((1, 80))).astype(np.uint8)
+        picture[objects] = 60
+        _, labels, stats, _, (k,) = _regions(objects, 30)
+        evidence.append(_edge_evidence(picture, labels, stats, k, 30, 3.0))
+    assert evidence[0] == evidence[1]
+    assert evidence[0][1] is not None and evidence[0][0] == 0.0
 
 
 def test_the_surround_reaches_the_pictures_first_row() -> None:
     """A dark square 4 px below the picture's top edge, its ring (3 to 8 px out) reaching
     the first row, which is dark (a fixture's edge): the ring's pixels on that row are
-    read (not background), and the share is below 1."""
+    read (not background), and the share is below 1; likewise in the first column."""
     from dualgrasp._scene._light import _background_residual
     from dualgrasp._scene._regions import _surround_share
 
@@ -473,3 +482,11 @@ def test_the_surround_reaches_the_pictures_first_row() -> None:
     k = int(labels[10, 50])
     share = _surround_share(img, labels, stats, k, model)
     assert share is not None and 0.8 < share < 1.0
+    # likewise turned: the first column
+    img = np.ascontiguousarray(img.T)
+    model = _background_residual(img, True)
+    assert model is not None
+    _, labels, stats, _, _ = _regions(img < 80, 50)
+    k = int(labels[50, 10])
+    turned = _surround_share(img, labels, stats, k, model)
+    assert turned is not None and 0.8 < turned < 1.0
