@@ -12,11 +12,16 @@ import pytest
 
 from dualgrasp._scene import find_parts, flatten_background
 from dualgrasp._scene._light import (
+    FLAT_CLIP,
+    LOCAL_STEP,
+    LOCAL_WINDOW,
     _background_residual,
     _curvature_sigma,
+    _local_flatten,
     _neighbour_sigma,
     _sure_step,
     _surface_at,
+    _two_populations,
 )
 
 H, W = 90, 160
@@ -147,3 +152,58 @@ def test_a_small_part_in_noise_stands_out_of_the_smoothed_picture(
     x, y, w, h = part.bbox
     assert abs(x - 90) <= 1 and abs(y - 70) <= 1 and abs(w - 14) <= 2 and abs(h - 14) <= 2
     assert part.center_of_mass == pytest.approx((96.5, 76.5), abs=1.0)
+
+
+def test_the_local_background_is_the_median_of_a_local_window_px_square() -> None:
+    """The local background under a pixel is the median of the ``LOCAL_WINDOW`` px
+    square around it (33 steps of ``LOCAL_STEP`` px): a part 20 grey levels darker
+    filling more than half of that square (24 x 24 steps: 576 of 1089) is the
+    background's level there and is flattened away; one filling less (22 x 22: 484) is
+    kept. (A square of 35 steps would keep both: 576 is less than half of 1225.)"""
+    assert LOCAL_WINDOW // LOCAL_STEP == 33
+    h, w = 640, 672  # not square; 40 x 42 steps
+    for side, kept in [(22, True), (24, False)]:
+        img = np.full((h, w), 200.0, np.float32)
+        top, left = h // 2 - side * LOCAL_STEP // 2, w // 2 - side * LOCAL_STEP // 2
+        img[top : top + side * LOCAL_STEP, left : left + side * LOCAL_STEP] = 180.0
+        out = _local_flatten(img, 200.0, 255.0)
+        assert out[h // 2, w // 2] == pytest.approx(180.0 if kept else 200.0, abs=0.5), side
+        assert out[5, 5] == pytest.approx(200.0, abs=0.5)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_the_background_tolerance_is_flat_clip_deviations_of_its_noise(seed: int) -> None:
+    """A table with noise of 4 grey levels under a dark part: the background model's
+    tolerance is ``FLAT_CLIP`` (3) robust deviations of the noise, about 12 grey levels
+    (the robust deviation of 8-bit samples reads 3.7 to 4)."""
+    rng = np.random.default_rng(seed)
+    img = np.clip(150 + rng.normal(0, 4, (H, W)), 0, 255).astype(np.uint8)
+    img[30:60, 50:100] = 30
+    model = _background_residual(img, True)
+    assert model is not None
+    assert model[2] == pytest.approx(FLAT_CLIP * 4.0, rel=0.1)
+
+
+def test_two_populations_take_the_borders_class_for_the_background_unless_told() -> None:
+    """Otsu's split of a light table's samples (grey 200) with a dark part (60) in the
+    middle: with ``invert=None`` the background is the border's class, the bright one
+    (levels 200 and 60, dark parts); told ``invert=False`` (bright parts), the dark one;
+    ``invert=True``, the bright one again."""
+    samples = np.full((40, 60), 200, np.uint8)
+    samples[15:25, 25:35] = 60
+    assert _two_populations(samples, 1.0, None) == (200.0, 60.0, True)
+    assert _two_populations(samples, 1.0, False) == (60.0, 200.0, False)
+    assert _two_populations(samples, 1.0, True) == (200.0, 60.0, True)
+
+
+def test_the_local_background_of_a_picture_narrower_than_a_step_is_its_median() -> None:
+    """A work area 12 px wide and 40 high (less than ``LOCAL_STEP`` across) is shrunk to
+    one column, not none: its local background is about the picture's level (within the
+    2 grey levels its dark part moves the two shrunk pixels' average), flattened to
+    ``base`` 150, and the part (20 grey levels darker) is kept."""
+    img = np.full((40, 12), 150.0, np.float32)
+    img[15:20, 4:8] = 130.0
+    out = _local_flatten(img, 150.0, 255.0)
+    assert out.shape == (40, 12)
+    assert abs(float(out[2, 2]) - 150.0) <= 2.0
+    assert float(out[2, 2]) - float(out[17, 6]) == pytest.approx(20.0, abs=1.0)
