@@ -518,6 +518,24 @@ async def test_a_file_field_given_twice_is_named(
     assert body["detail"] == f"the multipart field {twice!r} is given more than once"
 
 
+@pytest.mark.parametrize(
+    ("n_fields", "code"), [(16, "unexpected_field"), (17, "malformed_multipart")]
+)
+async def test_the_multipart_parser_gives_up_after_16_text_fields(
+    service_client: httpx.AsyncClient, n_fields: int, code: str
+) -> None:
+    # Up to 16 text fields are parsed, and refused by name (parameters go in the query);
+    # one more and the parser stops reading the body: a form of thousands of small fields
+    # costs no more than 16.
+    data = {f"f{k}": "1" for k in range(n_fields)}
+    r = await service_client.post("/v1/grasp", data=data, files={"image": ("a.png", PART_PNG)})
+    body = assert_problem(r, 400, code)
+    if code == "unexpected_field":
+        assert all(repr(name) in body["detail"] for name in data)
+    else:
+        assert "16" in body["detail"]
+
+
 async def test_validation_errors_name_the_parameter(service_client: httpx.AsyncClient) -> None:
     r = await service_client.post(
         "/v1/grasp?neighbors=ten&margin=x", content=PART_PNG, headers={"content-type": "image/png"}

@@ -186,3 +186,16 @@ def test_the_parameters_block_carries_the_schemas_they_refer_to_and_no_other() -
     data = json.loads(html.split('type="application/json">', 1)[1].split("</script>", 1)[0])
     assert [p["name"] for p in data["parameters"]] == ["profile", "again"]
     assert data["schemas"] == {"Profile": schemas["Profile"], "Name": schemas["Name"]}
+
+
+def test_without_plan_grasp_the_page_is_served_with_its_slot_empty() -> None:
+    # An OpenAPI document with no planGrasp operation (an app built without the grasp
+    # route): the page is index.html as it is, its data block left "null", so the page
+    # reads /openapi.json itself instead of failing to be served.
+    from service.ui import PARAMETERS_SLOT, operator_page_html
+
+    html = (PAGE_ASSETS / "index.html").read_bytes()
+    assert PARAMETERS_SLOT in html
+    other = {"operationId": "health", "parameters": [{"name": "x", "in": "query"}]}
+    assert operator_page_html({"paths": {"/healthz": {"get": other}}}) == html
+    assert operator_page_html({}) == html
