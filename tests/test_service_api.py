@@ -653,6 +653,91 @@ async def test_metrics_count_requests_and_expose_the_pool(
         assert name in text, name
 
 
+# ---------------------------------------------------------------- stopping, unit
+
+
+class _StoppingPool:
+    """What a stop asks of the pool: begin_shutdown's two calls, in order."""
+
+    def __init__(self) -> None:
+        self.calls: list[str] = []
+
+    def begin_close(self) -> None:
+        self.calls.append("begin_close")
+
+    def cut_running(self) -> None:
+        self.calls.append("cut_running")
+
+
+class _Timers:
+    """A stand-in for the running loop's ``call_later``: the timers asked for, unrun."""
+
+    def __init__(self) -> None:
+        self.asked: list[tuple[float, Any, tuple[Any, ...]]] = []
+
+    def call_later(self, delay: float, callback: Any, *args: Any) -> None:
+        self.asked.append((delay, callback, args))
+
+
+@pytest.fixture
+def timers(monkeypatch: pytest.MonkeyPatch) -> _Timers:
+    import asyncio
+
+    found = _Timers()
+    monkeypatch.setattr(asyncio, "get_running_loop", lambda: found)
+    return found
+
+
+def test_a_stop_answers_the_queue_at_once_and_running_jobs_after_the_grace(
+    timers: _Timers,
+) -> None:
+    # SIGTERM: the pool stops taking work and answers its queue at once (begin_close); a
+    # job still running when DUALGRASP_GRACEFUL_TIMEOUT_S is over is answered too
+    # (cut_running), and not before. A second stop changes nothing.
+    from service.app import begin_shutdown
+
+    app = create_app(Settings(workers=1, graceful_timeout_s=2.5))
+    pool = _StoppingPool()
+    app.state.pool = pool
+    begin_shutdown(app)
+    assert app.state.stopping and pool.calls == ["begin_close"]
+    assert timers.asked == [(2.5, pool.cut_running, ())]
+    begin_shutdown(app)
+    assert pool.calls == ["begin_close"] and len(timers.asked) == 1
+    timers.asked[0][1]()
+    assert pool.calls == ["begin_close", "cut_running"]
+
+
+def test_a_signal_stops_the_server_after_the_drain_and_a_second_one_at_once(
+    timers: _Timers,
+) -> None:
+    # The first SIGTERM begins the stop at once (readiness fails, the queue is answered)
+    # and hands it to uvicorn DUALGRASP_DRAIN_S later; a second signal goes to uvicorn
+    # at once (a second Ctrl-C forces the exit); with no drain the first one does too.
+    import signal
+
+    from service.app import _stop
+
+    exits: list[int] = []
+
+    def server_exit(signum: int, frame: Any) -> None:
+        exits.append(signum)
+
+    app = create_app(Settings(workers=1, graceful_timeout_s=2.5))
+    pool = _StoppingPool()
+    app.state.pool = pool
+    _stop(app, server_exit, signal.SIGTERM, None, 1.5)
+    assert app.state.stopping and pool.calls == ["begin_close"] and exits == []
+    assert timers.asked == [(2.5, pool.cut_running, ()), (1.5, server_exit, (signal.SIGTERM, None))]
+    _stop(app, server_exit, signal.SIGINT, None, 1.5)
+    assert exits == [signal.SIGINT] and len(timers.asked) == 2 and pool.calls == ["begin_close"]
+
+    undrained = create_app(Settings(workers=1))
+    undrained.state.pool = _StoppingPool()
+    _stop(undrained, server_exit, signal.SIGTERM, None, 0.0)
+    assert undrained.state.stopping and exits == [signal.SIGINT, signal.SIGTERM]
+
+
 # ---------------------------------------------------------------- auth
 
 
@@ -995,6 +1080,31 @@ def test_metrics_histogram_buckets_are_the_published_ladders() -> None:
 
 
 # ---------------------------------------------------------------- query parsing
+
+
+def test_a_numpydoc_section_ends_at_the_next_heading() -> None:
+    # The descriptions of the query parameters (and of the models' fields) are one
+    # section's entries: the next section's heading, and what it lists, are not entries.
+    from service.params import numpydoc_section
+
+    doc = """Summary.
+
+    Parameters
+    ----------
+    a, b : int
+        The *sides*.
+    c : float
+        A length.
+
+    Returns
+    -------
+    float
+        The area.
+    """
+    expected = {"a": "The *sides*.", "b": "The *sides*.", "c": "A length."}
+    assert numpydoc_section(doc, "Parameters") == expected
+    assert numpydoc_section(doc, "Returns") == {}  # "float" has no ":": a type, no name
+    assert numpydoc_section(doc, "Notes") == {}
 
 
 async def test_an_overlong_roi_number_is_refused_before_a_worker(
