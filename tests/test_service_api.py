@@ -1441,6 +1441,42 @@ async def test_the_access_log_gives_times_in_ms_to_the_microsecond(
     assert (record.tested, record.found, record.status) == (5, True, 200)  # type: ignore[attr-defined]
 
 
+async def test_the_access_log_names_the_clients_address_or_none() -> None:
+    # The line's client is the peer's host (ASGI scope "client"), without its port; a
+    # server that gives no peer (a Unix socket) logs None rather than failing the line.
+    import logging
+
+    from service.middleware import access_log
+
+    app = create_app(Settings(workers=1))
+    records: list[logging.LogRecord] = []
+    handler = logging.Handler()
+    handler.emit = records.append  # type: ignore[method-assign]
+    access_log.addHandler(handler)
+    sent: list[dict[str, Any]] = []
+
+    async def receive() -> dict[str, Any]:
+        return {"type": "http.request", "body": b"", "more_body": False}
+
+    async def send(message: dict[str, Any]) -> None:
+        sent.append(message)
+
+    try:
+        transport = httpx.ASGITransport(app=app, client=("10.1.2.3", 5555))
+        async with httpx.AsyncClient(transport=transport, base_url="http://t") as c:
+            assert (await c.get("/v2/grasp")).status_code == 404
+        scope = {
+            "type": "http", "asgi": {"version": "3.0"}, "http_version": "1.1", "method": "GET",
+            "scheme": "http", "path": "/v2/grasp", "raw_path": b"/v2/grasp", "root_path": "",
+            "query_string": b"", "client": None, "server": None, "headers": [(b"host", b"t")],
+        }  # fmt: skip
+        await app(scope, receive, send)
+    finally:
+        access_log.removeHandler(handler)
+    assert [m["status"] for m in sent if m["type"] == "http.response.start"] == [404]
+    assert [getattr(x, "client", "absent") for x in records] == ["10.1.2.3", None]
+
+
 @pytest.mark.parametrize("length", [b"abc", b"-5", b"1e3"])
 async def test_a_content_length_that_is_not_a_number_is_a_400(
     service_app: Any, length: bytes
