@@ -1503,6 +1503,41 @@ async def test_a_content_length_that_is_not_a_number_is_a_400(
     assert body["code"] == "malformed_request" and "Content-Length" in body["detail"]
 
 
+@pytest.mark.parametrize(
+    ("framing", "body", "status", "code"),
+    [
+        ([], b"", 400, "empty_body"),  # neither a length nor a coding: no body (RFC 9112, 6.3)
+        ([(b"transfer-encoding", b"chunked")], b"abc", 415, "unsupported_media_type"),
+        ([(b"content-length", b"3")], b"abc", 415, "unsupported_media_type"),
+    ],
+)
+async def test_without_a_content_type_only_a_request_without_a_body_is_an_empty_body(
+    service_app: Any, framing: list[tuple[bytes, bytes]], body: bytes, status: int, code: str
+) -> None:
+    # Sent raw (httpx always sends a Content-Length): a request with neither framing header
+    # has no body, the missing body is the mistake; a body sent without a type is a 415.
+    sent: list[dict[str, Any]] = []
+
+    async def receive() -> dict[str, Any]:
+        return {"type": "http.request", "body": body, "more_body": False}
+
+    async def send(message: dict[str, Any]) -> None:
+        sent.append(message)
+
+    scope = {
+        "type": "http", "asgi": {"version": "3.0"}, "http_version": "1.1", "method": "POST",
+        "scheme": "http", "path": "/v1/grasp", "raw_path": b"/v1/grasp", "root_path": "",
+        "query_string": b"", "client": ("127.0.0.1", 1), "server": ("dualgrasp.test", 80),
+        "headers": [(b"host", b"t"), *framing],
+    }  # fmt: skip
+    await service_app(scope, receive, send)
+    assert [m["status"] for m in sent if m["type"] == "http.response.start"] == [status]
+    answer = json.loads(
+        b"".join(m.get("body", b"") for m in sent if m["type"] == "http.response.body")
+    )
+    assert answer["code"] == code
+
+
 def test_glibc_keeps_bodies_of_128_kib_and_more_in_mappings_of_their_own(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
