@@ -1503,6 +1503,35 @@ async def test_a_content_length_that_is_not_a_number_is_a_400(
     assert body["code"] == "malformed_request" and "Content-Length" in body["detail"]
 
 
+async def test_the_close_delimiter_is_found_wherever_the_chunks_cut_it() -> None:
+    # A multipart body is whole only once its close delimiter "--b0undary--" has arrived;
+    # the body comes in chunks cut anywhere, so the delimiter is found across any cut (two
+    # chunks cut at every offset, or one byte a chunk), and a body that stops one byte
+    # short of it is never taken for whole.
+    from starlette.requests import Request
+
+    from service.limits import _CloseDelimiter
+
+    whole = b"--b0undary\r\nContent-Disposition: form-data; name=x\r\n\r\nab\r\n--b0undary--\r\n"
+
+    async def seen(chunks: list[bytes]) -> bool:
+        messages = iter([{"type": "http.request", "body": c, "more_body": True} for c in chunks])
+
+        async def receive() -> dict[str, Any]:
+            return next(messages)
+
+        headers = [(b"content-type", b"multipart/form-data; boundary=b0undary")]
+        watch = _CloseDelimiter(Request({"type": "http", "headers": headers}, receive))
+        for _ in chunks:
+            await watch.receive()
+        return watch.seen
+
+    for body, expected in ((whole, True), (whole[: whole.rindex(b"--") + 1], False)):
+        cuts = [[body[:k], body[k:]] for k in range(len(body) + 1)]
+        for chunks in [*cuts, [body[k : k + 1] for k in range(len(body))]]:
+            assert await seen(chunks) is expected, chunks
+
+
 @pytest.mark.parametrize(
     ("framing", "body", "status", "code"),
     [
