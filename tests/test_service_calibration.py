@@ -415,3 +415,18 @@ def test_a_calibration_file_of_64_kib_is_read_and_a_larger_one_refused(tmp_path:
     assert store.get("full").mm_per_px == 0.5
     with pytest.raises(ProblemError, match="over 64 KiB"):
         store.get("over")
+
+
+def test_the_known_names_are_the_json_files_only(tmp_path: Path) -> None:
+    # The names offered in a 422 ("known: ...") are the calibration files: not the other
+    # files of the directory, nor a directory that happens to end in .json; none without
+    # a directory, or with one that cannot be listed.
+    from service.calibrations import CalibrationStore
+
+    (tmp_path / "cell-b.json").write_text(json.dumps({"mm_per_px": 0.5}))
+    (tmp_path / "cell-a.json").write_text(json.dumps({"mm_per_px": 0.25}))
+    (tmp_path / "README.txt").write_text("calibrations of cell 7")
+    (tmp_path / "old.json").mkdir()
+    assert CalibrationStore(str(tmp_path)).names() == ["cell-a", "cell-b"]
+    assert CalibrationStore("").names() == []
+    assert CalibrationStore(str(tmp_path / "missing")).names() == []
