@@ -70,7 +70,8 @@ def assert_problem(r: httpx.Response, status: int, code: str) -> dict[str, Any]:
     assert body["detail"]
     assert body["request_id"] == r.headers["x-request-id"]
     if status == 503:
-        assert int(r.headers["retry-after"]) >= 1
+        # docs/api.md publishes "Retry-After: 1" on every 503 (queue_full, shutting_down).
+        assert r.headers["retry-after"] == "1"
     return body
 
 
@@ -1077,6 +1078,19 @@ def test_metrics_histogram_buckets_are_the_published_ladders() -> None:
     assert 'dualgrasp_grasps_total{found="false"} 1.0' in text
     assert "dualgrasp_search_tested_points_count 1.0" in text
     assert "dualgrasp_compute_duration_seconds_count 2.0" in text
+
+
+def test_metrics_carry_no_created_series() -> None:
+    # prometheus_client adds a "*_created" series (a wall-clock time) to every counter and
+    # histogram unless told not to: they would double the scrape and no dashboard reads them.
+    from service.metrics import Metrics
+
+    m = Metrics(lambda: None, lambda: (0, 100))
+    m.observe_request("/v1/grasp", "POST", 200, 0.03)
+    m.observe_compute(0.03, 100, True)
+    text = m.render().decode()
+    assert "dualgrasp_http_requests_total" in text and "dualgrasp_grasps_total" in text
+    assert "_created" not in text
 
 
 # ---------------------------------------------------------------- query parsing
