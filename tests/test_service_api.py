@@ -1334,6 +1334,10 @@ def test_the_heap_is_trimmed_after_a_burst_of_32_mib_once_it_is_over(
         assert budget.take(mib)
         budget.give(mib)
     assert trims == []
+    assert budget.take(20 * mib) and budget.take(12 * mib - 1)  # a byte short of 32 MiB
+    budget.give(20 * mib)
+    budget.give(12 * mib - 1)
+    assert trims == [] and budget.held == 0
     assert budget.take(20 * mib) and budget.take(12 * mib)  # a 32 MiB burst ...
     budget.give(20 * mib)
     assert trims == []  # ... not over yet
@@ -1342,6 +1346,20 @@ def test_the_heap_is_trimmed_after_a_burst_of_32_mib_once_it_is_over(
     assert budget.take(mib)
     budget.give(mib)
     assert trims == [1]  # the peak was reset with the trim
+
+
+def test_the_upload_budget_takes_bodies_up_to_its_limit_exactly() -> None:
+    # DUALGRASP_MAX_INFLIGHT_BYTES is the most held at once: bodies that fill it to the
+    # byte are taken, one byte more is refused (503 uploads_full), and what is given back
+    # can be taken again.
+    from service.middleware import UploadBudget
+
+    budget = UploadBudget(100, 250)
+    assert budget.take(100) and budget.take(100) and budget.take(50)
+    assert budget.held == 250 and budget.free == 0
+    assert not budget.take(1) and budget.held == 250
+    budget.give(50)
+    assert not budget.take(51) and budget.take(50) and budget.held == 250
 
 
 async def _chunks(*parts: bytes) -> Any:
@@ -1515,6 +1533,37 @@ async def test_a_content_length_that_is_not_a_number_is_a_400(
         b"".join(m.get("body", b"") for m in sent if m["type"] == "http.response.body")
     )
     assert body["code"] == "malformed_request" and "Content-Length" in body["detail"]
+
+
+async def test_the_temporary_files_of_a_multipart_upload_are_closed() -> None:
+    # A file part over 1 MiB is spooled to a temporary file by the parser: it is closed
+    # once the bytes are read, not left open for the garbage collector (which warns of
+    # every unclosed file, and keeps the descriptor until it runs).
+    import gc
+    import warnings
+
+    from starlette.requests import Request
+
+    from service.limits import _multipart_image
+
+    data = b"\x89PNG" + bytes(2 * 1024 * 1024)
+    body = (
+        b'--b0undary\r\nContent-Disposition: form-data; name="image"; filename="a.png"\r\n'
+        b"Content-Type: image/png\r\n\r\n" + data + b"\r\n--b0undary--\r\n"
+    )
+    messages = [{"type": "http.request", "body": body, "more_body": False}]
+
+    async def receive() -> dict[str, Any]:
+        return messages.pop(0) if messages else {"type": "http.disconnect"}
+
+    headers = [(b"content-type", b"multipart/form-data; boundary=b0undary")]
+    gc.collect()  # what earlier tests left unclosed is not this test's to find
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", ResourceWarning)
+        image, mask = await _multipart_image(Request({"type": "http", "headers": headers}, receive))
+        gc.collect()
+    assert image == data and mask is None
+    assert not [w for w in caught if issubclass(w.category, ResourceWarning)]
 
 
 async def test_the_close_delimiter_is_found_wherever_the_chunks_cut_it() -> None:
