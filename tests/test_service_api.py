@@ -1535,6 +1535,39 @@ async def test_a_content_length_that_is_not_a_number_is_a_400(
     assert body["code"] == "malformed_request" and "Content-Length" in body["detail"]
 
 
+async def test_a_body_in_one_chunk_is_held_once_in_the_upload_budget() -> None:
+    # A body that arrived in one chunk is that chunk, not a copy: it holds its bytes in
+    # DUALGRASP_MAX_INFLIGHT_BYTES once, so a budget of one body takes it (a second copy
+    # for the moment of a join would not fit: 503 uploads_full).
+    from service.jobs import Reply
+
+    class Pool:
+        alive = True
+
+        async def run(self, job: Any) -> Any:
+            return Reply(ok=True, content=b"{}", compute_ms=1.0, tested=1, found=True)
+
+    n = len(PART_PNG) + 100
+    app = create_app(Settings(workers=1, max_body_bytes=n, max_inflight_bytes=n))
+    app.state.pool = Pool()
+    transport = httpx.ASGITransport(app=app)
+    async with httpx.AsyncClient(transport=transport, base_url="http://t") as c:
+        r = await c.post("/v1/grasp", content=PART_PNG, headers={"content-type": "image/png"})
+    assert r.status_code == 200, r.text
+    assert app.state.uploads.held == 0
+
+
+async def test_the_multipart_parser_takes_at_most_three_files(
+    service_client: httpx.AsyncClient,
+) -> None:
+    # One file more than the two fields, so that a field given twice is named (above);
+    # past that the parser stops reading the body.
+    files = [("image", ("a.png", PART_PNG)) for _ in range(3)] + [("mask", ("m.png", PART_PNG))]
+    r = await service_client.post("/v1/grasp", files=files)
+    body = assert_problem(r, 400, "malformed_multipart")
+    assert "files" in body["detail"] and "more than once" not in body["detail"]
+
+
 async def test_the_temporary_files_of_a_multipart_upload_are_closed() -> None:
     # A file part over 1 MiB is spooled to a temporary file by the parser: it is closed
     # once the bytes are read, not left open for the garbage collector (which warns of
