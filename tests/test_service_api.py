@@ -1628,6 +1628,32 @@ async def test_the_close_delimiter_is_found_wherever_the_chunks_cut_it() -> None
             assert await seen(chunks) is expected, chunks
 
 
+async def test_a_body_framed_by_both_a_length_and_a_coding_is_refused(service_app: Any) -> None:
+    # Content-Length with Transfer-Encoding: which one ends the body is ambiguous (request
+    # smuggling, RFC 9112 6.3); refused before any byte is read, whatever the body holds.
+    sent: list[dict[str, Any]] = []
+
+    async def receive() -> dict[str, Any]:
+        return {"type": "http.request", "body": PART_PNG, "more_body": False}
+
+    async def send(message: dict[str, Any]) -> None:
+        sent.append(message)
+
+    framing = [(b"content-length", str(len(PART_PNG)).encode()), (b"transfer-encoding", b"chunked")]
+    scope = {
+        "type": "http", "asgi": {"version": "3.0"}, "http_version": "1.1", "method": "POST",
+        "scheme": "http", "path": "/v1/grasp", "raw_path": b"/v1/grasp", "root_path": "",
+        "query_string": b"", "client": ("127.0.0.1", 1), "server": ("dualgrasp.test", 80),
+        "headers": [(b"host", b"t"), (b"content-type", b"image/png"), *framing],
+    }  # fmt: skip
+    await service_app(scope, receive, send)
+    assert [m["status"] for m in sent if m["type"] == "http.response.start"] == [400]
+    answer = json.loads(
+        b"".join(m.get("body", b"") for m in sent if m["type"] == "http.response.body")
+    )
+    assert answer["code"] == "malformed_request" and "ambiguous" in answer["detail"]
+
+
 @pytest.mark.parametrize(
     ("framing", "body", "status", "code"),
     [
