@@ -1439,6 +1439,54 @@ async def test_a_stalled_body_is_a_408_at_its_deadline(declared: bool) -> None:
     assert app.state.uploads.held == 0
 
 
+@pytest.mark.parametrize("declared", [True, False])
+async def test_the_body_deadline_ends_with_the_body_not_with_the_computation(
+    declared: bool,
+) -> None:
+    # Once the last chunk has arrived the deadline is over: a computation that runs past
+    # DUALGRASP_BODY_TIMEOUT_S is answered, its client (connected, silent, as clients
+    # are while they wait) not taken for one that went away or stalled.
+    import asyncio
+
+    from service.jobs import Reply
+
+    class Pool:
+        alive = True
+
+        async def run(self, job: Any) -> Any:
+            await asyncio.sleep(0.5)
+            return Reply(ok=True, content=b"{}", compute_ms=500.0, tested=1, found=True)
+
+    app = create_app(Settings(workers=1, body_timeout_s=0.1))
+    app.state.pool = Pool()
+    whole = [{"type": "http.request", "body": PART_PNG, "more_body": False}]
+    sent: list[dict[str, Any]] = []
+
+    async def receive() -> dict[str, Any]:
+        if whole:
+            return whole.pop()
+        await asyncio.Event().wait()  # connected, waiting for the answer
+        raise AssertionError
+
+    async def send(message: dict[str, Any]) -> None:
+        sent.append(message)
+
+    framing = (
+        (b"content-length", str(len(PART_PNG)).encode())
+        if declared
+        else (b"transfer-encoding", b"chunked")
+    )
+    scope = {
+        "type": "http", "asgi": {"version": "3.0"}, "http_version": "1.1", "method": "POST",
+        "scheme": "http", "path": "/v1/grasp", "raw_path": b"/v1/grasp", "root_path": "",
+        "query_string": b"", "client": ("127.0.0.1", 1), "server": ("dualgrasp.test", 80),
+        "headers": [(b"host", b"dualgrasp.test"), (b"content-type", b"image/png"), framing],
+    }  # fmt: skip
+    await asyncio.wait_for(app(scope, receive, send), 30)
+    assert [m["status"] for m in sent if m["type"] == "http.response.start"] == [200]
+    assert app.state.uploads.held == 0
+
+
 async def test_the_access_log_gives_times_in_ms_to_the_microsecond(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
