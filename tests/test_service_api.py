@@ -556,6 +556,29 @@ async def test_unknown_route_and_method(service_client: httpx.AsyncClient) -> No
     assert "/v1/grasp (no trailing slash)" in body["detail"]
 
 
+@pytest.mark.parametrize(
+    ("status", "answer", "code"),
+    [(418, 400, "malformed_request"), (499, 400, "malformed_request"),
+     (500, 500, "internal_error"), (503, 500, "internal_error")],
+)  # fmt: skip
+async def test_a_framework_error_of_an_unmapped_status_is_a_client_or_a_service_error(
+    status: int, answer: int, code: str
+) -> None:
+    # An HTTPException whose status has no problem code of its own (a framework's, a
+    # future route's) is the client's fault when it is a 4xx, the service's when a 5xx.
+    from starlette.exceptions import HTTPException
+
+    app = create_app(Settings(workers=1))
+
+    async def fail() -> None:
+        raise HTTPException(status, detail=f"refused with {status}")
+
+    app.add_api_route("/fail", fail)
+    transport = httpx.ASGITransport(app=app)
+    async with httpx.AsyncClient(transport=transport, base_url="http://t") as c:
+        assert_problem(await c.get("/fail"), answer, code)
+
+
 async def test_the_pool_survives_every_error(
     service_client: httpx.AsyncClient, service_app: Any
 ) -> None:
