@@ -579,6 +579,39 @@ async def test_a_framework_error_of_an_unmapped_status_is_a_client_or_a_service_
         assert_problem(await c.get("/fail"), answer, code)
 
 
+async def test_an_unhandled_error_is_a_500_problem_with_the_request_id() -> None:
+    # A bug (an exception no handler maps) is answered once, as the problem document of
+    # internal_error carrying the request's id, never a bare 500 or no answer at all.
+    app = create_app(Settings(workers=1))
+
+    async def bug() -> None:
+        raise RuntimeError("a bug")
+
+    app.add_api_route("/bug", bug)
+    sent: list[dict[str, Any]] = []
+
+    async def receive() -> dict[str, Any]:
+        return {"type": "http.request", "body": b"", "more_body": False}
+
+    async def send(message: dict[str, Any]) -> None:
+        sent.append(message)
+
+    scope = {
+        "type": "http", "asgi": {"version": "3.0"}, "http_version": "1.1", "method": "GET",
+        "scheme": "http", "path": "/bug", "raw_path": b"/bug", "root_path": "",
+        "query_string": b"", "client": ("127.0.0.1", 1), "server": ("dualgrasp.test", 80),
+        "headers": [(b"host", b"t"), (b"x-request-id", b"bug-1")],
+    }  # fmt: skip
+    await app(scope, receive, send)
+    starts = [m for m in sent if m["type"] == "http.response.start"]
+    assert [m["status"] for m in starts] == [500]
+    assert (b"x-request-id", b"bug-1") in starts[0]["headers"]
+    body = json.loads(
+        b"".join(m.get("body", b"") for m in sent if m["type"] == "http.response.body")
+    )
+    assert body["code"] == "internal_error" and body["request_id"] == "bug-1"
+
+
 async def test_the_pool_survives_every_error(
     service_client: httpx.AsyncClient, service_app: Any
 ) -> None:
