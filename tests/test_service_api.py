@@ -183,6 +183,17 @@ def test_every_grasp_param_is_a_documented_query_parameter(service_app: Any) -> 
     assert described["neighbors"].startswith("`n` of paper section 3.2")
 
 
+def test_the_query_parameter_names_are_the_grasp_operations(service_app: Any) -> None:
+    # query_parameter_names() is what /v1/grasp and /v1/grasp/overlay accept: the query
+    # parameters of their OpenAPI operations, no more, no fewer.
+    from service.params import query_parameter_names
+
+    doc = service_app.openapi()
+    for path in ("/v1/grasp", "/v1/grasp/overlay"):
+        params = doc["paths"][path]["post"]["parameters"]
+        assert {p["name"] for p in params if p["in"] == "query"} == query_parameter_names()
+
+
 @pytest.mark.parametrize(
     "params",
     [
