@@ -1221,6 +1221,17 @@ async def test_a_named_calibration_alone_is_one_calibration_form(tmp_path: Any) 
         assert "one calibration form" in assert_problem(r, 422, "invalid_parameter")["detail"]
 
 
+def test_a_problem_errors_status_is_its_codes() -> None:
+    # ProblemError(code, ...).status is the status its code is published with (the Errors
+    # table of docs/api.md), for every code.
+    from service.problems import ProblemError
+
+    for code, (status, _text) in PROBLEM_TYPES.items():
+        assert ProblemError(code, "why").status == status
+    assert ProblemError("queue_full", "busy").status == 503
+    assert ProblemError("invalid_parameter", "bad").status == 422
+
+
 def test_a_library_error_is_never_answered_as_a_500() -> None:
     # Every library error's code is the problem's code (its status as published); a code
     # the service does not know, or one that would be a 500 (the service's own bugs only),
