@@ -70,7 +70,8 @@ def assert_problem(r: httpx.Response, status: int, code: str) -> dict[str, Any]:
     assert body["detail"]
     assert body["request_id"] == r.headers["x-request-id"]
     if status == 503:
-        assert int(r.headers["retry-after"]) >= 1
+        # docs/api.md publishes "Retry-After: 1" on every 503 (queue_full, shutting_down).
+        assert r.headers["retry-after"] == "1"
     return body
 
 
@@ -180,6 +181,17 @@ def test_every_grasp_param_is_a_documented_query_parameter(service_app: Any) -> 
     }
     assert all(described[name] for name in names), [n for n in names if not described[n]]
     assert described["neighbors"].startswith("`n` of paper section 3.2")
+
+
+def test_the_query_parameter_names_are_the_grasp_operations(service_app: Any) -> None:
+    # query_parameter_names() is what /v1/grasp and /v1/grasp/overlay accept: the query
+    # parameters of their OpenAPI operations, no more, no fewer.
+    from service.params import query_parameter_names
+
+    doc = service_app.openapi()
+    for path in ("/v1/grasp", "/v1/grasp/overlay"):
+        params = doc["paths"][path]["post"]["parameters"]
+        assert {p["name"] for p in params if p["in"] == "query"} == query_parameter_names()
 
 
 @pytest.mark.parametrize(
@@ -518,6 +530,24 @@ async def test_a_file_field_given_twice_is_named(
     assert body["detail"] == f"the multipart field {twice!r} is given more than once"
 
 
+@pytest.mark.parametrize(
+    ("n_fields", "code"), [(16, "unexpected_field"), (17, "malformed_multipart")]
+)
+async def test_the_multipart_parser_gives_up_after_16_text_fields(
+    service_client: httpx.AsyncClient, n_fields: int, code: str
+) -> None:
+    # Up to 16 text fields are parsed, and refused by name (parameters go in the query);
+    # one more and the parser stops reading the body: a form of thousands of small fields
+    # costs no more than 16.
+    data = {f"f{k}": "1" for k in range(n_fields)}
+    r = await service_client.post("/v1/grasp", data=data, files={"image": ("a.png", PART_PNG)})
+    body = assert_problem(r, 400, code)
+    if code == "unexpected_field":
+        assert all(repr(name) in body["detail"] for name in data)
+    else:
+        assert "16" in body["detail"]
+
+
 async def test_validation_errors_name_the_parameter(service_client: httpx.AsyncClient) -> None:
     r = await service_client.post(
         "/v1/grasp?neighbors=ten&margin=x", content=PART_PNG, headers={"content-type": "image/png"}
@@ -535,6 +565,62 @@ async def test_unknown_route_and_method(service_client: httpx.AsyncClient) -> No
     r = await service_client.post("/v1/grasp/", json={"boundary": ellipse_boundary()})
     body = assert_problem(r, 404, "not_found")
     assert "/v1/grasp (no trailing slash)" in body["detail"]
+
+
+@pytest.mark.parametrize(
+    ("status", "answer", "code"),
+    [(418, 400, "malformed_request"), (499, 400, "malformed_request"),
+     (500, 500, "internal_error"), (503, 500, "internal_error")],
+)  # fmt: skip
+async def test_a_framework_error_of_an_unmapped_status_is_a_client_or_a_service_error(
+    status: int, answer: int, code: str
+) -> None:
+    # An HTTPException whose status has no problem code of its own (a framework's, a
+    # future route's) is the client's fault when it is a 4xx, the service's when a 5xx.
+    from starlette.exceptions import HTTPException
+
+    app = create_app(Settings(workers=1))
+
+    async def fail() -> None:
+        raise HTTPException(status, detail=f"refused with {status}")
+
+    app.add_api_route("/fail", fail)
+    transport = httpx.ASGITransport(app=app)
+    async with httpx.AsyncClient(transport=transport, base_url="http://t") as c:
+        assert_problem(await c.get("/fail"), answer, code)
+
+
+async def test_an_unhandled_error_is_a_500_problem_with_the_request_id() -> None:
+    # A bug (an exception no handler maps) is answered once, as the problem document of
+    # internal_error carrying the request's id, never a bare 500 or no answer at all.
+    app = create_app(Settings(workers=1))
+
+    async def bug() -> None:
+        raise RuntimeError("a bug")
+
+    app.add_api_route("/bug", bug)
+    sent: list[dict[str, Any]] = []
+
+    async def receive() -> dict[str, Any]:
+        return {"type": "http.request", "body": b"", "more_body": False}
+
+    async def send(message: dict[str, Any]) -> None:
+        sent.append(message)
+
+    scope = {
+        "type": "http", "asgi": {"version": "3.0"}, "http_version": "1.1", "method": "GET",
+        "scheme": "http", "path": "/bug", "raw_path": b"/bug", "root_path": "",
+        "query_string": b"", "client": ("127.0.0.1", 1), "server": ("dualgrasp.test", 80),
+        "headers": [(b"host", b"t"), (b"x-request-id", b"bug-1")],
+    }  # fmt: skip
+    await app(scope, receive, send)
+    starts = [m for m in sent if m["type"] == "http.response.start"]
+    assert [m["status"] for m in starts] == [500]
+    assert (b"x-request-id", b"bug-1") in starts[0]["headers"]
+    body = json.loads(
+        b"".join(m.get("body", b"") for m in sent if m["type"] == "http.response.body")
+    )
+    assert body["code"] == "internal_error" and body["request_id"] == "bug-1"
 
 
 async def test_the_pool_survives_every_error(
@@ -633,6 +719,91 @@ async def test_metrics_count_requests_and_expose_the_pool(
         'dualgrasp_grasps_total{found="true"}',
     ):
         assert name in text, name
+
+
+# ---------------------------------------------------------------- stopping, unit
+
+
+class _StoppingPool:
+    """What a stop asks of the pool: begin_shutdown's two calls, in order."""
+
+    def __init__(self) -> None:
+        self.calls: list[str] = []
+
+    def begin_close(self) -> None:
+        self.calls.append("begin_close")
+
+    def cut_running(self) -> None:
+        self.calls.append("cut_running")
+
+
+class _Timers:
+    """A stand-in for the running loop's ``call_later``: the timers asked for, unrun."""
+
+    def __init__(self) -> None:
+        self.asked: list[tuple[float, Any, tuple[Any, ...]]] = []
+
+    def call_later(self, delay: float, callback: Any, *args: Any) -> None:
+        self.asked.append((delay, callback, args))
+
+
+@pytest.fixture
+def timers(monkeypatch: pytest.MonkeyPatch) -> _Timers:
+    import asyncio
+
+    found = _Timers()
+    monkeypatch.setattr(asyncio, "get_running_loop", lambda: found)
+    return found
+
+
+def test_a_stop_answers_the_queue_at_once_and_running_jobs_after_the_grace(
+    timers: _Timers,
+) -> None:
+    # SIGTERM: the pool stops taking work and answers its queue at once (begin_close); a
+    # job still running when DUALGRASP_GRACEFUL_TIMEOUT_S is over is answered too
+    # (cut_running), and not before. A second stop changes nothing.
+    from service.app import begin_shutdown
+
+    app = create_app(Settings(workers=1, graceful_timeout_s=2.5))
+    pool = _StoppingPool()
+    app.state.pool = pool
+    begin_shutdown(app)
+    assert app.state.stopping and pool.calls == ["begin_close"]
+    assert timers.asked == [(2.5, pool.cut_running, ())]
+    begin_shutdown(app)
+    assert pool.calls == ["begin_close"] and len(timers.asked) == 1
+    timers.asked[0][1]()
+    assert pool.calls == ["begin_close", "cut_running"]
+
+
+def test_a_signal_stops_the_server_after_the_drain_and_a_second_one_at_once(
+    timers: _Timers,
+) -> None:
+    # The first SIGTERM begins the stop at once (readiness fails, the queue is answered)
+    # and hands it to uvicorn DUALGRASP_DRAIN_S later; a second signal goes to uvicorn
+    # at once (a second Ctrl-C forces the exit); with no drain the first one does too.
+    import signal
+
+    from service.app import _stop
+
+    exits: list[int] = []
+
+    def server_exit(signum: int, frame: Any) -> None:
+        exits.append(signum)
+
+    app = create_app(Settings(workers=1, graceful_timeout_s=2.5))
+    pool = _StoppingPool()
+    app.state.pool = pool
+    _stop(app, server_exit, signal.SIGTERM, None, 1.5)
+    assert app.state.stopping and pool.calls == ["begin_close"] and exits == []
+    assert timers.asked == [(2.5, pool.cut_running, ()), (1.5, server_exit, (signal.SIGTERM, None))]
+    _stop(app, server_exit, signal.SIGINT, None, 1.5)
+    assert exits == [signal.SIGINT] and len(timers.asked) == 2 and pool.calls == ["begin_close"]
+
+    undrained = create_app(Settings(workers=1))
+    undrained.state.pool = _StoppingPool()
+    _stop(undrained, server_exit, signal.SIGTERM, None, 0.0)
+    assert undrained.state.stopping and exits == [signal.SIGINT, signal.SIGTERM]
 
 
 # ---------------------------------------------------------------- auth
@@ -976,7 +1147,45 @@ def test_metrics_histogram_buckets_are_the_published_ladders() -> None:
     assert "dualgrasp_compute_duration_seconds_count 2.0" in text
 
 
+def test_metrics_carry_no_created_series() -> None:
+    # prometheus_client adds a "*_created" series (a wall-clock time) to every counter and
+    # histogram unless told not to: they would double the scrape and no dashboard reads them.
+    from service.metrics import Metrics
+
+    m = Metrics(lambda: None, lambda: (0, 100))
+    m.observe_request("/v1/grasp", "POST", 200, 0.03)
+    m.observe_compute(0.03, 100, True)
+    text = m.render().decode()
+    assert "dualgrasp_http_requests_total" in text and "dualgrasp_grasps_total" in text
+    assert "_created" not in text
+
+
 # ---------------------------------------------------------------- query parsing
+
+
+def test_a_numpydoc_section_ends_at_the_next_heading() -> None:
+    # The descriptions of the query parameters (and of the models' fields) are one
+    # section's entries: the next section's heading, and what it lists, are not entries.
+    from service.params import numpydoc_section
+
+    doc = """Summary.
+
+    Parameters
+    ----------
+    a, b : int
+        The *sides*.
+    c : float
+        A length.
+
+    Returns
+    -------
+    float
+        The area.
+    """
+    expected = {"a": "The *sides*.", "b": "The *sides*.", "c": "A length."}
+    assert numpydoc_section(doc, "Parameters") == expected
+    assert numpydoc_section(doc, "Returns") == {}  # "float" has no ":": a type, no name
+    assert numpydoc_section(doc, "Notes") == {}
 
 
 async def test_an_overlong_roi_number_is_refused_before_a_worker(
@@ -1010,6 +1219,17 @@ async def test_a_named_calibration_alone_is_one_calibration_form(tmp_path: Any) 
         assert_problem(await c.post("/v1/grasp?calibration=cell", **body), 503, "not_ready")
         r = await c.post("/v1/grasp?calibration=cell&mm_per_px=0.5", **body)
         assert "one calibration form" in assert_problem(r, 422, "invalid_parameter")["detail"]
+
+
+def test_a_problem_errors_status_is_its_codes() -> None:
+    # ProblemError(code, ...).status is the status its code is published with (the Errors
+    # table of docs/api.md), for every code.
+    from service.problems import ProblemError
+
+    for code, (status, _text) in PROBLEM_TYPES.items():
+        assert ProblemError(code, "why").status == status
+    assert ProblemError("queue_full", "busy").status == 503
+    assert ProblemError("invalid_parameter", "bad").status == 422
 
 
 def test_a_library_error_is_never_answered_as_a_500() -> None:
@@ -1192,6 +1412,10 @@ def test_the_heap_is_trimmed_after_a_burst_of_32_mib_once_it_is_over(
         assert budget.take(mib)
         budget.give(mib)
     assert trims == []
+    assert budget.take(20 * mib) and budget.take(12 * mib - 1)  # a byte short of 32 MiB
+    budget.give(20 * mib)
+    budget.give(12 * mib - 1)
+    assert trims == [] and budget.held == 0
     assert budget.take(20 * mib) and budget.take(12 * mib)  # a 32 MiB burst ...
     budget.give(20 * mib)
     assert trims == []  # ... not over yet
@@ -1200,6 +1424,20 @@ def test_the_heap_is_trimmed_after_a_burst_of_32_mib_once_it_is_over(
     assert budget.take(mib)
     budget.give(mib)
     assert trims == [1]  # the peak was reset with the trim
+
+
+def test_the_upload_budget_takes_bodies_up_to_its_limit_exactly() -> None:
+    # DUALGRASP_MAX_INFLIGHT_BYTES is the most held at once: bodies that fill it to the
+    # byte are taken, one byte more is refused (503 uploads_full), and what is given back
+    # can be taken again.
+    from service.middleware import UploadBudget
+
+    budget = UploadBudget(100, 250)
+    assert budget.take(100) and budget.take(100) and budget.take(50)
+    assert budget.held == 250 and budget.free == 0
+    assert not budget.take(1) and budget.held == 250
+    budget.give(50)
+    assert not budget.take(51) and budget.take(50) and budget.held == 250
 
 
 async def _chunks(*parts: bytes) -> Any:
@@ -1279,6 +1517,54 @@ async def test_a_stalled_body_is_a_408_at_its_deadline(declared: bool) -> None:
     assert app.state.uploads.held == 0
 
 
+@pytest.mark.parametrize("declared", [True, False])
+async def test_the_body_deadline_ends_with_the_body_not_with_the_computation(
+    declared: bool,
+) -> None:
+    # Once the last chunk has arrived the deadline is over: a computation that runs past
+    # DUALGRASP_BODY_TIMEOUT_S is answered, its client (connected, silent, as clients
+    # are while they wait) not taken for one that went away or stalled.
+    import asyncio
+
+    from service.jobs import Reply
+
+    class Pool:
+        alive = True
+
+        async def run(self, job: Any) -> Any:
+            await asyncio.sleep(0.5)
+            return Reply(ok=True, content=b"{}", compute_ms=500.0, tested=1, found=True)
+
+    app = create_app(Settings(workers=1, body_timeout_s=0.1))
+    app.state.pool = Pool()
+    whole = [{"type": "http.request", "body": PART_PNG, "more_body": False}]
+    sent: list[dict[str, Any]] = []
+
+    async def receive() -> dict[str, Any]:
+        if whole:
+            return whole.pop()
+        await asyncio.Event().wait()  # connected, waiting for the answer
+        raise AssertionError
+
+    async def send(message: dict[str, Any]) -> None:
+        sent.append(message)
+
+    framing = (
+        (b"content-length", str(len(PART_PNG)).encode())
+        if declared
+        else (b"transfer-encoding", b"chunked")
+    )
+    scope = {
+        "type": "http", "asgi": {"version": "3.0"}, "http_version": "1.1", "method": "POST",
+        "scheme": "http", "path": "/v1/grasp", "raw_path": b"/v1/grasp", "root_path": "",
+        "query_string": b"", "client": ("127.0.0.1", 1), "server": ("dualgrasp.test", 80),
+        "headers": [(b"host", b"dualgrasp.test"), (b"content-type", b"image/png"), framing],
+    }  # fmt: skip
+    await asyncio.wait_for(app(scope, receive, send), 30)
+    assert [m["status"] for m in sent if m["type"] == "http.response.start"] == [200]
+    assert app.state.uploads.held == 0
+
+
 async def test_the_access_log_gives_times_in_ms_to_the_microsecond(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
@@ -1313,6 +1599,42 @@ async def test_the_access_log_gives_times_in_ms_to_the_microsecond(
     assert (record.tested, record.found, record.status) == (5, True, 200)  # type: ignore[attr-defined]
 
 
+async def test_the_access_log_names_the_clients_address_or_none() -> None:
+    # The line's client is the peer's host (ASGI scope "client"), without its port; a
+    # server that gives no peer (a Unix socket) logs None rather than failing the line.
+    import logging
+
+    from service.middleware import access_log
+
+    app = create_app(Settings(workers=1))
+    records: list[logging.LogRecord] = []
+    handler = logging.Handler()
+    handler.emit = records.append  # type: ignore[method-assign]
+    access_log.addHandler(handler)
+    sent: list[dict[str, Any]] = []
+
+    async def receive() -> dict[str, Any]:
+        return {"type": "http.request", "body": b"", "more_body": False}
+
+    async def send(message: dict[str, Any]) -> None:
+        sent.append(message)
+
+    try:
+        transport = httpx.ASGITransport(app=app, client=("10.1.2.3", 5555))
+        async with httpx.AsyncClient(transport=transport, base_url="http://t") as c:
+            assert (await c.get("/v2/grasp")).status_code == 404
+        scope = {
+            "type": "http", "asgi": {"version": "3.0"}, "http_version": "1.1", "method": "GET",
+            "scheme": "http", "path": "/v2/grasp", "raw_path": b"/v2/grasp", "root_path": "",
+            "query_string": b"", "client": None, "server": None, "headers": [(b"host", b"t")],
+        }  # fmt: skip
+        await app(scope, receive, send)
+    finally:
+        access_log.removeHandler(handler)
+    assert [m["status"] for m in sent if m["type"] == "http.response.start"] == [404]
+    assert [getattr(x, "client", "absent") for x in records] == ["10.1.2.3", None]
+
+
 @pytest.mark.parametrize("length", [b"abc", b"-5", b"1e3"])
 async def test_a_content_length_that_is_not_a_number_is_a_400(
     service_app: Any, length: bytes
@@ -1337,6 +1659,160 @@ async def test_a_content_length_that_is_not_a_number_is_a_400(
         b"".join(m.get("body", b"") for m in sent if m["type"] == "http.response.body")
     )
     assert body["code"] == "malformed_request" and "Content-Length" in body["detail"]
+
+
+async def test_a_body_in_one_chunk_is_held_once_in_the_upload_budget() -> None:
+    # A body that arrived in one chunk is that chunk, not a copy: it holds its bytes in
+    # DUALGRASP_MAX_INFLIGHT_BYTES once, so a budget of one body takes it (a second copy
+    # for the moment of a join would not fit: 503 uploads_full).
+    from service.jobs import Reply
+
+    class Pool:
+        alive = True
+
+        async def run(self, job: Any) -> Any:
+            return Reply(ok=True, content=b"{}", compute_ms=1.0, tested=1, found=True)
+
+    n = len(PART_PNG) + 100
+    app = create_app(Settings(workers=1, max_body_bytes=n, max_inflight_bytes=n))
+    app.state.pool = Pool()
+    transport = httpx.ASGITransport(app=app)
+    async with httpx.AsyncClient(transport=transport, base_url="http://t") as c:
+        r = await c.post("/v1/grasp", content=PART_PNG, headers={"content-type": "image/png"})
+    assert r.status_code == 200, r.text
+    assert app.state.uploads.held == 0
+
+
+async def test_the_multipart_parser_takes_at_most_three_files(
+    service_client: httpx.AsyncClient,
+) -> None:
+    # One file more than the two fields, so that a field given twice is named (above);
+    # past that the parser stops reading the body.
+    files = [("image", ("a.png", PART_PNG)) for _ in range(3)] + [("mask", ("m.png", PART_PNG))]
+    r = await service_client.post("/v1/grasp", files=files)
+    body = assert_problem(r, 400, "malformed_multipart")
+    assert "files" in body["detail"] and "more than once" not in body["detail"]
+
+
+async def test_the_temporary_files_of_a_multipart_upload_are_closed() -> None:
+    # A file part over 1 MiB is spooled to a temporary file by the parser: it is closed
+    # once the bytes are read, not left open for the garbage collector (which warns of
+    # every unclosed file, and keeps the descriptor until it runs).
+    import gc
+    import warnings
+
+    from starlette.requests import Request
+
+    from service.limits import _multipart_image
+
+    data = b"\x89PNG" + bytes(2 * 1024 * 1024)
+    body = (
+        b'--b0undary\r\nContent-Disposition: form-data; name="image"; filename="a.png"\r\n'
+        b"Content-Type: image/png\r\n\r\n" + data + b"\r\n--b0undary--\r\n"
+    )
+    messages = [{"type": "http.request", "body": body, "more_body": False}]
+
+    async def receive() -> dict[str, Any]:
+        return messages.pop(0) if messages else {"type": "http.disconnect"}
+
+    headers = [(b"content-type", b"multipart/form-data; boundary=b0undary")]
+    gc.collect()  # what earlier tests left unclosed is not this test's to find
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", ResourceWarning)
+        image, mask = await _multipart_image(Request({"type": "http", "headers": headers}, receive))
+        gc.collect()
+    assert image == data and mask is None
+    assert not [w for w in caught if issubclass(w.category, ResourceWarning)]
+
+
+async def test_the_close_delimiter_is_found_wherever_the_chunks_cut_it() -> None:
+    # A multipart body is whole only once its close delimiter "--b0undary--" has arrived;
+    # the body comes in chunks cut anywhere, so the delimiter is found across any cut (two
+    # chunks cut at every offset, or one byte a chunk), and a body that stops one byte
+    # short of it is never taken for whole.
+    from starlette.requests import Request
+
+    from service.limits import _CloseDelimiter
+
+    whole = b"--b0undary\r\nContent-Disposition: form-data; name=x\r\n\r\nab\r\n--b0undary--\r\n"
+
+    async def seen(chunks: list[bytes]) -> bool:
+        messages = iter([{"type": "http.request", "body": c, "more_body": True} for c in chunks])
+
+        async def receive() -> dict[str, Any]:
+            return next(messages)
+
+        headers = [(b"content-type", b"multipart/form-data; boundary=b0undary")]
+        watch = _CloseDelimiter(Request({"type": "http", "headers": headers}, receive))
+        for _ in chunks:
+            await watch.receive()
+        return watch.seen
+
+    for body, expected in ((whole, True), (whole[: whole.rindex(b"--") + 1], False)):
+        cuts = [[body[:k], body[k:]] for k in range(len(body) + 1)]
+        for chunks in [*cuts, [body[k : k + 1] for k in range(len(body))]]:
+            assert await seen(chunks) is expected, chunks
+
+
+async def test_a_body_framed_by_both_a_length_and_a_coding_is_refused(service_app: Any) -> None:
+    # Content-Length with Transfer-Encoding: which one ends the body is ambiguous (request
+    # smuggling, RFC 9112 6.3); refused before any byte is read, whatever the body holds.
+    sent: list[dict[str, Any]] = []
+
+    async def receive() -> dict[str, Any]:
+        return {"type": "http.request", "body": PART_PNG, "more_body": False}
+
+    async def send(message: dict[str, Any]) -> None:
+        sent.append(message)
+
+    framing = [(b"content-length", str(len(PART_PNG)).encode()), (b"transfer-encoding", b"chunked")]
+    scope = {
+        "type": "http", "asgi": {"version": "3.0"}, "http_version": "1.1", "method": "POST",
+        "scheme": "http", "path": "/v1/grasp", "raw_path": b"/v1/grasp", "root_path": "",
+        "query_string": b"", "client": ("127.0.0.1", 1), "server": ("dualgrasp.test", 80),
+        "headers": [(b"host", b"t"), (b"content-type", b"image/png"), *framing],
+    }  # fmt: skip
+    await service_app(scope, receive, send)
+    assert [m["status"] for m in sent if m["type"] == "http.response.start"] == [400]
+    answer = json.loads(
+        b"".join(m.get("body", b"") for m in sent if m["type"] == "http.response.body")
+    )
+    assert answer["code"] == "malformed_request" and "ambiguous" in answer["detail"]
+
+
+@pytest.mark.parametrize(
+    ("framing", "body", "status", "code"),
+    [
+        ([], b"", 400, "empty_body"),  # neither a length nor a coding: no body (RFC 9112, 6.3)
+        ([(b"transfer-encoding", b"chunked")], b"abc", 415, "unsupported_media_type"),
+        ([(b"content-length", b"3")], b"abc", 415, "unsupported_media_type"),
+    ],
+)
+async def test_without_a_content_type_only_a_request_without_a_body_is_an_empty_body(
+    service_app: Any, framing: list[tuple[bytes, bytes]], body: bytes, status: int, code: str
+) -> None:
+    # Sent raw (httpx always sends a Content-Length): a request with neither framing header
+    # has no body, the missing body is the mistake; a body sent without a type is a 415.
+    sent: list[dict[str, Any]] = []
+
+    async def receive() -> dict[str, Any]:
+        return {"type": "http.request", "body": body, "more_body": False}
+
+    async def send(message: dict[str, Any]) -> None:
+        sent.append(message)
+
+    scope = {
+        "type": "http", "asgi": {"version": "3.0"}, "http_version": "1.1", "method": "POST",
+        "scheme": "http", "path": "/v1/grasp", "raw_path": b"/v1/grasp", "root_path": "",
+        "query_string": b"", "client": ("127.0.0.1", 1), "server": ("dualgrasp.test", 80),
+        "headers": [(b"host", b"t"), *framing],
+    }  # fmt: skip
+    await service_app(scope, receive, send)
+    assert [m["status"] for m in sent if m["type"] == "http.response.start"] == [status]
+    answer = json.loads(
+        b"".join(m.get("body", b"") for m in sent if m["type"] == "http.response.body")
+    )
+    assert answer["code"] == code
 
 
 def test_glibc_keeps_bodies_of_128_kib_and_more_in_mappings_of_their_own(
