@@ -1835,3 +1835,28 @@ def test_glibc_keeps_bodies_of_128_kib_and_more_in_mappings_of_their_own(
     monkeypatch.setattr(ctypes, "CDLL", lambda name: Libc())
     limit_heap_retention()
     assert calls == [(-3, 128 * 1024)]
+
+
+async def test_a_client_is_gone_only_at_its_disconnect_message() -> None:
+    """``_disconnected`` returns when the ASGI channel says ``http.disconnect``, having
+    read past any other message (a late body chunk), and not before: a client that is
+    still there keeps its place, one that left gives it up (its job leaves the queue)."""
+    from starlette.requests import Request
+
+    from service.app import _disconnected
+
+    messages = [
+        {"type": "http.request", "body": b"", "more_body": False},
+        {"type": "http.request", "body": b"", "more_body": False},
+        {"type": "http.disconnect"},
+    ]
+    read: list[str] = []
+
+    async def receive() -> dict[str, Any]:
+        message = messages[len(read)]
+        read.append(message["type"])
+        return message
+
+    request = Request({"type": "http", "method": "POST", "headers": []}, receive)
+    await _disconnected(request)
+    assert read == ["http.request", "http.request", "http.disconnect"]
