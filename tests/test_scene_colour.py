@@ -681,3 +681,29 @@ def test_a_ring_at_exactly_the_lights_tolerance_is_the_background_under_that_lig
     assert foreign_share(colour, labels, stats, 1, model, light) == 0.0
     tighter = BackgroundLight(base.chromaticity, base.lightness, float(np.nextafter(exact, 0.0)))
     assert foreign_share(colour, labels, stats, 1, model, tighter) == pytest.approx(1.0)
+
+
+def test_a_region_foreign_along_exactly_a_tenth_of_its_ring_is_a_part() -> None:
+    """MAX_FOREIGN_SHARE is the most a part may have (inclusive): a square whose ring
+    (the square grown by 8 px less the square grown by 3, 20 s + 220 px for a side s:
+    a multiple of ten) is red along exactly a tenth of it stays a part; one red pixel
+    more, and it is no part."""
+    from dualgrasp._scene._find import _refuse_foreign
+
+    side = 20
+    labels, stats = _square(120, 50, 50, side)
+    colour = np.full((120, 120, 3), 128, np.uint8)
+    yy, xx = np.mgrid[0:120, 0:120]
+    dist = np.maximum(np.maximum(50 - xx, xx - 69), np.maximum(50 - yy, yy - 69))
+    ring = (dist >= SURROUND_BAND[0] + 1) & (dist <= SURROUND_BAND[1])
+    rows, cols = np.nonzero(ring & (xx > 69))  # its right-hand side, raster order
+    count = int(np.count_nonzero(ring))
+    assert count == 20 * side + 220 and count % 10 == 0
+    red = count // 10
+    colour[rows[:red], cols[:red]] = (0, 0, 255)
+    refused: dict[int, str] = {}
+    _refuse_foreign(colour, labels > 0, labels, stats, [1], refused)
+    assert refused == {}
+    colour[rows[red], cols[red]] = (0, 0, 255)
+    _refuse_foreign(colour, labels > 0, labels, stats, [1], refused)
+    assert 1 in refused and "another colour" in refused[1]

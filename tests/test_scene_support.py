@@ -83,3 +83,17 @@ def test_the_holes_of_a_region_in_view_are_its_own() -> None:
     highlights), whose holes are a bore or print, never parts of their own."""
     with pytest.raises(NoObjectError):
         find_parts(_sheet(top=40))
+
+
+def test_a_hole_of_the_support_fading_into_it_is_no_part() -> None:
+    """A dark plate on the sheet whose right-hand third fades into the sheet (a ramp the
+    threshold crosses: no edge there): a hole of the support, but its outline lies on no
+    edge along more than MAX_FLAT_SHARE of it, so it is not given a region of its own as
+    a part; the two plates with edges all round are."""
+    img = _sheet(top=0).astype(np.float64)
+    x0, x1, y0, y1 = 200, 320, 340, 400
+    ramp = np.clip((np.arange(x0, x1) - 280.0) / 40.0, 0.0, 1.0)  # from x 280 to 320
+    img[y0:y1, x0:x1] = 40.0 + (img[y0:y1, x0:x1] - 40.0) * ramp[None, :]
+    scene = find_parts(np.clip(np.rint(img), 0, 255).astype(np.uint8))
+    parts = [p for p in scene.parts if p.not_a_part is None]
+    assert sorted(p.bbox for p in parts) == sorted(PLATES)
