@@ -581,15 +581,22 @@ def independent_regions(
                 if open_[finger][side]:
                     direction = -1 if side == 0 else 1
                     want = step[finger][side]
-                    ahead = ends[finger][side] + direction * np.arange(1, want + 1)
-                    tries.append((side, ahead % m))
+                    ahead = (ends[finger][side] + direction * np.arange(1, want + 1)) % m
+                    # Cut at the first point a region owns: it is refused anyway. So a
+                    # batch stays in the free gap next to its end, and the two ends of a
+                    # region, with the three other regions between their gaps, never
+                    # meet (an uncut batch could run on through the other regions round
+                    # a short boundary to the other end's points, and closing that end
+                    # at the meeting cut a region short over free points).
+                    held = np.flatnonzero(owner[ahead] != -1)
+                    if held.size:
+                        if held[0] == 0:
+                            open_[finger][side] = False  # for good: regions only grow
+                            continue
+                        ahead = ahead[: int(held[0])]
+                    tries.append((side, ahead))
             if not tries:
                 continue
-            if len(tries) == 2:
-                # Two ends about to meet round the boundary: the forward one stops short.
-                clash = np.isin(tries[1][1], tries[0][1])
-                if clash.any():
-                    tries[1] = (1, tries[1][1][: int(np.argmax(clash))])
             idx = np.concatenate([t[1] for t in tries])
             ok = hard_ok(finger, idx)
             # Only the points before each end's first refused one can be taken.
@@ -607,8 +614,8 @@ def independent_regions(
                 bad = np.flatnonzero(~part)
                 take = int(bad[0]) if bad.size else int(part.size)
                 if take < step[finger][side]:
-                    # The point after the taken ones is refused: for good, since the
-                    # regions only grow (or the two ends met).
+                    # The point after the taken ones is refused (or owned): for good,
+                    # since the regions only grow.
                     open_[finger][side] = False
                 if take == 0:
                     continue

@@ -941,3 +941,31 @@ def test_the_pair_bound_holds_where_a_runs_plane_turns_the_most() -> None:
     below = exact < 0.1
     np.testing.assert_array_equal(out[below], exact[below])
     assert np.all(out[~below] >= 0.1)
+
+
+@pytest.mark.parametrize("m", [100, 200])
+def test_a_region_is_maximal_when_its_backward_batch_wraps_round_to_its_forward_side(
+    m: int,
+) -> None:
+    """A region's two ends clash only over free points: on a short boundary (a line of
+    ``m`` points 1 px apart, closed) with contacts 0, 1, 2 and ``m / 2``, and points 3-5
+    and ``m - 3`` to ``m - 1`` not eligible, the first three regions cannot grow and the
+    fourth must take every free eligible point, 6 to ``m - 4`` (every point's wrench is
+    the fourth contact's). Its backward batch of up to 64 points runs through the other
+    regions and round to its forward side; the forward end must not stop there, where
+    the backward one could never go."""
+    corners = np.array(
+        [[1.0, 0.0, -0.3], [-0.5, 0.8, -0.2], [-0.5, -0.8, -0.25], [0.1, 0.0, 1.0]]
+    )
+    contacts = np.array([0, 1, 2, m // 2], dtype=np.intp)
+    wrench = np.tile(corners[3], (m, 1))
+    wrench[:3] = corners[:3]
+    points = np.column_stack((np.arange(m, dtype=np.float64), np.zeros(m)))
+    eligible = np.ones(m, dtype=bool)
+    eligible[3:6] = False
+    eligible[m - 3 :] = False
+    spans = independent_regions(wrench, points, eligible, contacts, 0.01)
+    assert spans is not None
+    assert spans.start == (0, 1, 2, 6)
+    assert spans.end == (0, 1, 2, m - 4)
+    np.testing.assert_array_equal(spans.points[3], np.arange(6, m - 3))
