@@ -944,8 +944,9 @@ def test_the_pair_bound_holds_where_a_runs_plane_turns_the_most() -> None:
 
 
 @pytest.mark.parametrize("m", [100, 200])
+@pytest.mark.parametrize("reach", [None, 1000.0], ids=["no reach", "a reach that does not bind"])
 def test_a_region_is_maximal_when_its_backward_batch_wraps_round_to_its_forward_side(
-    m: int,
+    m: int, reach: float | None
 ) -> None:
     """A region's two ends clash only over free points: on a short boundary (a line of
     ``m`` points 1 px apart, closed) with contacts 0, 1, 2 and ``m / 2``, and points 3-5
@@ -953,7 +954,9 @@ def test_a_region_is_maximal_when_its_backward_batch_wraps_round_to_its_forward_
     fourth must take every free eligible point, 6 to ``m - 4`` (every point's wrench is
     the fourth contact's). Its backward batch of up to 64 points runs through the other
     regions and round to its forward side; the forward end must not stop there, where
-    the backward one could never go."""
+    the backward one could never go. The second region, between the first and the third,
+    has no free point at either end: both its ends close at once, with a reach to check
+    (which holds everywhere here) as without."""
     corners = np.array(
         [[1.0, 0.0, -0.3], [-0.5, 0.8, -0.2], [-0.5, -0.8, -0.25], [0.1, 0.0, 1.0]]
     )
@@ -964,7 +967,7 @@ def test_a_region_is_maximal_when_its_backward_batch_wraps_round_to_its_forward_
     eligible = np.ones(m, dtype=bool)
     eligible[3:6] = False
     eligible[m - 3 :] = False
-    spans = independent_regions(wrench, points, eligible, contacts, 0.01)
+    spans = independent_regions(wrench, points, eligible, contacts, 0.01, max_span=reach)
     assert spans is not None
     assert spans.start == (0, 1, 2, 6)
     assert spans.end == (0, 1, 2, m - 4)
