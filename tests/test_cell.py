@@ -972,3 +972,35 @@ def test_a_region_is_maximal_when_its_backward_batch_wraps_round_to_its_forward_
     assert spans.start == (0, 1, 2, 6)
     assert spans.end == (0, 1, 2, m - 4)
     np.testing.assert_array_equal(spans.points[3], np.arange(6, m - 3))
+
+
+@pytest.mark.parametrize("radius", [0.1, 0.25])
+def test_the_runs_lower_bound_says_something_on_a_wide_triangle(radius: float) -> None:
+    """The bound of :func:`_lower_bound` on a triangle as wide as wrenches come (an
+    equilateral one of side 2.4 in the plane ``z = 0.8``, each point 2.1 from the line
+    of the other two), every point moving by ``radius``: below every moved triple's
+    face distance, and losing at most 4 radii, as on the ellipse's triples
+    (``test_the_runs_lower_bound_holds_for_every_moved_triple``), so that runs far above
+    the floor are still set aside. Each point's distance from its line, less the others'
+    moves and turns, stays positive here: a known bound, not ``-inf``."""
+    import dualgrasp._regions as regions_module
+
+    corners = [np.radians(t) for t in (90.0, 210.0, 330.0)]
+    a, b, c = (np.array([[1.4 * np.cos(t), 1.4 * np.sin(t), 0.8]]) for t in corners)
+    sign = float(np.sign(np.einsum("ij,ij->i", a, np.cross(b, c))[0]))
+    exact = float(_signed_face_distance(a, b, c, sign)[0])
+    assert exact == pytest.approx(0.8)
+    e = np.full(1, radius)
+    low = float(regions_module._lower_bound(a, b, c, e, e, e, sign)[0])
+    rng = np.random.default_rng(2026)
+    k = 20000
+
+    def moved(x: np.ndarray) -> np.ndarray:
+        u = rng.normal(size=(k, 3))
+        u /= np.linalg.norm(u, axis=1)[:, None]
+        return x + u * (radius * rng.uniform(0.5, 1.0, k) ** (1 / 3))[:, None]
+
+    lowest = float(_signed_face_distance(moved(a), moved(b), moved(c), sign).min())
+    assert np.isfinite(low)
+    assert low <= lowest
+    assert exact - low <= 4 * radius
