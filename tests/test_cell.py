@@ -941,3 +941,66 @@ def test_the_pair_bound_holds_where_a_runs_plane_turns_the_most() -> None:
     below = exact < 0.1
     np.testing.assert_array_equal(out[below], exact[below])
     assert np.all(out[~below] >= 0.1)
+
+
+@pytest.mark.parametrize("m", [100, 200])
+@pytest.mark.parametrize("reach", [None, 1000.0], ids=["no reach", "a reach that does not bind"])
+def test_a_region_is_maximal_when_its_backward_batch_wraps_round_to_its_forward_side(
+    m: int, reach: float | None
+) -> None:
+    """A region's two ends clash only over free points: on a short boundary (a line of
+    ``m`` points 1 px apart, closed) with contacts 0, 1, 2 and ``m / 2``, and points 3-5
+    and ``m - 3`` to ``m - 1`` not eligible, the first three regions cannot grow and the
+    fourth must take every free eligible point, 6 to ``m - 4`` (every point's wrench is
+    the fourth contact's). Its backward batch of up to 64 points runs through the other
+    regions and round to its forward side; the forward end must not stop there, where
+    the backward one could never go. The second region, between the first and the third,
+    has no free point at either end: both its ends close at once, with a reach to check
+    (which holds everywhere here) as without."""
+    corners = np.array(
+        [[1.0, 0.0, -0.3], [-0.5, 0.8, -0.2], [-0.5, -0.8, -0.25], [0.1, 0.0, 1.0]]
+    )
+    contacts = np.array([0, 1, 2, m // 2], dtype=np.intp)
+    wrench = np.tile(corners[3], (m, 1))
+    wrench[:3] = corners[:3]
+    points = np.column_stack((np.arange(m, dtype=np.float64), np.zeros(m)))
+    eligible = np.ones(m, dtype=bool)
+    eligible[3:6] = False
+    eligible[m - 3 :] = False
+    spans = independent_regions(wrench, points, eligible, contacts, 0.01, max_span=reach)
+    assert spans is not None
+    assert spans.start == (0, 1, 2, 6)
+    assert spans.end == (0, 1, 2, m - 4)
+    np.testing.assert_array_equal(spans.points[3], np.arange(6, m - 3))
+
+
+@pytest.mark.parametrize("radius", [0.1, 0.25])
+def test_the_runs_lower_bound_says_something_on_a_wide_triangle(radius: float) -> None:
+    """The bound of :func:`_lower_bound` on a triangle as wide as wrenches come (an
+    equilateral one of side 2.4 in the plane ``z = 0.8``, each point 2.1 from the line
+    of the other two), every point moving by ``radius``: below every moved triple's
+    face distance, and losing at most 4 radii, as on the ellipse's triples
+    (``test_the_runs_lower_bound_holds_for_every_moved_triple``), so that runs far above
+    the floor are still set aside. Each point's distance from its line, less the others'
+    moves and turns, stays positive here: a known bound, not ``-inf``."""
+    import dualgrasp._regions as regions_module
+
+    corners = [np.radians(t) for t in (90.0, 210.0, 330.0)]
+    a, b, c = (np.array([[1.4 * np.cos(t), 1.4 * np.sin(t), 0.8]]) for t in corners)
+    sign = float(np.sign(np.einsum("ij,ij->i", a, np.cross(b, c))[0]))
+    exact = float(_signed_face_distance(a, b, c, sign)[0])
+    assert exact == pytest.approx(0.8)
+    e = np.full(1, radius)
+    low = float(regions_module._lower_bound(a, b, c, e, e, e, sign)[0])
+    rng = np.random.default_rng(2026)
+    k = 20000
+
+    def moved(x: np.ndarray) -> np.ndarray:
+        u = rng.normal(size=(k, 3))
+        u /= np.linalg.norm(u, axis=1)[:, None]
+        return x + u * (radius * rng.uniform(0.5, 1.0, k) ** (1 / 3))[:, None]
+
+    lowest = float(_signed_face_distance(moved(a), moved(b), moved(c), sign).min())
+    assert np.isfinite(low)
+    assert low <= lowest
+    assert exact - low <= 4 * radius
