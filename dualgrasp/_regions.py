@@ -511,7 +511,9 @@ def independent_regions(
         Points a finger may land on (tangent fit passed, off the frame, outside the
         keep-out zones).
     contacts : (4,) intp array
-        Boundary indices of the grasp's contacts.
+        Boundary indices of the grasp's contacts, which must be in force closure (a
+        grasp's: not checked here; about contacts that are not, the regions are grown
+        all the same and may hold tuples below ``floor``).
     floor : float
         Epsilon every tuple must reach (``min_quality``; never below
         ``ROUNDING_EPSILON``).
