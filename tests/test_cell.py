@@ -957,9 +957,7 @@ def test_a_region_is_maximal_when_its_backward_batch_wraps_round_to_its_forward_
     the backward one could never go. The second region, between the first and the third,
     has no free point at either end: both its ends close at once, with a reach to check
     (which holds everywhere here) as without."""
-    corners = np.array(
-        [[1.0, 0.0, -0.3], [-0.5, 0.8, -0.2], [-0.5, -0.8, -0.25], [0.1, 0.0, 1.0]]
-    )
+    corners = np.array([[1.0, 0.0, -0.3], [-0.5, 0.8, -0.2], [-0.5, -0.8, -0.25], [0.1, 0.0, 1.0]])
     contacts = np.array([0, 1, 2, m // 2], dtype=np.intp)
     wrench = np.tile(corners[3], (m, 1))
     wrench[:3] = corners[:3]
