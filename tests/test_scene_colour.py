@@ -420,7 +420,7 @@ def _lab_exact(bgr: tuple[float, float, float]) -> NDArray[np.float64]:
 
 def _light_of(bgr: tuple[float, float, float], tolerance: float = CHROMA_JND) -> BackgroundLight:
     lab = _lab_exact(bgr)
-    return BackgroundLight(lab[0, 1:] / (lab[0, 0] + 16.0), float(lab[0, 0]), tolerance)
+    return _light_at(lab[0, 1:], float(lab[0, 0]), tolerance)
 
 
 @pytest.mark.parametrize("k", [0.1, 0.3, 0.6, 0.9])
@@ -452,14 +452,16 @@ def test_a_glare_on_the_table_departs_little_a_darker_neutral_much() -> None:
     assert light_departure(darker, light)[0] > 10.0
 
 
-def _shadow_scene(band: tuple[float, float, float]) -> NDArray[np.float64]:
-    """A yellow table; a dark grey 80 x 80 px square (x 400-480, y 200-280) inside a
-    light grey rim 6 px wide of about the table's grey (a metal part's lit bevel: the
+def _shadow_scene(
+    band: tuple[float, float, float], table: tuple[float, float, float] = YELLOW
+) -> NDArray[np.float64]:
+    """A table (yellow unless said); a dark grey 80 x 80 px square (x 400-480, y 200-280)
+    inside a light grey rim 6 px wide of the table's grey (a metal part's lit bevel: the
     table's class at the threshold); beyond the rim, right and below, a band 12 px wide
     of colour ``band``: dark enough to be a region of its own, apart from the square."""
     img = np.empty((480, 640, 3))
-    img[:] = YELLOW
-    img[194:286, 394:486] = (_grey(YELLOW),) * 3
+    img[:] = table
+    img[194:286, 394:486] = (_grey(table),) * 3
     img[200:280, 400:480] = DARK
     img[200:298, 486:498] = band
     img[286:298, 400:498] = band
@@ -501,13 +503,7 @@ def test_a_dark_band_of_another_colour_is_no_shadow(band: tuple[float, float, fl
 def test_on_a_grey_table_colour_tells_no_shadow() -> None:
     """On a neutral table a shadow and a neutral part have the same chroma: no region
     is called a shadow by colour (``SHADOW_CONTRAST``)."""
-    img = _shadow_scene(_under_light(TABLE, 0.25))
-    img[:] = np.where(img == np.array(YELLOW), np.array(TABLE), img)
-    img[194:286, 394:486] = (_grey(TABLE),) * 3
-    img[200:280, 400:480] = DARK
-    grey_band = _under_light(TABLE, 0.25)
-    img[200:298, 486:498] = grey_band
-    img[286:298, 400:498] = grey_band
+    img = _shadow_scene(_under_light(TABLE, 0.25), table=TABLE)
     colour = cv2.imdecode(np.frombuffer(_camera(img, 0, ".png"), np.uint8), 1)
     grey = cv2.cvtColor(colour, cv2.COLOR_BGR2GRAY)
     scene = find_parts(grey, colour=colour)

@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from dualgrasp._scene._regions import _fill_specks, _mask_rule, _regions
+from dualgrasp._scene._regions import _edge_evidence, _fill_specks, _mask_rule, _regions
 
 
 def _truth(mask: np.ndarray) -> tuple[tuple[int, int, int, int, int], tuple[float, float]]:
@@ -127,7 +127,6 @@ def test_a_pixel_of_a_region_is_the_regions() -> None:
 def test_the_edge_evidence_of_a_16_bit_picture_is_the_8_bit_ones() -> None:
     """The same picture in 16 bits (levels times 257): every region's edge evidence as in
     8 bits (the share on an edge the same, the step 257 times the 8-bit one)."""
-    from dualgrasp._scene._regions import _edge_evidence
 
     img = np.full((80, 120), 200, np.uint8)
     img[20:50, 30:70] = 60
@@ -170,7 +169,6 @@ def test_an_outline_across_flat_picture_is_all_on_no_edge() -> None:
     step is below ``floor`` and the whole of its outline lies on no edge, a share of
     exactly 1 (``Part.edge_share`` 0); the same region drawn dark on the picture, share
     0 and its step the contrast."""
-    from dualgrasp._scene._regions import _edge_evidence
 
     objects = np.zeros((70, 110), bool)
     objects[20:45, 40:80] = True
@@ -188,7 +186,6 @@ def test_the_edge_of_a_region_with_a_single_inner_band_pixel_is_read() -> None:
     """A 5 x 5 px region: its inner band (2 to 6 px inside) is its one centre pixel, in
     every outline pixel's window; the outline's step is read from it (the contrast, no
     pixel on no edge), not taken for an outline with no inside in view."""
-    from dualgrasp._scene._regions import _edge_evidence
 
     img = np.full((50, 70), 200, np.uint8)
     img[20:25, 31:36] = 60
@@ -246,7 +243,6 @@ def test_a_supports_holes_of_limit_px_are_judged_against_it() -> None:
 def test_an_outline_pixel_with_no_inner_band_in_view_is_not_read() -> None:
     """A bar 3 px high has no inner band (2 to 6 px inside): no outline pixel has both
     sides in view, and there is no step (``None``), rather than one of no pixels."""
-    from dualgrasp._scene._regions import _edge_evidence
 
     img = np.full((50, 80), 200, np.uint8)
     img[20:23, 10:60] = 60
@@ -254,18 +250,24 @@ def test_an_outline_pixel_with_no_inner_band_in_view_is_not_read() -> None:
     assert _edge_evidence(img, labels, stats, k, 20, 3.0) == (0.0, None)
 
 
+def _part_before_a_board(x: int, grey: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+    """A dark part (grey 60, x 30-80, y 20-45) on a light table (200) whose columns from
+    ``x`` on are a board of grey ``grey``: the picture, the regions' labels and
+    statistics, and the part's label."""
+    objects = np.zeros((70, 110), bool)
+    objects[20:45, 30:80] = True
+    picture = np.full((70, 110), 200, np.uint8)
+    picture[:, x:] = grey
+    picture[objects] = 60
+    _, labels, stats, _, (k,) = _regions(objects, 30)
+    return picture, labels, stats, k
+
+
 def test_a_step_of_just_over_half_the_edge_step_is_an_edge() -> None:
     """A dark part (grey 60) on a light table (200) but for its right side, where the
     table is 133: that side steps by 73, 0.52 of the part's edge step (140), and is an
     edge still (below half it would be on no edge): no outline pixel on no edge."""
-    from dualgrasp._scene._regions import _edge_evidence
-
-    objects = np.zeros((70, 110), bool)
-    objects[20:45, 30:80] = True
-    picture = np.full((70, 110), 200, np.uint8)
-    picture[:, 80:] = 133
-    picture[objects] = 60
-    _, labels, stats, _, (k,) = _regions(objects, 30)
+    picture, labels, stats, k = _part_before_a_board(80, 133)
     assert _edge_evidence(picture, labels, stats, k, 30, 3.0) == (0.0, 140.0)
 
 
@@ -289,7 +291,6 @@ def test_the_edge_bands_skip_the_blur_of_the_outermost_two_px() -> None:
     """A long dark part (grey 60) whose outermost two px are blurred (grey 130) on a
     light table (200): its edge steps by its full contrast, 140 (the bands begin 2 px
     from the outline, beyond the blur, above and below as left and right)."""
-    from dualgrasp._scene._regions import _edge_evidence
 
     objects = np.zeros((60, 340), bool)
     objects[20:40, 20:320] = True
@@ -305,7 +306,6 @@ def test_one_background_pixel_beside_an_outline_is_its_outside_in_view() -> None
     around it, all of its outer band (3 to 6 px out) the tray's but for one table pixel
     in a notch: the outline pixels within ``EDGE_WINDOW`` of that pixel have their
     outside in view and step by the contrast (140); the rest are not read."""
-    from dualgrasp._scene._regions import _edge_evidence
 
     objects = np.zeros((60, 80), bool)
     objects[12:38, 22:48] = True  # the tray, from 8 px out ...
@@ -420,14 +420,7 @@ def test_the_share_on_no_edge_is_the_outlines_stretch_across_flat_picture() -> N
     its edge step (140), and is on no edge; the rest is on an edge: a share of about
     55 of its 146 outline pixels (0.38: the board holds the right 15 columns of its top
     and bottom rows and its right side), give or take those whose window reaches x 65."""
-    from dualgrasp._scene._regions import _edge_evidence
-
-    objects = np.zeros((70, 110), bool)
-    objects[20:45, 30:80] = True
-    picture = np.full((70, 110), 200, np.uint8)
-    picture[:, 65:] = 62
-    picture[objects] = 60
-    _, labels, stats, _, (k,) = _regions(objects, 30)
+    picture, labels, stats, k = _part_before_a_board(65, 62)
     share, step = _edge_evidence(picture, labels, stats, k, 30, 3.0)
     assert step == 140.0 and 0.3 < share < 0.45
 
@@ -452,7 +445,6 @@ def test_the_edge_is_read_near_the_pictures_edge_too() -> None:
     window clipped there), under a light rising 1 grey level a row: every outline
     pixel's window sums begin at the picture's first column, and its evidence is that of
     the same bar 30 px to the right (its window whole)."""
-    from dualgrasp._scene._regions import _edge_evidence
 
     evidence = []
     for x in (7, 37):

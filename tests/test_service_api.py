@@ -9,6 +9,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import re
+from collections.abc import Awaitable, Callable
 from typing import Any
 
 import cv2
@@ -590,6 +591,70 @@ async def test_a_framework_error_of_an_unmapped_status_is_a_client_or_a_service_
         assert_problem(await c.get("/fail"), answer, code)
 
 
+Message = dict[str, Any]
+
+
+def _asgi_scope(
+    method: str,
+    path: str,
+    headers: list[tuple[bytes, bytes]],
+    *,
+    client: tuple[str, int] | None = ("127.0.0.1", 1),
+    server: tuple[str, int] | None = ("dualgrasp.test", 80),
+) -> dict[str, Any]:
+    """An HTTP/1.1 ASGI scope for ``path`` (its query after a ``?``), for a request that
+    httpx could not send as it is (no framing, both framings, a stalled body, no peer)."""
+    route, _, query = path.partition("?")
+    return {
+        "type": "http", "asgi": {"version": "3.0"}, "http_version": "1.1", "method": method,
+        "scheme": "http", "path": route, "raw_path": route.encode(), "root_path": "",
+        "query_string": query.encode(), "client": client, "server": server, "headers": headers,
+    }  # fmt: skip
+
+
+async def _asgi_call(
+    app: Any, scope: dict[str, Any], receive: Callable[[], Awaitable[Message]]
+) -> list[Message]:
+    """The messages ``app`` sends in answer to ``scope``, its client's side ``receive``."""
+    sent: list[Message] = []
+
+    async def send(message: Message) -> None:
+        sent.append(message)
+
+    await app(scope, receive, send)
+    return sent
+
+
+def _receiving(body: bytes) -> Callable[[], Awaitable[Message]]:
+    """A client that sends ``body`` whole, as every message it is asked for."""
+
+    async def receive() -> Message:
+        return {"type": "http.request", "body": body, "more_body": False}
+
+    return receive
+
+
+def _png_post_headers(declared: bool) -> list[tuple[bytes, bytes]]:
+    """A PNG upload's headers, framed by its Content-Length or else chunked."""
+    framing = (
+        (b"content-length", str(len(PART_PNG)).encode())
+        if declared
+        else (b"transfer-encoding", b"chunked")
+    )
+    return [(b"host", b"dualgrasp.test"), (b"content-type", b"image/png"), framing]
+
+
+def _statuses(sent: list[Message]) -> list[int]:
+    return [m["status"] for m in sent if m["type"] == "http.response.start"]
+
+
+def _answer(sent: list[Message]) -> Any:
+    """The JSON body of an answer."""
+    return json.loads(
+        b"".join(m.get("body", b"") for m in sent if m["type"] == "http.response.body")
+    )
+
+
 async def test_an_unhandled_error_is_a_500_problem_with_the_request_id() -> None:
     # A bug (an exception no handler maps) is answered once, as the problem document of
     # internal_error carrying the request's id, never a bare 500 or no answer at all.
@@ -599,27 +664,12 @@ async def test_an_unhandled_error_is_a_500_problem_with_the_request_id() -> None
         raise RuntimeError("a bug")
 
     app.add_api_route("/bug", bug)
-    sent: list[dict[str, Any]] = []
-
-    async def receive() -> dict[str, Any]:
-        return {"type": "http.request", "body": b"", "more_body": False}
-
-    async def send(message: dict[str, Any]) -> None:
-        sent.append(message)
-
-    scope = {
-        "type": "http", "asgi": {"version": "3.0"}, "http_version": "1.1", "method": "GET",
-        "scheme": "http", "path": "/bug", "raw_path": b"/bug", "root_path": "",
-        "query_string": b"", "client": ("127.0.0.1", 1), "server": ("dualgrasp.test", 80),
-        "headers": [(b"host", b"t"), (b"x-request-id", b"bug-1")],
-    }  # fmt: skip
-    await app(scope, receive, send)
+    scope = _asgi_scope("GET", "/bug", [(b"host", b"t"), (b"x-request-id", b"bug-1")])
+    sent = await _asgi_call(app, scope, _receiving(b""))
     starts = [m for m in sent if m["type"] == "http.response.start"]
     assert [m["status"] for m in starts] == [500]
     assert (b"x-request-id", b"bug-1") in starts[0]["headers"]
-    body = json.loads(
-        b"".join(m.get("body", b"") for m in sent if m["type"] == "http.response.body")
-    )
+    body = _answer(sent)
     assert body["code"] == "internal_error" and body["request_id"] == "bug-1"
 
 
@@ -988,25 +1038,16 @@ async def test_calibrate_without_a_chessboard_is_a_422_from_the_worker(
 async def _statuses_then_gone(app: Any, path: str, messages: list[dict[str, Any]]) -> list[int]:
     """The statuses ``app`` answers a POST of a PNG whose client sends ``messages`` and then
     goes away (every later receive is ``http.disconnect``), driven at the ASGI level."""
-    route, _, query_string = path.partition("?")
-    sent: list[dict[str, Any]] = []
 
     async def receive() -> dict[str, Any]:
         return messages.pop(0) if messages else {"type": "http.disconnect"}
 
-    async def send(message: dict[str, Any]) -> None:
-        sent.append(message)
-
-    scope = {
-        "type": "http", "asgi": {"version": "3.0"}, "http_version": "1.1", "method": "POST",
-        "scheme": "http", "path": route, "raw_path": route.encode(), "root_path": "",
-        "query_string": query_string.encode(), "client": ("127.0.0.1", 1),
-        "server": ("dualgrasp.test", 80),
-        "headers": [(b"host", b"dualgrasp.test"), (b"content-type", b"image/png"),
-                    (b"content-length", str(len(PART_PNG)).encode())],
-    }  # fmt: skip
-    await app(scope, receive, send)
-    return [m["status"] for m in sent if m["type"] == "http.response.start"]
+    headers = [
+        (b"host", b"dualgrasp.test"),
+        (b"content-type", b"image/png"),
+        (b"content-length", str(len(PART_PNG)).encode()),
+    ]
+    return _statuses(await _asgi_call(app, _asgi_scope("POST", path, headers), receive))
 
 
 @pytest.mark.parametrize("path", ["/v1/grasp", "/v1/calibrate?inner_corners=9x6&square_mm=25"])
@@ -1486,7 +1527,6 @@ async def test_a_stalled_body_is_a_408_at_its_deadline(declared: bool) -> None:
 
     app.state.pool = Pool()
     first = [{"type": "http.request", "body": PART_PNG[:100], "more_body": True}]
-    sent: list[dict[str, Any]] = []
 
     async def receive() -> dict[str, Any]:
         if first:
@@ -1494,26 +1534,10 @@ async def test_a_stalled_body_is_a_408_at_its_deadline(declared: bool) -> None:
         await asyncio.Event().wait()  # the rest never comes
         raise AssertionError
 
-    async def send(message: dict[str, Any]) -> None:
-        sent.append(message)
-
-    framing = (
-        (b"content-length", str(len(PART_PNG)).encode())
-        if declared
-        else (b"transfer-encoding", b"chunked")
-    )
-    scope = {
-        "type": "http", "asgi": {"version": "3.0"}, "http_version": "1.1", "method": "POST",
-        "scheme": "http", "path": "/v1/grasp", "raw_path": b"/v1/grasp", "root_path": "",
-        "query_string": b"", "client": ("127.0.0.1", 1), "server": ("dualgrasp.test", 80),
-        "headers": [(b"host", b"dualgrasp.test"), (b"content-type", b"image/png"), framing],
-    }  # fmt: skip
-    await asyncio.wait_for(app(scope, receive, send), 30)
-    assert [m["status"] for m in sent if m["type"] == "http.response.start"] == [408]
-    body = json.loads(
-        b"".join(m.get("body", b"") for m in sent if m["type"] == "http.response.body")
-    )
-    assert body["code"] == "body_timeout"
+    scope = _asgi_scope("POST", "/v1/grasp", _png_post_headers(declared))
+    sent = await asyncio.wait_for(_asgi_call(app, scope, receive), 30)
+    assert _statuses(sent) == [408]
+    assert _answer(sent)["code"] == "body_timeout"
     assert app.state.uploads.held == 0
 
 
@@ -1538,7 +1562,6 @@ async def test_the_body_deadline_ends_with_the_body_not_with_the_computation(
     app = create_app(Settings(workers=1, body_timeout_s=0.1))
     app.state.pool = Pool()
     whole = [{"type": "http.request", "body": PART_PNG, "more_body": False}]
-    sent: list[dict[str, Any]] = []
 
     async def receive() -> dict[str, Any]:
         if whole:
@@ -1546,22 +1569,9 @@ async def test_the_body_deadline_ends_with_the_body_not_with_the_computation(
         await asyncio.Event().wait()  # connected, waiting for the answer
         raise AssertionError
 
-    async def send(message: dict[str, Any]) -> None:
-        sent.append(message)
-
-    framing = (
-        (b"content-length", str(len(PART_PNG)).encode())
-        if declared
-        else (b"transfer-encoding", b"chunked")
-    )
-    scope = {
-        "type": "http", "asgi": {"version": "3.0"}, "http_version": "1.1", "method": "POST",
-        "scheme": "http", "path": "/v1/grasp", "raw_path": b"/v1/grasp", "root_path": "",
-        "query_string": b"", "client": ("127.0.0.1", 1), "server": ("dualgrasp.test", 80),
-        "headers": [(b"host", b"dualgrasp.test"), (b"content-type", b"image/png"), framing],
-    }  # fmt: skip
-    await asyncio.wait_for(app(scope, receive, send), 30)
-    assert [m["status"] for m in sent if m["type"] == "http.response.start"] == [200]
+    scope = _asgi_scope("POST", "/v1/grasp", _png_post_headers(declared))
+    sent = await asyncio.wait_for(_asgi_call(app, scope, receive), 30)
+    assert _statuses(sent) == [200]
     assert app.state.uploads.held == 0
 
 
@@ -1611,27 +1621,15 @@ async def test_the_access_log_names_the_clients_address_or_none() -> None:
     handler = logging.Handler()
     handler.emit = records.append  # type: ignore[method-assign]
     access_log.addHandler(handler)
-    sent: list[dict[str, Any]] = []
-
-    async def receive() -> dict[str, Any]:
-        return {"type": "http.request", "body": b"", "more_body": False}
-
-    async def send(message: dict[str, Any]) -> None:
-        sent.append(message)
-
     try:
         transport = httpx.ASGITransport(app=app, client=("10.1.2.3", 5555))
         async with httpx.AsyncClient(transport=transport, base_url="http://t") as c:
             assert (await c.get("/v2/grasp")).status_code == 404
-        scope = {
-            "type": "http", "asgi": {"version": "3.0"}, "http_version": "1.1", "method": "GET",
-            "scheme": "http", "path": "/v2/grasp", "raw_path": b"/v2/grasp", "root_path": "",
-            "query_string": b"", "client": None, "server": None, "headers": [(b"host", b"t")],
-        }  # fmt: skip
-        await app(scope, receive, send)
+        scope = _asgi_scope("GET", "/v2/grasp", [(b"host", b"t")], client=None, server=None)
+        sent = await _asgi_call(app, scope, _receiving(b""))
     finally:
         access_log.removeHandler(handler)
-    assert [m["status"] for m in sent if m["type"] == "http.response.start"] == [404]
+    assert _statuses(sent) == [404]
     assert [getattr(x, "client", "absent") for x in records] == ["10.1.2.3", None]
 
 
@@ -1639,25 +1637,10 @@ async def test_the_access_log_names_the_clients_address_or_none() -> None:
 async def test_a_content_length_that_is_not_a_number_is_a_400(
     service_app: Any, length: bytes
 ) -> None:
-    sent: list[dict[str, Any]] = []
-
-    async def receive() -> dict[str, Any]:
-        return {"type": "http.request", "body": b"", "more_body": False}
-
-    async def send(message: dict[str, Any]) -> None:
-        sent.append(message)
-
-    scope = {
-        "type": "http", "asgi": {"version": "3.0"}, "http_version": "1.1", "method": "POST",
-        "scheme": "http", "path": "/v1/grasp", "raw_path": b"/v1/grasp", "root_path": "",
-        "query_string": b"", "client": ("127.0.0.1", 1), "server": ("dualgrasp.test", 80),
-        "headers": [(b"host", b"t"), (b"content-type", b"image/png"), (b"content-length", length)],
-    }  # fmt: skip
-    await service_app(scope, receive, send)
-    assert [m["status"] for m in sent if m["type"] == "http.response.start"] == [400]
-    body = json.loads(
-        b"".join(m.get("body", b"") for m in sent if m["type"] == "http.response.body")
-    )
+    headers = [(b"host", b"t"), (b"content-type", b"image/png"), (b"content-length", length)]
+    sent = await _asgi_call(service_app, _asgi_scope("POST", "/v1/grasp", headers), _receiving(b""))
+    assert _statuses(sent) == [400]
+    body = _answer(sent)
     assert body["code"] == "malformed_request" and "Content-Length" in body["detail"]
 
 
@@ -1757,26 +1740,11 @@ async def test_the_close_delimiter_is_found_wherever_the_chunks_cut_it() -> None
 async def test_a_body_framed_by_both_a_length_and_a_coding_is_refused(service_app: Any) -> None:
     # Content-Length with Transfer-Encoding: which one ends the body is ambiguous (request
     # smuggling, RFC 9112 6.3); refused before any byte is read, whatever the body holds.
-    sent: list[dict[str, Any]] = []
-
-    async def receive() -> dict[str, Any]:
-        return {"type": "http.request", "body": PART_PNG, "more_body": False}
-
-    async def send(message: dict[str, Any]) -> None:
-        sent.append(message)
-
-    framing = [(b"content-length", str(len(PART_PNG)).encode()), (b"transfer-encoding", b"chunked")]
-    scope = {
-        "type": "http", "asgi": {"version": "3.0"}, "http_version": "1.1", "method": "POST",
-        "scheme": "http", "path": "/v1/grasp", "raw_path": b"/v1/grasp", "root_path": "",
-        "query_string": b"", "client": ("127.0.0.1", 1), "server": ("dualgrasp.test", 80),
-        "headers": [(b"host", b"t"), (b"content-type", b"image/png"), *framing],
-    }  # fmt: skip
-    await service_app(scope, receive, send)
-    assert [m["status"] for m in sent if m["type"] == "http.response.start"] == [400]
-    answer = json.loads(
-        b"".join(m.get("body", b"") for m in sent if m["type"] == "http.response.body")
-    )
+    headers = [*_png_post_headers(True), (b"transfer-encoding", b"chunked")]
+    scope = _asgi_scope("POST", "/v1/grasp", headers)
+    sent = await _asgi_call(service_app, scope, _receiving(PART_PNG))
+    assert _statuses(sent) == [400]
+    answer = _answer(sent)
     assert answer["code"] == "malformed_request" and "ambiguous" in answer["detail"]
 
 
@@ -1793,26 +1761,10 @@ async def test_without_a_content_type_only_a_request_without_a_body_is_an_empty_
 ) -> None:
     # Sent raw (httpx always sends a Content-Length): a request with neither framing header
     # has no body, the missing body is the mistake; a body sent without a type is a 415.
-    sent: list[dict[str, Any]] = []
-
-    async def receive() -> dict[str, Any]:
-        return {"type": "http.request", "body": body, "more_body": False}
-
-    async def send(message: dict[str, Any]) -> None:
-        sent.append(message)
-
-    scope = {
-        "type": "http", "asgi": {"version": "3.0"}, "http_version": "1.1", "method": "POST",
-        "scheme": "http", "path": "/v1/grasp", "raw_path": b"/v1/grasp", "root_path": "",
-        "query_string": b"", "client": ("127.0.0.1", 1), "server": ("dualgrasp.test", 80),
-        "headers": [(b"host", b"t"), *framing],
-    }  # fmt: skip
-    await service_app(scope, receive, send)
-    assert [m["status"] for m in sent if m["type"] == "http.response.start"] == [status]
-    answer = json.loads(
-        b"".join(m.get("body", b"") for m in sent if m["type"] == "http.response.body")
-    )
-    assert answer["code"] == code
+    scope = _asgi_scope("POST", "/v1/grasp", [(b"host", b"t"), *framing])
+    sent = await _asgi_call(service_app, scope, _receiving(body))
+    assert _statuses(sent) == [status]
+    assert _answer(sent)["code"] == code
 
 
 def test_glibc_keeps_bodies_of_128_kib_and_more_in_mappings_of_their_own(

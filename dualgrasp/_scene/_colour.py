@@ -150,12 +150,7 @@ def background_chroma(
     from it, at least ``CHROMA_JND``. ``None`` when the band holds no background pixel.
     """
     lab = _border_lab(colour, objects)
-    if lab.shape[0] == 0:
-        return None
-    ab = lab[:, 1:]
-    ref = np.median(ab, axis=0)
-    off = np.hypot(ab[:, 0] - ref[0], ab[:, 1] - ref[1])
-    return ref, max(float(np.percentile(off, BACKGROUND_QUANTILE)), CHROMA_JND)
+    return _chroma_model(lab) if lab.shape[0] else None
 
 
 def background_light(
@@ -166,8 +161,28 @@ def background_light(
     :func:`background_chroma` reads them. ``None`` when the band holds none.
     """
     lab = _border_lab(colour, objects)
-    if lab.shape[0] == 0:
-        return None
+    return _light_model(lab) if lab.shape[0] else None
+
+
+def background_models(
+    colour: NDArray[np.generic], objects: NDArray[np.bool_]
+) -> tuple[tuple[NDArray[np.float64], float], BackgroundLight] | None:
+    """:func:`background_chroma` and :func:`background_light` together, from one read of
+    the border band. ``None`` when the band holds no background pixel."""
+    lab = _border_lab(colour, objects)
+    return (_chroma_model(lab), _light_model(lab)) if lab.shape[0] else None
+
+
+def _chroma_model(lab: NDArray[np.float64]) -> tuple[NDArray[np.float64], float]:
+    """The background's median chroma and its tolerance, from its pixels' L*a*b*."""
+    ab = lab[:, 1:]
+    ref = np.median(ab, axis=0)
+    off = np.hypot(ab[:, 0] - ref[0], ab[:, 1] - ref[1])
+    return ref, max(float(np.percentile(off, BACKGROUND_QUANTILE)), CHROMA_JND)
+
+
+def _light_model(lab: NDArray[np.float64]) -> BackgroundLight:
+    """:class:`BackgroundLight` from the background's pixels' L*a*b*."""
     chromaticity = np.median(lab[:, 1:] / (lab[:, :1] + 16.0), axis=0)
     lightness = float(np.median(lab[:, 0]))
     # The departures do not depend on the tolerance: measured with none.

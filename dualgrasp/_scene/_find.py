@@ -15,8 +15,7 @@ from .._types import Part
 from ._belt import _belt_band, _on_a_belt, _on_the_belt
 from ._colour import (
     MAX_FOREIGN_SHARE,
-    background_chroma,
-    background_light,
+    background_models,
     foreign_share,
     shadow_departure,
 )
@@ -560,10 +559,10 @@ def _refuse_foreign(
     todo = [k for k in kept if k not in refused and not _cut_edges(stats, k, w, h)]
     if not todo:
         return shadows
-    model = background_chroma(colour, objects)
-    light = background_light(colour, objects)
-    if model is None or light is None:
+    models = background_models(colour, objects)
+    if models is None:
         return shadows
+    model, light = models
     for k in todo:
         off = shadow_departure(colour, labels, stats, k, light)
         if off is not None and off <= light.tolerance:
