@@ -23,6 +23,7 @@ from dualgrasp._scene._colour import (
     _off_segment,
     background_chroma,
     background_light,
+    background_models,
     chroma_of,
     foreign_share,
     lab_of,
@@ -605,10 +606,15 @@ def test_at_the_tables_lightness_a_paler_colour_is_no_glare() -> None:
 def test_no_background_light_without_background_pixels() -> None:
     colour = np.full((60, 80, 3), (60, 175, 195), np.uint8)
     assert background_light(colour, np.ones((60, 80), bool)) is None
+    assert background_models(colour, np.ones((60, 80), bool)) is None
     one = np.zeros((60, 80), bool)
     one[0, 0] = True
     light = background_light(colour, ~one)  # one background pixel is enough
     assert light is not None
+    models = background_models(colour, ~one)
+    assert models is not None
+    assert np.array_equal(models[1].chromaticity, light.chromaticity)
+    assert (models[1].lightness, models[1].tolerance) == (light.lightness, light.tolerance)
     assert light.lightness == pytest.approx(_lightness(colour, 0, 0))
 
 
