@@ -50,4 +50,14 @@ echo "== ruff"
 echo "== mypy"
 "$venv/bin/mypy"
 echo "== pytest"
-"$venv/bin/pytest" "$@"
+if [ "$#" -gt 0 ]; then
+  # Arguments of your own (a file, -k, -x): one plain run of what they select.
+  exec "$venv/bin/pytest" "$@"
+fi
+# Without arguments, the whole suite in two runs. The tests that need no Docker run on
+# every core (pytest-xdist; DUALGRASP_TEST_JOBS=1 for one), a file at a time per worker,
+# so a file's live-service fixtures start once. The Docker end-to-end tests then run
+# alone: they build images and time containers, and two of them at once would share the
+# engine.
+"$venv/bin/pytest" -n "${DUALGRASP_TEST_JOBS:-auto}" --dist loadfile -m "not docker"
+"$venv/bin/pytest" -m docker

@@ -284,10 +284,12 @@ def test_a_singular_homography_is_refused_with_its_numbers(values: tuple[float, 
     with pytest.raises(dg.InvalidParameterError, match="singular") as info:
         dg.Calibration(homography=values)
     # The message's ratio is the matrix's own (numpy's SVD on the unscaled matrix agrees
-    # wherever that does not overflow).
+    # wherever that does not overflow), to the three significant digits it is written with
+    # (a relative rounding of at most 5e-3; a rank-2 matrix's ratio is round-off, so its
+    # digits change with the machine's BLAS).
     ratio = float(info.value.detail.split("value is ")[1].split(" of")[0])
     s = np.linalg.svd(m / np.abs(m).max(), compute_uv=False)
-    assert ratio == pytest.approx(s[-1] / s[0], rel=1e-3, abs=1e-300)
+    assert ratio == pytest.approx(s[-1] / s[0], rel=5e-3, abs=1e-300)
     assert "determinant 0" not in info.value.detail
 
 
