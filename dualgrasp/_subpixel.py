@@ -501,10 +501,14 @@ def _remap(img: NDArray[np.generic], x: FloatArray, y: FloatArray) -> FloatArray
     ``_TILE`` px that hold samples (with the pixel beyond them), so that the cost follows
     the boundary's length, not the picture's size, and OpenCV's remap (which takes no side
     of 32767 px or more) sees small images only. Every sample reads the same four pixels
-    either way.
+    either way, with the same weights.
     """
     shape = x.shape
-    fx, fy = x.ravel(), y.ravel()
+    # OpenCV's remap reads float32 maps: rounded to float32 first, a coordinate less its
+    # tile's (integer) origin is exact, so a tile's sample has the whole picture's
+    # fraction, and the same bilinear weights.
+    fx = x.ravel().astype(np.float32).astype(np.float64)
+    fy = y.ravel().astype(np.float32).astype(np.float64)
     h, w = img.shape
     if img.size <= _WHOLE_IMAGE and max(h, w) < _REMAP_LIMIT:
         whole = np.ascontiguousarray(img, dtype=np.float32)

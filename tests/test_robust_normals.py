@@ -641,6 +641,24 @@ def test_a_large_picture_read_tile_by_tile_gives_the_same_edge(
     np.testing.assert_array_equal(subpixel_boundary(pixel, image).points, whole)
 
 
+def test_tiled_and_whole_reads_agree_far_from_the_origin(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Far from the origin (here x, y up to 3000 px) a float64 coordinate and the same
+    less its tile's origin round to float32 (OpenCV's map type) on different sides of a
+    1/32 px weight step now and then: the samples are rounded to float32 before the tile
+    origin is taken off, so both reads give the same value, bit for bit."""
+    from dualgrasp import _subpixel
+
+    rng = np.random.default_rng(7)
+    image = rng.integers(0, 256, (3000, 3000), dtype=np.uint8)
+    x = rng.uniform(0.0, 2999.0, 200_000)
+    y = rng.uniform(0.0, 2999.0, 200_000)
+    tiled = _subpixel._remap(image, x, y)  # 9 MP: above _WHOLE_IMAGE, read tile by tile
+    monkeypatch.setattr(_subpixel, "_WHOLE_IMAGE", image.size)
+    np.testing.assert_array_equal(tiled, _subpixel._remap(image, x, y))
+
+
 def test_a_crossing_the_quantised_profile_misplaces_stays_in_its_bracket(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
