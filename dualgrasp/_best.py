@@ -36,6 +36,7 @@ very near it (``tests/test_best.py``).
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import NamedTuple
@@ -333,7 +334,11 @@ def _seeds(
     dirs = _DIRECTIONS  # (s, 4, 3)
     seeds = np.argmax((dirs.reshape(-1, 3) @ unit.T).reshape(len(dirs), 4, -1), axis=2)
     if feas is not None and feas.spanned:
-        seeds = _span_seeds(unit, feas, seeds)
+        # A reach (with the centre of mass inside, more so) leaves few groups feasible,
+        # often none near the tetrahedron's seeds, and an ascent cannot leave an
+        # infeasible start: seeds within reach, and the best feasible groups of a coarse
+        # exhaustive search.
+        seeds = np.vstack((_span_seeds(unit, feas, seeds), _coarse_seeds(w, feas)))
     if extra:
         seeds = np.vstack((seeds, np.array(extra, dtype=np.intp)))
     # A seed with a repeated contact is still a valid start: ascent separates them.
@@ -341,6 +346,58 @@ def _seeds(
     # its cost on a few dozen rows).
     seeds = seeds[np.lexsort(seeds.T[::-1])]
     return np.asarray(seeds[np.concatenate(([True], np.any(seeds[1:] != seeds[:-1], axis=1)))])
+
+
+# Under a reach: the best feasible groups among every group of this many candidates,
+# evenly spread in angle about the centre of mass (C(20, 4) = 4845 groups, one to two
+# milliseconds), seed the ascent too. With 16 (1820 groups), 4 of 96 random constrained
+# sets stayed below 0.95 of the exhaustive optimum, one of them with no grasp; with 20, 1.
+_COARSE = 20
+_COARSE_SEEDS = 8
+
+
+def _coarse_seeds(w: FloatArray, feas: HandConstraints) -> NDArray[np.intp]:
+    """The ``_COARSE_SEEDS`` groups of highest signed epsilon that meet ``feas`` among
+    every group of four of ``_COARSE`` candidates spread evenly in angle about the centre
+    of mass (none when no such group is feasible)."""
+    k = w.shape[0]
+    by_angle = np.argsort(np.arctan2(feas.points[:, 1], feas.points[:, 0]), kind="stable")
+    pick = by_angle[np.unique(np.linspace(0, k - 1, min(_COARSE, k)).round().astype(np.intp))]
+    local = _combinations4(len(pick))
+    # The pair constraints from the picks' own distances (a table of n x n), then the
+    # whole test (the centre of mass) on the groups that pass them only.
+    gap = feas.points[pick][:, None, :] - feas.points[pick][None, :, :]
+    pair = feas.pair_ok(np.einsum("abd,abd->ab", gap, gap))
+    ok = np.ones(len(local), dtype=bool)
+    for a, b in itertools.combinations(range(4), 2):
+        ok &= pair[local[:, a], local[:, b]]
+    if feas.com_inside:
+        # The centre of mass is inside the hull of four points only when no gap between
+        # their directions from it reaches a half turn: a cheap first cut, loose by a
+        # rounding, before the exact test.
+        angle = np.sort(np.arctan2(feas.points[pick, 1], feas.points[pick, 0])[local[ok]], axis=1)
+        gaps = np.diff(angle, axis=1, append=angle[:, :1] + 2.0 * np.pi)
+        ok[ok] = gaps.max(axis=1) < np.pi + 1e-9
+    if not ok.any():
+        return np.zeros((0, 4), dtype=np.intp)
+    groups = pick[local[ok]]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        score = signed_epsilon(w[groups])
+    groups = groups[np.argsort(-score, kind="stable")]
+    # The exact test best first, a few times the seeds' number at a time.
+    found = []
+    for start in range(0, len(groups), 8 * _COARSE_SEEDS):
+        chunk = groups[start : start + 8 * _COARSE_SEEDS]
+        found.append(chunk[feas.groups(chunk)])
+        if sum(map(len, found)) >= _COARSE_SEEDS:
+            break
+    return np.vstack(found or [np.zeros((0, 4), dtype=np.intp)])[:_COARSE_SEEDS]
+
+
+@lru_cache(maxsize=8)
+def _combinations4(n: int) -> NDArray[np.intp]:
+    """Every group of four of ``range(n)``, ascending: (C(n, 4), 4)."""
+    return np.array(list(itertools.combinations(range(n), 4)), dtype=np.intp).reshape(-1, 4)
 
 
 # The hand's reach: seeds drawn from discs of diameter max_span about this many

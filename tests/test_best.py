@@ -34,9 +34,14 @@ def png(img: np.ndarray) -> bytes:
 
 
 def exhaustive_best(
-    w: np.ndarray, pts: np.ndarray, min_distance: float = 0.0, com_inside: bool = False
+    w: np.ndarray,
+    pts: np.ndarray,
+    min_distance: float = 0.0,
+    com_inside: bool = False,
+    max_span: float | None = None,
 ) -> float:
-    """Highest epsilon over every group of four in exact force closure (O(k^4))."""
+    """Highest epsilon over every group of four in exact force closure (O(k^4)) that
+    meets the constraints (``max_span``: no two contacts farther apart)."""
     if len(w) < 4:
         return 0.0
     combos = np.array(list(itertools.combinations(range(len(w)), 4)), dtype=np.intp)
@@ -53,6 +58,10 @@ def exhaustive_best(
             d = np.linalg.norm(p[:, :, None] - p[:, None], axis=-1)
             iu = np.triu_indices(4, 1)
             ok &= (d[:, iu[0], iu[1]] >= min_distance).all(axis=1)
+        if max_span is not None:
+            p = pts[chunk]
+            d = np.linalg.norm(p[:, :, None] - p[:, None], axis=-1)
+            ok &= d.reshape(len(p), -1).max(axis=1) <= max_span
         # The centre-of-mass test (exact, slow) only on the groups tried, best first.
         for i in np.argsort(-np.where(ok, eps, -1.0)):
             if not ok[i] or eps[i] <= best:
@@ -134,6 +143,59 @@ def test_constraints_inside_the_best_search(min_distance: float, com_inside: boo
         if com_inside:
             assert com_strictly_inside(pts[g])
         assert out.epsilon >= 0.95 * opt
+
+
+@pytest.mark.parametrize(
+    ("shape", "angle", "reach", "com_inside"),
+    [
+        (shapes.triangle(), 23.0, 0.7, True),  # no grasp found before the coarse seeds
+        (shapes.holed_polygon(), 23.0, 0.7, True),  # 0.07 of the optimum before
+        (shapes.gear(), 0.0, 0.9, True),  # no grasp found before
+        (shapes.gear(), 23.0, 0.9, True),  # 0.27 of the optimum before
+        (shapes.triangle(), 0.0, 0.7, False),  # 0.86 before
+    ],
+    ids=lambda v: getattr(v, "name", str(v)),
+)
+def test_the_best_search_within_reach_reaches_the_exhaustive_optimum(
+    shape: shapes.Shape, angle: float, reach: float, com_inside: bool
+) -> None:
+    """Under a reach (a fraction of the unconstrained best grasp's span), with the centre
+    of mass inside or not, the best search reaches 0.95 of the exhaustive constrained
+    optimum: few groups are feasible there, and an ascent from the tetrahedron's seeds
+    alone, which cannot leave an infeasible start, found none or a poor one."""
+    c, pts = shape_candidates(shape, angle, 120, 40)
+    free = best_grasp(c, pts)
+    assert free.group is not None
+    span = reach * float(
+        np.linalg.norm(pts[list(free.group)][:, None] - pts[list(free.group)][None], axis=-1).max()
+    )
+    out = best_grasp(c, pts, com_inside=com_inside, max_span=span)
+    opt = exhaustive_best(c.wrench, pts, com_inside=com_inside, max_span=span)
+    assert opt > 0.0
+    assert out.group is not None
+    g = list(out.group)
+    assert np.linalg.norm(pts[g][:, None] - pts[g][None], axis=-1).max() <= span
+    assert not com_inside or com_strictly_inside(pts[g])
+    assert exact_force_closure(c.wrench[g])
+    assert out.epsilon >= 0.95 * opt
+
+
+def test_the_best_search_within_reach_on_random_sets() -> None:
+    """Random wrench sets with random contact positions (px), a reach and the centre of
+    mass inside: at least 0.95 of the exhaustive optimum on all but at most one of the 48
+    (before the coarse seeds the search found no grasp on some where one exists)."""
+    rng = np.random.default_rng(3)
+    short = []
+    for _ in range(24):
+        c = as_candidates(random_wrenches(rng, int(rng.integers(18, 30))))
+        pts = rng.uniform(-100.0, 100.0, (len(c), 2))
+        for span in (80.0, 120.0):
+            out = best_grasp(c, pts, com_inside=True, max_span=span)
+            opt = exhaustive_best(c.wrench, pts, com_inside=True, max_span=span)
+            assert (out.group is None) == (opt == 0.0)
+            if out.epsilon < 0.95 * opt:
+                short.append(out.epsilon / opt)
+    assert len(short) <= 1 and min(short, default=1.0) >= 0.8, short
 
 
 @pytest.mark.parametrize(("min_distance", "com_inside"), [(30.0, False), (0.0, True)])
