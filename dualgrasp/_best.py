@@ -354,50 +354,38 @@ def _seeds(
 # sets stayed below 0.95 of the exhaustive optimum, one of them with no grasp; with 20, 1.
 _COARSE = 20
 _COARSE_SEEDS = 8
+# Every group of four of range(_COARSE), ascending (lexicographic): those of range(n) are
+# its rows whose last, largest entry is below n.
+_GROUPS_OF_FOUR = np.array(list(itertools.combinations(range(_COARSE), 4)), dtype=np.intp)
 
 
 def _coarse_seeds(w: FloatArray, feas: HandConstraints) -> NDArray[np.intp]:
     """The ``_COARSE_SEEDS`` groups of highest signed epsilon that meet ``feas`` among
     every group of four of ``_COARSE`` candidates spread evenly in angle about the centre
-    of mass (none when no such group is feasible)."""
+    of mass, best first (none when no such group is feasible)."""
     k = w.shape[0]
     by_angle = np.argsort(np.arctan2(feas.points[:, 1], feas.points[:, 0]), kind="stable")
     pick = by_angle[np.unique(np.linspace(0, k - 1, min(_COARSE, k)).round().astype(np.intp))]
-    local = _combinations4(len(pick))
+    local = _GROUPS_OF_FOUR[_GROUPS_OF_FOUR[:, 3] < len(pick)]
     # The pair constraints from the picks' own distances (a table of n x n), then the
-    # whole test (the centre of mass) on the groups that pass them only.
+    # centre of mass on the groups that pass them only.
     gap = feas.points[pick][:, None, :] - feas.points[pick][None, :, :]
     pair = feas.pair_ok(np.einsum("abd,abd->ab", gap, gap))
     ok = np.ones(len(local), dtype=bool)
     for a, b in itertools.combinations(range(4), 2):
         ok &= pair[local[:, a], local[:, b]]
     if feas.com_inside:
-        # The centre of mass is inside the hull of four points only when no gap between
-        # their directions from it reaches a half turn: a cheap first cut, loose by a
-        # rounding, before the exact test.
+        # The centre of mass is strictly inside the hull of four points when no gap
+        # between their directions from it reaches a half turn (the exact test's answer
+        # but for a rounding at the hull's edge, where a seed the ascent finds infeasible
+        # scores -inf and is dropped).
         angle = np.sort(np.arctan2(feas.points[pick, 1], feas.points[pick, 0])[local[ok]], axis=1)
         gaps = np.diff(angle, axis=1, append=angle[:, :1] + 2.0 * np.pi)
-        ok[ok] = gaps.max(axis=1) < np.pi + 1e-9
-    if not ok.any():
-        return np.zeros((0, 4), dtype=np.intp)
+        ok[ok] = gaps.max(axis=1) < np.pi
     groups = pick[local[ok]]
     with np.errstate(invalid="ignore", divide="ignore"):
         score = signed_epsilon(w[groups])
-    groups = groups[np.argsort(-score, kind="stable")]
-    # The exact test best first, a few times the seeds' number at a time.
-    found = []
-    for start in range(0, len(groups), 8 * _COARSE_SEEDS):
-        chunk = groups[start : start + 8 * _COARSE_SEEDS]
-        found.append(chunk[feas.groups(chunk)])
-        if sum(map(len, found)) >= _COARSE_SEEDS:
-            break
-    return np.vstack(found or [np.zeros((0, 4), dtype=np.intp)])[:_COARSE_SEEDS]
-
-
-@lru_cache(maxsize=8)
-def _combinations4(n: int) -> NDArray[np.intp]:
-    """Every group of four of ``range(n)``, ascending: (C(n, 4), 4)."""
-    return np.array(list(itertools.combinations(range(n), 4)), dtype=np.intp).reshape(-1, 4)
+    return np.asarray(groups[np.argsort(-score, kind="stable")[:_COARSE_SEEDS]])
 
 
 # The hand's reach: seeds drawn from discs of diameter max_span about this many

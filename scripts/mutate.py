@@ -440,7 +440,18 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--per-module", type=int, default=20, help="mutants drawn per module")
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--list", action="store_true", help="list the mutants, run nothing")
+    parser.add_argument(
+        "--lines",
+        metavar="FIRST-LAST",
+        help="only mutants on these lines (the lines a change touched; one module)",
+    )
     args = parser.parse_args(argv)
+    lines_range: tuple[int, int] | None = None
+    if args.lines:
+        first, _, last = args.lines.partition("-")
+        if not (first.isdigit() and last.isdigit()) or len(args.modules) != 1:
+            parser.error("--lines takes FIRST-LAST (line numbers) and one module")
+        lines_range = (int(first), int(last))
     # Stopped by a signal, the copy is still removed and no test run is left behind.
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
     modules = args.modules or list(MODULE_TESTS)
@@ -460,6 +471,8 @@ def main(argv: list[str] | None = None) -> int:
             for entry in stale:
                 print(f"{module}: stale equivalent-mutant entry {entry}", flush=True)
             candidates = [m for m in found if m not in same]
+            if lines_range is not None:
+                candidates = [m for m in candidates if lines_range[0] <= m.line <= lines_range[1]]
             drawn = sample(candidates, args.per_module, args.seed, module)
             if args.list:
                 lines = source.splitlines()

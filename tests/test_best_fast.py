@@ -169,10 +169,11 @@ def test_constrained_best_against_brute_force(
     constrained optimum.
 
     Not every set: the ascent moves one contact at a time and a constraint can wall a
-    group off from a better one (on such random sets down to 0.13 of the optimum with
-    the centre of mass inside and an 80 px reach, 0.54 with 15 px apart and a 70 px
-    reach; a real boundary's contacts are not scattered like these). What is asserted
-    is most of the search's record on the sets drawn here.
+    group off from a better one (on such random sets, before the coarse seeds under a
+    reach, down to 0.13 of the optimum with the centre of mass inside and an 80 px
+    reach; with them 0.84 at worst over 96 sets; a real boundary's contacts are not
+    scattered like these). What is asserted is the search's record on the sets drawn
+    here, less one.
     """
     rng = np.random.default_rng(int(min_distance + 3 * com_inside + (max_span or 0)))
     found = at_optimum = 0
@@ -191,8 +192,8 @@ def test_constrained_best_against_brute_force(
         found += out.group is not None
         at_optimum += out.group is not None and out.epsilon >= 0.95 * opt
     assert found >= 5  # the constraints leave grasps: the check is not vacuous
-    # Measured: 6 to 8 of 8 without a reach, 5 and 6 of 8 with one (60 and 80 px).
-    assert at_optimum >= 0.6 * found
+    # Measured: 8 of 8 on every case but the centre of mass inside an 80 px reach, 7.
+    assert at_optimum >= found - 2
 
 
 def test_a_reach_that_excludes_the_free_optimum() -> None:
@@ -584,8 +585,9 @@ def test_the_seeds_are_the_candidates_nearest_each_vertex() -> None:
 
 def test_span_seeds_start_within_reach() -> None:
     """With a reach, every seed's contacts are within it of each other (they are drawn
-    from discs of half the reach about candidates spread along the boundary), at most
-    32 of them; with nothing within reach, one seed (which then scores -inf)."""
+    from discs of half the reach about candidates spread along the boundary, at most 32,
+    and the coarse search's best feasible groups, at most 8); with nothing within reach,
+    one seed (which then scores -inf)."""
     from dualgrasp._best import _seeds
 
     rng = np.random.default_rng(15)
@@ -596,7 +598,7 @@ def test_span_seeds_start_within_reach() -> None:
     for reach in (40.0, 90.0):
         feas = HandConstraints(pts, 0.0, False, reach)
         seeds = _seeds(w, [], feas)
-        assert 8 <= len(seeds) <= 32
+        assert 8 <= len(seeds) <= 40
         for g in seeds:
             p = pts[g]
             d = np.linalg.norm(p[:, None] - p[None], axis=-1)
@@ -606,6 +608,73 @@ def test_span_seeds_start_within_reach() -> None:
         assert np.ptp(np.unwrap(np.sort(centres))) > np.pi
     far = HandConstraints(pts * 100, 0.0, False, 1.0)
     assert len(_seeds(w, [], far)) == 1
+
+
+def _signed_epsilon_reference(g: FloatArray) -> float:
+    """Signed distance from the origin to the nearest face plane of one tetrahedron
+    (4, 3): positive when the origin is inside it (every face's plane leaves the origin
+    on the side of the opposite vertex), negative when outside."""
+    signs, dists = [], []
+    for skip in range(4):
+        a, b, c = (g[i] for i in range(4) if i != skip)
+        n = np.cross(b - a, c - a)
+        side_origin, side_vertex = -float(n @ a), float(n @ (g[skip] - a))
+        dists.append(abs(side_origin) / float(np.linalg.norm(n)))
+        signs.append(side_origin * side_vertex > 0)
+    d = min(dists)
+    return d if all(signs) else -d
+
+
+@pytest.mark.parametrize(
+    ("k", "com_inside", "max_span"),
+    [(20, False, 70.0), (20, True, 90.0), (20, True, 120.0), (12, True, 120.0), (12, False, 90.0)],
+)
+def test_coarse_seeds_are_the_best_feasible_groups(
+    k: int, com_inside: bool, max_span: float
+) -> None:
+    """On a set of 20 candidates or fewer the coarse search looks at every group of four:
+    its seeds are the feasible ones (the constraints written out) of highest signed
+    epsilon, best first, as many as there are up to 8."""
+    from dualgrasp._best import _coarse_seeds
+
+    rng = np.random.default_rng(int(max_span) + com_inside + k)
+    w = random_wrenches(rng, k)
+    pts = rng.uniform(-60.0, 60.0, size=(k, 2))
+    seeds = _coarse_seeds(w, HandConstraints(pts, 5.0, com_inside, max_span))
+    scored = sorted(
+        (
+            (-_signed_epsilon_reference(w[list(g)]), g)
+            for g in itertools.combinations(range(k), 4)
+            if meets(pts[list(g)], 5.0, com_inside, max_span)
+        ),
+    )
+    assert len(scored) >= 8  # the constraints leave more than the seeds: not vacuous
+    assert len(seeds) == 8
+    got = [-_signed_epsilon_reference(w[g]) for g in seeds]
+    for g in seeds:
+        assert meets(pts[g], 5.0, com_inside, max_span)
+    np.testing.assert_allclose(got, [v for v, _ in scored[:8]], rtol=1e-9, atol=1e-12)
+
+
+def test_coarse_seeds_spread_in_angle_and_none_when_nothing_is_feasible() -> None:
+    """Over 20 candidates the coarse search takes 20 spread evenly in angle about the
+    centre of mass: every seed's contacts come from those, whatever their order in the
+    set; with a reach shorter than any two contacts' distance there is no seed."""
+    from dualgrasp._best import _coarse_seeds
+
+    rng = np.random.default_rng(8)
+    k = 80
+    ang = rng.permutation(np.linspace(0.0, 2 * np.pi, k, endpoint=False))
+    pts = np.column_stack((50 * np.cos(ang), 50 * np.sin(ang)))
+    w = random_wrenches(rng, k)
+    seeds = _coarse_seeds(w, HandConstraints(pts, 0.0, True, 100.0))
+    assert len(seeds) == 8
+    by_angle = np.argsort(np.arctan2(pts[:, 1], pts[:, 0]), kind="stable")
+    # 20 of the 80 by angle: the first, the last and 18 evenly between.
+    picks = set(by_angle[np.linspace(0, k - 1, 20).round().astype(int)].tolist())
+    assert len(picks) == 20
+    assert set(seeds.ravel().tolist()) <= picks
+    assert len(_coarse_seeds(w, HandConstraints(pts, 0.0, False, 1.0))) == 0
 
 
 # --------------------------------------------------------------------------- the large paths
