@@ -54,6 +54,10 @@ CHROMA_JND = 2.3
 #: where the background fit starts too) whose chroma departure from theirs (median) the
 #: tolerance covers. What departs more is not the background's noise, JPEG or tint.
 BACKGROUND_QUANTILE = 99.0
+#: A part's own colour under its light spreads by print, texture and dirt over a share of
+#: its face: the departure (Delta E*ab) that nine in ten of its pixels stay within is its
+#: tolerance (a hole of its colour under other light is its own face: a highlight).
+SURFACE_QUANTILE = 90.0
 #: The border band (px) the background's chroma is read in: twice the surround's reach.
 BORDER_BAND = 2 * SURROUND_BAND[1]
 #: A region is no part when its ring is of a foreign colour (farther from the
@@ -181,14 +185,17 @@ def _chroma_model(lab: NDArray[np.float64]) -> tuple[NDArray[np.float64], float]
     return ref, max(float(np.percentile(off, BACKGROUND_QUANTILE)), CHROMA_JND)
 
 
-def _light_model(lab: NDArray[np.float64]) -> BackgroundLight:
-    """:class:`BackgroundLight` from the background's pixels' L*a*b*."""
+def _light_model(
+    lab: NDArray[np.float64], quantile: float = BACKGROUND_QUANTILE
+) -> BackgroundLight:
+    """:class:`BackgroundLight` from the background's pixels' L*a*b* (or a part's: its
+    tolerance the ``quantile`` percentile of their departures, at least ``CHROMA_JND``)."""
     chromaticity = np.median(lab[:, 1:] / (lab[:, :1] + 16.0), axis=0)
     lightness = float(np.median(lab[:, 0]))
     # The departures do not depend on the tolerance: measured with none.
     off = light_departure(lab, BackgroundLight(chromaticity, lightness, 0.0))
     return BackgroundLight(
-        chromaticity, lightness, max(float(np.percentile(off, BACKGROUND_QUANTILE)), CHROMA_JND)
+        chromaticity, lightness, max(float(np.percentile(off, quantile)), CHROMA_JND)
     )
 
 

@@ -14,9 +14,15 @@ from .._errors import DualGraspError, InvalidParameterError, NoObjectError
 from .._types import Part
 from ._belt import _belt_band, _on_a_belt, _on_the_belt
 from ._colour import (
+    CHROMA_SAMPLES,
     MAX_FOREIGN_SHARE,
+    SURFACE_QUANTILE,
+    BackgroundLight,
+    _light_model,
     background_models,
     foreign_share,
+    lab_of,
+    light_departure,
     shadow_departure,
 )
 from ._fiducials import _refuse_fiducials
@@ -38,6 +44,7 @@ from ._regions import (
     _cut_edges,
     _edge_evidence,
     _fill_specks,
+    _inside_samples,
     _mask_rule,
     _regions,
     _support_holes,
@@ -291,6 +298,19 @@ def find_parts(
                         f"along {share:.0%} of its length, more than {MAX_FLAT_SHARE:.0%}: the "
                         "threshold crosses the lamp's light or the noise there, not a part's edge"
                     )
+            _fill_shaded_holes(
+                measured,
+                labels,
+                stats,
+                centroids,
+                kept,
+                refused,
+                evidence,
+                limit,
+                floor,
+                sure,
+                *_colour_and_light(colour, objects, (x0, y0, w, h)),
+            )
             stats, centroids = _parts_on_supports(
                 measured, labels, stats, centroids, kept, refused, evidence, limit, floor
             )
@@ -391,6 +411,159 @@ def find_parts(
         flattened=flattened,
         smoothed=smoothed,
     )
+
+
+def _fill_shaded_holes(
+    picture: NDArray[np.generic],
+    labels: NDArray[np.int32],
+    stats: NDArray[np.int32],
+    centroids: NDArray[np.float64],
+    kept: list[int],
+    refused: dict[int, str],
+    evidence: dict[int, tuple[float, float | None]],
+    limit: int,
+    floor: float,
+    sure: float,
+    colour: NDArray[np.generic] | None = None,
+    light: BackgroundLight | None = None,
+) -> None:
+    """Fill the holes of the regions refused for their outline that are the part's own
+    face under other light (in place: ``labels``, ``stats``, ``centroids``, ``kept``,
+    ``refused``, ``evidence``); called when ``refused`` holds those refusals only.
+
+    A hole is a hole only where it shows what surrounds the part. The threshold also cuts
+    a highlight or a shadow out of a part's face, a hole whose outline then runs across
+    the face, off its edges, and the part is refused for it. Colour tells the two apart
+    (``colour``, the work area's, and ``light``, the background's model; in a grey
+    picture nothing is filled: a highlight as light as the table is a bore there). For a
+    region fully in view whose outer outline lies on edges all round, each hole of
+    ``min_area`` px or more is one of three things:
+
+    - the surround seen through it, a real hole: its median grey within half the
+      region's edge step of the surround's (the ring ``SURROUND_BAND`` px outside the
+      outer outline), and of the background's colour under its light
+      (:func:`._colour.light_departure` within the background's tolerance);
+    - the part's own face under other light (a highlight, a shadow): of the region's
+      colour under its light (within the spread of ``SURFACE_QUANTILE`` of the region's
+      own pixels);
+    - something else (a knife on a sheet): the region carries it and is left as it was.
+
+    When every hole is one of the first two and one at least is the part's face, those
+    are filled, with what lies in them and with the region's holes below ``min_area``
+    (specks: noise, or what the threshold left of a highlight's rim), and the region is
+    judged again on its outer outline and its real holes (``evidence``): a part when that
+    passes.
+    """
+    if colour is None or light is None:
+        return
+    h, w = labels.shape
+    near, far = (np.ones((2 * r + 1, 2 * r + 1), np.uint8) for r in SURROUND_BAND)
+    for k in [j for j in kept if j in refused]:
+        if k not in kept or _cut_edges(stats, k, w, h):
+            continue  # filled into a larger one's hole, or cut
+        outer, edge = _edge_evidence(picture, labels, stats, k, labels.size + 1, floor, sure)
+        if outer > MAX_FLAT_SHARE or edge is None:
+            continue  # the outer outline itself is off the edges
+        bx, by = int(stats[k, cv2.CC_STAT_LEFT]), int(stats[k, cv2.CC_STAT_TOP])
+        bw, bh = int(stats[k, cv2.CC_STAT_WIDTH]), int(stats[k, cv2.CC_STAT_HEIGHT])
+        window = labels[by : by + bh, bx : bx + bw]
+        grey = np.asarray(picture[by : by + bh, bx : bx + bw])
+        n, found, found_stats, _ = cv2.connectedComponentsWithStats(
+            np.ascontiguousarray(window != k).view(np.uint8), connectivity=4
+        )
+        holes: NDArray[np.int32] = np.asarray(found, np.int32)
+        hole_stats: NDArray[np.int32] = np.asarray(found_stats, np.int32)
+        x, y = hole_stats[:, cv2.CC_STAT_LEFT], hole_stats[:, cv2.CC_STAT_TOP]
+        inside = (
+            (x > 0)
+            & (y > 0)
+            & (x + hole_stats[:, cv2.CC_STAT_WIDTH] < bw)
+            & (y + hole_stats[:, cv2.CC_STAT_HEIGHT] < bh)
+        )
+        inner = [j for j in range(1, n) if inside[j]]  # the rest is the outside
+        # The surround's grey level: the ring outside the outer outline (holes filled).
+        y0, y1 = max(by - SURROUND_BAND[1], 0), min(by + bh + SURROUND_BAND[1], h)
+        x0, x1 = max(bx - SURROUND_BAND[1], 0), min(bx + bw + SURROUND_BAND[1], w)
+        whole = np.zeros((y1 - y0, x1 - x0), np.uint8)
+        whole[by - y0 : by - y0 + bh, bx - x0 : bx - x0 + bw][
+            (window == k) | np.isin(holes, inner)
+        ] = 1
+        ring = cv2.subtract(cv2.dilate(whole, far), cv2.dilate(whole, near)).astype(bool)
+        ring &= labels[y0:y1, x0:x1] == 0
+        if not ring.any():
+            continue
+        surround = float(np.median(np.asarray(picture[y0:y1, x0:x1])[ring]))
+        tinted = colour[by : by + bh, bx : bx + bw]
+        sample = _inside_samples(
+            (window == k).view(np.uint8), int(stats[k, cv2.CC_STAT_AREA]), CHROMA_SAMPLES
+        )
+        surface = _light_model(lab_of(tinted, *sample), SURFACE_QUANTILE)
+        shaded, specks = [], []
+        for j in inner:
+            if int(hole_stats[j, cv2.CC_STAT_AREA]) < limit:
+                specks.append(j)  # noise, or what the threshold left of a highlight's rim
+                continue
+            hole = holes == j
+            rows, cols = np.nonzero(hole)
+            pick = np.linspace(0, rows.size - 1, min(rows.size, CHROMA_SAMPLES)).astype(np.intp)
+            lab = lab_of(tinted, rows[pick], cols[pick])
+            if (
+                abs(float(np.median(grey[hole])) - surround) <= 0.5 * abs(edge)
+                and float(np.median(light_departure(lab, light))) <= light.tolerance
+            ):
+                continue  # a real hole
+            if float(np.median(light_departure(lab, surface))) > surface.tolerance:
+                break  # something else seen through it: a support, not a part
+            shaded.append(j)
+        else:
+            if shaded:
+                _fill(labels, stats, centroids, kept, refused, evidence, k, holes, shaded + specks)
+                evidence[k] = _edge_evidence(picture, labels, stats, k, limit, floor, sure)
+                if evidence[k][0] <= MAX_FLAT_SHARE:
+                    del refused[k]
+
+
+def _fill(
+    labels: NDArray[np.int32],
+    stats: NDArray[np.int32],
+    centroids: NDArray[np.float64],
+    kept: list[int],
+    refused: dict[int, str],
+    evidence: dict[int, tuple[float, float | None]],
+    k: int,
+    holes: NDArray[np.int32],
+    which: list[int],
+) -> None:
+    """Give region ``k`` its holes ``which`` (labels of ``holes``, over ``k``'s bounding
+    box) and what lies in them, in place; the regions in them are gone."""
+    bx, by = int(stats[k, cv2.CC_STAT_LEFT]), int(stats[k, cv2.CC_STAT_TOP])
+    bw, bh = int(stats[k, cv2.CC_STAT_WIDTH]), int(stats[k, cv2.CC_STAT_HEIGHT])
+    window = labels[by : by + bh, bx : bx + bw]
+    filled = np.isin(holes, which)
+    nested = {int(v) for v in np.unique(window[filled])} - {0, k}
+    window[filled] = k
+    for j in nested:
+        refused.pop(j, None)
+        evidence.pop(j, None)
+    kept[:] = [j for j in kept if j not in nested]
+    stats[k, cv2.CC_STAT_AREA] += int(np.count_nonzero(filled))
+    ys, xs = np.nonzero(window == k)
+    centroids[k] = (float(xs.mean()) + bx, float(ys.mean()) + by)
+
+
+def _colour_and_light(
+    colour: NDArray[np.generic] | None,
+    objects: NDArray[np.bool_],
+    area: tuple[int, int, int, int],
+) -> tuple[NDArray[np.generic] | None, BackgroundLight | None]:
+    """The work area's colour and the background's light model (``None, None`` for a
+    grey picture, or one whose border band holds no background)."""
+    if colour is None:
+        return None, None
+    x0, y0, w, h = area
+    crop = np.asarray(colour)[y0 : y0 + h, x0 : x0 + w]
+    models = background_models(crop, objects)
+    return (crop, models[1]) if models is not None else (None, None)
 
 
 def _parts_on_supports(
