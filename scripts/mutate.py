@@ -109,6 +109,7 @@ MODULE_TESTS: dict[str, list[str]] = {
     ],
     "dualgrasp/_scene/_find.py": [
         "tests/test_scene_find.py",
+        "tests/test_scene_holes.py",
         *_SCENE_FOCUSED,
         "tests/test_scene_colour.py",
         "tests/test_scene_fiducials.py",
