@@ -585,6 +585,18 @@ def _search(
         group = found[0].group
         if group is not None and bool(constraints.groups(np.array([group]))[0]):
             return found
+        if constraints.spanned:
+            # The same for the reach: the answer without it, when within reach, is the
+            # answer with it (a reach that binds no group of it changes nothing, whatever
+            # other seeds the search under a reach would start from).
+            unreached = HandConstraints(rel, min_distance, params.com_inside)
+            if group is None or not bool(unreached.groups(np.array([group]))[0]):
+                found = _search_with(
+                    cands, boundary, normals, params, rel, unreached, min_distance, accept
+                )
+                group = found[0].group
+                if group is not None and bool(constraints.groups(np.array([group]))[0]):
+                    return found
     return _search_with(cands, boundary, normals, params, rel, constraints, min_distance, accept)
 
 

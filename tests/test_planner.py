@@ -431,3 +431,25 @@ def test_alternatives_the_free_search_runs_short_of_come_from_the_constrained_on
         points = np.array([c.point for c in alt.contacts])
         gaps = np.hypot(*(points[:, None] - points[None]).T)
         assert gaps[~np.eye(4, dtype=bool)].min() >= spacing
+
+
+@pytest.mark.parametrize("picture", ["example", "part_image"])
+def test_a_reach_the_grasp_without_it_meets_changes_nothing(picture: str) -> None:
+    """A reach at least the grasp's own span, however long: the same grasp, contact for
+    contact, as without one. The search under a reach starts from other seeds: before
+    the planner tried the search without the reach first, examples/part.png got another
+    group (epsilon 0.35125 against 0.35163) for any reach of 400 px or more."""
+    from pathlib import Path
+
+    if picture == "example":
+        data = (Path(__file__).parent.parent / "examples" / "part.png").read_bytes()
+    else:
+        data = encode(part_image())
+    free = dg.plan_grasp_from_image(data, dg.GraspParams())
+    assert free.found
+    points = np.array([c.point for c in free.contacts])
+    spread = float(np.linalg.norm(points[:, None] - points[None], axis=-1).max())
+    for reach in (spread + 1e-6, 1.2 * spread, 2.0 * spread, 1e5):
+        out = dg.plan_grasp_from_image(data, dg.GraspParams(max_span=reach))
+        assert [c.index for c in out.contacts] == [c.index for c in free.contacts], reach
+        assert out.quality == free.quality

@@ -44,6 +44,7 @@ from ._regions import (
     _cut_edges,
     _edge_evidence,
     _fill_specks,
+    _holes,
     _inside_samples,
     _mask_rule,
     _regions,
@@ -203,7 +204,9 @@ def find_parts(
     Scene
         Its ``parts`` are every region considered: the parts, then those that are no
         part (on a flattened or smoothed picture, an outline off the edges along more
-        than ``MAX_FLAT_SHARE`` of it; without a mask, a region whose surround is not the
+        than ``MAX_FLAT_SHARE`` of it, once, in colour, the holes that are the part's
+        own face under other light are filled: ``_fill_shaded_holes``; without a mask,
+        a region whose surround is not the
         background but an object: ``_refuse_enclosed``; a region that continues into one
         of those, a fragment: ``_refuse_fragments``; convex parts touching through
         narrow necks: ``_refuse_touching``), listed with what failed. A
@@ -461,26 +464,16 @@ def _fill_shaded_holes(
     for k in [j for j in kept if j in refused]:
         if k not in kept or _cut_edges(stats, k, w, h):
             continue  # filled into a larger one's hole, or cut
-        outer, edge = _edge_evidence(picture, labels, stats, k, labels.size + 1, floor, sure)
+        # Its outer outline alone: no hole's area reaches the whole picture's.
+        outer, edge = _edge_evidence(picture, labels, stats, k, labels.size, floor, sure)
         if outer > MAX_FLAT_SHARE or edge is None:
             continue  # the outer outline itself is off the edges
         bx, by = int(stats[k, cv2.CC_STAT_LEFT]), int(stats[k, cv2.CC_STAT_TOP])
         bw, bh = int(stats[k, cv2.CC_STAT_WIDTH]), int(stats[k, cv2.CC_STAT_HEIGHT])
         window = labels[by : by + bh, bx : bx + bw]
         grey = np.asarray(picture[by : by + bh, bx : bx + bw])
-        n, found, found_stats, _ = cv2.connectedComponentsWithStats(
-            np.ascontiguousarray(window != k).view(np.uint8), connectivity=4
-        )
-        holes: NDArray[np.int32] = np.asarray(found, np.int32)
-        hole_stats: NDArray[np.int32] = np.asarray(found_stats, np.int32)
-        x, y = hole_stats[:, cv2.CC_STAT_LEFT], hole_stats[:, cv2.CC_STAT_TOP]
-        inside = (
-            (x > 0)
-            & (y > 0)
-            & (x + hole_stats[:, cv2.CC_STAT_WIDTH] < bw)
-            & (y + hole_stats[:, cv2.CC_STAT_HEIGHT] < bh)
-        )
-        inner = [j for j in range(1, n) if inside[j]]  # the rest is the outside
+        _, holes, hole_stats, inside = _holes(window, k)
+        inner = np.flatnonzero(inside).tolist()  # the rest is the outside
         # The surround's grey level: the ring outside the outer outline (holes filled).
         y0, y1 = max(by - SURROUND_BAND[1], 0), min(by + bh + SURROUND_BAND[1], h)
         x0, x1 = max(bx - SURROUND_BAND[1], 0), min(bx + bw + SURROUND_BAND[1], w)
