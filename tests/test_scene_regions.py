@@ -482,3 +482,23 @@ def test_the_surround_reaches_the_pictures_first_row() -> None:
     k = int(labels[50, 10])
     turned = _surround_share(img, labels, stats, k, model)
     assert turned is not None and 0.8 < turned < 1.0
+
+
+def test_the_surround_ring_of_the_outer_outline_leaves_the_holes_out() -> None:
+    """A 60 x 60 px square with a 20 x 20 px hole: its ring 3 to 8 px outside the outline
+    runs inside the hole too; with ``outer`` only outside the square, every ring pixel
+    more than 3 and at most 8 px from it (Chebyshev: the square dilations)."""
+    from dualgrasp._scene._regions import _surround_ring
+
+    labels = np.zeros((100, 100), np.int32)
+    labels[20:80, 20:80] = 1
+    labels[40:60, 40:60] = 0
+    stats = np.array([[0, 0, 100, 100, 0], [20, 20, 60, 60, 3200]], np.int32)
+    for outer in (False, True):
+        (y0, x0), _, rows, cols = _surround_ring(labels, stats, 1, outer=outer)
+        y, x = rows + y0, cols + x0
+        in_hole = (y >= 40) & (y < 60) & (x >= 40) & (x < 60)
+        assert in_hole.any() != outer
+        if outer:
+            gap = np.maximum(np.maximum(20 - x, x - 79), np.maximum(20 - y, y - 79))
+            assert gap.min() == 4 and gap.max() == 8

@@ -49,6 +49,7 @@ from ._regions import (
     _mask_rule,
     _regions,
     _support_holes,
+    _surround_ring,
     _surround_share,
 )
 from ._split import TOUCHING, _touching
@@ -312,7 +313,7 @@ def find_parts(
                 limit,
                 floor,
                 sure,
-                *_colour_and_light(colour, objects, (x0, y0, w, h)),
+                _colour_and_light(colour, objects, (x0, y0, w, h)),
             )
             stats, centroids = _parts_on_supports(
                 measured, labels, stats, centroids, kept, refused, evidence, limit, floor
@@ -427,8 +428,7 @@ def _fill_shaded_holes(
     limit: int,
     floor: float,
     sure: float,
-    colour: NDArray[np.generic] | None = None,
-    light: BackgroundLight | None = None,
+    seen: tuple[NDArray[np.generic], BackgroundLight] | None,
 ) -> None:
     """Fill the holes of the regions refused for their outline that are the part's own
     face under other light (in place: ``labels``, ``stats``, ``centroids``, ``kept``,
@@ -437,8 +437,8 @@ def _fill_shaded_holes(
     A hole is a hole only where it shows what surrounds the part. The threshold also cuts
     a highlight or a shadow out of a part's face, a hole whose outline then runs across
     the face, off its edges, and the part is refused for it. Colour tells the two apart
-    (``colour``, the work area's, and ``light``, the background's model; in a grey
-    picture nothing is filled: a highlight as light as the table is a bore there). For a
+    (``seen``: the work area's colour and the background's light model; ``None``, a grey
+    picture: nothing is filled, a highlight as light as the table is a bore there). For a
     region fully in view whose outer outline lies on edges all round, each hole of
     ``min_area`` px or more is one of three things:
 
@@ -457,10 +457,10 @@ def _fill_shaded_holes(
     judged again on its outer outline and its real holes (``evidence``): a part when that
     passes.
     """
-    if colour is None or light is None:
+    if seen is None:
         return
+    colour, light = seen
     h, w = labels.shape
-    near, far = (np.ones((2 * r + 1, 2 * r + 1), np.uint8) for r in SURROUND_BAND)
     for k in [j for j in kept if j in refused]:
         if k not in kept or _cut_edges(stats, k, w, h):
             continue  # filled into a larger one's hole, or cut
@@ -474,18 +474,13 @@ def _fill_shaded_holes(
         grey = np.asarray(picture[by : by + bh, bx : bx + bw])
         _, holes, hole_stats, inside = _holes(window, k)
         inner = np.flatnonzero(inside).tolist()  # the rest is the outside
-        # The surround's grey level: the ring outside the outer outline (holes filled).
-        y0, y1 = max(by - SURROUND_BAND[1], 0), min(by + bh + SURROUND_BAND[1], h)
-        x0, x1 = max(bx - SURROUND_BAND[1], 0), min(bx + bw + SURROUND_BAND[1], w)
-        whole = np.zeros((y1 - y0, x1 - x0), np.uint8)
-        whole[by - y0 : by - y0 + bh, bx - x0 : bx - x0 + bw][
-            (window == k) | np.isin(holes, inner)
-        ] = 1
-        ring = cv2.subtract(cv2.dilate(whole, far), cv2.dilate(whole, near)).astype(bool)
-        ring &= labels[y0:y1, x0:x1] == 0
-        if not ring.any():
+        # The surround's grey level: the ring outside the outer outline, background only.
+        (y0, x0), _, rows, cols = _surround_ring(labels, stats, k, outer=True)
+        rows, cols = rows + y0, cols + x0
+        on = labels[rows, cols] == 0
+        if not on.any():
             continue
-        surround = float(np.median(np.asarray(picture[y0:y1, x0:x1])[ring]))
+        surround = float(np.median(np.asarray(picture)[rows[on], cols[on]]))
         tinted = colour[by : by + bh, bx : bx + bw]
         sample = _inside_samples(
             (window == k).view(np.uint8), int(stats[k, cv2.CC_STAT_AREA]), CHROMA_SAMPLES
@@ -548,15 +543,15 @@ def _colour_and_light(
     colour: NDArray[np.generic] | None,
     objects: NDArray[np.bool_],
     area: tuple[int, int, int, int],
-) -> tuple[NDArray[np.generic] | None, BackgroundLight | None]:
-    """The work area's colour and the background's light model (``None, None`` for a
-    grey picture, or one whose border band holds no background)."""
+) -> tuple[NDArray[np.generic], BackgroundLight] | None:
+    """The work area's colour and the background's light model (``None`` for a grey
+    picture, or one whose border band holds no background)."""
     if colour is None:
-        return None, None
+        return None
     x0, y0, w, h = area
     crop = np.asarray(colour)[y0 : y0 + h, x0 : x0 + w]
     models = background_models(crop, objects)
-    return (crop, models[1]) if models is not None else (None, None)
+    return None if models is None else (crop, models[1])
 
 
 def _parts_on_supports(

@@ -346,15 +346,20 @@ def _surround_window(
 
 
 def _surround_ring(
-    labels: NDArray[np.int32], stats: NDArray[np.int32], k: int
+    labels: NDArray[np.int32], stats: NDArray[np.int32], k: int, *, outer: bool = False
 ) -> tuple[tuple[int, int], NDArray[np.uint8], NDArray[np.intp], NDArray[np.intp]]:
     """Region ``k``'s ring ``SURROUND_BAND`` px outside its outline (its holes' outlines
-    too): the window's origin ``(y0, x0)`` (:func:`_surround_window`), the region's mask
-    in the window, and the ring's rows and columns in the window. The ring is the
-    difference of two square dilations of the region (separable, as
-    :func:`_edge_evidence`'s bands), clipped to the work area."""
+    too, unless ``outer``: then the region's holes count as the region): the window's
+    origin ``(y0, x0)`` (:func:`_surround_window`), the region's mask in the window, and
+    the ring's rows and columns in the window. The ring is the difference of two square
+    dilations of the region (separable, as :func:`_edge_evidence`'s bands), clipped to
+    the work area."""
     y0, y1, x0, x1 = _surround_window(labels, stats, k)
-    region = (labels[y0:y1, x0:x1] == k).view(np.uint8)
+    window = labels[y0:y1, x0:x1]
+    region = (window == k).view(np.uint8)
+    if outer:
+        _, holes, _, inside = _holes(window, k)
+        region = (region.astype(bool) | inside[holes]).view(np.uint8)
     near, far = (np.ones((2 * r + 1, 2 * r + 1), np.uint8) for r in SURROUND_BAND)
     ring = cv2.subtract(cv2.dilate(region, far), cv2.dilate(region, near))
     rows, cols = _nonzero(ring)
