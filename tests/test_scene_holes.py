@@ -51,12 +51,21 @@ def _picture(big: np.ndarray, seed: int, lamp: tuple[float, float] = (0.8, 1.1))
     return buf.tobytes()
 
 
-def _plate(seed: int = 0, highlight: bool = True) -> tuple[bytes, np.ndarray]:
+def _plate(
+    seed: int = 0,
+    highlight: bool = True,
+    shift: float = 0.0,
+    fade: bool = False,
+    companion: bool = False,
+) -> tuple[bytes, np.ndarray]:
     """A blue steel plate (BGR 90, 60, 40) with a round bore on a warm table (BGR 90,
     170, 200), and a highlight on it: its light times up to 7 (a Gaussian patch of
-    sigma 18 px at 380, 250), bright enough to cross the threshold, with a soft outline.
-    Returns the picture and the plate's mask (supersampled)."""
+    sigma 18 px at 380, 250), bright enough to cross the threshold, with a soft outline;
+    all drawn ``shift`` px to the left, the plate's right end fading into the table when
+    ``fade``, and a plain dark square at (40, 380) too when ``companion``. Returns the
+    picture and the plate's mask (supersampled)."""
     xx, yy = _grid()
+    xx = xx + shift  # the plate drawn ``shift`` px to the left
     x, y, w, h = PLATE
     (cx, cy), r = BORE
     plate = (xx >= x) & (xx < x + w) & (yy >= y) & (yy < y + h)
@@ -67,6 +76,14 @@ def _plate(seed: int = 0, highlight: bool = True) -> tuple[bytes, np.ndarray]:
     if not highlight:
         gain[:] = 1.0
     big[plate] = _linear((90, 60, 40))[None, :] * gain[plate][:, None]
+    if fade:
+        # Its right end fades into the table over its last 60 px: no edge there.
+        t = np.clip((xx - (x + w - 60)) / 60.0, 0.0, 1.0)[plate][:, None]
+        big[plate] = (1 - t) * big[plate] + t * _linear((90, 170, 200))[None, :]
+    if companion:
+        # A plain dark square far from it: a part, so that the scene has one.
+        square = (xx - shift >= 40) & (xx - shift < 100) & (yy >= 380) & (yy < 440)
+        big[square] = _linear((90, 60, 40))
     return _picture(big, seed), plate
 
 
@@ -95,6 +112,22 @@ def test_a_highlight_cut_out_of_a_part_is_filled(seed: int) -> None:
     assert scene.labels[250, 380] == scene.label_of[part.id]
     assert scene.labels[240, 250] != scene.label_of[part.id]
     assert plan_grasp_from_image(data, GraspParams()).found
+
+
+@pytest.mark.parametrize(("shift", "fade"), [(200.0, False), (0.0, True)])
+def test_a_region_cut_or_off_the_edges_keeps_its_holes(shift: float, fade: bool) -> None:
+    """Only a region fully in view whose outer outline lies on edges all round has its
+    holes judged: the plate cut by the frame (drawn 200 px to the left), or fading into
+    the table at one end, stays no part with its highlight still a hole."""
+    data, _ = _plate(0, shift=shift, fade=fade, companion=True)
+    grey, colour = decode_picture(data)
+    scene = find_parts(grey, colour=colour)
+    at = (250, int(380 - shift))  # the highlight's centre (row, column)
+    plate = scene.labels[at[0], at[1] - 60]  # the plate's face beside it
+    assert plate != 0
+    assert scene.labels[at] != plate  # not filled
+    part = next(p for p in scene.parts if scene.label_of[p.id] == plate)
+    assert part.not_a_part is not None
 
 
 def test_in_grey_a_highlight_as_light_as_the_table_is_not_filled() -> None:
