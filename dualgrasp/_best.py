@@ -364,7 +364,8 @@ def _coarse_seeds(w: FloatArray, feas: HandConstraints) -> NDArray[np.intp]:
     every group of four of ``_COARSE`` candidates spread evenly in angle about the centre
     of mass, best first (none when no such group is feasible)."""
     k = w.shape[0]
-    by_angle = np.argsort(np.arctan2(feas.points[:, 1], feas.points[:, 0]), kind="stable")
+    direction = np.arctan2(feas.points[:, 1], feas.points[:, 0])  # about the centre of mass
+    by_angle = np.argsort(direction, kind="stable")
     pick = by_angle[np.unique(np.linspace(0, k - 1, min(_COARSE, k)).round().astype(np.intp))]
     local = _GROUPS_OF_FOUR[_GROUPS_OF_FOUR[:, 3] < len(pick)]
     # The pair constraints from the picks' own distances (a table of n x n), then the
@@ -379,7 +380,7 @@ def _coarse_seeds(w: FloatArray, feas: HandConstraints) -> NDArray[np.intp]:
         # between their directions from it reaches a half turn (the exact test's answer
         # but for a rounding at the hull's edge, where a seed the ascent finds infeasible
         # scores -inf and is dropped).
-        angle = np.sort(np.arctan2(feas.points[pick, 1], feas.points[pick, 0])[local[ok]], axis=1)
+        angle = np.sort(direction[pick][local[ok]], axis=1)
         gaps = np.diff(angle, axis=1, append=angle[:, :1] + 2.0 * np.pi)
         ok[ok] = gaps.max(axis=1) < np.pi
     groups = pick[local[ok]]

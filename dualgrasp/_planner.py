@@ -583,20 +583,20 @@ def _search(
         free = HandConstraints(rel, 0.0, False)
         found = _search_with(cands, boundary, normals, params, rel, free, 0.0, accept)
         group = found[0].group
-        if group is not None and bool(constraints.groups(np.array([group]))[0]):
+        if group is not None and _meets(constraints, [group])[0]:
             return found
-        if constraints.spanned:
-            # The same for the reach: the answer without it, when within reach, is the
-            # answer with it (a reach that binds no group of it changes nothing, whatever
-            # other seeds the search under a reach would start from).
-            unreached = HandConstraints(rel, min_distance, params.com_inside)
-            if group is None or not bool(unreached.groups(np.array([group]))[0]):
-                found = _search_with(
-                    cands, boundary, normals, params, rel, unreached, min_distance, accept
-                )
-                group = found[0].group
-                if group is not None and bool(constraints.groups(np.array([group]))[0]):
-                    return found
+        # The same for the reach: the answer without it, when within reach, is the answer
+        # with it (a reach that binds no group of it changes nothing, whatever other seeds
+        # the search under a reach starts from). Without it the answer is the free group
+        # when that meets the rest.
+        unreached = HandConstraints(rel, min_distance, params.com_inside)
+        if constraints.spanned and (group is None or not _meets(unreached, [group])[0]):
+            found = _search_with(
+                cands, boundary, normals, params, rel, unreached, min_distance, accept
+            )
+            group = found[0].group
+            if group is not None and _meets(constraints, [group])[0]:
+                return found
     return _search_with(cands, boundary, normals, params, rel, constraints, min_distance, accept)
 
 
@@ -1018,6 +1018,7 @@ def _alternatives(
 
 
 def _meets(constraints: HandConstraints, groups: list[tuple[int, int, int, int]]) -> list[bool]:
+    """Whether each group meets ``constraints``."""
     if not groups:
         return []
     return [bool(v) for v in constraints.groups(np.array(groups, dtype=np.intp))]

@@ -130,6 +130,7 @@ MODULE_TESTS: dict[str, list[str]] = {
     ],
     "dualgrasp/_scene/_regions.py": [
         "tests/test_scene_regions.py",
+        "tests/test_scene_holes.py",
         *_SCENE_FOCUSED,
         "tests/test_scene_evidence.py",
         "tests/test_scene_lamp.py",

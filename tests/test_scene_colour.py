@@ -704,8 +704,8 @@ def test_a_region_foreign_along_exactly_a_tenth_of_its_ring_is_a_part() -> None:
     red = count // 10
     colour[rows[:red], cols[:red]] = (0, 0, 255)
     refused: dict[int, str] = {}
-    _refuse_foreign(colour, labels > 0, labels, stats, [1], refused)
+    _refuse_foreign(colour, background_models(colour, labels > 0), labels, stats, [1], refused)
     assert refused == {}
     colour[rows[red], cols[red]] = (0, 0, 255)
-    _refuse_foreign(colour, labels > 0, labels, stats, [1], refused)
+    _refuse_foreign(colour, background_models(colour, labels > 0), labels, stats, [1], refused)
     assert 1 in refused and "another colour" in refused[1]

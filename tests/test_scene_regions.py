@@ -468,20 +468,13 @@ def test_the_surround_reaches_the_pictures_first_row() -> None:
     img = np.full((60, 100), 200, np.uint8)
     img[0, 20:80] = 100
     img[4:24, 40:60] = 60
-    model = _background_residual(img, True)
-    assert model is not None
-    _, labels, stats, _, _ = _regions(img < 80, 50)
-    k = int(labels[10, 50])
-    share = _surround_share(img, labels, stats, k, model)
-    assert share is not None and 0.8 < share < 1.0
-    # likewise turned: the first column
-    img = np.ascontiguousarray(img.T)
-    model = _background_residual(img, True)
-    assert model is not None
-    _, labels, stats, _, _ = _regions(img < 80, 50)
-    k = int(labels[50, 10])
-    turned = _surround_share(img, labels, stats, k, model)
-    assert turned is not None and 0.8 < turned < 1.0
+    # As drawn (the first row), and turned (the first column).
+    for picture, inside in ((img, (10, 50)), (np.ascontiguousarray(img.T), (50, 10))):
+        model = _background_residual(picture, True)
+        assert model is not None
+        _, labels, stats, _, _ = _regions(picture < 80, 50)
+        share = _surround_share(picture, labels, stats, int(labels[inside]), model)
+        assert share is not None and 0.8 < share < 1.0
 
 
 def test_the_surround_ring_of_the_outer_outline_leaves_the_holes_out() -> None:

@@ -43,6 +43,7 @@ from ._regions import (
     _continues_into,
     _cut_edges,
     _edge_evidence,
+    _fill_holes,
     _fill_specks,
     _holes,
     _inside_samples,
@@ -288,6 +289,14 @@ def find_parts(
             np.asarray(given[::EVIDENCE_STEP, ::EVIDENCE_STEP], dtype=np.float64)
         )
         sure = _sure_step(measured, objects, level, floor)
+        # The work area in colour, and the background's colour models (its border band's),
+        # read once for the holes of a part's face and the foreign surrounds.
+        tinted = (
+            None
+            if colour is None or mask is not None
+            else np.asarray(colour)[y0 : y0 + h, x0 : x0 + w]
+        )
+        models = None if tinted is None else background_models(tinted, objects)
         evidence = {k: _edge_evidence(measured, labels, stats, k, limit, floor, sure) for k in kept}
         if flattened or smoothed:
             # A lamp's light that the background fit leaves crosses the threshold too:
@@ -313,7 +322,7 @@ def find_parts(
                 limit,
                 floor,
                 sure,
-                _colour_and_light(colour, objects, (x0, y0, w, h)),
+                None if tinted is None or models is None else (tinted, models[1]),
             )
             stats, centroids = _parts_on_supports(
                 measured, labels, stats, centroids, kept, refused, evidence, limit, floor
@@ -351,15 +360,8 @@ def find_parts(
                 floor,
                 otsu=int(level) if otsu else None,
             )
-            if colour is not None:
-                shadows = _refuse_foreign(
-                    np.asarray(colour)[y0 : y0 + h, x0 : x0 + w],
-                    objects,
-                    labels,
-                    stats,
-                    kept,
-                    refused,
-                )
+            if tinted is not None:
+                shadows = _refuse_foreign(tinted, models, labels, stats, kept, refused)
         _refuse_fragments(labels, stats, kept, refused, (x0, y0), enclosed, shadows)
         if mask is None:
             # After the fragments: a part lying beside a marker is no fragment of it.
@@ -505,53 +507,28 @@ def _fill_shaded_holes(
             shaded.append(j)
         else:
             if shaded:
-                _fill(labels, stats, centroids, kept, refused, evidence, k, holes, shaded + specks)
+                which = np.zeros(len(hole_stats), dtype=bool)
+                which[shaded + specks] = True
+                _forget(
+                    _fill_holes(labels, stats, centroids, k, holes, which), kept, refused, evidence
+                )
                 evidence[k] = _edge_evidence(picture, labels, stats, k, limit, floor, sure)
                 if evidence[k][0] <= MAX_FLAT_SHARE:
                     del refused[k]
 
 
-def _fill(
-    labels: NDArray[np.int32],
-    stats: NDArray[np.int32],
-    centroids: NDArray[np.float64],
+def _forget(
+    gone: set[int],
     kept: list[int],
     refused: dict[int, str],
     evidence: dict[int, tuple[float, float | None]],
-    k: int,
-    holes: NDArray[np.int32],
-    which: list[int],
 ) -> None:
-    """Give region ``k`` its holes ``which`` (labels of ``holes``, over ``k``'s bounding
-    box) and what lies in them, in place; the regions in them are gone."""
-    bx, by = int(stats[k, cv2.CC_STAT_LEFT]), int(stats[k, cv2.CC_STAT_TOP])
-    bw, bh = int(stats[k, cv2.CC_STAT_WIDTH]), int(stats[k, cv2.CC_STAT_HEIGHT])
-    window = labels[by : by + bh, bx : bx + bw]
-    filled = np.isin(holes, which)
-    nested = {int(v) for v in np.unique(window[filled])} - {0, k}
-    window[filled] = k
-    for j in nested:
+    """Drop the regions ``gone`` (taken into another) from ``kept``, ``refused`` and
+    ``evidence``, in place."""
+    kept[:] = [j for j in kept if j not in gone]
+    for j in gone:
         refused.pop(j, None)
         evidence.pop(j, None)
-    kept[:] = [j for j in kept if j not in nested]
-    stats[k, cv2.CC_STAT_AREA] += int(np.count_nonzero(filled))
-    ys, xs = np.nonzero(window == k)
-    centroids[k] = (float(xs.mean()) + bx, float(ys.mean()) + by)
-
-
-def _colour_and_light(
-    colour: NDArray[np.generic] | None,
-    objects: NDArray[np.bool_],
-    area: tuple[int, int, int, int],
-) -> tuple[NDArray[np.generic], BackgroundLight] | None:
-    """The work area's colour and the background's light model (``None`` for a grey
-    picture, or one whose border band holds no background)."""
-    if colour is None:
-        return None
-    x0, y0, w, h = area
-    crop = np.asarray(colour)[y0 : y0 + h, x0 : x0 + w]
-    models = background_models(crop, objects)
-    return None if models is None else (crop, models[1])
 
 
 def _parts_on_supports(
@@ -612,10 +589,8 @@ def _parts_on_supports(
             centroids = np.vstack(
                 (centroids, [[float(cols.sum()) / area + ox, float(rows.sum()) / area + oy]])
             )
-            kept[:] = [j for j in kept if j not in nested] + [new]
-            for j in nested:
-                refused.pop(j, None)
-                evidence.pop(j, None)
+            _forget(nested, kept, refused, evidence)
+            kept.append(new)
             evidence[new] = (share, edge)
     return stats, centroids
 
@@ -699,7 +674,7 @@ def _refuse_enclosed(
 
 def _refuse_foreign(
     colour: NDArray[np.generic],
-    objects: NDArray[np.bool_],
+    models: tuple[tuple[NDArray[np.float64], float], BackgroundLight] | None,
     labels: NDArray[np.int32],
     stats: NDArray[np.int32],
     kept: list[int],
@@ -714,14 +689,13 @@ def _refuse_foreign(
     is the background's under less light (:func:`._colour.shadow_departure` within the
     background's tolerance): a cast shadow, which the grey threshold takes as a region
     beside the part that casts it. A region reaching the work area's edge is left to
-    the cut rule (and may be a support). Returns the shadows."""
+    the cut rule (and may be a support). ``models``: the background's
+    (:func:`._colour.background_models`; ``None``, no background in the border band,
+    nothing refused). Returns the shadows."""
     h, w = labels.shape
     shadows: set[int] = set()
     todo = [k for k in kept if k not in refused and not _cut_edges(stats, k, w, h)]
-    if not todo:
-        return shadows
-    models = background_models(colour, objects)
-    if models is None:
+    if not todo or models is None:
         return shadows
     model, light = models
     for k in todo:

@@ -148,12 +148,30 @@ def _fill_specks(
     """
     bx, by = int(stats[k, cv2.CC_STAT_LEFT]), int(stats[k, cv2.CC_STAT_TOP])
     bw, bh = int(stats[k, cv2.CC_STAT_WIDTH]), int(stats[k, cv2.CC_STAT_HEIGHT])
-    window = labels[by : by + bh, bx : bx + bw]  # a view: filled in place
-    n, holes, hole, inside = _holes(window, k)
+    n, holes, hole, inside = _holes(labels[by : by + bh, bx : bx + bw], k)
     speck = inside & (hole[:, cv2.CC_STAT_AREA] < limit)
     if n < 2 or not bool(speck.any()):
         return
-    window[speck[holes]] = k
+    _fill_holes(labels, stats, centroids, k, holes, speck)
+
+
+def _fill_holes(
+    labels: NDArray[np.int32],
+    stats: NDArray[np.int32],
+    centroids: NDArray[np.float64],
+    k: int,
+    holes: NDArray[np.int32],
+    which: NDArray[np.bool_],
+) -> set[int]:
+    """Give region ``k`` the holes ``which`` (one flag per label of ``holes``,
+    :func:`_holes` over ``k``'s bounding box) and what lies in them (in place: its
+    labels, area and centroid). Returns the labels of the regions that lay in them."""
+    bx, by = int(stats[k, cv2.CC_STAT_LEFT]), int(stats[k, cv2.CC_STAT_TOP])
+    bw, bh = int(stats[k, cv2.CC_STAT_WIDTH]), int(stats[k, cv2.CC_STAT_HEIGHT])
+    window = labels[by : by + bh, bx : bx + bw]  # a view: filled in place
+    filled = which[holes]
+    nested = {int(v) for v in np.unique(window[filled])} - {0, k}
+    window[filled] = k
     mask = (window == k).view(np.uint8)
     cols = cv2.reduce(mask, 0, cv2.REDUCE_SUM, dtype=cv2.CV_32S).ravel().astype(np.int64)
     rows = cv2.reduce(mask, 1, cv2.REDUCE_SUM, dtype=cv2.CV_32S).ravel().astype(np.int64)
@@ -163,6 +181,7 @@ def _fill_specks(
         int(cols @ np.arange(bx, bx + bw, dtype=np.int64)) / area,
         int(rows @ np.arange(by, by + bh, dtype=np.int64)) / area,
     )
+    return nested
 
 
 def _holes(
