@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
 import cv2
@@ -53,6 +53,7 @@ from ._regions import (
     _surround_ring,
     _surround_share,
 )
+from ._shadow import _split_shadows
 from ._split import TOUCHING, _touching
 
 #: Default ``min_area``: this share of the picture (or the work area), at least
@@ -298,6 +299,23 @@ def find_parts(
         )
         models = None if tinted is None else background_models(tinted, objects)
         evidence = {k: _edge_evidence(measured, labels, stats, k, limit, floor, sure) for k in kept}
+        cast: dict[int, int] = {}
+        if tinted is not None and models is not None:
+            # A part and its cast shadow in one region: the shadow split off first, so
+            # that every rule judges the part's own outline, and the shadow is none.
+            stats, centroids, cast = _split_shadows(
+                tinted,
+                models[1],
+                measured,
+                labels,
+                stats,
+                centroids,
+                kept,
+                evidence,
+                limit,
+                floor,
+                sure,
+            )
         if flattened or smoothed:
             # A lamp's light that the background fit leaves crosses the threshold too:
             # such a region's outline runs partly (or wholly) across flat picture, not
@@ -342,7 +360,14 @@ def find_parts(
                 for k in whole:
                     _fill_specks(labels, stats, centroids, k, limit)
         enclosed: set[int] = set()
-        shadows: set[int] = set()
+        shadows = {j for j in cast if j in kept}
+        for j in shadows:
+            x, y = int(stats[cast[j], cv2.CC_STAT_LEFT]), int(stats[cast[j], cv2.CC_STAT_TOP])
+            refused[j] = (
+                "its colour is the background's under less light, and it lay beside a part "
+                f"(its box at {x + x0}, {y + y0}) in one region: a cast shadow split off the "
+                "part that casts it, not a part"
+            )
         if mask is None:
             # The work area as given was thresholded at its own Otsu's threshold unless a
             # threshold was given, the picture flattened or smoothed, or a belt looked at:
@@ -359,9 +384,10 @@ def find_parts(
                 refused,
                 floor,
                 otsu=int(level) if otsu else None,
+                lit=_pixels_of(labels, stats, cast) if cast else None,
             )
             if tinted is not None:
-                shadows = _refuse_foreign(tinted, models, labels, stats, kept, refused)
+                shadows |= _refuse_foreign(tinted, models, labels, stats, kept, refused)
         _refuse_fragments(labels, stats, kept, refused, (x0, y0), enclosed, shadows)
         if mask is None:
             # After the fragments: a part lying beside a marker is no fragment of it.
@@ -607,6 +633,7 @@ def _refuse_enclosed(
     floor: float,
     *,
     otsu: int | None = None,
+    lit: NDArray[np.bool_] | None = None,
 ) -> set[int]:
     """List as no part (in ``refused``) every region of ``kept`` that does not lie on the
     background: the ring ``SURROUND_BAND`` px outside its outline in ``picture`` (the work
@@ -626,7 +653,9 @@ def _refuse_enclosed(
     follow is off it as a carrier is, but has no edge.
 
     ``otsu``: Otsu's threshold of ``picture`` when the caller has it (the fit starts
-    from its classes), computed here otherwise. Returns the regions it refused.
+    from its classes), computed here otherwise. ``lit``: the pixels known to be the
+    background under less light (the shadows split off the parts, :mod:`._shadow`),
+    which are the background in a surround. Returns the regions it refused.
     """
     found: set[int] = set()
     if not kept:
@@ -643,7 +672,7 @@ def _refuse_enclosed(
             continue
         # (Whether the share reaches MIN_SURROUND_SHARE is asked: the exact share only
         # when it does not, for the reason.)
-        share = _surround_share(picture, labels, stats, k, model, MIN_SURROUND_SHARE)
+        share = _surround_share(picture, labels, stats, k, model, MIN_SURROUND_SHARE, lit)
         if share is None or share >= MIN_SURROUND_SHARE:
             continue
         if carriers is None:
@@ -759,6 +788,18 @@ def _refuse_fragments(
             "fragment of a larger object that the threshold cut apart (along print, shading "
             "or texture), not a whole part on the background"
         )
+
+
+def _pixels_of(
+    labels: NDArray[np.int32], stats: NDArray[np.int32], regions: Iterable[int]
+) -> NDArray[np.bool_]:
+    """The pixels of ``regions`` (labels) as a mask over ``labels``."""
+    found = np.zeros(labels.shape, dtype=bool)
+    for j in regions:
+        bx, by = int(stats[j, cv2.CC_STAT_LEFT]), int(stats[j, cv2.CC_STAT_TOP])
+        bw, bh = int(stats[j, cv2.CC_STAT_WIDTH]), int(stats[j, cv2.CC_STAT_HEIGHT])
+        found[by : by + bh, bx : bx + bw] |= labels[by : by + bh, bx : bx + bw] == j
+    return found
 
 
 def _box_within(stats: NDArray[np.int32], j: int, k: int) -> bool:

@@ -403,6 +403,7 @@ def _surround_share(
     k: int,
     model: tuple[NDArray[np.float64], NDArray[np.float64], float],
     enough: float | None = None,
+    lit: NDArray[np.bool_] | None = None,
 ) -> float | None:
     """The share of the ring ``SURROUND_BAND`` px outside region ``k``'s outline (its
     holes' outlines too) whose grey level in ``picture`` is the background's: within the
@@ -417,6 +418,9 @@ def _surround_share(
     fit's tolerance alone is a lower bound of the share: when that bound reaches
     ``enough`` it is returned, and the region's contrast (a median over its pixels, the
     larger part of the work) is not read.
+
+    ``lit``: pixels (a mask over ``labels``) that are the background under less light
+    whatever their grey (a shadow split off a part, :mod:`._shadow`): background.
     """
     (y0, x0), region, rows, cols = _surround_ring(labels, stats, k)
     if rows.size == 0:
@@ -428,6 +432,8 @@ def _surround_share(
     off = np.abs(
         window[rows, cols].astype(np.float64) - _surface_at(coef, size, rows + y0, cols + x0)
     )
+    if lit is not None:
+        off[lit[rows + y0, cols + x0]] = 0.0
     if enough is not None:
         least = float(np.count_nonzero(off <= tolerance)) / float(rows.size)
         if least >= enough:
