@@ -24,7 +24,7 @@ SUPERSAMPLE = 4
 
 @dataclass(frozen=True)
 class ShadowPart:
-    shape: str  # "rect", "L", "triangle", "bore"
+    shape: str  # "rect", "L", "triangle", "bore", "disc"
     size_px: int  # its extent across (px)
     centre: tuple[float, float]  # (x, y) px
     angle_deg: float
@@ -69,6 +69,9 @@ def polygons(part: ShadowPart) -> tuple[NDArray[np.float64], list[NDArray[np.flo
         )
     elif part.shape == "triangle":
         outer = np.array([[-0.5, 0.35], [0.5, 0.35], [-0.1, -0.45]]) * s
+    elif part.shape == "disc":
+        t = np.linspace(0.0, 2.0 * np.pi, 128, endpoint=False)
+        outer = np.column_stack((np.cos(t), np.sin(t))) * 0.5 * s
     elif part.shape == "bore":
         outer = np.array([[-0.5, -0.35], [0.5, -0.35], [0.5, 0.35], [-0.5, 0.35]]) * s
         t = np.linspace(0.0, 2.0 * np.pi, 48, endpoint=False)

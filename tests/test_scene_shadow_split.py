@@ -27,6 +27,7 @@ from tests.shadow_scenes import (
     ShadowPart,
     ShadowScene,
     box_iou,
+    cover,
     encode,
     polygons,
     true_bbox,
@@ -234,3 +235,31 @@ def test_no_offset_beyond_the_parts_inscribed_radius() -> None:
     patch = np.zeros_like(body)
     patch[20:80, 78:90] = True
     assert not _cast_by(body, patch).any()
+
+
+def test_two_touching_parts_with_their_shadows_are_touching_parts() -> None:
+    """Two plates of near colours touching, in one region with their shadows: the
+    shadows are split off, the plates stay together and are refused as touching parts,
+    never grasped as one, and neither is listed as a shadow (a guard: the split must not
+    take a part for the other's shadow)."""
+    left = ShadowPart("rect", 200, (300.0, 300.0), 0.0, (200.0, 60.0, 30.0))
+    right = ShadowPart("rect", 160, (480.0, 300.0), 59.0, (170.0, 80.0, 50.0))
+    scene = ShadowScene(
+        parts=(left, right),
+        table=WOOD,
+        shadow_offset=(10.0, 10.0),
+        shadow_light=0.35,
+        penumbra_px=3.0,
+        noise=2.0,
+        jpeg=90,
+        seed=0,
+    )
+    result = plan_grasp_from_image(encode(scene), GraspParams(objects="all"))
+    assert not any(r.found for r in result.object_results)
+    codes = [r.reason_code for r in result.object_results]
+    assert "parts_touching" in codes
+    shadows = [p for p in result.objects if p.not_a_part is not None and SPLIT in p.not_a_part]
+    assert shadows
+    # A shadow band's box is much a plate's, its area not: each piece a fraction of one.
+    smaller = min(float(cover(scene, part).sum()) for part in (left, right))
+    assert all(p.area < 0.5 * smaller for p in shadows)

@@ -32,7 +32,10 @@ neutral by more than ``SHADOW_CONTRAST`` tolerances (as for the shadow rule of
 3. **One offset** (:func:`_cast_by`): a flat part's shadow is its own outline moved
    away from the lamp. What lies beside the part that one offset of it explains is its
    shadow; the rest is the part's (its own shading, across from its shadow).
-4. **The part is of its own colour** (its median departure from the background's
+4. **A piece cut off** from the part (the region less the part) is its shadow only
+   when most of it is of a shadow's colour; another (a part touching this one through a
+   narrow neck, cut off with it) is a region of its own.
+5. **The part is of its own colour** (its median departure from the background's
    under its light beyond ``SHADOW_CONTRAST`` tolerances) **and is judged again**: its
    outline, where the table lies beside it (its shadow and the shadow's penumbra left
    out, :func:`_judged_beside`), lies on edges as every region's must (no more of it off
@@ -310,8 +313,13 @@ def _split_shadows(
         # The exact centroid: integer sums.
         centroids[k] = (int(xs.sum()) / xs.size + bx, int(ys.sum()) / ys.size + by)
         evidence[k] = cut
+        # A piece is the shadow when most of it is of a shadow's colour; another (a part
+        # touching this one, cut off with its shadow) is a region of its own, judged as
+        # every region is.
+        shaded_in = np.bincount(cast[shadow > 0], minlength=m)
         for j in range(new, new + m - 1):
-            split[j] = k
+            if 2 * int(shaded_in[j - new + 1]) >= int(stats[j, cv2.CC_STAT_AREA]):
+                split[j] = k
             if int(stats[j, cv2.CC_STAT_AREA]) >= limit:
                 kept.append(j)
                 evidence[j] = _edge_evidence(picture, labels, stats, j, limit, floor, sure)
