@@ -345,7 +345,7 @@ def find_parts(
             stats, centroids = _parts_on_supports(
                 measured, labels, stats, centroids, kept, refused, evidence, limit, floor
             )
-            whole = [k for k in kept if k not in refused]
+            whole = [k for k in kept if k not in refused and k not in cast]  # a shadow: none
             if not whole:
                 k = max(kept, key=lambda j: int(stats[j, cv2.CC_STAT_AREA]))
                 raise NoObjectError(

@@ -76,10 +76,11 @@ from ._regions import (
     _nonzero,
 )
 
-#: The shadow's and the part's masks are opened by a disc of this radius (px) before
-#: they are told apart: the pixels along the part's edge blend its colour with the
-#: shadow's (the optics' blur, a JPEG's 4:2:0 chroma, two pixels wide), and single
-#: pixels of either colour are the sensor's noise, not a shadow or a part.
+#: The part's pixels (those colour does not call shadow) are opened by a disc of this
+#: radius (px) before its body is taken: the pixels along its edge blend its colour with
+#: the shadow's (the optics' blur, a JPEG's 4:2:0 chroma, two pixels wide), and single
+#: pixels of its colour in the shadow are the sensor's noise. The moved outline that
+#: explains a shadow is grown by as much (:func:`_cast_by`).
 BLEND_RADIUS = 2
 #: A shadow's offset from its part is found on a grid of at most this many cells across
 #: the part's window and the shadow's reach (the discrete Fourier transform's cost; a
@@ -94,16 +95,16 @@ def _cast_by(body: NDArray[np.bool_], beside: NDArray[np.bool_]) -> NDArray[np.b
     A flat part under a lamp far from it casts a shadow that is its own outline moved
     away from the lamp (by its height over the lamp's elevation: a translation), its edge
     softened by the penumbra; what lies beside the part that no one offset explains is no
-    shadow it casts (a face of the part's own of the table's hue under less light: the
-    dark brass along a key's bow on a yellow table, across from its real shadow).
+    shadow it casts (a face of the part's own of the table's hue under less light,
+    across from its real shadow).
     The offset is found by cross-correlation (how much of ``beside`` the moved part
     covers, by DFT), up to the farthest ``beside`` pixel's distance from the part and
     at most the radius of the part's largest inscribed disc (a part that lies flat is
     thinner than it is wide, and a lamp higher than 45 degrees casts its shadow no
-    farther than the part is thick); ties
-    go to the shortest offset, then the first in raster order. The masks are read on a
-    grid of ``step`` px (at most ``OFFSET_GRID`` cells across: the cost of the transform),
-    so the offset is known to ``step`` px: near is within ``BLEND_RADIUS + step - 1`` px.
+    farther than the part is thick); ties go to the shortest offset, then the first in
+    raster order. The masks are read on a grid of ``step`` px (at most ``OFFSET_GRID``
+    cells across: the cost of the transform), so the offset is known to ``step`` px:
+    near is within ``BLEND_RADIUS + step - 1`` px of the moved part.
     """
     if not beside.any():
         return beside
