@@ -48,6 +48,7 @@ from ._regions import (
     _holes,
     _inside_samples,
     _mask_rule,
+    _mask_stats,
     _regions,
     _support_holes,
     _surround_ring,
@@ -600,21 +601,9 @@ def _parts_on_supports(
             nested = {int(v) for v in np.unique(window[mask])} - {0}
             new = int(stats.shape[0])
             window[mask] = new
-            rows, cols = np.nonzero(mask)
-            x, y = int(cols.min()), int(rows.min())
-            area = int(rows.size)
-            stats = np.vstack(
-                (
-                    stats,
-                    np.array(
-                        [[x + ox, y + oy, int(cols.max()) - x + 1, int(rows.max()) - y + 1, area]],
-                        np.int32,
-                    ),
-                )
-            )
-            centroids = np.vstack(
-                (centroids, [[float(cols.sum()) / area + ox, float(rows.sum()) / area + oy]])
-            )
+            row, centre = _mask_stats(mask, (ox, oy))
+            stats = np.vstack((stats, row[None, :]))
+            centroids = np.vstack((centroids, [centre]))
             _forget(nested, kept, refused, evidence)
             kept.append(new)
             evidence[new] = (share, edge)

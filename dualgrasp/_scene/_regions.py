@@ -184,6 +184,21 @@ def _fill_holes(
     return nested
 
 
+def _mask_stats(
+    mask: NDArray[np.bool_], origin: tuple[int, int]
+) -> tuple[NDArray[np.int32], tuple[float, float]]:
+    """A region's statistics row (``x, y, w, h, area``, as :func:`_regions` gives) and its
+    centroid (exact: integer sums over the area) from its mask over a window whose corner
+    is ``origin`` ``(x, y)`` in the labels."""
+    rows, cols = _nonzero(np.ascontiguousarray(mask).view(np.uint8))
+    x, y, area = int(cols.min()), int(rows.min()), int(rows.size)
+    row = np.array(
+        [x + origin[0], y + origin[1], int(cols.max()) - x + 1, int(rows.max()) - y + 1, area],
+        np.int32,
+    )
+    return row, (int(cols.sum()) / area + origin[0], int(rows.sum()) / area + origin[1])
+
+
 def _holes(
     labels: NDArray[np.int32], k: int
 ) -> tuple[int, NDArray[np.int32], NDArray[np.int32], NDArray[np.bool_]]:

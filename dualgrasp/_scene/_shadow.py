@@ -73,6 +73,7 @@ from ._regions import (
     _cut_edges,
     _edge_evidence,
     _holes,
+    _mask_stats,
     _nonzero,
 )
 
@@ -293,26 +294,19 @@ def _split_shadows(
         saved = window.copy()
         new = int(stats.shape[0])
         window[beside] = new - 1 + cast[beside]
-        ys, xs = _nonzero((window == k).view(np.uint8))
+        part_row, part_centre = _mask_stats(window == k, (bx, by))
         pieces_stats = cast_stats[1:].astype(np.int32)
         pieces_stats[:, cv2.CC_STAT_LEFT] += bx
         pieces_stats[:, cv2.CC_STAT_TOP] += by
         trial = np.vstack((stats, pieces_stats))
-        trial[k] = (
-            bx + int(xs.min()),
-            by + int(ys.min()),
-            int(xs.max() - xs.min()) + 1,
-            int(ys.max() - ys.min()) + 1,
-            int(xs.size),
-        )
+        trial[k] = part_row
         cut = _judged_beside(picture, labels, trial, k, beside, (by, bx), limit, floor, sure)
         if cut[0] > max(MAX_FLAT_SHARE, evidence[k][0]):
             window[:] = saved
             continue
         stats = trial
         centroids = np.vstack((centroids, cast_centroids[1:] + np.array((bx, by), np.float64)))
-        # The exact centroid: integer sums.
-        centroids[k] = (int(xs.sum()) / xs.size + bx, int(ys.sum()) / ys.size + by)
+        centroids[k] = part_centre
         evidence[k] = cut
         # A piece is the shadow when most of it is of a shadow's colour; another (a part
         # touching this one, cut off with its shadow) is a region of its own, judged as
