@@ -388,9 +388,10 @@ def _plan_part(
         boundary = _part_boundary(scene, part, com, max_points)
         if params.profile == "robust" and not refuse:
             pixels = boundary.points
-            boundary, grey = _subpixel_boundary(boundary, scene.edges, level=scene.level)
+            edges, level = scene.edges_of(part)
+            boundary, grey = _subpixel_boundary(boundary, edges, level=level)
             # What the picture's noise can do to the outline (docs/robust.md).
-            seen = picture_noise(pixels, boundary.points, scene.edges, scene.level, grey)
+            seen = picture_noise(pixels, boundary.points, edges, level, grey)
         return replace(boundary, on_frame=frame_points(boundary.points, scene.roi))
 
     try:

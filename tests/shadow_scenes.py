@@ -13,6 +13,7 @@ A part's true centre of mass is that of its drawn cover. Independent of the libr
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import cv2
@@ -82,6 +83,27 @@ def polygons(part: ShadowPart) -> tuple[NDArray[np.float64], list[NDArray[np.flo
     rot = np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
     centre = np.array(part.centre)
     return outer @ rot.T + centre, [h @ rot.T + centre for h in holes]
+
+
+def distance_to(points: NDArray[np.float64], part: ShadowPart) -> NDArray[np.float64]:
+    """Each point's distance (px) to the drawn part's outline, and the outward normal
+    of the nearest segment, as rows (distance, n_x, n_y)."""
+    outer, holes = polygons(part)
+    out = np.full((len(points), 3), np.inf)
+    for poly, sign in [(outer, 1.0)] + [(h, -1.0) for h in holes]:
+        area = 0.5 * float(
+            np.sum(poly[:, 0] * np.roll(poly[:, 1], -1) - np.roll(poly[:, 0], -1) * poly[:, 1])
+        )
+        for a, b in zip(poly, np.roll(poly, -1, axis=0), strict=True):
+            ab = b - a
+            t = np.clip((points - a) @ ab / float(ab @ ab), 0.0, 1.0)
+            d = np.hypot(*(points - (a + t[:, None] * ab)).T)
+            # The outward normal of a counter-clockwise outer outline (y down: clockwise
+            # on screen) is (dy, -dx); a hole's the other way.
+            n = np.array([ab[1], -ab[0]]) / math.hypot(*ab) * (1.0 if area > 0 else -1.0) * sign
+            closer = d < out[:, 0]
+            out[closer] = np.column_stack((d, np.tile(n, (len(points), 1))))[closer]
+    return out
 
 
 def cover(scene: ShadowScene, part: ShadowPart) -> NDArray[np.float64]:

@@ -825,12 +825,38 @@ def test_mask_below_half_its_range_holds_no_part() -> None:
 # --------------------------------------------------------------------------- true reasons
 
 
-def test_colour_picture_with_a_uniform_grey_conversion_says_so() -> None:
-    cover = render([Placed("l", shapes.l_shape().transformed(0.0, 300.0, (400.0, 300.0)))],
-                   (600, 800), supersample=1)  # fmt: skip
+def test_a_part_of_the_tables_grey_is_found_by_its_colour() -> None:
+    """A red L on green of the same grey level: the grey conversion is uniform, the
+    colour level (``_scene._departure``) finds the L as the one region that is not the
+    table under any light, and it is planned on its own outline."""
+    placed = Placed("l", shapes.l_shape().transformed(0.0, 300.0, (400.0, 300.0)))
+    cover = render([placed], (600, 800), supersample=1)
     colour = np.zeros((600, 800, 3), np.uint8)
     colour[cover > 0] = (0, 0, 200)  # red (BGR) ...
     colour[cover == 0] = (0, 102, 0)  # ... on green of the same grey level
+    assert len(np.unique(dualgrasp.decode_image(encode_png(colour)))) == 1
+    result = plan_grasp_from_image(encode_png(colour))
+    assert result.found and result.object is not None
+    ys, xs = np.nonzero(cover)
+    assert result.object.bbox == (
+        int(xs.min()),
+        int(ys.min()),
+        int(xs.max() - xs.min() + 1),
+        int(ys.max() - ys.min() + 1),
+    )
+    assert result.object.area == int(np.count_nonzero(cover))
+    # A mask of it, as a picture of one grey had to be given before, finds the same part.
+    given = plan_grasp_from_image(encode_png(colour), mask=encode_png(cover))
+    assert given.found and given.object is not None and given.object.bbox == result.object.bbox
+
+
+def test_colour_picture_with_a_uniform_grey_conversion_says_so() -> None:
+    """Where the colour level finds no part either, the reason says what the grey
+    conversion hid: a 20 px square in a 40 px picture lies within the border band the
+    table's colour is read in (16 px), and that colour's tolerance takes it in."""
+    colour = np.zeros((40, 40, 3), np.uint8)
+    colour[:] = (255, 0, 0)  # grey 0.114 * 255 = 29.07 -> 29
+    colour[10:30, 10:30] = (0, 0, 97)  # grey 0.299 * 97 = 29.0 -> 29
     assert len(np.unique(dualgrasp.decode_image(encode_png(colour)))) == 1
     with pytest.raises(dualgrasp.NoObjectError) as err:
         plan_grasp_from_image(encode_png(colour))
@@ -839,8 +865,6 @@ def test_colour_picture_with_a_uniform_grey_conversion_says_so() -> None:
     # a grey picture that is uniform is still said to be uniform
     with pytest.raises(dualgrasp.NoObjectError, match=r"the image is uniform"):
         plan_grasp_from_image(encode_png(np.full((60, 80), 60, np.uint8)))
-    # the mask the reason suggests works
-    assert plan_grasp_from_image(encode_png(colour), mask=encode_png(cover)).found
 
 
 def test_a_fully_transparent_picture_says_so() -> None:

@@ -17,7 +17,6 @@ import math
 import cv2
 import numpy as np
 import pytest
-from numpy.typing import NDArray
 
 from dualgrasp import GraspParams, GraspResult, decode_image, plan_grasp_from_image
 from dualgrasp._scene import find_parts
@@ -28,8 +27,8 @@ from tests.shadow_scenes import (
     ShadowScene,
     box_iou,
     cover,
+    distance_to,
     encode,
-    polygons,
     true_bbox,
     true_center,
 )
@@ -98,27 +97,6 @@ CASES = [
 ]
 
 
-def _distance_to(points: NDArray[np.float64], part: ShadowPart) -> NDArray[np.float64]:
-    """Each point's distance (px) to the drawn part's outline, and the outward normal
-    of the nearest segment, as rows (distance, n_x, n_y)."""
-    outer, holes = polygons(part)
-    out = np.full((len(points), 3), np.inf)
-    for poly, sign in [(outer, 1.0)] + [(h, -1.0) for h in holes]:
-        area = 0.5 * float(
-            np.sum(poly[:, 0] * np.roll(poly[:, 1], -1) - np.roll(poly[:, 0], -1) * poly[:, 1])
-        )
-        for a, b in zip(poly, np.roll(poly, -1, axis=0), strict=True):
-            ab = b - a
-            t = np.clip((points - a) @ ab / float(ab @ ab), 0.0, 1.0)
-            d = np.hypot(*(points - (a + t[:, None] * ab)).T)
-            # The outward normal of a counter-clockwise outer outline (y down: clockwise
-            # on screen) is (dy, -dx); a hole's the other way.
-            n = np.array([ab[1], -ab[0]]) / math.hypot(*ab) * (1.0 if area > 0 else -1.0) * sign
-            closer = d < out[:, 0]
-            out[closer] = np.column_stack((d, np.tile(n, (len(points), 1))))[closer]
-    return out
-
-
 def _grasped(result: GraspResult, scene: ShadowScene) -> int:
     """The index of the returned part whose centre of mass is nearest the drawn one's."""
     cx, cy = true_center(scene, scene.parts[0])
@@ -155,7 +133,7 @@ def test_a_part_and_its_shadow_in_one_region_are_split(
     # On the part's own outline, and in force closure there (the drawn normals about the
     # drawn centre of mass, decided exactly): a grasp that holds the part, not its shadow.
     points = np.array([c.point for c in answer.contacts])
-    near = _distance_to(points, part)
+    near = distance_to(points, part)
     assert np.all(near[:, 0] <= 2.5)  # the blur's and a JPEG's blend: 2 px, and rounding
     inward = -near[:, 1:]
     torque = (points[:, 0] - cx) * inward[:, 1] - (points[:, 1] - cy) * inward[:, 0]

@@ -31,9 +31,15 @@ coloured object of the table's grey). Such a region is listed as no part
 refused only when no region is a part. So is a printed fiducial marker's print
 (``_fiducials``: a region whose outline lies within a decoded ArUco or AprilTag marker).
 
+In a colour picture a second look, the colour level (``_departure``), finds the parts
+that are not the table under any light where one grey threshold and its one polarity
+found none (a dark part beside a light one, a part of the table's grey), judged by the
+same rules.
+
 Modules, in data-flow order: ``_light`` (background surface, noise, the parts' class),
 ``_regions`` (regions, holes, cut edges, edge evidence), ``_colour`` (the surround's
-colour), ``_split`` (touching parts), ``_fiducials`` (printed ArUco and AprilTag
+colour), ``_shadow`` (a part and its cast shadow in one region), ``_departure`` (the
+colour level), ``_split`` (touching parts), ``_fiducials`` (printed ArUco and AprilTag
 markers), ``_belt`` (a belt between rails), ``_find`` (the :class:`Scene`), ``_select``
 (``at``, the largest part, part masks, frame points).
 """

@@ -25,6 +25,7 @@ from ._colour import (
     light_departure,
     shadow_departure,
 )
+from ._departure import _colour_level
 from ._fiducials import _refuse_fiducials
 from ._light import (
     _background_residual,
@@ -103,6 +104,12 @@ class Scene:
         Otsu's threshold split the background's noise (a tiny part in a noisy picture):
         the parts were found in the smoothed picture instead, which is then ``edges``
         (see ``_stand_out``).
+    layers : tuple of (edges, level)
+        The pictures the parts' edges lie in and their levels: the grey level's
+        (``edges``, ``level``) first, then one for each part of the colour level (its
+        departure map and level).
+    layer_of : tuple of int
+        Each part's layer, by ``id`` (0: the grey level's); see :meth:`edges_of`.
     """
 
     parts: tuple[Part, ...]
@@ -115,6 +122,16 @@ class Scene:
     min_area: int
     flattened: bool
     smoothed: bool = False
+    layers: tuple[tuple[NDArray[np.generic], float], ...] = ()
+    layer_of: tuple[int, ...] = ()
+
+    def edges_of(self, part: Part) -> tuple[NDArray[np.generic], float]:
+        """The picture in which ``part``'s edges lie, and their level: ``edges`` at
+        ``level``, or for a part of the colour level (``_departure``) its departure map
+        (``_departure.CODE`` per tolerance) at its own level."""
+        if part.id < len(self.layer_of) and self.layer_of[part.id]:
+            return self.layers[self.layer_of[part.id]]
+        return self.edges, self.level
 
 
 def work_area(roi: Sequence[int] | None, shape: tuple[int, int]) -> tuple[int, int, int, int]:
@@ -234,6 +251,7 @@ def find_parts(
     crop = img[y0 : y0 + h, x0 : x0 + w]
     flattened = smoothed = False
     noise = 0.0
+    uniform: NoObjectError | None = None
     limit = default_min_area(w * h) if min_area is None else int(min_area)
     if mask is not None:
         m = np.asarray(mask)
@@ -251,7 +269,15 @@ def find_parts(
             raise NoObjectError(f"the mask holds no part pixel ({rule}) in the work area")
         regions = _regions(objects, limit)
     else:
-        objects, flat, level, flattened, smoothed, noise = _segment(crop, threshold, invert)
+        try:
+            objects, flat, level, flattened, smoothed, noise = _segment(crop, threshold, invert)
+        except NoObjectError as exc:
+            if colour is None or threshold is not None or invert is not None:
+                raise
+            # Uniform in grey: no region of the grey level, but the colour level may find
+            # a part of another colour of the table's grey (raised unless it does).
+            uniform = exc
+            objects, flat, level = np.zeros(crop.shape, np.bool_), crop, float(crop.flat[0])
         regions = _regions(objects, limit)
         if invert is None and _on_a_belt(regions[1], regions[2], regions[4], limit):
             # The other class is the part: segment again, that polarity given.
@@ -274,6 +300,11 @@ def find_parts(
     n, labels, stats, centroids, kept = regions
     evidence: dict[int, tuple[float, float | None]] = {}
     refused: dict[int, str] = {}
+    veto: NoObjectError | None = uniform
+    tinted: NDArray[np.generic] | None = None
+    models = None
+    cast: dict[int, int] = {}
+    enclosed: set[int] = set()
     sigma = 0.0
     top = float(np.iinfo(img.dtype).max)
     # An edge steps by a few grey levels at least, and in the smoothed picture by more
@@ -300,7 +331,6 @@ def find_parts(
         )
         models = None if tinted is None else background_models(tinted, objects)
         evidence = {k: _edge_evidence(measured, labels, stats, k, limit, floor, sure) for k in kept}
-        cast: dict[int, int] = {}
         if tinted is not None and models is not None:
             # A part and its cast shadow in one region: the shadow split off first, so
             # that every rule judges the part's own outline, and the shadow is none.
@@ -348,8 +378,9 @@ def find_parts(
             )
             whole = [k for k in kept if k not in refused and k not in cast]  # a shadow: none
             if not whole:
+                # Raised unless the colour level finds a part (below): none vetoes it.
                 k = max(kept, key=lambda j: int(stats[j, cv2.CC_STAT_AREA]))
-                raise NoObjectError(
+                veto = NoObjectError(
                     f"no part stands out as a whole from the background: none of the "
                     f"{len(kept)} regions of min_area={limit} px or more lies on edges all "
                     f"round; the outline of the largest ({int(stats[k, cv2.CC_STAT_AREA])} px) "
@@ -360,7 +391,6 @@ def find_parts(
             if smoothed:
                 for k in whole:
                     _fill_specks(labels, stats, centroids, k, limit)
-        enclosed: set[int] = set()
         shadows = {j for j in cast if j in kept}
         for j in shadows:
             x, y = int(stats[cast[j], cv2.CC_STAT_LEFT]), int(stats[cast[j], cv2.CC_STAT_TOP])
@@ -394,6 +424,77 @@ def find_parts(
             # After the fragments: a part lying beside a marker is no fragment of it.
             _refuse_fiducials(img[y0 : y0 + h, x0 : x0 + w], labels, stats, kept, refused, (x0, y0))
         _refuse_touching(labels, stats, kept, refused, limit)
+    layers: list[tuple[NDArray[np.generic], float]] = [(edges, level)]
+    measured_in: dict[int, tuple[float, float | None]] = {}
+    layer: dict[int, int] = {}
+    automatic = mask is None and threshold is None and invert is None and band is None
+    if colour is not None and automatic:
+        # The parts the grey level cannot tell from a shade of the table (``_departure``).
+        if tinted is None:
+            tinted = np.asarray(colour)[y0 : y0 + h, x0 : x0 + w]
+            models = background_models(tinted, objects)
+        if models is not None:
+            work = img[y0 : y0 + h, x0 : x0 + w]
+            tint, colour_models = tinted, models
+
+            # The grey level's rules, on the colour level's regions (labels ``new``; the
+            # grey-level regions ``taken`` into them are theirs): on the background, of
+            # no foreign colour, no piece of an object the grey level refused.
+            def judge(
+                labels: NDArray[np.int32],
+                stats: NDArray[np.int32],
+                new: list[int],
+                taken: set[int],
+            ) -> set[int]:
+                verdict: dict[int, str] = {}
+                lit = _pixels_of(labels, stats, cast) if cast else None
+                _refuse_enclosed(
+                    work,
+                    flat,
+                    objects,
+                    level,
+                    labels,
+                    stats,
+                    list(new),
+                    verdict,
+                    floor,
+                    otsu=int(level) if threshold is None and not (flattened or smoothed) else None,
+                    lit=lit,
+                )
+                _refuse_foreign(tint, colour_models, labels, stats, list(new), verdict)
+                # A piece of an object the grey level refused, as there; what lies on an
+                # object (refused so) is no object of which it could be a piece: that
+                # object may be this one, of a colour the grey level took for the table's.
+                others = {k: why for k, why in refused.items() if k not in taken}
+                listed = [k for k in kept if k in others] + list(new)
+                verdict |= others
+                _refuse_fragments(
+                    labels, stats, listed, verdict, (x0, y0), set(), set(cast) | enclosed
+                )
+                return {k for k in new if k in verdict}
+
+            added = _colour_level(
+                tinted,
+                models[1],
+                labels,
+                stats,
+                centroids,
+                kept,
+                refused,
+                limit,
+                img.shape,
+                (x0, y0),
+                judge,
+            )
+            if added is not None:
+                stats, centroids, found, picture = added
+                for k, (of, at) in found.items():
+                    measured_in[k] = of
+                    layer[k] = len(layers)
+                    layers.append((picture, at))
+                veto = None
+    if veto is not None:
+        raise veto
     if not kept:
         largest = int(stats[1:, cv2.CC_STAT_AREA].max()) if n > 1 else 0
         raise NoObjectError(
@@ -419,6 +520,23 @@ def find_parts(
         bw, bh = int(stats[k, cv2.CC_STAT_WIDTH]), int(stats[k, cv2.CC_STAT_HEIGHT])
         cut = _cut_edges(stats, k, w, h)
         share, edge = evidence.get(k, (0.0, None))
+        if k in measured_in:
+            # Measured in the departure map, in units of its noise.
+            share, contrast = measured_in[k]
+            parts.append(
+                Part(
+                    id=i,
+                    bbox=(bx + x0, by + y0, bw, bh),
+                    area=int(stats[k, cv2.CC_STAT_AREA]),
+                    center_of_mass=(float(centroids[k, 0]) + x0, float(centroids[k, 1]) + y0),
+                    touches_border=bool(cut),
+                    cut_edges=tuple(cut),
+                    not_a_part=refused.get(k),
+                    edge_share=1.0 - share,
+                    edge_contrast=contrast,
+                )
+            )
+            continue
         parts.append(
             Part(
                 id=i,
@@ -443,6 +561,8 @@ def find_parts(
         min_area=limit,
         flattened=flattened,
         smoothed=smoothed,
+        layers=tuple(layers),
+        layer_of=tuple(layer.get(k, 0) for k in kept),
     )
 
 
