@@ -599,12 +599,15 @@ class Part:
         part. Such a region is listed, never planned (``reason_code`` ``not_a_part``).
     edge_share : float or None
         The evidence of its outline: the share of it (0 to 1) that lies on an edge of
-        the picture the parts were segmented in (a given mask's own: 1), ``None`` when
-        not measured (an outline wholly on the frame).
+        the picture the parts were segmented in (a given mask's own: 1; for a part the
+        colour level found, its departure map, shrunk to 1000 px: ``docs/scenes.md``,
+        "The colour level"),
+        ``None`` when not measured (an outline wholly on the frame).
     edge_contrast : float or None
         The step across its outline (the 90th percentile of the outline pixels' steps,
-        grey levels) in units of the picture's noise (its standard deviation); ``None``
-        when not measured or the picture has no noise.
+        grey levels, or tolerances of the departure map) in units of that picture's
+        noise (its standard deviation); ``None`` when not measured or the picture has no
+        noise.
     """
 
     id: int

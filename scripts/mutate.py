@@ -144,6 +144,11 @@ MODULE_TESTS: dict[str, list[str]] = {
     ],
     "dualgrasp/_scene/_split.py": ["tests/test_scene_split.py"],
     "dualgrasp/_scene/_shadow.py": ["tests/test_scene_shadow_split.py"],
+    "dualgrasp/_scene/_departure.py": [
+        "tests/test_scene_colour_level.py",
+        "tests/test_scene_colour.py::grey_object",
+        "tests/test_scene.py::tables_grey",
+    ],
     "dualgrasp/_scene/_colour.py": ["tests/test_scene_colour.py"],
     "dualgrasp/_scene/_fiducials.py": ["tests/test_scene_fiducials.py"],
     "dualgrasp/_keepout.py": ["tests/test_cell.py"],

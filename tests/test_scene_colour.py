@@ -542,17 +542,15 @@ def test_the_backgrounds_tolerance_leaves_a_glare_out() -> None:
 
 
 @pytest.mark.parametrize("seed", [0, 1])
-def test_a_grey_object_darker_than_a_coloured_table_is_no_shadow(
-    seed: int, monkeypatch: pytest.MonkeyPatch
-) -> None:
+def test_a_grey_object_darker_than_a_coloured_table_is_no_shadow(seed: int) -> None:
     """A silver key's shaded rest beside its dark piece: a neutral block a little darker
     than a red table (both of the table's class at the threshold) against a quarter of
     a dark square's surround. A shadow of the red table keeps its chromaticity; a
-    neutral grey at that lightness is no light's doing: foreign, and the square no part
-    of the grey level. On the segment from the table's chroma to neutral, as the rule
-    before read a shadow, it passed. The colour level (``_departure``) then finds the
-    whole object, block and square, as one part: neither is the red table under any
-    light."""
+    neutral grey at that lightness is no light's doing: foreign, and the square no part.
+    On the segment from the table's chroma to neutral, as the rule before read a
+    shadow, it passed. The colour level (``_departure``) sees block and square as one
+    region, but one that holds a region refused for lying against another object: it
+    cannot tell one object of two shades from two objects touching, and adds nothing."""
     red = (70.0, 90.0, 230.0)  # grey 140
     img = np.empty((480, 640, 3))
     img[:] = red
@@ -561,17 +559,10 @@ def test_a_grey_object_darker_than_a_coloured_table_is_no_shadow(
     data = _camera(img, seed, ".jpg")
     grey, colour = decode_picture(data)
     assert colour is not None
-    whole = find_parts(grey, colour=colour)
-    (part,) = whole.parts
-    assert part.not_a_part is None and whole.layer_of == (1,)
-    x, y, w, h = part.bbox
-    assert (
-        abs(x - 200) <= 2 and abs(y - 180) <= 2 and abs(x + w - 480) <= 2 and abs(y + h - 300) <= 2
-    )
-    monkeypatch.setattr("dualgrasp._scene._find._colour_level", lambda *args: None)
     scene = find_parts(grey, colour=colour)
     (square,) = scene.parts
     assert square.not_a_part is not None and "another colour" in square.not_a_part
+    assert scene.layer_of == (0,)
     # The premise: the old rule's segment holds the grey ring (a shadow's chroma there).
     light = background_light(colour, scene.labels > 0)
     assert light is not None

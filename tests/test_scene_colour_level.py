@@ -229,8 +229,9 @@ def test_the_colour_level_is_deterministic() -> None:
 
 
 def test_the_departure_map_is_the_departure_of_each_pixels_colour() -> None:
-    """The map converts a window at once; it is, bit for bit, each pixel's
-    ``light_departure`` (``lab_of`` one pixel at a time) over the tolerance."""
+    """The map converts a window at once and writes the departure out in float32; it
+    is each pixel's ``light_departure`` (``lab_of`` one pixel at a time, float64) over
+    the tolerance, within a millionth of a tolerance."""
     rng = np.random.default_rng(5)
     picture = rng.integers(0, 256, (30, 40, 3)).astype(np.uint8)
     models = background_models(picture, np.zeros((30, 40), np.bool_))
@@ -239,6 +240,221 @@ def test_the_departure_map_is_the_departure_of_each_pixels_colour() -> None:
     rows, cols = np.mgrid[0:30, 0:40]
     each = light_departure(lab_of(picture, rows.ravel(), cols.ravel()), light)
     expected = (each / light.tolerance).reshape(30, 40).astype(np.float32)
-    assert np.array_equal(departure_map(picture, light), expected)
+    assert np.allclose(departure_map(picture, light), expected, rtol=0.0, atol=1e-6)
     wide = (picture.astype(np.uint16) * 257).astype(np.uint16)  # the same colours in 16 bits
     assert np.allclose(departure_map(wide, light), expected, atol=1e-3)
+
+
+def test_a_mark_on_a_part_the_grey_level_cannot_see_lies_on_it() -> None:
+    """A blue plate of the wooden table's grey, a red mark of that grey on it behind a
+    2 px line of the table's colour: the picture is one grey, and the colour level finds
+    two regions. The mark's surround (3 to 8 px out) is the plate, not the table: it is
+    no part; the plate is the one part, the mark's place a hole in it."""
+    img = np.empty((600, 800, 3), np.uint8)
+    img[:] = WOOD  # grey 139, as are the plate and the mark (OpenCV's weights)
+    img[150:450, 200:600] = (220, 155, 77)
+    img[248:352, 348:452] = WOOD
+    img[250:350, 350:450] = (70, 105, 233)
+    ok, buf = cv2.imencode(".png", img)
+    assert ok
+    grey, colour = decode_picture(buf.tobytes())
+    assert int(grey.min()) == int(grey.max()) == 139
+    found = find_parts(grey, colour=colour)
+    (plate,) = found.parts
+    assert plate.not_a_part is None and found.layer_of == (1,)
+    assert plate.bbox == (200, 150, 400, 300)
+    assert plate.area == 400 * 300 - 104 * 104
+
+
+def test_parts_the_grey_level_refused_as_touching_stay_refused() -> None:
+    """Two red discs touching on a wooden table: the grey level refuses their one region
+    as touching parts; the colour level sees the same region, covered by that refused
+    one: the grey level's verdict stands, nothing is grasped as one part."""
+    img = np.empty((600, 800, 3))
+    img[:] = WOOD
+    for cx in (330, 470):
+        cv2.circle(img, (cx, 300), 75, (40.0, 40.0, 200.0), -1, lineType=cv2.LINE_AA)
+    ok, buf = cv2.imencode(".png", np.clip(np.rint(img), 0, 255).astype(np.uint8))
+    assert ok
+    data = buf.tobytes()
+    grey, colour = decode_picture(data)
+    found = find_parts(grey, colour=colour)
+    assert not any(found.layer_of)
+    (pair,) = found.parts
+    assert pair.not_a_part is not None and pair.not_a_part.startswith("touching parts")
+    result = plan_grasp_from_image(data, GraspParams(objects="all"))
+    assert not any(r.found for r in result.object_results)
+
+
+def test_two_parts_of_other_hues_touching_are_not_one_part() -> None:
+    """A red and a green square sharing an edge on a wooden table: to the departure
+    they are one region (neither is the table), a rectangle no shape rule splits. A
+    region of two colours is no colour-level part; the grey level's answer stands, and
+    nothing is grasped as one part."""
+    img = np.empty((480, 640, 3), np.uint8)
+    img[:] = WOOD
+    img[180:300, 190:310] = (70, 105, 233)  # of the table's grey (139)
+    img[180:300, 310:430] = (60, 180, 110)
+    ok, buf = cv2.imencode(".png", img)
+    assert ok
+    data = buf.tobytes()
+    grey, colour = decode_picture(data)
+    found = find_parts(grey, colour=colour)
+    assert not any(found.layer_of)
+    try:
+        result = plan_grasp_from_image(data, GraspParams(objects="all"))
+    except Exception as exc:  # nothing found at all is an answer too
+        assert type(exc).__name__ == "NoObjectError"
+        return
+    for part, answer in zip(result.objects, result.object_results, strict=True):
+        assert not answer.found or part.bbox[2] <= 125  # never the two as one
+
+
+@pytest.mark.parametrize("width", [6, 8, 12])
+def test_a_thin_parts_outline_lies_on_its_edge(width: int) -> None:
+    """A bar a few px wide, of the grey table's grey: the colour level's outline lies at
+    its edge's middle (half its departure, read on its middle line), not 1.5 px out."""
+    bar = ShadowPart("rect", 300, (320.0, 240.0), 25.0, (200.0, 60.0, 200.0))
+    scene = ShadowScene(
+        parts=(bar,), table=GREY, width=640, height=480, shadow_offset=(0.0, 0.0), jpeg=None
+    )
+    img = cv2.imdecode(np.frombuffer(encode(scene), np.uint8), cv2.IMREAD_COLOR)
+    # The drawn rectangle is 0.6 of its size tall: a bar of ``width`` px instead.
+    img[:] = GREY
+    box = ((320.0, 240.0), (300.0, float(width)), 25.0)
+    corners = cv2.boxPoints(box)
+    big = np.zeros((480 * 4, 640 * 4), np.uint8)
+    cv2.fillPoly(big, [np.rint((corners + 0.5) * 4 - 0.5).astype(np.int32)], 255)
+    cover = cv2.resize(big, (640, 480), interpolation=cv2.INTER_AREA).astype(np.float64) / 255
+    magenta = (
+        np.array((200.0, 60.0, 200.0))
+        * 150.0
+        / float(np.array([0.114, 0.587, 0.299]) @ (200.0, 60.0, 200.0))
+    )
+    img = np.array(GREY)[None, None, :] * (1 - cover[..., None]) + magenta * cover[..., None]
+    ok, buf = cv2.imencode(".png", np.clip(np.rint(img), 0, 255).astype(np.uint8))
+    assert ok
+    grey, colour = decode_picture(buf.tobytes())
+    found = find_parts(grey, colour=colour)
+    (part,) = [p for p in found.parts if found.layer_of[p.id]]
+    true_area = float(cover.sum())
+    assert abs(part.area - true_area) <= 0.12 * true_area
+
+
+def test_a_rejected_trial_leaves_the_parts_found_after_it() -> None:
+    """The colour level writes each candidate, has them judged, and takes back the
+    rejected ones: only the pixels a rejected one wrote, not its whole window (where a
+    part found after it, in an L's notch, lies too)."""
+    from dualgrasp._scene._departure import _colour_level
+
+    img = np.empty((480, 640, 3), np.uint8)
+    img[:] = WOOD
+    ell = np.array([[150, 100], [410, 100], [410, 204], [254, 204], [254, 360], [150, 360]])
+    cv2.fillPoly(img, [ell.astype(np.int32)], (70, 105, 233))
+    img[250:300, 300:390] = (220, 155, 77)  # in the L's notch, within its window
+    labels = np.zeros(img.shape[:2], np.int32)
+    stats = np.array([[0, 0, 640, 480, 640 * 480]], np.int32)
+    centroids = np.array([[320.0, 240.0]])
+    models = background_models(img, np.zeros(img.shape[:2], np.bool_))
+    assert models is not None
+    kept: list[int] = []
+    judged: list[list[int]] = []
+
+    def reject_the_first(
+        labels: object, stats: object, new: list[int], taken: set[int]
+    ) -> set[int]:
+        judged.append(list(new))
+        return {new[0]}
+
+    out = _colour_level(
+        img,
+        models[1],
+        labels,
+        stats,
+        centroids,
+        kept,
+        {},
+        154,
+        img.shape,
+        (0, 0),
+        reject_the_first,  # type: ignore[arg-type]
+        set(),
+    )
+    assert out is not None and len(judged[0]) == 2
+    (label,) = kept
+    assert label == judged[0][1]
+    assert int(out[0][label, cv2.CC_STAT_AREA]) == int(np.count_nonzero(labels == label)) > 0
+    assert not np.any(labels == judged[0][0])
+
+
+def test_a_region_refused_within_a_colour_part_is_taken_into_it() -> None:
+    """A grey-level region listed as no part that lies within a colour part (a mark
+    on it, drawn here as a refused region of 400 px inside a 120 px square) is the
+    part's: it leaves the list and its pixels are the part's. One that lies half out
+    of it would stay (a region shared with another, given up where they meet)."""
+    from dualgrasp._scene._departure import _colour_level
+
+    img = np.empty((480, 640, 3), np.uint8)
+    img[:] = WOOD
+    img[180:300, 260:380] = (70, 105, 233)
+    labels = np.zeros(img.shape[:2], np.int32)
+    labels[230:250, 310:330] = 1  # within the square
+    labels[290:310, 100:120] = 2  # on the table, away from it
+    labels[240:260, 375:395] = 3  # across its edge, a quarter of it within
+    stats = np.array(
+        [
+            [0, 0, 640, 480, 640 * 480 - 1200],
+            [310, 230, 20, 20, 400],
+            [100, 290, 20, 20, 400],
+            [375, 240, 20, 20, 400],
+        ],
+        np.int32,
+    )
+    centroids = np.array([[320.0, 240.0], [319.5, 239.5], [109.5, 299.5], [384.5, 249.5]])
+    models = background_models(img, np.zeros(img.shape[:2], np.bool_))
+    assert models is not None
+    kept, refused = [1, 2, 3], {1: "a mark", 2: "a speck of dust", 3: "a shadow line"}
+
+    def accept(labels: object, stats: object, new: list[int], taken: set[int]) -> set[int]:
+        assert taken == {1}
+        return set()
+
+    out = _colour_level(
+        img, models[1], labels, stats, centroids, kept, refused, 154, img.shape, (0, 0),
+        accept,  # type: ignore[arg-type]
+        set(),
+    )  # fmt: skip
+    assert out is not None
+    (label,) = out[2]
+    assert kept == [2, 3, label] and refused == {2: "a speck of dust", 3: "a shadow line"}
+    assert not np.any(labels == 1) and np.all(labels[230:250, 310:330] == label)
+    assert int(out[0][label, cv2.CC_STAT_AREA]) == int(np.count_nonzero(labels == label))
+    # The one across the edge gave up what lies within the square, and is measured again.
+    rest = labels == 3
+    assert np.all(labels[240:260, 375:380] == label) and int(np.count_nonzero(rest)) == 300
+    assert tuple(int(v) for v in out[0][3]) == (380, 240, 15, 20, 300)
+    assert tuple(out[1][3]) == (387.0, 249.5)
+    assert tuple(int(v) for v in out[0][2]) == (100, 290, 20, 20, 400)  # untouched
+
+
+def test_a_large_picture_is_read_shrunk_and_outlined_at_full_size() -> None:
+    """A 2400 x 1800 picture (the map shrunk 3 times): a red L of the green table's grey
+    is found by its colour, its outline found again at full size, within 2 px of the
+    drawn one."""
+    h, w = 1800, 2400
+    ell = np.array([[700, 500], [1500, 500], [1500, 800], [1000, 800], [1000, 1300], [700, 1300]])
+    big = np.zeros((h * 4, w * 4), np.uint8)
+    cv2.fillPoly(big, [(ell * 4).astype(np.int32)], 255)
+    cover = cv2.resize(big, (w, h), interpolation=cv2.INTER_AREA).astype(np.float64) / 255.0
+    green, red = np.array([0.0, 102.0, 0.0]), np.array([0.0, 0.0, 200.0])
+    img = green * (1.0 - cover[..., None]) + red * cover[..., None]
+    ok, buf = cv2.imencode(".png", np.clip(np.rint(img), 0, 255).astype(np.uint8))
+    assert ok
+    grey, colour = decode_picture(buf.tobytes())
+    found = find_parts(grey, colour=colour)
+    (part,) = found.parts
+    assert part.not_a_part is None and found.layer_of == (1,)
+    assert abs(part.area - float(cover.sum())) <= 0.005 * float(cover.sum())
+    x, y, bw, bh = part.bbox
+    assert abs(x - 700) <= 2 and abs(y - 500) <= 2
+    assert abs(x + bw - 1500) <= 2 and abs(y + bh - 1300) <= 2

@@ -12,18 +12,23 @@ real-time robust background subtraction and shadow detection", ICCV Frame-Rate W
 percentile of its border pixels' departures: ``_colour.BACKGROUND_QUANTILE``), is the
 picture this level thresholds, at ``DEPARTURE`` tolerances.
 
-Its regions are judged as the grey level's are, in that picture: a region is a part only
-when its outline lies on edges all round (``_regions._edge_evidence``, at most
-``MAX_FLAT_SHARE`` of it flat), and when what surrounds it is the table (the ring
-``SURROUND_BAND`` px outside within the table's tolerance along at least
-``MIN_SURROUND_SHARE`` of it). It adds a part only where the grey level has none: farther
-than ``APART`` px from every grey-level part. A grey-level region that is no part and lies
-mostly within it (its shadow line, its print, the part itself refused for its shaded
-outline) is taken into it.
+Its regions are judged as the grey level's are: a region is a part only when its outline
+lies on edges all round in that picture (``_regions._edge_evidence``, at most
+``MAX_FLAT_SHARE`` of it flat), and then by the grey level's own rules (on the background,
+of no foreign colour, no fragment: :func:`_colour_level`). It adds a part only where the
+grey level has none: farther than ``APART`` px from every grey-level part, and not where
+one listed grey-level region covers half of it (:func:`_covered`: that object was judged
+in grey, and its verdict stands). A smaller grey-level region that is no part and lies
+mostly within it (its shadow line along an edge, its print) is taken into it; one that
+lies partly within it, or was refused for lying against another object or touching one,
+keeps it out (the departure tells no two colours apart: two parts of other hues
+touching would be one region).
 
 The map is read on the picture shrunk to ``MAP_SIDE`` px (area average: the regions, not
-their pixels); a kept region's outline is then found again at full resolution in its own
-window.
+their pixels; the edge evidence is measured there); a kept region's outline is then found
+again at full resolution in its own window. A part narrower than about three of the
+map's pixels (3 px at 1000 px, 12 px on a 12 MP picture) is opened away there: it is the
+grey level's alone.
 """
 
 from __future__ import annotations
@@ -35,12 +40,15 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from ._colour import SHADOW_CONTRAST, BackgroundLight, light_departure
+from ._colour import (
+    SHADOW_CONTRAST,
+    SURFACE_QUANTILE,
+    BackgroundLight,
+    _light_model,
+)
 from ._regions import (
     EDGE_BAND,
     MAX_FLAT_SHARE,
-    MIN_SURROUND_SHARE,
-    SURROUND_BAND,
     _edge_evidence,
     _mask_stats,
 )
@@ -50,7 +58,8 @@ from ._regions import (
 #: pixels): as ``_colour.SHADOW_CONTRAST`` tells a colour from the table's.
 DEPARTURE = SHADOW_CONTRAST
 #: The long side (px) of the picture the map is read in: the regions, not their pixels;
-#: on a 12 MP picture (shrunk 4 times) a part of ``MIN_AREA_MAX_PX`` (1024 px) keeps 64.
+#: on a 12 MP picture (shrunk 4 times) a compact part of ``MIN_AREA_MAX_PX`` (1024 px)
+#: keeps 64 of its pixels.
 MAP_SIDE = 1000
 #: A colour-level part lies farther than this (px) from every grey-level part: nearer,
 #: it is that part's rim, halo or print.
@@ -80,13 +89,38 @@ def departure_map(colour: NDArray[np.generic], light: BackgroundLight) -> NDArra
     -------
     (h, w) float32 array
     """
-    h, w = colour.shape[:2]
+    return _departure_of(_lab(colour), light, colour.shape[:2])
+
+
+def _departure_of(
+    lab: NDArray[np.float32], light: BackgroundLight, shape: tuple[int, ...]
+) -> NDArray[np.float32]:
+    """:func:`departure_map` of pixels already in L*a*b* (``(h * w, 3)``):
+    ``_colour.light_departure`` over the tolerance, written out in float32 for a whole
+    picture (within a millionth of a tolerance of it)."""
+    q = light.chromaticity.astype(np.float32)
+    big, a, b = lab[:, 0], lab[:, 1], lab[:, 2]
+    scale = big + np.float32(16.0)
+    off = cv2.magnitude(a - q[0] * scale, b - q[1] * scale).ravel()
+    brighter = big > np.float32(light.lightness)
+    if bool(brighter.any()):
+        # A glare: towards neutral from the table's chroma at its own lightness.
+        ref = q * np.float32(light.lightness + 16.0)
+        length2 = float(ref @ ref)
+        ab = lab[brighter, 1:]
+        t = np.clip(ab @ ref / np.float32(length2), 0.0, 1.0) if length2 > 0.0 else 0.0
+        glare = cv2.magnitude(ab[:, 0] - t * ref[0], ab[:, 1] - t * ref[1]).ravel()
+        off[brighter] = np.minimum(off[brighter], glare)
+    out: NDArray[np.float32] = (off / np.float32(light.tolerance)).reshape(shape[0], shape[1])
+    return out
+
+
+def _lab(colour: NDArray[np.generic]) -> NDArray[np.float32]:
+    """CIE L*a*b* of every pixel, ``(h * w, 3)``: as ``_colour.lab_of`` converts pixels,
+    the whole window at once (float32, as OpenCV gives it)."""
     top = 255.0 if colour.dtype == np.uint8 else 65535.0
-    # As ``_colour.lab_of`` converts pixels, the whole window at once.
     pixels = np.asarray(colour, dtype=np.float32) / np.float32(top)
-    lab = cv2.cvtColor(pixels, cv2.COLOR_BGR2Lab).reshape(-1, 3).astype(np.float64)
-    out = light_departure(lab, light) / light.tolerance
-    return out.reshape(h, w).astype(np.float32)
+    return np.asarray(cv2.cvtColor(pixels, cv2.COLOR_BGR2Lab), np.float32).reshape(-1, 3)
 
 
 def _coded(departure: NDArray[np.float32]) -> NDArray[np.uint16]:
@@ -110,10 +144,11 @@ def _judged(
     stats: NDArray[np.int32],
     k: int,
     limit: int,
-    band: tuple[int, int],
 ) -> tuple[float, float] | None:
     """Region ``k``'s edge evidence (the share of its outline off the edges, its edge
-    step in tolerances) when it lies on edges all round and on the table, else ``None``."""
+    step in tolerances) when it lies on edges all round, else ``None``. (What surrounds
+    it is judged by the grey level's rules, in :func:`_colour_level`: the foreign-colour
+    rule is the table's colour under any light too, and stricter.)"""
     share, edge = _edge_evidence(
         _coded(departure),
         labels,
@@ -126,15 +161,6 @@ def _judged(
         DEPARTURE * CODE,
     )
     if edge is None or share > MAX_FLAT_SHARE:
-        return None
-    x, y, w, h = (int(v) for v in stats[k, :4])
-    pad = band[1] + 1
-    y0, x0 = max(y - pad, 0), max(x - pad, 0)
-    window = (labels[y0 : y + h + pad, x0 : x + w + pad] == k).view(np.uint8)
-    near, far = (np.ones((2 * r + 1, 2 * r + 1), np.uint8) for r in band)
-    ring = cv2.subtract(cv2.dilate(window, far), cv2.dilate(window, near)).view(np.bool_)
-    values = departure[y0 : y + h + pad, x0 : x + w + pad][ring]
-    if values.size == 0 or float(np.mean(values <= 1.0)) < MIN_SURROUND_SHARE:
         return None
     return share, edge / CODE
 
@@ -164,12 +190,14 @@ def colour_parts(
 
     Returns
     -------
-    list of ((mask, window, departure), (flat share, edge contrast))
-        Each region past ``DEPARTURE`` that lies on edges all round and on the table,
-        fully in view (a region at the work area's edge is left to the grey level, which
-        says what the frame cuts), its holes of fewer than ``limit`` px filled: its mask
-        over the window ``(x0, y0, x1, y1)`` of the work area and the departure map
-        there.
+    list of ((mask, window, departure, level), (flat share, edge contrast))
+        Each region past ``DEPARTURE`` that lies on edges all round, fully in view (a
+        region at the work area's edge is left to the grey level, which says what the
+        frame cuts), its holes of fewer than ``limit`` px filled: its mask over the
+        window ``(x0, y0, x1, y1)`` of the work area, the departure map there and the
+        level its outline lies at (tolerances); and its edge evidence on the shrunk map
+        (the share of its outline off the edges, its edge step in units of that map's
+        noise: the standard deviation of the table's departures there).
     """
     h, w = colour.shape[:2]
     s = max(1, math.ceil(max(h, w) / MAP_SIDE))
@@ -178,11 +206,13 @@ def colour_parts(
         (max(1, w // s), max(1, h // s)),
         interpolation=cv2.INTER_AREA,
     )
-    departure = departure_map(small, light)
+    lab = _lab(small)
+    departure = _departure_of(lab, light, small.shape)
     n, labels, stats = _regions_of(departure)
+    # Not shrunk, the map is the picture's own: its windows are read from it.
+    whole = (lab.reshape((*small.shape[:2], 3)), departure) if s == 1 else None
     hs, ws = departure.shape
     small_limit = max(1, limit // (s * s))
-    band = (max(1, SURROUND_BAND[0] // s), max(2, -(-SURROUND_BAND[1] // s)))
     table = departure[departure <= 1.0]
     noise = float(np.std(table)) if table.size > 1 else 0.0
     found = []
@@ -190,10 +220,10 @@ def colour_parts(
         x, y, bw, bh, area = (int(v) for v in stats[k])
         if area < small_limit or x == 0 or y == 0 or x + bw == ws or y + bh == hs:
             continue
-        evidence = _judged(departure, labels, stats, k, small_limit, band)
+        evidence = _judged(departure, labels, stats, k, small_limit)
         if evidence is None:
             continue
-        part = _at_full_resolution(colour, light, labels, stats, k, s, limit)
+        part = _at_full_resolution(colour, light, labels, stats, k, s, limit, whole)
         if part is not None:
             share, edge = evidence
             found.append((part, (share, edge / noise if noise > 0.0 else None)))
@@ -208,9 +238,12 @@ def _at_full_resolution(
     k: int,
     s: int,
     limit: int,
+    whole: tuple[NDArray[np.float32], NDArray[np.float32]] | None = None,
 ) -> ColourPart | None:
     """Region ``k`` of the shrunk map found again in the picture itself: the region past
-    ``DEPARTURE`` in its window that overlaps it most, its specks' holes filled."""
+    ``DEPARTURE`` in its window that overlaps it most, its specks' holes filled.
+    ``whole``: the picture's L*a*b* (h, w, 3) and departure map when the map was not
+    shrunk (``s`` 1), read instead of converting the window again."""
     h, w = colour.shape[:2]
     x, y, bw, bh = (int(v) for v in stats[k, :4])
     # The map's pixel is s px: its region's outline may lie a few of them off.
@@ -219,10 +252,13 @@ def _at_full_resolution(
     x1, y1 = min((x + bw) * s + pad, w), min((y + bh) * s + pad, h)
     # Averaged over s x s px as the map was (the scanner's halftone, the sensor's noise):
     # the same region, its outline at full resolution.
-    seen = colour[y0:y1, x0:x1]
-    if s > 1:
-        seen = cv2.blur(np.asarray(seen, dtype=seen.dtype.type), (s, s))
-    departure = departure_map(seen, light)
+    if whole is not None:
+        lab = whole[0][y0:y1, x0:x1]
+        departure = whole[1][y0:y1, x0:x1]
+    else:
+        seen = cv2.blur(np.asarray(colour[y0:y1, x0:x1], dtype=colour.dtype.type), (s, s))
+        lab = _lab(seen).reshape((y1 - y0, x1 - x0, 3))
+        departure = _departure_of(lab.reshape(-1, 3), light, lab.shape)
     n, window, wstats = _regions_of(departure)
     if n < 2:
         return None
@@ -247,10 +283,18 @@ def _at_full_resolution(
     # beyond its edge's blur (``EDGE_QUANTILE``: its weaker stretches too), not below
     # DEPARTURE. At DEPARTURE itself a part far from the table's colour would take in
     # the outer foot of its blurred edge, 2 to 3 px.
-    near = 2 * EDGE_BAND[1] + 1
-    core = cv2.erode(region.view(np.uint8), np.ones((near, near), np.uint8)).view(np.bool_)
-    inner = departure[core] if bool(core.any()) else departure[region]
-    level = max(DEPARTURE, 0.5 * float(np.percentile(inner, EDGE_QUANTILE)))
+    # Beyond the blur: EDGE_BAND[1] px inside, or in a part narrower than twice that its
+    # inner half (its middle line at least).
+    depth = cv2.distanceTransform(region.view(np.uint8), cv2.DIST_L2, 3)
+    core = depth >= min(float(EDGE_BAND[1]), 0.5 * float(depth.max()))
+    # One colour under its own light, as the table is (its SURFACE_QUANTILE-th percentile
+    # departure from its median colour within DEPARTURE of the table's tolerances): the
+    # departure tells no two colours apart from the table, and a region of two is two
+    # parts of other hues touching, or a printed part: the grey level's to judge.
+    own = _light_model(lab[core].astype(np.float64), SURFACE_QUANTILE)
+    if own.tolerance > DEPARTURE * light.tolerance:
+        return None
+    level = max(DEPARTURE, 0.5 * float(np.percentile(departure[core], EDGE_QUANTILE)))
     if level > DEPARTURE:
         m, sub, sstats, _ = cv2.connectedComponentsWithStats(
             ((departure > level) & region).view(np.uint8), connectivity=8
@@ -284,6 +328,7 @@ def _colour_level(
     shape: tuple[int, ...],
     origin: tuple[int, int],
     judge: Callable[[NDArray[np.int32], NDArray[np.int32], list[int], set[int]], set[int]],
+    against: set[int],
 ) -> (
     tuple[
         NDArray[np.int32],
@@ -316,6 +361,11 @@ def _colour_level(
         return None
     n = int(labels.max()) + 1
     grey = [k for k in kept if k < n]
+    # Worked on copies: the caller's stand when nothing is added. ``first``: each
+    # grey-level region's row before any pixel is taken from it.
+    first, first_centres = stats, centroids
+    stats, centroids = stats.copy(), centroids.copy()
+    touched: set[int] = set()
     grey_parts = [k for k in grey if k not in refused]
     trials: list[
         tuple[
@@ -347,14 +397,23 @@ def _colour_level(
             for j in sorted(inside)
             if 2 * int(np.count_nonzero(window[region] == j)) >= int(stats[j, cv2.CC_STAT_AREA])
         ]
-        region = region & ~np.isin(window, sorted(inside - set(taken)))
-        if int(np.count_nonzero(region)) < limit:
+        if against.intersection(inside):
+            # It holds a region the grey level refused for lying against another object
+            # or touching one: the colour level cannot tell two colours apart from the
+            # table (two parts of other hues, touching, would be one region).
             continue
+        if int(window[region].max(initial=0)) >= n:
+            continue  # one found before it (their windows met at full resolution)
+        # A region that stays listed and shares pixels with it (its shadow beside it,
+        # or the grey level's part and shadow in one region) gives them up: the colour
+        # level's outline is the part's, the rest stays that region's.
+        shrunk = sorted(inside - set(taken))
         label = n + len(trials)
         trials.append(
             (label, box, window.copy(), taken, evidence, (wx0, wy0, wx1, wy1), departure, level)
         )
         window[region] = label
+        touched.update(shrunk)
         row, centre = _mask_stats(region, (wx0, wy0))
         rows.append(row)
         centres.append(centre)
@@ -370,7 +429,9 @@ def _colour_level(
         trials
     ):
         if label in rejected:
-            labels[box] = saved  # in reverse order: each window as before its own write
+            window = labels[box]
+            wrote = window == label
+            window[wrote] = saved[wrote]  # what it covered, as the grey level left it
             continue
         for j in taken:
             jx, jy = int(stats[j, cv2.CC_STAT_LEFT]), int(stats[j, cv2.CC_STAT_TOP])
@@ -386,6 +447,10 @@ def _colour_level(
         np.maximum(into, _coded(departure), out=into)
     if not measured:
         return None
+    for j in touched:
+        # Its pixels are what the kept parts left of it: measured again, or, all given
+        # back, the row it had.
+        _restat(labels, stats, centroids, j, first[j], first_centres[j])
     return stats, centroids, measured, picture
 
 
@@ -422,3 +487,28 @@ def _covered(
         ):
             return True
     return False
+
+
+def _restat(
+    labels: NDArray[np.int32],
+    stats: NDArray[np.int32],
+    centroids: NDArray[np.float64],
+    j: int,
+    box: NDArray[np.int32],
+    centre: NDArray[np.float64],
+) -> None:
+    """Region ``j``'s box, area and centroid again from its pixels (in place), after the
+    colour level took some of them: its pixels lie within ``box``, the stats row it had
+    before (``x, y, w, h, area``); with all of them there, that row and ``centre``."""
+    x, y, w, h = (int(v) for v in box[:4])
+    own = labels[y : y + h, x : x + w] == j
+    count = int(np.count_nonzero(own))
+    if count == int(box[cv2.CC_STAT_AREA]):
+        stats[j], centroids[j] = box, centre
+        return
+    if count == 0:
+        stats[j] = (x, y, 0, 0, 0)
+        return
+    row, (cx, cy) = _mask_stats(own, (x, y))
+    stats[j] = row
+    centroids[j] = (cx, cy)

@@ -305,6 +305,8 @@ def find_parts(
     models = None
     cast: dict[int, int] = {}
     enclosed: set[int] = set()
+    # Refused for lying against another object (of a foreign colour) or touching one.
+    against: set[int] = set()
     sigma = 0.0
     top = float(np.iinfo(img.dtype).max)
     # An edge steps by a few grey levels at least, and in the smoothed picture by more
@@ -418,12 +420,16 @@ def find_parts(
                 lit=_pixels_of(labels, stats, cast) if cast else None,
             )
             if tinted is not None:
+                before = set(refused)
                 shadows |= _refuse_foreign(tinted, models, labels, stats, kept, refused)
+                against |= set(refused) - before - shadows
         _refuse_fragments(labels, stats, kept, refused, (x0, y0), enclosed, shadows)
         if mask is None:
             # After the fragments: a part lying beside a marker is no fragment of it.
             _refuse_fiducials(img[y0 : y0 + h, x0 : x0 + w], labels, stats, kept, refused, (x0, y0))
+        before = set(refused)
         _refuse_touching(labels, stats, kept, refused, limit)
+        against |= set(refused) - before
     layers: list[tuple[NDArray[np.generic], float]] = [(edges, level)]
     measured_in: dict[int, tuple[float, float | None]] = {}
     layer: dict[int, int] = {}
@@ -436,6 +442,24 @@ def find_parts(
         if models is not None:
             work = img[y0 : y0 + h, x0 : x0 + w]
             tint, colour_models = tinted, models
+
+            def beside(new: list[int]) -> set[int]:
+                """The regions refused for lying on an object that lie, most of their
+                pixels, within ``SURROUND_BAND[1]`` px of a colour-level region: they lay
+                on it (its shadow line, its rim), and it is no fragment of them."""
+                if not enclosed:
+                    return set()
+                reach = 2 * SURROUND_BAND[1] + 1
+                near = cv2.dilate(
+                    np.isin(labels, new).view(np.uint8), np.ones((reach, reach), np.uint8)
+                ).view(np.bool_)
+                lying = set()
+                for j in enclosed:
+                    jx, jy, jw, jh, area = (int(v) for v in stats[j])
+                    own = labels[jy : jy + jh, jx : jx + jw] == j
+                    if 2 * int(np.count_nonzero(near[jy : jy + jh, jx : jx + jw][own])) >= area:
+                        lying.add(j)
+                return lying
 
             # The grey level's rules, on the colour level's regions (labels ``new``; the
             # grey-level regions ``taken`` into them are theirs): on the background, of
@@ -462,6 +486,9 @@ def find_parts(
                     lit=lit,
                 )
                 _refuse_foreign(tint, colour_models, labels, stats, list(new), verdict)
+                _refuse_touching(
+                    labels, stats, [k for k in new if k not in verdict], verdict, limit
+                )
                 # A piece of an object the grey level refused, as there; what lies on an
                 # object (refused so) is no object of which it could be a piece: that
                 # object may be this one, of a colour the grey level took for the table's.
@@ -469,7 +496,7 @@ def find_parts(
                 listed = [k for k in kept if k in others] + list(new)
                 verdict |= others
                 _refuse_fragments(
-                    labels, stats, listed, verdict, (x0, y0), set(), set(cast) | enclosed
+                    labels, stats, listed, verdict, (x0, y0), set(), set(cast) | beside(new)
                 )
                 return {k for k in new if k in verdict}
 
@@ -485,6 +512,7 @@ def find_parts(
                 img.shape,
                 (x0, y0),
                 judge,
+                against,
             )
             if added is not None:
                 stats, centroids, found, picture = added
