@@ -548,23 +548,12 @@ def find_parts(
         bw, bh = int(stats[k, cv2.CC_STAT_WIDTH]), int(stats[k, cv2.CC_STAT_HEIGHT])
         cut = _cut_edges(stats, k, w, h)
         share, edge = evidence.get(k, (0.0, None))
+        edge_share = None if edge is None else 1.0 - share
+        contrast = None if edge is None or sigma <= 0.0 else edge / sigma
         if k in measured_in:
             # Measured in the departure map, in units of its noise.
-            share, contrast = measured_in[k]
-            parts.append(
-                Part(
-                    id=i,
-                    bbox=(bx + x0, by + y0, bw, bh),
-                    area=int(stats[k, cv2.CC_STAT_AREA]),
-                    center_of_mass=(float(centroids[k, 0]) + x0, float(centroids[k, 1]) + y0),
-                    touches_border=bool(cut),
-                    cut_edges=tuple(cut),
-                    not_a_part=refused.get(k),
-                    edge_share=1.0 - share,
-                    edge_contrast=contrast,
-                )
-            )
-            continue
+            flat_share, contrast = measured_in[k]
+            edge_share = 1.0 - flat_share
         parts.append(
             Part(
                 id=i,
@@ -574,8 +563,8 @@ def find_parts(
                 touches_border=bool(cut),
                 cut_edges=tuple(cut),
                 not_a_part=refused.get(k),
-                edge_share=None if edge is None else 1.0 - share,
-                edge_contrast=None if edge is None or sigma <= 0.0 else edge / sigma,
+                edge_share=edge_share,
+                edge_contrast=contrast,
             )
         )
     return Scene(
