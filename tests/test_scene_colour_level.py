@@ -18,6 +18,7 @@ import math
 import cv2
 import numpy as np
 import pytest
+from numpy.typing import NDArray
 
 from dualgrasp import GraspParams, GraspResult, decode_image, plan_grasp_from_image
 from dualgrasp._image import decode_picture
@@ -458,3 +459,43 @@ def test_a_large_picture_is_read_shrunk_and_outlined_at_full_size() -> None:
     x, y, bw, bh = part.bbox
     assert abs(x - 700) <= 2 and abs(y - 500) <= 2
     assert abs(x + bw - 1500) <= 2 and abs(y + bh - 1300) <= 2
+
+
+@pytest.mark.parametrize(("bar", "size"), [(8, None), (16, None), (30, 40)])
+def test_a_part_of_another_hue_touching_is_never_taken_in(bar: int, size: int | None) -> None:
+    """A disc on a grey table with a part of a hue a quarter turn away touching it (a
+    bar a few px wide, too thin for a core of its own, or a small block), all of the
+    table's grey: the region is of two colours, no colour-level part; nothing reaching
+    over both is ever listed as a part."""
+    h, w, k = 480, 640, 4
+    table = np.array(GREY)
+    # Two hues a quarter turn apart, both of the table's grey: colours along the plane
+    # of constant grey (OpenCV's weights) through the table's.
+    weights = np.array([0.114, 0.587, 0.299])
+    u = np.array([1.0, 0.0, -0.114 / 0.299])
+    u /= np.linalg.norm(u)
+    v = np.cross(weights / np.linalg.norm(weights), u)
+
+    def of_the_tables_grey(turn: float) -> NDArray[np.float64]:
+        out: NDArray[np.float64] = table + 60.0 * (math.cos(turn) * u + math.sin(turn) * v)
+        return out
+
+    big = np.ones((h * k, w * k, 3)) * table
+    cv2.circle(big, (300 * k, 240 * k), 45 * k, of_the_tables_grey(0.0).tolist(), -1)
+    along = 80 if size is None else size
+    big[(240 - bar // 2) * k : (240 + bar - bar // 2) * k, 345 * k : (345 + along) * k] = (
+        of_the_tables_grey(math.pi / 2.0)
+    )
+    img = cv2.GaussianBlur(cv2.resize(big, (w, h), interpolation=cv2.INTER_AREA), (0, 0), 1.0)
+    img += np.random.default_rng(3).normal(0.0, 2.0, img.shape)
+    ok, buf = cv2.imencode(".png", np.clip(np.rint(img), 0, 255).astype(np.uint8))
+    assert ok
+    grey, colour = decode_picture(buf.tobytes())
+    try:
+        found = find_parts(grey, colour=colour)
+    except Exception as exc:  # nothing found is an answer
+        assert type(exc).__name__ == "NoObjectError"
+        return
+    for part in found.parts:
+        if part.not_a_part is None:
+            assert part.bbox[0] + part.bbox[2] <= 350  # the disc alone, if anything

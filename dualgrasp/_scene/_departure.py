@@ -287,12 +287,10 @@ def _at_full_resolution(
     # inner half (its middle line at least).
     depth = cv2.distanceTransform(region.view(np.uint8), cv2.DIST_L2, 3)
     core = depth >= min(float(EDGE_BAND[1]), 0.5 * float(depth.max()))
-    # One colour under its own light, as the table is (its SURFACE_QUANTILE-th percentile
-    # departure from its median colour within DEPARTURE of the table's tolerances): the
-    # departure tells no two colours apart from the table, and a region of two is two
-    # parts of other hues touching, or a printed part: the grey level's to judge.
-    own = _light_model(lab[core].astype(np.float64), SURFACE_QUANTILE)
-    if own.tolerance > DEPARTURE * light.tolerance:
+    # One colour under its own light, as the table is: the departure tells no two colours
+    # apart from the table, and a region of two is two parts of other hues touching, or
+    # a printed part: the grey level's to judge.
+    if not _one_colour(region, lab, core, DEPARTURE * light.tolerance, limit):
         return None
     level = max(DEPARTURE, 0.5 * float(np.percentile(departure[core], EDGE_QUANTILE)))
     if level > DEPARTURE:
@@ -512,3 +510,34 @@ def _restat(
     row, (cx, cy) = _mask_stats(own, (x, y))
     stats[j] = row
     centroids[j] = (cx, cy)
+
+
+def _one_colour(
+    region: NDArray[np.bool_],
+    lab: NDArray[np.float32],
+    core: NDArray[np.bool_],
+    spread: float,
+    limit: int,
+) -> bool:
+    """Whether ``region`` is of one colour under its own light.
+
+    Its colour is its core's (``_colour._light_model``: the median chromaticity and
+    lightness of ``core``). It is one colour when its core departs from that by at most
+    ``spread`` (Delta E, ``DEPARTURE`` of the table's tolerances) at the
+    ``SURFACE_QUANTILE``-th percentile, and when what departs by more, beyond
+    ``2 * EDGE_BAND[0]`` px of the largest piece of its own colour (its edge's blur
+    into the table), is less than ``limit`` px: a part of another hue touching it, or a
+    bar too thin to have a core, is not."""
+    own = _light_model(lab[core].astype(np.float64), SURFACE_QUANTILE)
+    if own.tolerance > spread:
+        return False
+    off = _departure_of(lab[region], own, (1, -1)).ravel() * np.float32(own.tolerance)
+    same = np.zeros(region.shape, np.uint8)
+    same[region] = off <= np.float32(spread)
+    n, pieces, stats, _ = cv2.connectedComponentsWithStats(same, connectivity=8)
+    if n < 2:
+        return False
+    biggest = (pieces == 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))).view(np.uint8)
+    reach = 4 * EDGE_BAND[0] + 1
+    grown = cv2.dilate(biggest, np.ones((reach, reach), np.uint8)).view(np.bool_)
+    return int(np.count_nonzero(region & ~grown)) < limit
