@@ -32,19 +32,12 @@ import numpy as np
 from dualgrasp._image import decode_picture
 from dualgrasp._scene import default_min_area
 from dualgrasp._scene._colour import background_models, lab_of, light_departure
+from tests.shadow_scenes import box_iou
 
 #: The pictures are shrunk to this long side (px): the regions, not their pixels.
 LONG_SIDE = 1000
 #: A region matches a truth part at this box IoU (as ``score_photos.py`` matches).
 MATCH_IOU = 0.7
-
-
-def box_iou(a: tuple[int, int, int, int], b: tuple[int, int, int, int]) -> float:
-    """Intersection over union of two ``(x, y, w, h)`` boxes."""
-    ix = max(0, min(a[0] + a[2], b[0] + b[2]) - max(a[0], b[0]))
-    iy = max(0, min(a[1] + a[3], b[1] + b[3]) - max(a[1], b[1]))
-    inter = ix * iy
-    return inter / float(a[2] * a[3] + b[2] * b[3] - inter)
 
 
 def departure_regions(data: bytes, k: float) -> list[tuple[int, int, int, int]] | None:

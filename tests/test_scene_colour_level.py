@@ -315,13 +315,6 @@ def test_two_parts_of_other_hues_touching_are_not_one_part() -> None:
 def test_a_thin_parts_outline_lies_on_its_edge(width: int) -> None:
     """A bar a few px wide, of the grey table's grey: the colour level's outline lies at
     its edge's middle (half its departure, read on its middle line), not 1.5 px out."""
-    bar = ShadowPart("rect", 300, (320.0, 240.0), 25.0, (200.0, 60.0, 200.0))
-    scene = ShadowScene(
-        parts=(bar,), table=GREY, width=640, height=480, shadow_offset=(0.0, 0.0), jpeg=None
-    )
-    img = cv2.imdecode(np.frombuffer(encode(scene), np.uint8), cv2.IMREAD_COLOR)
-    # The drawn rectangle is 0.6 of its size tall: a bar of ``width`` px instead.
-    img[:] = GREY
     box = ((320.0, 240.0), (300.0, float(width)), 25.0)
     corners = cv2.boxPoints(box)
     big = np.zeros((480 * 4, 640 * 4), np.uint8)

@@ -50,6 +50,7 @@ from ._regions import (
     EDGE_BAND,
     MAX_FLAT_SHARE,
     _edge_evidence,
+    _holes,
     _mask_stats,
 )
 
@@ -278,13 +279,8 @@ def _at_full_resolution(
         or (wy + wh == y1 - y0 and y1 < h)
     ):
         return None  # larger at full resolution than its window: not the region shrunk
-    # Its outline where its edge is half-way from the table to the part (as Otsu's
-    # threshold lies between two grey levels): at half the part's own departure inside,
-    # beyond its edge's blur (``EDGE_QUANTILE``: its weaker stretches too), not below
-    # DEPARTURE. At DEPARTURE itself a part far from the table's colour would take in
-    # the outer foot of its blurred edge, 2 to 3 px.
-    # Beyond the blur: EDGE_BAND[1] px inside, or in a part narrower than twice that its
-    # inner half (its middle line at least).
+    # Its core, beyond its edge's blur: EDGE_BAND[1] px inside, or in a part narrower
+    # than twice that its inner half (its middle line at least).
     depth = cv2.distanceTransform(region.view(np.uint8), cv2.DIST_L2, 3)
     core = depth >= min(float(EDGE_BAND[1]), 0.5 * float(depth.max()))
     # One colour under its own light, as the table is: the departure tells no two colours
@@ -292,6 +288,11 @@ def _at_full_resolution(
     # a printed part: the grey level's to judge.
     if not _one_colour(region, lab, core, DEPARTURE * light.tolerance, limit):
         return None
+    # Its outline where its edge is half-way from the table to the part (as Otsu's
+    # threshold lies between two grey levels): at half the core's departure
+    # (``EDGE_QUANTILE``: its weaker stretches too), not below DEPARTURE. At DEPARTURE
+    # itself a part far from the table's colour would take in the outer foot of its
+    # blurred edge, 2 to 3 px.
     level = max(DEPARTURE, 0.5 * float(np.percentile(departure[core], EDGE_QUANTILE)))
     if level > DEPARTURE:
         m, sub, sstats, _ = cv2.connectedComponentsWithStats(
@@ -303,14 +304,8 @@ def _at_full_resolution(
         if int(sstats[biggest, cv2.CC_STAT_AREA]) < limit:
             return None
         region = sub == biggest
-    holes_n, holes, hstats, _ = cv2.connectedComponentsWithStats(
-        (~region).view(np.uint8), connectivity=4
-    )
-    for i in range(1, holes_n):
-        hx, hy, hw, hh, area = (int(v) for v in hstats[i])
-        inner = hx > 0 and hy > 0 and hx + hw < region.shape[1] and hy + hh < region.shape[0]
-        if inner and area < limit:
-            region |= holes == i
+    _, holes, hstats, inside = _holes(region.astype(np.int32), 1)
+    region = region | (inside & (hstats[:, cv2.CC_STAT_AREA] < limit))[holes]
     return region, (x0, y0, x1, y1), departure, level
 
 
@@ -342,12 +337,14 @@ def _colour_level(
     A colour region is left out where a grey-level part lies within ``APART`` px of it
     (its rim, halo or print), and where one listed grey-level region, its holes filled,
     covers half of it or more (:func:`_covered`: that object was judged in grey). The rest
-    are judged by the grey level's own rules for what lies on the background and in a
-    foreign colour (``judge``, given the labels with them in, their stats and labels);
-    those it refuses are left out too, the grey level's answer there as it was. A
-    grey-level region that is no part and has at least half of its pixels within a kept
-    one is taken into it (off the list: it was that part's shadow line, print or shaded
-    outline); what a kept one shares with a region that stays listed stays that region's.
+    are judged by the grey level's own rules (``judge``, given the labels with them in,
+    their stats and labels, and the grey-level regions taken into them); those it
+    refuses are left out too, the grey level's answer there as it was. A grey-level
+    region that is no part and has at least half of its pixels within a kept one is
+    taken into it (off the list: it was that part's shadow line or print); one that
+    shares fewer gives those up and stays listed with the rest (``_restat``). A region
+    that holds one of ``against`` (refused for lying against another object or touching
+    one) is left out.
 
     Returns the stats and centroids with theirs appended, by label their evidence and
     the level their edges lie at in the picture returned last (the whole picture's

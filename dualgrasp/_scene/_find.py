@@ -298,6 +298,11 @@ def find_parts(
             edges = img.copy()
             edges[y0 : y0 + h, x0 : x0 + w] = flat
     n, labels, stats, centroids, kept = regions
+    # The work area as given was thresholded at its own Otsu's threshold unless a mask or
+    # a threshold was given, the picture flattened or smoothed, or a belt looked at: the
+    # background fit of the surround rule starts from that threshold, known then.
+    automatic = mask is None and threshold is None and band is None
+    otsu = int(level) if automatic and not (flattened or smoothed) else None
     evidence: dict[int, tuple[float, float | None]] = {}
     refused: dict[int, str] = {}
     veto: NoObjectError | None = uniform
@@ -402,10 +407,6 @@ def find_parts(
                 "part that casts it, not a part"
             )
         if mask is None:
-            # The work area as given was thresholded at its own Otsu's threshold unless a
-            # threshold was given, the picture flattened or smoothed, or a belt looked at:
-            # the background fit starts from that threshold, known then.
-            otsu = threshold is None and not (flattened or smoothed) and band is None
             enclosed = _refuse_enclosed(
                 img[y0 : y0 + h, x0 : x0 + w],
                 flat,
@@ -416,7 +417,7 @@ def find_parts(
                 kept,
                 refused,
                 floor,
-                otsu=int(level) if otsu else None,
+                otsu=otsu,
                 lit=_pixels_of(labels, stats, cast) if cast else None,
             )
             if tinted is not None:
@@ -433,8 +434,7 @@ def find_parts(
     layers: list[tuple[NDArray[np.generic], float]] = [(edges, level)]
     measured_in: dict[int, tuple[float, float | None]] = {}
     layer: dict[int, int] = {}
-    automatic = mask is None and threshold is None and invert is None and band is None
-    if colour is not None and automatic:
+    if colour is not None and automatic and invert is None:
         # The parts the grey level cannot tell from a shade of the table (``_departure``).
         if tinted is None:
             tinted = np.asarray(colour)[y0 : y0 + h, x0 : x0 + w]
@@ -482,7 +482,7 @@ def find_parts(
                     list(new),
                     verdict,
                     floor,
-                    otsu=int(level) if threshold is None and not (flattened or smoothed) else None,
+                    otsu=otsu,
                     lit=lit,
                 )
                 _refuse_foreign(tint, colour_models, labels, stats, list(new), verdict)
