@@ -495,3 +495,26 @@ def test_the_surround_ring_of_the_outer_outline_leaves_the_holes_out() -> None:
         if outer:
             gap = np.maximum(np.maximum(20 - x, x - 79), np.maximum(20 - y, y - 79))
             assert gap.min() == 4 and gap.max() == 8
+
+
+def test_a_hole_counts_from_limit_px_whatever_the_number_of_specks() -> None:
+    """A dark plate (60) on a light table (200) with a hole of 8 x 8 px showing the
+    plate's own grey (the threshold's artefact: its outline across flat picture) and 300
+    pinholes of one pixel. The hole's outline runs through the centres of the plate's
+    pixels around it (``cv2.contourArea`` 79 px, 32 outline pixels): with ``limit`` 79
+    it counts (its stretch on no edge), with 80 it does not, nor with a ``limit`` above
+    the box's area (the outer outline alone); the specks never do."""
+    picture = np.full((120, 160), 200, np.uint8)
+    picture[20:100, 30:130] = 60
+    objects = picture < 128
+    objects[50:58, 70:78] = False  # the hole: 8 x 8 px of the plate's own grey
+    rng = np.random.default_rng(7)
+    rows, cols = rng.integers(25, 95, 300), rng.integers(35, 125, 300)
+    keep = ~((rows >= 48) & (rows < 60) & (cols >= 68) & (cols < 80))
+    objects[rows[keep], cols[keep]] = False  # pinholes of one pixel
+    _, labels, stats, _, (k,) = _regions(objects, 64)
+    counted, _ = _edge_evidence(picture, labels, stats, k, 79, 3.0)
+    assert counted > 0.05
+    for limit in (80, labels.size):
+        share, step = _edge_evidence(picture, labels, stats, k, limit, 3.0)
+        assert share == 0.0 and step == pytest.approx(140.0)

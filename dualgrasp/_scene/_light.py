@@ -555,6 +555,23 @@ def _background_residual(
     return coef, np.array([h, w], dtype=np.float64), max(FLAT_CLIP * sigma, 1.0)
 
 
+def _surface_over(
+    coef: NDArray[np.float64], size: NDArray[np.float64], shape: tuple[int, int]
+) -> NDArray[np.float32]:
+    """:func:`_surface_at` at every pixel of a picture of ``shape`` (h, w), in float32:
+    its row terms, its column terms and the cross term's outer product, each computed
+    once (a 12 MP picture: no grid of coordinates)."""
+    h, w = shape
+    u = np.arange(w, dtype=np.float64) / max(float(size[1]) - 1.0, 1.0) - 0.5
+    v = np.arange(h, dtype=np.float64) / max(float(size[0]) - 1.0, 1.0) - 0.5
+    c = [float(x) for x in coef]
+    out = np.empty((h, w), dtype=np.float32)
+    out[:] = (c[1] * u + c[3] * u * u).astype(np.float32)[None, :]
+    out += (c[0] + c[2] * v + c[5] * v * v).astype(np.float32)[:, None]
+    out += np.outer((c[4] * v).astype(np.float32), u.astype(np.float32))
+    return out
+
+
 def _surface_at(
     coef: NDArray[np.float64],
     size: NDArray[np.float64],

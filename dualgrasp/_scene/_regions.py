@@ -13,7 +13,7 @@ from numpy.typing import NDArray
 
 from .._errors import DualGraspError
 from .._types import Edge
-from ._light import _surface_at
+from ._light import _surface_at, _surface_over
 
 #: Boundary points closer than this (px) to the frame or the work area's edge are not a
 #: surface: the cut runs along the outermost pixel centres, and the sub-pixel stage may
@@ -283,12 +283,21 @@ def _edge_evidence(
     # The outer outline and those of holes of ``limit`` px or more (a hole of the
     # background class moves the centre of mass as much as a missing piece does); the
     # noise's pinholes are specks, no edge.
-    contours, tree = cv2.findContours(region, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_NONE)
-    traced = [
-        c
-        for c, (_, _, _, parent) in zip(contours, tree[0], strict=True)
-        if parent < 0 or cv2.contourArea(c) >= limit
-    ]
+    if limit > (bw - 1) * (bh - 1):
+        # No hole's outline (a polygon through pixel centres in the box) encloses
+        # ``limit`` px: the outer outline alone, not the noise's ten thousand specks.
+        traced, _ = cv2.findContours(region, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    else:
+        contours, tree = cv2.findContours(region, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_NONE)
+        # A traced outline of n pixels is at most n * sqrt(2) px long, so it encloses at
+        # most n^2 / (2 pi) px (the isoperimetric inequality): the shorter ones are
+        # specks, their area not computed.
+        shortest = math.sqrt(2.0 * math.pi * limit)
+        traced = [
+            c
+            for c, (_, _, _, parent) in zip(contours, tree[0], strict=True)
+            if parent < 0 or (len(c) >= shortest and cv2.contourArea(c) >= limit)
+        ]
     cols, rows = np.vstack(traced).reshape(-1, 2).T
     margin = int(FRAME_MARGIN) + 1
     on = (
@@ -500,17 +509,7 @@ def _carriers(
     more than its tolerance: their labels (-1 on the regions) and statistics, as
     :func:`_regions` gives."""
     coef, size, tolerance = model
-    h, w = labels.shape
-    rows = np.arange(h, dtype=np.intp)
-    cols = np.arange(w, dtype=np.intp)
-    # The surface over the work area, in blocks of rows (bounded temporaries).
-    surface = np.empty((h, w), dtype=np.float32)
-    for r in range(0, h, 256):
-        block = rows[r : r + 256]
-        rr, cc = np.meshgrid(block, cols, indexing="ij")
-        surface[r : r + block.size] = _surface_at(coef, size, rr.ravel(), cc.ravel()).reshape(
-            block.size, w
-        )
+    surface = _surface_over(coef, size, (int(labels.shape[0]), int(labels.shape[1])))
     off = np.abs(np.asarray(picture, dtype=np.float32) - surface) > tolerance
     held = np.ascontiguousarray(off & (labels == 0)).view(np.uint8)
     _, found, stats, _ = cv2.connectedComponentsWithStats(held, connectivity=8)
