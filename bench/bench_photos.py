@@ -6,8 +6,10 @@ Run: ``python -m bench.bench_photos [repeats] [corpus]``. Every picture of ``cor
 segmented (``find_parts``) ``repeats`` times (default 3) each way: as the library does
 it, and with ``_edge_evidence`` and ``_carriers`` as they were before
 (:mod:`bench.scene_before`, the baseline); each way's scene must be the same, part for
-part. Printed: the best of the repeats per picture for the slowest ones, the median and
-the longest over the corpus each way, and their ratios; then the whole plan
+part; each picture is timed as the library does it first, then before (the first
+picture also warms the process up). Printed: the best of the repeats per picture for the
+slowest ones, the median and the longest over the corpus each way, and their ratios
+(before / now: above 1, faster now); then the whole plan
 (``plan_grasp_from_image``, ``objects="all"``) of every picture once, as the library
 does it: the issue's budget (median 0.5 s, every photo within 2 s) is on that.
 """
@@ -102,10 +104,10 @@ def main() -> None:
         rows.append((now, before, path.name))
     print(f"{len(rows)} pictures of {root}, find_parts, best of {repeats}, s:")
     for now, before, name in sorted(rows)[-6:]:
-        print(f"  {name:<34} {now:6.3f}, before {before:6.3f}, x{before / now:.2f} faster")
+        print(f"  {name:<34} {now:6.3f}, before {before:6.3f}, before / now x{before / now:.2f}")
     for label, pick in (("median", statistics.median), ("longest", max)):
         now, before = pick(r[0] for r in rows), pick(r[1] for r in rows)
-        print(f"  {label:<34} {now:6.3f}, before {before:6.3f}, x{before / now:.2f} faster")
+        print(f"  {label:<34} {now:6.3f}, before {before:6.3f}, before / now x{before / now:.2f}")
     plans = []
     for path in files:
         data = path.read_bytes()

@@ -497,24 +497,100 @@ def test_the_surround_ring_of_the_outer_outline_leaves_the_holes_out() -> None:
             assert gap.min() == 4 and gap.max() == 8
 
 
-def test_a_hole_counts_from_limit_px_whatever_the_number_of_specks() -> None:
-    """A dark plate (60) on a light table (200) with a hole of 8 x 8 px showing the
-    plate's own grey (the threshold's artefact: its outline across flat picture) and 300
-    pinholes of one pixel. The hole's outline runs through the centres of the plate's
-    pixels around it (``cv2.contourArea`` 79 px, 32 outline pixels): with ``limit`` 79
-    it counts (its stretch on no edge), with 80 it does not, nor with a ``limit`` above
-    the box's area (the outer outline alone); the specks never do."""
-    picture = np.full((120, 160), 200, np.uint8)
-    picture[20:100, 30:130] = 60
+def _plate_with_a_hole(
+    hole: np.ndarray, shape: tuple[int, int], box: tuple[slice, slice]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+    """A dark plate (60, over ``box``) on a light table (200) whose region has the hole
+    ``hole`` (a mask), the hole showing the plate's own grey (the threshold's artefact:
+    its outline across flat picture): the picture, labels, statistics, label."""
+    picture = np.full(shape, 200, np.uint8)
+    picture[box] = 60
     objects = picture < 128
-    objects[50:58, 70:78] = False  # the hole: 8 x 8 px of the plate's own grey
+    objects[hole] = False
+    _, labels, stats, _, (k,) = _regions(objects, 64)
+    return picture, labels, stats, k
+
+
+def _hole_outline(labels: np.ndarray, k: int) -> tuple[int, float]:
+    """The points and the area (``cv2.contourArea``) of region ``k``'s one hole outline."""
+    import cv2
+
+    contours, tree = cv2.findContours(
+        (labels == k).astype(np.uint8), cv2.RETR_CCOMP, cv2.CHAIN_APPROX_NONE
+    )
+    (hole,) = [c for c, t in zip(contours, tree[0], strict=True) if t[3] >= 0]
+    return len(hole), float(cv2.contourArea(hole))
+
+
+def test_a_hole_counts_from_limit_px_whatever_the_number_of_specks() -> None:
+    """A plate with a hole of 8 x 8 px (its outline through the plate's pixels around it:
+    ``cv2.contourArea`` 79 px, 32 points) and 300 pinholes of one pixel: with ``limit``
+    79 the hole's outline counts (its stretch on no edge), with 80 it does not, nor with
+    a ``limit`` above the box's area (the outer outline alone); the specks never do."""
+    hole = np.zeros((120, 160), bool)
+    hole[50:58, 70:78] = True
     rng = np.random.default_rng(7)
     rows, cols = rng.integers(25, 95, 300), rng.integers(35, 125, 300)
     keep = ~((rows >= 48) & (rows < 60) & (cols >= 68) & (cols < 80))
-    objects[rows[keep], cols[keep]] = False  # pinholes of one pixel
-    _, labels, stats, _, (k,) = _regions(objects, 64)
+    hole[rows[keep], cols[keep]] = True  # pinholes of one pixel
+    picture, labels, stats, k = _plate_with_a_hole(hole, (120, 160), np.s_[20:100, 30:130])
     counted, _ = _edge_evidence(picture, labels, stats, k, 79, 3.0)
     assert counted > 0.05
     for limit in (80, labels.size):
         share, step = _edge_evidence(picture, labels, stats, k, limit, 3.0)
         assert share == 0.0 and step == pytest.approx(140.0)
+
+
+def test_a_hole_near_the_bounds_that_skip_it_still_counts() -> None:
+    """The two shortcuts that spare the specks' areas are exact, not just ample. A
+    diamond hole (|x - 80| + |y - 70| <= 16) encloses 578 px with 68 outline points:
+    its area is within a factor 1.3 of the isoperimetric bound n^2 / (2 pi) = 736 that
+    lets its area go unmeasured, and a bound twice as loose (n^2 / (4 pi) = 368) would
+    skip it. A square frame 60 px wide with 12 px walls has a hole of 1367 px, above a
+    quarter of its box's (59 x 59 = 3481: the box bound that reads the outer outline
+    alone). Each counts from ``limit`` equal to its area, not one more."""
+    yy, xx = np.mgrid[:140, :160]
+    diamond = np.abs(yy - 70) + np.abs(xx - 80) <= 16
+    frame = np.zeros((100, 100), bool)
+    frame[32:68, 32:68] = True
+    for hole, shape, box, points, area in (
+        (diamond, (140, 160), np.s_[20:120, 20:140], 68, 578.0),
+        (frame, (100, 100), np.s_[20:80, 20:80], 144, 1367.0),
+    ):
+        picture, labels, stats, k = _plate_with_a_hole(hole, shape, box)
+        assert _hole_outline(labels, k) == (points, area)
+        counted, _ = _edge_evidence(picture, labels, stats, k, int(area), 3.0)
+        share, _ = _edge_evidence(picture, labels, stats, k, int(area) + 1, 3.0)
+        assert counted > 0.1 and share == 0.0
+
+
+def test_the_outer_outline_of_a_region_in_pieces_is_every_pieces() -> None:
+    """A region of two pieces, a ring and a disc in its hole (one label: a region the
+    colour level shrank may come apart), read on its outer outlines alone (``limit``
+    above the box's area): the disc's outline is one of them, as the ring's is, and it
+    lies across flat picture (the hole shows the ring's own grey), so part of the outline
+    is on no edge; the ring's own outline is all on an edge."""
+    yy, xx = np.mgrid[:80, :80]
+    r = np.hypot(yy - 40, xx - 40)
+    labels = np.zeros((80, 80), np.int32)
+    labels[(r < 30) & (r >= 18)] = 1
+    labels[r < 8] = 1
+    picture = np.where(r < 30, 60, 200).astype(np.uint8)
+    stats = np.array([[0, 0, 0, 0, 0], [10, 10, 61, 61, int((labels == 1).sum())]], np.int32)
+    share, step = _edge_evidence(picture, labels, stats, 1, labels.size, 3.0)
+    assert 0.1 < share < 0.5 and step == pytest.approx(140.0)
+
+
+def test_the_surface_over_a_picture_is_the_surface_at_each_pixel_bit_for_bit() -> None:
+    """``_surface_over`` (the background surface over a whole work area) gives, rounded
+    to float32, exactly what ``_surface_at`` gives pixel by pixel: the carriers and the
+    surround rule read the same surface, and no pixel at its tolerance flips."""
+    from dualgrasp._scene._light import _surface_at, _surface_over
+
+    rng = np.random.default_rng(3)
+    for h, w in ((1, 1), (1, 300), (257, 3), (130, 171)):
+        coef = rng.normal(0.0, 50.0, 6) + np.array([128.0, 0, 0, 0, 0, 0])
+        size = np.array([h + 5.0, w + 2.0])  # fitted on a larger picture: size is its own
+        rows, cols = np.mgrid[:h, :w]
+        each = _surface_at(coef, size, rows.ravel(), cols.ravel()).reshape(h, w)
+        assert np.array_equal(_surface_over(coef, size, (h, w)), each.astype(np.float32))

@@ -558,18 +558,26 @@ def _background_residual(
 def _surface_over(
     coef: NDArray[np.float64], size: NDArray[np.float64], shape: tuple[int, int]
 ) -> NDArray[np.float32]:
-    """:func:`_surface_at` at every pixel of a picture of ``shape`` (h, w), in float32:
-    its row terms, its column terms and the cross term's outer product, each computed
-    once (a 12 MP picture: no grid of coordinates)."""
+    """:func:`_surface_at` at every pixel of a picture of ``shape`` (h, w), rounded to
+    float32: the same float64 operations in the same order on the same coordinates, by
+    broadcasting a block of rows against the columns (no grid of coordinates, bounded
+    temporaries), so the same values bit for bit."""
     h, w = shape
     u = np.arange(w, dtype=np.float64) / max(float(size[1]) - 1.0, 1.0) - 0.5
     v = np.arange(h, dtype=np.float64) / max(float(size[0]) - 1.0, 1.0) - 0.5
     c = [float(x) for x in coef]
+    # The column terms once: _surface_at's ``c0 + c1 u``, ``c3 u u`` and ``c4 u``.
+    row_free, uu, cu = c[0] + c[1] * u, c[3] * u * u, c[4] * u
     out = np.empty((h, w), dtype=np.float32)
-    out[:] = (c[1] * u + c[3] * u * u).astype(np.float32)[None, :]
-    out += (c[0] + c[2] * v + c[5] * v * v).astype(np.float32)[:, None]
-    out += np.outer((c[4] * v).astype(np.float32), u.astype(np.float32))
+    for r in range(0, h, SURFACE_ROWS):
+        b = v[r : r + SURFACE_ROWS, None]
+        out[r : r + b.shape[0]] = row_free + c[2] * b + uu + cu * b + c[5] * b * b
     return out
+
+
+#: Rows of the background surface evaluated at once by :func:`_surface_over` (its float64
+#: temporaries: a few MB on a 12 MP picture's rows).
+SURFACE_ROWS = 64
 
 
 def _surface_at(

@@ -283,16 +283,20 @@ def _edge_evidence(
     # The outer outline and those of holes of ``limit`` px or more (a hole of the
     # background class moves the centre of mass as much as a missing piece does); the
     # noise's pinholes are specks, no edge.
-    if limit > (bw - 1) * (bh - 1):
-        # No hole's outline (a polygon through pixel centres in the box) encloses
-        # ``limit`` px: the outer outline alone, not the noise's ten thousand specks.
+    # No hole's outline (a polygon through pixel centres in the box) encloses more than
+    # the box's (bw - 1) (bh - 1) px: past that, the outer outline alone, not the
+    # noise's ten thousand specks (a carrier's) ...
+    outer_only = limit > (bw - 1) * (bh - 1)
+    if outer_only and cv2.connectedComponents(region, connectivity=8)[0] == 2:
+        # ... traced alone when the region is one piece (no piece of it lies in a hole
+        # of another, where only the hierarchy below finds its outline).
         traced, _ = cv2.findContours(region, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
     else:
         contours, tree = cv2.findContours(region, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_NONE)
         # A traced outline of n pixels is at most n * sqrt(2) px long, so it encloses at
         # most n^2 / (2 pi) px (the isoperimetric inequality): the shorter ones are
         # specks, their area not computed.
-        shortest = math.sqrt(2.0 * math.pi * limit)
+        shortest = math.inf if outer_only else math.sqrt(2.0 * math.pi * max(limit, 0))
         traced = [
             c
             for c, (_, _, _, parent) in zip(contours, tree[0], strict=True)
