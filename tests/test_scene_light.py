@@ -207,3 +207,18 @@ def test_the_local_background_of_a_picture_narrower_than_a_step_is_its_median() 
     assert out.shape == (40, 12)
     assert abs(float(out[2, 2]) - 150.0) <= 2.0
     assert float(out[2, 2]) - float(out[17, 6]) == pytest.approx(20.0, abs=1.0)
+
+
+def test_the_surface_over_a_picture_is_the_surface_at_each_pixel_bit_for_bit() -> None:
+    """``_surface_over`` (the background surface over a whole work area) gives, rounded
+    to float32, exactly what ``_surface_at`` gives pixel by pixel: the carriers and the
+    surround rule read the same surface, and no pixel at its tolerance flips."""
+    from dualgrasp._scene._light import _surface_at, _surface_over
+
+    rng = np.random.default_rng(3)
+    for h, w in ((1, 1), (1, 300), (257, 3), (130, 171)):
+        coef = rng.normal(0.0, 50.0, 6) + np.array([128.0, 0, 0, 0, 0, 0])
+        size = np.array([h + 5.0, w + 2.0])  # fitted on a larger picture: size is its own
+        rows, cols = np.mgrid[:h, :w]
+        each = _surface_at(coef, size, rows.ravel(), cols.ravel()).reshape(h, w)
+        assert np.array_equal(_surface_over(coef, size, (h, w)), each.astype(np.float32))

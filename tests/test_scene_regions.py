@@ -581,16 +581,36 @@ def test_the_outer_outline_of_a_region_in_pieces_is_every_pieces() -> None:
     assert 0.1 < share < 0.5 and step == pytest.approx(140.0)
 
 
-def test_the_surface_over_a_picture_is_the_surface_at_each_pixel_bit_for_bit() -> None:
-    """``_surface_over`` (the background surface over a whole work area) gives, rounded
-    to float32, exactly what ``_surface_at`` gives pixel by pixel: the carriers and the
-    surround rule read the same surface, and no pixel at its tolerance flips."""
-    from dualgrasp._scene._light import _surface_at, _surface_over
+def test_a_limit_of_zero_or_below_counts_every_hole_as_one_does() -> None:
+    """``limit`` 1, 0 or negative (``find_parts`` takes any ``min_area``): every hole's
+    outline counts, the same evidence each time, no error."""
+    hole = np.zeros((60, 80), bool)
+    hole[25:35, 35:45] = True
+    picture, labels, stats, k = _plate_with_a_hole(hole, (60, 80), np.s_[10:50, 15:65])
+    one = _edge_evidence(picture, labels, stats, k, 1, 3.0)
+    assert one[0] > 0.1
+    for limit in (0, -5):
+        assert _edge_evidence(picture, labels, stats, k, limit, 3.0) == one
 
-    rng = np.random.default_rng(3)
-    for h, w in ((1, 1), (1, 300), (257, 3), (130, 171)):
-        coef = rng.normal(0.0, 50.0, 6) + np.array([128.0, 0, 0, 0, 0, 0])
-        size = np.array([h + 5.0, w + 2.0])  # fitted on a larger picture: size is its own
-        rows, cols = np.mgrid[:h, :w]
-        each = _surface_at(coef, size, rows.ravel(), cols.ravel()).reshape(h, w)
-        assert np.array_equal(_surface_over(coef, size, (h, w)), each.astype(np.float32))
+
+@pytest.mark.parametrize("turned", [False, True])
+def test_a_hole_filling_its_box_but_a_column_still_counts(turned: bool) -> None:
+    """The box bound is the box's own: a frame of 1 px walls, 20 x 500 px (and turned,
+    500 x 20), with a 13 x 13 px block inside against a long wall (where its outline has
+    an inside to read), has a hole of more than (20 - 2) x (500 - 1) px, within one
+    column and a row of the bound (20 - 1) x (500 - 1): from ``limit`` equal to its
+    area, its outline counts."""
+    objects = np.zeros((540, 60), bool)
+    objects[20:520, 20:40] = True
+    objects[21:519, 21:39] = False  # the frame's hole
+    objects[200:213, 21:34] = True  # the block, against the left wall
+    picture = np.where(objects, 60, 200).astype(np.uint8)
+    picture[21:519, 21:39] = 60  # the hole shows the frame's own grey
+    if turned:
+        objects, picture = objects.T.copy(), picture.T.copy()
+    _, labels, stats, _, (k,) = _regions(objects, 64)
+    _, area = _hole_outline(labels, k)
+    assert (20 - 2) * (500 - 1) < area < (20 - 1) * (500 - 1)
+    counted, _ = _edge_evidence(picture, labels, stats, k, int(area), 3.0)
+    share, _ = _edge_evidence(picture, labels, stats, k, int(area) + 1, 3.0)
+    assert counted > 0.0 and share == 0.0
