@@ -296,7 +296,7 @@ def _edge_evidence(
         # A traced outline of n pixels is at most n * sqrt(2) px long, so it encloses at
         # most n^2 / (2 pi) px (the isoperimetric inequality): the shorter ones are
         # specks, their area not computed.
-        shortest = math.inf if outer_only else math.sqrt(2.0 * math.pi * max(limit, 0))
+        shortest = math.inf if outer_only else math.sqrt(math.tau * max(limit, 0))
         traced = [
             c
             for c, (_, _, _, parent) in zip(contours, tree[0], strict=True)
