@@ -576,7 +576,10 @@ def test_the_outer_outline_of_a_region_in_pieces_is_every_pieces() -> None:
     labels[(r < 30) & (r >= 18)] = 1
     labels[r < 8] = 1
     picture = np.where(r < 30, 60, 200).astype(np.uint8)
-    stats = np.array([[0, 0, 0, 0, 0], [10, 10, 61, 61, int((labels == 1).sum())]], np.int32)
+    rows, cols = np.nonzero(labels == 1)
+    x, y = int(cols.min()), int(rows.min())
+    box = [x, y, int(cols.max()) - x + 1, int(rows.max()) - y + 1, int(rows.size)]
+    stats = np.array([[0, 0, 0, 0, 0], box], np.int32)
     share, step = _edge_evidence(picture, labels, stats, 1, labels.size, 3.0)
     assert 0.1 < share < 0.5 and step == pytest.approx(140.0)
 

@@ -555,6 +555,11 @@ def _background_residual(
     return coef, np.array([h, w], dtype=np.float64), max(FLAT_CLIP * sigma, 1.0)
 
 
+#: Rows of the background surface evaluated at once by :func:`_surface_over` (its float64
+#: temporaries: a few MB on a 12 MP picture's rows).
+SURFACE_ROWS = 64
+
+
 def _surface_over(
     coef: NDArray[np.float64], size: NDArray[np.float64], shape: tuple[int, int]
 ) -> NDArray[np.float32]:
@@ -573,11 +578,6 @@ def _surface_over(
         b = v[r : r + SURFACE_ROWS, None]
         out[r : r + b.shape[0]] = row_free + c[2] * b + uu + cu * b + c[5] * b * b
     return out
-
-
-#: Rows of the background surface evaluated at once by :func:`_surface_over` (its float64
-#: temporaries: a few MB on a 12 MP picture's rows).
-SURFACE_ROWS = 64
 
 
 def _surface_at(
