@@ -492,3 +492,119 @@ def test_a_part_of_another_hue_touching_is_never_taken_in(bar: int, size: int | 
     for part in found.parts:
         if part.not_a_part is None:
             assert part.bbox[0] + part.bbox[2] <= 350  # the disc alone, if anything
+
+
+#: A cream piece (BGR) on a near-white table (BGR), and a black bar beside it that
+#: takes the grey level's threshold (as a scanner's dark strip does): the piece is the
+#: colour level's alone.
+_CREAM, _WHITE = (165.0, 200.0, 218.0), (232.0, 236.0, 238.0)
+_PIECE = np.array([[260, 200], [540, 200], [560, 420], [300, 440], [250, 330]], np.int32)
+_GROUND = (slice(150, 500), slice(200, 620))  # what the piece lies on, when not the table
+
+
+def _piece_on(ground: str) -> bytes:
+    """The piece on the table in the shade of something out of view (``"shade"``: the
+    table's colour at 85 % of its light, a sharp edge), on a card of a foreign colour
+    (``"card"``), or on a card of the table's colour brighter than it (``"white card"``)."""
+    img = np.empty((600, 800, 3), np.float64)
+    img[:] = _WHITE
+    if ground == "shade":
+        img[_GROUND] *= 0.85
+    elif ground == "card":
+        img[_GROUND] = (200.0, 215.0, 232.0)
+    else:
+        img[_GROUND] *= 1.08
+    piece = np.zeros(img.shape[:2], np.uint8)
+    cv2.fillPoly(piece, [_PIECE], 1)
+    img[piece.view(np.bool_)] = _CREAM
+    img[470:560, 660:740] = 35.0
+    img += np.random.default_rng(0).normal(0.0, 1.0, img.shape)
+    ok, buf = cv2.imencode(".png", np.clip(np.rint(img), 0, 255).astype(np.uint8))
+    assert ok
+    return buf.tobytes()
+
+
+def _off_the_piece(points: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Each point's distance (px) to the drawn piece's outline, and the outward normal of
+    the nearest side, as rows (distance, n_x, n_y)."""
+    poly = _PIECE.astype(np.float64)
+    out = np.full((len(points), 3), np.inf)
+    for a, b in zip(poly, np.roll(poly, -1, axis=0), strict=True):
+        ab = b - a
+        t = np.clip((points - a) @ ab / float(ab @ ab), 0.0, 1.0)
+        d = np.hypot(*(points - (a + t[:, None] * ab)).T)
+        normal = np.array([ab[1], -ab[0]]) / math.hypot(*ab)  # outward: the polygon is clockwise
+        closer = d < out[:, 0]
+        out[closer] = np.column_stack((d, np.tile(normal, (len(points), 1))))[closer]
+    return out
+
+
+def test_a_part_in_the_tables_shade_lies_on_the_table() -> None:
+    """What surrounds a colour-level part is the table when it is the table's colour
+    under less light (``_departure.shaded_surround``): a part lying in a shade, or in
+    its own soft shadow on a scanner, lies on the table, though its surround is off the
+    table's grey. The piece is the colour level's part, whole, and its grasp holds it
+    at the drawn normals."""
+    result = plan_grasp_from_image(_piece_on("shade"), GraspParams(objects="all"))
+    box = cv2.boundingRect(_PIECE)
+    (i,) = [
+        i
+        for i, p in enumerate(result.objects)
+        if p.not_a_part is None and box_iou(p.bbox, box) > 0.5
+    ]
+    found, answer = result.objects[i], result.object_results[i]
+    assert box_iou(found.bbox, box) >= 0.97 and answer.found
+    assert answer.boundary is not None
+    assert float(np.max(_off_the_piece(np.asarray(answer.boundary.points))[:, 0])) <= 1.5
+    cx, cy = found.center_of_mass
+    points = np.array([c.point for c in answer.contacts])
+    inward = -_off_the_piece(points)[:, 1:]
+    torque = (points[:, 0] - cx) * inward[:, 1] - (points[:, 1] - cy) * inward[:, 0]
+    assert exact_force_closure(np.column_stack((inward, torque / 100.0)))
+
+
+@pytest.mark.parametrize("ground", ["card", "white card"])
+def test_a_part_on_a_card_lies_on_an_object(ground: str) -> None:
+    """On a card of a foreign colour, or of the table's colour under more light (a white
+    card: the colour level's table, but no shadow is brighter than the table), what
+    surrounds the piece is an object: it is no part (a label, a print on a card)."""
+    grey, colour = decode_picture(_piece_on(ground))
+    found = find_parts(grey, colour=colour)
+    box = cv2.boundingRect(_PIECE)
+    assert not [p for p in found.parts if p.not_a_part is None and box_iou(p.bbox, box) > 0.5]
+
+
+def test_the_shaded_surround_is_the_ring_of_the_tables_colour_under_less_light() -> None:
+    """``shaded_surround`` marks, of the ring 3 to 8 px outside a region, the pixels of
+    the table's colour darker than it, and nothing else: not the region, not the ring's
+    brighter or foreign-coloured pixels, not what lies beyond the ring or around another
+    region."""
+    from dualgrasp._scene._departure import shaded_surround
+    from dualgrasp._scene._regions import _surround_ring
+
+    img = np.empty((200, 300, 3), np.float64)
+    img[:] = WOOD
+    img[:, 145:] *= 0.7  # the right of the region and its ring: the table in a shade
+    img[60:100, 163:167] = np.array(WOOD) * 1.2  # in the ring: the table under more light
+    img[100:140, 163:167] = (220.0, 155.0, 77.0)  # and a blue object
+    img = np.clip(np.rint(img), 0, 255).astype(np.uint8)
+    models = background_models(img[:, :100], np.zeros((200, 100), np.bool_))
+    assert models is not None
+    labels = np.zeros(img.shape[:2], np.int32)
+    labels[70:130, 130:160] = 1  # the region, across the shade's edge
+    labels[10:20, 250:260] = 2  # another in the shade, not asked for
+    stats = np.array([[0, 0, 300, 200, 0], [130, 70, 30, 60, 1800], [250, 10, 10, 10, 100]])
+    stats = stats.astype(np.int32)
+    found = shaded_surround(img, models[1], labels, stats, [1])
+    (y0, x0), _, rows, cols = _surround_ring(labels, stats, 1)
+    ring = np.zeros(labels.shape, np.bool_)
+    ring[rows + y0, cols + x0] = True
+    assert not np.any(found & ~ring)  # the ring's pixels only
+    rows, cols = np.nonzero(ring)
+    expected = (cols >= 145) & ~((cols >= 163) & (cols < 167) & (rows >= 60) & (rows < 140))
+    assert expected.any() and not expected.all()
+    assert np.array_equal(found[rows, cols], expected)
+    # A region that fills the work area has no ring: nothing is marked.
+    whole = np.ones(labels.shape, np.int32)
+    everything = np.array([[0, 0, 300, 200, 0], [0, 0, 300, 200, 300 * 200]], np.int32)
+    assert not shaded_surround(img, models[1], whole, everything, [1]).any()

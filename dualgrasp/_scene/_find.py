@@ -25,7 +25,7 @@ from ._colour import (
     light_departure,
     shadow_departure,
 )
-from ._departure import _colour_level
+from ._departure import _colour_level, shaded_surround
 from ._fiducials import _refuse_fiducials
 from ._light import (
     _background_residual,
@@ -471,7 +471,11 @@ def find_parts(
                 taken: set[int],
             ) -> set[int]:
                 verdict: dict[int, str] = {}
-                lit = _pixels_of(labels, stats, cast) if cast else None
+                # The colour level's table is the table's colour under any light: its
+                # shade around a part is the table (a part in its own soft shadow).
+                lit = shaded_surround(tint, colour_models[1], labels, stats, new)
+                if cast:
+                    lit |= _pixels_of(labels, stats, cast)
                 _refuse_enclosed(
                     work,
                     flat,
