@@ -119,6 +119,7 @@ MODULE_TESTS: dict[str, list[str]] = {
         "tests/test_scene.py",
         "tests/test_scene_rails.py",
         "tests/test_scene_lamp.py",
+        "tests/test_scene_colour_level.py",  # the colour level's judge is find_parts'
     ],
     "dualgrasp/_scene/_light.py": [
         "tests/test_scene_light.py",

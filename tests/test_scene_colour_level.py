@@ -608,3 +608,51 @@ def test_the_shaded_surround_is_the_ring_of_the_tables_colour_under_less_light()
     whole = np.ones(labels.shape, np.int32)
     everything = np.array([[0, 0, 300, 200, 0], [0, 0, 300, 200, 300 * 200]], np.int32)
     assert not shaded_surround(img, models[1], whole, everything, [1]).any()
+
+
+def _beside_a_pool(seed: int) -> bytes:
+    """A yellow block (px 340-480 x 240-360) on a grey table, half in a soft pool of
+    less light (a shadow of something out of view: 60 % deep at its centre, a Gaussian
+    of 50 px): the grey threshold cuts the pool along its slope, a region whose outline
+    lies mostly on no edge, and refused."""
+    h, w = 600, 800
+    yy, xx = np.mgrid[0:h, 0:w]
+    light = 1.0 - 0.6 * np.exp(-((xx - 300.0) ** 2 + (yy - 300.0) ** 2) / (2.0 * 50.0**2))
+    img = np.empty((h, w, 3), np.float64)
+    img[:] = 200.0
+    img *= light[..., None]
+    img[240:361, 340:481] = (40.0, 200.0, 230.0)
+    img += np.random.default_rng(seed).normal(0.0, 2.0, img.shape)
+    ok, buf = cv2.imencode(".png", np.clip(np.rint(img), 0, 255).astype(np.uint8))
+    assert ok
+    return buf.tobytes()
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_a_part_beside_a_level_of_light_is_no_fragment_of_it(seed: int) -> None:
+    """A region whose outline lies on no edge along most of it (``MOSTLY_FLAT``) is no
+    object's outline but a level of light the threshold crossed (a soft shadow on a
+    neutral table): a colour part beside it is no fragment of it. The block is found
+    whole and its grasp holds it at the drawn normals; the pool stays listed as no
+    part."""
+    result = plan_grasp_from_image(_beside_a_pool(seed), GraspParams(objects="all"))
+    parts = [i for i, p in enumerate(result.objects) if p.not_a_part is None]
+    assert [result.objects[i].bbox for i in parts] == [(340, 240, 141, 121)]
+    pool = [p for p in result.objects if p.not_a_part is not None]
+    assert len(pool) == 1 and pool[0].edge_share is not None and pool[0].edge_share < 0.5
+    answer = result.object_results[parts[0]]
+    assert answer.found
+    cx, cy = result.objects[parts[0]].center_of_mass
+    sides = {  # the drawn block's sides (px edges of its pixels) and outward normals
+        (0, 339.5): (-1.0, 0.0),
+        (0, 480.5): (1.0, 0.0),
+        (1, 239.5): (0.0, -1.0),
+        (1, 360.5): (0.0, 1.0),
+    }
+    rows = []
+    for c in answer.contacts:
+        (axis, at), normal = min(sides.items(), key=lambda s: abs(c.point[s[0][0]] - s[0][1]))
+        assert abs(c.point[axis] - at) <= 1.0
+        fx, fy = -normal[0], -normal[1]
+        rows.append((fx, fy, ((c.point[0] - cx) * fy - (c.point[1] - cy) * fx) / 100.0))
+    assert exact_force_closure(np.array(rows))
