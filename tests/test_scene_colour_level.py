@@ -494,29 +494,36 @@ def test_a_part_of_another_hue_touching_is_never_taken_in(bar: int, size: int | 
             assert part.bbox[0] + part.bbox[2] <= 350  # the disc alone, if anything
 
 
-#: A cream piece (BGR) on a near-white table (BGR), and a black bar beside it that
-#: takes the grey level's threshold (as a scanner's dark strip does): the piece is the
-#: colour level's alone.
+#: A blue piece (BGR) on a light beige table (BGR, a colour told from neutral), and a
+#: black bar beside it that takes the grey level's threshold: the piece, of nearly the
+#: shaded table's grey, is the colour level's alone. A cream label on a white table.
+_BLUE, _BEIGE = (220.0, 155.0, 77.0), (150.0, 190.0, 225.0)
 _CREAM, _WHITE = (165.0, 200.0, 218.0), (232.0, 236.0, 238.0)
 _PIECE = np.array([[260, 200], [540, 200], [560, 420], [300, 440], [250, 330]], np.int32)
 _GROUND = (slice(150, 500), slice(200, 620))  # what the piece lies on, when not the table
 
 
 def _piece_on(ground: str) -> bytes:
-    """The piece on the table in the shade of something out of view (``"shade"``: the
-    table's colour at 85 % of its light, a sharp edge), on a card of a foreign colour
-    (``"card"``), or on a card of the table's colour brighter than it (``"white card"``)."""
+    """The blue piece on the beige table in the shade of something out of view
+    (``"shade"``: the table's colour at 85 % of its light, its edge blurred by 3 px), on
+    a card of a foreign colour (``"card"``) or of the table's colour brighter than it
+    (``"white card"``); or a cream label on a neutral grey card (85 % of the white
+    table's light) on a white table (``"grey card"``)."""
     img = np.empty((600, 800, 3), np.float64)
-    img[:] = _WHITE
+    img[:] = _WHITE if ground == "grey card" else _BEIGE
+    under = np.zeros(img.shape[:2], np.float64)
+    under[_GROUND] = 1.0
     if ground == "shade":
-        img[_GROUND] *= 0.85
+        img *= (1.0 - 0.15 * cv2.GaussianBlur(under, (0, 0), 3.0))[..., None]
     elif ground == "card":
         img[_GROUND] = (200.0, 215.0, 232.0)
-    else:
+    elif ground == "white card":
         img[_GROUND] *= 1.08
+    else:
+        img[_GROUND] *= 0.85
     piece = np.zeros(img.shape[:2], np.uint8)
     cv2.fillPoly(piece, [_PIECE], 1)
-    img[piece.view(np.bool_)] = _CREAM
+    img[piece.view(np.bool_)] = _CREAM if ground == "grey card" else _BLUE
     img[470:560, 660:740] = 35.0
     img += np.random.default_rng(0).normal(0.0, 1.0, img.shape)
     ok, buf = cv2.imencode(".png", np.clip(np.rint(img), 0, 255).astype(np.uint8))
@@ -541,10 +548,10 @@ def _off_the_piece(points: NDArray[np.float64]) -> NDArray[np.float64]:
 
 def test_a_part_in_the_tables_shade_lies_on_the_table() -> None:
     """What surrounds a colour-level part is the table when it is the table's colour
-    under less light (``_departure.shaded_surround``): a part lying in a shade, or in
-    its own soft shadow on a scanner, lies on the table, though its surround is off the
-    table's grey. The piece is the colour level's part, whole, and its grasp holds it
-    at the drawn normals."""
+    under less light (``_departure.shaded_surround``) on a table whose colour is told
+    from neutral: a part lying in a shade lies on the table, though its surround is off
+    the table's grey. The piece is the colour level's part, whole, and its grasp holds
+    it at the drawn normals."""
     result = plan_grasp_from_image(_piece_on("shade"), GraspParams(objects="all"))
     box = cv2.boundingRect(_PIECE)
     (i,) = [
@@ -563,11 +570,13 @@ def test_a_part_in_the_tables_shade_lies_on_the_table() -> None:
     assert exact_force_closure(np.column_stack((inward, torque / 100.0)))
 
 
-@pytest.mark.parametrize("ground", ["card", "white card"])
+@pytest.mark.parametrize("ground", ["card", "white card", "grey card"])
 def test_a_part_on_a_card_lies_on_an_object(ground: str) -> None:
-    """On a card of a foreign colour, or of the table's colour under more light (a white
-    card: the colour level's table, but no shadow is brighter than the table), what
-    surrounds the piece is an object: it is no part (a label, a print on a card)."""
+    """On a card of a foreign colour, of the table's colour under more light (a white
+    card: the colour level's table, but no shadow is brighter than the table), or, on a
+    neutral table, a darker neutral card (of the table's colour under less light, which
+    colour cannot tell from a shade there), what surrounds the piece is an object: it is
+    no part (a label, a print on a card)."""
     grey, colour = decode_picture(_piece_on(ground))
     found = find_parts(grey, colour=colour)
     box = cv2.boundingRect(_PIECE)
@@ -596,6 +605,7 @@ def test_the_shaded_surround_is_the_ring_of_the_tables_colour_under_less_light()
     stats = np.array([[0, 0, 300, 200, 0], [130, 70, 30, 60, 1800], [250, 10, 10, 10, 100]])
     stats = stats.astype(np.int32)
     found = shaded_surround(img, models[1], labels, stats, [1])
+    assert found is not None
     (y0, x0), _, rows, cols = _surround_ring(labels, stats, 1)
     ring = np.zeros(labels.shape, np.bool_)
     ring[rows + y0, cols + x0] = True
@@ -607,52 +617,43 @@ def test_the_shaded_surround_is_the_ring_of_the_tables_colour_under_less_light()
     # A region that fills the work area has no ring: nothing is marked.
     whole = np.ones(labels.shape, np.int32)
     everything = np.array([[0, 0, 300, 200, 0], [0, 0, 300, 200, 300 * 200]], np.int32)
-    assert not shaded_surround(img, models[1], whole, everything, [1]).any()
+    none = shaded_surround(img, models[1], whole, everything, [1])
+    assert none is not None and not none.any()
 
 
-def _beside_a_pool(seed: int) -> bytes:
-    """A yellow block (px 340-480 x 240-360) on a grey table, half in a soft pool of
-    less light (a shadow of something out of view: 60 % deep at its centre, a Gaussian
-    of 50 px): the grey threshold cuts the pool along its slope, a region whose outline
-    lies mostly on no edge, and refused."""
-    h, w = 600, 800
-    yy, xx = np.mgrid[0:h, 0:w]
-    light = 1.0 - 0.6 * np.exp(-((xx - 300.0) ** 2 + (yy - 300.0) ** 2) / (2.0 * 50.0**2))
-    img = np.empty((h, w, 3), np.float64)
-    img[:] = 200.0
-    img *= light[..., None]
-    img[240:361, 340:481] = (40.0, 200.0, 230.0)
-    img += np.random.default_rng(seed).normal(0.0, 2.0, img.shape)
-    ok, buf = cv2.imencode(".png", np.clip(np.rint(img), 0, 255).astype(np.uint8))
-    assert ok
-    return buf.tobytes()
+def test_colour_tells_no_shade_from_a_neutral_object_on_a_neutral_table() -> None:
+    """``shaded_surround`` marks a ring pixel only where the table's colour at its
+    lightness departs from neutral by more than ``SHADOW_CONTRAST`` tolerances: on a
+    grey table nothing (``None``); on a pale beige table the ring in a shade of 80 % of
+    the light, and not where a deeper shade (50 %) leaves its colour within that of
+    neutral."""
+    from dualgrasp._scene._colour import SHADOW_CONTRAST
+    from dualgrasp._scene._departure import shaded_surround
+    from dualgrasp._scene._regions import _surround_ring
 
-
-@pytest.mark.parametrize("seed", [0, 1])
-def test_a_part_beside_a_level_of_light_is_no_fragment_of_it(seed: int) -> None:
-    """A region whose outline lies on no edge along most of it (``MOSTLY_FLAT``) is no
-    object's outline but a level of light the threshold crossed (a soft shadow on a
-    neutral table): a colour part beside it is no fragment of it. The block is found
-    whole and its grasp holds it at the drawn normals; the pool stays listed as no
-    part."""
-    result = plan_grasp_from_image(_beside_a_pool(seed), GraspParams(objects="all"))
-    parts = [i for i, p in enumerate(result.objects) if p.not_a_part is None]
-    assert [result.objects[i].bbox for i in parts] == [(340, 240, 141, 121)]
-    pool = [p for p in result.objects if p.not_a_part is not None]
-    assert len(pool) == 1 and pool[0].edge_share is not None and pool[0].edge_share < 0.5
-    answer = result.object_results[parts[0]]
-    assert answer.found
-    cx, cy = result.objects[parts[0]].center_of_mass
-    sides = {  # the drawn block's sides (px edges of its pixels) and outward normals
-        (0, 339.5): (-1.0, 0.0),
-        (0, 480.5): (1.0, 0.0),
-        (1, 239.5): (0.0, -1.0),
-        (1, 360.5): (0.0, 1.0),
-    }
-    rows = []
-    for c in answer.contacts:
-        (axis, at), normal = min(sides.items(), key=lambda s: abs(c.point[s[0][0]] - s[0][1]))
-        assert abs(c.point[axis] - at) <= 1.0
-        fx, fy = -normal[0], -normal[1]
-        rows.append((fx, fy, ((c.point[0] - cx) * fy - (c.point[1] - cy) * fx) / 100.0))
-    assert exact_force_closure(np.array(rows))
+    labels = np.zeros((200, 300), np.int32)
+    labels[70:130, 100:200] = 1
+    stats = np.array([[0, 0, 300, 200, 0], [100, 70, 100, 60, 6000]], np.int32)
+    grey = np.full((200, 300, 3), 180, np.uint8)
+    models = background_models(grey[:, :60], np.zeros((200, 60), np.bool_))
+    assert models is not None
+    grey[:, 150:] = 120  # a shade, or a grey card: colour cannot tell
+    assert shaded_surround(grey, models[1], labels, stats, [1]) is None
+    beige = np.empty((200, 300, 3), np.float64)
+    beige[:] = (210.0, 220.0, 230.0)  # told from neutral at its lightness, barely
+    beige[:, 150:] *= 0.8
+    beige[:, 150:] *= np.where(np.arange(200) < 100, 1.0, 0.5 / 0.8)[:, None, None]
+    picture = np.clip(np.rint(beige), 0, 255).astype(np.uint8)
+    models = background_models(picture[:, :60], np.zeros((200, 60), np.bool_))
+    assert models is not None
+    light = models[1]
+    deep = lab_of(picture, np.array([150]), np.array([250]))[0]
+    shallow = lab_of(picture, np.array([50]), np.array([250]))[0]
+    told = SHADOW_CONTRAST * light.tolerance
+    reach = float(np.hypot(*light.chromaticity))
+    assert reach * (deep[0] + 16.0) < told < reach * (shallow[0] + 16.0)
+    found = shaded_surround(picture, light, labels, stats, [1])
+    assert found is not None
+    (y0, x0), _, rows, cols = _surround_ring(labels, stats, 1)
+    rows, cols = rows + y0, cols + x0
+    assert np.array_equal(found[rows, cols], (cols >= 150) & (rows < 100))

@@ -457,18 +457,27 @@ def shaded_surround(
     labels: NDArray[np.int32],
     stats: NDArray[np.int32],
     regions: list[int],
-) -> NDArray[np.bool_]:
+) -> NDArray[np.bool_] | None:
     """The pixels of the rings around ``regions`` (``_regions._surround_ring``) that are
-    the table under less light: within ``DEPARTURE`` tolerances of the table's colour
-    at their own lightness, and darker than the table (``light.lightness``); a mask over
-    ``labels``.
+    the table under less light, as a mask over ``labels``; ``None`` when colour tells no
+    shade from a neutral object on this table.
 
     The colour level's table is the table's colour under any light, so what lies in a
-    colour-level part's own shadow (a scanner's lamp casts a soft halo beside a raised
-    piece, a dark line along its far side) is the table, as the departure map took it:
-    the grey level's surround rule, which knows only the table's grey, reads it as an
-    object under the part. Only darker: a brighter ring of the table's chromaticity may
-    be a white card under the part, not the table."""
+    colour-level part's own shadow (a soft halo beside a raised piece, the shade of
+    something out of view) is the table, as the departure map took it: the grey level's
+    surround rule, which knows only the table's grey, reads it as an object under the
+    part. A ring pixel is the table under less light when it is within ``DEPARTURE``
+    tolerances of the table's colour at its own lightness, darker than the table
+    (``light.lightness``: a brighter ring may be a white card under the part), and where
+    the table's colour at that lightness departs from neutral by more than
+    ``SHADOW_CONTRAST`` tolerances, as ``_colour.shadow_departure`` asks of a cast
+    shadow: on a neutral table every darker neutral object (a grey card with a label
+    printed on it, a plate a sticker lies on) is of the table's colour under less light,
+    and colour cannot say it is a shade. A darker object of the table's own hue is, to
+    colour, a shade of the table: the cast-shadow rule's limit too."""
+    reach = float(np.hypot(*light.chromaticity))
+    if reach * (light.lightness + 16.0) <= SHADOW_CONTRAST * light.tolerance:
+        return None  # not even at the table's own lightness: no darker pixel is told
     found = np.zeros(labels.shape, dtype=bool)
     for k in regions:
         (y0, x0), _, rows, cols = _surround_ring(labels, stats, k)
@@ -476,7 +485,11 @@ def shaded_surround(
             continue  # it fills the work area: no ring (and OpenCV converts no empty array)
         lab = _lab(np.asarray(colour)[rows + y0, cols + x0][None])
         off = _departure_of(lab, light, (1, rows.size)).ravel()
-        shade = (off <= DEPARTURE) & (lab[:, 0] < np.float32(light.lightness))
+        big = lab[:, 0]
+        told = np.float32(reach) * (big + np.float32(16.0)) > np.float32(
+            SHADOW_CONTRAST * light.tolerance
+        )
+        shade = (off <= DEPARTURE) & (big < np.float32(light.lightness)) & told
         found[rows[shade] + y0, cols[shade] + x0] = True
     return found
 

@@ -68,13 +68,6 @@ MIN_AREA_MAX_PX = 1024
 #: The picture's noise, for a region's evidence, is read from samples this many px
 #: apart (farther than a JPEG block or a smoothing kernel reaches: independent noise).
 EVIDENCE_STEP = 8
-#: A region whose outline lies on no edge along more than this share of it (most of
-#: it) is no object's outline but a level of light the threshold crossed (a soft shadow
-#: on a neutral table, a lamp's pool): no part found beside it by the colour level is a
-#: fragment of it. (An object cut apart by the threshold keeps its sharp edges over most
-#: of its outline: Lego bricks with their shadows on the photographs, 22 to 42 % flat;
-#: a brick's shadow alone, 66 %.)
-MOSTLY_FLAT = 0.5
 
 
 @dataclass(frozen=True, slots=True)
@@ -479,10 +472,12 @@ def find_parts(
             ) -> set[int]:
                 verdict: dict[int, str] = {}
                 # The colour level's table is the table's colour under any light: its
-                # shade around a part is the table (a part in its own soft shadow).
+                # shade around a part is the table (where colour tells a shade from a
+                # neutral object), and so is a shadow split off a part.
                 lit = shaded_surround(tint, colour_models[1], labels, stats, new)
                 if cast:
-                    lit |= _pixels_of(labels, stats, cast)
+                    split = _pixels_of(labels, stats, cast)
+                    lit = split if lit is None else lit | split
                 _refuse_enclosed(
                     work,
                     flat,
@@ -506,18 +501,8 @@ def find_parts(
                 others = {k: why for k, why in refused.items() if k not in taken}
                 listed = [k for k in kept if k in others] + list(new)
                 verdict |= others
-                # Nor is a refused region whose outline lies mostly on no edge: no
-                # object's outline, but a level of light the threshold crossed (a shadow
-                # on a neutral table, whose soft edge is most of it: MOSTLY_FLAT).
-                unbounded = {k for k in others if k in evidence and evidence[k][0] > MOSTLY_FLAT}
                 _refuse_fragments(
-                    labels,
-                    stats,
-                    listed,
-                    verdict,
-                    (x0, y0),
-                    set(),
-                    set(cast) | beside(new) | unbounded,
+                    labels, stats, listed, verdict, (x0, y0), set(), set(cast) | beside(new)
                 )
                 return {k for k in new if k in verdict}
 
@@ -916,8 +901,7 @@ def _refuse_fragments(
     is print on this region (a key's engraved letters beside the bow's polished face they
     lie on), not the rest of an object this region is a piece of; it is not counted. Nor
     is a cast shadow (``shadows``, :func:`_refuse_foreign`): it lies beside the part that
-    casts it; the colour level adds to ``shadows`` the regions that are no object either
-    (a level of light: ``MOSTLY_FLAT``; what lay on its part)."""
+    casts it."""
     before = {k for k in kept if k in refused and k not in shadows}
     for k in kept:
         if k in refused:
