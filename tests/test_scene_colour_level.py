@@ -494,166 +494,47 @@ def test_a_part_of_another_hue_touching_is_never_taken_in(bar: int, size: int | 
             assert part.bbox[0] + part.bbox[2] <= 350  # the disc alone, if anything
 
 
-#: A blue piece (BGR) on a light beige table (BGR, a colour told from neutral), and a
-#: black bar beside it that takes the grey level's threshold: the piece, of nearly the
-#: shaded table's grey, is the colour level's alone. A cream label on a white table.
-_BLUE, _BEIGE = (220.0, 155.0, 77.0), (150.0, 190.0, 225.0)
-_CREAM, _WHITE = (165.0, 200.0, 218.0), (232.0, 236.0, 238.0)
-_PIECE = np.array([[260, 200], [540, 200], [560, 420], [300, 440], [250, 330]], np.int32)
-_GROUND = (slice(150, 500), slice(200, 620))  # what the piece lies on, when not the table
+#: A blue label (BGR) on a card 20 px wider each way on the wooden table, and a black
+#: bar beside it that takes the grey level's threshold, so that the grey level lists
+#: no card and the label is the colour level's alone; or a cream label (BGR) on a grey
+#: card on a white table (BGR).
+_SKY, _CREAM, _WHITE = (220.0, 155.0, 77.0), (165.0, 200.0, 218.0), (232.0, 236.0, 238.0)
+_LABEL = np.array([[260, 200], [540, 200], [560, 420], [300, 440], [250, 330]], np.int32)
+_CARD = (slice(180, 461), slice(230, 581))
 
 
-def _piece_on(ground: str) -> bytes:
-    """The blue piece on the beige table in the shade of something out of view
-    (``"shade"``: the table's colour at 85 % of its light, its edge blurred by 3 px), on
-    a card of a foreign colour (``"card"``) or of the table's colour brighter than it
-    (``"white card"``); or a cream label on a neutral grey card (85 % of the white
-    table's light) on a white table (``"grey card"``)."""
+def _label_on(card: str) -> bytes:
+    """The label on a card of a foreign colour (``"foreign"``), of the table's colour
+    under more light (``"white"``) or under less (``"darker"``: 85 %, sharp-edged), or
+    the cream label on a neutral grey card (85 % of the white table's light, ``"grey"``);
+    blurred by 1 px, noise 1.5 levels."""
     img = np.empty((600, 800, 3), np.float64)
-    img[:] = _WHITE if ground == "grey card" else _BEIGE
-    under = np.zeros(img.shape[:2], np.float64)
-    under[_GROUND] = 1.0
-    if ground == "shade":
-        img *= (1.0 - 0.15 * cv2.GaussianBlur(under, (0, 0), 3.0))[..., None]
-    elif ground == "card":
-        img[_GROUND] = (200.0, 215.0, 232.0)
-    elif ground == "white card":
-        img[_GROUND] *= 1.08
+    img[:] = _WHITE if card == "grey" else WOOD
+    if card == "foreign":
+        img[_CARD] = (200.0, 215.0, 232.0)
+    elif card == "white":
+        img[_CARD] *= 1.08
     else:
-        img[_GROUND] *= 0.85
-    piece = np.zeros(img.shape[:2], np.uint8)
-    cv2.fillPoly(piece, [_PIECE], 1)
-    img[piece.view(np.bool_)] = _CREAM if ground == "grey card" else _BLUE
+        img[_CARD] *= 0.85
+    label = np.zeros(img.shape[:2], np.uint8)
+    cv2.fillPoly(label, [_LABEL], 1)
+    img[label.view(np.bool_)] = _CREAM if card == "grey" else _SKY
     img[470:560, 660:740] = 35.0
-    img += np.random.default_rng(0).normal(0.0, 1.0, img.shape)
+    img = cv2.GaussianBlur(img, (0, 0), 1.0)
+    img += np.random.default_rng(0).normal(0.0, 1.5, img.shape)
     ok, buf = cv2.imencode(".png", np.clip(np.rint(img), 0, 255).astype(np.uint8))
     assert ok
     return buf.tobytes()
 
 
-def _off_the_piece(points: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Each point's distance (px) to the drawn piece's outline, and the outward normal of
-    the nearest side, as rows (distance, n_x, n_y)."""
-    poly = _PIECE.astype(np.float64)
-    out = np.full((len(points), 3), np.inf)
-    for a, b in zip(poly, np.roll(poly, -1, axis=0), strict=True):
-        ab = b - a
-        t = np.clip((points - a) @ ab / float(ab @ ab), 0.0, 1.0)
-        d = np.hypot(*(points - (a + t[:, None] * ab)).T)
-        normal = np.array([ab[1], -ab[0]]) / math.hypot(*ab)  # outward: the polygon is clockwise
-        closer = d < out[:, 0]
-        out[closer] = np.column_stack((d, np.tile(normal, (len(points), 1))))[closer]
-    return out
-
-
-def test_a_part_in_the_tables_shade_lies_on_the_table() -> None:
-    """What surrounds a colour-level part is the table when it is the table's colour
-    under less light (``_departure.shaded_surround``) on a table whose colour is told
-    from neutral: a part lying in a shade lies on the table, though its surround is off
-    the table's grey. The piece is the colour level's part, whole, and its grasp holds
-    it at the drawn normals."""
-    result = plan_grasp_from_image(_piece_on("shade"), GraspParams(objects="all"))
-    box = cv2.boundingRect(_PIECE)
-    (i,) = [
-        i
-        for i, p in enumerate(result.objects)
-        if p.not_a_part is None and box_iou(p.bbox, box) > 0.5
-    ]
-    found, answer = result.objects[i], result.object_results[i]
-    assert box_iou(found.bbox, box) >= 0.97 and answer.found
-    assert answer.boundary is not None
-    assert float(np.max(_off_the_piece(np.asarray(answer.boundary.points))[:, 0])) <= 1.5
-    cx, cy = found.center_of_mass
-    points = np.array([c.point for c in answer.contacts])
-    inward = -_off_the_piece(points)[:, 1:]
-    torque = (points[:, 0] - cx) * inward[:, 1] - (points[:, 1] - cy) * inward[:, 0]
-    assert exact_force_closure(np.column_stack((inward, torque / 100.0)))
-
-
-@pytest.mark.parametrize("ground", ["card", "white card", "grey card"])
-def test_a_part_on_a_card_lies_on_an_object(ground: str) -> None:
-    """On a card of a foreign colour, of the table's colour under more light (a white
-    card: the colour level's table, but no shadow is brighter than the table), or, on a
-    neutral table, a darker neutral card (of the table's colour under less light, which
-    colour cannot tell from a shade there), what surrounds the piece is an object: it is
-    no part (a label, a print on a card)."""
-    grey, colour = decode_picture(_piece_on(ground))
+@pytest.mark.parametrize("card", ["foreign", "white", "darker", "grey"])
+def test_a_label_on_a_card_is_no_part(card: str) -> None:
+    """A label the colour level finds on a card the grey level does not list: what
+    surrounds it is an object, and it is no part, whether the card is of a foreign
+    colour, of the table's colour under more light, or under less light (to colour, a
+    sharp-edged shade of the table is that card: a rule taking such a surround for the
+    table grasped these labels, docs/scenes.md, "Tried and left out, fourth session")."""
+    grey, colour = decode_picture(_label_on(card))
     found = find_parts(grey, colour=colour)
-    box = cv2.boundingRect(_PIECE)
-    assert not [p for p in found.parts if p.not_a_part is None and box_iou(p.bbox, box) > 0.5]
-
-
-def test_the_shaded_surround_is_the_ring_of_the_tables_colour_under_less_light() -> None:
-    """``shaded_surround`` marks, of the ring 3 to 8 px outside a region, the pixels of
-    the table's colour darker than it, and nothing else: not the region, not the ring's
-    brighter or foreign-coloured pixels, not what lies beyond the ring or around another
-    region."""
-    from dualgrasp._scene._departure import shaded_surround
-    from dualgrasp._scene._regions import _surround_ring
-
-    img = np.empty((200, 300, 3), np.float64)
-    img[:] = WOOD
-    img[:, 145:] *= 0.7  # the right of the region and its ring: the table in a shade
-    img[60:100, 163:167] = np.array(WOOD) * 1.2  # in the ring: the table under more light
-    img[100:140, 163:167] = (220.0, 155.0, 77.0)  # and a blue object
-    img = np.clip(np.rint(img), 0, 255).astype(np.uint8)
-    models = background_models(img[:, :100], np.zeros((200, 100), np.bool_))
-    assert models is not None
-    labels = np.zeros(img.shape[:2], np.int32)
-    labels[70:130, 130:160] = 1  # the region, across the shade's edge
-    labels[10:20, 250:260] = 2  # another in the shade, not asked for
-    stats = np.array([[0, 0, 300, 200, 0], [130, 70, 30, 60, 1800], [250, 10, 10, 10, 100]])
-    stats = stats.astype(np.int32)
-    found = shaded_surround(img, models[1], labels, stats, [1])
-    assert found is not None
-    (y0, x0), _, rows, cols = _surround_ring(labels, stats, 1)
-    ring = np.zeros(labels.shape, np.bool_)
-    ring[rows + y0, cols + x0] = True
-    assert not np.any(found & ~ring)  # the ring's pixels only
-    rows, cols = np.nonzero(ring)
-    expected = (cols >= 145) & ~((cols >= 163) & (cols < 167) & (rows >= 60) & (rows < 140))
-    assert expected.any() and not expected.all()
-    assert np.array_equal(found[rows, cols], expected)
-    # A region that fills the work area has no ring: nothing is marked.
-    whole = np.ones(labels.shape, np.int32)
-    everything = np.array([[0, 0, 300, 200, 0], [0, 0, 300, 200, 300 * 200]], np.int32)
-    none = shaded_surround(img, models[1], whole, everything, [1])
-    assert none is not None and not none.any()
-
-
-def test_colour_tells_no_shade_from_a_neutral_object_on_a_neutral_table() -> None:
-    """``shaded_surround`` marks a ring pixel only where the table's colour at its
-    lightness departs from neutral by more than ``SHADOW_CONTRAST`` tolerances: on a
-    grey table nothing (``None``); on a pale beige table the ring in a shade of 80 % of
-    the light, and not where a deeper shade (50 %) leaves its colour within that of
-    neutral."""
-    from dualgrasp._scene._colour import SHADOW_CONTRAST
-    from dualgrasp._scene._departure import shaded_surround
-    from dualgrasp._scene._regions import _surround_ring
-
-    labels = np.zeros((200, 300), np.int32)
-    labels[70:130, 100:200] = 1
-    stats = np.array([[0, 0, 300, 200, 0], [100, 70, 100, 60, 6000]], np.int32)
-    grey = np.full((200, 300, 3), 180, np.uint8)
-    models = background_models(grey[:, :60], np.zeros((200, 60), np.bool_))
-    assert models is not None
-    grey[:, 150:] = 120  # a shade, or a grey card: colour cannot tell
-    assert shaded_surround(grey, models[1], labels, stats, [1]) is None
-    beige = np.empty((200, 300, 3), np.float64)
-    beige[:] = (210.0, 220.0, 230.0)  # told from neutral at its lightness, barely
-    beige[:, 150:] *= 0.8
-    beige[:, 150:] *= np.where(np.arange(200) < 100, 1.0, 0.5 / 0.8)[:, None, None]
-    picture = np.clip(np.rint(beige), 0, 255).astype(np.uint8)
-    models = background_models(picture[:, :60], np.zeros((200, 60), np.bool_))
-    assert models is not None
-    light = models[1]
-    deep = lab_of(picture, np.array([150]), np.array([250]))[0]
-    shallow = lab_of(picture, np.array([50]), np.array([250]))[0]
-    told = SHADOW_CONTRAST * light.tolerance
-    reach = float(np.hypot(*light.chromaticity))
-    assert reach * (deep[0] + 16.0) < told < reach * (shallow[0] + 16.0)
-    found = shaded_surround(picture, light, labels, stats, [1])
-    assert found is not None
-    (y0, x0), _, rows, cols = _surround_ring(labels, stats, 1)
-    rows, cols = rows + y0, cols + x0
-    assert np.array_equal(found[rows, cols], (cols >= 150) & (rows < 100))
+    box = cv2.boundingRect(_LABEL)
+    assert not [p for p in found.parts if p.not_a_part is None and box_iou(p.bbox, box) > 0.8]

@@ -14,16 +14,15 @@ picture this level thresholds, at ``DEPARTURE`` tolerances.
 
 Its regions are judged as the grey level's are: a region is a part only when its outline
 lies on edges all round in that picture (``_regions._edge_evidence``, at most
-``MAX_FLAT_SHARE`` of it flat), and then by the grey level's own rules (on the
-background, the table's colour under less light in its surround counted as the table:
-:func:`shaded_surround`; of no foreign colour, no fragment: :func:`_colour_level`). It
-adds a part only where the grey level has none: farther than ``APART`` px from every
-grey-level part, and not where one listed grey-level region covers half of it
-(:func:`_covered`: that object was judged in grey, and its verdict stands). A smaller
-grey-level region that is no part and lies mostly within it (its shadow line along an
-edge, its print) is taken into it; one that lies partly within it, or was refused for
-lying against another object or touching one, keeps it out (the departure tells no two
-colours apart: two parts of other hues touching would be one region).
+``MAX_FLAT_SHARE`` of it flat), and then by the grey level's own rules (on the background,
+of no foreign colour, no fragment: :func:`_colour_level`). It adds a part only where the
+grey level has none: farther than ``APART`` px from every grey-level part, and not where
+one listed grey-level region covers half of it (:func:`_covered`: that object was judged
+in grey, and its verdict stands). A smaller grey-level region that is no part and lies
+mostly within it (its shadow line along an edge, its print) is taken into it; one that
+lies partly within it, or was refused for lying against another object or touching one,
+keeps it out (the departure tells no two colours apart: two parts of other hues
+touching would be one region).
 
 The map is read on the picture shrunk to ``MAP_SIDE`` px (area average: the regions, not
 their pixels; the edge evidence is measured there); a kept region's outline is then found
@@ -53,7 +52,6 @@ from ._regions import (
     _edge_evidence,
     _holes,
     _mask_stats,
-    _surround_ring,
 )
 
 #: A pixel is not the table when it departs from the table's colour under its own light
@@ -449,49 +447,6 @@ def _colour_level(
         # back, the row it had.
         _restat(labels, stats, centroids, j, first[j], first_centres[j])
     return stats, centroids, measured, picture
-
-
-def shaded_surround(
-    colour: NDArray[np.generic],
-    light: BackgroundLight,
-    labels: NDArray[np.int32],
-    stats: NDArray[np.int32],
-    regions: list[int],
-) -> NDArray[np.bool_] | None:
-    """The pixels of the rings around ``regions`` (``_regions._surround_ring``) that are
-    the table under less light, as a mask over ``labels``; ``None`` when colour tells no
-    shade from a neutral object on this table.
-
-    The colour level's table is the table's colour under any light, so what lies in a
-    colour-level part's own shadow (a soft halo beside a raised piece, the shade of
-    something out of view) is the table, as the departure map took it: the grey level's
-    surround rule, which knows only the table's grey, reads it as an object under the
-    part. A ring pixel is the table under less light when it is within ``DEPARTURE``
-    tolerances of the table's colour at its own lightness, darker than the table
-    (``light.lightness``: a brighter ring may be a white card under the part), and where
-    the table's colour at that lightness departs from neutral by more than
-    ``SHADOW_CONTRAST`` tolerances, as ``_colour.shadow_departure`` asks of a cast
-    shadow: on a neutral table every darker neutral object (a grey card with a label
-    printed on it, a plate a sticker lies on) is of the table's colour under less light,
-    and colour cannot say it is a shade. A darker object of the table's own hue is, to
-    colour, a shade of the table: the cast-shadow rule's limit too."""
-    reach = float(np.hypot(*light.chromaticity))
-    if reach * (light.lightness + 16.0) <= SHADOW_CONTRAST * light.tolerance:
-        return None  # not even at the table's own lightness: no darker pixel is told
-    found = np.zeros(labels.shape, dtype=bool)
-    for k in regions:
-        (y0, x0), _, rows, cols = _surround_ring(labels, stats, k)
-        if not rows.size:
-            continue  # it fills the work area: no ring (and OpenCV converts no empty array)
-        lab = _lab(np.asarray(colour)[rows + y0, cols + x0][None])
-        off = _departure_of(lab, light, (1, rows.size)).ravel()
-        big = lab[:, 0]
-        told = np.float32(reach) * (big + np.float32(16.0)) > np.float32(
-            SHADOW_CONTRAST * light.tolerance
-        )
-        shade = (off <= DEPARTURE) & (big < np.float32(light.lightness)) & told
-        found[rows[shade] + y0, cols[shade] + x0] = True
-    return found
 
 
 def _covered(

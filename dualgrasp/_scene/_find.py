@@ -25,7 +25,7 @@ from ._colour import (
     light_departure,
     shadow_departure,
 )
-from ._departure import _colour_level, shaded_surround
+from ._departure import _colour_level
 from ._fiducials import _refuse_fiducials
 from ._light import (
     _background_residual,
@@ -471,13 +471,7 @@ def find_parts(
                 taken: set[int],
             ) -> set[int]:
                 verdict: dict[int, str] = {}
-                # The colour level's table is the table's colour under any light: its
-                # shade around a part is the table (where colour tells a shade from a
-                # neutral object), and so is a shadow split off a part.
-                lit = shaded_surround(tint, colour_models[1], labels, stats, new)
-                if cast:
-                    split = _pixels_of(labels, stats, cast)
-                    lit = split if lit is None else lit | split
+                lit = _pixels_of(labels, stats, cast) if cast else None
                 _refuse_enclosed(
                     work,
                     flat,
