@@ -495,9 +495,9 @@ def test_a_part_of_another_hue_touching_is_never_taken_in(bar: int, size: int | 
 
 
 #: A blue label (BGR) on a card 20 px wider each way on the wooden table, and a black
-#: bar beside it that takes the grey level's threshold, so that the grey level lists
-#: no card and the label is the colour level's alone; or a cream label (BGR) on a grey
-#: card on a white table (BGR).
+#: bar beside it that takes the grey level's threshold (the grey level lists no card of
+#: the table's colour, and the label is a colour-level candidate); or a cream label
+#: (BGR) on a grey card on a white table (BGR).
 _SKY, _CREAM, _WHITE = (220.0, 155.0, 77.0), (165.0, 200.0, 218.0), (232.0, 236.0, 238.0)
 _LABEL = np.array([[260, 200], [540, 200], [560, 420], [300, 440], [250, 330]], np.int32)
 _CARD = (slice(180, 461), slice(230, 581))
@@ -529,11 +529,12 @@ def _label_on(card: str) -> bytes:
 
 @pytest.mark.parametrize("card", ["foreign", "white", "darker", "grey"])
 def test_a_label_on_a_card_is_no_part(card: str) -> None:
-    """A label the colour level finds on a card the grey level does not list: what
-    surrounds it is an object, and it is no part, whether the card is of a foreign
-    colour, of the table's colour under more light, or under less light (to colour, a
-    sharp-edged shade of the table is that card: a rule taking such a surround for the
-    table grasped these labels, docs/scenes.md, "Tried and left out, fourth session")."""
+    """A label on a card is no part, whether the card is of a foreign colour (the grey
+    level lists and refuses it), of the table's colour under more light, or under less
+    (the grey level lists neither; the label is a colour-level candidate whose surround
+    is the card). To colour, a sharp-edged shade of the table is the darker card: a rule
+    that took such a surround for the table grasped these labels (docs/scenes.md,
+    "Tried and left out, fourth session")."""
     grey, colour = decode_picture(_label_on(card))
     found = find_parts(grey, colour=colour)
     box = cv2.boundingRect(_LABEL)
