@@ -37,12 +37,14 @@ import sys
 import time
 from collections import Counter
 from collections.abc import Callable, Iterator
+from functools import partial
 
 import cv2
 import numpy as np
 from numpy.typing import NDArray
 
 from dualgrasp import GraspParams, NoObjectError, plan_grasp_from_image
+from tests.shadow_scenes import box_iou, to_linear, to_srgb
 
 IOU_MATCH = 0.85
 CONTACT_PX = 3.0
@@ -79,18 +81,8 @@ Poly = NDArray[np.float64]
 Drawn = tuple[bytes, list[tuple[str, Poly, bool]]]
 
 
-def _linear(bgr: tuple[float, float, float] | NDArray[np.float64]) -> NDArray[np.float64]:
-    v = np.asarray(bgr, np.float64) / 255.0
-    out: NDArray[np.float64] = np.where(v <= 0.04045, v / 12.92, ((v + 0.055) / 1.055) ** 2.4)
-    return out
-
-
-def _srgb(v: NDArray[np.float64]) -> NDArray[np.float64]:
-    v = np.clip(v, 0.0, 1.0)
-    out: NDArray[np.float64] = 255.0 * np.where(
-        v <= 0.0031308, 12.92 * v, 1.055 * v ** (1 / 2.4) - 0.055
-    )
-    return out
+def _lin(bgr: tuple[float, float, float]) -> NDArray[np.float64]:
+    return to_linear(np.asarray(bgr, np.float64))
 
 
 def _cover(poly: Poly) -> NDArray[np.float64]:
@@ -110,7 +102,7 @@ def _paint(
 
 
 def _encode(img: NDArray[np.float64], fmt: str) -> bytes:
-    out = np.asarray(cv2.GaussianBlur(_srgb(img), (0, 0), 1.0), np.float64)
+    out = np.asarray(cv2.GaussianBlur(to_srgb(img), (0, 0), 1.0), np.float64)
     out += np.random.default_rng(0).normal(0.0, 1.5, out.shape)
     params = [cv2.IMWRITE_JPEG_QUALITY, 90] if fmt == ".jpg" else []
     ok, buf = cv2.imencode(fmt, np.clip(np.rint(out), 0, 255).astype(np.uint8), params)
@@ -124,7 +116,7 @@ def _rect(x0: float, y0: float, x1: float, y1: float) -> Poly:
 
 def _darker(table: tuple[float, float, float], k: float, kind: str) -> NDArray[np.float64]:
     """The table's linear colour at ``k`` of its light; ``brown``: 15 % toward its grey."""
-    c = _linear(table) * k
+    c = _lin(table) * k
     if kind == "brown":
         c = 0.85 * c + 0.15 * float(c @ np.array([0.0722, 0.7152, 0.2126]))
     return c
@@ -134,7 +126,7 @@ def _with_l(
     img: NDArray[np.float64], objects: list[tuple[str, Poly, bool]], dark: bool, fmt: str
 ) -> Drawn:
     if dark:
-        img = _paint(img, _cover(L_PART), _linear((35.0, 35.0, 35.0)))
+        img = _paint(img, _cover(L_PART), _lin((35.0, 35.0, 35.0)))
         objects.append(("L", L_PART, True))
     return _encode(img, fmt), objects
 
@@ -144,10 +136,10 @@ def label_scene(
 ) -> Drawn:
     t = TABLES[table]
     img = np.empty((HEIGHT, WIDTH, 3))
-    img[:] = _linear(t)
+    img[:] = _lin(t)
     card = _rect(250 - margin, 210 - margin, 451 + margin, 381 + margin)
     img = _paint(img, _cover(card), _darker(t, k, kind))
-    img = _paint(img, _cover(LABEL), _linear(HUES[label]))
+    img = _paint(img, _cover(LABEL), _lin(HUES[label]))
     return _with_l(img, [("card", card, True), ("label", LABEL, False)], dark, fmt)
 
 
@@ -156,10 +148,10 @@ def sticker_scene(
 ) -> Drawn:
     t = TABLES[table]
     img = np.empty((HEIGHT, WIDTH, 3))
-    img[:] = _linear(t)
+    img[:] = _lin(t)
     img = _paint(img, _cover(BLOCK), _darker(t, k, kind))
     st = _rect(340, 260, 430, 330) if where == "in" else _rect(500, 260, 590, 320)
-    img = _paint(img, _cover(st), _linear(HUES[sticker]))
+    img = _paint(img, _cover(st), _lin(HUES[sticker]))
     return _with_l(img, [("block", BLOCK, True), ("sticker", st, False)], dark, fmt)
 
 
@@ -174,8 +166,8 @@ def shadow_scene(
         shade = _cover(_rect(200, 150, 620 if mode == "shade" else 400, 500))
     if soft > 0:
         shade = cv2.GaussianBlur(shade, (0, 0), soft)
-    img = _linear(t)[None, None, :] * (1.0 - (1.0 - light) * shade)[..., None]
-    img = _paint(img, own, _linear(HUES[piece]))
+    img = _lin(t)[None, None, :] * (1.0 - (1.0 - light) * shade)[..., None]
+    img = _paint(img, own, _lin(HUES[piece]))
     return _with_l(img, [("piece", PIECE, True)], dark, fmt)
 
 
@@ -189,17 +181,11 @@ def _off_outline(points: NDArray[np.float64], poly: Poly) -> float:
     return float(out.max()) if len(points) else float("inf")
 
 
-def _box(poly: Poly) -> tuple[float, float, float, float]:
-    x0, y0 = poly.min(axis=0)
-    x1, y1 = poly.max(axis=0)
-    return (float(x0), float(y0), float(x1 - x0 + 1), float(y1 - y0 + 1))
-
-
-def _iou(a: tuple[float, ...], b: tuple[float, ...]) -> float:
-    ix = max(0.0, min(a[0] + a[2], b[0] + b[2]) - max(a[0], b[0]))
-    iy = max(0.0, min(a[1] + a[3], b[1] + b[3]) - max(a[1], b[1]))
-    inter = ix * iy
-    return inter / float(a[2] * a[3] + b[2] * b[3] - inter)
+def _box(poly: Poly) -> tuple[int, int, int, int]:
+    """The box (x, y, w, h) of a polygon of whole-pixel vertices, as the planner's."""
+    x0, y0 = (int(v) for v in poly.min(axis=0))
+    x1, y1 = (int(v) for v in poly.max(axis=0))
+    return x0, y0, x1 - x0 + 1, y1 - y0 + 1
 
 
 def verdicts(drawn: Drawn) -> list[str]:
@@ -214,54 +200,41 @@ def verdicts(drawn: Drawn) -> list[str]:
     for found, answer in zip(result.objects, result.object_results, strict=True):
         if not answer.found:
             continue
-        box = tuple(float(v) for v in found.bbox)
-        name, poly, real = max(objects, key=lambda o: _iou(box, _box(o[1])))
+        name, poly, real = max(objects, key=lambda o: box_iou(found.bbox, _box(o[1])))
+        overlap = box_iou(found.bbox, _box(poly))
         points = np.array([c.point for c in answer.contacts], np.float64)
-        if real and _iou(box, _box(poly)) >= IOU_MATCH and _off_outline(points, poly) <= CONTACT_PX:
+        if real and overlap >= IOU_MATCH and _off_outline(points, poly) <= CONTACT_PX:
             out.append(f"right {name}")
             held.add(name)
         else:
-            out.append(f"wrong {name if _iou(box, _box(poly)) >= 0.5 else 'other'}")
+            out.append(f"wrong {name if overlap >= 0.5 else 'other'}")
     out += [f"missed {name}" for name, _, real in objects if real and name not in held]
     return out
 
 
 def variants() -> Iterator[tuple[str, Callable[[], Drawn]]]:
+    """Every variant's name and the call that draws it."""
     fmts = (".png", ".jpg")
+    darker = ((0.45, 0.6, 0.75), ("exact", "brown"))
     for table, k, kind, margin, dark, fmt in itertools.product(
-        TABLES, (0.45, 0.6, 0.75), ("exact", "brown"), (20, 80), (True, False), fmts
+        TABLES, *darker, (20, 80), (True, False), fmts
     ):
         for label in OTHER[table]:
-            args = (table, k, kind, label, margin, dark, fmt)
-            yield (
-                f"label {table} k={k} {kind} {label} m={margin} dark={dark} {fmt}",
-                (
-                    lambda a=args: label_scene(*a)  # type: ignore[misc]
-                ),
-            )
+            name = f"label {table} k={k} {kind} {label} m={margin} dark={dark} {fmt}"
+            yield name, partial(label_scene, table, k, kind, label, margin, dark, fmt)
     for table, k, kind, where, dark, fmt in itertools.product(
-        TABLES, (0.45, 0.6, 0.75), ("exact", "brown"), ("in", "tab"), (True, False), fmts
+        TABLES, *darker, ("in", "tab"), (True, False), fmts
     ):
         for sticker in OTHER[table]:
-            args2 = (table, k, kind, sticker, where, dark, fmt)
-            yield (
-                f"sticker {table} k={k} {kind} {sticker} {where} dark={dark} {fmt}",
-                (
-                    lambda a=args2: sticker_scene(*a)  # type: ignore[misc]
-                ),
-            )
+            name = f"sticker {table} k={k} {kind} {sticker} {where} dark={dark} {fmt}"
+            yield name, partial(sticker_scene, table, k, kind, sticker, where, dark, fmt)
     for table, mode, light, soft, dark, fmt in itertools.product(
         TABLES, ("cast", "shade", "half"), (0.5, 0.75), (0, 2, 6), (True, False), fmts
     ):
         soft_px = max(soft, 1) if mode == "cast" else soft
         for piece in OTHER[table]:
-            args3 = (table, piece, mode, light, float(soft_px), dark, fmt)
-            yield (
-                f"shadow {table} {piece} {mode} light={light} soft={soft_px} dark={dark} {fmt}",
-                (
-                    lambda a=args3: shadow_scene(*a)  # type: ignore[misc]
-                ),
-            )
+            name = f"shadow {table} {piece} {mode} light={light} soft={soft_px} dark={dark} {fmt}"
+            yield name, partial(shadow_scene, table, piece, mode, light, float(soft_px), dark, fmt)
 
 
 def main() -> None:

@@ -144,12 +144,14 @@ def box_iou(a: tuple[int, int, int, int], b: tuple[int, int, int, int]) -> float
     return inter / float(a[2] * a[3] + b[2] * b[3] - inter)
 
 
-def _to_linear(v: NDArray[np.float64]) -> NDArray[np.float64]:
+def to_linear(v: NDArray[np.float64]) -> NDArray[np.float64]:
+    """sRGB levels (0-255) to linear light (0-1), the IEC 61966-2-1 curve."""
     v = v / 255.0
     return np.where(v <= 0.04045, v / 12.92, ((v + 0.055) / 1.055) ** 2.4)
 
 
-def _to_srgb(v: NDArray[np.float64]) -> NDArray[np.float64]:
+def to_srgb(v: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Linear light (0-1, clipped) to sRGB levels (0-255)."""
     v = np.clip(v, 0.0, 1.0)
     return 255.0 * np.where(v <= 0.0031308, 12.92 * v, 1.055 * v ** (1 / 2.4) - 0.055)
 
@@ -166,11 +168,11 @@ def render(scene: ShadowScene) -> NDArray[np.uint8]:
     if scene.penumbra_px > 0:
         shade = cv2.GaussianBlur(shade, (0, 0), scene.penumbra_px)
     light = 1.0 - (1.0 - scene.shadow_light) * shade
-    img = _to_linear(np.array(scene.table, np.float64))[None, None, :] * light[:, :, None]
+    img = to_linear(np.array(scene.table, np.float64))[None, None, :] * light[:, :, None]
     for p, c in zip(scene.parts, covers, strict=True):
-        colour = _to_linear(np.array(p.colour, np.float64))
+        colour = to_linear(np.array(p.colour, np.float64))
         img = img * (1.0 - c[:, :, None]) + colour[None, None, :] * c[:, :, None]
-    out = _to_srgb(img)
+    out = to_srgb(img)
     out = cv2.GaussianBlur(out, (0, 0), 1.0)
     out += np.random.default_rng(scene.seed).normal(0.0, scene.noise, out.shape)
     return np.clip(np.rint(out), 0, 255).astype(np.uint8)
