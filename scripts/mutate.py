@@ -78,6 +78,7 @@ _SCENE_FOCUSED = [
     "tests/test_scene_shadow.py",
     "tests/test_scene_surround.py",
     "tests/test_scene_support.py",
+    "tests/test_scene_carrier.py",
 ]
 
 MODULE_TESTS: dict[str, list[str]] = {
@@ -120,6 +121,7 @@ MODULE_TESTS: dict[str, list[str]] = {
         "tests/test_scene_rails.py",
         "tests/test_scene_lamp.py",
         "tests/test_scene_colour_level.py",  # the colour level's judge is find_parts'
+        "tests/test_scene_grains.py",
     ],
     "dualgrasp/_scene/_light.py": [
         "tests/test_scene_light.py",
