@@ -852,12 +852,16 @@ def _refuse_enclosed(
                 # within the blur's reach of one, that edge's gradient is read too.
                 reach = np.ones((2 * BLUR_CLEAR + 1,) * 2, np.uint8)
                 apart = ~cv2.dilate((held < 0).view(np.uint8), reach).view(np.bool_)
+            if not _within(held, held_stats, c, labels, stats, k):
+                continue  # beside it (a shadow, a neighbour), not under it
             faint = max(floor, EDGE_NOISE * noise)
-            theirs = _carrier_blur(picture, stats, k, held, held_stats, c, model, apart, faint)
+            theirs = _carrier_blur(
+                picture, stats, k, held, held_stats, c, model, apart, faint, noise
+            )
             if theirs is None:
                 continue  # too faint to tell, or no edge of its own in view
             box = _grown(stats, k, BLUR_CLEAR + 1, labels.shape)
-            own = _blur_of(picture, labels, k, box, model)[1]
+            own = _blur_of(picture, labels, k, box, model, noise=noise)[1]
             if own is None or not math.isfinite(own) or theirs > SHARP_EDGE * own:
                 continue  # a shade of the table (its edge is a penumbra), or unread
             refused[k] = (
@@ -1073,6 +1077,7 @@ def _blur_of(
     model: tuple[NDArray[np.float64], NDArray[np.float64], float],
     keep: NDArray[np.bool_] | None = None,
     faint: float = 0.0,
+    noise: float = 0.0,
 ) -> tuple[float, float | None]:
     """Region ``k``'s contrast (the median departure from the background surface
     ``model`` of its pixels in ``box``, grey levels) and the blur (px) of its edge there
@@ -1096,7 +1101,7 @@ def _blur_of(
     if contrast < faint:
         return contrast, None
     if keep is None:
-        return contrast, _edge_blur(window, mask)
+        return contrast, _edge_blur(window, mask, noise=noise)
     rr, cc = np.nonzero(mask)
     far = np.abs(window[rr, cc].astype(np.float64) - _surface_at(coef, size, rr + y0, cc + x0))
     half = np.zeros(mask.shape, np.uint8)
@@ -1105,7 +1110,33 @@ def _blur_of(
     # its edges are read at once, as a sharper one (a shadow's thin band along its part).
     wide = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (BLUR_WIDE + 1,) * 2)
     opened = cv2.morphologyEx(half, cv2.MORPH_OPEN, wide).view(np.bool_)
-    return contrast, _edge_blur(window, opened, keep[y0:y1, x0:x1])
+    return contrast, _edge_blur(window, opened, keep[y0:y1, x0:x1], noise)
+
+
+def _within(
+    held: NDArray[np.int32],
+    held_stats: NDArray[np.int32],
+    c: int,
+    labels: NDArray[np.int32],
+    stats: NDArray[np.int32],
+    k: int,
+) -> bool:
+    """Whether region ``k``'s ring (``SURROUND_BAND`` px outside it) lies wholly within
+    carrier ``c``'s outer outline, as a label's lies on its card; not when the carrier
+    lies beside the region (its shadow, a neighbour joined to it by shadows) and the ring
+    reaches the background past it. (The blur of the region's own edge, off the surface
+    too, is a carrier's fringe all round it: the ring, beyond it, is what is asked.)"""
+    x0, y0, x1, y1 = _grown(held_stats, c, 1, held.shape)
+    (ry, rx), _, rows, cols = _surround_ring(labels, stats, k)
+    rows, cols = rows + ry - y0, cols + rx - x0
+    h, w = y1 - y0, x1 - x0
+    if rows.size == 0 or rows.min() < 0 or cols.min() < 0 or rows.max() >= h or cols.max() >= w:
+        return False
+    carrier = np.ascontiguousarray((held[y0:y1, x0:x1] == c).view(np.uint8))
+    outline, _ = cv2.findContours(carrier, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+    filled = np.zeros_like(carrier)
+    cv2.drawContours(filled, outline, -1, 1, thickness=cv2.FILLED)
+    return bool(np.all(filled[rows, cols]))
 
 
 def _grown(
@@ -1133,6 +1164,7 @@ def _carrier_blur(
     model: tuple[NDArray[np.float64], NDArray[np.float64], float],
     apart: NDArray[np.bool_],
     faint: float,
+    noise: float,
 ) -> float | None:
     """The blur (px) of carrier ``c``'s edge nearest region ``k``: read
     (:func:`_blur_of`, its outline where it meets a region left out: ``apart`` is
@@ -1148,7 +1180,7 @@ def _carrier_blur(
     while True:
         x0, y0, x1, y1 = _grown(stats, k, pad, held.shape)
         box = (max(x0, whole[0]), max(y0, whole[1]), min(x1, whole[2]), min(y1, whole[3]))
-        step, blur = _blur_of(picture, held, c, box, model, apart, faint)
+        step, blur = _blur_of(picture, held, c, box, model, apart, faint, noise)
         if blur is not None or step < faint or box == whole:
             return blur
         pad *= 2

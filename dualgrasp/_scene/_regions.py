@@ -554,14 +554,19 @@ def _edge_blur(
     picture: NDArray[np.generic],
     mask: NDArray[np.bool_],
     keep: NDArray[np.bool_] | None = None,
+    noise: float = 0.0,
 ) -> float | None:
     """The blur (the sigma of a Gaussian, px) of the edge along ``mask``'s outline in
     ``picture`` (a window; its outline pixels within ``BLUR_CLEAR`` px of the window's
     border are not read): at each outline pixel (of ``keep`` only, when given) the
     peaks of the gradient within ``BLUR_REACH`` px at the two ``BLUR_PROBES`` scales,
     their ratio read as a blur (``BLUR_PROBES``); the median over the outline
-    (infinite: a ratio of 1 or less, softer than the probes can tell). ``None`` when
-    fewer than ``BLUR_SAMPLES`` readings' worth of outline pixels are read."""
+    (infinite: a ratio of 1 or less, softer than the probes can tell). An outline pixel
+    is read only where the coarser peak stands ``EDGE_NOISE`` times above the finer
+    probe's gradient of white noise of ``noise`` grey levels (``noise / (a^2
+    sqrt(8 pi))`` for a probe of ``a`` px): a faint penumbra's peaks are the noise's,
+    which read as sharp. ``None`` when fewer than ``BLUR_SAMPLES`` readings' worth of
+    outline pixels are read."""
     m = mask.view(np.uint8)
     outline = cv2.subtract(m, cv2.erode(m, np.ones((3, 3), np.uint8))).view(np.bool_)
     if keep is not None:
@@ -582,6 +587,11 @@ def _edge_blur(
         gy = cv2.Sobel(smooth, cv2.CV_32F, 0, 1, ksize=3)
         peaks.append(cv2.dilate(cv2.magnitude(gx, gy), reach)[rows, cols].astype(np.float64))
     a, b = BLUR_PROBES
+    # Sobel's 3 x 3 kernels are 8 times the unit derivative.
+    readable = peaks[1] / 8.0 >= EDGE_NOISE * noise / (a * a * math.sqrt(8.0 * math.pi))
+    if np.count_nonzero(readable) < BLUR_SAMPLES * 2 * math.ceil(b):
+        return None
+    peaks = [p[readable] for p in peaks]
     ratio2 = (peaks[0] / np.maximum(peaks[1], 1e-9)) ** 2
     # s^2 = (b^2 - r^2 a^2) / (r^2 - 1): a ratio of 1 or less is a blur beyond reading.
     with np.errstate(divide="ignore", invalid="ignore"):
