@@ -78,7 +78,6 @@ _SCENE_FOCUSED = [
     "tests/test_scene_shadow.py",
     "tests/test_scene_surround.py",
     "tests/test_scene_support.py",
-    "tests/test_scene_carrier.py",
 ]
 
 MODULE_TESTS: dict[str, list[str]] = {

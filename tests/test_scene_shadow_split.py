@@ -166,8 +166,7 @@ def test_where_colour_cannot_tell_nothing_is_split(
     strict=True,
     reason="known limit: a face of the table's hue under less light beside a part is, to "
     "colour and to the offset, its shadow; only its sharp outer edge (no penumbra) tells, "
-    "which the shadow split does not read (the surround rule does, _regions._edge_blur; "
-    "docs/scenes.md)",
+    "which is not measured (docs/scenes.md)",
 )
 def test_a_face_of_the_tables_hue_is_no_shadow() -> None:
     """A plate on a yellow table, no shadow: its left three quarters light blue, its

@@ -33,21 +33,16 @@ from ._light import (
     _forget_fits,
     _segment,
     _sure_step,
-    _surface_at,
 )
 from ._regions import (
-    BLUR_CLEAR,
-    BLUR_PROBES,
     EDGE_FLOOR,
     EDGE_NOISE,
     MAX_FLAT_SHARE,
     MIN_SURROUND_SHARE,
-    SHARP_EDGE,
     SURROUND_BAND,
     _carriers,
     _continues_into,
     _cut_edges,
-    _edge_blur,
     _edge_evidence,
     _fill_holes,
     _fill_specks,
@@ -58,20 +53,10 @@ from ._regions import (
     _regions,
     _support_holes,
     _surround_ring,
-    _surround_shares,
+    _surround_share,
 )
 from ._shadow import _split_shadows
 from ._split import TOUCHING, _touching
-
-#: A carrier's edge is first read in a region's box grown by this many px (the reach
-#: of its surround, ``SURROUND_BAND``, and as far again beyond it): the object it lies
-#: on ends there, or farther (:func:`_carrier_blur`).
-BLUR_WINDOW = 4 * SURROUND_BAND[1]
-
-#: A carrier's edge is read only where it is this many px wide at least, the coarser
-#: probe's reach either side of an edge (two sigmas): across a narrower band it reads
-#: both of the band's edges at once (:func:`_blur_of`).
-BLUR_WIDE = 4 * math.ceil(BLUR_PROBES[1])
 
 #: Default ``min_area``: this share of the picture (or the work area), at least
 #: ``MIN_AREA_PX`` and at most ``MIN_AREA_MAX_PX``; smaller regions are specks (noise,
@@ -434,7 +419,6 @@ def find_parts(
                 floor,
                 otsu=otsu,
                 lit=_pixels_of(labels, stats, cast) if cast else None,
-                noise=sigma,
             )
             if tinted is not None:
                 before = set(refused)
@@ -500,7 +484,6 @@ def find_parts(
                     floor,
                     otsu=otsu,
                     lit=lit,
-                    noise=sigma,
                 )
                 _refuse_foreign(tint, colour_models, labels, stats, list(new), verdict)
                 _refuse_touching(
@@ -777,7 +760,6 @@ def _refuse_enclosed(
     *,
     otsu: int | None = None,
     lit: NDArray[np.bool_] | None = None,
-    noise: float = 0.0,
 ) -> set[int]:
     """List as no part (in ``refused``) every region of ``kept`` that does not lie on the
     background: the ring ``SURROUND_BAND`` px outside its outline in ``picture`` (the work
@@ -796,17 +778,6 @@ def _refuse_enclosed(
     work area there, and its own background. A lamp's light that the surface does not
     follow is off it as a carrier is, but has no edge.
 
-    A region whose ring is the background only to the widened tolerance (within a
-    share of its own contrast, not the fit's), and lies along half of it or more on one
-    carrier not reaching the work area's edge, lies on that carrier when the carrier's
-    edge is as sharp as the region's own (:func:`._regions._edge_blur`, at most
-    ``SHARP_EDGE`` times its blur, read where the carrier is wide and away from every
-    region, :func:`_carrier_blur`) and the carrier departs from the background by an
-    edge's step (``floor``, and ``EDGE_NOISE`` times ``noise``, the picture's noise in
-    grey levels): a label on a card a little darker than the table, a sticker on a
-    block. A shade of the table (a cast shadow, a lamp's fall-off, a scanner's halo) has
-    a penumbra for an edge, wider; one as sharp as a cut is taken for a card.
-
     ``otsu``: Otsu's threshold of ``picture`` when the caller has it (the fit starts
     from its classes), computed here otherwise. ``lit``: the pixels known to be the
     background under less light (the shadows split off the parts, :mod:`._shadow`),
@@ -822,62 +793,18 @@ def _refuse_enclosed(
         return found
     carriers: tuple[NDArray[np.int32], NDArray[np.int32]] | None = None
     edge_of: dict[int, float | None] = {}
-    # The pixels away from every region, where a carrier's outline is its own.
-    apart: NDArray[np.bool_] | None = None
     for k in kept:
         if k in refused:
             continue
         # (Whether the share reaches MIN_SURROUND_SHARE is asked: the exact share only
         # when it does not, for the reason.)
-        shares = _surround_shares(picture, labels, stats, k, model, MIN_SURROUND_SHARE, lit)
-        if shares is None:
-            continue
-        least, share = shares
-        if share >= MIN_SURROUND_SHARE:
-            # Background within the tolerance widened by its contrast. Within the fit's
-            # own along half the ring, no carrier (off the surface by more) holds the
-            # other half: on the background.
-            if least >= MIN_SURROUND_SHARE:
-                continue
-            if carriers is None:
-                carriers = _carriers(picture, labels, model)
-            held, held_stats = carriers
-            c, on = _carrier_of(labels, stats, k, held)
-            if c == 0 or on < MIN_SURROUND_SHARE:
-                continue
-            if _cut_edges(held_stats, c, held.shape[1], held.shape[0]):
-                continue
-            if apart is None:
-                # Where a carrier meets a region its outline is that region's edge, and
-                # within the blur's reach of one, that edge's gradient is read too.
-                reach = np.ones((2 * BLUR_CLEAR + 1,) * 2, np.uint8)
-                apart = ~cv2.dilate((held < 0).view(np.uint8), reach).view(np.bool_)
-            if not _within(held, held_stats, c, labels, stats, k):
-                continue  # beside it (a shadow, a neighbour), not under it
-            faint = max(floor, EDGE_NOISE * noise)
-            theirs = _carrier_blur(
-                picture, stats, k, held, held_stats, c, model, apart, faint, noise
-            )
-            if theirs is None:
-                continue  # too faint to tell, or no edge of its own in view
-            box = _grown(stats, k, BLUR_CLEAR + 1, labels.shape)
-            own = _blur_of(picture, labels, k, box, model, noise=noise)[1]
-            if own is None or not math.isfinite(own) or theirs > SHARP_EDGE * own:
-                continue  # a shade of the table (its edge is a penumbra), or unread
-            refused[k] = (
-                f"what surrounds it ({SURROUND_BAND[0]} to {SURROUND_BAND[1]} px outside its "
-                f"outline) lies, along {on:.0%} of it, on an object of nearly the "
-                f"background's grey whose edge is as sharp as its own (blurred by "
-                f"{theirs:.1f} px against its {own:.1f}; a shade's edge is wider): it lies "
-                "on that object (a label on a card, a sticker on a block), not on the "
-                "background"
-            )
-            found.add(k)
+        share = _surround_share(picture, labels, stats, k, model, MIN_SURROUND_SHARE, lit)
+        if share is None or share >= MIN_SURROUND_SHARE:
             continue
         if carriers is None:
             carriers = _carriers(picture, labels, model)
         held, held_stats = carriers
-        c, _ = _carrier_of(labels, stats, k, held)
+        c = _carrier_of(labels, stats, k, held)
         if c == 0 or _cut_edges(held_stats, c, held.shape[1], held.shape[0]):
             # None, or one that reaches the work area's edge: of the border, which is the
             # background (a belt between rails, a second board of the table).
@@ -1046,9 +973,9 @@ def _refuse_touching(
 
 def _carrier_of(
     labels: NDArray[np.int32], stats: NDArray[np.int32], k: int, held: NDArray[np.int32]
-) -> tuple[int, float]:
+) -> int:
     """The carrier (a label of ``held``, 0 for none) that holds most of the ring
-    ``SURROUND_BAND`` px outside region ``k``, and the share of the ring it holds."""
+    ``SURROUND_BAND`` px outside region ``k``."""
     bx, by = int(stats[k, cv2.CC_STAT_LEFT]), int(stats[k, cv2.CC_STAT_TOP])
     bw, bh = int(stats[k, cv2.CC_STAT_WIDTH]), int(stats[k, cv2.CC_STAT_HEIGHT])
     h, w = labels.shape
@@ -1060,130 +987,10 @@ def _carrier_of(
     near = np.ones((2 * SURROUND_BAND[0] + 1,) * 2, np.uint8)
     ring = cv2.subtract(cv2.dilate(region, far), cv2.dilate(region, near)).astype(bool)
     found = held[y0:y1, x0:x1][ring]
-    size = found.size
     found = found[found > 0]
     if found.size == 0:
-        return 0, 0.0
-    counts = np.bincount(found)
-    c = int(np.argmax(counts))
-    return c, float(counts[c]) / float(size)
-
-
-def _blur_of(
-    picture: NDArray[np.generic],
-    labels: NDArray[np.int32],
-    k: int,
-    box: tuple[int, int, int, int],
-    model: tuple[NDArray[np.float64], NDArray[np.float64], float],
-    keep: NDArray[np.bool_] | None = None,
-    faint: float = 0.0,
-    noise: float = 0.0,
-) -> tuple[float, float | None]:
-    """Region ``k``'s contrast (the median departure from the background surface
-    ``model`` of its pixels in ``box``, grey levels) and the blur (px) of its edge there
-    (:func:`._regions._edge_blur`; ``None`` when it cannot be read, or is not read: the
-    contrast below ``faint``), ``box`` being ``(x0, y0, x1, y1)`` (px) in ``labels``.
-
-    With ``keep`` (a mask over ``labels``: the outline pixels read) the region is a
-    carrier, drawn where it departs from the surface by the fit's tolerance: at the foot
-    of its edge, where a penumbra's gradient is the noise's. Its edge is then read at
-    its middle, the outline of its pixels departing by half its contrast (as a
-    threshold halfway between two levels finds an edge)."""
-    x0, y0, x1, y1 = box
-    window = np.asarray(picture[y0:y1, x0:x1])
-    mask = labels[y0:y1, x0:x1] == k
-    rows, cols = _inside_samples(mask.view(np.uint8), int(np.count_nonzero(mask)), 4096)
-    if rows.size == 0:
-        return 0.0, None
-    coef, size, _ = model
-    off = window[rows, cols].astype(np.float64) - _surface_at(coef, size, rows + y0, cols + x0)
-    contrast = abs(float(np.median(off)))
-    if contrast < faint:
-        return contrast, None
-    if keep is None:
-        return contrast, _edge_blur(window, mask, noise=noise)
-    rr, cc = np.nonzero(mask)
-    far = np.abs(window[rr, cc].astype(np.float64) - _surface_at(coef, size, rr + y0, cc + x0))
-    half = np.zeros(mask.shape, np.uint8)
-    half[rr, cc] = far >= 0.5 * contrast
-    # Only where it is wide: across a band narrower than the coarser probe's reach both
-    # its edges are read at once, as a sharper one (a shadow's thin band along its part).
-    wide = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (BLUR_WIDE + 1,) * 2)
-    opened = cv2.morphologyEx(half, cv2.MORPH_OPEN, wide).view(np.bool_)
-    return contrast, _edge_blur(window, opened, keep[y0:y1, x0:x1], noise)
-
-
-def _within(
-    held: NDArray[np.int32],
-    held_stats: NDArray[np.int32],
-    c: int,
-    labels: NDArray[np.int32],
-    stats: NDArray[np.int32],
-    k: int,
-) -> bool:
-    """Whether region ``k``'s ring (``SURROUND_BAND`` px outside it) lies wholly within
-    carrier ``c``'s outer outline, as a label's lies on its card; not when the carrier
-    lies beside the region (its shadow, a neighbour joined to it by shadows) and the ring
-    reaches the background past it. (The blur of the region's own edge, off the surface
-    too, is a carrier's fringe all round it: the ring, beyond it, is what is asked.)"""
-    x0, y0, x1, y1 = _grown(held_stats, c, 1, held.shape)
-    (ry, rx), _, rows, cols = _surround_ring(labels, stats, k)
-    rows, cols = rows + ry - y0, cols + rx - x0
-    h, w = y1 - y0, x1 - x0
-    if rows.size == 0 or rows.min() < 0 or cols.min() < 0 or rows.max() >= h or cols.max() >= w:
-        return False
-    carrier = np.ascontiguousarray((held[y0:y1, x0:x1] == c).view(np.uint8))
-    outline, _ = cv2.findContours(carrier, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
-    filled = np.zeros_like(carrier)
-    cv2.drawContours(filled, outline, -1, 1, thickness=cv2.FILLED)
-    return bool(np.all(filled[rows, cols]))
-
-
-def _grown(
-    stats: NDArray[np.int32], k: int, pad: int, shape: tuple[int, ...]
-) -> tuple[int, int, int, int]:
-    """Region ``k``'s box grown by ``pad`` px each way, clipped to ``shape``:
-    ``(x0, y0, x1, y1)``."""
-    bx, by = int(stats[k, cv2.CC_STAT_LEFT]), int(stats[k, cv2.CC_STAT_TOP])
-    bw, bh = int(stats[k, cv2.CC_STAT_WIDTH]), int(stats[k, cv2.CC_STAT_HEIGHT])
-    return (
-        max(bx - pad, 0),
-        max(by - pad, 0),
-        min(bx + bw + pad, int(shape[1])),
-        min(by + bh + pad, int(shape[0])),
-    )
-
-
-def _carrier_blur(
-    picture: NDArray[np.generic],
-    stats: NDArray[np.int32],
-    k: int,
-    held: NDArray[np.int32],
-    held_stats: NDArray[np.int32],
-    c: int,
-    model: tuple[NDArray[np.float64], NDArray[np.float64], float],
-    apart: NDArray[np.bool_],
-    faint: float,
-    noise: float,
-) -> float | None:
-    """The blur (px) of carrier ``c``'s edge nearest region ``k``: read
-    (:func:`_blur_of`, its outline where it meets a region left out: ``apart`` is
-    False there) in the region's box grown by ``BLUR_WINDOW`` px, doubled until the
-    carrier's outline there is long enough to read or the box holds the carrier's. A
-    carrier may be an object and a shade of the table in one (a jigsaw piece's face
-    and its shadow): what lies under the region is the object, and its edge is the
-    nearest. ``None`` when unread, or when the carrier's contrast there is below
-    ``faint`` grey levels (the noise's gradient then is its own)."""
-    # The carrier's box, and as far beyond it as the blur is read.
-    whole = _grown(held_stats, c, BLUR_CLEAR + 1, held.shape)
-    pad = BLUR_WINDOW
-    while True:
-        x0, y0, x1, y1 = _grown(stats, k, pad, held.shape)
-        box = (max(x0, whole[0]), max(y0, whole[1]), min(x1, whole[2]), min(y1, whole[3]))
-        step, blur = _blur_of(picture, held, c, box, model, apart, faint, noise)
-        if blur is not None or step < faint or box == whole:
-            return blur
-        pad *= 2
+        return 0
+    return int(np.argmax(np.bincount(found)))
 
 
 def _size(shape: tuple[int, ...]) -> str:

@@ -433,35 +433,19 @@ def _surround_share(
     enough: float | None = None,
     lit: NDArray[np.bool_] | None = None,
 ) -> float | None:
-    """The share of the ring about region ``k`` that is the background, as the surround
-    rule reads it: the second of :func:`_surround_shares`."""
-    shares = _surround_shares(picture, labels, stats, k, model, enough, lit)
-    return None if shares is None else shares[1]
-
-
-def _surround_shares(
-    picture: NDArray[np.generic],
-    labels: NDArray[np.int32],
-    stats: NDArray[np.int32],
-    k: int,
-    model: tuple[NDArray[np.float64], NDArray[np.float64], float],
-    enough: float | None = None,
-    lit: NDArray[np.bool_] | None = None,
-) -> tuple[float, float] | None:
-    """The shares of the ring ``SURROUND_BAND`` px outside region ``k``'s outline (its
+    """The share of the ring ``SURROUND_BAND`` px outside region ``k``'s outline (its
     holes' outlines too) whose grey level in ``picture`` is the background's: within the
-    tolerance of the background surface ``model`` (:func:`._light._background_residual`),
-    and within that tolerance or ``SURROUND_CONTRAST`` of the region's own contrast,
-    whichever is larger (the share the surround rule reads). ``None`` when the ring is
-    empty (the region fills the work area).
+    tolerance of the background surface ``model`` (:func:`._light._background_residual`).
+    ``None`` when the ring is empty (the region fills the work area).
 
     The ring is :func:`_surround_ring`'s, clipped to the work area: what the frame cuts
     away is not counted either way.
 
-    ``enough``: a caller that only asks whether the second share reaches it. The first
-    is a lower bound of it: when that bound reaches ``enough`` both are returned as that
-    bound, and the region's contrast (a median over its pixels, the larger part of the
-    work) is not read.
+    ``enough``: a caller that only asks whether the share reaches it. The tolerance is
+    the fit's own or wider (a share of the region's contrast), so the share within the
+    fit's tolerance alone is a lower bound of the share: when that bound reaches
+    ``enough`` it is returned, and the region's contrast (a median over its pixels, the
+    larger part of the work) is not read.
 
     ``lit``: pixels (a mask over ``labels``) that are the background under less light
     whatever their grey (a shadow split off a part, :mod:`._shadow`): background.
@@ -478,9 +462,10 @@ def _surround_shares(
     )
     if lit is not None:
         off[lit[rows + y0, cols + x0]] = 0.0
-    least = float(np.count_nonzero(off <= tolerance)) / float(rows.size)
-    if enough is not None and least >= enough:
-        return least, least
+    if enough is not None:
+        least = float(np.count_nonzero(off <= tolerance)) / float(rows.size)
+        if least >= enough:
+            return least
     # The region's contrast is a median, over an even grid of its pixels.
     area = int(stats[k, cv2.CC_STAT_AREA])
     inside_rows, inside_cols = _inside_samples(region, area, CONTRAST_SAMPLES)
@@ -495,7 +480,7 @@ def _surround_shares(
     # region lies on when it is no part, its carrier, differs from the background by
     # more: a light piece beside its edge's shadow band, a key under its letters.
     tolerance = max(tolerance, SURROUND_CONTRAST * abs(own))
-    return least, float(np.count_nonzero(off <= tolerance)) / float(rows.size)
+    return float(np.count_nonzero(off <= tolerance)) / float(rows.size)
 
 
 def _nonzero(mask: NDArray[Any]) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
@@ -516,87 +501,6 @@ def _nonzero(mask: NDArray[Any]) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
 # least), and it does not reach the work area's edge (the border is the background). A
 # lamp's spot that the background surface does not follow lies as far off it, but its
 # light is smooth: no edge, and the part under it is a part.
-
-
-#: A region on the background within the tolerance may still lie on an object of
-#: nearly the background's grey (a card of the table's hue under a label, a block under
-#: a sticker: off the background by less than ``SURROUND_CONTRAST`` of the region's own
-#: contrast). Such a carrier is told from a shade of the table (a shadow, a lamp's
-#: fall-off, the scanner's halo near a part) by the width of its edge: a cut edge in the
-#: table's plane is blurred by the optics alone, as the region's own edge is; a shade's
-#: edge is a penumbra, the light source's angle times the occluder's height over the
-#: table, wider (J. H. Elder and S. W. Zucker, "Local scale control for edge detection
-#: and blur estimation", IEEE TPAMI 20(7), 1998). A carrier's edge is an object's when
-#: its blur (:func:`_edge_blur`) is at most ``SHARP_EDGE`` times the region's own, ...
-SHARP_EDGE = 1.5
-#: ... the blur read by re-blurring (H. Hu and G. de Haan, "Low cost robust blur
-#: estimator", ICIP 2006): the picture's gradient is taken at two Gaussian scales (px),
-#: and the ratio of its peaks across an edge blurred by ``s`` is
-#: ``sqrt((s^2 + b^2) / (s^2 + a^2))``, whatever the edge's contrast; blurs well below
-#: the first scale are not resolved ...
-BLUR_PROBES = (2.0, 4.0)
-#: ... each outline pixel's peak gradient within this many px of it (a threshold's
-#: outline lies within a pixel or two of its edge's middle; a carrier's edge is read at
-#: its middle too, ``_find._blur_of``) ...
-BLUR_REACH = 3
-#: ... over at least this many independent readings (each the coarser probe's reach,
-#: two sigmas, along the outline from the next; their median). A carrier's edge is read
-#: only where its contrast is an edge's step above the noise (``_find._refuse_enclosed``):
-#: the noise's own peaks read as sharp.
-BLUR_SAMPLES = 10
-#: A blur is read over ``BLUR_REACH`` px and three of the coarser probe's sigmas about
-#: an outline pixel (px): nearer a window's border the smoothing reads the border (its
-#: reflection), nearer another edge that edge too.
-BLUR_CLEAR = BLUR_REACH + 3 * math.ceil(BLUR_PROBES[1])
-
-
-def _edge_blur(
-    picture: NDArray[np.generic],
-    mask: NDArray[np.bool_],
-    keep: NDArray[np.bool_] | None = None,
-    noise: float = 0.0,
-) -> float | None:
-    """The blur (the sigma of a Gaussian, px) of the edge along ``mask``'s outline in
-    ``picture`` (a window; its outline pixels within ``BLUR_CLEAR`` px of the window's
-    border are not read): at each outline pixel (of ``keep`` only, when given) the
-    peaks of the gradient within ``BLUR_REACH`` px at the two ``BLUR_PROBES`` scales,
-    their ratio read as a blur (``BLUR_PROBES``); the median over the outline
-    (infinite: a ratio of 1 or less, softer than the probes can tell). An outline pixel
-    is read only where the coarser peak stands ``EDGE_NOISE`` times above the finer
-    probe's gradient of white noise of ``noise`` grey levels (``noise / (a^2
-    sqrt(8 pi))`` for a probe of ``a`` px): a faint penumbra's peaks are the noise's,
-    which read as sharp. ``None`` when fewer than ``BLUR_SAMPLES`` readings' worth of
-    outline pixels are read."""
-    m = mask.view(np.uint8)
-    outline = cv2.subtract(m, cv2.erode(m, np.ones((3, 3), np.uint8))).view(np.bool_)
-    if keep is not None:
-        outline = outline & keep
-    # Not within BLUR_CLEAR px of the window's border: the caller's window reaches that
-    # much beyond what it reads.
-    c = BLUR_CLEAR
-    outline[:c, :] = outline[-c:, :] = outline[:, :c] = outline[:, -c:] = False
-    rows, cols = np.nonzero(outline)
-    if rows.size < BLUR_SAMPLES * 2 * math.ceil(BLUR_PROBES[1]):
-        return None
-    reach = np.ones((2 * BLUR_REACH + 1,) * 2, np.uint8)
-    grey = np.asarray(picture, np.float32)
-    peaks = []
-    for scale in BLUR_PROBES:
-        smooth = cv2.GaussianBlur(grey, (0, 0), scale)
-        gx = cv2.Sobel(smooth, cv2.CV_32F, 1, 0, ksize=3)
-        gy = cv2.Sobel(smooth, cv2.CV_32F, 0, 1, ksize=3)
-        peaks.append(cv2.dilate(cv2.magnitude(gx, gy), reach)[rows, cols].astype(np.float64))
-    a, b = BLUR_PROBES
-    # Sobel's 3 x 3 kernels are 8 times the unit derivative.
-    readable = peaks[1] / 8.0 >= EDGE_NOISE * noise / (a * a * math.sqrt(8.0 * math.pi))
-    if np.count_nonzero(readable) < BLUR_SAMPLES * 2 * math.ceil(b):
-        return None
-    peaks = [p[readable] for p in peaks]
-    ratio2 = (peaks[0] / np.maximum(peaks[1], 1e-9)) ** 2
-    # s^2 = (b^2 - r^2 a^2) / (r^2 - 1): a ratio of 1 or less is a blur beyond reading.
-    with np.errstate(divide="ignore", invalid="ignore"):
-        blur2 = np.where(ratio2 > 1.0, (b * b - ratio2 * a * a) / (ratio2 - 1.0), np.inf)
-    return float(np.sqrt(max(float(np.median(blur2)), 0.0)))
 
 
 def _carriers(
